@@ -1,0 +1,91 @@
+// `lhvis info VOLUME`: what a volume is, as text or JSON.
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+
+#include <nlohmann/json.hpp>
+
+#include "analysis/intensity_histogram.hpp"
+#include "cli/cli_common.hpp"
+#include "cli/commands.hpp"
+
+namespace lhvis::cli {
+namespace {
+
+struct InfoOptions {
+  InputOptions input;
+  bool json = false;
+  int bins = 64;
+};
+
+std::string fmtNum(double v) { return fmt::format("{:.6g}", v); }
+
+void runInfo(const InfoOptions& o) {
+  ReadReport report;
+  const Volume v = loadInput(o.input, &report);
+  const Geometry& g = v.geometry();
+  const ValueRange r = v.range();
+  const IntensityHistogram h = computeIntensityHistogram(v, o.bins);
+  if (o.json) {
+    nlohmann::ordered_json j;
+    j["file"] = o.input.path;
+    j["format"] = report.format;
+    j["dims"] = {g.dims.x, g.dims.y, g.dims.z};
+    j["voxel_type"] = std::string(toString(v.type()));
+    j["spacing"] = {g.spacing.x, g.spacing.y, g.spacing.z};
+    j["origin"] = {g.origin.x, g.origin.y, g.origin.z};
+    j["direction"] = nlohmann::json::array();
+    for (int c = 0; c < 3; ++c) {
+      const Vec3d col = g.direction.column(c);
+      j["direction"].push_back({col.x, col.y, col.z});
+    }
+    j["axis_codes"] = axisCodes(g.direction);
+    j["oblique"] = isOblique(g.direction);
+    j["range"] = {r.min, r.max};
+    j["mean"] = h.mean;
+    j["histogram"] = {{"min", h.min}, {"max", h.max}, {"counts", h.counts}};
+    j["notes"] = report.notes;
+    std::cout << j.dump(2) << "\n";
+    return;
+  }
+  std::string out;
+  out += fmt::format("file:         {}\n", o.input.path);
+  out += fmt::format("format:       {}\n", report.format);
+  out += fmt::format("dimensions:   {} x {} x {}  ({} voxels)\n", g.dims.x, g.dims.y, g.dims.z, g.dims.count());
+  out += fmt::format("voxel type:   {}  ({:.1f} MiB in memory)\n", toString(v.type()), v.byteSize() / 1048576.0);
+  out += fmt::format("spacing:      {} x {} x {} mm\n", fmtNum(g.spacing.x), fmtNum(g.spacing.y), fmtNum(g.spacing.z));
+  out += fmt::format("origin:       {} {} {} mm\n", fmtNum(g.origin.x), fmtNum(g.origin.y), fmtNum(g.origin.z));
+  out += fmt::format("orientation:  {}{} (axes i, j, k point toward; world LPS)\n", axisCodes(g.direction),
+                     isOblique(g.direction) ? ", oblique" : "");
+  for (int c = 0; c < 3; ++c) {
+    const Vec3d col = g.direction.column(c);
+    out += fmt::format("  axis {}:     ({:+.4f}, {:+.4f}, {:+.4f})\n", "ijk"[c], col.x, col.y, col.z);
+  }
+  out += fmt::format("value range:  {} .. {}\n", fmtNum(r.min), fmtNum(r.max));
+  out += fmt::format("mean:         {}\n", fmtNum(h.mean));
+  for (const auto& n : report.notes) out += fmt::format("note:         {}\n", n);
+  out += fmt::format("histogram ({} bins, bar length ~ log count):\n", h.counts.size());
+  uint64_t maxCount = 1;
+  for (auto c : h.counts) maxCount = std::max(maxCount, c);
+  const double w = h.binWidth();
+  for (std::size_t b = 0; b < h.counts.size(); ++b) {
+    const uint64_t c = h.counts[b];
+    const int len = c == 0 ? 0 : 1 + static_cast<int>(39.0 * std::log1p(double(c)) / std::log1p(double(maxCount)));
+    out += fmt::format("  {:>10} .. {:<10} {:>10} {}\n", fmtNum(h.min + b * w), fmtNum(h.min + (b + 1) * w), c,
+                       std::string(static_cast<std::size_t>(len), '#'));
+  }
+  std::cout << out;
+}
+
+}  // namespace
+
+void addInfoCommand(CLI::App& app) {
+  auto opts = std::make_shared<InfoOptions>();
+  CLI::App* cmd = app.add_subcommand("info", "Describe a volume: dimensions, type, spacing, orientation, range, histogram");
+  addInputOptions(cmd, opts->input);
+  cmd->add_flag("--json", opts->json, "Print JSON for scripts");
+  cmd->add_option("--bins", opts->bins, "Histogram bins")->check(CLI::Range(1, 4096))->capture_default_str();
+  cmd->callback([opts] { runInfo(*opts); });
+}
+
+}  // namespace lhvis::cli

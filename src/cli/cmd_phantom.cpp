@@ -1,0 +1,68 @@
+// `lhvis phantom --kind nested -o phantom.nrrd`: synthetic CT-like volumes with known materials.
+#include <cstdio>
+
+#include "cli/cli_common.hpp"
+#include "cli/commands.hpp"
+#include "core/phantom.hpp"
+
+namespace lhvis::cli {
+namespace {
+
+struct PhantomCliOptions {
+  std::string kind = "nested";
+  std::vector<int64_t> dims{64, 64, 64};
+  std::vector<double> spacing{1, 1, 1};
+  double blur = 1.0;
+  double noise = 0.015;
+  uint64_t seed = 1;
+  std::string type = "uint8";
+  std::string output;
+  bool quiet = false;
+};
+
+void runPhantom(const PhantomCliOptions& o) {
+  PhantomOptions p;
+  const auto kind = parsePhantomKind(o.kind);
+  if (!kind) throw InputError("--kind " + o.kind, "unknown phantom (nested, balls, junction)");
+  p.kind = *kind;
+  if (o.dims.size() == 1) p.dims = {o.dims[0], o.dims[0], o.dims[0]};
+  else if (o.dims.size() == 3) p.dims = {o.dims[0], o.dims[1], o.dims[2]};
+  else throw InputError("--size", "give one size N or three sizes X,Y,Z");
+  p.spacing = {o.spacing[0], o.spacing[1], o.spacing[2]};
+  p.blurSigma = o.blur;
+  p.noiseFraction = o.noise;
+  p.seed = o.seed;
+  const auto t = parseVoxelType(o.type);
+  if (!t) throw InputError("--type " + o.type, "unsupported voxel type (uint8 int8 uint16 int16 uint32 int32 float32)");
+  p.type = *t;
+  const Volume v = makePhantom(p);
+  writeVolume(o.output, v);
+  if (!o.quiet) {
+    std::string mats;
+    for (const auto& m : phantomMaterials(p)) mats += fmt::format(" {}={}", m.name, m.value);
+    std::fprintf(stderr, "wrote %s: %s phantom %lldx%lldx%lld %s, materials%s\n", o.output.c_str(), o.kind.c_str(),
+                 static_cast<long long>(p.dims.x), static_cast<long long>(p.dims.y), static_cast<long long>(p.dims.z),
+                 o.type.c_str(), mats.c_str());
+  }
+}
+
+}  // namespace
+
+void addPhantomCommand(CLI::App& app) {
+  auto o = std::make_shared<PhantomCliOptions>();
+  CLI::App* cmd = app.add_subcommand("phantom", "Write a synthetic CT-like volume with known materials");
+  cmd->add_option("--kind", o->kind, "nested (air, tissue, bone spheres), balls (two bone balls), junction (three materials)")
+      ->capture_default_str();
+  cmd->add_option("--size", o->dims, "N or X,Y,Z voxels")->delimiter(',')->capture_default_str();
+  cmd->add_option("--spacing", o->spacing, "SX,SY,SZ in mm")->expected(3)->delimiter(',')->capture_default_str();
+  cmd->add_option("--blur", o->blur, "Point spread sigma in voxels")->capture_default_str();
+  cmd->add_option("--noise", o->noise, "Noise sigma as a fraction of the air-bone contrast")->capture_default_str();
+  cmd->add_option("--seed", o->seed, "Noise seed")->capture_default_str();
+  cmd->add_option("--type", o->type, "Voxel type (uint8: air 20, tissue 100, bone 200; int16: Hounsfield units)")
+      ->capture_default_str();
+  cmd->add_option("-o,--output", o->output, "Output file (.nrrd, .mha, .mhd)")->required();
+  cmd->add_flag("-q,--quiet", o->quiet, "No summary on stderr");
+  cmd->callback([o] { runPhantom(*o); });
+}
+
+}  // namespace lhvis::cli

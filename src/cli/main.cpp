@@ -1,0 +1,43 @@
+// The `lhvis` command line: a thin shell around the core library. Bad input ends with one line on
+// stderr and exit status 2.
+#include <cstdio>
+#include <exception>
+#include <new>
+
+#include <CLI/CLI.hpp>
+
+#include "cli/commands.hpp"
+#include "core/error.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"lhvis: classify and render CT/MRI volumes with LH histograms and mean shift clustering"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "lhvis 0.1.0");
+  lhvis::cli::addInfoCommand(app);
+  lhvis::cli::addPhantomCommand(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::fprintf(stderr, "lhvis: %s (see lhvis --help)\n", e.what());
+    return 2;
+  } catch (const lhvis::InputError& e) {
+    std::fprintf(stderr, "lhvis: %s\n", e.what());
+    return 2;
+  } catch (const lhvis::CancelledError&) {
+    std::fprintf(stderr, "lhvis: cancelled\n");
+    return 130;
+  } catch (const std::bad_alloc&) {
+    std::fprintf(stderr, "lhvis: out of memory\n");
+    return 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "lhvis: internal error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,56 @@
+#include "core/parallel.hpp"
+
+#include <algorithm>
+#include <memory>
+#include <thread>
+
+#include <tbb/blocked_range.h>
+#include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+namespace lhvis {
+namespace {
+std::unique_ptr<tbb::global_control>& control() {
+  static std::unique_ptr<tbb::global_control> c;
+  return c;
+}
+int& requested() {
+  static int n = 0;
+  return n;
+}
+}  // namespace
+
+void setThreadCount(int n) {
+  control().reset();
+  requested() = n > 0 ? n : 0;
+  if (n > 0) control() = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, n);
+}
+
+int threadCount() {
+  const int hw = tbb::this_task_arena::max_concurrency();
+  return requested() > 0 ? std::min(requested(), hw) : hw;
+}
+
+void parallelForChunks(int64_t begin, int64_t end, int64_t grain,
+                       const std::function<void(int64_t, int64_t, int64_t)>& body) {
+  if (end <= begin) return;
+  grain = std::max<int64_t>(grain, 1);
+  const int64_t chunks = chunkCount(begin, end, grain);
+  if (chunks == 1 || threadCount() == 1) {
+    for (int64_t c = 0; c < chunks; ++c) body(c, begin + c * grain, std::min(end, begin + (c + 1) * grain));
+    return;
+  }
+  tbb::parallel_for(
+      tbb::blocked_range<int64_t>(0, chunks, 1),
+      [&](const tbb::blocked_range<int64_t>& r) {
+        for (int64_t c = r.begin(); c < r.end(); ++c) body(c, begin + c * grain, std::min(end, begin + (c + 1) * grain));
+      },
+      tbb::simple_partitioner());
+}
+
+void parallelFor(int64_t begin, int64_t end, int64_t grain, const std::function<void(int64_t, int64_t)>& body) {
+  parallelForChunks(begin, end, grain, [&](int64_t, int64_t b, int64_t e) { body(b, e); });
+}
+
+}  // namespace lhvis

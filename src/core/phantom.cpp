@@ -1,0 +1,177 @@
+#include "core/phantom.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+
+#include "core/parallel.hpp"
+
+namespace lhvis {
+namespace {
+
+// Standard normal CDF.
+double normalCdf(double t) { return 0.5 * std::erfc(-t / std::numbers::sqrt2); }
+
+// Fraction of a ball of radius R (centre at distance r) seen through an isotropic 3D Gaussian of
+// standard deviation s: P(|X| < R) for X ~ N(r e, s^2 I), the non-central chi CDF with 3 degrees of
+// freedom:  Phi((R-r)/s) + Phi((R+r)/s) - 1 - s/(r sqrt(2 pi)) [exp(-(R-r)^2/2s^2) - exp(-(R+r)^2/2s^2)].
+double blurredBall(double r, double R, double s) {
+  const double inv = 1.0 / std::sqrt(2.0 * std::numbers::pi);
+  if (r < 1e-6 * s) {  // limit r -> 0
+    const double a = R / s;
+    return std::erf(a / std::numbers::sqrt2) - 2.0 * a * inv * std::exp(-0.5 * a * a);
+  }
+  const double a = (R - r) / s, b = (R + r) / s;
+  return normalCdf(a) + normalCdf(b) - 1.0 - (s / r) * inv * (std::exp(-0.5 * a * a) - std::exp(-0.5 * b * b));
+}
+
+struct Layout {
+  Vec3d centre;      // mm
+  double extent;     // smallest side in mm
+  double sigma;      // mm
+};
+
+Layout layoutOf(const PhantomOptions& o) {
+  Layout l;
+  l.centre = mul(o.spacing, Vec3d{(o.dims.x - 1) * 0.5, (o.dims.y - 1) * 0.5, (o.dims.z - 1) * 0.5});
+  l.extent = std::min({o.dims.x * o.spacing.x, o.dims.y * o.spacing.y, o.dims.z * o.spacing.z});
+  l.sigma = o.blurSigma * std::min({o.spacing.x, o.spacing.y, o.spacing.z});
+  return l;
+}
+
+// Shape parameters, as fractions of the smallest side.
+constexpr double kOuterRadius = 0.36, kInnerRadius = 0.18;
+constexpr double kBallRadius = 0.15, kBallOffset = 0.21;  // balls at centre -/+ offset along x
+
+uint64_t splitmix(uint64_t x) {
+  x += 0x9e3779b97f4a7c15ull;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+  return x ^ (x >> 31);
+}
+
+// A standard normal deviate that depends only on (seed, index).
+double gaussianNoise(uint64_t seed, uint64_t index) {
+  const uint64_t a = splitmix(seed * 0x632be59bd9b4e019ull + index * 2);
+  const uint64_t b = splitmix(seed * 0x632be59bd9b4e019ull + index * 2 + 1);
+  const double u1 = (static_cast<double>(a >> 11) + 0.5) * (1.0 / 9007199254740992.0);
+  const double u2 = static_cast<double>(b >> 11) * (1.0 / 9007199254740992.0);
+  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
+}
+
+void validate(const PhantomOptions& o) {
+  if (o.dims.x < 2 || o.dims.y < 2 || o.dims.z < 2 || o.dims.count() > (int64_t{1} << 31))
+    throw InputError("phantom", fmt::format("dimensions {}x{}x{} must each be at least 2 and at most 2^31 voxels in all",
+                                            o.dims.x, o.dims.y, o.dims.z));
+  if (!(o.spacing.x > 0 && o.spacing.y > 0 && o.spacing.z > 0))
+    throw InputError("phantom", "spacing must be positive");
+  if (!(o.blurSigma > 0)) throw InputError("phantom", "blur sigma must be positive");
+  if (!(o.noiseFraction >= 0)) throw InputError("phantom", "noise must not be negative");
+}
+
+}  // namespace
+
+std::string_view toString(PhantomKind k) {
+  switch (k) {
+    case PhantomKind::NestedSpheres: return "nested";
+    case PhantomKind::TwoBalls: return "balls";
+    case PhantomKind::Junction: return "junction";
+  }
+  return "nested";
+}
+
+std::optional<PhantomKind> parsePhantomKind(std::string_view name) {
+  for (PhantomKind k : {PhantomKind::NestedSpheres, PhantomKind::TwoBalls, PhantomKind::Junction})
+    if (name == toString(k)) return k;
+  return std::nullopt;
+}
+
+std::vector<PhantomMaterial> phantomMaterials(const PhantomOptions& o) {
+  double air = -1000, tissue = 40, bone = 1000;
+  switch (o.type) {
+    case VoxelType::UInt8: air = 20, tissue = 100, bone = 200; break;
+    case VoxelType::Int8: air = -100, tissue = 0, bone = 100; break;
+    case VoxelType::UInt16:
+    case VoxelType::UInt32: air += 1024, tissue += 1024, bone += 1024; break;
+    default: break;
+  }
+  switch (o.kind) {
+    case PhantomKind::TwoBalls: return {{"air", air}, {"bone", bone}};
+    default: return {{"air", air}, {"tissue", tissue}, {"bone", bone}};
+  }
+}
+
+int phantomMaterialAt(const PhantomOptions& o, const Vec3d& voxel) {
+  const Layout l = layoutOf(o);
+  const Vec3d p = mul(o.spacing, voxel) - l.centre;
+  switch (o.kind) {
+    case PhantomKind::NestedSpheres: {
+      const double r = length(p);
+      return r < kInnerRadius * l.extent ? 2 : (r < kOuterRadius * l.extent ? 1 : 0);
+    }
+    case PhantomKind::TwoBalls: {
+      const Vec3d off{kBallOffset * l.extent, 0, 0};
+      const double R = kBallRadius * l.extent;
+      return (length(p - off) < R || length(p + off) < R) ? 1 : 0;
+    }
+    case PhantomKind::Junction: return p.x < 0 ? 0 : (p.y < 0 ? 1 : 2);
+  }
+  return 0;
+}
+
+double phantomIntensityAt(const PhantomOptions& o, const Vec3d& voxel) {
+  const Layout l = layoutOf(o);
+  const auto m = phantomMaterials(o);
+  const Vec3d p = mul(o.spacing, voxel) - l.centre;
+  const double s = l.sigma;
+  switch (o.kind) {
+    case PhantomKind::NestedSpheres: {
+      const double r = length(p);
+      return m[0].value + (m[1].value - m[0].value) * blurredBall(r, kOuterRadius * l.extent, s) +
+             (m[2].value - m[1].value) * blurredBall(r, kInnerRadius * l.extent, s);
+    }
+    case PhantomKind::TwoBalls: {
+      const Vec3d off{kBallOffset * l.extent, 0, 0};
+      const double R = kBallRadius * l.extent;
+      return m[0].value + (m[1].value - m[0].value) * (blurredBall(length(p - off), R, s) + blurredBall(length(p + off), R, s));
+    }
+    case PhantomKind::Junction: {
+      // The indicator of each region is a product of 1D steps, and the isotropic Gaussian is
+      // separable, so each blurred region is a product of blurred steps (normal CDFs).
+      const double sx = normalCdf(p.x / s), sy = normalCdf(p.y / s);
+      return m[0].value + (m[1].value - m[0].value) * sx + (m[2].value - m[1].value) * sx * sy;
+    }
+  }
+  return 0;
+}
+
+Volume makePhantom(const PhantomOptions& o) {
+  validate(o);
+  Geometry g;
+  g.dims = o.dims;
+  g.spacing = o.spacing;
+  Volume v(g, o.type);
+  const auto m = phantomMaterials(o);
+  const double noise = o.noiseFraction * std::abs(m.back().value - m.front().value);
+  dispatchVoxelType(o.type, [&](auto t) {
+    using T = decltype(t);
+    T* d = v.data<T>();
+    const double lo = static_cast<double>(std::numeric_limits<T>::lowest());
+    const double hi = static_cast<double>(std::numeric_limits<T>::max());
+    parallelFor(0, o.dims.z, 1, [&](int64_t z0, int64_t z1) {
+      for (int64_t z = z0; z < z1; ++z)
+        for (int64_t y = 0; y < o.dims.y; ++y)
+          for (int64_t x = 0; x < o.dims.x; ++x) {
+            const int64_t idx = o.dims.index(x, y, z);
+            double val = phantomIntensityAt(o, Vec3d{double(x), double(y), double(z)});
+            if (noise > 0) val += noise * gaussianNoise(o.seed, static_cast<uint64_t>(idx));
+            if constexpr (std::is_floating_point_v<T>) d[idx] = static_cast<T>(val);
+            else d[idx] = static_cast<T>(std::clamp(std::round(val), lo, hi));
+          }
+    });
+  });
+  return v;
+}
+
+}  // namespace lhvis

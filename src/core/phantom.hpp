@@ -1,0 +1,53 @@
+#pragma once
+// Synthetic CT-like volumes with known materials: the one generator that tests, benchmarks and the
+// demo use. Each phantom is an analytic sharp geometry convolved exactly with an isotropic Gaussian
+// point spread function (closed forms, no numerical blur), sampled at voxel centres, plus Gaussian
+// noise from a counter-based generator (the same voxels for any thread count), then rounded.
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "core/volume.hpp"
+
+namespace lhvis {
+
+enum class PhantomKind {
+  NestedSpheres,  // air background, a tissue sphere, a bone sphere inside it: air|tissue, tissue|bone
+  TwoBalls,       // air background and two separate bone balls: one material, two objects
+  Junction,       // air (x < centre), tissue (x > centre, y < centre), bone (x > centre, y > centre)
+};
+
+std::string_view toString(PhantomKind k);
+std::optional<PhantomKind> parsePhantomKind(std::string_view name);  // "nested", "balls", "junction"
+
+struct PhantomOptions {
+  PhantomKind kind = PhantomKind::NestedSpheres;
+  Dims dims{64, 64, 64};
+  Vec3d spacing{1, 1, 1};      // mm; the shapes are round in millimetres, not in voxels
+  double blurSigma = 1.0;      // PSF standard deviation in units of the smallest spacing
+  double noiseFraction = 0.015;  // noise standard deviation as a fraction of the bone - air contrast
+  uint64_t seed = 1;
+  VoxelType type = VoxelType::UInt8;
+};
+
+struct PhantomMaterial {
+  std::string name;
+  double value = 0;  // intensity of the homogeneous material in the output's units
+};
+
+// The materials of a phantom, indexed by material id (0 = background air).
+// uint8: air 20, tissue 100, bone 200; int8: -100, 0, 100; signed 16/32-bit and float32: Hounsfield
+// units -1000, 40, 1000; unsigned 16/32-bit: those plus 1024 (the usual CT storage offset).
+std::vector<PhantomMaterial> phantomMaterials(const PhantomOptions& o);
+
+// The material id of the sharp (unblurred) geometry at a position given in voxel coordinates.
+int phantomMaterialAt(const PhantomOptions& o, const Vec3d& voxel);
+
+// The noise-free blurred intensity at a position in voxel coordinates (the exact expected value).
+double phantomIntensityAt(const PhantomOptions& o, const Vec3d& voxel);
+
+// The volume. Throws InputError for non-positive dims, spacing or blur, or a negative noise level.
+Volume makePhantom(const PhantomOptions& o);
+
+}  // namespace lhvis

@@ -1,0 +1,56 @@
+#include "io/atomic_file.hpp"
+
+#include <atomic>
+#include <cerrno>
+#include <cstring>
+#include <system_error>
+
+#include <unistd.h>
+
+#include "core/error.hpp"
+
+namespace lhvis {
+namespace fs = std::filesystem;
+
+AtomicFile::AtomicFile(fs::path target) : target_(std::move(target)) {
+  static std::atomic<unsigned> counter{0};
+  fs::path dir = target_.parent_path();
+  if (dir.empty()) dir = ".";
+  if (!fs::is_directory(dir)) throw InputError(target_, "cannot write: folder " + dir.string() + " does not exist");
+  temp_ = dir / fmt::format(".{}.tmp-{}-{}", target_.filename().string(), ::getpid(), counter.fetch_add(1));
+  file_ = std::fopen(temp_.c_str(), "wb");
+  if (!file_) throw InputError(target_, std::string("cannot write: ") + std::strerror(errno));
+}
+
+AtomicFile::~AtomicFile() {
+  if (file_) std::fclose(file_);
+  if (!committed_) {
+    std::error_code ec;
+    fs::remove(temp_, ec);
+  }
+}
+
+void AtomicFile::write(const void* data, std::size_t bytes) {
+  if (bytes && std::fwrite(data, 1, bytes, file_) != bytes)
+    throw InputError(target_, std::string("write failed: ") + std::strerror(errno));
+}
+
+void AtomicFile::commit() {
+  const bool ok = std::fflush(file_) == 0 && ::fsync(::fileno(file_)) == 0;
+  const int err = errno;
+  std::fclose(file_);
+  file_ = nullptr;
+  if (!ok) throw InputError(target_, std::string("write failed: ") + std::strerror(err));
+  std::error_code ec;
+  fs::rename(temp_, target_, ec);
+  if (ec) throw InputError(target_, "cannot rename the finished file into place: " + ec.message());
+  committed_ = true;
+}
+
+void writeFileAtomically(const fs::path& target, std::string_view contents) {
+  AtomicFile f(target);
+  f.write(contents);
+  f.commit();
+}
+
+}  // namespace lhvis

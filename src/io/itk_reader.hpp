@@ -1,0 +1,16 @@
+#pragma once
+// ITK-backed readers (private to io/; nothing outside io includes ITK).
+#include <filesystem>
+#include <string>
+
+#include "core/volume.hpp"
+#include "io/volume_io.hpp"
+
+namespace lhvis::detail {
+
+// NRRD (.nrrd, .nhdr), MetaImage (.mha, .mhd), NIfTI (.nii, .nii.gz) or a single DICOM file.
+Volume readWithItk(const std::filesystem::path& path, ReadReport& report);
+// A folder of DICOM slices, ordered by position, rescale slope and intercept applied.
+Volume readDicomSeries(const std::filesystem::path& folder, const std::string& seriesUid);
+
+}  // namespace lhvis::detail

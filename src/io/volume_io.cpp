@@ -1,0 +1,196 @@
+#include "io/volume_io.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <charconv>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <limits>
+
+#include <unistd.h>
+
+#include "core/parallel.hpp"
+#include "io/itk_reader.hpp"
+#include "io/read_checks.hpp"
+
+namespace lhvis {
+namespace fs = std::filesystem;
+
+namespace detail {
+
+std::string dimsText(const Dims& d) { return fmt::format("{}x{}x{}", d.x, d.y, d.z); }
+
+void checkDims(const fs::path& file, const Dims& dims, VoxelType type) {
+  if (dims.x < 1 || dims.y < 1 || dims.z < 1)
+    throw InputError(file, fmt::format("dimensions {} must all be at least 1", dimsText(dims)));
+  constexpr int64_t kMaxSide = int64_t{1} << 31;
+  if (dims.x > kMaxSide || dims.y > kMaxSide || dims.z > kMaxSide)
+    throw InputError(file, fmt::format("dimensions {} are absurd (a side above 2^31)", dimsText(dims)));
+  const long double bytes = static_cast<long double>(dims.x) * dims.y * dims.z * voxelSize(type);
+  if (bytes > static_cast<long double>(maxVolumeBytes()))
+    throw InputError(file, fmt::format("dimensions {} {} need {:.3g} bytes, more than the {:.3g} bytes of memory allowed",
+                                       dimsText(dims), toString(type), static_cast<double>(bytes),
+                                       static_cast<double>(maxVolumeBytes())));
+}
+
+void checkSpacing(const fs::path& file, const Vec3d& s) {
+  for (int a = 0; a < 3; ++a)
+    if (!(std::isfinite(s[a]) && s[a] > 0))
+      throw InputError(file, fmt::format("spacing {} {} {} must be positive", s.x, s.y, s.z));
+}
+
+void checkFinite(const fs::path& file, const Volume& v) {
+  if (v.type() != VoxelType::Float32) return;
+  const float* d = v.data<float>();
+  const int64_t n = v.voxelCount();
+  std::atomic<int64_t> first{std::numeric_limits<int64_t>::max()};
+  std::atomic<int64_t> count{0};
+  parallelFor(0, n, 1 << 20, [&](int64_t b, int64_t e) {
+    int64_t local = 0, localFirst = std::numeric_limits<int64_t>::max();
+    for (int64_t i = b; i < e; ++i)
+      if (!std::isfinite(d[i])) {
+        ++local;
+        localFirst = std::min(localFirst, i);
+      }
+    count += local;
+    int64_t cur = first.load();
+    while (localFirst < cur && !first.compare_exchange_weak(cur, localFirst)) {
+    }
+  });
+  if (count > 0) {
+    const int64_t i = first.load();
+    const Dims& dm = v.dims();
+    throw InputError(file, fmt::format("{} voxels are NaN or infinite (the first at x={} y={} z={})", count.load(),
+                                       i % dm.x, (i / dm.x) % dm.y, i / (dm.x * dm.y)));
+  }
+}
+
+}  // namespace detail
+
+uint64_t maxVolumeBytes() {
+  if (const char* env = std::getenv("LHVIS_MAX_VOLUME_BYTES")) {
+    uint64_t v = 0;
+    const auto* end = env + std::strlen(env);
+    if (std::from_chars(env, end, v).ec == std::errc() && v > 0) return v;
+  }
+  const long pages = ::sysconf(_SC_PHYS_PAGES), pageSize = ::sysconf(_SC_PAGESIZE);
+  if (pages > 0 && pageSize > 0) return static_cast<uint64_t>(pages) * static_cast<uint64_t>(pageSize);
+  return uint64_t{8} << 30;
+}
+
+namespace {
+
+std::vector<std::string_view> split(std::string_view s, char sep) {
+  std::vector<std::string_view> parts;
+  std::size_t start = 0;
+  while (true) {
+    const std::size_t p = s.find(sep, start);
+    parts.push_back(s.substr(start, p == std::string_view::npos ? std::string_view::npos : p - start));
+    if (p == std::string_view::npos) break;
+    start = p + 1;
+  }
+  return parts;
+}
+
+template <class T>
+bool parseNumber(std::string_view s, T& out) {
+  const auto r = std::from_chars(s.data(), s.data() + s.size(), out);
+  return r.ec == std::errc() && r.ptr == s.data() + s.size();
+}
+
+template <class T>
+void byteSwap(T* d, int64_t n) {
+  if constexpr (sizeof(T) == 2) {
+    auto* p = reinterpret_cast<uint16_t*>(d);
+    for (int64_t i = 0; i < n; ++i) p[i] = __builtin_bswap16(p[i]);
+  } else if constexpr (sizeof(T) == 4) {
+    auto* p = reinterpret_cast<uint32_t*>(d);
+    for (int64_t i = 0; i < n; ++i) p[i] = __builtin_bswap32(p[i]);
+  }
+}
+
+Volume readRaw(const fs::path& path, const RawSpec& spec, const Vec3d& spacing) {
+  detail::checkDims(path, spec.dims, spec.type);
+  detail::checkSpacing(path, spacing);
+  std::error_code ec;
+  const uint64_t fileSize = fs::file_size(path, ec);
+  if (ec) throw InputError(path, "cannot read: " + ec.message());
+  const uint64_t need = static_cast<uint64_t>(spec.dims.count()) * voxelSize(spec.type) + spec.headerBytes;
+  if (fileSize != need) {
+    throw InputError(path, fmt::format("{} bytes, but {} {}{} needs {}", fileSize, detail::dimsText(spec.dims),
+                                       toString(spec.type),
+                                       spec.headerBytes ? fmt::format(" after a {}-byte header", spec.headerBytes) : "",
+                                       need));
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path, std::string("cannot open: ") + std::strerror(errno));
+  Geometry g;
+  g.dims = spec.dims;
+  g.spacing = spacing;
+  Volume v(g, spec.type);
+  in.seekg(static_cast<std::streamoff>(spec.headerBytes));
+  in.read(reinterpret_cast<char*>(v.mutableBytes()), static_cast<std::streamsize>(v.byteSize()));
+  if (static_cast<std::size_t>(in.gcount()) != v.byteSize()) throw InputError(path, "read failed (file changed while reading?)");
+  if (spec.order == ByteOrder::Big && voxelSize(spec.type) > 1) {
+    dispatchVoxelType(spec.type, [&](auto t) {
+      using T = decltype(t);
+      T* d = v.data<T>();
+      parallelFor(0, v.voxelCount(), 1 << 20, [&](int64_t b, int64_t e) { byteSwap(d + b, e - b); });
+    });
+  }
+  detail::checkFinite(path, v);
+  return v;
+}
+
+}  // namespace
+
+RawSpec parseRawSpec(std::string_view text) {
+  const std::string subject = "--raw " + std::string(text);
+  const auto parts = split(text, ':');
+  if (parts.size() < 2 || parts.size() > 4)
+    throw InputError(subject, "expected DIMS:TYPE[:little|big][:skip=BYTES], e.g. 256x256x113:uint16:big");
+  RawSpec spec;
+  const auto d = split(parts[0], 'x');
+  int64_t dims[3] = {0, 0, 0};
+  if (d.size() != 3 || !parseNumber(d[0], dims[0]) || !parseNumber(d[1], dims[1]) || !parseNumber(d[2], dims[2]))
+    throw InputError(subject, "dimensions must be XxYxZ with whole numbers, e.g. 256x256x113");
+  spec.dims = {dims[0], dims[1], dims[2]};
+  const auto t = parseVoxelType(parts[1]);
+  if (!t)
+    throw InputError(subject, fmt::format("unsupported voxel type '{}' (supported: uint8 int8 uint16 int16 uint32 int32 float32)",
+                                          parts[1]));
+  spec.type = *t;
+  for (std::size_t i = 2; i < parts.size(); ++i) {
+    const auto p = parts[i];
+    if (p == "little" || p == "le") spec.order = ByteOrder::Little;
+    else if (p == "big" || p == "be") spec.order = ByteOrder::Big;
+    else if (p.starts_with("skip=") && parseNumber(p.substr(5), spec.headerBytes)) {
+    } else if (parseNumber(p, spec.headerBytes)) {
+    } else
+      throw InputError(subject, fmt::format("'{}' is neither a byte order (little, big) nor skip=BYTES", p));
+  }
+  return spec;
+}
+
+Volume readVolume(const fs::path& path, const ReadOptions& options, ReadReport* report) {
+  ReadReport local;
+  ReadReport& r = report ? *report : local;
+  std::error_code ec;
+  const auto status = fs::status(path, ec);
+  if (ec || !fs::exists(status)) throw InputError(path, "no such file or folder");
+  if (options.raw) {
+    if (fs::is_directory(status)) throw InputError(path, "is a folder, but --raw needs a file");
+    r.format = "raw";
+    return readRaw(path, *options.raw, options.spacing.value_or(Vec3d{1, 1, 1}));
+  }
+  if (options.spacing) throw InputError("--spacing", "only applies to headerless raw files (--raw)");
+  if (fs::is_directory(status)) {
+    r.format = "DICOM series";
+    return detail::readDicomSeries(path, options.dicomSeries);
+  }
+  if (::access(path.c_str(), R_OK) != 0) throw InputError(path, std::string("cannot read: ") + std::strerror(errno));
+  return detail::readWithItk(path, r);
+}
+
+}  // namespace lhvis

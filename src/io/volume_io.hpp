@@ -1,0 +1,83 @@
+#pragma once
+// Reading volumes (headerless raw; NRRD, MetaImage, NIfTI and DICOM series through ITK) and writing
+// derived volumes (NRRD, MetaImage). Every reader checks a header's claims (dimensions, type,
+// spacing, payload size, memory) before it allocates, and throws InputError naming the file.
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include "core/volume.hpp"
+
+namespace lhvis {
+
+enum class ByteOrder { Little, Big };
+
+// A headerless raw file's layout: "--raw 256x256x113:uint16:big:skip=512".
+struct RawSpec {
+  Dims dims;
+  VoxelType type = VoxelType::UInt8;
+  ByteOrder order = ByteOrder::Little;
+  uint64_t headerBytes = 0;  // bytes to skip at the start
+};
+
+// Parses DIMS:TYPE[:little|big][:skip=BYTES] (DIMS is XxYxZ). Throws InputError naming "--raw".
+RawSpec parseRawSpec(std::string_view text);
+
+struct ReadOptions {
+  std::optional<RawSpec> raw;           // read the file as headerless raw
+  std::optional<Vec3d> spacing;         // raw only: voxel spacing (default 1 1 1)
+  std::string dicomSeries;              // DICOM folder with several series: the SeriesInstanceUID to read
+};
+
+// What a reader found out besides the voxels.
+struct ReadReport {
+  std::string format;              // "NRRD", "MetaImage", "NIfTI", "DICOM", "DICOM series", "raw"
+  std::vector<std::string> notes;  // e.g. "float64 voxels converted to float32"
+};
+
+// Reads a volume. path may be a file or a DICOM folder. Throws InputError for anything wrong with
+// the input (missing, unknown format, truncated, lying header, unsupported type, NaN voxels, ...).
+Volume readVolume(const std::filesystem::path& path, const ReadOptions& options = {}, ReadReport* report = nullptr);
+
+// The largest payload a reader accepts, in bytes: the machine's physical memory (override with the
+// environment variable LHVIS_MAX_VOLUME_BYTES).
+uint64_t maxVolumeBytes();
+
+// One axis of an n-dimensional NRRD array.
+struct NrrdAxis {
+  int64_t size = 1;
+  std::string kind = "domain";             // "domain", "space", "vector", ...
+  std::optional<Vec3d> spaceDirection;     // world direction * spacing (space axes only)
+  std::optional<double> min, max;          // "axis mins/maxs"
+  std::string centering;                   // "cell", "node" or empty
+  std::string label;
+};
+
+// A general NRRD array (first axis fastest). space is "left-posterior-superior" when any axis has a
+// space direction.
+struct NrrdArray {
+  VoxelType type = VoxelType::UInt8;
+  std::vector<NrrdAxis> axes;
+  const void* data = nullptr;  // native little-endian, product(sizes) * voxelSize(type) bytes
+  std::optional<Vec3d> spaceOrigin;
+  std::vector<std::pair<std::string, std::string>> keyValues;  // "key:=value" lines
+  std::string content;
+};
+
+// Writes a NRRD file (attached header), gzip-encoded when gzip is true. Atomic.
+void writeNrrd(const std::filesystem::path& path, const NrrdArray& array, bool gzip = true);
+// Describes a volume as a NRRD array (three space axes with spacing and direction).
+NrrdArray nrrdArrayOf(const Volume& v);
+
+// Writes a MetaImage (.mha: data attached; .mhd: data in a .raw/.zraw next to it), zlib-compressed
+// when compress is true. Atomic.
+void writeMetaImage(const std::filesystem::path& path, const Volume& v, bool compress = true);
+
+// Writes by extension: .nrrd (gzip), .nhdr is not supported for writing, .mha/.mhd (compressed).
+void writeVolume(const std::filesystem::path& path, const Volume& v);
+
+}  // namespace lhvis
