@@ -1,1 +1,1 @@
-
+# bench: added with the LH issue

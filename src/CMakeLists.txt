@@ -1,32 +1,23 @@
 # The core library: everything that computes. Programs, tests and benchmarks link it.
-add_library(lhvis_core STATIC
-  core/voxel_type.cpp
-  core/volume.cpp
-  core/parallel.cpp
-  core/progress.cpp
-  core/phantom.cpp
-  io/atomic_file.cpp
-  io/compress.cpp
-  io/volume_io.cpp
-  io/itk_reader.cpp
-  io/writers.cpp
-  io/png.cpp
-  analysis/intensity_histogram.cpp
-)
+# Dependencies point one way: core <- io, analysis <- tf <- render <- cli (see docs/architecture.md).
+file(GLOB lhvis_core_sources CONFIGURE_DEPENDS
+  ${CMAKE_CURRENT_SOURCE_DIR}/core/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/io/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/analysis/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/tf/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/render/*.cpp)
+add_library(lhvis_core STATIC ${lhvis_core_sources})
 target_include_directories(lhvis_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(lhvis_core PUBLIC lhvis_flags fmt::fmt TBB::tbb nlohmann_json::nlohmann_json
                                  PRIVATE ${ITK_LIBRARIES} PNG::PNG ZLIB::ZLIB)
-# ITK stays private to io/: only the file that includes it sees its headers (as system headers,
-# so their warnings do not drown ours).
+# ITK headers are visible to the library's own sources only; only io/itk_reader.cpp includes them.
 # /usr/include must not become an -isystem path (it breaks libstdc++'s #include_next).
 set(lhvis_itk_includes ${ITK_INCLUDE_DIRS})
 list(REMOVE_ITEM lhvis_itk_includes /usr/include)
+set(LHVIS_ITK_INCLUDES ${lhvis_itk_includes} PARENT_SCOPE)
 target_include_directories(lhvis_core SYSTEM PRIVATE ${lhvis_itk_includes})
 
-add_executable(lhvis
-  cli/main.cpp
-  cli/cli_common.cpp
-  cli/cmd_info.cpp
-  cli/cmd_phantom.cpp
-)
+# The `lhvis` command line: one small file per subcommand.
+file(GLOB lhvis_cli_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
+add_executable(lhvis ${lhvis_cli_sources})
 target_link_libraries(lhvis PRIVATE lhvis_core CLI11::CLI11)

@@ -1,1 +1,16 @@
-
+# One GoogleTest executable from every tests/test_*.cpp; CTest runs each test case on its own.
+find_package(GTest REQUIRED)
+include(GoogleTest)
+file(GLOB lhvis_test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+add_executable(lhvis_tests ${lhvis_test_sources} support.cpp)
+target_link_libraries(lhvis_tests PRIVATE lhvis_core GTest::gtest GTest::gtest_main ${ITK_LIBRARIES} PNG::PNG)
+# Tests may use ITK directly (to build inputs such as DICOM series, and to read outputs back).
+target_include_directories(lhvis_tests SYSTEM PRIVATE ${LHVIS_ITK_INCLUDES})
+target_compile_definitions(lhvis_tests PRIVATE
+  LHVIS_EXE="$<TARGET_FILE:lhvis>"
+  LHVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  LHVIS_BINARY_DIR="${PROJECT_BINARY_DIR}")
+add_dependencies(lhvis_tests lhvis)
+gtest_discover_tests(lhvis_tests
+  DISCOVERY_TIMEOUT 120
+  PROPERTIES TIMEOUT 600 ENVIRONMENT "LHVIS_NO_CACHE_DEFAULT=1")

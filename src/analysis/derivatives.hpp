@@ -1,0 +1,92 @@
+#pragma once
+// First partial derivatives, gradient magnitude and second directional derivatives (thesis 4.1).
+//
+// Units: every derivative is per millimetre along the grid axes (a difference divided by the
+// spacing), so anisotropic voxels give the true gradient direction in the grid's own orthonormal
+// frame; the world gradient is direction * g.
+//
+// Borders: the thesis sets border derivatives to zero. lhvis instead extends the volume by point
+// reflection about the border voxel, f(-k) = 2 f(0) - f(k). Every kernel is then exact on linear
+// functions up to the border, and the central difference becomes the one-sided difference
+// f(1) - f(0) there, so boundaries that touch the volume's edge keep their gradients.
+#include <cstdint>
+#include <optional>
+#include <string_view>
+#include <vector>
+
+#include "core/progress.hpp"
+#include "core/volume.hpp"
+
+namespace lhvis {
+
+enum class DerivativeKernel {
+  CentralDifference,  // 1/2 [-1 0 1]             (thesis Eq. 4.1)
+  Sobel,              // separable Sobel: 1/2 [-1 0 1] x 1/4 [1 2 1] x 1/4 [1 2 1]  (Eq. 4.2, 4.3)
+  Gaussian,           // sampled Gaussian derivative (Eq. 4.4, 4.5), radius >= ceil(4 sigma)
+};
+std::string_view toString(DerivativeKernel k);
+std::optional<DerivativeKernel> parseDerivativeKernel(std::string_view s);  // "central", "sobel", "gaussian"
+
+struct DerivativeOptions {
+  DerivativeKernel kernel = DerivativeKernel::CentralDifference;
+  double sigma = 1.0;  // Gaussian only, in voxels
+  int radius = 0;      // Gaussian only; 0 means ceil(4 sigma); smaller values are raised to it
+  int effectiveRadius() const;
+};
+
+// One voxel's gradient (per mm) and its magnitude, packed for trilinear interpolation of all four.
+struct alignas(16) GradientSample {
+  float gx, gy, gz, magnitude;
+};
+
+struct GradientField {
+  Dims dims;
+  std::vector<GradientSample> samples;  // x fastest
+  const GradientSample& at(int64_t i, int64_t j, int64_t k) const { return samples[static_cast<std::size_t>(dims.index(i, j, k))]; }
+};
+
+// Gradient of the volume (thesis Eq. 4.8, 4.9). Deterministic for any thread count.
+GradientField computeGradient(const Volume& v, const DerivativeOptions& o, const TaskContext& ctx = {});
+
+// The gradient magnitude as a float32 volume with v's geometry.
+Volume gradientMagnitudeVolume(const GradientField& g, const Geometry& geometry);
+
+enum class SecondDerivativeMethod {
+  GradientOfMagnitude,  // (1/|g|) grad(|g|) . g   (thesis Eq. 4.6)
+  Hessian,              // g^T H g / |g|^2          (thesis Eq. 4.7, with d2f/dy2 in the middle; see notes)
+};
+std::string_view toString(SecondDerivativeMethod m);
+std::optional<SecondDerivativeMethod> parseSecondDerivativeMethod(std::string_view s);  // "gradmag", "hessian"
+
+// Second directional derivative along the gradient, per mm^2, one float per voxel (0 where the
+// gradient vanishes). The derivative kernel of o is used for every derivative involved.
+std::vector<float> secondDirectionalDerivative(const Volume& v, const GradientField& g, SecondDerivativeMethod m,
+                                               const DerivativeOptions& o, const TaskContext& ctx = {});
+
+// --- The separable filter bank underneath (exposed for tests and for other filters) ---
+
+// A 1D kernel w[-r..r]: out(x) = sum_k w[k] f(x + k).
+struct Kernel1D {
+  int radius = 0;
+  std::vector<float> taps;  // size 2 r + 1, taps[k + r] = w[k]
+  bool operator==(const Kernel1D&) const = default;
+};
+Kernel1D identityKernel();
+// Smoothing and derivative kernels of each type: derivative order 0, 1 or 2, per voxel (not per mm).
+Kernel1D derivativeKernel(const DerivativeOptions& o, int order);
+
+// One output of the bank: kernels along x, y, z, a scale, and where to write (out[idx * stride]).
+struct SeparableOutput {
+  Kernel1D kx, ky, kz;
+  float scale = 1.0f;
+  float* out = nullptr;
+  int stride = 1;
+};
+
+// Applies every output's separable 3D kernel to the grid (any voxel type, read as float), sharing the
+// z and y passes between outputs with equal kernels; works slice by slice so temporaries stay in cache.
+void applySeparable(const Volume& v, std::vector<SeparableOutput>& outputs, const TaskContext& ctx, const char* stage);
+void applySeparable(const float* data, const Dims& dims, std::vector<SeparableOutput>& outputs, const TaskContext& ctx,
+                    const char* stage);
+
+}  // namespace lhvis

@@ -1,0 +1,74 @@
+#include "support.hpp"
+
+#include <atomic>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+namespace lhvis::test {
+namespace fs = std::filesystem;
+
+fs::path sharedDataDir() {
+  if (const char* env = std::getenv("LHVIS_DATA_DIR")) {
+    fs::path p(env);
+    return fs::is_directory(p) ? p : fs::path();
+  }
+  const fs::path p = fs::path(LHVIS_SOURCE_DIR) / ".." / "shared" / "data";
+  return fs::is_directory(p) ? fs::canonical(p) : fs::path();
+}
+
+fs::path dataPath(const std::string& relative) { return sharedDataDir() / relative; }
+
+fs::path sourceDir() { return fs::path(LHVIS_SOURCE_DIR); }
+
+TempDir::TempDir() {
+  static std::atomic<int> counter{0};
+  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+  std::string name = info ? std::string(info->test_suite_name()) + "." + info->name() : "test";
+  for (char& c : name)
+    if (c == '/') c = '_';
+  path_ = fs::path(LHVIS_BINARY_DIR) / "test-tmp" / (name + "-" + std::to_string(::getpid()) + "-" + std::to_string(counter++));
+  fs::remove_all(path_);
+  fs::create_directories(path_);
+}
+
+TempDir::~TempDir() {
+  if (!std::getenv("LHVIS_KEEP_TEMP")) {
+    std::error_code ec;
+    fs::remove_all(path_, ec);
+  }
+}
+
+namespace {
+std::string quote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+}  // namespace
+
+RunResult runLhvis(const std::vector<std::string>& args, const std::string& extraEnv) {
+  TempDir tmp;
+  std::string cmd = extraEnv.empty() ? "" : extraEnv + " ";
+  cmd += quote(LHVIS_EXE);
+  for (const auto& a : args) cmd += " " + quote(a);
+  cmd += " >" + quote((tmp.path() / "out").string()) + " 2>" + quote((tmp.path() / "err").string()) + " </dev/null";
+  const int status = std::system(cmd.c_str());
+  RunResult r;
+  r.exitCode = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
+  r.out = slurp(tmp.path() / "out");
+  r.err = slurp(tmp.path() / "err");
+  return r;
+}
+
+}  // namespace lhvis::test

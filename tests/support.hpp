@@ -1,0 +1,45 @@
+#pragma once
+// Shared helpers for the tests: where the real scans are, temporary folders, running `lhvis`.
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+namespace lhvis::test {
+
+// ../shared/data next to the repository (or $LHVIS_DATA_DIR); empty if absent.
+std::filesystem::path sharedDataDir();
+// A data set file inside sharedDataDir(), e.g. dataPath("engine/engine_256x256x128_uint8.nhdr").
+std::filesystem::path dataPath(const std::string& relative);
+
+// Skips the current test with a clear message when ../shared/data is absent.
+#define LHVIS_REQUIRE_DATA()                                                                              \
+  do {                                                                                                    \
+    if (::lhvis::test::sharedDataDir().empty())                                                           \
+      GTEST_SKIP() << "../shared/data not found (set LHVIS_DATA_DIR); skipping a test on real scans";     \
+  } while (0)
+
+// A fresh folder under the build tree, removed at the end of the test (kept if LHVIS_KEEP_TEMP is set).
+class TempDir {
+ public:
+  TempDir();
+  ~TempDir();
+  const std::filesystem::path& path() const { return path_; }
+  std::filesystem::path operator/(const std::string& name) const { return path_ / name; }
+
+ private:
+  std::filesystem::path path_;
+};
+
+struct RunResult {
+  int exitCode = -1;
+  std::string out, err;
+};
+// Runs the real lhvis executable with these arguments (no shell quoting issues: each is quoted).
+RunResult runLhvis(const std::vector<std::string>& args, const std::string& extraEnv = "");
+
+// The source tree (for golden images under tests/golden).
+std::filesystem::path sourceDir();
+
+}  // namespace lhvis::test
