@@ -27,6 +27,10 @@ find_package(ZLIB REQUIRED)
 # Common warnings and flags for every target of the project.
 add_library(lhvis_flags INTERFACE)
 target_compile_options(lhvis_flags INTERFACE -Wall -Wextra -Wshadow -Wnon-virtual-dtor -Wpedantic)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  # GCC 12 reports -Wrestrict false positives inside std::string's operator+ (GCC bug 105651).
+  target_compile_options(lhvis_flags INTERFACE -Wno-restrict)
+endif()
 if(LHVIS_NATIVE_ARCH)
   target_compile_options(lhvis_flags INTERFACE -march=native)
 endif()

@@ -1,0 +1,61 @@
+#pragma once
+// LH values (thesis 2.5, 4.2, figure 4.4): for every voxel, the intensities F_L and F_H of the two
+// materials whose boundary it lies on, found by following the normalized gradient field backward
+// (to L) and forward (to H) from the voxel.
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "analysis/derivatives.hpp"
+#include "core/progress.hpp"
+#include "core/volume.hpp"
+
+namespace lhvis {
+
+enum class Integrator {
+  Euler,   // y' = y + h g(y)                                     (thesis Eq. 4.10)
+  Ralston, // the thesis' "two-stage explicit Runge-Kutta": k2 at y + 2/3 h k1, weights 1/4, 3/4 (Eq. 4.11)
+  Heun,    // k2 at y + h k1, weights 1/2, 1/2                    (Eq. 4.12)
+};
+std::string_view toString(Integrator i);
+std::optional<Integrator> parseIntegrator(std::string_view s);  // "euler", "rk2"/"ralston", "heun"
+
+// Why a path stopped (thesis 4.2.2 plus the practical limits).
+enum class StopReason : uint8_t {
+  Homogeneous,         // the seed's gradient magnitude is below the threshold: L = H = f
+  NotMonotonic,        // density no longer strictly increasing (H) / decreasing (L), beyond the noise threshold
+  GradientRises,       // gradient magnitude rises again after falling (figure 4.4's flag)
+  LeftVolume,          // the next position lies outside the grid
+  MaxLength,           // the path reached the maximum length
+};
+std::string_view toString(StopReason r);
+
+// Every parameter of the tracing. Thresholds given as fractions scale with the data: a threshold
+// in intensity units is fraction * (max - min) of the volume's value range.
+struct LhOptions {
+  DerivativeOptions derivatives;
+  Integrator integrator = Integrator::Heun;
+  double step = 1.0;                  // h, in voxels (of the smallest spacing)
+  double maxLength = 32.0;            // maximum path length in voxels, each direction
+  double gradientThreshold = 0.02;    // |g| below this (fraction of range per voxel) is homogeneous: L = H = f
+  double monotonicThreshold = 0.001;  // a step must change f by more than this (fraction of range), else stop
+  bool gradientRiseCriterion = true;  // the second criterion of thesis 4.2.2 (figure 4.4's flag)
+  SecondDerivativeMethod secondDerivative = SecondDerivativeMethod::GradientOfMagnitude;
+};
+
+struct LhSample {
+  float low, high;  // F_L <= F_H, in the input's intensity units
+};
+
+// LH values of every voxel plus what the mirrored histogram needs.
+struct LhField {
+  Dims dims;
+  std::vector<LhSample> values;   // x fastest
+  std::vector<float> secondDerivative;  // f'' along the gradient per voxel (empty if not computed)
+  // Mirrored LH (thesis 2.5, 4.4.2): L and H swapped where f'' > 0.
+  LhSample mirrored(int64_t index) const;
+};
+
+}  // namespace lhvis
