@@ -1,1 +1,10 @@
-# bench: added with the LH issue
+# Benchmarks: one executable per bench/bench_*.cpp (Google Benchmark or a plain main printing a
+# table). They run on the real scans in ../shared/data and compare with peers measured in the same run.
+find_package(benchmark REQUIRED)
+file(GLOB lhvis_bench_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
+foreach(src ${lhvis_bench_sources})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE lhvis_core benchmark::benchmark)
+  target_compile_definitions(${name} PRIVATE LHVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endforeach()
