@@ -31,6 +31,8 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_L
   # GCC 12 reports -Wrestrict false positives inside std::string's operator+ (GCC bug 105651).
   target_compile_options(lhvis_flags INTERFACE -Wno-restrict)
 endif()
+# No errno from sqrt and friends: lets sqrt compile to one instruction in the hot loops.
+target_compile_options(lhvis_flags INTERFACE -fno-math-errno)
 if(LHVIS_NATIVE_ARCH)
   target_compile_options(lhvis_flags INTERFACE -march=native)
 endif()

@@ -3,6 +3,7 @@
 // materials whose boundary it lies on, found by following the normalized gradient field backward
 // (to L) and forward (to H) from the voxel.
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -42,6 +43,10 @@ struct LhOptions {
   double gradientThreshold = 0.02;    // |g| below this (fraction of range per voxel) is homogeneous: L = H = f
   double monotonicThreshold = 0.001;  // a step must change f by more than this (fraction of range), else stop
   bool gradientRiseCriterion = true;  // the second criterion of thesis 4.2.2 (figure 4.4's flag)
+  // Once |g| has fallen, the path stops when |g| climbs more than this (fraction of range per voxel)
+  // above the lowest |g| met since; the value returned is f at that lowest point. 0 is the thesis'
+  // literal rule (stop at the first rise), which noise triggers early.
+  double gradientRiseThreshold = 0.005;
   SecondDerivativeMethod secondDerivative = SecondDerivativeMethod::GradientOfMagnitude;
 };
 
@@ -57,5 +62,64 @@ struct LhField {
   // Mirrored LH (thesis 2.5, 4.4.2): L and H swapped where f'' > 0.
   LhSample mirrored(int64_t index) const;
 };
+
+}  // namespace lhvis
+
+namespace lhvis {
+
+// Thresholds of LhOptions turned into the data's units, and the step in grid coordinates.
+struct LhThresholds {
+  float gradient = 0;   // per mm
+  float monotonic = 0;  // intensity units
+  float rise = 0;       // per mm
+  double stepMm = 1;    // physical step length
+  int maxSteps = 32;
+};
+LhThresholds lhThresholds(const LhOptions& o, const Volume& v);
+
+// One traced path, for the viewer's click and `lhvis trace`.
+struct LhPathPoint {
+  Vec3d position;  // voxel coordinates
+  float density = 0;
+  float gradientMagnitude = 0;
+};
+struct LhTrace {
+  float low = 0, high = 0, value = 0;
+  float secondDerivative = 0;  // f'' at the seed (0 if not available)
+  StopReason lowReason = StopReason::Homogeneous, highReason = StopReason::Homogeneous;
+  std::vector<LhPathPoint> lowPath, highPath;  // seed first; filled when paths are requested
+};
+
+// The tracer: prepared once per volume (it packs density and gradient into one interleaved field so
+// that one trilinear fetch gives both), then callable for one voxel (the viewer's click, well under
+// a millisecond) or for all voxels. Both use the same code, so a click gives exactly the value the
+// whole-volume run gives. Along a path the gradient magnitude is that of the interpolated gradient.
+class LhTracer {
+ public:
+  // Expects g computed from v. Throws InputError for invalid options.
+  LhTracer(const Volume& v, const GradientField& g, const LhOptions& o, const TaskContext& ctx = {});
+  ~LhTracer();
+  LhTracer(LhTracer&&) noexcept;
+  LhTracer& operator=(LhTracer&&) noexcept;
+
+  // One voxel, with both paths when recordPaths. Expects (i, j, k) inside the grid.
+  LhTrace trace(int64_t i, int64_t j, int64_t k, bool recordPaths = false) const;
+  // LH values of every voxel (thesis 4.2.2), in parallel; bit-identical for any thread count.
+  // secondDerivative (f'' per voxel, may be empty) is moved into the field for the mirrored histogram.
+  LhField traceAll(std::vector<float> secondDerivative = {}, const TaskContext& ctx = {}) const;
+  const LhThresholds& thresholds() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Convenience: builds a tracer and traces one voxel (for repeated clicks keep an LhTracer).
+LhTrace traceVoxel(const Volume& v, const GradientField& g, const LhOptions& o, int64_t i, int64_t j, int64_t k,
+                   bool recordPaths = false);
+
+// Convenience: builds a tracer and traces every voxel.
+LhField computeLh(const Volume& v, const GradientField& g, const LhOptions& o, std::vector<float> secondDerivative = {},
+                  const TaskContext& ctx = {});
 
 }  // namespace lhvis

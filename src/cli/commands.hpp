@@ -5,4 +5,6 @@
 namespace lhvis::cli {
 void addInfoCommand(CLI::App& app);
 void addPhantomCommand(CLI::App& app);
+void addAnalyzeCommand(CLI::App& app);
+void addTraceCommand(CLI::App& app);
 }  // namespace lhvis::cli

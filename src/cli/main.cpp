@@ -15,6 +15,8 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", "lhvis 0.1.0");
   lhvis::cli::addInfoCommand(app);
   lhvis::cli::addPhantomCommand(app);
+  lhvis::cli::addAnalyzeCommand(app);
+  lhvis::cli::addTraceCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

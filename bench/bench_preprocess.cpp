@@ -1,0 +1,183 @@
+// Preprocessing benchmark (the LH issue): each stage on tooth, engine and bonsai, normalized to
+// 128^3 voxels as in thesis chapter 5.2, next to the thesis' figures and, in the same run, the peers
+// a user would otherwise use (numpy.gradient, scipy.ndimage, VTK's vtkImageGradient).
+//
+// usage: bench_preprocess [--data DIR] [--repeats N] [--threads N] [--no-peers] [--sets tooth,engine,bonsai]
+//        [--only lh]
+// Times are the minimum over the repeats (the machines are shared and noisy; the minimum is the
+// least disturbed run). Ratios compare runs made back to back in this process.
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "analysis/derivatives.hpp"
+#include "analysis/lh.hpp"
+#include "analysis/lh_histogram.hpp"
+#include "core/parallel.hpp"
+#include "io/volume_io.hpp"
+
+using namespace lhvis;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct DataSet {
+  std::string name, file;
+};
+const std::vector<DataSet> kSets = {{"tooth", "tooth/tooth.nrrd"},
+                                    {"engine", "engine/engine_256x256x128_uint8.nhdr"},
+                                    {"bonsai", "bonsai/bonsai_256x256x256_uint8.nhdr"},
+                                    {"aneurism", "aneurism/aneurism_256x256x256_uint8.nhdr"},
+                                    {"headsq", "headsq/headsq_64x64x93_int16.nhdr"},
+                                    {"lidc2", "lidc2_chest_ct/LIDC2.mha"},
+                                    {"vs_t1", "vs_t1_mri_dicom/dicom"}};
+
+double best(int repeats, const std::function<void()>& f) {
+  double t = 1e30;
+  for (int r = 0; r < repeats; ++r) {
+    const auto t0 = std::chrono::steady_clock::now();
+    f();
+    t = std::min(t, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
+  return t;
+}
+
+nlohmann::json runPeers(const Volume& v, int repeats) {
+  const fs::path raw = fs::temp_directory_path() / "lhvis_bench_peer.raw";
+  {
+    std::ofstream out(raw, std::ios::binary);
+    out.write(reinterpret_cast<const char*>(v.bytes()), static_cast<std::streamsize>(v.byteSize()));
+  }
+  const std::string type = v.type() == VoxelType::UInt8 ? "uint8" : v.type() == VoxelType::Int16 ? "int16" : v.type() == VoxelType::UInt16 ? "uint16" : "float32";
+  const std::string cmd = fmt::format("/usr/bin/python3 {}/bench/peers/peer_preprocess.py {} {} {} {} {} {}", LHVIS_SOURCE_DIR,
+                                      raw.string(), v.dims().x, v.dims().y, v.dims().z, type, repeats);
+  std::string text;
+  if (FILE* p = popen(cmd.c_str(), "r")) {
+    char buf[4096];
+    while (fgets(buf, sizeof buf, p)) text += buf;
+    pclose(p);
+  }
+  fs::remove(raw);
+  try {
+    return nlohmann::json::parse(text);
+  } catch (...) {
+    return nlohmann::json::object();
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  fs::path data = fs::path(LHVIS_SOURCE_DIR) / ".." / "shared" / "data";
+  int repeats = 3, threads = 0;
+  bool peers = true;
+  std::string only;
+  std::vector<std::string> sets = {"tooth", "engine", "bonsai"};
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string { return i + 1 < argc ? argv[++i] : ""; };
+    if (a == "--data") data = next();
+    else if (a == "--repeats") repeats = std::atoi(next().c_str());
+    else if (a == "--threads") threads = std::atoi(next().c_str());
+    else if (a == "--no-peers") peers = false;
+    else if (a == "--only") only = next();
+    else if (a == "--sets") {
+      sets.clear();
+      std::string s = next();
+      for (std::size_t p = 0; p <= s.size();) {
+        const std::size_t q = std::min(s.find(',', p), s.size());
+        sets.push_back(s.substr(p, q - p));
+        p = q + 1;
+      }
+    } else {
+      std::fprintf(stderr, "unknown argument %s\n", a.c_str());
+      return 2;
+    }
+  }
+  if (!fs::is_directory(data)) {
+    std::fprintf(stderr, "bench_preprocess: %s not found; the benchmark runs on the real scans in ../shared/data\n",
+                 data.c_str());
+    return 0;
+  }
+  setThreadCount(threads);
+  std::printf("lhvis preprocessing benchmark: %d threads, minimum of %d runs; 'per 128^3' scales by voxel count like thesis 5.2\n\n",
+              threadCount(), repeats);
+  for (const auto& name : sets) {
+    const auto it = std::find_if(kSets.begin(), kSets.end(), [&](const DataSet& d) { return d.name == name; });
+    if (it == kSets.end()) continue;
+    const Volume v = readVolume(data / it->file);
+    const double scale = 128.0 * 128.0 * 128.0 / static_cast<double>(v.voxelCount());
+    std::map<std::string, double> t;
+    DerivativeOptions central, sobel, gauss;
+    sobel.kernel = DerivativeKernel::Sobel;
+    gauss.kernel = DerivativeKernel::Gaussian;
+    gauss.sigma = 1.0;
+    GradientField g = computeGradient(v, central);
+    if (only.empty() || only == "gradient") {
+      t["gradient central"] = best(repeats, [&] { g = computeGradient(v, central); });
+      t["gradient sobel"] = best(repeats, [&] { computeGradient(v, sobel); });
+      t["gradient gaussian s=1"] = best(repeats, [&] { computeGradient(v, gauss); });
+      t["f'' gradmag"] = best(repeats, [&] { secondDirectionalDerivative(v, g, SecondDerivativeMethod::GradientOfMagnitude, central); });
+      t["f'' hessian"] = best(repeats, [&] { secondDirectionalDerivative(v, g, SecondDerivativeMethod::Hessian, central); });
+    }
+    LhField lh;
+    if (only.empty() || only == "lh") {
+      for (Integrator integ : {Integrator::Euler, Integrator::Ralston, Integrator::Heun}) {
+        LhOptions o;
+        o.integrator = integ;
+        t[fmt::format("lh {} h=1", toString(integ))] = best(repeats, [&] { lh = computeLh(v, g, o); });
+      }
+      LhOptions o;
+      o.step = 0.25;
+      t["lh heun h=0.25"] = best(repeats, [&] { computeLh(v, g, o); });
+      o.step = 1;
+      const LhTracer tracer(v, g, o);
+      t["lh tracer setup"] = best(repeats, [&] { LhTracer tmp(v, g, o); });
+      t["lh heun h=1 (trace only)"] = best(repeats, [&] { lh = tracer.traceAll(); });
+      // The one click: one voxel on a boundary, traced alone.
+      const Dims d = v.dims();
+      int64_t seed = 0;
+      for (int64_t i = d.count() / 2; i < d.count(); ++i)
+        if (g.samples[static_cast<std::size_t>(i)].magnitude > 20) {
+          seed = i;
+          break;
+        }
+      const double click = best(repeats, [&] {
+        for (int r = 0; r < 1000; ++r) tracer.trace(seed % d.x, (seed / d.x) % d.y, seed / (d.x * d.y), true);
+      });
+      t["one voxel traced, paths recorded (x1000)"] = click;
+    }
+    if (only.empty() || only == "histogram") {
+      if (lh.values.empty()) lh = computeLh(v, g, LhOptions{});
+      t["histogram"] = best(repeats, [&] { buildLhHistogram(lh, false, defaultLhBins(v), v.range()); });
+    }
+    nlohmann::json p = peers && only.empty() ? runPeers(v, repeats) : nlohmann::json::object();
+    std::printf("%s: %lldx%lldx%lld %s (%.1f Mvoxels)\n", name.c_str(), static_cast<long long>(v.dims().x),
+                static_cast<long long>(v.dims().y), static_cast<long long>(v.dims().z), std::string(toString(v.type())).c_str(),
+                v.voxelCount() / 1e6);
+    std::printf("  %-44s %10s %14s\n", "stage", "seconds", "per 128^3 (s)");
+    for (const auto& [k, s] : t) std::printf("  %-44s %10.4f %14.4f\n", k.c_str(), s, s * scale);
+    auto ratio = [&](const char* peer, const char* ours) {
+      if (p.contains(peer) && t.count(ours))
+        std::printf("  %-44s %10.4f   lhvis %s is %.1fx faster\n", peer, p[peer].get<double>(), ours,
+                    p[peer].get<double>() / t[ours]);
+    };
+    ratio("numpy_gradient", "gradient central");
+    ratio("vtk_image_gradient", "gradient central");
+    ratio("scipy_sobel", "gradient sobel");
+    ratio("scipy_gaussian", "gradient gaussian s=1");
+    if (p.contains("vtk_error")) std::printf("  vtk: %s\n", p["vtk_error"].get<std::string>().c_str());
+    std::printf("\n");
+  }
+  std::printf("thesis 5.2 (AMD Athlon64 X2, per 128^3): gradients 0.4 s (central) to 2.5 s (Gaussian size 7); LH with Heun\n"
+              "h=1 18-40 s (Euler ~20 s, RK2/Heun ~30 s; h=0.25 ~56 s)\n");
+  return 0;
+}

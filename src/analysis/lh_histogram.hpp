@@ -1,0 +1,61 @@
+#pragma once
+// The LH histogram (thesis 4.4.1): counts of voxels over (F_L, F_H), its mirrored variant (4.4.2),
+// the downsampled copy that mean shift clusters, and its picture.
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "analysis/lh.hpp"
+#include "core/canvas.hpp"
+#include "core/image.hpp"
+
+namespace lhvis {
+
+// A square histogram over intensity; bin b is centred at min + b * binWidth() on both axes.
+struct LhHistogram {
+  int bins = 0;
+  double min = 0, max = 0;        // centres of the first and last bin
+  std::vector<uint32_t> counts;   // bins * bins, F_L fastest (x), F_H slower (y)
+
+  double binWidth() const { return bins > 1 ? (max - min) / (bins - 1) : 1.0; }
+  double center(double b) const { return min + b * binWidth(); }
+  // The bin whose centre is nearest to the intensity v, clamped to the histogram.
+  int binOf(double v) const;
+  uint32_t at(int l, int h) const { return counts[static_cast<std::size_t>(h) * bins + l]; }
+  uint64_t total() const;
+};
+
+// One bin per intensity level for integer data with at most 1024 levels (the thesis' choice for
+// 8-bit data); otherwise 1024 bins (the thesis scaled 16-bit data to 12 bits; --lh-bins overrides).
+int defaultLhBins(const Volume& v);
+
+// Counts every voxel's (L, H) (or the mirrored pair) into bins x bins bins spanning range.
+// Deterministic. Expects bins >= 2.
+LhHistogram buildLhHistogram(const LhField& lh, bool mirrored, int bins, ValueRange range, const TaskContext& ctx = {});
+
+// Merges bins: full bin b goes to floor(b * size / bins) (thesis 4.4: cluster a downsampled copy).
+// Expects 2 <= size <= full.bins. The result's min/max are the centres of its first/last bins.
+LhHistogram downsampleHistogram(const LhHistogram& full, int size);
+// The downsampled bin of full bin b.
+inline int downsampledBin(int b, int fullBins, int size) {
+  return static_cast<int>(static_cast<int64_t>(b) * size / fullBins);
+}
+
+enum class HistogramColors { Gray, Viridis };
+
+struct HistogramImageOptions {
+  HistogramColors colors = HistogramColors::Viridis;
+  std::string title;
+  // Optional per-bin overlay colour (for clusters): called with (l, h) bin indices; nullopt keeps
+  // the plain colour map. The log-count still modulates the brightness.
+  std::function<std::optional<Rgb>(int, int)> overlay;
+  int maxPixels = 512;  // the image side is at most this (bins are merged or repeated to fit)
+};
+
+// The histogram as an image with log-scaled counts (thesis 4.4.1 "LH Histogram Image") and axes
+// labelled by intensity: F_L to the right, F_H upward, so boundaries lie above the diagonal.
+Image8 renderHistogramImage(const LhHistogram& h, const HistogramImageOptions& o);
+
+}  // namespace lhvis

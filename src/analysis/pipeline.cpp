@@ -1,0 +1,136 @@
+#include "analysis/pipeline.hpp"
+
+#include <chrono>
+
+#include <fmt/format.h>
+
+#include "core/hash.hpp"
+#include "core/parallel.hpp"
+
+namespace lhvis {
+namespace {
+
+// Bump when an algorithm changes its output, so that old cache entries are not reused.
+constexpr int kAlgorithmVersion = 1;
+
+std::string derivativeText(const DerivativeOptions& d) {
+  std::string s = std::string(toString(d.kernel));
+  if (d.kernel == DerivativeKernel::Gaussian) s += fmt::format(" sigma={:.17g} radius={}", d.sigma, d.effectiveRadius());
+  return s;
+}
+
+std::string lhText(const LhOptions& o) {
+  return fmt::format("derivatives={} integrator={} step={:.17g} max_length={:.17g} gradient_threshold={:.17g} "
+                     "monotonic_threshold={:.17g} rise_criterion={} rise_threshold={:.17g}",
+                     derivativeText(o.derivatives), toString(o.integrator), o.step, o.maxLength, o.gradientThreshold,
+                     o.monotonicThreshold, o.gradientRiseCriterion, o.gradientRiseThreshold);
+}
+
+class Stopwatch {
+ public:
+  double seconds() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
+
+ private:
+  std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
+};
+
+template <class T>
+bool loadVector(ArtifactStore* store, const std::string& key, std::vector<T>& v) {
+  return store && store->load(key, v.data(), v.size() * sizeof(T));
+}
+template <class T>
+void storeVector(ArtifactStore* store, const std::string& key, const std::vector<T>& v) {
+  if (store) store->store(key, v.data(), v.size() * sizeof(T));
+}
+
+std::string artifactKey(const Volume& v, const char* kind, const std::string& params) {
+  return fmt::format("{}-{}-{}", kind, toHex(contentHash(v)),
+                     toHex(hashString(fmt::format("v{} {} {}", kAlgorithmVersion, kind, params))));
+}
+
+}  // namespace
+
+GradientField gradientCached(const Volume& v, const DerivativeOptions& o, ArtifactStore* store, const TaskContext& ctx,
+                             bool* hit) {
+  const std::string k = artifactKey(v, "gradient", derivativeText(o));
+  GradientField g;
+  g.dims = v.dims();
+  g.samples.resize(static_cast<std::size_t>(v.voxelCount()));
+  const bool found = loadVector(store, k, g.samples);
+  if (hit) *hit = found;
+  if (found) return g;
+  g = computeGradient(v, o, ctx);
+  storeVector(store, k, g.samples);
+  return g;
+}
+
+std::vector<float> secondDerivativeCached(const Volume& v, const GradientField& g, const LhOptions& o, ArtifactStore* store,
+                                          const TaskContext& ctx, bool* hit) {
+  const std::string k = artifactKey(v, "d2", derivativeText(o.derivatives) + " " + std::string(toString(o.secondDerivative)));
+  std::vector<float> d2(static_cast<std::size_t>(v.voxelCount()));
+  const bool found = loadVector(store, k, d2);
+  if (hit) *hit = found;
+  if (found) return d2;
+  d2 = secondDirectionalDerivative(v, g, o.secondDerivative, o.derivatives, ctx);
+  storeVector(store, k, d2);
+  return d2;
+}
+
+std::string describeParameters(const AnalysisOptions& o) {
+  return fmt::format("{} second_derivative={} lh_bins={} histogram_size={} cluster_mirrored={}", lhText(o.lh),
+                     toString(o.lh.secondDerivative), o.lhBins, o.histogramSize, o.clusterMirrored);
+}
+
+AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, ArtifactStore* store, const TaskContext& ctx) {
+  if (o.histogramSize < 8 || o.histogramSize > 256)
+    throw InputError("--histogram-size", fmt::format("{} is outside 8..256", o.histogramSize));
+  if (o.lhBins != 0 && (o.lhBins < 8 || o.lhBins > 8192))
+    throw InputError("--lh-bins", fmt::format("{} is outside 8..8192", o.lhBins));
+  if (o.lh.derivatives.kernel == DerivativeKernel::Gaussian && !(o.lh.derivatives.sigma > 0 && o.lh.derivatives.sigma <= 16))
+    throw InputError("--sigma", "must be in (0, 16]");
+  AnalysisResult r;
+  const std::size_t n = static_cast<std::size_t>(v.voxelCount());
+  {
+    Stopwatch sw;
+    bool hit = false;
+    r.gradient = gradientCached(v, o.lh.derivatives, store, ctx, &hit);
+    r.cacheHits["gradient"] = hit;
+    r.timings["derivatives"] = sw.seconds();
+  }
+  std::vector<float> d2;
+  {
+    Stopwatch sw;
+    bool hit = false;
+    d2 = secondDerivativeCached(v, r.gradient, o.lh, store, ctx, &hit);
+    r.cacheHits["second_derivative"] = hit;
+    r.timings["second_derivative"] = sw.seconds();
+  }
+  {
+    Stopwatch sw;
+    const std::string k = artifactKey(v, "lh", lhText(o.lh));
+    std::vector<LhSample> values(n);
+    r.cacheHits["lh"] = loadVector(store, k, values);
+    if (r.cacheHits["lh"]) {
+      r.lh.dims = v.dims();
+      r.lh.values = std::move(values);
+      r.lh.secondDerivative = std::move(d2);
+    } else {
+      values = {};
+      r.lh = computeLh(v, r.gradient, o.lh, std::move(d2), ctx);
+      storeVector(store, k, r.lh.values);
+    }
+    r.timings["lh"] = sw.seconds();
+  }
+  {
+    Stopwatch sw;
+    const int bins = o.lhBins > 0 ? o.lhBins : defaultLhBins(v);
+    r.histogram = buildLhHistogram(r.lh, false, bins, v.range(), ctx);
+    r.mirroredHistogram = buildLhHistogram(r.lh, true, bins, v.range(), ctx);
+    r.clusterHistogram = downsampleHistogram(o.clusterMirrored ? r.mirroredHistogram : r.histogram,
+                                             std::min(o.histogramSize, bins));
+    r.timings["histogram"] = sw.seconds();
+  }
+  return r;
+}
+
+}  // namespace lhvis

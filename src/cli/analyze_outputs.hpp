@@ -1,0 +1,19 @@
+#pragma once
+// The files `lhvis analyze` writes (shared with `lhvis cluster`).
+#include <filesystem>
+#include <string>
+
+#include "analysis/pipeline.hpp"
+
+namespace lhvis::cli {
+
+// lh.nrrd, gradient_magnitude.nrrd, lh_histogram(.nrrd|.png|_gray.png), lh_histogram_mirrored(.nrrd|.png).
+void writeAnalysisOutputs(const std::filesystem::path& dir, const Volume& v, const AnalysisResult& r,
+                          const std::string& inputName);
+// A 2D NRRD of counts with axis mins/maxs in intensity units.
+void writeHistogramNrrd(const std::filesystem::path& path, const LhHistogram& h, const std::string& content);
+// report.json
+void writeReport(const std::filesystem::path& path, const std::string& input, const std::string& format, const Volume& v,
+                 const AnalysisOptions& o, const AnalysisResult& r);
+
+}  // namespace lhvis::cli
