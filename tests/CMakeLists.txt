@@ -13,4 +13,4 @@ target_compile_definitions(lhvis_tests PRIVATE
 add_dependencies(lhvis_tests lhvis)
 gtest_discover_tests(lhvis_tests
   DISCOVERY_TIMEOUT 120
-  PROPERTIES TIMEOUT 600 ENVIRONMENT "LHVIS_NO_CACHE_DEFAULT=1")
+  PROPERTIES TIMEOUT 600 ENVIRONMENT "LHVIS_CACHE_DIR=${PROJECT_BINARY_DIR}/test-cache")

@@ -28,7 +28,9 @@ std::string_view toString(DerivativeKernel k);
 std::optional<DerivativeKernel> parseDerivativeKernel(std::string_view s);  // "central", "sobel", "gaussian"
 
 struct DerivativeOptions {
-  DerivativeKernel kernel = DerivativeKernel::CentralDifference;
+  // Gaussian sigma 1 by default: on CT-like noise it keeps interior voxels homogeneous (central
+  // differences amplify noise ~7x more; see tests/test_lh.cpp NestedSpheresPhantom...).
+  DerivativeKernel kernel = DerivativeKernel::Gaussian;
   double sigma = 1.0;  // Gaussian only, in voxels
   int radius = 0;      // Gaussian only; 0 means ceil(4 sigma); smaller values are raised to it
   int effectiveRadius() const;

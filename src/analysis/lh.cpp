@@ -86,6 +86,28 @@ struct LhTracer::Impl {
     return p[0] >= 0.0f && p[1] >= 0.0f && p[2] >= 0.0f && p[0] <= maxX && p[1] <= maxY && p[2] <= maxZ;
   }
 
+  void clampInside(float p[3]) const {
+    p[0] = std::clamp(p[0], 0.0f, maxX);
+    p[1] = std::clamp(p[1], 0.0f, maxY);
+    p[2] = std::clamp(p[2], 0.0f, maxZ);
+  }
+
+  // A step that would leave the grid is clamped onto its faces, so that voxels on a face whose
+  // gradient points slightly outward (noise) still glide along the face; it counts as leaving the
+  // volume when less than half of the step remains.
+  bool slideAlongFace(const float p[3], float next[3]) const {
+    float full = 0, kept = 0;
+    float c[3] = {next[0], next[1], next[2]};
+    clampInside(c);
+    for (int a = 0; a < 3; ++a) {
+      full += (next[a] - p[a]) * (next[a] - p[a]);
+      kept += (c[a] - p[a]) * (c[a] - p[a]);
+    }
+    if (kept < 0.25f * full) return false;
+    std::copy(c, c + 3, next);
+    return true;
+  }
+
   // Trilinear interpolation of all four channels at p (inside the grid).
   V4 sample(const float p[3]) const {
     const int64_t i = std::min<int64_t>(static_cast<int64_t>(p[0]), std::max<int64_t>(nx - 2, 0));
@@ -116,7 +138,7 @@ struct LhTracer::Impl {
   struct Path {
     float p[3];
     V4 cur;  // (g, f) at p
-    float mag, fPrev, gmPrev, gmMin, fAtMin, sign;
+    float mag, fPrev, gmMax, gmMin, fAtMin, sign;
     int steps;
     bool falling;
   };
@@ -127,7 +149,7 @@ struct LhTracer::Impl {
     s.cur = c;
     s.mag = magnitudeOf(c);
     s.fPrev = c[3];
-    s.gmPrev = s.gmMin = s.mag;
+    s.gmMax = s.gmMin = s.mag;
     s.fAtMin = c[3];
     s.sign = sign;
     s.steps = 0;
@@ -159,17 +181,13 @@ struct LhTracer::Impl {
       constexpr float c = kHeun ? 1.0f : 2.0f / 3.0f, w1 = kHeun ? 0.5f : 0.25f, w2 = 1.0f - w1;
       float mid[3];
       for (int a = 0; a < 3; ++a) mid[a] = s.p[a] + c * k1[a];
-      if (!inside(mid)) {
-        reason = StopReason::LeftVolume;
-        result = s.fPrev;
-        return false;
-      }
+      clampInside(mid);
       const V4 gm = sample(mid);
       float k2[3];
       if (!direction(gm, magnitudeOf(gm), s.sign, k2)) std::copy(k1, k1 + 3, k2);
       for (int a = 0; a < 3; ++a) next[a] = s.p[a] + w1 * k1[a] + w2 * k2[a];
     }
-    if (!inside(next)) {
+    if (!inside(next) && !slideAlongFace(s.p, next)) {
       reason = StopReason::LeftVolume;
       result = s.fPrev;
       return false;
@@ -184,20 +202,26 @@ struct LhTracer::Impl {
     }
     const float mag = magnitudeOf(v);
     if (record) record->push_back({Vec3d{next[0], next[1], next[2]}, fNext, mag});
-    // Second criterion (figure 4.4): once |g| has fallen, a rise means a saddle or the next
-    // boundary is ahead; the material's value is where |g| was lowest.
+    // Second criterion (thesis 4.2.2, figure 4.4): the flag is set once the |g| maximum along the
+    // path has been passed (|g| dropped more than the noise threshold below it); after that a rise
+    // of more than the threshold above the lowest |g| means a saddle or the next boundary is ahead,
+    // and the material's value is where |g| was lowest.
     if (riseCriterion) {
-      if (mag < s.gmPrev) s.falling = true;
-      if (mag < s.gmMin) {
+      if (!s.falling) {
+        if (mag > s.gmMax) s.gmMax = mag;
+        if (mag < s.gmMax - th.rise) {
+          s.falling = true;
+          s.gmMin = mag;
+          s.fAtMin = fNext;
+        }
+      } else if (mag < s.gmMin) {
         s.gmMin = mag;
         s.fAtMin = fNext;
-      }
-      if (s.falling && mag > s.gmMin + th.rise) {
+      } else if (mag > s.gmMin + th.rise) {
         reason = StopReason::GradientRises;
         result = s.fAtMin;
         return false;
       }
-      s.gmPrev = mag;
     }
     std::copy(next, next + 3, s.p);
     s.fPrev = fNext;

@@ -28,7 +28,7 @@ enum class StopReason : uint8_t {
   Homogeneous,         // the seed's gradient magnitude is below the threshold: L = H = f
   NotMonotonic,        // density no longer strictly increasing (H) / decreasing (L), beyond the noise threshold
   GradientRises,       // gradient magnitude rises again after falling (figure 4.4's flag)
-  LeftVolume,          // the next position lies outside the grid
+  LeftVolume,          // the step leaves the grid (less than half of it stays inside when clamped to the faces)
   MaxLength,           // the path reached the maximum length
 };
 std::string_view toString(StopReason r);
@@ -43,9 +43,10 @@ struct LhOptions {
   double gradientThreshold = 0.02;    // |g| below this (fraction of range per voxel) is homogeneous: L = H = f
   double monotonicThreshold = 0.001;  // a step must change f by more than this (fraction of range), else stop
   bool gradientRiseCriterion = true;  // the second criterion of thesis 4.2.2 (figure 4.4's flag)
-  // Once |g| has fallen, the path stops when |g| climbs more than this (fraction of range per voxel)
-  // above the lowest |g| met since; the value returned is f at that lowest point. 0 is the thesis'
-  // literal rule (stop at the first rise), which noise triggers early.
+  // Noise threshold of the second criterion (fraction of range per voxel): the |g| maximum counts as
+  // passed once |g| is this much below it, and |g| rises when it climbs this much above the lowest
+  // |g| met since; the value returned is f at that lowest point. 0 is the thesis' literal rule
+  // (any fall sets the flag, any rise stops), which noise triggers early.
   double gradientRiseThreshold = 0.005;
   SecondDerivativeMethod secondDerivative = SecondDerivativeMethod::GradientOfMagnitude;
 };

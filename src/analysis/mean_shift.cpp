@@ -1,44 +1,49 @@
 // Mean shift on a weighted 2D grid (thesis 4.3).
 //
-// The method, and why it is exact enough:
+// The plain method (thesis 4.3, tests/reference_mean_shift.hpp) runs Eq. 4.13 from every non-empty
+// bin and sums over all bins at every step: O(bins^2 x steps). This one gets the same answers
+// (tests: FastMatchesReference*) by three means.
 //
-// 1. The mean shift vector (Eq. 4.13) at every bin centre at once. With the bin centres on an
-//    integer lattice, the window around a centre has the same shape for every centre:
-//    - Epanechnikov (g = 1 inside, Eq. 4.15, 4.16): the disc is a stack of row intervals, so its
-//      weighted sums (of w, w x, w y) are two prefix-sum differences per row: O(h) per centre
-//      instead of O(h^2). With voxel counts as weights every prefix sum and difference is an
-//      integer below 2^53, so the sums are exact: the same numbers a loop over all bins gives.
-//    - Normal (Eq. 4.17, 4.18): exp(-|d|^2 / 2h^2) is separable, so the sums at all centres are
-//      one convolution along x and one along y, O(w h (w + h)), with no cut-off of the tails.
-// 2. The ascent on a discrete state: a state is a bin, and next(bin) is the bin that contains the
-//    mean of the window at the bin's centre. next() is a pure function of the bin, so an ascent is
-//    a chain of pointers that ends on a fixed point or a cycle; both are found by following the
-//    pointers, and a cycle is represented by its lowest bin index. Because next() does not depend
-//    on where an ascent came from, the thesis' path memo ("a path that reaches a bin whose mode is
-//    known stops there") is exact here: every ascent through that bin continues identically.
-// 3. The continuous finish: from each terminal bin's centre the plain continuous mean shift
-//    (Eq. 4.13, exact window sums at the real position) runs until a step is shorter than the
-//    convergence tolerance. So every mode is a fixed point of the continuous iteration, and an
-//    ascent that starts at a terminal bin is exactly the reference ascent.
-//
-// The discrete steps round each position to its bin (at most half a bin per axis); the mean of a
-// window of radius h >= several bins moves by much less than that when its centre moves by half a
-// bin except near a density saddle, so only bins within about a bin of a basin boundary can reach
-// another mode than the continuous ascent. Those bins lie in the valleys between clusters and carry
-// little weight: on the LH-like test histograms the fast and the reference method agree on the
-// modes to well within half a bin and on the bins of more than 99.5% of the voxels
-// (tests/test_mean_shift.cpp, FastMatchesReference*).
-//
-// Determinism: every per-bin quantity is computed by one work item in a fixed order (rows are never
-// split), pointer following is sequential, refinements are independent pure functions, and all
-// merging runs sequentially in sorted order, so the result is the same for any thread count.
+// 1. Window sums in O(h), not O(bins). The bins sit on an integer lattice.
+//    - Epanechnikov (g = 1 inside, Eq. 4.15, 4.16): the disc of radius h is a stack of row
+//      intervals; with per-row prefix sums of w and w x, each row costs two differences. The first
+//      step of every bin comes from one sweep over all bin centres (the disc has the same shape at
+//      every centre). With voxel counts as weights every prefix sum and difference is an integer
+//      below 2^53, so the sums are exactly those of a loop over all bins, at any position.
+//    - Normal (Eq. 4.17, 4.18): exp(-|d|^2 / 2h^2) = exp(-dx^2 / 2h^2) exp(-dy^2 / 2h^2). The sums
+//      along x are tabulated once for every x on a lattice of kLatticeScale points per bin; a step
+//      from a lattice point is then one dot product over the rows, O(height). No tail is cut off.
+// 2. The path memo, made exact. The thesis stops an ascent when it reaches a bin whose mode is
+//    known; that is only right if the rest of the ascent depends on nothing but that bin. Here the
+//    ascent is a function of a discrete state, so the memo cannot change a result:
+//    - Epanechnikov: the state is the exact position (both doubles, bit for bit): the next position
+//      is a pure function of it, and ascents do meet exactly, because every position after the
+//      first step is the centroid of a window's bins, and neighbouring ascents soon share windows
+//      (a third of the steps remain on the test histograms). This ascent is the plain continuous
+//      one, so it ends where the reference ends; that matters because the flat kernel's mean is
+//      discontinuous (bins enter and leave the window), and its basins interleave at bin scale.
+//    - Normal: the state is the position rounded to the lattice (1/kLatticeScale bin); ascents merge
+//      once they round to the same lattice point. The mean of a Gaussian window is smooth (its
+//      scale is h, many bins), so rounding moves an ascent by at most 1/(2 kLatticeScale) bin per
+//      axis per step, and only bins next to a basin boundary can end in another basin. A lattice
+//      ascent ends on a fixed point or a cycle (represented by its lowest lattice point); from
+//      there the plain continuous mean shift, with exact sums at the real position, runs to
+//      convergence, so every mode is a fixed point of the continuous iteration.
+//    The memo is computed in waves: all open states of a wave are evaluated in parallel (pure
+//    functions), then linked sequentially in creation order, so node numbering is deterministic.
+// 3. Clusters: distinct modes closer than the merge distance form one cluster (single linkage);
+//    thin and light clusters then merge (thesis 4.3, figure 4.5). All of it is sequential in sorted
+//    order, so the result is the same for any thread count and with or without the memo.
 #include "analysis/mean_shift.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <limits>
 #include <numeric>
 #include <string>
+#include <chrono>
+#include <cstdio>
 
 #include <fmt/format.h>
 
@@ -49,41 +54,143 @@ namespace lhvis {
 namespace {
 
 constexpr int kMaxSide = 4096;
-constexpr double kNoMode = std::numeric_limits<double>::quiet_NaN();
+// Lattice points per bin for the normal kernel's ascent. 4 keeps the rounding (1/8 bin per axis
+// and step) far below the half-bin mode tolerance; the tables grow linearly with it.
+constexpr int kLatticeScale = 4;
 
+using Index = std::size_t;
+constexpr Index at(int64_t v) { return static_cast<Index>(v); }
 double sq(double v) { return v * v; }
 
-// Everything the evaluations need, derived once from the grid. Positions here are "index
-// coordinates": bin (i, j)'s centre is (i, j); the public API adds 0.5.
+// floor(v) for |v| < 2^51 in plain arithmetic: std::floor does not vectorize under the default
+// -ftrapping-math, and these loops are the hot ones. Adding 1.5 * 2^52 rounds to an integer.
+inline double floorSmall(double v) {
+  constexpr double kMagic = 6755399441055744.0;
+  const double r = (v + kMagic) - kMagic;
+  return r - static_cast<double>(r > v);
+}
+
+// What the window sums need, derived once from the grid. Positions are in index coordinates here:
+// bin (i, j)'s centre is (i, j); the public API adds 0.5.
 struct Prepared {
   int w = 0, h = 0;
   MeanShiftKernel kernel = MeanShiftKernel::Epanechnikov;
   double hb = 0, h2 = 0;
-  const std::vector<double>* weights = nullptr;
-  std::vector<uint8_t> rowUsed;  // rows with any weight
+  const double* weights = nullptr;
+  std::vector<int> rowLo, rowHi;  // first and last non-empty x of each row (lo > hi: empty row)
 
-  // Epanechnikov: per row, prefix sums of w and w * x with `pad` entries of clamped values on
-  // both sides, so that an interval [x - r, x + r] needs no bounds checks: p[pad + k] = sum over
-  // i < k, p[pad + k] = 0 for k < 0 and the row total for k > w.
+  // Epanechnikov: per row, interleaved prefix sums (sum of w, sum of w x over i < k) at
+  // [2 (row * stride + pad + k)], padded by `pad` clamped entries on both sides (0 before the row,
+  // the row totals after it) so that a clamped interval needs no bounds checks.
   int radiusRows = 0;          // largest dy with dy^2 <= h^2
   std::vector<int> halfWidth;  // per |dy| <= radiusRows: largest dx with dx^2 + dy^2 <= h^2
   int pad = 0, stride = 0;
-  std::vector<double> p0, p1;
+  std::vector<double> prefix;
 
-  // Normal: weights transposed (column i holds its rows), w and w * x, and each column's range of
-  // non-empty rows; the kernel table exp(-d^2 / 2h^2) for integer d.
+  // Normal, exact sums at any position: weights transposed (column i holds its rows), w and w x,
+  // with each column's range of non-empty rows; exp(-1/h^2) for the Gaussian recurrence.
   std::vector<double> wT, wxT;
   std::vector<int> colLo, colHi;
-  std::vector<double> gauss;
+  double decay = 0;
+  // Normal, lattice: lx x ly points; column X of a0 / a1 (h entries) holds sum_i w G(i - X/s) and
+  // sum_i w i G(i - X/s) for each row j; rowGauss[r] holds G(k - (h - 1) - r/s) for k < 2h - 1.
+  int lx = 0, ly = 0;
+  std::vector<double> a0, a1;
+  std::vector<std::vector<double>> rowGauss;
 };
 
-// Largest integer r >= 0 with r^2 + c <= h2 (c <= h2), computed with the same comparison the
-// window test uses so that the integer intervals are exactly the bins the window contains.
+// Largest integer r >= 0 with r^2 + c <= h2, by the same comparison the window test uses, so that
+// the integer intervals are exactly the bins the window contains.
 int largestWithin(double c, double h2) {
   auto r = static_cast<int>(std::floor(std::sqrt(std::max(0.0, h2 - c))));
   while (sq(r + 1) + c <= h2) ++r;
   while (r > 0 && sq(r) + c > h2) --r;
   return r;
+}
+
+void prepareFlat(Prepared& p) {
+  const int w = p.w, h = p.h;
+  p.radiusRows = largestWithin(0.0, p.h2);
+  p.halfWidth.resize(at(p.radiusRows) + 1);
+  for (int dy = 0; dy <= p.radiusRows; ++dy) p.halfWidth[at(dy)] = largestWithin(sq(dy), p.h2);
+  p.pad = std::min(p.halfWidth[0], w) + 1;
+  p.stride = w + 2 * p.pad + 1;
+  p.prefix.assign(2 * at(p.stride) * at(h), 0.0);
+  parallelFor(0, h, 8, [&](int64_t jb, int64_t je) {
+    for (int64_t j = jb; j < je; ++j) {
+      double* q = &p.prefix[2 * (at(j) * at(p.stride) + at(p.pad))];
+      const double* row = p.weights + at(j) * at(w);
+      double a0 = 0, a1 = 0;
+      for (int i = 0; i < w; ++i) {
+        q[2 * i] = a0;
+        q[2 * i + 1] = a1;
+        a0 += row[i];
+        a1 += row[i] * i;
+      }
+      for (int k = w; k <= w + p.pad; ++k) {
+        q[2 * k] = a0;
+        q[2 * k + 1] = a1;
+      }
+    }
+  });
+}
+
+void prepareNormal(Prepared& p) {
+  const int w = p.w, h = p.h, s = kLatticeScale;
+  p.wT.assign(at(w) * at(h), 0.0);
+  p.wxT.assign(at(w) * at(h), 0.0);
+  p.colLo.assign(at(w), h);
+  p.colHi.assign(at(w), -1);
+  for (int j = 0; j < h; ++j)
+    for (int i = p.rowLo[at(j)]; i <= p.rowHi[at(j)]; ++i) {
+      const double v = p.weights[at(j) * at(w) + at(i)];
+      if (v <= 0) continue;
+      p.wT[at(i) * at(h) + at(j)] = v;
+      p.wxT[at(i) * at(h) + at(j)] = v * i;
+      p.colLo[at(i)] = std::min(p.colLo[at(i)], j);
+      p.colHi[at(i)] = j;
+    }
+  p.decay = std::exp(-1.0 / p.h2);
+
+  p.lx = (w - 1) * s + 1;
+  p.ly = (h - 1) * s + 1;
+  const double inv = -1.0 / (2.0 * p.h2 * s * s);
+  // gFull[k] = G((k - (lx - 1)) / s): a window onto it gives G(X - i s) for every lattice X at once.
+  std::vector<double> gFull(2 * at(p.lx) - 1);
+  for (int k = 0; k < 2 * p.lx - 1; ++k) gFull[at(k)] = std::exp(sq(k - (p.lx - 1)) * inv);
+  p.a0.assign(at(p.lx) * at(h), 0.0);
+  p.a1.assign(at(p.lx) * at(h), 0.0);
+  constexpr int kRowBlock = 8;  // rows per work item: their values are stored side by side per X
+  parallelFor(0, (h + kRowBlock - 1) / kRowBlock, 1, [&](int64_t bb, int64_t be) {
+    std::vector<double> t0(at(p.lx) * kRowBlock), t1(t0.size());
+    for (int64_t blk = bb; blk < be; ++blk) {
+      const int j0 = static_cast<int>(blk) * kRowBlock, j1 = std::min(h, j0 + kRowBlock);
+      std::fill(t0.begin(), t0.end(), 0.0);
+      std::fill(t1.begin(), t1.end(), 0.0);
+      for (int j = j0; j < j1; ++j) {
+        double* r0 = &t0[at(j - j0) * at(p.lx)];
+        double* r1 = &t1[at(j - j0) * at(p.lx)];
+        for (int i = p.rowLo[at(j)]; i <= p.rowHi[at(j)]; ++i) {
+          const double v = p.weights[at(j) * at(w) + at(i)];
+          if (v <= 0) continue;
+          const double vx = v * i;
+          const double* g = &gFull[at(p.lx - 1 - i * s)];
+          for (int x = 0; x < p.lx; ++x) {
+            r0[x] += v * g[x];
+            r1[x] += vx * g[x];
+          }
+        }
+      }
+      for (int x = 0; x < p.lx; ++x)
+        for (int j = j0; j < j1; ++j) {
+          p.a0[at(x) * at(h) + at(j)] = t0[at(j - j0) * at(p.lx) + at(x)];
+          p.a1[at(x) * at(h) + at(j)] = t1[at(j - j0) * at(p.lx) + at(x)];
+        }
+    }
+  });
+  p.rowGauss.assign(s, std::vector<double>(2 * at(h) - 1));
+  for (int r = 0; r < s; ++r)
+    for (int k = 0; k < 2 * h - 1; ++k) p.rowGauss[at(r)][at(k)] = std::exp(sq((k - (h - 1)) * s - r) * inv);
 }
 
 Prepared prepare(const WeightedGrid2D& grid, MeanShiftKernel kernel, double hb) {
@@ -93,125 +200,158 @@ Prepared prepare(const WeightedGrid2D& grid, MeanShiftKernel kernel, double hb) 
   p.kernel = kernel;
   p.hb = hb;
   p.h2 = hb * hb;
-  p.weights = &grid.weights;
-  const int w = p.w, h = p.h;
-  const double* wt = grid.weights.data();
-  p.rowUsed.assign(static_cast<std::size_t>(h), 0);
-  for (int j = 0; j < h; ++j)
-    for (int i = 0; i < w; ++i)
-      if (wt[static_cast<std::size_t>(j) * w + i] > 0) {
-        p.rowUsed[static_cast<std::size_t>(j)] = 1;
-        break;
+  p.weights = grid.weights.data();
+  p.rowLo.assign(at(p.h), p.w);
+  p.rowHi.assign(at(p.h), -1);
+  for (int j = 0; j < p.h; ++j)
+    for (int i = 0; i < p.w; ++i)
+      if (p.weights[at(j) * at(p.w) + at(i)] > 0) {
+        p.rowLo[at(j)] = std::min(p.rowLo[at(j)], i);
+        p.rowHi[at(j)] = i;
       }
-  if (kernel == MeanShiftKernel::Epanechnikov) {
-    p.radiusRows = largestWithin(0.0, p.h2);
-    p.halfWidth.resize(static_cast<std::size_t>(p.radiusRows) + 1);
-    for (int dy = 0; dy <= p.radiusRows; ++dy) p.halfWidth[static_cast<std::size_t>(dy)] = largestWithin(sq(dy), p.h2);
-    p.pad = std::min(p.halfWidth[0], w) + 1;
-    p.stride = w + 2 * p.pad + 1;
-    p.p0.assign(static_cast<std::size_t>(p.stride) * h, 0.0);
-    p.p1.assign(static_cast<std::size_t>(p.stride) * h, 0.0);
-    parallelFor(0, h, 8, [&](int64_t jb, int64_t je) {
-      for (int64_t j = jb; j < je; ++j) {
-        double* q0 = &p.p0[static_cast<std::size_t>(j) * p.stride + p.pad];
-        double* q1 = &p.p1[static_cast<std::size_t>(j) * p.stride + p.pad];
-        const double* row = wt + static_cast<std::size_t>(j) * w;
-        double a0 = 0, a1 = 0;
-        for (int i = 0; i < w; ++i) {
-          q0[i] = a0;
-          q1[i] = a1;
-          a0 += row[i];
-          a1 += row[i] * i;
-        }
-        for (int k = w; k <= w + p.pad; ++k) {
-          q0[k] = a0;
-          q1[k] = a1;
-        }
-      }
-    });
-  } else {
-    p.wT.assign(static_cast<std::size_t>(w) * h, 0.0);
-    p.wxT.assign(static_cast<std::size_t>(w) * h, 0.0);
-    p.colLo.assign(static_cast<std::size_t>(w), h);
-    p.colHi.assign(static_cast<std::size_t>(w), -1);
-    for (int j = 0; j < h; ++j)
-      for (int i = 0; i < w; ++i) {
-        const double v = wt[static_cast<std::size_t>(j) * w + i];
-        if (v <= 0) continue;
-        p.wT[static_cast<std::size_t>(i) * h + j] = v;
-        p.wxT[static_cast<std::size_t>(i) * h + j] = v * i;
-        p.colLo[static_cast<std::size_t>(i)] = std::min(p.colLo[static_cast<std::size_t>(i)], j);
-        p.colHi[static_cast<std::size_t>(i)] = j;
-      }
-    const int n = std::max(w, h);
-    p.gauss.resize(static_cast<std::size_t>(n));
-    for (int d = 0; d < n; ++d) p.gauss[static_cast<std::size_t>(d)] = std::exp(-sq(d) / (2.0 * p.h2));
-  }
+  if (kernel == MeanShiftKernel::Epanechnikov) prepareFlat(p);
+  else prepareNormal(p);
   return p;
 }
 
+// Per-thread buffers of the window sums.
 struct Scratch {
-  std::vector<double> gx, gy, a0, a1;
+  std::vector<double> lo, hi, gx, a0, a1;
 };
 
-// The weighted mean of the window at (px, py) (index coordinates): the first term of Eq. 4.13.
-// False when the window holds no weight (or, for the normal kernel, all of it underflows).
-bool meanAt(const Prepared& p, double px, double py, Scratch& s, double& mx, double& my) {
-  double s0 = 0, sx = 0, sy = 0;
-  if (p.kernel == MeanShiftKernel::Epanechnikov) {
-    const int j0 = std::max(0, static_cast<int>(std::ceil(py - p.hb)));
-    const int j1 = std::min(p.h - 1, static_cast<int>(std::floor(py + p.hb)));
-    for (int j = j0; j <= j1; ++j) {
-      if (!p.rowUsed[static_cast<std::size_t>(j)]) continue;
-      const double dy = j - py, dy2 = dy * dy;
-      if (dy2 > p.h2) continue;
-      // The bins of row j inside the window form one interval; sqrt finds it to within one bin
-      // and the window's own test (dx^2 + dy^2 <= h^2) settles its ends exactly.
-      const double r = std::sqrt(p.h2 - dy2);
-      auto i0 = static_cast<int>(std::ceil(px - r));
-      auto i1 = static_cast<int>(std::floor(px + r));
-      if (sq(i0 - px) + dy2 > p.h2) ++i0;
-      else if (sq(i0 - 1 - px) + dy2 <= p.h2) --i0;
-      if (sq(i1 - px) + dy2 > p.h2) --i1;
-      else if (sq(i1 + 1 - px) + dy2 <= p.h2) ++i1;
-      i0 = std::max(i0, 0);
-      i1 = std::min(i1, p.w - 1);
-      if (i0 > i1) continue;
-      const std::size_t base = static_cast<std::size_t>(j) * p.stride + p.pad;
-      const double d0 = p.p0[base + i1 + 1] - p.p0[base + i0];
-      s0 += d0;
-      sx += p.p1[base + i1 + 1] - p.p1[base + i0];
-      sy += d0 * j;
-    }
-  } else {
-    // exp(-|d|^2 / 2h^2) = exp(-dx^2 / 2h^2) exp(-dy^2 / 2h^2): the x factors weight each column,
-    // which is summed per row, then the rows are weighted by the y factors.
-    s.gx.resize(static_cast<std::size_t>(p.w));
-    s.gy.resize(static_cast<std::size_t>(p.h));
-    s.a0.assign(static_cast<std::size_t>(p.h), 0.0);
-    s.a1.assign(static_cast<std::size_t>(p.h), 0.0);
-    const double inv = -1.0 / (2.0 * p.h2);
-    for (int i = 0; i < p.w; ++i) s.gx[static_cast<std::size_t>(i)] = std::exp(sq(i - px) * inv);
-    for (int j = 0; j < p.h; ++j) s.gy[static_cast<std::size_t>(j)] = std::exp(sq(j - py) * inv);
-    double* a0 = s.a0.data();
-    double* a1 = s.a1.data();
-    for (int i = 0; i < p.w; ++i) {
-      const double g = s.gx[static_cast<std::size_t>(i)];
-      const int lo = p.colLo[static_cast<std::size_t>(i)], hi = p.colHi[static_cast<std::size_t>(i)];
-      if (g == 0 || lo > hi) continue;
-      const double* c0 = &p.wT[static_cast<std::size_t>(i) * p.h];
-      const double* c1 = &p.wxT[static_cast<std::size_t>(i) * p.h];
-      for (int j = lo; j <= hi; ++j) {
-        a0[j] += c0[j] * g;
-        a1[j] += c1[j] * g;
+// Weighted mean of the flat window (Eq. 4.13 with g = 1, Eq. 4.16) at (px, py). False when the
+// window holds no weight.
+bool meanFlat(const Prepared& p, double px, double py, Scratch& s, double& mx, double& my) {
+  const int j0 = std::max(0, static_cast<int>(std::ceil(py - p.hb)));
+  const int j1 = std::min(p.h - 1, static_cast<int>(std::floor(py + p.hb)));
+  if (j0 > j1) return false;
+  const int m = j1 - j0 + 1;
+  s.lo.resize(at(m));
+  s.hi.resize(at(m));
+  double* __restrict lo = s.lo.data();
+  double* __restrict hi = s.hi.data();
+  const double h2 = p.h2, j0py = j0 - py, last = p.w - 1;
+  // Each row's interval: sqrt, widened by a margin larger than its rounding error (h * 3e-8),
+  // gives ends that are exact or one bin too wide; the window's own test (dx^2 + dy^2 <= h^2, as
+  // in the reference) then settles each end exactly. Branch-free, so the loop vectorizes.
+  const double margin = 1e-6 * (1.0 + p.hb);
+  for (int k = 0; k < m; ++k) {
+    const double dy = k + j0py, dy2 = dy * dy, rem = h2 - dy2;
+    const double r = std::sqrt(rem > 0.0 ? rem : 0.0) + margin;
+    double a = -floorSmall(r - px), b = floorSmall(px + r);  // ceil(px - r), floor(px + r)
+    const double da = a - px, db = b - px;
+    a = a + static_cast<double>(da * da + dy2 > h2);
+    b = b - static_cast<double>(db * db + dy2 > h2);
+    a = a > 0.0 ? a : 0.0;
+    b = b < last ? b : last;
+    b = a > b ? a - 1.0 : b;
+    lo[k] = a;
+    hi[k] = b + 1.0;  // one past the end: an empty row gives hi = lo and adds zero
+  }
+  // Four fixed partial sums: the same order on every call, exact anyway for integer weights.
+  double s0[4] = {0, 0, 0, 0}, sx[4] = {0, 0, 0, 0}, sy[4] = {0, 0, 0, 0};
+  const double* q = &p.prefix[2 * (at(j0) * at(p.stride) + at(p.pad))];
+  const Index rowStep = 2 * at(p.stride);
+  for (int k = 0; k < m; ++k) {
+    const double* row = q + at(k) * rowStep;
+    const Index ia = 2 * static_cast<Index>(lo[k]), ib = 2 * static_cast<Index>(hi[k]);
+    const double d0 = row[ib] - row[ia];
+    s0[k & 3] += d0;
+    sx[k & 3] += row[ib + 1] - row[ia + 1];
+    sy[k & 3] += d0 * (j0 + k);
+  }
+  const double t0 = (s0[0] + s0[1]) + (s0[2] + s0[3]);
+  if (!(t0 > 0)) return false;
+  mx = ((sx[0] + sx[1]) + (sx[2] + sx[3])) / t0;
+  my = ((sy[0] + sy[1]) + (sy[2] + sy[3])) / t0;
+  return true;
+}
+
+// The flat window's mean at the centre of every non-empty bin in one sweep (step 1 of each
+// ascent): the disc has the same rows at every centre. Returns (mx, my) per bin, NaN elsewhere.
+void flatFirstSteps(const Prepared& p, std::vector<double>& mx, std::vector<double>& my) {
+  const int w = p.w, h = p.h;
+  mx.assign(at(w) * at(h), std::nan(""));
+  my.assign(mx.size(), std::nan(""));
+  parallelFor(0, h, 2, [&](int64_t yb, int64_t ye) {
+    std::vector<double> s0(at(w)), sx(at(w)), sy(at(w));
+    for (auto y = static_cast<int>(yb); y < ye; ++y) {
+      const int x0 = p.rowLo[at(y)], x1 = p.rowHi[at(y)];
+      if (x0 > x1) continue;
+      const int n = x1 - x0 + 1;
+      std::fill_n(s0.begin(), n, 0.0);
+      std::fill_n(sx.begin(), n, 0.0);
+      std::fill_n(sy.begin(), n, 0.0);
+      for (int dy = -p.radiusRows; dy <= p.radiusRows; ++dy) {
+        const int j = y + dy;
+        if (j < 0 || j >= h || p.rowLo[at(j)] > p.rowHi[at(j)]) continue;
+        const int r = std::min(p.halfWidth[at(std::abs(dy))], p.pad - 1);
+        const double* row = &p.prefix[2 * (at(j) * at(p.stride) + at(p.pad))];
+        const double* a = row + 2 * (x0 - r);  // centre x: interval [x - r, x + r]
+        const double* b = row + 2 * (x0 + r + 1);
+        const double jy = j;
+        double* t0 = s0.data();
+        double* tx = sx.data();
+        double* ty = sy.data();
+        for (int x = 0; x < n; ++x) {
+          const double d0 = b[2 * x] - a[2 * x];
+          t0[x] += d0;
+          tx[x] += b[2 * x + 1] - a[2 * x + 1];
+          ty[x] += d0 * jy;
+        }
+      }
+      for (int x = 0; x < n; ++x) {
+        const Index bin = at(y) * at(w) + at(x0 + x);
+        if (!(p.weights[bin] > 0)) continue;
+        mx[bin] = sx[at(x)] / s0[at(x)];
+        my[bin] = sy[at(x)] / s0[at(x)];
       }
     }
-    for (int j = 0; j < p.h; ++j) {
-      const double g = s.gy[static_cast<std::size_t>(j)];
-      s0 += a0[j] * g;
-      sx += a1[j] * g;
-      sy += a0[j] * g * j;
+  });
+}
+
+// Exact weighted mean of the Gaussian window (Eq. 4.13 with Eq. 4.18) at any (px, py).
+bool meanNormalExact(const Prepared& p, double px, double py, Scratch& s, double& mx, double& my) {
+  // exp(-(i - px)^2 / 2h^2) by its recurrence outward from the nearest bin: two products per bin
+  // instead of an exp, with a relative error below 1e-13 across a 4096-bin row.
+  s.gx.resize(at(p.w));
+  s.a0.assign(at(p.h), 0.0);
+  s.a1.assign(at(p.h), 0.0);
+  const int c = std::clamp(static_cast<int>(std::lround(px)), 0, p.w - 1);
+  const double gc = std::exp(-sq(c - px) / (2 * p.h2));
+  s.gx[at(c)] = gc;
+  double g = gc, ratio = std::exp(-(2 * (c - px) + 1) / (2 * p.h2));
+  for (int i = c + 1; i < p.w; ++i) {
+    g *= ratio;
+    ratio *= p.decay;
+    s.gx[at(i)] = g;
+  }
+  g = gc;
+  ratio = std::exp((2 * (c - px) - 1) / (2 * p.h2));
+  for (int i = c - 1; i >= 0; --i) {
+    g *= ratio;
+    ratio *= p.decay;
+    s.gx[at(i)] = g;
+  }
+  double* __restrict a0 = s.a0.data();
+  double* __restrict a1 = s.a1.data();
+  for (int i = 0; i < p.w; ++i) {
+    const double gi = s.gx[at(i)];
+    const int lo = p.colLo[at(i)], hi = p.colHi[at(i)];
+    if (gi == 0 || lo > hi) continue;
+    const double* c0 = &p.wT[at(i) * at(p.h)];
+    const double* c1 = &p.wxT[at(i) * at(p.h)];
+    for (int j = lo; j <= hi; ++j) {
+      a0[j] += c0[j] * gi;
+      a1[j] += c1[j] * gi;
     }
+  }
+  double s0 = 0, sx = 0, sy = 0;
+  for (int j = 0; j < p.h; ++j) {
+    const double gj = std::exp(-sq(j - py) / (2 * p.h2));
+    s0 += a0[j] * gj;
+    sx += a1[j] * gj;
+    sy += a0[j] * gj * j;
   }
   if (!(s0 > 0)) return false;
   mx = sx / s0;
@@ -219,175 +359,331 @@ bool meanAt(const Prepared& p, double px, double py, Scratch& s, double& mx, dou
   return true;
 }
 
-// next() of step 2 for every bin, from the window sums at every bin centre (step 1).
-// Returns per bin the next bin, or the bin itself when its window holds no weight (dead[b] = 1).
-void nextBins(const Prepared& p, std::vector<int32_t>& next, std::vector<uint8_t>& dead) {
-  const int w = p.w, h = p.h;
-  next.resize(static_cast<std::size_t>(w) * h);
-  dead.assign(static_cast<std::size_t>(w) * h, 0);
-  // Work item = one row of centres, so each centre's sums are formed in one fixed order.
-  auto finishRow = [&](int y, const double* s0, const double* sx, const double* sy) {
-    for (int x = 0; x < w; ++x) {
-      const auto b = static_cast<std::size_t>(y) * w + x;
-      if (!(s0[x] > 0)) {
-        next[b] = static_cast<int32_t>(b);
-        dead[b] = 1;
-        continue;
-      }
-      const int nx = std::clamp(static_cast<int>(std::floor(sx[x] / s0[x] + 0.5)), 0, w - 1);
-      const int ny = std::clamp(static_cast<int>(std::floor(sy[x] / s0[x] + 0.5)), 0, h - 1);
-      next[b] = ny * w + nx;
+// The Gaussian window's mean at lattice point (X, Y): one dot product of column X's row sums with
+// the y weights, in four fixed partial sums.
+bool meanNormalLattice(const Prepared& p, int X, int Y, double& mx, double& my) {
+  const int q = Y / kLatticeScale, r = Y % kLatticeScale;
+  const double* g = &p.rowGauss[at(r)][at(p.h - 1 - q)];  // g[j] = G(j - Y/s)
+  const double* c0 = &p.a0[at(X) * at(p.h)];
+  const double* c1 = &p.a1[at(X) * at(p.h)];
+  double s0[4] = {0, 0, 0, 0}, sx[4] = {0, 0, 0, 0}, sy[4] = {0, 0, 0, 0};
+  int j = 0;
+  for (; j + 4 <= p.h; j += 4)
+    for (int u = 0; u < 4; ++u) {
+      const double gj = g[j + u];
+      s0[u] += gj * c0[j + u];
+      sx[u] += gj * c1[j + u];
+      sy[u] += gj * (j + u) * c0[j + u];
     }
+  for (; j < p.h; ++j) {
+    s0[0] += g[j] * c0[j];
+    sx[0] += g[j] * c1[j];
+    sy[0] += g[j] * j * c0[j];
+  }
+  const double t0 = (s0[0] + s0[1]) + (s0[2] + s0[3]);
+  if (!(t0 > 0)) return false;
+  mx = ((sx[0] + sx[1]) + (sx[2] + sx[3])) / t0;
+  my = ((sy[0] + sy[1]) + (sy[2] + sy[3])) / t0;
+  return true;
+}
+
+// Open-addressing map from a 128-bit key to a node index; grows at half load. Iteration order is
+// never used, so the slot layout cannot affect any result.
+class NodeMap {
+ public:
+  // The node for key (a, b), created as `count` (the caller appends it) when absent; `created`
+  // says which happened.
+  int32_t findOrAdd(uint64_t a, uint64_t b, int32_t count, bool& created) {
+    if (2 * (static_cast<Index>(count) + 1) > slots_.size()) grow();
+    Index i = hash(a, b) & (slots_.size() - 1);
+    while (slots_[i] >= 0) {
+      const Key& k = keys_[at(slots_[i])];
+      if (k.a == a && k.b == b) {
+        created = false;
+        return slots_[i];
+      }
+      i = (i + 1) & (slots_.size() - 1);
+    }
+    slots_[i] = count;
+    keys_.push_back({a, b});
+    created = true;
+    return count;
+  }
+
+ private:
+  struct Key {
+    uint64_t a, b;
   };
-  if (p.kernel == MeanShiftKernel::Epanechnikov) {
-    parallelFor(0, h, 2, [&](int64_t yb, int64_t ye) {
-      std::vector<double> s0(static_cast<std::size_t>(w)), sx(s0.size()), sy(s0.size());
-      for (auto y = static_cast<int>(yb); y < ye; ++y) {
-        std::fill(s0.begin(), s0.end(), 0.0);
-        std::fill(sx.begin(), sx.end(), 0.0);
-        std::fill(sy.begin(), sy.end(), 0.0);
-        for (int dy = -p.radiusRows; dy <= p.radiusRows; ++dy) {
-          const int j = y + dy;
-          if (j < 0 || j >= h || !p.rowUsed[static_cast<std::size_t>(j)]) continue;
-          const int r = std::min(p.halfWidth[static_cast<std::size_t>(std::abs(dy))], p.pad - 1);
-          const std::size_t base = static_cast<std::size_t>(j) * p.stride + p.pad;
-          const double* lo0 = &p.p0[base - r];
-          const double* hi0 = &p.p0[base + r + 1];
-          const double* lo1 = &p.p1[base - r];
-          const double* hi1 = &p.p1[base + r + 1];
-          const double jy = j;
-          double* t0 = s0.data();
-          double* tx = sx.data();
-          double* ty = sy.data();
-          for (int x = 0; x < w; ++x) {
-            const double d0 = hi0[x] - lo0[x];
-            t0[x] += d0;
-            tx[x] += hi1[x] - lo1[x];
-            ty[x] += d0 * jy;
-          }
-        }
-        finishRow(y, s0.data(), sx.data(), sy.data());
-      }
-    });
-  } else {
-    // Convolution along x of each used row: a0[j][x] = sum_i w(i, j) G(x - i), a1 with w * i.
-    std::vector<double> a0(static_cast<std::size_t>(w) * h, 0.0), a1(a0.size(), 0.0);
-    std::vector<double> gFull(static_cast<std::size_t>(2 * w - 1));
-    for (int k = 0; k < 2 * w - 1; ++k) gFull[static_cast<std::size_t>(k)] = p.gauss[static_cast<std::size_t>(std::abs(k - (w - 1)))];
-    const double* wt = p.weights->data();
-    parallelFor(0, h, 2, [&](int64_t jb, int64_t je) {
-      for (int64_t j = jb; j < je; ++j) {
-        if (!p.rowUsed[static_cast<std::size_t>(j)]) continue;
-        double* r0 = &a0[static_cast<std::size_t>(j) * w];
-        double* r1 = &a1[static_cast<std::size_t>(j) * w];
-        const double* row = wt + static_cast<std::size_t>(j) * w;
-        for (int i = 0; i < w; ++i) {
-          const double v = row[i];
-          if (v <= 0) continue;
-          const double vx = v * i;
-          const double* g = &gFull[static_cast<std::size_t>(w - 1 - i)];  // g[x] = G(|x - i|)
-          for (int x = 0; x < w; ++x) {
-            r0[x] += v * g[x];
-            r1[x] += vx * g[x];
-          }
-        }
-      }
-    });
-    // Then along y for every row of centres.
-    parallelFor(0, h, 2, [&](int64_t yb, int64_t ye) {
-      std::vector<double> s0(static_cast<std::size_t>(w)), sx(s0.size()), sy(s0.size());
-      for (auto y = static_cast<int>(yb); y < ye; ++y) {
-        std::fill(s0.begin(), s0.end(), 0.0);
-        std::fill(sx.begin(), sx.end(), 0.0);
-        std::fill(sy.begin(), sy.end(), 0.0);
-        for (int j = 0; j < h; ++j) {
-          if (!p.rowUsed[static_cast<std::size_t>(j)]) continue;
-          const double g = p.gauss[static_cast<std::size_t>(std::abs(j - y))];
-          if (g == 0) continue;
-          const double gj = g * j;
-          const double* r0 = &a0[static_cast<std::size_t>(j) * w];
-          const double* r1 = &a1[static_cast<std::size_t>(j) * w];
-          double* t0 = s0.data();
-          double* tx = sx.data();
-          double* ty = sy.data();
-          for (int x = 0; x < w; ++x) {
-            t0[x] += g * r0[x];
-            tx[x] += g * r1[x];
-            ty[x] += gj * r0[x];
-          }
-        }
-        finishRow(y, s0.data(), sx.data(), sy.data());
-      }
-    });
+  static Index hash(uint64_t a, uint64_t b) {
+    uint64_t z = a * 0x9E3779B97F4A7C15ull ^ (b + 0x632BE59BD9B4E019ull + (a << 6) + (a >> 2));
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return static_cast<Index>(z ^ (z >> 31));
   }
-}
-
-// The terminal of bin b's chain: its fixed point, or the lowest bin of the cycle it ends in.
-// `stamp` marks bins seen by this walk (value `mark`); the same answer for any walk into the chain.
-int32_t walkToTerminal(const std::vector<int32_t>& next, int32_t b, std::vector<int32_t>& stamp, int32_t mark) {
-  int32_t c = b;
-  while (stamp[static_cast<std::size_t>(c)] != mark) {
-    stamp[static_cast<std::size_t>(c)] = mark;
-    c = next[static_cast<std::size_t>(c)];
-  }
-  int32_t lowest = c;
-  for (int32_t d = next[static_cast<std::size_t>(c)]; d != c; d = next[static_cast<std::size_t>(d)]) lowest = std::min(lowest, d);
-  return lowest;
-}
-
-// Terminals of every bin with the memo: a walk stops at the first bin whose terminal is known.
-std::vector<int32_t> terminalsShared(const std::vector<int32_t>& next) {
-  const auto n = static_cast<int32_t>(next.size());
-  std::vector<int32_t> terminal(static_cast<std::size_t>(n), -1), stamp(static_cast<std::size_t>(n), -1), path;
-  for (int32_t b = 0; b < n; ++b) {
-    if (terminal[static_cast<std::size_t>(b)] >= 0) continue;
-    path.clear();
-    int32_t c = b;
-    while (terminal[static_cast<std::size_t>(c)] < 0 && stamp[static_cast<std::size_t>(c)] != b) {
-      stamp[static_cast<std::size_t>(c)] = b;
-      path.push_back(c);
-      c = next[static_cast<std::size_t>(c)];
+  void grow() {
+    slots_.assign(std::max<Index>(1024, 2 * slots_.size()), -1);
+    for (Index n = 0; n < keys_.size(); ++n) {
+      Index i = hash(keys_[n].a, keys_[n].b) & (slots_.size() - 1);
+      while (slots_[i] >= 0) i = (i + 1) & (slots_.size() - 1);
+      slots_[i] = static_cast<int32_t>(n);
     }
-    int32_t t = terminal[static_cast<std::size_t>(c)];
-    if (t < 0) {  // c lies on a cycle of this walk
-      t = c;
-      for (int32_t d = next[static_cast<std::size_t>(c)]; d != c; d = next[static_cast<std::size_t>(d)]) t = std::min(t, d);
-    }
-    for (int32_t q : path) terminal[static_cast<std::size_t>(q)] = t;
   }
-  return terminal;
-}
-
-struct Refined {
-  double x = kNoMode, y = kNoMode;  // index coordinates; NaN when no weight was ever in the window
-  int iterations = 0;
-  bool valid() const { return !std::isnan(x); }
+  std::vector<int32_t> slots_;
+  std::vector<Key> keys_;
 };
 
-// Step 3: the continuous mean shift (Eq. 4.13) from bin b's centre until a step is shorter than
-// the tolerance.
-Refined refine(const Prepared& p, int32_t b, double tol, int maxIterations, Scratch& s) {
-  double x = b % p.w, y = b / p.w;
-  Refined r;
-  for (int k = 0; k < maxIterations; ++k) {
-    double mx = 0, my = 0;
-    if (!meanAt(p, x, y, s, mx, my)) break;
-    r.iterations = k + 1;
-    const double step = std::hypot(mx - x, my - y);
-    x = mx;
-    y = my;
-    r.x = x;
-    r.y = y;
-    if (step < tol) break;
+constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+
+struct AscentOutput {
+  std::vector<BinPoint> mode;  // per non-empty bin (in bin order), index coordinates
+  int64_t windowSums = 0;
+  int64_t refineSteps = 0;
+};
+
+// Epanechnikov: the plain continuous ascent from every non-empty bin; the memo shares positions
+// that several ascents reach bit for bit (step 2 of the file comment).
+AscentOutput flatAscent(const Prepared& p, const std::vector<int32_t>& dataBins, const MeanShiftOptions& o) {
+  AscentOutput out;
+  out.mode.resize(dataBins.size());
+  std::vector<double> fx, fy;
+  auto F0 = std::chrono::steady_clock::now();
+  flatFirstSteps(p, fx, fy);
+  if (std::getenv("MS_TIMING")) std::fprintf(stderr, "first %.3f ms\n", std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now()-F0).count());
+  const double tol = o.convergenceTolerance;
+  const int cap = o.maxIterations;
+  auto firstStep = [&](Index k, double& x, double& y) {  // true when the ascent ends after step 1
+    const int32_t b = dataBins[k];
+    x = fx[at(b)];
+    y = fy[at(b)];
+    return std::hypot(x - b % p.w, y - b / p.w) < tol || cap == 1;
+  };
+  if (!o.pathMemo) {
+    std::vector<int64_t> sums(at(chunkCount(0, static_cast<int64_t>(dataBins.size()), 16)), 0);
+    parallelForChunks(0, static_cast<int64_t>(dataBins.size()), 16, [&](int64_t chunk, int64_t kb, int64_t ke) {
+      Scratch s;
+      for (int64_t k = kb; k < ke; ++k) {
+        double x = 0, y = 0;
+        if (!firstStep(at(k), x, y)) {
+          for (int c = 2; c <= cap; ++c) {
+            double mx = 0, my = 0;
+            ++sums[at(chunk)];
+            if (!meanFlat(p, x, y, s, mx, my)) break;
+            const double step = std::hypot(mx - x, my - y);
+            x = mx;
+            y = my;
+            if (step < tol) break;
+          }
+        }
+        out.mode[at(k)] = {x, y};
+      }
+    });
+    out.windowSums = std::accumulate(sums.begin(), sums.end(), int64_t{0});
+    return out;
   }
-  return r;
+
+  // Nodes are distinct positions after step 1; a node's value is the mean at its position.
+  enum : uint8_t { kOpen, kMoving, kConverged, kNoWeight };
+  struct Node {
+    double x, y, mx = 0, my = 0;
+    int32_t next = -1;
+    uint8_t kind = kOpen;
+  };
+  std::vector<Node> nodes;
+  NodeMap map;
+  auto nodeAt = [&](double x, double y) {
+    bool created = false;
+    const int32_t n = map.findOrAdd(std::bit_cast<uint64_t>(x), std::bit_cast<uint64_t>(y), static_cast<int32_t>(nodes.size()), created);
+    if (created) nodes.push_back({x, y});
+    return n;
+  };
+  std::vector<int32_t> start(dataBins.size(), -1);
+  for (Index k = 0; k < dataBins.size(); ++k) {
+    double x = 0, y = 0;
+    if (firstStep(k, x, y)) out.mode[k] = {x, y};
+    else start[k] = nodeAt(x, y);
+  }
+  // Waves: evaluate every open node in parallel, then link them in node order. A wave index is
+  // the smallest step count at which any ascent reaches the node, so cap waves suffice.
+  Index begin = 0;
+  for (int wave = 2; begin < nodes.size() && wave <= cap; ++wave) {
+    const Index end = nodes.size();
+    parallelFor(static_cast<int64_t>(begin), static_cast<int64_t>(end), 32, [&](int64_t nb, int64_t ne) {
+      Scratch s;
+      for (int64_t n = nb; n < ne; ++n) {
+        Node& node = nodes[at(n)];
+        if (!meanFlat(p, node.x, node.y, s, node.mx, node.my)) node.kind = kNoWeight;
+        else node.kind = std::hypot(node.mx - node.x, node.my - node.y) < tol ? kConverged : kMoving;
+      }
+    });
+    out.windowSums += static_cast<int64_t>(end - begin);
+    for (Index n = begin; n < end; ++n)
+      if (nodes[n].kind == kMoving && wave < cap) {
+        const int32_t next = nodeAt(nodes[n].mx, nodes[n].my);
+        nodes[n].next = next;
+      }
+    begin = end;
+  }
+  // Each ascent follows the links, counting steps as the plain loop does.
+  for (Index k = 0; k < dataBins.size(); ++k) {
+    if (start[k] < 0) continue;
+    int32_t n = start[k];
+    for (int c = 2;; ++c) {
+      const Node& node = nodes[at(n)];
+      LHVIS_ASSERT(node.kind != kOpen, "ascent of bin {} reached an unevaluated node at step {}", dataBins[k], c);
+      if (node.kind == kNoWeight) {
+        out.mode[k] = {node.x, node.y};
+        break;
+      }
+      if (node.kind == kConverged || c == cap) {
+        out.mode[k] = {node.mx, node.my};
+        break;
+      }
+      n = node.next;
+    }
+  }
+  return out;
+}
+
+// Normal kernel: the lattice ascent (memo on lattice points), then the continuous finish from
+// each lattice terminal (steps 1 and 2 of the file comment).
+AscentOutput normalAscent(const Prepared& p, const std::vector<int32_t>& dataBins, const MeanShiftOptions& o) {
+  AscentOutput out;
+  out.mode.resize(dataBins.size());
+  const int s = kLatticeScale;
+  auto stateOf = [&](int X, int Y) { return static_cast<int64_t>(Y) * p.lx + X; };
+  // The lattice point after (X, Y), or (X, Y) itself when its window holds no weight.
+  auto step = [&](int X, int Y, int& nx, int& ny) {
+    double mx = 0, my = 0;
+    if (!meanNormalLattice(p, X, Y, mx, my)) {
+      nx = X;
+      ny = Y;
+      return;
+    }
+    nx = std::clamp(static_cast<int>(std::floor(mx * s + 0.5)), 0, p.lx - 1);
+    ny = std::clamp(static_cast<int>(std::floor(my * s + 0.5)), 0, p.ly - 1);
+  };
+  auto refine = [&](int64_t state, Scratch& sc, int64_t& steps) -> BinPoint {
+    double x = static_cast<double>(state % p.lx) / s, y = static_cast<double>(state / p.lx) / s;
+    for (int c = 1; c <= o.maxIterations; ++c) {
+      double mx = 0, my = 0;
+      ++steps;
+      if (!meanNormalExact(p, x, y, sc, mx, my)) break;
+      const double d = std::hypot(mx - x, my - y);
+      x = mx;
+      y = my;
+      if (d < o.convergenceTolerance) break;
+    }
+    return {x, y};
+  };
+
+  if (!o.pathMemo) {
+    // Every bin on its own: its lattice walk until a state repeats, then its own continuous finish.
+    const int64_t chunks = chunkCount(0, static_cast<int64_t>(dataBins.size()), 8);
+    std::vector<int64_t> sums(at(chunks), 0), steps(at(chunks), 0);
+    parallelForChunks(0, static_cast<int64_t>(dataBins.size()), 8, [&](int64_t chunk, int64_t kb, int64_t ke) {
+      Scratch sc;
+      std::vector<int64_t> walk;
+      for (int64_t k = kb; k < ke; ++k) {
+        const int32_t b = dataBins[at(k)];
+        int X = (b % p.w) * s, Y = (b / p.w) * s;
+        walk.clear();
+        Index seen = 0;
+        for (;;) {
+          const int64_t st = stateOf(X, Y);
+          const auto it = std::find(walk.begin(), walk.end(), st);
+          if (it != walk.end()) {
+            seen = static_cast<Index>(it - walk.begin());
+            break;
+          }
+          walk.push_back(st);
+          ++sums[at(chunk)];
+          step(X, Y, X, Y);
+        }
+        const int64_t terminal = *std::min_element(walk.begin() + static_cast<std::ptrdiff_t>(seen), walk.end());
+        out.mode[at(k)] = refine(terminal, sc, steps[at(chunk)]);
+      }
+    });
+    out.windowSums = std::accumulate(sums.begin(), sums.end(), int64_t{0});
+    out.refineSteps = std::accumulate(steps.begin(), steps.end(), int64_t{0});
+    out.windowSums += out.refineSteps;
+    return out;
+  }
+
+  struct Node {
+    int X, Y;
+    int nx = 0, ny = 0;
+    int32_t next = -1;
+    int32_t terminal = -1;  // node index of the lowest lattice point of the cycle it ends in
+  };
+  std::vector<Node> nodes;
+  NodeMap map;
+  auto nodeAt = [&](int X, int Y) {
+    bool created = false;
+    const int32_t n = map.findOrAdd(static_cast<uint64_t>(stateOf(X, Y)), 0, static_cast<int32_t>(nodes.size()), created);
+    if (created) nodes.push_back({X, Y});
+    return n;
+  };
+  std::vector<int32_t> start(dataBins.size());
+  for (Index k = 0; k < dataBins.size(); ++k) start[k] = nodeAt((dataBins[k] % p.w) * s, (dataBins[k] / p.w) * s);
+  // The lattice is finite, so the waves end when no new point is reached.
+  for (Index begin = 0; begin < nodes.size();) {
+    const Index end = nodes.size();
+    parallelFor(static_cast<int64_t>(begin), static_cast<int64_t>(end), 64, [&](int64_t nb, int64_t ne) {
+      for (int64_t n = nb; n < ne; ++n) step(nodes[at(n)].X, nodes[at(n)].Y, nodes[at(n)].nx, nodes[at(n)].ny);
+    });
+    out.windowSums += static_cast<int64_t>(end - begin);
+    for (Index n = begin; n < end; ++n) {
+      const int32_t next = nodeAt(nodes[n].nx, nodes[n].ny);
+      nodes[n].next = next;
+    }
+    begin = end;
+  }
+  // Terminals by following the links; a walk stops at the first node whose terminal is known.
+  std::vector<int32_t> stamp(nodes.size(), -1), path;
+  for (Index n0 = 0; n0 < nodes.size(); ++n0) {
+    if (nodes[n0].terminal >= 0) continue;
+    path.clear();
+    auto n = static_cast<int32_t>(n0);
+    while (nodes[at(n)].terminal < 0 && stamp[at(n)] != static_cast<int32_t>(n0)) {
+      stamp[at(n)] = static_cast<int32_t>(n0);
+      path.push_back(n);
+      n = nodes[at(n)].next;
+    }
+    int32_t t = nodes[at(n)].terminal;
+    if (t < 0) {  // n lies on a cycle of this walk: its lowest lattice point represents it
+      t = n;
+      for (int32_t d = nodes[at(n)].next; d != n; d = nodes[at(d)].next)
+        if (stateOf(nodes[at(d)].X, nodes[at(d)].Y) < stateOf(nodes[at(t)].X, nodes[at(t)].Y)) t = d;
+    }
+    for (int32_t q : path) nodes[at(q)].terminal = t;
+  }
+  std::vector<int32_t> terminals;
+  for (Index k = 0; k < dataBins.size(); ++k) terminals.push_back(nodes[at(start[k])].terminal);
+  std::sort(terminals.begin(), terminals.end());
+  terminals.erase(std::unique(terminals.begin(), terminals.end()), terminals.end());
+  std::vector<BinPoint> refined(terminals.size());
+  std::vector<int64_t> steps(terminals.size(), 0);
+  parallelFor(0, static_cast<int64_t>(terminals.size()), 1, [&](int64_t tb, int64_t te) {
+    Scratch sc;
+    for (int64_t t = tb; t < te; ++t) {
+      const Node& node = nodes[at(terminals[at(t)])];
+      refined[at(t)] = refine(stateOf(node.X, node.Y), sc, steps[at(t)]);
+    }
+  });
+  out.refineSteps = std::accumulate(steps.begin(), steps.end(), int64_t{0});
+  out.windowSums += out.refineSteps;
+  for (Index k = 0; k < dataBins.size(); ++k) {
+    const auto t = std::lower_bound(terminals.begin(), terminals.end(), nodes[at(start[k])].terminal) - terminals.begin();
+    out.mode[k] = refined[at(t)];
+  }
+  return out;
 }
 
 struct UnionFind {
   std::vector<int> parent;
-  explicit UnionFind(int n) : parent(static_cast<std::size_t>(n)) { std::iota(parent.begin(), parent.end(), 0); }
+  explicit UnionFind(int n) : parent(at(n)) { std::iota(parent.begin(), parent.end(), 0); }
   int find(int a) {
-    while (parent[static_cast<std::size_t>(a)] != a) a = parent[static_cast<std::size_t>(a)] = parent[static_cast<std::size_t>(parent[static_cast<std::size_t>(a)])];
+    while (parent[at(a)] != a) a = parent[at(a)] = parent[at(parent[at(a)])];
     return a;
   }
   void unite(int a, int b) {
@@ -395,30 +691,33 @@ struct UnionFind {
     b = find(b);
     if (a == b) return;
     if (b < a) std::swap(a, b);
-    parent[static_cast<std::size_t>(b)] = a;  // the lowest index is the root, whatever the order
+    parent[at(b)] = a;  // the lowest index is the root, whatever the order of the unions
   }
 };
 
-bool modeLess(const BinPoint& a, const BinPoint& b) { return a.y != b.y ? a.y < b.y : a.x < b.x; }
+bool byXThenY(const BinPoint& a, const BinPoint& b) { return a.x != b.x ? a.x < b.x : a.y < b.y; }
+bool byYThenX(const BinPoint& a, const BinPoint& b) { return a.y != b.y ? a.y < b.y : a.x < b.x; }
 
 void validate(const WeightedGrid2D& grid, const MeanShiftOptions& o) {
   if (grid.width < 1 || grid.height < 1 || grid.width > kMaxSide || grid.height > kMaxSide)
     throw InputError("histogram", fmt::format("{}x{} bins; each side must be in [1, {}]", grid.width, grid.height, kMaxSide));
-  const auto n = static_cast<std::size_t>(grid.width) * static_cast<std::size_t>(grid.height);
+  const Index n = at(grid.width) * at(grid.height);
   if (grid.weights.size() != n)
     throw InputError("histogram", fmt::format("{} weights, but {}x{} bins need {}", grid.weights.size(), grid.width, grid.height, n));
-  for (std::size_t b = 0; b < n; ++b)
+  for (Index b = 0; b < n; ++b)
     if (!(grid.weights[b] >= 0) || !std::isfinite(grid.weights[b]))
       throw InputError("histogram", fmt::format("bin ({}, {}) has weight {}; weights must be finite and >= 0",
-                                                b % static_cast<std::size_t>(grid.width), b / static_cast<std::size_t>(grid.width), grid.weights[b]));
+                                                b % at(grid.width), b / at(grid.width), grid.weights[b]));
   auto positive = [](double v) { return std::isfinite(v) && v > 0; };
   auto nonNegative = [](double v) { return std::isfinite(v) && v >= 0; };
   if (!positive(o.bandwidth)) throw InputError("bandwidth", fmt::format("{} must be > 0", o.bandwidth));
-  if (!positive(o.convergenceTolerance)) throw InputError("convergence tolerance", fmt::format("{} must be > 0", o.convergenceTolerance));
+  if (!positive(o.convergenceTolerance))
+    throw InputError("convergence tolerance", fmt::format("{} must be > 0", o.convergenceTolerance));
   if (o.maxIterations < 1) throw InputError("iteration cap", fmt::format("{} must be >= 1", o.maxIterations));
   if (!nonNegative(o.modeMergeDistance)) throw InputError("mode merge distance", fmt::format("{} must be >= 0", o.modeMergeDistance));
   if (!nonNegative(o.minClusterSide)) throw InputError("minimum cluster side", fmt::format("{} must be >= 0", o.minClusterSide));
-  if (!nonNegative(o.minClusterWeight)) throw InputError("minimum cluster weight", fmt::format("{} must be >= 0", o.minClusterWeight));
+  if (!nonNegative(o.minClusterWeight))
+    throw InputError("minimum cluster weight", fmt::format("{} must be >= 0", o.minClusterWeight));
 }
 
 double lengthInBins(double v, LengthUnit u, const WeightedGrid2D& grid) {
@@ -431,7 +730,7 @@ struct Group {
   double weight = 0;
   int64_t bins = 0;
   BinBox box{std::numeric_limits<int>::max(), std::numeric_limits<int>::max(), -1, -1};
-  int target = -1;  // after merging: the group it went into, -1 while it stands
+  int into = -1;  // after merging: the group it went into; -1 while it stands
   void add(int x, int y, double v) {
     weight += v;
     ++bins;
@@ -442,11 +741,124 @@ struct Group {
   }
 };
 
+// Clusters from the mode of every non-empty bin (step 3 of the file comment).
+void buildClusters(const WeightedGrid2D& grid, const MeanShiftOptions& options, const std::vector<int32_t>& dataBins,
+                   const std::vector<BinPoint>& binMode, MeanShiftResult& result) {
+  const int w = grid.width;
+  const double hb = result.bandwidthBins;
+  std::vector<BinPoint> unique = binMode;
+  std::sort(unique.begin(), unique.end(), byXThenY);
+  unique.erase(std::unique(unique.begin(), unique.end()), unique.end());
+  const auto u = static_cast<int>(unique.size());
+  result.stats.terminals = u;
+  std::vector<int> dataUnique(dataBins.size());
+  for (Index k = 0; k < dataBins.size(); ++k)
+    dataUnique[k] = static_cast<int>(std::lower_bound(unique.begin(), unique.end(), binMode[k], byXThenY) - unique.begin());
+
+  // Distinct modes closer than the merge distance are one mode (single linkage, swept along x).
+  UnionFind uf(u);
+  const double dm = options.modeMergeDistance;
+  for (int a = 0; a < u; ++a)
+    for (int b = a + 1; b < u && unique[at(b)].x - unique[at(a)].x < dm; ++b)
+      if (std::hypot(unique[at(b)].x - unique[at(a)].x, unique[at(b)].y - unique[at(a)].y) < dm) uf.unite(a, b);
+  std::vector<int> uniqueGroup(at(u), -1);
+  std::vector<Group> groups;
+  for (int a = 0; a < u; ++a) {
+    const int root = uf.find(a);
+    if (uniqueGroup[at(root)] < 0) {
+      uniqueGroup[at(root)] = static_cast<int>(groups.size());
+      groups.emplace_back();
+    }
+    uniqueGroup[at(a)] = uniqueGroup[at(root)];
+  }
+  // Weights in bin order; a group's mode is its heaviest distinct mode (ties: the first in sort
+  // order), a real fixed point of the iteration rather than an average of several.
+  std::vector<double> uniqueWeight(at(u), 0.0);
+  for (Index k = 0; k < dataBins.size(); ++k) uniqueWeight[at(dataUnique[k])] += grid.weights[at(dataBins[k])];
+  std::vector<int> best(groups.size(), -1);
+  for (int a = 0; a < u; ++a) {
+    int& g = best[at(uniqueGroup[at(a)])];
+    if (g < 0 || uniqueWeight[at(a)] > uniqueWeight[at(g)]) g = a;
+  }
+  for (Index g = 0; g < groups.size(); ++g) groups[g].mode = unique[at(best[g])];
+  for (Index k = 0; k < dataBins.size(); ++k) {
+    const int32_t b = dataBins[k];
+    groups[at(uniqueGroup[at(dataUnique[k])])].add(b % w, b / w, grid.weights[at(b)]);
+  }
+
+  // Thin and light clusters (thesis 4.3, figure 4.5): the lightest one with another cluster's mode
+  // within the bandwidth of its own merges into the nearest such cluster; repeat until none is left.
+  const double minSide = lengthInBins(options.minClusterSide, options.lengthUnit, grid);
+  auto isSmall = [&](const Group& g) { return std::min(g.box.sizeX(), g.box.sizeY()) < minSide || g.weight < options.minClusterWeight; };
+  auto lighter = [&](int a, int b) {
+    const Group &ga = groups[at(a)], &gb = groups[at(b)];
+    return ga.weight != gb.weight ? ga.weight < gb.weight : byYThenX(ga.mode, gb.mode);
+  };
+  for (bool merged = true; merged;) {
+    merged = false;
+    std::vector<int> small;
+    for (int g = 0; g < static_cast<int>(groups.size()); ++g)
+      if (groups[at(g)].into < 0 && isSmall(groups[at(g)])) small.push_back(g);
+    std::sort(small.begin(), small.end(), lighter);
+    for (int sg : small) {
+      Group& gs = groups[at(sg)];
+      int target = -1;
+      double targetDist = 0;
+      for (int g = 0; g < static_cast<int>(groups.size()); ++g) {
+        const Group& gg = groups[at(g)];
+        if (g == sg || gg.into >= 0) continue;
+        const double d = std::hypot(gg.mode.x - gs.mode.x, gg.mode.y - gs.mode.y);
+        if (d > hb) continue;
+        if (target < 0 || d < targetDist || (d == targetDist && lighter(target, g))) {
+          target = g;
+          targetDist = d;
+        }
+      }
+      if (target < 0) continue;
+      Group& gt = groups[at(target)];
+      gt.weight += gs.weight;
+      gt.bins += gs.bins;
+      gt.box = {std::min(gt.box.minX, gs.box.minX), std::min(gt.box.minY, gs.box.minY), std::max(gt.box.maxX, gs.box.maxX),
+                std::max(gt.box.maxY, gs.box.maxY)};
+      gs.into = target;
+      merged = true;
+      break;  // boxes and weights changed: look again from the lightest
+    }
+  }
+  auto standing = [&](int g) {
+    while (groups[at(g)].into >= 0) g = groups[at(g)].into;
+    return g;
+  };
+
+  // Heavier first, ties by mode (y, then x).
+  std::vector<int> order;
+  for (int g = 0; g < static_cast<int>(groups.size()); ++g)
+    if (groups[at(g)].into < 0) order.push_back(g);
+  std::sort(order.begin(), order.end(), [&](int a, int b) {
+    const Group &ga = groups[at(a)], &gb = groups[at(b)];
+    return ga.weight != gb.weight ? ga.weight > gb.weight : byYThenX(ga.mode, gb.mode);
+  });
+  std::vector<int> groupCluster(groups.size(), -1);
+  for (Index c = 0; c < order.size(); ++c) {
+    const Group& g = groups[at(order[c])];
+    groupCluster[at(order[c])] = static_cast<int>(c);
+    MeanShiftCluster mc;
+    mc.id = static_cast<int>(c);
+    mc.mode = {g.mode.x + 0.5, g.mode.y + 0.5};
+    mc.weight = g.weight;
+    mc.binCount = g.bins;
+    mc.box = g.box;
+    mc.color = paletteColor(mc.id);
+    result.clusters.push_back(mc);
+  }
+  for (Index g = 0; g < groups.size(); ++g) groupCluster[g] = groupCluster[at(standing(static_cast<int>(g)))];
+  for (Index k = 0; k < dataBins.size(); ++k) result.binCluster[at(dataBins[k])] = groupCluster[at(uniqueGroup[at(dataUnique[k])])];
+  for (int a = 0; a < u; ++a) result.modes.push_back({{unique[at(a)].x + 0.5, unique[at(a)].y + 0.5}, groupCluster[at(uniqueGroup[at(a)])]});
+}
+
 }  // namespace
 
-std::string_view toString(MeanShiftKernel k) {
-  return k == MeanShiftKernel::Epanechnikov ? "epanechnikov" : "normal";
-}
+std::string_view toString(MeanShiftKernel k) { return k == MeanShiftKernel::Epanechnikov ? "epanechnikov" : "normal"; }
 
 std::optional<MeanShiftKernel> parseMeanShiftKernel(std::string_view s) {
   if (s == "epanechnikov" || s == "flat") return MeanShiftKernel::Epanechnikov;
@@ -460,228 +872,31 @@ double bandwidthInBins(const MeanShiftOptions& options, const WeightedGrid2D& gr
 
 int MeanShiftResult::clusterOfBin(int x, int y) const {
   if (x < 0 || y < 0 || x >= width || y >= height) return -1;
-  return binCluster[static_cast<std::size_t>(y) * width + x];
+  return binCluster[at(y) * at(width) + at(x)];
 }
 
 MeanShiftResult meanShift(const WeightedGrid2D& grid, const MeanShiftOptions& options) {
   validate(grid, options);
-  const int w = grid.width, h = grid.height;
-  const auto n = static_cast<int32_t>(w * h);
-  const double hb = bandwidthInBins(options, grid);
   MeanShiftResult result;
-  result.width = w;
-  result.height = h;
-  result.bandwidthBins = hb;
-  result.binCluster.assign(static_cast<std::size_t>(n), -1);
-  result.reachCluster.assign(static_cast<std::size_t>(n), -1);
-  const std::vector<double>& wt = grid.weights;
-  if (!std::any_of(wt.begin(), wt.end(), [](double v) { return v > 0; })) return result;
-
-  const Prepared p = prepare(grid, options.kernel, hb);
-  std::vector<int32_t> next;
-  std::vector<uint8_t> dead;
-  nextBins(p, next, dead);
-
-  // Terminal of every bin; with the memo shared along chains, without it walked from each
-  // non-empty bin alone (empty bins only serve reachCluster and always share).
-  std::vector<int32_t> terminal = terminalsShared(next);
-  std::vector<Refined> terminalMode(static_cast<std::size_t>(n));  // filled for terminals that are refined once
-  std::vector<Refined> binMode;                                     // without the memo: per non-empty bin
-  auto refineAll = [&](const std::vector<int32_t>& starts, std::vector<Refined>& out) {
-    parallelFor(0, static_cast<int64_t>(starts.size()), 1, [&](int64_t b0, int64_t e0) {
-      Scratch s;
-      for (int64_t k = b0; k < e0; ++k) {
-        const int32_t t = starts[static_cast<std::size_t>(k)];
-        out[static_cast<std::size_t>(k)] = dead[static_cast<std::size_t>(t)] ? Refined{}
-                                                                              : refine(p, t, options.convergenceTolerance, options.maxIterations, s);
-      }
-    });
-  };
-  std::vector<uint8_t> isTerminal(static_cast<std::size_t>(n), 0), usedByData(static_cast<std::size_t>(n), 0);
-  for (int32_t b = 0; b < n; ++b) {
-    isTerminal[static_cast<std::size_t>(terminal[static_cast<std::size_t>(b)])] = 1;
-    if (wt[static_cast<std::size_t>(b)] > 0) usedByData[static_cast<std::size_t>(terminal[static_cast<std::size_t>(b)])] = 1;
-  }
+  result.width = grid.width;
+  result.height = grid.height;
+  result.bandwidthBins = bandwidthInBins(options, grid);
+  result.binCluster.assign(grid.weights.size(), -1);
   std::vector<int32_t> dataBins;
-  for (int32_t b = 0; b < n; ++b)
-    if (wt[static_cast<std::size_t>(b)] > 0) dataBins.push_back(b);
-  {
-    std::vector<int32_t> starts;
-    for (int32_t t = 0; t < n; ++t)
-      if (isTerminal[static_cast<std::size_t>(t)] && (options.pathMemo || !usedByData[static_cast<std::size_t>(t)])) starts.push_back(t);
-    std::vector<Refined> modes(starts.size());
-    refineAll(starts, modes);
-    for (std::size_t k = 0; k < starts.size(); ++k) terminalMode[static_cast<std::size_t>(starts[k])] = modes[k];
-    for (const Refined& r : modes) result.stats.refineIterations += r.iterations;
-    result.stats.refineRuns += static_cast<int64_t>(starts.size());
-  }
-  if (!options.pathMemo) {
-    // The thesis without its memo: every non-empty bin ascends on its own to the end.
-    std::vector<int32_t> own(dataBins.size()), stamp(static_cast<std::size_t>(n), -1);
-    for (std::size_t k = 0; k < dataBins.size(); ++k) own[k] = walkToTerminal(next, dataBins[k], stamp, static_cast<int32_t>(k));
-    binMode.resize(dataBins.size());
-    refineAll(own, binMode);
-    for (const Refined& r : binMode) result.stats.refineIterations += r.iterations;
-    result.stats.refineRuns += static_cast<int64_t>(dataBins.size());
-  }
-  for (int32_t t = 0; t < n; ++t) result.stats.terminalBins += isTerminal[static_cast<std::size_t>(t)] && usedByData[static_cast<std::size_t>(t)];
-
-  // The distinct modes of the non-empty bins, sorted by value, and each bin's mode index.
-  auto modeOfData = [&](std::size_t k) -> const Refined& {
-    return options.pathMemo ? terminalMode[static_cast<std::size_t>(terminal[static_cast<std::size_t>(dataBins[k])])] : binMode[k];
-  };
-  std::vector<BinPoint> modes;
-  modes.reserve(dataBins.size());
-  for (std::size_t k = 0; k < dataBins.size(); ++k) {
-    const Refined& r = modeOfData(k);
-    LHVIS_ASSERT(r.valid(), "bin {} has weight but no mode", dataBins[k]);
-    modes.push_back({r.x, r.y});
-  }
-  std::vector<BinPoint> unique = modes;
-  std::sort(unique.begin(), unique.end(), [](const BinPoint& a, const BinPoint& b) { return a.x != b.x ? a.x < b.x : a.y < b.y; });
-  unique.erase(std::unique(unique.begin(), unique.end()), unique.end());
-  auto uniqueIndex = [&](const BinPoint& m) {
-    return static_cast<int>(std::lower_bound(unique.begin(), unique.end(), m, [](const BinPoint& a, const BinPoint& b) {
-                              return a.x != b.x ? a.x < b.x : a.y < b.y;
-                            }) - unique.begin());
-  };
-  const auto u = static_cast<int>(unique.size());
-
-  // Modes closer than the merge distance are one mode (single linkage, swept along x).
-  UnionFind uf(u);
-  const double dm = options.modeMergeDistance;
-  for (int a = 0; a < u; ++a)
-    for (int b = a + 1; b < u && unique[static_cast<std::size_t>(b)].x - unique[static_cast<std::size_t>(a)].x < dm; ++b)
-      if (std::hypot(unique[static_cast<std::size_t>(b)].x - unique[static_cast<std::size_t>(a)].x,
-                     unique[static_cast<std::size_t>(b)].y - unique[static_cast<std::size_t>(a)].y) < dm)
-        uf.unite(a, b);
-  std::vector<int> uniqueGroup(static_cast<std::size_t>(u), -1);
-  std::vector<Group> groups;
-  for (int a = 0; a < u; ++a) {
-    const int root = uf.find(a);
-    if (uniqueGroup[static_cast<std::size_t>(root)] < 0) {
-      uniqueGroup[static_cast<std::size_t>(root)] = static_cast<int>(groups.size());
-      groups.emplace_back();
-    }
-    uniqueGroup[static_cast<std::size_t>(a)] = uniqueGroup[static_cast<std::size_t>(root)];
-  }
-  // Weights per distinct mode in bin order (the same sums with and without the memo); a group's
-  // mode is its heaviest distinct mode (ties: the lower one in sort order), a real fixed point.
-  std::vector<int> dataUnique(dataBins.size());
-  std::vector<double> uniqueWeight(static_cast<std::size_t>(u), 0.0);
-  for (std::size_t k = 0; k < dataBins.size(); ++k) {
-    dataUnique[k] = uniqueIndex(modes[k]);
-    uniqueWeight[static_cast<std::size_t>(dataUnique[k])] += wt[static_cast<std::size_t>(dataBins[k])];
-  }
-  std::vector<int> groupBest(groups.size(), -1);
-  for (int a = 0; a < u; ++a) {
-    int& best = groupBest[static_cast<std::size_t>(uniqueGroup[static_cast<std::size_t>(a)])];
-    if (best < 0 || uniqueWeight[static_cast<std::size_t>(a)] > uniqueWeight[static_cast<std::size_t>(best)]) best = a;
-  }
-  for (std::size_t g = 0; g < groups.size(); ++g) groups[g].mode = unique[static_cast<std::size_t>(groupBest[g])];
-  for (std::size_t k = 0; k < dataBins.size(); ++k) {
-    const int32_t b = dataBins[k];
-    groups[static_cast<std::size_t>(uniqueGroup[static_cast<std::size_t>(dataUnique[k])])].add(b % w, b / w, wt[static_cast<std::size_t>(b)]);
-  }
-
-  // Thin and light clusters (thesis 4.3, figure 4.5): the lightest one that has a cluster within
-  // the bandwidth merges into the nearest such cluster, until none is left.
-  const double minSide = lengthInBins(options.minClusterSide, options.lengthUnit, grid);
-  auto isSmall = [&](const Group& g) {
-    return std::min(g.box.sizeX(), g.box.sizeY()) < minSide || g.weight < options.minClusterWeight;
-  };
-  auto groupLess = [&](int a, int b) {  // lighter first, ties by mode
-    const Group &ga = groups[static_cast<std::size_t>(a)], &gb = groups[static_cast<std::size_t>(b)];
-    return ga.weight != gb.weight ? ga.weight < gb.weight : modeLess(ga.mode, gb.mode);
-  };
-  for (bool merged = true; merged;) {
-    merged = false;
-    std::vector<int> small;
-    for (int g = 0; g < static_cast<int>(groups.size()); ++g)
-      if (groups[static_cast<std::size_t>(g)].target < 0 && isSmall(groups[static_cast<std::size_t>(g)])) small.push_back(g);
-    std::sort(small.begin(), small.end(), groupLess);
-    for (int s : small) {
-      Group& gs = groups[static_cast<std::size_t>(s)];
-      int best = -1;
-      double bestDist = 0;
-      for (int g = 0; g < static_cast<int>(groups.size()); ++g) {
-        const Group& gg = groups[static_cast<std::size_t>(g)];
-        if (g == s || gg.target >= 0) continue;
-        const double d = std::hypot(gg.mode.x - gs.mode.x, gg.mode.y - gs.mode.y);
-        if (d > hb) continue;
-        if (best < 0 || d < bestDist || (d == bestDist && groupLess(best, g))) {
-          best = g;
-          bestDist = d;
-        }
-      }
-      if (best < 0) continue;
-      Group& gt = groups[static_cast<std::size_t>(best)];
-      gt.weight += gs.weight;
-      gt.bins += gs.bins;
-      gt.box = {std::min(gt.box.minX, gs.box.minX), std::min(gt.box.minY, gs.box.minY), std::max(gt.box.maxX, gs.box.maxX),
-                std::max(gt.box.maxY, gs.box.maxY)};
-      gs.target = best;
-      merged = true;
-      break;  // boxes and weights changed: look again from the lightest
-    }
-  }
-  auto standing = [&](int g) {
-    while (groups[static_cast<std::size_t>(g)].target >= 0) g = groups[static_cast<std::size_t>(g)].target;
-    return g;
-  };
-
-  // Final order: heavier first, ties by mode (y, then x).
-  std::vector<int> order;
-  for (int g = 0; g < static_cast<int>(groups.size()); ++g)
-    if (groups[static_cast<std::size_t>(g)].target < 0) order.push_back(g);
-  std::sort(order.begin(), order.end(), [&](int a, int b) {
-    const Group &ga = groups[static_cast<std::size_t>(a)], &gb = groups[static_cast<std::size_t>(b)];
-    return ga.weight != gb.weight ? ga.weight > gb.weight : modeLess(ga.mode, gb.mode);
-  });
-  std::vector<int> groupCluster(groups.size(), -1);
-  for (std::size_t c = 0; c < order.size(); ++c) {
-    const Group& g = groups[static_cast<std::size_t>(order[c])];
-    groupCluster[static_cast<std::size_t>(order[c])] = static_cast<int>(c);
-    MeanShiftCluster mc;
-    mc.id = static_cast<int>(c);
-    mc.mode = {g.mode.x + 0.5, g.mode.y + 0.5};
-    mc.weight = g.weight;
-    mc.binCount = g.bins;
-    mc.box = g.box;
-    mc.color = paletteColor(mc.id);
-    result.clusters.push_back(mc);
-  }
-  for (std::size_t g = 0; g < groups.size(); ++g) groupCluster[g] = groupCluster[static_cast<std::size_t>(standing(static_cast<int>(g)))];
-  for (std::size_t k = 0; k < dataBins.size(); ++k)
-    result.binCluster[static_cast<std::size_t>(dataBins[k])] =
-        groupCluster[static_cast<std::size_t>(uniqueGroup[static_cast<std::size_t>(dataUnique[k])])];
-
-  // Every bin's reach: through its terminal's mode. A terminal of data bins has a distinct mode of
-  // its own; one reached only from empty bins joins the cluster of the nearest distinct mode closer
-  // than the merge distance, as any other mode would.
-  std::vector<int32_t> terminalCluster(static_cast<std::size_t>(n), -1);
-  for (int32_t t = 0; t < n; ++t) {
-    if (!isTerminal[static_cast<std::size_t>(t)]) continue;
-    const Refined& r = terminalMode[static_cast<std::size_t>(t)];
-    if (usedByData[static_cast<std::size_t>(t)] && !options.pathMemo) continue;  // set below from the bins
-    if (!r.valid()) continue;
-    const BinPoint m{r.x, r.y};
-    int best = -1;
-    double bestDist = dm;
-    for (int a = 0; a < u; ++a) {
-      const double d = std::hypot(unique[static_cast<std::size_t>(a)].x - m.x, unique[static_cast<std::size_t>(a)].y - m.y);
-      if (d == 0 || d < bestDist) {
-        best = a;
-        bestDist = d;
-        if (d == 0) break;
-      }
-    }
-    if (best >= 0) terminalCluster[static_cast<std::size_t>(t)] = groupCluster[static_cast<std::size_t>(uniqueGroup[static_cast<std::size_t>(best)])];
-  }
-  if (!options.pathMemo)  // a data terminal's mode is the mode of every bin that reaches it
-    for (std::size_t k = 0; k < dataBins.size(); ++k)
-      terminalCluster[static_cast<std::size_t>(terminal[static_cast<std::size_t>(dataBins[k])])] = result.binCluster[static_cast<std::size_t>(dataBins[k])];
-  for (int32_t b = 0; b < n; ++b) result.reachCluster[static_cast<std::size_t>(b)] = terminalCluster[static_cast<std::size_t>(terminal[static_cast<std::size_t>(b)])];
+  for (Index b = 0; b < grid.weights.size(); ++b)
+    if (grid.weights[b] > 0) dataBins.push_back(static_cast<int32_t>(b));
+  if (dataBins.empty()) return result;
+  auto T0 = std::chrono::steady_clock::now();
+  const Prepared p = prepare(grid, options.kernel, result.bandwidthBins);
+  auto T1 = std::chrono::steady_clock::now();
+  const AscentOutput a = options.kernel == MeanShiftKernel::Epanechnikov ? flatAscent(p, dataBins, options)
+                                                                         : normalAscent(p, dataBins, options);
+  result.stats.windowSums = a.windowSums;
+  result.stats.refineSteps = a.refineSteps;
+  auto T2 = std::chrono::steady_clock::now();
+  buildClusters(grid, options, dataBins, a.mode, result);
+  auto T3 = std::chrono::steady_clock::now();
+  if (std::getenv("MS_TIMING")) std::fprintf(stderr, "prep %.3f ascent %.3f clusters %.3f ms\n", std::chrono::duration<double, std::milli>(T1-T0).count(), std::chrono::duration<double, std::milli>(T2-T1).count(), std::chrono::duration<double, std::milli>(T3-T2).count());
   return result;
 }
 
@@ -695,16 +910,59 @@ int clusterAt(const WeightedGrid2D& grid, const MeanShiftOptions& options, const
     const int c = result.clusterOfBin(static_cast<int>(fx), static_cast<int>(fy));
     if (c >= 0) return c;
   }
-  if (result.clusters.empty()) return -1;
-  // One exact step from the point itself (the thesis' single-point ascent), then on along the
-  // bins' chains, whose ends reachCluster holds.
+  if (result.modes.empty()) return -1;
+  // The same ascent as for a bin, started at the point (thesis 4.4.5: mean shift for one point).
   const Prepared p = prepare(grid, options.kernel, result.bandwidthBins);
   Scratch s;
-  double mx = 0, my = 0;
-  if (!meanAt(p, point.x - 0.5, point.y - 0.5, s, mx, my)) return -1;
-  const int bx = std::clamp(static_cast<int>(std::floor(mx + 0.5)), 0, grid.width - 1);
-  const int by = std::clamp(static_cast<int>(std::floor(my + 0.5)), 0, grid.height - 1);
-  return result.reachCluster[static_cast<std::size_t>(by) * grid.width + bx];
+  double x = point.x - 0.5, y = point.y - 0.5;
+  if (options.kernel == MeanShiftKernel::Normal) {
+    // Onto the lattice, along it to its end, then continuously to the mode.
+    const int s4 = kLatticeScale;
+    int X = std::clamp(static_cast<int>(std::floor(x * s4 + 0.5)), 0, p.lx - 1);
+    int Y = std::clamp(static_cast<int>(std::floor(y * s4 + 0.5)), 0, p.ly - 1);
+    std::vector<int64_t> walk;
+    for (;;) {
+      const int64_t st = static_cast<int64_t>(Y) * p.lx + X;
+      const auto seen = std::find(walk.begin(), walk.end(), st);
+      if (seen != walk.end()) {  // the cycle's lowest lattice point, as for the bins
+        const int64_t t = *std::min_element(seen, walk.end());
+        X = static_cast<int>(t % p.lx);
+        Y = static_cast<int>(t / p.lx);
+        break;
+      }
+      walk.push_back(st);
+      double mx = 0, my = 0;
+      if (meanNormalLattice(p, X, Y, mx, my)) {
+        X = std::clamp(static_cast<int>(std::floor(mx * s4 + 0.5)), 0, p.lx - 1);
+        Y = std::clamp(static_cast<int>(std::floor(my * s4 + 0.5)), 0, p.ly - 1);
+      }
+    }
+    x = static_cast<double>(X) / s4;
+    y = static_cast<double>(Y) / s4;
+  }
+  for (int c = 1; c <= options.maxIterations; ++c) {
+    double mx = 0, my = 0;
+    const bool ok = options.kernel == MeanShiftKernel::Epanechnikov ? meanFlat(p, x, y, s, mx, my) : meanNormalExact(p, x, y, s, mx, my);
+    if (!ok) {
+      if (c == 1) return -1;  // no weight in reach of the point at all
+      break;
+    }
+    const double d = std::hypot(mx - x, my - y);
+    x = mx;
+    y = my;
+    if (d < options.convergenceTolerance) break;
+  }
+  // The distinct mode it reached, as close as the clustering's own merge distance.
+  int found = -1;
+  double bestDist = options.modeMergeDistance;
+  for (const MeanShiftMode& m : result.modes) {
+    const double d = std::hypot(m.position.x - 0.5 - x, m.position.y - 0.5 - y);
+    if (d < bestDist || (d == 0 && found < 0)) {
+      found = m.cluster;
+      bestDist = d;
+    }
+  }
+  return found;
 }
 
 }  // namespace lhvis

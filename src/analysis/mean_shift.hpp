@@ -46,8 +46,9 @@ struct MeanShiftOptions {
   double convergenceTolerance = 1e-3;
   // At most this many continuous mean shift steps per ascent (the Gaussian converges linearly).
   int maxIterations = 1000;
-  // The thesis' path memo: an ascent that reaches a bin whose mode is known stops there. It never
-  // changes a result (the ascent is a function of the bin; see mean_shift.cpp), only the time.
+  // The thesis' path memo: an ascent that reaches a state whose mode is known stops there. It never
+  // changes a result (the rest of an ascent is a function of its state; see mean_shift.cpp), only
+  // the time.
   bool pathMemo = true;
   // Modes closer than this (bins) are one mode: separate ascents to one density maximum stop
   // within the convergence tolerance of each other, and a flat window can settle on neighbouring
@@ -90,9 +91,16 @@ struct MeanShiftCluster {
 
 // What the run did, for benchmarks and tuning; not part of the clustering.
 struct MeanShiftStats {
-  int64_t terminalBins = 0;       // distinct bins where discrete ascents stopped (refined continuously)
-  int64_t refineIterations = 0;   // continuous mean shift steps of all refinements together
-  int64_t refineRuns = 0;         // refinements run (without the memo: one per non-empty bin)
+  int64_t windowSums = 0;   // window sums (Eq. 4.13) evaluated at single positions, all ascents together
+  int64_t terminals = 0;    // distinct places where the ascents of non-empty bins ended
+  int64_t refineSteps = 0;  // normal kernel: continuous steps from the lattice terminals to the modes
+};
+
+// A distinct mode that ascents reached, and the cluster it belongs to (after merging).
+struct MeanShiftMode {
+  BinPoint position;
+  int cluster = -1;
+  bool operator==(const MeanShiftMode&) const = default;
 };
 
 struct MeanShiftResult {
@@ -102,9 +110,8 @@ struct MeanShiftResult {
   std::vector<MeanShiftCluster> clusters;
   // Per bin, x fastest: the cluster of each non-empty bin; -1 for empty bins.
   std::vector<int32_t> binCluster;
-  // Per bin, empty ones included: the cluster an ascent started at the bin's centre reaches (-1 if
-  // it reaches no cluster, e.g. an Epanechnikov window with no weight in it).
-  std::vector<int32_t> reachCluster;
+  // Every distinct mode reached, sorted by position (x, then y); several can form one cluster.
+  std::vector<MeanShiftMode> modes;
   MeanShiftStats stats;
 
   // The cluster of bin (x, y), -1 if it is empty or outside the grid.

@@ -11,7 +11,7 @@
 namespace lhvis::cli {
 
 struct AnalysisCliOptions {
-  std::string kernel = "central";
+  std::string kernel = "gaussian";
   double sigma = 1.0;
   int radius = 0;
   std::string integrator = "heun";

@@ -21,7 +21,14 @@ void addInputOptions(CLI::App* cmd, InputOptions& o) {
 
 Volume loadInput(const InputOptions& o, ReadReport* report) {
   ReadOptions ro;
-  if (!o.raw.empty()) ro.raw = parseRawSpec(o.raw);
+  if (!o.raw.empty()) {
+    // The spec is the problem, but the user should also see which input it was meant for.
+    try {
+      ro.raw = parseRawSpec(o.raw);
+    } catch (const InputError& e) {
+      throw InputError(o.path, e.what());
+    }
+  }
   if (!o.spacing.empty()) ro.spacing = Vec3d{o.spacing[0], o.spacing[1], o.spacing[2]};
   ro.dicomSeries = o.series;
   return readVolume(o.path, ro, report);

@@ -7,4 +7,5 @@ void addInfoCommand(CLI::App& app);
 void addPhantomCommand(CLI::App& app);
 void addAnalyzeCommand(CLI::App& app);
 void addTraceCommand(CLI::App& app);
+void addRenderCommand(CLI::App& app);
 }  // namespace lhvis::cli

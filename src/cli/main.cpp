@@ -3,11 +3,22 @@
 #include <cstdio>
 #include <exception>
 #include <new>
+#include <string>
 
 #include <CLI/CLI.hpp>
 
 #include "cli/commands.hpp"
 #include "core/error.hpp"
+
+namespace {
+// The contract is one line on stderr; a message from a library may still carry line breaks.
+std::string oneLine(std::string s) {
+  for (char& c : s)
+    if (c == '\n' || c == '\r') c = ' ';
+  while (!s.empty() && s.back() == ' ') s.pop_back();
+  return s;
+}
+}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"lhvis: classify and render CT/MRI volumes with LH histograms and mean shift clustering"};
@@ -17,6 +28,7 @@ int main(int argc, char** argv) {
   lhvis::cli::addPhantomCommand(app);
   lhvis::cli::addAnalyzeCommand(app);
   lhvis::cli::addTraceCommand(app);
+  lhvis::cli::addRenderCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -26,10 +38,10 @@ int main(int argc, char** argv) {
   } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    std::fprintf(stderr, "lhvis: %s (see lhvis --help)\n", e.what());
+    std::fprintf(stderr, "lhvis: %s (see lhvis --help)\n", oneLine(e.what()).c_str());
     return 2;
   } catch (const lhvis::InputError& e) {
-    std::fprintf(stderr, "lhvis: %s\n", e.what());
+    std::fprintf(stderr, "lhvis: %s\n", oneLine(e.what()).c_str());
     return 2;
   } catch (const lhvis::CancelledError&) {
     std::fprintf(stderr, "lhvis: cancelled\n");
@@ -38,7 +50,7 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "lhvis: out of memory\n");
     return 1;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "lhvis: internal error: %s\n", e.what());
+    std::fprintf(stderr, "lhvis: internal error: %s\n", oneLine(e.what()).c_str());
     return 1;
   }
   return 0;

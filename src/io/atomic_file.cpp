@@ -40,10 +40,19 @@ void AtomicFile::commit() {
   const int err = errno;
   std::fclose(file_);
   file_ = nullptr;
-  if (!ok) throw InputError(target_, std::string("write failed: ") + std::strerror(err));
+  // On failure the temporary goes at once: the caller may keep this object (and report the error)
+  // for a while, and nothing can be written to it any more.
   std::error_code ec;
+  if (!ok) {
+    fs::remove(temp_, ec);
+    throw InputError(target_, std::string("write failed: ") + std::strerror(err));
+  }
   fs::rename(temp_, target_, ec);
-  if (ec) throw InputError(target_, "cannot rename the finished file into place: " + ec.message());
+  if (ec) {
+    const std::string why = ec.message();
+    fs::remove(temp_, ec);
+    throw InputError(target_, "cannot rename the finished file into place: " + why);
+  }
   committed_ = true;
 }
 

@@ -61,8 +61,9 @@ void checkFinite(const fs::path& file, const Volume& v) {
   if (count > 0) {
     const int64_t i = first.load();
     const Dims& dm = v.dims();
-    throw InputError(file, fmt::format("{} voxels are NaN or infinite (the first at x={} y={} z={})", count.load(),
-                                       i % dm.x, (i / dm.x) % dm.y, i / (dm.x * dm.y)));
+    const int64_t n = count.load();
+    throw InputError(file, fmt::format("{} float voxel{} NaN or infinite (the first at x={} y={} z={})", n,
+                                       n == 1 ? " is" : "s are", i % dm.x, (i / dm.x) % dm.y, i / (dm.x * dm.y)));
   }
 }
 
@@ -116,12 +117,16 @@ Volume readRaw(const fs::path& path, const RawSpec& spec, const Vec3d& spacing) 
   std::error_code ec;
   const uint64_t fileSize = fs::file_size(path, ec);
   if (ec) throw InputError(path, "cannot read: " + ec.message());
-  const uint64_t need = static_cast<uint64_t>(spec.dims.count()) * voxelSize(spec.type) + spec.headerBytes;
+  const uint64_t payload = static_cast<uint64_t>(spec.dims.count()) * voxelSize(spec.type);
+  // A skip near 2^64 would wrap the sum around; no file is that large anyway.
+  const uint64_t need = spec.headerBytes > fileSize ? std::numeric_limits<uint64_t>::max() : payload + spec.headerBytes;
   if (fileSize != need) {
     throw InputError(path, fmt::format("{} bytes, but {} {}{} needs {}", fileSize, detail::dimsText(spec.dims),
                                        toString(spec.type),
                                        spec.headerBytes ? fmt::format(" after a {}-byte header", spec.headerBytes) : "",
-                                       need));
+                                       spec.headerBytes > std::numeric_limits<uint64_t>::max() - payload
+                                           ? fmt::format("{} + {}", payload, spec.headerBytes)
+                                           : fmt::format("{}", payload + spec.headerBytes)));
   }
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path, std::string("cannot open: ") + std::strerror(errno));

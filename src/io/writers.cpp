@@ -96,6 +96,17 @@ void writeNrrd(const fs::path& path, const NrrdArray& a, bool gzip) {
     for (const auto& ax : a.axes) h += fmt::format(" {}", (ax.centering.empty() ? std::string("???") : ax.centering));
     h += "\n";
   }
+  if (hasMinMax && !hasSpace) {
+    // ITK takes an axis' spacing only from "spacings" (it uses axis mins for the origin alone), so a
+    // histogram written with mins/maxs only would read back with spacing 1. NRRD allows both when
+    // they agree: the bin width, over size cells (cell centering, teem's default) or size-1 nodes.
+    h += "spacings:";
+    for (const auto& ax : a.axes) {
+      const int64_t steps = ax.centering == "node" ? ax.size - 1 : ax.size;
+      h += " " + (ax.min && ax.max && steps > 0 ? num((*ax.max - *ax.min) / static_cast<double>(steps)) : std::string("nan"));
+    }
+    h += "\n";
+  }
   if (hasMinMax) {
     h += "axis mins:";
     for (const auto& ax : a.axes) h += fmt::format(" {}", (ax.min ? num(*ax.min) : std::string("nan")));

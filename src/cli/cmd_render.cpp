@@ -1,0 +1,217 @@
+// `lhvis render VOLUME --tf FILE -o out.png`: the CPU ray caster as a command.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <optional>
+
+#include "analysis/derivatives.hpp"
+#include "cli/cli_common.hpp"
+#include "cli/commands.hpp"
+#include "render/renderer.hpp"
+#include "tf/tf_json.hpp"
+
+namespace lhvis::cli {
+namespace {
+
+struct RenderCliOptions {
+  InputOptions input;
+  RunOptions run;
+  std::string tf;
+  std::string preset;
+  std::string output;
+  std::string mode = "dvr";
+  std::string size = "512x512";
+  double azimuth = 0, elevation = 0, roll = 0, zoom = 1, fov = 30;
+  bool ortho = false;
+  double step = 0.5;
+  bool noShading = false;
+  std::string gradient = "precomputed";
+  int turntable = 0;
+  std::string background = "black";
+  std::vector<double> light;
+  bool noEarlyTermination = false, noSkipping = false;
+};
+
+// What rendering needs besides the volume: the transfer function and the fields it reads.
+struct TfSetup {
+  TransferFunction tf;
+  std::optional<GradientField> gradient;  // when the TF's source computed one anyway
+  std::optional<LhField> lh;              // the LH values an LH function reads
+};
+
+// The transfer function named by --tf. A file is read as an lhvis-tf document or a ParaView preset.
+// (`--tf auto`, the automatic LH function from the volume's clustering, is one more branch here
+// that returns the function together with the LH values and gradient it computed.)
+TfSetup resolveTransferFunction(const std::string& spec, const std::string& preset, const Volume& /*volume*/) {
+  TfSetup s{loadTransferFunction(spec, preset), std::nullopt, std::nullopt};
+  if (kindOf(s.tf) == TfKind::Lh && !s.lh)
+    throw InputError(spec, "is an LH transfer function; rendering it needs the volume's LH values, which a TF file does not carry");
+  return s;
+}
+
+CompositingMode parseMode(const std::string& m) {
+  if (m == "dvr" || m == "ftb") return CompositingMode::FrontToBack;
+  if (m == "btf") return CompositingMode::BackToFront;
+  if (m == "mip") return CompositingMode::MaximumIntensity;
+  throw InputError("--mode " + m, "unknown mode (dvr: front-to-back, btf: back-to-front, mip: maximum intensity)");
+}
+
+void parseSize(const std::string& s, int& w, int& h) {
+  const auto x = s.find_first_of("xX");
+  try {
+    if (x == std::string::npos) throw std::invalid_argument("no x");
+    std::size_t e1 = 0, e2 = 0;
+    w = std::stoi(s.substr(0, x), &e1);
+    h = std::stoi(s.substr(x + 1), &e2);
+    if (e1 != x || e2 != s.size() - x - 1) throw std::invalid_argument("trailing");
+  } catch (const std::exception&) {
+    throw InputError("--size " + s, "expected WIDTHxHEIGHT, e.g. 512x512");
+  }
+  if (w < 1 || h < 1 || w > 16384 || h > 16384) throw InputError("--size " + s, "each side must lie in [1, 16384]");
+}
+
+// black, white, transparent, #rrggbb, #rrggbbaa, or r,g,b[,a] in [0, 1].
+Color4 parseBackground(const std::string& s) {
+  const std::string flag = "--background " + s;
+  if (s == "black") return {0, 0, 0, 1};
+  if (s == "white") return {1, 1, 1, 1};
+  if (s == "transparent") return {0, 0, 0, 0};
+  if (!s.empty() && s[0] == '#' && (s.size() == 7 || s.size() == 9)) {
+    float c[4] = {0, 0, 0, 1};
+    for (std::size_t i = 1, k = 0; i < s.size(); i += 2, ++k) {
+      const std::string byte = s.substr(i, 2);
+      if (byte.find_first_not_of("0123456789abcdefABCDEF") != std::string::npos)
+        throw InputError(flag, "expected hexadecimal digits after #");
+      c[k] = static_cast<float>(std::stoi(byte, nullptr, 16)) / 255.0f;
+    }
+    return {c[0], c[1], c[2], c[3]};
+  }
+  std::vector<float> v;
+  std::size_t pos = 0;
+  while (pos <= s.size()) {
+    const std::size_t comma = std::min(s.find(',', pos), s.size());
+    try {
+      std::size_t used = 0;
+      const std::string part = s.substr(pos, comma - pos);
+      v.push_back(std::stof(part, &used));
+      if (used != part.size()) throw std::invalid_argument("trailing");
+    } catch (const std::exception&) {
+      throw InputError(flag, "expected black, white, transparent, #rrggbb[aa] or r,g,b[,a] with values in [0, 1]");
+    }
+    pos = comma + 1;
+  }
+  if (v.size() != 3 && v.size() != 4) throw InputError(flag, "expected three or four numbers r,g,b[,a]");
+  for (float f : v)
+    if (!(f >= 0 && f <= 1)) throw InputError(flag, "colour values must lie in [0, 1]");
+  return {v[0], v[1], v[2], v.size() == 4 ? v[3] : 1.0f};
+}
+
+// out.png -> out_007.png
+std::filesystem::path framePath(const std::filesystem::path& out, int frame) {
+  std::filesystem::path p = out;
+  p.replace_filename(fmt::format("{}_{:03d}{}", out.stem().string(), frame, out.extension().string()));
+  return p;
+}
+
+void runRender(const RenderCliOptions& o) {
+  applyRunOptions(o.run);
+  std::string ext = std::filesystem::path(o.output).extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (ext != ".png") throw InputError("-o " + o.output, "the output must be a .png file");
+  if (o.turntable < 0) throw InputError("--turntable", "the number of frames must not be negative");
+
+  RenderOptions ro;
+  parseSize(o.size, ro.width, ro.height);
+  ro.mode = parseMode(o.mode);
+  if (!(o.step > 0) || !std::isfinite(o.step)) throw InputError(fmt::format("--step {}", o.step), "must be positive");
+  ro.step = o.step;
+  ro.shading = !o.noShading;
+  ro.background = parseBackground(o.background);
+  ro.earlyRayTermination = !o.noEarlyTermination;
+  ro.emptySpaceSkipping = !o.noSkipping;
+  if (o.gradient == "on-the-fly") ro.onTheFlyGradient = true;
+  else if (o.gradient != "precomputed")
+    throw InputError("--gradient " + o.gradient, "expected precomputed or on-the-fly");
+  if (!o.light.empty()) {
+    if (o.light.size() != 3) throw InputError("--light", "expected X,Y,Z");
+    ro.lightDirection = {o.light[0], o.light[1], o.light[2]};
+    if (!(length(ro.lightDirection) > 0)) throw InputError("--light", "the direction must not be zero");
+  }
+  OrbitCamera cam;
+  cam.projection = o.ortho ? Projection::Orthographic : Projection::Perspective;
+  cam.azimuthDeg = o.azimuth;
+  cam.elevationDeg = o.elevation;
+  cam.rollDeg = o.roll;
+  if (!(o.zoom > 0)) throw InputError(fmt::format("--zoom {}", o.zoom), "must be positive");
+  cam.zoom = o.zoom;
+  if (!(o.fov > 0 && o.fov < 180)) throw InputError(fmt::format("--fov {}", o.fov), "must lie in (0, 180) degrees");
+  cam.fovDeg = o.fov;
+
+  const auto t0 = std::chrono::steady_clock::now();
+  const Volume volume = loadInput(o.input);
+  TfSetup setup = resolveTransferFunction(o.tf, o.preset, volume);
+  // A precomputed gradient costs one pass over the volume and makes every shaded sample cheaper.
+  const bool needsGradient = ro.shading || kindOf(setup.tf) != TfKind::Intensity1D;
+  if (needsGradient && !ro.onTheFlyGradient && !setup.gradient) setup.gradient = computeGradient(volume, DerivativeOptions{});
+  SceneOptions so;
+  if (const auto* lh = std::get_if<LhTransferFunction>(&setup.tf)) so.lhHistogram = lh->histogram;
+  const RenderScene scene(volume, setup.gradient ? &*setup.gradient : nullptr, setup.lh ? &*setup.lh : nullptr, so);
+  const PreparedTf prepared = prepareTransferFunction(scene, setup.tf, ro);
+
+  const int frames = std::max(1, o.turntable);
+  RenderStats total;
+  double renderSeconds = 0;
+  for (int f = 0; f < frames; ++f) {
+    OrbitCamera c = cam;
+    c.azimuthDeg = cam.azimuthDeg + 360.0 * f / frames;
+    const auto r0 = std::chrono::steady_clock::now();
+    const RenderResult r = render(scene, c, prepared, ro);
+    renderSeconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - r0).count();
+    writePng(o.turntable > 0 ? framePath(o.output, f) : std::filesystem::path(o.output), r.image);
+    total.samples += r.stats.samples;
+    total.raysHit += r.stats.raysHit;
+  }
+  if (!o.run.quiet) {
+    const double all = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::fprintf(stderr, "wrote %s%s: %dx%d, %s, %d frame%s, %.1f ms per frame (%.2f s in all), %.3g samples per frame\n",
+                 o.turntable > 0 ? framePath(o.output, 0).string().c_str() : o.output.c_str(), o.turntable > 1 ? " ..." : "",
+                 ro.width, ro.height, o.mode.c_str(), frames, frames > 1 ? "s" : "", 1000.0 * renderSeconds / frames, all,
+                 static_cast<double>(total.samples) / frames);
+  }
+}
+
+}  // namespace
+
+void addRenderCommand(CLI::App& app) {
+  auto o = std::make_shared<RenderCliOptions>();
+  CLI::App* cmd = app.add_subcommand("render", "Render a volume with a transfer function into a PNG (CPU ray caster)");
+  addInputOptions(cmd, o->input);
+  cmd->add_option("--tf", o->tf, "Transfer function: an lhvis-tf JSON file (1d, 2d, lh) or a ParaView colour-map preset")
+      ->required();
+  cmd->add_option("--preset", o->preset, "With a ParaView preset list: the preset's Name (default: the first)");
+  cmd->add_option("-o,--output", o->output, "Output PNG (with --turntable: NAME_000.png, NAME_001.png, ...)")->required();
+  cmd->add_option("--mode", o->mode, "dvr (front-to-back), btf (back-to-front) or mip (maximum intensity)")->capture_default_str();
+  cmd->add_option("--size", o->size, "Image size WIDTHxHEIGHT")->capture_default_str();
+  cmd->add_option("--azimuth", o->azimuth, "Degrees around the up axis (0: the eye anterior, -y)")->capture_default_str();
+  cmd->add_option("--elevation", o->elevation, "Degrees above the horizon")->capture_default_str();
+  cmd->add_option("--roll", o->roll, "Degrees, counter-clockwise on screen")->capture_default_str();
+  cmd->add_option("--zoom", o->zoom, "Magnification (1: the bounding sphere fills the view)")->capture_default_str();
+  cmd->add_option("--fov", o->fov, "Vertical field of view in degrees (perspective)")->capture_default_str();
+  cmd->add_flag("--ortho", o->ortho, "Orthographic instead of perspective projection");
+  cmd->add_option("--step", o->step, "Sample distance in voxels of the smallest spacing")->capture_default_str();
+  cmd->add_flag("--no-shading", o->noShading, "No Blinn-Phong shading (emission and absorption only)");
+  cmd->add_option("--gradient", o->gradient, "precomputed (central differences, once) or on-the-fly (per sample)")
+      ->capture_default_str();
+  cmd->add_option("--turntable", o->turntable, "Render N frames around the volume (azimuth steps of 360/N)");
+  cmd->add_option("--background", o->background, "black, white, transparent, #rrggbb[aa] or r,g,b[,a]")->capture_default_str();
+  cmd->add_option("--light", o->light, "Direction toward the light in the camera frame X,Y,Z (x right, y up, z to the viewer)")
+      ->expected(3)
+      ->delimiter(',');
+  cmd->add_flag("--no-early-termination", o->noEarlyTermination, "March every ray to its end (for comparisons)");
+  cmd->add_flag("--no-skipping", o->noSkipping, "No empty-space skipping (for comparisons)");
+  addRunOptions(cmd, o->run);
+  cmd->callback([o] { runRender(*o); });
+}
+
+}  // namespace lhvis::cli

@@ -1,0 +1,354 @@
+#include "render/renderer.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+
+#include <fmt/format.h>
+
+#include "core/error.hpp"
+#include "core/parallel.hpp"
+
+namespace lhvis {
+namespace {
+
+constexpr const char* kTfSubject = "transfer function";
+
+Vec3f toF(const Vec3d& v) { return {static_cast<float>(v.x), static_cast<float>(v.y), static_cast<float>(v.z)}; }
+
+// General 3x3 inverse (direction matrices are orthonormal in practice, but nothing relies on it here).
+Mat3d inverse(const Mat3d& a) {
+  const auto& m = a.m;
+  const double det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) +
+                     m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+  if (std::abs(det) < 1e-12) throw InputError("volume", "the direction matrix is singular");
+  Mat3d r;
+  r.m[0][0] = (m[1][1] * m[2][2] - m[1][2] * m[2][1]) / det;
+  r.m[0][1] = (m[0][2] * m[2][1] - m[0][1] * m[2][2]) / det;
+  r.m[0][2] = (m[0][1] * m[1][2] - m[0][2] * m[1][1]) / det;
+  r.m[1][0] = (m[1][2] * m[2][0] - m[1][0] * m[2][2]) / det;
+  r.m[1][1] = (m[0][0] * m[2][2] - m[0][2] * m[2][0]) / det;
+  r.m[1][2] = (m[0][2] * m[1][0] - m[0][0] * m[1][2]) / det;
+  r.m[2][0] = (m[1][0] * m[2][1] - m[1][1] * m[2][0]) / det;
+  r.m[2][1] = (m[0][1] * m[2][0] - m[0][0] * m[2][1]) / det;
+  r.m[2][2] = (m[0][0] * m[1][1] - m[0][1] * m[1][0]) / det;
+  return r;
+}
+
+double minSpacing(const Geometry& g) { return std::min({g.spacing.x, g.spacing.y, g.spacing.z}); }
+
+// Summed-area table of "opacity > 0" over a table's texels, for the empty-brick test.
+class OpacitySat {
+ public:
+  explicit OpacitySat(const LookupTable& t) : w_(t.width), h_(t.height), s_(static_cast<std::size_t>(w_ + 1) * (h_ + 1), 0) {
+    for (int j = 0; j < h_; ++j)
+      for (int i = 0; i < w_; ++i)
+        s_[idx(i + 1, j + 1)] = (t.at(i, j).a > 0 ? 1 : 0) + s_[idx(i, j + 1)] + s_[idx(i + 1, j)] - s_[idx(i, j)];
+  }
+  // True when a texel in [i0, i1] x [j0, j1] (inclusive) has opacity > 0.
+  bool any(int i0, int i1, int j0, int j1) const {
+    return s_[idx(i1 + 1, j1 + 1)] - s_[idx(i0, j1 + 1)] - s_[idx(i1 + 1, j0)] + s_[idx(i0, j0)] > 0;
+  }
+
+ private:
+  std::size_t idx(int i, int j) const { return static_cast<std::size_t>(i + (w_ + 1) * j); }
+  int w_, h_;
+  std::vector<int64_t> s_;
+};
+
+// Chebyshev (chessboard) distance in bricks to the nearest occupied brick, capped at 255: two
+// raster passes with the 26-neighbourhood at unit cost, which is exact for this metric.
+void chessboardDistance(std::vector<uint8_t>& d, int nx, int ny, int nz) {
+  auto at = [&](int x, int y, int z) -> uint8_t& { return d[static_cast<std::size_t>(x + nx * (y + static_cast<int64_t>(ny) * z))]; };
+  auto pass = [&](int sign) {
+    const int x0 = sign > 0 ? 0 : nx - 1, y0 = sign > 0 ? 0 : ny - 1, z0 = sign > 0 ? 0 : nz - 1;
+    for (int z = z0; z >= 0 && z < nz; z += sign)
+      for (int y = y0; y >= 0 && y < ny; y += sign)
+        for (int x = x0; x >= 0 && x < nx; x += sign) {
+          int best = at(x, y, z);
+          if (best == 0) continue;
+          // The 13 neighbours already visited in this raster order.
+          for (int dz = -1; dz <= 0; ++dz)
+            for (int dy = -1; dy <= 1; ++dy)
+              for (int dx = -1; dx <= 1; ++dx) {
+                if (dz == 0 && (dy > 0 || (dy == 0 && dx >= 0))) continue;
+                const int qx = x + sign * dx, qy = y + sign * dy, qz = z + sign * dz;
+                if (qx < 0 || qy < 0 || qz < 0 || qx >= nx || qy >= ny || qz >= nz) continue;
+                best = std::min(best, at(qx, qy, qz) + 1);
+              }
+          at(x, y, z) = static_cast<uint8_t>(std::min(best, 255));
+        }
+  };
+  pass(+1);
+  pass(-1);
+}
+
+void validateOptions(const RenderOptions& o) {
+  auto bad = [](const std::string& what) { throw InputError("render options", what); };
+  if (o.width < 1 || o.height < 1 || o.width > 16384 || o.height > 16384)
+    bad(fmt::format("image size {}x{} must lie in [1, 16384] per side", o.width, o.height));
+  if (!(o.step > 0) || !std::isfinite(o.step)) bad(fmt::format("step must be positive, got {}", o.step));
+  if (o.step * 1e5 < 1) bad(fmt::format("step {} is too small (at least 1e-5 voxels)", o.step));
+  if (!(o.referenceStep > 0) || !std::isfinite(o.referenceStep))
+    bad(fmt::format("reference step must be positive, got {}", o.referenceStep));
+  if (!(o.terminationOpacity > 0 && o.terminationOpacity <= 1))
+    bad(fmt::format("termination opacity must lie in (0, 1], got {}", o.terminationOpacity));
+  if (o.tileSize < 1 || o.tileSize > 1024) bad(fmt::format("tile size must lie in [1, 1024], got {}", o.tileSize));
+  if (o.lutSize1D < 1 || o.lutSize1D > 65536 || o.lutSize2D < 1 || o.lutSize2D > 4096)
+    bad("table sizes must lie in [1, 65536] (1D) and [1, 4096] (2D)");
+  for (float v : {o.background.r, o.background.g, o.background.b, o.background.a})
+    if (!(v >= 0 && v <= 1)) bad("background colour and opacity must lie in [0, 1]");
+  const Material& m = o.material;
+  if (!(m.ambient >= 0 && m.diffuse >= 0 && m.specular >= 0 && m.shininess >= 0))
+    bad("material coefficients must not be negative");
+  if (!(length(o.lightDirection) > 0)) bad("the light direction must not be zero");
+}
+
+Mat3f toMat3f(const Mat3d& m) {
+  Mat3f r;
+  for (int i = 0; i < 3; ++i) r.row[i] = {static_cast<float>(m.m[i][0]), static_cast<float>(m.m[i][1]), static_cast<float>(m.m[i][2])};
+  return r;
+}
+
+template <class T>
+struct Frame {
+  KernelVolume<T> volume;
+  KernelBricks bricks;
+  MarchSettings march;
+  RaySetup rays;
+  Color4 backgroundPremultiplied;
+  int width, height, tile, tilesX;
+};
+
+inline uint8_t toByte(float v) { return static_cast<uint8_t>(v * 255.0f + 0.5f); }  // v in [0, 1]
+
+// One tile of pixels. flatten: everything the kernel calls is inlined into this loop, so that the
+// small helpers shared with the GLSL version cost nothing.
+template <TfKind Kind, class T>
+[[gnu::flatten]] void renderTile(const Frame<T>& f, int64_t tileIndex, RenderStats& ts, RenderResult& out) {
+  const int x0 = static_cast<int>(tileIndex % f.tilesX) * f.tile, y0 = static_cast<int>(tileIndex / f.tilesX) * f.tile;
+  const int x1 = std::min(f.width, x0 + f.tile), y1 = std::min(f.height, y0 + f.tile);
+  const Color4 bg = f.backgroundPremultiplied;
+  for (int py = y0; py < y1; ++py)
+    for (int px = x0; px < x1; ++px) {
+      ++ts.rays;
+      KernelRay ray;
+      RayColor c;
+      if (setupRay(f.rays, px, py, ray)) {
+        ++ts.raysHit;
+        RayStats rs;
+        c = marchRay<Kind>(f.volume, f.bricks, f.march, ray, rs);
+        ts.samples += rs.samples;
+        ts.samplesSkipped += rs.skipped;
+        ts.leaps += rs.leaps;
+        ts.raysTerminated += rs.terminated;
+      }
+      // Over the background; stored with straight alpha.
+      const float rem = 1.0f - c.a;
+      const float r = c.r + rem * bg.r, g = c.g + rem * bg.g, b = c.b + rem * bg.b, al = c.a + rem * bg.a;
+      const float inv = al > 0 ? 1.0f / al : 0.0f;
+      const Color4 px4{std::clamp(r * inv, 0.0f, 1.0f), std::clamp(g * inv, 0.0f, 1.0f), std::clamp(b * inv, 0.0f, 1.0f),
+                       std::clamp(al, 0.0f, 1.0f)};
+      out.pixels[static_cast<std::size_t>(py) * f.width + px] = px4;
+      uint8_t* p8 = out.image.at(px, py);
+      p8[0] = toByte(px4.r), p8[1] = toByte(px4.g), p8[2] = toByte(px4.b), p8[3] = toByte(px4.a);
+    }
+}
+
+template <TfKind Kind, class T>
+void renderTiles(const RenderScene& scene, const CameraFrame& cam, const PreparedTf& tf, const RenderOptions& o,
+                 RenderResult& out) {
+  const Geometry& geo = scene.geometry();
+  const Dims n = geo.dims;
+  Frame<T> f;
+  KernelVolume<T>& vol = f.volume;
+  vol.values = scene.volume().template data<T>();
+  vol.gradient = o.onTheFlyGradient ? nullptr : scene.gradientTexels();
+  vol.lh = Kind == TfKind::Lh ? scene.lhTexels() : nullptr;
+  vol.dims = {static_cast<int>(n.x), static_cast<int>(n.y), static_cast<int>(n.z), n.x, n.x * n.y};
+  vol.halfInvSpacing = toF(Vec3d{0.5 / geo.spacing.x, 0.5 / geo.spacing.y, 0.5 / geo.spacing.z});
+
+  const BrickGrid& bg = scene.bricks();
+  KernelBricks& bricks = f.bricks;
+  bricks.distance = tf.brickDistance.data();
+  bricks.valueMax = bg.valueMax.data();
+  bricks.nx = bg.nx, bricks.ny = bg.ny, bricks.nz = bg.nz, bricks.shift = bg.shift;
+  bricks.occupiedLo = tf.occupiedLo;
+  bricks.occupiedHi = tf.occupiedHi;
+
+  const double spacing = minSpacing(geo);
+  MarchSettings& s = f.march;
+  s.mode = o.mode;
+  s.step = static_cast<float>(o.step * spacing);
+  s.stepRatio = static_cast<float>(o.step / o.referenceStep);
+  s.shading = o.shading;
+  s.earlyTermination = o.earlyRayTermination;
+  s.emptySpaceSkipping = o.emptySpaceSkipping;
+  s.terminationOpacity = static_cast<float>(o.terminationOpacity);
+  // Gradients below 0.1% of the value range per voxel are noise, not a surface orientation.
+  const double minG = 1e-3 * scene.range().width() / spacing;
+  s.minGradient2 = static_cast<float>(minG * minG);
+  s.gradientWeightInv = tf.gradientWeightInv;
+  s.material = o.material;
+  if (Kind == TfKind::Intensity1D) s.lut1D = tf.table.view1D();
+  else s.lut2D = tf.table.view2D();
+
+  // World -> index space: ijk = S^-1 D^-1 (x - origin). The shading frame is the grid's (the
+  // gradient's), reached by D^-1 (= D^T for the orthonormal direction matrices of real data).
+  const Mat3d dInv = inverse(geo.direction);
+  Mat3d a = dInv;
+  for (int c = 0; c < 3; ++c) {
+    a.m[0][c] /= geo.spacing.x;
+    a.m[1][c] /= geo.spacing.y;
+    a.m[2][c] /= geo.spacing.z;
+  }
+  RaySetup& rs = f.rays;
+  rs.camera = cam;
+  rs.worldToIndex = toMat3f(a);
+  rs.worldOrigin = toF(geo.origin);
+  rs.worldToGrid = toMat3f(dInv);
+  const Vec3d camRight{cam.right.x, cam.right.y, cam.right.z}, camUp{cam.up.x, cam.up.y, cam.up.z},
+      camBack{-cam.forward.x, -cam.forward.y, -cam.forward.z};
+  const Vec3d lv = normalize(o.lightDirection);
+  rs.toLight = toF(normalize(dInv * normalize(camRight * lv.x + camUp * lv.y + camBack * lv.z)));
+  rs.boxHi = {static_cast<float>(n.x - 1), static_cast<float>(n.y - 1), static_cast<float>(n.z - 1)};
+
+  const float bgA = o.background.a;
+  f.backgroundPremultiplied = {o.background.r * bgA, o.background.g * bgA, o.background.b * bgA, bgA};
+  f.width = o.width;
+  f.height = o.height;
+  f.tile = o.tileSize;
+  f.tilesX = (o.width + f.tile - 1) / f.tile;
+  const int tilesY = (o.height + f.tile - 1) / f.tile;
+  std::vector<RenderStats> perTile(static_cast<std::size_t>(f.tilesX) * tilesY);
+  parallelFor(0, static_cast<int64_t>(f.tilesX) * tilesY, 1, [&](int64_t t0, int64_t t1) {
+    for (int64_t t = t0; t < t1; ++t) renderTile<Kind, T>(f, t, perTile[static_cast<std::size_t>(t)], out);
+  });
+  for (const RenderStats& ts : perTile) {
+    out.stats.rays += ts.rays;
+    out.stats.raysHit += ts.raysHit;
+    out.stats.samples += ts.samples;
+    out.stats.samplesSkipped += ts.samplesSkipped;
+    out.stats.leaps += ts.leaps;
+    out.stats.raysTerminated += ts.raysTerminated;
+  }
+}
+
+}  // namespace
+
+PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunction& tf, const RenderOptions& options) {
+  validateOptions(options);
+  PreparedTf p;
+  p.kind = kindOf(tf);
+  const BrickGrid& b = scene.bricks();
+  const bool fieldGradient = scene.gradient() && !options.onTheFlyGradient;
+  switch (p.kind) {
+    case TfKind::Intensity1D: {
+      const auto& t = std::get<TransferFunction1D>(tf);
+      validateTf1D(t, kTfSubject);
+      p.table = rasterize1D(t, scene.range(), options.lutSize1D);
+      break;
+    }
+    case TfKind::IntensityGradient2D: {
+      const auto& t = std::get<TransferFunction2D>(tf);
+      validateTf2D(t, kTfSubject);
+      double gmax = scene.gradientMagnitudeMax();
+      if (!(gmax > 0)) gmax = 1;  // a constant volume: any positive axis will do
+      p.table = rasterize2D(t, scene.range(), gmax, options.lutSize2D, options.lutSize2D);
+      p.usesFieldGradient = fieldGradient;
+      break;
+    }
+    case TfKind::Lh: {
+      const auto& t = std::get<LhTransferFunction>(tf);
+      validateTfLh(t, kTfSubject);
+      if (!scene.lh())
+        throw InputError(kTfSubject, "an LH transfer function needs the volume's LH values (lhvis analyze computes them)");
+      if (t.histogram != scene.lhHistogram())
+        throw InputError(kTfSubject, fmt::format("the function is for {} LH values, the scene holds {} ones",
+                                                 t.histogram == LhHistogramKind::Mirrored ? "mirrored" : "standard",
+                                                 scene.lhHistogram() == LhHistogramKind::Mirrored ? "mirrored" : "standard"));
+      p.table = rasterizeLh(t);
+      if (t.gradientWeighting.enabled) {
+        p.gradientReference = t.gradientWeighting.reference > 0 ? t.gradientWeighting.reference
+                                                                : scene.gradientMagnitudePercentile(t.gradientWeighting.percentile);
+        p.gradientWeightInv = p.gradientReference > 0 ? static_cast<float>(1.0 / p.gradientReference) : 0.0f;
+      }
+      break;
+    }
+  }
+
+  // Which bricks may contribute: any texel their value ranges can reach has opacity > 0.
+  const OpacitySat sat(p.table);
+  const LookupTable& t = p.table;
+  const int64_t count = b.count();
+  p.brickDistance.assign(static_cast<std::size_t>(count), 0);
+  int lo[3] = {b.nx, b.ny, b.nz}, hi[3] = {-1, -1, -1};
+  for (int bz = 0; bz < b.nz; ++bz)
+    for (int by = 0; by < b.ny; ++by)
+      for (int bx = 0; bx < b.nx; ++bx) {
+        const std::size_t i = static_cast<std::size_t>(bx + int64_t{b.nx} * (by + int64_t{b.ny} * bz));
+        LutIndexRange rx{0, t.width - 1}, ry{0, t.height - 1};
+        switch (p.kind) {
+          case TfKind::Intensity1D: rx = lutIndexRange(b.valueMin[i], b.valueMax[i], t.xLo, t.xHi, t.width); break;
+          case TfKind::IntensityGradient2D:
+            rx = lutIndexRange(b.valueMin[i], b.valueMax[i], t.xLo, t.xHi, t.width);
+            if (fieldGradient) ry = lutIndexRange(b.gradientMin[i], b.gradientMax[i], t.yLo, t.yHi, t.height);
+            break;
+          case TfKind::Lh:
+            rx = lutIndexRange(b.lowMin[i], b.lowMax[i], t.xLo, t.xHi, t.width);
+            ry = lutIndexRange(b.highMin[i], b.highMax[i], t.yLo, t.yHi, t.height);
+            break;
+        }
+        const bool occupied = sat.any(rx.first, rx.last, ry.first, ry.last);
+        p.brickDistance[i] = occupied ? 0 : 255;
+        if (occupied) {
+          lo[0] = std::min(lo[0], bx), lo[1] = std::min(lo[1], by), lo[2] = std::min(lo[2], bz);
+          hi[0] = std::max(hi[0], bx), hi[1] = std::max(hi[1], by), hi[2] = std::max(hi[2], bz);
+        } else {
+          ++p.bricksEmpty;
+        }
+      }
+  if (p.bricksEmpty < count) chessboardDistance(p.brickDistance, b.nx, b.ny, b.nz);
+  const Dims n = scene.volume().dims();
+  if (hi[0] < 0) {
+    p.occupiedLo = {1, 1, 1};
+    p.occupiedHi = {0, 0, 0};  // lo > hi: nothing may contribute
+  } else {
+    const float bs = static_cast<float>(b.size);
+    p.occupiedLo = {lo[0] * bs, lo[1] * bs, lo[2] * bs};
+    p.occupiedHi = {std::min((hi[0] + 1) * bs, static_cast<float>(n.x - 1)), std::min((hi[1] + 1) * bs, static_cast<float>(n.y - 1)),
+                    std::min((hi[2] + 1) * bs, static_cast<float>(n.z - 1))};
+  }
+  return p;
+}
+
+RenderResult render(const RenderScene& scene, const OrbitCamera& camera, const PreparedTf& tf, const RenderOptions& o) {
+  validateOptions(o);
+  LHVIS_ASSERT(static_cast<int64_t>(tf.brickDistance.size()) == scene.bricks().count(), "prepared for {} bricks, scene has {}",
+               tf.brickDistance.size(), scene.bricks().count());
+  if (tf.kind == TfKind::IntensityGradient2D && tf.usesFieldGradient && (o.onTheFlyGradient || !scene.gradient()))
+    throw InputError(kTfSubject, "prepared for the precomputed gradient field, but this frame differentiates on the fly");
+  if (tf.kind == TfKind::Lh && !scene.lh()) throw InputError(kTfSubject, "an LH transfer function needs the volume's LH values");
+  const CameraFrame cam = resolveCamera(camera, scene.geometry(), o.width, o.height);
+  RenderResult out;
+  out.image = Image8(o.width, o.height, 4);
+  out.pixels.assign(static_cast<std::size_t>(o.width) * o.height, Color4{});
+  dispatchVoxelType(scene.volume().type(), [&](auto t) {
+    using T = decltype(t);
+    switch (tf.kind) {
+      case TfKind::Intensity1D: renderTiles<TfKind::Intensity1D, T>(scene, cam, tf, o, out); break;
+      case TfKind::IntensityGradient2D: renderTiles<TfKind::IntensityGradient2D, T>(scene, cam, tf, o, out); break;
+      case TfKind::Lh: renderTiles<TfKind::Lh, T>(scene, cam, tf, o, out); break;
+    }
+  });
+  out.stats.bricks = scene.bricks().count();
+  out.stats.bricksEmpty = tf.bricksEmpty;
+  return out;
+}
+
+RenderResult render(const RenderScene& scene, const OrbitCamera& camera, const TransferFunction& tf, const RenderOptions& o) {
+  return render(scene, camera, prepareTransferFunction(scene, tf, o), o);
+}
+
+}  // namespace lhvis

@@ -1,0 +1,86 @@
+#pragma once
+// The CPU ray caster: renders a RenderScene through an OrbitCamera with a transfer function into
+// an 8-bit RGBA image, in parallel image tiles. The per-ray work is ray_kernel.hpp's, shared with
+// the OpenGL ray caster; this file sets up the rays, the tables and the empty-space map.
+#include <cstdint>
+#include <filesystem>
+#include <vector>
+
+#include "io/png.hpp"
+#include "render/camera.hpp"
+#include "render/ray_kernel.hpp"
+#include "render/scene.hpp"
+#include "tf/transfer_function.hpp"
+
+namespace lhvis {
+
+struct RenderOptions {
+  int width = 512, height = 512;
+  CompositingMode mode = CompositingMode::FrontToBack;
+  double step = 0.5;           // sample distance in voxels of the smallest spacing
+  double referenceStep = 1.0;  // the step (same unit) the transfer function's opacities are given for
+  bool shading = true;
+  Material material;
+  // Toward the light, in the camera frame (x right, y up, z toward the viewer); a headlight from
+  // the upper left by default, so that shapes read the way they do under a lamp.
+  Vec3d lightDirection{-0.4, 0.5, 1.0};
+  bool onTheFlyGradient = false;  // ignore the scene's gradient field and differentiate per sample
+  bool earlyRayTermination = true;
+  // Front-to-back stops once the opacity reaches this. 1 - 0.5/255 keeps every pixel within one
+  // 8-bit level of the full march (what is left can change a channel by at most 1 - this).
+  double terminationOpacity = 0.998;
+  bool emptySpaceSkipping = true;
+  Color4 background{0, 0, 0, 1};  // straight colour and opacity behind the volume
+  int tileSize = 16;              // pixels per tile side (the unit of parallel work)
+  int lutSize1D = 1024;           // texels of the 1D table
+  int lutSize2D = 256;            // texels per side of the intensity x gradient-magnitude table
+};
+
+// Work counters of a frame, summed over its rays (deterministic: integers).
+struct RenderStats {
+  int64_t rays = 0;           // pixels
+  int64_t raysHit = 0;        // rays that meet the volume box
+  int64_t samples = 0;        // samples classified through the transfer function
+  int64_t samplesSkipped = 0; // lattice samples passed over by empty-space skipping
+  int64_t leaps = 0;          // empty-space leaps (each over one or more empty bricks)
+  int64_t raysTerminated = 0; // rays stopped by early ray termination
+  int64_t bricks = 0;         // bricks in the grid
+  int64_t bricksEmpty = 0;    // bricks the transfer function gives zero opacity throughout
+};
+
+// The transfer function as the kernels need it for one scene: its table, the gradient weight and
+// the empty-space distance map. Build once and reuse for many frames (a turntable).
+struct PreparedTf {
+  TfKind kind = TfKind::Intensity1D;
+  LookupTable table;
+  float gradientWeightInv = 0;       // LH: 1 / reference |g|, 0: no weighting
+  double gradientReference = 0;      // LH: the reference |g| used (for reports)
+  std::vector<uint8_t> brickDistance;  // per brick: Chebyshev distance to a brick that may contribute (0: may)
+  Vec3f occupiedLo, occupiedHi;      // index-space box of the bricks that may contribute
+  int64_t bricksEmpty = 0;
+  bool usesFieldGradient = false;    // the distance map relied on the precomputed |g| ranges
+};
+
+// Rasterizes tf for the scene (1D over the volume's range; 2D over the range x [0, max |g|]; LH on
+// its grid) and finds the bricks it gives zero opacity. Throws InputError("transfer function", ...)
+// for an LH function without LH values in the scene, or for a histogram kind (standard/mirrored)
+// other than the scene's; validation errors of tf as InputError("transfer function", ...).
+PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunction& tf, const RenderOptions& options);
+
+struct RenderResult {
+  Image8 image;                // RGBA, 8 bits, straight alpha, rows top to bottom
+  std::vector<Color4> pixels;  // the same in float, before rounding (straight alpha)
+  RenderStats stats;
+};
+
+// Renders one frame. Results are identical for any thread count. Throws InputError("render
+// options", ...) for a non-positive size, step or reference step, a termination opacity outside
+// (0, 1], a tile size outside [1, 1024] or a background outside [0, 1]; InputError("camera", ...)
+// from resolveCamera; InputError("transfer function", ...) when tf does not fit the scene (for the
+// overload that prepares it, see prepareTransferFunction). A PreparedTf must come from this scene
+// and options (the same shading/gradient choice).
+RenderResult render(const RenderScene& scene, const OrbitCamera& camera, const PreparedTf& tf, const RenderOptions& options);
+RenderResult render(const RenderScene& scene, const OrbitCamera& camera, const TransferFunction& tf,
+                    const RenderOptions& options);
+
+}  // namespace lhvis

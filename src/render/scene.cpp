@@ -1,0 +1,216 @@
+#include "render/scene.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <limits>
+
+#include <fmt/format.h>
+
+#include "core/error.hpp"
+#include "core/parallel.hpp"
+
+namespace lhvis {
+
+// The kernels read the fields as flat float arrays (4 and 2 floats per voxel, like RGBA32F and
+// RG32F textures); these structs must have exactly that layout.
+static_assert(sizeof(GradientSample) == 4 * sizeof(float) && offsetof(GradientSample, gx) == 0 &&
+              offsetof(GradientSample, magnitude) == 3 * sizeof(float));
+static_assert(sizeof(LhSample) == 2 * sizeof(float) && offsetof(LhSample, low) == 0 && offsetof(LhSample, high) == sizeof(float));
+
+namespace {
+
+constexpr int kGradientBins = 4096;
+
+template <class T>
+void valueRanges(const Volume& v, BrickGrid& b) {
+  const T* d = v.data<T>();
+  const Dims n = v.dims();
+  parallelFor(0, b.nz, 1, [&](int64_t z0, int64_t z1) {
+    for (int64_t bz = z0; bz < z1; ++bz)
+      for (int64_t by = 0; by < b.ny; ++by)
+        for (int64_t bx = 0; bx < b.nx; ++bx) {
+          const int64_t x0 = bx * b.size, y0 = by * b.size, zz0 = bz * b.size;
+          const int64_t x1 = std::min(x0 + b.size, n.x - 1), y1 = std::min(y0 + b.size, n.y - 1),
+                        zz1 = std::min(zz0 + b.size, n.z - 1);
+          float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+          for (int64_t z = zz0; z <= zz1; ++z)
+            for (int64_t y = y0; y <= y1; ++y) {
+              const T* row = d + n.index(0, y, z);
+              for (int64_t x = x0; x <= x1; ++x) {
+                const float f = static_cast<float>(row[x]);
+                lo = std::min(lo, f);
+                hi = std::max(hi, f);
+              }
+            }
+          const std::size_t i = static_cast<std::size_t>(bx + b.nx * (by + b.ny * bz));
+          b.valueMin[i] = lo;
+          b.valueMax[i] = hi;
+        }
+  });
+}
+
+// Per-brick min and max of `channels` floats per voxel (channel c of each texel).
+void fieldRanges(const float* texels, int channels, const Dims& n, BrickGrid& b, int channel, std::vector<float>& mins,
+                 std::vector<float>& maxs) {
+  mins.assign(static_cast<std::size_t>(b.count()), 0.0f);
+  maxs.assign(static_cast<std::size_t>(b.count()), 0.0f);
+  parallelFor(0, b.nz, 1, [&](int64_t z0, int64_t z1) {
+    for (int64_t bz = z0; bz < z1; ++bz)
+      for (int64_t by = 0; by < b.ny; ++by)
+        for (int64_t bx = 0; bx < b.nx; ++bx) {
+          const int64_t x0 = bx * b.size, y0 = by * b.size, zz0 = bz * b.size;
+          const int64_t x1 = std::min(x0 + b.size, n.x - 1), y1 = std::min(y0 + b.size, n.y - 1),
+                        zz1 = std::min(zz0 + b.size, n.z - 1);
+          float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+          for (int64_t z = zz0; z <= zz1; ++z)
+            for (int64_t y = y0; y <= y1; ++y)
+              for (int64_t x = x0; x <= x1; ++x) {
+                const float f = texels[n.index(x, y, z) * channels + channel];
+                lo = std::min(lo, f);
+                hi = std::max(hi, f);
+              }
+          const std::size_t i = static_cast<std::size_t>(bx + b.nx * (by + b.ny * bz));
+          mins[i] = lo;
+          maxs[i] = hi;
+        }
+  });
+}
+
+// |g| of the central differences at voxel (x, y, z), per mm, neighbours clamped at the border
+// (what the kernel's on-the-fly gradient gives at a voxel centre).
+template <class T>
+float centralMagnitude(const T* d, const Dims& n, const Vec3d& halfInv, int64_t x, int64_t y, int64_t z) {
+  auto at = [&](int64_t i, int64_t j, int64_t k) {
+    i = std::clamp<int64_t>(i, 0, n.x - 1), j = std::clamp<int64_t>(j, 0, n.y - 1), k = std::clamp<int64_t>(k, 0, n.z - 1);
+    return static_cast<double>(d[n.index(i, j, k)]);
+  };
+  const double gx = (at(x + 1, y, z) - at(x - 1, y, z)) * halfInv.x;
+  const double gy = (at(x, y + 1, z) - at(x, y - 1, z)) * halfInv.y;
+  const double gz = (at(x, y, z + 1) - at(x, y, z - 1)) * halfInv.z;
+  return static_cast<float>(std::sqrt(gx * gx + gy * gy + gz * gz));
+}
+
+}  // namespace
+
+RenderScene::RenderScene(const Volume& volume, const GradientField* gradient, const LhField* lh, const SceneOptions& options)
+    : volume_(&volume), gradient_(gradient), lh_(lh), options_(options) {
+  const Dims n = volume.dims();
+  if (volume.empty()) throw InputError("volume", "is empty");
+  if (n.x < 2 || n.y < 2 || n.z < 2)
+    throw InputError("volume", fmt::format("{}x{}x{} voxels: rendering needs at least 2 along every axis", n.x, n.y, n.z));
+  if (n.x > (1 << 30) || n.y > (1 << 30) || n.z > (1 << 30))
+    throw InputError("volume", fmt::format("{}x{}x{} voxels: a side is too long to render", n.x, n.y, n.z));
+  const int bs = options.brickSize;
+  if (bs < 2 || bs > 64 || (bs & (bs - 1)) != 0)
+    throw InputError("brick size", fmt::format("must be a power of two in [2, 64], got {}", bs));
+  if (gradient && (!(gradient->dims == n) || gradient->samples.size() != static_cast<std::size_t>(n.count())))
+    throw InputError("gradient", fmt::format("the gradient field is {}x{}x{}, the volume {}x{}x{}", gradient->dims.x,
+                                             gradient->dims.y, gradient->dims.z, n.x, n.y, n.z));
+  if (lh && (!(lh->dims == n) || lh->values.size() != static_cast<std::size_t>(n.count())))
+    throw InputError("LH values", fmt::format("the LH field is {}x{}x{}, the volume {}x{}x{}", lh->dims.x, lh->dims.y,
+                                              lh->dims.z, n.x, n.y, n.z));
+  range_ = volume.range();
+
+  bricks_.size = bs;
+  bricks_.shift = 0;
+  while ((1 << bricks_.shift) < bs) ++bricks_.shift;
+  // Cells run from 0 to n - 2 on each axis.
+  bricks_.nx = static_cast<int>(((n.x - 2) >> bricks_.shift) + 1);
+  bricks_.ny = static_cast<int>(((n.y - 2) >> bricks_.shift) + 1);
+  bricks_.nz = static_cast<int>(((n.z - 2) >> bricks_.shift) + 1);
+  bricks_.valueMin.resize(static_cast<std::size_t>(bricks_.count()));
+  bricks_.valueMax.resize(static_cast<std::size_t>(bricks_.count()));
+  dispatchVoxelType(volume.type(), [&](auto t) { valueRanges<decltype(t)>(volume, bricks_); });
+  if (gradient)
+    fieldRanges(gradientTexels(), 4, n, bricks_, 3, bricks_.gradientMin, bricks_.gradientMax);
+  if (lh) {
+    if (options.lhHistogram == LhHistogramKind::Mirrored) {
+      if (lh->secondDerivative.size() != lh->values.size())
+        throw InputError("LH values", "mirrored LH values need the second directional derivative of every voxel");
+      // Mirrored LH (thesis 4.4.2): swap L and H where f'' > 0, the low side of a boundary.
+      mirroredLh_ = lh->values;
+      for (std::size_t i = 0; i < mirroredLh_.size(); ++i)
+        if (lh->secondDerivative[i] > 0) std::swap(mirroredLh_[i].low, mirroredLh_[i].high);
+    }
+    fieldRanges(lhTexels(), 2, n, bricks_, 0, bricks_.lowMin, bricks_.lowMax);
+    fieldRanges(lhTexels(), 2, n, bricks_, 1, bricks_.highMin, bricks_.highMax);
+  }
+}
+
+const float* RenderScene::lhTexels() const {
+  if (!lh_) return nullptr;
+  const std::vector<LhSample>& v = options_.lhHistogram == LhHistogramKind::Mirrored ? mirroredLh_ : lh_->values;
+  return reinterpret_cast<const float*>(v.data());
+}
+
+const float* RenderScene::gradientTexels() const {
+  return gradient_ ? reinterpret_cast<const float*>(gradient_->samples.data()) : nullptr;
+}
+
+void RenderScene::computeGradientStats() const {
+  std::call_once(statsOnce_, [&] {
+    const Dims n = volume_->dims();
+    const int64_t count = n.count();
+    const Geometry& g = volume_->geometry();
+    const Vec3d halfInv{0.5 / g.spacing.x, 0.5 / g.spacing.y, 0.5 / g.spacing.z};
+    // |g| of voxel i, from the field or by central differences.
+    auto magnitudes = [&](int64_t b, int64_t e, auto&& sink) {
+      if (gradient_) {
+        for (int64_t i = b; i < e; ++i) sink(gradient_->samples[static_cast<std::size_t>(i)].magnitude);
+        return;
+      }
+      dispatchVoxelType(volume_->type(), [&](auto t) {
+        using T = decltype(t);
+        const T* d = volume_->data<T>();
+        for (int64_t i = b; i < e; ++i) {
+          const int64_t x = i % n.x, y = (i / n.x) % n.y, z = i / (n.x * n.y);
+          sink(centralMagnitude(d, n, halfInv, x, y, z));
+        }
+      });
+    };
+    constexpr int64_t kGrain = 1 << 18;
+    const int64_t chunks = chunkCount(0, count, kGrain);
+    std::vector<float> partialMax(static_cast<std::size_t>(chunks), 0.0f);
+    parallelForChunks(0, count, kGrain, [&](int64_t c, int64_t b, int64_t e) {
+      float m = 0;
+      magnitudes(b, e, [&](float v) { m = std::max(m, v); });
+      partialMax[static_cast<std::size_t>(c)] = m;
+    });
+    float mx = 0;
+    for (float m : partialMax) mx = std::max(mx, m);
+    gradientMax_ = mx;
+    // Integer bin counts: the same for any split of the work.
+    std::vector<std::vector<uint64_t>> partial(static_cast<std::size_t>(chunks));
+    parallelForChunks(0, count, kGrain, [&](int64_t c, int64_t b, int64_t e) {
+      std::vector<uint64_t> h(kGradientBins, 0);
+      const float scale = mx > 0 ? kGradientBins / mx : 0.0f;
+      magnitudes(b, e, [&](float v) { ++h[static_cast<std::size_t>(std::min(kGradientBins - 1, static_cast<int>(v * scale)))]; });
+      partial[static_cast<std::size_t>(c)] = std::move(h);
+    });
+    gradientHistogram_.assign(kGradientBins, 0);
+    for (const auto& h : partial)
+      for (int i = 0; i < kGradientBins; ++i) gradientHistogram_[static_cast<std::size_t>(i)] += h[static_cast<std::size_t>(i)];
+  });
+}
+
+double RenderScene::gradientMagnitudeMax() const {
+  computeGradientStats();
+  return gradientMax_;
+}
+
+double RenderScene::gradientMagnitudePercentile(double p) const {
+  LHVIS_ASSERT(p > 0 && p <= 100, "percentile {}", p);
+  computeGradientStats();
+  uint64_t total = 0;
+  for (uint64_t c : gradientHistogram_) total += c;
+  const double target = p / 100.0 * static_cast<double>(total);
+  uint64_t cumulative = 0;
+  for (int i = 0; i < kGradientBins; ++i) {
+    cumulative += gradientHistogram_[static_cast<std::size_t>(i)];
+    if (static_cast<double>(cumulative) >= target) return gradientMax_ * (i + 1) / kGradientBins;
+  }
+  return gradientMax_;
+}
+
+}  // namespace lhvis

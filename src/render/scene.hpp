@@ -1,0 +1,84 @@
+#pragma once
+// What the ray casters render: the volume plus its optional precomputed fields, and what is worth
+// computing once per volume rather than per frame (the min-max brick grid, gradient statistics,
+// the mirrored LH copy). The transfer-function-dependent parts live in PreparedTf (renderer.hpp).
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <vector>
+
+#include "analysis/derivatives.hpp"
+#include "analysis/lh.hpp"
+#include "core/volume.hpp"
+#include "tf/transfer_function.hpp"
+
+namespace lhvis {
+
+struct SceneOptions {
+  int brickSize = 8;  // cells per brick side: a power of two in [2, 64]
+  LhHistogramKind lhHistogram = LhHistogramKind::Standard;  // which LH values the LH TF reads
+};
+
+// Per-brick ranges of everything a transfer function can be indexed by. Brick (bx, by, bz) covers
+// the cells with lower corner in [b B, (b + 1) B - 1] per axis, hence the voxels [b B, b B + B]:
+// every trilinear sample inside it lies within these voxels' [min, max].
+struct BrickGrid {
+  int nx = 0, ny = 0, nz = 0;
+  int size = 8, shift = 3;
+  std::vector<float> valueMin, valueMax;
+  std::vector<float> gradientMin, gradientMax;  // |g| of the precomputed field (empty without one)
+  std::vector<float> lowMin, lowMax, highMin, highMax;  // F_L, F_H (empty without an LH field)
+  int64_t count() const { return int64_t{nx} * ny * nz; }
+};
+
+class RenderScene {
+ public:
+  // Borrows the volume and the optional fields: they must outlive the scene and stay unchanged.
+  // gradient: a GradientField of the volume (per mm, e.g. computeGradient), used for shading and
+  // the 2D TF instead of on-the-fly differences. lh: the LH values, needed by the LH TF.
+  // Throws InputError("volume", ...) for a volume with a side shorter than 2 voxels or an empty one,
+  // InputError("gradient", ...) / InputError("LH values", ...) for fields of other dimensions, and
+  // for mirrored LH without the field's second derivative; InputError("brick size", ...) for a bad
+  // brick size.
+  explicit RenderScene(const Volume& volume, const GradientField* gradient = nullptr, const LhField* lh = nullptr,
+                       const SceneOptions& options = {});
+  RenderScene(const RenderScene&) = delete;
+  RenderScene& operator=(const RenderScene&) = delete;
+
+  const Volume& volume() const { return *volume_; }
+  const Geometry& geometry() const { return volume_->geometry(); }
+  ValueRange range() const { return range_; }
+  const GradientField* gradient() const { return gradient_; }
+  const LhField* lh() const { return lh_; }
+  LhHistogramKind lhHistogram() const { return options_.lhHistogram; }
+  const SceneOptions& options() const { return options_; }
+  const BrickGrid& bricks() const { return bricks_; }
+
+  // The LH values as 2 floats per voxel (F_L, F_H; mirrored ones swapped where f'' > 0), or null.
+  const float* lhTexels() const;
+  // The gradient as 4 floats per voxel (gx, gy, gz, |g|), or null without a precomputed field.
+  const float* gradientTexels() const;
+
+  // Gradient magnitude statistics over all voxels, per mm: of the precomputed field, else of
+  // central differences. Computed on first use (thread-safe), deterministic for any thread count.
+  double gradientMagnitudeMax() const;
+  // The p-th percentile (p in (0, 100]) of |g|, to 1/4096 of the maximum (a histogram's bin edge).
+  double gradientMagnitudePercentile(double p) const;
+
+ private:
+  void computeGradientStats() const;
+
+  const Volume* volume_;
+  const GradientField* gradient_;
+  const LhField* lh_;
+  SceneOptions options_;
+  ValueRange range_;
+  BrickGrid bricks_;
+  std::vector<LhSample> mirroredLh_;
+
+  mutable std::once_flag statsOnce_;
+  mutable double gradientMax_ = 0;
+  mutable std::vector<uint64_t> gradientHistogram_;
+};
+
+}  // namespace lhvis

@@ -1,0 +1,139 @@
+// `lhvis analyze` and `lhvis trace` through the real executable: outputs parse, with the input's grid.
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <itkImageFileReader.h>
+#include <itkImageIOBase.h>
+#include <itkNrrdImageIO.h>
+#include <nlohmann/json.hpp>
+
+#include "io/png.hpp"
+#include "io/volume_io.hpp"
+#include "support.hpp"
+
+namespace lhvis {
+namespace {
+namespace fs = std::filesystem;
+
+itk::ImageIOBase::Pointer readInfo(const fs::path& p) {
+  auto io = itk::NrrdImageIO::New();
+  io->SetFileName(p.string());
+  io->ReadImageInformation();
+  return io;
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+TEST(CliAnalyze, WritesEveryOutputWithTheInputsGrid) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "p.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "nested", "--size", "40,36,32", "--spacing", "0.5,0.5,1.25", "-o", phantom, "-q"}).exitCode, 0);
+  const auto out = tmp / "out";
+  const auto r = test::runLhvis({"analyze", phantom, "-o", out.string(), "--no-cache", "-q"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  for (const char* f : {"lh.nrrd", "gradient_magnitude.nrrd", "lh_histogram.nrrd", "lh_histogram_mirrored.nrrd",
+                        "lh_histogram.png", "lh_histogram_gray.png", "lh_histogram_mirrored.png", "report.json"})
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+  // lh.nrrd: float32, 2 components (L then H), the input's grid and spacing.
+  auto io = readInfo(out / "lh.nrrd");
+  EXPECT_EQ(io->GetNumberOfComponents(), 2u);
+  EXPECT_EQ(io->GetComponentType(), itk::IOComponentEnum::FLOAT);
+  ASSERT_EQ(io->GetNumberOfDimensions(), 3u);
+  EXPECT_EQ(io->GetDimensions(0), 40u);
+  EXPECT_EQ(io->GetDimensions(1), 36u);
+  EXPECT_EQ(io->GetDimensions(2), 32u);
+  EXPECT_DOUBLE_EQ(io->GetSpacing(0), 0.5);
+  EXPECT_DOUBLE_EQ(io->GetSpacing(2), 1.25);
+  // The gradient magnitude reads back as a volume on the same grid.
+  const Volume gm = readVolume(out / "gradient_magnitude.nrrd");
+  EXPECT_EQ(gm.dims(), (Dims{40, 36, 32}));
+  EXPECT_EQ(gm.type(), VoxelType::Float32);
+  EXPECT_DOUBLE_EQ(gm.geometry().spacing.z, 1.25);
+  // The histogram: 2D counts with axis mins/maxs in intensity units, summing to the voxel count.
+  const std::string h = slurp(out / "lh_histogram.nrrd");
+  EXPECT_NE(h.find("axis mins:"), std::string::npos);
+  EXPECT_NE(h.find("axis maxs:"), std::string::npos);
+  auto hio = readInfo(out / "lh_histogram.nrrd");
+  EXPECT_EQ(hio->GetNumberOfDimensions(), 2u);
+  EXPECT_EQ(hio->GetDimensions(0), hio->GetDimensions(1));
+  // report.json: input, parameters, cache hits, per-stage timings.
+  const auto j = nlohmann::json::parse(slurp(out / "report.json"));
+  EXPECT_EQ(j["input"]["dims"], nlohmann::json::array({40, 36, 32}));
+  EXPECT_EQ(j["input"]["voxel_type"], "uint8");
+  for (const char* stage : {"read", "derivatives", "lh", "histogram", "write"}) EXPECT_TRUE(j["timings_s"].contains(stage)) << stage;
+  EXPECT_EQ(j["cache_hits"]["lh"], false);
+  EXPECT_EQ(j["histogram"]["voxels"], 40 * 36 * 32);
+  EXPECT_EQ(j["parameters"]["kernel"], "gaussian");
+  const Image8 png = readPng(out / "lh_histogram.png");
+  EXPECT_GT(png.width, 256);
+}
+
+TEST(CliAnalyze, BitIdenticalForOneAndTwoThreads) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "p.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "junction", "--size", "48", "-o", phantom, "-q"}).exitCode, 0);
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", (tmp / "t1").string(), "--no-cache", "-q", "--threads", "1"}).exitCode, 0);
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", (tmp / "t2").string(), "--no-cache", "-q", "--threads", "2"}).exitCode, 0);
+  for (const char* f : {"lh.nrrd", "gradient_magnitude.nrrd", "lh_histogram.nrrd", "lh_histogram_mirrored.nrrd", "lh_histogram.png"})
+    EXPECT_EQ(slurp(tmp / "t1" / f), slurp(tmp / "t2" / f)) << f;
+}
+
+TEST(CliAnalyze, CacheIsReusedAndReported) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "p.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--size", "32", "-o", phantom, "-q"}).exitCode, 0);
+  const std::string cache = (tmp / "cache").string();
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", (tmp / "a").string(), "--cache-dir", cache, "-q"}).exitCode, 0);
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", (tmp / "b").string(), "--cache-dir", cache, "-q"}).exitCode, 0);
+  EXPECT_EQ(nlohmann::json::parse(slurp(tmp / "a" / "report.json"))["cache_hits"]["lh"], false);
+  EXPECT_EQ(nlohmann::json::parse(slurp(tmp / "b" / "report.json"))["cache_hits"]["lh"], true);
+  EXPECT_EQ(slurp(tmp / "a" / "lh.nrrd"), slurp(tmp / "b" / "lh.nrrd"));
+}
+
+TEST(CliAnalyze, BadParametersExitTwoWithOneLine) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "p.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--size", "16", "-o", phantom, "-q"}).exitCode, 0);
+  struct Case {
+    std::vector<std::string> flags;
+    std::string needle;
+  } cases[] = {{{"--kernel", "box"}, "--kernel box"},
+               {{"--integrator", "rk4"}, "--integrator rk4"},
+               {{"--step", "0"}, "--step"},
+               {{"--histogram-size", "1000"}, "--histogram-size"},
+               {{"--second-derivative", "laplace"}, "--second-derivative"}};
+  for (const auto& c : cases) {
+    std::vector<std::string> args = {"analyze", phantom, "-o", (tmp / "o").string(), "--no-cache", "-q"};
+    args.insert(args.end(), c.flags.begin(), c.flags.end());
+    const auto r = test::runLhvis(args);
+    EXPECT_EQ(r.exitCode, 2) << c.needle;
+    EXPECT_NE(r.err.find(c.needle), std::string::npos) << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  }
+}
+
+TEST(CliTrace, PrintsBothPathsAndWritesPlot) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "p.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--size", "48", "--noise", "0", "-o", phantom, "-q"}).exitCode, 0);
+  // (40, 24, 24) lies on the air|tissue interface of the 48^3 nested phantom (outer radius 17.3).
+  const auto png = (tmp / "t.png").string();
+  const auto r = test::runLhvis({"trace", phantom, "40", "24", "24", "-o", png, "--json", "--no-cache", "-q"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_NEAR(j["low"].get<double>(), 20.0, 6.0);
+  EXPECT_NEAR(j["high"].get<double>(), 100.0, 6.0);
+  EXPECT_GE(j["low_path"].size(), 2u);
+  EXPECT_GE(j["high_path"].size(), 2u);
+  EXPECT_TRUE(fs::exists(png));
+  const auto bad = test::runLhvis({"trace", phantom, "99", "0", "0", "--no-cache", "-q"});
+  EXPECT_EQ(bad.exitCode, 2);
+  EXPECT_NE(bad.err.find("outside the volume"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace lhvis

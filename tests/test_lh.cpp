@@ -1,0 +1,297 @@
+// LH tracing against known answers (thesis 4.2, figure 4.4).
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <functional>
+
+#include <gtest/gtest.h>
+
+#include "analysis/lh.hpp"
+#include "analysis/lh_histogram.hpp"
+#include "core/parallel.hpp"
+#include "core/phantom.hpp"
+
+namespace lhvis {
+namespace {
+
+Volume field(Dims d, const std::function<double(double, double, double)>& f) {
+  Geometry g;
+  g.dims = d;
+  Volume v(g, VoxelType::Float32);
+  float* p = v.data<float>();
+  for (int64_t k = 0; k < d.z; ++k)
+    for (int64_t j = 0; j < d.y; ++j)
+      for (int64_t i = 0; i < d.x; ++i) p[d.index(i, j, k)] = static_cast<float>(f(double(i), double(j), double(k)));
+  return v;
+}
+
+double normalCdf(double t) { return 0.5 * std::erfc(-t / std::sqrt(2.0)); }
+
+// Deviation from the streamline invariant of f = X^2 + 2 Y^2 (X, Y relative to the centre): the
+// gradient (2X, 4Y) is linear, so central differences and trilinear interpolation reproduce it
+// exactly and the only error left is the integrator's. Along an exact gradient line Y / X^2 is
+// constant (dY/dX = 2Y/X), and the lines curve strongly near the centre.
+double invariantError(Integrator integ, double h) {
+  const double c = 32;
+  const Volume v = field({65, 65, 3}, [&](double x, double y, double) { return (x - c) * (x - c) + 2 * (y - c) * (y - c); });
+  const GradientField g = computeGradient(v, DerivativeOptions{});
+  LhOptions o;
+  o.integrator = integ;
+  o.step = h;
+  o.maxLength = 12;
+  o.gradientThreshold = 0;
+  o.monotonicThreshold = 0;
+  o.gradientRiseCriterion = false;
+  const LhTrace t = traceVoxel(v, g, o, 34, 33, 1, true);  // X = 2, Y = 1: Y / X^2 = 0.25
+  EXPECT_EQ(t.highReason, StopReason::MaxLength);
+  const Vec3d e = t.highPath.back().position;
+  const double X = e.x - c, Y = e.y - c;
+  return std::abs(Y / (X * X) - 0.25) / 0.25;
+}
+
+TEST(Lh, IntegratorOrderOfAccuracy) {
+  // Halving h divides the error by 2 for Euler (first order, Eq. 4.10) and by 4 for Heun and
+  // Ralston (second order, Eq. 4.11, 4.12). The ratio bands leave room for the higher-order terms.
+  for (Integrator integ : {Integrator::Euler, Integrator::Ralston, Integrator::Heun}) {
+    const double e1 = invariantError(integ, 1.0), e2 = invariantError(integ, 0.5), e3 = invariantError(integ, 0.25);
+    const double r1 = e1 / e2, r2 = e2 / e3;
+    if (integ == Integrator::Euler) {
+      EXPECT_GT(r1, 1.6) << toString(integ);
+      EXPECT_LT(r1, 2.6);
+      EXPECT_GT(r2, 1.7);
+      EXPECT_LT(r2, 2.4);
+    } else {
+      EXPECT_GT(r1, 3.0) << toString(integ) << " errors " << e1 << " " << e2 << " " << e3;
+      EXPECT_LT(r1, 5.5);
+      EXPECT_GT(r2, 3.3);
+      EXPECT_LT(r2, 5.0);
+    }
+    EXPECT_LT(e3, e1);
+  }
+}
+
+// A 1D profile like thesis figure 4.4: a wide, gentle boundary (A = 50, sigma 5, centred at x = 20)
+// then a sharp one (B = 100, sigma 1.5, at x = 40). f increases everywhere, so on the L side only the
+// second criterion stops the path at the |g| minimum between the boundaries (x ~ 31, f ~ 49.5).
+Volume figure44() {
+  return field({64, 5, 5}, [](double x, double, double) {
+    return 50 * normalCdf((x - 20) / 5) + 100 * normalCdf((x - 40) / 1.5);
+  });
+}
+
+LhOptions figure44Options() {
+  LhOptions o;
+  o.maxLength = 64;
+  o.monotonicThreshold = 0.0005;  // 0.075 per step: the gentle slope still counts as decreasing
+  o.gradientRiseThreshold = 0.001;
+  return o;
+}
+
+TEST(Lh, StoppingCriteriaOnFigure44Profile) {
+  const Volume v = figure44();
+  const GradientField g = computeGradient(v, DerivativeOptions{});
+  LhOptions o = figure44Options();
+  const LhTrace t = traceVoxel(v, g, o, 40, 2, 2, true);
+  EXPECT_EQ(t.highReason, StopReason::NotMonotonic);  // the plateau of 150
+  EXPECT_NEAR(t.high, 150.0, 1.0);
+  EXPECT_EQ(t.lowReason, StopReason::GradientRises);
+  // The |g| minimum between the boundaries, within one step (f changes by ~1.5 per voxel there).
+  EXPECT_NEAR(t.low, 49.5, 2.0);
+
+  // Without the second criterion the L path runs down the gentle slope until it flattens.
+  o.gradientRiseCriterion = false;
+  const LhTrace u = traceVoxel(v, g, o, 40, 2, 2, true);
+  EXPECT_LT(u.low, 10.0);
+  EXPECT_GT(u.lowPath.size(), t.lowPath.size() + 10);
+  EXPECT_NEAR(u.high, t.high, 1e-6);
+}
+
+TEST(Lh, HomogeneousLeftVolumeAndMaxLength) {
+  const Volume v = figure44();
+  const GradientField g = computeGradient(v, DerivativeOptions{});
+  LhOptions o = figure44Options();
+  // Deep in the high plateau the gradient vanishes: L = H = f.
+  const LhTrace h = traceVoxel(v, g, o, 60, 2, 2);
+  EXPECT_EQ(h.lowReason, StopReason::Homogeneous);
+  EXPECT_EQ(h.low, h.high);
+  EXPECT_EQ(h.low, h.value);
+  // A short maximum length stops both paths early.
+  o.maxLength = 1;
+  const LhTrace m = traceVoxel(v, g, o, 40, 2, 2);
+  EXPECT_EQ(m.highReason, StopReason::MaxLength);
+  EXPECT_EQ(m.lowReason, StopReason::MaxLength);
+  // A ramp that still rises at the volume's edge: the H path leaves the grid.
+  const Volume ramp = field({16, 4, 4}, [](double x, double, double) { return 10 * x; });
+  const GradientField gr = computeGradient(ramp, DerivativeOptions{});
+  const LhTrace e = traceVoxel(ramp, gr, LhOptions{}, 12, 1, 1);
+  EXPECT_EQ(e.highReason, StopReason::LeftVolume);
+  EXPECT_NEAR(e.high, 150.0, 1e-3);  // the last position inside: x = 15
+}
+
+struct PhantomStats {
+  double boundaryOk = 0;      // boundary voxels with L and H within tol of the two materials
+  double interiorEqual = 0;   // interior voxels with L = H exactly (found homogeneous)
+  double interiorNear = 0;    // interior voxels with L and H within tol of their material
+};
+
+// Voxels within 0.5 voxel of a sharp interface between exactly two materials count as boundary;
+// voxels farther than 4 sigma + 1 from every interface count as interior. Voxels near a junction of
+// three materials are left out: the two-material model of LH values does not hold there.
+PhantomStats phantomStats(const PhantomOptions& po, const DerivativeOptions& d, double tol) {
+  const Volume v = makePhantom(po);
+  const GradientField g = computeGradient(v, d);
+  LhOptions o;
+  o.derivatives = d;
+  const LhField lh = computeLh(v, g, o);
+  const auto mats = phantomMaterials(po);
+  const Dims dm = v.dims();
+  int64_t boundary = 0, boundaryOk = 0, interior = 0, interiorEqual = 0, interiorNear = 0;
+  // The materials other than m seen in the 26 directions at distance r from p (a bit mask).
+  auto others = [&](const Vec3d& p, int m, double r) {
+    unsigned mask = 0;
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          if (!dx && !dy && !dz) continue;
+          const int mq = phantomMaterialAt(po, p + normalize(Vec3d{double(dx), double(dy), double(dz)}) * r);
+          if (mq != m) mask |= 1u << mq;
+        }
+    return mask;
+  };
+  const double far = 4.0 * po.blurSigma + 1.0;
+  for (int64_t k = 0; k < dm.z; ++k)
+    for (int64_t j = 0; j < dm.y; ++j)
+      for (int64_t i = 0; i < dm.x; ++i) {
+        const Vec3d p{double(i), double(j), double(k)};
+        const int m = phantomMaterialAt(po, p);
+        const LhSample s = lh.values[static_cast<std::size_t>(dm.index(i, j, k))];
+        const unsigned wide = others(p, m, far);
+        if (std::popcount(wide) > 1) continue;  // near a junction of three materials
+        const unsigned close = others(p, m, 0.5);
+        if (close) {
+          const int other = std::countr_zero(close);
+          const double lo = std::min(mats[m].value, mats[other].value), hi = std::max(mats[m].value, mats[other].value);
+          ++boundary;
+          if (std::abs(s.low - lo) <= tol && std::abs(s.high - hi) <= tol) ++boundaryOk;
+        } else if (!wide) {
+          ++interior;
+          if (s.low == s.high) ++interiorEqual;
+          if (std::abs(s.low - mats[m].value) <= tol && std::abs(s.high - mats[m].value) <= tol) ++interiorNear;
+        }
+      }
+  EXPECT_GT(boundary, 100);
+  EXPECT_GT(interior, 1000);
+  return {double(boundaryOk) / boundary, double(interiorEqual) / interior, double(interiorNear) / interior};
+}
+
+TEST(Lh, NestedSpheresPhantomBoundariesAndInteriors) {
+  // uint8 nested spheres: air 20, tissue 100, bone 200, PSF sigma 1 voxel, noise 1.5% of the
+  // contrast (2.7 units). Tolerance 10% of the 180-unit contrast (18 units): the paths stop at the
+  // plateau's noise level, a few units short of the true value. At least 95% of the voxels next to
+  // an interface must meet it (the rest sit where noise bends a path).
+  PhantomOptions po;
+  po.dims = {64, 64, 64};
+  for (DerivativeKernel k : {DerivativeKernel::CentralDifference, DerivativeKernel::Gaussian}) {
+    DerivativeOptions d;
+    d.kernel = k;
+    const PhantomStats s = phantomStats(po, d, 18.0);
+    EXPECT_GE(s.boundaryOk, 0.95) << toString(k);
+    // Interior voxels: with the default Gaussian kernel at least 99% are found homogeneous
+    // (L = H = f exactly). Central differences pass 7x more noise into the gradient, so about a
+    // quarter of them exceed the 2% threshold and get traced; their short paths stay within the
+    // noise of their material (within 18 units for at least 99%).
+    if (k == DerivativeKernel::Gaussian) EXPECT_GE(s.interiorEqual, 0.99);
+    else EXPECT_GE(s.interiorEqual, 0.6);
+    EXPECT_GE(s.interiorNear, 0.99) << toString(k);
+  }
+}
+
+TEST(Lh, JunctionPhantomThreeBoundaries) {
+  // The three two-material interfaces of the junction (air|tissue, air|bone, tissue|bone), away from
+  // the junction line; same tolerances as the nested spheres.
+  PhantomOptions po;
+  po.kind = PhantomKind::Junction;
+  po.dims = {48, 48, 24};
+  const PhantomStats s = phantomStats(po, DerivativeOptions{}, 18.0);
+  EXPECT_GE(s.boundaryOk, 0.95);
+  EXPECT_GE(s.interiorEqual, 0.99);
+}
+
+TEST(Lh, MirroredHistogramBelowDiagonalExactlyWhereSecondDerivativePositive) {
+  PhantomOptions po;
+  po.dims = {48, 48, 48};
+  const Volume v = makePhantom(po);
+  const GradientField g = computeGradient(v, DerivativeOptions{});
+  auto d2 = secondDirectionalDerivative(v, g, SecondDerivativeMethod::GradientOfMagnitude, DerivativeOptions{});
+  const LhField lh = computeLh(v, g, LhOptions{}, d2);
+  const LhHistogram plain = buildLhHistogram(lh, false, 256, {0, 255});
+  const LhHistogram mir = buildLhHistogram(lh, true, 256, {0, 255});
+  uint64_t below = 0, aboveMir = 0, expectBelow = 0;
+  for (int h = 0; h < 256; ++h)
+    for (int l = 0; l < 256; ++l) {
+      if (l > h) below += mir.at(l, h);
+      if (l > h) EXPECT_EQ(plain.at(l, h), 0u);  // the standard histogram never goes below
+      if (l < h) aboveMir += mir.at(l, h);
+    }
+  uint64_t expectAbove = 0;
+  for (std::size_t i = 0; i < lh.values.size(); ++i) {
+    const int bl = plain.binOf(lh.values[i].low), bh = plain.binOf(lh.values[i].high);
+    if (bl == bh) continue;
+    if (d2[i] > 0) ++expectBelow;
+    else ++expectAbove;
+  }
+  EXPECT_GT(expectBelow, 1000u);
+  EXPECT_EQ(below, expectBelow);
+  EXPECT_EQ(aboveMir, expectAbove);
+  EXPECT_EQ(mir.total(), plain.total());
+}
+
+TEST(Lh, OneVoxelEqualsWholeVolumeAndThreadsAgree) {
+  PhantomOptions po;
+  po.dims = {40, 40, 40};
+  const Volume v = makePhantom(po);
+  const GradientField g = computeGradient(v, DerivativeOptions{});
+  for (Integrator integ : {Integrator::Euler, Integrator::Ralston, Integrator::Heun}) {
+    LhOptions o;
+    o.integrator = integ;
+    setThreadCount(1);
+    const LhField a = computeLh(v, g, o);
+    setThreadCount(2);
+    const LhField b = computeLh(v, g, o);
+    setThreadCount(0);
+    ASSERT_EQ(0, std::memcmp(a.values.data(), b.values.data(), a.values.size() * sizeof(LhSample))) << toString(integ);
+    // The click (one voxel traced alone, paths recorded) gives exactly the batch result.
+    const LhTracer tracer(v, g, o);
+    for (int64_t idx = 0; idx < v.voxelCount(); idx += 97) {
+      const Dims d = v.dims();
+      const LhTrace t = tracer.trace(idx % d.x, (idx / d.x) % d.y, idx / (d.x * d.y), true);
+      ASSERT_EQ(t.low, a.values[static_cast<std::size_t>(idx)].low) << idx;
+      ASSERT_EQ(t.high, a.values[static_cast<std::size_t>(idx)].high) << idx;
+    }
+  }
+}
+
+TEST(Lh, AnisotropicSpacingFollowsPhysicalGradient) {
+  // A step along z on 1 x 1 x 3 mm voxels: the path must run along z, and a 1-voxel step is 1 mm
+  // (the smallest spacing), i.e. a third of a z voxel.
+  Geometry geo;
+  geo.dims = {8, 8, 24};
+  geo.spacing = {1, 1, 3};
+  Volume v(geo, VoxelType::Float32);
+  float* p = v.data<float>();
+  for (int64_t k = 0; k < 24; ++k)
+    for (int64_t j = 0; j < 8; ++j)
+      for (int64_t i = 0; i < 8; ++i) p[geo.dims.index(i, j, k)] = static_cast<float>(100 * normalCdf((k * 3.0 - 36) / 4.0));
+  const GradientField g = computeGradient(v, DerivativeOptions{});
+  const LhTrace t = traceVoxel(v, g, LhOptions{}, 4, 4, 12, true);
+  ASSERT_GE(t.highPath.size(), 2u);
+  const Vec3d d = t.highPath[1].position - t.highPath[0].position;
+  EXPECT_NEAR(d.x, 0.0, 1e-6);
+  EXPECT_NEAR(d.y, 0.0, 1e-6);
+  EXPECT_NEAR(d.z, 1.0 / 3.0, 1e-5);
+  EXPECT_NEAR(t.high, 100.0, 2.0);
+  EXPECT_NEAR(t.low, 0.0, 2.0);
+}
+
+}  // namespace
+}  // namespace lhvis
