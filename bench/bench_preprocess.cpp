@@ -7,6 +7,7 @@
 // Times are the minimum over the repeats (the machines are shared and noisy; the minimum is the
 // least disturbed run). Ratios compare runs made back to back in this process.
 #include <chrono>
+#include <ctime>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -40,13 +41,30 @@ const std::vector<DataSet> kSets = {{"tooth", "tooth/tooth.nrrd"},
                                     {"lidc2", "lidc2_chest_ct/LIDC2.mha"},
                                     {"vs_t1", "vs_t1_mri_dicom/dicom"}};
 
+double processCpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+// CPU seconds (all threads) of the run with the least wall time: on a shared, loaded machine the
+// CPU time is the steadier figure; wall time is what a user waits on an idle one.
+std::map<std::string, double> gCpu;
+std::string gCurrent;
+
 double best(int repeats, const std::function<void()>& f) {
-  double t = 1e30;
+  double t = 1e30, cpu = 0;
   for (int r = 0; r < repeats; ++r) {
+    const double c0 = processCpuSeconds();
     const auto t0 = std::chrono::steady_clock::now();
     f();
-    t = std::min(t, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    const double w = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (w < t) {
+      t = w;
+      cpu = processCpuSeconds() - c0;
+    }
   }
+  gCpu[gCurrent] = cpu;
   return t;
 }
 
@@ -122,26 +140,35 @@ int main(int argc, char** argv) {
     gauss.sigma = 1.0;
     GradientField g = computeGradient(v, central);
     if (only.empty() || only == "gradient") {
-      t["gradient central"] = best(repeats, [&] { g = computeGradient(v, central); });
-      t["gradient sobel"] = best(repeats, [&] { computeGradient(v, sobel); });
-      t["gradient gaussian s=1"] = best(repeats, [&] { computeGradient(v, gauss); });
-      t["f'' gradmag"] = best(repeats, [&] { secondDirectionalDerivative(v, g, SecondDerivativeMethod::GradientOfMagnitude, central); });
-      t["f'' hessian"] = best(repeats, [&] { secondDirectionalDerivative(v, g, SecondDerivativeMethod::Hessian, central); });
+      gCurrent = "gradient central";
+      t[gCurrent] = best(repeats, [&] { g = computeGradient(v, central); });
+      gCurrent = "gradient sobel";
+      t[gCurrent] = best(repeats, [&] { computeGradient(v, sobel); });
+      gCurrent = "gradient gaussian s=1";
+      t[gCurrent] = best(repeats, [&] { computeGradient(v, gauss); });
+      gCurrent = "f'' gradmag";
+      t[gCurrent] = best(repeats, [&] { secondDirectionalDerivative(v, g, SecondDerivativeMethod::GradientOfMagnitude, central); });
+      gCurrent = "f'' hessian";
+      t[gCurrent] = best(repeats, [&] { secondDirectionalDerivative(v, g, SecondDerivativeMethod::Hessian, central); });
     }
     LhField lh;
     if (only.empty() || only == "lh") {
       for (Integrator integ : {Integrator::Euler, Integrator::Ralston, Integrator::Heun}) {
         LhOptions o;
         o.integrator = integ;
-        t[fmt::format("lh {} h=1", toString(integ))] = best(repeats, [&] { lh = computeLh(v, g, o); });
+        gCurrent = fmt::format("lh {} h=1", toString(integ));
+      t[gCurrent] = best(repeats, [&] { lh = computeLh(v, g, o); });
       }
       LhOptions o;
       o.step = 0.25;
-      t["lh heun h=0.25"] = best(repeats, [&] { computeLh(v, g, o); });
+      gCurrent = "lh heun h=0.25";
+      t[gCurrent] = best(repeats, [&] { computeLh(v, g, o); });
       o.step = 1;
       const LhTracer tracer(v, g, o);
-      t["lh tracer setup"] = best(repeats, [&] { LhTracer tmp(v, g, o); });
-      t["lh heun h=1 (trace only)"] = best(repeats, [&] { lh = tracer.traceAll(); });
+      gCurrent = "lh tracer setup";
+      t[gCurrent] = best(repeats, [&] { LhTracer tmp(v, g, o); });
+      gCurrent = "lh heun h=1 (trace only)";
+      t[gCurrent] = best(repeats, [&] { lh = tracer.traceAll(); });
       // The one click: one voxel on a boundary, traced alone.
       const Dims d = v.dims();
       int64_t seed = 0;
@@ -150,6 +177,7 @@ int main(int argc, char** argv) {
           seed = i;
           break;
         }
+      gCurrent = "one voxel traced, paths recorded (x1000)";
       const double click = best(repeats, [&] {
         for (int r = 0; r < 1000; ++r) tracer.trace(seed % d.x, (seed / d.x) % d.y, seed / (d.x * d.y), true);
       });
@@ -157,14 +185,15 @@ int main(int argc, char** argv) {
     }
     if (only.empty() || only == "histogram") {
       if (lh.values.empty()) lh = computeLh(v, g, LhOptions{});
-      t["histogram"] = best(repeats, [&] { buildLhHistogram(lh, false, defaultLhBins(v), v.range()); });
+      gCurrent = "histogram";
+      t[gCurrent] = best(repeats, [&] { buildLhHistogram(lh, false, defaultLhBins(v), v.range()); });
     }
     nlohmann::json p = peers && only.empty() ? runPeers(v, repeats) : nlohmann::json::object();
     std::printf("%s: %lldx%lldx%lld %s (%.1f Mvoxels)\n", name.c_str(), static_cast<long long>(v.dims().x),
                 static_cast<long long>(v.dims().y), static_cast<long long>(v.dims().z), std::string(toString(v.type())).c_str(),
                 v.voxelCount() / 1e6);
-    std::printf("  %-44s %10s %14s\n", "stage", "seconds", "per 128^3 (s)");
-    for (const auto& [k, s] : t) std::printf("  %-44s %10.4f %14.4f\n", k.c_str(), s, s * scale);
+    std::printf("  %-44s %10s %14s %10s\n", "stage", "seconds", "per 128^3 (s)", "cpu s");
+    for (const auto& [k, s] : t) std::printf("  %-44s %10.4f %14.4f %10.4f\n", k.c_str(), s, s * scale, gCpu[k]);
     auto ratio = [&](const char* peer, const char* ours) {
       if (p.contains(peer) && t.count(ours))
         std::printf("  %-44s %10.4f   lhvis %s is %.1fx faster\n", peer, p[peer].get<double>(), ours,

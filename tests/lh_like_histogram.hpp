@@ -21,7 +21,7 @@ namespace lhvis::test {
 
 struct LhLikeHistogramOptions {
   int size = 128;             // bins per side
-  double totalWeight = 4e6;   // voxels (the sum of the expected counts; rounding changes it slightly)
+  double totalWeight = 4e6;   // voxels (the sum of the expected counts, noise voxels not counted)
   double noiseFraction = 0.04;  // share of the bins above the diagonal that get noise voxels
   uint64_t seed = 1;
 };
@@ -53,12 +53,32 @@ inline std::vector<LhLikeBlob> lhLikeBoundaryBlobs() {
   };
 }
 
+// Relative shares of the parts: homogeneous voxels per material; each boundary blob has its share
+// in lhLikeBoundaryBlobs() and its streaks kLhLikeStreakShare of that.
+inline constexpr std::array<double, 4> kLhLikeHomogeneous{0.36, 0.22, 0.11, 0.07};
+inline constexpr double kLhLikeStreakShare = 0.08;
+
+inline double lhLikeShareSum() {
+  double s = 0;
+  for (double h : kLhLikeHomogeneous) s += h;
+  for (const LhLikeBlob& b : lhLikeBoundaryBlobs()) s += b.share * (1 + kLhLikeStreakShare);
+  return s;
+}
+
+// The fraction of the (expected, noise-free) voxels that are homogeneous, on the diagonal.
+inline double lhLikeHomogeneousFraction() {
+  double s = 0;
+  for (double h : kLhLikeHomogeneous) s += h;
+  return s / lhLikeShareSum();
+}
+
 inline WeightedGrid2D makeLhLikeHistogram(const LhLikeHistogramOptions& o) {
   const int n = o.size;
   WeightedGrid2D g;
   g.width = g.height = n;
   std::vector<double> expected(static_cast<std::size_t>(n) * n, 0.0);
   // Each part is normalized over the grid so that it adds exactly its share of the total.
+  const double shareSum = lhLikeShareSum();
   auto addPart = [&](double share, auto&& density) {
     std::vector<double> part(expected.size(), 0.0);
     double sum = 0;
@@ -69,12 +89,11 @@ inline WeightedGrid2D makeLhLikeHistogram(const LhLikeHistogramOptions& o) {
         sum += v;
       }
     if (sum <= 0) return;
-    for (std::size_t b = 0; b < part.size(); ++b) expected[b] += part[b] * share * o.totalWeight / sum;
+    for (std::size_t b = 0; b < part.size(); ++b) expected[b] += part[b] * share / shareSum * o.totalWeight / sum;
   };
   constexpr std::array<double, 4> kMaterial{0.10, 0.32, 0.58, 0.86};
-  constexpr std::array<double, 4> kHomogeneous{0.36, 0.22, 0.11, 0.07};  // 76% homogeneous voxels
   for (std::size_t m = 0; m < kMaterial.size(); ++m)
-    addPart(kHomogeneous[m], [&](double x, double y, int i, int j) {
+    addPart(kLhLikeHomogeneous[m], [&](double x, double y, int i, int j) {
       if (i != j) return 0.0;
       const double d = (x + y) / 2 - kMaterial[m];
       return std::exp(-d * d / (2 * 0.015 * 0.015));
@@ -87,7 +106,7 @@ inline WeightedGrid2D makeLhLikeHistogram(const LhLikeHistogramOptions& o) {
     });
     // Streaks to the diagonal: L fixed at a with H between a and b, and H fixed at b with L
     // between a and b, fading away from the blob.
-    addPart(b.share * 0.08, [&](double x, double y, int, int) {
+    addPart(b.share * kLhLikeStreakShare, [&](double x, double y, int, int) {
       const double w = 0.006;
       double v = 0;
       if (y > b.cx && y < b.cy) v += std::exp(-(x - b.cx) * (x - b.cx) / (2 * w * w) - (b.cy - y) / 0.08);

@@ -24,25 +24,30 @@ struct ReferenceMeanShift {
 inline ReferenceMeanShift referenceMeanShift(const WeightedGrid2D& g, MeanShiftKernel kernel, double hBins,
                                              double tol = 1e-5, int maxIterations = 20000, double mergeDistance = 1.0) {
   struct Point {
+    int i, j;
     double x, y, w;
   };
   std::vector<Point> points;
   for (int j = 0; j < g.height; ++j)
     for (int i = 0; i < g.width; ++i) {
       const double w = g.weights[static_cast<std::size_t>(j) * g.width + i];
-      if (w > 0) points.push_back({i + 0.5, j + 0.5, w});
+      if (w > 0) points.push_back({i, j, i + 0.5, j + 0.5, w});
     }
   const double h2 = hBins * hBins;
+  // Epanechnikov: g = -k'_E = 1 inside the window (Eq. 4.16). Normal: g proportional to -k'_N
+  // (Eq. 4.18), exp(-|d|^2 / 2h^2), taken as exp(-dx^2 / 2h^2) exp(-dy^2 / 2h^2) so that a step
+  // needs width + height exponentials instead of one per bin.
   auto mean = [&](double x, double y, double& mx, double& my) {
+    std::vector<double> gx, gy;
+    if (kernel == MeanShiftKernel::Normal) {
+      for (int i = 0; i < g.width; ++i) gx.push_back(std::exp(-((i + 0.5) - x) * ((i + 0.5) - x) / (2 * h2)));
+      for (int j = 0; j < g.height; ++j) gy.push_back(std::exp(-((j + 0.5) - y) * ((j + 0.5) - y) / (2 * h2)));
+    }
     double s0 = 0, sx = 0, sy = 0;
     for (const Point& p : points) {
       const double dx = p.x - x, dy = p.y - y;
-      double k = 0;
-      if (kernel == MeanShiftKernel::Epanechnikov) {
-        k = dx * dx + dy * dy <= h2 ? 1.0 : 0.0;  // g = -k'_E = 1 inside the window (Eq. 4.16)
-      } else {
-        k = std::exp(-(dx * dx + dy * dy) / (2 * h2));  // g proportional to -k'_N (Eq. 4.18)
-      }
+      const double k = kernel == MeanShiftKernel::Epanechnikov ? (dx * dx + dy * dy <= h2 ? 1.0 : 0.0)
+                                                               : gx[static_cast<std::size_t>(p.i)] * gy[static_cast<std::size_t>(p.j)];
       s0 += p.w * k;
       sx += p.w * k * p.x;
       sy += p.w * k * p.y;
@@ -63,10 +68,10 @@ inline ReferenceMeanShift referenceMeanShift(const WeightedGrid2D& g, MeanShiftK
       for (int k = 0; k < maxIterations; ++k) {
         double mx = 0, my = 0;
         if (!mean(x, y, mx, my)) break;
-        const double step = std::hypot(mx - x, my - y);
+        const double step2 = (mx - x) * (mx - x) + (my - y) * (my - y);
         x = mx;
         y = my;
-        if (step < tol) break;
+        if (step2 < tol * tol) break;
       }
       r.endpoint[static_cast<std::size_t>(b)] = {x, y};
     }

@@ -229,8 +229,10 @@ TEST(Lh, MirroredHistogramBelowDiagonalExactlyWhereSecondDerivativePositive) {
   uint64_t below = 0, aboveMir = 0, expectBelow = 0;
   for (int h = 0; h < 256; ++h)
     for (int l = 0; l < 256; ++l) {
-      if (l > h) below += mir.at(l, h);
-      if (l > h) EXPECT_EQ(plain.at(l, h), 0u);  // the standard histogram never goes below
+      if (l > h) {
+        below += mir.at(l, h);
+        EXPECT_EQ(plain.at(l, h), 0u);  // the standard histogram never goes below
+      }
       if (l < h) aboveMir += mir.at(l, h);
     }
   uint64_t expectAbove = 0;

@@ -109,13 +109,13 @@ struct UnionFind {
 // Unites the runs of rows ra and rb (neighbours) that have the same label and touch. `reach` is 1
 // when corners and edges count (26-connectivity), 0 for faces only.
 void uniteRows(const Runs& runs, int64_t ra, int64_t rb, int reach, UnionFind& uf) {
-  int64_t i = runs.begin(ra), j = runs.begin(rb);
-  const int64_t ie = runs.end(ra), je = runs.end(rb);
-  while (i < ie && j < je) {
-    const Run &a = runs[i], &b = runs[j];
-    if (a.x0 - reach <= b.x1 && b.x0 <= a.x1 + reach && a.label == b.label) uf.unite(static_cast<int32_t>(i), static_cast<int32_t>(j));
-    if (a.x1 + reach < b.x1) ++i;
-    else ++j;
+  int64_t first = runs.begin(rb);
+  const int64_t je = runs.end(rb);
+  for (int64_t i = runs.begin(ra); i < runs.end(ra); ++i) {
+    const Run& a = runs[i];
+    while (first < je && runs[first].x1 < a.x0 - reach) ++first;  // runs of rb wholly left of a
+    for (int64_t j = first; j < je && runs[j].x0 <= a.x1 + reach; ++j)
+      if (runs[j].label == a.label) uf.unite(static_cast<int32_t>(i), static_cast<int32_t>(j));
   }
 }
 

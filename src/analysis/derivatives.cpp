@@ -5,6 +5,7 @@
 #include <cstring>
 #include <map>
 
+#include "core/memory.hpp"
 #include "core/parallel.hpp"
 
 namespace lhvis {
@@ -130,9 +131,16 @@ void padRow(float* row, int64_t n, int r) {
   }
 }
 
+// Effective taps of kernel k at every position of an axis of length n (reflection folded in).
+std::vector<std::vector<std::pair<int64_t, float>>> tapTable(int64_t n, const Kernel1D& k) {
+  std::vector<std::vector<std::pair<int64_t, float>>> t(static_cast<std::size_t>(n));
+  for (int64_t p = 0; p < n; ++p) t[static_cast<std::size_t>(p)] = effectiveTaps(p, n, k);
+  return t;
+}
+
 template <class T>
 void applySeparableTyped(const T* data, const Dims& d, std::vector<SeparableOutput>& outputs, const TaskContext& ctx,
-                         const char* stage) {
+                         const char* stage, const RowEpilogue& epilogue) {
   // Unique z kernels, unique (y, z) pairs: each output refers to one pair.
   std::vector<Kernel1D> zKernels;
   std::vector<std::pair<int, Kernel1D>> yzPairs;  // (z kernel index, y kernel)
@@ -148,19 +156,31 @@ void applySeparableTyped(const T* data, const Dims& d, std::vector<SeparableOutp
     rx = std::max(rx, o.kx.radius);
   }
   const int64_t nx = d.x, ny = d.y, nz = d.z, slice = nx * ny;
+  std::vector<std::vector<std::vector<std::pair<int64_t, float>>>> zTaps, yTaps;
+  for (const auto& k : zKernels) zTaps.push_back(tapTable(nz, k));
+  for (const auto& p : yzPairs) yTaps.push_back(tapTable(ny, p.second));
   ProgressStage progress(ctx, stage, static_cast<uint64_t>(nz));
-  parallelFor(0, nz, 1, [&](int64_t z0, int64_t z1) {
+  // A few large chunks of slices: each allocates its scratch once. The result of a voxel does not
+  // depend on the chunking, so any split gives the same output.
+  const int64_t grain = std::max<int64_t>(1, nz / 16);
+  parallelFor(0, nz, grain, [&](int64_t z0, int64_t z1) {
     std::vector<std::vector<float>> zslab(zKernels.size(), std::vector<float>(static_cast<std::size_t>(slice)));
     const std::size_t rowLen = static_cast<std::size_t>(nx + 2 * rx);
     std::vector<std::vector<float>> rows(yzPairs.size(), std::vector<float>(rowLen));
+    std::vector<float> acc(static_cast<std::size_t>(nx));
     for (int64_t z = z0; z < z1; ++z) {
-      // z pass
+      // z pass: weighted sums of whole slices (contiguous, vectorized)
       for (std::size_t zi = 0; zi < zKernels.size(); ++zi) {
         float* out = zslab[zi].data();
-        std::fill(out, out + slice, 0.0f);
-        for (const auto& [idx, w] : effectiveTaps(z, nz, zKernels[zi])) {
+        bool first = true;
+        for (const auto& [idx, w] : zTaps[zi][static_cast<std::size_t>(z)]) {
           const T* in = data + idx * slice;
-          for (int64_t j = 0; j < slice; ++j) out[j] += w * static_cast<float>(in[j]);
+          if (first) {
+            for (int64_t j = 0; j < slice; ++j) out[j] = w * static_cast<float>(in[j]);
+            first = false;
+          } else {
+            for (int64_t j = 0; j < slice; ++j) out[j] += w * static_cast<float>(in[j]);
+          }
         }
       }
       for (int64_t y = 0; y < ny; ++y) {
@@ -169,26 +189,73 @@ void applySeparableTyped(const T* data, const Dims& d, std::vector<SeparableOutp
           float* row = rows[pi].data() + rx;
           std::fill(row, row + nx, 0.0f);
           const float* slab = zslab[static_cast<std::size_t>(yzPairs[pi].first)].data();
-          for (const auto& [idx, w] : effectiveTaps(y, ny, yzPairs[pi].second)) {
+          for (const auto& [idx, w] : yTaps[pi][static_cast<std::size_t>(y)]) {
             const float* in = slab + idx * nx;
             for (int64_t x = 0; x < nx; ++x) row[x] += w * in[x];
           }
           padRow(row, nx, rx);
         }
-        // x pass
+        // x pass: accumulate tap by tap over the contiguous row, then store with the output's stride
         const int64_t base = z * slice + y * nx;
         for (std::size_t oi = 0; oi < outputs.size(); ++oi) {
           const SeparableOutput& o = outputs[oi];
           const float* row = rows[static_cast<std::size_t>(outPair[oi])].data() + rx;
           const int r = o.kx.radius;
-          const float* k = o.kx.taps.data() + r;
+          float* a = acc.data();
+          std::fill(a, a + nx, 0.0f);
+          for (int t = -r; t <= r; ++t) {
+            const float w = o.kx.taps[static_cast<std::size_t>(t + r)] * o.scale;
+            if (w == 0.0f) continue;
+            const float* src = row + t;
+            for (int64_t x = 0; x < nx; ++x) a[x] += w * src[x];
+          }
           float* out = o.out + base * o.stride;
           const int stride = o.stride;
-          for (int64_t x = 0; x < nx; ++x) {
-            float s = 0;
-            for (int t = -r; t <= r; ++t) s += k[t] * row[x + t];
-            out[x * stride] = o.scale * s;
-          }
+          for (int64_t x = 0; x < nx; ++x) out[x * stride] = a[x];
+        }
+        if (epilogue) epilogue(base, nx);
+      }
+    }
+    progress.advance(static_cast<uint64_t>(z1 - z0));
+  });
+  progress.finish();
+}
+
+// Central differences in one fused pass (thesis Eq. 4.1): each voxel reads its six neighbours and
+// writes (gx, gy, gz, |g|) once. Borders: the point-reflected neighbour makes the one-sided difference.
+template <class T>
+void centralGradient(const T* f, const Dims& d, const Vec3d& spacing, GradientSample* out, const TaskContext& ctx) {
+  const int64_t nx = d.x, ny = d.y, nz = d.z, sy = nx, sz = nx * ny;
+  const float hx = static_cast<float>(0.5 / spacing.x), hy = static_cast<float>(0.5 / spacing.y),
+              hz = static_cast<float>(0.5 / spacing.z);
+  ProgressStage progress(ctx, "gradient", static_cast<uint64_t>(nz));
+  const int64_t grain = std::max<int64_t>(1, nz / 16);
+  parallelFor(0, nz, grain, [&](int64_t z0, int64_t z1) {
+    std::vector<float> gx(static_cast<std::size_t>(nx)), gy(static_cast<std::size_t>(nx)), gz(static_cast<std::size_t>(nx));
+    for (int64_t z = z0; z < z1; ++z) {
+      // One-sided at the faces: the reflected neighbour 2 f(0) - f(1) turns (f(1) - f(-1)) / 2 into f(1) - f(0).
+      const int64_t zm = z > 0 ? -sz : 0, zp = z < nz - 1 ? sz : 0;
+      const float cz = (z > 0 && z < nz - 1) || nz == 1 ? hz : 2 * hz;
+      for (int64_t y = 0; y < ny; ++y) {
+        const int64_t ym = y > 0 ? -sy : 0, yp = y < ny - 1 ? sy : 0;
+        const float cy = (y > 0 && y < ny - 1) || ny == 1 ? hy : 2 * hy;
+        const T* p = f + z * sz + y * sy;
+        for (int64_t x = 0; x < nx; ++x) {
+          gy[static_cast<std::size_t>(x)] = cy * (static_cast<float>(p[x + yp]) - static_cast<float>(p[x + ym]));
+          gz[static_cast<std::size_t>(x)] = cz * (static_cast<float>(p[x + zp]) - static_cast<float>(p[x + zm]));
+        }
+        for (int64_t x = 1; x + 1 < nx; ++x)
+          gx[static_cast<std::size_t>(x)] = hx * (static_cast<float>(p[x + 1]) - static_cast<float>(p[x - 1]));
+        if (nx > 1) {
+          gx[0] = 2 * hx * (static_cast<float>(p[1]) - static_cast<float>(p[0]));
+          gx[static_cast<std::size_t>(nx - 1)] = 2 * hx * (static_cast<float>(p[nx - 1]) - static_cast<float>(p[nx - 2]));
+        } else {
+          gx[0] = 0;
+        }
+        GradientSample* o = out + z * sz + y * sy;
+        for (int64_t x = 0; x < nx; ++x) {
+          const float a = gx[static_cast<std::size_t>(x)], b = gy[static_cast<std::size_t>(x)], c = gz[static_cast<std::size_t>(x)];
+          o[x] = {a, b, c, std::sqrt(a * a + b * b + c * c)};
         }
       }
     }
@@ -199,16 +266,17 @@ void applySeparableTyped(const T* data, const Dims& d, std::vector<SeparableOutp
 
 }  // namespace
 
-void applySeparable(const Volume& v, std::vector<SeparableOutput>& outputs, const TaskContext& ctx, const char* stage) {
+void applySeparable(const Volume& v, std::vector<SeparableOutput>& outputs, const TaskContext& ctx, const char* stage,
+                    const RowEpilogue& epilogue) {
   dispatchVoxelType(v.type(), [&](auto t) {
     using T = decltype(t);
-    applySeparableTyped(v.data<T>(), v.dims(), outputs, ctx, stage);
+    applySeparableTyped(v.data<T>(), v.dims(), outputs, ctx, stage, epilogue);
   });
 }
 
 void applySeparable(const float* data, const Dims& dims, std::vector<SeparableOutput>& outputs, const TaskContext& ctx,
-                    const char* stage) {
-  applySeparableTyped(data, dims, outputs, ctx, stage);
+                    const char* stage, const RowEpilogue& epilogue) {
+  applySeparableTyped(data, dims, outputs, ctx, stage, epilogue);
 }
 
 namespace {
@@ -222,11 +290,11 @@ std::vector<SeparableOutput> gradientOutputs(const DerivativeOptions& o, const V
   return outs;
 }
 
-void fillMagnitude(GradientField& g) {
-  GradientSample* s = g.samples.data();
-  parallelFor(0, static_cast<int64_t>(g.samples.size()), 1 << 16, [&](int64_t b, int64_t e) {
-    for (int64_t i = b; i < e; ++i) s[i].magnitude = std::sqrt(s[i].gx * s[i].gx + s[i].gy * s[i].gy + s[i].gz * s[i].gz);
-  });
+// Fills |g| of a row right after the bank wrote it (while it is in cache).
+RowEpilogue magnitudeEpilogue(GradientSample* s) {
+  return [s](int64_t base, int64_t n) {
+    for (int64_t i = base; i < base + n; ++i) s[i].magnitude = std::sqrt(s[i].gx * s[i].gx + s[i].gy * s[i].gy + s[i].gz * s[i].gz);
+  };
 }
 
 }  // namespace
@@ -234,10 +302,16 @@ void fillMagnitude(GradientField& g) {
 GradientField computeGradient(const Volume& v, const DerivativeOptions& o, const TaskContext& ctx) {
   GradientField g;
   g.dims = v.dims();
-  g.samples.resize(static_cast<std::size_t>(v.voxelCount()));
+  resizeLarge(g.samples, static_cast<std::size_t>(v.voxelCount()));
+  if (o.kernel == DerivativeKernel::CentralDifference) {
+    dispatchVoxelType(v.type(), [&](auto t) {
+      using T = decltype(t);
+      centralGradient(v.data<T>(), v.dims(), v.geometry().spacing, g.samples.data(), ctx);
+    });
+    return g;
+  }
   auto outs = gradientOutputs(o, v.geometry().spacing, g.samples.data());
-  applySeparable(v, outs, ctx, "gradient");
-  fillMagnitude(g);
+  applySeparable(v, outs, ctx, "gradient", magnitudeEpilogue(g.samples.data()));
   return g;
 }
 
@@ -254,16 +328,16 @@ std::vector<float> secondDirectionalDerivative(const Volume& v, const GradientFi
                                                const DerivativeOptions& o, const TaskContext& ctx) {
   const int64_t n = v.voxelCount();
   const Vec3d sp = v.geometry().spacing;
-  std::vector<float> result(static_cast<std::size_t>(n), 0.0f);
+  std::vector<float> result = makeLarge<float>(static_cast<std::size_t>(n));
   // Below this magnitude the direction is noise; report 0 (no preferred side).
   constexpr float kTiny = 1e-12f;
   if (m == SecondDerivativeMethod::GradientOfMagnitude) {
     // Thesis Eq. 4.6: (1/|g|) grad(|g|) . g
-    std::vector<float> mag(static_cast<std::size_t>(n));
+    std::vector<float> mag = makeLarge<float>(static_cast<std::size_t>(n));
     parallelFor(0, n, 1 << 16, [&](int64_t b, int64_t e) {
       for (int64_t i = b; i < e; ++i) mag[static_cast<std::size_t>(i)] = g.samples[static_cast<std::size_t>(i)].magnitude;
     });
-    std::vector<GradientSample> gg(static_cast<std::size_t>(n));
+    std::vector<GradientSample> gg = makeLarge<GradientSample>(static_cast<std::size_t>(n));
     auto outs = gradientOutputs(o, sp, gg.data());
     applySeparable(mag.data(), v.dims(), outs, ctx, "f''");
     parallelFor(0, n, 1 << 16, [&](int64_t b, int64_t e) {
@@ -280,7 +354,7 @@ std::vector<float> secondDirectionalDerivative(const Volume& v, const GradientFi
   struct H6 {
     float xx, yy, zz, xy, xz, yz;
   };
-  std::vector<H6> h(static_cast<std::size_t>(n));
+  std::vector<H6> h = makeLarge<H6>(static_cast<std::size_t>(n));
   H6* hp = h.data();
   std::vector<SeparableOutput> outs = {
       {d2, s, s, static_cast<float>(1.0 / (sp.x * sp.x)), &hp->xx, 6},

@@ -10,6 +10,7 @@
 // functions up to the border, and the central difference becomes the one-sided difference
 // f(1) - f(0) there, so boundaries that touch the volume's edge keep their gradients.
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string_view>
 #include <vector>
@@ -85,10 +86,14 @@ struct SeparableOutput {
   int stride = 1;
 };
 
+// Called after every output of a row (voxels [base, base + n)) was written, while it is in cache.
+using RowEpilogue = std::function<void(int64_t base, int64_t n)>;
+
 // Applies every output's separable 3D kernel to the grid (any voxel type, read as float), sharing the
 // z and y passes between outputs with equal kernels; works slice by slice so temporaries stay in cache.
-void applySeparable(const Volume& v, std::vector<SeparableOutput>& outputs, const TaskContext& ctx, const char* stage);
+void applySeparable(const Volume& v, std::vector<SeparableOutput>& outputs, const TaskContext& ctx, const char* stage,
+                    const RowEpilogue& epilogue = {});
 void applySeparable(const float* data, const Dims& dims, std::vector<SeparableOutput>& outputs, const TaskContext& ctx,
-                    const char* stage);
+                    const char* stage, const RowEpilogue& epilogue = {});
 
 }  // namespace lhvis

@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
+#include "core/memory.hpp"
 #include "core/parallel.hpp"
 
 namespace lhvis {
@@ -57,8 +59,17 @@ namespace {
 
 // Four floats in one SIMD register (GCC/Clang vector extension; plain SSE on x86, NEON on ARM).
 typedef float V4 __attribute__((vector_size(16)));
+typedef int32_t V4i __attribute__((vector_size(16)));
 
 inline V4 lerp(V4 a, V4 b, float t) { return a + (b - a) * t; }
+inline float lerp(float a, float b, float t) { return a + (b - a) * t; }
+inline V4 load(const GradientSample* p) {
+  V4 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+inline float dot3(const V4& a, const V4& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+inline float magnitudeOf(const V4& g) { return std::sqrt(dot3(g, g)); }
 
 void validate(const LhOptions& o) {
   if (!(o.step > 0) || !std::isfinite(o.step)) throw InputError("--step", "the integration step must be positive");
@@ -70,82 +81,101 @@ void validate(const LhOptions& o) {
 
 }  // namespace
 
+// What every path needs, prepared once per volume. The tracer reads the gradient field and the
+// volume in place (no packed copy: on this class of machine fresh memory costs about 1 ms per MB
+// in page clearing, more than the copy would save).
 struct LhTracer::Impl {
-  // Per voxel (gx, gy, gz, f): the physical gradient per mm and the density.
-  std::vector<V4> field;
-  std::vector<float> magnitude;  // |g| at the voxels (the homogeneity test reads only this)
+  const GradientSample* gradient = nullptr;
+  const void* values = nullptr;
+  VoxelType type = VoxelType::UInt8;
   int64_t nx = 0, ny = 0, nz = 0, sy = 0, sz = 0;
-  float maxX = 0, maxY = 0, maxZ = 0;
-  float stepScale[3] = {1, 1, 1};  // step length in mm / spacing: grid units per unit physical direction
+  int64_t ox = 0, oy = 0, oz = 0;  // offsets to the upper corner of a cell (0 on axes of size 1)
+  V4 maxP{};                       // largest position on each axis (lane 3: 0)
+  V4i maxCell{};                   // largest lower cell corner on each axis
+  V4 stepScale{};                  // step length in mm / spacing per axis (lane 3: 0)
   LhThresholds th;
   Integrator integrator = Integrator::Heun;
   bool riseCriterion = true;
   Dims dims;
 
-  bool inside(const float p[3]) const {
-    return p[0] >= 0.0f && p[1] >= 0.0f && p[2] >= 0.0f && p[0] <= maxX && p[1] <= maxY && p[2] <= maxZ;
+  bool inside(const V4& p) const {
+    const V4i ok = (p >= V4{}) & (p <= maxP);
+    return ok[0] & ok[1] & ok[2];
   }
 
-  void clampInside(float p[3]) const {
-    p[0] = std::clamp(p[0], 0.0f, maxX);
-    p[1] = std::clamp(p[1], 0.0f, maxY);
-    p[2] = std::clamp(p[2], 0.0f, maxZ);
+  V4 clampInside(V4 p) const {
+    p = p < V4{} ? V4{} : p;
+    return p > maxP ? maxP : p;
   }
 
   // A step that would leave the grid is clamped onto its faces, so that voxels on a face whose
   // gradient points slightly outward (noise) still glide along the face; it counts as leaving the
   // volume when less than half of the step remains.
-  bool slideAlongFace(const float p[3], float next[3]) const {
-    float full = 0, kept = 0;
-    float c[3] = {next[0], next[1], next[2]};
-    clampInside(c);
-    for (int a = 0; a < 3; ++a) {
-      full += (next[a] - p[a]) * (next[a] - p[a]);
-      kept += (c[a] - p[a]) * (c[a] - p[a]);
-    }
-    if (kept < 0.25f * full) return false;
-    std::copy(c, c + 3, next);
+  bool slideAlongFace(const V4& p, V4& next) const {
+    const V4 c = clampInside(next);
+    const V4 full = next - p, kept = c - p;
+    if (dot3(kept, kept) < 0.25f * dot3(full, full)) return false;
+    next = c;
     return true;
   }
 
-  // Trilinear interpolation of all four channels at p (inside the grid).
-  V4 sample(const float p[3]) const {
-    const int64_t i = std::min<int64_t>(static_cast<int64_t>(p[0]), std::max<int64_t>(nx - 2, 0));
-    const int64_t j = std::min<int64_t>(static_cast<int64_t>(p[1]), std::max<int64_t>(ny - 2, 0));
-    const int64_t k = std::min<int64_t>(static_cast<int64_t>(p[2]), std::max<int64_t>(nz - 2, 0));
-    const float fx = p[0] - static_cast<float>(i), fy = p[1] - static_cast<float>(j), fz = p[2] - static_cast<float>(k);
-    const int64_t ox = nx > 1 ? 1 : 0, oy = ny > 1 ? sy : 0, oz = nz > 1 ? sz : 0;
-    const V4* q = field.data() + i + j * sy + k * sz;
-    const V4 c00 = lerp(q[0], q[ox], fx);
-    const V4 c10 = lerp(q[oy], q[oy + ox], fx);
-    const V4 c01 = lerp(q[oz], q[oz + ox], fx);
-    const V4 c11 = lerp(q[oz + oy], q[oz + oy + ox], fx);
-    return lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
+  // Trilinear interpolation at p (inside the grid) of the gradient (lanes 0-2) and, when kValue,
+  // of the density (lane 3, with the same cell weights).
+  template <class T, bool kValue>
+  V4 sample(const V4& p) const {
+    V4i c = __builtin_convertvector(p, V4i);  // p >= 0: truncation is floor
+    c = c < maxCell ? c : maxCell;
+    const V4 f = p - __builtin_convertvector(c, V4);
+    const int64_t base = c[0] + c[1] * sy + c[2] * sz;
+    const GradientSample* q = gradient + base;
+    const float fx = f[0], fy = f[1], fz = f[2];
+    const V4 c00 = lerp(load(q), load(q + ox), fx);
+    const V4 c10 = lerp(load(q + oy), load(q + oy + ox), fx);
+    const V4 c01 = lerp(load(q + oz), load(q + oz + ox), fx);
+    const V4 c11 = lerp(load(q + oz + oy), load(q + oz + oy + ox), fx);
+    V4 r = lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
+    if constexpr (kValue) {
+      const T* v = static_cast<const T*>(values) + base;
+      auto at = [v](int64_t o) { return static_cast<float>(v[o]); };
+      const float d00 = lerp(at(0), at(ox), fx), d10 = lerp(at(oy), at(oy + ox), fx);
+      const float d01 = lerp(at(oz), at(oz + ox), fx), d11 = lerp(at(oz + oy), at(oz + oy + ox), fx);
+      r[3] = lerp(lerp(d00, d10, fy), lerp(d01, d11, fy), fz);
+    }
+    return r;
   }
 
-  static float magnitudeOf(const V4& g) { return std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]); }
+  // The seed: the voxel's own gradient and density, no interpolation.
+  template <class T>
+  V4 atVoxel(int64_t idx) const {
+    V4 r = load(gradient + idx);
+    r[3] = static_cast<float>(static_cast<const T*>(values)[idx]);
+    return r;
+  }
 
   // The step along the normalized gradient in grid units (thesis 4.2.1: "It is important to
-  // normalize the gradient"); false where the gradient vanishes.
-  bool direction(const V4& g, float mag, float sign, float d[3]) const {
+  // normalize the gradient"); false where the gradient vanishes. Lane 3 of the result is 0.
+  bool direction(const V4& g, float mag, float sign, V4& d) const {
     if (!(mag > 0.0f)) return false;
-    const float s = sign / mag;
-    for (int a = 0; a < 3; ++a) d[a] = g[a] * s * stepScale[a];
+    d = g * (sign / mag) * stepScale;
     return true;
   }
 
-  // The state of one path between steps (paths advance in lockstep batches; see traceAll).
+  V4 seedOf(int64_t idx) const {
+    return V4{static_cast<float>(idx % nx), static_cast<float>((idx / nx) % ny), static_cast<float>(idx / sz), 0.0f};
+  }
+
+  // The state of one path between steps (paths advance in lockstep batches; see traceRange).
   struct Path {
-    float p[3];
+    V4 p;    // position (lane 3: 0)
     V4 cur;  // (g, f) at p
     float mag, fPrev, gmMax, gmMin, fAtMin, sign;
     int steps;
     bool falling;
   };
 
-  Path start(const float seed[3], const V4& c, float sign) const {
+  Path start(const V4& seed, const V4& c, float sign) const {
     Path s;
-    std::copy(seed, seed + 3, s.p);
+    s.p = seed;
     s.cur = c;
     s.mag = magnitudeOf(c);
     s.fPrev = c[3];
@@ -158,7 +188,7 @@ struct LhTracer::Impl {
   }
 
   // One integration step. Returns false when the path stops, with its LH value in result.
-  template <Integrator kIntegrator>
+  template <class T, Integrator kIntegrator>
   bool step(Path& s, float& result, StopReason& reason, std::vector<LhPathPoint>* record) const {
     if (s.steps >= th.maxSteps) {
       reason = StopReason::MaxLength;
@@ -166,33 +196,30 @@ struct LhTracer::Impl {
       return false;
     }
     ++s.steps;
-    float k1[3];
+    V4 k1;
     if (!direction(s.cur, s.mag, s.sign, k1)) {
       reason = StopReason::NotMonotonic;  // a flat point: the density cannot change along the path
       result = s.fPrev;
       return false;
     }
-    float next[3];
+    V4 next;
     if constexpr (kIntegrator == Integrator::Euler) {
-      for (int a = 0; a < 3; ++a) next[a] = s.p[a] + k1[a];  // Eq. 4.10
+      next = s.p + k1;  // Eq. 4.10
     } else {
       // Heun (Eq. 4.12): k2 at y + h k1, weights 1/2, 1/2. Ralston (Eq. 4.11): k2 at y + 2/3 h k1, 1/4, 3/4.
       constexpr bool kHeun = kIntegrator == Integrator::Heun;
       constexpr float c = kHeun ? 1.0f : 2.0f / 3.0f, w1 = kHeun ? 0.5f : 0.25f, w2 = 1.0f - w1;
-      float mid[3];
-      for (int a = 0; a < 3; ++a) mid[a] = s.p[a] + c * k1[a];
-      clampInside(mid);
-      const V4 gm = sample(mid);
-      float k2[3];
-      if (!direction(gm, magnitudeOf(gm), s.sign, k2)) std::copy(k1, k1 + 3, k2);
-      for (int a = 0; a < 3; ++a) next[a] = s.p[a] + w1 * k1[a] + w2 * k2[a];
+      const V4 gm = sample<T, false>(clampInside(s.p + c * k1));
+      V4 k2;
+      if (!direction(gm, magnitudeOf(gm), s.sign, k2)) k2 = k1;
+      next = s.p + w1 * k1 + w2 * k2;
     }
     if (!inside(next) && !slideAlongFace(s.p, next)) {
       reason = StopReason::LeftVolume;
       result = s.fPrev;
       return false;
     }
-    const V4 v = sample(next);
+    const V4 v = sample<T, true>(next);
     const float fNext = v[3];
     // First criterion (checked first, thesis 4.2.2): strictly increasing (H) or decreasing (L).
     if (!(s.sign * (fNext - s.fPrev) > th.monotonic)) {
@@ -223,37 +250,51 @@ struct LhTracer::Impl {
         return false;
       }
     }
-    std::copy(next, next + 3, s.p);
+    s.p = next;
     s.fPrev = fNext;
     s.cur = v;
     s.mag = mag;
     return true;
   }
 
-  template <Integrator kIntegrator>
-  float follow(const float seed[3], const V4& c, float sign, StopReason& reason, std::vector<LhPathPoint>* record) const {
-    Path s = start(seed, c, sign);
-    float result = 0;
-    while (step<kIntegrator>(s, result, reason, record)) {
-    }
-    return result;
+  // Calls f.template operator()<T, kIntegrator>() for this tracer's voxel type and integrator.
+  template <class F>
+  void dispatch(F&& f) const {
+    dispatchVoxelType(type, [&](auto tag) {
+      using T = decltype(tag);
+      switch (integrator) {
+        case Integrator::Euler: f.template operator()<T, Integrator::Euler>(); return;
+        case Integrator::Ralston: f.template operator()<T, Integrator::Ralston>(); return;
+        case Integrator::Heun: f.template operator()<T, Integrator::Heun>(); return;
+      }
+    });
   }
 
-  float followAny(const float seed[3], const V4& c, float sign, StopReason& reason, std::vector<LhPathPoint>* record) const {
-    switch (integrator) {
-      case Integrator::Euler: return follow<Integrator::Euler>(seed, c, sign, reason, record);
-      case Integrator::Ralston: return follow<Integrator::Ralston>(seed, c, sign, reason, record);
-      case Integrator::Heun: break;
+  // Traces one voxel, recording the paths when asked. Homogeneous voxels get L = H = f.
+  template <class T, Integrator kIntegrator>
+  LhSample traceOne(int64_t idx, StopReason& rl, StopReason& rh, std::vector<LhPathPoint>* lowPath,
+                    std::vector<LhPathPoint>* highPath) const {
+    const V4 c = atVoxel<T>(idx);
+    if (gradient[idx].magnitude < th.gradient) {
+      rl = rh = StopReason::Homogeneous;
+      return {c[3], c[3]};
     }
-    return follow<Integrator::Heun>(seed, c, sign, reason, record);
+    float result[2] = {0, 0};
+    for (int d = 0; d < 2; ++d) {
+      Path s = start(seedOf(idx), c, d == 0 ? +1.0f : -1.0f);
+      StopReason& reason = d == 0 ? rh : rl;
+      while (step<T, kIntegrator>(s, result[d], reason, d == 0 ? highPath : lowPath)) {
+      }
+    }
+    return {result[1], result[0]};
   }
 
   // Traces voxels [begin, end) (x-fastest indices), writing LH values to out. Each path is one
   // long chain of dependent operations (sample, normalize, step), so a single path leaves the core
   // waiting on latency; kBatch independent paths advance in lockstep so that out-of-order execution
-  // overlaps them. Every path's arithmetic is the same as when traced alone: the result does not
-  // depend on the batching.
-  template <Integrator kIntegrator>
+  // overlaps them. Every path's arithmetic is the same as when traced alone (traceOne): the result
+  // does not depend on the batching.
+  template <class T, Integrator kIntegrator>
   void traceRange(int64_t begin, int64_t end, LhSample* out) const {
     constexpr int kBatch = 8;
     Path slot[kBatch];
@@ -266,21 +307,19 @@ struct LhTracer::Impl {
       while (true) {
         if (pendingLow) {
           const int64_t idx = cursor - 1;
-          const float seed[3] = {static_cast<float>(idx % nx), static_cast<float>((idx / nx) % ny), static_cast<float>(idx / sz)};
-          slot[s] = start(seed, field[static_cast<std::size_t>(idx)], -1.0f);
+          slot[s] = start(seedOf(idx), atVoxel<T>(idx), -1.0f);
           dst[s] = &out[idx].low;
           pendingLow = false;
           return true;
         }
         if (cursor >= end) return false;
         const int64_t idx = cursor++;
-        const V4 c = field[static_cast<std::size_t>(idx)];
-        if (magnitude[static_cast<std::size_t>(idx)] < th.gradient) {  // inside a material: on the diagonal
-          out[idx] = {c[3], c[3]};
+        if (gradient[idx].magnitude < th.gradient) {  // inside a material: on the diagonal
+          const float f = static_cast<float>(static_cast<const T*>(values)[idx]);
+          out[idx] = {f, f};
           continue;
         }
-        const float seed[3] = {static_cast<float>(idx % nx), static_cast<float>((idx / nx) % ny), static_cast<float>(idx / sz)};
-        slot[s] = start(seed, c, +1.0f);
+        slot[s] = start(seedOf(idx), atVoxel<T>(idx), +1.0f);
         dst[s] = &out[idx].high;
         pendingLow = true;
         return true;
@@ -295,7 +334,7 @@ struct LhTracer::Impl {
         if (!active[s]) continue;
         float result;
         StopReason reason;
-        if (!step<kIntegrator>(slot[s], result, reason, nullptr)) {
+        if (!step<T, kIntegrator>(slot[s], result, reason, nullptr)) {
           *dst[s] = result;
           if (!refill(s)) {
             active[s] = false;
@@ -305,68 +344,36 @@ struct LhTracer::Impl {
       }
     }
   }
-
-  void traceRangeAny(int64_t begin, int64_t end, LhSample* out) const {
-    switch (integrator) {
-      case Integrator::Euler: return traceRange<Integrator::Euler>(begin, end, out);
-      case Integrator::Ralston: return traceRange<Integrator::Ralston>(begin, end, out);
-      case Integrator::Heun: break;
-    }
-    traceRange<Integrator::Heun>(begin, end, out);
-  }
-
-  // Traces voxel idx at (i, j, k). Homogeneous voxels (|g| below the threshold) get L = H = f.
-  LhSample traceOne(int64_t idx, int64_t i, int64_t j, int64_t k, StopReason& rl, StopReason& rh,
-                    std::vector<LhPathPoint>* lowPath, std::vector<LhPathPoint>* highPath) const {
-    const V4 c = field[static_cast<std::size_t>(idx)];
-    if (magnitude[static_cast<std::size_t>(idx)] < th.gradient) {
-      rl = rh = StopReason::Homogeneous;
-      return {c[3], c[3]};
-    }
-    const float seed[3] = {static_cast<float>(i), static_cast<float>(j), static_cast<float>(k)};
-    const float high = followAny(seed, c, +1.0f, rh, highPath);
-    const float low = followAny(seed, c, -1.0f, rl, lowPath);
-    return {low, high};
-  }
 };
 
-LhTracer::LhTracer(const Volume& v, const GradientField& g, const LhOptions& o, const TaskContext& ctx)
+LhTracer::LhTracer(const Volume& v, const GradientField& g, const LhOptions& o, const TaskContext&)
     : impl_(std::make_unique<Impl>()) {
   validate(o);
-  LHVIS_ASSERT(g.dims == v.dims(), "gradient {}x{}x{} vs volume", g.dims.x, g.dims.y, g.dims.z);
+  LHVIS_ASSERT(g.dims == v.dims() && g.samples.size() == static_cast<std::size_t>(v.voxelCount()),
+               "gradient {}x{}x{} vs volume", g.dims.x, g.dims.y, g.dims.z);
   Impl& t = *impl_;
   const Dims& d = v.dims();
+  t.gradient = g.samples.data();
+  t.values = v.bytes();
+  t.type = v.type();
   t.dims = d;
   t.nx = d.x;
   t.ny = d.y;
   t.nz = d.z;
   t.sy = d.x;
   t.sz = d.x * d.y;
-  t.maxX = static_cast<float>(d.x - 1);
-  t.maxY = static_cast<float>(d.y - 1);
-  t.maxZ = static_cast<float>(d.z - 1);
+  t.ox = d.x > 1 ? 1 : 0;
+  t.oy = d.y > 1 ? t.sy : 0;
+  t.oz = d.z > 1 ? t.sz : 0;
+  t.maxP = V4{static_cast<float>(d.x - 1), static_cast<float>(d.y - 1), static_cast<float>(d.z - 1), 0.0f};
+  t.maxCell = V4i{static_cast<int32_t>(std::max<int64_t>(d.x - 2, 0)), static_cast<int32_t>(std::max<int64_t>(d.y - 2, 0)),
+                  static_cast<int32_t>(std::max<int64_t>(d.z - 2, 0)), 0};
   t.th = lhThresholds(o, v);
   const Vec3d sp = v.geometry().spacing;
-  for (int a = 0; a < 3; ++a) t.stepScale[a] = static_cast<float>(t.th.stepMm / sp[a]);
+  t.stepScale = V4{static_cast<float>(t.th.stepMm / sp.x), static_cast<float>(t.th.stepMm / sp.y),
+                   static_cast<float>(t.th.stepMm / sp.z), 0.0f};
   t.integrator = o.integrator;
   t.riseCriterion = o.gradientRiseCriterion;
-  const auto n = static_cast<std::size_t>(v.voxelCount());
-  t.field.resize(n);
-  t.magnitude.resize(n);
-  ProgressStage progress(ctx, "lh setup", n);
-  dispatchVoxelType(v.type(), [&](auto tag) {
-    using T = decltype(tag);
-    const T* f = v.data<T>();
-    parallelFor(0, static_cast<int64_t>(n), 1 << 16, [&](int64_t b, int64_t e) {
-      for (int64_t i = b; i < e; ++i) {
-        const GradientSample& s = g.samples[static_cast<std::size_t>(i)];
-        t.field[static_cast<std::size_t>(i)] = V4{s.gx, s.gy, s.gz, static_cast<float>(f[i])};
-        t.magnitude[static_cast<std::size_t>(i)] = s.magnitude;
-      }
-      progress.advance(static_cast<uint64_t>(e - b));
-    });
-  });
-  progress.finish();
 }
 
 LhTracer::~LhTracer() = default;
@@ -380,15 +387,17 @@ LhTrace LhTracer::trace(int64_t i, int64_t j, int64_t k, bool recordPaths) const
   LHVIS_ASSERT(t.dims.contains(i, j, k), "voxel ({}, {}, {})", i, j, k);
   const int64_t idx = t.dims.index(i, j, k);
   LhTrace r;
-  r.value = t.field[static_cast<std::size_t>(idx)][3];
-  if (recordPaths) {
-    r.lowPath.push_back({Vec3d{double(i), double(j), double(k)}, r.value, t.magnitude[static_cast<std::size_t>(idx)]});
-    r.highPath = r.lowPath;
-  }
-  const LhSample s = t.traceOne(idx, i, j, k, r.lowReason, r.highReason, recordPaths ? &r.lowPath : nullptr,
-                                recordPaths ? &r.highPath : nullptr);
-  r.low = s.low;
-  r.high = s.high;
+  t.dispatch([&]<class T, Integrator kIntegrator>() {
+    r.value = static_cast<float>(static_cast<const T*>(t.values)[idx]);
+    if (recordPaths) {
+      r.lowPath.push_back({Vec3d{double(i), double(j), double(k)}, r.value, t.gradient[idx].magnitude});
+      r.highPath = r.lowPath;
+    }
+    const LhSample s = t.traceOne<T, kIntegrator>(idx, r.lowReason, r.highReason, recordPaths ? &r.lowPath : nullptr,
+                                                  recordPaths ? &r.highPath : nullptr);
+    r.low = s.low;
+    r.high = s.high;
+  });
   return r;
 }
 
@@ -396,14 +405,16 @@ LhField LhTracer::traceAll(std::vector<float> secondDerivative, const TaskContex
   const Impl& t = *impl_;
   LhField out;
   out.dims = t.dims;
-  out.values.resize(static_cast<std::size_t>(t.dims.count()));
+  resizeLarge(out.values, static_cast<std::size_t>(t.dims.count()));
   out.secondDerivative = std::move(secondDerivative);
   const Dims d = t.dims;
   ProgressStage progress(ctx, "lh", static_cast<uint64_t>(d.z * d.y));
-  // Rows of voxels are the unit of work: fixed chunks keep the result independent of threads.
-  parallelFor(0, d.z * d.y, 4, [&](int64_t r0, int64_t r1) {
-    t.traceRangeAny(r0 * d.x, r1 * d.x, out.values.data());
-    progress.advance(static_cast<uint64_t>(r1 - r0));
+  t.dispatch([&]<class T, Integrator kIntegrator>() {
+    // Rows of voxels are the unit of work; any split gives the same values.
+    parallelFor(0, d.z * d.y, 4, [&](int64_t r0, int64_t r1) {
+      t.traceRange<T, kIntegrator>(r0 * d.x, r1 * d.x, out.values.data());
+      progress.advance(static_cast<uint64_t>(r1 - r0));
+    });
   });
   progress.finish();
   return out;

@@ -91,10 +91,10 @@ struct LhTrace {
   std::vector<LhPathPoint> lowPath, highPath;  // seed first; filled when paths are requested
 };
 
-// The tracer: prepared once per volume (it packs density and gradient into one interleaved field so
-// that one trilinear fetch gives both), then callable for one voxel (the viewer's click, well under
+// The tracer: prepared once per volume, then callable for one voxel (the viewer's click, well under
 // a millisecond) or for all voxels. Both use the same code, so a click gives exactly the value the
-// whole-volume run gives. Along a path the gradient magnitude is that of the interpolated gradient.
+// whole-volume run gives. It keeps references to the volume and the gradient field, which must
+// outlive it. Along a path the gradient magnitude is that of the interpolated gradient.
 class LhTracer {
  public:
   // Expects g computed from v. Throws InputError for invalid options.

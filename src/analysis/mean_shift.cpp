@@ -42,8 +42,6 @@
 #include <limits>
 #include <numeric>
 #include <string>
-#include <chrono>
-#include <cstdio>
 
 #include <fmt/format.h>
 
@@ -216,7 +214,8 @@ Prepared prepare(const WeightedGrid2D& grid, MeanShiftKernel kernel, double hb) 
 
 // Per-thread buffers of the window sums.
 struct Scratch {
-  std::vector<double> lo, hi, gx, a0, a1;
+  std::vector<int32_t> lo, hi;
+  std::vector<double> gx, a0, a1;
 };
 
 // Weighted mean of the flat window (Eq. 4.13 with g = 1, Eq. 4.16) at (px, py). False when the
@@ -228,12 +227,14 @@ bool meanFlat(const Prepared& p, double px, double py, Scratch& s, double& mx, d
   const int m = j1 - j0 + 1;
   s.lo.resize(at(m));
   s.hi.resize(at(m));
-  double* __restrict lo = s.lo.data();
-  double* __restrict hi = s.hi.data();
+  int32_t* __restrict lo = s.lo.data();
+  int32_t* __restrict hi = s.hi.data();
   const double h2 = p.h2, j0py = j0 - py, last = p.w - 1;
+  const int32_t rowStep = 2 * p.stride;
   // Each row's interval: sqrt, widened by a margin larger than its rounding error (h * 3e-8),
   // gives ends that are exact or one bin too wide; the window's own test (dx^2 + dy^2 <= h^2, as
-  // in the reference) then settles each end exactly. Branch-free, so the loop vectorizes.
+  // in the reference) then settles each end exactly. Branch-free, so the loop vectorizes; it
+  // yields the offsets of both ends into the interleaved prefix sums.
   const double margin = 1e-6 * (1.0 + p.hb);
   for (int k = 0; k < m; ++k) {
     const double dy = k + j0py, dy2 = dy * dy, rem = h2 - dy2;
@@ -244,26 +245,33 @@ bool meanFlat(const Prepared& p, double px, double py, Scratch& s, double& mx, d
     b = b - static_cast<double>(db * db + dy2 > h2);
     a = a > 0.0 ? a : 0.0;
     b = b < last ? b : last;
-    b = a > b ? a - 1.0 : b;
-    lo[k] = a;
-    hi[k] = b + 1.0;  // one past the end: an empty row gives hi = lo and adds zero
+    b = a > b ? a - 1.0 : b;  // an empty row: the interval [a, a) adds zero
+    lo[k] = k * rowStep + 2 * static_cast<int32_t>(a);
+    hi[k] = k * rowStep + 2 * static_cast<int32_t>(b + 1.0);
   }
-  // Four fixed partial sums: the same order on every call, exact anyway for integer weights.
-  double s0[4] = {0, 0, 0, 0}, sx[4] = {0, 0, 0, 0}, sy[4] = {0, 0, 0, 0};
+  // Two partial sums in a fixed order (the same on every call; exact anyway for integer weights).
   const double* q = &p.prefix[2 * (at(j0) * at(p.stride) + at(p.pad))];
-  const Index rowStep = 2 * at(p.stride);
-  for (int k = 0; k < m; ++k) {
-    const double* row = q + at(k) * rowStep;
-    const Index ia = 2 * static_cast<Index>(lo[k]), ib = 2 * static_cast<Index>(hi[k]);
-    const double d0 = row[ib] - row[ia];
-    s0[k & 3] += d0;
-    sx[k & 3] += row[ib + 1] - row[ia + 1];
-    sy[k & 3] += d0 * (j0 + k);
+  double s0a = 0, s0b = 0, sxa = 0, sxb = 0, sya = 0, syb = 0;
+  int k = 0;
+  for (; k + 2 <= m; k += 2) {
+    const double d0 = q[hi[k]] - q[lo[k]], e0 = q[hi[k + 1]] - q[lo[k + 1]];
+    s0a += d0;
+    s0b += e0;
+    sxa += q[hi[k] + 1] - q[lo[k] + 1];
+    sxb += q[hi[k + 1] + 1] - q[lo[k + 1] + 1];
+    sya += d0 * (j0 + k);
+    syb += e0 * (j0 + k + 1);
   }
-  const double t0 = (s0[0] + s0[1]) + (s0[2] + s0[3]);
+  if (k < m) {
+    const double d0 = q[hi[k]] - q[lo[k]];
+    s0a += d0;
+    sxa += q[hi[k] + 1] - q[lo[k] + 1];
+    sya += d0 * (j0 + k);
+  }
+  const double t0 = s0a + s0b;
   if (!(t0 > 0)) return false;
-  mx = ((sx[0] + sx[1]) + (sx[2] + sx[3])) / t0;
-  my = ((sy[0] + sy[1]) + (sy[2] + sy[3])) / t0;
+  mx = (sxa + sxb) / t0;
+  my = (sya + syb) / t0;
   return true;
 }
 
@@ -446,16 +454,14 @@ AscentOutput flatAscent(const Prepared& p, const std::vector<int32_t>& dataBins,
   AscentOutput out;
   out.mode.resize(dataBins.size());
   std::vector<double> fx, fy;
-  auto F0 = std::chrono::steady_clock::now();
   flatFirstSteps(p, fx, fy);
-  if (std::getenv("MS_TIMING")) std::fprintf(stderr, "first %.3f ms\n", std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now()-F0).count());
-  const double tol = o.convergenceTolerance;
+  const double tol2 = sq(o.convergenceTolerance);  // a step is compared squared, as in the reference
   const int cap = o.maxIterations;
   auto firstStep = [&](Index k, double& x, double& y) {  // true when the ascent ends after step 1
     const int32_t b = dataBins[k];
     x = fx[at(b)];
     y = fy[at(b)];
-    return std::hypot(x - b % p.w, y - b / p.w) < tol || cap == 1;
+    return sq(x - b % p.w) + sq(y - b / p.w) < tol2 || cap == 1;
   };
   if (!o.pathMemo) {
     std::vector<int64_t> sums(at(chunkCount(0, static_cast<int64_t>(dataBins.size()), 16)), 0);
@@ -468,10 +474,10 @@ AscentOutput flatAscent(const Prepared& p, const std::vector<int32_t>& dataBins,
             double mx = 0, my = 0;
             ++sums[at(chunk)];
             if (!meanFlat(p, x, y, s, mx, my)) break;
-            const double step = std::hypot(mx - x, my - y);
+            const double step2 = sq(mx - x) + sq(my - y);
             x = mx;
             y = my;
-            if (step < tol) break;
+            if (step2 < tol2) break;
           }
         }
         out.mode[at(k)] = {x, y};
@@ -512,7 +518,7 @@ AscentOutput flatAscent(const Prepared& p, const std::vector<int32_t>& dataBins,
       for (int64_t n = nb; n < ne; ++n) {
         Node& node = nodes[at(n)];
         if (!meanFlat(p, node.x, node.y, s, node.mx, node.my)) node.kind = kNoWeight;
-        else node.kind = std::hypot(node.mx - node.x, node.my - node.y) < tol ? kConverged : kMoving;
+        else node.kind = sq(node.mx - node.x) + sq(node.my - node.y) < tol2 ? kConverged : kMoving;
       }
     });
     out.windowSums += static_cast<int64_t>(end - begin);
@@ -568,10 +574,10 @@ AscentOutput normalAscent(const Prepared& p, const std::vector<int32_t>& dataBin
       double mx = 0, my = 0;
       ++steps;
       if (!meanNormalExact(p, x, y, sc, mx, my)) break;
-      const double d = std::hypot(mx - x, my - y);
+      const double d2 = sq(mx - x) + sq(my - y);
       x = mx;
       y = my;
-      if (d < o.convergenceTolerance) break;
+      if (d2 < sq(o.convergenceTolerance)) break;
     }
     return {x, y};
   };
@@ -886,17 +892,12 @@ MeanShiftResult meanShift(const WeightedGrid2D& grid, const MeanShiftOptions& op
   for (Index b = 0; b < grid.weights.size(); ++b)
     if (grid.weights[b] > 0) dataBins.push_back(static_cast<int32_t>(b));
   if (dataBins.empty()) return result;
-  auto T0 = std::chrono::steady_clock::now();
   const Prepared p = prepare(grid, options.kernel, result.bandwidthBins);
-  auto T1 = std::chrono::steady_clock::now();
   const AscentOutput a = options.kernel == MeanShiftKernel::Epanechnikov ? flatAscent(p, dataBins, options)
                                                                          : normalAscent(p, dataBins, options);
   result.stats.windowSums = a.windowSums;
   result.stats.refineSteps = a.refineSteps;
-  auto T2 = std::chrono::steady_clock::now();
   buildClusters(grid, options, dataBins, a.mode, result);
-  auto T3 = std::chrono::steady_clock::now();
-  if (std::getenv("MS_TIMING")) std::fprintf(stderr, "prep %.3f ascent %.3f clusters %.3f ms\n", std::chrono::duration<double, std::milli>(T1-T0).count(), std::chrono::duration<double, std::milli>(T2-T1).count(), std::chrono::duration<double, std::milli>(T3-T2).count());
   return result;
 }
 
@@ -947,10 +948,10 @@ int clusterAt(const WeightedGrid2D& grid, const MeanShiftOptions& options, const
       if (c == 1) return -1;  // no weight in reach of the point at all
       break;
     }
-    const double d = std::hypot(mx - x, my - y);
+    const double d2 = sq(mx - x) + sq(my - y);
     x = mx;
     y = my;
-    if (d < options.convergenceTolerance) break;
+    if (d2 < sq(options.convergenceTolerance)) break;
   }
   // The distinct mode it reached, as close as the clustering's own merge distance.
   int found = -1;

@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 
 #include "core/hash.hpp"
+#include "core/memory.hpp"
 #include "core/parallel.hpp"
 
 namespace lhvis {
@@ -34,9 +35,14 @@ class Stopwatch {
   std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
 };
 
+// Loads n elements stored under key into v; allocates only when the entry exists.
 template <class T>
-bool loadVector(ArtifactStore* store, const std::string& key, std::vector<T>& v) {
-  return store && store->load(key, v.data(), v.size() * sizeof(T));
+bool loadVector(ArtifactStore* store, const std::string& key, std::size_t n, std::vector<T>& v) {
+  if (!store || !store->contains(key, n * sizeof(T))) return false;
+  resizeLarge(v, n);
+  if (store->load(key, v.data(), n * sizeof(T))) return true;
+  std::vector<T>().swap(v);
+  return false;
 }
 template <class T>
 void storeVector(ArtifactStore* store, const std::string& key, const std::vector<T>& v) {
@@ -55,8 +61,7 @@ GradientField gradientCached(const Volume& v, const DerivativeOptions& o, Artifa
   const std::string k = artifactKey(v, "gradient", derivativeText(o));
   GradientField g;
   g.dims = v.dims();
-  g.samples.resize(static_cast<std::size_t>(v.voxelCount()));
-  const bool found = loadVector(store, k, g.samples);
+  const bool found = loadVector(store, k, static_cast<std::size_t>(v.voxelCount()), g.samples);
   if (hit) *hit = found;
   if (found) return g;
   g = computeGradient(v, o, ctx);
@@ -67,8 +72,8 @@ GradientField gradientCached(const Volume& v, const DerivativeOptions& o, Artifa
 std::vector<float> secondDerivativeCached(const Volume& v, const GradientField& g, const LhOptions& o, ArtifactStore* store,
                                           const TaskContext& ctx, bool* hit) {
   const std::string k = artifactKey(v, "d2", derivativeText(o.derivatives) + " " + std::string(toString(o.secondDerivative)));
-  std::vector<float> d2(static_cast<std::size_t>(v.voxelCount()));
-  const bool found = loadVector(store, k, d2);
+  std::vector<float> d2;
+  const bool found = loadVector(store, k, static_cast<std::size_t>(v.voxelCount()), d2);
   if (hit) *hit = found;
   if (found) return d2;
   d2 = secondDirectionalDerivative(v, g, o.secondDerivative, o.derivatives, ctx);
@@ -108,14 +113,13 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, Artifact
   {
     Stopwatch sw;
     const std::string k = artifactKey(v, "lh", lhText(o.lh));
-    std::vector<LhSample> values(n);
-    r.cacheHits["lh"] = loadVector(store, k, values);
+    std::vector<LhSample> values;
+    r.cacheHits["lh"] = loadVector(store, k, n, values);
     if (r.cacheHits["lh"]) {
       r.lh.dims = v.dims();
       r.lh.values = std::move(values);
       r.lh.secondDerivative = std::move(d2);
     } else {
-      values = {};
       r.lh = computeLh(v, r.gradient, o.lh, std::move(d2), ctx);
       storeVector(store, k, r.lh.values);
     }

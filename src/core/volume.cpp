@@ -8,6 +8,7 @@
 #include <new>
 #include <vector>
 
+#include "core/memory.hpp"
 #include "core/parallel.hpp"
 
 namespace lhvis {
@@ -25,6 +26,7 @@ Volume::Volume(const Geometry& geometry, VoxelType type) : geometry_(geometry), 
   void* p = std::aligned_alloc(kAlignment, rounded);
   if (!p) throw std::bad_alloc();
   data_.reset(static_cast<std::byte*>(p));
+  adviseHugePages(p, rounded);
   // Zero in parallel: first touch also spreads the pages over the threads that will use them.
   parallelFor(0, static_cast<int64_t>(rounded), 1 << 22, [&](int64_t b, int64_t e) {
     std::memset(data_.get() + b, 0, static_cast<std::size_t>(e - b));

@@ -44,6 +44,11 @@ fs::path DiskCache::defaultDirectory() {
 
 fs::path DiskCache::entryPath(const std::string& key) const { return dir_ / (key + ".lhc"); }
 
+bool DiskCache::contains(const std::string& key, std::size_t bytes) {
+  std::error_code ec;
+  return fs::file_size(entryPath(key), ec) == sizeof(EntryHeader) + bytes && !ec;
+}
+
 bool DiskCache::load(const std::string& key, void* dst, std::size_t bytes) {
   const fs::path p = entryPath(key);
   std::ifstream in(p, std::ios::binary);

@@ -18,6 +18,7 @@ class DiskCache final : public ArtifactStore {
   explicit DiskCache(std::filesystem::path dir, uint64_t maxBytes = uint64_t{8} << 30);
   static std::filesystem::path defaultDirectory();
 
+  bool contains(const std::string& key, std::size_t bytes) override;
   bool load(const std::string& key, void* dst, std::size_t bytes) override;
   void store(const std::string& key, const void* data, std::size_t bytes) override;
   const std::filesystem::path& directory() const { return dir_; }

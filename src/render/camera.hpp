@@ -2,6 +2,7 @@
 // The orbit camera: what a user sets (OrbitCamera), and the resolved frame the ray kernels read
 // (CameraFrame, plain floats, mirrored by the GLSL ray caster). Everything is in world
 // coordinates (LPS, millimetres), where the volume's Geometry places the grid.
+#include <cmath>
 #include <cstdint>
 #include <optional>
 
@@ -61,7 +62,8 @@ inline void primaryRay(const CameraFrame& c, int px, int py, Vec3f& origin, Vec3
     direction = c.forward;
   } else {
     origin = c.eye;
-    direction = normalize(c.forward + c.right * (sx * c.tanHalfX) + c.up * (sy * c.tanHalfY));
+    const Vec3f d = c.forward + c.right * (sx * c.tanHalfX) + c.up * (sy * c.tanHalfY);
+    direction = d * (1.0f / std::sqrt(dot(d, d)));
   }
 }
 

@@ -16,6 +16,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 
 #include "core/vec.hpp"
@@ -59,6 +60,7 @@ struct KernelBricks {
 struct MarchSettings {
   CompositingMode mode = CompositingMode::FrontToBack;
   float step = 0.5f;       // mm between samples
+  float invStep = 2.0f;    // 1 / step
   float stepRatio = 0.5f;  // step / reference step: the opacity correction exponent
   bool shading = true;
   bool earlyTermination = true;
@@ -73,6 +75,7 @@ struct MarchSettings {
 
 struct KernelRay {
   Vec3f origin, dir;   // index space; p(t) = origin + t dir with t in mm
+  Vec3f invDir;        // 1 / dir per component (infinite where dir is 0; only read where it is not)
   float tNear = 0, tFar = 0;
   ShadingFrame shade;  // grid frame
 };
@@ -111,7 +114,8 @@ struct RayColor {
 
 // The ray's parameter interval [t0, t1] inside the axis-aligned box [lo, hi], t0 >= tMin; false when
 // the ray misses it. Slab method; a ray parallel to a slab misses unless its origin lies inside it.
-inline bool intersectBox(const Vec3f& o, const Vec3f& d, const Vec3f& lo, const Vec3f& hi, float tMin, float& t0, float& t1) {
+inline bool intersectBox(const Vec3f& o, const Vec3f& d, const Vec3f& invD, const Vec3f& lo, const Vec3f& hi, float tMin,
+                         float& t0, float& t1) {
   t0 = tMin;
   t1 = std::numeric_limits<float>::infinity();
   for (int a = 0; a < 3; ++a) {
@@ -119,7 +123,7 @@ inline bool intersectBox(const Vec3f& o, const Vec3f& d, const Vec3f& lo, const 
       if (o[a] < lo[a] || o[a] > hi[a]) return false;
       continue;
     }
-    const float inv = 1.0f / d[a];
+    const float inv = invD[a];
     float ta = (lo[a] - o[a]) * inv, tb = (hi[a] - o[a]) * inv;
     if (ta > tb) std::swap(ta, tb);
     t0 = std::max(t0, ta);
@@ -129,9 +133,12 @@ inline bool intersectBox(const Vec3f& o, const Vec3f& d, const Vec3f& lo, const 
 }
 
 // Number of lattice samples on a segment of length len (see the conventions above).
-inline int sampleCount(float len, float step) {
-  return len > 0.0f ? std::max(1, static_cast<int>(std::ceil(len / step))) : 0;
+inline int sampleCount(float len, float invStep) {
+  return len > 0.0f ? std::max(1, static_cast<int>(std::ceil(len * invStep))) : 0;
 }
+
+// v / |v| with one division (v must not be zero).
+inline Vec3f unit(const Vec3f& v) { return v * (1.0f / std::sqrt(dot(v, v))); }
 
 inline float correctOpacity(float alpha, float exponent) {
   alpha = std::clamp(alpha, 0.0f, 1.0f);
@@ -145,9 +152,10 @@ inline bool setupRay(const RaySetup& r, int px, int py, KernelRay& ray) {
   primaryRay(r.camera, px, py, ow, dw);
   ray.origin = r.worldToIndex * (ow - r.worldOrigin);
   ray.dir = r.worldToIndex * dw;
-  if (!intersectBox(ray.origin, ray.dir, {0, 0, 0}, r.boxHi, 0.0f, ray.tNear, ray.tFar)) return false;
-  const Vec3f toEye = normalize(r.worldToGrid * (-dw));
-  ray.shade = {r.toLight, toEye, normalize(r.toLight + toEye)};
+  ray.invDir = {1.0f / ray.dir.x, 1.0f / ray.dir.y, 1.0f / ray.dir.z};
+  if (!intersectBox(ray.origin, ray.dir, ray.invDir, {0, 0, 0}, r.boxHi, 0.0f, ray.tNear, ray.tFar)) return false;
+  const Vec3f toEye = unit(r.worldToGrid * (-dw));
+  ray.shade = {r.toLight, toEye, unit(r.toLight + toEye)};
   return true;
 }
 
@@ -188,6 +196,27 @@ inline float fetchScalar(const T* a, const GridDims& d, const Cell& c) {
 // Trilinear interpolation of N floats per voxel (N = 4: gradient texels, N = 2: LH texels).
 template <int N>
 inline void fetchVector(const float* a, const GridDims& d, const Cell& c, float* out) {
+#if defined(__GNUC__)
+  if constexpr (N == 4) {
+    // The four channels at once (one 16-byte load per corner); the same arithmetic per channel.
+    using F4 = float __attribute__((vector_size(16)));
+    const float* p = a + c.base * 4;
+    const int64_t sy = d.sy * 4, sz = d.sz * 4;
+    auto at = [&](int64_t o) {
+      F4 v;
+      std::memcpy(&v, p + o, sizeof v);
+      return v;
+    };
+    const F4 v000 = at(0), v100 = at(4), v010 = at(sy), v110 = at(sy + 4);
+    const F4 v001 = at(sz), v101 = at(sz + 4), v011 = at(sz + sy), v111 = at(sz + sy + 4);
+    const F4 c00 = v000 + c.fx * (v100 - v000), c10 = v010 + c.fx * (v110 - v010);
+    const F4 c01 = v001 + c.fx * (v101 - v001), c11 = v011 + c.fx * (v111 - v011);
+    const F4 c0 = c00 + c.fy * (c10 - c00), c1 = c01 + c.fy * (c11 - c01);
+    const F4 r = c0 + c.fz * (c1 - c0);
+    std::memcpy(out, &r, sizeof r);
+    return;
+  }
+#endif
   const float* p = a + c.base * N;
   const int64_t sx = N, sy = d.sy * N, sz = d.sz * N;
   for (int n = 0; n < N; ++n) {
@@ -286,16 +315,16 @@ inline void brickBox(const KernelBricks& b, const BrickRef& r, int dist, Vec3f& 
 inline float boxExit(const KernelRay& ray, const Vec3f& lo, const Vec3f& hi) {
   float t = std::numeric_limits<float>::infinity();
   for (int a = 0; a < 3; ++a) {
-    if (ray.dir[a] > 0.0f) t = std::min(t, (hi[a] - ray.origin[a]) / ray.dir[a]);
-    else if (ray.dir[a] < 0.0f) t = std::min(t, (lo[a] - ray.origin[a]) / ray.dir[a]);
+    if (ray.dir[a] > 0.0f) t = std::min(t, (hi[a] - ray.origin[a]) * ray.invDir[a]);
+    else if (ray.dir[a] < 0.0f) t = std::min(t, (lo[a] - ray.origin[a]) * ray.invDir[a]);
   }
   return t;
 }
 inline float boxEntry(const KernelRay& ray, const Vec3f& lo, const Vec3f& hi) {
   float t = -std::numeric_limits<float>::infinity();
   for (int a = 0; a < 3; ++a) {
-    if (ray.dir[a] > 0.0f) t = std::max(t, (lo[a] - ray.origin[a]) / ray.dir[a]);
-    else if (ray.dir[a] < 0.0f) t = std::max(t, (hi[a] - ray.origin[a]) / ray.dir[a]);
+    if (ray.dir[a] > 0.0f) t = std::max(t, (lo[a] - ray.origin[a]) * ray.invDir[a]);
+    else if (ray.dir[a] < 0.0f) t = std::max(t, (hi[a] - ray.origin[a]) * ray.invDir[a]);
   }
   return t;
 }
@@ -305,24 +334,25 @@ inline float boxEntry(const KernelRay& ray, const Vec3f& lo, const Vec3f& hi) {
 inline constexpr float kLatticeMargin = 0.01f;
 
 // The first lattice index at or after t (minus the margin), and the last at or before t (plus it).
-inline int latticeAfter(float t, float tNear, float step) {
-  const float k = std::ceil((t - tNear) / step - kLatticeMargin);
+inline int latticeAfter(float t, float tNear, float invStep) {
+  const float k = std::ceil((t - tNear) * invStep - kLatticeMargin);
   return k > 2.0e9f ? 2000000000 : static_cast<int>(std::max(k, -1.0f));
 }
-inline int latticeBefore(float t, float tNear, float step) {
-  const float k = std::floor((t - tNear) / step + kLatticeMargin);
+inline int latticeBefore(float t, float tNear, float invStep) {
+  const float k = std::floor((t - tNear) * invStep + kLatticeMargin);
   return k < -1.0f ? -1 : static_cast<int>(std::min(k, 2.0e9f));
 }
 
 // The lattice range [k0, k1) of the samples inside the box of bricks that may contribute.
-inline void clipToOccupied(const KernelBricks& b, const KernelRay& ray, float step, int count, int& k0, int& k1) {
+inline void clipToOccupied(const KernelBricks& b, const KernelRay& ray, float invStep, int count, int& k0, int& k1) {
   float t0, t1;
-  if (b.occupiedLo.x > b.occupiedHi.x || !intersectBox(ray.origin, ray.dir, b.occupiedLo, b.occupiedHi, ray.tNear, t0, t1)) {
+  if (b.occupiedLo.x > b.occupiedHi.x ||
+      !intersectBox(ray.origin, ray.dir, ray.invDir, b.occupiedLo, b.occupiedHi, ray.tNear, t0, t1)) {
     k0 = k1 = 0;
     return;
   }
-  k0 = std::clamp(latticeAfter(t0, ray.tNear, step), 0, count);
-  k1 = std::clamp(latticeBefore(t1, ray.tNear, step) + 1, k0, count);
+  k0 = std::clamp(latticeAfter(t0, ray.tNear, invStep), 0, count);
+  k1 = std::clamp(latticeBefore(t1, ray.tNear, invStep) + 1, k0, count);
 }
 
 // --- compositing ---------------------------------------------------------------------------------
@@ -341,11 +371,11 @@ template <TfKind Kind, class T>
 inline RayColor marchFrontToBack(const KernelVolume<T>& v, const KernelBricks& b, const MarchSettings& s,
                                  const KernelRay& ray, RayStats& st) {
   const float len = ray.tFar - ray.tNear;
-  const int count = sampleCount(len, s.step);
-  const float lastExponent = s.stepRatio * (len / s.step - static_cast<float>(count - 1));
+  const int count = sampleCount(len, s.invStep);
+  const float lastExponent = s.stepRatio * (len * s.invStep - static_cast<float>(count - 1));
   int k = 0, kEnd = count;
   if (s.emptySpaceSkipping) {
-    clipToOccupied(b, ray, s.step, count, k, kEnd);
+    clipToOccupied(b, ray, s.invStep, count, k, kEnd);
     st.skipped += count - (kEnd - k);
   }
   RayColor acc;
@@ -358,7 +388,7 @@ inline RayColor marchFrontToBack(const KernelVolume<T>& v, const KernelBricks& b
       if (dist > 0) {
         Vec3f lo, hi;
         brickBox(b, r, dist, lo, hi);
-        const int next = std::clamp(latticeAfter(boxExit(ray, lo, hi), ray.tNear, s.step), k + 1, kEnd);
+        const int next = std::clamp(latticeAfter(boxExit(ray, lo, hi), ray.tNear, s.invStep), k + 1, kEnd);
         st.skipped += next - k;
         ++st.leaps;
         k = next;
@@ -388,11 +418,11 @@ template <TfKind Kind, class T>
 inline RayColor marchBackToFront(const KernelVolume<T>& v, const KernelBricks& b, const MarchSettings& s,
                                  const KernelRay& ray, RayStats& st) {
   const float len = ray.tFar - ray.tNear;
-  const int count = sampleCount(len, s.step);
-  const float lastExponent = s.stepRatio * (len / s.step - static_cast<float>(count - 1));
+  const int count = sampleCount(len, s.invStep);
+  const float lastExponent = s.stepRatio * (len * s.invStep - static_cast<float>(count - 1));
   int kBegin = 0, kEnd = count;
   if (s.emptySpaceSkipping) {
-    clipToOccupied(b, ray, s.step, count, kBegin, kEnd);
+    clipToOccupied(b, ray, s.invStep, count, kBegin, kEnd);
     st.skipped += count - (kEnd - kBegin);
   }
   RayColor acc;
@@ -406,7 +436,7 @@ inline RayColor marchBackToFront(const KernelVolume<T>& v, const KernelBricks& b
       if (dist > 0) {
         Vec3f lo, hi;
         brickBox(b, r, dist, lo, hi);
-        const int next = std::clamp(latticeBefore(boxEntry(ray, lo, hi), ray.tNear, s.step), kBegin - 1, k - 1);
+        const int next = std::clamp(latticeBefore(boxEntry(ray, lo, hi), ray.tNear, s.invStep), kBegin - 1, k - 1);
         st.skipped += k - next;
         ++st.leaps;
         k = next;
@@ -435,7 +465,7 @@ template <TfKind Kind, class T>
 inline RayColor marchMaximum(const KernelVolume<T>& v, const KernelBricks& b, const MarchSettings& s,
                              const KernelRay& ray, RayStats& st) {
   const float len = ray.tFar - ray.tNear;
-  const int count = sampleCount(len, s.step);
+  const int count = sampleCount(len, s.invStep);
   RayColor out;
   if (count == 0) return out;
   float best = -std::numeric_limits<float>::infinity(), bestT = ray.tNear;
@@ -449,7 +479,7 @@ inline RayColor marchMaximum(const KernelVolume<T>& v, const KernelBricks& b, co
       if (b.valueMax[r.index] <= best) {
         Vec3f lo, hi;
         brickBox(b, r, 1, lo, hi);
-        const int next = std::clamp(latticeAfter(boxExit(ray, lo, hi), ray.tNear, s.step), k + 1, count);
+        const int next = std::clamp(latticeAfter(boxExit(ray, lo, hi), ray.tNear, s.invStep), k + 1, count);
         st.skipped += next - k;
         ++st.leaps;
         k = next;

@@ -119,7 +119,41 @@ struct Frame {
   RaySetup rays;
   Color4 backgroundPremultiplied;
   int width, height, tile, tilesX;
+  bool keepFloat;
+  int rectX0, rectY0, rectX1, rectY1;  // pixels whose rays can meet what may contribute: [x0, x1) x [y0, y1)
 };
+
+// The pixel rectangle [x0, x1) x [y0, y1) that covers the projection of the index-space box
+// [lo, hi] (two pixels of margin); the whole image when the eye is near or inside the box.
+void projectedRect(const CameraFrame& cam, const Geometry& geo, const Vec3d& lo, const Vec3d& hi, int& x0, int& y0, int& x1,
+                   int& y1) {
+  x0 = 0, y0 = 0, x1 = cam.width, y1 = cam.height;
+  const Vec3d eye{cam.eye.x, cam.eye.y, cam.eye.z}, fw{cam.forward.x, cam.forward.y, cam.forward.z},
+      rt{cam.right.x, cam.right.y, cam.right.z}, up{cam.up.x, cam.up.y, cam.up.z};
+  double sx0 = 1e30, sx1 = -1e30, sy0 = 1e30, sy1 = -1e30;
+  for (int c = 0; c < 8; ++c) {
+    const Vec3d ijk{(c & 1) ? hi.x : lo.x, (c & 2) ? hi.y : lo.y, (c & 4) ? hi.z : lo.z};
+    const Vec3d v = geo.indexToWorld(ijk) - eye;
+    double sx, sy;
+    if (cam.orthographic) {
+      sx = dot(v, rt) / cam.halfWidth;
+      sy = dot(v, up) / cam.halfHeight;
+    } else {
+      const double z = dot(v, fw);
+      if (z < 1e-3) return;  // a corner at or behind the eye: no simple bound
+      sx = dot(v, rt) / (z * cam.tanHalfX);
+      sy = dot(v, up) / (z * cam.tanHalfY);
+    }
+    sx0 = std::min(sx0, sx), sx1 = std::max(sx1, sx), sy0 = std::min(sy0, sy), sy1 = std::max(sy1, sy);
+  }
+  // Pixel px's centre is at sx = 2 (px + 0.5) / width - 1; rows run downward from sy = 1.
+  auto col = [&](double sx) { return (sx + 1) * 0.5 * cam.width - 0.5; };
+  auto row = [&](double sy) { return (1 - sy) * 0.5 * cam.height - 0.5; };
+  x0 = static_cast<int>(std::clamp(std::floor(col(sx0)) - 2, 0.0, double(cam.width)));
+  x1 = static_cast<int>(std::clamp(std::ceil(col(sx1)) + 3, 0.0, double(cam.width)));
+  y0 = static_cast<int>(std::clamp(std::floor(row(sy1)) - 2, 0.0, double(cam.height)));
+  y1 = static_cast<int>(std::clamp(std::ceil(row(sy0)) + 3, 0.0, double(cam.height)));
+}
 
 inline uint8_t toByte(float v) { return static_cast<uint8_t>(v * 255.0f + 0.5f); }  // v in [0, 1]
 
@@ -135,7 +169,8 @@ template <TfKind Kind, class T>
       ++ts.rays;
       KernelRay ray;
       RayColor c;
-      if (setupRay(f.rays, px, py, ray)) {
+      const bool inRect = px >= f.rectX0 && px < f.rectX1 && py >= f.rectY0 && py < f.rectY1;
+      if (inRect && setupRay(f.rays, px, py, ray)) {
         ++ts.raysHit;
         RayStats rs;
         c = marchRay<Kind>(f.volume, f.bricks, f.march, ray, rs);
@@ -147,10 +182,10 @@ template <TfKind Kind, class T>
       // Over the background; stored with straight alpha.
       const float rem = 1.0f - c.a;
       const float r = c.r + rem * bg.r, g = c.g + rem * bg.g, b = c.b + rem * bg.b, al = c.a + rem * bg.a;
-      const float inv = al > 0 ? 1.0f / al : 0.0f;
+      const float inv = al >= 1.0f ? 1.0f : (al > 0 ? 1.0f / al : 0.0f);
       const Color4 px4{std::clamp(r * inv, 0.0f, 1.0f), std::clamp(g * inv, 0.0f, 1.0f), std::clamp(b * inv, 0.0f, 1.0f),
                        std::clamp(al, 0.0f, 1.0f)};
-      out.pixels[static_cast<std::size_t>(py) * f.width + px] = px4;
+      if (f.keepFloat) out.pixels[static_cast<std::size_t>(py) * f.width + px] = px4;
       uint8_t* p8 = out.image.at(px, py);
       p8[0] = toByte(px4.r), p8[1] = toByte(px4.g), p8[2] = toByte(px4.b), p8[3] = toByte(px4.a);
     }
@@ -181,6 +216,7 @@ void renderTiles(const RenderScene& scene, const CameraFrame& cam, const Prepare
   MarchSettings& s = f.march;
   s.mode = o.mode;
   s.step = static_cast<float>(o.step * spacing);
+  s.invStep = 1.0f / s.step;
   s.stepRatio = static_cast<float>(o.step / o.referenceStep);
   s.shading = o.shading;
   s.earlyTermination = o.earlyRayTermination;
@@ -218,6 +254,19 @@ void renderTiles(const RenderScene& scene, const CameraFrame& cam, const Prepare
   f.backgroundPremultiplied = {o.background.r * bgA, o.background.g * bgA, o.background.b * bgA, bgA};
   f.width = o.width;
   f.height = o.height;
+  f.keepFloat = o.keepFloatPixels;
+  // Rays whose pixels lie outside the projection of the box that may contribute (the occupied box
+  // for compositing with skipping, the whole volume otherwise) meet nothing: they get the
+  // background without being traced. Exact up to the margin of two pixels.
+  const bool useOccupied = o.emptySpaceSkipping && o.mode != CompositingMode::MaximumIntensity;
+  if (useOccupied && tf.occupiedLo.x > tf.occupiedHi.x) {
+    f.rectX0 = f.rectY0 = f.rectX1 = f.rectY1 = 0;
+  } else {
+    const Vec3d lo = useOccupied ? Vec3d{tf.occupiedLo.x, tf.occupiedLo.y, tf.occupiedLo.z} : Vec3d{0, 0, 0};
+    const Vec3d hi = useOccupied ? Vec3d{tf.occupiedHi.x, tf.occupiedHi.y, tf.occupiedHi.z}
+                                 : Vec3d{double(n.x - 1), double(n.y - 1), double(n.z - 1)};
+    projectedRect(cam, geo, lo, hi, f.rectX0, f.rectY0, f.rectX1, f.rectY1);
+  }
   f.tile = o.tileSize;
   f.tilesX = (o.width + f.tile - 1) / f.tile;
   const int tilesY = (o.height + f.tile - 1) / f.tile;
@@ -333,7 +382,7 @@ RenderResult render(const RenderScene& scene, const OrbitCamera& camera, const P
   const CameraFrame cam = resolveCamera(camera, scene.geometry(), o.width, o.height);
   RenderResult out;
   out.image = Image8(o.width, o.height, 4);
-  out.pixels.assign(static_cast<std::size_t>(o.width) * o.height, Color4{});
+  if (o.keepFloatPixels) out.pixels.assign(static_cast<std::size_t>(o.width) * o.height, Color4{});
   dispatchVoxelType(scene.volume().type(), [&](auto t) {
     using T = decltype(t);
     switch (tf.kind) {

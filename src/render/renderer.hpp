@@ -34,6 +34,7 @@ struct RenderOptions {
   int tileSize = 16;              // pixels per tile side (the unit of parallel work)
   int lutSize1D = 1024;           // texels of the 1D table
   int lutSize2D = 256;            // texels per side of the intensity x gradient-magnitude table
+  bool keepFloatPixels = false;   // also return the unrounded float image (RenderResult::pixels)
 };
 
 // Work counters of a frame, summed over its rays (deterministic: integers).
@@ -69,7 +70,7 @@ PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunct
 
 struct RenderResult {
   Image8 image;                // RGBA, 8 bits, straight alpha, rows top to bottom
-  std::vector<Color4> pixels;  // the same in float, before rounding (straight alpha)
+  std::vector<Color4> pixels;  // with keepFloatPixels: the same in float, before rounding (straight alpha)
   RenderStats stats;
 };
 

@@ -22,6 +22,17 @@ struct ShadingFrame {
   Vec3f toLight, toEye, halfway;
 };
 
+// x^n for x in [0, 1]: by repeated squaring when n is a whole number up to 1024 (the usual case:
+// a few multiplications instead of a call to pow), else std::pow. Both agree to float rounding.
+inline float specularPower(float x, float n) {
+  const int whole = static_cast<int>(n);
+  if (static_cast<float>(whole) != n || whole < 0 || whole > 1024) return std::pow(x, n);
+  float r = 1.0f;
+  for (int e = whole; e > 0; e >>= 1, x *= x)
+    if (e & 1) r *= x;
+  return r;
+}
+
 // Colour c lit by a white directional light. The normal is -gradient (pointing from dense to less
 // dense material, i.e. out of the object), flipped toward the eye when it faces away, so that both
 // sides of a boundary are lit (two-sided lighting). Where |gradient|^2 <= minGradient2 there is no
@@ -34,7 +45,7 @@ inline Vec3f shadeBlinnPhong(const Vec3f& c, const Vec3f& gradient, const Shadin
   if (dot(n, f.toEye) < 0.0f) n = -n;
   const float diffuse = std::max(dot(n, f.toLight), 0.0f);
   const float nh = std::max(dot(n, f.halfway), 0.0f);
-  const float specular = diffuse > 0.0f ? std::pow(nh, m.shininess) : 0.0f;
+  const float specular = diffuse > 0.0f ? specularPower(nh, m.shininess) : 0.0f;
   const float k = m.ambient + m.diffuse * diffuse;
   const float s = m.specular * specular;
   return {std::min(c.x * k + s, 1.0f), std::min(c.y * k + s, 1.0f), std::min(c.z * k + s, 1.0f)};
