@@ -101,7 +101,9 @@ TEST(CliAnalyze, BadParametersExitTwoWithOneLine) {
   struct Case {
     std::vector<std::string> flags;
     std::string needle;
-  } cases[] = {{{"--kernel", "box"}, "--kernel box"},
+  } cases[] = {{{"--derivative", "box"}, "--derivative box"},
+               {{"--kernel", "box"}, "--kernel box"},
+               {{"--bandwidth", "0"}, "--bandwidth"},
                {{"--integrator", "rk4"}, "--integrator rk4"},
                {{"--step", "0"}, "--step"},
                {{"--histogram-size", "1000"}, "--histogram-size"},

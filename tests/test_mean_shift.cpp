@@ -458,6 +458,9 @@ TEST(MeanShift, FastMatchesReference128) {
 }
 
 TEST(MeanShift, FastMatchesReference256) {
+#if !defined(NDEBUG) || defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "the plain reference at 256^2 takes minutes unoptimized or sanitized; the release preset runs it";
+#endif
   checkAgainstReference(256, 1.6e7, MeanShiftKernel::Epanechnikov, 0.2);
   checkAgainstReference(256, 1.6e7, MeanShiftKernel::Normal, 0.1);
 }

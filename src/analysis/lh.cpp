@@ -381,6 +381,7 @@ LhTracer::LhTracer(LhTracer&&) noexcept = default;
 LhTracer& LhTracer::operator=(LhTracer&&) noexcept = default;
 
 const LhThresholds& LhTracer::thresholds() const { return impl_->th; }
+const Dims& LhTracer::dims() const { return impl_->dims; }
 
 LhTrace LhTracer::trace(int64_t i, int64_t j, int64_t k, bool recordPaths) const {
   const Impl& t = *impl_;

@@ -109,6 +109,7 @@ class LhTracer {
   // secondDerivative (f'' per voxel, may be empty) is moved into the field for the mirrored histogram.
   LhField traceAll(std::vector<float> secondDerivative = {}, const TaskContext& ctx = {}) const;
   const LhThresholds& thresholds() const;
+  const Dims& dims() const;
 
  private:
   struct Impl;

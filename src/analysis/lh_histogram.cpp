@@ -111,7 +111,7 @@ Image8 renderHistogramImage(const LhHistogram& h, const HistogramImageOptions& o
         const double t = std::log1p(static_cast<double>(v)) / logMax;
         const auto over = o.overlay ? o.overlay(repL, repH) : std::nullopt;
         if (over) {
-          const double b = 0.35 + 0.65 * t;
+          const double b = 0.45 + 0.55 * t;
           col = {static_cast<uint8_t>(over->r * b), static_cast<uint8_t>(over->g * b), static_cast<uint8_t>(over->b * b)};
         } else {
           col = o.colors == HistogramColors::Gray ? grayLevel(t) : viridis(t);

@@ -1,44 +1,52 @@
 // Mean shift on a weighted 2D grid (thesis 4.3).
 //
-// The plain method (thesis 4.3, tests/reference_mean_shift.hpp) runs Eq. 4.13 from every non-empty
-// bin and sums over all bins at every step: O(bins^2 x steps). This one gets the same answers
-// (tests: FastMatchesReference*) by three means.
+// The plain method (thesis 4.3; tests/reference_mean_shift.hpp) runs Eq. 4.13 from every non-empty
+// bin and sums over all bins at every step: O(bins^2 x steps). This one finds the same modes and
+// clusters (tests FastMatchesReference*: modes within 0.05 bin, 100% of the voxels in the same
+// cluster for the flat kernel, at least 99.98% for the normal one) with three changes.
 //
-// 1. Window sums in O(h), not O(bins). The bins sit on an integer lattice.
-//    - Epanechnikov (g = 1 inside, Eq. 4.15, 4.16): the disc of radius h is a stack of row
-//      intervals; with per-row prefix sums of w and w x, each row costs two differences. The first
-//      step of every bin comes from one sweep over all bin centres (the disc has the same shape at
-//      every centre). With voxel counts as weights every prefix sum and difference is an integer
-//      below 2^53, so the sums are exactly those of a loop over all bins, at any position.
+// 1. Window sums in O(h) instead of O(bins). The bins sit on an integer lattice.
+//    - Epanechnikov (g = 1 inside the window, Eq. 4.15, 4.16): the disc of radius h is a stack of
+//      row intervals; with per-row prefix sums of w and w x, a row costs two differences. The
+//      first step of every bin comes from one sweep over all bin centres, since the disc has the
+//      same rows at every centre. With voxel counts as weights every prefix sum and difference is
+//      an integer below 2^53, so the sums are those of a loop over all bins, exactly.
 //    - Normal (Eq. 4.17, 4.18): exp(-|d|^2 / 2h^2) = exp(-dx^2 / 2h^2) exp(-dy^2 / 2h^2). The sums
 //      along x are tabulated once for every x on a lattice of kLatticeScale points per bin; a step
 //      from a lattice point is then one dot product over the rows, O(height). No tail is cut off.
-// 2. The path memo, made exact. The thesis stops an ascent when it reaches a bin whose mode is
-//    known; that is only right if the rest of the ascent depends on nothing but that bin. Here the
-//    ascent is a function of a discrete state, so the memo cannot change a result:
-//    - Epanechnikov: the state is the exact position (both doubles, bit for bit): the next position
-//      is a pure function of it, and ascents do meet exactly, because every position after the
-//      first step is the centroid of a window's bins, and neighbouring ascents soon share windows
-//      (a third of the steps remain on the test histograms). This ascent is the plain continuous
-//      one, so it ends where the reference ends; that matters because the flat kernel's mean is
-//      discontinuous (bins enter and leave the window), and its basins interleave at bin scale.
-//    - Normal: the state is the position rounded to the lattice (1/kLatticeScale bin); ascents merge
-//      once they round to the same lattice point. The mean of a Gaussian window is smooth (its
-//      scale is h, many bins), so rounding moves an ascent by at most 1/(2 kLatticeScale) bin per
-//      axis per step, and only bins next to a basin boundary can end in another basin. A lattice
-//      ascent ends on a fixed point or a cycle (represented by its lowest lattice point); from
-//      there the plain continuous mean shift, with exact sums at the real position, runs to
-//      convergence, so every mode is a fixed point of the continuous iteration.
-//    The memo is computed in waves: all open states of a wave are evaluated in parallel (pure
-//    functions), then linked sequentially in creation order, so node numbering is deterministic.
-// 3. Clusters: distinct modes closer than the merge distance form one cluster (single linkage);
-//    thin and light clusters then merge (thesis 4.3, figure 4.5). All of it is sequential in sorted
-//    order, so the result is the same for any thread count and with or without the memo.
+// 2. The thesis' path memo, made exact. The thesis stops an ascent when it reaches a bin whose
+//    mode is known, which is only right if the rest of the ascent depends on nothing but that
+//    bin. Here each ascent moves on a discrete state and its next state is a pure function of the
+//    current one, so an ascent that reaches a known state provably ends where that state's ascent
+//    ends, and the memo changes no result (test MemoChangesNoResult):
+//    - Epanechnikov: the state is the position itself, both doubles bit for bit. This is the plain
+//      continuous ascent, so its ends are the reference's. Ascents still meet exactly, because
+//      every position after the first step is the centroid of the bins in a window, and nearby
+//      ascents soon have the same bins in their windows: a third of the window sums remain. An
+//      exact ascent matters here: the flat window's mean jumps when a bin enters or leaves it, and
+//      in the LH-like histograms the basins of two modes interleave bin by bin (rounding each
+//      position to its bin, tried first, put 1.2% of the voxels into another cluster).
+//    - Normal: the state is the position rounded to the lattice (1/kLatticeScale bin). The
+//      Gaussian window's mean is smooth on the scale of h (tens of bins), so the rounding moves an
+//      ascent by at most 1/(2 kLatticeScale) bin per axis and step, and only bins at a basin's
+//      border can end in the neighbouring basin (0.02% of the voxels in the tests). A lattice
+//      ascent ends on a fixed point or a cycle, represented by its lowest lattice point; from
+//      there the plain continuous mean shift, with exact sums at the real position, runs until a
+//      step is shorter than the tolerance, so every mode is a fixed point of Eq. 4.13.
+//    The memo runs in waves: all new states of a wave are evaluated in parallel (pure functions),
+//    then linked sequentially in creation order, so the node numbering is deterministic too.
+// 3. Clusters: distinct modes closer than the merge distance are one cluster (single linkage);
+//    thin and light clusters then merge (thesis 4.3, figure 4.5), sequentially, in sorted order.
+//
+// Determinism: the result is the same for any thread count and with or without the memo, bit for
+// bit. It can differ in the last bits between compilers or flags (whether a*b + c is fused), which
+// only decides the fate of bins lying on a window's circle to within rounding.
 #include "analysis/mean_shift.hpp"
 
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numeric>
 #include <string>
@@ -51,7 +59,9 @@
 namespace lhvis {
 namespace {
 
-constexpr int kMaxSide = 4096;
+// Larger grids are no downsampled LH histogram (thesis 4.3 advises below 256^2), and the normal
+// kernel's lattice tables grow as 2 kLatticeScale width height doubles (64 MiB at 1024^2).
+constexpr int kMaxSide = 1024;
 // Lattice points per bin for the normal kernel's ascent. 4 keeps the rounding (1/8 bin per axis
 // and step) far below the half-bin mode tolerance; the tables grow linearly with it.
 constexpr int kLatticeScale = 4;
@@ -67,6 +77,25 @@ inline double floorSmall(double v) {
   const double r = (v + kMagic) - kMagic;
   return r - static_cast<double>(r > v);
 }
+
+// Two and four doubles as one value (a GCC / Clang vector extension): the compiler keeps partial
+// sums in one register, where it may not reorder a scalar sum itself.
+using Double2 = double __attribute__((vector_size(16)));
+using Double4 = double __attribute__((vector_size(32)));
+
+Double2 load2(const double* p) {
+  Double2 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+
+Double4 load4(const double* p) {
+  Double4 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+
+double laneSum(Double4 v) { return (v[0] + v[1]) + (v[2] + v[3]); }
 
 // What the window sums need, derived once from the grid. Positions are in index coordinates here:
 // bin (i, j)'s centre is (i, j); the public API adds 0.5.
@@ -153,36 +182,54 @@ void prepareNormal(Prepared& p) {
   p.lx = (w - 1) * s + 1;
   p.ly = (h - 1) * s + 1;
   const double inv = -1.0 / (2.0 * p.h2 * s * s);
+  // Lattice points are done 32 at a time with the sums in registers; rows and the kernel table
+  // are padded to whole blocks (the padding's values are never used).
+  constexpr int kBlock = 32;
+  const int lxPad = (p.lx + kBlock - 1) / kBlock * kBlock;
   // gFull[k] = G((k - (lx - 1)) / s): a window onto it gives G(X - i s) for every lattice X at once.
-  std::vector<double> gFull(2 * at(p.lx) - 1);
+  std::vector<double> gFull(2 * at(p.lx) - 1 + kBlock, 0.0);
   for (int k = 0; k < 2 * p.lx - 1; ++k) gFull[at(k)] = std::exp(sq(k - (p.lx - 1)) * inv);
   p.a0.assign(at(p.lx) * at(h), 0.0);
   p.a1.assign(at(p.lx) * at(h), 0.0);
   constexpr int kRowBlock = 8;  // rows per work item: their values are stored side by side per X
   parallelFor(0, (h + kRowBlock - 1) / kRowBlock, 1, [&](int64_t bb, int64_t be) {
-    std::vector<double> t0(at(p.lx) * kRowBlock), t1(t0.size());
+    std::vector<double> t0(at(lxPad) * kRowBlock), t1(t0.size()), nzW, nzWx;
+    std::vector<int> nzAt;
     for (int64_t blk = bb; blk < be; ++blk) {
       const int j0 = static_cast<int>(blk) * kRowBlock, j1 = std::min(h, j0 + kRowBlock);
-      std::fill(t0.begin(), t0.end(), 0.0);
-      std::fill(t1.begin(), t1.end(), 0.0);
       for (int j = j0; j < j1; ++j) {
-        double* r0 = &t0[at(j - j0) * at(p.lx)];
-        double* r1 = &t1[at(j - j0) * at(p.lx)];
+        nzW.clear();
+        nzWx.clear();
+        nzAt.clear();
         for (int i = p.rowLo[at(j)]; i <= p.rowHi[at(j)]; ++i) {
           const double v = p.weights[at(j) * at(w) + at(i)];
           if (v <= 0) continue;
-          const double vx = v * i;
-          const double* g = &gFull[at(p.lx - 1 - i * s)];
-          for (int x = 0; x < p.lx; ++x) {
-            r0[x] += v * g[x];
-            r1[x] += vx * g[x];
+          nzW.push_back(v);
+          nzWx.push_back(v * i);
+          nzAt.push_back(p.lx - 1 - i * s);
+        }
+        double* r0 = &t0[at(j - j0) * at(lxPad)];
+        double* r1 = &t1[at(j - j0) * at(lxPad)];
+        // Each lattice point sums over the row's bins in bin order, as a plain loop would.
+        for (int xb = 0; xb < lxPad; xb += kBlock) {
+          Double4 c0[kBlock / 4] = {}, c1[kBlock / 4] = {};
+          for (Index q = 0; q < nzW.size(); ++q) {
+            const double* g = &gFull[at(nzAt[q] + xb)];
+            const double v = nzW[q], vx = nzWx[q];
+            for (int u = 0; u < kBlock / 4; ++u) {
+              const Double4 gv = load4(g + 4 * u);
+              c0[u] += v * gv;
+              c1[u] += vx * gv;
+            }
           }
+          std::memcpy(r0 + xb, c0, sizeof c0);
+          std::memcpy(r1 + xb, c1, sizeof c1);
         }
       }
       for (int x = 0; x < p.lx; ++x)
         for (int j = j0; j < j1; ++j) {
-          p.a0[at(x) * at(h) + at(j)] = t0[at(j - j0) * at(p.lx) + at(x)];
-          p.a1[at(x) * at(h) + at(j)] = t1[at(j - j0) * at(p.lx) + at(x)];
+          p.a0[at(x) * at(h) + at(j)] = t0[at(j - j0) * at(lxPad) + at(x)];
+          p.a1[at(x) * at(h) + at(j)] = t1[at(j - j0) * at(lxPad) + at(x)];
         }
     }
   });
@@ -249,28 +296,27 @@ bool meanFlat(const Prepared& p, double px, double py, Scratch& s, double& mx, d
     lo[k] = k * rowStep + 2 * static_cast<int32_t>(a);
     hi[k] = k * rowStep + 2 * static_cast<int32_t>(b + 1.0);
   }
-  // Two partial sums in a fixed order (the same on every call; exact anyway for integer weights).
+  // Each end is one 16-byte load of (sum of w, sum of w x); two partial sums in a fixed order (the
+  // same on every call; exact anyway for integer weights).
   const double* q = &p.prefix[2 * (at(j0) * at(p.stride) + at(p.pad))];
-  double s0a = 0, s0b = 0, sxa = 0, sxb = 0, sya = 0, syb = 0;
+  Double2 sa = {0, 0}, sb = {0, 0};
+  double sya = 0, syb = 0, ja = j0, jb = j0 + 1;
   int k = 0;
-  for (; k + 2 <= m; k += 2) {
-    const double d0 = q[hi[k]] - q[lo[k]], e0 = q[hi[k + 1]] - q[lo[k + 1]];
-    s0a += d0;
-    s0b += e0;
-    sxa += q[hi[k] + 1] - q[lo[k] + 1];
-    sxb += q[hi[k + 1] + 1] - q[lo[k + 1] + 1];
-    sya += d0 * (j0 + k);
-    syb += e0 * (j0 + k + 1);
+  for (; k + 2 <= m; k += 2, ja += 2, jb += 2) {
+    const Double2 d = load2(q + hi[k]) - load2(q + lo[k]), e = load2(q + hi[k + 1]) - load2(q + lo[k + 1]);
+    sa += d;
+    sb += e;
+    sya += d[0] * ja;
+    syb += e[0] * jb;
   }
   if (k < m) {
-    const double d0 = q[hi[k]] - q[lo[k]];
-    s0a += d0;
-    sxa += q[hi[k] + 1] - q[lo[k] + 1];
-    sya += d0 * (j0 + k);
+    const Double2 d = load2(q + hi[k]) - load2(q + lo[k]);
+    sa += d;
+    sya += d[0] * ja;
   }
-  const double t0 = s0a + s0b;
+  const double t0 = sa[0] + sb[0];
   if (!(t0 > 0)) return false;
-  mx = (sxa + sxb) / t0;
+  mx = (sa[1] + sb[1]) / t0;
   my = (sya + syb) / t0;
   return true;
 }
@@ -368,59 +414,69 @@ bool meanNormalExact(const Prepared& p, double px, double py, Scratch& s, double
 }
 
 // The Gaussian window's mean at lattice point (X, Y): one dot product of column X's row sums with
-// the y weights, in four fixed partial sums.
+// the y weights, in eight fixed partial sums (two vectors of four).
 bool meanNormalLattice(const Prepared& p, int X, int Y, double& mx, double& my) {
   const int q = Y / kLatticeScale, r = Y % kLatticeScale;
   const double* g = &p.rowGauss[at(r)][at(p.h - 1 - q)];  // g[j] = G(j - Y/s)
   const double* c0 = &p.a0[at(X) * at(p.h)];
   const double* c1 = &p.a1[at(X) * at(p.h)];
-  double s0[4] = {0, 0, 0, 0}, sx[4] = {0, 0, 0, 0}, sy[4] = {0, 0, 0, 0};
+  const Double4 zero = {0, 0, 0, 0}, step = {8, 8, 8, 8};
+  Double4 s0a = zero, s0b = zero, sxa = zero, sxb = zero, sya = zero, syb = zero;
+  Double4 ja = {0, 1, 2, 3}, jb = {4, 5, 6, 7};
   int j = 0;
-  for (; j + 4 <= p.h; j += 4)
-    for (int u = 0; u < 4; ++u) {
-      const double gj = g[j + u];
-      s0[u] += gj * c0[j + u];
-      sx[u] += gj * c1[j + u];
-      sy[u] += gj * (j + u) * c0[j + u];
-    }
-  for (; j < p.h; ++j) {
-    s0[0] += g[j] * c0[j];
-    sx[0] += g[j] * c1[j];
-    sy[0] += g[j] * j * c0[j];
+  for (; j + 8 <= p.h; j += 8) {
+    const Double4 ga = load4(g + j), gb = load4(g + j + 4);
+    const Double4 ua = ga * load4(c0 + j), ub = gb * load4(c0 + j + 4);
+    s0a += ua;
+    s0b += ub;
+    sxa += ga * load4(c1 + j);
+    sxb += gb * load4(c1 + j + 4);
+    sya += ua * ja;
+    syb += ub * jb;
+    ja += step;
+    jb += step;
   }
-  const double t0 = (s0[0] + s0[1]) + (s0[2] + s0[3]);
+  double t0 = laneSum(s0a) + laneSum(s0b), tx = laneSum(sxa) + laneSum(sxb), ty = laneSum(sya) + laneSum(syb);
+  for (; j < p.h; ++j) {
+    const double u = g[j] * c0[j];
+    t0 += u;
+    tx += g[j] * c1[j];
+    ty += u * j;
+  }
   if (!(t0 > 0)) return false;
-  mx = ((sx[0] + sx[1]) + (sx[2] + sx[3])) / t0;
-  my = ((sy[0] + sy[1]) + (sy[2] + sy[3])) / t0;
+  mx = tx / t0;
+  my = ty / t0;
   return true;
 }
 
-// Open-addressing map from a 128-bit key to a node index; grows at half load. Iteration order is
-// never used, so the slot layout cannot affect any result.
+// Open-addressing map from a 128-bit key to a node index, keys stored in the slots (one cache line
+// per probe); grows at half load. Iteration order is never used, so the slot layout cannot affect
+// any result.
 class NodeMap {
  public:
   // The node for key (a, b), created as `count` (the caller appends it) when absent; `created`
   // says which happened.
   int32_t findOrAdd(uint64_t a, uint64_t b, int32_t count, bool& created) {
     if (2 * (static_cast<Index>(count) + 1) > slots_.size()) grow();
-    Index i = hash(a, b) & (slots_.size() - 1);
-    while (slots_[i] >= 0) {
-      const Key& k = keys_[at(slots_[i])];
-      if (k.a == a && k.b == b) {
-        created = false;
-        return slots_[i];
+    const Index mask = slots_.size() - 1;
+    for (Index i = hash(a, b) & mask;; i = (i + 1) & mask) {
+      Slot& s = slots_[i];
+      if (s.node < 0) {
+        s = {a, b, count};
+        created = true;
+        return count;
       }
-      i = (i + 1) & (slots_.size() - 1);
+      if (s.a == a && s.b == b) {
+        created = false;
+        return s.node;
+      }
     }
-    slots_[i] = count;
-    keys_.push_back({a, b});
-    created = true;
-    return count;
   }
 
  private:
-  struct Key {
-    uint64_t a, b;
+  struct Slot {
+    uint64_t a = 0, b = 0;
+    int32_t node = -1;
   };
   static Index hash(uint64_t a, uint64_t b) {
     uint64_t z = a * 0x9E3779B97F4A7C15ull ^ (b + 0x632BE59BD9B4E019ull + (a << 6) + (a >> 2));
@@ -429,15 +485,17 @@ class NodeMap {
     return static_cast<Index>(z ^ (z >> 31));
   }
   void grow() {
-    slots_.assign(std::max<Index>(1024, 2 * slots_.size()), -1);
-    for (Index n = 0; n < keys_.size(); ++n) {
-      Index i = hash(keys_[n].a, keys_[n].b) & (slots_.size() - 1);
-      while (slots_[i] >= 0) i = (i + 1) & (slots_.size() - 1);
-      slots_[i] = static_cast<int32_t>(n);
+    std::vector<Slot> old(std::max<Index>(1024, 2 * slots_.size()));
+    old.swap(slots_);
+    const Index mask = slots_.size() - 1;
+    for (const Slot& s : old) {
+      if (s.node < 0) continue;
+      Index i = hash(s.a, s.b) & mask;
+      while (slots_[i].node >= 0) i = (i + 1) & mask;
+      slots_[i] = s;
     }
   }
-  std::vector<int32_t> slots_;
-  std::vector<Key> keys_;
+  std::vector<Slot> slots_;
 };
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();

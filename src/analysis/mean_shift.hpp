@@ -44,7 +44,8 @@ struct MeanShiftOptions {
   LengthUnit lengthUnit = LengthUnit::FractionOfSide;
   // An ascent has converged when one mean shift step moves less than this (bins).
   double convergenceTolerance = 1e-3;
-  // At most this many continuous mean shift steps per ascent (the Gaussian converges linearly).
+  // At most this many mean shift steps per ascent (normal kernel: per continuous finish; its
+  // lattice walk always ends, the lattice being finite). The Gaussian converges linearly.
   int maxIterations = 1000;
   // The thesis' path memo: an ascent that reaches a state whose mode is known stops there. It never
   // changes a result (the rest of an ascent is a function of its state; see mean_shift.cpp), only
@@ -55,7 +56,10 @@ struct MeanShiftOptions {
   // fixed points on a plateau.
   double modeMergeDistance = 1.0;
   // Thin-cluster merging (thesis 4.3, figure 4.5): a cluster whose bounding box' shortest side is
-  // below this merges into the nearest cluster whose mode lies within the bandwidth. 0: off.
+  // below this merges into the cluster with the nearest mode, if that mode lies within the
+  // bandwidth of its own; the lightest such cluster first, until none is left. 0: off, the plain
+  // mean shift. The flat kernel's slivers are one or two bins wide (test ThinClustersMerge...),
+  // so 0.025 of the side (3 bins at 128) removes them and leaves compact clusters alone.
   double minClusterSide = 0.0;
   // A cluster lighter than this many voxels merges the same way (nearest mode within the
   // bandwidth), e.g. to fold sparse noise bins into their neighbours. 0: off.
@@ -118,18 +122,21 @@ struct MeanShiftResult {
   int clusterOfBin(int x, int y) const;
 };
 
-// Mean shift clustering of the grid (thesis 4.3). Expects the grid the result is for; every ascent
-// is deterministic, so the result is identical for any thread count and with or without the memo.
-// Returns no clusters for a grid of zero total weight.
-// Throws InputError when width or height is not in [1, 4096], weights.size() != width * height, a
+// Mean shift clustering of the grid (thesis 4.3). Every ascent is deterministic, so the result is
+// identical for any thread count and with or without the memo. Returns no clusters for a grid of
+// zero total weight. Time: about O(bins h) (see mean_shift.cpp); memory: a few tables of
+// width x height doubles (normal kernel: about ten of them, 5 MiB at 256^2).
+// Throws InputError when width or height is not in [1, 1024], weights.size() != width * height, a
 // weight is negative or not finite, or an option is out of range (bandwidth <= 0, tolerance <= 0,
 // maxIterations < 1, a negative distance, side or weight).
 MeanShiftResult meanShift(const WeightedGrid2D& grid, const MeanShiftOptions& options);
 
 // The cluster of a point in bin coordinates (the one click of thesis 4.4.5): the cluster of the
 // bin the point lies in; if that bin has none (empty or outside the grid), mean shift runs from
-// the point itself and the cluster of the mode it reaches is returned. Expects the grid and options
-// that made result (asserted on the sizes); returns -1 when the ascent reaches no cluster.
+// the point itself, as it does from a bin, and the cluster of the distinct mode (result.modes)
+// within the merge distance of where it ends is returned. That run rebuilds the window tables
+// (milliseconds at 256^2). Expects the grid and options that made result (asserted on the sizes);
+// returns -1 when the ascent reaches no known mode or finds no weight in its window.
 // Throws InputError for a point that is not finite.
 int clusterAt(const WeightedGrid2D& grid, const MeanShiftOptions& options, const MeanShiftResult& result,
               BinPoint point);

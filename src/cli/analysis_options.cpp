@@ -6,7 +6,7 @@ namespace lhvis::cli {
 
 void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o) {
   const std::string g = "Analysis";
-  cmd->add_option("--kernel", o.kernel, "Derivative kernel: central, sobel, gaussian")->group(g)->capture_default_str();
+  cmd->add_option("--derivative", o.kernel, "Derivative kernel: central, sobel, gaussian (thesis 4.1.1)")->group(g)->capture_default_str();
   cmd->add_option("--sigma", o.sigma, "Gaussian kernel sigma in voxels")->group(g)->capture_default_str();
   cmd->add_option("--radius", o.radius, "Gaussian kernel radius in voxels (0: ceil(4 sigma))")->group(g)->capture_default_str();
   cmd->add_option("--integrator", o.integrator, "Path integrator: euler, rk2 (Ralston, thesis Eq. 4.11), heun")
@@ -43,7 +43,7 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o) {
 AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
   AnalysisOptions o;
   const auto k = parseDerivativeKernel(c.kernel);
-  if (!k) throw InputError("--kernel " + c.kernel, "unknown kernel (central, sobel, gaussian)");
+  if (!k) throw InputError("--derivative " + c.kernel, "unknown derivative kernel (central, sobel, gaussian)");
   o.lh.derivatives.kernel = *k;
   o.lh.derivatives.sigma = c.sigma;
   o.lh.derivatives.radius = c.radius;

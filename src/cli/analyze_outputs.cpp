@@ -1,5 +1,7 @@
 #include "cli/analyze_outputs.hpp"
 
+#include <fstream>
+
 #include <nlohmann/json.hpp>
 
 #include "io/atomic_file.hpp"
@@ -60,12 +62,57 @@ void writeAnalysisOutputs(const fs::path& dir, const Volume& v, const AnalysisRe
   writePng(dir / "lh_histogram_mirrored.png", renderHistogramImage(r.mirroredHistogram, io));
 }
 
+AnalysisOptions analysisOptionsFromReport(const fs::path& reportPath) {
+  std::ifstream in(reportPath);
+  if (!in) throw InputError(reportPath, "not found: run lhvis analyze first");
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(in);
+    const auto& p = j.at("parameters");
+    AnalysisOptions o;
+    const auto k = parseDerivativeKernel(p.at("derivative").get<std::string>());
+    const auto integ = parseIntegrator(p.at("integrator").get<std::string>());
+    const auto d2 = parseSecondDerivativeMethod(p.at("second_derivative").get<std::string>());
+    if (!k || !integ || !d2) throw InputError(reportPath, "unknown derivative, integrator or second-derivative method");
+    o.lh.derivatives.kernel = *k;
+    o.lh.derivatives.sigma = p.at("sigma").get<double>();
+    o.lh.derivatives.radius = p.at("radius").get<int>();
+    o.lh.integrator = *integ;
+    o.lh.step = p.at("step_voxels").get<double>();
+    o.lh.maxLength = p.at("max_length_voxels").get<double>();
+    o.lh.gradientThreshold = p.at("gradient_threshold").get<double>();
+    o.lh.monotonicThreshold = p.at("monotonic_threshold").get<double>();
+    o.lh.gradientRiseCriterion = p.at("rise_criterion").get<bool>();
+    o.lh.gradientRiseThreshold = p.at("rise_threshold").get<double>();
+    o.lh.secondDerivative = *d2;
+    o.lhBins = p.at("lh_bins").get<int>();
+    o.histogramSize = p.at("histogram_size").get<int>();
+    o.clusterMirrored = p.at("cluster_mirrored").get<bool>();
+    return o;
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(reportPath, std::string("is not an lhvis report: ") + e.what());
+  }
+}
+
+std::string reportInputPath(const fs::path& reportPath) {
+  std::ifstream in(reportPath);
+  try {
+    const auto j = nlohmann::json::parse(in);
+    return j.at("input").value("absolute_path", j.at("input").at("path").get<std::string>());
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(reportPath, std::string("is not an lhvis report: ") + e.what());
+  }
+}
+
 void writeReport(const fs::path& path, const std::string& input, const std::string& format, const Volume& v,
                  const AnalysisOptions& o, const AnalysisResult& r) {
   nlohmann::ordered_json j;
   const Geometry& g = v.geometry();
   j["lhvis_report_version"] = 1;
+  std::error_code ec;
+  const std::string absolute = std::filesystem::absolute(input, ec).lexically_normal().string();
   j["input"] = {{"path", input},
+                {"absolute_path", absolute},
                 {"format", format},
                 {"dims", {g.dims.x, g.dims.y, g.dims.z}},
                 {"voxel_type", std::string(toString(v.type()))},
@@ -73,7 +120,7 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
                 {"range", {v.range().min, v.range().max}}};
   const LhThresholds th = lhThresholds(o.lh, v);
   j["parameters"] = {
-      {"kernel", std::string(toString(o.lh.derivatives.kernel))},
+      {"derivative", std::string(toString(o.lh.derivatives.kernel))},
       {"sigma", o.lh.derivatives.sigma},
       {"radius", o.lh.derivatives.effectiveRadius()},
       {"integrator", std::string(toString(o.lh.integrator))},

@@ -9,6 +9,7 @@
 #include "analysis/pipeline.hpp"
 #include "cli/analysis_options.hpp"
 #include "cli/analyze_outputs.hpp"
+#include "cli/classify_outputs.hpp"
 #include "cli/cli_common.hpp"
 #include "cli/commands.hpp"
 #include "io/atomic_file.hpp"
@@ -21,6 +22,7 @@ struct AnalyzeOptions {
   InputOptions input;
   RunOptions run;
   AnalysisCliOptions analysis;
+  ClassifyCliOptions classify;
   std::string outDir;
 };
 
@@ -42,14 +44,24 @@ void runAnalyze(const AnalyzeOptions& o) {
   TaskContext ctx{&progress, nullptr};
   AnalysisResult r = analyzeVolume(v, ao, cache.get(), ctx);
   t0 = std::chrono::steady_clock::now();
+  const ClassificationOptions co =
+      toClassificationOptions(o.classify, ao.clusterMirrored, v.voxelCount(), r.clusterHistogram.bins);
+  const LhHistogram& full = ao.clusterMirrored ? r.mirroredHistogram : r.histogram;
+  const Classification c = classify(r.lh, full, r.clusterHistogram, v.dims(), v.range().width(), co, ctx);
+  r.timings["clustering"] = since(t0);
+  t0 = std::chrono::steady_clock::now();
   writeAnalysisOutputs(dir, v, r, o.input.path);
+  writeClassificationOutputs(dir, v.geometry(), full, c, o.input.path);
   r.timings["write"] = since(t0);
   r.timings["read"] = readSeconds;
   writeReport(dir / "report.json", o.input.path, report.format, v, ao, r);
   if (!o.run.quiet) {
-    std::fprintf(stderr, "analyzed %s: %lldx%lldx%lld, LH %.2f s (%s), wrote %s\n", o.input.path.c_str(),
-                 static_cast<long long>(v.dims().x), static_cast<long long>(v.dims().y), static_cast<long long>(v.dims().z),
-                 r.timings["lh"], r.cacheHits["lh"] ? "from cache" : "computed", dir.c_str());
+    int boundaries = 0;
+    for (const auto& ci : c.clusters) boundaries += ci.boundary;
+    std::fprintf(stderr, "analyzed %s: %lldx%lldx%lld, LH %.2f s (%s), %zu clusters (%d boundaries), wrote %s\n",
+                 o.input.path.c_str(), static_cast<long long>(v.dims().x), static_cast<long long>(v.dims().y),
+                 static_cast<long long>(v.dims().z), r.timings["lh"], r.cacheHits["lh"] ? "from cache" : "computed",
+                 c.clusters.size(), boundaries, dir.c_str());
   }
 }
 
@@ -57,10 +69,11 @@ void runAnalyze(const AnalyzeOptions& o) {
 
 void addAnalyzeCommand(CLI::App& app) {
   auto o = std::make_shared<AnalyzeOptions>();
-  CLI::App* cmd = app.add_subcommand("analyze", "Compute derivatives, LH values and LH histograms; write them to DIR");
+  CLI::App* cmd = app.add_subcommand("analyze", "Derivatives, LH values, LH histograms, mean shift clusters, labels and the automatic TF, written to DIR");
   addInputOptions(cmd, o->input);
   cmd->add_option("-o,--output", o->outDir, "Output folder")->required();
   addAnalysisOptions(cmd, o->analysis);
+  addClassifyOptions(cmd, o->classify);
   addRunOptions(cmd, o->run);
   cmd->callback([o] { runAnalyze(*o); });
 }

@@ -29,7 +29,7 @@ struct RenderCliOptions {
   std::string gradient = "precomputed";
   int turntable = 0;
   std::string background = "black";
-  std::vector<double> light;
+  std::vector<double> light, front, up;
   bool noEarlyTermination = false, noSkipping = false;
 };
 
@@ -147,6 +147,12 @@ void runRender(const RenderCliOptions& o) {
   cam.zoom = o.zoom;
   if (!(o.fov > 0 && o.fov < 180)) throw InputError(fmt::format("--fov {}", o.fov), "must lie in (0, 180) degrees");
   cam.fovDeg = o.fov;
+  auto vec = [](const std::vector<double>& v, const char* flag) {
+    if (v.size() != 3) throw InputError(flag, "expected X,Y,Z");
+    return Vec3d{v[0], v[1], v[2]};
+  };
+  if (!o.front.empty()) cam.front = vec(o.front, "--front");
+  if (!o.up.empty()) cam.up = vec(o.up, "--up");
 
   const auto t0 = std::chrono::steady_clock::now();
   const Volume volume = loadInput(o.input);
@@ -199,6 +205,12 @@ void addRenderCommand(CLI::App& app) {
   cmd->add_option("--zoom", o->zoom, "Magnification (1: the bounding sphere fills the view)")->capture_default_str();
   cmd->add_option("--fov", o->fov, "Vertical field of view in degrees (perspective)")->capture_default_str();
   cmd->add_flag("--ortho", o->ortho, "Orthographic instead of perspective projection");
+  cmd->add_option("--front", o->front, "World direction from the volume to the eye at azimuth 0, elevation 0 (default 0,-1,0: anterior)")
+      ->expected(3)
+      ->delimiter(',');
+  cmd->add_option("--up", o->up, "World direction that is up on screen at elevation 0 (default 0,0,1: superior)")
+      ->expected(3)
+      ->delimiter(',');
   cmd->add_option("--step", o->step, "Sample distance in voxels of the smallest spacing")->capture_default_str();
   cmd->add_flag("--no-shading", o->noShading, "No Blinn-Phong shading (emission and absorption only)");
   cmd->add_option("--gradient", o->gradient, "precomputed (central differences, once) or on-the-fly (per sample)")

@@ -7,5 +7,7 @@ void addInfoCommand(CLI::App& app);
 void addPhantomCommand(CLI::App& app);
 void addAnalyzeCommand(CLI::App& app);
 void addTraceCommand(CLI::App& app);
+void addClusterCommand(CLI::App& app);
+void addSweepCommand(CLI::App& app);
 void addRenderCommand(CLI::App& app);
 }  // namespace lhvis::cli

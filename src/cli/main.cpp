@@ -28,6 +28,8 @@ int main(int argc, char** argv) {
   lhvis::cli::addPhantomCommand(app);
   lhvis::cli::addAnalyzeCommand(app);
   lhvis::cli::addTraceCommand(app);
+  lhvis::cli::addClusterCommand(app);
+  lhvis::cli::addSweepCommand(app);
   lhvis::cli::addRenderCommand(app);
   try {
     app.parse(argc, argv);

@@ -42,7 +42,9 @@ Layout layoutOf(const PhantomOptions& o) {
 
 // Shape parameters, as fractions of the smallest side.
 constexpr double kOuterRadius = 0.36, kInnerRadius = 0.18;
-constexpr double kBallRadius = 0.15, kBallOffset = 0.21;  // balls at centre -/+ offset along x
+// Balls at centre -/+ offset along x; the gap between them (0.2 of the side) keeps their blurred
+// boundary shells apart too, so they are separate objects for every label, not only the interior.
+constexpr double kBallRadius = 0.15, kBallOffset = 0.25;
 
 uint64_t splitmix(uint64_t x) {
   x += 0x9e3779b97f4a7c15ull;

@@ -517,6 +517,51 @@ Volume readWithItk(const fs::path& path, ReadReport& report) {
   }
 }
 
+}  // namespace lhvis::detail
+
+namespace lhvis {
+
+VectorVolume readVectorVolume(const std::filesystem::path& path, int components) {
+  namespace fs = std::filesystem;
+  using namespace detail;
+  silenceItkWarnings();
+  try {
+    if (!fs::exists(path)) throw InputError(path, "no such file");
+    itk::ImageIOBase::Pointer io = pickImageIO(path);
+    io->SetFileName(path.string());
+    io->ReadImageInformation();
+    if (io->GetNumberOfDimensions() != 3)
+      throw InputError(path, fmt::format("is {}D; expected a 3D grid of {}-value voxels", io->GetNumberOfDimensions(), components));
+    if (static_cast<int>(io->GetNumberOfComponents()) != components)
+      throw InputError(path, fmt::format("has {} values per voxel; expected {}", io->GetNumberOfComponents(), components));
+    if (io->GetComponentType() != itk::IOComponentEnum::FLOAT)
+      throw InputError(path, fmt::format("holds {} values; expected float32", itk::ImageIOBase::GetComponentTypeAsString(io->GetComponentType())));
+    VectorVolume out;
+    out.geometry = geometryFromIO(path, *io);
+    out.components = components;
+    checkDims(path, Dims{out.geometry.dims.x * components, out.geometry.dims.y, out.geometry.dims.z}, VoxelType::Float32);
+    const uint64_t claimed = static_cast<uint64_t>(out.geometry.dims.count()) * components * sizeof(float);
+    checkPayload(path, *io, out.geometry.dims, claimed);
+    itk::ImageIORegion region(3);
+    for (unsigned i = 0; i < 3; ++i) {
+      region.SetIndex(i, 0);
+      region.SetSize(i, io->GetDimensions(i));
+    }
+    io->SetIORegion(region);
+    out.data.resize(static_cast<std::size_t>(out.geometry.dims.count()) * components);
+    io->Read(out.data.data());
+    for (float f : out.data)
+      if (!std::isfinite(f)) throw InputError(path, "holds NaN or infinite values");
+    return out;
+  } catch (const itk::ExceptionObject& e) {
+    throw InputError(path, cleanItkMessage(e));
+  }
+}
+
+}  // namespace lhvis
+
+namespace lhvis::detail {
+
 namespace {
 template <class T>
 Volume readSeriesTyped(const fs::path& folder, const std::vector<std::string>& files, itk::GDCMImageIO* io, VoxelType type) {

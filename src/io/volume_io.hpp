@@ -43,6 +43,16 @@ struct ReadReport {
 // the input (missing, unknown format, truncated, lying header, unsupported type, NaN voxels, ...).
 Volume readVolume(const std::filesystem::path& path, const ReadOptions& options = {}, ReadReport* report = nullptr);
 
+// A float volume with several values per voxel (e.g. lh.nrrd: L and H), interleaved.
+struct VectorVolume {
+  Geometry geometry;
+  int components = 0;
+  std::vector<float> data;  // dims.count() * components floats, components fastest
+};
+// Reads a NRRD/MetaImage/NIfTI file with `components` float values per voxel (any numeric type is
+// converted to float). Throws InputError naming the file when it is not such a file.
+VectorVolume readVectorVolume(const std::filesystem::path& path, int components);
+
 // The largest payload a reader accepts, in bytes: the machine's physical memory (override with the
 // environment variable LHVIS_MAX_VOLUME_BYTES).
 uint64_t maxVolumeBytes();

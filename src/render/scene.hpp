@@ -15,7 +15,7 @@
 namespace lhvis {
 
 struct SceneOptions {
-  int brickSize = 8;  // cells per brick side: a power of two in [2, 64]
+  int brickSize = 4;  // cells per brick side: a power of two in [2, 64] (4 was fastest on engine and bonsai)
   LhHistogramKind lhHistogram = LhHistogramKind::Standard;  // which LH values the LH TF reads
 };
 

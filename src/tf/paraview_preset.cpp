@@ -164,6 +164,7 @@ auto leftLimit(const std::vector<Node>& n, double x, Get get) {
   if (x <= n.front().x) return get(n.front());
   const auto b = std::lower_bound(n.begin(), n.end(), x, [](const Node& q, double v) { return q.x < v; });
   if (b == n.end()) return get(n.back());
+  if (b->x == x) return get(*b);  // the leftmost node at x (exactly, not a + 1 * (b - a))
   const Node& a = *(b - 1);
   const double t = (x - a.x) / (b->x - a.x);
   return lerpOf(get(a), get(*b), t);
@@ -174,6 +175,7 @@ auto rightLimit(const std::vector<Node>& n, double x, Get get) {
   const auto b = std::upper_bound(n.begin(), n.end(), x, [](double v, const Node& q) { return v < q.x; });
   if (b == n.begin()) return get(n.front());
   const Node& a = *(b - 1);
+  if (a.x == x) return get(a);  // the rightmost node at x
   const double t = (x - a.x) / (b->x - a.x);
   return lerpOf(get(a), get(*b), t);
 }

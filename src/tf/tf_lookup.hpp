@@ -75,10 +75,10 @@ struct LutLinearTap {
   float t;
 };
 inline LutLinearTap lutLinearTap(float c, int n) {
-  const float cc = std::clamp(c, 0.0f, static_cast<float>(n - 1));
-  const int i0 = std::min(static_cast<int>(cc), n - 1);
-  const int i1 = std::min(i0 + 1, n - 1);
-  return {i0, i1, cc - static_cast<float>(i0)};
+  if (!(c > 0.0f)) return {0, 0, 0.0f};  // also NaN
+  if (c >= static_cast<float>(n - 1)) return {n - 1, n - 1, 0.0f};
+  const int i0 = static_cast<int>(c);
+  return {i0, i0 + 1, c - static_cast<float>(i0)};
 }
 
 // Colour and opacity of the 1D table at v (any v; clamped to the table's edge).

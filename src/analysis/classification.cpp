@@ -1,0 +1,166 @@
+#include "analysis/classification.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include <fmt/format.h>
+
+#include "core/parallel.hpp"
+
+namespace lhvis {
+
+WeightedGrid2D toGrid(const LhHistogram& h) {
+  WeightedGrid2D g;
+  g.width = g.height = h.bins;
+  g.weights.assign(h.counts.begin(), h.counts.end());
+  return g;
+}
+
+namespace {
+
+// Mean shift's bin coordinates put bin b's centre at b + 0.5; the histogram's at b.
+double intensityOf(const LhHistogram& h, double binCoordinate) { return h.center(binCoordinate - 0.5); }
+
+void describeClusters(Classification& c, double valueRange, double diagonalFraction) {
+  for (const MeanShiftCluster& m : c.result.clusters) {
+    ClusterInfo ci;
+    ci.id = m.id;
+    ci.label = static_cast<uint16_t>(m.id + 1);
+    ci.modeBins = m.mode;
+    ci.modeLow = intensityOf(c.histogram, m.mode.x);
+    ci.modeHigh = intensityOf(c.histogram, m.mode.y);
+    ci.histogramWeight = m.weight;
+    ci.bins = m.binCount;
+    ci.box = m.box;
+    ci.lowMin = intensityOf(c.histogram, m.box.minX + 0.5);
+    ci.lowMax = intensityOf(c.histogram, m.box.maxX + 0.5);
+    ci.highMin = intensityOf(c.histogram, m.box.minY + 0.5);
+    ci.highMax = intensityOf(c.histogram, m.box.maxY + 0.5);
+    ci.color = m.color;
+    ci.boundary = std::abs(ci.modeHigh - ci.modeLow) > diagonalFraction * valueRange;
+    const double lo = std::min(ci.modeLow, ci.modeHigh), hi = std::max(ci.modeLow, ci.modeHigh);
+    ci.name = ci.boundary ? fmt::format("boundary {:.0f}|{:.0f}", lo, hi) : fmt::format("material {:.0f}", 0.5 * (lo + hi));
+    c.clusters.push_back(ci);
+  }
+}
+
+// Voxel counts and extents per label value.
+void fillLabelStats(const std::vector<uint16_t>& labels, const Dims& d, std::vector<LabelInfo>& info) {
+  const std::size_t n = info.size();
+  std::vector<std::vector<LabelInfo>> part(static_cast<std::size_t>(chunkCount(0, d.z, 1)));
+  parallelForChunks(0, d.z, 1, [&](int64_t c, int64_t z0, int64_t z1) {
+    auto& local = part[static_cast<std::size_t>(c)];
+    local.assign(n + 1, LabelInfo{});
+    for (int64_t z = z0; z < z1; ++z)
+      for (int64_t y = 0; y < d.y; ++y)
+        for (int64_t x = 0; x < d.x; ++x) {
+          const uint16_t l = labels[static_cast<std::size_t>(d.index(x, y, z))];
+          if (l == 0 || l > n) continue;
+          LabelInfo& li = local[l];
+          if (li.voxels++ == 0) {
+            li.extent[0] = li.extent[1] = x;
+            li.extent[2] = li.extent[3] = y;
+            li.extent[4] = li.extent[5] = z;
+          } else {
+            li.extent[0] = std::min(li.extent[0], x), li.extent[1] = std::max(li.extent[1], x);
+            li.extent[2] = std::min(li.extent[2], y), li.extent[3] = std::max(li.extent[3], y);
+            li.extent[4] = std::min(li.extent[4], z), li.extent[5] = std::max(li.extent[5], z);
+          }
+        }
+  });
+  for (std::size_t l = 1; l <= n; ++l) {
+    LabelInfo& out = info[l - 1];
+    for (const auto& p : part) {
+      const LabelInfo& li = p[l];
+      if (!li.voxels) continue;
+      if (!out.voxels) {
+        std::copy(li.extent, li.extent + 6, out.extent);
+      } else {
+        for (int a = 0; a < 3; ++a) {
+          out.extent[2 * a] = std::min(out.extent[2 * a], li.extent[2 * a]);
+          out.extent[2 * a + 1] = std::max(out.extent[2 * a + 1], li.extent[2 * a + 1]);
+        }
+      }
+      out.voxels += li.voxels;
+    }
+  }
+}
+
+}  // namespace
+
+Classification classify(const LhField& lh, const LhHistogram& full, const LhHistogram& downsampled, const Dims& dims,
+                        double valueRange, const ClassificationOptions& o, const TaskContext& ctx) {
+  if (o.mirrored && lh.secondDerivative.size() != lh.values.size())
+    throw InputError("--mirrored", "the mirrored LH values need the second directional derivative of every voxel");
+  if (o.minComponentVoxels < 0) throw InputError("--min-component-size", "must not be negative");
+  Classification c;
+  c.histogram = downsampled;
+  c.grid = toGrid(downsampled);
+  c.meanShift = o.meanShift;
+  c.mirrored = o.mirrored;
+  c.result = meanShift(c.grid, o.meanShift);
+  describeClusters(c, valueRange, o.diagonalFraction);
+  const auto n = static_cast<int64_t>(lh.values.size());
+  c.labels.assign(static_cast<std::size_t>(n), 0);
+  {
+    ProgressStage progress(ctx, "labels", static_cast<uint64_t>(n));
+    parallelFor(0, n, 1 << 16, [&](int64_t b, int64_t e) {
+      for (int64_t i = b; i < e; ++i) {
+        const LhSample s = o.mirrored ? lh.mirrored(i) : lh.values[static_cast<std::size_t>(i)];
+        const int32_t cl = c.result.binCluster[static_cast<std::size_t>(classifiedBin(c, full, s))];
+        c.labels[static_cast<std::size_t>(i)] = static_cast<uint16_t>(cl + 1);
+      }
+      progress.advance(static_cast<uint64_t>(e - b));
+    });
+    progress.finish();
+  }
+  if (o.splitConnected) {
+    ComponentOptions co;
+    co.minVoxels = o.minComponentVoxels;
+    ComponentLabels comp = splitComponents(dims, c.labels, co, ctx);
+    c.labels = std::move(comp.labels);
+    c.split = true;
+    // Objects of one cluster are numbered in label order: "boundary 20|100 #2".
+    std::vector<int> seen(c.clusters.size(), 0);
+    for (std::size_t l = 1; l < comp.sourceLabel.size(); ++l) {
+      LabelInfo li;
+      li.label = static_cast<uint16_t>(l);
+      li.cluster = comp.sourceLabel[l] - 1;
+      const ClusterInfo& ci = c.clusters[static_cast<std::size_t>(li.cluster)];
+      li.name = fmt::format("{} #{}", ci.name, ++seen[static_cast<std::size_t>(li.cluster)]);
+      li.color = seen[static_cast<std::size_t>(li.cluster)] == 1 ? ci.color : paletteColor(static_cast<int>(c.clusters.size() + l));
+      c.labelInfo.push_back(li);
+    }
+  } else {
+    for (const ClusterInfo& ci : c.clusters) {
+      LabelInfo li;
+      li.label = ci.label;
+      li.cluster = ci.id;
+      li.name = ci.name;
+      li.color = ci.color;
+      c.labelInfo.push_back(li);
+    }
+  }
+  fillLabelStats(c.labels, dims, c.labelInfo);
+  return c;
+}
+
+int clusterOfVoxel(const Classification& c, const LhHistogram& full, const LhTracer& tracer, const std::vector<float>& d2,
+                   int64_t i, int64_t j, int64_t k, LhTrace* trace) {
+  LhTrace t = tracer.trace(i, j, k, trace != nullptr);
+  LhSample s{t.low, t.high};
+  if (c.mirrored && !d2.empty()) {
+    // f'' at the voxel decides the side of the boundary (thesis 4.4.2).
+    t.secondDerivative = d2[static_cast<std::size_t>(tracer.dims().index(i, j, k))];
+    if (t.secondDerivative > 0) std::swap(s.low, s.high);
+  }
+  // The bin, then mean shift from it (thesis 4.4.5): the cluster of a non-empty bin is known;
+  // clusterAt ascends from the bin centre otherwise.
+  const int bl = downsampledBin(full.binOf(s.low), full.bins, c.histogram.bins);
+  const int bh = downsampledBin(full.binOf(s.high), full.bins, c.histogram.bins);
+  const int cluster = clusterAt(c.grid, c.meanShift, c.result, BinPoint{bl + 0.5, bh + 0.5});
+  if (trace) *trace = std::move(t);
+  return cluster;
+}
+
+}  // namespace lhvis

@@ -1,0 +1,83 @@
+#pragma once
+// The automatic classification (thesis 4.3, 4.4.3-4.4.5): mean shift on the downsampled LH
+// histogram, clusters described in intensity units, a label for every voxel, optionally split into
+// connected objects (thesis chapter 6), and the one click that finds a voxel's cluster.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "analysis/components.hpp"
+#include "analysis/lh.hpp"
+#include "analysis/lh_histogram.hpp"
+#include "analysis/mean_shift.hpp"
+#include "core/progress.hpp"
+
+namespace lhvis {
+
+struct ClassificationOptions {
+  MeanShiftOptions meanShift;
+  bool mirrored = false;              // classify by the mirrored LH values (thesis 4.4.2)
+  bool splitConnected = false;        // split each cluster's voxels into 26-connected objects
+  int64_t minComponentVoxels = 1000;  // smaller fragments join the neighbour they touch most
+  // A cluster whose mode has |L - H| below this fraction of the value range is a homogeneous
+  // material on the diagonal; the others are boundaries between two materials.
+  double diagonalFraction = 0.04;
+};
+
+struct ClusterInfo {
+  int id = 0;                     // index in the mean shift result
+  uint16_t label = 0;             // its voxels' label (id + 1) when not split
+  std::string name;               // "boundary 20|100" or "material 100"
+  bool boundary = false;
+  double modeLow = 0, modeHigh = 0;  // the mode in intensity units (F_L, F_H)
+  BinPoint modeBins;              // the mode in bin coordinates of the clustered histogram
+  double histogramWeight = 0;     // voxels in its bins
+  int64_t bins = 0;
+  BinBox box;                     // in bins of the clustered histogram
+  double lowMin = 0, lowMax = 0, highMin = 0, highMax = 0;  // the box in intensity units
+  Rgb8 color;
+};
+
+// A labelled object of the voxel label map (one per cluster, or one per connected component).
+struct LabelInfo {
+  uint16_t label = 0;
+  int cluster = -1;     // the cluster its voxels belong to
+  int64_t voxels = 0;
+  int64_t extent[6] = {0, -1, 0, -1, 0, -1};  // i0 i1 j0 j1 k0 k1 (inclusive), for Slicer
+  std::string name;
+  Rgb8 color;
+};
+
+struct Classification {
+  LhHistogram histogram;        // the downsampled histogram that was clustered
+  WeightedGrid2D grid;          // the same, as mean shift's input
+  MeanShiftOptions meanShift;
+  bool mirrored = false;
+  MeanShiftResult result;
+  std::vector<ClusterInfo> clusters;
+  std::vector<uint16_t> labels;  // per voxel, x fastest; 0 = no cluster
+  std::vector<LabelInfo> labelInfo;  // per label value >= 1, in label order
+  bool split = false;
+};
+
+// The weighted grid of a histogram (counts as weights).
+WeightedGrid2D toGrid(const LhHistogram& h);
+
+// Clusters the downsampled histogram (which must be the one of lh, mirrored or not as options say,
+// downsampled from full) and labels every voxel. Throws InputError for bad options.
+Classification classify(const LhField& lh, const LhHistogram& full, const LhHistogram& downsampled, const Dims& dims,
+                        double valueRange, const ClassificationOptions& options, const TaskContext& ctx = {});
+
+// The full-resolution bin pair -> downsampled bin of an (L, H) sample.
+inline int classifiedBin(const Classification& c, const LhHistogram& full, LhSample s) {
+  const int l = downsampledBin(full.binOf(s.low), full.bins, c.histogram.bins);
+  const int h = downsampledBin(full.binOf(s.high), full.bins, c.histogram.bins);
+  return h * c.histogram.bins + l;
+}
+
+// The one click (thesis 4.4.5): trace voxel (i, j, k), find its bin, follow mean shift to its
+// cluster. Returns the cluster id or -1; fills trace when given.
+int clusterOfVoxel(const Classification& c, const LhHistogram& full, const LhTracer& tracer, const std::vector<float>& d2,
+                   int64_t i, int64_t j, int64_t k, LhTrace* trace = nullptr);
+
+}  // namespace lhvis

@@ -1,0 +1,227 @@
+// The automatic classification on phantoms with known materials and on the engine scan.
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <itkNrrdImageIO.h>
+#include <nlohmann/json.hpp>
+
+#include "analysis/classification.hpp"
+#include "analysis/pipeline.hpp"
+#include "core/phantom.hpp"
+#include "io/volume_io.hpp"
+#include "support.hpp"
+
+namespace lhvis {
+namespace {
+namespace fs = std::filesystem;
+
+struct Classified {
+  Volume volume;
+  AnalysisResult analysis;
+  Classification classes;
+};
+
+Classified classifyVolume(Volume v, double bandwidth, bool split = false) {
+  AnalysisOptions ao;
+  AnalysisResult r = analyzeVolume(v, ao, nullptr);
+  ClassificationOptions co;
+  co.meanShift.bandwidth = bandwidth;
+  co.meanShift.minClusterSide = 3.0 / r.clusterHistogram.bins;
+  co.splitConnected = split;
+  co.minComponentVoxels = 50;
+  Classification c = classify(r.lh, r.histogram, r.clusterHistogram, v.dims(), v.range().width(), co);
+  return {std::move(v), std::move(r), std::move(c)};
+}
+
+// The cluster whose mode is nearest to (low, high), and its distance.
+std::pair<int, double> nearestCluster(const Classification& c, double low, double high) {
+  int best = -1;
+  double d = 1e30;
+  for (const auto& ci : c.clusters) {
+    const double e = std::hypot(ci.modeLow - low, ci.modeHigh - high);
+    if (e < d) d = e, best = ci.id;
+  }
+  return {best, d};
+}
+
+TEST(Classification, NestedSpheresBoundariesAndMaterialsApartWithMatchingLabels) {
+  PhantomOptions po;
+  po.dims = {64, 64, 64};
+  const Classified r = classifyVolume(makePhantom(po), 0.2);
+  const auto& c = r.classes;
+  // Every expected cluster exists, within 10% of the contrast (18 units) of its true (L, H):
+  // air 20, tissue 100, bone 200 on the diagonal; air|tissue and tissue|bone above it.
+  struct Expect {
+    double low, high;
+    const char* what;
+  } expect[] = {{20, 20, "air"}, {100, 100, "tissue"}, {200, 200, "bone"}, {20, 100, "air|tissue"}, {100, 200, "tissue|bone"}};
+  int ids[5];
+  for (int e = 0; e < 5; ++e) {
+    const auto [id, dist] = nearestCluster(c, expect[e].low, expect[e].high);
+    EXPECT_LT(dist, 18.0) << expect[e].what;
+    ids[e] = id;
+  }
+  for (int a = 0; a < 5; ++a)
+    for (int b = a + 1; b < 5; ++b) EXPECT_NE(ids[a], ids[b]) << expect[a].what << " and " << expect[b].what << " share a cluster";
+  EXPECT_TRUE(c.clusters[static_cast<std::size_t>(ids[3])].boundary);
+  EXPECT_FALSE(c.clusters[static_cast<std::size_t>(ids[0])].boundary);
+  // Overlap with the known geometry: the recall of each region, the fraction of its voxels that
+  // carry the region's cluster label. Interiors (more than 3 voxels from an interface) must be at
+  // least 99% right; the voxels within half a voxel of an interface at least 90% (partial volume
+  // and noise put a few on neighbouring bins that belong to the material clusters).
+  const Dims d = r.volume.dims();
+  const double R1 = 0.36 * 64, R2 = 0.18 * 64;
+  const Vec3d centre{31.5, 31.5, 31.5};
+  int64_t n[5] = {}, ok[5] = {};
+  for (int64_t z = 0; z < d.z; ++z)
+    for (int64_t y = 0; y < d.y; ++y)
+      for (int64_t x = 0; x < d.x; ++x) {
+        const double rr = length(Vec3d{double(x), double(y), double(z)} - centre);
+        int region = -1;
+        if (std::abs(rr - R1) < 0.5) region = 3;
+        else if (std::abs(rr - R2) < 0.5) region = 4;
+        else if (rr > R1 + 3) region = 0;
+        else if (rr < R1 - 3 && rr > R2 + 3) region = 1;
+        else if (rr < R2 - 3) region = 2;
+        if (region < 0) continue;
+        ++n[region];
+        if (c.labels[static_cast<std::size_t>(d.index(x, y, z))] == ids[region] + 1) ++ok[region];
+      }
+  for (int e = 0; e < 5; ++e) {
+    const double recall = double(ok[e]) / double(n[e]);
+    std::printf("  %-12s recall %.4f of %lld voxels\n", expect[e].what, recall, static_cast<long long>(n[e]));
+    EXPECT_GE(recall, e < 3 ? 0.99 : 0.90) << expect[e].what;
+  }
+}
+
+TEST(Classification, TwoBallsOneClusterTwoObjectsWhenSplit) {
+  PhantomOptions po;
+  po.kind = PhantomKind::TwoBalls;
+  po.dims = {72, 48, 48};
+  const Classified plain = classifyVolume(makePhantom(po), 0.2);
+  const auto [bone, d1] = nearestCluster(plain.classes, 200, 200);
+  const auto [shell, d2] = nearestCluster(plain.classes, 20, 200);
+  EXPECT_LT(d1, 18.0);
+  EXPECT_LT(d2, 18.0);
+  // Without the split each cluster is one label for both balls.
+  EXPECT_EQ(plain.classes.labelInfo.size(), plain.classes.clusters.size());
+  const Classified split = classifyVolume(makePhantom(po), 0.2, true);
+  // With it, the bone material and the air|bone boundary each give two labels, one per ball
+  // (x < centre and x > centre), and no label spans both.
+  for (int cluster : {bone, shell}) {
+    int objects = 0;
+    for (const auto& li : split.classes.labelInfo) {
+      if (li.cluster != cluster) continue;
+      ++objects;
+      const bool left = li.extent[1] < 36, right = li.extent[0] > 36;
+      EXPECT_TRUE(left || right) << li.name << " spans both balls";
+    }
+    EXPECT_EQ(objects, 2) << split.classes.clusters[static_cast<std::size_t>(cluster)].name;
+  }
+}
+
+TEST(Classification, OneClickFindsTheBoundaryCluster) {
+  PhantomOptions po;
+  po.dims = {64, 64, 64};
+  const Classified r = classifyVolume(makePhantom(po), 0.2);
+  const LhTracer tracer(r.volume, r.analysis.gradient, LhOptions{});
+  // (54, 31, 31) lies on the air|tissue interface (radius 23.04 from the centre 31.5).
+  LhTrace t;
+  const int cl = clusterOfVoxel(r.classes, r.analysis.histogram, tracer, r.analysis.lh.secondDerivative, 54, 31, 31, &t);
+  const auto [id, dist] = nearestCluster(r.classes, 20, 100);
+  EXPECT_EQ(cl, id);
+  EXPECT_EQ(cl + 1, r.classes.labels[static_cast<std::size_t>(r.volume.dims().index(54, 31, 31))]);
+  EXPECT_NEAR(t.low, 20, 18);
+  EXPECT_NEAR(t.high, 100, 18);
+}
+
+TEST(Classification, EngineHasTheBoundariesOfThesisFigure54) {
+  LHVIS_REQUIRE_DATA();
+  Volume v = readVolume(test::dataPath("engine/engine_256x256x128_uint8.nhdr"));
+  AnalysisResult r = analyzeVolume(v, AnalysisOptions{}, nullptr);
+  // Thesis figure 5.4: air|housing, air|cylinder and housing|cylinder boundaries. Here air is
+  // about 0-10, the housing about 140-150, the cylinders about 235-255 (8-bit engine).
+  struct Expect {
+    double low, high;
+    const char* what;
+  } expect[] = {{5, 145, "air|housing"}, {5, 242, "air|cylinder"}, {140, 235, "housing|cylinder"}};
+  std::printf("  engine clusters (boundaries) by bandwidth:");
+  for (double bw : {0.1, 0.2, 0.3, 0.4, 0.5}) {
+    ClassificationOptions co;
+    co.meanShift.bandwidth = bw;
+    co.meanShift.minClusterSide = 3.0 / r.clusterHistogram.bins;
+    const Classification c = classify(r.lh, r.histogram, r.clusterHistogram, v.dims(), 255, co);
+    int boundaries = 0;
+    for (const auto& ci : c.clusters) boundaries += ci.boundary;
+    std::printf(" %.0f%%: %zu (%d)", bw * 100, c.clusters.size(), boundaries);
+    if (bw == 0.2 || bw == 0.3) {
+      for (const auto& e : expect) {
+        const auto [id, dist] = nearestCluster(c, e.low, e.high);
+        // Within 12 intensity levels (two bins of the 128-bin histogram plus the plateaus' spread).
+        EXPECT_LT(dist, 12.0) << e.what << " at bandwidth " << bw;
+        EXPECT_TRUE(c.clusters[static_cast<std::size_t>(id)].boundary) << e.what;
+      }
+    }
+  }
+  std::printf("\n");
+}
+
+TEST(CliClassification, ClustersJsonAndLabelsMatchTheGrid) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "p.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--size", "48,40,36", "--spacing", "0.8,0.8,1.6", "-o", phantom, "-q"}).exitCode, 0);
+  const auto out = tmp / "out";
+  auto r = test::runLhvis({"analyze", phantom, "-o", out.string(), "--no-cache", "-q"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  for (const char* f : {"clusters.json", "labels.nrrd", "labels.seg.nrrd", "labels.ctbl", "lh_clusters.png", "tf.json"})
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+  std::ifstream in(out / "clusters.json");
+  const auto j = nlohmann::json::parse(in);
+  EXPECT_EQ(j["format"], "lhvis-clusters");
+  EXPECT_GE(j["clusters"].size(), 5u);
+  int64_t total = 0;
+  for (const auto& l : j["labels"]) total += l["voxels"].get<int64_t>();
+  EXPECT_EQ(total, 48 * 40 * 36);  // every voxel of the phantom lies in a cluster
+  // labels.nrrd: uint16 on the input's grid, readable by ITK, with Slicer's segment metadata.
+  const Volume labels = readVolume(out / "labels.nrrd");
+  EXPECT_EQ(labels.type(), VoxelType::UInt16);
+  EXPECT_EQ(labels.dims(), (Dims{48, 40, 36}));
+  EXPECT_DOUBLE_EQ(labels.geometry().spacing.z, 1.6);
+  std::ifstream hdr(out / "labels.seg.nrrd", std::ios::binary);
+  std::string header(4096, '\0');
+  hdr.read(header.data(), 4096);
+  EXPECT_NE(header.find("Segment0_LabelValue:="), std::string::npos);
+  EXPECT_NE(header.find("Segment0_Color:="), std::string::npos);
+  EXPECT_NE(header.find("Segment0_Name:=material"), std::string::npos);
+  // Re-clustering from DIR without tracing, with a wider bandwidth and the component split.
+  r = test::runLhvis({"cluster", out.string(), "--bandwidth", "0.3", "--split-connected", "--no-cache"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  EXPECT_NE(r.err.find("from lh.nrrd"), std::string::npos) << r.err;
+  std::ifstream in2(out / "clusters.json");
+  const auto j2 = nlohmann::json::parse(in2);
+  EXPECT_DOUBLE_EQ(j2["parameters"]["bandwidth"].get<double>(), 0.3);
+  EXPECT_EQ(j2["parameters"]["split_connected"], true);
+  // A folder that is not an analysis.
+  r = test::runLhvis({"cluster", tmp.path().string()});
+  EXPECT_EQ(r.exitCode, 2);
+  EXPECT_NE(r.err.find("report.json"), std::string::npos);
+}
+
+TEST(CliClassification, SweepPrintsAndPlots) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "p.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--size", "40", "-o", phantom, "-q"}).exitCode, 0);
+  const auto png = (tmp / "s.png").string();
+  const auto r = test::runLhvis({"sweep", phantom, "-o", png, "--json", "--no-cache", "-q"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j.size(), 19u);  // 5% to 50% by 2.5%
+  EXPECT_DOUBLE_EQ(j[0]["bandwidth"].get<double>(), 0.05);
+  // Fewer or equal clusters at the widest bandwidth than at the narrowest.
+  EXPECT_LE(j[18]["clusters"].get<int>(), j[0]["clusters"].get<int>());
+  EXPECT_TRUE(fs::exists(png));
+}
+
+}  // namespace
+}  // namespace lhvis
