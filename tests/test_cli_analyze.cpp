@@ -67,7 +67,7 @@ TEST(CliAnalyze, WritesEveryOutputWithTheInputsGrid) {
   for (const char* stage : {"read", "derivatives", "lh", "histogram", "write"}) EXPECT_TRUE(j["timings_s"].contains(stage)) << stage;
   EXPECT_EQ(j["cache_hits"]["lh"], false);
   EXPECT_EQ(j["histogram"]["voxels"], 40 * 36 * 32);
-  EXPECT_EQ(j["parameters"]["kernel"], "gaussian");
+  EXPECT_EQ(j["parameters"]["derivative"], "gaussian");
   const Image8 png = readPng(out / "lh_histogram.png");
   EXPECT_GT(png.width, 256);
 }
