@@ -366,50 +366,82 @@ inline void finishSample(const MarchSettings& s, const KernelRay& ray, float exp
   }
 }
 
-// Front-to-back compositing (thesis Eq. 1.2) with early ray termination and empty-space leaps.
+// Front-to-back compositing (thesis Eq. 1.2) with early ray termination and empty-space leaps,
+// as a small state machine: beginFrontToBack, then stepFrontToBack until it returns false. A
+// step is one leap over empty bricks or one classified sample. marchFrontToBack runs one ray; the
+// CPU renderer interleaves the steps of several rays (independent work for the out-of-order core
+// while one ray waits on a load or a division), which changes nothing in any ray's arithmetic.
+struct FrontToBackRay {
+  KernelRay ray;
+  int k = 0, kEnd = 0, count = 0;
+  float lastExponent = 1;
+  RayColor acc;
+  RayStats stats;
+};
+
+inline void beginFrontToBack(const KernelBricks& b, const MarchSettings& s, const KernelRay& ray, FrontToBackRay& r) {
+  r.ray = ray;
+  const float len = ray.tFar - ray.tNear;
+  r.count = sampleCount(len, s.invStep);
+  r.lastExponent = s.stepRatio * (len * s.invStep - static_cast<float>(r.count - 1));
+  r.k = 0;
+  r.kEnd = r.count;
+  r.acc = {};
+  r.stats = {};
+  if (s.emptySpaceSkipping) {
+    clipToOccupied(b, ray, s.invStep, r.count, r.k, r.kEnd);
+    r.stats.skipped += r.count - (r.kEnd - r.k);
+  }
+}
+
+template <TfKind Kind, class T>
+inline bool stepFrontToBack(const KernelVolume<T>& v, const KernelBricks& b, const MarchSettings& s, FrontToBackRay& r) {
+  if (r.k >= r.kEnd) return false;
+  const KernelRay& ray = r.ray;
+  const Vec3f p = ray.origin + ray.dir * (ray.tNear + static_cast<float>(r.k) * s.step);
+  const Cell cell = locate(v.dims, p);
+  if (s.emptySpaceSkipping) {
+    const BrickRef br = brickOf(b, cell);
+    const int dist = b.distance[br.index];
+    if (dist > 0) {
+      Vec3f lo, hi;
+      brickBox(b, br, dist, lo, hi);
+      const int next = std::clamp(latticeAfter(boxExit(ray, lo, hi), ray.tNear, s.invStep), r.k + 1, r.kEnd);
+      r.stats.skipped += next - r.k;
+      ++r.stats.leaps;
+      r.k = next;
+      return r.k < r.kEnd;
+    }
+  }
+  ++r.stats.samples;
+  Color4 c;
+  Vec3f g;
+  if (classify<Kind>(v, s, p, cell, s.shading, c, g)) {
+    finishSample(s, ray, r.k == r.count - 1 ? r.lastExponent : s.stepRatio, c, g);
+    const float w = (1.0f - r.acc.a) * c.a;
+    r.acc.r += w * c.r, r.acc.g += w * c.g, r.acc.b += w * c.b, r.acc.a += w;
+    if (s.earlyTermination && r.acc.a >= s.terminationOpacity) {
+      r.stats.terminated = 1;
+      r.k = r.kEnd;
+      return false;
+    }
+  }
+  ++r.k;
+  return r.k < r.kEnd;
+}
+
 template <TfKind Kind, class T>
 inline RayColor marchFrontToBack(const KernelVolume<T>& v, const KernelBricks& b, const MarchSettings& s,
                                  const KernelRay& ray, RayStats& st) {
-  const float len = ray.tFar - ray.tNear;
-  const int count = sampleCount(len, s.invStep);
-  const float lastExponent = s.stepRatio * (len * s.invStep - static_cast<float>(count - 1));
-  int k = 0, kEnd = count;
-  if (s.emptySpaceSkipping) {
-    clipToOccupied(b, ray, s.invStep, count, k, kEnd);
-    st.skipped += count - (kEnd - k);
+  FrontToBackRay r;
+  beginFrontToBack(b, s, ray, r);
+  while (stepFrontToBack<Kind>(v, b, s, r)) {
   }
-  RayColor acc;
-  while (k < kEnd) {
-    const Vec3f p = ray.origin + ray.dir * (ray.tNear + static_cast<float>(k) * s.step);
-    const Cell cell = locate(v.dims, p);
-    if (s.emptySpaceSkipping) {
-      const BrickRef r = brickOf(b, cell);
-      const int dist = b.distance[r.index];
-      if (dist > 0) {
-        Vec3f lo, hi;
-        brickBox(b, r, dist, lo, hi);
-        const int next = std::clamp(latticeAfter(boxExit(ray, lo, hi), ray.tNear, s.invStep), k + 1, kEnd);
-        st.skipped += next - k;
-        ++st.leaps;
-        k = next;
-        continue;
-      }
-    }
-    ++st.samples;
-    Color4 c;
-    Vec3f g;
-    if (classify<Kind>(v, s, p, cell, s.shading, c, g)) {
-      finishSample(s, ray, k == count - 1 ? lastExponent : s.stepRatio, c, g);
-      const float w = (1.0f - acc.a) * c.a;
-      acc.r += w * c.r, acc.g += w * c.g, acc.b += w * c.b, acc.a += w;
-      if (s.earlyTermination && acc.a >= s.terminationOpacity) {
-        st.terminated = 1;
-        break;
-      }
-    }
-    ++k;
-  }
-  return acc;
+  st.samples += r.stats.samples;
+  st.skipped += r.stats.skipped;
+  st.leaps += r.stats.leaps;
+  st.terminated += r.stats.terminated;
+  return r.acc;
 }
 
 // Back-to-front compositing (thesis Eq. 1.3): c = (1 - alpha) c + alpha c(x), from the far end.
