@@ -63,7 +63,7 @@ int main(int argc, char** argv) {
   fs::path data = fs::path(LHVIS_SOURCE_DIR) / ".." / "shared" / "data";
   int repeats = 20, threads = 0;
   bool sklearn = true;
-  int64_t engineSample = 200000;
+  int64_t engineSample = 3000000;  // about a minute of scikit-learn here (200k points took 3.5 s)
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string { return i + 1 < argc ? argv[++i] : ""; };

@@ -78,8 +78,9 @@ inline double floorSmall(double v) {
   return r - static_cast<double>(r > v);
 }
 
-// Two and four doubles as one value (a GCC / Clang vector extension): the compiler keeps partial
-// sums in one register, where it may not reorder a scalar sum itself.
+// Two and four doubles as one value (a GCC / Clang vector extension, lowered to plain code where
+// the target has no SIMD): partial sums stay in one register in a fixed lane order, which the
+// compiler may not arrange for a scalar sum by itself (that would reorder additions).
 using Double2 = double __attribute__((vector_size(16)));
 using Double4 = double __attribute__((vector_size(32)));
 
@@ -497,8 +498,6 @@ class NodeMap {
   }
   std::vector<Slot> slots_;
 };
-
-constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 
 struct AscentOutput {
   std::vector<BinPoint> mode;  // per non-empty bin (in bin order), index coordinates

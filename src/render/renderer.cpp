@@ -157,37 +157,90 @@ void projectedRect(const CameraFrame& cam, const Geometry& geo, const Vec3d& lo,
 
 inline uint8_t toByte(float v) { return static_cast<uint8_t>(v * 255.0f + 0.5f); }  // v in [0, 1]
 
+template <class T>
+inline void storePixel(const Frame<T>& f, int px, int py, const RayColor& c, RenderResult& out) {
+  // Over the background; stored with straight alpha.
+  const Color4 bg = f.backgroundPremultiplied;
+  const float rem = 1.0f - c.a;
+  const float r = c.r + rem * bg.r, g = c.g + rem * bg.g, b = c.b + rem * bg.b, al = c.a + rem * bg.a;
+  const float inv = al >= 1.0f ? 1.0f : (al > 0 ? 1.0f / al : 0.0f);
+  const Color4 px4{std::clamp(r * inv, 0.0f, 1.0f), std::clamp(g * inv, 0.0f, 1.0f), std::clamp(b * inv, 0.0f, 1.0f),
+                   std::clamp(al, 0.0f, 1.0f)};
+  if (f.keepFloat) out.pixels[static_cast<std::size_t>(py) * f.width + px] = px4;
+  uint8_t* p8 = out.image.at(px, py);
+  p8[0] = toByte(px4.r), p8[1] = toByte(px4.g), p8[2] = toByte(px4.b), p8[3] = toByte(px4.a);
+}
+
+template <class T>
+inline bool rayFor(const Frame<T>& f, int px, int py, KernelRay& ray) {
+  const bool inRect = px >= f.rectX0 && px < f.rectX1 && py >= f.rectY0 && py < f.rectY1;
+  return inRect && setupRay(f.rays, px, py, ray);
+}
+
+void addStats(RenderStats& ts, const RayStats& rs) {
+  ts.samples += rs.samples;
+  ts.samplesSkipped += rs.skipped;
+  ts.leaps += rs.leaps;
+  ts.raysTerminated += rs.terminated;
+}
+
+// Rays marched together, step by step, in front-to-back mode: their dependency chains (a leap
+// waits for a brick lookup, a sample for its trilinear fetch and table lookup) are independent,
+// so the core overlaps them. 8 was the fastest of 1, 4, 8 and 16 on engine and bonsai.
+constexpr int kInterleavedRays = 8;
+
 // One tile of pixels. flatten: everything the kernel calls is inlined into this loop, so that the
 // small helpers shared with the GLSL version cost nothing.
 template <TfKind Kind, class T>
 [[gnu::flatten]] void renderTile(const Frame<T>& f, int64_t tileIndex, RenderStats& ts, RenderResult& out) {
   const int x0 = static_cast<int>(tileIndex % f.tilesX) * f.tile, y0 = static_cast<int>(tileIndex / f.tilesX) * f.tile;
   const int x1 = std::min(f.width, x0 + f.tile), y1 = std::min(f.height, y0 + f.tile);
-  const Color4 bg = f.backgroundPremultiplied;
-  for (int py = y0; py < y1; ++py)
-    for (int px = x0; px < x1; ++px) {
-      ++ts.rays;
-      KernelRay ray;
-      RayColor c;
-      const bool inRect = px >= f.rectX0 && px < f.rectX1 && py >= f.rectY0 && py < f.rectY1;
-      if (inRect && setupRay(f.rays, px, py, ray)) {
-        ++ts.raysHit;
-        RayStats rs;
-        c = marchRay<Kind>(f.volume, f.bricks, f.march, ray, rs);
-        ts.samples += rs.samples;
-        ts.samplesSkipped += rs.skipped;
-        ts.leaps += rs.leaps;
-        ts.raysTerminated += rs.terminated;
+  if (f.march.mode != CompositingMode::FrontToBack) {
+    for (int py = y0; py < y1; ++py)
+      for (int px = x0; px < x1; ++px) {
+        ++ts.rays;
+        KernelRay ray;
+        RayColor c;
+        if (rayFor(f, px, py, ray)) {
+          ++ts.raysHit;
+          RayStats rs;
+          c = marchRay<Kind>(f.volume, f.bricks, f.march, ray, rs);
+          addStats(ts, rs);
+        }
+        storePixel(f, px, py, c, out);
       }
-      // Over the background; stored with straight alpha.
-      const float rem = 1.0f - c.a;
-      const float r = c.r + rem * bg.r, g = c.g + rem * bg.g, b = c.b + rem * bg.b, al = c.a + rem * bg.a;
-      const float inv = al >= 1.0f ? 1.0f : (al > 0 ? 1.0f / al : 0.0f);
-      const Color4 px4{std::clamp(r * inv, 0.0f, 1.0f), std::clamp(g * inv, 0.0f, 1.0f), std::clamp(b * inv, 0.0f, 1.0f),
-                       std::clamp(al, 0.0f, 1.0f)};
-      if (f.keepFloat) out.pixels[static_cast<std::size_t>(py) * f.width + px] = px4;
-      uint8_t* p8 = out.image.at(px, py);
-      p8[0] = toByte(px4.r), p8[1] = toByte(px4.g), p8[2] = toByte(px4.b), p8[3] = toByte(px4.a);
+    return;
+  }
+  for (int py = y0; py < y1; ++py)
+    for (int px0 = x0; px0 < x1; px0 += kInterleavedRays) {
+      FrontToBackRay rays[kInterleavedRays];
+      bool active[kInterleavedRays] = {};
+      bool hit[kInterleavedRays] = {};
+      const int n = std::min(kInterleavedRays, x1 - px0);
+      bool any = false;
+      for (int i = 0; i < n; ++i) {
+        ++ts.rays;
+        KernelRay ray;
+        if (rayFor(f, px0 + i, py, ray)) {
+          ++ts.raysHit;
+          hit[i] = true;
+          beginFrontToBack(f.bricks, f.march, ray, rays[i]);
+          active[i] = rays[i].k < rays[i].kEnd;
+          any = any || active[i];
+        }
+      }
+      while (any) {
+        any = false;
+        for (int i = 0; i < n; ++i)
+          if (active[i]) {
+            active[i] = stepFrontToBack<Kind>(f.volume, f.bricks, f.march, rays[i]);
+            any = any || active[i];
+          }
+      }
+      for (int i = 0; i < n; ++i) {
+        if (hit[i]) addStats(ts, rays[i].stats);
+        storePixel(f, px0 + i, py, hit[i] ? rays[i].acc : RayColor{}, out);
+      }
     }
 }
 
