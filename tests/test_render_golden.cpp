@@ -14,6 +14,7 @@
 // it to tests/golden/ (or run with LHVIS_UPDATE_GOLDEN=1 to write baselines in place). A failure
 // writes NAME.reference.png, NAME.result.png and NAME.diff.png (|difference| x 16) to <build>/golden/.
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 
@@ -92,6 +93,8 @@ void checkGolden(const std::string& name, const Image8& result) {
   }
   const Image8 ref = readPng(baseline);
   const ImageDiff d = compareImages(ref, result);
+  std::printf("%s: clipped RMSE %.3f levels, %.3f%% of pixels off by more than %d, max %d\n", name.c_str(), d.rmse,
+              100 * d.fractionOff, kOffLevels, d.maxDiff);
   if (!passes(d)) {
     writePng(goldenOut() / (name + ".reference.png"), ref);
     writePng(goldenOut() / (name + ".result.png"), result);

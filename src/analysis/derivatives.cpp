@@ -332,21 +332,38 @@ std::vector<float> secondDirectionalDerivative(const Volume& v, const GradientFi
   // Below this magnitude the direction is noise; report 0 (no preferred side).
   constexpr float kTiny = 1e-12f;
   if (m == SecondDerivativeMethod::GradientOfMagnitude) {
-    // Thesis Eq. 4.6: (1/|g|) grad(|g|) . g
-    std::vector<float> mag = makeLarge<float>(static_cast<std::size_t>(n));
-    parallelFor(0, n, 1 << 16, [&](int64_t b, int64_t e) {
-      for (int64_t i = b; i < e; ++i) mag[static_cast<std::size_t>(i)] = g.samples[static_cast<std::size_t>(i)].magnitude;
-    });
-    std::vector<GradientSample> gg = makeLarge<GradientSample>(static_cast<std::size_t>(n));
-    auto outs = gradientOutputs(o, sp, gg.data());
-    applySeparable(mag.data(), v.dims(), outs, ctx, "f''");
-    parallelFor(0, n, 1 << 16, [&](int64_t b, int64_t e) {
-      for (int64_t i = b; i < e; ++i) {
-        const auto& a = g.samples[static_cast<std::size_t>(i)];
-        const auto& c = gg[static_cast<std::size_t>(i)];
-        result[static_cast<std::size_t>(i)] = a.magnitude > kTiny ? (a.gx * c.gx + a.gy * c.gy + a.gz * c.gz) / a.magnitude : 0.0f;
+    // Thesis Eq. 4.6: (1/|g|) grad(|g|) . g, with grad(|g|) by central differences of |g| (one-sided
+    // at the faces) in one fused pass: |g| is already as smooth as the chosen derivative kernel made
+    // it, and a second run of that kernel would cost as much as the gradient itself.
+    const Dims d = v.dims();
+    const int64_t sy = d.x, sz = d.x * d.y;
+    const float hx = static_cast<float>(0.5 / sp.x), hy = static_cast<float>(0.5 / sp.y), hz = static_cast<float>(0.5 / sp.z);
+    const GradientSample* gs = g.samples.data();
+    ProgressStage progress(ctx, "f''", static_cast<uint64_t>(d.z));
+    parallelFor(0, d.z, std::max<int64_t>(1, d.z / 16), [&](int64_t z0, int64_t z1) {
+      for (int64_t z = z0; z < z1; ++z) {
+        const int64_t zm = z > 0 ? -sz : 0, zp = z < d.z - 1 ? sz : 0;
+        const float cz = (z > 0 && z < d.z - 1) || d.z == 1 ? hz : 2 * hz;
+        for (int64_t y = 0; y < d.y; ++y) {
+          const int64_t ym = y > 0 ? -sy : 0, yp = y < d.y - 1 ? sy : 0;
+          const float cy = (y > 0 && y < d.y - 1) || d.y == 1 ? hy : 2 * hy;
+          const int64_t row = z * sz + y * sy;
+          for (int64_t x = 0; x < d.x; ++x) {
+            const int64_t i = row + x;
+            const GradientSample& a = gs[i];
+            if (!(a.magnitude > kTiny)) continue;
+            const int64_t xm = x > 0 ? -1 : 0, xp = x < d.x - 1 ? 1 : 0;
+            const float cx = (x > 0 && x < d.x - 1) || d.x == 1 ? hx : 2 * hx;
+            const float mx = cx * (gs[i + xp].magnitude - gs[i + xm].magnitude);
+            const float my = cy * (gs[i + yp].magnitude - gs[i + ym].magnitude);
+            const float mz = cz * (gs[i + zp].magnitude - gs[i + zm].magnitude);
+            result[static_cast<std::size_t>(i)] = (a.gx * mx + a.gy * my + a.gz * mz) / a.magnitude;
+          }
+        }
+        progress.advance(1);
       }
     });
+    progress.finish();
     return result;
   }
   // Thesis Eq. 4.7: g^T H g / |g|^2, the Hessian from separable second and mixed derivatives.

@@ -15,6 +15,7 @@
 #include <string_view>
 #include <vector>
 
+#include "core/memory.hpp"
 #include "core/progress.hpp"
 #include "core/volume.hpp"
 
@@ -44,7 +45,7 @@ struct alignas(16) GradientSample {
 
 struct GradientField {
   Dims dims;
-  std::vector<GradientSample> samples;  // x fastest
+  UninitVector<GradientSample> samples;  // x fastest; resize() leaves new samples uninitialized
   const GradientSample& at(int64_t i, int64_t j, int64_t k) const { return samples[static_cast<std::size_t>(dims.index(i, j, k))]; }
 };
 
@@ -55,14 +56,15 @@ GradientField computeGradient(const Volume& v, const DerivativeOptions& o, const
 Volume gradientMagnitudeVolume(const GradientField& g, const Geometry& geometry);
 
 enum class SecondDerivativeMethod {
-  GradientOfMagnitude,  // (1/|g|) grad(|g|) . g   (thesis Eq. 4.6)
+  GradientOfMagnitude,  // (1/|g|) grad(|g|) . g   (thesis Eq. 4.6); grad(|g|) by central differences of |g|
   Hessian,              // g^T H g / |g|^2          (thesis Eq. 4.7, with d2f/dy2 in the middle; see notes)
 };
 std::string_view toString(SecondDerivativeMethod m);
 std::optional<SecondDerivativeMethod> parseSecondDerivativeMethod(std::string_view s);  // "gradmag", "hessian"
 
 // Second directional derivative along the gradient, per mm^2, one float per voxel (0 where the
-// gradient vanishes). The derivative kernel of o is used for every derivative involved.
+// gradient vanishes). Hessian: the derivative kernel of o for every derivative involved;
+// GradientOfMagnitude: central differences of the |g| that o's kernel produced.
 std::vector<float> secondDirectionalDerivative(const Volume& v, const GradientField& g, SecondDerivativeMethod m,
                                                const DerivativeOptions& o, const TaskContext& ctx = {});
 

@@ -2,8 +2,10 @@
 //
 // The plain method (thesis 4.3; tests/reference_mean_shift.hpp) runs Eq. 4.13 from every non-empty
 // bin and sums over all bins at every step: O(bins^2 x steps). This one finds the same modes and
-// clusters (tests FastMatchesReference*: modes within 0.05 bin, 100% of the voxels in the same
-// cluster for the flat kernel, at least 99.98% for the normal one) with three changes.
+// clusters (tests FastMatchesReference*, LH-like histograms, 128^2 and 256^2, bandwidths 0.1 to
+// 0.3: every mode within 0.05 bin of the reference's, or 0.33 where a group of fixed points
+// closer than the merge distance is represented by another member; 100% of the voxels in the
+// same cluster for the flat kernel, at least 99.98% for the normal one) with three changes.
 //
 // 1. Window sums in O(h) instead of O(bins). The bins sit on an integer lattice.
 //    - Epanechnikov (g = 1 inside the window, Eq. 4.15, 4.16): the disc of radius h is a stack of

@@ -36,16 +36,16 @@ class Stopwatch {
 };
 
 // Loads n elements stored under key into v; allocates only when the entry exists.
-template <class T>
-bool loadVector(ArtifactStore* store, const std::string& key, std::size_t n, std::vector<T>& v) {
+template <class T, class A>
+bool loadVector(ArtifactStore* store, const std::string& key, std::size_t n, std::vector<T, A>& v) {
   if (!store || !store->contains(key, n * sizeof(T))) return false;
   resizeLarge(v, n);
   if (store->load(key, v.data(), n * sizeof(T))) return true;
-  std::vector<T>().swap(v);
+  std::vector<T, A>().swap(v);
   return false;
 }
-template <class T>
-void storeVector(ArtifactStore* store, const std::string& key, const std::vector<T>& v) {
+template <class T, class A>
+void storeVector(ArtifactStore* store, const std::string& key, const std::vector<T, A>& v) {
   if (store) store->store(key, v.data(), v.size() * sizeof(T));
 }
 

@@ -3,6 +3,10 @@
 // arithmetic when first touched (measured: 744k faults, over half the gradient stage on bonsai).
 // These helpers ask the kernel for transparent huge pages (2 MiB) before the memory is touched.
 #include <cstddef>
+#include <memory>
+#include <new>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 namespace lhvis {
@@ -11,11 +15,36 @@ namespace lhvis {
 // where the kernel does not support it.
 void adviseHugePages(void* p, std::size_t bytes);
 
-// v.resize(n) value-initialized, with its buffer advised for huge pages first when it is large.
+// An allocator whose resize() leaves trivial elements uninitialized: for arrays that are written in
+// full right after allocation, so that the (parallel) writer touches the fresh pages first instead of
+// a single-threaded zero fill.
 template <class T>
-void resizeLarge(std::vector<T>& v, std::size_t n) {
+struct DefaultInitAllocator : std::allocator<T> {
+  template <class U>
+  struct rebind {
+    using other = DefaultInitAllocator<U>;
+  };
+  DefaultInitAllocator() = default;
+  template <class U>
+  DefaultInitAllocator(const DefaultInitAllocator<U>&) noexcept {}
+  template <class U>
+  void construct(U* p) noexcept(std::is_nothrow_default_constructible_v<U>) {
+    ::new (static_cast<void*>(p)) U;
+  }
+  template <class U, class... Args>
+  void construct(U* p, Args&&... args) {
+    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+  }
+};
+
+template <class T>
+using UninitVector = std::vector<T, DefaultInitAllocator<T>>;
+
+// v.resize(n), with its buffer advised for huge pages first when it is large.
+template <class T, class A>
+void resizeLarge(std::vector<T, A>& v, std::size_t n) {
   if (n * sizeof(T) >= (std::size_t{4} << 20) && v.capacity() < n) {
-    std::vector<T>().swap(v);
+    std::vector<T, A>().swap(v);
     v.reserve(n);
     adviseHugePages(v.data(), n * sizeof(T));
   }

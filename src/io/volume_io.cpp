@@ -61,9 +61,9 @@ void checkFinite(const fs::path& file, const Volume& v) {
   if (count > 0) {
     const int64_t i = first.load();
     const Dims& dm = v.dims();
-    const int64_t n = count.load();
-    throw InputError(file, fmt::format("{} float voxel{} NaN or infinite (the first at x={} y={} z={})", n,
-                                       n == 1 ? " is" : "s are", i % dm.x, (i / dm.x) % dm.y, i / (dm.x * dm.y)));
+    const int64_t bad = count.load();
+    throw InputError(file, fmt::format("{} float voxel{} NaN or infinite (the first at x={} y={} z={})", bad,
+                                       bad == 1 ? " is" : "s are", i % dm.x, (i / dm.x) % dm.y, i / (dm.x * dm.y)));
   }
 }
 
