@@ -289,31 +289,37 @@ struct LhTracer::Impl {
     return {result[1], result[0]};
   }
 
-  // Traces voxels [begin, end) (x-fastest indices), writing LH values to out. Each path is one
-  // long chain of dependent operations (sample, normalize, step), so a single path leaves the core
-  // waiting on latency; kBatch independent paths advance in lockstep so that out-of-order execution
-  // overlaps them. Every path's arithmetic is the same as when traced alone (traceOne): the result
-  // does not depend on the batching.
+  // Traces the voxels of the box [x0, x1) x [y0, y1) x [z0, z1), writing LH values to out. Each
+  // path is one long chain of dependent operations (sample, normalize, step), so kBatch independent
+  // paths advance in lockstep and out-of-order execution overlaps them; a box (tile) keeps the
+  // field its paths touch in the L2 cache. Every path's arithmetic is the same as when traced alone
+  // (traceOne): the result depends neither on the batching nor on the tiling.
   template <class T, Integrator kIntegrator>
-  void traceRange(int64_t begin, int64_t end, LhSample* out) const {
+  void traceBox(int64_t x0, int64_t x1, int64_t y0, int64_t y1, int64_t z0, int64_t z1, LhSample* out) const {
     constexpr int kBatch = 8;
     Path slot[kBatch];
     float* dst[kBatch];
     bool active[kBatch] = {};
-    int64_t cursor = begin;
-    bool pendingLow = false;  // the L path of voxel cursor - 1 still has to start
+    int64_t x = x0, y = y0, z = z0;
+    int64_t pendingLow = -1;  // a voxel whose L path still has to start
     int live = 0;
     auto refill = [&](int s) {
       while (true) {
-        if (pendingLow) {
-          const int64_t idx = cursor - 1;
-          slot[s] = start(seedOf(idx), atVoxel<T>(idx), -1.0f);
-          dst[s] = &out[idx].low;
-          pendingLow = false;
+        if (pendingLow >= 0) {
+          slot[s] = start(seedOf(pendingLow), atVoxel<T>(pendingLow), -1.0f);
+          dst[s] = &out[pendingLow].low;
+          pendingLow = -1;
           return true;
         }
-        if (cursor >= end) return false;
-        const int64_t idx = cursor++;
+        if (z >= z1) return false;
+        const int64_t idx = x + y * sy + z * sz;
+        if (++x == x1) {
+          x = x0;
+          if (++y == y1) {
+            y = y0;
+            ++z;
+          }
+        }
         if (gradient[idx].magnitude < th.gradient) {  // inside a material: on the diagonal
           const float f = static_cast<float>(static_cast<const T*>(values)[idx]);
           out[idx] = {f, f};
@@ -321,7 +327,7 @@ struct LhTracer::Impl {
         }
         slot[s] = start(seedOf(idx), atVoxel<T>(idx), +1.0f);
         dst[s] = &out[idx].high;
-        pendingLow = true;
+        pendingLow = idx;
         return true;
       }
     };
@@ -409,12 +415,18 @@ LhField LhTracer::traceAll(std::vector<float> secondDerivative, const TaskContex
   resizeLarge(out.values, static_cast<std::size_t>(t.dims.count()));
   out.secondDerivative = std::move(secondDerivative);
   const Dims d = t.dims;
-  ProgressStage progress(ctx, "lh", static_cast<uint64_t>(d.z * d.y));
+  // Tiles of kTile^3 voxels are the unit of work; any split gives the same values.
+  constexpr int64_t kTile = 32;
+  const int64_t tx = (d.x + kTile - 1) / kTile, ty = (d.y + kTile - 1) / kTile, tz = (d.z + kTile - 1) / kTile;
+  ProgressStage progress(ctx, "lh", static_cast<uint64_t>(tx * ty * tz));
   t.dispatch([&]<class T, Integrator kIntegrator>() {
-    // Rows of voxels are the unit of work; any split gives the same values.
-    parallelFor(0, d.z * d.y, 4, [&](int64_t r0, int64_t r1) {
-      t.traceRange<T, kIntegrator>(r0 * d.x, r1 * d.x, out.values.data());
-      progress.advance(static_cast<uint64_t>(r1 - r0));
+    parallelFor(0, tx * ty * tz, 1, [&](int64_t b0, int64_t b1) {
+      for (int64_t b = b0; b < b1; ++b) {
+        const int64_t bx = b % tx, by = (b / tx) % ty, bz = b / (tx * ty);
+        t.traceBox<T, kIntegrator>(bx * kTile, std::min(d.x, (bx + 1) * kTile), by * kTile, std::min(d.y, (by + 1) * kTile),
+                                   bz * kTile, std::min(d.z, (bz + 1) * kTile), out.values.data());
+      }
+      progress.advance(static_cast<uint64_t>(b1 - b0));
     });
   });
   progress.finish();

@@ -186,8 +186,8 @@ void addStats(RenderStats& ts, const RayStats& rs) {
 
 // Rays marched together, step by step, in front-to-back mode: their dependency chains (a leap
 // waits for a brick lookup, a sample for its trilinear fetch and table lookup) are independent,
-// so the core overlaps them. 8 was the fastest of 1, 4, 8 and 16 on engine and bonsai.
-constexpr int kInterleavedRays = 8;
+// so the core overlaps them. 4 was the fastest of 1, 4, 8 and 16 on engine and bonsai (10-20%).
+constexpr int kInterleavedRays = 4;
 
 // One tile of pixels. flatten: everything the kernel calls is inlined into this loop, so that the
 // small helpers shared with the GLSL version cost nothing.
