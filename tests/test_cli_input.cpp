@@ -148,6 +148,9 @@ const std::vector<InfoCase>& infoCases() {
   return kCases;
 }
 
+// gtest prints a parameter in test listings (and ctest names): the data set's name, not its bytes.
+void PrintTo(const InfoCase& c, std::ostream* os) { *os << c.name; }
+
 class CliInfo : public ::testing::TestWithParam<InfoCase> {};
 
 TEST_P(CliInfo, TextAndJsonDescribeTheDataSet) {

@@ -76,6 +76,9 @@ double meanOf(const Volume& v) {
   });
 }
 
+// gtest prints a parameter in test listings (and ctest names): the data set's name, not its bytes.
+void PrintTo(const DataSet& c, std::ostream* os) { *os << c.name; }
+
 class IoReaders : public ::testing::TestWithParam<DataSet> {};
 
 TEST_P(IoReaders, MatchesInfoTxt) {

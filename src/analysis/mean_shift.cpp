@@ -12,7 +12,14 @@
 //      row intervals; with per-row prefix sums of w and w x, a row costs two differences. The
 //      first step of every bin comes from one sweep over all bin centres, since the disc has the
 //      same rows at every centre. With voxel counts as weights every prefix sum and difference is
-//      an integer below 2^53, so the sums are those of a loop over all bins, exactly.
+//      an integer below 2^53: the sums are kept as int64, they are those of a loop over all bins,
+//      exactly, and no order of the additions can change them. That allows two more savings:
+//      the disc is summed as a square inside it (a summed-area table, O(1)) plus the four caps
+//      around it (rows above and below, columns left and right: 0.6 the lines of the rows), and
+//      a row's half-width, guessed from above by less than a bin, comes from a table over the
+//      position's fraction instead of a sqrt. Either way each interval end is settled by the
+//      reference's own window test, dx^2 + dy^2 <= h^2, so every window holds exactly the bins
+//      the plain loop would. (Weights that are not integers take rows only, in a fixed order.)
 //    - Normal (Eq. 4.17, 4.18): exp(-|d|^2 / 2h^2) = exp(-dx^2 / 2h^2) exp(-dy^2 / 2h^2). The sums
 //      along x are tabulated once for every x on a lattice of kLatticeScale points per bin; a step
 //      from a lattice point is then one dot product over the rows, O(height). No tail is cut off.
@@ -24,25 +31,29 @@
 //    - Epanechnikov: the state is the position itself, both doubles bit for bit. This is the plain
 //      continuous ascent, so its ends are the reference's. Ascents still meet exactly, because
 //      every position after the first step is the centroid of the bins in a window, and nearby
-//      ascents soon have the same bins in their windows: a third of the window sums remain. An
+//      ascents soon have the same bins in their windows: a fifth of the window sums remain. An
 //      exact ascent matters here: the flat window's mean jumps when a bin enters or leaves it, and
 //      in the LH-like histograms the basins of two modes interleave bin by bin (rounding each
-//      position to its bin, tried first, put 1.2% of the voxels into another cluster).
+//      position to its bin, tried first, put 1.2% of the voxels into another cluster). Each
+//      ascent runs to its end in turn and leaves its path in the memo; the ascents run in chunks
+//      of neighbouring bins (grid tiles), one memo per chunk, since neighbours share most of their
+//      paths: the threads never wait for each other, and a memo stays small enough for the cache.
 //    - Normal: the state is the position rounded to the lattice (1/kLatticeScale bin). The
 //      Gaussian window's mean is smooth on the scale of h (tens of bins), so the rounding moves an
 //      ascent by at most 1/(2 kLatticeScale) bin per axis and step, and only bins at a basin's
 //      border can end in the neighbouring basin (0.02% of the voxels in the tests). A lattice
 //      ascent ends on a fixed point or a cycle, represented by its lowest lattice point; from
 //      there the plain continuous mean shift, with exact sums at the real position, runs until a
-//      step is shorter than the tolerance, so every mode is a fixed point of Eq. 4.13.
-//    The memo runs in waves: all new states of a wave are evaluated in parallel (pure functions),
-//    then linked sequentially in creation order, so the node numbering is deterministic too.
+//      step is shorter than the tolerance, so every mode is a fixed point of Eq. 4.13. Its memo
+//      runs in waves: all new states of a wave are evaluated in parallel (pure functions), then
+//      linked sequentially in creation order, so the node numbering is deterministic too.
 // 3. Clusters: distinct modes closer than the merge distance are one cluster (single linkage);
 //    thin and light clusters then merge (thesis 4.3, figure 4.5), sequentially, in sorted order.
 //
 // Determinism: the result is the same for any thread count and with or without the memo, bit for
-// bit. It can differ in the last bits between compilers or flags (whether a*b + c is fused), which
-// only decides the fate of bins lying on a window's circle to within rounding.
+// bit, and so are the counts in MeanShiftStats (the chunks do not depend on the thread count). It
+// can differ in the last bits between compilers or flags (whether a*b + c is fused), which only
+// decides the fate of bins lying on a window's circle to within rounding.
 #include "analysis/mean_shift.hpp"
 
 #include <algorithm>
@@ -50,8 +61,10 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <memory>
 #include <numeric>
 #include <string>
+#include <type_traits>
 
 #include <fmt/format.h>
 
@@ -111,11 +124,30 @@ struct Prepared {
 
   // Epanechnikov: per row, interleaved prefix sums (sum of w, sum of w x over i < k) at
   // [2 (row * stride + pad + k)], padded by `pad` clamped entries on both sides (0 before the row,
-  // the row totals after it) so that a clamped interval needs no bounds checks.
+  // the row totals after it) so that a clamped interval needs no bounds checks. When every weight
+  // is an integer and weight x side stays below 2^53 (exactSums), every prefix sum, difference and
+  // window sum is an exact integer: they are kept as int64 (prefixInt), and any order of the
+  // additions gives the same sums; otherwise as doubles (prefix), summed in one fixed order.
   int radiusRows = 0;          // largest dy with dy^2 <= h^2
   std::vector<int> halfWidth;  // per |dy| <= radiusRows: largest dx with dx^2 + dy^2 <= h^2
   int pad = 0, stride = 0;
+  bool exactSums = false;
+  std::vector<int64_t> prefixInt;
   std::vector<double> prefix;
+  // Upper bounds of the row half-widths (meanFlat): the rows of a window at py lie at
+  // dy = t - hb + e, t = 0, 1, ..., with e = ceil(py - hb) - py + hb in [0, 1). chord[c * chordRows
+  // + t] bounds sqrt(h^2 - dy^2) from above, plus the margin, over the e of cell c (chordCells cells
+  // of [0, 1)). No table (chordCells = 0) for a large h: a sqrt per row instead.
+  int chordCells = 0, chordRows = 0;
+  std::vector<double> chord;
+  // With exact sums and the table, for h from kMinCapRadius on (meanFlat): a square of half-side
+  // capHalf (its corners inside the disc by 1e-9 h) is summed from a summed-area table of (w, w x,
+  // w y) (sat[3 (y (width + 1) + x)], the bins below x and y), the rest of the disc by rows and by
+  // columns: per column, prefix sums of (w, w y) over the rows (colPrefixInt[2 (i (height + 1) +
+  // j)]).
+  bool caps = false;
+  double capHalf = 0;
+  std::vector<int64_t> colPrefixInt, sat;
 
   // Normal, exact sums at any position: weights transposed (column i holds its rows), w and w x,
   // with each column's range of non-empty rows; exp(-1/h^2) for the Gaussian recurrence.
@@ -138,6 +170,40 @@ int largestWithin(double c, double h2) {
   return r;
 }
 
+// From this window radius (bins) on, meanFlat sums a square and four caps instead of rows.
+constexpr double kMinCapRadius = 8;
+
+// Margin added to a row's half-width guess: larger than the guess' error and than the distance
+// within which rounding can make the window test disagree with exact arithmetic, far below a bin.
+double chordMargin(double hb) { return 1e-6 * (1.0 + hb); }
+
+// The chord table (see Prepared) for h up to 88 bins: 4h cells keep a cell's bounds within 0.71
+// bin of every half-width it stands for (the spread is largest at the top of the disc, where it
+// is sqrt(2h / cells)), so a guess from it is exact or one bin too wide, as a sqrt is.
+void prepareChords(Prepared& p) {
+  constexpr Index kMaxEntries = Index{1} << 16;  // 512 KiB: hb <= 88
+  const int cells = std::max(1, static_cast<int>(std::ceil(4 * p.hb)));
+  const int rows = static_cast<int>(std::floor(2 * p.hb)) + 2;
+  const int rowsPadded = rows + 8;  // a pass of eight rows may start at any row below `rows`
+  if (at(cells) * at(rowsPadded) > kMaxEntries) return;
+  p.chordCells = cells;
+  p.chordRows = rowsPadded;
+  p.chord.resize(at(cells) * at(rowsPadded));
+  // The cells overlap by far more than the rounding of e and dy (1e-13 bin), so that the dy of
+  // every row lies within its cell's range.
+  const double slack = 1e-9 * (1.0 + p.hb), margin = chordMargin(p.hb);
+  for (int c = 0; c < cells; ++c) {
+    const double e0 = static_cast<double>(c) / cells - slack, e1 = static_cast<double>(c + 1) / cells + slack;
+    double* row = &p.chord[at(c) * at(rowsPadded)];
+    for (int t = 0; t < rowsPadded; ++t) {
+      const double d0 = t - p.hb + e0, d1 = t - p.hb + e1;
+      const double nearest = d0 <= 0 && d1 >= 0 ? 0.0 : std::min(std::abs(d0), std::abs(d1));
+      const double rem = p.h2 - nearest * nearest;
+      row[t] = std::sqrt(rem > 0 ? rem : 0.0) + margin;
+    }
+  }
+}
+
 void prepareFlat(Prepared& p) {
   const int w = p.w, h = p.h;
   p.radiusRows = largestWithin(0.0, p.h2);
@@ -145,24 +211,65 @@ void prepareFlat(Prepared& p) {
   for (int dy = 0; dy <= p.radiusRows; ++dy) p.halfWidth[at(dy)] = largestWithin(sq(dy), p.h2);
   p.pad = std::min(p.halfWidth[0], w) + 1;
   p.stride = w + 2 * p.pad + 1;
-  p.prefix.assign(2 * at(p.stride) * at(h), 0.0);
-  parallelFor(0, h, 8, [&](int64_t jb, int64_t je) {
-    for (int64_t j = jb; j < je; ++j) {
-      double* q = &p.prefix[2 * (at(j) * at(p.stride) + at(p.pad))];
-      const double* row = p.weights + at(j) * at(w);
-      double a0 = 0, a1 = 0;
-      for (int i = 0; i < w; ++i) {
-        q[2 * i] = a0;
-        q[2 * i + 1] = a1;
-        a0 += row[i];
-        a1 += row[i] * i;
+  auto fill = [&](auto* table) {
+    parallelFor(0, h, 8, [&](int64_t jb, int64_t je) {
+      for (int64_t j = jb; j < je; ++j) {
+        auto* q = table + 2 * (at(j) * at(p.stride) + at(p.pad));
+        const double* row = p.weights + at(j) * at(w);
+        using T = std::remove_reference_t<decltype(*table)>;
+        T a0 = 0, a1 = 0;
+        for (int i = 0; i < w; ++i) {
+          q[2 * i] = a0;
+          q[2 * i + 1] = a1;
+          a0 += static_cast<T>(row[i]);
+          a1 += static_cast<T>(row[i]) * i;
+        }
+        for (int k = w; k <= w + p.pad; ++k) {
+          q[2 * k] = a0;
+          q[2 * k + 1] = a1;
+        }
       }
-      for (int k = w; k <= w + p.pad; ++k) {
-        q[2 * k] = a0;
-        q[2 * k + 1] = a1;
-      }
+    });
+  };
+  if (p.exactSums) {
+    p.prefixInt.assign(2 * at(p.stride) * at(h) + 32, 0);  // flatFirstStepsExact reads past the end
+    fill(p.prefixInt.data());
+  } else {
+    p.prefix.assign(2 * at(p.stride) * at(h), 0.0);
+    fill(p.prefix.data());
+  }
+  prepareChords(p);
+  p.caps = p.exactSums && p.chordCells > 0 && p.hb >= kMinCapRadius;
+  if (!p.caps) return;
+  p.capHalf = p.hb * (1 - 1e-9) / std::sqrt(2.0);
+  const Index rowsOut = at(h) + 1, satWidth = at(w) + 1;
+  p.colPrefixInt.assign(2 * at(w) * rowsOut, 0);
+  constexpr int kColumns = 8;  // per work item: one cache line of each row
+  parallelFor(0, (w + kColumns - 1) / kColumns, 1, [&](int64_t cb, int64_t ce) {
+    for (int64_t c = cb; c < ce; ++c) {
+      const int i0 = static_cast<int>(c) * kColumns, i1 = std::min(w, i0 + kColumns);
+      int64_t s0[kColumns] = {}, s1[kColumns] = {};
+      for (int j = 0; j < h; ++j)
+        for (int i = i0; i < i1; ++i) {
+          const auto v = static_cast<int64_t>(p.weights[at(j) * at(w) + at(i)]);
+          s0[i - i0] += v;
+          s1[i - i0] += v * j;
+          p.colPrefixInt[2 * (at(i) * rowsOut + at(j) + 1)] = s0[i - i0];
+          p.colPrefixInt[2 * (at(i) * rowsOut + at(j) + 1) + 1] = s1[i - i0];
+        }
     }
   });
+  p.sat.assign(3 * satWidth * rowsOut, 0);
+  for (int j = 0; j < h; ++j) {
+    const int64_t* row = &p.prefixInt[2 * (at(j) * at(p.stride) + at(p.pad))];
+    const int64_t* above = &p.sat[3 * at(j) * satWidth];
+    int64_t* out = &p.sat[3 * (at(j) + 1) * satWidth];
+    for (Index x = 0; x <= at(w); ++x) {
+      out[3 * x] = above[3 * x] + row[2 * x];
+      out[3 * x + 1] = above[3 * x + 1] + row[2 * x + 1];
+      out[3 * x + 2] = above[3 * x + 2] + row[2 * x] * j;
+    }
+  }
 }
 
 void prepareNormal(Prepared& p) {
@@ -257,6 +364,13 @@ Prepared prepare(const WeightedGrid2D& grid, MeanShiftKernel kernel, double hb) 
         p.rowLo[at(j)] = std::min(p.rowLo[at(j)], i);
         p.rowHi[at(j)] = i;
       }
+  double total = 0;
+  bool integral = true;
+  for (Index b = 0; b < grid.weights.size(); ++b) {
+    total += grid.weights[b];
+    integral = integral && grid.weights[b] == std::floor(grid.weights[b]);
+  }
+  p.exactSums = integral && total * std::max(p.w, p.h) < 0x1p53;
   if (kernel == MeanShiftKernel::Epanechnikov) prepareFlat(p);
   else prepareNormal(p);
   return p;
@@ -264,94 +378,237 @@ Prepared prepare(const WeightedGrid2D& grid, MeanShiftKernel kernel, double hb) 
 
 // Per-thread buffers of the window sums.
 struct Scratch {
-  std::vector<int32_t> lo, hi;
+  std::vector<int64_t> lo, hi;
   std::vector<double> gx, a0, a1;
 };
+
+// Eight lines of a flat window at a time: AVX-512 registers where the target has them, pairs of
+// narrower ones (or plain code) elsewhere.
+using Double8 = double __attribute__((vector_size(64)));
+using Float8 = float __attribute__((vector_size(32)));
+using Long8 = int64_t __attribute__((vector_size(64)));
+using Long2 = int64_t __attribute__((vector_size(16)));
+
+Long2 load2(const int64_t* p) {
+  Long2 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+
+// One part of a flat window: lines (rows, or columns with x and y swapped) first .. first + count
+// - 1, `along` the position's coordinate along them and `across` across them (a line lies at an
+// integer `across` coordinate), `top` = ceil(across - hb) the first line the window reaches. The
+// bins i of a line j that the window holds are those with (i - along)^2 + (j - across)^2 <= h^2,
+// the reference's window test (Eq. 4.16), kept within [lowEnd, highEnd]; they come out as offsets
+// of both ends into interleaved prefix sums (lineStep apart, the first line's at 0; lo inclusive,
+// hi exclusive). A guess of each half-width from above, by less than a bin (the chord table, or a
+// sqrt plus the margin), gives ends that are exact or one bin too wide, and the window test itself
+// settles each end. Eight lines per pass, branch-free; the last pass' extra lines get empty
+// intervals at offset 0, so that sums may run over whole passes (a loop whose trip count varies
+// from call to call costs a mispredicted exit each time). floor(along + r) comes from truncation, which for a negative along + r is one too
+// wide, settled by the test like any other guess; ceil(along - r) as K - trunc(K - along + r).
+// With the table (hb <= 128), expects `along` and `across` within hb + 1 of the grid (meanFlat
+// checks it); without it, any finite position (the guesses are clamped first, which keeps every
+// end).
+template <bool kTable>
+[[gnu::always_inline]] inline void lineIntervals(const Prepared& p, double along, double across, int top, int first, int count,
+                                                 int64_t lowEnd, int64_t highEnd, int64_t lineStep, int64_t* __restrict lo,
+                                                 int64_t* __restrict hi) {
+  constexpr double kOffset = 0x1p21;  // above any along + hb where there is a table
+  const double h2 = p.h2, firstAcross = first - across, kAlong = kOffset - along;
+  const auto low = static_cast<double>(lowEnd), high = static_cast<double>(highEnd), counted = static_cast<double>(count);
+  const double* chord = nullptr;
+  if constexpr (kTable) {
+    const double e = (top - across) + p.hb;
+    const int cell = std::clamp(static_cast<int>(e * p.chordCells), 0, p.chordCells - 1);
+    chord = &p.chord[at(cell) * at(p.chordRows) + at(first - top)];
+  }
+  Double8 kd = {0, 1, 2, 3, 4, 5, 6, 7};
+  Double8 base = kd * static_cast<double>(lineStep);
+  const auto step = static_cast<double>(8 * lineStep);
+  for (int k0 = 0; k0 < count; k0 += 8, kd += 8.0, base += step) {
+    const Double8 dy = kd + firstAcross, dy2 = dy * dy;
+    Double8 r, vb, va;
+    if constexpr (kTable) {
+      std::memcpy(&r, chord + k0, sizeof r);
+      vb = along + r;
+      va = kAlong + r;
+    } else {
+      const Double8 rem = h2 - dy2;
+      for (int l = 0; l < 8; ++l) r[l] = std::sqrt(rem[l] > 0.0 ? rem[l] : 0.0);
+      r += chordMargin(p.hb);
+      vb = along + r;
+      va = kAlong + r;
+      const double aLow = kOffset - (high + 2), aHigh = kOffset - (low - 1);
+      vb = vb > low - 1 ? vb : low - 1;  // a NaN goes to the low end
+      vb = vb < high + 1 ? vb : high + 1;
+      va = va > aLow ? va : aLow;
+      va = va < aHigh ? va : aHigh;
+    }
+    Double8 b = __builtin_convertvector(__builtin_convertvector(vb, Long8), Double8);
+    Double8 a = kOffset - __builtin_convertvector(__builtin_convertvector(va, Long8), Double8);
+    const Double8 da = a - along, db = b - along;
+    a = da * da + dy2 > h2 ? a + 1.0 : a;
+    b = db * db + dy2 > h2 ? b - 1.0 : b;
+    a = a > low ? a : low;
+    a = a < high + 1 ? a : high + 1;  // a point beyond the high end: keeps the offsets in the line
+    b = b < high ? b : high;
+    b = a > b ? a - 1.0 : b;  // an empty line: the interval [a, a) adds zero
+    const Long8 valid = kd < counted;
+    const Long8 lo8 = valid & __builtin_convertvector(base + 2.0 * a, Long8);
+    const Long8 hi8 = valid & __builtin_convertvector(base + 2.0 * b + 2.0, Long8);
+    std::memcpy(lo + k0, &lo8, sizeof lo8);
+    std::memcpy(hi + k0, &hi8, sizeof hi8);
+  }
+}
+
+// What a part of the window holds: sum of w, sum of w times the index along the lines, and
+// sum_k w_k k over its lines k = 0, 1, ... (exact integers).
+struct LineSums {
+  int64_t w = 0, wAlong = 0, wLine = 0;
+};
+
+// The sums over the lines whose ends lineIntervals wrote, in whole passes of eight (`count` lines
+// rounded up), with the prefix sums of the first line at q: the line moment sum_k k w_k as n sum_k
+// w_k - sum_k (running sum to k), over all n of them (the padding adds nothing).
+[[gnu::always_inline]] inline LineSums sumLines(const int64_t* q, const int64_t* lo, const int64_t* hi, int count) {
+  Long2 sum = {0, 0}, running = {0, 0};
+  const int n = (count + 7) / 8 * 8;
+  for (int k = 0; k < n; k += 8)
+    for (int u = 0; u < 8; ++u) {
+      sum += load2(q + hi[k + u]) - load2(q + lo[k + u]);
+      running += sum;
+    }
+  return {sum[0], sum[1], n * sum[0] - running[0]};
+}
 
 // Weighted mean of the flat window (Eq. 4.13 with g = 1, Eq. 4.16) at (px, py). False when the
 // window holds no weight.
 bool meanFlat(const Prepared& p, double px, double py, Scratch& s, double& mx, double& my) {
-  const int j0 = std::max(0, static_cast<int>(std::ceil(py - p.hb)));
-  const int j1 = std::min(p.h - 1, static_cast<int>(std::floor(py + p.hb)));
+  // Beyond these bounds the window reaches no bin (and lineIntervals' table path would not apply).
+  if (!(px >= -p.hb - 1 && px <= p.w + p.hb && py >= -p.hb - 1 && py <= p.h + p.hb)) return false;
+  const int jTop = static_cast<int>(std::max(-8192.0, std::ceil(py - p.hb)));
+  const int j0 = std::max(0, jTop), j1 = static_cast<int>(std::min(p.h - 1.0, std::floor(py + p.hb)));
   if (j0 > j1) return false;
   const int m = j1 - j0 + 1;
-  s.lo.resize(at(m));
-  s.hi.resize(at(m));
-  int32_t* __restrict lo = s.lo.data();
-  int32_t* __restrict hi = s.hi.data();
-  const double h2 = p.h2, j0py = j0 - py, last = p.w - 1;
-  const int32_t rowStep = 2 * p.stride;
-  // Each row's interval: sqrt, widened by a margin larger than its rounding error (h * 3e-8),
-  // gives ends that are exact or one bin too wide; the window's own test (dx^2 + dy^2 <= h^2, as
-  // in the reference) then settles each end exactly. Branch-free, so the loop vectorizes; it
-  // yields the offsets of both ends into the interleaved prefix sums.
-  const double margin = 1e-6 * (1.0 + p.hb);
-  for (int k = 0; k < m; ++k) {
-    const double dy = k + j0py, dy2 = dy * dy, rem = h2 - dy2;
-    const double r = std::sqrt(rem > 0.0 ? rem : 0.0) + margin;
-    double a = -floorSmall(r - px), b = floorSmall(px + r);  // ceil(px - r), floor(px + r)
-    const double da = a - px, db = b - px;
-    a = a + static_cast<double>(da * da + dy2 > h2);
-    b = b - static_cast<double>(db * db + dy2 > h2);
-    a = a > 0.0 ? a : 0.0;
-    b = b < last ? b : last;
-    b = a > b ? a - 1.0 : b;  // an empty row: the interval [a, a) adds zero
-    lo[k] = k * rowStep + 2 * static_cast<int32_t>(a);
-    hi[k] = k * rowStep + 2 * static_cast<int32_t>(b + 1.0);
+  const Index padded = at((std::max(m, static_cast<int>(2 * std::min(p.hb, p.w + 0.0)) + 2) + 7) / 8 * 8 + 32);
+  if (s.lo.size() < padded) {
+    s.lo.resize(padded);
+    s.hi.resize(padded);
   }
-  // Each end is one 16-byte load of (sum of w, sum of w x); two partial sums in a fixed order (the
-  // same on every call; exact anyway for integer weights).
-  const double* q = &p.prefix[2 * (at(j0) * at(p.stride) + at(p.pad))];
-  Double2 sa = {0, 0}, sb = {0, 0};
-  double sya = 0, syb = 0, ja = j0, jb = j0 + 1;
-  int k = 0;
-  for (; k + 2 <= m; k += 2, ja += 2, jb += 2) {
-    const Double2 d = load2(q + hi[k]) - load2(q + lo[k]), e = load2(q + hi[k + 1]) - load2(q + lo[k + 1]);
-    sa += d;
-    sb += e;
-    sya += d[0] * ja;
-    syb += e[0] * jb;
+  int64_t* lo = s.lo.data();
+  int64_t* hi = s.hi.data();
+  const int64_t last = p.w - 1, rowStep = 2 * p.stride;
+  const Index row0 = 2 * (at(j0) * at(p.stride) + at(p.pad));
+  double t0 = 0, tx = 0, ty = 0;
+  if (p.caps) {
+    // The square inside the disc, from the summed-area table, and the rest of the disc: the rows
+    // above and below it, and the columns left and right of it within its rows (a column beyond
+    // the square reaches less than its half-side up or down, so the four caps are disjoint and
+    // cover the rest). Each bin is tested once, by the same window test: the same bins as row by
+    // row, summed as exact integers, in 0.6 the lines.
+    const int iLeft = static_cast<int>(std::ceil(px - p.hb));
+    const int i0 = std::max(0, iLeft), i1 = static_cast<int>(std::min(last + 0.0, std::floor(px + p.hb)));
+    const int ry0 = std::max(j0, static_cast<int>(std::ceil(py - p.capHalf)));
+    const int ry1 = std::min(j1, static_cast<int>(std::floor(py + p.capHalf)));
+    const int cx0 = std::max(i0, static_cast<int>(std::ceil(px - p.capHalf)));
+    const int cx1 = std::min(i1, static_cast<int>(std::floor(px + p.capHalf)));
+    if (ry0 <= ry1 && cx0 <= cx1) {
+      // All intervals first, then all sums: a sum that reads the ends right after they were stored
+      // waits for the stores (no forwarding from the wide store to the narrow loads).
+      const int nAbove = ry0 - j0, nBelow = j1 - ry1, nLeft = cx0 - i0, nRight = i1 - cx1;
+      const int oBelow = (nAbove + 7) / 8 * 8, oLeft = oBelow + (nBelow + 7) / 8 * 8, oRight = oLeft + (nLeft + 7) / 8 * 8;
+      const int64_t colStep = 2 * (p.h + 1);
+      lineIntervals<true>(p, px, py, jTop, j0, nAbove, 0, last, rowStep, lo, hi);
+      lineIntervals<true>(p, px, py, jTop, ry1 + 1, nBelow, 0, last, rowStep, lo + oBelow, hi + oBelow);
+      lineIntervals<true>(p, py, px, iLeft, i0, nLeft, ry0, ry1, colStep, lo + oLeft, hi + oLeft);
+      lineIntervals<true>(p, py, px, iLeft, cx1 + 1, nRight, ry0, ry1, colStep, lo + oRight, hi + oRight);
+      auto rowAt = [&](int j) { return &p.prefixInt[2 * (at(j) * at(p.stride) + at(p.pad))]; };
+      auto colAt = [&](int i) { return &p.colPrefixInt[2 * at(i) * at(p.h + 1)]; };
+      LineSums above = sumLines(rowAt(j0), lo, hi, nAbove), below = sumLines(rowAt(ry1 + 1), lo + oBelow, hi + oBelow, nBelow);
+      LineSums left = sumLines(colAt(i0), lo + oLeft, hi + oLeft, nLeft), right = sumLines(colAt(cx1 + 1), lo + oRight, hi + oRight, nRight);
+      above.wLine += static_cast<int64_t>(j0) * above.w;
+      below.wLine += static_cast<int64_t>(ry1 + 1) * below.w;
+      left.wLine += static_cast<int64_t>(i0) * left.w;
+      right.wLine += static_cast<int64_t>(cx1 + 1) * right.w;
+      const auto area = [&](int x, int y) { return &p.sat[3 * (at(y) * at(p.w + 1) + at(x))]; };
+      const int64_t *a = area(cx1 + 1, ry1 + 1), *b = area(cx0, ry1 + 1), *c = area(cx1 + 1, ry0), *d = area(cx0, ry0);
+      int64_t box[3];
+      for (int q = 0; q < 3; ++q) box[q] = a[q] - b[q] - c[q] + d[q];
+      const int64_t w = above.w + below.w + left.w + right.w + box[0];
+      t0 = static_cast<double>(w);
+      tx = static_cast<double>(above.wAlong + below.wAlong + left.wLine + right.wLine + box[1]);
+      ty = static_cast<double>(above.wLine + below.wLine + left.wAlong + right.wAlong + box[2]);
+      if (!(t0 > 0)) return false;
+      mx = tx / t0;
+      my = ty / t0;
+      return true;
+    }
   }
-  if (k < m) {
-    const Double2 d = load2(q + hi[k]) - load2(q + lo[k]);
-    sa += d;
-    sya += d[0] * ja;
+  if (p.chordCells > 0) lineIntervals<true>(p, px, py, jTop, j0, m, 0, last, rowStep, lo, hi);
+  else lineIntervals<false>(p, px, py, jTop, j0, m, 0, last, rowStep, lo, hi);
+  if (p.exactSums) {
+    const LineSums r = sumLines(&p.prefixInt[row0], lo, hi, m);
+    t0 = static_cast<double>(r.w);
+    tx = static_cast<double>(r.wAlong);
+    ty = static_cast<double>(r.wLine + static_cast<int64_t>(j0) * r.w);
+  } else {
+    // Two partial sums in a fixed order, the same on every call.
+    const double* q = &p.prefix[row0];
+    Double2 sa = {0, 0}, sb = {0, 0};
+    double sya = 0, syb = 0, ja = j0, jb = j0 + 1;
+    int k = 0;
+    for (; k + 2 <= m; k += 2, ja += 2, jb += 2) {
+      const Double2 d = load2(q + hi[k]) - load2(q + lo[k]), e = load2(q + hi[k + 1]) - load2(q + lo[k + 1]);
+      sa += d;
+      sb += e;
+      sya += d[0] * ja;
+      syb += e[0] * jb;
+    }
+    if (k < m) {
+      const Double2 d = load2(q + hi[k]) - load2(q + lo[k]);
+      sa += d;
+      sya += d[0] * ja;
+    }
+    t0 = sa[0] + sb[0];
+    tx = sa[1] + sb[1];
+    ty = sya + syb;
   }
-  const double t0 = sa[0] + sb[0];
   if (!(t0 > 0)) return false;
-  mx = (sa[1] + sb[1]) / t0;
-  my = (sya + syb) / t0;
+  mx = tx / t0;
+  my = ty / t0;
   return true;
 }
 
 // The flat window's mean at the centre of every non-empty bin in one sweep (step 1 of each
 // ascent): the disc has the same rows at every centre. Returns (mx, my) per bin, NaN elsewhere.
-void flatFirstSteps(const Prepared& p, std::vector<double>& mx, std::vector<double>& my) {
+template <class T>
+void flatFirstSteps(const Prepared& p, const T* prefix, std::vector<double>& mx, std::vector<double>& my) {
   const int w = p.w, h = p.h;
   mx.assign(at(w) * at(h), std::nan(""));
   my.assign(mx.size(), std::nan(""));
   parallelFor(0, h, 2, [&](int64_t yb, int64_t ye) {
-    std::vector<double> s0(at(w)), sx(at(w)), sy(at(w));
+    std::vector<T> s0(at(w)), sx(at(w)), sy(at(w));
     for (auto y = static_cast<int>(yb); y < ye; ++y) {
       const int x0 = p.rowLo[at(y)], x1 = p.rowHi[at(y)];
       if (x0 > x1) continue;
       const int n = x1 - x0 + 1;
-      std::fill_n(s0.begin(), n, 0.0);
-      std::fill_n(sx.begin(), n, 0.0);
-      std::fill_n(sy.begin(), n, 0.0);
+      std::fill_n(s0.begin(), n, T{0});
+      std::fill_n(sx.begin(), n, T{0});
+      std::fill_n(sy.begin(), n, T{0});
       for (int dy = -p.radiusRows; dy <= p.radiusRows; ++dy) {
         const int j = y + dy;
         if (j < 0 || j >= h || p.rowLo[at(j)] > p.rowHi[at(j)]) continue;
         const int r = std::min(p.halfWidth[at(std::abs(dy))], p.pad - 1);
-        const double* row = &p.prefix[2 * (at(j) * at(p.stride) + at(p.pad))];
-        const double* a = row + 2 * (x0 - r);  // centre x: interval [x - r, x + r]
-        const double* b = row + 2 * (x0 + r + 1);
-        const double jy = j;
-        double* t0 = s0.data();
-        double* tx = sx.data();
-        double* ty = sy.data();
+        const T* row = prefix + 2 * (at(j) * at(p.stride) + at(p.pad));
+        const T* a = row + 2 * (x0 - r);  // centre x: interval [x - r, x + r]
+        const T* b = row + 2 * (x0 + r + 1);
+        const T jy = static_cast<T>(j);
+        T* t0 = s0.data();
+        T* tx = sx.data();
+        T* ty = sy.data();
         for (int x = 0; x < n; ++x) {
-          const double d0 = b[2 * x] - a[2 * x];
+          const T d0 = b[2 * x] - a[2 * x];
           t0[x] += d0;
           tx[x] += b[2 * x + 1] - a[2 * x + 1];
           ty[x] += d0 * jy;
@@ -360,11 +617,65 @@ void flatFirstSteps(const Prepared& p, std::vector<double>& mx, std::vector<doub
       for (int x = 0; x < n; ++x) {
         const Index bin = at(y) * at(w) + at(x0 + x);
         if (!(p.weights[bin] > 0)) continue;
-        mx[bin] = sx[at(x)] / s0[at(x)];
-        my[bin] = sy[at(x)] / s0[at(x)];
+        mx[bin] = static_cast<double>(sx[at(x)]) / static_cast<double>(s0[at(x)]);
+        my[bin] = static_cast<double>(sy[at(x)]) / static_cast<double>(s0[at(x)]);
       }
     }
   });
+}
+
+// The same with exact integer sums, 16 centres at a time with their sums in registers: the
+// window sums of (w, w x) pairs accumulate over the window's rows, and the y moment sum_k (j0 + k)
+// w_k as (j0 + n) sum_k w_k - sum_k (running sum to k) over all n = 2 radiusRows + 1 rows (a row
+// outside the grid or empty adds nothing to the running sum but is counted). Reads up to 15 pairs
+// past a row's last centre (prepareFlat pads the table's end).
+void flatFirstStepsExact(const Prepared& p, std::vector<double>& mx, std::vector<double>& my) {
+  const int w = p.w, h = p.h, rows = 2 * p.radiusRows + 1;
+  mx.assign(at(w) * at(h), std::nan(""));
+  my.assign(mx.size(), std::nan(""));
+  constexpr int kBlock = 16;  // centres: four registers of (w, w x) pairs
+  parallelFor(0, h, 2, [&](int64_t yb, int64_t ye) {
+    for (auto y = static_cast<int>(yb); y < ye; ++y) {
+      const int x0 = p.rowLo[at(y)], x1 = p.rowHi[at(y)];
+      for (int xb = x0; xb <= x1; xb += kBlock) {
+        Long8 s[4] = {}, r[4] = {};
+        for (int dy = -p.radiusRows; dy <= p.radiusRows; ++dy) {
+          const int j = y + dy;
+          if (j >= 0 && j < h && p.rowLo[at(j)] <= p.rowHi[at(j)]) {
+            const int half = std::min(p.halfWidth[at(std::abs(dy))], p.pad - 1);
+            const int64_t* row = &p.prefixInt[2 * (at(j) * at(p.stride) + at(p.pad))];
+            const int64_t* a = row + 2 * (xb - half);  // centre x: interval [x - half, x + half]
+            const int64_t* b = row + 2 * (xb + half + 1);
+            for (int u = 0; u < 4; ++u) {
+              Long8 va, vb;
+              std::memcpy(&va, a + 8 * u, sizeof va);
+              std::memcpy(&vb, b + 8 * u, sizeof vb);
+              s[u] += vb - va;
+              r[u] += s[u];
+            }
+          } else {
+            for (int u = 0; u < 4; ++u) r[u] += s[u];
+          }
+        }
+        int64_t sum[2 * kBlock], running[2 * kBlock];
+        std::memcpy(sum, s, sizeof sum);
+        std::memcpy(running, r, sizeof running);
+        const int64_t top = y - p.radiusRows + rows;
+        for (int x = xb; x <= std::min(x1, xb + kBlock - 1); ++x) {
+          const Index bin = at(y) * at(w) + at(x), e = 2 * at(x - xb);
+          if (!(p.weights[bin] > 0)) continue;
+          const auto t0 = static_cast<double>(sum[e]);
+          mx[bin] = static_cast<double>(sum[e + 1]) / t0;
+          my[bin] = static_cast<double>(top * sum[e] - running[e]) / t0;
+        }
+      }
+    }
+  });
+}
+
+void flatFirstSteps(const Prepared& p, std::vector<double>& mx, std::vector<double>& my) {
+  if (p.exactSums) flatFirstStepsExact(p, mx, my);
+  else flatFirstSteps(p, p.prefix.data(), mx, my);
 }
 
 // Exact weighted mean of the Gaussian window (Eq. 4.13 with Eq. 4.18) at any (px, py).
@@ -501,6 +812,79 @@ class NodeMap {
   std::vector<Slot> slots_;
 };
 
+// The memo of one chunk of flat ascents: positions, both doubles bit for bit, to indices 0, 1, ...
+// in the order they were added. Open addressing over 8-byte slots (32 bits of the hash and the
+// index) with the positions kept in order, and a bit per slot that says whether it is taken: most
+// lookups find a new position (an ascent meets a known one once), and the bits, small enough to
+// stay in the L1 cache, let them claim a free slot without reading it. Grows at half load.
+// Iteration order is never used.
+class PositionMemo {
+ public:
+  explicit PositionMemo(Index expected) {
+    reset(std::bit_ceil(std::max<Index>(64, 2 * expected)));
+    keys_.reserve(expected);
+  }
+
+  // The index of position (x, y), added as the next index when absent; `created` says which happened.
+  int32_t findOrAdd(double x, double y, bool& created) {
+    if (2 * (keys_.size() + 1) > size_) grow();
+    const uint64_t bx = std::bit_cast<uint64_t>(x), by = std::bit_cast<uint64_t>(y), hv = hash(bx, by);
+    const auto tag = static_cast<uint32_t>(hv >> 32);
+    for (Index i = hv & (size_ - 1);; i = (i + 1) & (size_ - 1)) {
+      if (!taken(i)) {
+        const auto index = static_cast<int32_t>(keys_.size());
+        claim(i, tag, index);
+        keys_.push_back({bx, by});
+        created = true;
+        return index;
+      }
+      const Slot& s = slots_[i];
+      if (s.tag == tag && keys_[at(s.index)].x == bx && keys_[at(s.index)].y == by) {
+        created = false;
+        return s.index;
+      }
+    }
+  }
+
+ private:
+  struct Key {
+    uint64_t x, y;
+  };
+  struct Slot {
+    uint32_t tag;
+    int32_t index;
+  };
+  static uint64_t hash(uint64_t a, uint64_t b) {
+    uint64_t z = a * 0x9E3779B97F4A7C15ull ^ (b + 0x632BE59BD9B4E019ull + (a << 6) + (a >> 2));
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+  }
+  bool taken(Index i) const { return (taken_[i / 64] >> (i % 64)) & 1; }
+  void claim(Index i, uint32_t tag, int32_t index) {
+    taken_[i / 64] |= uint64_t{1} << (i % 64);
+    slots_[i] = {tag, index};
+  }
+  void reset(Index size) {
+    size_ = size;
+    slots_ = std::make_unique_for_overwrite<Slot[]>(size);  // read only where taken
+    taken_.assign((size + 63) / 64, 0);
+  }
+  void grow() {
+    reset(2 * size_);
+    for (Index k = 0; k < keys_.size(); ++k) {
+      const uint64_t hv = hash(keys_[k].x, keys_[k].y);
+      Index i = hv & (size_ - 1);
+      while (taken(i)) i = (i + 1) & (size_ - 1);
+      claim(i, static_cast<uint32_t>(hv >> 32), static_cast<int32_t>(k));
+    }
+  }
+  Index size_ = 0;
+  std::unique_ptr<Slot[]> slots_;
+  std::vector<uint64_t> taken_;
+  std::vector<Key> keys_;
+};
+
 struct AscentOutput {
   std::vector<BinPoint> mode;  // per non-empty bin (in bin order), index coordinates
   int64_t windowSums = 0;
@@ -546,66 +930,98 @@ AscentOutput flatAscent(const Prepared& p, const std::vector<int32_t>& dataBins,
     return out;
   }
 
-  // Nodes are distinct positions after step 1; a node's value is the mean at its position.
-  enum : uint8_t { kOpen, kMoving, kConverged, kNoWeight };
-  struct Node {
-    double x, y, mx = 0, my = 0;
-    int32_t next = -1;
-    uint8_t kind = kOpen;
-  };
-  std::vector<Node> nodes;
-  NodeMap map;
-  auto nodeAt = [&](double x, double y) {
-    bool created = false;
-    const int32_t n = map.findOrAdd(std::bit_cast<uint64_t>(x), std::bit_cast<uint64_t>(y), static_cast<int32_t>(nodes.size()), created);
-    if (created) nodes.push_back({x, y});
-    return n;
-  };
-  std::vector<int32_t> start(dataBins.size(), -1);
-  for (Index k = 0; k < dataBins.size(); ++k) {
-    double x = 0, y = 0;
-    if (firstStep(k, x, y)) out.mode[k] = {x, y};
-    else start[k] = nodeAt(x, y);
-  }
-  // Waves: evaluate every open node in parallel, then link them in node order. A wave index is
-  // the smallest step count at which any ascent reaches the node, so cap waves suffice.
-  Index begin = 0;
-  for (int wave = 2; begin < nodes.size() && wave <= cap; ++wave) {
-    const Index end = nodes.size();
-    parallelFor(static_cast<int64_t>(begin), static_cast<int64_t>(end), 32, [&](int64_t nb, int64_t ne) {
-      Scratch s;
-      for (int64_t n = nb; n < ne; ++n) {
-        Node& node = nodes[at(n)];
-        if (!meanFlat(p, node.x, node.y, s, node.mx, node.my)) node.kind = kNoWeight;
-        else node.kind = sq(node.mx - node.x) + sq(node.my - node.y) < tol2 ? kConverged : kMoving;
+  // The memo (step 2 of the file comment): each ascent runs to its end, and every position it
+  // passes records its end and how many window sums remain from there. A later ascent that reaches
+  // a recorded position takes that end, if the plain loop would get there within its iteration
+  // cap; the rest of an ascent is a function of its position, so nothing changes but the time.
+  // The ascents run in chunks of neighbouring bins (tiles of the grid), one memo per chunk, as
+  // neighbours share most of their paths: no waits between threads, and a memo small enough to
+  // stay in cache. The chunks do not depend on the thread count, so neither do the counts of
+  // window sums.
+  constexpr int kTile = 16;
+  const auto n = static_cast<int64_t>(dataBins.size());
+  const int tilesX = (p.w + kTile - 1) / kTile, tiles = tilesX * ((p.h + kTile - 1) / kTile);
+  auto tileOf = [&](Index k) { return dataBins[k] / p.w / kTile * tilesX + dataBins[k] % p.w / kTile; };
+  std::vector<int32_t> order(dataBins.size()), tileStart(at(tiles) + 1, 0);  // a counting sort by tile
+  for (Index k = 0; k < dataBins.size(); ++k) ++tileStart[at(tileOf(k)) + 1];
+  std::partial_sum(tileStart.begin(), tileStart.end(), tileStart.begin());
+  for (Index k = 0; k < dataBins.size(); ++k) order[at(tileStart[at(tileOf(k))]++)] = static_cast<int32_t>(k);
+  const int64_t grain = std::clamp<int64_t>(n / 16, 256, 1024);
+  std::vector<int64_t> sums(at(chunkCount(0, n, grain)), 0);
+  parallelForChunks(0, n, grain, [&](int64_t chunk, int64_t kb, int64_t ke) {
+    struct Node {
+      double ex, ey;  // where the ascent through this position ends
+      int32_t left;   // window sums from here to the end, counting this position's; 0: unknown
+    };
+    Scratch s;
+    std::vector<Node> nodes;
+    PositionMemo memo(at(8 * (ke - kb)));
+    nodes.reserve(at(8 * (ke - kb)));
+    std::vector<int32_t> path;
+    int64_t evaluated = 0;
+    for (int64_t q = kb; q < ke; ++q) {
+      const Index k = at(order[at(q)]);
+      double x = 0, y = 0;
+      if (firstStep(k, x, y)) {
+        out.mode[k] = {x, y};
+        continue;
       }
-    });
-    out.windowSums += static_cast<int64_t>(end - begin);
-    for (Index n = begin; n < end; ++n)
-      if (nodes[n].kind == kMoving && wave < cap) {
-        const int32_t next = nodeAt(nodes[n].mx, nodes[n].my);
-        nodes[n].next = next;
+      path.clear();
+      BinPoint end;
+      int32_t left = 0;  // of the recorded position where the ascent joined an earlier one
+      bool known = true;
+      for (int c = 2;; ++c) {  // c: the step about to be taken, from (x, y)
+        bool created = false;
+        const int32_t node = memo.findOrAdd(x, y, created);
+        if (!created) {
+          const Node& seen = nodes[at(node)];
+          if (seen.left > 0 && seen.left <= cap - c + 1) {
+            end = {seen.ex, seen.ey};
+            left = seen.left;
+          } else {
+            // On this ascent's own path (a cycle), or cut off by the cap: the plain loop from here.
+            for (; c <= cap; ++c) {
+              double mx = 0, my = 0;
+              ++evaluated;
+              if (!meanFlat(p, x, y, s, mx, my)) break;
+              const double step2 = sq(mx - x) + sq(my - y);
+              x = mx;
+              y = my;
+              if (step2 < tol2) break;
+            }
+            end = {x, y};
+            known = false;
+          }
+          break;
+        }
+        nodes.push_back({0, 0, 0});
+        path.push_back(node);
+        double mx = 0, my = 0;
+        ++evaluated;
+        if (!meanFlat(p, x, y, s, mx, my)) {
+          end = {x, y};
+          break;
+        }
+        const double step2 = sq(mx - x) + sq(my - y);
+        x = mx;
+        y = my;
+        if (step2 < tol2) {
+          end = {x, y};
+          break;
+        }
+        if (c == cap) {  // cut off: the path's own ends are unknown
+          end = {x, y};
+          known = false;
+          break;
+        }
       }
-    begin = end;
-  }
-  // Each ascent follows the links, counting steps as the plain loop does.
-  for (Index k = 0; k < dataBins.size(); ++k) {
-    if (start[k] < 0) continue;
-    int32_t n = start[k];
-    for (int c = 2;; ++c) {
-      const Node& node = nodes[at(n)];
-      LHVIS_ASSERT(node.kind != kOpen, "ascent of bin {} reached an unevaluated node at step {}", dataBins[k], c);
-      if (node.kind == kNoWeight) {
-        out.mode[k] = {node.x, node.y};
-        break;
-      }
-      if (node.kind == kConverged || c == cap) {
-        out.mode[k] = {node.mx, node.my};
-        break;
-      }
-      n = node.next;
+      if (known)
+        for (auto i = path.size(); i-- > 0;) nodes[at(path[i])] = {end.x, end.y, ++left};
+      out.mode[k] = end;
     }
-  }
+    sums[at(chunk)] = evaluated;
+  });
+  out.windowSums = std::accumulate(sums.begin(), sums.end(), int64_t{0});
   return out;
 }
 

@@ -270,18 +270,20 @@ template <TfKind Kind, class T>
 inline bool classify(const KernelVolume<T>& v, const MarchSettings& s, const Vec3f& p, const Cell& cell, bool needGradient,
                      Color4& c, Vec3f& g) {
   float magnitude = 0;
+  // Each kind's table has one filter (linear for 1D and 2D, nearest for LH; the rasterizers set
+  // it), known here at compile time.
   if constexpr (Kind == TfKind::Intensity1D) {
-    c = lookup1D(s.lut1D, fetchScalar(v.values, v.dims, cell));
+    c = lookup1DLinear(s.lut1D, fetchScalar(v.values, v.dims, cell));
     if (!(c.a > 0.0f)) return false;
     if (needGradient) gradientAt(v, cell, p, g, magnitude);
   } else if constexpr (Kind == TfKind::IntensityGradient2D) {
     gradientAt(v, cell, p, g, magnitude);
-    c = lookup2D(s.lut2D, fetchScalar(v.values, v.dims, cell), magnitude);
+    c = lookup2DLinear(s.lut2D, fetchScalar(v.values, v.dims, cell), magnitude);
     if (!(c.a > 0.0f)) return false;
   } else {
     float lh[2];
     fetchVector<2>(v.lh, v.dims, cell, lh);
-    c = lookup2D(s.lut2D, lh[0], lh[1]);
+    c = lookup2DNearest(s.lut2D, lh[0], lh[1]);
     if (!(c.a > 0.0f)) return false;
     if (needGradient || s.gradientWeightInv > 0.0f) gradientAt(v, cell, p, g, magnitude);
     // Thesis 4.5.3, figure 4.10: boundaries (high |g|) keep their opacity, interiors fade.
@@ -374,6 +376,8 @@ inline void finishSample(const MarchSettings& s, const KernelRay& ray, float exp
 struct FrontToBackRay {
   KernelRay ray;
   int k = 0, kEnd = 0, count = 0;
+  int kStart = 0;       // the first lattice index inside the occupied box
+  int64_t clipped = 0;  // lattice samples outside it
   float lastExponent = 1;
   RayColor acc;
   RayStats stats;
@@ -388,10 +392,13 @@ inline void beginFrontToBack(const KernelBricks& b, const MarchSettings& s, cons
   r.kEnd = r.count;
   r.acc = {};
   r.stats = {};
+  r.clipped = 0;
   if (s.emptySpaceSkipping) {
     clipToOccupied(b, ray, s.invStep, r.count, r.k, r.kEnd);
-    r.stats.skipped += r.count - (r.kEnd - r.k);
+    r.clipped = r.count - (r.kEnd - r.k);
+    r.stats.skipped = r.clipped;
   }
+  r.kStart = r.k;
 }
 
 template <TfKind Kind, class T>
@@ -413,7 +420,6 @@ inline bool stepFrontToBack(const KernelVolume<T>& v, const KernelBricks& b, con
       return r.k < r.kEnd;
     }
   }
-  ++r.stats.samples;
   Color4 c;
   Vec3f g;
   if (classify<Kind>(v, s, p, cell, s.shading, c, g)) {
@@ -422,12 +428,19 @@ inline bool stepFrontToBack(const KernelVolume<T>& v, const KernelBricks& b, con
     r.acc.r += w * c.r, r.acc.g += w * c.g, r.acc.b += w * c.b, r.acc.a += w;
     if (s.earlyTermination && r.acc.a >= s.terminationOpacity) {
       r.stats.terminated = 1;
-      r.k = r.kEnd;
+      ++r.k;
+      r.kEnd = r.k;  // ends the march; endFrontToBack counts the samples up to here
       return false;
     }
   }
   ++r.k;
   return r.k < r.kEnd;
+}
+
+// Completes the ray's counters: every lattice index from the first to the last one reached was
+// either classified or skipped (counting samples here keeps a memory increment out of the loop).
+inline void endFrontToBack(FrontToBackRay& r) {
+  r.stats.samples = static_cast<int64_t>(r.kEnd - r.kStart) - (r.stats.skipped - r.clipped);
 }
 
 template <TfKind Kind, class T>
@@ -437,6 +450,7 @@ inline RayColor marchFrontToBack(const KernelVolume<T>& v, const KernelBricks& b
   beginFrontToBack(b, s, ray, r);
   while (stepFrontToBack<Kind>(v, b, s, r)) {
   }
+  endFrontToBack(r);
   st.samples += r.stats.samples;
   st.skipped += r.stats.skipped;
   st.leaps += r.stats.leaps;

@@ -211,6 +211,11 @@ template <TfKind Kind, class T>
       }
     return;
   }
+  // Local copies: the ray states written in the loop cannot alias them, so their fields stay in
+  // registers instead of being reloaded after every store.
+  const KernelVolume<T> volume = f.volume;
+  const KernelBricks bricks = f.bricks;
+  const MarchSettings march = f.march;
   for (int py = y0; py < y1; ++py)
     for (int px0 = x0; px0 < x1; px0 += kInterleavedRays) {
       FrontToBackRay rays[kInterleavedRays];
@@ -233,12 +238,15 @@ template <TfKind Kind, class T>
         any = false;
         for (int i = 0; i < n; ++i)
           if (active[i]) {
-            active[i] = stepFrontToBack<Kind>(f.volume, f.bricks, f.march, rays[i]);
+            active[i] = stepFrontToBack<Kind>(volume, bricks, march, rays[i]);
             any = any || active[i];
           }
       }
       for (int i = 0; i < n; ++i) {
-        if (hit[i]) addStats(ts, rays[i].stats);
+        if (hit[i]) {
+          endFrontToBack(rays[i]);
+          addStats(ts, rays[i].stats);
+        }
         storePixel(f, px0 + i, py, hit[i] ? rays[i].acc : RayColor{}, out);
       }
     }
@@ -379,6 +387,10 @@ PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunct
       break;
     }
   }
+
+  // The kernels read each kind's table with that kind's filter (ray_kernel.hpp, classify).
+  LHVIS_ASSERT((p.table.filter == LutFilter::Nearest) == (p.kind == TfKind::Lh), "table filter of a {} function",
+               toString(p.kind));
 
   // Which bricks may contribute: any texel their value ranges can reach has opacity > 0.
   const OpacitySat sat(p.table);

@@ -81,24 +81,35 @@ inline LutLinearTap lutLinearTap(float c, int n) {
   return {i0, i0 + 1, c - static_cast<float>(i0)};
 }
 
-// Colour and opacity of the 1D table at v (any v; clamped to the table's edge).
-inline Color4 lookup1D(const LutView1D& lut, float v) {
-  const float c = lutCoordinate(v, lut.lo, lut.scale);
-  if (lut.filter == LutFilter::Nearest) return lut.texels[lutNearestIndex(c, lut.size)];
-  const LutLinearTap t = lutLinearTap(c, lut.size);
+// Colour and opacity of the 1D table at v (any v; clamped to the table's edge), linear filtering.
+inline Color4 lookup1DLinear(const LutView1D& lut, float v) {
+  const LutLinearTap t = lutLinearTap(lutCoordinate(v, lut.lo, lut.scale), lut.size);
   return lerp(lut.texels[t.i0], lut.texels[t.i1], t.t);
 }
+inline Color4 lookup1DNearest(const LutView1D& lut, float v) {
+  return lut.texels[lutNearestIndex(lutCoordinate(v, lut.lo, lut.scale), lut.size)];
+}
+// With the table's own filter.
+inline Color4 lookup1D(const LutView1D& lut, float v) {
+  return lut.filter == LutFilter::Nearest ? lookup1DNearest(lut, v) : lookup1DLinear(lut, v);
+}
 
-// Colour and opacity of the 2D table at (x, y): bilinear or nearest, clamped to the edges.
-inline Color4 lookup2D(const LutView2D& lut, float x, float y) {
-  const float cx = lutCoordinate(x, lut.xLo, lut.xScale);
-  const float cy = lutCoordinate(y, lut.yLo, lut.yScale);
-  if (lut.filter == LutFilter::Nearest)
-    return lut.texels[lutNearestIndex(cx, lut.width) + lut.width * lutNearestIndex(cy, lut.height)];
-  const LutLinearTap tx = lutLinearTap(cx, lut.width), ty = lutLinearTap(cy, lut.height);
+// Colour and opacity of the 2D table at (x, y), clamped to the edges: bilinear, nearest, or the
+// table's own filter.
+inline Color4 lookup2DLinear(const LutView2D& lut, float x, float y) {
+  const LutLinearTap tx = lutLinearTap(lutCoordinate(x, lut.xLo, lut.xScale), lut.width);
+  const LutLinearTap ty = lutLinearTap(lutCoordinate(y, lut.yLo, lut.yScale), lut.height);
   const Color4* row0 = lut.texels + lut.width * ty.i0;
   const Color4* row1 = lut.texels + lut.width * ty.i1;
   return lerp(lerp(row0[tx.i0], row0[tx.i1], tx.t), lerp(row1[tx.i0], row1[tx.i1], tx.t), ty.t);
+}
+inline Color4 lookup2DNearest(const LutView2D& lut, float x, float y) {
+  const int i = lutNearestIndex(lutCoordinate(x, lut.xLo, lut.xScale), lut.width);
+  const int j = lutNearestIndex(lutCoordinate(y, lut.yLo, lut.yScale), lut.height);
+  return lut.texels[i + lut.width * j];
+}
+inline Color4 lookup2D(const LutView2D& lut, float x, float y) {
+  return lut.filter == LutFilter::Nearest ? lookup2DNearest(lut, x, y) : lookup2DLinear(lut, x, y);
 }
 
 // The inclusive range of texels any value in [vLo, vHi] can read, for either filter: the basis of
