@@ -10,10 +10,13 @@
 #include <zlib.h>
 
 #include "core/error.hpp"
+#include "core/parallel.hpp"
 
 namespace lhvis::detail {
 
-std::vector<unsigned char> deflateBuffer(const void* data, std::size_t bytes, ZFormat format, int level) {
+namespace {
+
+std::vector<unsigned char> deflateSerial(const void* data, std::size_t bytes, ZFormat format, int level) {
   z_stream zs{};
   const int windowBits = format == ZFormat::Gzip ? 15 + 16 : 15;
   if (deflateInit2(&zs, level, Z_DEFLATED, windowBits, 8, Z_DEFAULT_STRATEGY) != Z_OK)
@@ -47,6 +50,75 @@ std::vector<unsigned char> deflateBuffer(const void* data, std::size_t bytes, ZF
   } while (flush != Z_FINISH);
   deflateEnd(&zs);
   out.resize(produced);
+  return out;
+}
+
+// Raw deflate of one block. Z_SYNC_FLUSH ends it on a byte boundary (with an empty stored block),
+// so independently compressed blocks concatenate into one valid deflate stream, as pigz does; the
+// last block ends the stream with Z_FINISH.
+std::vector<unsigned char> deflateBlock(const unsigned char* p, std::size_t n, int level, bool last) {
+  z_stream zs{};
+  if (deflateInit2(&zs, level, Z_DEFLATED, -15, 8, Z_DEFAULT_STRATEGY) != Z_OK) throw std::runtime_error("zlib: deflateInit2 failed");
+  std::vector<unsigned char> out(deflateBound(&zs, static_cast<uLong>(n)) + 64);
+  zs.next_in = const_cast<unsigned char*>(p);
+  zs.avail_in = static_cast<uInt>(n);
+  zs.next_out = out.data();
+  zs.avail_out = static_cast<uInt>(out.size());
+  const int rc = deflate(&zs, last ? Z_FINISH : Z_SYNC_FLUSH);
+  const bool ok = last ? rc == Z_STREAM_END : rc == Z_OK;
+  out.resize(out.size() - zs.avail_out);
+  deflateEnd(&zs);
+  if (!ok || zs.avail_in != 0) throw std::runtime_error("zlib: deflate failed");
+  return out;
+}
+
+void putLe32(std::vector<unsigned char>& v, uint32_t x) {
+  for (int i = 0; i < 4; ++i) v.push_back(static_cast<unsigned char>(x >> (8 * i)));
+}
+
+}  // namespace
+
+std::vector<unsigned char> deflateBuffer(const void* data, std::size_t bytes, ZFormat format, int level) {
+  // Large payloads are compressed in fixed 4 MiB blocks in parallel: the same output for any
+  // thread count, one gzip member / zlib stream that every reader inflates as usual.
+  constexpr std::size_t kBlock = std::size_t{4} << 20;
+  if (bytes < 2 * kBlock) return deflateSerial(data, bytes, format, level);
+  const auto* p = static_cast<const unsigned char*>(data);
+  const auto blocks = static_cast<int64_t>((bytes + kBlock - 1) / kBlock);
+  std::vector<std::vector<unsigned char>> parts(static_cast<std::size_t>(blocks));
+  std::vector<uLong> sums(static_cast<std::size_t>(blocks));
+  parallelFor(0, blocks, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t b = b0; b < b1; ++b) {
+      const std::size_t off = static_cast<std::size_t>(b) * kBlock, n = std::min(kBlock, bytes - off);
+      parts[static_cast<std::size_t>(b)] = deflateBlock(p + off, n, level, b == blocks - 1);
+      sums[static_cast<std::size_t>(b)] = format == ZFormat::Gzip ? crc32(0L, p + off, static_cast<uInt>(n))
+                                                                  : adler32(1L, p + off, static_cast<uInt>(n));
+    }
+  });
+  uLong sum = format == ZFormat::Gzip ? crc32(0L, Z_NULL, 0) : adler32(0L, Z_NULL, 0);
+  for (int64_t b = 0; b < blocks; ++b) {
+    const std::size_t off = static_cast<std::size_t>(b) * kBlock, n = std::min(kBlock, bytes - off);
+    sum = format == ZFormat::Gzip ? crc32_combine(sum, sums[static_cast<std::size_t>(b)], static_cast<z_off_t>(n))
+                                  : adler32_combine(sum, sums[static_cast<std::size_t>(b)], static_cast<z_off_t>(n));
+  }
+  std::size_t total = 18;
+  for (const auto& part : parts) total += part.size();
+  std::vector<unsigned char> out;
+  out.reserve(total);
+  if (format == ZFormat::Gzip) {
+    const unsigned char header[10] = {0x1f, 0x8b, 8, 0, 0, 0, 0, 0, 0, 0xff};
+    out.insert(out.end(), header, header + 10);
+  } else {
+    out.push_back(0x78);  // deflate, 32 KiB window
+    out.push_back(0x01);  // fastest level, no dictionary; (0x78 << 8 | 0x01) % 31 == 0
+  }
+  for (const auto& part : parts) out.insert(out.end(), part.begin(), part.end());
+  if (format == ZFormat::Gzip) {
+    putLe32(out, static_cast<uint32_t>(sum));
+    putLe32(out, static_cast<uint32_t>(bytes & 0xffffffffu));
+  } else {
+    for (int i = 3; i >= 0; --i) out.push_back(static_cast<unsigned char>(sum >> (8 * i)));  // big-endian
+  }
   return out;
 }
 
