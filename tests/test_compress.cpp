@@ -1,0 +1,47 @@
+// Parallel compression of large payloads: one valid gzip / zlib stream that ITK reads back.
+#include <cstring>
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "core/parallel.hpp"
+#include "io/volume_io.hpp"
+#include "support.hpp"
+
+namespace lhvis {
+namespace {
+
+TEST(Compress, LargePayloadsRoundTripThroughNrrdAndMetaImageForAnyThreadCount) {
+  // 256 x 256 x 80 uint16 = 10.5 MB: above the 8 MiB threshold, so 3 blocks compressed in parallel.
+  Geometry g;
+  g.dims = {256, 256, 80};
+  g.spacing = {0.5, 0.5, 2};
+  Volume v(g, VoxelType::UInt16);
+  uint16_t* p = v.data<uint16_t>();
+  uint32_t x = 12345;
+  for (int64_t i = 0; i < v.voxelCount(); ++i) {
+    x = x * 1664525u + 1013904223u;  // half noise, half smooth: both code paths of deflate
+    p[i] = static_cast<uint16_t>((i / 4096) % 2 ? (x >> 20) : (i % 997));
+  }
+  test::TempDir tmp;
+  for (int threads : {1, 2}) {
+    setThreadCount(threads);
+    for (const char* name : {"v.nrrd", "v.mha"}) {
+      const auto path = tmp / (std::to_string(threads) + name);
+      writeVolume(path, v);
+      const Volume r = readVolume(path);
+      ASSERT_EQ(r.dims(), v.dims()) << name;
+      ASSERT_EQ(0, std::memcmp(r.bytes(), v.bytes(), v.byteSize())) << name;
+    }
+  }
+  setThreadCount(0);
+  // The same bytes for 1 and 2 threads.
+  for (const char* name : {"v.nrrd", "v.mha"}) {
+    std::ifstream a(tmp / (std::string("1") + name), std::ios::binary), b(tmp / (std::string("2") + name), std::ios::binary);
+    const std::string sa((std::istreambuf_iterator<char>(a)), {}), sb((std::istreambuf_iterator<char>(b)), {});
+    EXPECT_EQ(sa, sb) << name;
+  }
+}
+
+}  // namespace
+}  // namespace lhvis
