@@ -30,8 +30,12 @@ void writeHistogramNrrd(const fs::path& path, const LhHistogram& h, const std::s
   writeNrrd(path, a, true);
 }
 
-void writeAnalysisOutputs(const fs::path& dir, const Volume& v, const AnalysisResult& r, const std::string& inputName) {
+void writeAnalysisOutputs(const fs::path& dir, const Volume& v, const AnalysisResult& r, const std::string& inputName,
+                          ProgressStage* progress) {
   const std::string name = fs::path(inputName).filename().string();
+  auto done = [progress] {
+    if (progress) progress->advance(1);
+  };
   {
     NrrdArray a = nrrdArrayOf(v);
     a.type = VoxelType::Float32;
@@ -43,23 +47,30 @@ void writeAnalysisOutputs(const fs::path& dir, const Volume& v, const AnalysisRe
     a.axes.insert(a.axes.begin(), comp);
     a.content = "LH values (L then H) of " + name;
     writeNrrd(dir / "lh.nrrd", a, true);
+    done();
   }
   {
     const Volume gm = gradientMagnitudeVolume(r.gradient, v.geometry());
     NrrdArray a = nrrdArrayOf(gm);
     a.content = "gradient magnitude per mm of " + name;
     writeNrrd(dir / "gradient_magnitude.nrrd", a, true);
+    done();
   }
   writeHistogramNrrd(dir / "lh_histogram.nrrd", r.histogram, "LH histogram of " + name);
+  done();
   writeHistogramNrrd(dir / "lh_histogram_mirrored.nrrd", r.mirroredHistogram, "mirrored LH histogram of " + name);
+  done();
   HistogramImageOptions io;
   io.title = "LH histogram (log) - " + name;
   writePng(dir / "lh_histogram.png", renderHistogramImage(r.histogram, io));
+  done();
   io.colors = HistogramColors::Gray;
   writePng(dir / "lh_histogram_gray.png", renderHistogramImage(r.histogram, io));
+  done();
   io.colors = HistogramColors::Viridis;
   io.title = "mirrored LH histogram (log) - " + name;
   writePng(dir / "lh_histogram_mirrored.png", renderHistogramImage(r.mirroredHistogram, io));
+  done();
 }
 
 AnalysisOptions analysisOptionsFromReport(const fs::path& reportPath) {

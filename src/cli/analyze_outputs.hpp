@@ -8,8 +8,10 @@
 namespace lhvis::cli {
 
 // lh.nrrd, gradient_magnitude.nrrd, lh_histogram(.nrrd|.png|_gray.png), lh_histogram_mirrored(.nrrd|.png).
+// progress (may be null) advances by one per file.
 void writeAnalysisOutputs(const std::filesystem::path& dir, const Volume& v, const AnalysisResult& r,
-                          const std::string& inputName);
+                          const std::string& inputName, ProgressStage* progress = nullptr);
+inline constexpr int kAnalysisOutputFiles = 7;
 // A 2D NRRD of counts with axis mins/maxs in intensity units.
 void writeHistogramNrrd(const std::filesystem::path& path, const LhHistogram& h, const std::string& content);
 // The analysis options recorded in a report.json (the inverse of writeReport's "parameters").

@@ -50,8 +50,12 @@ void runAnalyze(const AnalyzeOptions& o) {
   const Classification c = classify(r.lh, full, r.clusterHistogram, v.dims(), v.range().width(), co, ctx);
   r.timings["clustering"] = since(t0);
   t0 = std::chrono::steady_clock::now();
-  writeAnalysisOutputs(dir, v, r, o.input.path);
-  writeClassificationOutputs(dir, v.geometry(), full, c, o.input.path);
+  {
+    ProgressStage writing(ctx, "write", kAnalysisOutputFiles + 1);
+    writeAnalysisOutputs(dir, v, r, o.input.path, &writing);
+    writeClassificationOutputs(dir, v.geometry(), full, c, o.input.path);
+    writing.finish();
+  }
   r.timings["write"] = since(t0);
   r.timings["read"] = readSeconds;
   writeReport(dir / "report.json", o.input.path, report.format, v, ao, r);
