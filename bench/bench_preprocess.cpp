@@ -135,21 +135,26 @@ int main(int argc, char** argv) {
     const double scale = 128.0 * 128.0 * 128.0 / static_cast<double>(v.voxelCount());
     std::map<std::string, double> t;
     DerivativeOptions central, sobel, gauss;
+    central.kernel = DerivativeKernel::CentralDifference;
     sobel.kernel = DerivativeKernel::Sobel;
     gauss.kernel = DerivativeKernel::Gaussian;
     gauss.sigma = 1.0;
-    GradientField g = computeGradient(v, central);
+    GradientField g = computeGradient(v, gauss);  // the default kernel, for the LH stages
     if (only.empty() || only == "gradient") {
       gCurrent = "gradient central";
       t[gCurrent] = best(repeats, [&] { g = computeGradient(v, central); });
+      gCurrent = "gradient central (into existing buffer)";
+      t[gCurrent] = best(repeats, [&] { computeGradient(v, central, g); });
+      gCurrent = "gradient gaussian s=1 (into existing buffer)";
+      t[gCurrent] = best(repeats, [&] { computeGradient(v, gauss, g); });
       gCurrent = "gradient sobel";
       t[gCurrent] = best(repeats, [&] { computeGradient(v, sobel); });
       gCurrent = "gradient gaussian s=1";
       t[gCurrent] = best(repeats, [&] { computeGradient(v, gauss); });
       gCurrent = "f'' gradmag";
-      t[gCurrent] = best(repeats, [&] { secondDirectionalDerivative(v, g, SecondDerivativeMethod::GradientOfMagnitude, central); });
+      t[gCurrent] = best(repeats, [&] { secondDirectionalDerivative(v, g, SecondDerivativeMethod::GradientOfMagnitude, gauss); });
       gCurrent = "f'' hessian";
-      t[gCurrent] = best(repeats, [&] { secondDirectionalDerivative(v, g, SecondDerivativeMethod::Hessian, central); });
+      t[gCurrent] = best(repeats, [&] { secondDirectionalDerivative(v, g, SecondDerivativeMethod::Hessian, gauss); });
     }
     LhField lh;
     if (only.empty() || only == "lh") {
@@ -201,6 +206,7 @@ int main(int argc, char** argv) {
     };
     ratio("numpy_gradient", "gradient central");
     ratio("vtk_image_gradient", "gradient central");
+    ratio("vtk_image_gradient_warm", "gradient central (into existing buffer)");
     ratio("scipy_sobel", "gradient sobel");
     ratio("scipy_gaussian", "gradient gaussian s=1");
     if (p.contains("vtk_error")) std::printf("  vtk: %s\n", p["vtk_error"].get<std::string>().c_str());

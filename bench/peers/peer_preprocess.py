@@ -43,6 +43,17 @@ try:
         f.Update()
 
     out["vtk_image_gradient"] = best(run, repeats)
+    # Warm: the same filter re-executed, reusing its output buffer (like lhvis' existing buffer).
+    warm = vtk.vtkImageGradient()
+    warm.SetDimensionality(3)
+    warm.SetInputData(img)
+    warm.Update()
+
+    def rerun():
+        warm.Modified()
+        warm.Update()
+
+    out["vtk_image_gradient_warm"] = best(rerun, repeats)
 except Exception as e:  # VTK missing: report, keep the others
     out["vtk_error"] = str(e)
 print(json.dumps(out))

@@ -299,8 +299,7 @@ RowEpilogue magnitudeEpilogue(GradientSample* s) {
 
 }  // namespace
 
-GradientField computeGradient(const Volume& v, const DerivativeOptions& o, const TaskContext& ctx) {
-  GradientField g;
+void computeGradient(const Volume& v, const DerivativeOptions& o, GradientField& g, const TaskContext& ctx) {
   g.dims = v.dims();
   resizeLarge(g.samples, static_cast<std::size_t>(v.voxelCount()));
   if (o.kernel == DerivativeKernel::CentralDifference) {
@@ -308,10 +307,15 @@ GradientField computeGradient(const Volume& v, const DerivativeOptions& o, const
       using T = decltype(t);
       centralGradient(v.data<T>(), v.dims(), v.geometry().spacing, g.samples.data(), ctx);
     });
-    return g;
+    return;
   }
   auto outs = gradientOutputs(o, v.geometry().spacing, g.samples.data());
   applySeparable(v, outs, ctx, "gradient", magnitudeEpilogue(g.samples.data()));
+}
+
+GradientField computeGradient(const Volume& v, const DerivativeOptions& o, const TaskContext& ctx) {
+  GradientField g;
+  computeGradient(v, o, g, ctx);
   return g;
 }
 

@@ -51,6 +51,9 @@ struct GradientField {
 
 // Gradient of the volume (thesis Eq. 4.8, 4.9). Deterministic for any thread count.
 GradientField computeGradient(const Volume& v, const DerivativeOptions& o, const TaskContext& ctx = {});
+// The same into out, reusing its memory when it already has the size (a viewer switching kernels:
+// no fresh pages to fault in).
+void computeGradient(const Volume& v, const DerivativeOptions& o, GradientField& out, const TaskContext& ctx = {});
 
 // The gradient magnitude as a float32 volume with v's geometry.
 Volume gradientMagnitudeVolume(const GradientField& g, const Geometry& geometry);

@@ -59,6 +59,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <limits>
 #include <memory>
@@ -69,6 +70,7 @@
 #include <fmt/format.h>
 
 #include "core/error.hpp"
+#include "core/memory.hpp"
 #include "core/parallel.hpp"
 
 namespace lhvis {
@@ -128,11 +130,15 @@ struct Prepared {
   // is an integer and weight x side stays below 2^53 (exactSums), every prefix sum, difference and
   // window sum is an exact integer: they are kept as int64 (prefixInt), and any order of the
   // additions gives the same sums; otherwise as doubles (prefix), summed in one fixed order.
+  // prefixInt and the caps' tables below share one block of memory (arena), allocated without
+  // zeroing and on huge pages where it is large: the tables are rebuilt on every call, and their
+  // page faults would cost as much as filling them.
   int radiusRows = 0;          // largest dy with dy^2 <= h^2
   std::vector<int> halfWidth;  // per |dy| <= radiusRows: largest dx with dx^2 + dy^2 <= h^2
   int pad = 0, stride = 0;
   bool exactSums = false;
-  std::vector<int64_t> prefixInt;
+  UninitVector<int64_t> arena;
+  int64_t* prefixInt = nullptr;
   std::vector<double> prefix;
   // Upper bounds of the row half-widths (meanFlat): the rows of a window at py lie at
   // dy = t - hb + e, t = 0, 1, ..., with e = ceil(py - hb) - py + hb in [0, 1). chord[c * chordRows
@@ -147,7 +153,8 @@ struct Prepared {
   // j)]).
   bool caps = false;
   double capHalf = 0;
-  std::vector<int64_t> colPrefixInt, sat;
+  int64_t* colPrefixInt = nullptr;
+  int64_t* sat = nullptr;
 
   // Normal, exact sums at any position: weights transposed (column i holds its rows), w and w x,
   // with each column's range of non-empty rows; exp(-1/h^2) for the Gaussian recurrence.
@@ -211,18 +218,23 @@ void prepareFlat(Prepared& p) {
   for (int dy = 0; dy <= p.radiusRows; ++dy) p.halfWidth[at(dy)] = largestWithin(sq(dy), p.h2);
   p.pad = std::min(p.halfWidth[0], w) + 1;
   p.stride = w + 2 * p.pad + 1;
-  auto fill = [&](auto* table) {
+  prepareChords(p);
+  p.caps = p.exactSums && p.chordCells > 0 && p.hb >= kMinCapRadius;
+  const Index rowSize = 2 * at(p.stride), rowsOut = at(h) + 1, satWidth = at(w) + 1;
+  if (!p.exactSums) {
+    p.prefix.resize(rowSize * at(h));
     parallelFor(0, h, 8, [&](int64_t jb, int64_t je) {
       for (int64_t j = jb; j < je; ++j) {
-        auto* q = table + 2 * (at(j) * at(p.stride) + at(p.pad));
+        double* q = &p.prefix[at(j) * rowSize];
         const double* row = p.weights + at(j) * at(w);
-        using T = std::remove_reference_t<decltype(*table)>;
-        T a0 = 0, a1 = 0;
+        std::fill_n(q, 2 * p.pad, 0.0);
+        q += 2 * p.pad;
+        double a0 = 0, a1 = 0;
         for (int i = 0; i < w; ++i) {
           q[2 * i] = a0;
           q[2 * i + 1] = a1;
-          a0 += static_cast<T>(row[i]);
-          a1 += static_cast<T>(row[i]) * i;
+          a0 += row[i];
+          a1 += row[i] * i;
         }
         for (int k = w; k <= w + p.pad; ++k) {
           q[2 * k] = a0;
@@ -230,25 +242,54 @@ void prepareFlat(Prepared& p) {
         }
       }
     });
-  };
-  if (p.exactSums) {
-    p.prefixInt.assign(2 * at(p.stride) * at(h) + 32, 0);  // flatFirstStepsExact reads past the end
-    fill(p.prefixInt.data());
-  } else {
-    p.prefix.assign(2 * at(p.stride) * at(h), 0.0);
-    fill(p.prefix.data());
+    return;
   }
-  prepareChords(p);
-  p.caps = p.exactSums && p.chordCells > 0 && p.hb >= kMinCapRadius;
+  // One block for all int64 tables, 2 MiB-aligned so that it lies on huge pages where it is large.
+  // flatFirstStepsExact reads up to 32 entries past the row table.
+  const Index rowEntries = rowSize * at(h) + 32, colEntries = p.caps ? 2 * at(w) * rowsOut : 0;
+  const Index satEntries = p.caps ? 3 * satWidth * rowsOut : 0, entries = rowEntries + colEntries + satEntries;
+  constexpr Index kHuge = Index{2} << 20;
+  const bool huge = entries * sizeof(int64_t) >= kHuge / 2;
+  const Index slack = huge ? kHuge / sizeof(int64_t) : 0;
+  p.arena.reserve(entries + 2 * slack);
+  auto start = reinterpret_cast<std::uintptr_t>(p.arena.data());
+  if (huge) {
+    start = (start + kHuge - 1) & ~(kHuge - 1);
+    adviseHugePages(reinterpret_cast<void*>(start), (entries * sizeof(int64_t) + kHuge - 1) / kHuge * kHuge);
+  }
+  p.arena.resize(entries + 2 * slack);  // no fill: every entry is written below
+  p.prefixInt = reinterpret_cast<int64_t*>(start);
+  p.colPrefixInt = p.prefixInt + rowEntries;
+  p.sat = p.colPrefixInt + colEntries;
+  std::fill_n(p.prefixInt + rowSize * at(h), 32, 0);
+  parallelFor(0, h, 8, [&](int64_t jb, int64_t je) {
+    for (int64_t j = jb; j < je; ++j) {
+      int64_t* q = p.prefixInt + at(j) * rowSize;
+      const double* row = p.weights + at(j) * at(w);
+      std::fill_n(q, 2 * p.pad, 0);
+      q += 2 * p.pad;
+      int64_t a0 = 0, a1 = 0;
+      for (int i = 0; i < w; ++i) {
+        q[2 * i] = a0;
+        q[2 * i + 1] = a1;
+        const auto v = static_cast<int64_t>(row[i]);
+        a0 += v;
+        a1 += v * i;
+      }
+      for (int k = w; k <= w + p.pad; ++k) {
+        q[2 * k] = a0;
+        q[2 * k + 1] = a1;
+      }
+    }
+  });
   if (!p.caps) return;
   p.capHalf = p.hb * (1 - 1e-9) / std::sqrt(2.0);
-  const Index rowsOut = at(h) + 1, satWidth = at(w) + 1;
-  p.colPrefixInt.assign(2 * at(w) * rowsOut, 0);
   constexpr int kColumns = 8;  // per work item: one cache line of each row
   parallelFor(0, (w + kColumns - 1) / kColumns, 1, [&](int64_t cb, int64_t ce) {
     for (int64_t c = cb; c < ce; ++c) {
       const int i0 = static_cast<int>(c) * kColumns, i1 = std::min(w, i0 + kColumns);
       int64_t s0[kColumns] = {}, s1[kColumns] = {};
+      for (int i = i0; i < i1; ++i) p.colPrefixInt[2 * at(i) * rowsOut] = p.colPrefixInt[2 * at(i) * rowsOut + 1] = 0;
       for (int j = 0; j < h; ++j)
         for (int i = i0; i < i1; ++i) {
           const auto v = static_cast<int64_t>(p.weights[at(j) * at(w) + at(i)]);
@@ -259,17 +300,23 @@ void prepareFlat(Prepared& p) {
         }
     }
   });
-  p.sat.assign(3 * satWidth * rowsOut, 0);
-  for (int j = 0; j < h; ++j) {
-    const int64_t* row = &p.prefixInt[2 * (at(j) * at(p.stride) + at(p.pad))];
-    const int64_t* above = &p.sat[3 * at(j) * satWidth];
-    int64_t* out = &p.sat[3 * (at(j) + 1) * satWidth];
-    for (Index x = 0; x <= at(w); ++x) {
-      out[3 * x] = above[3 * x] + row[2 * x];
-      out[3 * x + 1] = above[3 * x + 1] + row[2 * x + 1];
-      out[3 * x + 2] = above[3 * x + 2] + row[2 * x] * j;
+  // The summed-area table, column blocks in parallel: each entry is the one above plus the row's
+  // prefix sums.
+  constexpr int kSatBlock = 64;
+  parallelFor(0, (w + kSatBlock) / kSatBlock, 1, [&](int64_t cb, int64_t ce) {
+    const Index x0 = at(cb) * kSatBlock, x1 = std::min(satWidth, at(ce) * kSatBlock);
+    std::fill(p.sat + 3 * x0, p.sat + 3 * x1, 0);
+    for (int j = 0; j < h; ++j) {
+      const int64_t* row = p.prefixInt + at(j) * rowSize + 2 * at(p.pad);
+      const int64_t* above = p.sat + 3 * at(j) * satWidth;
+      int64_t* out = p.sat + 3 * (at(j) + 1) * satWidth;
+      for (Index x = x0; x < x1; ++x) {
+        out[3 * x] = above[3 * x] + row[2 * x];
+        out[3 * x + 1] = above[3 * x + 1] + row[2 * x + 1];
+        out[3 * x + 2] = above[3 * x + 2] + row[2 * x] * j;
+      }
     }
-  }
+  });
 }
 
 void prepareNormal(Prepared& p) {
@@ -523,15 +570,15 @@ bool meanFlat(const Prepared& p, double px, double py, Scratch& s, double& mx, d
       lineIntervals<true>(p, px, py, jTop, ry1 + 1, nBelow, 0, last, rowStep, lo + oBelow, hi + oBelow);
       lineIntervals<true>(p, py, px, iLeft, i0, nLeft, ry0, ry1, colStep, lo + oLeft, hi + oLeft);
       lineIntervals<true>(p, py, px, iLeft, cx1 + 1, nRight, ry0, ry1, colStep, lo + oRight, hi + oRight);
-      auto rowAt = [&](int j) { return &p.prefixInt[2 * (at(j) * at(p.stride) + at(p.pad))]; };
-      auto colAt = [&](int i) { return &p.colPrefixInt[2 * at(i) * at(p.h + 1)]; };
+      auto rowAt = [&](int j) { return p.prefixInt + 2 * (at(j) * at(p.stride) + at(p.pad)); };
+      auto colAt = [&](int i) { return p.colPrefixInt + 2 * at(i) * at(p.h + 1); };
       LineSums above = sumLines(rowAt(j0), lo, hi, nAbove), below = sumLines(rowAt(ry1 + 1), lo + oBelow, hi + oBelow, nBelow);
       LineSums left = sumLines(colAt(i0), lo + oLeft, hi + oLeft, nLeft), right = sumLines(colAt(cx1 + 1), lo + oRight, hi + oRight, nRight);
       above.wLine += static_cast<int64_t>(j0) * above.w;
       below.wLine += static_cast<int64_t>(ry1 + 1) * below.w;
       left.wLine += static_cast<int64_t>(i0) * left.w;
       right.wLine += static_cast<int64_t>(cx1 + 1) * right.w;
-      const auto area = [&](int x, int y) { return &p.sat[3 * (at(y) * at(p.w + 1) + at(x))]; };
+      const auto area = [&](int x, int y) { return p.sat + 3 * (at(y) * at(p.w + 1) + at(x)); };
       const int64_t *a = area(cx1 + 1, ry1 + 1), *b = area(cx0, ry1 + 1), *c = area(cx1 + 1, ry0), *d = area(cx0, ry0);
       int64_t box[3];
       for (int q = 0; q < 3; ++q) box[q] = a[q] - b[q] - c[q] + d[q];
@@ -548,7 +595,7 @@ bool meanFlat(const Prepared& p, double px, double py, Scratch& s, double& mx, d
   if (p.chordCells > 0) lineIntervals<true>(p, px, py, jTop, j0, m, 0, last, rowStep, lo, hi);
   else lineIntervals<false>(p, px, py, jTop, j0, m, 0, last, rowStep, lo, hi);
   if (p.exactSums) {
-    const LineSums r = sumLines(&p.prefixInt[row0], lo, hi, m);
+    const LineSums r = sumLines(p.prefixInt + row0, lo, hi, m);
     t0 = static_cast<double>(r.w);
     tx = static_cast<double>(r.wAlong);
     ty = static_cast<double>(r.wLine + static_cast<int64_t>(j0) * r.w);
@@ -580,13 +627,13 @@ bool meanFlat(const Prepared& p, double px, double py, Scratch& s, double& mx, d
   return true;
 }
 
-// The flat window's mean at the centre of every non-empty bin in one sweep (step 1 of each
-// ascent): the disc has the same rows at every centre. Returns (mx, my) per bin, NaN elsewhere.
+// The flat window's mean at the centre of every non-empty bin (step 1 of each ascent), into mx[k],
+// my[k] for bin dataBins[k]; rowStart[y] is the first k of row y. One sweep over each row's
+// centres: the disc has the same rows at every centre.
 template <class T>
-void flatFirstSteps(const Prepared& p, const T* prefix, std::vector<double>& mx, std::vector<double>& my) {
+void flatFirstSteps(const Prepared& p, const T* prefix, const std::vector<int32_t>& rowStart, std::vector<double>& mx,
+                    std::vector<double>& my) {
   const int w = p.w, h = p.h;
-  mx.assign(at(w) * at(h), std::nan(""));
-  my.assign(mx.size(), std::nan(""));
   parallelFor(0, h, 2, [&](int64_t yb, int64_t ye) {
     std::vector<T> s0(at(w)), sx(at(w)), sy(at(w));
     for (auto y = static_cast<int>(yb); y < ye; ++y) {
@@ -614,36 +661,54 @@ void flatFirstSteps(const Prepared& p, const T* prefix, std::vector<double>& mx,
           ty[x] += d0 * jy;
         }
       }
+      auto k = at(rowStart[at(y)]);
       for (int x = 0; x < n; ++x) {
-        const Index bin = at(y) * at(w) + at(x0 + x);
-        if (!(p.weights[bin] > 0)) continue;
-        mx[bin] = static_cast<double>(sx[at(x)]) / static_cast<double>(s0[at(x)]);
-        my[bin] = static_cast<double>(sy[at(x)]) / static_cast<double>(s0[at(x)]);
+        if (!(p.weights[at(y) * at(w) + at(x0 + x)] > 0)) continue;
+        mx[k] = static_cast<double>(sx[at(x)]) / static_cast<double>(s0[at(x)]);
+        my[k] = static_cast<double>(sy[at(x)]) / static_cast<double>(s0[at(x)]);
+        ++k;
       }
     }
   });
 }
 
-// The same with exact integer sums, 16 centres at a time with their sums in registers: the
-// window sums of (w, w x) pairs accumulate over the window's rows, and the y moment sum_k (j0 + k)
-// w_k as (j0 + n) sum_k w_k - sum_k (running sum to k) over all n = 2 radiusRows + 1 rows (a row
-// outside the grid or empty adds nothing to the running sum but is counted). Reads up to 15 pairs
+// The same with exact integer sums. A row with few non-empty bins for its span takes meanFlat at
+// each of them (the same bins and sums: at an integer centre the window test is exact, as is the
+// sweep's integer disc); the others a sweep over blocks of 16 centres with the sums in registers:
+// the (w, w x) pairs accumulate over the window's rows, and the y moment sum_k (j0 + k) w_k as
+// (j0 + n) sum_k w_k - sum_k (running sum to k) over all n = 2 radiusRows + 1 rows (a row outside
+// the grid or empty adds nothing to the running sum but is counted). The sweep reads up to 15 pairs
 // past a row's last centre (prepareFlat pads the table's end).
-void flatFirstStepsExact(const Prepared& p, std::vector<double>& mx, std::vector<double>& my) {
+void flatFirstStepsExact(const Prepared& p, const std::vector<int32_t>& rowStart, std::vector<double>& mx,
+                         std::vector<double>& my) {
   const int w = p.w, h = p.h, rows = 2 * p.radiusRows + 1;
-  mx.assign(at(w) * at(h), std::nan(""));
-  my.assign(mx.size(), std::nan(""));
   constexpr int kBlock = 16;  // centres: four registers of (w, w x) pairs
+  // Measured costs (tooth, engine, bonsai), in units of one block of the sweep over one row: a
+  // window sum at one point costs about as much as 3 + 0.25 of its lines (rows, or caps' lines).
+  const double lines = p.caps ? 1.2 * p.hb + 4 : 2 * p.hb + 1, windowCost = 3 + 0.25 * lines;
   parallelFor(0, h, 2, [&](int64_t yb, int64_t ye) {
+    Scratch scratch;
     for (auto y = static_cast<int>(yb); y < ye; ++y) {
       const int x0 = p.rowLo[at(y)], x1 = p.rowHi[at(y)];
+      if (x0 > x1) continue;
+      const int count = rowStart[at(y) + 1] - rowStart[at(y)];
+      if (count * windowCost < static_cast<double>((x1 - x0) / kBlock + 1) * rows) {
+        auto k = at(rowStart[at(y)]);
+        for (int x = x0; x <= x1; ++x)
+          if (p.weights[at(y) * at(w) + at(x)] > 0) {
+            meanFlat(p, x, y, scratch, mx[k], my[k]);
+            ++k;
+          }
+        continue;
+      }
+      auto k = at(rowStart[at(y)]);
       for (int xb = x0; xb <= x1; xb += kBlock) {
         Long8 s[4] = {}, r[4] = {};
         for (int dy = -p.radiusRows; dy <= p.radiusRows; ++dy) {
           const int j = y + dy;
           if (j >= 0 && j < h && p.rowLo[at(j)] <= p.rowHi[at(j)]) {
             const int half = std::min(p.halfWidth[at(std::abs(dy))], p.pad - 1);
-            const int64_t* row = &p.prefixInt[2 * (at(j) * at(p.stride) + at(p.pad))];
+            const int64_t* row = p.prefixInt + 2 * (at(j) * at(p.stride) + at(p.pad));
             const int64_t* a = row + 2 * (xb - half);  // centre x: interval [x - half, x + half]
             const int64_t* b = row + 2 * (xb + half + 1);
             for (int u = 0; u < 4; ++u) {
@@ -662,20 +727,26 @@ void flatFirstStepsExact(const Prepared& p, std::vector<double>& mx, std::vector
         std::memcpy(running, r, sizeof running);
         const int64_t top = y - p.radiusRows + rows;
         for (int x = xb; x <= std::min(x1, xb + kBlock - 1); ++x) {
-          const Index bin = at(y) * at(w) + at(x), e = 2 * at(x - xb);
-          if (!(p.weights[bin] > 0)) continue;
+          if (!(p.weights[at(y) * at(w) + at(x)] > 0)) continue;
+          const Index e = 2 * at(x - xb);
           const auto t0 = static_cast<double>(sum[e]);
-          mx[bin] = static_cast<double>(sum[e + 1]) / t0;
-          my[bin] = static_cast<double>(top * sum[e] - running[e]) / t0;
+          mx[k] = static_cast<double>(sum[e + 1]) / t0;
+          my[k] = static_cast<double>(top * sum[e] - running[e]) / t0;
+          ++k;
         }
       }
     }
   });
 }
 
-void flatFirstSteps(const Prepared& p, std::vector<double>& mx, std::vector<double>& my) {
-  if (p.exactSums) flatFirstStepsExact(p, mx, my);
-  else flatFirstSteps(p, p.prefix.data(), mx, my);
+void flatFirstSteps(const Prepared& p, const std::vector<int32_t>& dataBins, std::vector<double>& mx, std::vector<double>& my) {
+  std::vector<int32_t> rowStart(at(p.h) + 1, 0);
+  for (const int32_t b : dataBins) ++rowStart[at(b / p.w) + 1];
+  std::partial_sum(rowStart.begin(), rowStart.end(), rowStart.begin());
+  mx.resize(dataBins.size());
+  my.resize(dataBins.size());
+  if (p.exactSums) flatFirstStepsExact(p, rowStart, mx, my);
+  else flatFirstSteps(p, p.prefix.data(), rowStart, mx, my);
 }
 
 // Exact weighted mean of the Gaussian window (Eq. 4.13 with Eq. 4.18) at any (px, py).
@@ -897,13 +968,13 @@ AscentOutput flatAscent(const Prepared& p, const std::vector<int32_t>& dataBins,
   AscentOutput out;
   out.mode.resize(dataBins.size());
   std::vector<double> fx, fy;
-  flatFirstSteps(p, fx, fy);
+  flatFirstSteps(p, dataBins, fx, fy);
   const double tol2 = sq(o.convergenceTolerance);  // a step is compared squared, as in the reference
   const int cap = o.maxIterations;
   auto firstStep = [&](Index k, double& x, double& y) {  // true when the ascent ends after step 1
     const int32_t b = dataBins[k];
-    x = fx[at(b)];
-    y = fy[at(b)];
+    x = fx[k];
+    y = fy[k];
     return sq(x - b % p.w) + sq(y - b / p.w) < tol2 || cap == 1;
   };
   if (!o.pathMemo) {
@@ -1227,14 +1298,27 @@ void buildClusters(const WeightedGrid2D& grid, const MeanShiftOptions& options, 
                    const std::vector<BinPoint>& binMode, MeanShiftResult& result) {
   const int w = grid.width;
   const double hb = result.bandwidthBins;
-  std::vector<BinPoint> unique = binMode;
-  std::sort(unique.begin(), unique.end(), byXThenY);
-  unique.erase(std::unique(unique.begin(), unique.end()), unique.end());
-  const auto u = static_cast<int>(unique.size());
-  result.stats.terminals = u;
+  // The distinct ends in sorted order: few among many bins, so hashed first, then sorted (+ 0.0
+  // makes a -0 the same key as 0, as == has it).
   std::vector<int> dataUnique(dataBins.size());
-  for (Index k = 0; k < dataBins.size(); ++k)
-    dataUnique[k] = static_cast<int>(std::lower_bound(unique.begin(), unique.end(), binMode[k], byXThenY) - unique.begin());
+  std::vector<BinPoint> found;
+  PositionMemo seen(64);
+  for (Index k = 0; k < dataBins.size(); ++k) {
+    bool created = false;
+    dataUnique[k] = seen.findOrAdd(binMode[k].x + 0.0, binMode[k].y + 0.0, created);
+    if (created) found.push_back(binMode[k]);
+  }
+  const auto u = static_cast<int>(found.size());
+  result.stats.terminals = u;
+  std::vector<int> byPosition(at(u)), rank(at(u));
+  std::iota(byPosition.begin(), byPosition.end(), 0);
+  std::sort(byPosition.begin(), byPosition.end(), [&](int a, int b) { return byXThenY(found[at(a)], found[at(b)]); });
+  std::vector<BinPoint> unique(at(u));
+  for (int r = 0; r < u; ++r) {
+    unique[at(r)] = found[at(byPosition[at(r)])];
+    rank[at(byPosition[at(r)])] = r;
+  }
+  for (int& d : dataUnique) d = rank[at(d)];
 
   // Distinct modes closer than the merge distance are one mode (single linkage, swept along x).
   UnionFind uf(u);

@@ -53,6 +53,11 @@ struct KernelVolume {
 struct KernelBricks {
   const uint8_t* distance = nullptr;  // Chebyshev distance in bricks to the nearest brick that may contribute (0: this one may)
   const float* valueMax = nullptr;    // per brick maximum value, for MIP
+  // Per brick that may contribute, one bit per cell (local x fastest, cellWords 64-bit words): the
+  // cell's eight voxels can give opacity. A sample in a cell whose bit is clear is transparent and
+  // is skipped without a fetch or a lookup. Null: no cell test.
+  const uint64_t* cellMask = nullptr;
+  int cellWords = 1;
   int nx = 0, ny = 0, nz = 0, shift = 3;
   Vec3f occupiedLo, occupiedHi;  // index-space box around the bricks that may contribute (lo > hi: none)
 };
@@ -305,6 +310,14 @@ inline BrickRef brickOf(const KernelBricks& b, const Cell& c) {
   return {bx, by, bz, bx + static_cast<int64_t>(b.nx) * (by + static_cast<int64_t>(b.ny) * bz)};
 }
 
+// False when the cell's bit says it cannot contribute (the brick itself may).
+inline bool cellMayContribute(const KernelBricks& b, const BrickRef& r, const Cell& c) {
+  if (!b.cellMask) return true;
+  const int m = (1 << b.shift) - 1;
+  const int bit = (c.i & m) | ((c.j & m) << b.shift) | ((c.k & m) << (2 * b.shift));
+  return (b.cellMask[r.index * b.cellWords + (bit >> 6)] >> (bit & 63)) & 1u;
+}
+
 // The box of cells within Chebyshev distance r - 1 bricks of brick (bx, by, bz), in index space.
 inline void brickBox(const KernelBricks& b, const BrickRef& r, int dist, Vec3f& lo, Vec3f& hi) {
   const float size = static_cast<float>(1 << b.shift);
@@ -419,6 +432,11 @@ inline bool stepFrontToBack(const KernelVolume<T>& v, const KernelBricks& b, con
       r.k = next;
       return r.k < r.kEnd;
     }
+    if (!cellMayContribute(b, br, cell)) {
+      ++r.stats.skipped;
+      ++r.k;
+      return r.k < r.kEnd;
+    }
   }
   Color4 c;
   Vec3f g;
@@ -486,6 +504,11 @@ inline RayColor marchBackToFront(const KernelVolume<T>& v, const KernelBricks& b
         st.skipped += k - next;
         ++st.leaps;
         k = next;
+        continue;
+      }
+      if (!cellMayContribute(b, r, cell)) {
+        ++st.skipped;
+        --k;
         continue;
       }
     }

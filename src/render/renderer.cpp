@@ -84,6 +84,59 @@ void chessboardDistance(std::vector<uint8_t>& d, int nx, int ny, int nz) {
   pass(-1);
 }
 
+// The cell bits of every brick that may contribute: a cell (the eight voxels around its lower
+// corner) may contribute when a table texel its value ranges can reach has opacity > 0. Exact, as
+// the brick test: trilinear interpolation inside a cell stays within its corners' range.
+template <class T>
+void computeCellMasks(const RenderScene& scene, PreparedTf& p, const OpacitySat& sat, bool fieldGradient) {
+  const BrickGrid& b = scene.bricks();
+  const int bs = b.size;
+  p.cellWords = (bs * bs * bs + 63) / 64;
+  p.cellMasks.assign(static_cast<std::size_t>(b.count() * p.cellWords), 0);
+  const Dims n = scene.volume().dims();
+  const T* values = scene.volume().template data<T>();
+  const float* gradient = scene.gradientTexels();
+  const float* lh = scene.lhTexels();
+  const LookupTable& t = p.table;
+  parallelFor(0, b.nz, 1, [&](int64_t z0, int64_t z1) {
+    for (int64_t bz = z0; bz < z1; ++bz)
+      for (int64_t by = 0; by < b.ny; ++by)
+        for (int64_t bx = 0; bx < b.nx; ++bx) {
+          const int64_t brick = bx + b.nx * (by + b.ny * bz);
+          if (p.brickDistance[static_cast<std::size_t>(brick)] != 0) continue;
+          uint64_t* mask = p.cellMasks.data() + brick * p.cellWords;
+          for (int64_t ck = bz * bs; ck < std::min<int64_t>((bz + 1) * bs, n.z - 1); ++ck)
+            for (int64_t cj = by * bs; cj < std::min<int64_t>((by + 1) * bs, n.y - 1); ++cj)
+              for (int64_t ci = bx * bs; ci < std::min<int64_t>((bx + 1) * bs, n.x - 1); ++ci) {
+                float x0 = std::numeric_limits<float>::infinity(), x1 = -x0, y0 = x0, y1 = -x0;
+                for (int c = 0; c < 8; ++c) {
+                  const int64_t v = n.index(ci + (c & 1), cj + ((c >> 1) & 1), ck + (c >> 2));
+                  float x = 0, y = 0;
+                  switch (p.kind) {
+                    case TfKind::Intensity1D: x = static_cast<float>(values[v]); break;
+                    case TfKind::IntensityGradient2D:
+                      x = static_cast<float>(values[v]);
+                      y = fieldGradient ? gradient[v * 4 + 3] : 0.0f;
+                      break;
+                    case TfKind::Lh:
+                      x = lh[v * 2];
+                      y = lh[v * 2 + 1];
+                      break;
+                  }
+                  x0 = std::min(x0, x), x1 = std::max(x1, x), y0 = std::min(y0, y), y1 = std::max(y1, y);
+                }
+                const LutIndexRange rx = lutIndexRange(x0, x1, t.xLo, t.xHi, t.width);
+                LutIndexRange ry{0, t.height - 1};
+                if (p.kind == TfKind::Lh || (p.kind == TfKind::IntensityGradient2D && fieldGradient))
+                  ry = lutIndexRange(y0, y1, t.yLo, t.yHi, t.height);
+                if (!sat.any(rx.first, rx.last, ry.first, ry.last)) continue;
+                const int bit = static_cast<int>((ci - bx * bs) + bs * ((cj - by * bs) + bs * (ck - bz * bs)));
+                mask[bit >> 6] |= uint64_t{1} << (bit & 63);
+              }
+        }
+  });
+}
+
 void validateOptions(const RenderOptions& o) {
   auto bad = [](const std::string& what) { throw InputError("render options", what); };
   if (o.width < 1 || o.height < 1 || o.width > 16384 || o.height > 16384)
@@ -272,6 +325,8 @@ void renderTiles(const RenderScene& scene, const CameraFrame& cam, const Prepare
   bricks.nx = bg.nx, bricks.ny = bg.ny, bricks.nz = bg.nz, bricks.shift = bg.shift;
   bricks.occupiedLo = tf.occupiedLo;
   bricks.occupiedHi = tf.occupiedHi;
+  bricks.cellMask = tf.cellMasks.empty() ? nullptr : tf.cellMasks.data();
+  bricks.cellWords = tf.cellWords;
 
   const double spacing = minSpacing(geo);
   MarchSettings& s = f.march;
@@ -424,6 +479,7 @@ PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunct
         }
       }
   if (p.bricksEmpty < count) chessboardDistance(p.brickDistance, b.nx, b.ny, b.nz);
+  dispatchVoxelType(scene.volume().type(), [&](auto t) { computeCellMasks<decltype(t)>(scene, p, sat, fieldGradient); });
   const Dims n = scene.volume().dims();
   if (hi[0] < 0) {
     p.occupiedLo = {1, 1, 1};

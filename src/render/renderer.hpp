@@ -57,6 +57,8 @@ struct PreparedTf {
   float gradientWeightInv = 0;       // LH: 1 / reference |g|, 0: no weighting
   double gradientReference = 0;      // LH: the reference |g| used (for reports)
   std::vector<uint8_t> brickDistance;  // per brick: Chebyshev distance to a brick that may contribute (0: may)
+  std::vector<uint64_t> cellMasks;     // per brick, cellWords words: the cells that may contribute (see KernelBricks)
+  int cellWords = 1;
   Vec3f occupiedLo, occupiedHi;      // index-space box of the bricks that may contribute
   int64_t bricksEmpty = 0;
   bool usesFieldGradient = false;    // the distance map relied on the precomputed |g| ranges
