@@ -131,6 +131,18 @@ void padRow(float* row, int64_t n, int r) {
   }
 }
 
+// +1 for a symmetric kernel (w[-k] = w[k]), -1 for an antisymmetric one (w[-k] = -w[k], w[0] = 0),
+// 0 otherwise.
+int symmetry(const Kernel1D& k) {
+  bool sym = true, anti = k.taps[static_cast<std::size_t>(k.radius)] == 0.0f;
+  for (int t = 1; t <= k.radius; ++t) {
+    const float a = k.taps[static_cast<std::size_t>(k.radius - t)], b = k.taps[static_cast<std::size_t>(k.radius + t)];
+    sym = sym && a == b;
+    anti = anti && a == -b;
+  }
+  return sym ? 1 : (anti ? -1 : 0);
+}
+
 // Effective taps of kernel k at every position of an axis of length n (reflection folded in).
 std::vector<std::vector<std::pair<int64_t, float>>> tapTable(int64_t n, const Kernel1D& k) {
   std::vector<std::vector<std::pair<int64_t, float>>> t(static_cast<std::size_t>(n));
@@ -167,11 +179,32 @@ void applySeparableTyped(const T* data, const Dims& d, std::vector<SeparableOutp
     std::vector<std::vector<float>> zslab(zKernels.size(), std::vector<float>(static_cast<std::size_t>(slice)));
     const std::size_t rowLen = static_cast<std::size_t>(nx + 2 * rx);
     std::vector<std::vector<float>> rows(yzPairs.size(), std::vector<float>(rowLen));
-    std::vector<float> acc(static_cast<std::size_t>(nx));
+    std::vector<std::vector<float>> acc(outputs.size(), std::vector<float>(static_cast<std::size_t>(nx)));
+    std::vector<const float*> accPtr;
+    for (const auto& a : acc) accPtr.push_back(a.data());
     for (int64_t z = z0; z < z1; ++z) {
-      // z pass: weighted sums of whole slices (contiguous, vectorized)
+      // z pass: weighted sums of whole slices (contiguous, vectorized); away from the faces a
+      // symmetric or antisymmetric kernel folds its halves
       for (std::size_t zi = 0; zi < zKernels.size(); ++zi) {
         float* out = zslab[zi].data();
+        const Kernel1D& kz = zKernels[zi];
+        const int sym = symmetry(kz);
+        if (sym != 0 && z >= kz.radius && z + kz.radius < nz) {
+          const float* k = kz.taps.data() + kz.radius;
+          const T* c = data + z * slice;
+          for (int64_t j = 0; j < slice; ++j) out[j] = k[0] * static_cast<float>(c[j]);
+          for (int t = 1; t <= kz.radius; ++t) {
+            if (k[t] == 0.0f) continue;
+            const T* hi = c + t * slice;
+            const T* lo = c - t * slice;
+            const float w = k[t];
+            if (sym > 0)
+              for (int64_t j = 0; j < slice; ++j) out[j] += w * (static_cast<float>(hi[j]) + static_cast<float>(lo[j]));
+            else
+              for (int64_t j = 0; j < slice; ++j) out[j] += w * (static_cast<float>(hi[j]) - static_cast<float>(lo[j]));
+          }
+          continue;
+        }
         bool first = true;
         for (const auto& [idx, w] : zTaps[zi][static_cast<std::size_t>(z)]) {
           const T* in = data + idx * slice;
@@ -187,33 +220,70 @@ void applySeparableTyped(const T* data, const Dims& d, std::vector<SeparableOutp
         // y pass into padded rows
         for (std::size_t pi = 0; pi < yzPairs.size(); ++pi) {
           float* row = rows[pi].data() + rx;
-          std::fill(row, row + nx, 0.0f);
           const float* slab = zslab[static_cast<std::size_t>(yzPairs[pi].first)].data();
-          for (const auto& [idx, w] : yTaps[pi][static_cast<std::size_t>(y)]) {
-            const float* in = slab + idx * nx;
-            for (int64_t x = 0; x < nx; ++x) row[x] += w * in[x];
+          const Kernel1D& ky = yzPairs[pi].second;
+          const int sym = symmetry(ky);
+          if (sym != 0 && y >= ky.radius && y + ky.radius < ny) {
+            const float* k = ky.taps.data() + ky.radius;
+            const float* c = slab + y * nx;
+            for (int64_t x = 0; x < nx; ++x) row[x] = k[0] * c[x];
+            for (int t = 1; t <= ky.radius; ++t) {
+              if (k[t] == 0.0f) continue;
+              const float* hi = c + t * nx;
+              const float* lo = c - t * nx;
+              const float w = k[t];
+              if (sym > 0)
+                for (int64_t x = 0; x < nx; ++x) row[x] += w * (hi[x] + lo[x]);
+              else
+                for (int64_t x = 0; x < nx; ++x) row[x] += w * (hi[x] - lo[x]);
+            }
+          } else {
+            std::fill(row, row + nx, 0.0f);
+            for (const auto& [idx, w] : yTaps[pi][static_cast<std::size_t>(y)]) {
+              const float* in = slab + idx * nx;
+              for (int64_t x = 0; x < nx; ++x) row[x] += w * in[x];
+            }
           }
           padRow(row, nx, rx);
         }
-        // x pass: accumulate tap by tap over the contiguous row, then store with the output's stride
+        // x pass: accumulate tap by tap over the contiguous row (symmetric and antisymmetric
+        // kernels fold their two halves: half the multiplies), then store with the output's stride
         const int64_t base = z * slice + y * nx;
         for (std::size_t oi = 0; oi < outputs.size(); ++oi) {
           const SeparableOutput& o = outputs[oi];
           const float* row = rows[static_cast<std::size_t>(outPair[oi])].data() + rx;
           const int r = o.kx.radius;
-          float* a = acc.data();
-          std::fill(a, a + nx, 0.0f);
-          for (int t = -r; t <= r; ++t) {
-            const float w = o.kx.taps[static_cast<std::size_t>(t + r)] * o.scale;
-            if (w == 0.0f) continue;
-            const float* src = row + t;
-            for (int64_t x = 0; x < nx; ++x) a[x] += w * src[x];
+          const float* k = o.kx.taps.data() + r;
+          float* a = acc[oi].data();
+          const float c0 = k[0] * o.scale;
+          for (int64_t x = 0; x < nx; ++x) a[x] = c0 * row[x];
+          const int sym = symmetry(o.kx);
+          for (int t = 1; t <= r; ++t) {
+            if (sym != 0) {
+              const float w = k[t] * o.scale;
+              if (w == 0.0f) continue;
+              const float* lo = row - t;
+              const float* hi = row + t;
+              if (sym > 0)
+                for (int64_t x = 0; x < nx; ++x) a[x] += w * (hi[x] + lo[x]);
+              else
+                for (int64_t x = 0; x < nx; ++x) a[x] += w * (hi[x] - lo[x]);
+            } else {
+              for (int tt : {-t, t}) {
+                const float w = k[tt] * o.scale;
+                if (w == 0.0f) continue;
+                const float* src = row + tt;
+                for (int64_t x = 0; x < nx; ++x) a[x] += w * src[x];
+              }
+            }
           }
-          float* out = o.out + base * o.stride;
-          const int stride = o.stride;
-          for (int64_t x = 0; x < nx; ++x) out[x * stride] = a[x];
+          if (o.out) {
+            float* out = o.out + base * o.stride;
+            const int stride = o.stride;
+            for (int64_t x = 0; x < nx; ++x) out[x * stride] = a[x];
+          }
         }
-        if (epilogue) epilogue(base, nx);
+        if (epilogue) epilogue(base, nx, accPtr.data());
       }
     }
     progress.advance(static_cast<uint64_t>(z1 - z0));
@@ -284,16 +354,18 @@ namespace {
 std::vector<SeparableOutput> gradientOutputs(const DerivativeOptions& o, const Vec3d& spacing, GradientSample* out) {
   const Kernel1D s = derivativeKernel(o, 0), dk = derivativeKernel(o, 1);
   std::vector<SeparableOutput> outs(3);
-  outs[0] = {dk, s, s, static_cast<float>(1.0 / spacing.x), &out->gx, 4};
-  outs[1] = {s, dk, s, static_cast<float>(1.0 / spacing.y), &out->gy, 4};
-  outs[2] = {s, s, dk, static_cast<float>(1.0 / spacing.z), &out->gz, 4};
+  outs[0] = {dk, s, s, static_cast<float>(1.0 / spacing.x), out ? &out->gx : nullptr, 4};
+  outs[1] = {s, dk, s, static_cast<float>(1.0 / spacing.y), out ? &out->gy : nullptr, 4};
+  outs[2] = {s, s, dk, static_cast<float>(1.0 / spacing.z), out ? &out->gz : nullptr, 4};
   return outs;
 }
 
-// Fills |g| of a row right after the bank wrote it (while it is in cache).
-RowEpilogue magnitudeEpilogue(GradientSample* s) {
-  return [s](int64_t base, int64_t n) {
-    for (int64_t i = base; i < base + n; ++i) s[i].magnitude = std::sqrt(s[i].gx * s[i].gx + s[i].gy * s[i].gy + s[i].gz * s[i].gz);
+// Interleaves the three derivative rows into (gx, gy, gz, |g|) samples in one pass.
+RowEpilogue gradientEpilogue(GradientSample* s) {
+  return [s](int64_t base, int64_t n, const float* const* rows) {
+    const float *gx = rows[0], *gy = rows[1], *gz = rows[2];
+    GradientSample* o = s + base;
+    for (int64_t i = 0; i < n; ++i) o[i] = {gx[i], gy[i], gz[i], std::sqrt(gx[i] * gx[i] + gy[i] * gy[i] + gz[i] * gz[i])};
   };
 }
 
@@ -309,8 +381,8 @@ void computeGradient(const Volume& v, const DerivativeOptions& o, GradientField&
     });
     return;
   }
-  auto outs = gradientOutputs(o, v.geometry().spacing, g.samples.data());
-  applySeparable(v, outs, ctx, "gradient", magnitudeEpilogue(g.samples.data()));
+  auto outs = gradientOutputs(o, v.geometry().spacing, nullptr);
+  applySeparable(v, outs, ctx, "gradient", gradientEpilogue(g.samples.data()));
 }
 
 GradientField computeGradient(const Volume& v, const DerivativeOptions& o, const TaskContext& ctx) {

@@ -83,7 +83,8 @@ Kernel1D identityKernel();
 // Smoothing and derivative kernels of each type: derivative order 0, 1 or 2, per voxel (not per mm).
 Kernel1D derivativeKernel(const DerivativeOptions& o, int order);
 
-// One output of the bank: kernels along x, y, z, a scale, and where to write (out[idx * stride]).
+// One output of the bank: kernels along x, y, z, a scale, and where to write (out[idx * stride]);
+// with out == nullptr the row is only handed to the epilogue.
 struct SeparableOutput {
   Kernel1D kx, ky, kz;
   float scale = 1.0f;
@@ -91,8 +92,9 @@ struct SeparableOutput {
   int stride = 1;
 };
 
-// Called after every output of a row (voxels [base, base + n)) was written, while it is in cache.
-using RowEpilogue = std::function<void(int64_t base, int64_t n)>;
+// Called after every output of a row (voxels [base, base + n)) was computed, while it is in cache;
+// rows[o] holds output o's n values (also those without an out pointer).
+using RowEpilogue = std::function<void(int64_t base, int64_t n, const float* const* rows)>;
 
 // Applies every output's separable 3D kernel to the grid (any voxel type, read as float), sharing the
 // z and y passes between outputs with equal kernels; works slice by slice so temporaries stay in cache.
