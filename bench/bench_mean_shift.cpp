@@ -44,6 +44,10 @@ void BM_MeanShift(benchmark::State& state) {
   }
   state.counters["clusters"] = static_cast<double>(r.clusters.size());
   state.counters["windowSums"] = static_cast<double>(r.stats.windowSums);
+  // Window sums per non-empty bin: what the memo leaves of the ascents (the first step of every
+  // bin comes from the sweep and is not counted).
+  const auto bins = static_cast<double>(std::count_if(g.weights.begin(), g.weights.end(), [](double w) { return w > 0; }));
+  state.counters["sumsPerBin"] = static_cast<double>(r.stats.windowSums) / bins;
   state.SetLabel(std::string(toString(o.kernel)));
 }
 BENCHMARK(BM_MeanShift)

@@ -153,9 +153,10 @@ pid_t startXvfb() {
 }
 
 // Runs the VTK script; returns its median ms per frame, or a negative number with the reason in why.
-double runVtk(const fs::path& raw, const Dims& d, int size, int frames, std::string& why) {
-  const std::string cmd = fmt::format("/usr/bin/python3 '{}/bench/peers/vtk_render.py' '{}' {} {} {} uint8 fixed {} {} 2>&1",
-                                      LHVIS_SOURCE_DIR, raw.string(), d.x, d.y, d.z, size, frames);
+double runVtk(const fs::path& raw, const Dims& d, int size, int frames, const fs::path& png, std::string& why) {
+  const std::string cmd = fmt::format("/usr/bin/python3 '{}/bench/peers/vtk_render.py' '{}' {} {} {} uint8 fixed {} {} {} 2>&1",
+                                      LHVIS_SOURCE_DIR, raw.string(), d.x, d.y, d.z, size, frames,
+                                      png.empty() ? std::string() : "'" + png.string() + "'");
   std::string text;
   if (FILE* p = popen(cmd.c_str(), "r")) {
     char buf[4096];
@@ -234,7 +235,8 @@ int main(int argc, char** argv) {
 
     double vtkMs = -1;
     std::string why = "not run";
-    if (vtk && !it->raw.empty()) vtkMs = runVtk(data / it->raw, v.dims(), size, frames, why);
+    if (vtk && !it->raw.empty())
+      vtkMs = runVtk(data / it->raw, v.dims(), size, frames, save.empty() ? fs::path() : save / (name + "_vtk.png"), why);
 
     auto row = [&](const std::string& config, const Timing& t, double peer) {
       const double hit = std::max<double>(1.0, static_cast<double>(t.stats.raysHit));

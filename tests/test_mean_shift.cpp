@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <set>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -463,6 +464,85 @@ TEST(MeanShift, FastMatchesReference256) {
 #endif
   checkAgainstReference(256, 1.6e7, MeanShiftKernel::Epanechnikov, 0.2);
   checkAgainstReference(256, 1.6e7, MeanShiftKernel::Normal, 0.1);
+}
+
+// The same on grids that take the other ways of summing a flat window (mean_shift.cpp, step 1):
+// weights that are not integers (rows, sums in one fixed order), a radius below the caps' least
+// (rows, exact sums), one beyond the chord table (a sqrt per row), and a grid that is not square
+// (caps clipped differently along x and y). The bar is the same as above.
+void checkGridAgainstReference(const WeightedGrid2D& g, double bw, const std::string& what) {
+  SCOPED_TRACE(what + ", bandwidth " + std::to_string(bw));
+  MeanShiftOptions o;
+  o.bandwidth = bw;
+  const MeanShiftResult fast = meanShift(g, o);
+  const test::ReferenceMeanShift ref =
+      test::referenceMeanShift(g, MeanShiftKernel::Epanechnikov, fast.bandwidthBins, 1e-5, 20000, o.modeMergeDistance);
+  const Agreement a = compare(g, fast, ref);
+  EXPECT_LT(a.worstModeDistance, 0.5);
+  EXPECT_GE(a.sameWeight, 0.995);
+  EXPECT_EQ(fast.clusters.size(), ref.modes.size());
+}
+
+TEST(MeanShift, FastMatchesReferenceForEveryWayOfSummingAWindow) {
+  const WeightedGrid2D lh = test::makeLhLikeHistogram({128, 4e6});
+  WeightedGrid2D fractional = lh;
+  for (double& w : fractional.weights)
+    if (w > 0) w = w * 0.37 + 0.01;
+  checkGridAgainstReference(fractional, 0.2, "weights that are not integers");
+  checkGridAgainstReference(lh, 0.05, "radius 6.4 bins");
+  checkGridAgainstReference(lh, 0.8, "radius 102 bins");
+  WeightedGrid2D narrow = emptyGrid(96, 128);
+  for (int y = 0; y < 128; ++y)
+    for (int x = 0; x < 96; ++x) at(narrow, x, y) = lh.weights[static_cast<std::size_t>(y) * 128 + x + 16];
+  checkGridAgainstReference(narrow, 0.2, "96 x 128 bins");
+}
+
+TEST(MeanShift, MemoChangesNoResultUnderAnIterationCap) {
+  // An ascent cut off by the cap ends where its last allowed step takes it, so the memo may take a
+  // recorded end only where the plain loop would reach it within the cap.
+  const WeightedGrid2D g = test::makeLhLikeHistogram({128, 4e6});
+  for (MeanShiftKernel k : {MeanShiftKernel::Epanechnikov, MeanShiftKernel::Normal})
+    for (int cap : {1, 2, 3, 5}) {
+      MeanShiftOptions o;
+      o.kernel = k;
+      o.maxIterations = cap;
+      const MeanShiftResult with = meanShift(g, o);
+      o.pathMemo = false;
+      const MeanShiftResult without = meanShift(g, o);
+      SCOPED_TRACE(std::string(toString(k)) + ", cap " + std::to_string(cap));
+      expectSameResult(with, without);
+    }
+}
+
+TEST(MeanShift, WorkCountsDoNotDependOnTheThreadCount) {
+  // The memo's chunks are fixed by the grid, not by the threads, so the stats are the same too.
+  const WeightedGrid2D g = test::makeLhLikeHistogram({128, 4e6});
+  for (MeanShiftKernel k : {MeanShiftKernel::Epanechnikov, MeanShiftKernel::Normal}) {
+    MeanShiftOptions o;
+    o.kernel = k;
+    setThreadCount(1);
+    const MeanShiftResult one = meanShift(g, o);
+    setThreadCount(2);
+    const MeanShiftResult two = meanShift(g, o);
+    setThreadCount(0);
+    SCOPED_TRACE(toString(k));
+    EXPECT_EQ(one.stats.windowSums, two.stats.windowSums);
+    EXPECT_EQ(one.stats.terminals, two.stats.terminals);
+    EXPECT_EQ(one.stats.refineSteps, two.stats.refineSteps);
+  }
+}
+
+TEST(MeanShift, ClusterAtFarFromTheGridFindsNoWeight) {
+  // A flat window farther than h from every bin holds nothing, however far off the grid it lies
+  // (its rows and columns are then outside every table: none may be read).
+  WeightedGrid2D g = emptyGrid(80, 40);
+  addBlob(g, 20, 20, 1.0, 1e4);
+  const MeanShiftOptions o = optionsFor(MeanShiftKernel::Epanechnikov, 8.0);
+  const MeanShiftResult r = meanShift(g, o);
+  for (const BinPoint q : {BinPoint{1e6, 20.5}, BinPoint{-1e6, 20.5}, BinPoint{20.5, 1e9}, BinPoint{20.5, -1e9},
+                           BinPoint{1e300, -1e300}, BinPoint{90.5, 20.5}, BinPoint{-9.5, 20.5}})
+    EXPECT_EQ(clusterAt(g, o, r, q), -1) << q.x << " " << q.y;
+  EXPECT_EQ(clusterAt(g, o, r, {26.5, 20.5}), r.clusterOfBin(20, 20));
 }
 
 }  // namespace

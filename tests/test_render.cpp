@@ -403,6 +403,16 @@ TEST(RenderTf2D, WidgetSelectsByGradientMagnitude) {
     const RenderResult out = render(scene, cam, tfFor(6, 8), o);
     EXPECT_EQ(out.pixels[4 * 20 + 10].a, 0.0f) << onTheFly;
   }
+  // Skipping by the bricks' value and |g| ranges changes nothing: a widget over part of the values.
+  TransferFunction2D part;
+  part.widgets.push_back({"", {{20, 0}, {40, 0}, {40, 10}, {20, 10}}, {1, 1, 1, 0.2f}});
+  o.onTheFlyGradient = false;
+  o.emptySpaceSkipping = false;
+  const RenderResult full = render(scene, cam, TransferFunction{part}, o);
+  o.emptySpaceSkipping = true;
+  const RenderResult skip = render(scene, cam, TransferFunction{part}, o);
+  EXPECT_GT(skip.stats.bricksEmpty, 0);
+  EXPECT_EQ(maxAbsDiff(full.image, skip.image), 0);
 }
 
 // A hand-built LH field on f = 5 x: L = f - 10, H = f + 10; every bin in one visible cluster of

@@ -120,6 +120,8 @@ TEST(RenderCli, BadInputEndsWithStatusTwoAndOneLine) {
       {{"render", vol, "--tf", tf, "-o", out, "--step", "0"}, "--step 0: must be positive"},
       {{"render", vol, "--tf", tf, "-o", out, "--zoom", "-1"}, "--zoom -1: must be positive"},
       {{"render", vol, "--tf", tf, "-o", out, "--gradient", "sobel"}, "--gradient sobel"},
+      {{"render", vol, "--tf", tf, "-o", out, "--up", "0,0,1", "--front", "0,0,2"}, "camera: front and up"},
+      {{"render", vol, "--tf", tf, "-o", out, "--turntable", "-2"}, "--turntable"},
       {{"render", vol, "--tf", tf, "-o", (f.dir / "out.jpg").string()}, "the output must be a .png file"},
       {{"render", vol, "--tf", tf, "-o", (f.dir / "no" / "out.png").string()}, "out.png"},
       {{"render", vol, "-o", out}, "--tf"},

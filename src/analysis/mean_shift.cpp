@@ -155,6 +155,11 @@ struct Prepared {
   double capHalf = 0;
   int64_t* colPrefixInt = nullptr;
   int64_t* sat = nullptr;
+  // The pointers point into arena: moving keeps them, a copy would not.
+  Prepared() = default;
+  Prepared(Prepared&&) = default;
+  Prepared(const Prepared&) = delete;
+  Prepared& operator=(const Prepared&) = delete;
 
   // Normal, exact sums at any position: weights transposed (column i holds its rows), w and w x,
   // with each column's range of non-empty rows; exp(-1/h^2) for the Gaussian recurrence.
@@ -248,16 +253,16 @@ void prepareFlat(Prepared& p) {
   // flatFirstStepsExact reads up to 32 entries past the row table.
   const Index rowEntries = rowSize * at(h) + 32, colEntries = p.caps ? 2 * at(w) * rowsOut : 0;
   const Index satEntries = p.caps ? 3 * satWidth * rowsOut : 0, entries = rowEntries + colEntries + satEntries;
-  constexpr Index kHuge = Index{2} << 20;
-  const bool huge = entries * sizeof(int64_t) >= kHuge / 2;
-  const Index slack = huge ? kHuge / sizeof(int64_t) : 0;
-  p.arena.reserve(entries + 2 * slack);
+  constexpr Index kHuge = Index{2} << 20, kHugeEntries = kHuge / sizeof(int64_t);
+  const bool huge = entries >= kHugeEntries / 2;
+  const Index rounded = huge ? (entries + kHugeEntries - 1) / kHugeEntries * kHugeEntries : entries;
+  p.arena.reserve(rounded + (huge ? kHugeEntries : 0));
   auto start = reinterpret_cast<std::uintptr_t>(p.arena.data());
   if (huge) {
     start = (start + kHuge - 1) & ~(kHuge - 1);
-    adviseHugePages(reinterpret_cast<void*>(start), (entries * sizeof(int64_t) + kHuge - 1) / kHuge * kHuge);
+    adviseHugePages(reinterpret_cast<void*>(start), rounded * sizeof(int64_t));
   }
-  p.arena.resize(entries + 2 * slack);  // no fill: every entry is written below
+  p.arena.resize(p.arena.capacity());  // no fill: every entry used is written below
   p.prefixInt = reinterpret_cast<int64_t*>(start);
   p.colPrefixInt = p.prefixInt + rowEntries;
   p.sat = p.colPrefixInt + colEntries;
@@ -423,7 +428,9 @@ Prepared prepare(const WeightedGrid2D& grid, MeanShiftKernel kernel, double hb) 
   return p;
 }
 
-// Per-thread buffers of the window sums.
+// Per-thread buffers of the window sums. A window has at most kMaxSide rows and as many columns,
+// and each of its parts is padded to whole passes of eight lines.
+constexpr Index kScratchLines = 2 * kMaxSide + 64;
 struct Scratch {
   std::vector<int64_t> lo, hi;
   std::vector<double> gx, a0, a1;
@@ -432,7 +439,6 @@ struct Scratch {
 // Eight lines of a flat window at a time: AVX-512 registers where the target has them, pairs of
 // narrower ones (or plain code) elsewhere.
 using Double8 = double __attribute__((vector_size(64)));
-using Float8 = float __attribute__((vector_size(32)));
 using Long8 = int64_t __attribute__((vector_size(64)));
 using Long2 = int64_t __attribute__((vector_size(16)));
 
@@ -450,20 +456,21 @@ Long2 load2(const int64_t* p) {
 // of both ends into interleaved prefix sums (lineStep apart, the first line's at 0; lo inclusive,
 // hi exclusive). A guess of each half-width from above, by less than a bin (the chord table, or a
 // sqrt plus the margin), gives ends that are exact or one bin too wide, and the window test itself
-// settles each end. Eight lines per pass, branch-free; the last pass' extra lines get empty
-// intervals at offset 0, so that sums may run over whole passes (a loop whose trip count varies
-// from call to call costs a mispredicted exit each time). floor(along + r) comes from truncation, which for a negative along + r is one too
-// wide, settled by the test like any other guess; ceil(along - r) as K - trunc(K - along + r).
-// With the table (hb <= 128), expects `along` and `across` within hb + 1 of the grid (meanFlat
-// checks it); without it, any finite position (the guesses are clamped first, which keeps every
-// end).
+// settles each end. floor(along + r) comes from truncation, which for a negative along + r is one
+// too wide, settled by the test like any other guess; ceil(along - r) as K - trunc(K - along + r),
+// whose rounding (1e-9 bin) the margin covers. Eight lines per pass, branch-free; the last pass'
+// extra lines get empty intervals at offset 0, so that the sums can run over whole passes (a loop
+// whose trip count varies from call to call costs a mispredicted exit each time). With the table
+// (hb <= 88), expects `along` and `across` within hb + 1 of the grid (meanFlat checks it); without
+// it, any finite position (the guesses are clamped first, which keeps every end).
 template <bool kTable>
-[[gnu::always_inline]] inline void lineIntervals(const Prepared& p, double along, double across, int top, int first, int count,
-                                                 int64_t lowEnd, int64_t highEnd, int64_t lineStep, int64_t* __restrict lo,
-                                                 int64_t* __restrict hi) {
+[[gnu::always_inline]] inline void lineIntervals(const Prepared& p, double along, double across, int top, int first,
+                                                 int count, int64_t lowEnd, int64_t highEnd, int64_t lineStep,
+                                                 int64_t* __restrict lo, int64_t* __restrict hi) {
   constexpr double kOffset = 0x1p21;  // above any along + hb where there is a table
   const double h2 = p.h2, firstAcross = first - across, kAlong = kOffset - along;
-  const auto low = static_cast<double>(lowEnd), high = static_cast<double>(highEnd), counted = static_cast<double>(count);
+  const auto low = static_cast<double>(lowEnd), high = static_cast<double>(highEnd);
+  const auto counted = static_cast<double>(count);
   const double* chord = nullptr;
   if constexpr (kTable) {
     const double e = (top - across) + p.hb;
@@ -538,10 +545,9 @@ bool meanFlat(const Prepared& p, double px, double py, Scratch& s, double& mx, d
   const int j0 = std::max(0, jTop), j1 = static_cast<int>(std::min(p.h - 1.0, std::floor(py + p.hb)));
   if (j0 > j1) return false;
   const int m = j1 - j0 + 1;
-  const Index padded = at((std::max(m, static_cast<int>(2 * std::min(p.hb, p.w + 0.0)) + 2) + 7) / 8 * 8 + 32);
-  if (s.lo.size() < padded) {
-    s.lo.resize(padded);
-    s.hi.resize(padded);
+  if (s.lo.size() < kScratchLines) {
+    s.lo.resize(kScratchLines);
+    s.hi.resize(kScratchLines);
   }
   int64_t* lo = s.lo.data();
   int64_t* hi = s.hi.data();
@@ -553,7 +559,8 @@ bool meanFlat(const Prepared& p, double px, double py, Scratch& s, double& mx, d
     // above and below it, and the columns left and right of it within its rows (a column beyond
     // the square reaches less than its half-side up or down, so the four caps are disjoint and
     // cover the rest). Each bin is tested once, by the same window test: the same bins as row by
-    // row, summed as exact integers, in 0.6 the lines.
+    // row, summed as exact integers, in 0.6 the lines. (A square that the grid's border leaves
+    // empty: rows, below.)
     const int iLeft = static_cast<int>(std::ceil(px - p.hb));
     const int i0 = std::max(0, iLeft), i1 = static_cast<int>(std::min(last + 0.0, std::floor(px + p.hb)));
     const int ry0 = std::max(j0, static_cast<int>(std::ceil(py - p.capHalf)));
@@ -564,7 +571,8 @@ bool meanFlat(const Prepared& p, double px, double py, Scratch& s, double& mx, d
       // All intervals first, then all sums: a sum that reads the ends right after they were stored
       // waits for the stores (no forwarding from the wide store to the narrow loads).
       const int nAbove = ry0 - j0, nBelow = j1 - ry1, nLeft = cx0 - i0, nRight = i1 - cx1;
-      const int oBelow = (nAbove + 7) / 8 * 8, oLeft = oBelow + (nBelow + 7) / 8 * 8, oRight = oLeft + (nLeft + 7) / 8 * 8;
+      const int oBelow = (nAbove + 7) / 8 * 8, oLeft = oBelow + (nBelow + 7) / 8 * 8;
+      const int oRight = oLeft + (nLeft + 7) / 8 * 8;
       const int64_t colStep = 2 * (p.h + 1);
       lineIntervals<true>(p, px, py, jTop, j0, nAbove, 0, last, rowStep, lo, hi);
       lineIntervals<true>(p, px, py, jTop, ry1 + 1, nBelow, 0, last, rowStep, lo + oBelow, hi + oBelow);
@@ -572,14 +580,17 @@ bool meanFlat(const Prepared& p, double px, double py, Scratch& s, double& mx, d
       lineIntervals<true>(p, py, px, iLeft, cx1 + 1, nRight, ry0, ry1, colStep, lo + oRight, hi + oRight);
       auto rowAt = [&](int j) { return p.prefixInt + 2 * (at(j) * at(p.stride) + at(p.pad)); };
       auto colAt = [&](int i) { return p.colPrefixInt + 2 * at(i) * at(p.h + 1); };
-      LineSums above = sumLines(rowAt(j0), lo, hi, nAbove), below = sumLines(rowAt(ry1 + 1), lo + oBelow, hi + oBelow, nBelow);
-      LineSums left = sumLines(colAt(i0), lo + oLeft, hi + oLeft, nLeft), right = sumLines(colAt(cx1 + 1), lo + oRight, hi + oRight, nRight);
+      LineSums above = sumLines(rowAt(j0), lo, hi, nAbove);
+      LineSums below = sumLines(rowAt(ry1 + 1), lo + oBelow, hi + oBelow, nBelow);
+      LineSums left = sumLines(colAt(i0), lo + oLeft, hi + oLeft, nLeft);
+      LineSums right = sumLines(colAt(cx1 + 1), lo + oRight, hi + oRight, nRight);
       above.wLine += static_cast<int64_t>(j0) * above.w;
       below.wLine += static_cast<int64_t>(ry1 + 1) * below.w;
       left.wLine += static_cast<int64_t>(i0) * left.w;
       right.wLine += static_cast<int64_t>(cx1 + 1) * right.w;
       const auto area = [&](int x, int y) { return p.sat + 3 * (at(y) * at(p.w + 1) + at(x)); };
-      const int64_t *a = area(cx1 + 1, ry1 + 1), *b = area(cx0, ry1 + 1), *c = area(cx1 + 1, ry0), *d = area(cx0, ry0);
+      const int64_t *a = area(cx1 + 1, ry1 + 1), *b = area(cx0, ry1 + 1), *c = area(cx1 + 1, ry0);
+      const int64_t* d = area(cx0, ry0);
       int64_t box[3];
       for (int q = 0; q < 3; ++q) box[q] = a[q] - b[q] - c[q] + d[q];
       const int64_t w = above.w + below.w + left.w + right.w + box[0];
@@ -1017,6 +1028,8 @@ AscentOutput flatAscent(const Prepared& p, const std::vector<int32_t>& dataBins,
   for (Index k = 0; k < dataBins.size(); ++k) ++tileStart[at(tileOf(k)) + 1];
   std::partial_sum(tileStart.begin(), tileStart.end(), tileStart.begin());
   for (Index k = 0; k < dataBins.size(); ++k) order[at(tileStart[at(tileOf(k))]++)] = static_cast<int32_t>(k);
+  // At least 16 chunks where there are bins enough (load balance), each small enough for its memo
+  // to stay in the L2 cache (8 k positions at most) and large enough to share paths.
   const int64_t grain = std::clamp<int64_t>(n / 16, 256, 1024);
   std::vector<int64_t> sums(at(chunkCount(0, n, grain)), 0);
   parallelForChunks(0, n, grain, [&](int64_t chunk, int64_t kb, int64_t ke) {
@@ -1025,19 +1038,24 @@ AscentOutput flatAscent(const Prepared& p, const std::vector<int32_t>& dataBins,
       int32_t left;   // window sums from here to the end, counting this position's; 0: unknown
     };
     Scratch s;
+    // The chunk's first steps in its order, gathered up front: independent loads.
+    const auto count = at(ke - kb);
+    std::vector<BinPoint> first(count);
+    for (Index q = 0; q < count; ++q) first[q] = {fx[at(order[at(kb) + q])], fy[at(order[at(kb) + q])]};
     std::vector<Node> nodes;
-    PositionMemo memo(at(8 * (ke - kb)));
-    nodes.reserve(at(8 * (ke - kb)));
-    std::vector<int32_t> path;
+    PositionMemo memo(8 * count);
+    nodes.reserve(8 * count);
     int64_t evaluated = 0;
-    for (int64_t q = kb; q < ke; ++q) {
-      const Index k = at(order[at(q)]);
-      double x = 0, y = 0;
-      if (firstStep(k, x, y)) {
+    for (Index q = 0; q < count; ++q) {
+      const auto k = at(order[at(kb) + q]);
+      const int32_t b = dataBins[k];
+      double x = first[q].x, y = first[q].y;
+      if (sq(x - b % p.w) + sq(y - b / p.w) < tol2 || cap == 1) {  // the ascent ends after step 1
         out.mode[k] = {x, y};
         continue;
       }
-      path.clear();
+      // The nodes this ascent adds are the last ones, from `path` on.
+      const Index path = nodes.size();
       BinPoint end;
       int32_t left = 0;  // of the recorded position where the ascent joined an earlier one
       bool known = true;
@@ -1066,7 +1084,6 @@ AscentOutput flatAscent(const Prepared& p, const std::vector<int32_t>& dataBins,
           break;
         }
         nodes.push_back({0, 0, 0});
-        path.push_back(node);
         double mx = 0, my = 0;
         ++evaluated;
         if (!meanFlat(p, x, y, s, mx, my)) {
@@ -1087,7 +1104,7 @@ AscentOutput flatAscent(const Prepared& p, const std::vector<int32_t>& dataBins,
         }
       }
       if (known)
-        for (auto i = path.size(); i-- > 0;) nodes[at(path[i])] = {end.x, end.y, ++left};
+        for (Index i = nodes.size(); i-- > path;) nodes[i] = {end.x, end.y, ++left};
       out.mode[k] = end;
     }
     sums[at(chunk)] = evaluated;

@@ -105,7 +105,7 @@ struct RaySetup {
 // Work counters of one ray.
 struct RayStats {
   int64_t samples = 0;  // samples classified (TF lookups)
-  int64_t skipped = 0;  // lattice samples passed over by empty-space skipping
+  int64_t skipped = 0;  // lattice samples passed over by empty-space skipping (empty bricks and cells)
   int64_t leaps = 0;    // empty-space leaps (each passes at least one empty brick)
   int64_t terminated = 0;  // 1 when early ray termination stopped the ray
 };
@@ -318,7 +318,8 @@ inline bool cellMayContribute(const KernelBricks& b, const BrickRef& r, const Ce
   return (b.cellMask[r.index * b.cellWords + (bit >> 6)] >> (bit & 63)) & 1u;
 }
 
-// The box of cells within Chebyshev distance r - 1 bricks of brick (bx, by, bz), in index space.
+// The box of cells within Chebyshev distance dist - 1 bricks of brick r, in index space: all empty
+// when r.distance == dist (a leap may go to its exit).
 inline void brickBox(const KernelBricks& b, const BrickRef& r, int dist, Vec3f& lo, Vec3f& hi) {
   const float size = static_cast<float>(1 << b.shift);
   lo = {static_cast<float>(r.bx - dist + 1) * size, static_cast<float>(r.by - dist + 1) * size,

@@ -479,7 +479,7 @@ PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunct
         }
       }
   if (p.bricksEmpty < count) chessboardDistance(p.brickDistance, b.nx, b.ny, b.nz);
-  dispatchVoxelType(scene.volume().type(), [&](auto t) { computeCellMasks<decltype(t)>(scene, p, sat, fieldGradient); });
+  dispatchVoxelType(scene.volume().type(), [&](auto tag) { computeCellMasks<decltype(tag)>(scene, p, sat, fieldGradient); });
   const Dims n = scene.volume().dims();
   if (hi[0] < 0) {
     p.occupiedLo = {1, 1, 1};

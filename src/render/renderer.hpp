@@ -42,7 +42,7 @@ struct RenderStats {
   int64_t rays = 0;           // pixels
   int64_t raysHit = 0;        // rays that meet the volume box
   int64_t samples = 0;        // samples classified through the transfer function
-  int64_t samplesSkipped = 0; // lattice samples passed over by empty-space skipping
+  int64_t samplesSkipped = 0; // lattice samples passed over by empty-space skipping (bricks and cells)
   int64_t leaps = 0;          // empty-space leaps (each over one or more empty bricks)
   int64_t raysTerminated = 0; // rays stopped by early ray termination
   int64_t bricks = 0;         // bricks in the grid
