@@ -243,7 +243,9 @@ TEST(TfLh, AutomaticFunctionHidesTheDiagonalAndColoursBoundaries) {
   EXPECT_FALSE(tf.clusters[0].visible);
   EXPECT_TRUE(tf.clusters[1].visible);
   EXPECT_TRUE(tf.clusters[2].visible);
-  EXPECT_FLOAT_EQ(tf.clusters[1].color.a, 0.5f);
+  // Denser is more opaque: the boundary up to 90 gets the full opacity, the one up to 80 the least.
+  EXPECT_FLOAT_EQ(tf.clusters[2].color.a, AutoLhOptions{}.boundaryOpacity);
+  EXPECT_FLOAT_EQ(tf.clusters[1].color.a, AutoLhOptions{}.minBoundaryOpacity);
   EXPECT_EQ(tf.dilation, 3);
   EXPECT_EQ(tf.clusters[2].mode, (Point2{50, 90}));
   // Distinct colours for the two boundaries.

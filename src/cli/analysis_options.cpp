@@ -4,7 +4,7 @@
 
 namespace lhvis::cli {
 
-void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o) {
+void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, const std::string& stepFlag) {
   const std::string g = "Analysis";
   cmd->add_option("--derivative", o.kernel, "Derivative kernel: central, sobel, gaussian (thesis 4.1.1)")->group(g)->capture_default_str();
   cmd->add_option("--sigma", o.sigma, "Gaussian kernel sigma in voxels")->group(g)->capture_default_str();
@@ -12,7 +12,7 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o) {
   cmd->add_option("--integrator", o.integrator, "Path integrator: euler, rk2 (Ralston, thesis Eq. 4.11), heun")
       ->group(g)
       ->capture_default_str();
-  cmd->add_option("--step", o.step, "Integration step h in voxels")->group(g)->capture_default_str();
+  cmd->add_option(stepFlag, o.step, "Integration step h in voxels")->group(g)->capture_default_str();
   cmd->add_option("--max-length", o.maxLength, "Maximum path length in voxels, each direction")->group(g)->capture_default_str();
   cmd->add_option("--gradient-threshold", o.gradientThreshold,
                   "Homogeneous below this gradient magnitude (fraction of the value range per voxel)")
@@ -49,6 +49,7 @@ AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
   o.lh.derivatives.radius = c.radius;
   const auto integ = parseIntegrator(c.integrator);
   if (!integ) throw InputError("--integrator " + c.integrator, "unknown integrator (euler, rk2, heun)");
+  if (!(c.step > 0)) throw InputError("--step", "the integration step must be positive");
   o.lh.integrator = *integ;
   o.lh.step = c.step;
   o.lh.maxLength = c.maxLength;

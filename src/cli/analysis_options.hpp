@@ -29,7 +29,8 @@ struct AnalysisCliOptions {
   std::string cacheDir;
 };
 
-void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o);
+// stepFlag names the integration-step flag (render uses --step for its sample distance).
+void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, const std::string& stepFlag = "--step");
 // Throws InputError naming the flag for unknown names.
 AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& o);
 // The cache to use (null with --no-cache).

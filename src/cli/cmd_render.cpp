@@ -5,7 +5,11 @@
 #include <cstdio>
 #include <optional>
 
+#include "analysis/classification.hpp"
 #include "analysis/derivatives.hpp"
+#include "analysis/pipeline.hpp"
+#include "cli/analysis_options.hpp"
+#include "cli/classify_outputs.hpp"
 #include "cli/cli_common.hpp"
 #include "cli/commands.hpp"
 #include "render/renderer.hpp"
@@ -31,6 +35,9 @@ struct RenderCliOptions {
   std::string background = "black";
   std::vector<double> light, front, up;
   bool noEarlyTermination = false, noSkipping = false;
+  AnalysisCliOptions analysis;
+  ClassifyCliOptions classify;
+  std::string saveTf;
 };
 
 // What rendering needs besides the volume: the transfer function and the fields it reads.
@@ -40,13 +47,31 @@ struct TfSetup {
   std::optional<LhField> lh;              // the LH values an LH function reads
 };
 
-// The transfer function named by --tf. A file is read as an lhvis-tf document or a ParaView preset.
-// (`--tf auto`, the automatic LH function from the volume's clustering, is one more branch here
-// that returns the function together with the LH values and gradient it computed.)
-TfSetup resolveTransferFunction(const std::string& spec, const std::string& preset, const Volume& /*volume*/) {
-  TfSetup s{loadTransferFunction(spec, preset), std::nullopt, std::nullopt};
-  if (kindOf(s.tf) == TfKind::Lh && !s.lh)
-    throw InputError(spec, "is an LH transfer function; rendering it needs the volume's LH values, which a TF file does not carry");
+// The transfer function named by --tf. `auto` analyses the volume (from the cache when it was seen
+// before) and builds the automatic LH function of its clustering (thesis 4.4.5); a file is read as an
+// lhvis-tf document or a ParaView preset, and an LH function from a file gets the volume's LH values
+// from the same analysis. The analysis' gradient is reused for shading.
+TfSetup resolveTransferFunction(const RenderCliOptions& o, const Volume& volume, const TaskContext& ctx) {
+  const bool automatic = o.tf == "auto";
+  std::optional<TransferFunction> fromFile;
+  if (!automatic) {
+    fromFile = loadTransferFunction(o.tf, o.preset);
+    if (kindOf(*fromFile) != TfKind::Lh) return TfSetup{*fromFile, std::nullopt, std::nullopt};
+  }
+  const AnalysisOptions ao = toAnalysisOptions(o.analysis);
+  auto cache = openCache(o.analysis);
+  AnalysisResult r = analyzeVolume(volume, ao, cache.get(), ctx);
+  TfSetup s{fromFile ? *fromFile : TransferFunction{}, std::nullopt, std::nullopt};
+  if (automatic) {
+    const ClassificationOptions co =
+        toClassificationOptions(o.classify, ao.clusterMirrored, volume.voxelCount(), r.clusterHistogram.bins);
+    const LhHistogram& full = ao.clusterMirrored ? r.mirroredHistogram : r.histogram;
+    const Classification c = classify(r.lh, full, r.clusterHistogram, volume.dims(), volume.range().width(), co, ctx);
+    s.tf = automaticTransferFunction(c);
+    if (!o.saveTf.empty()) saveTransferFunction(o.saveTf, s.tf);
+  }
+  s.gradient = std::move(r.gradient);
+  s.lh = std::move(r.lh);
   return s;
 }
 
@@ -156,10 +181,12 @@ void runRender(const RenderCliOptions& o) {
 
   const auto t0 = std::chrono::steady_clock::now();
   const Volume volume = loadInput(o.input);
-  TfSetup setup = resolveTransferFunction(o.tf, o.preset, volume);
+  TerminalProgress progress(!o.run.quiet);
+  TfSetup setup = resolveTransferFunction(o, volume, TaskContext{&progress, nullptr});
   // A precomputed gradient costs one pass over the volume and makes every shaded sample cheaper.
   const bool needsGradient = ro.shading || kindOf(setup.tf) != TfKind::Intensity1D;
-  if (needsGradient && !ro.onTheFlyGradient && !setup.gradient) setup.gradient = computeGradient(volume, DerivativeOptions{});
+  if (needsGradient && !ro.onTheFlyGradient && !setup.gradient)
+    setup.gradient = computeGradient(volume, toAnalysisOptions(o.analysis).lh.derivatives);
   SceneOptions so;
   if (const auto* lh = std::get_if<LhTransferFunction>(&setup.tf)) so.lhHistogram = lh->histogram;
   const RenderScene scene(volume, setup.gradient ? &*setup.gradient : nullptr, setup.lh ? &*setup.lh : nullptr, so);
@@ -193,8 +220,11 @@ void addRenderCommand(CLI::App& app) {
   auto o = std::make_shared<RenderCliOptions>();
   CLI::App* cmd = app.add_subcommand("render", "Render a volume with a transfer function into a PNG (CPU ray caster)");
   addInputOptions(cmd, o->input);
-  cmd->add_option("--tf", o->tf, "Transfer function: an lhvis-tf JSON file (1d, 2d, lh) or a ParaView colour-map preset")
+  cmd->add_option("--tf", o->tf,
+                  "Transfer function: auto (the automatic LH function of the volume's clustering), an lhvis-tf JSON file "
+                  "(1d, 2d, lh) or a ParaView colour-map preset")
       ->required();
+  cmd->add_option("--save-tf", o->saveTf, "With --tf auto: also write the automatic transfer function to this file");
   cmd->add_option("--preset", o->preset, "With a ParaView preset list: the preset's Name (default: the first)");
   cmd->add_option("-o,--output", o->output, "Output PNG (with --turntable: NAME_000.png, NAME_001.png, ...)")->required();
   cmd->add_option("--mode", o->mode, "dvr (front-to-back), btf (back-to-front) or mip (maximum intensity)")->capture_default_str();
@@ -213,7 +243,8 @@ void addRenderCommand(CLI::App& app) {
       ->delimiter(',');
   cmd->add_option("--step", o->step, "Sample distance in voxels of the smallest spacing")->capture_default_str();
   cmd->add_flag("--no-shading", o->noShading, "No Blinn-Phong shading (emission and absorption only)");
-  cmd->add_option("--gradient", o->gradient, "precomputed (central differences, once) or on-the-fly (per sample)")
+  cmd->add_option("--gradient", o->gradient,
+                  "precomputed (the analysis' derivative kernel, once) or on-the-fly (central differences per sample)")
       ->capture_default_str();
   cmd->add_option("--turntable", o->turntable, "Render N frames around the volume (azimuth steps of 360/N)");
   cmd->add_option("--background", o->background, "black, white, transparent, #rrggbb[aa] or r,g,b[,a]")->capture_default_str();
@@ -222,6 +253,8 @@ void addRenderCommand(CLI::App& app) {
       ->delimiter(',');
   cmd->add_flag("--no-early-termination", o->noEarlyTermination, "March every ray to its end (for comparisons)");
   cmd->add_flag("--no-skipping", o->noSkipping, "No empty-space skipping (for comparisons)");
+  addAnalysisOptions(cmd, o->analysis, "--lh-step");
+  addClassifyOptions(cmd, o->classify);
   addRunOptions(cmd, o->run);
   cmd->callback([o] { runRender(*o); });
 }

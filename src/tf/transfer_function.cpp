@@ -292,9 +292,16 @@ LhTransferFunction makeAutomaticLhTf(const LhGrid& grid, std::vector<int32_t> bi
   });
   // Hues a golden-angle fraction apart stay distinct for any number of clusters.
   constexpr double kGolden = 0.38196601125;
+  double lowestUpper = std::numeric_limits<double>::infinity(), highestUpper = -lowestUpper;
+  for (const LhClusterSummary* b : boundary) {
+    lowestUpper = std::min(lowestUpper, std::max(b->modeLow, b->modeHigh));
+    highestUpper = std::max(highestUpper, std::max(b->modeLow, b->modeHigh));
+  }
   for (std::size_t k = 0; k < boundary.size(); ++k) {
     Color4 c = hsv(0.08 + kGolden * static_cast<double>(k), 0.7, 0.95);
-    c.a = options.boundaryOpacity;
+    const double upper = std::max(boundary[k]->modeLow, boundary[k]->modeHigh);
+    const double t = highestUpper > lowestUpper ? (upper - lowestUpper) / (highestUpper - lowestUpper) : 1.0;
+    c.a = static_cast<float>(options.minBoundaryOpacity + t * (options.boundaryOpacity - options.minBoundaryOpacity));
     for (ClusterStyle& s : tf.clusters)
       if (s.id == boundary[k]->id) s.color = c;
   }

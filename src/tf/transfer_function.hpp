@@ -186,13 +186,19 @@ struct AutoLhOptions {
   // A cluster is homogeneous material (transparent) when |mode L - mode H| is below this fraction
   // of the wider of the two axis ranges.
   double diagonalFraction = 0.08;
-  float boundaryOpacity = 0.5f;  // per reference step, before the gradient weighting
+  // Opacity per reference step, before the gradient weighting: the boundary with the densest upper
+  // material gets boundaryOpacity, the one with the least dense upper material minBoundaryOpacity,
+  // the others in proportion to their upper intensity. Denser is more opaque, as in the usual CT
+  // presets: skin and an engine's housing stay translucent over bone and the cylinders inside.
+  // A lone boundary gets boundaryOpacity.
+  float boundaryOpacity = 0.6f;
+  float minBoundaryOpacity = 0.06f;
   int dilation = 3;
 };
 
 // The automatic LH transfer function that `lhvis analyze` writes: boundary clusters get distinct
-// colours (hues spaced by the golden angle in order of decreasing weight, ties by id) and
-// boundaryOpacity; clusters on the diagonal are kept but invisible (grey, so that switching them on
+// colours (hues spaced by the golden angle in order of decreasing weight, ties by id) and an
+// opacity that grows with the boundary's upper intensity; clusters on the diagonal are kept but invisible (grey, so that switching them on
 // shows them). Throws InputError("clusters", ...) when a map id has no summary or the grid is bad.
 LhTransferFunction makeAutomaticLhTf(const LhGrid& grid, std::vector<int32_t> binCluster,
                                      const std::vector<LhClusterSummary>& clusters, const AutoLhOptions& options = {});
