@@ -92,16 +92,35 @@ TEST(RenderCli, AcceptsParaViewPresets) {
   EXPECT_NE(missing.err.find("no preset named \"other\""), std::string::npos) << missing.err;
 }
 
+// One command from a scan to a classified picture: the analysis, the clustering and the automatic LH
+// transfer function (thesis 4.4.5). Saved and read back, that function gives the same picture.
+TEST(RenderCli, AutomaticTransferFunctionShowsTheBoundariesAndRoundTrips) {
+  CliFixture f;
+  const auto a = f.dir / "auto.png", b = f.dir / "again.png", saved = f.dir / "auto_tf.json";
+  const auto r = test::runLhvis({"render", f.volume.string(), "--tf", "auto", "--save-tf", saved.string(), "-o", a.string(),
+                                 "--size", "48x48", "--quiet"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  const TransferFunction tf = loadTransferFunction(saved);
+  ASSERT_EQ(kindOf(tf), TfKind::Lh);
+  // The nested-spheres phantom has two boundaries (air|tissue, tissue|bone): both visible.
+  const auto& lh = std::get<LhTransferFunction>(tf);
+  int visible = 0;
+  for (const ClusterStyle& s : lh.clusters) visible += s.visible;
+  EXPECT_GE(visible, 2);
+  const Image8 im = readPng(a);
+  EXPECT_GT(coloured(im), 150);  // the outer sphere's disc, as in the 1D test above
+  const auto again = test::runLhvis({"render", f.volume.string(), "--tf", saved.string(), "-o", b.string(), "--size", "48x48", "--quiet"});
+  ASSERT_EQ(again.exitCode, 0) << again.err;
+  const Image8 im2 = readPng(b);
+  EXPECT_EQ(im.pixels, im2.pixels);
+}
+
 TEST(RenderCli, BadInputEndsWithStatusTwoAndOneLine) {
   CliFixture f;
   const std::string out = (f.dir / "out.png").string();
   writeText(f.dir / "broken.json", "{\"format\": \"lhvis-tf\", \"version\": 1, \"kind\": \"1d\", \"points\": [");
   writeText(f.dir / "badvalue.json",
             R"({"format": "lhvis-tf", "version": 1, "kind": "1d", "points": [{"value": 0, "color": [0, 0, 0], "opacity": 2}]})");
-  LhTransferFunction lh;
-  lh.grid = {2, 2, {0, 1}, {0, 1}};
-  lh.binCluster.assign(4, -1);
-  saveTransferFunction(f.dir / "lh.json", lh);
   struct Case {
     std::vector<std::string> args;
     std::string mention;  // what the one line must name
@@ -111,7 +130,9 @@ TEST(RenderCli, BadInputEndsWithStatusTwoAndOneLine) {
       {{"render", vol, "--tf", (f.dir / "none.json").string(), "-o", out}, (f.dir / "none.json").string() + ": no such file"},
       {{"render", vol, "--tf", (f.dir / "broken.json").string(), "-o", out}, (f.dir / "broken.json").string() + ": not valid JSON"},
       {{"render", vol, "--tf", (f.dir / "badvalue.json").string(), "-o", out}, "/points/0/opacity: must lie in [0, 1]"},
-      {{"render", vol, "--tf", (f.dir / "lh.json").string(), "-o", out}, "lh.json: is an LH transfer function"},
+      {{"render", vol, "--tf", "auto", "-o", out, "--lh-step", "0"}, "--lh-step: the integration step must be positive"},
+      {{"render", vol, "--tf", "auto", "-o", out, "--bandwidth", "2"}, "--bandwidth"},
+      {{"render", vol, "--tf", "auto", "-o", out, "--derivative", "laplace"}, "--derivative laplace"},
       {{"render", (f.dir / "none.nrrd").string(), "--tf", tf, "-o", out}, "none.nrrd"},
       {{"render", vol, "--tf", tf, "-o", out, "--size", "12"}, "--size 12: expected WIDTHxHEIGHT"},
       {{"render", vol, "--tf", tf, "-o", out, "--size", "0x5"}, "--size 0x5: each side must lie in [1, 16384]"},

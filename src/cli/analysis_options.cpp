@@ -6,6 +6,7 @@ namespace lhvis::cli {
 
 void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, const std::string& stepFlag) {
   const std::string g = "Analysis";
+  o.stepFlag = stepFlag;
   cmd->add_option("--derivative", o.kernel, "Derivative kernel: central, sobel, gaussian (thesis 4.1.1)")->group(g)->capture_default_str();
   cmd->add_option("--sigma", o.sigma, "Gaussian kernel sigma in voxels")->group(g)->capture_default_str();
   cmd->add_option("--radius", o.radius, "Gaussian kernel radius in voxels (0: ceil(4 sigma))")->group(g)->capture_default_str();
@@ -49,7 +50,7 @@ AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
   o.lh.derivatives.radius = c.radius;
   const auto integ = parseIntegrator(c.integrator);
   if (!integ) throw InputError("--integrator " + c.integrator, "unknown integrator (euler, rk2, heun)");
-  if (!(c.step > 0)) throw InputError("--step", "the integration step must be positive");
+  if (!(c.step > 0)) throw InputError(c.stepFlag, "the integration step must be positive");
   o.lh.integrator = *integ;
   o.lh.step = c.step;
   o.lh.maxLength = c.maxLength;

@@ -27,6 +27,7 @@ struct AnalysisCliOptions {
   bool mirrored = false;
   bool noCache = false;
   std::string cacheDir;
+  std::string stepFlag = "--step";  // the flag's name, for messages
 };
 
 // stepFlag names the integration-step flag (render uses --step for its sample distance).
