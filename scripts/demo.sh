@@ -12,8 +12,7 @@ mkdir -p "$out"
 "$lhvis" phantom --kind nested --size 96 -o "$out/phantom.nrrd"
 "$lhvis" info "$out/phantom.nrrd" --bins 16
 "$lhvis" analyze "$out/phantom.nrrd" -o "$out/analysis" --cache-dir "$out/cache"
-if "$lhvis" render --help >/dev/null 2>&1; then
-  "$lhvis" render "$out/phantom.nrrd" --tf auto --cache-dir "$out/cache" -o "$out/phantom.png"
-  echo "picture: $out/phantom.png"
-fi
+# The same analysis again (from the cache), its automatic LH transfer function, a ray-cast picture.
+"$lhvis" render "$out/phantom.nrrd" --tf auto --cache-dir "$out/cache" --azimuth 30 --elevation 20 -o "$out/phantom.png"
+echo "picture: $out/phantom.png"
 echo "analysis: $out/analysis (lh_clusters.png, labels.seg.nrrd for 3D Slicer, clusters.json, tf.json, report.json)"
