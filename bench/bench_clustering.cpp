@@ -89,7 +89,8 @@ int main(int argc, char** argv) {
     const char* name;
     const char* file;
   } sets[] = {{"tooth", "tooth/tooth.nrrd"}, {"engine", "engine/engine_256x256x128_uint8.nhdr"}, {"bonsai", "bonsai/bonsai_256x256x256_uint8.nhdr"}};
-  std::printf("%-8s %-6s %10s %10s %10s %10s\n", "data", "size", "10% ms", "20% ms", "30% ms", "clusters");
+  std::printf("%-8s %-6s %10s %10s %10s %10s %9s %22s\n", "data", "size", "10% ms", "20% ms", "30% ms", "clusters", "bins>0",
+              "window sums/bin>0");
   for (const auto& s : sets) {
     const Volume v = readVolume(data / s.file);
     AnalysisResult r = analyzeVolume(v, AnalysisOptions{}, nullptr);
@@ -97,16 +98,19 @@ int main(int argc, char** argv) {
       const LhHistogram h = downsampleHistogram(r.histogram, std::min(size, r.histogram.bins));
       const WeightedGrid2D grid = toGrid(h);
       double ms[3];
-      std::string counts;
+      std::string counts, sums;
+      int64_t nonEmpty = 0;
+      for (const double w : grid.weights) nonEmpty += w > 0;
       for (int k = 0; k < 3; ++k) {
         MeanShiftOptions o;
         o.bandwidth = 0.1 * (k + 1);
         MeanShiftResult res;
         ms[k] = 1000 * best(repeats, [&] { res = meanShift(grid, o); });
         counts += fmt::format("{}{}", k ? "/" : "", res.clusters.size());
+        sums += fmt::format("{}{:.2f}", k ? "/" : "", static_cast<double>(res.stats.windowSums) / static_cast<double>(nonEmpty));
       }
-      std::printf("%-8s %-6s %10.2f %10.2f %10.2f %10s\n", s.name, fmt::format("{}^2", h.bins).c_str(), ms[0], ms[1], ms[2],
-                  counts.c_str());
+      std::printf("%-8s %-6s %10.2f %10.2f %10.2f %10s %9lld %22s\n", s.name, fmt::format("{}^2", h.bins).c_str(), ms[0], ms[1],
+                  ms[2], counts.c_str(), static_cast<long long>(nonEmpty), sums.c_str());
     }
     if (!sklearn || std::string(s.name) == "bonsai") continue;
     // scikit-learn on the same LH points, at the 20% bandwidth in intensity units.
