@@ -4,6 +4,7 @@
 // of tooth, a random sample of engine. Both sets of cluster centres are listed.
 //
 // usage: bench_clustering [--data DIR] [--repeats N] [--threads N] [--no-sklearn] [--engine-sample N]
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -111,6 +112,31 @@ int main(int argc, char** argv) {
       }
       std::printf("%-8s %-6s %10.2f %10.2f %10.2f %10s %9lld %22s\n", s.name, fmt::format("{}^2", h.bins).c_str(), ms[0], ms[1],
                   ms[2], counts.c_str(), static_cast<long long>(nonEmpty), sums.c_str());
+    }
+    {
+      // The one click (thesis 4.4.5): with the analysis and the clustering done, a voxel is traced
+      // alone, its bin found and mean shift followed to its cluster. 2000 voxels with a gradient
+      // above the homogeneous threshold (the boundary voxels a user clicks on), fixed seed.
+      const AnalysisOptions ao;
+      const Classification c =
+          classify(r.lh, r.histogram, r.clusterHistogram, v.dims(), v.range().width(), ClassificationOptions{});
+      const LhTracer tracer(v, r.gradient, ao.lh);
+      const float gMin = lhThresholds(ao.lh, v).gradient;
+      std::mt19937_64 rng(7);
+      std::uniform_int_distribution<int64_t> ui(0, v.dims().x - 1), uj(0, v.dims().y - 1), uk(0, v.dims().z - 1);
+      std::vector<double> us;
+      while (us.size() < 2000) {
+        const int64_t i = ui(rng), j = uj(rng), k = uk(rng);
+        if (r.gradient.at(i, j, k).magnitude < gMin) continue;
+        const auto t0 = std::chrono::steady_clock::now();
+        const int cl = clusterOfVoxel(c, r.histogram, tracer, r.lh.secondDerivative, i, j, k);
+        us.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
+        if (cl < -1) std::printf("?");  // keeps the call
+      }
+      std::sort(us.begin(), us.end());
+      std::printf("  %s one click (trace + bin + mean shift to the cluster), 2000 boundary voxels: median %.1f us, "
+                  "99th percentile %.1f us, max %.1f us\n",
+                  s.name, us[us.size() / 2], us[us.size() * 99 / 100], us.back());
     }
     if (!sklearn || std::string(s.name) == "bonsai") continue;
     // scikit-learn on the same LH points, at the 20% bandwidth in intensity units.
