@@ -1,4 +1,5 @@
 // LH tracing against known answers (thesis 4.2, figure 4.4).
+#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <cstring>
@@ -293,6 +294,29 @@ TEST(Lh, AnisotropicSpacingFollowsPhysicalGradient) {
   EXPECT_NEAR(d.z, 1.0 / 3.0, 1e-5);
   EXPECT_NEAR(t.high, 100.0, 2.0);
   EXPECT_NEAR(t.low, 0.0, 2.0);
+}
+
+// The histogram's bin rounding is std::round clamped to the bins, exactly: halves (up, as round
+// does), the values next to them, negatives, NaN, far beyond the last bin.
+TEST(LhHistogram, NearestBinIsRoundClamped) {
+  std::vector<double> xs = {-1e9, -2.5, -0.5, -0.0, 0.0, 0.25, 0.5, 1.5, 2.5, 253.5, 254.49999999999997, 254.5, 255.0, 1e300};
+  for (int k = 0; k < 4096; ++k) {
+    const double x = k / 16.0 - 8.0;
+    xs.push_back(x);
+    xs.push_back(std::nextafter(x, -1e9));
+    xs.push_back(std::nextafter(x, 1e9));
+  }
+  for (const double x : xs) {
+    const double r = std::clamp(std::round(x), 0.0, 255.0);
+    EXPECT_EQ(nearestBinClamped(x, 256), static_cast<int>(r)) << x;
+  }
+  EXPECT_EQ(nearestBinClamped(std::nan(""), 256), 0);
+  LhHistogram h;
+  h.bins = 256, h.min = 0, h.max = 255;
+  EXPECT_EQ(h.binOf(99.5), 100);
+  EXPECT_EQ(h.binOf(99.49), 99);
+  EXPECT_EQ(h.binOf(-3), 0);
+  EXPECT_EQ(h.binOf(300), 255);
 }
 
 }  // namespace

@@ -8,11 +8,6 @@
 
 namespace lhvis {
 
-int LhHistogram::binOf(double v) const {
-  const double b = std::round((v - min) / binWidth());
-  return static_cast<int>(std::clamp(b, 0.0, static_cast<double>(bins - 1)));
-}
-
 uint64_t LhHistogram::total() const {
   uint64_t t = 0;
   for (uint32_t c : counts) t += c;
@@ -47,10 +42,7 @@ LhHistogram buildLhHistogram(const LhField& lh, bool mirrored, int bins, ValueRa
   parallelForChunks(0, n, grain, [&](int64_t c, int64_t b, int64_t e) {
     auto& local = partial[static_cast<std::size_t>(c)];
     local.assign(cells, 0);
-    auto binOf = [&](float v) {
-      const double x = std::round((v - h.min) * inv);
-      return static_cast<std::size_t>(std::clamp(x, 0.0, static_cast<double>(bins - 1)));
-    };
+    auto binOf = [&](float v) { return static_cast<std::size_t>(nearestBinClamped((v - h.min) * inv, bins)); };
     for (int64_t i = b; i < e; ++i) {
       const LhSample s = mirrored ? lh.mirrored(i) : lh.values[static_cast<std::size_t>(i)];
       ++local[binOf(s.high) * static_cast<std::size_t>(bins) + binOf(s.low)];

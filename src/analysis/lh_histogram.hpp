@@ -1,6 +1,7 @@
 #pragma once
 // The LH histogram (thesis 4.4.1): counts of voxels over (F_L, F_H), its mirrored variant (4.4.2),
 // the downsampled copy that mean shift clusters, and its picture.
+#include <cmath>
 #include <cstdint>
 #include <functional>
 #include <optional>
@@ -13,6 +14,15 @@
 
 namespace lhvis {
 
+// std::round(x) clamped to [0, bins - 1] (NaN to 0), exactly, without std::round's library call:
+// this runs twice per voxel when histograms and labels are made.
+inline int nearestBinClamped(double x, int bins) {
+  if (!(x > 0)) return 0;
+  double f = std::floor(x);
+  if (x - f >= 0.5) f += 1;  // x - f is exact for x < 2^52
+  return f >= bins - 1 ? bins - 1 : static_cast<int>(f);
+}
+
 // A square histogram over intensity; bin b is centred at min + b * binWidth() on both axes.
 struct LhHistogram {
   int bins = 0;
@@ -21,8 +31,9 @@ struct LhHistogram {
 
   double binWidth() const { return bins > 1 ? (max - min) / (bins - 1) : 1.0; }
   double center(double b) const { return min + b * binWidth(); }
-  // The bin whose centre is nearest to the intensity v, clamped to the histogram.
-  int binOf(double v) const;
+  // The bin whose centre is nearest to the intensity v, clamped to the histogram (the one
+  // buildLhHistogram counts v in).
+  int binOf(double v) const { return nearestBinClamped((v - min) * (1.0 / binWidth()), bins); }
   uint32_t at(int l, int h) const { return counts[static_cast<std::size_t>(h) * bins + l]; }
   uint64_t total() const;
 };
