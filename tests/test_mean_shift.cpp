@@ -234,6 +234,39 @@ TEST(MeanShift, SameResultForOneAndTwoThreads) {
   }
 }
 
+// Light clusters (--min-cluster-voxels): on the LH-like histogram the 80 k-voxel sliver next to the
+// tissue peak (see the test below) is lighter than 100 k voxels and has the tissue mode within the
+// bandwidth, so it merges into it; afterwards no cluster lighter than the limit has another mode
+// within the bandwidth, and the voxels are all still assigned.
+TEST(MeanShift, LightClustersMergeIntoTheNearestModeWithinTheBandwidth) {
+  const WeightedGrid2D g = test::makeLhLikeHistogram({128, 4e6});
+  MeanShiftOptions o;
+  const MeanShiftResult plain = meanShift(g, o);
+  ASSERT_NE(plain.clusterOfBin(38, 38), plain.clusterOfBin(40, 40));
+  o.minClusterWeight = 1e5;
+  const MeanShiftResult merged = meanShift(g, o);
+  const double h = merged.bandwidthBins;
+  EXPECT_LT(merged.clusters.size(), plain.clusters.size());
+  EXPECT_EQ(merged.clusterOfBin(38, 38), merged.clusterOfBin(40, 40));
+  double total = 0, plainTotal = 0;
+  for (const MeanShiftCluster& c : plain.clusters) plainTotal += c.weight;
+  for (const MeanShiftCluster& c : merged.clusters) {
+    total += c.weight;
+    if (c.weight >= o.minClusterWeight) continue;
+    for (const MeanShiftCluster& d : merged.clusters)
+      if (d.id != c.id) {
+        EXPECT_GT(distance(c.mode, d.mode), h) << "light cluster " << c.id << " left beside " << d.id;
+      }
+  }
+  EXPECT_EQ(total, plainTotal);
+  // Every surviving cluster is one of the plain run's, with its mode.
+  for (const MeanShiftCluster& c : merged.clusters) {
+    bool found = false;
+    for (const MeanShiftCluster& d : plain.clusters) found = found || distance(c.mode, d.mode) < 1e-9;
+    EXPECT_TRUE(found) << "cluster " << c.id;
+  }
+}
+
 TEST(MeanShift, ThinClustersMergeLikeFigure45) {
   // The LH-like histogram at 20% bandwidth shows what figure 4.5b shows for the tooth: the flat
   // window splits the heavy tissue peak on the diagonal, because the air | tissue blob lies right
