@@ -2,17 +2,23 @@
 // plain reference (tests/reference_mean_shift.hpp), plus the cluster palette.
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <set>
 #include <string>
 
 #include <gtest/gtest.h>
 
+#include "analysis/classification.hpp"
 #include "analysis/mean_shift.hpp"
+#include "analysis/pipeline.hpp"
 #include "analysis/palette.hpp"
 #include "core/error.hpp"
 #include "core/parallel.hpp"
+#include "core/phantom.hpp"
+#include "io/volume_io.hpp"
 #include "lh_like_histogram.hpp"
 #include "reference_mean_shift.hpp"
+#include "support.hpp"
 
 namespace lhvis {
 namespace {
@@ -497,6 +503,63 @@ TEST(MeanShift, FastMatchesReference256) {
 #endif
   checkAgainstReference(256, 1.6e7, MeanShiftKernel::Epanechnikov, 0.2);
   checkAgainstReference(256, 1.6e7, MeanShiftKernel::Normal, 0.1);
+}
+
+// The brief's bar on the histograms lhvis really clusters: the downsampled (128^2) LH histograms of
+// the nested-spheres phantom and of the real scans, 20% bandwidth for the flat kernel, 5% for the
+// normal one.
+void checkHistogramAgainstReference(const Volume& v, const std::string& what) {
+  const AnalysisResult r = analyzeVolume(v, AnalysisOptions{}, nullptr);
+  const WeightedGrid2D g = toGrid(r.clusterHistogram);
+  for (MeanShiftKernel k : {MeanShiftKernel::Epanechnikov, MeanShiftKernel::Normal}) {
+    SCOPED_TRACE(what + " " + std::string(toString(k)));
+    MeanShiftOptions o;
+    o.kernel = k;
+    // The normal kernel's window is wider (no cut-off): at 20% it finds one cluster everywhere.
+    if (k == MeanShiftKernel::Normal) o.bandwidth = 0.05;
+    const MeanShiftResult fast = meanShift(g, o);
+    const test::ReferenceMeanShift ref = test::referenceMeanShift(g, k, fast.bandwidthBins, 1e-5, 20000, o.modeMergeDistance);
+    const Agreement a = compare(g, fast, ref);
+    // The fixed points themselves: every distinct endpoint of the reference's ascents lies within
+    // half a bin of one the fast method reached, and back. (A cluster's mode is one member of its
+    // group of fixed points closer than the merge distance: the reference takes the first in bin
+    // order, the fast method the heaviest, so representatives may differ by up to that distance.)
+    double worstFixed = 0;
+    std::vector<BinPoint> refEnds;
+    for (const BinPoint& e : ref.endpoint)
+      if (std::isfinite(e.x)) refEnds.push_back(e);
+    for (const BinPoint& e : refEnds) {
+      double d = 1e300;
+      for (const MeanShiftMode& m : fast.modes) d = std::min(d, distance(e, m.position));
+      worstFixed = std::max(worstFixed, d);
+    }
+    for (const MeanShiftMode& m : fast.modes) {
+      double d = 1e300;
+      for (const BinPoint& e : refEnds) d = std::min(d, distance(e, m.position));
+      worstFixed = std::max(worstFixed, d);
+    }
+    std::printf("  %s, %s: %zu clusters, fixed points within %.3f bins, cluster modes within %.3f, same cluster for %.5f of the voxels\n",
+                what.c_str(), std::string(toString(k)).c_str(), fast.clusters.size(), worstFixed, a.worstModeDistance, a.sameWeight);
+    EXPECT_LT(worstFixed, 0.5);
+    EXPECT_LT(a.worstModeDistance, o.modeMergeDistance);
+    EXPECT_GE(a.sameWeight, 0.995);
+    EXPECT_EQ(fast.clusters.size(), ref.modes.size());
+  }
+}
+
+TEST(MeanShift, FastMatchesReferenceOnThePhantom) {
+  PhantomOptions p;
+  p.dims = {64, 64, 64};
+  checkHistogramAgainstReference(makePhantom(p), "nested phantom");
+}
+
+TEST(MeanShift, FastMatchesReferenceOnTheRealScans) {
+  LHVIS_REQUIRE_DATA();
+  checkHistogramAgainstReference(readVolume(test::dataPath("tooth/tooth.nrrd")), "tooth");
+#if defined(NDEBUG) && !defined(__SANITIZE_ADDRESS__)  // the plain reference is slow unoptimized or sanitized
+  checkHistogramAgainstReference(readVolume(test::dataPath("engine/engine_256x256x128_uint8.nhdr")), "engine");
+  checkHistogramAgainstReference(readVolume(test::dataPath("bonsai/bonsai_256x256x256_uint8.nhdr")), "bonsai");
+#endif
 }
 
 // The same on grids that take the other ways of summing a flat window (mean_shift.cpp, step 1):
