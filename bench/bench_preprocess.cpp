@@ -174,6 +174,13 @@ int main(int argc, char** argv) {
       t[gCurrent] = best(repeats, [&] { LhTracer tmp(v, g, o); });
       gCurrent = "lh heun h=1 (trace only)";
       t[gCurrent] = best(repeats, [&] { lh = tracer.traceAll(); });
+      if (lhVectorLanesAvailable()) {
+        // The same without the AVX lanes: eight interleaved scalar paths (the portable path).
+        setLhVectorLanes(false);
+        gCurrent = "lh heun h=1 (trace only, scalar paths)";
+        t[gCurrent] = best(repeats, [&] { tracer.traceAll(); });
+        setLhVectorLanes(true);
+      }
       // The one click: one voxel on a boundary, traced alone.
       const Dims d = v.dims();
       int64_t seed = 0;

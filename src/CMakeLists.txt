@@ -8,6 +8,9 @@ file(GLOB lhvis_core_sources CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/render/*.cpp)
 add_library(lhvis_core STATIC ${lhvis_core_sources})
 target_include_directories(lhvis_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+# The LH tracer's one-voxel path and its eight-lane AVX path must agree bit for bit: no FMA
+# contraction there, so that every a * b + c rounds twice in both.
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/analysis/lh.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 target_link_libraries(lhvis_core PUBLIC lhvis_flags fmt::fmt TBB::tbb nlohmann_json::nlohmann_json
                                  PRIVATE ${ITK_LIBRARIES} PNG::PNG ZLIB::ZLIB)
 # ITK headers are visible to the library's own sources only; only io/itk_reader.cpp includes them.

@@ -274,6 +274,56 @@ TEST(Lh, OneVoxelEqualsWholeVolumeAndThreadsAgree) {
   }
 }
 
+// The whole-volume trace (eight paths in the lanes of AVX registers where the CPU has them) and the
+// one-voxel trace give the same bits for every voxel: every phantom, voxel types read directly
+// (float32) and through a float copy (uint8, int16), anisotropic spacing, a step of 0.5, every
+// integrator, with and without the second criterion.
+TEST(Lh, EveryVoxelOfTheBatchEqualsItsOneVoxelTrace) {
+  struct Case {
+    PhantomKind kind;
+    VoxelType type;
+    Vec3d spacing;
+    double step;
+    bool rise;
+  } cases[] = {{PhantomKind::NestedSpheres, VoxelType::UInt8, {1, 1, 1}, 1.0, true},
+               {PhantomKind::Junction, VoxelType::Float32, {1, 1, 1}, 1.0, true},
+               {PhantomKind::TwoBalls, VoxelType::Int16, {1.6, 1.6, 0.75}, 0.5, true},
+               {PhantomKind::NestedSpheres, VoxelType::Float32, {1, 1, 2}, 1.0, false}};
+  for (const Case& c : cases) {
+    PhantomOptions po;
+    po.kind = c.kind;
+    po.type = c.type;
+    po.spacing = c.spacing;
+    po.dims = {33, 30, 27};  // not multiples of the 32^3 tiles or of 8 lanes
+    const Volume v = makePhantom(po);
+    const GradientField g = computeGradient(v, DerivativeOptions{});
+    for (Integrator integ : {Integrator::Euler, Integrator::Ralston, Integrator::Heun}) {
+      LhOptions o;
+      o.integrator = integ;
+      o.step = c.step;
+      o.gradientRiseCriterion = c.rise;
+      const LhField all = computeLh(v, g, o);
+      setLhVectorLanes(false);
+      const LhField portable = computeLh(v, g, o);
+      setLhVectorLanes(true);
+      ASSERT_EQ(0, std::memcmp(all.values.data(), portable.values.data(), all.values.size() * sizeof(LhSample)))
+          << toString(integ) << ": AVX lanes and scalar paths differ";
+      const LhTracer tracer(v, g, o);
+      const Dims d = v.dims();
+      int64_t traced = 0;
+      for (int64_t idx = 0; idx < v.voxelCount(); ++idx) {
+        const LhTrace t = tracer.trace(idx % d.x, (idx / d.x) % d.y, idx / (d.x * d.y));
+        traced += t.lowReason != StopReason::Homogeneous;
+        ASSERT_EQ(std::bit_cast<uint32_t>(t.low), std::bit_cast<uint32_t>(all.values[static_cast<std::size_t>(idx)].low))
+            << toString(integ) << " voxel " << idx;
+        ASSERT_EQ(std::bit_cast<uint32_t>(t.high), std::bit_cast<uint32_t>(all.values[static_cast<std::size_t>(idx)].high))
+            << toString(integ) << " voxel " << idx;
+      }
+      EXPECT_GT(traced, 500);  // the boundaries are traced, not just skipped
+    }
+  }
+}
+
 TEST(Lh, AnisotropicSpacingFollowsPhysicalGradient) {
   // A step along z on 1 x 1 x 3 mm voxels: the path must run along z, and a 1-voxel step is 1 mm
   // (the smallest spacing), i.e. a third of a z voxel.

@@ -1,11 +1,17 @@
 #include "analysis/lh.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <type_traits>
 #include <cstring>
 
 #include "core/memory.hpp"
 #include "core/parallel.hpp"
+
+#if defined(__AVX2__)
+#include <immintrin.h>
+#endif
 
 namespace lhvis {
 
@@ -71,6 +77,18 @@ inline V4 load(const GradientSample* p) {
 inline float dot3(const V4& a, const V4& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 inline float magnitudeOf(const V4& g) { return std::sqrt(dot3(g, g)); }
 
+#if defined(__AVX2__)
+// Eight floats / ints in one AVX register: eight paths side by side (traceBoxSimd).
+typedef float F8 __attribute__((vector_size(32)));
+typedef int32_t I8 __attribute__((vector_size(32)));
+inline F8 splat(float v) { return F8{v, v, v, v, v, v, v, v}; }
+inline I8 splati(int32_t v) { return I8{v, v, v, v, v, v, v, v}; }
+inline F8 select(I8 m, F8 a, F8 b) { return m ? a : b; }
+inline F8 lerp8(F8 a, F8 b, F8 t) { return a + (b - a) * t; }
+inline F8 gather(const float* base, I8 idx) { return (F8)_mm256_i32gather_ps(base, (__m256i)idx, 4); }
+inline int movemask(I8 m) { return _mm256_movemask_ps((__m256)m); }
+#endif
+
 void validate(const LhOptions& o) {
   if (!(o.step > 0) || !std::isfinite(o.step)) throw InputError("--step", "the integration step must be positive");
   if (!(o.maxLength >= o.step)) throw InputError("--max-length", "the maximum path length must be at least one step");
@@ -80,6 +98,8 @@ void validate(const LhOptions& o) {
 }
 
 }  // namespace
+
+std::atomic<bool> gVectorLanes{true};
 
 // What every path needs, prepared once per volume. The tracer reads the gradient field and the
 // volume in place (no packed copy: on this class of machine fresh memory costs about 1 ms per MB
@@ -103,9 +123,10 @@ struct LhTracer::Impl {
     return ok[0] & ok[1] & ok[2];
   }
 
+  // NaN goes to 0 (a NaN position, from a field with overflowing values, must not index memory).
   V4 clampInside(V4 p) const {
-    p = p < V4{} ? V4{} : p;
-    return p > maxP ? maxP : p;
+    p = p >= V4{} ? p : V4{};
+    return p <= maxP ? p : maxP;
   }
 
   // A step that would leave the grid is clamped onto its faces, so that voxels on a face whose
@@ -289,6 +310,198 @@ struct LhTracer::Impl {
     return {result[1], result[0]};
   }
 
+
+#if defined(__AVX2__)
+  // ----- Eight paths in the lanes of AVX registers (traceAll) -----
+  // The same arithmetic as step() and sample(), operation for operation (this file is compiled
+  // without floating-point contraction, so no a * b + c becomes an FMA in one and not the other):
+  // every lane gives bit for bit the value traceOne() gives, which the tests check. Lanes whose
+  // path has stopped still compute (their results are discarded) at position 0, so that every
+  // gather stays inside the grid.
+  struct Lanes {
+    F8 px, py, pz, gx, gy, gz, mag, fPrev, gmMax, gmMin, fAtMin, sign;
+    I8 steps, falling;
+  };
+
+  void setLane(Lanes& L, int l, const V4& seed, const V4& c, float sign) const {
+    const Path s = start(seed, c, sign);
+    L.px[l] = s.p[0], L.py[l] = s.p[1], L.pz[l] = s.p[2];
+    L.gx[l] = c[0], L.gy[l] = c[1], L.gz[l] = c[2];
+    L.mag[l] = s.mag, L.fPrev[l] = s.fPrev, L.gmMax[l] = s.gmMax, L.gmMin[l] = s.gmMin, L.fAtMin[l] = s.fAtMin;
+    L.sign[l] = sign, L.steps[l] = 0, L.falling[l] = 0;
+  }
+
+  F8 clampX(F8 v, F8 hi) const {
+    const F8 zero = splat(0.0f);
+    v = v >= zero ? v : zero;
+    return v <= hi ? v : hi;
+  }
+
+  // sample() for eight positions inside the grid: the gradient, and the density when kValue.
+  template <bool kValue>
+  void sample8(F8 px, F8 py, F8 pz, const float* dens, F8& gx, F8& gy, F8& gz, F8& f) const {
+    I8 cx = __builtin_convertvector(px, I8), cy = __builtin_convertvector(py, I8), cz = __builtin_convertvector(pz, I8);
+    const I8 mx = splati(maxCell[0]), my = splati(maxCell[1]), mz = splati(maxCell[2]);
+    cx = cx < mx ? cx : mx;
+    cy = cy < my ? cy : my;
+    cz = cz < mz ? cz : mz;
+    const F8 fx = px - __builtin_convertvector(cx, F8), fy = py - __builtin_convertvector(cy, F8);
+    const F8 fz = pz - __builtin_convertvector(cz, F8);
+    const I8 base = cx + cy * splati(static_cast<int32_t>(sy)) + cz * splati(static_cast<int32_t>(sz));
+    const auto ox32 = static_cast<int32_t>(ox), oy32 = static_cast<int32_t>(oy), oz32 = static_cast<int32_t>(oz);
+    const I8 i000 = base, i100 = base + ox32, i010 = base + oy32, i110 = base + (oy32 + ox32);
+    const I8 i001 = base + oz32, i101 = base + (oz32 + ox32), i011 = base + (oz32 + oy32), i111 = base + (oz32 + oy32 + ox32);
+    const float* g = reinterpret_cast<const float*>(gradient);
+    auto channel = [&](const float* b, I8 scale) {
+      const F8 c00 = lerp8(gather(b, i000 * scale), gather(b, i100 * scale), fx);
+      const F8 c10 = lerp8(gather(b, i010 * scale), gather(b, i110 * scale), fx);
+      const F8 c01 = lerp8(gather(b, i001 * scale), gather(b, i101 * scale), fx);
+      const F8 c11 = lerp8(gather(b, i011 * scale), gather(b, i111 * scale), fx);
+      return lerp8(lerp8(c00, c10, fy), lerp8(c01, c11, fy), fz);
+    };
+    const I8 four = splati(4), one = splati(1);
+    gx = channel(g, four);
+    gy = channel(g + 1, four);
+    gz = channel(g + 2, four);
+    if constexpr (kValue) f = channel(dens, one);
+  }
+
+  // step() for eight paths. Returns the lanes whose path stopped, with their values in result.
+  template <Integrator kIntegrator>
+  I8 step8(Lanes& L, const float* dens, F8& result) const {
+    const F8 zero = splat(0.0f);
+    const F8 maxX = splat(maxP[0]), maxY = splat(maxP[1]), maxZ = splat(maxP[2]);
+    const F8 ssx = splat(stepScale[0]), ssy = splat(stepScale[1]), ssz = splat(stepScale[2]);
+    I8 stopped = L.steps >= splati(th.maxSteps);
+    L.steps += 1;
+    stopped |= ~(L.mag > zero);  // a flat point
+    I8 live = ~stopped;
+    const F8 t1 = L.sign / L.mag;
+    const F8 k1x = L.gx * t1 * ssx, k1y = L.gy * t1 * ssy, k1z = L.gz * t1 * ssz;
+    F8 ex, ey, ez;
+    if constexpr (kIntegrator == Integrator::Euler) {
+      ex = L.px + k1x, ey = L.py + k1y, ez = L.pz + k1z;  // Eq. 4.10
+    } else {
+      constexpr bool kHeun = kIntegrator == Integrator::Heun;
+      constexpr float c = kHeun ? 1.0f : 2.0f / 3.0f, w1 = kHeun ? 0.5f : 0.25f, w2 = 1.0f - w1;
+      const F8 qx = select(live, clampX(L.px + c * k1x, maxX), zero);
+      const F8 qy = select(live, clampX(L.py + c * k1y, maxY), zero);
+      const F8 qz = select(live, clampX(L.pz + c * k1z, maxZ), zero);
+      F8 mx, my, mz, unused;
+      sample8<false>(qx, qy, qz, dens, mx, my, mz, unused);
+      const F8 m2 = (F8)_mm256_sqrt_ps((__m256)(mx * mx + my * my + mz * mz));
+      const I8 ok2 = m2 > zero;
+      const F8 t2 = L.sign / m2;
+      const F8 k2x = select(ok2, mx * t2 * ssx, k1x), k2y = select(ok2, my * t2 * ssy, k1y), k2z = select(ok2, mz * t2 * ssz, k1z);
+      ex = L.px + w1 * k1x + w2 * k2x;
+      ey = L.py + w1 * k1y + w2 * k2y;
+      ez = L.pz + w1 * k1z + w2 * k2z;
+    }
+    const I8 in = (ex >= zero) & (ex <= maxX) & (ey >= zero) & (ey <= maxY) & (ez >= zero) & (ez <= maxZ);
+    {
+      // slideAlongFace
+      const F8 cx = clampX(ex, maxX), cy = clampX(ey, maxY), cz = clampX(ez, maxZ);
+      const F8 fx = ex - L.px, fy = ey - L.py, fz = ez - L.pz;
+      const F8 kx = cx - L.px, ky = cy - L.py, kz = cz - L.pz;
+      const I8 leaves = ~in & ((kx * kx + ky * ky + kz * kz) < 0.25f * (fx * fx + fy * fy + fz * fz));
+      stopped |= live & leaves;
+      live &= ~leaves;
+      ex = select(in, ex, cx), ey = select(in, ey, cy), ez = select(in, ez, cz);
+    }
+    ex = select(live, ex, zero), ey = select(live, ey, zero), ez = select(live, ez, zero);
+    F8 vx, vy, vz, fNext;
+    sample8<true>(ex, ey, ez, dens, vx, vy, vz, fNext);
+    // First criterion.
+    const I8 monotonic = L.sign * (fNext - L.fPrev) > splat(th.monotonic);
+    stopped |= live & ~monotonic;
+    live &= monotonic;
+    const F8 mag = (F8)_mm256_sqrt_ps((__m256)(vx * vx + vy * vy + vz * vz));
+    result = L.fPrev;
+    if (riseCriterion) {
+      // Second criterion, as in step().
+      const F8 rise = splat(th.rise);
+      const I8 notFalling = ~L.falling;
+      const F8 gmMax = select(notFalling & (mag > L.gmMax), mag, L.gmMax);
+      const I8 becomes = notFalling & (mag < gmMax - rise);
+      const I8 lower = L.falling & (mag < L.gmMin);
+      const I8 rises = live & L.falling & ~lower & (mag > L.gmMin + rise);
+      result = select(rises, L.fAtMin, result);
+      stopped |= rises;
+      const I8 newMin = becomes | lower;
+      L.gmMax = gmMax;
+      L.gmMin = select(newMin, mag, L.gmMin);
+      L.fAtMin = select(newMin, fNext, L.fAtMin);
+      L.falling |= becomes;
+    }
+    L.px = ex, L.py = ey, L.pz = ez;
+    L.fPrev = fNext;
+    L.gx = vx, L.gy = vy, L.gz = vz;
+    L.mag = mag;
+    return stopped;
+  }
+
+  // traceBox() with eight paths in the lanes of one register instead of eight interleaved ones.
+  template <class T, Integrator kIntegrator>
+  void traceBoxSimd(int64_t x0, int64_t x1, int64_t y0, int64_t y1, int64_t z0, int64_t z1, LhSample* out,
+                    const float* dens) const {
+    Lanes L{};
+    float* dst[8] = {};
+    int active = 0;
+    int64_t x = x0, y = y0, z = z0;
+    int64_t pendingLow = -1;
+    auto atVoxelF = [&](int64_t idx) {
+      V4 r = load(gradient + idx);
+      r[3] = dens[idx];
+      return r;
+    };
+    auto refill = [&](int l) {
+      while (true) {
+        if (pendingLow >= 0) {
+          setLane(L, l, seedOf(pendingLow), atVoxelF(pendingLow), -1.0f);
+          dst[l] = &out[pendingLow].low;
+          pendingLow = -1;
+          return true;
+        }
+        if (z >= z1) return false;
+        const int64_t idx = x + y * sy + z * sz;
+        if (++x == x1) {
+          x = x0;
+          if (++y == y1) {
+            y = y0;
+            ++z;
+          }
+        }
+        if (gradient[idx].magnitude < th.gradient) {
+          const float f = dens[idx];
+          out[idx] = {f, f};
+          continue;
+        }
+        setLane(L, l, seedOf(idx), atVoxelF(idx), +1.0f);
+        dst[l] = &out[idx].high;
+        pendingLow = idx;
+        return true;
+      }
+    };
+    for (int l = 0; l < 8; ++l) {
+      if (refill(l)) active |= 1 << l;
+      else setLane(L, l, V4{}, V4{}, 1.0f);
+    }
+    while (active) {
+      F8 result;
+      int done = movemask(step8<kIntegrator>(L, dens, result)) & active;
+      while (done) {
+        const int l = __builtin_ctz(static_cast<unsigned>(done));
+        done &= done - 1;
+        *dst[l] = result[l];
+        if (!refill(l)) {
+          active &= ~(1 << l);
+          setLane(L, l, V4{}, V4{}, 1.0f);
+        }
+      }
+    }
+  }
+#endif
+
   // Traces the voxels of the box [x0, x1) x [y0, y1) x [z0, z1), writing LH values to out. Each
   // path is one long chain of dependent operations (sample, normalize, step), so kBatch independent
   // paths advance in lockstep and out-of-order execution overlaps them; a box (tile) keeps the
@@ -420,17 +633,54 @@ LhField LhTracer::traceAll(std::vector<float> secondDerivative, const TaskContex
   const int64_t tx = (d.x + kTile - 1) / kTile, ty = (d.y + kTile - 1) / kTile, tz = (d.z + kTile - 1) / kTile;
   ProgressStage progress(ctx, "lh", static_cast<uint64_t>(tx * ty * tz));
   t.dispatch([&]<class T, Integrator kIntegrator>() {
+#if defined(__AVX2__)
+    // The AVX path gathers with 32-bit indices (4 per gradient sample): grids below 2^29 voxels.
+    // It reads the density as float: the volume itself, or a converted copy.
+    const bool simd = gVectorLanes.load() && d.count() < (int64_t{1} << 29) - 64;
+    UninitVector<float> converted;
+    const float* dens = nullptr;
+    if (simd) {
+      if constexpr (std::is_same_v<T, float>) {
+        dens = static_cast<const float*>(t.values);
+      } else {
+        resizeLarge(converted, static_cast<std::size_t>(d.count()));
+        const T* v = static_cast<const T*>(t.values);
+        float* c = converted.data();
+        parallelFor(0, d.count(), int64_t{1} << 20, [&](int64_t b, int64_t e) {
+          for (int64_t i = b; i < e; ++i) c[i] = static_cast<float>(v[i]);
+        });
+        dens = c;
+      }
+    }
+#endif
     parallelFor(0, tx * ty * tz, 1, [&](int64_t b0, int64_t b1) {
       for (int64_t b = b0; b < b1; ++b) {
         const int64_t bx = b % tx, by = (b / tx) % ty, bz = b / (tx * ty);
-        t.traceBox<T, kIntegrator>(bx * kTile, std::min(d.x, (bx + 1) * kTile), by * kTile, std::min(d.y, (by + 1) * kTile),
-                                   bz * kTile, std::min(d.z, (bz + 1) * kTile), out.values.data());
+        const int64_t bx0 = bx * kTile, bx1 = std::min(d.x, (bx + 1) * kTile), by0 = by * kTile;
+        const int64_t by1 = std::min(d.y, (by + 1) * kTile), bz0 = bz * kTile, bz1 = std::min(d.z, (bz + 1) * kTile);
+#if defined(__AVX2__)
+        if (simd) {
+          t.traceBoxSimd<T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out.values.data(), dens);
+          continue;
+        }
+#endif
+        t.traceBox<T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out.values.data());
       }
       progress.advance(static_cast<uint64_t>(b1 - b0));
     });
   });
   progress.finish();
   return out;
+}
+
+void setLhVectorLanes(bool enabled) { gVectorLanes = enabled; }
+
+bool lhVectorLanesAvailable() {
+#if defined(__AVX2__)
+  return true;
+#else
+  return false;
+#endif
 }
 
 LhTrace traceVoxel(const Volume& v, const GradientField& g, const LhOptions& o, int64_t i, int64_t j, int64_t k,

@@ -121,6 +121,12 @@ LhTrace traceVoxel(const Volume& v, const GradientField& g, const LhOptions& o, 
                    bool recordPaths = false);
 
 // Convenience: builds a tracer and traces every voxel.
+// Whether traceAll may run eight paths in the lanes of AVX registers (when the CPU and the build
+// have AVX2; the default). Off: the portable path (eight interleaved scalar paths). Both give the
+// same bits; the switch is for benchmarks and tests, process-wide.
+void setLhVectorLanes(bool enabled);
+bool lhVectorLanesAvailable();
+
 LhField computeLh(const Volume& v, const GradientField& g, const LhOptions& o, std::vector<float> secondDerivative = {},
                   const TaskContext& ctx = {});
 

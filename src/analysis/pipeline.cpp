@@ -12,7 +12,7 @@ namespace lhvis {
 namespace {
 
 // Bump when an algorithm changes its output, so that old cache entries are not reused.
-constexpr int kAlgorithmVersion = 1;
+constexpr int kAlgorithmVersion = 2;  // 2: LH without FMA contraction (the AVX tracer)
 
 std::string derivativeText(const DerivativeOptions& d) {
   std::string s = std::string(toString(d.kernel));
