@@ -172,15 +172,21 @@ int main(int argc, char** argv) {
       const LhTracer tracer(v, g, o);
       gCurrent = "lh tracer setup";
       t[gCurrent] = best(repeats, [&] { LhTracer tmp(v, g, o); });
-      gCurrent = "lh heun h=1 (trace only)";
+      // The default width of the vector lanes, then the others the build has, down to eight
+      // interleaved scalar paths (the portable code).
+      const int standard = lhVectorLanes();
+      auto label = [](int lanes) {
+        return lanes ? fmt::format("lh heun h=1 (trace only, {} lanes)", lanes) : std::string("lh heun h=1 (trace only, scalar paths)");
+      };
+      gCurrent = label(standard);
       t[gCurrent] = best(repeats, [&] { lh = tracer.traceAll(); });
-      if (lhVectorLanesAvailable()) {
-        // The same without the AVX lanes: eight interleaved scalar paths (the portable path).
-        setLhVectorLanes(false);
-        gCurrent = "lh heun h=1 (trace only, scalar paths)";
+      for (int lanes : {16, 8, 0}) {
+        if (lanes == standard || lanes > lhMaxVectorLanes()) continue;
+        setLhVectorLanes(lanes);
+        gCurrent = label(lanes);
         t[gCurrent] = best(repeats, [&] { tracer.traceAll(); });
-        setLhVectorLanes(true);
       }
+      setLhVectorLanes(standard);
       // The one click: one voxel on a boundary, traced alone.
       const Dims d = v.dims();
       int64_t seed = 0;

@@ -274,7 +274,7 @@ TEST(Lh, OneVoxelEqualsWholeVolumeAndThreadsAgree) {
   }
 }
 
-// The whole-volume trace (eight paths in the lanes of AVX registers where the CPU has them) and the
+// The whole-volume trace (16 or 8 paths in the lanes of AVX registers where the CPU has them) and the
 // one-voxel trace give the same bits for every voxel: every phantom, voxel types read directly
 // (float32) and through a float copy (uint8, int16), anisotropic spacing, a step of 0.5, every
 // integrator, with and without the second criterion.
@@ -303,11 +303,16 @@ TEST(Lh, EveryVoxelOfTheBatchEqualsItsOneVoxelTrace) {
       o.step = c.step;
       o.gradientRiseCriterion = c.rise;
       const LhField all = computeLh(v, g, o);
-      setLhVectorLanes(false);
-      const LhField portable = computeLh(v, g, o);
-      setLhVectorLanes(true);
-      ASSERT_EQ(0, std::memcmp(all.values.data(), portable.values.data(), all.values.size() * sizeof(LhSample)))
-          << toString(integ) << ": AVX lanes and scalar paths differ";
+      // Every other width the build has (16 and 8 lanes, the scalar paths) gives the same bits.
+      const int standard = lhVectorLanes();
+      for (int lanes : {16, 8, 0}) {
+        if (lanes == standard || lanes > lhMaxVectorLanes()) continue;
+        ASSERT_EQ(setLhVectorLanes(lanes), lanes);
+        const LhField other = computeLh(v, g, o);
+        ASSERT_EQ(0, std::memcmp(all.values.data(), other.values.data(), all.values.size() * sizeof(LhSample)))
+            << toString(integ) << ": " << standard << " lanes and " << lanes << " differ";
+      }
+      setLhVectorLanes(standard);
       const LhTracer tracer(v, g, o);
       const Dims d = v.dims();
       int64_t traced = 0;

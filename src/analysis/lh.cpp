@@ -78,15 +78,37 @@ inline float dot3(const V4& a, const V4& b) { return a[0] * b[0] + a[1] * b[1] +
 inline float magnitudeOf(const V4& g) { return std::sqrt(dot3(g, g)); }
 
 #if defined(__AVX2__)
-// Eight floats / ints in one AVX register: eight paths side by side (traceBoxSimd).
-typedef float F8 __attribute__((vector_size(32)));
-typedef int32_t I8 __attribute__((vector_size(32)));
-inline F8 splat(float v) { return F8{v, v, v, v, v, v, v, v}; }
-inline I8 splati(int32_t v) { return I8{v, v, v, v, v, v, v, v}; }
-inline F8 select(I8 m, F8 a, F8 b) { return m ? a : b; }
-inline F8 lerp8(F8 a, F8 b, F8 t) { return a + (b - a) * t; }
-inline F8 gather(const float* base, I8 idx) { return (F8)_mm256_i32gather_ps(base, (__m256i)idx, 4); }
-inline int movemask(I8 m) { return _mm256_movemask_ps((__m256)m); }
+// W floats / ints in one AVX register: W paths side by side (traceBoxSimd). AVX2: 8 lanes;
+// AVX-512: 16.
+template <int W>
+struct Lanes;
+template <>
+struct Lanes<8> {
+  typedef float F __attribute__((vector_size(32)));
+  typedef int32_t I __attribute__((vector_size(32)));
+  static F gather(const float* base, I idx) { return (F)_mm256_i32gather_ps(base, (__m256i)idx, 4); }
+  static unsigned mask(I m) { return static_cast<unsigned>(_mm256_movemask_ps((__m256)m)); }
+  static F sqrt(F x) { return (F)_mm256_sqrt_ps((__m256)x); }
+};
+#if defined(__AVX512F__)
+template <>
+struct Lanes<16> {
+  typedef float F __attribute__((vector_size(64)));
+  typedef int32_t I __attribute__((vector_size(64)));
+  static F gather(const float* base, I idx) {
+    // The masked form: GCC 12's unmasked one reads an uninitialized register (-Wuninitialized).
+    return (F)_mm512_mask_i32gather_ps(_mm512_setzero_ps(), 0xffff, (__m512i)idx, base, 4);
+  }
+  static unsigned mask(I m) { return _mm512_cmplt_epi32_mask((__m512i)m, _mm512_setzero_si512()); }
+  static F sqrt(F x) { return (F)_mm512_mask_sqrt_ps((__m512)x, 0xffff, (__m512)x); }
+};
+#endif
+template <class V, class E>
+inline V splatOf(E v) {
+  V r;
+  for (int l = 0; l < static_cast<int>(sizeof(V) / sizeof(E)); ++l) r[l] = v;
+  return r;
+}
 #endif
 
 void validate(const LhOptions& o) {
@@ -99,7 +121,16 @@ void validate(const LhOptions& o) {
 
 }  // namespace
 
-std::atomic<bool> gVectorLanes{true};
+#if defined(__AVX512F__)
+constexpr int kMaxLanes = 16;
+#elif defined(__AVX2__)
+constexpr int kMaxLanes = 8;
+#else
+constexpr int kMaxLanes = 0;
+#endif
+// 8 lanes by default even with AVX-512: measured 6% faster than 16 on bonsai (Sapphire Rapids),
+// where the gathers, not the arithmetic, set the pace.
+std::atomic<int> gVectorLanes{kMaxLanes >= 8 ? 8 : 0};
 
 // What every path needs, prepared once per volume. The tracer reads the gradient field and the
 // volume in place (no packed copy: on this class of machine fresh memory costs about 1 ms per MB
@@ -312,18 +343,25 @@ struct LhTracer::Impl {
 
 
 #if defined(__AVX2__)
-  // ----- Eight paths in the lanes of AVX registers (traceAll) -----
+  // ----- W paths in the lanes of AVX registers (traceAll) -----
   // The same arithmetic as step() and sample(), operation for operation (this file is compiled
   // without floating-point contraction, so no a * b + c becomes an FMA in one and not the other):
   // every lane gives bit for bit the value traceOne() gives, which the tests check. Lanes whose
   // path has stopped still compute (their results are discarded) at position 0, so that every
   // gather stays inside the grid.
-  struct Lanes {
-    F8 px, py, pz, gx, gy, gz, mag, fPrev, gmMax, gmMin, fAtMin, sign;
-    I8 steps, falling;
+  // W lanes: 8 (AVX2) or 16 (AVX-512).
+  template <class F, class I>
+  static F select(I m, F a, F b) { return m ? a : b; }
+  template <class F>
+  static F lerp8(F a, F b, F t) { return a + (b - a) * t; }
+  template <int W>
+  struct State {
+    typename Lanes<W>::F px, py, pz, gx, gy, gz, mag, fPrev, gmMax, gmMin, fAtMin, sign;
+    typename Lanes<W>::I steps, falling;
   };
 
-  void setLane(Lanes& L, int l, const V4& seed, const V4& c, float sign) const {
+  template <int W>
+  void setLane(State<W>& L, int l, const V4& seed, const V4& c, float sign) const {
     const Path s = start(seed, c, sign);
     L.px[l] = s.p[0], L.py[l] = s.p[1], L.pz[l] = s.p[2];
     L.gx[l] = c[0], L.gy[l] = c[1], L.gz[l] = c[2];
@@ -331,35 +369,39 @@ struct LhTracer::Impl {
     L.sign[l] = sign, L.steps[l] = 0, L.falling[l] = 0;
   }
 
-  F8 clampX(F8 v, F8 hi) const {
-    const F8 zero = splat(0.0f);
+  template <class F8>
+  static F8 clampX(F8 v, F8 hi) {
+    const F8 zero = splatOf<F8>(0.0f);
     v = v >= zero ? v : zero;
     return v <= hi ? v : hi;
   }
 
   // sample() for eight positions inside the grid: the gradient, and the density when kValue.
-  template <bool kValue>
-  void sample8(F8 px, F8 py, F8 pz, const float* dens, F8& gx, F8& gy, F8& gz, F8& f) const {
+  template <int W, bool kValue>
+  void sample8(typename Lanes<W>::F px, typename Lanes<W>::F py, typename Lanes<W>::F pz, const float* dens,
+               typename Lanes<W>::F& gx, typename Lanes<W>::F& gy, typename Lanes<W>::F& gz, typename Lanes<W>::F& f) const {
+    using F8 = typename Lanes<W>::F;
+    using I8 = typename Lanes<W>::I;
     I8 cx = __builtin_convertvector(px, I8), cy = __builtin_convertvector(py, I8), cz = __builtin_convertvector(pz, I8);
-    const I8 mx = splati(maxCell[0]), my = splati(maxCell[1]), mz = splati(maxCell[2]);
+    const I8 mx = splatOf<I8>(maxCell[0]), my = splatOf<I8>(maxCell[1]), mz = splatOf<I8>(maxCell[2]);
     cx = cx < mx ? cx : mx;
     cy = cy < my ? cy : my;
     cz = cz < mz ? cz : mz;
     const F8 fx = px - __builtin_convertvector(cx, F8), fy = py - __builtin_convertvector(cy, F8);
     const F8 fz = pz - __builtin_convertvector(cz, F8);
-    const I8 base = cx + cy * splati(static_cast<int32_t>(sy)) + cz * splati(static_cast<int32_t>(sz));
+    const I8 base = cx + cy * splatOf<I8>(static_cast<int32_t>(sy)) + cz * splatOf<I8>(static_cast<int32_t>(sz));
     const auto ox32 = static_cast<int32_t>(ox), oy32 = static_cast<int32_t>(oy), oz32 = static_cast<int32_t>(oz);
     const I8 i000 = base, i100 = base + ox32, i010 = base + oy32, i110 = base + (oy32 + ox32);
     const I8 i001 = base + oz32, i101 = base + (oz32 + ox32), i011 = base + (oz32 + oy32), i111 = base + (oz32 + oy32 + ox32);
     const float* g = reinterpret_cast<const float*>(gradient);
     auto channel = [&](const float* b, I8 scale) {
-      const F8 c00 = lerp8(gather(b, i000 * scale), gather(b, i100 * scale), fx);
-      const F8 c10 = lerp8(gather(b, i010 * scale), gather(b, i110 * scale), fx);
-      const F8 c01 = lerp8(gather(b, i001 * scale), gather(b, i101 * scale), fx);
-      const F8 c11 = lerp8(gather(b, i011 * scale), gather(b, i111 * scale), fx);
+      const F8 c00 = lerp8(Lanes<W>::gather(b, i000 * scale), Lanes<W>::gather(b, i100 * scale), fx);
+      const F8 c10 = lerp8(Lanes<W>::gather(b, i010 * scale), Lanes<W>::gather(b, i110 * scale), fx);
+      const F8 c01 = lerp8(Lanes<W>::gather(b, i001 * scale), Lanes<W>::gather(b, i101 * scale), fx);
+      const F8 c11 = lerp8(Lanes<W>::gather(b, i011 * scale), Lanes<W>::gather(b, i111 * scale), fx);
       return lerp8(lerp8(c00, c10, fy), lerp8(c01, c11, fy), fz);
     };
-    const I8 four = splati(4), one = splati(1);
+    const I8 four = splatOf<I8>(4), one = splatOf<I8>(1);
     gx = channel(g, four);
     gy = channel(g + 1, four);
     gz = channel(g + 2, four);
@@ -367,12 +409,14 @@ struct LhTracer::Impl {
   }
 
   // step() for eight paths. Returns the lanes whose path stopped, with their values in result.
-  template <Integrator kIntegrator>
-  I8 step8(Lanes& L, const float* dens, F8& result) const {
-    const F8 zero = splat(0.0f);
-    const F8 maxX = splat(maxP[0]), maxY = splat(maxP[1]), maxZ = splat(maxP[2]);
-    const F8 ssx = splat(stepScale[0]), ssy = splat(stepScale[1]), ssz = splat(stepScale[2]);
-    I8 stopped = L.steps >= splati(th.maxSteps);
+  template <int W, Integrator kIntegrator>
+  typename Lanes<W>::I step8(State<W>& L, const float* dens, typename Lanes<W>::F& result) const {
+    using F8 = typename Lanes<W>::F;
+    using I8 = typename Lanes<W>::I;
+    const F8 zero = splatOf<F8>(0.0f);
+    const F8 maxX = splatOf<F8>(maxP[0]), maxY = splatOf<F8>(maxP[1]), maxZ = splatOf<F8>(maxP[2]);
+    const F8 ssx = splatOf<F8>(stepScale[0]), ssy = splatOf<F8>(stepScale[1]), ssz = splatOf<F8>(stepScale[2]);
+    I8 stopped = L.steps >= splatOf<I8>(th.maxSteps);
     L.steps += 1;
     stopped |= ~(L.mag > zero);  // a flat point
     I8 live = ~stopped;
@@ -388,8 +432,8 @@ struct LhTracer::Impl {
       const F8 qy = select(live, clampX(L.py + c * k1y, maxY), zero);
       const F8 qz = select(live, clampX(L.pz + c * k1z, maxZ), zero);
       F8 mx, my, mz, unused;
-      sample8<false>(qx, qy, qz, dens, mx, my, mz, unused);
-      const F8 m2 = (F8)_mm256_sqrt_ps((__m256)(mx * mx + my * my + mz * mz));
+      sample8<W, false>(qx, qy, qz, dens, mx, my, mz, unused);
+      const F8 m2 = Lanes<W>::sqrt(mx * mx + my * my + mz * mz);
       const I8 ok2 = m2 > zero;
       const F8 t2 = L.sign / m2;
       const F8 k2x = select(ok2, mx * t2 * ssx, k1x), k2y = select(ok2, my * t2 * ssy, k1y), k2z = select(ok2, mz * t2 * ssz, k1z);
@@ -410,16 +454,16 @@ struct LhTracer::Impl {
     }
     ex = select(live, ex, zero), ey = select(live, ey, zero), ez = select(live, ez, zero);
     F8 vx, vy, vz, fNext;
-    sample8<true>(ex, ey, ez, dens, vx, vy, vz, fNext);
+    sample8<W, true>(ex, ey, ez, dens, vx, vy, vz, fNext);
     // First criterion.
-    const I8 monotonic = L.sign * (fNext - L.fPrev) > splat(th.monotonic);
+    const I8 monotonic = L.sign * (fNext - L.fPrev) > splatOf<F8>(th.monotonic);
     stopped |= live & ~monotonic;
     live &= monotonic;
-    const F8 mag = (F8)_mm256_sqrt_ps((__m256)(vx * vx + vy * vy + vz * vz));
+    const F8 mag = Lanes<W>::sqrt(vx * vx + vy * vy + vz * vz);
     result = L.fPrev;
     if (riseCriterion) {
       // Second criterion, as in step().
-      const F8 rise = splat(th.rise);
+      const F8 rise = splatOf<F8>(th.rise);
       const I8 notFalling = ~L.falling;
       const F8 gmMax = select(notFalling & (mag > L.gmMax), mag, L.gmMax);
       const I8 becomes = notFalling & (mag < gmMax - rise);
@@ -440,13 +484,13 @@ struct LhTracer::Impl {
     return stopped;
   }
 
-  // traceBox() with eight paths in the lanes of one register instead of eight interleaved ones.
-  template <class T, Integrator kIntegrator>
+  // traceBox() with W paths in the lanes of one register instead of eight interleaved ones.
+  template <int W, class T, Integrator kIntegrator>
   void traceBoxSimd(int64_t x0, int64_t x1, int64_t y0, int64_t y1, int64_t z0, int64_t z1, LhSample* out,
                     const float* dens) const {
-    Lanes L{};
-    float* dst[8] = {};
-    int active = 0;
+    State<W> L{};
+    float* dst[W] = {};
+    unsigned active = 0;
     int64_t x = x0, y = y0, z = z0;
     int64_t pendingLow = -1;
     auto atVoxelF = [&](int64_t idx) {
@@ -482,19 +526,19 @@ struct LhTracer::Impl {
         return true;
       }
     };
-    for (int l = 0; l < 8; ++l) {
-      if (refill(l)) active |= 1 << l;
+    for (int l = 0; l < W; ++l) {
+      if (refill(l)) active |= 1u << l;
       else setLane(L, l, V4{}, V4{}, 1.0f);
     }
     while (active) {
-      F8 result;
-      int done = movemask(step8<kIntegrator>(L, dens, result)) & active;
+      typename Lanes<W>::F result;
+      unsigned done = Lanes<W>::mask(step8<W, kIntegrator>(L, dens, result)) & active;
       while (done) {
-        const int l = __builtin_ctz(static_cast<unsigned>(done));
+        const int l = __builtin_ctz(done);
         done &= done - 1;
         *dst[l] = result[l];
         if (!refill(l)) {
-          active &= ~(1 << l);
+          active &= ~(1u << l);
           setLane(L, l, V4{}, V4{}, 1.0f);
         }
       }
@@ -636,7 +680,8 @@ LhField LhTracer::traceAll(std::vector<float> secondDerivative, const TaskContex
 #if defined(__AVX2__)
     // The AVX path gathers with 32-bit indices (4 per gradient sample): grids below 2^29 voxels.
     // It reads the density as float: the volume itself, or a converted copy.
-    const bool simd = gVectorLanes.load() && d.count() < (int64_t{1} << 29) - 64;
+    const int lanes = gVectorLanes.load();
+    const bool simd = lanes > 0 && d.count() < (int64_t{1} << 29) - 64;
     UninitVector<float> converted;
     const float* dens = nullptr;
     if (simd) {
@@ -660,7 +705,13 @@ LhField LhTracer::traceAll(std::vector<float> secondDerivative, const TaskContex
         const int64_t by1 = std::min(d.y, (by + 1) * kTile), bz0 = bz * kTile, bz1 = std::min(d.z, (bz + 1) * kTile);
 #if defined(__AVX2__)
         if (simd) {
-          t.traceBoxSimd<T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out.values.data(), dens);
+#if defined(__AVX512F__)
+          if (lanes == 16) {
+            t.traceBoxSimd<16, T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out.values.data(), dens);
+            continue;
+          }
+#endif
+          t.traceBoxSimd<8, T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out.values.data(), dens);
           continue;
         }
 #endif
@@ -673,15 +724,14 @@ LhField LhTracer::traceAll(std::vector<float> secondDerivative, const TaskContex
   return out;
 }
 
-void setLhVectorLanes(bool enabled) { gVectorLanes = enabled; }
-
-bool lhVectorLanesAvailable() {
-#if defined(__AVX2__)
-  return true;
-#else
-  return false;
-#endif
+int setLhVectorLanes(int lanes) {
+  const int w = lanes >= 16 ? 16 : lanes >= 8 ? 8 : 0;
+  gVectorLanes = std::min(w, kMaxLanes);
+  return gVectorLanes;
 }
+
+int lhVectorLanes() { return gVectorLanes; }
+int lhMaxVectorLanes() { return kMaxLanes; }
 
 LhTrace traceVoxel(const Volume& v, const GradientField& g, const LhOptions& o, int64_t i, int64_t j, int64_t k,
                    bool recordPaths) {

@@ -121,11 +121,14 @@ LhTrace traceVoxel(const Volume& v, const GradientField& g, const LhOptions& o, 
                    bool recordPaths = false);
 
 // Convenience: builds a tracer and traces every voxel.
-// Whether traceAll may run eight paths in the lanes of AVX registers (when the CPU and the build
-// have AVX2; the default). Off: the portable path (eight interleaved scalar paths). Both give the
-// same bits; the switch is for benchmarks and tests, process-wide.
-void setLhVectorLanes(bool enabled);
-bool lhVectorLanesAvailable();
+// How many paths traceAll runs in the lanes of one vector register: 16 (AVX-512), 8 (AVX2) or 0
+// (eight interleaved scalar paths, the portable code); the default is 8 where the build and the
+// CPU have AVX2 (16 measured no faster). Every choice gives the same bits; the switch is for benchmarks and tests, and is
+// process-wide. setLhVectorLanes returns the width it set (lanes rounded down to 16, 8 or 0, and
+// capped at lhMaxVectorLanes()).
+int setLhVectorLanes(int lanes);
+int lhVectorLanes();
+int lhMaxVectorLanes();
 
 LhField computeLh(const Volume& v, const GradientField& g, const LhOptions& o, std::vector<float> secondDerivative = {},
                   const TaskContext& ctx = {});
