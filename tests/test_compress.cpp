@@ -1,4 +1,5 @@
 // Parallel compression of large payloads: one valid gzip / zlib stream that ITK reads back.
+#include <cmath>
 #include <cstring>
 #include <fstream>
 
@@ -40,6 +41,34 @@ TEST(Compress, LargePayloadsRoundTripThroughNrrdAndMetaImageForAnyThreadCount) {
     std::ifstream a(tmp / (std::string("1") + name), std::ios::binary), b(tmp / (std::string("2") + name), std::ios::binary);
     const std::string sa((std::istreambuf_iterator<char>(a)), {}), sb((std::istreambuf_iterator<char>(b)), {});
     EXPECT_EQ(sa, sb) << name;
+  }
+}
+
+// Float volumes are deflated with run-length matching (io/compress.hpp): still one gzip stream that
+// ITK reads back exactly, large (parallel blocks) and small, for 1 and 2 threads alike.
+TEST(Compress, FloatVolumesRoundTripWithRunLengthMatching) {
+  test::TempDir tmp;
+  for (int64_t z : {int64_t{4}, int64_t{40}}) {  // 1 MB (one stream), 10.5 MB (three blocks)
+    Geometry g;
+    g.dims = {256, 256, z};
+    Volume v(g, VoxelType::Float32);
+    float* p = v.data<float>();
+    for (int64_t i = 0; i < v.voxelCount(); ++i) p[i] = (i / 1000) % 3 ? 0.0f : static_cast<float>(std::sin(0.001 * double(i)));
+    std::string first;
+    for (int threads : {1, 2}) {
+      setThreadCount(threads);
+      const auto path = tmp / ("f" + std::to_string(z) + "_" + std::to_string(threads) + ".nrrd");
+      writeVolume(path, v);
+      const Volume r = readVolume(path);
+      ASSERT_EQ(r.dims(), v.dims());
+      ASSERT_EQ(0, std::memcmp(r.bytes(), v.bytes(), v.byteSize())) << z;
+      std::ifstream in(path, std::ios::binary);
+      const std::string bytes((std::istreambuf_iterator<char>(in)), {});
+      EXPECT_LT(bytes.size(), v.byteSize() / 2);  // the zero runs compress
+      if (threads == 1) first = bytes;
+      else EXPECT_EQ(bytes, first);
+    }
+    setThreadCount(0);
   }
 }
 

@@ -16,10 +16,10 @@ namespace lhvis::detail {
 
 namespace {
 
-std::vector<unsigned char> deflateSerial(const void* data, std::size_t bytes, ZFormat format, int level) {
+std::vector<unsigned char> deflateSerial(const void* data, std::size_t bytes, ZFormat format, int level, int strategy) {
   z_stream zs{};
   const int windowBits = format == ZFormat::Gzip ? 15 + 16 : 15;
-  if (deflateInit2(&zs, level, Z_DEFLATED, windowBits, 8, Z_DEFAULT_STRATEGY) != Z_OK)
+  if (deflateInit2(&zs, level, Z_DEFLATED, windowBits, 8, strategy) != Z_OK)
     throw std::runtime_error("zlib: deflateInit2 failed");
   std::vector<unsigned char> out;
   out.resize(deflateBound(&zs, static_cast<uLong>(std::min<std::size_t>(bytes, 1u << 30))) + 64);
@@ -56,9 +56,9 @@ std::vector<unsigned char> deflateSerial(const void* data, std::size_t bytes, ZF
 // Raw deflate of one block. Z_SYNC_FLUSH ends it on a byte boundary (with an empty stored block),
 // so independently compressed blocks concatenate into one valid deflate stream, as pigz does; the
 // last block ends the stream with Z_FINISH.
-std::vector<unsigned char> deflateBlock(const unsigned char* p, std::size_t n, int level, bool last) {
+std::vector<unsigned char> deflateBlock(const unsigned char* p, std::size_t n, int level, int strategy, bool last) {
   z_stream zs{};
-  if (deflateInit2(&zs, level, Z_DEFLATED, -15, 8, Z_DEFAULT_STRATEGY) != Z_OK) throw std::runtime_error("zlib: deflateInit2 failed");
+  if (deflateInit2(&zs, level, Z_DEFLATED, -15, 8, strategy) != Z_OK) throw std::runtime_error("zlib: deflateInit2 failed");
   std::vector<unsigned char> out(deflateBound(&zs, static_cast<uLong>(n)) + 64);
   zs.next_in = const_cast<unsigned char*>(p);
   zs.avail_in = static_cast<uInt>(n);
@@ -78,11 +78,12 @@ void putLe32(std::vector<unsigned char>& v, uint32_t x) {
 
 }  // namespace
 
-std::vector<unsigned char> deflateBuffer(const void* data, std::size_t bytes, ZFormat format, int level) {
+std::vector<unsigned char> deflateBuffer(const void* data, std::size_t bytes, ZFormat format, int level, ZStrategy zs) {
+  const int strategy = zs == ZStrategy::RunLength ? Z_RLE : Z_DEFAULT_STRATEGY;
   // Large payloads are compressed in fixed 4 MiB blocks in parallel: the same output for any
   // thread count, one gzip member / zlib stream that every reader inflates as usual.
   constexpr std::size_t kBlock = std::size_t{4} << 20;
-  if (bytes < 2 * kBlock) return deflateSerial(data, bytes, format, level);
+  if (bytes < 2 * kBlock) return deflateSerial(data, bytes, format, level, strategy);
   const auto* p = static_cast<const unsigned char*>(data);
   const auto blocks = static_cast<int64_t>((bytes + kBlock - 1) / kBlock);
   std::vector<std::vector<unsigned char>> parts(static_cast<std::size_t>(blocks));
@@ -90,7 +91,7 @@ std::vector<unsigned char> deflateBuffer(const void* data, std::size_t bytes, ZF
   parallelFor(0, blocks, 1, [&](int64_t b0, int64_t b1) {
     for (int64_t b = b0; b < b1; ++b) {
       const std::size_t off = static_cast<std::size_t>(b) * kBlock, n = std::min(kBlock, bytes - off);
-      parts[static_cast<std::size_t>(b)] = deflateBlock(p + off, n, level, b == blocks - 1);
+      parts[static_cast<std::size_t>(b)] = deflateBlock(p + off, n, level, strategy, b == blocks - 1);
       sums[static_cast<std::size_t>(b)] = format == ZFormat::Gzip ? crc32(0L, p + off, static_cast<uInt>(n))
                                                                   : adler32(1L, p + off, static_cast<uInt>(n));
     }

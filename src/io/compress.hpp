@@ -8,8 +8,14 @@
 namespace lhvis::detail {
 
 enum class ZFormat { Gzip, Zlib };
+// How deflate looks for repeats. Floating-point volumes (LH values, gradient magnitudes) have
+// few long matches: run-length matching only compresses them about as well (gradient magnitude)
+// or 25% larger (LH) at 1.8-2.7x the speed. Integer volumes (labels) compress far better with
+// the full search.
+enum class ZStrategy { Default, RunLength };
 // Compresses with deflate at a fast level (derived volumes are large and mostly smooth).
-std::vector<unsigned char> deflateBuffer(const void* data, std::size_t bytes, ZFormat format, int level = 1);
+std::vector<unsigned char> deflateBuffer(const void* data, std::size_t bytes, ZFormat format, int level = 1,
+                                         ZStrategy strategy = ZStrategy::Default);
 
 // What a compressed payload inflates to, found by inflating it into a small scratch buffer (no
 // allocation of the payload's size): readers check a header's size claim with it before they

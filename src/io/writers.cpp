@@ -128,7 +128,9 @@ void writeNrrd(const fs::path& path, const NrrdArray& a, bool gzip) {
   AtomicFile f(path);
   f.write(h);
   if (gzip) {
-    const auto z = detail::deflateBuffer(a.data, bytes, detail::ZFormat::Gzip);
+    const bool floating = a.type == VoxelType::Float32;
+    const auto z = detail::deflateBuffer(a.data, bytes, detail::ZFormat::Gzip, 1,
+                                         floating ? detail::ZStrategy::RunLength : detail::ZStrategy::Default);
     f.write(z.data(), z.size());
   } else {
     f.write(a.data, bytes);
