@@ -128,9 +128,8 @@ constexpr int kMaxLanes = 8;
 #else
 constexpr int kMaxLanes = 0;
 #endif
-// 8 lanes by default even with AVX-512: measured 6% faster than 16 on bonsai (Sapphire Rapids),
-// where the gathers, not the arithmetic, set the pace.
-std::atomic<int> gVectorLanes{kMaxLanes >= 8 ? 8 : 0};
+// The widest the build has: on bonsai (Sapphire Rapids) 16 lanes trace in 0.29 s, 8 in 0.33 s.
+std::atomic<int> gVectorLanes{kMaxLanes};
 
 // What every path needs, prepared once per volume. The tracer reads the gradient field and the
 // volume in place (no packed copy: on this class of machine fresh memory costs about 1 ms per MB
@@ -485,8 +484,10 @@ struct LhTracer::Impl {
   }
 
   // traceBox() with W paths in the lanes of one register instead of eight interleaved ones.
+  // Flattened: every helper above inlines into the loop (GCC left the per-channel lambda and the
+  // sampling out of line, passing the vectors through memory).
   template <int W, class T, Integrator kIntegrator>
-  void traceBoxSimd(int64_t x0, int64_t x1, int64_t y0, int64_t y1, int64_t z0, int64_t z1, LhSample* out,
+  [[gnu::flatten]] void traceBoxSimd(int64_t x0, int64_t x1, int64_t y0, int64_t y1, int64_t z0, int64_t z1, LhSample* out,
                     const float* dens) const {
     State<W> L{};
     float* dst[W] = {};

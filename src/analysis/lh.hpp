@@ -122,8 +122,8 @@ LhTrace traceVoxel(const Volume& v, const GradientField& g, const LhOptions& o, 
 
 // Convenience: builds a tracer and traces every voxel.
 // How many paths traceAll runs in the lanes of one vector register: 16 (AVX-512), 8 (AVX2) or 0
-// (eight interleaved scalar paths, the portable code); the default is 8 where the build and the
-// CPU have AVX2 (16 measured no faster). Every choice gives the same bits; the switch is for benchmarks and tests, and is
+// (eight interleaved scalar paths, the portable code); the default is the widest the build and
+// the CPU have. Every choice gives the same bits; the switch is for benchmarks and tests, and is
 // process-wide. setLhVectorLanes returns the width it set (lanes rounded down to 16, 8 or 0, and
 // capped at lhMaxVectorLanes()).
 int setLhVectorLanes(int lanes);
