@@ -275,9 +275,9 @@ TEST(Lh, OneVoxelEqualsWholeVolumeAndThreadsAgree) {
 }
 
 // The whole-volume trace (16 or 8 paths in the lanes of AVX registers where the CPU has them) and the
-// one-voxel trace give the same bits for every voxel: every phantom, voxel types read directly
-// (float32) and through a float copy (uint8, int16), anisotropic spacing, a step of 0.5, every
-// integrator, with and without the second criterion.
+// one-voxel trace give the same bits for every voxel: every phantom, every voxel type (read in place
+// as float, as 8- and 16-bit words, or through a float copy for 32-bit integers), anisotropic
+// spacing, a step of 0.5, every integrator, with and without the second criterion.
 TEST(Lh, EveryVoxelOfTheBatchEqualsItsOneVoxelTrace) {
   struct Case {
     PhantomKind kind;
@@ -288,7 +288,11 @@ TEST(Lh, EveryVoxelOfTheBatchEqualsItsOneVoxelTrace) {
   } cases[] = {{PhantomKind::NestedSpheres, VoxelType::UInt8, {1, 1, 1}, 1.0, true},
                {PhantomKind::Junction, VoxelType::Float32, {1, 1, 1}, 1.0, true},
                {PhantomKind::TwoBalls, VoxelType::Int16, {1.6, 1.6, 0.75}, 0.5, true},
-               {PhantomKind::NestedSpheres, VoxelType::Float32, {1, 1, 2}, 1.0, false}};
+               {PhantomKind::NestedSpheres, VoxelType::Float32, {1, 1, 2}, 1.0, false},
+               {PhantomKind::NestedSpheres, VoxelType::Int8, {1, 1, 1}, 1.0, true},
+               {PhantomKind::Junction, VoxelType::UInt16, {1, 1, 1}, 1.0, true},
+               {PhantomKind::TwoBalls, VoxelType::Int32, {1, 1, 1}, 1.0, true},
+               {PhantomKind::NestedSpheres, VoxelType::UInt32, {1, 1, 1}, 1.0, true}};
   for (const Case& c : cases) {
     PhantomOptions po;
     po.kind = c.kind;

@@ -87,6 +87,10 @@ struct Lanes<8> {
   typedef float F __attribute__((vector_size(32)));
   typedef int32_t I __attribute__((vector_size(32)));
   static F gather(const float* base, I idx) { return (F)_mm256_i32gather_ps(base, (__m256i)idx, 4); }
+  // 32-bit words at byte offsets.
+  static I gatherBytes(const void* base, I offset) {
+    return (I)_mm256_i32gather_epi32(static_cast<const int*>(base), (__m256i)offset, 1);
+  }
   static unsigned mask(I m) { return static_cast<unsigned>(_mm256_movemask_ps((__m256)m)); }
   static F sqrt(F x) { return (F)_mm256_sqrt_ps((__m256)x); }
 };
@@ -98,6 +102,9 @@ struct Lanes<16> {
   static F gather(const float* base, I idx) {
     // The masked form: GCC 12's unmasked one reads an uninitialized register (-Wuninitialized).
     return (F)_mm512_mask_i32gather_ps(_mm512_setzero_ps(), 0xffff, (__m512i)idx, base, 4);
+  }
+  static I gatherBytes(const void* base, I offset) {
+    return (I)_mm512_mask_i32gather_epi32(_mm512_setzero_si512(), 0xffff, (__m512i)offset, base, 1);
   }
   static unsigned mask(I m) { return _mm512_cmplt_epi32_mask((__m512i)m, _mm512_setzero_si512()); }
   static F sqrt(F x) { return (F)_mm512_mask_sqrt_ps((__m512)x, 0xffff, (__m512)x); }
@@ -376,7 +383,40 @@ struct LhTracer::Impl {
   }
 
   // sample() for eight positions inside the grid: the gradient, and the density when kValue.
-  template <int W, bool kValue>
+  // The density at voxel indices idx and idx + ox (a cell's two corners along x) as float, exactly
+  // static_cast<float>(voxel). Float voxels are gathered directly. 8- and 16-bit voxels come from
+  // one 32-bit word per lane that holds both corners (its start clamped so that no load passes
+  // the last voxel: a cell's lower corner is at most the next-to-last voxel where ox = 1), shifted
+  // and masked out. 32-bit integers come from the float copy in dens.
+  template <int W, class T>
+  void densityPair(typename Lanes<W>::I idx, const float* dens, typename Lanes<W>::F& a, typename Lanes<W>::F& b) const {
+    using I8 = typename Lanes<W>::I;
+    using F8 = typename Lanes<W>::F;
+    const auto ox32 = static_cast<int32_t>(ox);
+    if constexpr (std::is_same_v<T, float>) {
+      a = Lanes<W>::gather(static_cast<const float*>(values), idx);
+      b = Lanes<W>::gather(static_cast<const float*>(values), idx + ox32);
+    } else if constexpr (sizeof(T) <= 2) {
+      constexpr int32_t kPerWord = 4 / sizeof(T), kBits = 8 * sizeof(T);
+      const I8 lastStart = splatOf<I8>(static_cast<int32_t>(dims.count() - kPerWord));
+      const I8 start = idx < lastStart ? idx : lastStart;
+      const I8 word = Lanes<W>::gatherBytes(values, start * static_cast<int32_t>(sizeof(T)));
+      const I8 mask = splatOf<I8>((1 << kBits) - 1);
+      I8 va = (word >> ((idx - start) * kBits)) & mask;
+      I8 vb = (word >> ((idx + ox32 - start) * kBits)) & mask;
+      if constexpr (std::is_signed_v<T>) {
+        va = (va << (32 - kBits)) >> (32 - kBits);
+        vb = (vb << (32 - kBits)) >> (32 - kBits);
+      }
+      a = __builtin_convertvector(va, F8);
+      b = __builtin_convertvector(vb, F8);
+    } else {
+      a = Lanes<W>::gather(dens, idx);
+      b = Lanes<W>::gather(dens, idx + ox32);
+    }
+  }
+
+  template <int W, class T, bool kValue>
   void sample8(typename Lanes<W>::F px, typename Lanes<W>::F py, typename Lanes<W>::F pz, const float* dens,
                typename Lanes<W>::F& gx, typename Lanes<W>::F& gy, typename Lanes<W>::F& gz, typename Lanes<W>::F& f) const {
     using F8 = typename Lanes<W>::F;
@@ -400,15 +440,26 @@ struct LhTracer::Impl {
       const F8 c11 = lerp8(Lanes<W>::gather(b, i011 * scale), Lanes<W>::gather(b, i111 * scale), fx);
       return lerp8(lerp8(c00, c10, fy), lerp8(c01, c11, fy), fz);
     };
-    const I8 four = splatOf<I8>(4), one = splatOf<I8>(1);
+    const I8 four = splatOf<I8>(4);
     gx = channel(g, four);
     gy = channel(g + 1, four);
     gz = channel(g + 2, four);
-    if constexpr (kValue) f = channel(dens, one);
+    if constexpr (kValue) {
+      F8 a, b;
+      densityPair<W, T>(i000, dens, a, b);
+      const F8 d00 = lerp8(a, b, fx);
+      densityPair<W, T>(i010, dens, a, b);
+      const F8 d10 = lerp8(a, b, fx);
+      densityPair<W, T>(i001, dens, a, b);
+      const F8 d01 = lerp8(a, b, fx);
+      densityPair<W, T>(i011, dens, a, b);
+      const F8 d11 = lerp8(a, b, fx);
+      f = lerp8(lerp8(d00, d10, fy), lerp8(d01, d11, fy), fz);
+    }
   }
 
   // step() for eight paths. Returns the lanes whose path stopped, with their values in result.
-  template <int W, Integrator kIntegrator>
+  template <int W, class T, Integrator kIntegrator>
   typename Lanes<W>::I step8(State<W>& L, const float* dens, typename Lanes<W>::F& result) const {
     using F8 = typename Lanes<W>::F;
     using I8 = typename Lanes<W>::I;
@@ -431,7 +482,7 @@ struct LhTracer::Impl {
       const F8 qy = select(live, clampX(L.py + c * k1y, maxY), zero);
       const F8 qz = select(live, clampX(L.pz + c * k1z, maxZ), zero);
       F8 mx, my, mz, unused;
-      sample8<W, false>(qx, qy, qz, dens, mx, my, mz, unused);
+      sample8<W, T, false>(qx, qy, qz, dens, mx, my, mz, unused);
       const F8 m2 = Lanes<W>::sqrt(mx * mx + my * my + mz * mz);
       const I8 ok2 = m2 > zero;
       const F8 t2 = L.sign / m2;
@@ -453,7 +504,7 @@ struct LhTracer::Impl {
     }
     ex = select(live, ex, zero), ey = select(live, ey, zero), ez = select(live, ez, zero);
     F8 vx, vy, vz, fNext;
-    sample8<W, true>(ex, ey, ez, dens, vx, vy, vz, fNext);
+    sample8<W, T, true>(ex, ey, ez, dens, vx, vy, vz, fNext);
     // First criterion.
     const I8 monotonic = L.sign * (fNext - L.fPrev) > splatOf<F8>(th.monotonic);
     stopped |= live & ~monotonic;
@@ -496,7 +547,7 @@ struct LhTracer::Impl {
     int64_t pendingLow = -1;
     auto atVoxelF = [&](int64_t idx) {
       V4 r = load(gradient + idx);
-      r[3] = dens[idx];
+      r[3] = static_cast<float>(static_cast<const T*>(values)[idx]);
       return r;
     };
     auto refill = [&](int l) {
@@ -517,7 +568,7 @@ struct LhTracer::Impl {
           }
         }
         if (gradient[idx].magnitude < th.gradient) {
-          const float f = dens[idx];
+          const float f = static_cast<float>(static_cast<const T*>(values)[idx]);
           out[idx] = {f, f};
           continue;
         }
@@ -533,7 +584,7 @@ struct LhTracer::Impl {
     }
     while (active) {
       typename Lanes<W>::F result;
-      unsigned done = Lanes<W>::mask(step8<W, kIntegrator>(L, dens, result)) & active;
+      unsigned done = Lanes<W>::mask(step8<W, T, kIntegrator>(L, dens, result)) & active;
       while (done) {
         const int l = __builtin_ctz(done);
         done &= done - 1;
@@ -679,15 +730,16 @@ LhField LhTracer::traceAll(std::vector<float> secondDerivative, const TaskContex
   ProgressStage progress(ctx, "lh", static_cast<uint64_t>(tx * ty * tz));
   t.dispatch([&]<class T, Integrator kIntegrator>() {
 #if defined(__AVX2__)
-    // The AVX path gathers with 32-bit indices (4 per gradient sample): grids below 2^29 voxels.
-    // It reads the density as float: the volume itself, or a converted copy.
+    // The AVX path gathers with 32-bit indices (4 per gradient sample): grids below 2^29 voxels
+    // (and of at least one 32-bit word). It reads float, 8- and 16-bit voxels in place, 32-bit
+    // integers from a float copy.
     const int lanes = gVectorLanes.load();
-    const bool simd = lanes > 0 && d.count() < (int64_t{1} << 29) - 64;
+    const bool simd = lanes > 0 && d.count() < (int64_t{1} << 29) - 64 && d.count() >= 4;
     UninitVector<float> converted;
     const float* dens = nullptr;
     if (simd) {
-      if constexpr (std::is_same_v<T, float>) {
-        dens = static_cast<const float*>(t.values);
+      if constexpr (std::is_same_v<T, float> || sizeof(T) <= 2) {
+        dens = nullptr;
       } else {
         resizeLarge(converted, static_cast<std::size_t>(d.count()));
         const T* v = static_cast<const T*>(t.values);
