@@ -285,6 +285,7 @@ TEST(Lh, EveryVoxelOfTheBatchEqualsItsOneVoxelTrace) {
     Vec3d spacing;
     double step;
     bool rise;
+    Dims dims = {33, 30, 27};  // not multiples of the 32^3 tiles or of the lanes
   } cases[] = {{PhantomKind::NestedSpheres, VoxelType::UInt8, {1, 1, 1}, 1.0, true},
                {PhantomKind::Junction, VoxelType::Float32, {1, 1, 1}, 1.0, true},
                {PhantomKind::TwoBalls, VoxelType::Int16, {1.6, 1.6, 0.75}, 0.5, true},
@@ -292,14 +293,28 @@ TEST(Lh, EveryVoxelOfTheBatchEqualsItsOneVoxelTrace) {
                {PhantomKind::NestedSpheres, VoxelType::Int8, {1, 1, 1}, 1.0, true},
                {PhantomKind::Junction, VoxelType::UInt16, {1, 1, 1}, 1.0, true},
                {PhantomKind::TwoBalls, VoxelType::Int32, {1, 1, 1}, 1.0, true},
-               {PhantomKind::NestedSpheres, VoxelType::UInt32, {1, 1, 1}, 1.0, true}};
+               {PhantomKind::NestedSpheres, VoxelType::UInt32, {1, 1, 1}, 1.0, true},
+               // Axes of size 1 (no upper cell corner there) and a volume of a few words.
+               {PhantomKind::NestedSpheres, VoxelType::UInt8, {1, 1, 1}, 1.0, true, {40, 36, 1}},
+               {PhantomKind::Junction, VoxelType::Int16, {1, 1, 1}, 1.0, true, {1, 30, 27}},
+               {PhantomKind::Junction, VoxelType::UInt8, {1, 1, 1}, 1.0, true, {5, 3, 2}}};
   for (const Case& c : cases) {
     PhantomOptions po;
     po.kind = c.kind;
     po.type = c.type;
     po.spacing = c.spacing;
-    po.dims = {33, 30, 27};  // not multiples of the 32^3 tiles or of 8 lanes
-    const Volume v = makePhantom(po);
+    // The phantom needs two voxels per axis; an axis of size 1 is the first layer of one.
+    po.dims = {std::max<int64_t>(c.dims.x, 2), std::max<int64_t>(c.dims.y, 2), std::max<int64_t>(c.dims.z, 2)};
+    const Volume full = makePhantom(po);
+    Geometry geo = full.geometry();
+    geo.dims = c.dims;
+    Volume v(geo, c.type);
+    const std::size_t vs = voxelSize(c.type);
+    for (int64_t k = 0; k < c.dims.z; ++k)
+      for (int64_t j = 0; j < c.dims.y; ++j)
+        for (int64_t i = 0; i < c.dims.x; ++i)
+          std::memcpy(v.mutableBytes() + static_cast<std::size_t>(c.dims.index(i, j, k)) * vs,
+                      full.bytes() + static_cast<std::size_t>(po.dims.index(i, j, k)) * vs, vs);
     const GradientField g = computeGradient(v, DerivativeOptions{});
     for (Integrator integ : {Integrator::Euler, Integrator::Ralston, Integrator::Heun}) {
       LhOptions o;
@@ -328,7 +343,7 @@ TEST(Lh, EveryVoxelOfTheBatchEqualsItsOneVoxelTrace) {
         ASSERT_EQ(std::bit_cast<uint32_t>(t.high), std::bit_cast<uint32_t>(all.values[static_cast<std::size_t>(idx)].high))
             << toString(integ) << " voxel " << idx;
       }
-      EXPECT_GT(traced, 500);  // the boundaries are traced, not just skipped
+      EXPECT_GT(traced, std::min<int64_t>(500, v.voxelCount() / 10));  // the boundaries are traced, not just skipped
     }
   }
 }
