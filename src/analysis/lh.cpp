@@ -348,6 +348,50 @@ struct LhTracer::Impl {
   }
 
 
+  // The paths of the box [x0, x1) x [y0, y1) x [z0, z1) in order: each voxel on a boundary gives
+  // two, its H path (sign +1) and then its L path (-1); homogeneous voxels get L = H = f on the
+  // way (thesis 4.2: inside a material).
+  template <class T>
+  struct SeedQueue {
+    const Impl& t;
+    int64_t x0, x1, y0, y1, z1;
+    LhSample* out;
+    int64_t x, y, z;
+    int64_t pendingLow = -1;  // a voxel whose L path still has to start
+
+    // The next path: its voxel, its direction and where its value goes. False when none is left.
+    bool next(int64_t& idx, float& sign, float*& dst) {
+      if (pendingLow >= 0) {
+        idx = pendingLow;
+        sign = -1.0f;
+        dst = &out[idx].low;
+        pendingLow = -1;
+        return true;
+      }
+      while (z < z1) {
+        const int64_t i = x + y * t.sy + z * t.sz;
+        if (++x == x1) {
+          x = x0;
+          if (++y == y1) {
+            y = y0;
+            ++z;
+          }
+        }
+        if (t.gradient[i].magnitude < t.th.gradient) {
+          const float f = static_cast<float>(static_cast<const T*>(t.values)[i]);
+          out[i] = {f, f};
+          continue;
+        }
+        idx = i;
+        sign = +1.0f;
+        dst = &out[i].high;
+        pendingLow = i;
+        return true;
+      }
+      return false;
+    }
+  };
+
 #if defined(__AVX2__)
   // ----- W paths in the lanes of AVX registers (traceAll) -----
   // The same arithmetic as step() and sample(), operation for operation (this file is compiled
@@ -543,40 +587,13 @@ struct LhTracer::Impl {
     State<W> L{};
     float* dst[W] = {};
     unsigned active = 0;
-    int64_t x = x0, y = y0, z = z0;
-    int64_t pendingLow = -1;
-    auto atVoxelF = [&](int64_t idx) {
-      V4 r = load(gradient + idx);
-      r[3] = static_cast<float>(static_cast<const T*>(values)[idx]);
-      return r;
-    };
+    SeedQueue<T> queue{*this, x0, x1, y0, y1, z1, out, x0, y0, z0};
     auto refill = [&](int l) {
-      while (true) {
-        if (pendingLow >= 0) {
-          setLane(L, l, seedOf(pendingLow), atVoxelF(pendingLow), -1.0f);
-          dst[l] = &out[pendingLow].low;
-          pendingLow = -1;
-          return true;
-        }
-        if (z >= z1) return false;
-        const int64_t idx = x + y * sy + z * sz;
-        if (++x == x1) {
-          x = x0;
-          if (++y == y1) {
-            y = y0;
-            ++z;
-          }
-        }
-        if (gradient[idx].magnitude < th.gradient) {
-          const float f = static_cast<float>(static_cast<const T*>(values)[idx]);
-          out[idx] = {f, f};
-          continue;
-        }
-        setLane(L, l, seedOf(idx), atVoxelF(idx), +1.0f);
-        dst[l] = &out[idx].high;
-        pendingLow = idx;
-        return true;
-      }
+      int64_t idx;
+      float sign;
+      if (!queue.next(idx, sign, dst[l])) return false;
+      setLane(L, l, seedOf(idx), atVoxel<T>(idx), sign);
+      return true;
     };
     for (int l = 0; l < W; ++l) {
       if (refill(l)) active |= 1u << l;
@@ -609,36 +626,14 @@ struct LhTracer::Impl {
     Path slot[kBatch];
     float* dst[kBatch];
     bool active[kBatch] = {};
-    int64_t x = x0, y = y0, z = z0;
-    int64_t pendingLow = -1;  // a voxel whose L path still has to start
+    SeedQueue<T> queue{*this, x0, x1, y0, y1, z1, out, x0, y0, z0};
     int live = 0;
     auto refill = [&](int s) {
-      while (true) {
-        if (pendingLow >= 0) {
-          slot[s] = start(seedOf(pendingLow), atVoxel<T>(pendingLow), -1.0f);
-          dst[s] = &out[pendingLow].low;
-          pendingLow = -1;
-          return true;
-        }
-        if (z >= z1) return false;
-        const int64_t idx = x + y * sy + z * sz;
-        if (++x == x1) {
-          x = x0;
-          if (++y == y1) {
-            y = y0;
-            ++z;
-          }
-        }
-        if (gradient[idx].magnitude < th.gradient) {  // inside a material: on the diagonal
-          const float f = static_cast<float>(static_cast<const T*>(values)[idx]);
-          out[idx] = {f, f};
-          continue;
-        }
-        slot[s] = start(seedOf(idx), atVoxel<T>(idx), +1.0f);
-        dst[s] = &out[idx].high;
-        pendingLow = idx;
-        return true;
-      }
+      int64_t idx;
+      float sign;
+      if (!queue.next(idx, sign, dst[s])) return false;
+      slot[s] = start(seedOf(idx), atVoxel<T>(idx), sign);
+      return true;
     };
     for (int s = 0; s < kBatch; ++s) {
       active[s] = refill(s);
