@@ -320,6 +320,19 @@ TEST(CliInput, LyingHeaderWithinMemoryAllowance) {
               claim + fmt::format("the zlib data ({} bytes) cannot hold that much (deflate compresses at most 1032:1)", z.size()));
 }
 
+// bzip2 NRRD: ITK 5.2's NrrdIO cannot decode it, and said so only after allocating the claimed
+// size (8 GB and 25 s for a 2000^3 claim). Now it is refused from the header, under the 4 GB
+// limit, whatever the claim.
+TEST(CliInput, Bzip2NrrdRefusedBeforeAnyAllocation) {
+  TempDir tmp;
+  const std::string env = kNoGiantAllocation + " LHVIS_MAX_VOLUME_BYTES=100000000000000";
+  writeFile(tmp / "small.nrrd", nrrdHeader("uint8", "4 4 4", "bzip2") + std::string(40, 'B'));
+  writeFile(tmp / "lying.nrrd", nrrdHeader("uint8", "2000 2000 2000", "bzip2") + std::string(40, 'B'));
+  for (const char* name : {"small.nrrd", "lying.nrrd"})
+    expectError(runLhvis({"info", (tmp / name).string()}, env), tmp / name,
+                "bzip2-encoded NRRD is not supported (ITK's NRRD reader lacks bzip2); re-encode it as raw or gzip");
+}
+
 // A compressed payload within deflate's ratio that inflates to less than claimed: counted by
 // inflating into a small buffer, not by allocating the claim.
 TEST(CliInput, CompressedPayloadShorterThanClaimed) {

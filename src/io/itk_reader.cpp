@@ -252,6 +252,9 @@ void checkUncompressed(const fs::path& path, const Payload& p, uint64_t claimed,
 void checkNrrdPayload(const fs::path& path, uint64_t claimed, const std::string& claim) {
   const std::string header = readHeaderText(path);
   const std::string enc = headerField(header, "encoding", ':');
+  // ITK 5.2's NrrdIO has no bzip2 (it says so only after allocating the claimed size).
+  if (enc == "bzip2" || enc == "bz2")
+    throw InputError(path, "bzip2-encoded NRRD is not supported (ITK's NRRD reader lacks bzip2); re-encode it as raw or gzip");
   std::string dataFile = headerField(header, "data file", ':');
   if (dataFile.empty()) dataFile = headerField(header, "datafile", ':');
   int64_t byteSkip = 0, lineSkip = 0;
@@ -281,7 +284,6 @@ void checkNrrdPayload(const fs::path& path, uint64_t claimed, const std::string&
     if (p.available < claimed / 4)
       throw InputError(path, fmt::format("{}, but {} holds only {} bytes of text", claim, p.where(), p.available));
   }
-  // bzip2: no cheap check; the memory check and ITK's own read check stand.
 }
 
 void checkMetaImagePayload(const fs::path& path, uint64_t claimed, const std::string& claim) {
