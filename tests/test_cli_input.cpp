@@ -320,6 +320,33 @@ TEST(CliInput, LyingHeaderWithinMemoryAllowance) {
               claim + fmt::format("the zlib data ({} bytes) cannot hold that much (deflate compresses at most 1032:1)", z.size()));
 }
 
+// MetaImage with its slices in several files (ElementDataFile = LIST, or a %d pattern). ITK
+// printed "cannot open slice" for a missing one and returned a volume of zeros of the claimed
+// size (8 GB for 2000^3, exit status 0). Now each listed file must exist and together hold the
+// claim; a pattern may hold one integer conversion only (it goes to snprintf).
+TEST(CliInput, MetaImageSliceListsAreChecked) {
+  TempDir tmp;
+  for (int i = 1; i <= 3; ++i) writeFile(tmp / fmt::format("s{:02d}.raw", i), std::string(400, '\x07'));
+  const std::string head = "ObjectType = Image\nNDims = 3\nElementType = MET_UCHAR\n";
+  writeFile(tmp / "list.mhd", head + "DimSize = 20 20 3\nElementDataFile = LIST\ns01.raw\ns02.raw\ns03.raw\n");
+  writeFile(tmp / "pattern.mhd", head + "DimSize = 20 20 3\nElementDataFile = s%02d.raw 1 3 1\n");
+  writeFile(tmp / "missing.mhd", head + "DimSize = 2000 2000 2000\nElementDataFile = LIST\ns01.raw\nnone.raw\n");
+  writeFile(tmp / "short.mhd", head + "DimSize = 20 20 30\nElementDataFile = LIST\ns01.raw\ns02.raw\ns03.raw\n");
+  writeFile(tmp / "format.mhd", head + "DimSize = 20 20 3\nElementDataFile = s%s%n.raw 1 3 1\n");
+  for (const char* good : {"list.mhd", "pattern.mhd"}) {
+    const auto r = runLhvis({"info", (tmp / good).string(), "--json"});
+    EXPECT_EQ(r.exitCode, 0) << good << ": " << r.err;
+    EXPECT_NE(r.out.find("\"dims\""), std::string::npos) << good;
+  }
+  const std::string env = kNoGiantAllocation + " LHVIS_MAX_VOLUME_BYTES=100000000000000";
+  expectError(runLhvis({"info", (tmp / "missing.mhd").string()}, env), tmp / "missing.mhd",
+              "its data file " + (tmp / "none.raw").string() + " does not exist");
+  expectError(runLhvis({"info", (tmp / "short.mhd").string()}), tmp / "short.mhd",
+              "header claims 20x20x30 uint8 = 12000 bytes, but its 3 data files hold only 1200 bytes");
+  expectError(runLhvis({"info", (tmp / "format.mhd").string()}), tmp / "format.mhd",
+              "data file pattern s%s%n.raw must hold exactly one integer conversion such as %03d");
+}
+
 // bzip2 NRRD: ITK 5.2's NrrdIO cannot decode it, and said so only after allocating the claimed
 // size (8 GB and 25 s for a 2000^3 claim). Now it is refused from the header, under the 4 GB
 // limit, whatever the claim.

@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cctype>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <mutex>
@@ -249,6 +251,65 @@ void checkUncompressed(const fs::path& path, const Payload& p, uint64_t claimed,
                                        p.attached ? " after the header" : ""));
 }
 
+
+// The data files of a header that spreads its voxels over several (NRRD "data file: LIST" or a
+// printf pattern "name%03d.raw min max step"; MetaImage "ElementDataFile = LIST" or the same
+// pattern): the names after the LIST line (to the end of the header text), or the pattern's
+// expansion. Empty when the field names one file. Throws InputError for a pattern of absurd length.
+std::vector<fs::path> listedDataFiles(const fs::path& path, const std::string& header, const std::string& key,
+                                      const std::string& value) {
+  std::vector<fs::path> files;
+  const fs::path dir = path.parent_path();
+  const auto w = words(value);
+  if (w.empty()) return files;
+  if (w[0] == "LIST") {
+    const auto at = header.find(key);
+    auto line = at == std::string::npos ? at : header.find('\n', at);
+    while (line != std::string::npos && line + 1 < header.size()) {
+      const auto next = header.find('\n', line + 1);
+      const std::string name = trim(header.substr(line + 1, next == std::string::npos ? std::string::npos : next - line - 1));
+      if (name.empty()) break;  // the NRRD header's blank line: the data follow
+      for (const auto& n : words(name)) files.push_back(dir / n);
+      line = next;
+    }
+    return files;
+  }
+  if (w.size() >= 4 && w[0].find('%') != std::string::npos) {
+    // The pattern goes to snprintf: exactly one integer conversion (%d, %03d, %i, %u), nothing else.
+    const std::string& pat = w[0];
+    const auto pc = pat.find('%');
+    auto conv = pc + 1;
+    while (conv < pat.size() && std::isdigit(static_cast<unsigned char>(pat[conv]))) ++conv;
+    if (conv >= pat.size() || std::string("diu").find(pat[conv]) == std::string::npos ||
+        pat.find('%', conv) != std::string::npos)
+      throw InputError(path, "data file pattern " + pat + " must hold exactly one integer conversion such as %03d");
+    int64_t lo = 0, hi = 0, step = 0;
+    if (!parseWhole(w[1], lo) || !parseWhole(w[2], hi) || !parseWhole(w[3], step) || step == 0) return files;
+    const int64_t n = (hi - lo) / step + 1;
+    if (n <= 0 || n > 100000) throw InputError(path, fmt::format("data file pattern {} names {} files", value, n));
+    for (int64_t i = 0; i < n; ++i) {
+      char name[4096];
+      std::snprintf(name, sizeof name, w[0].c_str(), static_cast<int>(lo + i * step));
+      files.push_back(dir / name);
+    }
+  }
+  return files;
+}
+
+// Every listed data file must exist, and together they must be able to hold the claim: their
+// bytes for raw data, at most deflate's ratio times their bytes for compressed data.
+void checkListedDataFiles(const fs::path& path, const std::vector<fs::path>& files, bool compressed, uint64_t claimed,
+                          const std::string& claim) {
+  long double total = 0;
+  for (const fs::path& f : files) {
+    if (!fs::is_regular_file(f)) throw InputError(path, "its data file " + f.string() + " does not exist");
+    total += static_cast<long double>(fileSizeOr0(f));
+  }
+  if (compressed ? total * kMaxDeflateRatio < static_cast<long double>(claimed) : total < static_cast<long double>(claimed))
+    throw InputError(path, fmt::format("{}, but its {} data files hold only {:.0f} bytes{}", claim, files.size(),
+                                       static_cast<double>(total), compressed ? " of compressed data" : ""));
+}
+
 void checkNrrdPayload(const fs::path& path, uint64_t claimed, const std::string& claim) {
   const std::string header = readHeaderText(path);
   const std::string enc = headerField(header, "encoding", ':');
@@ -263,7 +324,11 @@ void checkNrrdPayload(const fs::path& path, uint64_t claimed, const std::string&
   if (byteSkip < 0 || lineSkip != 0) return;  // data at the end, or after lines: ITK checks those reads
   Payload p;
   if (!dataFile.empty()) {
-    if (dataFile.starts_with("LIST") || words(dataFile).size() != 1) return;  // several data files
+    if (dataFile.starts_with("LIST") || words(dataFile).size() != 1) {  // several data files
+      const auto files = listedDataFiles(path, header, "data file", dataFile);
+      if (!files.empty()) checkListedDataFiles(path, files, enc != "raw", claimed, claim);
+      return;
+    }
     p = payloadAt(path.parent_path() / dataFile, false, static_cast<uint64_t>(byteSkip));
   } else {
     auto end = header.find("\n\n");
@@ -302,7 +367,12 @@ void checkMetaImagePayload(const fs::path& path, uint64_t claimed, const std::st
     if (eol == std::string::npos) return;
     p = payloadAt(path, true, eol + 1 + static_cast<uint64_t>(headerSize));
   } else {
-    if (dataFile.starts_with("LIST") || dataFile.find('%') != std::string::npos || words(dataFile).size() != 1) return;
+    if (dataFile.starts_with("LIST") || dataFile.find('%') != std::string::npos || words(dataFile).size() != 1) {
+      const auto files = listedDataFiles(path, header, "ElementDataFile", dataFile);
+      const bool isCompressed = compressed == "True" || compressed == "true" || compressed == "1";
+      if (!files.empty()) checkListedDataFiles(path, files, isCompressed, claimed, claim);
+      return;
+    }
     const fs::path data = path.parent_path() / dataFile;
     if (!fs::exists(data)) throw InputError(path, "its data file " + data.string() + " does not exist");
     p = payloadAt(data, false, static_cast<uint64_t>(headerSize));
