@@ -19,6 +19,7 @@
 #include "analysis/classification.hpp"
 #include "analysis/pipeline.hpp"
 #include "core/parallel.hpp"
+#include "bench_support.hpp"
 #include "io/volume_io.hpp"
 
 using namespace lhvis;
@@ -44,12 +45,7 @@ nlohmann::json runSklearn(const std::vector<float>& points, double bandwidth, in
   }
   const std::string cmd = fmt::format("/usr/bin/python3 {}/bench/peers/sklearn_meanshift.py {} {} {}", LHVIS_SOURCE_DIR,
                                       file.string(), bandwidth, jobs);
-  std::string text;
-  if (FILE* p = popen(cmd.c_str(), "r")) {
-    char buf[65536];
-    while (fgets(buf, sizeof buf, p)) text += buf;
-    pclose(p);
-  }
+  const std::string text = bench::commandOutput(cmd);
   fs::remove(file);
   try {
     return nlohmann::json::parse(text);

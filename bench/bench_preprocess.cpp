@@ -23,6 +23,7 @@
 #include "analysis/lh.hpp"
 #include "analysis/lh_histogram.hpp"
 #include "core/parallel.hpp"
+#include "bench_support.hpp"
 #include "io/volume_io.hpp"
 
 using namespace lhvis;
@@ -77,12 +78,7 @@ nlohmann::json runPeers(const Volume& v, int repeats) {
   const std::string type = v.type() == VoxelType::UInt8 ? "uint8" : v.type() == VoxelType::Int16 ? "int16" : v.type() == VoxelType::UInt16 ? "uint16" : "float32";
   const std::string cmd = fmt::format("/usr/bin/python3 {}/bench/peers/peer_preprocess.py {} {} {} {} {} {}", LHVIS_SOURCE_DIR,
                                       raw.string(), v.dims().x, v.dims().y, v.dims().z, type, repeats);
-  std::string text;
-  if (FILE* p = popen(cmd.c_str(), "r")) {
-    char buf[4096];
-    while (fgets(buf, sizeof buf, p)) text += buf;
-    pclose(p);
-  }
+  const std::string text = bench::commandOutput(cmd);
   fs::remove(raw);
   try {
     return nlohmann::json::parse(text);

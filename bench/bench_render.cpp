@@ -26,6 +26,7 @@
 #include "analysis/derivatives.hpp"
 #include "analysis/lh.hpp"
 #include "core/parallel.hpp"
+#include "bench_support.hpp"
 #include "io/png.hpp"
 #include "io/volume_io.hpp"
 #include "render/renderer.hpp"
@@ -157,12 +158,7 @@ double runVtk(const fs::path& raw, const Dims& d, int size, int frames, const fs
   const std::string cmd = fmt::format("/usr/bin/python3 '{}/bench/peers/vtk_render.py' '{}' {} {} {} uint8 fixed {} {} {} 2>&1",
                                       LHVIS_SOURCE_DIR, raw.string(), d.x, d.y, d.z, size, frames,
                                       png.empty() ? std::string() : "'" + png.string() + "'");
-  std::string text;
-  if (FILE* p = popen(cmd.c_str(), "r")) {
-    char buf[4096];
-    while (fgets(buf, sizeof buf, p)) text += buf;
-    pclose(p);
-  }
+  const std::string text = bench::commandOutput(cmd);
   const auto m = text.find("median ");
   if (m == std::string::npos) {
     why = text.empty() ? "no output" : text.substr(0, text.find('\n'));
