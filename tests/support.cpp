@@ -10,6 +10,18 @@
 #include <unistd.h>
 
 namespace lhvis::test {
+
+Volume floatField(Dims d, Vec3d spacing, const std::function<double(double, double, double)>& f) {
+  Geometry g;
+  g.dims = d;
+  g.spacing = spacing;
+  Volume v(g, VoxelType::Float32);
+  float* p = v.data<float>();
+  for (int64_t k = 0; k < d.z; ++k)
+    for (int64_t j = 0; j < d.y; ++j)
+      for (int64_t i = 0; i < d.x; ++i) p[d.index(i, j, k)] = static_cast<float>(f(double(i), double(j), double(k)));
+  return v;
+}
 namespace fs = std::filesystem;
 
 fs::path sharedDataDir() {

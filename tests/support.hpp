@@ -1,10 +1,13 @@
 #pragma once
 // Shared helpers for the tests: where the real scans are, temporary folders, running `lhvis`.
 #include <filesystem>
+#include <functional>
 #include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
+
+#include "core/volume.hpp"
 
 namespace lhvis::test {
 
@@ -31,6 +34,9 @@ class TempDir {
  private:
   std::filesystem::path path_;
 };
+
+// A float32 volume with f(i, j, k) at voxel (i, j, k) (x fastest), for tests against analytic fields.
+Volume floatField(Dims d, Vec3d spacing, const std::function<double(double, double, double)>& f);
 
 struct RunResult {
   int exitCode = -1;

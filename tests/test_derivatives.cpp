@@ -7,21 +7,11 @@
 
 #include "analysis/derivatives.hpp"
 #include "core/parallel.hpp"
+#include "support.hpp"
 
 namespace lhvis {
 namespace {
 
-Volume field(Dims d, Vec3d spacing, const std::function<double(double, double, double)>& f) {
-  Geometry g;
-  g.dims = d;
-  g.spacing = spacing;
-  Volume v(g, VoxelType::Float32);
-  float* p = v.data<float>();
-  for (int64_t k = 0; k < d.z; ++k)
-    for (int64_t j = 0; j < d.y; ++j)
-      for (int64_t i = 0; i < d.x; ++i) p[d.index(i, j, k)] = static_cast<float>(f(double(i), double(j), double(k)));
-  return v;
-}
 
 DerivativeOptions kernelOptions(DerivativeKernel k) {
   DerivativeOptions o;
@@ -35,7 +25,7 @@ const DerivativeKernel kKernels[] = {DerivativeKernel::CentralDifference, Deriva
 TEST(Derivatives, ExactOnLinearRampEverywhereIncludingBorders) {
   // Point reflection at the borders keeps linear functions linear, so every kernel is exact up to
   // the border. Tolerance: float rounding of values up to ~100 (1e-4 relative).
-  const Volume v = field({12, 10, 9}, {1, 1, 1}, [](double x, double y, double z) { return 3 * x - 2 * y + 0.5 * z + 7; });
+  const Volume v = test::floatField({12, 10, 9}, {1, 1, 1}, [](double x, double y, double z) { return 3 * x - 2 * y + 0.5 * z + 7; });
   for (DerivativeKernel k : kKernels) {
     const GradientField g = computeGradient(v, kernelOptions(k));
     for (const auto& s : g.samples) {
@@ -52,7 +42,7 @@ TEST(Derivatives, ExactOnQuadraticInTheInterior) {
   // smoothing of a function linear in the other axes leaves it unchanged; the Gaussian derivative
   // taps are normalized so that sum k w(k) = 1 and odd symmetry kills the k^2 term.
   // Tolerance: float rounding of values up to ~600.
-  const Volume v = field({24, 24, 24}, {1, 1, 1}, [](double x, double y, double z) { return x * x + 2 * y * y + x * z; });
+  const Volume v = test::floatField({24, 24, 24}, {1, 1, 1}, [](double x, double y, double z) { return x * x + 2 * y * y + x * z; });
   for (DerivativeKernel k : kKernels) {
     const GradientField g = computeGradient(v, kernelOptions(k));
     const int r = kernelOptions(k).effectiveRadius();
@@ -73,7 +63,7 @@ TEST(Derivatives, AnalyticGaussianBlob) {
   // differentiates the blob blurred by sigma = 1, which is again a Gaussian of variance s^2 + 1
   // scaled by (s^2 / (s^2 + 1))^(3/2).
   const double s = 4, c = 16;
-  const Volume v = field({33, 33, 33}, {1, 1, 1}, [&](double x, double y, double z) {
+  const Volume v = test::floatField({33, 33, 33}, {1, 1, 1}, [&](double x, double y, double z) {
     const double r2 = (x - c) * (x - c) + (y - c) * (y - c) + (z - c) * (z - c);
     return 100 * std::exp(-r2 / (2 * s * s));
   });
@@ -106,7 +96,7 @@ TEST(Derivatives, AnalyticGaussianBlob) {
 
 TEST(Derivatives, SpacingGivesPhysicalUnits) {
   // The same index ramp f = i + j + k on 2 x 1 x 0.5 mm voxels has slopes 0.5, 1, 2 per mm.
-  const Volume v = field({8, 8, 8}, {2, 1, 0.5}, [](double x, double y, double z) { return x + y + z; });
+  const Volume v = test::floatField({8, 8, 8}, {2, 1, 0.5}, [](double x, double y, double z) { return x + y + z; });
   for (DerivativeKernel k : kKernels) {
     const GradientField g = computeGradient(v, kernelOptions(k));
     EXPECT_NEAR(g.at(4, 4, 4).gx, 0.5, 1e-5);
@@ -122,7 +112,7 @@ TEST(Derivatives, SecondDerivativeSignAcrossBlurredStep) {
   // gradient-of-magnitude method differentiates twice with [-1 0 1] / 2, a stencil twice as wide
   // ([1 0 -2 0 1] / 4), which flattens the peak by about 15% on a 2-voxel blur: tolerance 20%.
   const double c = 20, sg = 2, A = 100;
-  const Volume v = field({41, 6, 6}, {1, 1, 1}, [&](double x, double, double) { return A * 0.5 * std::erfc(-(x - c) / (sg * std::sqrt(2.0))); });
+  const Volume v = test::floatField({41, 6, 6}, {1, 1, 1}, [&](double x, double, double) { return A * 0.5 * std::erfc(-(x - c) / (sg * std::sqrt(2.0))); });
   const GradientField g = computeGradient(v, kernelOptions(DerivativeKernel::CentralDifference));
   for (SecondDerivativeMethod m : {SecondDerivativeMethod::GradientOfMagnitude, SecondDerivativeMethod::Hessian}) {
     const auto d2 = secondDirectionalDerivative(v, g, m, kernelOptions(DerivativeKernel::CentralDifference));
@@ -138,7 +128,7 @@ TEST(Derivatives, SecondDerivativeSignAcrossBlurredStep) {
 }
 
 TEST(Derivatives, IdenticalForOneAndTwoThreads) {
-  const Volume v = field({40, 30, 20}, {1, 1, 1}, [](double x, double y, double z) { return std::sin(x * 0.3) * std::cos(y * 0.2) + z * z * 0.01; });
+  const Volume v = test::floatField({40, 30, 20}, {1, 1, 1}, [](double x, double y, double z) { return std::sin(x * 0.3) * std::cos(y * 0.2) + z * z * 0.01; });
   for (DerivativeKernel k : kKernels) {
     setThreadCount(1);
     const GradientField a = computeGradient(v, kernelOptions(k));

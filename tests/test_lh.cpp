@@ -11,20 +11,12 @@
 #include "analysis/lh_histogram.hpp"
 #include "core/parallel.hpp"
 #include "core/phantom.hpp"
+#include "support.hpp"
 
 namespace lhvis {
 namespace {
 
-Volume field(Dims d, const std::function<double(double, double, double)>& f) {
-  Geometry g;
-  g.dims = d;
-  Volume v(g, VoxelType::Float32);
-  float* p = v.data<float>();
-  for (int64_t k = 0; k < d.z; ++k)
-    for (int64_t j = 0; j < d.y; ++j)
-      for (int64_t i = 0; i < d.x; ++i) p[d.index(i, j, k)] = static_cast<float>(f(double(i), double(j), double(k)));
-  return v;
-}
+Volume field(Dims d, const std::function<double(double, double, double)>& f) { return test::floatField(d, {1, 1, 1}, f); }
 
 double normalCdf(double t) { return 0.5 * std::erfc(-t / std::sqrt(2.0)); }
 

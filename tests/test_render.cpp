@@ -12,23 +12,12 @@
 #include "core/parallel.hpp"
 #include "core/phantom.hpp"
 #include "render/renderer.hpp"
+#include "support.hpp"
 
 namespace lhvis {
 namespace {
 
 // --- helpers -------------------------------------------------------------------------------------
-
-Volume floatVolume(Dims d, Vec3d spacing, const std::function<float(int64_t, int64_t, int64_t)>& f) {
-  Geometry g;
-  g.dims = d;
-  g.spacing = spacing;
-  Volume v(g, VoxelType::Float32);
-  float* p = v.data<float>();
-  for (int64_t k = 0; k < d.z; ++k)
-    for (int64_t j = 0; j < d.y; ++j)
-      for (int64_t i = 0; i < d.x; ++i) p[d.index(i, j, k)] = f(i, j, k);
-  return v;
-}
 
 TransferFunction1D constantTf(Color4 c) {
   TransferFunction1D tf;
@@ -87,7 +76,7 @@ TransferFunction1D phantomTf() {
 // last segment's correction matters. 1% is the bound; the march is exact for a
 // homogeneous medium, so the actual error is float rounding (~1e-5).
 TEST(RenderCompositing, HomogeneousBoxGivesTheEmissionAbsorptionAlpha) {
-  const Volume v = floatVolume({8, 8, 42}, {0.6, 0.6, 0.7}, [](auto, auto, auto) { return 100.0f; });
+  const Volume v = test::floatField({8, 8, 42}, {0.6, 0.6, 0.7}, [](auto, auto, auto) { return 100.0f; });
   const RenderScene scene(v);
   const float a = 0.05f;
   const TransferFunction tf = constantTf({0.2f, 0.6f, 1.0f, a});
@@ -200,7 +189,7 @@ TEST(RenderMip, AxisAlignedMipIsTheColumnMaximum) {
 TEST(RenderMip, SkippingBricksThatCannotWinChangesNothing) {
   // A dim volume behind a bright slab facing the camera (anterior, y small): once a ray has crossed
   // the slab no brick behind it can beat its maximum.
-  const Volume v = floatVolume({48, 48, 48}, {1, 1, 1}, [](int64_t i, int64_t j, int64_t k) {
+  const Volume v = test::floatField({48, 48, 48}, {1, 1, 1}, [](int64_t i, int64_t j, int64_t k) {
     return static_cast<float>(10 + (j >= 3 && j <= 8 ? 200 : 0) + (i + j + k) % 7);
   });
   const RenderScene scene(v);
@@ -382,7 +371,7 @@ TEST(RenderCamera, DefaultFrameFitsTheBoundingSphere) {
 // the border with point reflection), homogeneous along z. A 2D widget over |g| in [4, 6] applies to
 // every sample, one over [6, 8] to none.
 TEST(RenderTf2D, WidgetSelectsByGradientMagnitude) {
-  const Volume v = floatVolume({20, 8, 30}, {1, 1, 1}, [](int64_t i, auto, auto) { return 5.0f * static_cast<float>(i); });
+  const Volume v = test::floatField({20, 8, 30}, {1, 1, 1}, [](int64_t i, auto, auto) { return 5.0f * static_cast<float>(i); });
   const GradientField g = computeGradient(v, DerivativeOptions{});
   const RenderScene scene(v, &g);
   auto tfFor = [](double g0, double g1) {
@@ -419,7 +408,7 @@ TEST(RenderTf2D, WidgetSelectsByGradientMagnitude) {
 // opacity 0.1. The gradient weight is |g| / reference = 5 / 10 = 0.5 with an explicit reference,
 // and 1 with the 99th percentile (every voxel has |g| = 5); without weighting the plain opacity.
 TEST(RenderLh, LookupAndGradientWeighting) {
-  const Volume v = floatVolume({20, 8, 30}, {1, 1, 1}, [](int64_t i, auto, auto) { return 5.0f * static_cast<float>(i); });
+  const Volume v = test::floatField({20, 8, 30}, {1, 1, 1}, [](int64_t i, auto, auto) { return 5.0f * static_cast<float>(i); });
   const GradientField g = computeGradient(v, DerivativeOptions{});
   LhField lh;
   lh.dims = v.dims();
@@ -458,7 +447,7 @@ TEST(RenderLh, LookupAndGradientWeighting) {
   EXPECT_GT(skip.stats.bricksEmpty, 0);
   EXPECT_EQ(maxAbsDiff(full.image, skip.image), 0);
   // Homogeneous material has |g| = 0: with weighting it disappears (thesis figure 4.10).
-  const Volume flat = floatVolume({8, 8, 8}, {1, 1, 1}, [](auto, auto, auto) { return 50.0f; });
+  const Volume flat = test::floatField({8, 8, 8}, {1, 1, 1}, [](auto, auto, auto) { return 50.0f; });
   LhField flatLh;
   flatLh.dims = flat.dims();
   flatLh.values.assign(512, {50, 50});
@@ -471,7 +460,7 @@ TEST(RenderLh, LookupAndGradientWeighting) {
 }
 
 TEST(RenderLh, NeedsLhValuesOfTheRightKind) {
-  const Volume v = floatVolume({8, 8, 8}, {1, 1, 1}, [](auto, auto, auto) { return 1.0f; });
+  const Volume v = test::floatField({8, 8, 8}, {1, 1, 1}, [](auto, auto, auto) { return 1.0f; });
   LhTransferFunction tf;
   tf.grid = {4, 4, {0, 2}, {0, 2}};
   tf.binCluster.assign(16, -1);
@@ -515,7 +504,7 @@ TEST(RenderShading, BlinnPhongKnownValues) {
 }
 
 TEST(RenderOptionsCheck, BadOptionsAreInputErrors) {
-  const Volume v = floatVolume({4, 4, 4}, {1, 1, 1}, [](auto, auto, auto) { return 1.0f; });
+  const Volume v = test::floatField({4, 4, 4}, {1, 1, 1}, [](auto, auto, auto) { return 1.0f; });
   const RenderScene scene(v);
   RenderOptions o = optionsFor(4, 4);
   o.step = 0;
