@@ -85,17 +85,7 @@ namespace {
 std::string colorText(Rgb8 c) { return fmt::format("{:.6g} {:.6g} {:.6g}", c.r / 255.0, c.g / 255.0, c.b / 255.0); }
 
 void writeLabels(const fs::path& dir, const Geometry& geometry, const Classification& c, const std::string& inputName) {
-  NrrdArray a;
-  a.type = VoxelType::UInt16;
-  a.data = c.labels.data();
-  for (int i = 0; i < 3; ++i) {
-    NrrdAxis ax;
-    ax.size = geometry.dims[i];
-    ax.kind = "domain";
-    ax.spaceDirection = geometry.direction.column(i) * geometry.spacing[i];
-    a.axes.push_back(ax);
-  }
-  a.spaceOrigin = geometry.origin;
+  NrrdArray a = nrrdArrayOf(geometry, VoxelType::UInt16, c.labels.data());
   a.content = "lhvis cluster labels of " + inputName;
   // 3D Slicer segmentation metadata (a labelmap with one layer): names, colours, label values.
   a.keyValues.push_back({"Segmentation_MasterRepresentation", "Binary labelmap"});

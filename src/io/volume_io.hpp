@@ -80,7 +80,10 @@ struct NrrdArray {
 
 // Writes a NRRD file (attached header), gzip-encoded when gzip is true. Atomic.
 void writeNrrd(const std::filesystem::path& path, const NrrdArray& array, bool gzip = true);
-// Describes a volume as a NRRD array (three space axes with spacing and direction).
+// Describes voxels of this type on this grid as a NRRD array (three space axes with spacing and
+// direction); data must hold geometry.dims.count() voxels and outlive the array.
+NrrdArray nrrdArrayOf(const Geometry& geometry, VoxelType type, const void* data);
+// The same for a volume.
 NrrdArray nrrdArrayOf(const Volume& v);
 
 // Writes a MetaImage (.mha: data attached; .mhd: data in a .raw/.zraw next to it), zlib-compressed

@@ -50,11 +50,10 @@ std::string lowerExt(const fs::path& p) {
 
 }  // namespace
 
-NrrdArray nrrdArrayOf(const Volume& v) {
+NrrdArray nrrdArrayOf(const Geometry& g, VoxelType type, const void* data) {
   NrrdArray a;
-  a.type = v.type();
-  a.data = v.bytes();
-  const Geometry& g = v.geometry();
+  a.type = type;
+  a.data = data;
   for (int i = 0; i < 3; ++i) {
     NrrdAxis ax;
     ax.size = g.dims[i];
@@ -65,6 +64,8 @@ NrrdArray nrrdArrayOf(const Volume& v) {
   a.spaceOrigin = g.origin;
   return a;
 }
+
+NrrdArray nrrdArrayOf(const Volume& v) { return nrrdArrayOf(v.geometry(), v.type(), v.bytes()); }
 
 void writeNrrd(const fs::path& path, const NrrdArray& a, bool gzip) {
   int64_t count = 1;
