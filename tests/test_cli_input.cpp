@@ -345,6 +345,12 @@ TEST(CliInput, MetaImageSliceListsAreChecked) {
               "header claims 20x20x30 uint8 = 12000 bytes, but its 3 data files hold only 1200 bytes");
   expectError(runLhvis({"info", (tmp / "format.mhd").string()}), tmp / "format.mhd",
               "data file pattern s%s%n.raw must hold exactly one integer conversion such as %03d");
+  // The same check for a NRRD list (teem itself checks the number of names, not their sizes).
+  for (int i = 1; i <= 3; ++i) writeFile(tmp / fmt::format("t{}.raw", i), std::string(10, '\x07'));
+  writeFile(tmp / "short.nhdr", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 20 20 3\nencoding: raw\ndata file: LIST\n"
+                                "t1.raw\nt2.raw\nt3.raw\n");
+  expectError(runLhvis({"info", (tmp / "short.nhdr").string()}), tmp / "short.nhdr",
+              "header claims 20x20x3 uint8 = 1200 bytes, but its 3 data files hold only 30 bytes");
 }
 
 // bzip2 NRRD: ITK 5.2's NrrdIO cannot decode it, and said so only after allocating the claimed
