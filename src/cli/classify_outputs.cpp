@@ -55,6 +55,16 @@ ClassificationOptions toClassificationOptions(const ClassifyCliOptions& c, bool 
   return o;
 }
 
+const LhHistogram& clusteredHistogram(const AnalysisOptions& ao, const AnalysisResult& r) {
+  return ao.clusterMirrored ? r.mirroredHistogram : r.histogram;
+}
+
+Classification classifyAnalysis(const ClassifyCliOptions& o, const AnalysisOptions& ao, const Volume& v, const AnalysisResult& r,
+                                const TaskContext& ctx) {
+  const ClassificationOptions co = toClassificationOptions(o, ao.clusterMirrored, v.voxelCount(), r.clusterHistogram.bins);
+  return classify(r.lh, clusteredHistogram(ao, r), r.clusterHistogram, v.dims(), v.range().width(), co, ctx);
+}
+
 LhTransferFunction automaticTransferFunction(const Classification& c) {
   LhGrid grid;
   grid.width = grid.height = c.histogram.bins;

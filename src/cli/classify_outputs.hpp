@@ -7,6 +7,7 @@
 #include <CLI/CLI.hpp>
 
 #include "analysis/classification.hpp"
+#include "analysis/pipeline.hpp"
 #include "tf/transfer_function.hpp"
 
 namespace lhvis::cli {
@@ -24,6 +25,12 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o);
 // totalVoxels turns the --min-cluster-voxels fraction into a count.
 // histogramSide converts --min-cluster-size (bins) to the bandwidth's unit.
 ClassificationOptions toClassificationOptions(const ClassifyCliOptions& o, bool mirrored, int64_t totalVoxels, int histogramSide);
+
+// The full-resolution histogram an analysis clusters: the mirrored one with --mirrored.
+const LhHistogram& clusteredHistogram(const AnalysisOptions& ao, const AnalysisResult& r);
+// Clusters an analysis of v with these flags and labels its voxels.
+Classification classifyAnalysis(const ClassifyCliOptions& o, const AnalysisOptions& ao, const Volume& v, const AnalysisResult& r,
+                                const TaskContext& ctx);
 
 // The automatic LH transfer function of a classification (thesis 4.4.5), in the clusters' colours.
 LhTransferFunction automaticTransferFunction(const Classification& c);

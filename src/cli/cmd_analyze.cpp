@@ -44,16 +44,13 @@ void runAnalyze(const AnalyzeOptions& o) {
   TaskContext ctx{&progress, nullptr};
   AnalysisResult r = analyzeVolume(v, ao, cache.get(), ctx);
   t0 = std::chrono::steady_clock::now();
-  const ClassificationOptions co =
-      toClassificationOptions(o.classify, ao.clusterMirrored, v.voxelCount(), r.clusterHistogram.bins);
-  const LhHistogram& full = ao.clusterMirrored ? r.mirroredHistogram : r.histogram;
-  const Classification c = classify(r.lh, full, r.clusterHistogram, v.dims(), v.range().width(), co, ctx);
+  const Classification c = classifyAnalysis(o.classify, ao, v, r, ctx);
   r.timings["clustering"] = since(t0);
   t0 = std::chrono::steady_clock::now();
   {
     ProgressStage writing(ctx, "write", kAnalysisOutputFiles + 1);
     writeAnalysisOutputs(dir, v, r, o.input.path, &writing);
-    writeClassificationOutputs(dir, v.geometry(), full, c, o.input.path);
+    writeClassificationOutputs(dir, v.geometry(), clusteredHistogram(ao, r), c, o.input.path);
     writing.finish();
   }
   r.timings["write"] = since(t0);

@@ -63,11 +63,7 @@ TfSetup resolveTransferFunction(const RenderCliOptions& o, const Volume& volume,
   AnalysisResult r = analyzeVolume(volume, ao, cache.get(), ctx);
   TfSetup s{fromFile ? *fromFile : TransferFunction{}, std::nullopt, std::nullopt};
   if (automatic) {
-    const ClassificationOptions co =
-        toClassificationOptions(o.classify, ao.clusterMirrored, volume.voxelCount(), r.clusterHistogram.bins);
-    const LhHistogram& full = ao.clusterMirrored ? r.mirroredHistogram : r.histogram;
-    const Classification c = classify(r.lh, full, r.clusterHistogram, volume.dims(), volume.range().width(), co, ctx);
-    s.tf = automaticTransferFunction(c);
+    s.tf = automaticTransferFunction(classifyAnalysis(o.classify, ao, volume, r, ctx));
     if (!o.saveTf.empty()) saveTransferFunction(o.saveTf, s.tf);
   }
   s.gradient = std::move(r.gradient);
