@@ -113,6 +113,15 @@ TEST(RenderCli, AutomaticTransferFunctionShowsTheBoundariesAndRoundTrips) {
   ASSERT_EQ(again.exitCode, 0) << again.err;
   const Image8 im2 = readPng(b);
   EXPECT_EQ(im.pixels, im2.pixels);
+  // It is the function `lhvis analyze` writes as tf.json (render clusters without labelling voxels).
+  const auto dir = f.dir / "analysis";
+  const auto an = test::runLhvis({"analyze", f.volume.string(), "-o", dir.string(), "--quiet"});
+  ASSERT_EQ(an.exitCode, 0) << an.err;
+  auto slurp = [](const fs::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return std::string((std::istreambuf_iterator<char>(in)), {});
+  };
+  EXPECT_EQ(slurp(dir / "tf.json"), slurp(saved));
 }
 
 TEST(RenderCli, BadInputEndsWithStatusTwoAndOneLine) {

@@ -88,11 +88,7 @@ void fillLabelStats(const std::vector<uint16_t>& labels, const Dims& d, std::vec
 
 }  // namespace
 
-Classification classify(const LhField& lh, const LhHistogram& full, const LhHistogram& downsampled, const Dims& dims,
-                        double valueRange, const ClassificationOptions& o, const TaskContext& ctx) {
-  if (o.mirrored && lh.secondDerivative.size() != lh.values.size())
-    throw InputError("--mirrored", "the mirrored LH values need the second directional derivative of every voxel");
-  if (o.minComponentVoxels < 0) throw InputError("--min-component-size", "must not be negative");
+Classification classifyHistogram(const LhHistogram& downsampled, double valueRange, const ClassificationOptions& o) {
   Classification c;
   c.histogram = downsampled;
   c.grid = toGrid(downsampled);
@@ -100,6 +96,15 @@ Classification classify(const LhField& lh, const LhHistogram& full, const LhHist
   c.mirrored = o.mirrored;
   c.result = meanShift(c.grid, o.meanShift);
   describeClusters(c, valueRange, o.diagonalFraction);
+  return c;
+}
+
+Classification classify(const LhField& lh, const LhHistogram& full, const LhHistogram& downsampled, const Dims& dims,
+                        double valueRange, const ClassificationOptions& o, const TaskContext& ctx) {
+  if (o.mirrored && lh.secondDerivative.size() != lh.values.size())
+    throw InputError("--mirrored", "the mirrored LH values need the second directional derivative of every voxel");
+  if (o.minComponentVoxels < 0) throw InputError("--min-component-size", "must not be negative");
+  Classification c = classifyHistogram(downsampled, valueRange, o);
   const auto n = static_cast<int64_t>(lh.values.size());
   c.labels.assign(static_cast<std::size_t>(n), 0);
   {

@@ -63,6 +63,10 @@ struct Classification {
 // The weighted grid of a histogram (counts as weights).
 WeightedGrid2D toGrid(const LhHistogram& h);
 
+// Clusters the downsampled histogram and describes the clusters, without labelling voxels (labels
+// and labelInfo stay empty): all a transfer function needs.
+Classification classifyHistogram(const LhHistogram& downsampled, double valueRange, const ClassificationOptions& options);
+
 // Clusters the downsampled histogram (which must be the one of lh, mirrored or not as options say,
 // downsampled from full) and labels every voxel. Throws InputError for bad options.
 Classification classify(const LhField& lh, const LhHistogram& full, const LhHistogram& downsampled, const Dims& dims,

@@ -63,7 +63,10 @@ TfSetup resolveTransferFunction(const RenderCliOptions& o, const Volume& volume,
   AnalysisResult r = analyzeVolume(volume, ao, cache.get(), ctx);
   TfSetup s{fromFile ? *fromFile : TransferFunction{}, std::nullopt, std::nullopt};
   if (automatic) {
-    s.tf = automaticTransferFunction(classifyAnalysis(o.classify, ao, volume, r, ctx));
+    // The function needs the clusters only, not a label for every voxel.
+    const ClassificationOptions co =
+        toClassificationOptions(o.classify, ao.clusterMirrored, volume.voxelCount(), r.clusterHistogram.bins);
+    s.tf = automaticTransferFunction(classifyHistogram(r.clusterHistogram, volume.range().width(), co));
     if (!o.saveTf.empty()) saveTransferFunction(o.saveTf, s.tf);
   }
   s.gradient = std::move(r.gradient);
