@@ -70,9 +70,13 @@ std::string slurp(const fs::path& p) {
 }  // namespace
 
 RunResult runLhvis(const std::vector<std::string>& args, const std::string& extraEnv) {
+  return runProgram(LHVIS_EXE, args, extraEnv);
+}
+
+RunResult runProgram(const std::string& exe, const std::vector<std::string>& args, const std::string& extraEnv) {
   TempDir tmp;
   std::string cmd = extraEnv.empty() ? "" : extraEnv + " ";
-  cmd += quote(LHVIS_EXE);
+  cmd += quote(exe);
   for (const auto& a : args) cmd += " " + quote(a);
   cmd += " >" + quote((tmp.path() / "out").string()) + " 2>" + quote((tmp.path() / "err").string()) + " </dev/null";
   const int status = std::system(cmd.c_str());

@@ -44,6 +44,8 @@ struct RunResult {
 };
 // Runs the real lhvis executable with these arguments (no shell quoting issues: each is quoted).
 RunResult runLhvis(const std::vector<std::string>& args, const std::string& extraEnv = "");
+// The same with another executable (e.g. an earlier build of lhvis, for byte-for-byte comparisons).
+RunResult runProgram(const std::string& exe, const std::vector<std::string>& args, const std::string& extraEnv = "");
 
 // The source tree (for golden images under tests/golden).
 std::filesystem::path sourceDir();
