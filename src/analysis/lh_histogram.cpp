@@ -82,7 +82,7 @@ Image8 renderHistogramImage(const LhHistogram& h, const HistogramImageOptions& o
   const int cellsPerSide = (h.bins + merge - 1) / merge;
   const int side = cellsPerSide * scale;
   constexpr int kLeft = 70, kTop = 28, kRight = 16, kBottom = 44;
-  const Rgb fg{230, 230, 230}, bg{24, 24, 28};
+  const Rgb8 fg{230, 230, 230}, bg{24, 24, 28};
   Canvas c(kLeft + side + kRight, kTop + side + kBottom, bg);
   uint32_t maxCount = 1;
   for (uint32_t v : h.counts) maxCount = std::max(maxCount, v);
@@ -98,7 +98,7 @@ Image8 renderHistogramImage(const LhHistogram& h, const HistogramImageOptions& o
             repL = ll;
             repH = hh;
           }
-      Rgb col{0, 0, 0};
+      Rgb8 col{0, 0, 0};
       if (v > 0) {
         const double t = std::log1p(static_cast<double>(v)) / logMax;
         const auto over = o.overlay ? o.overlay(repL, repH) : std::nullopt;

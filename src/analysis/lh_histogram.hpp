@@ -61,7 +61,7 @@ struct HistogramImageOptions {
   std::string title;
   // Optional per-bin overlay colour (for clusters): called with (l, h) bin indices; nullopt keeps
   // the plain colour map. The log-count still modulates the brightness.
-  std::function<std::optional<Rgb>(int, int)> overlay;
+  std::function<std::optional<Rgb8>(int, int)> overlay;
   int maxPixels = 512;  // the image side is at most this (bins are merged or repeated to fit)
 };
 

@@ -4,12 +4,9 @@
 // function colours (thesis 4.3: "a distinct color is assigned to every cluster").
 #include <cstdint>
 
-namespace lhvis {
+#include "core/image.hpp"
 
-struct Rgb8 {
-  uint8_t r = 0, g = 0, b = 0;
-  constexpr bool operator==(const Rgb8&) const = default;
-};
+namespace lhvis {
 
 // The number of hand-picked colours (Kelly's list of maximum contrast) before generated ones.
 inline constexpr int kPaletteBaseSize = 18;

@@ -191,12 +191,12 @@ void writeClassificationOutputs(const fs::path& dir, const Geometry& geometry, c
   HistogramImageOptions io;
   io.title = fmt::format("{}LH clusters - {} ({} clusters, bandwidth {:.3g})", c.mirrored ? "mirrored " : "", name,
                          c.clusters.size(), c.meanShift.bandwidth);
-  io.overlay = [&](int l, int h) -> std::optional<Rgb> {
+  io.overlay = [&](int l, int h) -> std::optional<Rgb8> {
     const int dl = downsampledBin(l, full.bins, c.histogram.bins), dh = downsampledBin(h, full.bins, c.histogram.bins);
     const int32_t cl = c.result.binCluster[static_cast<std::size_t>(dh * c.histogram.bins + dl)];
     if (cl < 0) return std::nullopt;
     const Rgb8 col = c.clusters[static_cast<std::size_t>(cl)].color;
-    return Rgb{col.r, col.g, col.b};
+    return Rgb8{col.r, col.g, col.b};
   };
   writePng(dir / "lh_clusters.png", renderHistogramImage(shown, io));
   saveTransferFunction(dir / "tf.json", automaticTransferFunction(c));

@@ -35,7 +35,7 @@ struct SweepPoint {
 };
 
 Image8 plotSweep(const std::vector<SweepPoint>& pts, const std::string& title) {
-  Canvas c(720, 420, Rgb{24, 24, 28});
+  Canvas c(720, 420, Rgb8{24, 24, 28});
   PlotArea a;
   a.left = 80;
   a.right = 700;
@@ -47,9 +47,9 @@ Image8 plotSweep(const std::vector<SweepPoint>& pts, const std::string& title) {
   for (const auto& p : pts) maxClusters = std::max(maxClusters, p.clusters);
   a.ymin = 0;
   a.ymax = maxClusters + 1;
-  const Rgb fg{220, 220, 220}, all{255, 200, 80}, bnd{90, 170, 255};
+  const Rgb8 fg{220, 220, 220}, all{255, 200, 80}, bnd{90, 170, 255};
   drawAxes(c, a, "bandwidth (% of the histogram side)", "clusters", fg);
-  auto series = [&](int SweepPoint::*field, Rgb col) {
+  auto series = [&](int SweepPoint::*field, Rgb8 col) {
     for (std::size_t i = 1; i < pts.size(); ++i)
       c.line(a.px(pts[i - 1].bandwidth * 100), a.py(pts[i - 1].*field), a.px(pts[i].bandwidth * 100), a.py(pts[i].*field), col, 2);
     for (const auto& p : pts) c.fillRect(a.px(p.bandwidth * 100) - 3, a.py(p.*field) - 3, a.px(p.bandwidth * 100) + 3, a.py(p.*field) + 3, col);

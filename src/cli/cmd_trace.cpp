@@ -54,9 +54,9 @@ std::vector<ProfilePoint> profile(const LhTrace& t, const std::vector<float>& d2
   return pts;
 }
 
-void drawPanel(Canvas& c, const PlotArea& a, const std::vector<ProfilePoint>& pts, float ProfilePoint::*field, Rgb color,
+void drawPanel(Canvas& c, const PlotArea& a, const std::vector<ProfilePoint>& pts, float ProfilePoint::*field, Rgb8 color,
                const std::string& label, double xL, double xH) {
-  const Rgb fg{220, 220, 220}, guide{90, 90, 100};
+  const Rgb8 fg{220, 220, 220}, guide{90, 90, 100};
   drawAxes(c, a, "", label, fg);
   if (a.ymin < 0 && a.ymax > 0) c.line(a.left, a.py(0), a.right, a.py(0), guide);
   for (double x : {xL, 0.0, xH}) c.line(a.px(x), a.top, a.px(x), a.bottom, guide);
@@ -67,7 +67,7 @@ void drawPanel(Canvas& c, const PlotArea& a, const std::vector<ProfilePoint>& pt
 
 Image8 plotProfile(const std::vector<ProfilePoint>& pts, const LhTrace& t, const std::string& title) {
   const int w = 720, panelH = 150, left = 80, right = 20, top = 36, gap = 40;
-  Canvas c(w, top + 3 * panelH + 2 * gap + 50, Rgb{24, 24, 28});
+  Canvas c(w, top + 3 * panelH + 2 * gap + 50, Rgb8{24, 24, 28});
   double smin = 0, smax = 0;
   for (const auto& p : pts) {
     smin = std::min(smin, p.s);
@@ -77,7 +77,7 @@ Image8 plotProfile(const std::vector<ProfilePoint>& pts, const LhTrace& t, const
   const double xL = pts.front().s, xH = pts.back().s;
   struct Panel {
     float ProfilePoint::*field;
-    Rgb color;
+    Rgb8 color;
     const char* label;
   } panels[3] = {{&ProfilePoint::f, {240, 240, 240}, "f"}, {&ProfilePoint::gm, {235, 80, 70}, "grad magnitude"},
                  {&ProfilePoint::d2, {90, 150, 255}, "f''"}};
@@ -100,14 +100,14 @@ Image8 plotProfile(const std::vector<ProfilePoint>& pts, const LhTrace& t, const
     a.ymax = hi + pad;
     drawPanel(c, a, pts, panels[k].field, panels[k].color, panels[k].label, xL, xH);
     if (k == 0) {
-      c.text(a.px(xL) + 3, a.top + 2, fmt::format("x_L: L={:.1f}", t.low), Rgb{120, 200, 255});
-      c.text(a.px(0) + 3, a.top + 14, "x_S", Rgb{200, 200, 200});
-      c.text(std::max(a.left, a.px(xH) - 6 * 13), a.top + 26, fmt::format("x_H: H={:.1f}", t.high), Rgb{255, 170, 120});
+      c.text(a.px(xL) + 3, a.top + 2, fmt::format("x_L: L={:.1f}", t.low), Rgb8{120, 200, 255});
+      c.text(a.px(0) + 3, a.top + 14, "x_S", Rgb8{200, 200, 200});
+      c.text(std::max(a.left, a.px(xH) - 6 * 13), a.top + 26, fmt::format("x_H: H={:.1f}", t.high), Rgb8{255, 170, 120});
     }
   }
-  c.text(left, 12, title, Rgb{230, 230, 230});
+  c.text(left, 12, title, Rgb8{230, 230, 230});
   c.text((w - Canvas::textWidth("path length (voxels), L side negative")) / 2, c.height() - 18,
-         "path length (voxels), L side negative", Rgb{230, 230, 230});
+         "path length (voxels), L side negative", Rgb8{230, 230, 230});
   return std::move(c.image());
 }
 

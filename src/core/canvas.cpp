@@ -54,12 +54,12 @@ const uint8_t* glyphRows(char ch) {
 
 }  // namespace
 
-Canvas::Canvas(int width, int height, Rgb bg) : image_(width, height, 3) {
+Canvas::Canvas(int width, int height, Rgb8 bg) : image_(width, height, 3) {
   for (int y = 0; y < height; ++y)
     for (int x = 0; x < width; ++x) set(x, y, bg);
 }
 
-void Canvas::set(int x, int y, Rgb c) {
+void Canvas::set(int x, int y, Rgb8 c) {
   if (x < 0 || y < 0 || x >= image_.width || y >= image_.height) return;
   uint8_t* p = image_.at(x, y);
   p[0] = c.r;
@@ -67,7 +67,7 @@ void Canvas::set(int x, int y, Rgb c) {
   p[2] = c.b;
 }
 
-void Canvas::blend(int x, int y, Rgb c, float a) {
+void Canvas::blend(int x, int y, Rgb8 c, float a) {
   if (x < 0 || y < 0 || x >= image_.width || y >= image_.height) return;
   uint8_t* p = image_.at(x, y);
   auto mix = [a](uint8_t d, uint8_t s) { return static_cast<uint8_t>(std::lround(d + a * (s - d))); };
@@ -76,7 +76,7 @@ void Canvas::blend(int x, int y, Rgb c, float a) {
   p[2] = mix(p[2], c.b);
 }
 
-void Canvas::fillRect(int x0, int y0, int x1, int y1, Rgb c) {
+void Canvas::fillRect(int x0, int y0, int x1, int y1, Rgb8 c) {
   if (x0 > x1) std::swap(x0, x1);
   if (y0 > y1) std::swap(y0, y1);
   x0 = std::max(x0, 0);
@@ -87,7 +87,7 @@ void Canvas::fillRect(int x0, int y0, int x1, int y1, Rgb c) {
     for (int x = x0; x <= x1; ++x) set(x, y, c);
 }
 
-void Canvas::line(int x0, int y0, int x1, int y1, Rgb c, int thickness) {
+void Canvas::line(int x0, int y0, int x1, int y1, Rgb8 c, int thickness) {
   const int dx = std::abs(x1 - x0), dy = -std::abs(y1 - y0);
   const int sx = x0 < x1 ? 1 : -1, sy = y0 < y1 ? 1 : -1;
   int err = dx + dy;
@@ -107,7 +107,7 @@ void Canvas::line(int x0, int y0, int x1, int y1, Rgb c, int thickness) {
   }
 }
 
-void Canvas::text(int x, int y, std::string_view s, Rgb c, int scale) {
+void Canvas::text(int x, int y, std::string_view s, Rgb8 c, int scale) {
   for (std::size_t n = 0; n < s.size(); ++n) {
     const uint8_t* rows = glyphRows(s[n]);
     if (!rows) continue;
@@ -118,7 +118,7 @@ void Canvas::text(int x, int y, std::string_view s, Rgb c, int scale) {
   }
 }
 
-void Canvas::textVertical(int x, int y, std::string_view s, Rgb c, int scale) {
+void Canvas::textVertical(int x, int y, std::string_view s, Rgb8 c, int scale) {
   for (std::size_t n = 0; n < s.size(); ++n) {
     const uint8_t* rows = glyphRows(s[n]);
     if (!rows) continue;
@@ -169,7 +169,7 @@ std::string tickLabel(double v) {
   return s;
 }
 
-void drawAxes(Canvas& c, const PlotArea& a, const std::string& xLabel, const std::string& yLabel, Rgb color) {
+void drawAxes(Canvas& c, const PlotArea& a, const std::string& xLabel, const std::string& yLabel, Rgb8 color) {
   c.line(a.left, a.bottom, a.right, a.bottom, color);
   c.line(a.left, a.top, a.left, a.bottom, color);
   for (double t : niceTicks(a.xmin, a.xmax, 6)) {

@@ -8,7 +8,7 @@ namespace lhvis {
 
 // Viridis (perceptually uniform, colour-blind safe), from a degree-6 polynomial fit of the
 // matplotlib table, accurate to about 1% (Matt Zucker's fit); t in [0, 1].
-inline Rgb viridis(double t) {
+inline Rgb8 viridis(double t) {
   t = std::clamp(t, 0.0, 1.0);
   static constexpr double c[7][3] = {{0.2777273272234177, 0.005407344544966578, 0.3340998053353061},
                                      {0.1050930431085774, 1.404613529898575, 1.384590162594685},
@@ -27,7 +27,7 @@ inline Rgb viridis(double t) {
           static_cast<uint8_t>(rgb[2] * 255 + 0.5)};
 }
 
-inline Rgb grayLevel(double t) {
+inline Rgb8 grayLevel(double t) {
   const auto v = static_cast<uint8_t>(std::clamp(t, 0.0, 1.0) * 255 + 0.5);
   return {v, v, v};
 }

@@ -6,6 +6,12 @@
 
 namespace lhvis {
 
+// The one 8-bit colour type: pixels of the diagnostic images, cluster colours, colour maps.
+struct Rgb8 {
+  uint8_t r = 0, g = 0, b = 0;
+  constexpr bool operator==(const Rgb8&) const = default;
+};
+
 struct Image8 {
   int width = 0, height = 0, channels = 4;  // 1 (gray), 3 (RGB) or 4 (RGBA); rows top to bottom
   std::vector<uint8_t> pixels;
