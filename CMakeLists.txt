@@ -10,6 +10,13 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
+# ccache, when installed, makes rebuilds (and builds in several work trees) fast; nothing needs it.
+find_program(LHVIS_CCACHE ccache)
+if(LHVIS_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  set(CMAKE_C_COMPILER_LAUNCHER ${LHVIS_CCACHE})
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${LHVIS_CCACHE})
+endif()
+
 option(LHVIS_NATIVE_ARCH "Compile for the CPU of the build machine (-march=native)" ON)
 option(LHVIS_SANITIZE "Build with address and undefined-behaviour sanitizers" OFF)
 option(LHVIS_ASSERTS "Keep internal assertions in optimized builds" OFF)
