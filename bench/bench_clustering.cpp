@@ -100,6 +100,8 @@ int main(int argc, char** argv) {
       for (const double w : grid.weights) nonEmpty += w > 0;
       for (int k = 0; k < 3; ++k) {
         MeanShiftOptions o;
+    o.minClusterSide = 0;  // plain mean shift, as measured in docs/performance.md
+        o.minClusterSide = 0;  // plain mean shift, as measured in docs/performance.md
         o.bandwidth = 0.1 * (k + 1);
         MeanShiftResult res;
         ms[k] = 1000 * best(repeats, [&] { res = meanShift(grid, o); });
@@ -152,6 +154,7 @@ int main(int argc, char** argv) {
     }
     const LhHistogram h = r.clusterHistogram;
     MeanShiftOptions o;
+    o.minClusterSide = 0;  // plain mean shift, as measured in docs/performance.md
     const MeanShiftResult ours = meanShift(toGrid(h), o);
     const double bwIntensity = ours.bandwidthBins * h.binWidth();
     const double oursMs = 1000 * best(repeats, [&] { meanShift(toGrid(h), o); });

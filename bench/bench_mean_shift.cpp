@@ -35,6 +35,7 @@ double minimum(const std::vector<double>& v) { return *std::min_element(v.begin(
 void BM_MeanShift(benchmark::State& state) {
   const WeightedGrid2D& g = histogram(static_cast<int>(state.range(0)));
   MeanShiftOptions o;
+  o.minClusterSide = 0;  // plain mean shift, as measured in docs/performance.md
   o.bandwidth = static_cast<double>(state.range(1)) / 100.0;
   o.kernel = state.range(2) == 0 ? MeanShiftKernel::Epanechnikov : MeanShiftKernel::Normal;
   MeanShiftResult r;

@@ -51,6 +51,7 @@ void addBlob(WeightedGrid2D& g, int cx, int cy, double sigma, double total) {
 
 MeanShiftOptions optionsFor(MeanShiftKernel k, double bandwidthBins) {
   MeanShiftOptions o;
+  o.minClusterSide = 0;  // the plain mean shift (the reference has no merging)
   o.kernel = k;
   o.bandwidth = bandwidthBins;
   o.lengthUnit = LengthUnit::Bins;
@@ -214,7 +215,7 @@ TEST(MeanShift, MemoChangesNoResult) {
       MeanShiftOptions o;
       o.kernel = k;
       o.bandwidth = bw;
-      o.minClusterSide = 0.025;
+      o.minClusterSide = 3.2;  // bins (0.025 of 128)
       const MeanShiftResult with = meanShift(g, o);
       o.pathMemo = false;
       const MeanShiftResult without = meanShift(g, o);
@@ -247,9 +248,13 @@ TEST(MeanShift, SameResultForOneAndTwoThreads) {
 TEST(MeanShift, LightClustersMergeIntoTheNearestModeWithinTheBandwidth) {
   const WeightedGrid2D g = test::makeLhLikeHistogram({128, 4e6});
   MeanShiftOptions o;
+  o.minClusterSide = 0;  // the plain mean shift (the reference has no merging)
   const MeanShiftResult plain = meanShift(g, o);
   ASSERT_NE(plain.clusterOfBin(38, 38), plain.clusterOfBin(40, 40));
-  o.minClusterWeight = 1e5;
+  double gridWeight = 0;
+  for (double w : g.weights) gridWeight += w;
+  o.minClusterFraction = 1e5 / gridWeight;
+  const double limit = o.minClusterFraction * gridWeight;
   const MeanShiftResult merged = meanShift(g, o);
   const double h = merged.bandwidthBins;
   EXPECT_LT(merged.clusters.size(), plain.clusters.size());
@@ -258,7 +263,7 @@ TEST(MeanShift, LightClustersMergeIntoTheNearestModeWithinTheBandwidth) {
   for (const MeanShiftCluster& c : plain.clusters) plainTotal += c.weight;
   for (const MeanShiftCluster& c : merged.clusters) {
     total += c.weight;
-    if (c.weight >= o.minClusterWeight) continue;
+    if (c.weight >= limit) continue;
     for (const MeanShiftCluster& d : merged.clusters)
       if (d.id != c.id) {
         EXPECT_GT(distance(c.mode, d.mode), h) << "light cluster " << c.id << " left beside " << d.id;
@@ -281,6 +286,7 @@ TEST(MeanShift, ThinClustersMergeLikeFigure45) {
   // mode too, so it is the kernel's, not an artefact of the fast method.
   const WeightedGrid2D g = test::makeLhLikeHistogram({128, 4e6});
   MeanShiftOptions o;
+  o.minClusterSide = 0;  // the plain mean shift (the reference has no merging)
   const MeanShiftResult plain = meanShift(g, o);
   const double h = plain.bandwidthBins;
   const int sliver = plain.clusterOfBin(38, 38), tissue = plain.clusterOfBin(40, 40);
@@ -482,6 +488,7 @@ void checkAgainstReference(int size, double total, MeanShiftKernel k, double bw)
   SCOPED_TRACE(std::to_string(size) + " " + std::string(toString(k)) + " " + std::to_string(bw));
   const WeightedGrid2D g = test::makeLhLikeHistogram({size, total});
   MeanShiftOptions o;
+  o.minClusterSide = 0;  // the plain mean shift (the reference has no merging)
   o.kernel = k;
   o.bandwidth = bw;
   const MeanShiftResult fast = meanShift(g, o);
@@ -514,6 +521,7 @@ void checkHistogramAgainstReference(const Volume& v, const std::string& what) {
   for (MeanShiftKernel k : {MeanShiftKernel::Epanechnikov, MeanShiftKernel::Normal}) {
     SCOPED_TRACE(what + " " + std::string(toString(k)));
     MeanShiftOptions o;
+    o.minClusterSide = 0;  // the plain mean shift (the reference has no merging)
     o.kernel = k;
     // The normal kernel's window is wider (no cut-off): at 20% it finds one cluster everywhere.
     if (k == MeanShiftKernel::Normal) o.bandwidth = 0.05;
@@ -569,6 +577,7 @@ TEST(MeanShift, FastMatchesReferenceOnTheRealScans) {
 void checkGridAgainstReference(const WeightedGrid2D& g, double bw, const std::string& what) {
   SCOPED_TRACE(what + ", bandwidth " + std::to_string(bw));
   MeanShiftOptions o;
+  o.minClusterSide = 0;  // the plain mean shift (the reference has no merging)
   o.bandwidth = bw;
   const MeanShiftResult fast = meanShift(g, o);
   const test::ReferenceMeanShift ref =

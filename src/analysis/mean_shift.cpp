@@ -1279,14 +1279,25 @@ void validate(const WeightedGrid2D& grid, const MeanShiftOptions& o) {
                                                 b % at(grid.width), b / at(grid.width), grid.weights[b]));
   auto positive = [](double v) { return std::isfinite(v) && v > 0; };
   auto nonNegative = [](double v) { return std::isfinite(v) && v >= 0; };
-  if (!positive(o.bandwidth)) throw InputError("bandwidth", fmt::format("{} must be > 0", o.bandwidth));
+  if (!positive(o.bandwidth)) throw OptionError("MeanShiftOptions.bandwidth", fmt::format("{} must be > 0", o.bandwidth));
+  if (o.lengthUnit == LengthUnit::FractionOfSide && o.bandwidth > 1)
+    throw OptionError("MeanShiftOptions.bandwidth",
+                      fmt::format("{} is a fraction of the histogram side: at most 1 (or give it in bins)", o.bandwidth));
   if (!positive(o.convergenceTolerance))
-    throw InputError("convergence tolerance", fmt::format("{} must be > 0", o.convergenceTolerance));
-  if (o.maxIterations < 1) throw InputError("iteration cap", fmt::format("{} must be >= 1", o.maxIterations));
-  if (!nonNegative(o.modeMergeDistance)) throw InputError("mode merge distance", fmt::format("{} must be >= 0", o.modeMergeDistance));
-  if (!nonNegative(o.minClusterSide)) throw InputError("minimum cluster side", fmt::format("{} must be >= 0", o.minClusterSide));
-  if (!nonNegative(o.minClusterWeight))
-    throw InputError("minimum cluster weight", fmt::format("{} must be >= 0", o.minClusterWeight));
+    throw OptionError("MeanShiftOptions.convergenceTolerance", fmt::format("{} must be > 0", o.convergenceTolerance));
+  if (o.maxIterations < 1) throw OptionError("MeanShiftOptions.maxIterations", fmt::format("{} must be >= 1", o.maxIterations));
+  if (!nonNegative(o.modeMergeDistance))
+    throw OptionError("MeanShiftOptions.modeMergeDistance", fmt::format("{} must be >= 0", o.modeMergeDistance));
+  if (!nonNegative(o.minClusterSide))
+    throw OptionError("MeanShiftOptions.minClusterSide", fmt::format("{} must be >= 0", o.minClusterSide));
+  if (!(o.minClusterFraction >= 0 && o.minClusterFraction < 1))
+    throw OptionError("MeanShiftOptions.minClusterFraction", fmt::format("{} must be a fraction in [0, 1)", o.minClusterFraction));
+}
+
+double totalWeight(const WeightedGrid2D& grid) {
+  double sum = 0;
+  for (double w : grid.weights) sum += w;
+  return sum;
 }
 
 double lengthInBins(double v, LengthUnit u, const WeightedGrid2D& grid) {
@@ -1370,8 +1381,9 @@ void buildClusters(const WeightedGrid2D& grid, const MeanShiftOptions& options, 
 
   // Thin and light clusters (thesis 4.3, figure 4.5): the lightest one with another cluster's mode
   // within the bandwidth of its own merges into the nearest such cluster; repeat until none is left.
-  const double minSide = lengthInBins(options.minClusterSide, options.lengthUnit, grid);
-  auto isSmall = [&](const Group& g) { return std::min(g.box.sizeX(), g.box.sizeY()) < minSide || g.weight < options.minClusterWeight; };
+  const double minSide = options.minClusterSide;
+  const double minWeight = options.minClusterFraction * totalWeight(grid);
+  auto isSmall = [&](const Group& g) { return std::min(g.box.sizeX(), g.box.sizeY()) < minSide || g.weight < minWeight; };
   auto lighter = [&](int a, int b) {
     const Group &ga = groups[at(a)], &gb = groups[at(b)];
     return ga.weight != gb.weight ? ga.weight < gb.weight : byYThenX(ga.mode, gb.mode);

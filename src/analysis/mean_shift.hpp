@@ -40,7 +40,7 @@ struct MeanShiftOptions {
   MeanShiftKernel kernel = MeanShiftKernel::Epanechnikov;
   // The window radius h (Eq. 4.13): 0.2 of the side is the thesis' best value (5.0).
   double bandwidth = 0.2;
-  // The unit of bandwidth and minClusterSide.
+  // The unit of bandwidth.
   LengthUnit lengthUnit = LengthUnit::FractionOfSide;
   // An ascent has converged when one mean shift step moves less than this (bins).
   double convergenceTolerance = 1e-3;
@@ -56,14 +56,16 @@ struct MeanShiftOptions {
   // fixed points on a plateau.
   double modeMergeDistance = 1.0;
   // Thin-cluster merging (thesis 4.3, figure 4.5): a cluster whose bounding box' shortest side is
-  // below this merges into the cluster with the nearest mode, if that mode lies within the
-  // bandwidth of its own; the lightest such cluster first, until none is left. 0: off, the plain
-  // mean shift. The flat kernel's slivers are one or two bins wide (test ThinClustersMerge...),
-  // so 0.025 of the side (3 bins at 128) removes them and leaves compact clusters alone.
-  double minClusterSide = 0.0;
-  // A cluster lighter than this many voxels merges the same way (nearest mode within the
-  // bandwidth), e.g. to fold sparse noise bins into their neighbours. 0: off.
-  double minClusterWeight = 0.0;
+  // below this many bins merges into the cluster with the nearest mode, if that mode lies within
+  // the bandwidth of its own; the lightest such cluster first, until none is left. Always in bins
+  // (lengthUnit is the bandwidth's only). 0: off, the plain mean shift. The flat kernel's slivers
+  // are one or two bins wide (test ThinClustersMerge...), so 3 removes them and leaves compact
+  // clusters alone.
+  double minClusterSide = 3.0;
+  // A cluster holding less than this fraction of the grid's total weight (for the LH histogram:
+  // of the voxels) merges the same way (nearest mode within the bandwidth), e.g. to fold sparse
+  // noise bins into their neighbours. In [0, 1); 0: off.
+  double minClusterFraction = 0.0;
 };
 
 // The bandwidth h in bins for this grid: options.bandwidth, times max(width, height) for
@@ -127,8 +129,9 @@ struct MeanShiftResult {
 // zero total weight. Time: about O(bins h) (see mean_shift.cpp); memory: a few tables of
 // width x height doubles (normal kernel: about ten of them, 5 MiB at 256^2).
 // Throws InputError when width or height is not in [1, 1024], weights.size() != width * height, a
-// weight is negative or not finite, or an option is out of range (bandwidth <= 0, tolerance <= 0,
-// maxIterations < 1, a negative distance, side or weight).
+// weight is negative or not finite; OptionError naming the field when an option is out of range
+// (bandwidth <= 0 or a fraction above 1, tolerance <= 0, maxIterations < 1, a negative distance or
+// side, a weight fraction outside [0, 1)).
 MeanShiftResult meanShift(const WeightedGrid2D& grid, const MeanShiftOptions& options);
 
 // The cluster of a point in bin coordinates (the one click of thesis 4.4.5): the cluster of the

@@ -46,9 +46,9 @@ ClassificationOptions toClassificationOptions(const ClassifyCliOptions& c, bool 
   if (c.minClusterSide < 0) throw InputError("--min-cluster-size", "must not be negative");
   o.meanShift.minClusterSide = c.minClusterSide;
   if (c.minClusterVoxels < 0 || c.minClusterVoxels >= 1) throw InputError("--min-cluster-voxels", "must be a fraction in [0, 1)");
-  o.meanShift.minClusterWeight = c.minClusterVoxels * static_cast<double>(totalVoxels);
-  // --min-cluster-size is in bins; mean shift reads it in the bandwidth's unit.
-  if (!c.bandwidthInBins) o.meanShift.minClusterSide = c.minClusterSide / histogramSide;
+  o.meanShift.minClusterFraction = c.minClusterVoxels;
+  (void)totalVoxels;
+  (void)histogramSide;
   o.mirrored = mirrored;
   o.splitConnected = c.splitConnected;
   o.minComponentVoxels = c.minComponentVoxels;
@@ -148,8 +148,9 @@ nlohmann::ordered_json clustersJson(const Classification& c, const LhHistogram& 
                      {"histogram_size", c.histogram.bins},
                      {"lh_bins", full.bins},
                      {"mirrored", c.mirrored},
-                     {"min_cluster_side", m.minClusterSide},
-                     {"min_cluster_weight", m.minClusterWeight},
+                     // clusters.json version 1 gives lengths in the bandwidth's unit, weights in voxels
+                     {"min_cluster_side", m.lengthUnit == LengthUnit::Bins ? m.minClusterSide : m.minClusterSide / c.histogram.bins},
+                     {"min_cluster_weight", m.minClusterFraction * static_cast<double>(c.histogram.total())},
                      {"mode_merge_distance", m.modeMergeDistance},
                      {"convergence_tolerance", m.convergenceTolerance},
                      {"split_connected", c.split}};

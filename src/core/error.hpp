@@ -30,6 +30,15 @@ class InputError : public Error {
   std::string subject_, problem_;
 };
 
+// A library option out of its range. subject() is the option's field as "Struct.field" (e.g.
+// "MeanShiftOptions.bandwidth", "LhOptions.step"); programs map fields to their own names for the
+// user (the command line to its flags), so that every value is validated once, in the library.
+class OptionError : public InputError {
+ public:
+  OptionError(const std::string& field, const std::string& problem) : InputError(field, problem) {}
+  const std::string& field() const { return subject(); }
+};
+
 // Thrown by long computations when their cancel token was set.
 class CancelledError : public Error {
  public:
