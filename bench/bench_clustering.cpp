@@ -100,7 +100,6 @@ int main(int argc, char** argv) {
       for (const double w : grid.weights) nonEmpty += w > 0;
       for (int k = 0; k < 3; ++k) {
         MeanShiftOptions o;
-    o.minClusterSide = 0;  // plain mean shift, as measured in docs/performance.md
         o.minClusterSide = 0;  // plain mean shift, as measured in docs/performance.md
         o.bandwidth = 0.1 * (k + 1);
         MeanShiftResult res;
@@ -116,8 +115,7 @@ int main(int argc, char** argv) {
       // alone, its bin found and mean shift followed to its cluster. 2000 voxels with a gradient
       // above the homogeneous threshold (the boundary voxels a user clicks on), fixed seed.
       const AnalysisOptions ao;
-      const Classification c =
-          classify(r.lh, r.histogram, r.clusterHistogram, v.dims(), v.range().width(), ClassificationOptions{});
+      const Classification c = classify(r.lh, r.histogram, v.dims(), v.range().width(), ClassificationOptions{});
       const LhTracer tracer(v, r.gradient, ao.lh);
       const float gMin = lhThresholds(ao.lh, v).gradient;
       std::mt19937_64 rng(7);
@@ -152,7 +150,7 @@ int main(int argc, char** argv) {
       points.push_back(r.lh.values[i].low);
       points.push_back(r.lh.values[i].high);
     }
-    const LhHistogram h = r.clusterHistogram;
+    const LhHistogram h = downsampleHistogram(r.histogram, std::min(ClassificationOptions{}.histogramSize, r.histogram.bins));
     MeanShiftOptions o;
     o.minClusterSide = 0;  // plain mean shift, as measured in docs/performance.md
     const MeanShiftResult ours = meanShift(toGrid(h), o);

@@ -5,7 +5,8 @@ file(GLOB lhvis_core_sources CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/io/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/analysis/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/tf/*.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/render/*.cpp)
+  ${CMAKE_CURRENT_SOURCE_DIR}/render/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/session/*.cpp)
 add_library(lhvis_core STATIC ${lhvis_core_sources})
 target_include_directories(lhvis_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 # The LH tracer's one-voxel path and its eight-lane AVX path must agree bit for bit: no FMA

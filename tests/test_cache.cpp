@@ -91,7 +91,7 @@ TEST(Cache, ChangedParameterOrInputMisses) {
   EXPECT_FALSE(r3.cacheHits.at("gradient"));
   // Histogram settings do not touch the cached arrays.
   AnalysisOptions bins = o;
-  bins.histogramSize = 64;
+  bins.lhBins = 64;
   const AnalysisResult r4 = analyzeVolume(v, bins, &cache);
   EXPECT_TRUE(r4.cacheHits.at("lh"));
 }

@@ -27,10 +27,9 @@ Classified classifyVolume(Volume v, double bandwidth, bool split = false) {
   AnalysisResult r = analyzeVolume(v, ao, nullptr);
   ClassificationOptions co;
   co.meanShift.bandwidth = bandwidth;
-  co.meanShift.minClusterSide = 3.0;
   co.splitConnected = split;
   co.minComponentVoxels = 50;
-  Classification c = classify(r.lh, r.histogram, r.clusterHistogram, v.dims(), v.range().width(), co);
+  Classification c = classify(r.lh, r.histogram, v.dims(), v.range().width(), co);
   return {std::move(v), std::move(r), std::move(c)};
 }
 
@@ -150,8 +149,7 @@ TEST(Classification, EngineHasTheBoundariesOfThesisFigure54) {
   for (double bw : {0.1, 0.2, 0.3, 0.4, 0.5}) {
     ClassificationOptions co;
     co.meanShift.bandwidth = bw;
-    co.meanShift.minClusterSide = 3.0;
-    const Classification c = classify(r.lh, r.histogram, r.clusterHistogram, v.dims(), 255, co);
+      const Classification c = classify(r.lh, r.histogram, v.dims(), 255, co);
     int boundaries = 0;
     for (const auto& ci : c.clusters) boundaries += ci.boundary;
     std::printf(" %.0f%%: %zu (%d)", bw * 100, c.clusters.size(), boundaries);

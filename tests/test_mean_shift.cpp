@@ -517,7 +517,7 @@ TEST(MeanShift, FastMatchesReference256) {
 // normal one.
 void checkHistogramAgainstReference(const Volume& v, const std::string& what) {
   const AnalysisResult r = analyzeVolume(v, AnalysisOptions{}, nullptr);
-  const WeightedGrid2D g = toGrid(r.clusterHistogram);
+  const WeightedGrid2D g = toGrid(downsampleHistogram(r.histogram, std::min(ClassificationOptions{}.histogramSize, r.histogram.bins)));
   for (MeanShiftKernel k : {MeanShiftKernel::Epanechnikov, MeanShiftKernel::Normal}) {
     SCOPED_TRACE(what + " " + std::string(toString(k)));
     MeanShiftOptions o;

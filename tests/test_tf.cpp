@@ -236,11 +236,15 @@ TEST(TfLh, AutomaticFunctionHidesTheDiagonalAndColoursBoundaries) {
   LhGrid g{16, 16, {0, 100}, {0, 100}};
   std::vector<int32_t> map(256, -1);
   map[0] = 0, map[1] = 1, map[2] = 2;
-  const std::vector<LhClusterSummary> clusters = {{0, 20, 22, 5000}, {1, 20, 80, 100}, {2, 50, 90, 300}};
+  const std::vector<LhClusterSummary> clusters = {{0, 20, 22, 5000, false, "material 21", {200, 200, 200}},
+                                                  {1, 20, 80, 100, true, "boundary 20|80", {255, 0, 0}},
+                                                  {2, 50, 90, 300, true, "boundary 50|90", {0, 0, 255}}};
   const LhTransferFunction tf = makeAutomaticLhTf(g, map, clusters);
   ASSERT_EQ(tf.clusters.size(), 3u);
-  // |20 - 22| < 8% of 100: homogeneous material, kept but invisible.
+  // The material (as the classification decided) is kept but invisible.
   EXPECT_FALSE(tf.clusters[0].visible);
+  EXPECT_EQ(tf.clusters[0].name, "material 21");
+  EXPECT_EQ(tf.clusters[1].name, "boundary 20|80");
   EXPECT_TRUE(tf.clusters[1].visible);
   EXPECT_TRUE(tf.clusters[2].visible);
   // Denser is more opaque: the boundary up to 90 gets the full opacity, the one up to 80 the least.
@@ -248,9 +252,10 @@ TEST(TfLh, AutomaticFunctionHidesTheDiagonalAndColoursBoundaries) {
   EXPECT_FLOAT_EQ(tf.clusters[1].color.a, AutoLhOptions{}.minBoundaryOpacity);
   EXPECT_EQ(tf.dilation, 3);
   EXPECT_EQ(tf.clusters[2].mode, (Point2{50, 90}));
-  // Distinct colours for the two boundaries.
-  const Color4 a = tf.clusters[1].color, b = tf.clusters[2].color;
-  EXPECT_GT(std::abs(a.r - b.r) + std::abs(a.g - b.g) + std::abs(a.b - b.b), 0.3f);
+  // Each cluster in the classification's colour.
+  EXPECT_EQ(tf.clusters[1].color.r, 1.0f);
+  EXPECT_EQ(tf.clusters[1].color.b, 0.0f);
+  EXPECT_EQ(tf.clusters[2].color.b, 1.0f);
   // A map id without a summary is bad input.
   map[3] = 9;
   EXPECT_THROW(makeAutomaticLhTf(g, map, clusters), InputError);

@@ -16,10 +16,15 @@ WeightedGrid2D toGrid(const LhHistogram& h) {
   return g;
 }
 
-namespace {
+void validate(const ClassificationOptions& o) {
+  if (o.histogramSize < 8 || o.histogramSize > 256)
+    throw OptionError("ClassificationOptions.histogramSize", fmt::format("{} is outside 8..256", o.histogramSize));
+  if (o.minComponentVoxels < 0) throw OptionError("ClassificationOptions.minComponentVoxels", "must not be negative");
+  if (!(o.diagonalFraction >= 0 && o.diagonalFraction < 1))
+    throw OptionError("ClassificationOptions.diagonalFraction", fmt::format("{} must be a fraction in [0, 1)", o.diagonalFraction));
+}
 
-// Mean shift's bin coordinates put bin b's centre at b + 0.5; the histogram's at b.
-double intensityOf(const LhHistogram& h, double binCoordinate) { return h.center(binCoordinate - 0.5); }
+namespace {
 
 void describeClusters(Classification& c, double valueRange, double diagonalFraction) {
   for (const MeanShiftCluster& m : c.result.clusters) {
@@ -27,17 +32,17 @@ void describeClusters(Classification& c, double valueRange, double diagonalFract
     ci.id = m.id;
     ci.label = static_cast<uint16_t>(m.id + 1);
     ci.modeBins = m.mode;
-    ci.modeLow = intensityOf(c.histogram, m.mode.x);
-    ci.modeHigh = intensityOf(c.histogram, m.mode.y);
+    ci.modeLow = c.histogram.intensityAt(m.mode.x);
+    ci.modeHigh = c.histogram.intensityAt(m.mode.y);
     ci.histogramWeight = m.weight;
     ci.bins = m.binCount;
     ci.box = m.box;
-    ci.lowMin = intensityOf(c.histogram, m.box.minX + 0.5);
-    ci.lowMax = intensityOf(c.histogram, m.box.maxX + 0.5);
-    ci.highMin = intensityOf(c.histogram, m.box.minY + 0.5);
-    ci.highMax = intensityOf(c.histogram, m.box.maxY + 0.5);
+    ci.lowMin = c.histogram.intensityAt(m.box.minX + 0.5);
+    ci.lowMax = c.histogram.intensityAt(m.box.maxX + 0.5);
+    ci.highMin = c.histogram.intensityAt(m.box.minY + 0.5);
+    ci.highMax = c.histogram.intensityAt(m.box.maxY + 0.5);
     ci.color = m.color;
-    ci.boundary = std::abs(ci.modeHigh - ci.modeLow) > diagonalFraction * valueRange;
+    ci.boundary = isBoundaryMode(ci.modeLow, ci.modeHigh, valueRange, diagonalFraction);
     const double lo = std::min(ci.modeLow, ci.modeHigh), hi = std::max(ci.modeLow, ci.modeHigh);
     ci.name = ci.boundary ? fmt::format("boundary {:.0f}|{:.0f}", lo, hi) : fmt::format("material {:.0f}", 0.5 * (lo + hi));
     c.clusters.push_back(ci);
@@ -88,25 +93,25 @@ void fillLabelStats(const std::vector<uint16_t>& labels, const Dims& d, std::vec
 
 }  // namespace
 
-Classification classifyHistogram(const LhHistogram& downsampled, double valueRange, const ClassificationOptions& o) {
+Classification classifyHistogram(const LhHistogram& full, double valueRange, const ClassificationOptions& o) {
+  validate(o);
   Classification c;
-  c.histogram = downsampled;
-  c.grid = toGrid(downsampled);
-  c.meanShift = o.meanShift;
-  c.mirrored = o.mirrored;
+  c.options = o;
+  c.histogram = downsampleHistogram(full, std::min(o.histogramSize, full.bins));
+  c.grid = toGrid(c.histogram);
   c.result = meanShift(c.grid, o.meanShift);
   describeClusters(c, valueRange, o.diagonalFraction);
   return c;
 }
 
-Classification classify(const LhField& lh, const LhHistogram& full, const LhHistogram& downsampled, const Dims& dims,
-                        double valueRange, const ClassificationOptions& o, const TaskContext& ctx) {
+void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, const Dims& dims, const TaskContext& ctx) {
+  const ClassificationOptions& o = c.options;
   if (o.mirrored && lh.secondDerivative.size() != lh.values.size())
-    throw InputError("--mirrored", "the mirrored LH values need the second directional derivative of every voxel");
-  if (o.minComponentVoxels < 0) throw InputError("--min-component-size", "must not be negative");
-  Classification c = classifyHistogram(downsampled, valueRange, o);
+    throw OptionError("ClassificationOptions.mirrored", "the mirrored LH values need the second directional derivative of every voxel");
   const auto n = static_cast<int64_t>(lh.values.size());
   c.labels.assign(static_cast<std::size_t>(n), 0);
+  c.labelInfo.clear();
+  c.split = false;
   {
     ProgressStage progress(ctx, "labels", static_cast<uint64_t>(n));
     parallelFor(0, n, 1 << 16, [&](int64_t b, int64_t e) {
@@ -147,6 +152,13 @@ Classification classify(const LhField& lh, const LhHistogram& full, const LhHist
     }
   }
   fillLabelStats(c.labels, dims, c.labelInfo);
+  c.labelled = true;
+}
+
+Classification classify(const LhField& lh, const LhHistogram& full, const Dims& dims, double valueRange,
+                        const ClassificationOptions& o, const TaskContext& ctx) {
+  Classification c = classifyHistogram(full, valueRange, o);
+  labelVoxels(c, lh, full, dims, ctx);
   return c;
 }
 
@@ -154,7 +166,7 @@ int clusterOfVoxel(const Classification& c, const LhHistogram& full, const LhTra
                    int64_t i, int64_t j, int64_t k, LhTrace* trace) {
   LhTrace t = tracer.trace(i, j, k, trace != nullptr);
   LhSample s{t.low, t.high};
-  if (c.mirrored && !d2.empty()) {
+  if (c.options.mirrored && !d2.empty()) {
     // f'' at the voxel decides the side of the boundary (thesis 4.4.2).
     t.secondDerivative = d2[static_cast<std::size_t>(tracer.dims().index(i, j, k))];
     if (t.secondDerivative > 0) std::swap(s.low, s.high);
@@ -163,7 +175,7 @@ int clusterOfVoxel(const Classification& c, const LhHistogram& full, const LhTra
   // clusterAt ascends from the bin centre otherwise.
   const int bl = downsampledBin(full.binOf(s.low), full.bins, c.histogram.bins);
   const int bh = downsampledBin(full.binOf(s.high), full.bins, c.histogram.bins);
-  const int cluster = clusterAt(c.grid, c.meanShift, c.result, BinPoint{bl + 0.5, bh + 0.5});
+  const int cluster = clusterAt(c.grid, c.options.meanShift, c.result, BinPoint{bl + 0.5, bh + 0.5});
   if (trace) *trace = std::move(t);
   return cluster;
 }

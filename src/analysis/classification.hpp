@@ -2,6 +2,7 @@
 // The automatic classification (thesis 4.3, 4.4.3-4.4.5): mean shift on the downsampled LH
 // histogram, clusters described in intensity units, a label for every voxel, optionally split into
 // connected objects (thesis chapter 6), and the one click that finds a voxel's cluster.
+#include <cmath>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -14,15 +15,32 @@
 
 namespace lhvis {
 
+// Every parameter of the classification; the defaults are the command line's (`lhvis analyze`).
 struct ClassificationOptions {
   MeanShiftOptions meanShift;
+  // The side of the downsampled histogram that is clustered (thesis 4.4: a 128^2 copy of the full
+  // histogram), in [8, 256]; a histogram with fewer bins is clustered at its own size.
+  int histogramSize = 128;
   bool mirrored = false;              // classify by the mirrored LH values (thesis 4.4.2)
   bool splitConnected = false;        // split each cluster's voxels into 26-connected objects
   int64_t minComponentVoxels = 1000;  // smaller fragments join the neighbour they touch most
-  // A cluster whose mode has |L - H| below this fraction of the value range is a homogeneous
-  // material on the diagonal; the others are boundaries between two materials.
+  // The one rule for boundaries and materials (isBoundaryMode): a cluster whose mode has
+  // |L - H| at most this fraction of the value range is a homogeneous material on the diagonal;
+  // the others are boundaries between two materials.
   double diagonalFraction = 0.04;
 };
+
+// Throws OptionError naming the field when an option is out of range (histogramSize outside
+// [8, 256], a negative minComponentVoxels, diagonalFraction outside [0, 1), and every check of
+// meanShift's options).
+void validate(const ClassificationOptions& options);
+
+// The boundary rule (thesis 4.4.3): the mode (L, H), in intensity units, lies off the diagonal by
+// more than diagonalFraction of the value range. The classification, the automatic transfer
+// function and the bandwidth sweep all decide by this.
+inline bool isBoundaryMode(double modeLow, double modeHigh, double valueRange, double diagonalFraction) {
+  return std::abs(modeHigh - modeLow) > diagonalFraction * valueRange;
+}
 
 struct ClusterInfo {
   int id = 0;                     // index in the mean shift result
@@ -49,28 +67,34 @@ struct LabelInfo {
 };
 
 struct Classification {
-  LhHistogram histogram;        // the downsampled histogram that was clustered
-  WeightedGrid2D grid;          // the same, as mean shift's input
-  MeanShiftOptions meanShift;
-  bool mirrored = false;
+  ClassificationOptions options;  // what made it (mirrored: which LH values it classifies)
+  LhHistogram histogram;          // the downsampled histogram that was clustered
+  WeightedGrid2D grid;            // the same, as mean shift's input
   MeanShiftResult result;
   std::vector<ClusterInfo> clusters;
-  std::vector<uint16_t> labels;  // per voxel, x fastest; 0 = no cluster
+  std::vector<uint16_t> labels;      // per voxel, x fastest; 0 = no cluster (empty until labelVoxels)
   std::vector<LabelInfo> labelInfo;  // per label value >= 1, in label order
-  bool split = false;
+  bool labelled = false;             // labels and labelInfo are filled
+  bool split = false;                // labels are 26-connected objects (options.splitConnected)
 };
 
 // The weighted grid of a histogram (counts as weights).
 WeightedGrid2D toGrid(const LhHistogram& h);
 
-// Clusters the downsampled histogram and describes the clusters, without labelling voxels (labels
-// and labelInfo stay empty): all a transfer function needs.
-Classification classifyHistogram(const LhHistogram& downsampled, double valueRange, const ClassificationOptions& options);
+// Clusters the full-resolution histogram (the mirrored one when options.mirrored), downsampled to
+// options.histogramSize, and describes the clusters in intensity units, without labelling voxels:
+// all a transfer function needs. valueRange is the width of the volume's value range (the unit of
+// diagonalFraction). Throws OptionError for bad options.
+Classification classifyHistogram(const LhHistogram& full, double valueRange, const ClassificationOptions& options);
 
-// Clusters the downsampled histogram (which must be the one of lh, mirrored or not as options say,
-// downsampled from full) and labels every voxel. Throws InputError for bad options.
-Classification classify(const LhField& lh, const LhHistogram& full, const LhHistogram& downsampled, const Dims& dims,
-                        double valueRange, const ClassificationOptions& options, const TaskContext& ctx = {});
+// Labels every voxel of lh by the cluster of its bin (full as given to classifyHistogram), and
+// splits the clusters into 26-connected objects when the options say so. Throws InputError when
+// mirrored LH values lack the second derivative, CancelledError when ctx's token is set.
+void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, const Dims& dims, const TaskContext& ctx = {});
+
+// classifyHistogram, then labelVoxels.
+Classification classify(const LhField& lh, const LhHistogram& full, const Dims& dims, double valueRange,
+                        const ClassificationOptions& options, const TaskContext& ctx = {});
 
 // The full-resolution bin pair -> downsampled bin of an (L, H) sample.
 inline int classifiedBin(const Classification& c, const LhHistogram& full, LhSample s) {

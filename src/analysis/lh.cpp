@@ -118,15 +118,15 @@ inline V splatOf(E v) {
 }
 #endif
 
-void validate(const LhOptions& o) {
-  if (!(o.step > 0) || !std::isfinite(o.step)) throw InputError("--step", "the integration step must be positive");
-  if (!(o.maxLength >= o.step)) throw InputError("--max-length", "the maximum path length must be at least one step");
-  if (!(o.gradientThreshold >= 0)) throw InputError("--gradient-threshold", "must not be negative");
-  if (!(o.monotonicThreshold >= 0)) throw InputError("--monotonic-threshold", "must not be negative");
-  if (!(o.gradientRiseThreshold >= 0)) throw InputError("--rise-threshold", "must not be negative");
-}
-
 }  // namespace
+
+void validate(const LhOptions& o) {
+  if (!(o.step > 0) || !std::isfinite(o.step)) throw OptionError("LhOptions.step", "the integration step must be positive");
+  if (!(o.maxLength >= o.step)) throw OptionError("LhOptions.maxLength", "the maximum path length must be at least one step");
+  if (!(o.gradientThreshold >= 0)) throw OptionError("LhOptions.gradientThreshold", "must not be negative");
+  if (!(o.monotonicThreshold >= 0)) throw OptionError("LhOptions.monotonicThreshold", "must not be negative");
+  if (!(o.gradientRiseThreshold >= 0)) throw OptionError("LhOptions.gradientRiseThreshold", "must not be negative");
+}
 
 #if defined(__AVX512F__)
 constexpr int kMaxLanes = 16;

@@ -51,6 +51,10 @@ struct LhOptions {
   SecondDerivativeMethod secondDerivative = SecondDerivativeMethod::GradientOfMagnitude;
 };
 
+// Throws OptionError naming the field when an option is out of range (a step that is not positive,
+// a maximum length below one step, a negative threshold).
+void validate(const LhOptions& o);
+
 struct LhSample {
   float low, high;  // F_L <= F_H, in the input's intensity units
 };

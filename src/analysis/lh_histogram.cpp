@@ -117,9 +117,8 @@ Image8 renderHistogramImage(const LhHistogram& h, const HistogramImageOptions& o
   a.right = kLeft + side;
   a.top = kTop - 1;
   a.bottom = kTop + side;
-  const double half = 0.5 * h.binWidth();
-  a.xmin = a.ymin = h.min - half;
-  a.xmax = a.ymax = h.max + half;
+  a.xmin = a.ymin = h.extent().min;
+  a.xmax = a.ymax = h.extent().max;
   drawAxes(c, a, "F_L", "F_H", fg);
   if (!o.title.empty()) c.text(kLeft, 9, o.title, fg);
   return std::move(c.image());

@@ -30,7 +30,13 @@ struct LhHistogram {
   std::vector<uint32_t> counts;   // bins * bins, F_L fastest (x), F_H slower (y)
 
   double binWidth() const { return bins > 1 ? (max - min) / (bins - 1) : 1.0; }
+  // The intensity at bin index b (fractional b allowed): bin b is centred at b. Mean shift's bin
+  // coordinates put bin b's centre at b + 0.5 instead (mean_shift.hpp); intensityAt converts those.
   double center(double b) const { return min + b * binWidth(); }
+  double intensityAt(double binCoordinate) const { return center(binCoordinate - 0.5); }
+  // The intensities the bins cover: [min - w/2, max + w/2], bin b spanning a cell of width w (the
+  // axis extent of the histogram NRRD, the LH transfer function's grid and the pictures).
+  ValueRange extent() const { return {min - 0.5 * binWidth(), max + 0.5 * binWidth()}; }
   // The bin whose centre is nearest to the intensity v, clamped to the histogram (the one
   // buildLhHistogram counts v in).
   int binOf(double v) const { return nearestBinClamped((v - min) * (1.0 / binWidth()), bins); }

@@ -82,17 +82,19 @@ std::vector<float> secondDerivativeCached(const Volume& v, const GradientField& 
 }
 
 std::string describeParameters(const AnalysisOptions& o) {
-  return fmt::format("{} second_derivative={} lh_bins={} histogram_size={} cluster_mirrored={}", lhText(o.lh),
-                     toString(o.lh.secondDerivative), o.lhBins, o.histogramSize, o.clusterMirrored);
+  return fmt::format("{} second_derivative={} lh_bins={}", lhText(o.lh), toString(o.lh.secondDerivative), o.lhBins);
+}
+
+void validate(const AnalysisOptions& o) {
+  validate(o.lh);
+  if (o.lhBins != 0 && (o.lhBins < 8 || o.lhBins > 8192))
+    throw OptionError("AnalysisOptions.lhBins", fmt::format("{} is outside 8..8192", o.lhBins));
+  if (o.lh.derivatives.kernel == DerivativeKernel::Gaussian && !(o.lh.derivatives.sigma > 0 && o.lh.derivatives.sigma <= 16))
+    throw OptionError("DerivativeOptions.sigma", "must be in (0, 16]");
 }
 
 AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, ArtifactStore* store, const TaskContext& ctx) {
-  if (o.histogramSize < 8 || o.histogramSize > 256)
-    throw InputError("--histogram-size", fmt::format("{} is outside 8..256", o.histogramSize));
-  if (o.lhBins != 0 && (o.lhBins < 8 || o.lhBins > 8192))
-    throw InputError("--lh-bins", fmt::format("{} is outside 8..8192", o.lhBins));
-  if (o.lh.derivatives.kernel == DerivativeKernel::Gaussian && !(o.lh.derivatives.sigma > 0 && o.lh.derivatives.sigma <= 16))
-    throw InputError("--sigma", "must be in (0, 16]");
+  validate(o);
   AnalysisResult r;
   const std::size_t n = static_cast<std::size_t>(v.voxelCount());
   {
@@ -130,8 +132,6 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, Artifact
     const int bins = o.lhBins > 0 ? o.lhBins : defaultLhBins(v);
     r.histogram = buildLhHistogram(r.lh, false, bins, v.range(), ctx);
     r.mirroredHistogram = buildLhHistogram(r.lh, true, bins, v.range(), ctx);
-    r.clusterHistogram = downsampleHistogram(o.clusterMirrored ? r.mirroredHistogram : r.histogram,
-                                             std::min(o.histogramSize, bins));
     r.timings["histogram"] = sw.seconds();
   }
   return r;

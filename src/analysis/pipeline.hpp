@@ -15,11 +15,12 @@
 
 namespace lhvis {
 
+// Every parameter of the analysis (what is traced and counted); the defaults are the command
+// line's. The clustering's parameters are ClassificationOptions (classification.hpp): changing
+// them never traces again.
 struct AnalysisOptions {
   LhOptions lh;
-  int lhBins = 0;           // full-resolution bins per axis; 0: defaultLhBins(volume)
-  int histogramSize = 128;  // the downsampled histogram that is clustered (at most 256)
-  bool clusterMirrored = false;  // cluster the mirrored histogram instead of the standard one
+  int lhBins = 0;  // full-resolution bins per axis, 0 or in [8, 8192]; 0: defaultLhBins(volume)
 };
 
 struct AnalysisResult {
@@ -27,13 +28,21 @@ struct AnalysisResult {
   LhField lh;                    // with f'' per voxel
   LhHistogram histogram;         // full resolution, standard
   LhHistogram mirroredHistogram; // full resolution, mirrored (thesis 4.4.2)
-  LhHistogram clusterHistogram;  // downsampled copy of the one to cluster
   std::map<std::string, double> timings;  // seconds per stage: derivatives, second_derivative, lh, histogram
   std::map<std::string, bool> cacheHits;  // gradient, second_derivative, lh
 };
 
-// A canonical text of every parameter that affects the arrays (part of the cache keys and report).
+// The full-resolution histogram of the standard or the mirrored LH values.
+inline const LhHistogram& fullHistogram(const AnalysisResult& r, bool mirrored) {
+  return mirrored ? r.mirroredHistogram : r.histogram;
+}
+
+// A canonical text of every parameter that affects the arrays (for the report).
 std::string describeParameters(const AnalysisOptions& o);
+
+// Throws OptionError naming the field when an option is out of range (lhBins, the Gaussian's
+// sigma; LhTracer checks the tracing options).
+void validate(const AnalysisOptions& o);
 
 // The gradient (from the store when there, else computed and stored); hit reports which.
 GradientField gradientCached(const Volume& v, const DerivativeOptions& o, ArtifactStore* store, const TaskContext& ctx,
@@ -42,7 +51,7 @@ GradientField gradientCached(const Volume& v, const DerivativeOptions& o, Artifa
 std::vector<float> secondDerivativeCached(const Volume& v, const GradientField& g, const LhOptions& o, ArtifactStore* store,
                                           const TaskContext& ctx, bool* hit = nullptr);
 
-// Runs the pipeline. store may be null (no cache). Throws InputError for bad options,
+// Runs the pipeline. store may be null (no cache). Throws OptionError for bad options,
 // CancelledError when ctx's token is set.
 AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, ArtifactStore* store, const TaskContext& ctx = {});
 

@@ -4,26 +4,26 @@
 
 namespace lhvis::cli {
 
-void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, const std::string& stepFlag) {
+void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, const std::string& stepFlag) {
   const std::string g = "Analysis";
-  o.stepFlag = stepFlag;
+  LhOptions& lh = o.options.lh;
   cmd->add_option("--derivative", o.kernel, "Derivative kernel: central, sobel, gaussian (thesis 4.1.1)")->group(g)->capture_default_str();
-  cmd->add_option("--sigma", o.sigma, "Gaussian kernel sigma in voxels")->group(g)->capture_default_str();
-  cmd->add_option("--radius", o.radius, "Gaussian kernel radius in voxels (0: ceil(4 sigma))")->group(g)->capture_default_str();
+  cmd->add_option("--sigma", lh.derivatives.sigma, "Gaussian kernel sigma in voxels")->group(g)->capture_default_str();
+  cmd->add_option("--radius", lh.derivatives.radius, "Gaussian kernel radius in voxels (0: ceil(4 sigma))")->group(g)->capture_default_str();
   cmd->add_option("--integrator", o.integrator, "Path integrator: euler, rk2 (Ralston, thesis Eq. 4.11), heun")
       ->group(g)
       ->capture_default_str();
-  cmd->add_option(stepFlag, o.step, "Integration step h in voxels")->group(g)->capture_default_str();
-  cmd->add_option("--max-length", o.maxLength, "Maximum path length in voxels, each direction")->group(g)->capture_default_str();
-  cmd->add_option("--gradient-threshold", o.gradientThreshold,
+  cmd->add_option(stepFlag, lh.step, "Integration step h in voxels")->group(g)->capture_default_str();
+  cmd->add_option("--max-length", lh.maxLength, "Maximum path length in voxels, each direction")->group(g)->capture_default_str();
+  cmd->add_option("--gradient-threshold", lh.gradientThreshold,
                   "Homogeneous below this gradient magnitude (fraction of the value range per voxel)")
       ->group(g)
       ->capture_default_str();
-  cmd->add_option("--monotonic-threshold", o.monotonicThreshold,
+  cmd->add_option("--monotonic-threshold", lh.monotonicThreshold,
                   "Noise threshold of the monotonicity criterion (fraction of the value range)")
       ->group(g)
       ->capture_default_str();
-  cmd->add_option("--rise-threshold", o.riseThreshold,
+  cmd->add_option("--rise-threshold", lh.gradientRiseThreshold,
                   "Gradient-rise criterion: stop when |g| climbs this much above its minimum (fraction of range per voxel)")
       ->group(g)
       ->capture_default_str();
@@ -31,45 +31,84 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, const std::string&
   cmd->add_option("--second-derivative", o.secondDerivative, "f'' method: gradmag (thesis Eq. 4.6) or hessian (Eq. 4.7)")
       ->group(g)
       ->capture_default_str();
-  cmd->add_option("--lh-bins", o.lhBins, "LH histogram bins per axis (0: one per level up to 1024)")->group(g)->capture_default_str();
-  cmd->add_option("--histogram-size", o.histogramSize, "Side of the downsampled histogram that is clustered (<= 256)")
-      ->group(g)
-      ->capture_default_str();
-  cmd->add_flag("--mirrored", o.mirrored, "Cluster the mirrored LH histogram (thesis 4.4.2)")->group(g);
+  cmd->add_option("--lh-bins", o.options.lhBins, "LH histogram bins per axis (0: one per level up to 1024)")->group(g)->capture_default_str();
   cmd->add_flag("--no-cache", o.noCache, "Neither read nor write the cache of derived data")->group(g);
   cmd->add_option("--cache-dir", o.cacheDir, "Cache folder (default $LHVIS_CACHE_DIR, $XDG_CACHE_HOME/lhvis or ~/.cache/lhvis)")
       ->group(g);
+  names.add("DerivativeOptions.sigma", "--sigma");
+  names.add("DerivativeOptions.radius", "--radius");
+  names.add("LhOptions.step", stepFlag);
+  names.add("LhOptions.maxLength", "--max-length");
+  names.add("LhOptions.gradientThreshold", "--gradient-threshold");
+  names.add("LhOptions.monotonicThreshold", "--monotonic-threshold");
+  names.add("LhOptions.gradientRiseThreshold", "--rise-threshold");
+  names.add("AnalysisOptions.lhBins", "--lh-bins");
 }
 
 AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
-  AnalysisOptions o;
+  AnalysisOptions o = c.options;
   const auto k = parseDerivativeKernel(c.kernel);
   if (!k) throw InputError("--derivative " + c.kernel, "unknown derivative kernel (central, sobel, gaussian)");
   o.lh.derivatives.kernel = *k;
-  o.lh.derivatives.sigma = c.sigma;
-  o.lh.derivatives.radius = c.radius;
   const auto integ = parseIntegrator(c.integrator);
   if (!integ) throw InputError("--integrator " + c.integrator, "unknown integrator (euler, rk2, heun)");
-  if (!(c.step > 0)) throw InputError(c.stepFlag, "the integration step must be positive");
   o.lh.integrator = *integ;
-  o.lh.step = c.step;
-  o.lh.maxLength = c.maxLength;
-  o.lh.gradientThreshold = c.gradientThreshold;
-  o.lh.monotonicThreshold = c.monotonicThreshold;
-  o.lh.gradientRiseThreshold = c.riseThreshold;
   o.lh.gradientRiseCriterion = !c.noRiseCriterion;
   const auto d2 = parseSecondDerivativeMethod(c.secondDerivative);
   if (!d2) throw InputError("--second-derivative " + c.secondDerivative, "unknown method (gradmag, hessian)");
   o.lh.secondDerivative = *d2;
-  o.lhBins = c.lhBins;
-  o.histogramSize = c.histogramSize;
-  o.clusterMirrored = c.mirrored;
   return o;
 }
 
-std::unique_ptr<ArtifactStore> openCache(const AnalysisCliOptions& o) {
-  if (o.noCache) return nullptr;
-  return std::make_unique<DiskCache>(o.cacheDir.empty() ? DiskCache::defaultDirectory() : std::filesystem::path(o.cacheDir));
+std::shared_ptr<ArtifactStore> openCache(bool noCache, const std::string& cacheDir) {
+  if (noCache) return nullptr;
+  return std::make_shared<DiskCache>(cacheDir.empty() ? DiskCache::defaultDirectory() : std::filesystem::path(cacheDir));
+}
+
+void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, bool withHistogramFlags) {
+  const std::string g = "Clustering";
+  ClassificationOptions& c = o.options;
+  cmd->add_option("--bandwidth", c.meanShift.bandwidth, "Mean shift bandwidth: fraction of the histogram side (thesis: 0.2)")
+      ->group(g)
+      ->capture_default_str();
+  cmd->add_flag("--bandwidth-in-bins", o.bandwidthInBins, "Read --bandwidth in bins instead")->group(g);
+  cmd->add_option("--kernel", o.kernel, "Mean shift kernel: epanechnikov or normal (thesis Eq. 4.15-4.18)")
+      ->group(g)
+      ->capture_default_str();
+  cmd->add_option("--min-cluster-size", c.meanShift.minClusterSide,
+                  "Thin clusters: merge a cluster whose bounding box is thinner than this many bins into the nearest "
+                  "cluster within the bandwidth (thesis fig. 4.5; 0: off)")
+      ->group(g)
+      ->capture_default_str();
+  cmd->add_option("--min-cluster-voxels", c.meanShift.minClusterFraction,
+                  "Merge clusters holding less than this fraction of the voxels into the nearest one within the bandwidth")
+      ->group(g)
+      ->capture_default_str();
+  cmd->add_flag("--split-connected", c.splitConnected, "Give each 26-connected object of a cluster its own label")->group(g);
+  cmd->add_option("--min-component-size", c.minComponentVoxels, "With --split-connected: smaller fragments join their neighbour")
+      ->group(g)
+      ->capture_default_str();
+  if (withHistogramFlags) {
+    cmd->add_option("--histogram-size", c.histogramSize, "Side of the downsampled histogram that is clustered (<= 256)")
+        ->group(g)
+        ->capture_default_str();
+    cmd->add_flag("--mirrored", c.mirrored, "Cluster the mirrored LH histogram (thesis 4.4.2)")->group(g);
+  }
+  names.add("MeanShiftOptions.bandwidth", "--bandwidth");
+  names.add("MeanShiftOptions.minClusterSide", "--min-cluster-size");
+  names.add("MeanShiftOptions.minClusterFraction", "--min-cluster-voxels");
+  names.add("ClassificationOptions.minComponentVoxels", "--min-component-size");
+  names.add("ClassificationOptions.histogramSize", "--histogram-size");
+  names.add("ClassificationOptions.mirrored", "--mirrored");
+}
+
+ClassificationOptions toClassificationOptions(const ClassifyCliOptions& c) {
+  ClassificationOptions o = c.options;
+  const auto k = parseMeanShiftKernel(c.kernel);
+  if (!k) throw InputError("--kernel " + c.kernel, "unknown mean shift kernel (epanechnikov, normal)");
+  o.meanShift.kernel = *k;
+  o.meanShift.lengthUnit = c.bandwidthInBins ? LengthUnit::Bins : LengthUnit::FractionOfSide;
+  return o;
 }
 
 }  // namespace lhvis::cli

@@ -1,40 +1,50 @@
 #pragma once
-// The analysis flags shared by analyze, trace, sweep and render --tf auto.
+// The flags of the analysis (analyze, trace, sweep, render --tf auto) and of the clustering
+// (analyze, cluster, sweep, render --tf auto), bound to the library's option structs: their
+// defaults are the library's, and the library validates every value (FlagNames maps its fields
+// back to these flags).
 #include <memory>
 #include <string>
 
 #include <CLI/CLI.hpp>
 
+#include "analysis/classification.hpp"
 #include "analysis/pipeline.hpp"
+#include "cli/cli_common.hpp"
 #include "core/artifact_store.hpp"
 
 namespace lhvis::cli {
 
 struct AnalysisCliOptions {
-  std::string kernel = "gaussian";
-  double sigma = 1.0;
-  int radius = 0;
-  std::string integrator = "heun";
-  double step = 1.0;
-  double maxLength = 32.0;
-  double gradientThreshold = 0.02;
-  double monotonicThreshold = 0.001;
-  double riseThreshold = 0.005;
-  bool noRiseCriterion = false;
-  std::string secondDerivative = "gradmag";
-  int lhBins = 0;
-  int histogramSize = 128;
-  bool mirrored = false;
+  AnalysisOptions options;  // numbers bound to the flags directly
+  // Names of the enumerations, parsed by toAnalysisOptions (defaults: the library's).
+  std::string kernel = std::string(toString(DerivativeOptions{}.kernel));
+  std::string integrator = std::string(toString(LhOptions{}.integrator));
+  std::string secondDerivative = std::string(toString(LhOptions{}.secondDerivative));
+  bool noRiseCriterion = !LhOptions{}.gradientRiseCriterion;
   bool noCache = false;
   std::string cacheDir;
-  std::string stepFlag = "--step";  // the flag's name, for messages
 };
 
 // stepFlag names the integration-step flag (render uses --step for its sample distance).
-void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, const std::string& stepFlag = "--step");
-// Throws InputError naming the flag for unknown names.
+void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, const std::string& stepFlag = "--step");
+// The options with the enumerations parsed; throws InputError naming the flag for unknown names.
 AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& o);
 // The cache to use (null with --no-cache).
-std::unique_ptr<ArtifactStore> openCache(const AnalysisCliOptions& o);
+std::shared_ptr<ArtifactStore> openCache(bool noCache, const std::string& cacheDir);
+inline std::shared_ptr<ArtifactStore> openCache(const AnalysisCliOptions& o) { return openCache(o.noCache, o.cacheDir); }
+
+struct ClassifyCliOptions {
+  ClassificationOptions options;  // numbers and switches bound to the flags directly
+  std::string kernel = std::string(toString(MeanShiftOptions{}.kernel));
+  bool bandwidthInBins = false;
+};
+
+// The clustering flags. withHistogramFlags adds --histogram-size and --mirrored (analyze, sweep,
+// render); `lhvis cluster` has its own, which default to the analysis folder's.
+void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, bool withHistogramFlags = true);
+// The options with the kernel parsed and the bandwidth's unit set; throws InputError naming
+// --kernel for an unknown name.
+ClassificationOptions toClassificationOptions(const ClassifyCliOptions& o);
 
 }  // namespace lhvis::cli

@@ -19,7 +19,7 @@ void addInputOptions(CLI::App* cmd, InputOptions& o) {
   cmd->add_option("--series", o.series, "DICOM folder with several series: the SeriesInstanceUID to read");
 }
 
-Volume loadInput(const InputOptions& o, ReadReport* report) {
+ReadOptions readOptions(const InputOptions& o) {
   ReadOptions ro;
   if (!o.raw.empty()) {
     // The spec is the problem, but the user should also see which input it was meant for.
@@ -31,7 +31,7 @@ Volume loadInput(const InputOptions& o, ReadReport* report) {
   }
   if (!o.spacing.empty()) ro.spacing = Vec3d{o.spacing[0], o.spacing[1], o.spacing[2]};
   ro.dicomSeries = o.series;
-  return readVolume(o.path, ro, report);
+  return ro;
 }
 
 void addRunOptions(CLI::App* cmd, RunOptions& o) {
@@ -80,6 +80,19 @@ void TerminalProgress::draw(uint64_t done, uint64_t total, bool) {
                elapsed, eta);
   std::fflush(stderr);
   drawn_ = true;
+}
+
+std::string FlagNames::flagFor(const std::string& field) const {
+  const auto it = byField_.find(field);
+  return it == byField_.end() ? field : it->second;
+}
+
+void runWithFlagNames(const FlagNames& names, const std::function<void()>& fn) {
+  try {
+    fn();
+  } catch (const OptionError& e) {
+    throw InputError(names.flagFor(e.field()), e.problem());
+  }
 }
 
 void ensureDirectory(const std::filesystem::path& dir) {

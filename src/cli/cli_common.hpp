@@ -1,6 +1,8 @@
 #pragma once
 // Helpers shared by the subcommands of the `lhvis` program (thin: parsing, printing, progress bar).
 #include <filesystem>
+#include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -22,7 +24,8 @@ struct InputOptions {
 };
 // Adds the positional VOLUME and the reading flags to a subcommand.
 void addInputOptions(CLI::App* cmd, InputOptions& o);
-Volume loadInput(const InputOptions& o, ReadReport* report = nullptr);
+// The reading options of --raw, --spacing and --series (InputError naming the input for a bad --raw).
+ReadOptions readOptions(const InputOptions& o);
 
 // Options every computing subcommand has.
 struct RunOptions {
@@ -50,6 +53,21 @@ class TerminalProgress final : public ProgressSink {
   std::chrono::steady_clock::time_point start_;
   bool drawn_ = false;
 };
+
+// The flags a subcommand sets the library's option fields with, so that an OptionError from the
+// library ("MeanShiftOptions.bandwidth: 0 must be > 0") reaches the user under the flag they typed
+// ("--bandwidth: 0 must be > 0"): every value is validated once, in the library.
+class FlagNames {
+ public:
+  void add(const std::string& field, const std::string& flag) { byField_[field] = flag; }
+  // The flag for a field; the field itself when no flag sets it.
+  std::string flagFor(const std::string& field) const;
+
+ private:
+  std::map<std::string, std::string> byField_;
+};
+// Runs fn; an OptionError is rethrown as an InputError under the field's flag.
+void runWithFlagNames(const FlagNames& names, const std::function<void()>& fn);
 
 // Creates the output folder (and parents). Throws InputError if that fails.
 void ensureDirectory(const std::filesystem::path& dir);

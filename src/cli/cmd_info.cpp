@@ -22,7 +22,7 @@ std::string fmtNum(double v) { return fmt::format("{:.6g}", v); }
 
 void runInfo(const InfoOptions& o) {
   ReadReport report;
-  const Volume v = loadInput(o.input, &report);
+  const Volume v = readVolume(o.input.path, readOptions(o.input), &report);
   const Geometry& g = v.geometry();
   const ValueRange r = v.range();
   const IntensityHistogram h = computeIntensityHistogram(v, o.bins);

@@ -5,14 +5,11 @@
 #include <cstdio>
 #include <optional>
 
-#include "analysis/classification.hpp"
-#include "analysis/derivatives.hpp"
-#include "analysis/pipeline.hpp"
 #include "cli/analysis_options.hpp"
-#include "cli/classify_outputs.hpp"
 #include "cli/cli_common.hpp"
 #include "cli/commands.hpp"
-#include "render/renderer.hpp"
+#include "io/png.hpp"
+#include "session/session.hpp"
 #include "tf/tf_json.hpp"
 
 namespace lhvis::cli {
@@ -37,42 +34,9 @@ struct RenderCliOptions {
   bool noEarlyTermination = false, noSkipping = false;
   AnalysisCliOptions analysis;
   ClassifyCliOptions classify;
+  FlagNames flags;
   std::string saveTf;
 };
-
-// What rendering needs besides the volume: the transfer function and the fields it reads.
-struct TfSetup {
-  TransferFunction tf;
-  std::optional<GradientField> gradient;  // when the TF's source computed one anyway
-  std::optional<LhField> lh;              // the LH values an LH function reads
-};
-
-// The transfer function named by --tf. `auto` analyses the volume (from the cache when it was seen
-// before) and builds the automatic LH function of its clustering (thesis 4.4.5); a file is read as an
-// lhvis-tf document or a ParaView preset, and an LH function from a file gets the volume's LH values
-// from the same analysis. The analysis' gradient is reused for shading.
-TfSetup resolveTransferFunction(const RenderCliOptions& o, const Volume& volume, const TaskContext& ctx) {
-  const bool automatic = o.tf == "auto";
-  std::optional<TransferFunction> fromFile;
-  if (!automatic) {
-    fromFile = loadTransferFunction(o.tf, o.preset);
-    if (kindOf(*fromFile) != TfKind::Lh) return TfSetup{*fromFile, std::nullopt, std::nullopt};
-  }
-  const AnalysisOptions ao = toAnalysisOptions(o.analysis);
-  auto cache = openCache(o.analysis);
-  AnalysisResult r = analyzeVolume(volume, ao, cache.get(), ctx);
-  TfSetup s{fromFile ? *fromFile : TransferFunction{}, std::nullopt, std::nullopt};
-  if (automatic) {
-    // The function needs the clusters only, not a label for every voxel.
-    const ClassificationOptions co =
-        toClassificationOptions(o.classify, ao.clusterMirrored, volume.voxelCount(), r.clusterHistogram.bins);
-    s.tf = automaticTransferFunction(classifyHistogram(r.clusterHistogram, volume.range().width(), co));
-    if (!o.saveTf.empty()) saveTransferFunction(o.saveTf, s.tf);
-  }
-  s.gradient = std::move(r.gradient);
-  s.lh = std::move(r.lh);
-  return s;
-}
 
 CompositingMode parseMode(const std::string& m) {
   if (m == "dvr" || m == "ftb") return CompositingMode::FrontToBack;
@@ -178,19 +142,24 @@ void runRender(const RenderCliOptions& o) {
   if (!o.front.empty()) cam.front = vec(o.front, "--front");
   if (!o.up.empty()) cam.up = vec(o.up, "--up");
 
+  const bool automatic = o.tf == "auto";
+  const AnalysisOptions ao = toAnalysisOptions(o.analysis);
+  const ClassificationOptions co = toClassificationOptions(o.classify);
+  validate(ao);
+  validate(co);
   const auto t0 = std::chrono::steady_clock::now();
-  const Volume volume = loadInput(o.input);
+  Session session = Session::open(o.input.path, readOptions(o.input), openCache(o.analysis));
+  session.setAnalysisOptions(ao);
+  session.setClassificationOptions(co);
   TerminalProgress progress(!o.run.quiet);
-  TfSetup setup = resolveTransferFunction(o, volume, TaskContext{&progress, nullptr});
-  // A precomputed gradient costs one pass over the volume and makes every shaded sample cheaper.
-  const bool needsGradient = ro.shading || kindOf(setup.tf) != TfKind::Intensity1D;
-  if (needsGradient && !ro.onTheFlyGradient && !setup.gradient)
-    setup.gradient = computeGradient(volume, toAnalysisOptions(o.analysis).lh.derivatives);
-  SceneOptions so;
-  if (const auto* lh = std::get_if<LhTransferFunction>(&setup.tf)) so.lhHistogram = lh->histogram;
-  const RenderScene scene(volume, setup.gradient ? &*setup.gradient : nullptr, setup.lh ? &*setup.lh : nullptr, so);
-  const PreparedTf prepared = prepareTransferFunction(scene, setup.tf, ro);
-
+  const TaskContext ctx{&progress, nullptr};
+  // auto: the automatic LH function of the volume's clustering (thesis 4.4.5), analysed from the
+  // cache when it was seen before; a file: an lhvis-tf document or a ParaView preset.
+  if (automatic) {
+    if (!o.saveTf.empty()) saveTransferFunction(o.saveTf, session.transferFunction(ctx));
+  } else {
+    session.setTransferFunction(loadTransferFunction(o.tf, o.preset));
+  }
   const int frames = std::max(1, o.turntable);
   RenderStats total;
   double renderSeconds = 0;
@@ -198,7 +167,7 @@ void runRender(const RenderCliOptions& o) {
     OrbitCamera c = cam;
     c.azimuthDeg = cam.azimuthDeg + 360.0 * f / frames;
     const auto r0 = std::chrono::steady_clock::now();
-    const RenderResult r = render(scene, c, prepared, ro);
+    const RenderResult r = session.render(c, ro, ctx);
     renderSeconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - r0).count();
     writePng(o.turntable > 0 ? framePath(o.output, f) : std::filesystem::path(o.output), r.image);
     total.samples += r.stats.samples;
@@ -252,10 +221,10 @@ void addRenderCommand(CLI::App& app) {
       ->delimiter(',');
   cmd->add_flag("--no-early-termination", o->noEarlyTermination, "March every ray to its end (for comparisons)");
   cmd->add_flag("--no-skipping", o->noSkipping, "No empty-space skipping (for comparisons)");
-  addAnalysisOptions(cmd, o->analysis, "--lh-step");
-  addClassifyOptions(cmd, o->classify);
+  addAnalysisOptions(cmd, o->analysis, o->flags, "--lh-step");
+  addClassifyOptions(cmd, o->classify, o->flags);
   addRunOptions(cmd, o->run);
-  cmd->callback([o] { runRender(*o); });
+  cmd->callback([o] { runWithFlagNames(o->flags, [&] { runRender(*o); }); });
 }
 
 }  // namespace lhvis::cli

@@ -38,23 +38,6 @@ Color4 over(const Color4& top, const Color4& bottom) {
           a};
 }
 
-Color4 hsv(double h, double s, double v) {
-  h = (h - std::floor(h)) * 6.0;
-  const int i = static_cast<int>(h) % 6;
-  const double f = h - std::floor(h);
-  const double p = v * (1 - s), q = v * (1 - s * f), t = v * (1 - s * (1 - f));
-  double r = v, g = t, b = p;
-  switch (i) {
-    case 0: r = v, g = t, b = p; break;
-    case 1: r = q, g = v, b = p; break;
-    case 2: r = p, g = v, b = t; break;
-    case 3: r = p, g = q, b = v; break;
-    case 4: r = t, g = p, b = v; break;
-    default: r = v, g = p, b = q; break;
-  }
-  return {static_cast<float>(r), static_cast<float>(g), static_cast<float>(b), 1.0f};
-}
-
 void checkGrid(const LhGrid& g, const std::string& subject) {
   if (g.width < 1 || g.height < 1 || g.width > 4096 || g.height > 4096)
     throw InputError(subject, fmt::format("grid: width and height must lie in [1, 4096], got {} x {}", g.width, g.height));
@@ -270,40 +253,26 @@ LhTransferFunction makeAutomaticLhTf(const LhGrid& grid, std::vector<int32_t> bi
   tf.grid = grid;
   tf.binCluster = std::move(binCluster);
   tf.dilation = options.dilation;
-  const double span = std::max(grid.low.width(), grid.high.width());
-  std::vector<const LhClusterSummary*> boundary;
+  double lowestUpper = std::numeric_limits<double>::infinity(), highestUpper = -lowestUpper;
+  for (const LhClusterSummary& c : clusters)
+    if (c.boundary) {
+      lowestUpper = std::min(lowestUpper, std::max(c.modeLow, c.modeHigh));
+      highestUpper = std::max(highestUpper, std::max(c.modeLow, c.modeHigh));
+    }
   for (const LhClusterSummary& c : clusters) {
     ClusterStyle s;
     s.id = c.id;
+    s.name = c.name;
     s.mode = Point2{c.modeLow, c.modeHigh};
     s.weight = c.weight;
-    if (std::abs(c.modeHigh - c.modeLow) < options.diagonalFraction * span) {
-      s.name = fmt::format("material {:.4g}", 0.5 * (c.modeLow + c.modeHigh));
-      s.color = {0.75f, 0.75f, 0.75f, options.boundaryOpacity};
-      s.visible = false;
-    } else {
-      s.name = fmt::format("boundary {:.4g}-{:.4g}", std::min(c.modeLow, c.modeHigh), std::max(c.modeLow, c.modeHigh));
-      boundary.push_back(&c);
+    s.color = {c.color.r / 255.0f, c.color.g / 255.0f, c.color.b / 255.0f, options.boundaryOpacity};
+    s.visible = c.boundary;
+    if (c.boundary) {
+      const double upper = std::max(c.modeLow, c.modeHigh);
+      const double t = highestUpper > lowestUpper ? (upper - lowestUpper) / (highestUpper - lowestUpper) : 1.0;
+      s.color.a = static_cast<float>(options.minBoundaryOpacity + t * (options.boundaryOpacity - options.minBoundaryOpacity));
     }
     tf.clusters.push_back(s);
-  }
-  std::stable_sort(boundary.begin(), boundary.end(), [](const LhClusterSummary* a, const LhClusterSummary* b) {
-    return a->weight != b->weight ? a->weight > b->weight : a->id < b->id;
-  });
-  // Hues a golden-angle fraction apart stay distinct for any number of clusters.
-  constexpr double kGolden = 0.38196601125;
-  double lowestUpper = std::numeric_limits<double>::infinity(), highestUpper = -lowestUpper;
-  for (const LhClusterSummary* b : boundary) {
-    lowestUpper = std::min(lowestUpper, std::max(b->modeLow, b->modeHigh));
-    highestUpper = std::max(highestUpper, std::max(b->modeLow, b->modeHigh));
-  }
-  for (std::size_t k = 0; k < boundary.size(); ++k) {
-    Color4 c = hsv(0.08 + kGolden * static_cast<double>(k), 0.7, 0.95);
-    const double upper = std::max(boundary[k]->modeLow, boundary[k]->modeHigh);
-    const double t = highestUpper > lowestUpper ? (upper - lowestUpper) / (highestUpper - lowestUpper) : 1.0;
-    c.a = static_cast<float>(options.minBoundaryOpacity + t * (options.boundaryOpacity - options.minBoundaryOpacity));
-    for (ClusterStyle& s : tf.clusters)
-      if (s.id == boundary[k]->id) s.color = c;
   }
   std::sort(tf.clusters.begin(), tf.clusters.end(), [](const ClusterStyle& a, const ClusterStyle& b) { return a.id < b.id; });
   validateTfLh(tf, "clusters");

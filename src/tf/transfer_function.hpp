@@ -11,6 +11,7 @@
 #include <variant>
 #include <vector>
 
+#include "core/image.hpp"
 #include "core/volume.hpp"
 #include "tf/tf_lookup.hpp"
 
@@ -175,31 +176,32 @@ std::vector<int32_t> dilateClusterMap(const LhTransferFunction& tf);
 // bins whose centres it contains. Expects a valid tf.
 LookupTable rasterizeLh(const LhTransferFunction& tf);
 
-// What the clustering knows about a cluster, for the automatic transfer function.
+// What the clustering knows about a cluster, for the automatic transfer function: its mode, size,
+// and what the classification decided (boundary or material, by its one rule; name; colour).
 struct LhClusterSummary {
   int id = 0;
   double modeLow = 0, modeHigh = 0;  // the cluster's mode (L, H) in intensity units
   double weight = 0;                 // its voxel count (or any measure of size)
+  bool boundary = false;             // a boundary between two materials (else a material on the diagonal)
+  std::string name;
+  Rgb8 color;                        // its colour in the classification's pictures
 };
 
 struct AutoLhOptions {
-  // A cluster is homogeneous material (transparent) when |mode L - mode H| is below this fraction
-  // of the wider of the two axis ranges.
-  double diagonalFraction = 0.08;
   // Opacity per reference step, before the gradient weighting: the boundary with the densest upper
   // material gets boundaryOpacity, the one with the least dense upper material minBoundaryOpacity,
   // the others in proportion to their upper intensity. Denser is more opaque, as in the usual CT
   // presets: skin and an engine's housing stay translucent over bone and the cylinders inside.
-  // A lone boundary gets boundaryOpacity.
+  // A lone boundary gets boundaryOpacity; materials get it too, but are hidden.
   float boundaryOpacity = 0.6f;
   float minBoundaryOpacity = 0.06f;
   int dilation = 3;
 };
 
-// The automatic LH transfer function that `lhvis analyze` writes: boundary clusters get distinct
-// colours (hues spaced by the golden angle in order of decreasing weight, ties by id) and an
-// opacity that grows with the boundary's upper intensity; clusters on the diagonal are kept but invisible (grey, so that switching them on
-// shows them). Throws InputError("clusters", ...) when a map id has no summary or the grid is bad.
+// The automatic LH transfer function (thesis 4.4.5) that `lhvis analyze` writes: every cluster in
+// its colour and with its name; boundary clusters visible, with an opacity that grows with the
+// boundary's upper intensity; material clusters kept but invisible (switching one on shows it).
+// Throws InputError("clusters", ...) when a map id has no summary or the grid is bad.
 LhTransferFunction makeAutomaticLhTf(const LhGrid& grid, std::vector<int32_t> binCluster,
                                      const std::vector<LhClusterSummary>& clusters, const AutoLhOptions& options = {});
 

@@ -1,0 +1,624 @@
+#include "session/session.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+#include <fmt/format.h>
+
+#include "core/error.hpp"
+#include "session/analysis_folder.hpp"
+
+namespace lhvis {
+namespace fs = std::filesystem;
+
+namespace {
+
+class Stopwatch {
+ public:
+  double seconds() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
+
+ private:
+  std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
+};
+
+bool sameOptions(const DerivativeOptions& a, const DerivativeOptions& b) {
+  return a.kernel == b.kernel && a.sigma == b.sigma && a.effectiveRadius() == b.effectiveRadius();
+}
+
+bool sameOptions(const AnalysisOptions& a, const AnalysisOptions& b) {
+  const LhOptions &x = a.lh, &y = b.lh;
+  return sameOptions(x.derivatives, y.derivatives) && x.integrator == y.integrator && x.step == y.step &&
+         x.maxLength == y.maxLength && x.gradientThreshold == y.gradientThreshold &&
+         x.monotonicThreshold == y.monotonicThreshold && x.gradientRiseCriterion == y.gradientRiseCriterion &&
+         x.gradientRiseThreshold == y.gradientRiseThreshold && x.secondDerivative == y.secondDerivative &&
+         a.lhBins == b.lhBins;
+}
+
+bool sameOptions(const MeanShiftOptions& a, const MeanShiftOptions& b) {
+  return a.kernel == b.kernel && a.bandwidth == b.bandwidth && a.lengthUnit == b.lengthUnit &&
+         a.convergenceTolerance == b.convergenceTolerance && a.maxIterations == b.maxIterations && a.pathMemo == b.pathMemo &&
+         a.modeMergeDistance == b.modeMergeDistance && a.minClusterSide == b.minClusterSide &&
+         a.minClusterFraction == b.minClusterFraction;
+}
+
+bool sameOptions(const ClassificationOptions& a, const ClassificationOptions& b) {
+  return sameOptions(a.meanShift, b.meanShift) && a.histogramSize == b.histogramSize && a.mirrored == b.mirrored &&
+         a.splitConnected == b.splitConnected && a.minComponentVoxels == b.minComponentVoxels &&
+         a.diagonalFraction == b.diagonalFraction;
+}
+
+// Forwards to the client's sink and keeps the latest state for polling.
+class ProgressRecorder final : public ProgressSink {
+ public:
+  explicit ProgressRecorder(ProgressSink* forward) : forward_(forward) {}
+  void beginStage(const std::string& name, uint64_t total) override {
+    {
+      std::lock_guard lock(mutex_);
+      state_ = {name, 0, total};
+    }
+    if (forward_) forward_->beginStage(name, total);
+  }
+  void update(uint64_t done, uint64_t total) override {
+    {
+      std::lock_guard lock(mutex_);
+      state_.done = done;
+      state_.total = total;
+    }
+    if (forward_) forward_->update(done, total);
+  }
+  void endStage(bool completed) override {
+    if (forward_) forward_->endStage(completed);
+  }
+  JobProgress state() const {
+    std::lock_guard lock(mutex_);
+    return state_;
+  }
+
+ private:
+  ProgressSink* forward_;
+  mutable std::mutex mutex_;
+  JobProgress state_;
+};
+
+// The analysis on a thread of its own.
+struct AnalysisJob {
+  CancelToken cancel;
+  std::unique_ptr<ProgressRecorder> progress;
+  std::thread thread;
+  std::mutex mutex;
+  bool finished = false;
+  std::optional<AnalysisResult> result;
+  std::exception_ptr error;
+  bool cancelled = false;
+
+  bool isFinished() {
+    std::lock_guard lock(mutex);
+    return finished;
+  }
+};
+
+}  // namespace
+
+void validate(const BandwidthSweep& s) {
+  if (!(s.from > 0 && s.to >= s.from && s.to <= 1 && s.by > 0))
+    throw OptionError("BandwidthSweep", "need 0 < from <= to <= 1 and by > 0");
+  if ((s.to - s.from) / s.by + 1 > kMaxSweepPoints)
+    throw OptionError("BandwidthSweep", fmt::format("more than {} bandwidths; take a larger step", kMaxSweepPoints));
+}
+
+LhTransferFunction automaticTransferFunction(const Classification& c) {
+  LhGrid grid;
+  grid.width = grid.height = c.histogram.bins;
+  grid.low = grid.high = c.histogram.extent();
+  std::vector<LhClusterSummary> summaries;
+  for (const ClusterInfo& ci : c.clusters)
+    summaries.push_back({ci.id, ci.modeLow, ci.modeHigh, ci.histogramWeight, ci.boundary, ci.name, ci.color});
+  LhTransferFunction tf = makeAutomaticLhTf(grid, c.result.binCluster, summaries);
+  tf.histogram = c.options.mirrored ? LhHistogramKind::Mirrored : LhHistogramKind::Standard;
+  return tf;
+}
+
+struct Session::Impl {
+  SessionInput input;
+  std::optional<Volume> volume;
+  Geometry geometry;
+  ValueRange range;
+  std::shared_ptr<ArtifactStore> store;
+
+  AnalysisOptions analysisOptions;
+  ClassificationOptions classificationOptions;
+
+  // The analysis: complete (analyzeVolume) or, from an analysis folder, the LH values alone; the
+  // parts it lacks are filled on demand.
+  std::optional<AnalysisResult> analysis;
+  bool complete = false;
+  std::string lhSource = "computed";
+  // Derivatives computed without a whole analysis (for a trace).
+  std::optional<GradientField> gradient;
+  std::optional<std::vector<float>> secondDerivative;
+  std::optional<LhTracer> tracer;
+  std::optional<LhHistogram> builtHistogram[2];  // standard, mirrored (when the analysis lacks them)
+
+  std::optional<Classification> classification;
+  std::optional<LhTransferFunction> automaticTf;
+  std::optional<TransferFunction> userTf;  // set by hand; the automatic one otherwise
+  uint64_t tfVersion = 0;                  // bumped whenever the function frames use may change
+
+  // What rendering keeps between frames.
+  struct SceneKey {
+    bool gradient = false, lh = false;
+    LhHistogramKind kind = LhHistogramKind::Standard;
+    bool operator==(const SceneKey&) const = default;
+  };
+  std::unique_ptr<RenderScene> scene;
+  SceneKey sceneKey;
+  std::optional<PreparedTf> prepared;
+  uint64_t preparedVersion = 0;
+  bool preparedOnTheFly = false;
+  int preparedLut1D = 0, preparedLut2D = 0;
+
+  std::map<std::string, double> timings;
+  std::map<std::string, bool> cacheHits;
+
+  std::unique_ptr<AnalysisJob> job;
+  std::string jobError;
+
+  ~Impl() { stopJob(); }
+
+  void stopJob() {
+    if (!job) return;
+    job->cancel.cancel();
+    if (job->thread.joinable()) job->thread.join();
+    job.reset();
+  }
+
+  const Volume& loadVolume() {
+    if (volume) return *volume;
+    if (input.path.empty()) throw InputError("session", "no volume");
+    if (!fs::exists(input.path)) throw InputError(input.path, "the input volume of this analysis is gone; it is needed here");
+    ReadReport report;
+    Stopwatch sw;
+    volume = readVolume(input.path, input.read, &report);
+    timings["read"] = sw.seconds();
+    if (input.format.empty()) input.format = report.format;
+    return *volume;
+  }
+
+  void dropRendering() {
+    scene.reset();
+    prepared.reset();
+  }
+  void dropClassification() {
+    classification.reset();
+    automaticTf.reset();
+    if (!userTf) ++tfVersion;  // frames use the automatic function: prepare it again
+  }
+  void dropAnalysis() {
+    analysis.reset();
+    complete = false;
+    gradient.reset();
+    secondDerivative.reset();
+    tracer.reset();
+    builtHistogram[0].reset();
+    builtHistogram[1].reset();
+    dropClassification();
+    dropRendering();
+  }
+
+  void install(AnalysisResult r) {
+    for (const auto& [k, v] : r.timings) timings[k] = v;
+    for (const auto& [k, v] : r.cacheHits) cacheHits[k] = v;
+    lhSource = r.cacheHits["lh"] ? "the cache" : "computed";
+    dropAnalysis();
+    analysis = std::move(r);
+    complete = true;
+  }
+
+  // A background analysis is waited for before anything else touches the analysis or the store.
+  void settle() {
+    if (job) finishJob();
+  }
+
+  const AnalysisResult& analyze(const TaskContext& ctx) {
+    settle();
+    if (analysis && complete) return *analysis;
+    const Volume& v = loadVolume();
+    AnalysisResult r = analyzeVolume(v, analysisOptions, store.get(), ctx);
+    install(std::move(r));
+    return *analysis;
+  }
+
+  // Called once the job's thread has ended (or is known to have finished).
+  JobState finishJob() {
+    if (job->thread.joinable()) job->thread.join();
+    JobState state = JobState::Done;
+    if (job->cancelled) {
+      state = JobState::Cancelled;
+    } else if (job->error) {
+      state = JobState::Failed;
+      try {
+        std::rethrow_exception(job->error);
+      } catch (const std::exception& e) {
+        jobError = e.what();
+      }
+    } else {
+      install(std::move(*job->result));
+    }
+    job.reset();
+    return state;
+  }
+
+  const GradientField& gradientField(const TaskContext& ctx) {
+    settle();
+    if (analysis && !analysis->gradient.samples.empty()) return analysis->gradient;
+    if (!gradient) {
+      bool hit = false;
+      gradient = gradientCached(loadVolume(), analysisOptions.lh.derivatives, store.get(), ctx, &hit);
+    }
+    return *gradient;
+  }
+
+  const std::vector<float>& d2(const TaskContext& ctx) {
+    settle();
+    if (analysis && analysis->lh.secondDerivative.size() == analysis->lh.values.size()) return analysis->lh.secondDerivative;
+    if (!secondDerivative) {
+      const GradientField& g = gradientField(ctx);
+      secondDerivative = secondDerivativeCached(loadVolume(), g, analysisOptions.lh, store.get(), ctx);
+    }
+    // An analysis from a folder gets the f'' it lacked (the mirrored LH values need it).
+    if (analysis && analysis->lh.secondDerivative.empty()) {
+      analysis->lh.secondDerivative = std::move(*secondDerivative);
+      secondDerivative.reset();
+      return analysis->lh.secondDerivative;
+    }
+    return *secondDerivative;
+  }
+
+  const LhTracer& lhTracer(const TaskContext& ctx) {
+    if (!tracer) {
+      const GradientField& g = gradientField(ctx);
+      tracer.emplace(loadVolume(), g, analysisOptions.lh, ctx);
+    }
+    return *tracer;
+  }
+
+  // The analysis' LH values (a folder's, or a complete analysis).
+  const AnalysisResult& lhValues(const TaskContext& ctx) {
+    settle();
+    if (analysis) return *analysis;
+    return analyze(ctx);
+  }
+
+  int lhBins() {
+    return analysisOptions.lhBins > 0 ? analysisOptions.lhBins : defaultLhBins(loadVolume());
+  }
+
+  const LhHistogram& histogram(bool mirrored, const TaskContext& ctx) {
+    const AnalysisResult& a = lhValues(ctx);
+    const LhHistogram& h = lhvis::fullHistogram(a, mirrored);
+    if (h.bins > 0) return h;
+    auto& cached = builtHistogram[mirrored ? 1 : 0];
+    if (!cached) {
+      if (mirrored) d2(ctx);
+      Stopwatch sw;
+      cached = buildLhHistogram(analysis->lh, mirrored, lhBins(), range, ctx);
+      timings["histogram"] = sw.seconds();
+    }
+    return *cached;
+  }
+
+  const Classification& cluster(const TaskContext& ctx) {
+    if (classification) return *classification;
+    const LhHistogram& full = histogram(classificationOptions.mirrored, ctx);
+    Stopwatch sw;
+    Classification c = classifyHistogram(full, range.width(), classificationOptions);
+    timings["mean_shift"] = sw.seconds();
+    classification = std::move(c);
+    return *classification;
+  }
+
+  const Classification& labelled(const TaskContext& ctx) {
+    cluster(ctx);
+    if (classification->labelled) return *classification;
+    const LhHistogram& full = histogram(classificationOptions.mirrored, ctx);
+    if (classificationOptions.mirrored) d2(ctx);
+    Stopwatch sw;
+    lhvis::labelVoxels(*classification, analysis->lh, full, geometry.dims, ctx);
+    timings["labels"] = sw.seconds();
+    return *classification;
+  }
+
+  const LhTransferFunction& automatic(const TaskContext& ctx) {
+    if (!automaticTf) automaticTf = lhvis::automaticTransferFunction(cluster(ctx));
+    return *automaticTf;
+  }
+
+  const TransferFunction& currentTf(const TaskContext& ctx) {
+    if (userTf) return *userTf;
+    automatic(ctx);
+    if (!automaticVariant || automaticVariantVersion != tfVersion) {
+      automaticVariant = TransferFunction{*automaticTf};
+      automaticVariantVersion = tfVersion;
+    }
+    return *automaticVariant;
+  }
+  std::optional<TransferFunction> automaticVariant;  // the automatic function as a TransferFunction
+  uint64_t automaticVariantVersion = 0;
+};
+
+Session::Session(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+
+Session::Session(Volume volume, SessionInput input, std::shared_ptr<ArtifactStore> store) : impl_(std::make_unique<Impl>()) {
+  impl_->input = std::move(input);
+  if (impl_->input.format.empty()) impl_->input.format = "memory";
+  impl_->geometry = volume.geometry();
+  impl_->range = volume.range();
+  impl_->volume = std::move(volume);
+  impl_->store = std::move(store);
+}
+
+Session Session::open(const fs::path& path, const ReadOptions& read, std::shared_ptr<ArtifactStore> store) {
+  Stopwatch sw;
+  ReadReport report;
+  Volume v = readVolume(path, read, &report);
+  const double seconds = sw.seconds();
+  Session s(std::move(v), SessionInput{path.string(), report.format, read}, std::move(store));
+  s.impl_->timings["read"] = seconds;
+  return s;
+}
+
+Session Session::openAnalysisFolder(const fs::path& dir, std::shared_ptr<ArtifactStore> store, const TaskContext& ctx) {
+  if (!fs::is_directory(dir)) throw InputError(dir, "no such folder (give the output folder of lhvis analyze)");
+  const AnalysisReport report = readAnalysisReport(dir / "report.json");
+  auto impl = std::make_unique<Impl>();
+  impl->input = SessionInput{report.inputPath, report.format, {}};
+  impl->store = std::move(store);
+  impl->analysisOptions = report.analysis;
+  impl->classificationOptions.histogramSize = report.histogramSize;
+  impl->classificationOptions.mirrored = report.mirrored;
+  impl->range = report.range;
+  if (fs::exists(dir / "lh.nrrd")) {
+    const VectorVolume vv = readVectorVolume(dir / "lh.nrrd", 2);
+    AnalysisResult r;
+    r.lh.dims = vv.geometry.dims;
+    r.lh.values.resize(static_cast<std::size_t>(vv.geometry.dims.count()));
+    std::memcpy(r.lh.values.data(), vv.data.data(), vv.data.size() * sizeof(float));
+    impl->geometry = vv.geometry;
+    impl->analysis = std::move(r);
+    impl->lhSource = "lh.nrrd";
+  } else {
+    impl->analyze(ctx);
+    impl->lhSource = impl->cacheHits["lh"] ? "the cache" : "a new trace (not in the cache)";
+    impl->geometry = impl->volume->geometry();
+  }
+  return Session(std::move(impl));
+}
+
+Session::Session(Session&&) noexcept = default;
+Session& Session::operator=(Session&&) noexcept = default;
+Session::~Session() = default;
+
+const SessionInput& Session::input() const { return impl_->input; }
+const Geometry& Session::geometry() const { return impl_->geometry; }
+ValueRange Session::range() const { return impl_->range; }
+const Volume& Session::volume() { return impl_->loadVolume(); }
+
+const AnalysisOptions& Session::analysisOptions() const { return impl_->analysisOptions; }
+
+void Session::setAnalysisOptions(const AnalysisOptions& options) {
+  validate(options);
+  if (sameOptions(options, impl_->analysisOptions)) return;
+  impl_->stopJob();
+  impl_->analysisOptions = options;
+  impl_->dropAnalysis();
+}
+
+const AnalysisResult& Session::analyze(const TaskContext& ctx) { return impl_->analyze(ctx); }
+bool Session::hasAnalysis() const { return impl_->analysis && impl_->complete; }
+const std::string& Session::lhSource() const { return impl_->lhSource; }
+
+void Session::startAnalysis(ProgressSink* progress) {
+  Impl& m = *impl_;
+  if (m.job || (m.analysis && m.complete)) return;
+  const Volume& v = m.loadVolume();
+  m.jobError.clear();
+  m.job = std::make_unique<AnalysisJob>();
+  AnalysisJob* job = m.job.get();
+  job->progress = std::make_unique<ProgressRecorder>(progress);
+  const AnalysisOptions options = m.analysisOptions;
+  ArtifactStore* store = m.store.get();
+  job->thread = std::thread([job, &v, options, store] {
+    std::optional<AnalysisResult> result;
+    std::exception_ptr error;
+    bool cancelled = false;
+    try {
+      result = analyzeVolume(v, options, store, TaskContext{job->progress.get(), &job->cancel});
+    } catch (const CancelledError&) {
+      cancelled = true;
+    } catch (...) {
+      error = std::current_exception();
+    }
+    std::lock_guard lock(job->mutex);
+    job->result = std::move(result);
+    job->error = error;
+    job->cancelled = cancelled;
+    job->finished = true;
+  });
+}
+
+JobState Session::pollAnalysis() {
+  Impl& m = *impl_;
+  if (!m.job) return JobState::Idle;
+  if (!m.job->isFinished()) return JobState::Running;
+  return m.finishJob();
+}
+
+JobProgress Session::analysisProgress() const {
+  return impl_->job ? impl_->job->progress->state() : JobProgress{};
+}
+
+std::string Session::analysisError() const { return impl_->jobError; }
+
+void Session::cancelAnalysis() {
+  Impl& m = *impl_;
+  if (!m.job) return;
+  m.job->cancel.cancel();
+  m.finishJob();
+}
+
+const GradientField& Session::gradient(const TaskContext& ctx) { return impl_->gradientField(ctx); }
+const std::vector<float>& Session::secondDerivative(const TaskContext& ctx) { return impl_->d2(ctx); }
+const LhHistogram& Session::fullHistogram(bool mirrored, const TaskContext& ctx) { return impl_->histogram(mirrored, ctx); }
+LhThresholds Session::lhThresholds() { return lhvis::lhThresholds(impl_->analysisOptions.lh, impl_->loadVolume()); }
+
+const ClassificationOptions& Session::classificationOptions() const { return impl_->classificationOptions; }
+
+void Session::setClassificationOptions(const ClassificationOptions& options) {
+  validate(options);
+  // Mean shift validates its own options when it runs; check them now, on an empty grid of the
+  // right kind, so that a bad value is reported when it is set.
+  WeightedGrid2D probe;
+  probe.width = probe.height = 1;
+  probe.weights = {0.0};
+  meanShift(probe, options.meanShift);
+  if (sameOptions(options, impl_->classificationOptions)) return;
+  impl_->classificationOptions = options;
+  impl_->dropClassification();
+}
+
+const Classification& Session::cluster(const TaskContext& ctx) { return impl_->cluster(ctx); }
+const Classification& Session::labelVoxels(const TaskContext& ctx) { return impl_->labelled(ctx); }
+bool Session::hasClassification() const { return impl_->classification.has_value(); }
+
+LhTrace Session::traceVoxel(int64_t i, int64_t j, int64_t k, bool recordPaths, const TaskContext& ctx) {
+  const Dims d = impl_->geometry.dims;
+  if (!d.contains(i, j, k))
+    throw InputError(fmt::format("voxel {} {} {}", i, j, k), fmt::format("outside the volume ({}x{}x{})", d.x, d.y, d.z));
+  const std::vector<float>& d2 = impl_->d2(ctx);
+  LhTrace t = impl_->lhTracer(ctx).trace(i, j, k, recordPaths);
+  t.secondDerivative = d2[static_cast<std::size_t>(d.index(i, j, k))];
+  return t;
+}
+
+VoxelClass Session::classifyVoxel(int64_t i, int64_t j, int64_t k, bool recordPaths, const TaskContext& ctx) {
+  const Dims d = impl_->geometry.dims;
+  if (!d.contains(i, j, k))
+    throw InputError(fmt::format("voxel {} {} {}", i, j, k), fmt::format("outside the volume ({}x{}x{})", d.x, d.y, d.z));
+  const Classification& c = impl_->cluster(ctx);
+  const LhHistogram& full = impl_->histogram(c.options.mirrored, ctx);
+  const std::vector<float>& d2 = impl_->d2(ctx);
+  VoxelClass out;
+  out.cluster = clusterOfVoxel(c, full, impl_->lhTracer(ctx), d2, i, j, k, &out.trace);
+  if (!recordPaths) {
+    out.trace.lowPath.clear();
+    out.trace.highPath.clear();
+  }
+  out.trace.secondDerivative = d2[static_cast<std::size_t>(d.index(i, j, k))];
+  return out;
+}
+
+std::vector<SweepPoint> Session::sweepBandwidth(const BandwidthSweep& sweep, const TaskContext& ctx) {
+  validate(sweep);
+  const LhHistogram& full = impl_->histogram(impl_->classificationOptions.mirrored, ctx);
+  std::vector<SweepPoint> points;
+  ClassificationOptions o = impl_->classificationOptions;
+  for (double b = sweep.from; b <= sweep.to + 1e-9; b += sweep.by) {
+    o.meanShift.bandwidth = b;
+    Stopwatch sw;
+    const Classification c = classifyHistogram(full, impl_->range.width(), o);
+    SweepPoint p{b, static_cast<int>(c.clusters.size()), 0, sw.seconds()};
+    for (const ClusterInfo& ci : c.clusters) p.boundaries += ci.boundary;
+    points.push_back(p);
+  }
+  return points;
+}
+
+const LhTransferFunction& Session::automaticTransferFunction(const TaskContext& ctx) { return impl_->automatic(ctx); }
+
+void Session::setTransferFunction(TransferFunction tf) {
+  impl_->userTf = std::move(tf);
+  ++impl_->tfVersion;
+}
+
+void Session::useAutomaticTransferFunction() {
+  if (!impl_->userTf) return;
+  impl_->userTf.reset();
+  ++impl_->tfVersion;
+}
+
+const TransferFunction& Session::transferFunction(const TaskContext& ctx) { return impl_->currentTf(ctx); }
+
+RenderResult Session::render(const OrbitCamera& camera, const RenderOptions& options, const TaskContext& ctx) {
+  Impl& m = *impl_;
+  const TransferFunction& tf = m.currentTf(ctx);
+  const TfKind kind = kindOf(tf);
+  const Volume& v = m.loadVolume();
+  // An LH function reads the LH values, and the analysis' gradient is there anyway; otherwise a
+  // precomputed gradient costs one pass over the volume and makes every shaded sample cheaper.
+  Impl::SceneKey key;
+  if (kind == TfKind::Lh) {
+    key.lh = key.gradient = true;
+    key.kind = std::get<LhTransferFunction>(tf).histogram;
+  } else {
+    key.gradient = (options.shading || kind != TfKind::Intensity1D) && !options.onTheFlyGradient;
+  }
+  if (!m.scene || !(m.sceneKey == key)) {
+    m.prepared.reset();
+    m.scene.reset();
+    const GradientField* g = nullptr;
+    const LhField* lh = nullptr;
+    if (key.lh) {
+      const AnalysisResult& a = m.analyze(ctx);
+      g = &a.gradient;
+      lh = &a.lh;
+    } else if (key.gradient) {
+      g = &m.gradientField(ctx);
+    }
+    SceneOptions so;
+    so.lhHistogram = key.kind;
+    m.scene = std::make_unique<RenderScene>(v, g, lh, so);
+    m.sceneKey = key;
+  }
+  if (!m.prepared || m.preparedVersion != m.tfVersion || m.preparedOnTheFly != options.onTheFlyGradient ||
+      m.preparedLut1D != options.lutSize1D || m.preparedLut2D != options.lutSize2D) {
+    m.prepared = prepareTransferFunction(*m.scene, tf, options);
+    m.preparedVersion = m.tfVersion;
+    m.preparedOnTheFly = options.onTheFlyGradient;
+    m.preparedLut1D = options.lutSize1D;
+    m.preparedLut2D = options.lutSize2D;
+  }
+  return lhvis::render(*m.scene, camera, *m.prepared, options);
+}
+
+const std::map<std::string, double>& Session::timings() const { return impl_->timings; }
+const std::map<std::string, bool>& Session::cacheHits() const { return impl_->cacheHits; }
+
+void Session::writeAnalysisFolder(const fs::path& dir, const TaskContext& ctx) {
+  Impl& m = *impl_;
+  const AnalysisResult& r = m.analyze(ctx);
+  const Classification& c = m.labelled(ctx);
+  const LhTransferFunction& tf = m.automatic(ctx);
+  const Volume& v = m.loadVolume();
+  Stopwatch sw;
+  {
+    ProgressStage writing(ctx, "write", kAnalysisOutputFiles + 1);
+    writeAnalysisOutputs(dir, v, r, m.input.path, &writing);
+    writeClassificationOutputs(dir, v.geometry(), lhvis::fullHistogram(r, c.options.mirrored), c, tf, m.input.path);
+    writing.finish();
+  }
+  m.timings["write"] = sw.seconds();
+  writeReport(dir / "report.json", m.input.path, m.input.format, v, m.analysisOptions, r, c.options, c.histogram.bins,
+              m.timings);
+}
+
+void Session::writeClassificationFiles(const fs::path& dir, const TaskContext& ctx) {
+  Impl& m = *impl_;
+  const Classification& c = m.labelled(ctx);
+  writeClassificationOutputs(dir, m.geometry, m.histogram(c.options.mirrored, ctx), c, m.automatic(ctx), m.input.path);
+}
+
+}  // namespace lhvis
