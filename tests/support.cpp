@@ -87,4 +87,22 @@ RunResult runProgram(const std::string& exe, const std::vector<std::string>& arg
   return r;
 }
 
+std::string sha256(const fs::path& p) {
+  const std::string cmd = "sha256sum " + quote(p.string()) + " 2>/dev/null";
+  std::FILE* f = popen(cmd.c_str(), "r");
+  if (!f) return "popen failed";
+  char buf[65] = {};
+  const std::size_t n = std::fread(buf, 1, 64, f);
+  pclose(f);
+  return n == 64 ? std::string(buf, 64) : "missing";
+}
+
+std::map<std::string, std::string> readManifest(const fs::path& p) {
+  std::map<std::string, std::string> m;
+  std::ifstream in(p);
+  std::string h, k;
+  while (in >> h >> k) m[k] = h;
+  return m;
+}
+
 }  // namespace lhvis::test

@@ -2,6 +2,7 @@
 // Shared helpers for the tests: where the real scans are, temporary folders, running `lhvis`.
 #include <filesystem>
 #include <functional>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -46,6 +47,12 @@ struct RunResult {
 RunResult runLhvis(const std::vector<std::string>& args, const std::string& extraEnv = "");
 // The same with another executable (e.g. an earlier build of lhvis, for byte-for-byte comparisons).
 RunResult runProgram(const std::string& exe, const std::vector<std::string>& args, const std::string& extraEnv = "");
+
+// The SHA-256 of a file's bytes as 64 hex digits (through coreutils' sha256sum); "missing" when the
+// file cannot be read.
+std::string sha256(const std::filesystem::path& p);
+// A manifest of hashes, as sha256sum writes it ("HASH  NAME" per line): name -> hash.
+std::map<std::string, std::string> readManifest(const std::filesystem::path& p);
 
 // The source tree (for golden images under tests/golden).
 std::filesystem::path sourceDir();

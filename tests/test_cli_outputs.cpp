@@ -29,19 +29,9 @@ namespace lhvis {
 namespace {
 namespace fs = std::filesystem;
 
-std::string sha256(const fs::path& p) {
-  const std::string cmd = "sha256sum '" + p.string() + "' 2>/dev/null";
-  std::FILE* f = popen(cmd.c_str(), "r");
-  if (!f) return "popen failed";
-  std::array<char, 65> buf{};
-  const std::size_t n = std::fread(buf.data(), 1, 64, f);
-  pclose(f);
-  return n == 64 ? std::string(buf.data(), 64) : "missing";
-}
-
 std::string sha256OfText(const std::string& text, const fs::path& scratch) {
   std::ofstream(scratch, std::ios::binary) << text;
-  return sha256(scratch);
+  return test::sha256(scratch);
 }
 
 // Drops the lines of s that contain any of the words (timings, temporary paths).
@@ -92,7 +82,7 @@ TEST_P(CliOutputs, AreByteIdenticalToTheBaseline) {
     args.push_back("--quiet");
     const test::RunResult r = test::runProgram(exe, args);
     EXPECT_EQ(r.exitCode, 0) << step << ": " << r.err;
-    for (const auto& f : files) got[step + "/" + f] = sha256(dir / f);
+    for (const auto& f : files) got[step + "/" + f] = test::sha256(dir / f);
     return r;
   };
   if (ds.input.empty()) {
@@ -156,12 +146,7 @@ TEST_P(CliOutputs, AreByteIdenticalToTheBaseline) {
     std::ofstream(baseline) << manifest;
     GTEST_SKIP() << "wrote " << baseline;
   }
-  std::map<std::string, std::string> want;
-  {
-    std::ifstream in(baseline);
-    std::string h, k;
-    while (in >> h >> k) want[k] = h;
-  }
+  const std::map<std::string, std::string> want = test::readManifest(baseline);
   bool same = want.size() == got.size();
   for (const auto& [k, v] : got) {
     const auto it = want.find(k);

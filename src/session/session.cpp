@@ -463,12 +463,7 @@ JobProgress Session::analysisProgress() const {
 
 std::string Session::analysisError() const { return impl_->jobError; }
 
-void Session::cancelAnalysis() {
-  Impl& m = *impl_;
-  if (!m.job) return;
-  m.job->cancel.cancel();
-  m.finishJob();
-}
+void Session::cancelAnalysis() { impl_->stopJob(); }
 
 const GradientField& Session::gradient(const TaskContext& ctx) { return impl_->gradientField(ctx); }
 const std::vector<float>& Session::secondDerivative(const TaskContext& ctx) { return impl_->d2(ctx); }

@@ -120,7 +120,8 @@ class Session {
   JobState pollAnalysis();
   JobProgress analysisProgress() const;
   std::string analysisError() const;
-  // Cancels a running job and waits for it to end (nothing half-done reaches the cache).
+  // Cancels a running job and waits for it to end; its result is discarded even when it had
+  // finished (nothing half-done reaches the cache either way).
   void cancelAnalysis();
 
   // The derivatives alone (the analysis' when there, else from the cache or computed): what one
