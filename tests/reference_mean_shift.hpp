@@ -1,6 +1,6 @@
 #pragma once
 // The plain mean shift of thesis 4.3, written for clarity only, as the reference that the fast
-// implementation (src/analysis/mean_shift.cpp) is checked against: continuous positions, every
+// implementation (src/analysis/mean_shift*.cpp) is checked against: continuous positions, every
 // iteration sums over all bins (Eq. 4.13 with g from Eq. 4.16 or 4.18), no memo, no grid tricks.
 // Empty bins add zero to both sums of Eq. 4.13, so the loop visits the non-empty ones only.
 #include <cmath>

@@ -570,7 +570,7 @@ TEST(MeanShift, FastMatchesReferenceOnTheRealScans) {
 #endif
 }
 
-// The same on grids that take the other ways of summing a flat window (mean_shift.cpp, step 1):
+// The same on grids that take the other ways of summing a flat window (mean_shift_windows.cpp):
 // weights that are not integers (rows, sums in one fixed order), a radius below the caps' least
 // (rows, exact sums), one beyond the chord table (a sqrt per row), and a grid that is not square
 // (caps clipped differently along x and y). The bar is the same as above.

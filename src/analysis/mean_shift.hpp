@@ -8,7 +8,7 @@
 // Every non-empty bin is one data point weighted by its voxel count (thesis 4.3: g is evaluated
 // once per bin and multiplied by the count), and gradient ascent by mean shift (Eq. 4.13) starts
 // from every non-empty bin's centre. How the fast method stays exact is described at the top of
-// mean_shift.cpp.
+// mean_shift.cpp (and, in detail, of mean_shift_windows.cpp and mean_shift_ascent.cpp).
 #include <cstdint>
 #include <optional>
 #include <string_view>
@@ -48,8 +48,8 @@ struct MeanShiftOptions {
   // lattice walk always ends, the lattice being finite). The Gaussian converges linearly.
   int maxIterations = 1000;
   // The thesis' path memo: an ascent that reaches a state whose mode is known stops there. It never
-  // changes a result (the rest of an ascent is a function of its state; see mean_shift.cpp), only
-  // the time.
+  // changes a result (the rest of an ascent is a function of its state; see mean_shift_ascent.cpp),
+  // only the time.
   bool pathMemo = true;
   // Modes closer than this (bins) are one mode: separate ascents to one density maximum stop
   // within the convergence tolerance of each other, and a flat window can settle on neighbouring
@@ -126,7 +126,7 @@ struct MeanShiftResult {
 
 // Mean shift clustering of the grid (thesis 4.3). Every ascent is deterministic, so the result is
 // identical for any thread count and with or without the memo. Returns no clusters for a grid of
-// zero total weight. Time: about O(bins h) (see mean_shift.cpp); memory: a few tables of
+// zero total weight. Time: about O(bins h) (see mean_shift_windows.cpp); memory: a few tables of
 // width x height doubles (normal kernel: about ten of them, 5 MiB at 256^2).
 // Throws InputError when width or height is not in [1, 1024], weights.size() != width * height, a
 // weight is negative or not finite; OptionError naming the field when an option is out of range
