@@ -18,6 +18,7 @@
 
 #include "core/error.hpp"
 #include "core/parallel.hpp"
+#include "core/union_find.hpp"
 
 namespace lhvis {
 namespace {
@@ -90,22 +91,6 @@ class Runs {
   std::vector<Run> runs_;
 };
 
-struct UnionFind {
-  std::vector<int32_t> parent;
-  explicit UnionFind(int64_t n) : parent(at(n)) { std::iota(parent.begin(), parent.end(), 0); }
-  int32_t find(int32_t a) {
-    while (parent[at(a)] != a) a = parent[at(a)] = parent[at(parent[at(a)])];
-    return a;
-  }
-  void unite(int32_t a, int32_t b) {
-    a = find(a);
-    b = find(b);
-    if (a == b) return;
-    if (b < a) std::swap(a, b);
-    parent[at(b)] = a;  // the lower run is the root, so roots do not depend on the union order
-  }
-};
-
 // Unites the runs of rows ra and rb (neighbours) that have the same label and touch. `reach` is 1
 // when corners and edges count (26-connectivity), 0 for faces only.
 void uniteRows(const Runs& runs, int64_t ra, int64_t rb, int reach, UnionFind& uf) {
@@ -163,11 +148,11 @@ ComponentLabels splitComponents(const Dims& dims, std::span<const uint16_t> labe
   std::vector<int32_t> root(at(n));
   std::vector<int64_t> size(at(n), 0);
   for (int64_t r = 0; r < n; ++r) {
-    const int32_t p = uf.parent[at(r)];
+    const int32_t p = uf.parent(static_cast<int32_t>(r));
     root[at(r)] = p == r ? static_cast<int32_t>(r) : root[at(p)];
     size[at(root[at(r)])] += runs[r].x1 - runs[r].x0 + 1;
   }
-  uf.parent = {};
+  uf = UnionFind(0);  // frees the parents: the roots are all that is needed from here on
   auto kept = [&](int32_t c) { return size[at(c)] >= options.minVoxels; };
 
   // Small components: their runs grouped by component, then each one's contacts with kept ones.

@@ -30,6 +30,7 @@
 #include "analysis/mean_shift_ascent.hpp"
 #include "analysis/mean_shift_windows.hpp"
 #include "core/error.hpp"
+#include "core/union_find.hpp"
 
 namespace lhvis {
 
@@ -50,22 +51,6 @@ using mean_shift_detail::Scratch;
 using mean_shift_detail::sq;
 
 namespace {
-
-struct UnionFind {
-  std::vector<int> parent;
-  explicit UnionFind(int n) : parent(at(n)) { std::iota(parent.begin(), parent.end(), 0); }
-  int find(int a) {
-    while (parent[at(a)] != a) a = parent[at(a)] = parent[at(parent[at(a)])];
-    return a;
-  }
-  void unite(int a, int b) {
-    a = find(a);
-    b = find(b);
-    if (a == b) return;
-    if (b < a) std::swap(a, b);
-    parent[at(b)] = a;  // the lowest index is the root, whatever the order of the unions
-  }
-};
 
 bool byXThenY(const BinPoint& a, const BinPoint& b) { return a.x != b.x ? a.x < b.x : a.y < b.y; }
 bool byYThenX(const BinPoint& a, const BinPoint& b) { return a.y != b.y ? a.y < b.y : a.x < b.x; }
