@@ -1,0 +1,35 @@
+#pragma once
+// Checks of NRRD, MetaImage and NIfTI headers against their files, run before ITK reads anything
+// (private to io/). They include no ITK: the ITK adapter (itk_reader.cpp) passes what ITK's ImageIO
+// made of the header.
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <string_view>
+
+#include "core/volume.hpp"
+
+namespace lhvis::detail {
+
+// The formats whose headers are checked here (ITK reads DICOM, Other, without these checks).
+enum class HeaderFormat { Nrrd, MetaImage, Nifti, Other };
+
+// The file name's extension in lower case, with the dot; ".nii.gz" is one extension. Empty when the
+// name has no dot.
+std::string lowerExtension(const std::filesystem::path& p);
+
+// NRRD header fields ITK would reject with teem's multi-line trace, or accept although lhvis
+// cannot use them: sizes below 1, spacings that are not positive (nan, for an axis without one,
+// is allowed), a single data file that does not exist. Throws InputError naming the file.
+void checkNrrdHeader(const std::filesystem::path& path);
+
+// Throws InputError unless the file (or its data files) can hold the payload its header claims:
+// `claimed` bytes, dims voxels of the type named typeName in the message (NIfTI: the sizes of its
+// own header, since ITK reports rescaled files as float32). Refuses bzip2-encoded NRRD, which ITK's
+// NRRD reader cannot decode. Run before the volume is allocated, and because ITK's MetaImage and
+// NIfTI readers accept short data silently; layouts it cannot judge (NRRD line skips, data at the
+// end of the file) are left to ITK. Nothing for HeaderFormat::Other.
+void checkPayload(const std::filesystem::path& path, HeaderFormat format, const Dims& dims, std::string_view typeName,
+                  uint64_t claimed);
+
+}  // namespace lhvis::detail
