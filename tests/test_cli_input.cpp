@@ -21,6 +21,7 @@
 #include <nlohmann/json.hpp>
 
 #include "io/volume_io.hpp"
+#include "io/writers.hpp"
 #include "support.hpp"
 
 namespace lhvis {

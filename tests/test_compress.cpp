@@ -7,6 +7,7 @@
 
 #include "core/parallel.hpp"
 #include "io/volume_io.hpp"
+#include "io/writers.hpp"
 #include "support.hpp"
 
 namespace lhvis {

@@ -21,6 +21,7 @@
 
 #include "io/atomic_file.hpp"
 #include "io/volume_io.hpp"
+#include "io/writers.hpp"
 #include "support.hpp"
 
 namespace lhvis {

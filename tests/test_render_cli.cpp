@@ -6,7 +6,7 @@
 
 #include "core/phantom.hpp"
 #include "io/png.hpp"
-#include "io/volume_io.hpp"
+#include "io/writers.hpp"
 #include "support.hpp"
 #include "tf/paraview_preset.hpp"
 #include "tf/tf_json.hpp"

@@ -6,7 +6,7 @@
 
 #include "io/atomic_file.hpp"
 #include "io/png.hpp"
-#include "io/volume_io.hpp"
+#include "io/writers.hpp"
 
 namespace lhvis::cli {
 namespace fs = std::filesystem;

@@ -4,7 +4,7 @@
 
 #include "io/atomic_file.hpp"
 #include "io/png.hpp"
-#include "io/volume_io.hpp"
+#include "io/writers.hpp"
 #include "tf/tf_json.hpp"
 
 namespace lhvis::cli {

@@ -4,6 +4,7 @@
 #include "cli/cli_common.hpp"
 #include "cli/commands.hpp"
 #include "core/phantom.hpp"
+#include "io/writers.hpp"
 
 namespace lhvis::cli {
 namespace {

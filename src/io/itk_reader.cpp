@@ -236,13 +236,7 @@ Volume readWithItk(const fs::path& path, ReadReport& report) {
   }
 }
 
-}  // namespace lhvis::detail
-
-namespace lhvis {
-
-VectorVolume readVectorVolume(const std::filesystem::path& path, int components) {
-  namespace fs = std::filesystem;
-  using namespace detail;
+VectorVolume readVectorWithItk(const fs::path& path, int components) {
   silenceItkWarnings();
   try {
     if (!fs::exists(path)) throw InputError(path, "no such file");
@@ -280,10 +274,6 @@ VectorVolume readVectorVolume(const std::filesystem::path& path, int components)
     throw InputError(path, cleanItkMessage(e));
   }
 }
-
-}  // namespace lhvis
-
-namespace lhvis::detail {
 
 namespace {
 template <class T>

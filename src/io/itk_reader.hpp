@@ -10,6 +10,8 @@ namespace lhvis::detail {
 
 // NRRD (.nrrd, .nhdr), MetaImage (.mha, .mhd), NIfTI (.nii, .nii.gz) or a single DICOM file.
 Volume readWithItk(const std::filesystem::path& path, ReadReport& report);
+// A NRRD, MetaImage or NIfTI file with `components` float32 values per voxel (readVectorVolume).
+VectorVolume readVectorWithItk(const std::filesystem::path& path, int components);
 // A folder of DICOM slices, ordered by position, rescale slope and intercept applied.
 Volume readDicomSeries(const std::filesystem::path& folder, const std::string& seriesUid);
 

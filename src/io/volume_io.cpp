@@ -1,7 +1,6 @@
 #include "io/volume_io.hpp"
 
 #include <algorithm>
-#include <atomic>
 #include <charconv>
 #include <cmath>
 #include <cstring>
@@ -16,58 +15,6 @@
 
 namespace lhvis {
 namespace fs = std::filesystem;
-
-namespace detail {
-
-std::string dimsText(const Dims& d) { return fmt::format("{}x{}x{}", d.x, d.y, d.z); }
-
-void checkDims(const fs::path& file, const Dims& dims, VoxelType type) {
-  if (dims.x < 1 || dims.y < 1 || dims.z < 1)
-    throw InputError(file, fmt::format("dimensions {} must all be at least 1", dimsText(dims)));
-  constexpr int64_t kMaxSide = int64_t{1} << 31;
-  if (dims.x > kMaxSide || dims.y > kMaxSide || dims.z > kMaxSide)
-    throw InputError(file, fmt::format("dimensions {} are absurd (a side above 2^31)", dimsText(dims)));
-  const long double bytes = static_cast<long double>(dims.x) * dims.y * dims.z * voxelSize(type);
-  if (bytes > static_cast<long double>(maxVolumeBytes()))
-    throw InputError(file, fmt::format("dimensions {} {} need {:.3g} bytes, more than the {:.3g} bytes of memory allowed",
-                                       dimsText(dims), toString(type), static_cast<double>(bytes),
-                                       static_cast<double>(maxVolumeBytes())));
-}
-
-void checkSpacing(const fs::path& file, const Vec3d& s) {
-  for (int a = 0; a < 3; ++a)
-    if (!(std::isfinite(s[a]) && s[a] > 0))
-      throw InputError(file, fmt::format("spacing {} {} {} must be positive", s.x, s.y, s.z));
-}
-
-void checkFinite(const fs::path& file, const Volume& v) {
-  if (v.type() != VoxelType::Float32) return;
-  const float* d = v.data<float>();
-  const int64_t n = v.voxelCount();
-  std::atomic<int64_t> first{std::numeric_limits<int64_t>::max()};
-  std::atomic<int64_t> count{0};
-  parallelFor(0, n, 1 << 20, [&](int64_t b, int64_t e) {
-    int64_t local = 0, localFirst = std::numeric_limits<int64_t>::max();
-    for (int64_t i = b; i < e; ++i)
-      if (!std::isfinite(d[i])) {
-        ++local;
-        localFirst = std::min(localFirst, i);
-      }
-    count += local;
-    int64_t cur = first.load();
-    while (localFirst < cur && !first.compare_exchange_weak(cur, localFirst)) {
-    }
-  });
-  if (count > 0) {
-    const int64_t i = first.load();
-    const Dims& dm = v.dims();
-    const int64_t bad = count.load();
-    throw InputError(file, fmt::format("{} float voxel{} NaN or infinite (the first at x={} y={} z={})", bad,
-                                       bad == 1 ? " is" : "s are", i % dm.x, (i / dm.x) % dm.y, i / (dm.x * dm.y)));
-  }
-}
-
-}  // namespace detail
 
 uint64_t maxVolumeBytes() {
   if (const char* env = std::getenv("LHVIS_MAX_VOLUME_BYTES")) {
@@ -196,6 +143,10 @@ Volume readVolume(const fs::path& path, const ReadOptions& options, ReadReport* 
   }
   if (::access(path.c_str(), R_OK) != 0) throw InputError(path, std::string("cannot read: ") + std::strerror(errno));
   return detail::readWithItk(path, r);
+}
+
+VectorVolume readVectorVolume(const fs::path& path, int components) {
+  return detail::readVectorWithItk(path, components);
 }
 
 }  // namespace lhvis

@@ -1,13 +1,12 @@
 #pragma once
-// Reading volumes (headerless raw; NRRD, MetaImage, NIfTI and DICOM series through ITK) and writing
-// derived volumes (NRRD, MetaImage). Every reader checks a header's claims (dimensions, type,
-// spacing, payload size, memory) before it allocates, and throws InputError naming the file.
+// Reading volumes (headerless raw; NRRD, MetaImage, NIfTI and DICOM series through ITK); writing them
+// is io/writers.hpp. Every reader checks a header's claims (dimensions, type, spacing, payload size,
+// memory) before it allocates, and throws InputError naming the file.
 #include <cstdint>
 #include <filesystem>
 #include <optional>
 #include <string>
 #include <string_view>
-#include <utility>
 #include <vector>
 
 #include "core/volume.hpp"
@@ -56,41 +55,5 @@ VectorVolume readVectorVolume(const std::filesystem::path& path, int components)
 // The largest payload a reader accepts, in bytes: the machine's physical memory (override with the
 // environment variable LHVIS_MAX_VOLUME_BYTES).
 uint64_t maxVolumeBytes();
-
-// One axis of an n-dimensional NRRD array.
-struct NrrdAxis {
-  int64_t size = 1;
-  std::string kind = "domain";             // "domain", "space", "vector", ...
-  std::optional<Vec3d> spaceDirection;     // world direction * spacing (space axes only)
-  std::optional<double> min, max;          // "axis mins/maxs"
-  std::string centering;                   // "cell", "node" or empty
-  std::string label;
-};
-
-// A general NRRD array (first axis fastest). space is "left-posterior-superior" when any axis has a
-// space direction.
-struct NrrdArray {
-  VoxelType type = VoxelType::UInt8;
-  std::vector<NrrdAxis> axes;
-  const void* data = nullptr;  // native little-endian, product(sizes) * voxelSize(type) bytes
-  std::optional<Vec3d> spaceOrigin;
-  std::vector<std::pair<std::string, std::string>> keyValues;  // "key:=value" lines
-  std::string content;
-};
-
-// Writes a NRRD file (attached header), gzip-encoded when gzip is true. Atomic.
-void writeNrrd(const std::filesystem::path& path, const NrrdArray& array, bool gzip = true);
-// Describes voxels of this type on this grid as a NRRD array (three space axes with spacing and
-// direction); data must hold geometry.dims.count() voxels and outlive the array.
-NrrdArray nrrdArrayOf(const Geometry& geometry, VoxelType type, const void* data);
-// The same for a volume.
-NrrdArray nrrdArrayOf(const Volume& v);
-
-// Writes a MetaImage (.mha: data attached; .mhd: data in a .raw/.zraw next to it), zlib-compressed
-// when compress is true. Atomic.
-void writeMetaImage(const std::filesystem::path& path, const Volume& v, bool compress = true);
-
-// Writes by extension: .nrrd (gzip), .nhdr is not supported for writing, .mha/.mhd (compressed).
-void writeVolume(const std::filesystem::path& path, const Volume& v);
 
 }  // namespace lhvis

@@ -1,13 +1,14 @@
 // NRRD and MetaImage writers. Hand-written (a few header lines each) so that lhvis controls the
 // fields Slicer and ITK need (axis mins/maxs, kinds, segment metadata); read back through ITK in the
 // tests.
+#include "io/writers.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <string>
 
 #include "io/atomic_file.hpp"
 #include "io/compress.hpp"
-#include "io/volume_io.hpp"
 
 namespace lhvis {
 namespace fs = std::filesystem;
