@@ -15,6 +15,7 @@
 #include "core/phantom.hpp"
 #include "io/png.hpp"
 #include "io/volume_io.hpp"
+#include "io/writers.hpp"
 #include "session/analysis_folder.hpp"
 #include "session/session.hpp"
 #include "support.hpp"
