@@ -17,6 +17,7 @@ WeightedGrid2D toGrid(const LhHistogram& h) {
 }
 
 void validate(const ClassificationOptions& o) {
+  validate(o.meanShift);
   if (o.histogramSize < 8 || o.histogramSize > 256)
     throw OptionError("ClassificationOptions.histogramSize", fmt::format("{} is outside 8..256", o.histogramSize));
   if (o.minComponentVoxels < 0) throw OptionError("ClassificationOptions.minComponentVoxels", "must not be negative");

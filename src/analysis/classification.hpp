@@ -32,7 +32,7 @@ struct ClassificationOptions {
 
 // Throws OptionError naming the field when an option is out of range (histogramSize outside
 // [8, 256], a negative minComponentVoxels, diagonalFraction outside [0, 1), and every check of
-// meanShift's options).
+// meanShift's options, validate(MeanShiftOptions)).
 void validate(const ClassificationOptions& options);
 
 // The boundary rule (thesis 4.4.3): the mode (L, H), in intensity units, lies off the diagonal by

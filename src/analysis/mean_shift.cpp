@@ -67,6 +67,12 @@ void validate(const WeightedGrid2D& grid, const MeanShiftOptions& o) {
     if (!(grid.weights[b] >= 0) || !std::isfinite(grid.weights[b]))
       throw InputError("histogram", fmt::format("bin ({}, {}) has weight {}; weights must be finite and >= 0",
                                                 b % at(grid.width), b / at(grid.width), grid.weights[b]));
+  validate(o);
+}
+
+}  // namespace
+
+void validate(const MeanShiftOptions& o) {
   auto positive = [](double v) { return std::isfinite(v) && v > 0; };
   auto nonNegative = [](double v) { return std::isfinite(v) && v >= 0; };
   if (!positive(o.bandwidth))
@@ -87,6 +93,8 @@ void validate(const WeightedGrid2D& grid, const MeanShiftOptions& o) {
     throw OptionError("MeanShiftOptions.minClusterFraction",
                       fmt::format("{} must be a fraction in [0, 1)", o.minClusterFraction));
 }
+
+namespace {
 
 double totalWeight(const WeightedGrid2D& grid) {
   double sum = 0;

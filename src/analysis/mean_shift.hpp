@@ -68,6 +68,9 @@ struct MeanShiftOptions {
   double minClusterFraction = 0.0;
 };
 
+// Throws OptionError naming the field when an option is out of range (see meanShift).
+void validate(const MeanShiftOptions& options);
+
 // The bandwidth h in bins for this grid: options.bandwidth, times max(width, height) for
 // FractionOfSide. Expects a grid with positive sides.
 double bandwidthInBins(const MeanShiftOptions& options, const WeightedGrid2D& grid);

@@ -474,12 +474,6 @@ const ClassificationOptions& Session::classificationOptions() const { return imp
 
 void Session::setClassificationOptions(const ClassificationOptions& options) {
   validate(options);
-  // Mean shift validates its own options when it runs; check them now, on an empty grid of the
-  // right kind, so that a bad value is reported when it is set.
-  WeightedGrid2D probe;
-  probe.width = probe.height = 1;
-  probe.weights = {0.0};
-  meanShift(probe, options.meanShift);
   if (sameOptions(options, impl_->classificationOptions)) return;
   impl_->classificationOptions = options;
   impl_->dropClassification();
