@@ -19,7 +19,8 @@ Vec3d rotate(const Vec3d& v, const Vec3d& k, double a) {
 }  // namespace
 
 BoundingSphere boundingSphere(const Geometry& g) {
-  const Vec3d hi{static_cast<double>(g.dims.x - 1), static_cast<double>(g.dims.y - 1), static_cast<double>(g.dims.z - 1)};
+  const Vec3d hi{static_cast<double>(g.dims.x - 1), static_cast<double>(g.dims.y - 1),
+                 static_cast<double>(g.dims.z - 1)};
   BoundingSphere s;
   s.centre = g.indexToWorld(hi * 0.5);
   for (int c = 0; c < 8; ++c) {
@@ -32,11 +33,14 @@ BoundingSphere boundingSphere(const Geometry& g) {
 }
 
 CameraFrame resolveCamera(const OrbitCamera& cam, const Geometry& geometry, int width, int height) {
-  if (width < 1 || height < 1) throw InputError("camera", fmt::format("image size {}x{} must be positive", width, height));
-  if (!(cam.zoom > 0) || !std::isfinite(cam.zoom)) throw InputError("camera", fmt::format("zoom must be positive, got {}", cam.zoom));
+  if (width < 1 || height < 1)
+    throw InputError("camera", fmt::format("image size {}x{} must be positive", width, height));
+  if (!(cam.zoom > 0) || !std::isfinite(cam.zoom))
+    throw InputError("camera", fmt::format("zoom must be positive, got {}", cam.zoom));
   if (!(cam.fovDeg > 0 && cam.fovDeg < 180))
     throw InputError("camera", fmt::format("field of view must lie in (0, 180) degrees, got {}", cam.fovDeg));
-  if (cam.distance && !(*cam.distance > 0)) throw InputError("camera", fmt::format("distance must be positive, got {}", *cam.distance));
+  if (cam.distance && !(*cam.distance > 0))
+    throw InputError("camera", fmt::format("distance must be positive, got {}", *cam.distance));
   if (cam.orthoHeight && !(*cam.orthoHeight > 0))
     throw InputError("camera", fmt::format("orthographic view height must be positive, got {}", *cam.orthoHeight));
   const Vec3d f0 = normalize(cam.front);
@@ -69,7 +73,7 @@ CameraFrame resolveCamera(const OrbitCamera& cam, const Geometry& geometry, int 
   c.up = toF(up);
   c.width = width;
   c.height = height;
-  c.orthographic = cam.projection == Projection::Orthographic;
+  c.orthographic = cam.projection == Projection::Orthographic ? 1 : 0;
   c.tanHalfY = static_cast<float>(tanY / cam.zoom);
   c.tanHalfX = static_cast<float>(tanX / cam.zoom);
   const double fitHeight = aspect >= 1 ? 2 * sphere.radius : 2 * sphere.radius / aspect;

@@ -22,22 +22,30 @@ enum class Projection : uint8_t { Perspective, Orthographic };
 struct OrbitCamera {
   Projection projection = Projection::Perspective;
   double azimuthDeg = 0, elevationDeg = 0, rollDeg = 0;
-  double zoom = 1;    // > 0; 2 shows the scene twice as large (narrower field of view / smaller view)
-  double fovDeg = 30; // vertical field of view of the perspective camera, in (0, 180)
-  std::optional<Vec3d> lookAt;     // default: the centre of the volume's bounding box
-  std::optional<double> distance;  // eye to look-at, mm; default: the bounding sphere just fits the view
+  double zoom = 1;                    // > 0; 2 shows the scene twice as large (narrower field of view / smaller view)
+  double fovDeg = 30;                 // vertical field of view of the perspective camera, in (0, 180)
+  std::optional<Vec3d> lookAt;        // default: the centre of the volume's bounding box
+  std::optional<double> distance;     // eye to look-at, mm; default: the bounding sphere just fits the view
   std::optional<double> orthoHeight;  // orthographic view height in mm; default: fits the bounding sphere
   Vec3d front{0, -1, 0};
   Vec3d up{0, 0, 1};
 };
 
-// The resolved camera: an orthonormal right-handed frame (right, up, back = -forward).
+// The resolved camera: an orthonormal right-handed frame (right, up, back = -forward). Part of
+// FrameParams (render/frame.hpp), so laid out as a GLSL std140 block can mirror it: each vec3 at a
+// multiple of 16 bytes with a float in its fourth slot, 32-bit ints and no bool; 80 bytes.
 struct CameraFrame {
-  Vec3f eye, forward, right, up;
-  float tanHalfX = 0, tanHalfY = 0;      // perspective: half extents of the image plane at distance 1
-  float halfWidth = 0, halfHeight = 0;   // orthographic: half extents of the view in mm
-  int width = 0, height = 0;
-  bool orthographic = false;
+  Vec3f eye;
+  float tanHalfX = 0;  // perspective: half extents of the image plane at distance 1
+  Vec3f forward;
+  float tanHalfY = 0;
+  Vec3f right;
+  float halfWidth = 0;  // orthographic: half extents of the view in mm
+  Vec3f up;
+  float halfHeight = 0;
+  int32_t width = 0, height = 0;
+  int32_t orthographic = 0;  // 1: orthographic, 0: perspective
+  int32_t pad0 = 0;
 };
 
 // The smallest sphere around the volume's world bounding box (the corners of voxel centres).

@@ -9,6 +9,8 @@
 
 #include "core/error.hpp"
 #include "core/parallel.hpp"
+#include "render/cpu_sampler.hpp"
+#include "render/ray_kernel.hpp"
 
 namespace lhvis {
 namespace {
@@ -20,7 +22,8 @@ Vec3f toF(const Vec3d& v) { return {static_cast<float>(v.x), static_cast<float>(
 // General 3x3 inverse (direction matrices are orthonormal in practice, but nothing relies on it here).
 Mat3d inverse(const Mat3d& a) {
   const auto& m = a.m;
-  const double det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) +
+  const double det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) -
+                     m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) +
                      m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
   if (std::abs(det) < 1e-12) throw InputError("volume", "the direction matrix is singular");
   Mat3d r;
@@ -41,7 +44,8 @@ double minSpacing(const Geometry& g) { return std::min({g.spacing.x, g.spacing.y
 // Summed-area table of "opacity > 0" over a table's texels, for the empty-brick test.
 class OpacitySat {
  public:
-  explicit OpacitySat(const LookupTable& t) : w_(t.width), h_(t.height), s_(static_cast<std::size_t>(w_ + 1) * (h_ + 1), 0) {
+  explicit OpacitySat(const LookupTable& t)
+      : w_(t.width), h_(t.height), s_(static_cast<std::size_t>(w_ + 1) * (h_ + 1), 0) {
     for (int j = 0; j < h_; ++j)
       for (int i = 0; i < w_; ++i)
         s_[idx(i + 1, j + 1)] = (t.at(i, j).a > 0 ? 1 : 0) + s_[idx(i, j + 1)] + s_[idx(i + 1, j)] - s_[idx(i, j)];
@@ -57,10 +61,13 @@ class OpacitySat {
   std::vector<int64_t> s_;
 };
 
-// Chebyshev (chessboard) distance in bricks to the nearest occupied brick, capped at 255: two
-// raster passes with the 26-neighbourhood at unit cost, which is exact for this metric.
+// Chebyshev (chessboard) distance in bricks to the nearest occupied brick, capped at
+// LHVIS_BRICK_DISTANCE_MAX (8 bits): two raster passes with the 26-neighbourhood at unit cost,
+// which is exact for this metric.
 void chessboardDistance(std::vector<uint8_t>& d, int nx, int ny, int nz) {
-  auto at = [&](int x, int y, int z) -> uint8_t& { return d[static_cast<std::size_t>(x + nx * (y + static_cast<int64_t>(ny) * z))]; };
+  auto at = [&](int x, int y, int z) -> uint8_t& {
+    return d[static_cast<std::size_t>(x + nx * (y + static_cast<int64_t>(ny) * z))];
+  };
   auto pass = [&](int sign) {
     const int x0 = sign > 0 ? 0 : nx - 1, y0 = sign > 0 ? 0 : ny - 1, z0 = sign > 0 ? 0 : nz - 1;
     for (int z = z0; z >= 0 && z < nz; z += sign)
@@ -77,7 +84,7 @@ void chessboardDistance(std::vector<uint8_t>& d, int nx, int ny, int nz) {
                 if (qx < 0 || qy < 0 || qz < 0 || qx >= nx || qy >= ny || qz >= nz) continue;
                 best = std::min(best, at(qx, qy, qz) + 1);
               }
-          at(x, y, z) = static_cast<uint8_t>(std::min(best, 255));
+          at(x, y, z) = static_cast<uint8_t>(std::min(best, LHVIS_BRICK_DISTANCE_MAX));
         }
   };
   pass(+1);
@@ -91,7 +98,7 @@ template <class T>
 void computeCellMasks(const RenderScene& scene, PreparedTf& p, const OpacitySat& sat, bool fieldGradient) {
   const BrickGrid& b = scene.bricks();
   const int bs = b.size;
-  p.cellWords = (bs * bs * bs + 63) / 64;
+  p.cellWords = (bs * bs * bs + LHVIS_CELL_WORD_BITS - 1) / LHVIS_CELL_WORD_BITS;
   p.cellMasks.assign(static_cast<std::size_t>(b.count() * p.cellWords), 0);
   const Dims n = scene.volume().dims();
   const T* values = scene.volume().template data<T>();
@@ -104,7 +111,7 @@ void computeCellMasks(const RenderScene& scene, PreparedTf& p, const OpacitySat&
         for (int64_t bx = 0; bx < b.nx; ++bx) {
           const int64_t brick = bx + b.nx * (by + b.ny * bz);
           if (p.brickDistance[static_cast<std::size_t>(brick)] != 0) continue;
-          uint64_t* mask = p.cellMasks.data() + brick * p.cellWords;
+          uint32_t* mask = p.cellMasks.data() + brick * p.cellWords;
           for (int64_t ck = bz * bs; ck < std::min<int64_t>((bz + 1) * bs, n.z - 1); ++ck)
             for (int64_t cj = by * bs; cj < std::min<int64_t>((by + 1) * bs, n.y - 1); ++cj)
               for (int64_t ci = bx * bs; ci < std::min<int64_t>((bx + 1) * bs, n.x - 1); ++ci) {
@@ -113,7 +120,9 @@ void computeCellMasks(const RenderScene& scene, PreparedTf& p, const OpacitySat&
                   const int64_t v = n.index(ci + (c & 1), cj + ((c >> 1) & 1), ck + (c >> 2));
                   float x = 0, y = 0;
                   switch (p.kind) {
-                    case TfKind::Intensity1D: x = static_cast<float>(values[v]); break;
+                    case TfKind::Intensity1D:
+                      x = static_cast<float>(values[v]);
+                      break;
                     case TfKind::IntensityGradient2D:
                       x = static_cast<float>(values[v]);
                       y = fieldGradient ? gradient[v * 4 + 3] : 0.0f;
@@ -131,7 +140,7 @@ void computeCellMasks(const RenderScene& scene, PreparedTf& p, const OpacitySat&
                   ry = lutIndexRange(y0, y1, t.yLo, t.yHi, t.height);
                 if (!sat.any(rx.first, rx.last, ry.first, ry.last)) continue;
                 const int bit = static_cast<int>((ci - bx * bs) + bs * ((cj - by * bs) + bs * (ck - bz * bs)));
-                mask[bit >> 6] |= uint64_t{1} << (bit & 63);
+                mask[bit >> LHVIS_CELL_WORD_SHIFT] |= uint32_t{1} << (bit & (LHVIS_CELL_WORD_BITS - 1));
               }
         }
   });
@@ -160,26 +169,37 @@ void validateOptions(const RenderOptions& o) {
 
 Mat3f toMat3f(const Mat3d& m) {
   Mat3f r;
-  for (int i = 0; i < 3; ++i) r.row[i] = {static_cast<float>(m.m[i][0]), static_cast<float>(m.m[i][1]), static_cast<float>(m.m[i][2])};
+  for (int i = 0; i < 3; ++i)
+    r.row[i].v = {static_cast<float>(m.m[i][0]), static_cast<float>(m.m[i][1]), static_cast<float>(m.m[i][2])};
   return r;
 }
 
+// What render and makeFrameParams require of their inputs besides a resolvable camera.
+void checkFrameInputs(const RenderScene& scene, const PreparedTf& tf, const RenderOptions& o) {
+  validateOptions(o);
+  LHVIS_ASSERT(static_cast<int64_t>(tf.brickDistance.size()) == scene.bricks().count(),
+               "prepared for {} bricks, scene has {}", tf.brickDistance.size(), scene.bricks().count());
+  if (tf.kind == TfKind::IntensityGradient2D && tf.usesFieldGradient && (o.onTheFlyGradient || !scene.gradient()))
+    throw InputError(kTfSubject,
+                     "prepared for the precomputed gradient field, but this frame differentiates on the fly");
+  if (tf.kind == TfKind::Lh && !scene.lh())
+    throw InputError(kTfSubject, "an LH transfer function needs the volume's LH values");
+}
+
+// A CPU frame: the shared parameters, the sampler over the scene's arrays, and how the image is
+// cut into tiles.
 template <class T>
 struct Frame {
-  KernelVolume<T> volume;
-  KernelBricks bricks;
-  MarchSettings march;
-  RaySetup rays;
-  Color4 backgroundPremultiplied;
+  FrameParams params;
+  CpuSampler<T> sampler;
   int width, height, tile, tilesX;
   bool keepFloat;
-  int rectX0, rectY0, rectX1, rectY1;  // pixels whose rays can meet what may contribute: [x0, x1) x [y0, y1)
 };
 
 // The pixel rectangle [x0, x1) x [y0, y1) that covers the projection of the index-space box
 // [lo, hi] (two pixels of margin); the whole image when the eye is near or inside the box.
-void projectedRect(const CameraFrame& cam, const Geometry& geo, const Vec3d& lo, const Vec3d& hi, int& x0, int& y0, int& x1,
-                   int& y1) {
+void projectedRect(const CameraFrame& cam, const Geometry& geo, const Vec3d& lo, const Vec3d& hi, int& x0, int& y0,
+                   int& x1, int& y1) {
   x0 = 0, y0 = 0, x1 = cam.width, y1 = cam.height;
   const Vec3d eye{cam.eye.x, cam.eye.y, cam.eye.z}, fw{cam.forward.x, cam.forward.y, cam.forward.z},
       rt{cam.right.x, cam.right.y, cam.right.z}, up{cam.up.x, cam.up.y, cam.up.z};
@@ -212,22 +232,10 @@ inline uint8_t toByte(float v) { return static_cast<uint8_t>(v * 255.0f + 0.5f);
 
 template <class T>
 inline void storePixel(const Frame<T>& f, int px, int py, const RayColor& c, RenderResult& out) {
-  // Over the background; stored with straight alpha.
-  const Color4 bg = f.backgroundPremultiplied;
-  const float rem = 1.0f - c.a;
-  const float r = c.r + rem * bg.r, g = c.g + rem * bg.g, b = c.b + rem * bg.b, al = c.a + rem * bg.a;
-  const float inv = al >= 1.0f ? 1.0f : (al > 0 ? 1.0f / al : 0.0f);
-  const Color4 px4{std::clamp(r * inv, 0.0f, 1.0f), std::clamp(g * inv, 0.0f, 1.0f), std::clamp(b * inv, 0.0f, 1.0f),
-                   std::clamp(al, 0.0f, 1.0f)};
+  const Color4 px4 = overBackground(f.params, c);
   if (f.keepFloat) out.pixels[static_cast<std::size_t>(py) * f.width + px] = px4;
   uint8_t* p8 = out.image.at(px, py);
   p8[0] = toByte(px4.r), p8[1] = toByte(px4.g), p8[2] = toByte(px4.b), p8[3] = toByte(px4.a);
-}
-
-template <class T>
-inline bool rayFor(const Frame<T>& f, int px, int py, KernelRay& ray) {
-  const bool inRect = px >= f.rectX0 && px < f.rectX1 && py >= f.rectY0 && py < f.rectY1;
-  return inRect && setupRay(f.rays, px, py, ray);
 }
 
 void addStats(RenderStats& ts, const RayStats& rs) {
@@ -243,21 +251,21 @@ void addStats(RenderStats& ts, const RayStats& rs) {
 constexpr int kInterleavedRays = 4;
 
 // One tile of pixels. flatten: everything the kernel calls is inlined into this loop, so that the
-// small helpers shared with the GLSL version cost nothing.
+// small helpers shared with the GLSL version and the sampler's fetches cost nothing.
 template <TfKind Kind, class T>
 [[gnu::flatten]] void renderTile(const Frame<T>& f, int64_t tileIndex, RenderStats& ts, RenderResult& out) {
   const int x0 = static_cast<int>(tileIndex % f.tilesX) * f.tile, y0 = static_cast<int>(tileIndex / f.tilesX) * f.tile;
   const int x1 = std::min(f.width, x0 + f.tile), y1 = std::min(f.height, y0 + f.tile);
-  if (f.march.mode != CompositingMode::FrontToBack) {
+  if (f.params.mode != LHVIS_MODE_FRONT_TO_BACK) {
     for (int py = y0; py < y1; ++py)
       for (int px = x0; px < x1; ++px) {
         ++ts.rays;
         KernelRay ray;
         RayColor c;
-        if (rayFor(f, px, py, ray)) {
+        if (setupRay(f.params, px, py, ray)) {
           ++ts.raysHit;
           RayStats rs;
-          c = marchRay<Kind>(f.volume, f.bricks, f.march, ray, rs);
+          c = marchRay<Kind>(f.params, f.sampler, ray, rs);
           addStats(ts, rs);
         }
         storePixel(f, px, py, c, out);
@@ -266,9 +274,8 @@ template <TfKind Kind, class T>
   }
   // Local copies: the ray states written in the loop cannot alias them, so their fields stay in
   // registers instead of being reloaded after every store.
-  const KernelVolume<T> volume = f.volume;
-  const KernelBricks bricks = f.bricks;
-  const MarchSettings march = f.march;
+  const FrameParams params = f.params;
+  const CpuSampler<T> sampler = f.sampler;
   for (int py = y0; py < y1; ++py)
     for (int px0 = x0; px0 < x1; px0 += kInterleavedRays) {
       FrontToBackRay rays[kInterleavedRays];
@@ -279,10 +286,10 @@ template <TfKind Kind, class T>
       for (int i = 0; i < n; ++i) {
         ++ts.rays;
         KernelRay ray;
-        if (rayFor(f, px0 + i, py, ray)) {
+        if (setupRay(f.params, px0 + i, py, ray)) {
           ++ts.raysHit;
           hit[i] = true;
-          beginFrontToBack(f.bricks, f.march, ray, rays[i]);
+          beginFrontToBack(f.params, ray, rays[i]);
           active[i] = rays[i].k < rays[i].kEnd;
           any = any || active[i];
         }
@@ -291,7 +298,7 @@ template <TfKind Kind, class T>
         any = false;
         for (int i = 0; i < n; ++i)
           if (active[i]) {
-            active[i] = stepFrontToBack<Kind>(volume, bricks, march, rays[i]);
+            active[i] = stepFrontToBack<Kind>(params, sampler, rays[i]);
             any = any || active[i];
           }
       }
@@ -306,83 +313,22 @@ template <TfKind Kind, class T>
 }
 
 template <TfKind Kind, class T>
-void renderTiles(const RenderScene& scene, const CameraFrame& cam, const PreparedTf& tf, const RenderOptions& o,
+void renderTiles(const RenderScene& scene, const FrameParams& params, const PreparedTf& tf, const RenderOptions& o,
                  RenderResult& out) {
-  const Geometry& geo = scene.geometry();
-  const Dims n = geo.dims;
   Frame<T> f;
-  KernelVolume<T>& vol = f.volume;
-  vol.values = scene.volume().template data<T>();
-  vol.gradient = o.onTheFlyGradient ? nullptr : scene.gradientTexels();
-  vol.lh = Kind == TfKind::Lh ? scene.lhTexels() : nullptr;
-  vol.dims = {static_cast<int>(n.x), static_cast<int>(n.y), static_cast<int>(n.z), n.x, n.x * n.y};
-  vol.halfInvSpacing = toF(Vec3d{0.5 / geo.spacing.x, 0.5 / geo.spacing.y, 0.5 / geo.spacing.z});
-
-  const BrickGrid& bg = scene.bricks();
-  KernelBricks& bricks = f.bricks;
-  bricks.distance = tf.brickDistance.data();
-  bricks.valueMax = bg.valueMax.data();
-  bricks.nx = bg.nx, bricks.ny = bg.ny, bricks.nz = bg.nz, bricks.shift = bg.shift;
-  bricks.occupiedLo = tf.occupiedLo;
-  bricks.occupiedHi = tf.occupiedHi;
-  bricks.cellMask = tf.cellMasks.empty() ? nullptr : tf.cellMasks.data();
-  bricks.cellWords = tf.cellWords;
-
-  const double spacing = minSpacing(geo);
-  MarchSettings& s = f.march;
-  s.mode = o.mode;
-  s.step = static_cast<float>(o.step * spacing);
-  s.invStep = 1.0f / s.step;
-  s.stepRatio = static_cast<float>(o.step / o.referenceStep);
-  s.shading = o.shading;
-  s.earlyTermination = o.earlyRayTermination;
-  s.emptySpaceSkipping = o.emptySpaceSkipping;
-  s.terminationOpacity = static_cast<float>(o.terminationOpacity);
-  // Gradients below 0.1% of the value range per voxel are noise, not a surface orientation.
-  const double minG = 1e-3 * scene.range().width() / spacing;
-  s.minGradient2 = static_cast<float>(minG * minG);
-  s.gradientWeightInv = tf.gradientWeightInv;
-  s.material = o.material;
-  if (Kind == TfKind::Intensity1D) s.lut1D = tf.table.view1D();
-  else s.lut2D = tf.table.view2D();
-
-  // World -> index space: ijk = S^-1 D^-1 (x - origin). The shading frame is the grid's (the
-  // gradient's), reached by D^-1 (= D^T for the orthonormal direction matrices of real data).
-  const Mat3d dInv = inverse(geo.direction);
-  Mat3d a = dInv;
-  for (int c = 0; c < 3; ++c) {
-    a.m[0][c] /= geo.spacing.x;
-    a.m[1][c] /= geo.spacing.y;
-    a.m[2][c] /= geo.spacing.z;
-  }
-  RaySetup& rs = f.rays;
-  rs.camera = cam;
-  rs.worldToIndex = toMat3f(a);
-  rs.worldOrigin = toF(geo.origin);
-  rs.worldToGrid = toMat3f(dInv);
-  const Vec3d camRight{cam.right.x, cam.right.y, cam.right.z}, camUp{cam.up.x, cam.up.y, cam.up.z},
-      camBack{-cam.forward.x, -cam.forward.y, -cam.forward.z};
-  const Vec3d lv = normalize(o.lightDirection);
-  rs.toLight = toF(normalize(dInv * normalize(camRight * lv.x + camUp * lv.y + camBack * lv.z)));
-  rs.boxHi = {static_cast<float>(n.x - 1), static_cast<float>(n.y - 1), static_cast<float>(n.z - 1)};
-
-  const float bgA = o.background.a;
-  f.backgroundPremultiplied = {o.background.r * bgA, o.background.g * bgA, o.background.b * bgA, bgA};
+  f.params = params;
+  CpuFrameData<T> d;
+  d.values = scene.volume().template data<T>();
+  d.gradient = scene.gradientTexels();
+  d.lh = Kind == TfKind::Lh ? scene.lhTexels() : nullptr;
+  d.lutTexels = tf.table.texels.data();
+  d.brickDistance = tf.brickDistance.data();
+  d.brickValueMax = scene.bricks().valueMax.data();
+  d.cellMasks = tf.cellMasks.empty() ? nullptr : tf.cellMasks.data();
+  f.sampler = makeCpuSampler(params, d);
   f.width = o.width;
   f.height = o.height;
   f.keepFloat = o.keepFloatPixels;
-  // Rays whose pixels lie outside the projection of the box that may contribute (the occupied box
-  // for compositing with skipping, the whole volume otherwise) meet nothing: they get the
-  // background without being traced. Exact up to the margin of two pixels.
-  const bool useOccupied = o.emptySpaceSkipping && o.mode != CompositingMode::MaximumIntensity;
-  if (useOccupied && tf.occupiedLo.x > tf.occupiedHi.x) {
-    f.rectX0 = f.rectY0 = f.rectX1 = f.rectY1 = 0;
-  } else {
-    const Vec3d lo = useOccupied ? Vec3d{tf.occupiedLo.x, tf.occupiedLo.y, tf.occupiedLo.z} : Vec3d{0, 0, 0};
-    const Vec3d hi = useOccupied ? Vec3d{tf.occupiedHi.x, tf.occupiedHi.y, tf.occupiedHi.z}
-                                 : Vec3d{double(n.x - 1), double(n.y - 1), double(n.z - 1)};
-    projectedRect(cam, geo, lo, hi, f.rectX0, f.rectY0, f.rectX1, f.rectY1);
-  }
   f.tile = o.tileSize;
   f.tilesX = (o.width + f.tile - 1) / f.tile;
   const int tilesY = (o.height + f.tile - 1) / f.tile;
@@ -428,15 +374,18 @@ PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunct
       const auto& t = std::get<LhTransferFunction>(tf);
       validateTfLh(t, kTfSubject);
       if (!scene.lh())
-        throw InputError(kTfSubject, "an LH transfer function needs the volume's LH values (lhvis analyze computes them)");
+        throw InputError(kTfSubject,
+                         "an LH transfer function needs the volume's LH values (lhvis analyze computes them)");
       if (t.histogram != scene.lhHistogram())
-        throw InputError(kTfSubject, fmt::format("the function is for {} LH values, the scene holds {} ones",
-                                                 t.histogram == LhHistogramKind::Mirrored ? "mirrored" : "standard",
-                                                 scene.lhHistogram() == LhHistogramKind::Mirrored ? "mirrored" : "standard"));
+        throw InputError(kTfSubject,
+                         fmt::format("the function is for {} LH values, the scene holds {} ones",
+                                     t.histogram == LhHistogramKind::Mirrored ? "mirrored" : "standard",
+                                     scene.lhHistogram() == LhHistogramKind::Mirrored ? "mirrored" : "standard"));
       p.table = rasterizeLh(t);
       if (t.gradientWeighting.enabled) {
-        p.gradientReference = t.gradientWeighting.reference > 0 ? t.gradientWeighting.reference
-                                                                : scene.gradientMagnitudePercentile(t.gradientWeighting.percentile);
+        p.gradientReference = t.gradientWeighting.reference > 0
+                                  ? t.gradientWeighting.reference
+                                  : scene.gradientMagnitudePercentile(t.gradientWeighting.percentile);
         p.gradientWeightInv = p.gradientReference > 0 ? static_cast<float>(1.0 / p.gradientReference) : 0.0f;
       }
       break;
@@ -459,7 +408,9 @@ PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunct
         const std::size_t i = static_cast<std::size_t>(bx + int64_t{b.nx} * (by + int64_t{b.ny} * bz));
         LutIndexRange rx{0, t.width - 1}, ry{0, t.height - 1};
         switch (p.kind) {
-          case TfKind::Intensity1D: rx = lutIndexRange(b.valueMin[i], b.valueMax[i], t.xLo, t.xHi, t.width); break;
+          case TfKind::Intensity1D:
+            rx = lutIndexRange(b.valueMin[i], b.valueMax[i], t.xLo, t.xHi, t.width);
+            break;
           case TfKind::IntensityGradient2D:
             rx = lutIndexRange(b.valueMin[i], b.valueMax[i], t.xLo, t.xHi, t.width);
             if (fieldGradient) ry = lutIndexRange(b.gradientMin[i], b.gradientMax[i], t.yLo, t.yHi, t.height);
@@ -470,7 +421,7 @@ PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunct
             break;
         }
         const bool occupied = sat.any(rx.first, rx.last, ry.first, ry.last);
-        p.brickDistance[i] = occupied ? 0 : 255;
+        p.brickDistance[i] = occupied ? 0 : LHVIS_BRICK_DISTANCE_MAX;
         if (occupied) {
           lo[0] = std::min(lo[0], bx), lo[1] = std::min(lo[1], by), lo[2] = std::min(lo[2], bz);
           hi[0] = std::max(hi[0], bx), hi[1] = std::max(hi[1], by), hi[2] = std::max(hi[2], bz);
@@ -479,7 +430,8 @@ PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunct
         }
       }
   if (p.bricksEmpty < count) chessboardDistance(p.brickDistance, b.nx, b.ny, b.nz);
-  dispatchVoxelType(scene.volume().type(), [&](auto tag) { computeCellMasks<decltype(tag)>(scene, p, sat, fieldGradient); });
+  dispatchVoxelType(scene.volume().type(),
+                    [&](auto tag) { computeCellMasks<decltype(tag)>(scene, p, sat, fieldGradient); });
   const Dims n = scene.volume().dims();
   if (hi[0] < 0) {
     p.occupiedLo = {1, 1, 1};
@@ -487,29 +439,111 @@ PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunct
   } else {
     const float bs = static_cast<float>(b.size);
     p.occupiedLo = {lo[0] * bs, lo[1] * bs, lo[2] * bs};
-    p.occupiedHi = {std::min((hi[0] + 1) * bs, static_cast<float>(n.x - 1)), std::min((hi[1] + 1) * bs, static_cast<float>(n.y - 1)),
+    p.occupiedHi = {std::min((hi[0] + 1) * bs, static_cast<float>(n.x - 1)),
+                    std::min((hi[1] + 1) * bs, static_cast<float>(n.y - 1)),
                     std::min((hi[2] + 1) * bs, static_cast<float>(n.z - 1))};
   }
   return p;
 }
 
+FrameParams makeFrameParams(const RenderScene& scene, const CameraFrame& cam, const PreparedTf& tf,
+                            const RenderOptions& o) {
+  checkFrameInputs(scene, tf, o);
+  LHVIS_ASSERT(cam.width == o.width && cam.height == o.height, "camera resolved for {}x{}, options ask for {}x{}",
+               cam.width, cam.height, o.width, o.height);
+  const Geometry& geo = scene.geometry();
+  const Dims n = geo.dims;
+  FrameParams f;
+  f.camera = cam;
+  f.volumeX = static_cast<int32_t>(n.x), f.volumeY = static_cast<int32_t>(n.y), f.volumeZ = static_cast<int32_t>(n.z);
+  f.halfInvSpacing = toF(Vec3d{0.5 / geo.spacing.x, 0.5 / geo.spacing.y, 0.5 / geo.spacing.z});
+  f.precomputedGradient = !o.onTheFlyGradient && scene.gradientTexels() ? 1 : 0;
+
+  const BrickGrid& bg = scene.bricks();
+  f.bricksX = bg.nx, f.bricksY = bg.ny, f.bricksZ = bg.nz, f.brickShift = bg.shift;
+  f.occupiedLo = tf.occupiedLo;
+  f.occupiedHi = tf.occupiedHi;
+  f.cellMasks = tf.cellMasks.empty() ? 0 : 1;
+  f.cellWords = tf.cellWords;
+
+  // The step in mm and the opacity correction exponent, computed in double and rounded once.
+  const double spacing = minSpacing(geo);
+  f.mode = static_cast<int32_t>(o.mode);
+  f.tfKind = static_cast<int32_t>(tf.kind);
+  f.step = static_cast<float>(o.step * spacing);
+  f.invStep = 1.0f / f.step;
+  f.stepRatio = static_cast<float>(o.step / o.referenceStep);
+  f.shading = o.shading ? 1 : 0;
+  f.earlyTermination = o.earlyRayTermination ? 1 : 0;
+  f.emptySpaceSkipping = o.emptySpaceSkipping ? 1 : 0;
+  f.terminationOpacity = static_cast<float>(o.terminationOpacity);
+  // Gradients below 0.1% of the value range per voxel are noise, not a surface orientation.
+  const double minG = 1e-3 * scene.range().width() / spacing;
+  f.minGradient2 = static_cast<float>(minG * minG);
+  f.gradientWeightInv = tf.gradientWeightInv;
+  f.material = o.material;
+  if (tf.kind == TfKind::Intensity1D) {
+    const LutView1D v = tf.table.view1D();
+    f.lut1D = {v.lo, v.hi, v.scale, v.size};
+  } else {
+    const LutView2D v = tf.table.view2D();
+    f.lut2D = {v.xLo, v.xHi, v.yLo, v.yHi, v.xScale, v.yScale, v.width, v.height};
+  }
+
+  // World -> index space: ijk = S^-1 D^-1 (x - origin). The shading frame is the grid's (the
+  // gradient's), reached by D^-1 (= D^T for the orthonormal direction matrices of real data).
+  const Mat3d dInv = inverse(geo.direction);
+  Mat3d a = dInv;
+  for (int c = 0; c < 3; ++c) {
+    a.m[0][c] /= geo.spacing.x;
+    a.m[1][c] /= geo.spacing.y;
+    a.m[2][c] /= geo.spacing.z;
+  }
+  f.worldToIndex = toMat3f(a);
+  f.worldOrigin = toF(geo.origin);
+  f.worldToGrid = toMat3f(dInv);
+  const Vec3d camRight{cam.right.x, cam.right.y, cam.right.z}, camUp{cam.up.x, cam.up.y, cam.up.z},
+      camBack{-cam.forward.x, -cam.forward.y, -cam.forward.z};
+  const Vec3d lv = normalize(o.lightDirection);
+  f.toLight = toF(normalize(dInv * normalize(camRight * lv.x + camUp * lv.y + camBack * lv.z)));
+  f.boxHi = {static_cast<float>(n.x - 1), static_cast<float>(n.y - 1), static_cast<float>(n.z - 1)};
+
+  const float bgA = o.background.a;
+  f.background = {o.background.r * bgA, o.background.g * bgA, o.background.b * bgA, bgA};
+  // Rays whose pixels lie outside the projection of the box that may contribute (the occupied box
+  // for compositing with skipping, the whole volume otherwise) meet nothing: they get the
+  // background without being traced. Exact up to the margin of two pixels.
+  const bool useOccupied = o.emptySpaceSkipping && o.mode != CompositingMode::MaximumIntensity;
+  if (useOccupied && tf.occupiedLo.x > tf.occupiedHi.x) {
+    f.rectX0 = f.rectY0 = f.rectX1 = f.rectY1 = 0;
+  } else {
+    const Vec3d lo = useOccupied ? Vec3d{tf.occupiedLo.x, tf.occupiedLo.y, tf.occupiedLo.z} : Vec3d{0, 0, 0};
+    const Vec3d hi = useOccupied ? Vec3d{tf.occupiedHi.x, tf.occupiedHi.y, tf.occupiedHi.z}
+                                 : Vec3d{double(n.x - 1), double(n.y - 1), double(n.z - 1)};
+    projectedRect(cam, geo, lo, hi, f.rectX0, f.rectY0, f.rectX1, f.rectY1);
+  }
+  return f;
+}
+
 RenderResult render(const RenderScene& scene, const OrbitCamera& camera, const PreparedTf& tf, const RenderOptions& o) {
-  validateOptions(o);
-  LHVIS_ASSERT(static_cast<int64_t>(tf.brickDistance.size()) == scene.bricks().count(), "prepared for {} bricks, scene has {}",
-               tf.brickDistance.size(), scene.bricks().count());
-  if (tf.kind == TfKind::IntensityGradient2D && tf.usesFieldGradient && (o.onTheFlyGradient || !scene.gradient()))
-    throw InputError(kTfSubject, "prepared for the precomputed gradient field, but this frame differentiates on the fly");
-  if (tf.kind == TfKind::Lh && !scene.lh()) throw InputError(kTfSubject, "an LH transfer function needs the volume's LH values");
+  checkFrameInputs(scene, tf, o);
   const CameraFrame cam = resolveCamera(camera, scene.geometry(), o.width, o.height);
+  const FrameParams params = makeFrameParams(scene, cam, tf, o);
   RenderResult out;
   out.image = Image8(o.width, o.height, 4);
   if (o.keepFloatPixels) out.pixels.assign(static_cast<std::size_t>(o.width) * o.height, Color4{});
   dispatchVoxelType(scene.volume().type(), [&](auto t) {
     using T = decltype(t);
     switch (tf.kind) {
-      case TfKind::Intensity1D: renderTiles<TfKind::Intensity1D, T>(scene, cam, tf, o, out); break;
-      case TfKind::IntensityGradient2D: renderTiles<TfKind::IntensityGradient2D, T>(scene, cam, tf, o, out); break;
-      case TfKind::Lh: renderTiles<TfKind::Lh, T>(scene, cam, tf, o, out); break;
+      case TfKind::Intensity1D:
+        renderTiles<TfKind::Intensity1D, T>(scene, params, tf, o, out);
+        break;
+      case TfKind::IntensityGradient2D:
+        renderTiles<TfKind::IntensityGradient2D, T>(scene, params, tf, o, out);
+        break;
+      case TfKind::Lh:
+        renderTiles<TfKind::Lh, T>(scene, params, tf, o, out);
+        break;
     }
   });
   out.stats.bricks = scene.bricks().count();
@@ -517,7 +551,8 @@ RenderResult render(const RenderScene& scene, const OrbitCamera& camera, const P
   return out;
 }
 
-RenderResult render(const RenderScene& scene, const OrbitCamera& camera, const TransferFunction& tf, const RenderOptions& o) {
+RenderResult render(const RenderScene& scene, const OrbitCamera& camera, const TransferFunction& tf,
+                    const RenderOptions& o) {
   return render(scene, camera, prepareTransferFunction(scene, tf, o), o);
 }
 

@@ -1,14 +1,15 @@
 #pragma once
 // The CPU ray caster: renders a RenderScene through an OrbitCamera with a transfer function into
 // an 8-bit RGBA image, in parallel image tiles. The per-ray work is ray_kernel.hpp's, shared with
-// the OpenGL ray caster; this file sets up the rays, the tables and the empty-space map.
+// the OpenGL ray caster; this file prepares the tables and the empty-space map (PreparedTf) and
+// the frame's parameters (FrameParams, frame.hpp) that both ray casters read.
 #include <cstdint>
 #include <filesystem>
 #include <vector>
 
 #include "io/png.hpp"
 #include "render/camera.hpp"
-#include "render/ray_kernel.hpp"
+#include "render/frame.hpp"
 #include "render/scene.hpp"
 #include "tf/transfer_function.hpp"
 
@@ -39,14 +40,14 @@ struct RenderOptions {
 
 // Work counters of a frame, summed over its rays (deterministic: integers).
 struct RenderStats {
-  int64_t rays = 0;           // pixels
-  int64_t raysHit = 0;        // rays that meet the volume box
-  int64_t samples = 0;        // samples classified through the transfer function
-  int64_t samplesSkipped = 0; // lattice samples passed over by empty-space skipping (bricks and cells)
-  int64_t leaps = 0;          // empty-space leaps (each over one or more empty bricks)
-  int64_t raysTerminated = 0; // rays stopped by early ray termination
-  int64_t bricks = 0;         // bricks in the grid
-  int64_t bricksEmpty = 0;    // bricks the transfer function gives zero opacity throughout
+  int64_t rays = 0;            // pixels
+  int64_t raysHit = 0;         // rays that meet the volume box
+  int64_t samples = 0;         // samples classified through the transfer function
+  int64_t samplesSkipped = 0;  // lattice samples passed over by empty-space skipping (bricks and cells)
+  int64_t leaps = 0;           // empty-space leaps (each over one or more empty bricks)
+  int64_t raysTerminated = 0;  // rays stopped by early ray termination
+  int64_t bricks = 0;          // bricks in the grid
+  int64_t bricksEmpty = 0;     // bricks the transfer function gives zero opacity throughout
 };
 
 // The transfer function as the kernels need it for one scene: its table, the gradient weight and
@@ -54,14 +55,16 @@ struct RenderStats {
 struct PreparedTf {
   TfKind kind = TfKind::Intensity1D;
   LookupTable table;
-  float gradientWeightInv = 0;       // LH: 1 / reference |g|, 0: no weighting
-  double gradientReference = 0;      // LH: the reference |g| used (for reports)
+  float gradientWeightInv = 0;         // LH: 1 / reference |g|, 0: no weighting
+  double gradientReference = 0;        // LH: the reference |g| used (for reports)
   std::vector<uint8_t> brickDistance;  // per brick: Chebyshev distance to a brick that may contribute (0: may)
-  std::vector<uint64_t> cellMasks;     // per brick, cellWords words: the cells that may contribute (see KernelBricks)
+  // Per brick that may contribute, cellWords 32-bit words with one bit per cell (local x fastest;
+  // bit b in word b >> 5): the cell's eight voxels can give opacity (zero for the other bricks).
+  std::vector<uint32_t> cellMasks;
   int cellWords = 1;
-  Vec3f occupiedLo, occupiedHi;      // index-space box of the bricks that may contribute
+  Vec3f occupiedLo, occupiedHi;  // index-space box of the bricks that may contribute
   int64_t bricksEmpty = 0;
-  bool usesFieldGradient = false;    // the distance map relied on the precomputed |g| ranges
+  bool usesFieldGradient = false;  // the distance map relied on the precomputed |g| ranges
 };
 
 // Rasterizes tf for the scene (1D over the volume's range; 2D over the range x [0, max |g|]; LH on
@@ -69,6 +72,16 @@ struct PreparedTf {
 // for an LH function without LH values in the scene, or for a histogram kind (standard/mirrored)
 // other than the scene's; validation errors of tf as InputError("transfer function", ...).
 PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunction& tf, const RenderOptions& options);
+
+// The parameters of one frame (frame.hpp) for the camera's resolved frame: the transforms into
+// index space and the grid frame, the light in the grid frame, the step in mm and its opacity
+// correction ratio, the shading threshold, the premultiplied background, the table domains, the
+// brick grid and the pixel rectangle that can meet what tf may contribute. Expects camera from
+// resolveCamera for this scene and options' size, tf from prepareTransferFunction for this scene.
+// Throws what render throws for bad options or a tf that does not fit the scene, and
+// InputError("volume", ...) for a singular direction matrix.
+FrameParams makeFrameParams(const RenderScene& scene, const CameraFrame& camera, const PreparedTf& tf,
+                            const RenderOptions& options);
 
 struct RenderResult {
   Image8 image;                // RGBA, 8 bits, straight alpha, rows top to bottom
@@ -82,7 +95,8 @@ struct RenderResult {
 // from resolveCamera; InputError("transfer function", ...) when tf does not fit the scene (for the
 // overload that prepares it, see prepareTransferFunction). A PreparedTf must come from this scene
 // and options (the same shading/gradient choice).
-RenderResult render(const RenderScene& scene, const OrbitCamera& camera, const PreparedTf& tf, const RenderOptions& options);
+RenderResult render(const RenderScene& scene, const OrbitCamera& camera, const PreparedTf& tf,
+                    const RenderOptions& options);
 RenderResult render(const RenderScene& scene, const OrbitCamera& camera, const TransferFunction& tf,
                     const RenderOptions& options);
 

@@ -9,6 +9,7 @@
 
 #include "core/error.hpp"
 #include "core/parallel.hpp"
+#include "render/ray_constants.h"
 
 namespace lhvis {
 
@@ -16,7 +17,8 @@ namespace lhvis {
 // RG32F textures); these structs must have exactly that layout.
 static_assert(sizeof(GradientSample) == 4 * sizeof(float) && offsetof(GradientSample, gx) == 0 &&
               offsetof(GradientSample, magnitude) == 3 * sizeof(float));
-static_assert(sizeof(LhSample) == 2 * sizeof(float) && offsetof(LhSample, low) == 0 && offsetof(LhSample, high) == sizeof(float));
+static_assert(sizeof(LhSample) == 2 * sizeof(float) && offsetof(LhSample, low) == 0 &&
+              offsetof(LhSample, high) == sizeof(float));
 
 namespace {
 
@@ -82,7 +84,8 @@ void fieldRanges(const float* texels, int channels, const Dims& n, BrickGrid& b,
 template <class T>
 float centralMagnitude(const T* d, const Dims& n, const Vec3d& halfInv, int64_t x, int64_t y, int64_t z) {
   auto at = [&](int64_t i, int64_t j, int64_t k) {
-    i = std::clamp<int64_t>(i, 0, n.x - 1), j = std::clamp<int64_t>(j, 0, n.y - 1), k = std::clamp<int64_t>(k, 0, n.z - 1);
+    i = std::clamp<int64_t>(i, 0, n.x - 1), j = std::clamp<int64_t>(j, 0, n.y - 1),
+    k = std::clamp<int64_t>(k, 0, n.z - 1);
     return static_cast<double>(d[n.index(i, j, k)]);
   };
   const double gx = (at(x + 1, y, z) - at(x - 1, y, z)) * halfInv.x;
@@ -93,17 +96,20 @@ float centralMagnitude(const T* d, const Dims& n, const Vec3d& halfInv, int64_t 
 
 }  // namespace
 
-RenderScene::RenderScene(const Volume& volume, const GradientField* gradient, const LhField* lh, const SceneOptions& options)
+RenderScene::RenderScene(const Volume& volume, const GradientField* gradient, const LhField* lh,
+                         const SceneOptions& options)
     : volume_(&volume), gradient_(gradient), lh_(lh), options_(options) {
   const Dims n = volume.dims();
   if (volume.empty()) throw InputError("volume", "is empty");
   if (n.x < 2 || n.y < 2 || n.z < 2)
-    throw InputError("volume", fmt::format("{}x{}x{} voxels: rendering needs at least 2 along every axis", n.x, n.y, n.z));
+    throw InputError("volume",
+                     fmt::format("{}x{}x{} voxels: rendering needs at least 2 along every axis", n.x, n.y, n.z));
   if (n.x > (1 << 30) || n.y > (1 << 30) || n.z > (1 << 30))
     throw InputError("volume", fmt::format("{}x{}x{} voxels: a side is too long to render", n.x, n.y, n.z));
   const int bs = options.brickSize;
-  if (bs < 2 || bs > 64 || (bs & (bs - 1)) != 0)
-    throw InputError("brick size", fmt::format("must be a power of two in [2, 64], got {}", bs));
+  constexpr int kMinBrick = 1 << LHVIS_BRICK_SHIFT_MIN, kMaxBrick = 1 << LHVIS_BRICK_SHIFT_MAX;
+  if (bs < kMinBrick || bs > kMaxBrick || (bs & (bs - 1)) != 0)
+    throw InputError("brick size", fmt::format("must be a power of two in [{}, {}], got {}", kMinBrick, kMaxBrick, bs));
   if (gradient && (!(gradient->dims == n) || gradient->samples.size() != static_cast<std::size_t>(n.count())))
     throw InputError("gradient", fmt::format("the gradient field is {}x{}x{}, the volume {}x{}x{}", gradient->dims.x,
                                              gradient->dims.y, gradient->dims.z, n.x, n.y, n.z));
@@ -122,8 +128,7 @@ RenderScene::RenderScene(const Volume& volume, const GradientField* gradient, co
   bricks_.valueMin.resize(static_cast<std::size_t>(bricks_.count()));
   bricks_.valueMax.resize(static_cast<std::size_t>(bricks_.count()));
   dispatchVoxelType(volume.type(), [&](auto t) { valueRanges<decltype(t)>(volume, bricks_); });
-  if (gradient)
-    fieldRanges(gradientTexels(), 4, n, bricks_, 3, bricks_.gradientMin, bricks_.gradientMax);
+  if (gradient) fieldRanges(gradientTexels(), 4, n, bricks_, 3, bricks_.gradientMin, bricks_.gradientMax);
   if (lh) {
     if (options.lhHistogram == LhHistogramKind::Mirrored) {
       if (lh->secondDerivative.size() != lh->values.size())
@@ -185,12 +190,15 @@ void RenderScene::computeGradientStats() const {
     parallelForChunks(0, count, kGrain, [&](int64_t c, int64_t b, int64_t e) {
       std::vector<uint64_t> h(kGradientBins, 0);
       const float scale = mx > 0 ? kGradientBins / mx : 0.0f;
-      magnitudes(b, e, [&](float v) { ++h[static_cast<std::size_t>(std::min(kGradientBins - 1, static_cast<int>(v * scale)))]; });
+      magnitudes(b, e, [&](float v) {
+        ++h[static_cast<std::size_t>(std::min(kGradientBins - 1, static_cast<int>(v * scale)))];
+      });
       partial[static_cast<std::size_t>(c)] = std::move(h);
     });
     gradientHistogram_.assign(kGradientBins, 0);
     for (const auto& h : partial)
-      for (int i = 0; i < kGradientBins; ++i) gradientHistogram_[static_cast<std::size_t>(i)] += h[static_cast<std::size_t>(i)];
+      for (int i = 0; i < kGradientBins; ++i)
+        gradientHistogram_[static_cast<std::size_t>(i)] += h[static_cast<std::size_t>(i)];
   });
 }
 
