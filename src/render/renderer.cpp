@@ -272,10 +272,12 @@ template <TfKind Kind, class T>
       }
     return;
   }
-  // Local copies: the ray states written in the loop cannot alias them, so their fields stay in
-  // registers instead of being reloaded after every store.
+  // A local copy of the parameters: the ray states written in the loop cannot alias it, so its
+  // fields stay in registers instead of being reloaded after every store. The sampler is read in
+  // place: a local copy of it was 2-10% slower on engine and bonsai (measured; copies of
+  // both cost 2-8%).
   const FrameParams params = f.params;
-  const CpuSampler<T> sampler = f.sampler;
+  const CpuSampler<T>& sampler = f.sampler;
   for (int py = y0; py < y1; ++py)
     for (int px0 = x0; px0 < x1; px0 += kInterleavedRays) {
       FrontToBackRay rays[kInterleavedRays];
