@@ -56,7 +56,6 @@ void parseSize(const std::string& s, int& w, int& h) {
   } catch (const std::exception&) {
     throw InputError("--size " + s, "expected WIDTHxHEIGHT, e.g. 512x512");
   }
-  if (w < 1 || h < 1 || w > 16384 || h > 16384) throw InputError("--size " + s, "each side must lie in [1, 16384]");
 }
 
 // black, white, transparent, #rrggbb, #rrggbbaa, or r,g,b[,a] in [0, 1].
@@ -90,8 +89,6 @@ Color4 parseBackground(const std::string& s) {
     pos = comma + 1;
   }
   if (v.size() != 3 && v.size() != 4) throw InputError(flag, "expected three or four numbers r,g,b[,a]");
-  for (float f : v)
-    if (!(f >= 0 && f <= 1)) throw InputError(flag, "colour values must lie in [0, 1]");
   return {v[0], v[1], v[2], v.size() == 4 ? v[3] : 1.0f};
 }
 
@@ -112,7 +109,6 @@ void runRender(const RenderCliOptions& o) {
   RenderOptions ro;
   parseSize(o.size, ro.width, ro.height);
   ro.mode = parseMode(o.mode);
-  if (!(o.step > 0) || !std::isfinite(o.step)) throw InputError(fmt::format("--step {}", o.step), "must be positive");
   ro.step = o.step;
   ro.shading = !o.noShading;
   ro.background = parseBackground(o.background);
@@ -124,16 +120,13 @@ void runRender(const RenderCliOptions& o) {
   if (!o.light.empty()) {
     if (o.light.size() != 3) throw InputError("--light", "expected X,Y,Z");
     ro.lightDirection = {o.light[0], o.light[1], o.light[2]};
-    if (!(length(ro.lightDirection) > 0)) throw InputError("--light", "the direction must not be zero");
   }
   OrbitCamera cam;
   cam.projection = o.ortho ? Projection::Orthographic : Projection::Perspective;
   cam.azimuthDeg = o.azimuth;
   cam.elevationDeg = o.elevation;
   cam.rollDeg = o.roll;
-  if (!(o.zoom > 0)) throw InputError(fmt::format("--zoom {}", o.zoom), "must be positive");
   cam.zoom = o.zoom;
-  if (!(o.fov > 0 && o.fov < 180)) throw InputError(fmt::format("--fov {}", o.fov), "must lie in (0, 180) degrees");
   cam.fovDeg = o.fov;
   auto vec = [](const std::vector<double>& v, const char* flag) {
     if (v.size() != 3) throw InputError(flag, "expected X,Y,Z");
@@ -142,6 +135,8 @@ void runRender(const RenderCliOptions& o) {
   if (!o.front.empty()) cam.front = vec(o.front, "--front");
   if (!o.up.empty()) cam.up = vec(o.up, "--up");
 
+  validate(ro);
+  validate(cam);
   const bool automatic = o.tf == "auto";
   const AnalysisOptions ao = toAnalysisOptions(o.analysis);
   const ClassificationOptions co = toClassificationOptions(o.classify);
@@ -224,6 +219,12 @@ void addRenderCommand(CLI::App& app) {
   addAnalysisOptions(cmd, o->analysis, o->flags, "--lh-step");
   addClassifyOptions(cmd, o->classify, o->flags);
   addRunOptions(cmd, o->run);
+  for (const auto& [field, flag] : {std::pair{"RenderOptions.size", "--size"}, {"RenderOptions.step", "--step"},
+                                    {"RenderOptions.background", "--background"}, {"RenderOptions.lightDirection", "--light"},
+                                    {"OrbitCamera.zoom", "--zoom"}, {"OrbitCamera.fovDeg", "--fov"},
+                                    {"OrbitCamera.azimuthDeg", "--azimuth"}, {"OrbitCamera.elevationDeg", "--elevation"},
+                                    {"OrbitCamera.rollDeg", "--roll"}, {"OrbitCamera.front", "--front/--up"}})
+    o->flags.add(field, flag);
   cmd->callback([o] { runWithFlagNames(o->flags, [&] { runRender(*o); }); });
 }
 

@@ -32,21 +32,33 @@ BoundingSphere boundingSphere(const Geometry& g) {
   return s;
 }
 
-CameraFrame resolveCamera(const OrbitCamera& cam, const Geometry& geometry, int width, int height) {
-  if (width < 1 || height < 1)
-    throw InputError("camera", fmt::format("image size {}x{} must be positive", width, height));
+void validate(const OrbitCamera& cam) {
   if (!(cam.zoom > 0) || !std::isfinite(cam.zoom))
-    throw InputError("camera", fmt::format("zoom must be positive, got {}", cam.zoom));
+    throw OptionError("OrbitCamera.zoom", fmt::format("zoom must be positive, got {}", cam.zoom));
   if (!(cam.fovDeg > 0 && cam.fovDeg < 180))
-    throw InputError("camera", fmt::format("field of view must lie in (0, 180) degrees, got {}", cam.fovDeg));
-  if (cam.distance && !(*cam.distance > 0))
-    throw InputError("camera", fmt::format("distance must be positive, got {}", *cam.distance));
-  if (cam.orthoHeight && !(*cam.orthoHeight > 0))
-    throw InputError("camera", fmt::format("orthographic view height must be positive, got {}", *cam.orthoHeight));
+    throw OptionError("OrbitCamera.fovDeg", fmt::format("field of view must lie in (0, 180) degrees, got {}", cam.fovDeg));
+  if (!std::isfinite(cam.azimuthDeg)) throw OptionError("OrbitCamera.azimuthDeg", "must be a finite angle");
+  if (!std::isfinite(cam.elevationDeg)) throw OptionError("OrbitCamera.elevationDeg", "must be a finite angle");
+  if (!std::isfinite(cam.rollDeg)) throw OptionError("OrbitCamera.rollDeg", "must be a finite angle");
+  if (cam.distance && !(*cam.distance > 0 && std::isfinite(*cam.distance)))
+    throw OptionError("OrbitCamera.distance", fmt::format("distance must be positive, got {}", *cam.distance));
+  if (cam.orthoHeight && !(*cam.orthoHeight > 0 && std::isfinite(*cam.orthoHeight)))
+    throw OptionError("OrbitCamera.orthoHeight",
+                      fmt::format("orthographic view height must be positive, got {}", *cam.orthoHeight));
+  if (cam.lookAt && !(std::isfinite(cam.lookAt->x) && std::isfinite(cam.lookAt->y) && std::isfinite(cam.lookAt->z)))
+    throw OptionError("OrbitCamera.lookAt", "must be a finite point");
   const Vec3d f0 = normalize(cam.front);
   Vec3d u0 = cam.up - f0 * dot(cam.up, f0);
-  if (length(f0) == 0 || length(u0) < 1e-9 * std::max(1.0, length(cam.up)))
-    throw InputError("camera", "front and up directions must be non-zero and not parallel");
+  if (!(length(f0) > 0) || !(length(u0) >= 1e-9 * std::max(1.0, length(cam.up))))
+    throw OptionError("OrbitCamera.front", "front and up directions must be non-zero, finite and not parallel");
+}
+
+CameraFrame resolveCamera(const OrbitCamera& cam, const Geometry& geometry, int width, int height) {
+  if (width < 1 || height < 1)
+    throw OptionError("RenderOptions.size", fmt::format("image size {}x{} must be positive", width, height));
+  validate(cam);
+  const Vec3d f0 = normalize(cam.front);
+  Vec3d u0 = cam.up - f0 * dot(cam.up, f0);
   u0 = normalize(u0);
   const Vec3d s0 = cross(u0, f0);  // the side the eye turns to with positive azimuth
 

@@ -55,10 +55,13 @@ struct BoundingSphere {
 };
 BoundingSphere boundingSphere(const Geometry& g);
 
-// Resolves the camera for an image of width x height pixels. Throws InputError("camera", ...) for a
-// non-positive zoom, distance or view height, a field of view outside (0, 180), or front and up
-// that are zero or parallel.
+// Resolves the camera for an image of width x height pixels. Throws OptionError naming the field
+// ("OrbitCamera.zoom", ...) for a non-positive zoom, distance or view height, a field of view
+// outside (0, 180), an angle or point that is not finite, or front and up that are zero or
+// parallel.
 CameraFrame resolveCamera(const OrbitCamera& camera, const Geometry& geometry, int width, int height);
+// The checks of resolveCamera that need no image or volume.
+void validate(const OrbitCamera& camera);
 
 // The world ray through the centre of pixel (px, py) (px to the right, py down, from 0): origin
 // and unit direction. Thesis 4.5.2 finds the same rays from rasterized box faces.

@@ -146,26 +146,33 @@ void computeCellMasks(const RenderScene& scene, PreparedTf& p, const OpacitySat&
   });
 }
 
-void validateOptions(const RenderOptions& o) {
-  auto bad = [](const std::string& what) { throw InputError("render options", what); };
+}  // namespace
+
+void validate(const RenderOptions& o) {
+  auto bad = [](const char* field, const std::string& what) { throw OptionError(field, what); };
   if (o.width < 1 || o.height < 1 || o.width > 16384 || o.height > 16384)
-    bad(fmt::format("image size {}x{} must lie in [1, 16384] per side", o.width, o.height));
-  if (!(o.step > 0) || !std::isfinite(o.step)) bad(fmt::format("step must be positive, got {}", o.step));
-  if (o.step * 1e5 < 1) bad(fmt::format("step {} is too small (at least 1e-5 voxels)", o.step));
+    bad("RenderOptions.size", fmt::format("image size {}x{} must lie in [1, 16384] per side", o.width, o.height));
+  if (!(o.step > 0) || !std::isfinite(o.step)) bad("RenderOptions.step", fmt::format("step must be positive, got {}", o.step));
+  if (o.step * 1e5 < 1) bad("RenderOptions.step", fmt::format("step {} is too small (at least 1e-5 voxels)", o.step));
   if (!(o.referenceStep > 0) || !std::isfinite(o.referenceStep))
-    bad(fmt::format("reference step must be positive, got {}", o.referenceStep));
+    bad("RenderOptions.referenceStep", fmt::format("reference step must be positive, got {}", o.referenceStep));
   if (!(o.terminationOpacity > 0 && o.terminationOpacity <= 1))
-    bad(fmt::format("termination opacity must lie in (0, 1], got {}", o.terminationOpacity));
-  if (o.tileSize < 1 || o.tileSize > 1024) bad(fmt::format("tile size must lie in [1, 1024], got {}", o.tileSize));
+    bad("RenderOptions.terminationOpacity", fmt::format("termination opacity must lie in (0, 1], got {}", o.terminationOpacity));
+  if (o.tileSize < 1 || o.tileSize > 1024)
+    bad("RenderOptions.tileSize", fmt::format("tile size must lie in [1, 1024], got {}", o.tileSize));
   if (o.lutSize1D < 1 || o.lutSize1D > 65536 || o.lutSize2D < 1 || o.lutSize2D > 4096)
-    bad("table sizes must lie in [1, 65536] (1D) and [1, 4096] (2D)");
+    bad("RenderOptions.lutSize", "table sizes must lie in [1, 65536] (1D) and [1, 4096] (2D)");
   for (float v : {o.background.r, o.background.g, o.background.b, o.background.a})
-    if (!(v >= 0 && v <= 1)) bad("background colour and opacity must lie in [0, 1]");
+    if (!(v >= 0 && v <= 1)) bad("RenderOptions.background", "background colour and opacity must lie in [0, 1]");
   const Material& m = o.material;
   if (!(m.ambient >= 0 && m.diffuse >= 0 && m.specular >= 0 && m.shininess >= 0))
-    bad("material coefficients must not be negative");
-  if (!(length(o.lightDirection) > 0)) bad("the light direction must not be zero");
+    bad("RenderOptions.material", "material coefficients must not be negative");
+  const Vec3d& l = o.lightDirection;
+  if (!(length(l) > 0) || !std::isfinite(l.x) || !std::isfinite(l.y) || !std::isfinite(l.z))
+    bad("RenderOptions.lightDirection", "the light direction must be finite and not zero");
 }
+
+namespace {
 
 Mat3f toMat3f(const Mat3d& m) {
   Mat3f r;
@@ -176,7 +183,7 @@ Mat3f toMat3f(const Mat3d& m) {
 
 // What render and makeFrameParams require of their inputs besides a resolvable camera.
 void checkFrameInputs(const RenderScene& scene, const PreparedTf& tf, const RenderOptions& o) {
-  validateOptions(o);
+  validate(o);
   LHVIS_ASSERT(static_cast<int64_t>(tf.brickDistance.size()) == scene.bricks().count(),
                "prepared for {} bricks, scene has {}", tf.brickDistance.size(), scene.bricks().count());
   if (tf.kind == TfKind::IntensityGradient2D && tf.usesFieldGradient && (o.onTheFlyGradient || !scene.gradient()))
@@ -351,7 +358,7 @@ void renderTiles(const RenderScene& scene, const FrameParams& params, const Prep
 }  // namespace
 
 PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunction& tf, const RenderOptions& options) {
-  validateOptions(options);
+  validate(options);
   PreparedTf p;
   p.kind = kindOf(tf);
   const BrickGrid& b = scene.bricks();

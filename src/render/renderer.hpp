@@ -89,10 +89,14 @@ struct RenderResult {
   RenderStats stats;
 };
 
-// Renders one frame. Results are identical for any thread count. Throws InputError("render
-// options", ...) for a non-positive size, step or reference step, a termination opacity outside
-// (0, 1], a tile size outside [1, 1024] or a background outside [0, 1]; InputError("camera", ...)
-// from resolveCamera; InputError("transfer function", ...) when tf does not fit the scene (for the
+// Throws OptionError naming the RenderOptions field when an option is out of range (see render).
+void validate(const RenderOptions& options);
+
+// Renders one frame. Results are identical for any thread count. Throws OptionError naming the
+// RenderOptions field for a size outside [1, 16384], a non-positive or non-finite step or
+// reference step, a termination opacity outside (0, 1], a tile size outside [1, 1024], a
+// background outside [0, 1], negative material coefficients or a zero light direction;
+// OptionError naming the OrbitCamera field from resolveCamera; InputError("transfer function", ...) when tf does not fit the scene (for the
 // overload that prepares it, see prepareTransferFunction). A PreparedTf must come from this scene
 // and options (the same shading/gradient choice).
 RenderResult render(const RenderScene& scene, const OrbitCamera& camera, const PreparedTf& tf,
