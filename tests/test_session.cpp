@@ -304,3 +304,29 @@ TEST(Session, TheSweepCountsClustersAndBoundaries) {
 
 }  // namespace
 }  // namespace lhvis
+
+namespace lhvis {
+namespace {
+
+// A render thread keeps drawing what it was given while the session moves on: frame inputs own
+// their parts, and a FrameCache of the caller's draws the same picture as the session.
+TEST(Session, FrameInputsOutliveTheSessionsAnalysis) {
+  Session s(makePhantom(PhantomOptions{}));
+  RenderOptions ro;
+  ro.width = ro.height = 40;
+  OrbitCamera cam;
+  cam.azimuthDeg = 20;
+  const Image8 direct = s.render(cam, ro).image;
+  const FrameInputs in = s.frameInputs(ro);
+  ASSERT_TRUE(in.lh && in.gradient && in.volume && in.tf);
+  AnalysisOptions ao;
+  ao.lh.integrator = Integrator::Euler;
+  s.setAnalysisOptions(ao);  // drops the analysis the inputs point into
+  EXPECT_FALSE(s.hasAnalysis());
+  FrameCache cache;
+  std::thread worker([&] { EXPECT_EQ(cache.render(in, cam, ro).image.pixels, direct.pixels); });
+  worker.join();
+}
+
+}  // namespace
+}  // namespace lhvis

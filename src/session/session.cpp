@@ -11,6 +11,7 @@
 
 #include "core/error.hpp"
 #include "session/analysis_folder.hpp"
+#include "session/frame_cache.hpp"
 
 namespace lhvis {
 namespace fs = std::filesystem;
@@ -124,7 +125,7 @@ LhTransferFunction automaticTransferFunction(const Classification& c) {
 
 struct Session::Impl {
   SessionInput input;
-  std::optional<Volume> volume;
+  std::shared_ptr<const Volume> volume;
   Geometry geometry;
   ValueRange range;
   std::shared_ptr<ArtifactStore> store;
@@ -134,11 +135,11 @@ struct Session::Impl {
 
   // The analysis: complete (analyzeVolume) or, from an analysis folder, the LH values alone; the
   // parts it lacks are filled on demand.
-  std::optional<AnalysisResult> analysis;
+  std::shared_ptr<AnalysisResult> analysis;
   bool complete = false;
   std::string lhSource = "computed";
   // Derivatives computed without a whole analysis (for a trace).
-  std::optional<GradientField> gradient;
+  std::shared_ptr<GradientField> gradient;
   std::optional<std::vector<float>> secondDerivative;
   std::optional<LhTracer> tracer;
   std::optional<LhHistogram> builtHistogram[2];  // standard, mirrored (when the analysis lacks them)
@@ -148,18 +149,10 @@ struct Session::Impl {
   std::optional<TransferFunction> userTf;  // set by hand; the automatic one otherwise
   uint64_t tfVersion = 0;                  // bumped whenever the function frames use may change
 
-  // What rendering keeps between frames.
-  struct SceneKey {
-    bool gradient = false, lh = false;
-    LhHistogramKind kind = LhHistogramKind::Standard;
-    bool operator==(const SceneKey&) const = default;
-  };
-  std::unique_ptr<RenderScene> scene;
-  SceneKey sceneKey;
-  std::optional<PreparedTf> prepared;
-  uint64_t preparedVersion = 0;
-  bool preparedOnTheFly = false;
-  int preparedLut1D = 0, preparedLut2D = 0;
+  // The function frames use, as handed to render threads (rebuilt when tfVersion moves on).
+  std::shared_ptr<const TransferFunction> frameTf;
+  uint64_t frameTfVersion = ~uint64_t{0};
+  FrameCache frames;  // the session's own render() calls
 
   std::map<std::string, double> timings;
   std::map<std::string, bool> cacheHits;
@@ -182,16 +175,13 @@ struct Session::Impl {
     if (!fs::exists(input.path)) throw InputError(input.path, "the input volume of this analysis is gone; it is needed here");
     ReadReport report;
     Stopwatch sw;
-    volume = readVolume(input.path, input.read, &report);
+    volume = std::make_shared<const Volume>(readVolume(input.path, input.read, &report));
     timings["read"] = sw.seconds();
     if (input.format.empty()) input.format = report.format;
     return *volume;
   }
 
-  void dropRendering() {
-    scene.reset();
-    prepared.reset();
-  }
+  void dropRendering() { frames.clear(); }
   void dropClassification() {
     classification.reset();
     automaticTf.reset();
@@ -214,7 +204,7 @@ struct Session::Impl {
     for (const auto& [k, v] : r.cacheHits) cacheHits[k] = v;
     lhSource = r.cacheHits["lh"] ? "the cache" : "computed";
     dropAnalysis();
-    analysis = std::move(r);
+    analysis = std::make_shared<AnalysisResult>(std::move(r));
     complete = true;
   }
 
@@ -257,7 +247,7 @@ struct Session::Impl {
     if (analysis && !analysis->gradient.samples.empty()) return analysis->gradient;
     if (!gradient) {
       bool hit = false;
-      gradient = gradientCached(loadVolume(), analysisOptions.lh.derivatives, store.get(), ctx, &hit);
+      gradient = std::make_shared<GradientField>(gradientCached(loadVolume(), analysisOptions.lh.derivatives, store.get(), ctx, &hit));
     }
     return *gradient;
   }
@@ -357,7 +347,7 @@ Session::Session(Volume volume, SessionInput input, std::shared_ptr<ArtifactStor
   if (impl_->input.format.empty()) impl_->input.format = "memory";
   impl_->geometry = volume.geometry();
   impl_->range = volume.range();
-  impl_->volume = std::move(volume);
+  impl_->volume = std::make_shared<const Volume>(std::move(volume));
   impl_->store = std::move(store);
 }
 
@@ -388,7 +378,7 @@ Session Session::openAnalysisFolder(const fs::path& dir, std::shared_ptr<Artifac
     r.lh.values.resize(static_cast<std::size_t>(vv.geometry.dims.count()));
     std::memcpy(r.lh.values.data(), vv.data.data(), vv.data.size() * sizeof(float));
     impl->geometry = vv.geometry;
-    impl->analysis = std::move(r);
+    impl->analysis = std::make_shared<AnalysisResult>(std::move(r));
     impl->lhSource = "lh.nrrd";
   } else {
     impl->analyze(ctx);
@@ -424,19 +414,20 @@ const std::string& Session::lhSource() const { return impl_->lhSource; }
 void Session::startAnalysis(ProgressSink* progress) {
   Impl& m = *impl_;
   if (m.job || (m.analysis && m.complete)) return;
-  const Volume& v = m.loadVolume();
+  m.loadVolume();
+  std::shared_ptr<const Volume> v = m.volume;
   m.jobError.clear();
   m.job = std::make_unique<AnalysisJob>();
   AnalysisJob* job = m.job.get();
   job->progress = std::make_unique<ProgressRecorder>(progress);
   const AnalysisOptions options = m.analysisOptions;
   ArtifactStore* store = m.store.get();
-  job->thread = std::thread([job, &v, options, store] {
+  job->thread = std::thread([job, v, options, store] {
     std::optional<AnalysisResult> result;
     std::exception_ptr error;
     bool cancelled = false;
     try {
-      result = analyzeVolume(v, options, store, TaskContext{job->progress.get(), &job->cancel});
+      result = analyzeVolume(*v, options, store, TaskContext{job->progress.get(), &job->cancel});
     } catch (const CancelledError&) {
       cancelled = true;
     } catch (...) {
@@ -541,46 +532,36 @@ void Session::useAutomaticTransferFunction() {
 
 const TransferFunction& Session::transferFunction(const TaskContext& ctx) { return impl_->currentTf(ctx); }
 
-RenderResult Session::render(const OrbitCamera& camera, const RenderOptions& options, const TaskContext& ctx) {
+FrameInputs Session::frameInputs(const RenderOptions& options, const TaskContext& ctx) {
   Impl& m = *impl_;
-  const TransferFunction& tf = m.currentTf(ctx);
-  const TfKind kind = kindOf(tf);
-  const Volume& v = m.loadVolume();
+  m.currentTf(ctx);
+  if (!m.frameTf || m.frameTfVersion != m.tfVersion) {
+    m.frameTf = std::make_shared<const TransferFunction>(m.currentTf(ctx));
+    m.frameTfVersion = m.tfVersion;
+  }
+  FrameInputs in;
+  in.tf = m.frameTf;
+  m.loadVolume();
+  in.volume = m.volume;
+  const TfKind kind = kindOf(*in.tf);
   // An LH function reads the LH values, and the analysis' gradient is there anyway; otherwise a
   // precomputed gradient costs one pass over the volume and makes every shaded sample cheaper.
-  Impl::SceneKey key;
   if (kind == TfKind::Lh) {
-    key.lh = key.gradient = true;
-    key.kind = std::get<LhTransferFunction>(tf).histogram;
-  } else {
-    key.gradient = (options.shading || kind != TfKind::Intensity1D) && !options.onTheFlyGradient;
+    m.analyze(ctx);
+    in.lhKind = std::get<LhTransferFunction>(*in.tf).histogram;
+    if (in.lhKind == LhHistogramKind::Mirrored) m.d2(ctx);
+    in.gradient = std::shared_ptr<const GradientField>(m.analysis, &m.analysis->gradient);
+    in.lh = std::shared_ptr<const LhField>(m.analysis, &m.analysis->lh);
+  } else if ((options.shading || kind != TfKind::Intensity1D) && !options.onTheFlyGradient) {
+    const GradientField& g = m.gradientField(ctx);
+    in.gradient = m.analysis && &g == &m.analysis->gradient ? std::shared_ptr<const GradientField>(m.analysis, &g)
+                                                             : std::shared_ptr<const GradientField>(m.gradient);
   }
-  if (!m.scene || !(m.sceneKey == key)) {
-    m.prepared.reset();
-    m.scene.reset();
-    const GradientField* g = nullptr;
-    const LhField* lh = nullptr;
-    if (key.lh) {
-      const AnalysisResult& a = m.analyze(ctx);
-      g = &a.gradient;
-      lh = &a.lh;
-    } else if (key.gradient) {
-      g = &m.gradientField(ctx);
-    }
-    SceneOptions so;
-    so.lhHistogram = key.kind;
-    m.scene = std::make_unique<RenderScene>(v, g, lh, so);
-    m.sceneKey = key;
-  }
-  if (!m.prepared || m.preparedVersion != m.tfVersion || m.preparedOnTheFly != options.onTheFlyGradient ||
-      m.preparedLut1D != options.lutSize1D || m.preparedLut2D != options.lutSize2D) {
-    m.prepared = prepareTransferFunction(*m.scene, tf, options);
-    m.preparedVersion = m.tfVersion;
-    m.preparedOnTheFly = options.onTheFlyGradient;
-    m.preparedLut1D = options.lutSize1D;
-    m.preparedLut2D = options.lutSize2D;
-  }
-  return lhvis::render(*m.scene, camera, *m.prepared, options);
+  return in;
+}
+
+RenderResult Session::render(const OrbitCamera& camera, const RenderOptions& options, const TaskContext& ctx) {
+  return impl_->frames.render(frameInputs(options, ctx), camera, options);
 }
 
 const std::map<std::string, double>& Session::timings() const { return impl_->timings; }

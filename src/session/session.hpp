@@ -28,6 +28,7 @@
 #include "core/progress.hpp"
 #include "io/volume_io.hpp"
 #include "render/renderer.hpp"
+#include "session/frame_cache.hpp"
 #include "tf/transfer_function.hpp"
 
 namespace lhvis {
@@ -166,6 +167,10 @@ class Session {
   // values); shading and the 2D function use the analysis' gradient, else the gradient alone.
   // Throws what render() and prepareTransferFunction() throw.
   RenderResult render(const OrbitCamera& camera, const RenderOptions& options, const TaskContext& ctx = {});
+  // What render() draws from, for a render thread of the caller's (with a FrameCache of its own):
+  // the current function and the fields it needs, each owned jointly, so they stay valid while
+  // the session goes on. Runs the analysis when an LH function needs it.
+  FrameInputs frameInputs(const RenderOptions& options, const TaskContext& ctx = {});
 
   // --- reports and files
   // Seconds per stage so far: read, derivatives, second_derivative, lh, histogram, mean_shift,

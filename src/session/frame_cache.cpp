@@ -1,0 +1,42 @@
+#include "session/frame_cache.hpp"
+
+#include "core/error.hpp"
+
+namespace lhvis {
+
+void FrameCache::prepare(const FrameInputs& in, const RenderOptions& options) {
+  LHVIS_ASSERT(in.volume && in.tf, "frame inputs without {}", in.volume ? "a transfer function" : "a volume");
+  const bool sameScene = scene_ && sceneInputs_.volume == in.volume && sceneInputs_.gradient == in.gradient &&
+                         sceneInputs_.lh == in.lh && sceneInputs_.lhKind == in.lhKind;
+  if (!sameScene) {
+    clear();
+    SceneOptions so;
+    so.lhHistogram = in.lhKind;
+    scene_ = std::make_unique<RenderScene>(*in.volume, in.gradient.get(), in.lh.get(), so);
+    sceneInputs_ = in;
+    sceneInputs_.tf.reset();
+  }
+  if (!prepared_ || preparedTf_ != in.tf || preparedOnTheFly_ != options.onTheFlyGradient ||
+      preparedLut1D_ != options.lutSize1D || preparedLut2D_ != options.lutSize2D) {
+    prepared_.reset();
+    prepared_ = std::make_unique<PreparedTf>(prepareTransferFunction(*scene_, *in.tf, options));
+    preparedTf_ = in.tf;
+    preparedOnTheFly_ = options.onTheFlyGradient;
+    preparedLut1D_ = options.lutSize1D;
+    preparedLut2D_ = options.lutSize2D;
+  }
+}
+
+RenderResult FrameCache::render(const FrameInputs& in, const OrbitCamera& camera, const RenderOptions& options) {
+  prepare(in, options);
+  return lhvis::render(*scene_, camera, *prepared_, options);
+}
+
+void FrameCache::clear() {
+  prepared_.reset();
+  preparedTf_.reset();
+  scene_.reset();
+  sceneInputs_ = {};
+}
+
+}  // namespace lhvis
