@@ -223,3 +223,36 @@ TEST(CliClassification, SweepPrintsAndPlots) {
 
 }  // namespace
 }  // namespace lhvis
+
+namespace lhvis {
+namespace {
+
+// The container phantom's point: the object's boundary with air (20|180) and the holder's
+// (20|220) lie within the default bandwidth of each other and fall into one cluster; with the
+// connected split that cluster gives the holder (a label touching the volume's border) and the
+// object (a label that does not) apart.
+TEST(Classification, ContainerObjectAndHolderShareAClusterAndSplitApart) {
+  PhantomOptions po;
+  po.kind = PhantomKind::Container;
+  po.dims = {96, 96, 96};
+  const Classified split = classifyVolume(makePhantom(po), 0.2, true);
+  const auto [objectBoundary, d1] = nearestCluster(split.classes, 20, 180);
+  const auto [holderBoundary, d2] = nearestCluster(split.classes, 20, 220);
+  ASSERT_GE(objectBoundary, 0);
+  EXPECT_LT(d1, 30.0);
+  EXPECT_LT(d2, 30.0);
+  EXPECT_EQ(objectBoundary, holderBoundary) << "the motivating case: one cluster for both boundaries";
+  const Dims d = split.volume.dims();
+  int touching = 0, inside = 0;
+  for (const LabelInfo& li : split.classes.labelInfo) {
+    if (li.cluster != objectBoundary || li.voxels < 1000) continue;
+    const bool border = li.extent[0] == 0 || li.extent[2] == 0 || li.extent[4] == 0 || li.extent[1] == d.x - 1 ||
+                        li.extent[3] == d.y - 1 || li.extent[5] == d.z - 1;
+    (border ? touching : inside) += 1;
+  }
+  EXPECT_EQ(touching, 1) << "the holder";
+  EXPECT_EQ(inside, 1) << "the object";
+}
+
+}  // namespace
+}  // namespace lhvis

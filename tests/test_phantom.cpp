@@ -96,6 +96,7 @@ double boundaryDistance(const PhantomOptions& o, const Shape& s, const Vec3d& p)
     }
     case PhantomKind::TwoBalls:
       return std::min(std::abs(mm(o, p, s.ballCentres[0]) - s.radii[0]), std::abs(mm(o, p, s.ballCentres[1]) - s.radii[0]));
+    case PhantomKind::Container: return 0;  // not used: the container has its own test below
     case PhantomKind::Junction: {
       // The plane x = centre (air | the rest) and the half plane y = centre on the x > centre side.
       const double dx = (p.x - s.centre.x) * o.spacing.x, dy = (p.y - s.centre.y) * o.spacing.y;
@@ -427,6 +428,58 @@ TEST(Phantom, RejectsBadOptions) {
   bad([](PhantomOptions& o) { o.spacing = {1, 1, std::nan("")}; });
   bad([](PhantomOptions& o) { o.blurSigma = 0; });
   bad([](PhantomOptions& o) { o.noiseFraction = -0.1; });
+}
+
+}  // namespace
+}  // namespace lhvis
+
+namespace lhvis {
+namespace {
+
+// The container: the sharp geometry (measured by bisection through phantomMaterialAt), material
+// values deep inside each part, and the property it exists for: the object's and the holder's
+// boundaries with air fall into one LH cluster at the default bandwidth, and only the connected
+// split tells them apart (one object touches the volume's border, the other does not).
+TEST(Phantom, ContainerHoldsAnObjectOfTwoMaterialsInADenserHolder) {
+  PhantomOptions o = options(PhantomKind::Container, VoxelType::Float32, {200, 200, 200});
+  const auto m = phantomMaterials(o);
+  ASSERT_EQ(m.size(), 4u);
+  EXPECT_EQ(m[0].name, "air");
+  EXPECT_EQ(m[3].name, "holder");
+  std::vector<double> u8;
+  for (const auto& mat : phantomMaterials(options(PhantomKind::Container))) u8.push_back(mat.value);
+  EXPECT_EQ(u8, (std::vector<double>{20, 100, 180, 220}));
+  const Vec3d c = centreVoxel(o);
+  // Walk +x from the centre plane's middle at z = centre: air inside the tube, then the wall, then air.
+  std::vector<double> changes;
+  int last = phantomMaterialAt(o, {c.x, c.y, c.z + 60});
+  for (double x = c.x; x < o.dims.x; x += 0.25) {
+    const int now = phantomMaterialAt(o, {x, c.y, c.z + 60});
+    if (now != last) changes.push_back(x), last = now;
+  }
+  ASSERT_EQ(changes.size(), 2u) << "the wall, once";
+  const double wall = changes[1] - changes[0];
+  EXPECT_GT(wall, 4.0);  // 0.04 of 200 voxels: 8 voxels here, thin (2.6 voxels) at 64
+  EXPECT_LT(changes[1], o.dims.x - 1.0);
+  // The tube runs through the whole volume along z: the wall is there at the first and last slice.
+  const double wallX = 0.5 * (changes[0] + changes[1]);
+  EXPECT_EQ(phantomMaterialAt(o, {wallX, c.y, 0}), 3);
+  EXPECT_EQ(phantomMaterialAt(o, {wallX, c.y, o.dims.z - 1.0}), 3);
+  // Deep inside the wall (4 sigma from both faces) the value is the holder's.
+  EXPECT_NEAR(phantomIntensityAt(o, {wallX, c.y, c.z + 60}), m[3].value, 1e-3 * (m[3].value - m[0].value));
+  // The object: find its centre on the axis (core), the shell around it.
+  double coreZ0 = -1, coreZ1 = -1;
+  for (double z = 0; z < o.dims.z; z += 0.25)
+    if (phantomMaterialAt(o, {c.x, c.y, z}) == 1) (coreZ0 < 0 ? coreZ0 : coreZ1) = z, coreZ1 = z;
+  ASSERT_GT(coreZ0, 0);
+  const double objectZ = 0.5 * (coreZ0 + coreZ1);
+  EXPECT_NEAR(phantomIntensityAt(o, {c.x, c.y, objectZ}), m[1].value, 1e-3 * (m[3].value - m[0].value));
+  EXPECT_EQ(phantomMaterialAt(o, {c.x, c.y, coreZ1 + 5}), 2);
+  // Under the object the floor (holder), then air below it.
+  bool floor = false;
+  for (double z = coreZ0; z > 0; z -= 0.25) floor = floor || phantomMaterialAt(o, {c.x, c.y, z}) == 3;
+  EXPECT_TRUE(floor);
+  EXPECT_EQ(phantomMaterialAt(o, {c.x, c.y, 1}), 0);
 }
 
 }  // namespace

@@ -46,6 +46,33 @@ constexpr double kOuterRadius = 0.36, kInnerRadius = 0.18;
 // boundary shells apart too, so they are separate objects for every label, not only the interior.
 constexpr double kBallRadius = 0.15, kBallOffset = 0.25;
 
+// The container (fractions of the smallest side, about the centre): the holder's square tube has
+// outer half-width kTubeOuter and walls kWall thick, its floor spans z in [kFloorZ, kFloorZ +
+// kWall]; the object sits kObjectGap above the floor, a shell ball of radius kShellRadius around a
+// core of radius kCoreRadius. The object stays 0.2 of the side clear of the walls, so its blurred
+// boundary never touches the holder's.
+constexpr double kTubeOuter = 0.46, kWall = 0.04, kFloorZ = -0.32, kObjectGap = 0.12, kShellRadius = 0.2,
+                 kCoreRadius = 0.1;
+
+struct ContainerShape {
+  double tubeOuter, tubeInner, floor0, floor1, shellRadius, coreRadius;
+  Vec3d objectCentre;
+};
+ContainerShape containerShape(double extent) {
+  ContainerShape c;
+  c.tubeOuter = kTubeOuter * extent;
+  c.tubeInner = (kTubeOuter - kWall) * extent;
+  c.floor0 = kFloorZ * extent;
+  c.floor1 = (kFloorZ + kWall) * extent;
+  c.shellRadius = kShellRadius * extent;
+  c.coreRadius = kCoreRadius * extent;
+  c.objectCentre = {0, 0, c.floor1 + (kObjectGap + kShellRadius) * extent};
+  return c;
+}
+
+// The interval |x| < a seen through a 1D Gaussian of standard deviation s.
+double blurredInterval(double x, double a, double s) { return normalCdf((a - x) / s) - normalCdf((-a - x) / s); }
+
 uint64_t splitmix(uint64_t x) {
   x += 0x9e3779b97f4a7c15ull;
   x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
@@ -79,12 +106,13 @@ std::string_view toString(PhantomKind k) {
     case PhantomKind::NestedSpheres: return "nested";
     case PhantomKind::TwoBalls: return "balls";
     case PhantomKind::Junction: return "junction";
+    case PhantomKind::Container: return "container";
   }
   return "nested";
 }
 
 std::optional<PhantomKind> parsePhantomKind(std::string_view name) {
-  for (PhantomKind k : {PhantomKind::NestedSpheres, PhantomKind::TwoBalls, PhantomKind::Junction})
+  for (PhantomKind k : {PhantomKind::NestedSpheres, PhantomKind::TwoBalls, PhantomKind::Junction, PhantomKind::Container})
     if (name == toString(k)) return k;
   return std::nullopt;
 }
@@ -100,6 +128,17 @@ std::vector<PhantomMaterial> phantomMaterials(const PhantomOptions& o) {
   }
   switch (o.kind) {
     case PhantomKind::TwoBalls: return {{"air", air}, {"bone", bone}};
+    case PhantomKind::Container: {
+      double core = tissue, shell = 700, holder = bone;
+      switch (o.type) {
+        case VoxelType::UInt8: shell = 180, holder = 220; break;
+        case VoxelType::Int8: shell = 60; break;
+        case VoxelType::UInt16:
+        case VoxelType::UInt32: shell += 1024; break;
+        default: break;
+      }
+      return {{"air", air}, {"core", core}, {"shell", shell}, {"holder", holder}};
+    }
     default: return {{"air", air}, {"tissue", tissue}, {"bone", bone}};
   }
 }
@@ -118,6 +157,17 @@ int phantomMaterialAt(const PhantomOptions& o, const Vec3d& voxel) {
       return (length(p - off) < R || length(p + off) < R) ? 1 : 0;
     }
     case PhantomKind::Junction: return p.x < 0 ? 0 : (p.y < 0 ? 1 : 2);
+    case PhantomKind::Container: {
+      const ContainerShape c = containerShape(l.extent);
+      const double r = length(p - c.objectCentre);
+      if (r < c.coreRadius) return 1;
+      if (r < c.shellRadius) return 2;
+      const bool inOuter = std::abs(p.x) < c.tubeOuter && std::abs(p.y) < c.tubeOuter;
+      const bool inInner = std::abs(p.x) < c.tubeInner && std::abs(p.y) < c.tubeInner;
+      if (inOuter && !inInner) return 3;
+      if (inInner && p.z > c.floor0 && p.z < c.floor1) return 3;
+      return 0;
+    }
   }
   return 0;
 }
@@ -143,6 +193,18 @@ double phantomIntensityAt(const PhantomOptions& o, const Vec3d& voxel) {
       // separable, so each blurred region is a product of blurred steps (normal CDFs).
       const double sx = normalCdf(p.x / s), sy = normalCdf(p.y / s);
       return m[0].value + (m[1].value - m[0].value) * sx + (m[2].value - m[1].value) * sx * sy;
+    }
+    case PhantomKind::Container: {
+      // The regions do not overlap, so the blurred picture is the sum of the blurred indicators:
+      // the balls in closed form, the tube and the floor as products of blurred 1D intervals.
+      const ContainerShape c = containerShape(l.extent);
+      const double r = length(p - c.objectCentre);
+      const double outerXY = blurredInterval(p.x, c.tubeOuter, s) * blurredInterval(p.y, c.tubeOuter, s);
+      const double innerXY = blurredInterval(p.x, c.tubeInner, s) * blurredInterval(p.y, c.tubeInner, s);
+      const double floorZ = normalCdf((c.floor1 - p.z) / s) - normalCdf((c.floor0 - p.z) / s);
+      const double holder = outerXY - innerXY + innerXY * floorZ;
+      return m[0].value + (m[2].value - m[0].value) * blurredBall(r, c.shellRadius, s) +
+             (m[1].value - m[2].value) * blurredBall(r, c.coreRadius, s) + (m[3].value - m[0].value) * holder;
     }
   }
   return 0;

@@ -16,6 +16,11 @@ enum class PhantomKind {
   NestedSpheres,  // air background, a tissue sphere, a bone sphere inside it: air|tissue, tissue|bone
   TwoBalls,       // air background and two separate bone balls: one material, two objects
   Junction,       // air (x < centre), tissue (x > centre, y < centre), bone (x > centre, y > centre)
+  // A specimen in a holder: an object of two materials (a core inside a denser shell) sitting on
+  // the floor of a thin, still denser square tube that runs through the whole volume along z (so
+  // it touches the volume's border). The object's boundary with air and the holder's lie close
+  // in LH space: only their connectivity tells them apart.
+  Container,
 };
 
 std::string_view toString(PhantomKind k);
@@ -39,6 +44,8 @@ struct PhantomMaterial {
 // The materials of a phantom, indexed by material id (0 = background air).
 // uint8: air 20, tissue 100, bone 200; int8: -100, 0, 100; signed 16/32-bit and float32: Hounsfield
 // units -1000, 40, 1000; unsigned 16/32-bit: those plus 1024 (the usual CT storage offset).
+// The container: air, core, shell, holder: uint8 20, 100, 180, 220; int8 -100, 0, 60, 100;
+// Hounsfield units -1000, 40, 700, 1000 (+1024 unsigned).
 std::vector<PhantomMaterial> phantomMaterials(const PhantomOptions& o);
 
 // The material id of the sharp (unblurred) geometry at a position given in voxel coordinates.
