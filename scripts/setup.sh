@@ -8,6 +8,8 @@ packages=(
   build-essential cmake ninja-build pkg-config git
   # libraries
   libinsighttoolkit5-dev libtbb-dev libcli11-dev nlohmann-json3-dev libfmt-dev libpng-dev zlib1g-dev
+  # the viewer: windows, widgets, OpenGL (Mesa's llvmpipe where there is no GPU)
+  libglfw3-dev libimgui-dev libepoxy-dev libgl-dev libegl-dev libgl1-mesa-dri libegl-mesa0
   # tests and benchmarks
   libgtest-dev libgmock-dev googletest libbenchmark-dev
   # peers for the benchmarks (bench/peers/*.py) and an X server for VTK's offscreen rendering

@@ -21,7 +21,26 @@ list(REMOVE_ITEM lhvis_itk_includes /usr/include)
 set(LHVIS_ITK_INCLUDES ${lhvis_itk_includes} PARENT_SCOPE)
 target_include_directories(lhvis_core SYSTEM PRIVATE ${lhvis_itk_includes})
 
+# The viewer's logic (commands, state, background work; no GL): testable without a display.
+file(GLOB lhvis_app_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/app/*.cpp)
+add_library(lhvis_app STATIC ${lhvis_app_sources})
+target_link_libraries(lhvis_app PUBLIC lhvis_core)
+
+# The viewer's window: GLFW, Dear ImGui and OpenGL (through libepoxy) live here only.
+if(LHVIS_BUILD_VIEWER)
+  file(GLOB lhvis_gui_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/app/gui/*.cpp)
+endif()
+if(LHVIS_BUILD_VIEWER AND lhvis_gui_sources)
+  add_library(lhvis_gui STATIC ${lhvis_gui_sources})
+  target_link_libraries(lhvis_gui PUBLIC lhvis_app PRIVATE glfw PkgConfig::EPOXY PkgConfig::IMGUI)
+  target_compile_definitions(lhvis_gui PRIVATE GLFW_INCLUDE_NONE)
+endif()
+
 # The `lhvis` command line: one small file per subcommand.
 file(GLOB lhvis_cli_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
 add_executable(lhvis ${lhvis_cli_sources})
-target_link_libraries(lhvis PRIVATE lhvis_core CLI11::CLI11)
+target_link_libraries(lhvis PRIVATE lhvis_core lhvis_app CLI11::CLI11)
+if(TARGET lhvis_gui)
+  target_link_libraries(lhvis PRIVATE lhvis_gui)
+  target_compile_definitions(lhvis PRIVATE LHVIS_HAVE_VIEWER=1)
+endif()
