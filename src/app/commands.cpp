@@ -92,6 +92,7 @@ std::string quoted(const std::string& s) {
   return s.find_first_of(" \t") == std::string::npos && !s.empty() ? s : "\"" + s + "\"";
 }
 std::string num(double v) { return fmt::format("{}", v); }
+std::string num(float v) { return fmt::format("{}", v); }  // the shortest text that reads back as this float
 std::string colorText(const Color4& c) { return fmt::format("{} {} {} {}", c.r, c.g, c.b, c.a); }
 const char* onOff(bool b) { return b ? "on" : "off"; }
 

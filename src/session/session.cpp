@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <atomic>
 #include <mutex>
 #include <optional>
 #include <thread>
@@ -102,6 +103,17 @@ struct AnalysisJob {
   }
 };
 
+// The per-voxel labelling on a thread of its own, on a copy of the classification.
+struct LabelJob {
+  CancelToken cancel;
+  std::thread thread;
+  std::atomic<bool> finished{false};
+  std::shared_ptr<Classification> result;
+  std::exception_ptr error;
+  uint64_t classificationVersion = 0;
+  double seconds = 0;
+};
+
 }  // namespace
 
 void validate(const BandwidthSweep& s) {
@@ -144,7 +156,8 @@ struct Session::Impl {
   std::optional<LhTracer> tracer;
   std::optional<LhHistogram> builtHistogram[2];  // standard, mirrored (when the analysis lacks them)
 
-  std::optional<Classification> classification;
+  std::shared_ptr<const Classification> classification;
+  uint64_t classificationVersion = 0;  // bumped whenever the classification is dropped
   std::optional<LhTransferFunction> automaticTf;
   std::optional<TransferFunction> userTf;  // set by hand; the automatic one otherwise
   uint64_t tfVersion = 0;                  // bumped whenever the function frames use may change
@@ -159,8 +172,19 @@ struct Session::Impl {
 
   std::unique_ptr<AnalysisJob> job;
   std::string jobError;
+  std::unique_ptr<LabelJob> labelJob;
 
-  ~Impl() { stopJob(); }
+  ~Impl() {
+    stopJob();
+    stopLabelJob();
+  }
+
+  void stopLabelJob() {
+    if (!labelJob) return;
+    labelJob->cancel.cancel();
+    if (labelJob->thread.joinable()) labelJob->thread.join();
+    labelJob.reset();
+  }
 
   void stopJob() {
     if (!job) return;
@@ -184,6 +208,7 @@ struct Session::Impl {
   void dropRendering() { frames.clear(); }
   void dropClassification() {
     classification.reset();
+    ++classificationVersion;
     automaticTf.reset();
     if (!userTf) ++tfVersion;  // frames use the automatic function: prepare it again
   }
@@ -307,7 +332,7 @@ struct Session::Impl {
     Stopwatch sw;
     Classification c = classifyHistogram(full, range.width(), classificationOptions);
     timings["mean_shift"] = sw.seconds();
-    classification = std::move(c);
+    classification = std::make_shared<const Classification>(std::move(c));
     return *classification;
   }
 
@@ -317,8 +342,11 @@ struct Session::Impl {
     const LhHistogram& full = histogram(classificationOptions.mirrored, ctx);
     if (classificationOptions.mirrored) d2(ctx);
     Stopwatch sw;
-    lhvis::labelVoxels(*classification, analysis->lh, full, geometry.dims, ctx);
+    // A new object: render threads may hold the unlabelled one.
+    auto c = std::make_shared<Classification>(*classification);
+    lhvis::labelVoxels(*c, analysis->lh, full, geometry.dims, ctx);
     timings["labels"] = sw.seconds();
+    classification = std::move(c);
     return *classification;
   }
 
@@ -403,6 +431,7 @@ void Session::setAnalysisOptions(const AnalysisOptions& options) {
   validate(options);
   if (sameOptions(options, impl_->analysisOptions)) return;
   impl_->stopJob();
+  impl_->stopLabelJob();
   impl_->analysisOptions = options;
   impl_->dropAnalysis();
 }
@@ -466,13 +495,66 @@ const ClassificationOptions& Session::classificationOptions() const { return imp
 void Session::setClassificationOptions(const ClassificationOptions& options) {
   validate(options);
   if (sameOptions(options, impl_->classificationOptions)) return;
+  impl_->stopLabelJob();
   impl_->classificationOptions = options;
   impl_->dropClassification();
 }
 
 const Classification& Session::cluster(const TaskContext& ctx) { return impl_->cluster(ctx); }
+
+void Session::startLabelling() {
+  Impl& m = *impl_;
+  const Classification& c = m.cluster({});
+  if (c.labelled || (m.labelJob && m.labelJob->classificationVersion == m.classificationVersion)) return;
+  m.stopLabelJob();
+  const LhHistogram& full = m.histogram(c.options.mirrored, {});
+  if (c.options.mirrored) m.d2({});
+  auto job = std::make_unique<LabelJob>();
+  job->classificationVersion = m.classificationVersion;
+  job->result = std::make_shared<Classification>(c);
+  LabelJob* j = job.get();
+  std::shared_ptr<const AnalysisResult> analysis = m.analysis;
+  // The histogram lives in the analysis or in the session; a copy keeps the job independent.
+  auto fullCopy = std::make_shared<const LhHistogram>(full);
+  const Dims dims = m.geometry.dims;
+  job->thread = std::thread([j, analysis, fullCopy, dims] {
+    Stopwatch sw;
+    try {
+      lhvis::labelVoxels(*j->result, analysis->lh, *fullCopy, dims, TaskContext{nullptr, &j->cancel});
+    } catch (...) {
+      j->error = std::current_exception();
+    }
+    j->seconds = sw.seconds();
+    j->finished.store(true);
+  });
+  m.labelJob = std::move(job);
+}
+
+JobState Session::pollLabelling() {
+  Impl& m = *impl_;
+  if (!m.labelJob) return JobState::Idle;
+  if (!m.labelJob->finished.load()) return JobState::Running;
+  m.labelJob->thread.join();
+  std::unique_ptr<LabelJob> job = std::move(m.labelJob);
+  if (job->classificationVersion != m.classificationVersion) return JobState::Cancelled;  // stale
+  if (job->error) {
+    try {
+      std::rethrow_exception(job->error);
+    } catch (const CancelledError&) {
+      return JobState::Cancelled;
+    } catch (const std::exception& e) {
+      m.jobError = e.what();
+      return JobState::Failed;
+    }
+  }
+  m.classification = std::move(job->result);
+  m.timings["labels"] = job->seconds;
+  return JobState::Done;
+}
+
+std::shared_ptr<const Classification> Session::classificationShared() const { return impl_->classification; }
 const Classification& Session::labelVoxels(const TaskContext& ctx) { return impl_->labelled(ctx); }
-bool Session::hasClassification() const { return impl_->classification.has_value(); }
+bool Session::hasClassification() const { return impl_->classification != nullptr; }
 
 LhTrace Session::traceVoxel(int64_t i, int64_t j, int64_t k, bool recordPaths, const TaskContext& ctx) {
   const Dims d = impl_->geometry.dims;

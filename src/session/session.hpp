@@ -144,6 +144,14 @@ class Session {
   // The same with a label for every voxel (and the connected split when the options ask for it).
   const Classification& labelVoxels(const TaskContext& ctx = {});
   bool hasClassification() const;
+  // labelVoxels on a background thread (the viewer's connected split): the classification as it
+  // is now is labelled on a copy; pollLabelling installs the labels when they are done and still
+  // belong to the current classification (Done), drops them otherwise (Cancelled). New
+  // classification options cancel a running labelling.
+  void startLabelling();
+  JobState pollLabelling();
+  // The current classification, owned jointly (a render thread may keep its labels), or null.
+  std::shared_ptr<const Classification> classificationShared() const;
 
   // One voxel traced, with both paths when recordPaths, and f'' at the voxel. Throws InputError
   // when (i, j, k) lies outside the volume.

@@ -1,0 +1,111 @@
+#include "app/render_worker.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <exception>
+
+namespace lhvis::app {
+
+RenderWorker::RenderWorker(double targetSeconds) : target_(targetSeconds), thread_([this] { run(); }) {}
+
+RenderWorker::~RenderWorker() {
+  {
+    std::lock_guard lock(mutex_);
+    stop_ = true;
+  }
+  wake_.notify_all();
+  thread_.join();
+}
+
+void RenderWorker::submit(RenderRequest request) {
+  {
+    std::lock_guard lock(mutex_);
+    pending_ = std::move(request);
+  }
+  wake_.notify_all();
+}
+
+std::optional<RenderedFrame> RenderWorker::poll() {
+  std::lock_guard lock(mutex_);
+  std::optional<RenderedFrame> r = std::move(done_);
+  done_.reset();
+  return r;
+}
+
+bool RenderWorker::busy() const {
+  std::lock_guard lock(mutex_);
+  return working_ || pending_.has_value();
+}
+
+double RenderWorker::secondsPerPixel() const {
+  std::lock_guard lock(mutex_);
+  return secondsPerPixel_;
+}
+
+RenderResult RenderWorker::renderAt(const RenderRequest& r, double scale) {
+  RenderOptions o = r.options;
+  o.width = std::max(1, static_cast<int>(std::lround(o.width * scale)));
+  o.height = std::max(1, static_cast<int>(std::lround(o.height * scale)));
+  return cache_.render(r.inputs, r.camera, o);
+}
+
+void RenderWorker::run() {
+  for (;;) {
+    RenderRequest request;
+    {
+      std::unique_lock lock(mutex_);
+      wake_.wait(lock, [&] { return stop_ || pending_.has_value(); });
+      if (stop_) return;
+      request = std::move(*pending_);
+      pending_.reset();
+      working_ = true;
+    }
+    auto publish = [&](RenderedFrame f) {
+      std::lock_guard lock(mutex_);
+      done_ = std::move(f);
+    };
+    auto newer = [&] {
+      std::lock_guard lock(mutex_);
+      return pending_.has_value() || stop_;
+    };
+    try {
+      const double pixels = double(request.options.width) * request.options.height;
+      double perPixel;
+      {
+        std::lock_guard lock(mutex_);
+        perPixel = secondsPerPixel_;
+      }
+      // A reduced frame first when the full one would miss the target: the area scales the time.
+      const double expected = perPixel * pixels;
+      if (expected > target_) {
+        const double scale = std::clamp(std::sqrt(target_ / expected), 0.2, 0.9);
+        const auto t0 = std::chrono::steady_clock::now();
+        RenderResult r = renderAt(request, scale);
+        const auto t1 = std::chrono::steady_clock::now();
+        publish({std::move(r.image), request.generation, false, std::chrono::duration<double>(t1 - t0).count(), t1, {}});
+      }
+      if (!newer()) {
+        const auto t0 = std::chrono::steady_clock::now();
+        RenderResult r = renderAt(request, 1.0);
+        const auto t1 = std::chrono::steady_clock::now();
+        const double seconds = std::chrono::duration<double>(t1 - t0).count();
+        {
+          std::lock_guard lock(mutex_);
+          secondsPerPixel_ = seconds / pixels;
+        }
+        publish({std::move(r.image), request.generation, true, seconds, t1, {}});
+      }
+    } catch (const std::exception& e) {
+      RenderedFrame f;
+      f.generation = request.generation;
+      f.full = true;
+      f.error = e.what();
+      f.finished = std::chrono::steady_clock::now();
+      publish(std::move(f));
+    }
+    std::lock_guard lock(mutex_);
+    working_ = false;
+  }
+}
+
+}  // namespace lhvis::app

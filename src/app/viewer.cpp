@@ -1,0 +1,1165 @@
+#include "app/viewer.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+
+#include <fmt/format.h>
+
+#include "analysis/lh_histogram.hpp"
+#include "app/slice_geometry.hpp"
+#include "core/colormap.hpp"
+#include "core/error.hpp"
+#include "core/parallel.hpp"
+#include "io/atomic_file.hpp"
+#include "tf/tf_json.hpp"
+
+namespace lhvis::app {
+namespace fs = std::filesystem;
+
+namespace {
+
+// The one click's look (thesis 4.4.5): the selected clusters visible and clearly opaque, the others
+// kept but faint, so the selection stands out while its surroundings stay readable.
+constexpr float kSelectedOpacity = 0.5f;
+constexpr float kOthersFactor = 0.12f;
+
+double msSince(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t).count();
+}
+
+template <class... F>
+struct Overloaded : F... {
+  using F::operator()...;
+};
+template <class... F>
+Overloaded(F...) -> Overloaded<F...>;
+
+// A 1D function to look at a volume before its analysis is done: transparent below 40% of the
+// range, then a ramp to a warm, half-transparent white.
+TransferFunction1D defaultTf1D(ValueRange r) {
+  TransferFunction1D tf;
+  tf.name = "default";
+  const double w = r.width() > 0 ? r.width() : 1;
+  tf.points = {{r.min, {0, 0, 0, 0}},
+               {r.min + 0.4 * w, {0.9f, 0.6f, 0.45f, 0.0f}},
+               {r.min + 0.7 * w, {0.95f, 0.85f, 0.7f, 0.08f}},
+               {r.max, {1, 1, 1, 0.3f}}};
+  return tf;
+}
+
+TransferFunction2D defaultTf2D(ValueRange r, double gmax) {
+  TransferFunction2D tf;
+  tf.name = "default";
+  const double w = r.width() > 0 ? r.width() : 1;
+  PolygonWidget p;
+  p.name = "boundaries";
+  p.color = {0.9f, 0.75f, 0.6f, 0.25f};
+  p.vertices = {{r.min + 0.35 * w, 0.15 * gmax}, {r.max, 0.15 * gmax}, {r.max, gmax}, {r.min + 0.35 * w, gmax}};
+  tf.widgets.push_back(p);
+  return tf;
+}
+
+bool validColor(const Color4& c) {
+  for (float v : {c.r, c.g, c.b, c.a})
+    if (!(v >= 0 && v <= 1)) return false;
+  return true;
+}
+
+void checkColor(const Color4& c, const char* what) {
+  if (!validColor(c)) throw InputError(what, "colour and opacity must lie in [0, 1]");
+}
+
+nlohmann::ordered_json colorJson(const Color4& c) { return {c.r, c.g, c.b}; }
+
+}  // namespace
+
+Viewer::Viewer(std::shared_ptr<ArtifactStore> store) : store_(std::move(store)), worker_(std::make_unique<RenderWorker>()) {
+  state_.status = "no volume: open one (File > Open, drop a file, or lhvis view VOLUME)";
+}
+
+Viewer::~Viewer() {
+  worker_.reset();
+  if (reading_.valid()) reading_.wait();
+}
+
+const Volume* Viewer::volume() const { return session_ ? &const_cast<Session&>(*session_).volume() : nullptr; }
+
+bool Viewer::analysisDone() const { return session_ && state_.analysis == JobState::Done; }
+
+bool Viewer::settled() const { return !state_.reading && state_.analysis != JobState::Running && !state_.labelling; }
+
+bool Viewer::busy() const {
+  return !settled() || worker_->busy() || (session_ && (shownGeneration_ != generation_ || !frame3DFull_));
+}
+
+const Classification* Viewer::classification() const {
+  return analysisDone() && session_->hasClassification() ? session_->classificationShared().get() : nullptr;
+}
+
+const LhTransferFunction* Viewer::lhTransferFunction() const { return lhTf_ ? &*lhTf_ : nullptr; }
+
+std::set<int> Viewer::selectedClusters() const {
+  std::set<int> s;
+  for (const ClickedVoxel& v : state_.selection)
+    if (v.cluster >= 0) s.insert(v.cluster);
+  return s;
+}
+
+const LhHistogram* Viewer::shownHistogram() const {
+  if (!analysisDone()) return nullptr;
+  return &const_cast<Session&>(*session_).fullHistogram(state_.lhMirrored);
+}
+
+void Viewer::setViewSize(int width, int height) {
+  width = std::clamp(width, 16, 8192), height = std::clamp(height, 16, 8192);
+  if (width == state_.viewWidth && height == state_.viewHeight) return;
+  state_.viewWidth = width, state_.viewHeight = height;
+  changed3D();
+}
+
+void Viewer::changed3D() { ++generation_; }
+
+void Viewer::changedStyles() {
+  rebuildLhFunction();
+  slicesDirty_ = lhDirty_ = true;
+  changed3D();
+}
+
+void Viewer::changedClusters() {
+  if (!keepEdits_) {
+    state_.clusterEdits.clear();
+    state_.merges.clear();
+  }
+  if (analysisDone()) keepEdits_ = false;
+  if (analysisDone()) {
+    session_->cluster();
+    resolveSelection();
+  }
+  changedStyles();
+}
+
+// ----------------------------------------------------------------------------------------------
+// Commands
+
+void Viewer::apply(const Command& c) {
+  std::visit(
+      Overloaded{
+          [&](const cmd::Open& o) { open(o.path); },
+          [&](const cmd::Wait&) {},
+          [&](const cmd::Cancel&) {
+            if (session_ && state_.analysis == JobState::Running) {
+              session_->cancelAnalysis();
+              state_.analysis = JobState::Cancelled;
+              state_.status = "analysis cancelled";
+            }
+          },
+          [&](const cmd::Click& o) { click(o); },
+          [&](const cmd::ClearSelection&) {
+            state_.selection.clear();
+            state_.message.clear();
+            changedStyles();
+          },
+          [&](const cmd::Bandwidth& o) {
+            ClassificationOptions x = state_.classification;
+            x.meanShift.bandwidth = o.value;
+            setClassification(x);
+          },
+          [&](const cmd::Kernel& o) {
+            ClassificationOptions x = state_.classification;
+            x.meanShift.kernel = o.kernel;
+            setClassification(x);
+          },
+          [&](const cmd::Mirrored& o) {
+            ClassificationOptions x = state_.classification;
+            x.mirrored = o.on;
+            setClassification(x);
+          },
+          [&](const cmd::Split& o) {
+            ClassificationOptions x = state_.classification;
+            x.splitConnected = o.on;
+            setClassification(x);
+          },
+          [&](const cmd::Orbit& o) {
+            OrbitCamera cam = state_.camera;
+            cam.azimuthDeg = o.azimuth;
+            cam.elevationDeg = o.elevation;
+            validate(cam);
+            state_.camera = cam;
+            changed3D();
+          },
+          [&](const cmd::Rotate& o) {
+            OrbitCamera cam = state_.camera;
+            cam.azimuthDeg = std::remainder(cam.azimuthDeg + o.dAzimuth, 360.0);
+            cam.elevationDeg = std::clamp(cam.elevationDeg + o.dElevation, -89.0, 89.0);
+            validate(cam);
+            state_.camera = cam;
+            changed3D();
+          },
+          [&](const cmd::Pan& o) {
+            if (!session_) return;
+            const Geometry& g = session_->geometry();
+            const CameraFrame f = resolveCamera(state_.camera, g, state_.viewWidth, state_.viewHeight);
+            const BoundingSphere bs = boundingSphere(g);
+            // The look-at point moves in the view plane by fractions of the view's height there.
+            const double height = 2 * bs.radius / state_.camera.zoom;
+            const Vec3d lookAt = state_.camera.lookAt.value_or(bs.centre);
+            const Vec3d right{f.right.x, f.right.y, f.right.z}, up{f.up.x, f.up.y, f.up.z};
+            state_.camera.lookAt = lookAt - right * (o.dx * height) + up * (o.dy * height);
+            changed3D();
+          },
+          [&](const cmd::Zoom& o) {
+            OrbitCamera cam = state_.camera;
+            cam.zoom = std::clamp(cam.zoom * o.factor, 0.05, 100.0);
+            if (!(o.factor > 0)) throw InputError("zoom", "the factor must be positive");
+            validate(cam);
+            state_.camera = cam;
+            changed3D();
+          },
+          [&](const cmd::ResetCamera&) {
+            state_.camera = OrbitCamera{};
+            changed3D();
+          },
+          [&](const cmd::Mode& o) {
+            state_.mode = o.mode;
+            changed3D();
+          },
+          [&](const cmd::Shading& o) {
+            state_.shading = o.on;
+            changed3D();
+          },
+          [&](const cmd::Step& o) {
+            RenderOptions r = renderOptions();
+            r.step = o.step;
+            validate(r);
+            state_.step = o.step;
+            changed3D();
+          },
+          [&](const cmd::Slice& o) {
+            if (!session_) throw InputError("slice", "no volume is open");
+            const Dims d = session_->geometry().dims;
+            const int a = static_cast<int>(o.axis);
+            const int64_t n = a == 0 ? d.x : a == 1 ? d.y : d.z;
+            if (o.position < 0 || o.position >= n)
+              throw InputError(fmt::format("slice {} {}", toString(o.axis), o.position), fmt::format("outside 0..{}", n - 1));
+            state_.slice[a] = o.position;
+            slicesDirty_ = true;
+          },
+          [&](const cmd::Window& o) {
+            if (!(o.width > 0)) throw InputError("window", "the window width must be positive");
+            state_.windowWidth = o.width;
+            state_.windowLevel = o.level;
+            slicesDirty_ = true;
+          },
+          [&](const cmd::Overlay& o) {
+            if (!(o.opacity >= 0 && o.opacity <= 1)) throw InputError("overlay", "the opacity must lie in [0, 1]");
+            state_.overlayOpacity = o.opacity;
+            slicesDirty_ = true;
+          },
+          [&](const cmd::LhView& o) {
+            state_.lhMirrored = o.mirrored;
+            lhDirty_ = true;
+          },
+          [&](const cmd::LoadTf& o) {
+            const TransferFunction tf = loadTransferFunction(o.path);
+            switch (kindOf(tf)) {
+              case TfKind::Intensity1D:
+                state_.tf1D = std::get<TransferFunction1D>(tf);
+                state_.tfMode = TfMode::Intensity1D;
+                break;
+              case TfKind::IntensityGradient2D:
+                state_.tf2D = std::get<TransferFunction2D>(tf);
+                state_.tfMode = TfMode::Intensity2D;
+                break;
+              case TfKind::Lh:
+                state_.lhFromFile = std::get<LhTransferFunction>(tf);
+                state_.tfMode = TfMode::Lh;
+                state_.selection.clear();
+                state_.clusterEdits.clear();
+                state_.merges.clear();
+                break;
+            }
+            changedStyles();
+          },
+          [&](const cmd::SaveTf& o) { saveTransferFunction(o.path, currentFunction()); },
+          [&](const cmd::SetTfMode& o) {
+            state_.tfMode = o.mode;
+            if (o.mode == TfMode::Lh) state_.lhFromFile.reset();
+            changedStyles();
+          },
+          [&](const cmd::Tf1DAdd& o) {
+            checkColor(o.color, "tf1d-add");
+            auto& p = state_.tf1D.points;
+            p.push_back({o.value, o.color});
+            std::stable_sort(p.begin(), p.end(), [](const TfPoint1D& a, const TfPoint1D& b) { return a.value < b.value; });
+            state_.tfMode = TfMode::Intensity1D;
+            changed3D();
+          },
+          [&](const cmd::Tf1DMove& o) {
+            auto& p = state_.tf1D.points;
+            if (o.index < 0 || o.index >= static_cast<int>(p.size()))
+              throw InputError(fmt::format("tf1d-move {}", o.index), fmt::format("no such point (0..{})", int(p.size()) - 1));
+            if (!(o.opacity >= 0 && o.opacity <= 1)) throw InputError("tf1d-move", "the opacity must lie in [0, 1]");
+            p[static_cast<std::size_t>(o.index)].value = o.value;
+            p[static_cast<std::size_t>(o.index)].color.a = o.opacity;
+            std::stable_sort(p.begin(), p.end(), [](const TfPoint1D& a, const TfPoint1D& b) { return a.value < b.value; });
+            changed3D();
+          },
+          [&](const cmd::Tf1DColor& o) {
+            auto& p = state_.tf1D.points;
+            if (o.index < 0 || o.index >= static_cast<int>(p.size()))
+              throw InputError(fmt::format("tf1d-color {}", o.index), fmt::format("no such point (0..{})", int(p.size()) - 1));
+            checkColor(o.color, "tf1d-color");
+            p[static_cast<std::size_t>(o.index)].color = o.color;
+            changed3D();
+          },
+          [&](const cmd::Tf1DDelete& o) {
+            auto& p = state_.tf1D.points;
+            if (o.index < 0 || o.index >= static_cast<int>(p.size()))
+              throw InputError(fmt::format("tf1d-delete {}", o.index), fmt::format("no such point (0..{})", int(p.size()) - 1));
+            p.erase(p.begin() + o.index);
+            changed3D();
+          },
+          [&](const cmd::Tf2DAdd& o) {
+            checkColor(o.color, "tf2d-add");
+            PolygonWidget w;
+            w.name = fmt::format("widget {}", state_.tf2D.widgets.size() + 1);
+            w.color = o.color;
+            w.vertices = o.vertices;
+            TransferFunction2D tf = state_.tf2D;
+            tf.widgets.push_back(w);
+            validateTf2D(tf, "tf2d-add");
+            state_.tf2D = std::move(tf);
+            state_.tfMode = TfMode::Intensity2D;
+            changed3D();
+          },
+          [&](const cmd::Tf2DMove& o) {
+            auto& w = state_.tf2D.widgets;
+            if (o.polygon < 0 || o.polygon >= static_cast<int>(w.size()))
+              throw InputError(fmt::format("tf2d-move {}", o.polygon), "no such polygon");
+            auto& v = w[static_cast<std::size_t>(o.polygon)].vertices;
+            if (o.vertex < 0 || o.vertex >= static_cast<int>(v.size()))
+              throw InputError(fmt::format("tf2d-move {} {}", o.polygon, o.vertex), "no such vertex");
+            v[static_cast<std::size_t>(o.vertex)] = o.to;
+            changed3D();
+          },
+          [&](const cmd::Tf2DColor& o) {
+            auto& w = state_.tf2D.widgets;
+            if (o.polygon < 0 || o.polygon >= static_cast<int>(w.size()))
+              throw InputError(fmt::format("tf2d-color {}", o.polygon), "no such polygon");
+            checkColor(o.color, "tf2d-color");
+            w[static_cast<std::size_t>(o.polygon)].color = o.color;
+            changed3D();
+          },
+          [&](const cmd::Tf2DDelete& o) {
+            auto& w = state_.tf2D.widgets;
+            if (o.polygon < 0 || o.polygon >= static_cast<int>(w.size()))
+              throw InputError(fmt::format("tf2d-delete {}", o.polygon), "no such polygon");
+            w.erase(w.begin() + o.polygon);
+            changed3D();
+          },
+          [&](const cmd::ClusterVisible& o) {
+            if (!lhTf_) throw InputError("cluster", "no clusters yet (the analysis is not done)");
+            bool found = false;
+            for (const ClusterStyle& s : lhTf_->clusters) found = found || s.id == o.cluster;
+            if (!found) throw InputError(fmt::format("cluster {}", o.cluster), "no such cluster");
+            state_.clusterEdits[o.cluster].visible = o.visible;
+            changedStyles();
+          },
+          [&](const cmd::ClusterOpacity& o) {
+            if (!lhTf_) throw InputError("cluster", "no clusters yet (the analysis is not done)");
+            if (!(o.opacity >= 0 && o.opacity <= 1)) throw InputError(fmt::format("cluster {} opacity", o.cluster), "must lie in [0, 1]");
+            bool found = false;
+            for (const ClusterStyle& s : lhTf_->clusters) found = found || s.id == o.cluster;
+            if (!found) throw InputError(fmt::format("cluster {}", o.cluster), "no such cluster");
+            state_.clusterEdits[o.cluster].opacity = o.opacity;
+            changedStyles();
+          },
+          [&](const cmd::ClusterColor& o) {
+            if (!lhTf_) throw InputError("cluster", "no clusters yet (the analysis is not done)");
+            const Color4 col{o.r, o.g, o.b, 1};
+            checkColor(col, "cluster color");
+            bool found = false;
+            for (const ClusterStyle& s : lhTf_->clusters) found = found || s.id == o.cluster;
+            if (!found) throw InputError(fmt::format("cluster {}", o.cluster), "no such cluster");
+            state_.clusterEdits[o.cluster].color = col;
+            changedStyles();
+          },
+          [&](const cmd::Merge& o) {
+            if (!lhTf_) throw InputError("merge", "no clusters yet (the analysis is not done)");
+            bool from = false, into = false;
+            for (const ClusterStyle& s : lhTf_->clusters) from = from || s.id == o.from, into = into || s.id == o.into;
+            if (!from || !into || o.from == o.into)
+              throw InputError(fmt::format("merge {} {}", o.from, o.into), "needs two different existing clusters");
+            state_.merges.push_back({o.from, o.into});
+            for (ClickedVoxel& v : state_.selection)
+              if (v.cluster == o.from) v.cluster = o.into;
+            changedStyles();
+          },
+          [&](const cmd::Dilation& o) {
+            if (o.size < 1 || o.size > 15 || o.size % 2 == 0) throw InputError(fmt::format("dilation {}", o.size), "must be odd, 1 to 15");
+            state_.dilation = o.size;
+            changedStyles();
+          },
+          [&](const cmd::GradientWeighting& o) {
+            state_.gradientWeighting = o.on;
+            changedStyles();
+          },
+          [&](const cmd::Screenshot&) {},
+          [&](const cmd::State& o) { writeFileAtomically(o.path, stateJson().dump(2) + "\n"); },
+          [&](const cmd::SaveSession& o) { saveSession(o.path); },
+          [&](const cmd::LoadSession& o) { loadSession(o.path); },
+          [&](const cmd::ExportLabels& o) {
+            if (!analysisDone()) throw InputError("export-labels", "the analysis is not done yet");
+            std::error_code ec;
+            fs::create_directories(o.dir, ec);
+            if (!fs::is_directory(o.dir)) throw InputError(o.dir, "cannot create the folder");
+            session_->writeClassificationFiles(o.dir);
+            state_.message = "wrote the labels to " + o.dir;
+          },
+          [&](const cmd::Size& o) {
+            if (o.width < 320 || o.height < 240 || o.width > 8192 || o.height > 8192)
+              throw InputError(fmt::format("size {} {}", o.width, o.height), "the window must be 320x240 to 8192x8192");
+            state_.windowWidthPx = o.width;
+            state_.windowHeightPx = o.height;
+          },
+          [&](const cmd::Quit&) { state_.quit = true; },
+      },
+      c);
+  state_.error.clear();
+}
+
+void Viewer::open(const std::string& path) {
+  if (state_.reading) throw InputError(path, "another volume is being read; wait for it first");
+  if (!fs::exists(path)) throw InputError(path, "no such file or folder");
+  readingPath_ = path;
+  state_.reading = true;
+  state_.status = "reading " + path + " ...";
+  reading_ = std::async(std::launch::async, [path] { return readVolume(path); });
+}
+
+void Viewer::installVolume(Volume v, const std::string& path) {
+  worker_ = std::make_unique<RenderWorker>();  // drops frames of the old volume
+  const ValueRange range = v.range();
+  const Dims d = v.dims();
+  intensityHistogram_ = computeIntensityHistogram(v, 256);
+  session_.emplace(std::move(v), SessionInput{path, "", {}}, store_);
+  session_->setAnalysisOptions(state_.analysisOptions);
+  session_->setClassificationOptions(state_.classification);
+  state_.volumePath = path;
+  state_.slice[0] = d.x / 2, state_.slice[1] = d.y / 2, state_.slice[2] = d.z / 2;
+  state_.windowWidth = range.width() > 0 ? range.width() : 1;
+  state_.windowLevel = 0.5 * (range.min + range.max);
+  state_.camera = OrbitCamera{};
+  state_.selection.clear();
+  state_.clusterEdits.clear();
+  state_.merges.clear();
+  state_.lhFromFile.reset();
+  state_.tf1D = defaultTf1D(range);
+  state_.tf2D = defaultTf2D(range, 1);
+  state_.tfMode = TfMode::Lh;
+  state_.message.clear();
+  lhTf_.reset();
+  frame3D_ = {Image8(), frame3D_.version + 1};
+  frame3DFull_ = false;
+  session_->startAnalysis();
+  state_.analysis = JobState::Running;
+  slicesDirty_ = lhDirty_ = true;
+  changed3D();
+  if (pendingSession_) {
+    ViewerState s = std::move(*pendingSession_);
+    pendingSession_.reset();
+    applySessionState(std::move(s));
+  }
+}
+
+void Viewer::setClassification(const ClassificationOptions& o) {
+  ClassificationOptions checked = o;
+  validate(checked);
+  state_.classification = checked;
+  if (!session_) return;
+  session_->setClassificationOptions(checked);
+  clusteringTime_ = std::chrono::steady_clock::now();
+  clusteringPending_ = true;
+  if (analysisDone()) {
+    state_.lhFromFile.reset();
+    if (checked.splitConnected) {
+      session_->startLabelling();
+      state_.labelling = true;
+    } else {
+      state_.labelling = false;
+    }
+  }
+  changedClusters();
+}
+
+void Viewer::click(const cmd::Click& c) {
+  if (!session_) throw InputError("click", "no volume is open");
+  if (!analysisDone()) throw InputError("click", "the analysis is not done yet");
+  const Dims d = session_->geometry().dims;
+  if (!d.contains(c.x, c.y, c.z))
+    throw InputError(fmt::format("click {} {} {}", c.x, c.y, c.z), fmt::format("outside the volume ({}x{}x{})", d.x, d.y, d.z));
+  const VoxelClass vc = session_->classifyVoxel(c.x, c.y, c.z);
+  if (vc.trace.lowReason == StopReason::Homogeneous) {
+    state_.message = fmt::format("voxel ({}, {}, {}) lies inside a homogeneous material (value {:.4g}): click on a boundary", c.x,
+                                 c.y, c.z, vc.trace.value);
+    return;
+  }
+  if (vc.cluster < 0) {
+    state_.message = fmt::format("voxel ({}, {}, {}): L = {:.4g}, H = {:.4g} belongs to no cluster", c.x, c.y, c.z, vc.trace.low,
+                                 vc.trace.high);
+    return;
+  }
+  state_.lhFromFile.reset();
+  state_.tfMode = TfMode::Lh;
+  ClickedVoxel v{c.x, c.y, c.z, vc.cluster, 0};
+  if (!c.add) state_.selection.clear();
+  state_.selection.push_back(v);
+  resolveSelection();
+  const Classification& cl = session_->cluster();
+  const ClusterInfo& ci = cl.clusters[static_cast<std::size_t>(vc.cluster)];
+  state_.message = fmt::format("voxel ({}, {}, {}): L = {:.4g}, H = {:.4g}: {} cluster {} ({})", c.x, c.y, c.z, vc.trace.low,
+                               vc.trace.high, c.add ? "added" : "selected", ci.id, ci.name);
+  if (state_.selection.back().label > 0) state_.message += fmt::format(", object label {}", state_.selection.back().label);
+  changedStyles();
+  clickTime_ = std::chrono::steady_clock::now();
+  clickGeneration_ = generation_;
+  clickPending_ = clickFullPending_ = true;
+}
+
+void Viewer::resolveSelection() {
+  if (!analysisDone()) return;
+  std::shared_ptr<const Classification> c = session_->classificationShared();
+  const Dims d = session_->geometry().dims;
+  for (ClickedVoxel& v : state_.selection) {
+    v.cluster = session_->classifyVoxel(v.x, v.y, v.z).cluster;
+    for (const auto& [from, into] : state_.merges)
+      if (v.cluster == from) v.cluster = into;
+    v.label = c && c->labelled ? c->labels[static_cast<std::size_t>(d.index(v.x, v.y, v.z))] : 0;
+  }
+}
+
+void Viewer::rebuildLhFunction() {
+  if (!analysisDone()) {
+    lhTf_.reset();
+    return;
+  }
+  LhTransferFunction tf = state_.lhFromFile ? *state_.lhFromFile : session_->automaticTransferFunction();
+  if (!state_.lhFromFile) {
+    for (const auto& [from, into] : state_.merges) {
+      for (int32_t& b : tf.binCluster)
+        if (b == from) b = into;
+      std::erase_if(tf.clusters, [from = from](const ClusterStyle& s) { return s.id == from; });
+    }
+  }
+  tf.dilation = state_.dilation;
+  tf.gradientWeighting.enabled = state_.gradientWeighting;
+  const std::set<int> selected = selectedClusters();
+  for (ClusterStyle& s : tf.clusters) {
+    if (!selected.empty()) {
+      if (selected.count(s.id)) {
+        s.visible = true;
+        s.color.a = std::max(s.color.a, kSelectedOpacity);
+      } else {
+        s.color.a *= kOthersFactor;
+      }
+    }
+    const auto e = state_.clusterEdits.find(s.id);
+    if (e != state_.clusterEdits.end()) {
+      if (e->second.color) s.color.r = e->second.color->r, s.color.g = e->second.color->g, s.color.b = e->second.color->b;
+      if (e->second.opacity) s.color.a = *e->second.opacity;
+      if (e->second.visible) s.visible = *e->second.visible;
+    }
+  }
+  // With the connected split, the clicked objects of a selected cluster alone are shown.
+  labelVisible_.clear();
+  std::shared_ptr<const Classification> c = session_->classificationShared();
+  if (c && c->labelled && c->split) {
+    labelVisible_.assign(c->labelInfo.size() + 1, 1);
+    std::set<uint16_t> labels;
+    for (const ClickedVoxel& v : state_.selection)
+      if (v.label > 0) labels.insert(v.label);
+    if (!labels.empty())
+      for (const LabelInfo& li : c->labelInfo)
+        if (selected.count(li.cluster) && !labels.count(li.label)) labelVisible_[li.label] = 0;
+  }
+  lhTf_ = std::move(tf);
+}
+
+TransferFunction Viewer::currentFunction() const {
+  switch (state_.tfMode) {
+    case TfMode::Intensity1D: return state_.tf1D;
+    case TfMode::Intensity2D: return state_.tf2D;
+    case TfMode::Lh:
+      if (lhTf_) return *lhTf_;
+      return state_.tf1D;
+  }
+  return state_.tf1D;
+}
+
+RenderOptions Viewer::renderOptions() const {
+  RenderOptions o;
+  o.width = state_.viewWidth;
+  o.height = state_.viewHeight;
+  o.mode = state_.mode;
+  o.shading = state_.shading;
+  o.step = state_.step;
+  o.background = {0.07f, 0.07f, 0.08f, 1.0f};
+  return o;
+}
+
+void Viewer::submitFrame() {
+  if (!session_ || submitted_ == generation_) return;
+  RenderOptions o = renderOptions();
+  TransferFunction tf = currentFunction();
+  // Until the analysis is done the view differentiates on the fly: asking the session for its
+  // gradient or LH values would wait for the analysis, and the frame loop never waits.
+  if (!analysisDone()) {
+    if (kindOf(tf) != TfKind::Intensity1D) tf = state_.tf1D;
+    o.onTheFlyGradient = true;
+  }
+  session_->setTransferFunction(std::move(tf));
+  RenderRequest r;
+  r.inputs = session_->frameInputs(o);
+  r.camera = state_.camera;
+  r.options = o;
+  r.generation = generation_;
+  worker_->submit(std::move(r));
+  submitted_ = generation_;
+}
+
+// ----------------------------------------------------------------------------------------------
+// The frame loop's side
+
+void Viewer::update() {
+  const auto now = std::chrono::steady_clock::now();
+  if (lastUpdate_.time_since_epoch().count() != 0) {
+    timings_.frameGaps.push_back(std::chrono::duration<double, std::milli>(now - lastUpdate_).count());
+    if (timings_.frameGaps.size() > 100000) timings_.frameGaps.erase(timings_.frameGaps.begin(), timings_.frameGaps.begin() + 50000);
+  }
+  lastUpdate_ = now;
+
+  if (state_.reading && reading_.valid() && reading_.wait_for(std::chrono::seconds(0)) == std::future_status::ready) {
+    state_.reading = false;
+    try {
+      installVolume(reading_.get(), readingPath_);
+    } catch (const std::exception& e) {
+      state_.error = e.what();
+      state_.status = session_ ? "kept " + state_.volumePath : "no volume";
+    }
+  }
+  if (session_ && state_.analysis == JobState::Running) {
+    const JobState st = session_->pollAnalysis();
+    state_.progress = session_->analysisProgress();
+    if (st != JobState::Running) {
+      state_.analysis = st;
+      if (st == JobState::Failed) state_.error = session_->analysisError();
+      if (st == JobState::Done) {
+        refreshAnalysisImages();
+        if (state_.classification.splitConnected) {
+          session_->startLabelling();
+          state_.labelling = true;
+        }
+        changedClusters();
+      }
+    }
+  }
+  if (session_ && state_.labelling) {
+    const JobState st = session_->pollLabelling();
+    if (st != JobState::Running) {
+      state_.labelling = false;
+      if (st == JobState::Failed) state_.error = session_->analysisError();
+      resolveSelection();
+      changedStyles();
+    }
+  }
+  if (std::optional<RenderedFrame> f = worker_->poll()) {
+    if (!f->error.empty()) {
+      state_.error = f->error;
+    } else {
+      frame3D_.image = std::move(f->image);
+      ++frame3D_.version;
+      frame3DFull_ = f->full;
+      ++timings_.framesRendered;
+      if (!f->full) ++timings_.reducedFrames;
+      if (f->full) timings_.lastFullFrameSeconds = f->seconds;
+    }
+    shownGeneration_ = f->generation;
+    if (clickPending_ && f->generation >= clickGeneration_) {
+      timings_.lastClickToFrame = std::chrono::duration<double, std::milli>(f->finished - clickTime_).count();
+      clickPending_ = false;
+    }
+    if (clickFullPending_ && f->full && f->generation >= clickGeneration_) {
+      timings_.lastClickToFullFrame = std::chrono::duration<double, std::milli>(f->finished - clickTime_).count();
+      clickFullPending_ = false;
+    }
+  }
+  if (session_ && slicesDirty_) refreshSlices();
+  if (session_ && lhDirty_) refreshLhImage();
+  if (clusteringPending_) {
+    timings_.lastClusteringToUpdate = msSince(clusteringTime_);
+    clusteringPending_ = false;
+  }
+  submitFrame();
+
+  if (state_.reading) {
+    state_.status = "reading " + readingPath_ + " ...";
+  } else if (session_) {
+    const Dims d = session_->geometry().dims;
+    std::string s = fmt::format("{} ({}x{}x{})", fs::path(state_.volumePath).filename().string(), d.x, d.y, d.z);
+    if (state_.analysis == JobState::Running) {
+      const JobProgress& p = state_.progress;
+      s += fmt::format(" - analysing: {} {:.0f}%", p.stage.empty() ? "starting" : p.stage,
+                       p.total ? 100.0 * double(p.done) / double(p.total) : 0.0);
+    } else if (state_.analysis == JobState::Cancelled) {
+      s += " - analysis cancelled";
+    } else if (state_.analysis == JobState::Failed) {
+      s += " - analysis failed";
+    } else if (const Classification* c = classification()) {
+      s += fmt::format(" - {} clusters at bandwidth {:.3g}", c->clusters.size(), state_.classification.meanShift.bandwidth);
+      if (state_.labelling) s += " - labelling objects ...";
+    }
+    state_.status = s;
+  }
+}
+
+// ----------------------------------------------------------------------------------------------
+// Panel images
+
+VoxelInfo Viewer::voxelInfo(int64_t x, int64_t y, int64_t z) const {
+  VoxelInfo info;
+  if (!session_) return info;
+  const Geometry& g = session_->geometry();
+  if (!g.dims.contains(x, y, z)) return info;
+  info.inside = true;
+  Session& s = const_cast<Session&>(*session_);
+  info.value = s.volume().valueAt(x, y, z);
+  if (!analysisDone()) return info;
+  const AnalysisResult& a = s.analyze();
+  const std::size_t i = static_cast<std::size_t>(g.dims.index(x, y, z));
+  info.hasLh = true;
+  info.low = a.lh.values[i].low;
+  info.high = a.lh.values[i].high;
+  std::shared_ptr<const Classification> c = s.classificationShared();
+  if (!c) return info;
+  const LhSample sample = c->options.mirrored ? a.lh.mirrored(static_cast<int64_t>(i)) : a.lh.values[i];
+  info.cluster = c->result.binCluster[static_cast<std::size_t>(classifiedBin(*c, s.fullHistogram(c->options.mirrored), sample))];
+  for (const auto& [from, into] : state_.merges)
+    if (info.cluster == from) info.cluster = into;
+  if (c->labelled) info.label = c->labels[i];
+  if (info.cluster >= 0) info.clusterName = c->clusters[static_cast<std::size_t>(info.cluster)].name;
+  return info;
+}
+
+int Viewer::clusterOfHistogramBin(int l, int h) const {
+  const LhHistogram* full = shownHistogram();
+  const Classification* c = classification();
+  if (!full || !c || c->options.mirrored != state_.lhMirrored || l < 0 || h < 0 || l >= full->bins || h >= full->bins) return -1;
+  const int dl = downsampledBin(l, full->bins, c->histogram.bins), dh = downsampledBin(h, full->bins, c->histogram.bins);
+  int cl = c->result.binCluster[static_cast<std::size_t>(dh * c->histogram.bins + dl)];
+  for (const auto& [from, into] : state_.merges)
+    if (cl == from) cl = into;
+  return cl;
+}
+
+void Viewer::refreshSlices() {
+  slicesDirty_ = false;
+  Session& s = *session_;
+  const Volume& v = s.volume();
+  const Geometry& g = v.geometry();
+  const double lo = state_.windowLevel - 0.5 * state_.windowWidth, scale = 255.0 / state_.windowWidth;
+  // The overlay: each voxel's cluster (or object) in the colour the LH function gives it, where
+  // the function shows it; selected clusters at the full overlay opacity, the others fainter.
+  const AnalysisResult* a = analysisDone() ? &s.analyze() : nullptr;
+  std::shared_ptr<const Classification> c = a ? s.classificationShared() : nullptr;
+  const LhHistogram* full = c ? &s.fullHistogram(c->options.mirrored) : nullptr;
+  std::vector<int32_t> remap;  // cluster id after merges
+  std::vector<Color4> colour;  // per cluster id: colour and overlay alpha (0: not shown)
+  if (c && lhTf_ && state_.overlayOpacity > 0) {
+    const std::size_t n = c->clusters.size();
+    remap.resize(n);
+    for (std::size_t i = 0; i < n; ++i) remap[i] = static_cast<int32_t>(i);
+    for (const auto& [from, into] : state_.merges)
+      for (int32_t& r : remap)
+        if (r == from) r = into;
+    colour.assign(n, Color4{});
+    const std::set<int> selected = selectedClusters();
+    for (const ClusterStyle& st : lhTf_->clusters) {
+      if (st.id < 0 || st.id >= static_cast<int>(n) || !st.visible) continue;
+      const float alpha = state_.overlayOpacity * (selected.empty() || selected.count(st.id) ? 1.0f : 0.35f);
+      colour[static_cast<std::size_t>(st.id)] = {st.color.r, st.color.g, st.color.b, alpha};
+    }
+  }
+  for (SliceAxis axis : {SliceAxis::Axial, SliceAxis::Coronal, SliceAxis::Sagittal}) {
+    const SliceExtent e = sliceExtent(g, axis);
+    PanelImage& out = slices_[static_cast<int>(axis)];
+    out.image = Image8(static_cast<int>(e.width), static_cast<int>(e.height), 4);
+    const int64_t pos = state_.slice[static_cast<int>(axis)];
+    parallelFor(0, e.height, 16, [&](int64_t v0, int64_t v1) {
+      for (int64_t vv = v0; vv < v1; ++vv)
+        for (int64_t u = 0; u < e.width; ++u) {
+          const VoxelIndex p = sliceVoxel(g, axis, pos, u, vv);
+          const int64_t idx = g.dims.index(p.x, p.y, p.z);
+          const double f = std::clamp((v.valueAt(p.x, p.y, p.z) - lo) * scale, 0.0, 255.0);
+          float r = static_cast<float>(f), gg = r, b = r;
+          if (!colour.empty()) {
+            int cl;
+            if (c->labelled) {
+              const uint16_t l = c->labels[static_cast<std::size_t>(idx)];
+              cl = l > 0 ? c->labelInfo[l - 1].cluster : -1;
+              if (l > 0 && !labelVisible_.empty() && !labelVisible_[l]) cl = -1;
+            } else {
+              const LhSample smp = c->options.mirrored ? a->lh.mirrored(idx) : a->lh.values[static_cast<std::size_t>(idx)];
+              cl = c->result.binCluster[static_cast<std::size_t>(classifiedBin(*c, *full, smp))];
+            }
+            if (cl >= 0) {
+              cl = remap[static_cast<std::size_t>(cl)];
+              const Color4& k = colour[static_cast<std::size_t>(cl)];
+              if (k.a > 0) {
+                r = r * (1 - k.a) + 255.0f * k.r * k.a;
+                gg = gg * (1 - k.a) + 255.0f * k.g * k.a;
+                b = b * (1 - k.a) + 255.0f * k.b * k.a;
+              }
+            }
+          }
+          uint8_t* px = out.image.at(static_cast<int>(u), static_cast<int>(vv));
+          px[0] = static_cast<uint8_t>(r + 0.5f), px[1] = static_cast<uint8_t>(gg + 0.5f), px[2] = static_cast<uint8_t>(b + 0.5f);
+          px[3] = 255;
+        }
+    });
+    ++out.version;
+  }
+}
+
+void Viewer::refreshLhImage() {
+  lhDirty_ = false;
+  const LhHistogram* h = shownHistogram();
+  if (!h) {
+    lhImage_ = {Image8(), lhImage_.version + 1};
+    return;
+  }
+  const int n = h->bins;
+  Image8 img(n, n, 4);
+  uint32_t maxCount = 0;
+  for (uint32_t v : h->counts) maxCount = std::max(maxCount, v);
+  const double logMax = std::log1p(static_cast<double>(maxCount));
+  const std::set<int> selected = selectedClusters();
+  std::vector<Color4> styleOf;
+  if (lhTf_) {
+    for (const ClusterStyle& s : lhTf_->clusters) {
+      if (s.id < 0) continue;
+      if (static_cast<std::size_t>(s.id) >= styleOf.size()) styleOf.resize(static_cast<std::size_t>(s.id) + 1);
+      styleOf[static_cast<std::size_t>(s.id)] = {s.color.r, s.color.g, s.color.b, s.visible ? 1.0f : 0.35f};
+    }
+  }
+  for (int hb = 0; hb < n; ++hb)
+    for (int lb = 0; lb < n; ++lb) {
+      const uint32_t count = h->at(lb, hb);
+      uint8_t* px = img.at(lb, n - 1 - hb);  // F_H upward
+      if (count == 0) {
+        px[0] = px[1] = px[2] = 0, px[3] = 255;
+        continue;
+      }
+      const double t = logMax > 0 ? std::log1p(static_cast<double>(count)) / logMax : 0;
+      const int cl = clusterOfHistogramBin(lb, hb);
+      if (cl >= 0 && static_cast<std::size_t>(cl) < styleOf.size()) {
+        const Color4& k = styleOf[static_cast<std::size_t>(cl)];
+        const float bright = static_cast<float>(0.35 + 0.65 * t) * (selected.empty() || selected.count(cl) ? 1.0f : 0.6f) * k.a;
+        px[0] = static_cast<uint8_t>(255 * std::min(1.0f, k.r * bright));
+        px[1] = static_cast<uint8_t>(255 * std::min(1.0f, k.g * bright));
+        px[2] = static_cast<uint8_t>(255 * std::min(1.0f, k.b * bright));
+      } else {
+        const Rgb8 c = viridis(t);
+        px[0] = c.r, px[1] = c.g, px[2] = c.b;
+      }
+      px[3] = 255;
+    }
+  lhImage_.image = std::move(img);
+  ++lhImage_.version;
+}
+
+void Viewer::refreshAnalysisImages() {
+  Session& s = *session_;
+  const AnalysisResult& a = s.analyze();
+  const Volume& v = s.volume();
+  float gmax = 0;
+  for (const GradientSample& g : a.gradient.samples) gmax = std::max(gmax, g.magnitude);
+  gradientMax_ = gmax > 0 ? gmax : 1;
+  state_.tf2D = defaultTf2D(v.range(), gradientMax_);
+  // Intensity x |grad f| (log counts), |grad f| upward.
+  constexpr int kBins = 256;
+  std::vector<uint32_t> counts(kBins * kBins, 0);
+  const ValueRange r = v.range();
+  const double sx = r.width() > 0 ? kBins / r.width() : 0, sy = kBins / gradientMax_;
+  const int64_t n = v.voxelCount();
+  dispatchVoxelType(v.type(), [&](auto t) {
+    using T = decltype(t);
+    const T* d = v.data<T>();
+    for (int64_t i = 0; i < n; ++i) {
+      const int x = std::clamp(static_cast<int>((static_cast<double>(d[i]) - r.min) * sx), 0, kBins - 1);
+      const int y = std::clamp(static_cast<int>(a.gradient.samples[static_cast<std::size_t>(i)].magnitude * sy), 0, kBins - 1);
+      ++counts[static_cast<std::size_t>(y * kBins + x)];
+    }
+  });
+  uint32_t maxCount = 0;
+  for (uint32_t c : counts) maxCount = std::max(maxCount, c);
+  const double logMax = std::log1p(static_cast<double>(maxCount));
+  Image8 img(kBins, kBins, 4);
+  for (int y = 0; y < kBins; ++y)
+    for (int x = 0; x < kBins; ++x) {
+      const uint32_t c = counts[static_cast<std::size_t>(y * kBins + x)];
+      const uint8_t g = c ? static_cast<uint8_t>(40 + 215 * std::log1p(double(c)) / logMax) : 0;
+      uint8_t* px = img.at(x, kBins - 1 - y);
+      px[0] = px[1] = px[2] = g, px[3] = 255;
+    }
+  histogram2DImage_.image = std::move(img);
+  ++histogram2DImage_.version;
+}
+
+// ----------------------------------------------------------------------------------------------
+// State and sessions
+
+nlohmann::ordered_json Viewer::stateJson() const {
+  nlohmann::ordered_json j;
+  j["volume"] = state_.volumePath;
+  if (session_) {
+    const Dims d = session_->geometry().dims;
+    j["dims"] = {d.x, d.y, d.z};
+  }
+  const char* analysis = "none";
+  switch (state_.analysis) {
+    case JobState::Idle: analysis = session_ ? "idle" : "none"; break;
+    case JobState::Running: analysis = "running"; break;
+    case JobState::Done: analysis = "done"; break;
+    case JobState::Failed: analysis = "failed"; break;
+    case JobState::Cancelled: analysis = "cancelled"; break;
+  }
+  j["reading"] = state_.reading;
+  j["analysis"] = {{"state", analysis},
+                   {"stage", state_.progress.stage},
+                   {"progress", state_.progress.total ? double(state_.progress.done) / double(state_.progress.total) : 0.0}};
+  j["labelling"] = state_.labelling;
+  const MeanShiftOptions& m = state_.classification.meanShift;
+  j["bandwidth"] = m.bandwidth;
+  j["kernel"] = std::string(toString(m.kernel));
+  j["mirrored"] = state_.classification.mirrored;
+  j["split"] = state_.classification.splitConnected;
+  j["tf_mode"] = std::string(toString(state_.tfMode));
+  const std::set<int> selected = selectedClusters();
+  j["clusters"] = nlohmann::json::array();
+  if (const Classification* c = classification(); c && lhTf_) {
+    for (const ClusterStyle& s : lhTf_->clusters) {
+      const ClusterInfo* ci = s.id >= 0 && s.id < static_cast<int>(c->clusters.size()) ? &c->clusters[static_cast<std::size_t>(s.id)] : nullptr;
+      j["clusters"].push_back({{"id", s.id},
+                               {"name", s.name},
+                               {"kind", ci && ci->boundary ? "boundary" : "material"},
+                               {"color", colorJson(s.color)},
+                               {"opacity", s.color.a},
+                               {"visible", s.visible},
+                               {"voxels", ci ? static_cast<int64_t>(ci->histogramWeight) : 0},
+                               {"selected", selected.count(s.id) > 0}});
+    }
+    if (c->labelled && c->split) {
+      j["labels"] = nlohmann::json::array();
+      for (const LabelInfo& li : c->labelInfo)
+        j["labels"].push_back({{"label", li.label},
+                               {"cluster", li.cluster},
+                               {"name", li.name},
+                               {"voxels", li.voxels},
+                               {"visible", labelVisible_.empty() || labelVisible_[li.label] != 0}});
+    }
+  }
+  j["selected"] = std::vector<int>(selected.begin(), selected.end());
+  nlohmann::json clicks = nlohmann::json::array(), labels = nlohmann::json::array();
+  for (const ClickedVoxel& v : state_.selection) {
+    clicks.push_back({v.x, v.y, v.z});
+    if (v.label > 0) labels.push_back(v.label);
+  }
+  j["clicks"] = clicks;
+  j["selected_labels"] = labels;
+  j["message"] = state_.message;
+  j["error"] = state_.error;
+  j["camera"] = {{"azimuth", state_.camera.azimuthDeg},
+                 {"elevation", state_.camera.elevationDeg},
+                 {"roll", state_.camera.rollDeg},
+                 {"zoom", state_.camera.zoom}};
+  if (state_.camera.lookAt) j["camera"]["look_at"] = {state_.camera.lookAt->x, state_.camera.lookAt->y, state_.camera.lookAt->z};
+  j["mode"] = state_.mode == CompositingMode::MaximumIntensity ? "mip" : "dvr";
+  j["shading"] = state_.shading;
+  j["step"] = state_.step;
+  j["slices"] = {{"axial", state_.slice[2]}, {"coronal", state_.slice[1]}, {"sagittal", state_.slice[0]}};
+  j["window"] = {state_.windowWidth, state_.windowLevel};
+  j["overlay"] = state_.overlayOpacity;
+  j["frame"] = {{"width", frame3D_.image.width}, {"height", frame3D_.image.height}, {"full", frame3DFull_},
+                {"view", {state_.viewWidth, state_.viewHeight}}};
+  std::vector<double> gaps = timings_.frameGaps;
+  double maxGap = 0, median = 0;
+  if (!gaps.empty()) {
+    maxGap = *std::max_element(gaps.begin(), gaps.end());
+    std::nth_element(gaps.begin(), gaps.begin() + static_cast<std::ptrdiff_t>(gaps.size() / 2), gaps.end());
+    median = gaps[gaps.size() / 2];
+  }
+  j["frame_times_ms"] = {{"frames", timings_.frameGaps.size() + (timings_.frameGaps.empty() ? 0 : 1)},
+                         {"max_gap", maxGap},
+                         {"median_gap", median},
+                         {"click_to_frame", timings_.lastClickToFrame},
+                         {"click_to_full_frame", timings_.lastClickToFullFrame},
+                         {"clustering_to_update", timings_.lastClusteringToUpdate},
+                         {"full_frame_render", timings_.lastFullFrameSeconds * 1000},
+                         {"frames_rendered", timings_.framesRendered},
+                         {"reduced_frames", timings_.reducedFrames}};
+  return j;
+}
+
+void Viewer::saveSession(const fs::path& path) const {
+  nlohmann::ordered_json j;
+  j["format"] = "lhvis-viewer-session";
+  j["version"] = 1;
+  j["volume"] = state_.volumePath.empty() ? "" : fs::absolute(state_.volumePath).lexically_normal().string();
+  const ClassificationOptions& c = state_.classification;
+  j["classification"] = {{"bandwidth", c.meanShift.bandwidth},
+                         {"bandwidth_in_bins", c.meanShift.lengthUnit == LengthUnit::Bins},
+                         {"kernel", std::string(toString(c.meanShift.kernel))},
+                         {"min_cluster_size", c.meanShift.minClusterSide},
+                         {"min_cluster_voxels", c.meanShift.minClusterFraction},
+                         {"histogram_size", c.histogramSize},
+                         {"mirrored", c.mirrored},
+                         {"split_connected", c.splitConnected},
+                         {"min_component_size", c.minComponentVoxels}};
+  j["camera"] = {{"azimuth", state_.camera.azimuthDeg}, {"elevation", state_.camera.elevationDeg},
+                 {"roll", state_.camera.rollDeg}, {"zoom", state_.camera.zoom}};
+  if (state_.camera.lookAt) j["camera"]["look_at"] = {state_.camera.lookAt->x, state_.camera.lookAt->y, state_.camera.lookAt->z};
+  j["render"] = {{"mode", state_.mode == CompositingMode::MaximumIntensity ? "mip" : "dvr"},
+                 {"shading", state_.shading},
+                 {"step", state_.step}};
+  j["slices"] = {state_.slice[0], state_.slice[1], state_.slice[2]};
+  j["window"] = {state_.windowWidth, state_.windowLevel};
+  j["overlay"] = state_.overlayOpacity;
+  j["lh_view"] = state_.lhMirrored ? "mirrored" : "standard";
+  j["tf_mode"] = std::string(toString(state_.tfMode));
+  j["tf1d"] = toJson(TransferFunction{state_.tf1D});
+  j["tf2d"] = toJson(TransferFunction{state_.tf2D});
+  if (state_.lhFromFile) j["lh_from_file"] = toJson(TransferFunction{*state_.lhFromFile});
+  nlohmann::json edits = nlohmann::json::object();
+  for (const auto& [id, e] : state_.clusterEdits) {
+    nlohmann::json x = nlohmann::json::object();
+    if (e.color) x["color"] = {e.color->r, e.color->g, e.color->b};
+    if (e.opacity) x["opacity"] = *e.opacity;
+    if (e.visible) x["visible"] = *e.visible;
+    edits[std::to_string(id)] = x;
+  }
+  j["cluster_edits"] = edits;
+  j["merges"] = state_.merges;
+  j["dilation"] = state_.dilation;
+  j["gradient_weighting"] = state_.gradientWeighting;
+  nlohmann::json clicks = nlohmann::json::array();
+  for (const ClickedVoxel& v : state_.selection) clicks.push_back({v.x, v.y, v.z});
+  j["clicks"] = clicks;
+  writeFileAtomically(path, j.dump(2) + "\n");
+}
+
+void Viewer::applySessionState(ViewerState s) {
+  // The volume's own state stays; everything the user set comes from the session.
+  s.volumePath = state_.volumePath;
+  s.reading = state_.reading;
+  s.analysis = state_.analysis;
+  s.progress = state_.progress;
+  s.labelling = state_.labelling;
+  s.status = state_.status;
+  s.viewWidth = state_.viewWidth, s.viewHeight = state_.viewHeight;
+  s.windowWidthPx = state_.windowWidthPx, s.windowHeightPx = state_.windowHeightPx;
+  state_ = std::move(s);
+  if (!session_) return;
+  const Dims d = session_->geometry().dims;
+  const int64_t n[3] = {d.x, d.y, d.z};
+  for (int a = 0; a < 3; ++a) state_.slice[a] = std::clamp<int64_t>(state_.slice[a], 0, n[a] - 1);
+  session_->setClassificationOptions(state_.classification);
+  keepEdits_ = true;  // the edits and the selection refer to the clusters of these options
+  if (analysisDone()) {
+    if (state_.classification.splitConnected) {
+      session_->startLabelling();
+      state_.labelling = true;
+    }
+    changedClusters();
+  } else {
+    changedStyles();
+  }
+}
+
+void Viewer::loadSession(const fs::path& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path, "no such file");
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(in);
+    if (j.value("format", "") != "lhvis-viewer-session") throw InputError(path, "is not an lhvis viewer session");
+    // Everything is read and checked first; the state changes only once all of it is good.
+    ViewerState s = state_;
+    ClassificationOptions& c = s.classification;
+    const auto& jc = j.at("classification");
+    c.meanShift.bandwidth = jc.at("bandwidth").get<double>();
+    c.meanShift.lengthUnit = jc.value("bandwidth_in_bins", false) ? LengthUnit::Bins : LengthUnit::FractionOfSide;
+    const auto k = parseMeanShiftKernel(jc.at("kernel").get<std::string>());
+    if (!k) throw InputError(path, "unknown mean shift kernel");
+    c.meanShift.kernel = *k;
+    c.meanShift.minClusterSide = jc.value("min_cluster_size", c.meanShift.minClusterSide);
+    c.meanShift.minClusterFraction = jc.value("min_cluster_voxels", c.meanShift.minClusterFraction);
+    c.histogramSize = jc.value("histogram_size", c.histogramSize);
+    c.mirrored = jc.value("mirrored", false);
+    c.splitConnected = jc.value("split_connected", false);
+    c.minComponentVoxels = jc.value("min_component_size", c.minComponentVoxels);
+    validate(c);
+    const auto& cam = j.at("camera");
+    s.camera = OrbitCamera{};
+    s.camera.azimuthDeg = cam.at("azimuth").get<double>();
+    s.camera.elevationDeg = cam.at("elevation").get<double>();
+    s.camera.rollDeg = cam.value("roll", 0.0);
+    s.camera.zoom = cam.value("zoom", 1.0);
+    if (cam.contains("look_at"))
+      s.camera.lookAt = Vec3d{cam["look_at"].at(0).get<double>(), cam["look_at"].at(1).get<double>(), cam["look_at"].at(2).get<double>()};
+    validate(s.camera);
+    const auto& r = j.at("render");
+    s.mode = r.value("mode", "dvr") == "mip" ? CompositingMode::MaximumIntensity : CompositingMode::FrontToBack;
+    s.shading = r.value("shading", true);
+    s.step = r.value("step", 0.5);
+    for (int a = 0; a < 3; ++a) s.slice[a] = j.at("slices").at(a).get<int64_t>();
+    s.windowWidth = j.at("window").at(0).get<double>();
+    s.windowLevel = j.at("window").at(1).get<double>();
+    s.overlayOpacity = j.value("overlay", 0.5f);
+    s.lhMirrored = j.value("lh_view", "standard") == "mirrored";
+    const std::string mode = j.value("tf_mode", "lh");
+    s.tfMode = mode == "1d" ? TfMode::Intensity1D : mode == "2d" ? TfMode::Intensity2D : TfMode::Lh;
+    s.tf1D = std::get<TransferFunction1D>(transferFunctionFromJson(j.at("tf1d"), path.string() + " tf1d"));
+    s.tf2D = std::get<TransferFunction2D>(transferFunctionFromJson(j.at("tf2d"), path.string() + " tf2d"));
+    s.lhFromFile.reset();
+    if (j.contains("lh_from_file"))
+      s.lhFromFile = std::get<LhTransferFunction>(transferFunctionFromJson(j["lh_from_file"], path.string() + " lh_from_file"));
+    s.clusterEdits.clear();
+    for (const auto& [id, e] : j.value("cluster_edits", nlohmann::json::object()).items()) {
+      ClusterEdit ce;
+      if (e.contains("color")) ce.color = Color4{e["color"].at(0).get<float>(), e["color"].at(1).get<float>(), e["color"].at(2).get<float>(), 1};
+      if (e.contains("opacity")) ce.opacity = e["opacity"].get<float>();
+      if (e.contains("visible")) ce.visible = e["visible"].get<bool>();
+      s.clusterEdits[std::stoi(id)] = ce;
+    }
+    s.merges = j.value("merges", std::vector<std::pair<int, int>>{});
+    s.dilation = j.value("dilation", 3);
+    s.gradientWeighting = j.value("gradient_weighting", true);
+    s.selection.clear();
+    for (const auto& p : j.value("clicks", nlohmann::json::array()))
+      s.selection.push_back({p.at(0).get<int64_t>(), p.at(1).get<int64_t>(), p.at(2).get<int64_t>(), -1, 0});
+    const std::string volumePath = j.at("volume").get<std::string>();
+    const std::string current = state_.volumePath.empty() ? "" : fs::absolute(state_.volumePath).lexically_normal().string();
+    if (!volumePath.empty() && volumePath != current) {
+      // Another volume: read in the background like any other; the rest applies once it is there.
+      open(volumePath);
+      pendingSession_ = std::move(s);
+      return;
+    }
+    applySessionState(std::move(s));
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(path, std::string("is not a valid viewer session: ") + e.what());
+  }
+}
+
+}  // namespace lhvis::app

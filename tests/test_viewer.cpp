@@ -1,0 +1,161 @@
+// The viewer's logic without a window: the script language, and the one click on the container
+// phantom driven through the same commands a user or a script issues (the GUI tests under Xvfb,
+// tests/test_view_gui.cpp, play whole scripts through the real window).
+#include <chrono>
+#include <fstream>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "app/commands.hpp"
+#include "app/slice_geometry.hpp"
+#include "app/viewer.hpp"
+#include "core/error.hpp"
+#include "core/phantom.hpp"
+#include "io/writers.hpp"
+#include "support.hpp"
+
+namespace lhvis::app {
+namespace {
+namespace fs = std::filesystem;
+
+TEST(ViewerScript, EveryCommandRoundTripsThroughItsScriptLine) {
+  const char* lines[] = {"open \"/tmp/a b/c.nrrd\"", "wait", "cancel", "click 1 2 3", "shift-click 4 5 6", "clear-selection",
+                         "bandwidth 0.15", "kernel normal", "mirrored on", "split off", "orbit 30 -20", "rotate 5 1",
+                         "pan 0.1 -0.2", "zoom 1.5", "reset-camera", "mode mip", "shading off", "step 0.25", "slice coronal 12",
+                         "window 200 100", "overlay 0.3", "lh-view mirrored", "tf x.json", "save-tf y.json", "tf-mode 2d",
+                         "tf1d-add 100 1 0 0 0.5", "tf1d-move 2 120 0.25", "tf1d-color 1 0 1 0 1", "tf1d-delete 0",
+                         "tf2d-add 1 1 1 0.5 0 0 10 0 5 8", "tf2d-move 0 1 3 4", "tf2d-color 0 0 0 1 0.2", "tf2d-delete 0",
+                         "cluster 3 visible off", "cluster 3 opacity 0.25", "cluster 2 color 1 0.5 0", "merge 4 1", "dilation 5",
+                         "gradient-weighting off", "screenshot axial out.png", "state s.json", "save-session a.json",
+                         "load-session a.json", "export-labels out", "size 1280 800", "quit"};
+  for (const char* l : lines) {
+    const auto c = parseCommand(l);
+    ASSERT_TRUE(c.has_value()) << l;
+    EXPECT_EQ(toScriptLine(*c), l);
+    EXPECT_EQ(parseCommand(toScriptLine(*c))->index(), c->index()) << l;
+  }
+  EXPECT_FALSE(parseCommand("").has_value());
+  EXPECT_FALSE(parseCommand("   # a comment").has_value());
+  for (const char* bad : {"clik 1 2 3", "click 1 2", "click 1 2 x", "bandwidth", "bandwidth nan", "split maybe", "mode xray",
+                          "screenshot front a.png", "tf2d-add 1 1 1 1 0 0 1 1", "cluster 1 size 3", "open \"unclosed"}) {
+    EXPECT_THROW(parseCommand(bad), ScriptError) << bad;
+  }
+}
+
+// Runs the viewer's frame loop until it has nothing left to do (or a minute passes).
+void settle(Viewer& v) {
+  const auto t0 = std::chrono::steady_clock::now();
+  do {
+    v.update();
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  } while (v.busy() && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(60));
+  ASSERT_FALSE(v.busy()) << "still busy after a minute";
+}
+
+// The voxel on the object's outer boundary: the first change of material along +x from the
+// object's centre (the shell meets the air), at the object's height.
+VoxelIndex objectBoundary(const PhantomOptions& o) {
+  const double cx = (o.dims.x - 1) * 0.5, cy = (o.dims.y - 1) * 0.5;
+  int64_t z = 0;
+  for (int64_t k = 0; k < o.dims.z; ++k)
+    if (phantomMaterialAt(o, {cx, cy, double(k)}) == 1) z = k;  // the top of the core
+  z -= 3;
+  for (int64_t x = static_cast<int64_t>(cx); x < o.dims.x; ++x)
+    if (phantomMaterialAt(o, {double(x), cy, double(z)}) == 0) return {x, static_cast<int64_t>(cy), z};
+  return {};
+}
+
+TEST(Viewer, OneClickOnTheObjectShowsItAndHidesTheHolderWithTheSplit) {
+  test::TempDir tmp;
+  PhantomOptions po;
+  po.kind = PhantomKind::Container;
+  po.dims = {64, 64, 64};
+  const fs::path file = tmp / "container.nrrd";
+  writeVolume(file, makePhantom(po));
+  Viewer v;
+  v.apply(cmd::Open{file.string()});
+  v.apply(cmd::Size{1280, 800});
+  v.setViewSize(160, 120);
+  settle(v);
+  ASSERT_TRUE(v.analysisDone());
+  ASSERT_NE(v.classification(), nullptr);
+  EXPECT_GT(v.frame3D().image.width, 0);
+  // Before the click both boundaries with air share one visible cluster.
+  const VoxelIndex p = objectBoundary(po);
+  v.apply(cmd::Split{true});
+  settle(v);
+  v.apply(cmd::Click{p.x, p.y, p.z, false});
+  settle(v);
+  const auto s = v.stateJson();
+  ASSERT_EQ(s["selected"].size(), 1u) << s.dump(2);
+  EXPECT_EQ(s["selected_labels"].size(), 1u);
+  const int selected = s["selected"][0].get<int>();
+  // The clicked object is visible, the holder (another object of the same cluster) is not.
+  int visibleObjects = 0, hiddenObjects = 0;
+  for (const auto& l : s["labels"]) {
+    if (l["cluster"].get<int>() != selected || l["voxels"].get<int64_t>() < 500) continue;
+    (l["visible"].get<bool>() ? visibleObjects : hiddenObjects) += 1;
+  }
+  EXPECT_EQ(visibleObjects, 1) << s["labels"].dump(2);
+  EXPECT_GE(hiddenObjects, 1);
+  EXPECT_NE(s["message"].get<std::string>().find("selected cluster"), std::string::npos);
+  EXPECT_GE(s["frame_times_ms"]["click_to_frame"].get<double>(), 0.0);
+  // A click inside a homogeneous material says so and changes nothing.
+  const int64_t cx = po.dims.x / 2;
+  v.apply(cmd::Click{cx, cx, 2, false});
+  EXPECT_NE(v.state().message.find("homogeneous"), std::string::npos) << v.state().message;
+  EXPECT_EQ(v.stateJson()["selected"].size(), 1u);
+  // A click outside the volume is an error, and the state stays.
+  EXPECT_THROW(v.apply(cmd::Click{999, 0, 0, false}), InputError);
+  EXPECT_EQ(v.stateJson()["selected"].size(), 1u);
+}
+
+TEST(Viewer, ABadFileIsAnErrorAndTheViewerKeepsWhatItHad) {
+  test::TempDir tmp;
+  const fs::path good = tmp / "p.nrrd", bad = tmp / "bad.nrrd";
+  PhantomOptions po;
+  po.dims = {32, 32, 32};
+  writeVolume(good, makePhantom(po));
+  std::ofstream(bad) << "NRRD0004\ntype: float\ndimension: 3\nsizes: 1000 1000 1000\nencoding: raw\n\n";
+  Viewer v;
+  v.apply(cmd::Open{good.string()});
+  settle(v);
+  v.apply(cmd::Open{bad.string()});
+  settle(v);
+  EXPECT_NE(v.state().error.find("bad.nrrd"), std::string::npos) << v.state().error;
+  EXPECT_EQ(v.state().volumePath, good.string());
+  EXPECT_TRUE(v.analysisDone());
+  EXPECT_THROW(v.apply(cmd::Open{(tmp / "none.nrrd").string()}), InputError);
+}
+
+TEST(Viewer, ASavedSessionComesBack) {
+  test::TempDir tmp;
+  const fs::path file = tmp / "p.nrrd";
+  PhantomOptions po;
+  po.dims = {40, 40, 40};
+  writeVolume(file, makePhantom(po));
+  Viewer v;
+  v.apply(cmd::Open{file.string()});
+  settle(v);
+  v.apply(cmd::Bandwidth{0.15});
+  v.apply(cmd::Orbit{40, 15});
+  v.apply(cmd::Slice{SliceAxis::Axial, 7});
+  v.apply(cmd::Click{5, 20, 20, false});
+  settle(v);
+  const auto before = v.stateJson();
+  ASSERT_EQ(before["selected"].size(), 1u) << before.dump(2);
+  v.apply(cmd::SaveSession{(tmp / "s.json").string()});
+  Viewer w;
+  w.apply(cmd::LoadSession{(tmp / "s.json").string()});
+  settle(w);
+  const auto after = w.stateJson();
+  EXPECT_EQ(after["bandwidth"], before["bandwidth"]);
+  EXPECT_EQ(after["camera"], before["camera"]);
+  EXPECT_EQ(after["slices"], before["slices"]);
+  EXPECT_EQ(after["selected"], before["selected"]);
+  EXPECT_EQ(after["clusters"], before["clusters"]);
+}
+
+}  // namespace
+}  // namespace lhvis::app
