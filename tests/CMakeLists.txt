@@ -16,3 +16,19 @@ add_dependencies(lhvis_tests lhvis)
 gtest_discover_tests(lhvis_tests
   DISCOVERY_TIMEOUT 120
   PROPERTIES TIMEOUT 600 ENVIRONMENT "LHVIS_CACHE_DIR=${PROJECT_BINARY_DIR}/test-cache")
+
+# The viewer through its window: needs an OpenGL context (Xvfb and Mesa's llvmpipe in CI), hence
+# its own executable and the CTest label "gl".
+if(TARGET lhvis_gui)
+  add_executable(lhvis_gui_tests gui/test_view_gui.cpp support.cpp image_compare.cpp)
+  target_include_directories(lhvis_gui_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(lhvis_gui_tests PRIVATE lhvis_core GTest::gtest GTest::gtest_main PNG::PNG)
+  target_compile_definitions(lhvis_gui_tests PRIVATE
+    LHVIS_EXE="$<TARGET_FILE:lhvis>"
+    LHVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    LHVIS_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  add_dependencies(lhvis_gui_tests lhvis)
+  gtest_discover_tests(lhvis_gui_tests
+    DISCOVERY_TIMEOUT 120
+    PROPERTIES TIMEOUT 600 LABELS gl ENVIRONMENT "LHVIS_CACHE_DIR=${PROJECT_BINARY_DIR}/test-cache")
+endif()

@@ -426,7 +426,13 @@ void Viewer::apply(const Command& c) {
           [&](const cmd::Quit&) { state_.quit = true; },
       },
       c);
-  state_.error.clear();
+  // A command that changed something succeeded: the last error is history. Commands that only
+  // look (wait, state, screenshot, saving) leave it shown.
+  const bool looks = std::holds_alternative<cmd::Wait>(c) || std::holds_alternative<cmd::State>(c) ||
+                     std::holds_alternative<cmd::Screenshot>(c) || std::holds_alternative<cmd::SaveSession>(c) ||
+                     std::holds_alternative<cmd::SaveTf>(c) || std::holds_alternative<cmd::Size>(c) ||
+                     std::holds_alternative<cmd::Open>(c);
+  if (!looks) state_.error.clear();
 }
 
 void Viewer::open(const std::string& path) {

@@ -127,6 +127,8 @@ class Viewer {
   void update();
 
   const ViewerState& state() const { return state_; }
+  // An error from outside apply (the GUI's own), shown like the viewer's.
+  void reportError(std::string message) { state_.error = std::move(message); }
   // The volume once it is read (the slice views work from then on), else null.
   const Volume* volume() const;
   bool analysisDone() const;

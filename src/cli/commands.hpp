@@ -10,4 +10,6 @@ void addTraceCommand(CLI::App& app);
 void addClusterCommand(CLI::App& app);
 void addSweepCommand(CLI::App& app);
 void addRenderCommand(CLI::App& app);
+// The viewer returns its own exit status (a failed script: 2) through exitStatus.
+void addViewCommand(CLI::App& app, int& exitStatus);
 }  // namespace lhvis::cli

@@ -31,8 +31,11 @@ int main(int argc, char** argv) {
   lhvis::cli::addClusterCommand(app);
   lhvis::cli::addSweepCommand(app);
   lhvis::cli::addRenderCommand(app);
+  int viewStatus = 0;
+  lhvis::cli::addViewCommand(app, viewStatus);
   try {
     app.parse(argc, argv);
+    if (viewStatus != 0) return viewStatus;
   } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
   } catch (const CLI::CallForAllHelp& e) {

@@ -1,0 +1,204 @@
+// The viewer through its real window (needs an OpenGL context: run under Xvfb with Mesa's
+// llvmpipe; CTest label "gl"). Each test plays a script with `lhvis view --script`, as a user's
+// session would go, and checks the state files and the screenshots it wrote: the 3D view is not
+// empty, a click shows the selected cluster's colour in the 3D view and in the slice overlay, and
+// on the container phantom one click on the object (with the connected split) shows the object
+// and hides its holder.
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "core/phantom.hpp"
+#include "io/png.hpp"
+#include "io/writers.hpp"
+#include "support.hpp"
+
+namespace lhvis {
+namespace {
+namespace fs = std::filesystem;
+
+struct Played {
+  test::RunResult run;
+  fs::path dir;
+};
+
+// Plays a script in a 1280 x 800 window on an X server of Xvfb's (a fresh one per run).
+Played play(const test::TempDir& tmp, const std::string& volume, const std::string& script) {
+  const fs::path file = tmp / "script.txt";
+  std::ofstream(file) << script;
+  std::vector<std::string> args = {"-a", "-s", "-screen 0 1600x1200x24", "timeout", "300", LHVIS_EXE, "view"};
+  if (!volume.empty()) args.push_back(volume);
+  args.insert(args.end(), {"--script", file.string(), "--no-cache"});
+  return {test::runProgram("xvfb-run", args), tmp.path()};
+}
+
+nlohmann::json readJson(const fs::path& p) {
+  std::ifstream in(p);
+  return nlohmann::json::parse(in);
+}
+
+struct Hsv {
+  double h, s, v;
+};
+Hsv hsv(double r, double g, double b) {
+  const double mx = std::max({r, g, b}), mn = std::min({r, g, b}), d = mx - mn;
+  double h = 0;
+  if (d > 0) {
+    if (mx == r) h = std::fmod((g - b) / d + 6, 6);
+    else if (mx == g) h = (b - r) / d + 2;
+    else h = (r - g) / d + 4;
+  }
+  return {h * 60, mx > 0 ? d / mx : 0, mx};
+}
+
+// The fraction of pixels with the hue of colour (within 12 degrees) and some saturation: shading
+// and the grey the overlay is blended over change brightness and saturation, not the hue.
+double fractionWithHue(const Image8& img, const std::vector<double>& colour, double minSaturation) {
+  const Hsv want = hsv(colour[0], colour[1], colour[2]);
+  int64_t hits = 0;
+  const int64_t n = int64_t{img.width} * img.height;
+  for (int64_t i = 0; i < n; ++i) {
+    const uint8_t* p = img.pixels.data() + i * img.channels;
+    const Hsv c = hsv(p[0] / 255.0, p[1] / 255.0, p[2] / 255.0);
+    const double dh = std::abs(std::remainder(c.h - want.h, 360.0));
+    if (c.s >= minSaturation && c.v > 0.08 && dh < 12) ++hits;
+  }
+  return double(hits) / double(n);
+}
+
+// The fraction of pixels that differ from the 3D view's background (about 18, 18, 20).
+double fractionLit(const Image8& img, int x0 = 0, int y0 = 0, int x1 = -1, int y1 = -1) {
+  if (x1 < 0) x1 = img.width;
+  if (y1 < 0) y1 = img.height;
+  int64_t lit = 0, n = 0;
+  for (int y = y0; y < y1; ++y)
+    for (int x = x0; x < x1; ++x) {
+      const uint8_t* p = img.at(x, y);
+      ++n;
+      if (std::abs(p[0] - 18) + std::abs(p[1] - 18) + std::abs(p[2] - 20) > 24) ++lit;
+    }
+  return n ? double(lit) / double(n) : 0;
+}
+
+const nlohmann::json* cluster(const nlohmann::json& state, int id) {
+  for (const auto& c : state["clusters"])
+    if (c["id"].get<int>() == id) return &c;
+  return nullptr;
+}
+
+TEST(ViewGui, OneClickOnTheNestedPhantomShowsTheClusterEverywhere) {
+  test::TempDir tmp;
+  const fs::path vol = tmp / "nested.nrrd";
+  PhantomOptions po;
+  po.dims = {80, 80, 80};
+  writeVolume(vol, makePhantom(po));
+  // (13, 40, 40): on the air (20) | tissue (100) boundary of the 80^3 phantom (outer radius 28.8).
+  const auto p = play(tmp, vol.string(),
+                      "size 1280 800\nwait\nstate s0.json\nscreenshot window w0.png\nscreenshot 3d a0.png\n"
+                      "slice axial 40\nclick 12 40 40\nstate s1.json\nscreenshot 3d a1.png\nscreenshot axial x1.png\n"
+                      "screenshot lh h1.png\nscreenshot window w1.png\n"
+                      "bandwidth 0.12\nstate s2.json\norbit 60 30\nzoom 1.4\nscreenshot 3d a2.png\nquit\n");
+  ASSERT_EQ(p.run.exitCode, 0) << p.run.err;
+  const auto s0 = readJson(p.dir / "s0.json"), s1 = readJson(p.dir / "s1.json"), s2 = readJson(p.dir / "s2.json");
+  EXPECT_EQ(s0["analysis"]["state"], "done");
+  EXPECT_GE(s0["clusters"].size(), 4u);
+  const Image8 a0 = readPng(p.dir / "a0.png");
+  EXPECT_GT(a0.width, 300);
+  EXPECT_GT(fractionLit(a0), 0.05) << "the 3D view is empty";
+  ASSERT_EQ(s1["selected"].size(), 1u) << s1.dump(2);
+  const int id = s1["selected"][0].get<int>();
+  const nlohmann::json* c = cluster(s1, id);
+  ASSERT_NE(c, nullptr);
+  EXPECT_TRUE((*c)["visible"].get<bool>());
+  EXPECT_EQ((*c)["kind"], "boundary");
+  const std::vector<double> colour = (*c)["color"].get<std::vector<double>>();
+  // The selected cluster's colour in the 3D view and in the axial overlay.
+  EXPECT_GT(fractionWithHue(readPng(p.dir / "a1.png"), colour, 0.25), 0.02) << "3D view";
+  EXPECT_GT(fractionWithHue(readPng(p.dir / "x1.png"), colour, 0.12), 0.01) << "axial overlay";
+  EXPECT_GT(fractionWithHue(readPng(p.dir / "h1.png"), colour, 0.25), 0.001) << "LH histogram";
+  EXPECT_GE(s1["frame_times_ms"]["click_to_frame"].get<double>(), 0);
+  // A new bandwidth re-clusters; the selection follows the clicked voxel.
+  EXPECT_DOUBLE_EQ(s2["bandwidth"].get<double>(), 0.12);
+  EXPECT_EQ(s2["selected"].size(), 1u);
+  EXPECT_DOUBLE_EQ(s2["camera"]["zoom"].get<double>(), 1.0);  // recorded before the zoom
+  EXPECT_GT(fractionLit(readPng(p.dir / "a2.png")), 0.05);
+}
+
+// The container: an object inside a holder whose boundary with air falls into the object's
+// cluster. The automatic function shows the holder, which hides the object; one click on the
+// object's outer boundary with the connected split shows the object and hides the holder.
+TEST(ViewGui, OneClickOnTheContainersObjectHidesItsHolder) {
+  test::TempDir tmp;
+  const fs::path vol = tmp / "container.nrrd";
+  PhantomOptions po;
+  po.kind = PhantomKind::Container;
+  po.dims = {80, 80, 80};
+  writeVolume(vol, makePhantom(po));
+  // The object's outer boundary along +x at its core's height: the first air voxel from the core.
+  const double cx = 39.5;
+  int64_t z = 0;
+  for (int64_t k = 0; k < 80; ++k)
+    if (phantomMaterialAt(po, {cx, cx, double(k)}) == 1) z = k;
+  z -= 3;
+  int64_t x = 40;
+  while (x < 79 && phantomMaterialAt(po, {double(x), cx, double(z)}) != 0) ++x;
+  const std::string click = fmt::format("click {} 40 {}\n", x, z);
+  const auto p = play(tmp, vol.string(),
+                      "size 1280 800\nwait\norbit 0 10\nscreenshot 3d before.png\nstate s0.json\nsplit on\nwait\n" + click +
+                          "state s1.json\nscreenshot 3d after.png\nscreenshot axial axial.png\nquit\n");
+  ASSERT_EQ(p.run.exitCode, 0) << p.run.err;
+  const auto s1 = readJson(p.dir / "s1.json");
+  ASSERT_EQ(s1["selected"].size(), 1u) << s1.dump(2);
+  const int id = s1["selected"][0].get<int>();
+  int visible = 0, hidden = 0;
+  for (const auto& l : s1["labels"]) {
+    if (l["cluster"].get<int>() != id || l["voxels"].get<int64_t>() < 500) continue;
+    (l["visible"].get<bool>() ? visible : hidden) += 1;
+  }
+  EXPECT_EQ(visible, 1) << "the object";
+  EXPECT_GE(hidden, 1) << "the holder";
+  // In the picture: the holder's walls fill the view's left and right edges before the click and
+  // are gone after it; the object in the middle shows.
+  const Image8 before = readPng(p.dir / "before.png"), after = readPng(p.dir / "after.png");
+  const int w = after.width, h = after.height;
+  auto edges = [&](const Image8& img) {
+    const int x0 = (w - h) / 2;  // the square the volume's bounding sphere fills
+    return 0.5 * (fractionLit(img, x0 + h / 12, h / 3, x0 + h / 6, 2 * h / 3) +
+                  fractionLit(img, x0 + 5 * h / 6, h / 3, x0 + 11 * h / 12, 2 * h / 3));
+  };
+  EXPECT_GT(edges(before), 0.5) << "the holder shows before the click";
+  EXPECT_LT(edges(after), 0.05) << "the holder is hidden after it";
+  EXPECT_GT(fractionLit(after, w / 2 - h / 10, h / 2 - h / 10, w / 2 + h / 10, h / 2 + h / 10), 0.5) << "the object shows";
+}
+
+TEST(ViewGui, ABadScriptLineIsAnErrorNamingTheLine) {
+  test::TempDir tmp;
+  const auto p = play(tmp, "", "size 1280 800\nbandwidht 0.1\n");
+  EXPECT_EQ(p.run.exitCode, 2);
+  EXPECT_NE(p.run.err.find("script.txt:2: unknown command 'bandwidht'"), std::string::npos) << p.run.err;
+  const auto q = play(tmp, "", "slice axial 3\n");
+  EXPECT_EQ(q.run.exitCode, 2);
+  EXPECT_NE(q.run.err.find("script.txt:1: slice: no volume is open"), std::string::npos) << q.run.err;
+}
+
+TEST(ViewGui, ABadFileShowsItsErrorAndTheViewerKeepsRunning) {
+  test::TempDir tmp;
+  const fs::path vol = tmp / "p.nrrd", bad = tmp / "bad.nrrd";
+  PhantomOptions po;
+  po.dims = {32, 32, 32};
+  writeVolume(vol, makePhantom(po));
+  std::ofstream(bad) << "NRRD0004\ntype: short\ndimension: 3\nsizes: 4000 4000 4000\nencoding: raw\n\n";
+  const auto p = play(tmp, vol.string(), "wait\nopen " + bad.string() + "\nwait\nstate s.json\nscreenshot window w.png\nquit\n");
+  ASSERT_EQ(p.run.exitCode, 0) << p.run.err;
+  const auto s = readJson(p.dir / "s.json");
+  EXPECT_NE(s["error"].get<std::string>().find("bad.nrrd"), std::string::npos) << s.dump(2);
+  EXPECT_EQ(s["volume"], vol.string());
+  EXPECT_EQ(s["analysis"]["state"], "done");
+}
+
+}  // namespace
+}  // namespace lhvis
