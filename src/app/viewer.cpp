@@ -8,6 +8,7 @@
 
 #include "analysis/lh_histogram.hpp"
 #include "app/slice_geometry.hpp"
+#include "app/widget_logic.hpp"
 #include "core/colormap.hpp"
 #include "core/error.hpp"
 #include "core/parallel.hpp"
@@ -289,9 +290,8 @@ void Viewer::apply(const Command& c) {
           },
           [&](const cmd::Tf1DAdd& o) {
             checkColor(o.color, "tf1d-add");
-            auto& p = state_.tf1D.points;
-            p.push_back({o.value, o.color});
-            std::stable_sort(p.begin(), p.end(), [](const TfPoint1D& a, const TfPoint1D& b) { return a.value < b.value; });
+            if (!std::isfinite(o.value)) throw InputError("tf1d-add", "the value must be finite");
+            applyAdd1D(state_.tf1D, o.value, o.color);  // the editor's rule for where the point lands
             state_.tfMode = TfMode::Intensity1D;
             changed3D();
           },
@@ -300,9 +300,8 @@ void Viewer::apply(const Command& c) {
             if (o.index < 0 || o.index >= static_cast<int>(p.size()))
               throw InputError(fmt::format("tf1d-move {}", o.index), fmt::format("no such point (0..{})", int(p.size()) - 1));
             if (!(o.opacity >= 0 && o.opacity <= 1)) throw InputError("tf1d-move", "the opacity must lie in [0, 1]");
-            p[static_cast<std::size_t>(o.index)].value = o.value;
-            p[static_cast<std::size_t>(o.index)].color.a = o.opacity;
-            std::stable_sort(p.begin(), p.end(), [](const TfPoint1D& a, const TfPoint1D& b) { return a.value < b.value; });
+            if (!std::isfinite(o.value)) throw InputError("tf1d-move", "the value must be finite");
+            applyMove1D(state_.tf1D, o.index, o.value, o.opacity);
             changed3D();
           },
           [&](const cmd::Tf1DColor& o) {

@@ -28,8 +28,11 @@ struct Played {
 
 // Plays a script in a 1280 x 800 window on an X server of Xvfb's (a fresh one per run).
 Played play(const test::TempDir& tmp, const std::string& volume, const std::string& script) {
+  // Files the script names with $D/ go into the test's folder.
+  std::string text = script;
+  for (std::size_t at; (at = text.find("$D/")) != std::string::npos;) text.replace(at, 3, tmp.path().string() + "/");
   const fs::path file = tmp / "script.txt";
-  std::ofstream(file) << script;
+  std::ofstream(file) << text;
   std::vector<std::string> args = {"-a", "-s", "-screen 0 1600x1200x24", "timeout", "300", LHVIS_EXE, "view"};
   if (!volume.empty()) args.push_back(volume);
   args.insert(args.end(), {"--script", file.string(), "--no-cache"});
@@ -98,10 +101,10 @@ TEST(ViewGui, OneClickOnTheNestedPhantomShowsTheClusterEverywhere) {
   writeVolume(vol, makePhantom(po));
   // (13, 40, 40): on the air (20) | tissue (100) boundary of the 80^3 phantom (outer radius 28.8).
   const auto p = play(tmp, vol.string(),
-                      "size 1280 800\nwait\nstate s0.json\nscreenshot window w0.png\nscreenshot 3d a0.png\n"
-                      "slice axial 40\nclick 12 40 40\nstate s1.json\nscreenshot 3d a1.png\nscreenshot axial x1.png\n"
-                      "screenshot lh h1.png\nscreenshot window w1.png\n"
-                      "bandwidth 0.12\nstate s2.json\norbit 60 30\nzoom 1.4\nscreenshot 3d a2.png\nquit\n");
+                      "size 1280 800\nwait\nstate $D/s0.json\nscreenshot window $D/w0.png\nscreenshot 3d $D/a0.png\n"
+                      "slice axial 40\nclick 12 40 40\nstate $D/s1.json\nscreenshot 3d $D/a1.png\nscreenshot axial $D/x1.png\n"
+                      "screenshot lh $D/h1.png\nscreenshot window $D/w1.png\n"
+                      "bandwidth 0.12\nstate $D/s2.json\norbit 60 30\nzoom 1.4\nscreenshot 3d $D/a2.png\nquit\n");
   ASSERT_EQ(p.run.exitCode, 0) << p.run.err;
   const auto s0 = readJson(p.dir / "s0.json"), s1 = readJson(p.dir / "s1.json"), s2 = readJson(p.dir / "s2.json");
   EXPECT_EQ(s0["analysis"]["state"], "done");
@@ -148,8 +151,8 @@ TEST(ViewGui, OneClickOnTheContainersObjectHidesItsHolder) {
   while (x < 79 && phantomMaterialAt(po, {double(x), cx, double(z)}) != 0) ++x;
   const std::string click = fmt::format("click {} 40 {}\n", x, z);
   const auto p = play(tmp, vol.string(),
-                      "size 1280 800\nwait\norbit 0 10\nscreenshot 3d before.png\nstate s0.json\nsplit on\nwait\n" + click +
-                          "state s1.json\nscreenshot 3d after.png\nscreenshot axial axial.png\nquit\n");
+                      "size 1280 800\nwait\norbit 0 10\nscreenshot 3d $D/before.png\nstate $D/s0.json\nsplit on\nwait\n" + click +
+                          "state $D/s1.json\nscreenshot 3d $D/after.png\nscreenshot axial $D/axial.png\nquit\n");
   ASSERT_EQ(p.run.exitCode, 0) << p.run.err;
   const auto s1 = readJson(p.dir / "s1.json");
   ASSERT_EQ(s1["selected"].size(), 1u) << s1.dump(2);
@@ -164,15 +167,17 @@ TEST(ViewGui, OneClickOnTheContainersObjectHidesItsHolder) {
   // In the picture: the holder's walls fill the view's left and right edges before the click and
   // are gone after it; the object in the middle shows.
   const Image8 before = readPng(p.dir / "before.png"), after = readPng(p.dir / "after.png");
-  const int w = after.width, h = after.height;
-  auto edges = [&](const Image8& img) {
-    const int x0 = (w - h) / 2;  // the square the volume's bounding sphere fills
-    return 0.5 * (fractionLit(img, x0 + h / 12, h / 3, x0 + h / 6, 2 * h / 3) +
-                  fractionLit(img, x0 + 5 * h / 6, h / 3, x0 + 11 * h / 12, 2 * h / 3));
+  // The volume's bounding sphere fills the square of the view's shorter side, centred; the tube's
+  // walls seen from the front are the bands at about 0.2 and 0.8 of that square's width (its
+  // outer half-width is 0.46 of the side, the sphere's radius 0.87).
+  const int w = after.width, h = after.height, side = std::min(w, h), x0 = (w - side) / 2, y0 = (h - side) / 2;
+  auto walls = [&](const Image8& img) {
+    return 0.5 * (fractionLit(img, x0 + side * 22 / 100, y0 + side * 45 / 100, x0 + side * 26 / 100, y0 + side * 55 / 100) +
+                  fractionLit(img, x0 + side * 74 / 100, y0 + side * 45 / 100, x0 + side * 78 / 100, y0 + side * 55 / 100));
   };
-  EXPECT_GT(edges(before), 0.5) << "the holder shows before the click";
-  EXPECT_LT(edges(after), 0.05) << "the holder is hidden after it";
-  EXPECT_GT(fractionLit(after, w / 2 - h / 10, h / 2 - h / 10, w / 2 + h / 10, h / 2 + h / 10), 0.5) << "the object shows";
+  EXPECT_GT(walls(before), 0.9) << "the holder shows before the click";
+  EXPECT_LT(walls(after), 0.05) << "the holder is hidden after it";
+  EXPECT_GT(fractionLit(after, w / 2 - side / 12, h / 2 - side / 12, w / 2 + side / 12, h / 2 + side / 12), 0.5) << "the object shows";
 }
 
 TEST(ViewGui, ABadScriptLineIsAnErrorNamingTheLine) {
@@ -192,7 +197,7 @@ TEST(ViewGui, ABadFileShowsItsErrorAndTheViewerKeepsRunning) {
   po.dims = {32, 32, 32};
   writeVolume(vol, makePhantom(po));
   std::ofstream(bad) << "NRRD0004\ntype: short\ndimension: 3\nsizes: 4000 4000 4000\nencoding: raw\n\n";
-  const auto p = play(tmp, vol.string(), "wait\nopen " + bad.string() + "\nwait\nstate s.json\nscreenshot window w.png\nquit\n");
+  const auto p = play(tmp, vol.string(), "wait\nopen " + bad.string() + "\nwait\nstate $D/s.json\nscreenshot window $D/w.png\nquit\n");
   ASSERT_EQ(p.run.exitCode, 0) << p.run.err;
   const auto s = readJson(p.dir / "s.json");
   EXPECT_NE(s["error"].get<std::string>().find("bad.nrrd"), std::string::npos) << s.dump(2);
