@@ -46,7 +46,9 @@ RenderResult RenderWorker::renderAt(const RenderRequest& r, double scale) {
   RenderOptions o = r.options;
   o.width = std::max(1, static_cast<int>(std::lround(o.width * scale)));
   o.height = std::max(1, static_cast<int>(std::lround(o.height * scale)));
-  return cache_.render(r.inputs, r.camera, o);
+  RenderResult result;
+  arena_.execute([&] { result = cache_.render(r.inputs, r.camera, o); });
+  return result;
 }
 
 void RenderWorker::run() {

@@ -12,6 +12,7 @@
 #include <optional>
 #include <thread>
 
+#include "core/parallel.hpp"
 #include "session/frame_cache.hpp"
 
 namespace lhvis::app {
@@ -61,6 +62,7 @@ class RenderWorker {
   bool stop_ = false;
   double secondsPerPixel_ = 0;
   FrameCache cache_;  // worker thread only
+  TaskArena arena_;   // the frames' parallel loops, apart from the frame loop's
   std::thread thread_;
 };
 

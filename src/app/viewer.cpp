@@ -82,6 +82,7 @@ Viewer::Viewer(std::shared_ptr<ArtifactStore> store) : store_(std::move(store)),
 Viewer::~Viewer() {
   worker_.reset();
   if (reading_.valid()) reading_.wait();
+  if (analysisImages_.valid()) analysisImages_.wait();
 }
 
 const Volume* Viewer::volume() const { return session_ ? &const_cast<Session&>(*session_).volume() : nullptr; }
@@ -91,7 +92,8 @@ bool Viewer::analysisDone() const { return session_ && state_.analysis == JobSta
 bool Viewer::settled() const { return !state_.reading && state_.analysis != JobState::Running && !state_.labelling; }
 
 bool Viewer::busy() const {
-  return !settled() || worker_->busy() || (session_ && (shownGeneration_ != generation_ || !frame3DFull_));
+  return !settled() || worker_->busy() || analysisImages_.valid() ||
+         (session_ && (shownGeneration_ != generation_ || !frame3DFull_));
 }
 
 const Classification* Viewer::classification() const {
@@ -445,6 +447,7 @@ void Viewer::open(const std::string& path) {
 
 void Viewer::installVolume(Volume v, const std::string& path) {
   worker_ = std::make_unique<RenderWorker>();  // drops frames of the old volume
+  if (analysisImages_.valid()) analysisImages_.get();  // the old volume's
   const ValueRange range = v.range();
   const Dims d = v.dims();
   intensityHistogram_ = computeIntensityHistogram(v, 256);
@@ -699,6 +702,13 @@ void Viewer::update() {
       clickFullPending_ = false;
     }
   }
+  if (analysisImages_.valid() && analysisImages_.wait_for(std::chrono::seconds(0)) == std::future_status::ready) {
+    auto [image, gmax] = analysisImages_.get();
+    histogram2DImage_.image = std::move(image);
+    ++histogram2DImage_.version;
+    gradientMax_ = gmax;
+    if (state_.tf2D.name == "default") state_.tf2D = defaultTf2D(session_->range(), gradientMax_);
+  }
   if (session_ && slicesDirty_) refreshSlices();
   if (session_ && lhDirty_) refreshLhImage();
   if (clusteringPending_) {
@@ -883,42 +893,73 @@ void Viewer::refreshLhImage() {
   ++lhImage_.version;
 }
 
-void Viewer::refreshAnalysisImages() {
-  Session& s = *session_;
-  const AnalysisResult& a = s.analyze();
-  const Volume& v = s.volume();
-  float gmax = 0;
-  for (const GradientSample& g : a.gradient.samples) gmax = std::max(gmax, g.magnitude);
-  gradientMax_ = gmax > 0 ? gmax : 1;
-  state_.tf2D = defaultTf2D(v.range(), gradientMax_);
-  // Intensity x |grad f| (log counts), |grad f| upward.
-  constexpr int kBins = 256;
-  std::vector<uint32_t> counts(kBins * kBins, 0);
-  const ValueRange r = v.range();
-  const double sx = r.width() > 0 ? kBins / r.width() : 0, sy = kBins / gradientMax_;
+namespace {
+
+struct AnalysisImages {
+  Image8 histogram2D;
+  double gradientMax = 1;
+};
+
+// The intensity x |grad f| histogram (log counts, |grad f| upward) over [range] x [0, max |g|],
+// the 2D editor's background: per-chunk counts summed in chunk order (the same for any thread count).
+AnalysisImages analysisImages(const Volume& v, const GradientField& g) {
+  AnalysisImages out;
   const int64_t n = v.voxelCount();
+  constexpr int64_t kGrain = 1 << 20;
+  const int64_t chunks = chunkCount(0, n, kGrain);
+  std::vector<float> maxima(static_cast<std::size_t>(chunks), 0.0f);
+  parallelForChunks(0, n, kGrain, [&](int64_t c, int64_t b, int64_t e) {
+    float m = 0;
+    for (int64_t i = b; i < e; ++i) m = std::max(m, g.samples[static_cast<std::size_t>(i)].magnitude);
+    maxima[static_cast<std::size_t>(c)] = m;
+  });
+  float gmax = 0;
+  for (float m : maxima) gmax = std::max(gmax, m);
+  out.gradientMax = gmax > 0 ? gmax : 1;
+  constexpr int kBins = 256;
+  const ValueRange r = v.range();
+  const double sx = r.width() > 0 ? kBins / r.width() : 0, sy = kBins / out.gradientMax;
+  std::vector<std::vector<uint32_t>> partial(static_cast<std::size_t>(chunks));
   dispatchVoxelType(v.type(), [&](auto t) {
     using T = decltype(t);
     const T* d = v.data<T>();
-    for (int64_t i = 0; i < n; ++i) {
-      const int x = std::clamp(static_cast<int>((static_cast<double>(d[i]) - r.min) * sx), 0, kBins - 1);
-      const int y = std::clamp(static_cast<int>(a.gradient.samples[static_cast<std::size_t>(i)].magnitude * sy), 0, kBins - 1);
-      ++counts[static_cast<std::size_t>(y * kBins + x)];
-    }
+    parallelForChunks(0, n, kGrain, [&](int64_t c, int64_t b, int64_t e) {
+      std::vector<uint32_t> h(kBins * kBins, 0);
+      for (int64_t i = b; i < e; ++i) {
+        const int x = std::clamp(static_cast<int>((static_cast<double>(d[i]) - r.min) * sx), 0, kBins - 1);
+        const int y = std::clamp(static_cast<int>(g.samples[static_cast<std::size_t>(i)].magnitude * sy), 0, kBins - 1);
+        ++h[static_cast<std::size_t>(y * kBins + x)];
+      }
+      partial[static_cast<std::size_t>(c)] = std::move(h);
+    });
   });
-  uint32_t maxCount = 0;
-  for (uint32_t c : counts) maxCount = std::max(maxCount, c);
+  std::vector<uint64_t> counts(kBins * kBins, 0);
+  for (const auto& h : partial)
+    for (std::size_t i = 0; i < counts.size(); ++i) counts[i] += h[i];
+  uint64_t maxCount = 0;
+  for (uint64_t c : counts) maxCount = std::max(maxCount, c);
   const double logMax = std::log1p(static_cast<double>(maxCount));
-  Image8 img(kBins, kBins, 4);
+  out.histogram2D = Image8(kBins, kBins, 4);
   for (int y = 0; y < kBins; ++y)
     for (int x = 0; x < kBins; ++x) {
-      const uint32_t c = counts[static_cast<std::size_t>(y * kBins + x)];
-      const uint8_t g = c ? static_cast<uint8_t>(40 + 215 * std::log1p(double(c)) / logMax) : 0;
-      uint8_t* px = img.at(x, kBins - 1 - y);
-      px[0] = px[1] = px[2] = g, px[3] = 255;
+      const uint64_t c = counts[static_cast<std::size_t>(y * kBins + x)];
+      const uint8_t level = c ? static_cast<uint8_t>(40 + 215 * std::log1p(double(c)) / logMax) : 0;
+      uint8_t* px = out.histogram2D.at(x, kBins - 1 - y);
+      px[0] = px[1] = px[2] = level, px[3] = 255;
     }
-  histogram2DImage_.image = std::move(img);
-  ++histogram2DImage_.version;
+  return out;
+}
+
+}  // namespace
+
+void Viewer::refreshAnalysisImages() {
+  // Off the frame loop: a pass over every voxel (tens of milliseconds for 256^3).
+  std::shared_ptr<const AnalysisResult> a = session_->analysisShared();
+  std::shared_ptr<const Volume> v = session_->volumeShared();
+  analysisImages_ = std::async(std::launch::async, [a, v] {
+    AnalysisImages out = analysisImages(*v, a->gradient);
+    return std::make_pair(std::move(out.histogram2D), out.gradientMax);
+  });
 }
 
 // ----------------------------------------------------------------------------------------------

@@ -187,6 +187,7 @@ class Viewer {
   ViewerState state_;
   std::optional<Session> session_;
   std::future<Volume> reading_;
+  std::future<std::pair<Image8, double>> analysisImages_;  // the 2D histogram and max |g|
   std::string readingPath_;
   std::unique_ptr<RenderWorker> worker_;
   std::optional<ViewerState> pendingSession_;  // a loaded session waiting for its volume

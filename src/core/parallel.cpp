@@ -53,4 +53,13 @@ void parallelFor(int64_t begin, int64_t end, int64_t grain, const std::function<
   parallelForChunks(begin, end, grain, [&](int64_t, int64_t b, int64_t e) { body(b, e); });
 }
 
+struct TaskArena::Impl {
+  tbb::task_arena arena{threadCount()};
+};
+
+TaskArena::TaskArena() : impl_(std::make_unique<Impl>()) {}
+TaskArena::~TaskArena() = default;
+
+void TaskArena::execute(const std::function<void()>& work) { impl_->arena.execute(work); }
+
 }  // namespace lhvis

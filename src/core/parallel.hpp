@@ -3,6 +3,7 @@
 // thread count, so any reduction written against chunks gives identical results for 1 and N threads.
 #include <cstdint>
 #include <functional>
+#include <memory>
 
 namespace lhvis {
 
@@ -23,5 +24,22 @@ inline int64_t chunkCount(int64_t begin, int64_t end, int64_t grain) {
 }
 void parallelForChunks(int64_t begin, int64_t end, int64_t grain,
                        const std::function<void(int64_t chunk, int64_t b, int64_t e)>& body);
+
+// A task arena of its own: the parallel loops of work run through execute() are picked up only by
+// threads inside this arena, so a thread that waits in a parallel loop elsewhere (the viewer's
+// frame loop refreshing a slice) never ends up running a piece of this work (a 3D frame's tiles)
+// and stalling for it. The worker threads are shared; results are unchanged.
+class TaskArena {
+ public:
+  TaskArena();
+  ~TaskArena();
+  TaskArena(const TaskArena&) = delete;
+  TaskArena& operator=(const TaskArena&) = delete;
+  void execute(const std::function<void()>& work);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 }  // namespace lhvis

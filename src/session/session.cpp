@@ -553,6 +553,10 @@ JobState Session::pollLabelling() {
 }
 
 std::shared_ptr<const Classification> Session::classificationShared() const { return impl_->classification; }
+std::shared_ptr<const AnalysisResult> Session::analysisShared() const {
+  return impl_->complete ? impl_->analysis : nullptr;
+}
+std::shared_ptr<const Volume> Session::volumeShared() const { return impl_->volume; }
 const Classification& Session::labelVoxels(const TaskContext& ctx) { return impl_->labelled(ctx); }
 bool Session::hasClassification() const { return impl_->classification != nullptr; }
 

@@ -150,6 +150,9 @@ class Session {
   // classification options cancel a running labelling.
   void startLabelling();
   JobState pollLabelling();
+  // The complete analysis and the volume, owned jointly (for work on other threads), or null.
+  std::shared_ptr<const AnalysisResult> analysisShared() const;
+  std::shared_ptr<const Volume> volumeShared() const;
   // The current classification, owned jointly (a render thread may keep its labels), or null.
   std::shared_ptr<const Classification> classificationShared() const;
 
