@@ -1,9 +1,10 @@
 #pragma once
 // The CPU's data access for the ray march (ray_kernel.hpp's RaySampler): trilinear fetches from the
 // volume's arrays, the gradient (interpolated from the precomputed field or differenced on the
-// fly), the LH values, the table lookups and the brick maps. The OpenGL ray caster's sampler reads
-// textures and buffers instead and gives the same values (up to the GPU's filter weights): index
-// p there is texture coordinate (p + 0.5) / n.
+// fly), the LH values, the table lookups, the brick maps and the nearest voxel's label and its
+// style. The OpenGL ray caster's sampler reads textures and buffers instead and gives the same
+// values (up to the GPU's filter weights; labels and styles exactly, by texelFetch): index p
+// there is texture coordinate (p + 0.5) / n.
 #include <algorithm>
 #include <cstdint>
 #include <cstring>
@@ -100,6 +101,8 @@ struct CpuFrameData {
   const uint8_t* brickDistance = nullptr;  // per brick: Chebyshev distance to a brick that may contribute (0: may)
   const float* brickValueMax = nullptr;    // per brick maximum value, for MIP
   const uint32_t* cellMasks = nullptr;     // per brick, cellWords words (FrameParams::cellMasks)
+  const uint16_t* labels = nullptr;        // one label per voxel, x fastest (read when FrameParams::labels)
+  const Color4* labelStyles = nullptr;     // FrameParams::labelCount style texels (LutViewLabels)
 };
 
 // T is the voxel type (any arithmetic type, read as float). Build with makeCpuSampler.
@@ -112,6 +115,7 @@ struct CpuSampler {
   Vec3f halfInvSpacing;
   LutView1D lut1D;
   LutView2D lut2D;
+  LutViewLabels labelStyles;
 
   Cell locate(const Vec3f& p) const { return locateCell(dims, p); }
   float value(const Cell& c) const { return fetchScalar(data.values, dims, c); }
@@ -154,6 +158,14 @@ struct CpuSampler {
   int brickDistance(int64_t brick) const { return data.brickDistance[brick]; }
   float brickValueMax(int64_t brick) const { return data.brickValueMax[brick]; }
   uint32_t cellMaskWord(int64_t word) const { return data.cellMasks[word]; }
+
+  // The nearest-voxel rule (ray_kernel.hpp) on the cell locate found: fx, fy, fz are the exact
+  // x - c of that rule, since locateCell clamps x first and subtracts the integer corner.
+  uint32_t label(const Cell& c) const {
+    const int64_t v = c.base + (c.fx >= 0.5f ? 1 : 0) + (c.fy >= 0.5f ? dims.sy : 0) + (c.fz >= 0.5f ? dims.sz : 0);
+    return data.labels[v];
+  }
+  Color4 labelStyle(uint32_t label) const { return lookupLabelStyle(labelStyles, label); }
 };
 
 // The CPU sampler of a frame: its grid, spacing and table domains from f, its arrays from d.
@@ -166,6 +178,7 @@ CpuSampler<T> makeCpuSampler(const FrameParams& f, const CpuFrameData<T>& d) {
   if (!f.precomputedGradient) s.data.gradient = nullptr;
   s.dims = {f.volumeX, f.volumeY, f.volumeZ, int64_t{f.volumeX}, int64_t{f.volumeX} * f.volumeY};
   s.halfInvSpacing = f.halfInvSpacing;
+  s.labelStyles = {d.labelStyles, f.labelCount};
   const LutFilter filter = f.tfKind == LHVIS_TF_LH ? LutFilter::Nearest : LutFilter::Linear;
   if (f.tfKind == LHVIS_TF_INTENSITY_1D)
     s.lut1D = {d.lutTexels, f.lut1D.size, f.lut1D.lo, f.lut1D.hi, filter, f.lut1D.scale};

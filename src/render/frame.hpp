@@ -1,10 +1,10 @@
 #pragma once
 // Everything the ray march needs for one frame that is not a data pointer: the camera, the
 // transforms into index space and the grid frame, the lattice step and its opacity correction,
-// the shading and compositing switches, the table domains, the brick grid's sizes and the pixel
-// rectangle worth tracing. makeFrameParams (renderer.hpp) computes it in one place; the CPU ray
-// march (ray_kernel.hpp) reads it, and the OpenGL ray caster uploads it unchanged as a uniform
-// block whose GLSL declaration mirrors this struct member for member.
+// the shading and compositing switches, the table domains, the brick grid's sizes, the pixel
+// rectangle worth tracing and the label switch. makeFrameParams (renderer.hpp) computes it in one
+// place; the CPU ray march (ray_kernel.hpp) reads it, and the OpenGL ray caster uploads it
+// unchanged as a uniform block whose GLSL declaration mirrors this struct member for member.
 //
 // Layout: GLSL's std140 rules, checked below. Every Vec3f starts at a multiple of 16 bytes and
 // is followed by one 4-byte scalar (std140 packs a float or int into a vec3's fourth slot);
@@ -38,6 +38,7 @@ static_assert(static_cast<int>(TfKind::IntensityGradient2D) == LHVIS_TF_INTENSIT
 static_assert(static_cast<int>(TfKind::Lh) == LHVIS_TF_LH);
 static_assert(static_cast<int>(LutFilter::Linear) == LHVIS_FILTER_LINEAR);
 static_assert(static_cast<int>(LutFilter::Nearest) == LHVIS_FILTER_NEAREST);
+static_assert(kLabelKeepColor == static_cast<float>(LHVIS_LABEL_KEEP_COLOR));
 
 // 3x3 matrix by rows, each padded to 4 floats (std140 `layout(row_major) mat3`, or `vec4[3]`).
 struct Mat3f {
@@ -101,6 +102,12 @@ struct FrameParams {
   // The pixels whose rays can meet what may contribute, [rectX0, rectX1) x [rectY0, rectY1); the
   // others get the background without a ray.
   int32_t rectX0 = 0, rectY0 = 0, rectX1 = 0, rectY1 = 0;
+  // Per-label styles (docs/rendering.md, "Labels"): 1 when the scene has a label volume and the
+  // prepared TF a style table of labelCount texels (then every classified sample looks up the
+  // label of its nearest voxel and that label's style); 0 and 0 otherwise.
+  int32_t labels = 0;
+  int32_t labelCount = 0;
+  int32_t pad1 = 0, pad2 = 0;
 };
 
 // The std140 layout the GLSL block mirrors (offsets in bytes).
@@ -123,6 +130,7 @@ static_assert(offsetof(FrameParams, tfKind) == 368 && offsetof(FrameParams, empt
 static_assert(offsetof(FrameParams, precomputedGradient) == 384 && offsetof(FrameParams, bricksX) == 388);
 static_assert(offsetof(FrameParams, brickShift) == 400 && offsetof(FrameParams, cellWords) == 408);
 static_assert(offsetof(FrameParams, rectX0) == 416 && offsetof(FrameParams, rectY1) == 428);
-static_assert(sizeof(FrameParams) == 432 && sizeof(FrameParams) % 16 == 0);
+static_assert(offsetof(FrameParams, labels) == 432 && offsetof(FrameParams, labelCount) == 436);
+static_assert(sizeof(FrameParams) == 448 && sizeof(FrameParams) % 16 == 0);
 
 }  // namespace lhvis

@@ -36,4 +36,10 @@
 #define LHVIS_CELL_WORD_SHIFT 5
 #define LHVIS_CELL_WORD_BITS 32
 
+// Labels (FrameParams::labels): a label's style texel holds this in r when the label keeps the
+// transfer function's colour (any r < 0 keeps it); a style table has at most this many texels,
+// one per 16-bit label value.
+#define LHVIS_LABEL_KEEP_COLOR -1.0
+#define LHVIS_LABEL_STYLES_MAX 65536
+
 #endif  // LHVIS_RAY_CONSTANTS_H

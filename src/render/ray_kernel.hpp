@@ -39,7 +39,7 @@ namespace lhvis {
 // the fetches, which may keep what else they need in it (the CPU its array offset and weights).
 template <class S>
 concept RaySampler = requires(const S& s, const typename S::Cell& c, const Vec3f& p, int64_t index, Vec3f& g, float& m,
-                              float& x) {
+                              float& x, uint32_t label) {
   { s.locate(p) } -> std::same_as<typename S::Cell>;
   { c.i } -> std::convertible_to<int>;
   { c.j } -> std::convertible_to<int>;
@@ -53,7 +53,17 @@ concept RaySampler = requires(const S& s, const typename S::Cell& c, const Vec3f
   { s.brickDistance(index) } -> std::convertible_to<int>;  // Chebyshev distance map of the bricks
   { s.brickValueMax(index) } -> std::same_as<float>;       // per brick maximum value (MIP)
   { s.cellMaskWord(index) } -> std::same_as<uint32_t>;     // word `index` of the cell masks
+  // The label of the voxel nearest to the located position, by the nearest-voxel rule below.
+  { s.label(c) } -> std::same_as<uint32_t>;
+  { s.labelStyle(label) } -> std::same_as<Color4>;  // its style texel (lookupLabelStyle: neutral beyond the table)
 };
+// The nearest-voxel rule (labels are discrete, so they are not interpolated), the same in C++
+// and GLSL: with the position x clamped into the volume box, c its cell's lower corner
+// (min(floor(x), n - 2)) and x - c the position in the cell, the nearest voxel is c + 1 on each
+// axis where x - c >= 0.5 (a tie goes up), else c. x - c is exact for floats c <= x <= c + 1, so
+// the rule never misrounds, where floor(x + 0.5) would (nextafter(0.5f, 0) + 0.5f rounds to 1).
+// GLSL: ivec3 c = min(ivec3(x), n - 2); v = c + ivec3(greaterThanEqual(x - vec3(c), vec3(0.5)));
+// then texelFetch(labels, v, 0) (not texture(), whose nearest filter rounds its own way).
 
 struct KernelRay {
   Vec3f origin, dir;  // index space; p(t) = origin + t dir with t in mm
@@ -144,33 +154,65 @@ inline Color4 overBackground(const FrameParams& f, const RayColor& c) {
 
 // --- classification ------------------------------------------------------------------------------
 
+// The style of a label on a classified sample (docs/rendering.md, "Labels"): its factor on the
+// opacity, then its colour in place of the sample's when it overrides (r >= 0). The neutral style
+// (factor 1, r < 0) leaves every bit of c as it was.
+inline void applyLabelStyle(const Color4& style, Color4& c) {
+  c.a *= style.a;
+  if (style.r >= 0.0f) c.r = style.r, c.g = style.g, c.b = style.b;
+}
+
 // Colour and opacity (uncorrected) of the sample at p (in `cell`, from locate), and the gradient
 // when shading needs it.
 // Returns false for a fully transparent sample (then c and g are unspecified), so that the caller
-// skips shading and compositing. Kind selects the transfer function at compile time.
-template <TfKind Kind, RaySampler S>
+// skips shading and compositing. Kind selects the transfer function at compile time. With labels
+// on (f.labels) the transfer function's result is then styled by the label of the nearest voxel;
+// a hidden label (factor 0) ends the sample before its gradient is fetched, and the factor is
+// applied after the gradient weighting, so an LH sample's opacity is (a w) factor in this order.
+// Labels = false compiles the label step out, for frames known to have none (f.labels == 0): the
+// CPU renderer instantiates both, so that a frame without labels runs the loop it ran before
+// labels existed (the GLSL version just tests f.labels, uniform across the frame). Every
+// function below passes it on.
+template <TfKind Kind, bool Labels = true, RaySampler S>
 inline bool classify(const FrameParams& f, const S& s, const Vec3f& p, const typename S::Cell& cell, bool needGradient,
                      Color4& c, Vec3f& g) {
   float magnitude = 0;
+  Color4 style;
   // Each kind's table has one filter (linear for 1D and 2D, nearest for LH; the rasterizers set
   // it), known here at compile time.
   if constexpr (Kind == TfKind::Intensity1D) {
     c = s.lookup1D(s.value(cell));
     if (!(c.a > 0.0f)) return false;
+    if (Labels && f.labels) {
+      style = s.labelStyle(s.label(cell));
+      if (!(style.a > 0.0f)) return false;
+    }
     if (needGradient) s.gradient(cell, p, g, magnitude);
   } else if constexpr (Kind == TfKind::IntensityGradient2D) {
     s.gradient(cell, p, g, magnitude);
     c = s.lookup2DLinear(s.value(cell), magnitude);
     if (!(c.a > 0.0f)) return false;
+    if (Labels && f.labels) {
+      style = s.labelStyle(s.label(cell));
+      if (!(style.a > 0.0f)) return false;
+    }
   } else {
     float low, high;
     s.lh(cell, low, high);
     c = s.lookup2DNearest(low, high);
     if (!(c.a > 0.0f)) return false;
+    if (Labels && f.labels) {
+      style = s.labelStyle(s.label(cell));
+      if (!(style.a > 0.0f)) return false;
+    }
     if (needGradient || f.gradientWeightInv > 0.0f) s.gradient(cell, p, g, magnitude);
     // Thesis 4.5.3, figure 4.10: boundaries (high |g|) keep their opacity, interiors fade.
     if (f.gradientWeightInv > 0.0f) c.a *= std::min(1.0f, magnitude * f.gradientWeightInv);
     if (!(c.a > 0.0f)) return false;
+  }
+  if (Labels && f.labels) {
+    applyLabelStyle(style, c);
+    if (!(c.a > 0.0f)) return false;  // a small factor on a small opacity may underflow
   }
   return true;
 }
@@ -302,7 +344,7 @@ inline void beginFrontToBack(const FrameParams& f, const KernelRay& ray, FrontTo
   r.kStart = r.k;
 }
 
-template <TfKind Kind, RaySampler S>
+template <TfKind Kind, bool Labels = true, RaySampler S>
 inline bool stepFrontToBack(const FrameParams& f, const S& s, FrontToBackRay& r) {
   if (r.k >= r.kEnd) return false;
   const KernelRay& ray = r.ray;
@@ -328,7 +370,7 @@ inline bool stepFrontToBack(const FrameParams& f, const S& s, FrontToBackRay& r)
   }
   Color4 c;
   Vec3f g;
-  if (classify<Kind>(f, s, p, cell, f.shading, c, g)) {
+  if (classify<Kind, Labels>(f, s, p, cell, f.shading, c, g)) {
     finishSample(f, ray, r.k == r.count - 1 ? r.lastExponent : f.stepRatio, c, g);
     const float w = (1.0f - r.acc.a) * c.a;
     r.acc.r += w * c.r, r.acc.g += w * c.g, r.acc.b += w * c.b, r.acc.a += w;
@@ -349,11 +391,11 @@ inline void endFrontToBack(FrontToBackRay& r) {
   r.stats.samples = static_cast<int64_t>(r.kEnd - r.kStart) - (r.stats.skipped - r.clipped);
 }
 
-template <TfKind Kind, RaySampler S>
+template <TfKind Kind, bool Labels = true, RaySampler S>
 inline RayColor marchFrontToBack(const FrameParams& f, const S& s, const KernelRay& ray, RayStats& st) {
   FrontToBackRay r;
   beginFrontToBack(f, ray, r);
-  while (stepFrontToBack<Kind>(f, s, r)) {
+  while (stepFrontToBack<Kind, Labels>(f, s, r)) {
   }
   endFrontToBack(r);
   st.samples += r.stats.samples;
@@ -365,7 +407,7 @@ inline RayColor marchFrontToBack(const FrameParams& f, const S& s, const KernelR
 
 // Back-to-front compositing (thesis Eq. 1.3): c = (1 - alpha) c + alpha c(x), from the far end.
 // The opacity is accumulated alongside (A = alpha + (1 - alpha) A) for the RGBA output.
-template <TfKind Kind, RaySampler S>
+template <TfKind Kind, bool Labels = true, RaySampler S>
 inline RayColor marchBackToFront(const FrameParams& f, const S& s, const KernelRay& ray, RayStats& st) {
   const float len = ray.tFar - ray.tNear;
   const int count = sampleCount(len, f.invStep);
@@ -401,7 +443,7 @@ inline RayColor marchBackToFront(const FrameParams& f, const S& s, const KernelR
     ++st.samples;
     Color4 c;
     Vec3f g;
-    if (classify<Kind>(f, s, p, cell, f.shading, c, g)) {
+    if (classify<Kind, Labels>(f, s, p, cell, f.shading, c, g)) {
       finishSample(f, ray, k == count - 1 ? lastExponent : f.stepRatio, c, g);
       acc.r = (1.0f - c.a) * acc.r + c.a * c.r;
       acc.g = (1.0f - c.a) * acc.g + c.a * c.g;
@@ -416,7 +458,7 @@ inline RayColor marchBackToFront(const FrameParams& f, const S& s, const KernelR
 // Maximum intensity projection (thesis Eq. 1.4): the lattice samples and the exit point; the
 // sample of highest value (the first one on ties) is classified by the transfer function, without
 // shading or opacity correction. Bricks whose maximum cannot beat the current one are skipped.
-template <TfKind Kind, RaySampler S>
+template <TfKind Kind, bool Labels = true, RaySampler S>
 inline RayColor marchMaximum(const FrameParams& f, const S& s, const KernelRay& ray, RayStats& st) {
   const float len = ray.tFar - ray.tNear;
   const int count = sampleCount(len, f.invStep);
@@ -448,21 +490,21 @@ inline RayColor marchMaximum(const FrameParams& f, const S& s, const KernelRay& 
   Color4 c;
   Vec3f g;
   const Vec3f pBest = ray.origin + ray.dir * bestT;
-  if (!classify<Kind>(f, s, pBest, s.locate(pBest), false, c, g)) return out;
+  if (!classify<Kind, Labels>(f, s, pBest, s.locate(pBest), false, c, g)) return out;
   out.r = c.a * c.r, out.g = c.a * c.g, out.b = c.a * c.b, out.a = c.a;
   return out;
 }
 
 // One ray with the frame's compositing mode.
-template <TfKind Kind, RaySampler S>
+template <TfKind Kind, bool Labels = true, RaySampler S>
 inline RayColor marchRay(const FrameParams& f, const S& s, const KernelRay& ray, RayStats& st) {
   switch (f.mode) {
     case LHVIS_MODE_BACK_TO_FRONT:
-      return marchBackToFront<Kind>(f, s, ray, st);
+      return marchBackToFront<Kind, Labels>(f, s, ray, st);
     case LHVIS_MODE_MAXIMUM_INTENSITY:
-      return marchMaximum<Kind>(f, s, ray, st);
+      return marchMaximum<Kind, Labels>(f, s, ray, st);
     default:
-      return marchFrontToBack<Kind>(f, s, ray, st);
+      return marchFrontToBack<Kind, Labels>(f, s, ray, st);
   }
 }
 

@@ -16,6 +16,7 @@ namespace lhvis {
 namespace {
 
 constexpr const char* kTfSubject = "transfer function";
+static_assert(kMaxLabelStyles == LHVIS_LABEL_STYLES_MAX);
 
 Vec3f toF(const Vec3d& v) { return {static_cast<float>(v.x), static_cast<float>(v.y), static_cast<float>(v.z)}; }
 
@@ -259,7 +260,7 @@ constexpr int kInterleavedRays = 4;
 
 // One tile of pixels. flatten: everything the kernel calls is inlined into this loop, so that the
 // small helpers shared with the GLSL version and the sampler's fetches cost nothing.
-template <TfKind Kind, class T>
+template <TfKind Kind, bool Labels, class T>
 [[gnu::flatten]] void renderTile(const Frame<T>& f, int64_t tileIndex, RenderStats& ts, RenderResult& out) {
   const int x0 = static_cast<int>(tileIndex % f.tilesX) * f.tile, y0 = static_cast<int>(tileIndex / f.tilesX) * f.tile;
   const int x1 = std::min(f.width, x0 + f.tile), y1 = std::min(f.height, y0 + f.tile);
@@ -272,7 +273,7 @@ template <TfKind Kind, class T>
         if (setupRay(f.params, px, py, ray)) {
           ++ts.raysHit;
           RayStats rs;
-          c = marchRay<Kind>(f.params, f.sampler, ray, rs);
+          c = marchRay<Kind, Labels>(f.params, f.sampler, ray, rs);
           addStats(ts, rs);
         }
         storePixel(f, px, py, c, out);
@@ -307,7 +308,7 @@ template <TfKind Kind, class T>
         any = false;
         for (int i = 0; i < n; ++i)
           if (active[i]) {
-            active[i] = stepFrontToBack<Kind>(params, sampler, rays[i]);
+            active[i] = stepFrontToBack<Kind, Labels>(params, sampler, rays[i]);
             any = any || active[i];
           }
       }
@@ -334,6 +335,8 @@ void renderTiles(const RenderScene& scene, const FrameParams& params, const Prep
   d.brickDistance = tf.brickDistance.data();
   d.brickValueMax = scene.bricks().valueMax.data();
   d.cellMasks = tf.cellMasks.empty() ? nullptr : tf.cellMasks.data();
+  d.labels = scene.labels();
+  d.labelStyles = tf.labelStyles.data();
   f.sampler = makeCpuSampler(params, d);
   f.width = o.width;
   f.height = o.height;
@@ -343,7 +346,12 @@ void renderTiles(const RenderScene& scene, const FrameParams& params, const Prep
   const int tilesY = (o.height + f.tile - 1) / f.tile;
   std::vector<RenderStats> perTile(static_cast<std::size_t>(f.tilesX) * tilesY);
   parallelFor(0, static_cast<int64_t>(f.tilesX) * tilesY, 1, [&](int64_t t0, int64_t t1) {
-    for (int64_t t = t0; t < t1; ++t) renderTile<Kind, T>(f, t, perTile[static_cast<std::size_t>(t)], out);
+    // The label step is compiled into the loop only for frames that have labels.
+    for (int64_t t = t0; t < t1; ++t)
+      if (f.params.labels)
+        renderTile<Kind, true, T>(f, t, perTile[static_cast<std::size_t>(t)], out);
+      else
+        renderTile<Kind, false, T>(f, t, perTile[static_cast<std::size_t>(t)], out);
   });
   for (const RenderStats& ts : perTile) {
     out.stats.rays += ts.rays;
@@ -455,6 +463,11 @@ PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunct
   return p;
 }
 
+void setLabelStyles(PreparedTf& tf, const LabelStyleTable& styles) {
+  validateLabelStyles(styles, "label styles");
+  tf.labelStyles = labelStyleTexels(styles);
+}
+
 FrameParams makeFrameParams(const RenderScene& scene, const CameraFrame& cam, const PreparedTf& tf,
                             const RenderOptions& o) {
   checkFrameInputs(scene, tf, o);
@@ -474,6 +487,12 @@ FrameParams makeFrameParams(const RenderScene& scene, const CameraFrame& cam, co
   f.occupiedHi = tf.occupiedHi;
   f.cellMasks = tf.cellMasks.empty() ? 0 : 1;
   f.cellWords = tf.cellWords;
+  // Labels only remove opacity or change colours, so the maps above, made from the TF alone, stay
+  // exact with them (hidden objects are classified, not skipped).
+  LHVIS_ASSERT(tf.labelStyles.size() <= static_cast<std::size_t>(LHVIS_LABEL_STYLES_MAX), "{} label styles",
+               tf.labelStyles.size());
+  f.labels = scene.labels() && !tf.labelStyles.empty() ? 1 : 0;
+  f.labelCount = f.labels ? static_cast<int32_t>(tf.labelStyles.size()) : 0;
 
   // The step in mm and the opacity correction exponent, computed in double and rounded once.
   const double spacing = minSpacing(geo);

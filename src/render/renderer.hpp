@@ -11,6 +11,7 @@
 #include "render/camera.hpp"
 #include "render/frame.hpp"
 #include "render/scene.hpp"
+#include "tf/label_style.hpp"
 #include "tf/transfer_function.hpp"
 
 namespace lhvis {
@@ -65,6 +66,9 @@ struct PreparedTf {
   Vec3f occupiedLo, occupiedHi;  // index-space box of the bricks that may contribute
   int64_t bricksEmpty = 0;
   bool usesFieldGradient = false;  // the distance map relied on the precomputed |g| ranges
+  // The label styles (setLabelStyles) as texels, labelStyleTexels' encoding; empty: none, and the
+  // frame ignores the scene's labels. Nothing above depends on them.
+  std::vector<Color4> labelStyles;
 };
 
 // Rasterizes tf for the scene (1D over the volume's range; 2D over the range x [0, max |g|]; LH on
@@ -73,10 +77,20 @@ struct PreparedTf {
 // other than the scene's; validation errors of tf as InputError("transfer function", ...).
 PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunction& tf, const RenderOptions& options);
 
+// Restyles the labels: replaces tf's label styles by the table's texels (labelStyleTexels) and
+// touches nothing else. The tables, the empty-space maps and the occupied box stay valid because
+// a style only removes opacity or changes a colour, so a restyle (the viewer's click that hides or
+// recolours one object) costs microseconds, not a prepareTransferFunction; the next frame shows
+// it. Styles apply to frames of a scene with labels (RenderScene::setLabels); a PreparedTf from
+// prepareTransferFunction has none. Throws InputError("label styles", ...) from
+// validateLabelStyles, leaving tf unchanged.
+void setLabelStyles(PreparedTf& tf, const LabelStyleTable& styles);
+
 // The parameters of one frame (frame.hpp) for the camera's resolved frame: the transforms into
 // index space and the grid frame, the light in the grid frame, the step in mm and its opacity
 // correction ratio, the shading threshold, the premultiplied background, the table domains, the
-// brick grid and the pixel rectangle that can meet what tf may contribute. Expects camera from
+// brick grid, the pixel rectangle that can meet what tf may contribute, and the label switch (on
+// when the scene has labels and tf label styles). Expects camera from
 // resolveCamera for this scene and options' size, tf from prepareTransferFunction for this scene.
 // Throws what render throws for bad options or a tf that does not fit the scene, and
 // InputError("volume", ...) for a singular direction matrix.

@@ -143,6 +143,21 @@ RenderScene::RenderScene(const Volume& volume, const GradientField* gradient, co
   }
 }
 
+void RenderScene::setLabels(const Dims& dims, std::span<const uint16_t> labels) {
+  if (labels.empty()) {
+    labels_ = nullptr;
+    return;
+  }
+  const Dims n = volume_->dims();
+  if (!(dims == n))
+    throw InputError("labels", fmt::format("the label volume is {}x{}x{}, the volume {}x{}x{}", dims.x, dims.y, dims.z,
+                                           n.x, n.y, n.z));
+  if (labels.size() != static_cast<std::size_t>(n.count()))
+    throw InputError("labels",
+                     fmt::format("{} labels for the {} voxels of {}x{}x{}", labels.size(), n.count(), n.x, n.y, n.z));
+  labels_ = labels.data();
+}
+
 const float* RenderScene::lhTexels() const {
   if (!lh_) return nullptr;
   const std::vector<LhSample>& v = options_.lhHistogram == LhHistogramKind::Mirrored ? mirroredLh_ : lh_->values;

@@ -1,10 +1,12 @@
 #pragma once
-// What the ray casters render: the volume plus its optional precomputed fields, and what is worth
-// computing once per volume rather than per frame (the min-max brick grid, gradient statistics,
-// the mirrored LH copy). The transfer-function-dependent parts live in PreparedTf (renderer.hpp).
+// What the ray casters render: the volume plus its optional precomputed fields and label volume,
+// and what is worth computing once per volume rather than per frame (the min-max brick grid,
+// gradient statistics, the mirrored LH copy). The transfer-function-dependent parts live in
+// PreparedTf (renderer.hpp), the label styles among them.
 #include <cstdint>
 #include <memory>
 #include <mutex>
+#include <span>
 #include <vector>
 
 #include "analysis/derivatives.hpp"
@@ -54,6 +56,17 @@ class RenderScene {
   const SceneOptions& options() const { return options_; }
   const BrickGrid& bricks() const { return bricks_; }
 
+  // Borrows a label volume for the label styles (setLabelStyles, renderer.hpp): one uint16 label
+  // per voxel, x fastest, on the volume's grid; the classification's labels (0: no cluster; with
+  // the 26-connected split one label per object). An empty span removes it. The labels must stay
+  // unchanged and alive while frames render from them; not to be called during a frame. Setting
+  // them rebuilds nothing: no brick map depends on labels (a style only removes opacity), so a
+  // re-clustering that relabels the voxels costs no scene. Throws InputError("labels", ...) when
+  // dims is not the volume's or labels.size() != dims.count(); the scene is unchanged then.
+  void setLabels(const Dims& dims, std::span<const uint16_t> labels);
+  // The label volume, or null without one.
+  const uint16_t* labels() const { return labels_; }
+
   // The LH values as 2 floats per voxel (F_L, F_H; mirrored ones swapped where f'' > 0), or null.
   const float* lhTexels() const;
   // The gradient as 4 floats per voxel (gx, gy, gz, |g|), or null without a precomputed field.
@@ -71,6 +84,7 @@ class RenderScene {
   const Volume* volume_;
   const GradientField* gradient_;
   const LhField* lh_;
+  const uint16_t* labels_ = nullptr;
   SceneOptions options_;
   ValueRange range_;
   BrickGrid bricks_;

@@ -112,6 +112,24 @@ inline Color4 lookup2D(const LutView2D& lut, float x, float y) {
   return lut.filter == LutFilter::Nearest ? lookup2DNearest(lut, x, y) : lookup2DLinear(lut, x, y);
 }
 
+// Per-label styles as the renderers read them (labelStyleTexels, label_style.hpp): texel v is
+// the style of label v as (r, g, b, a) = the colour that replaces the transfer function's, or
+// r = kLabelKeepColor to keep it, and a = the factor on its opacity (0: the label is hidden).
+// A label at or beyond size reads the neutral texel (visible, factor 1, the TF's colour), so a
+// table need not cover every label. The GLSL version reads the texels with texelFetch from a
+// texture of `size` texels and makes the same range check.
+struct LutViewLabels {
+  const Color4* texels = nullptr;
+  int size = 0;
+};
+
+inline constexpr float kLabelKeepColor = -1.0f;  // any r < 0 keeps the colour; this is the one stored
+inline constexpr Color4 kNeutralLabelTexel{kLabelKeepColor, kLabelKeepColor, kLabelKeepColor, 1.0f};
+
+inline Color4 lookupLabelStyle(const LutViewLabels& styles, uint32_t label) {
+  return label < static_cast<uint32_t>(styles.size) ? styles.texels[label] : kNeutralLabelTexel;
+}
+
 // The inclusive range of texels any value in [vLo, vHi] can read, for either filter: the basis of
 // the empty-space test (a brick is empty when every texel in its range has zero opacity).
 struct LutIndexRange {
