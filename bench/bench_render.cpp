@@ -6,9 +6,13 @@
 // 8 views around the volume (azimuth steps of 45 degrees about the view-up axis +y).
 //
 // usage: bench_render [--data DIR] [--sets engine,bonsai] [--frames 8] [--size 512] [--threads N]
-//                     [--brick N] [--no-vtk] [--no-lh] [--ablation] [--save DIR]
+//                     [--brick N] [--no-vtk] [--no-lh] [--no-labels] [--ablation] [--save DIR]
 // --ablation adds rows without empty-space skipping, without early termination and with on-the-fly
-// gradients; --save writes the first view of each configuration as PNG.
+// gradients; --save writes the first view of each configuration as PNG. With the LH rows come
+// label rows (unless --no-labels): the classification's labels with the 26-connected split on the
+// scene, the LH TF with styles that change nothing (the label lookup's own cost), with the largest
+// object hidden and with every object recoloured, and the time of a restyle (setLabelStyles) and
+// of prepareTransferFunction.
 #include <sys/types.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -23,8 +27,10 @@
 #include <string>
 #include <vector>
 
+#include "analysis/classification.hpp"
 #include "analysis/derivatives.hpp"
 #include "analysis/lh.hpp"
+#include "analysis/lh_histogram.hpp"
 #include "core/parallel.hpp"
 #include "bench_support.hpp"
 #include "io/png.hpp"
@@ -173,7 +179,7 @@ int main(int argc, char** argv) {
   fs::path data = fs::path(LHVIS_SOURCE_DIR) / ".." / "shared" / "data";
   std::vector<std::string> sets = {"engine", "bonsai"};
   int frames = 8, size = 512, threads = 0, brick = SceneOptions{}.brickSize;
-  bool vtk = true, lh = true, ablation = false;
+  bool vtk = true, lh = true, labels = true, ablation = false;
   fs::path save;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -185,6 +191,7 @@ int main(int argc, char** argv) {
     else if (a == "--brick") brick = std::atoi(next().c_str());
     else if (a == "--no-vtk") vtk = false;
     else if (a == "--no-lh") lh = false;
+    else if (a == "--no-labels") labels = false;
     else if (a == "--ablation") ablation = true;
     else if (a == "--save") save = next();
     else if (a == "--sets") {
@@ -197,7 +204,7 @@ int main(int argc, char** argv) {
       }
     } else {
       std::fprintf(stderr, "usage: bench_render [--data DIR] [--sets engine,bonsai] [--frames N] [--size N] [--threads N] "
-                           "[--no-vtk] [--no-lh] [--ablation] [--save DIR]\n");
+                           "[--no-vtk] [--no-lh] [--no-labels] [--ablation] [--save DIR]\n");
       return 2;
     }
   }
@@ -271,11 +278,71 @@ int main(int argc, char** argv) {
       const double lhS = now() - l0;
       SceneOptions so;
       so.brickSize = brick;
-      const RenderScene scene(v, &g, &field, so);
+      RenderScene scene(v, &g, &field, so);
       const TransferFunction tfl = boundaryLhTf(v.range());
       const PreparedTf p = prepareTransferFunction(scene, tfl, o);
       row("LH TF (boundary, |g|-weighted)", timeFrames(scene, p, o, frames, save, name + "_lh"), -1);
       std::printf("%-9s   (preprocessing, not in the frame times: gradient %.2f s, LH values %.2f s)\n", "", gradientS, lhS);
+      if (labels) {
+        // The labels the viewer's click restyles: the classification with the 26-connected split.
+        const double c0 = now();
+        ClassificationOptions co;
+        co.splitConnected = true;
+        const LhHistogram full = buildLhHistogram(field, false, defaultLhBins(v), v.range());
+        const Classification cls = classify(field, full, v.dims(), v.range().width(), co);
+        const double classifyS = now() - c0;
+        scene.setLabels(v.dims(), cls.labels);
+        const std::size_t count = cls.labelInfo.size();
+        // The largest object of a boundary cluster: one the LH function shows (material clusters
+        // lie on the diagonal, which it hides anyway).
+        uint16_t hidden = 1;
+        int64_t most = -1;
+        for (const LabelInfo& li : cls.labelInfo)
+          if (li.cluster >= 0 && cls.clusters[static_cast<std::size_t>(li.cluster)].boundary && li.voxels > most)
+            most = li.voxels, hidden = li.label;
+        LabelStyleTable neutral, hideLargest, recolour, fullTable;
+        neutral.styles.resize(count + 2);
+        neutral.styles.back().visible = false;  // a label no voxel has: the lookups run, nothing changes
+        hideLargest.styles.resize(std::max<std::size_t>(count, hidden) + 1);
+        hideLargest.styles[hidden].visible = false;
+        recolour.styles.resize(count + 1);
+        for (const LabelInfo& li : cls.labelInfo)
+          recolour.styles[li.label] = {
+              true, 1.0f, true, {li.color.r / 255.0f, li.color.g / 255.0f, li.color.b / 255.0f}};
+        fullTable.styles.resize(kMaxLabelStyles);  // the largest table there is: a restyle's worst case
+        fullTable.styles.back().overrideColor = true;
+        PreparedTf styled = p;
+        setLabelStyles(styled, neutral);
+        row("  labels on, styles change nothing", timeFrames(scene, styled, o, frames, save, name + "_lh_neutral"), -1);
+        setLabelStyles(styled, hideLargest);
+        row("  largest boundary object hidden", timeFrames(scene, styled, o, frames, save, name + "_lh_hidden"), -1);
+        setLabelStyles(styled, recolour);
+        row("  every object recoloured", timeFrames(scene, styled, o, frames, save, name + "_lh_recolour"), -1);
+        // A restyle (the viewer's click) against a prepare (a new transfer function): medians.
+        std::vector<double> restyleUs, restyleFullUs, prepare1DMs, prepareLhMs;
+        for (int r = 0; r < 201; ++r) {
+          double t0 = now();
+          setLabelStyles(styled, r % 2 ? hideLargest : recolour);
+          restyleUs.push_back(1e6 * (now() - t0));
+          t0 = now();
+          setLabelStyles(styled, fullTable);
+          restyleFullUs.push_back(1e6 * (now() - t0));
+        }
+        for (int r = 0; r < 5; ++r) {
+          double t0 = now();
+          const PreparedTf a = prepareTransferFunction(scene, tf1, o);
+          prepare1DMs.push_back(1000 * (now() - t0));
+          t0 = now();
+          const PreparedTf b = prepareTransferFunction(scene, tfl, o);
+          prepareLhMs.push_back(1000 * (now() - t0));
+          if (a.bricksEmpty < 0 || b.bricksEmpty < 0) std::printf("?");  // keeps the calls
+        }
+        std::printf(
+            "%-9s   (%zu labels from the classification with the 26-connected split, %.2f s; restyle "
+            "(setLabelStyles) %.2f us, %.0f us with 65536 labels; prepareTransferFunction 1D %.1f ms, LH "
+            "%.1f ms)\n",
+            "", count, classifyS, median(restyleUs), median(restyleFullUs), median(prepare1DMs), median(prepareLhMs));
+      }
     } else {
       std::printf("%-9s   (preprocessing, not in the frame times: gradient %.2f s)\n", "", gradientS);
     }
