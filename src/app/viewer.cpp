@@ -629,6 +629,18 @@ void Viewer::submitFrame() {
   session_->setTransferFunction(std::move(tf));
   RenderRequest r;
   r.inputs = session_->frameInputs(o);
+  // The clicked objects alone of a selected cluster (the connected split): the others hidden.
+  if (analysisDone() && state_.tfMode == TfMode::Lh && !labelVisible_.empty() &&
+      std::find(labelVisible_.begin(), labelVisible_.end(), 0) != labelVisible_.end()) {
+    std::shared_ptr<const Classification> c = session_->classificationShared();
+    if (c && c->labelled && c->labels.size() == static_cast<std::size_t>(session_->geometry().dims.count())) {
+      auto styles = std::make_shared<LabelStyleTable>();
+      styles->styles.resize(labelVisible_.size());
+      for (std::size_t l = 0; l < labelVisible_.size(); ++l) styles->styles[l].visible = labelVisible_[l] != 0;
+      r.inputs.labels = std::shared_ptr<const std::vector<uint16_t>>(c, &c->labels);
+      r.inputs.labelStyles = std::move(styles);
+    }
+  }
   r.camera = state_.camera;
   r.options = o;
   r.generation = generation_;

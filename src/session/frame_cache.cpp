@@ -1,5 +1,7 @@
 #include "session/frame_cache.hpp"
 
+#include <span>
+
 #include "core/error.hpp"
 
 namespace lhvis {
@@ -16,6 +18,13 @@ void FrameCache::prepare(const FrameInputs& in, const RenderOptions& options) {
     sceneInputs_ = in;
     sceneInputs_.tf.reset();
   }
+  if (labels_ != in.labels) {
+    const Volume& v = *in.volume;
+    if (in.labels) scene_->setLabels(v.dims(), std::span<const uint16_t>(in.labels->data(), in.labels->size()));
+    else scene_->setLabels(v.dims(), {});
+    labels_ = in.labels;
+  }
+  bool restyle = styles_ != in.labelStyles;
   if (!prepared_ || preparedTf_ != in.tf || preparedOnTheFly_ != options.onTheFlyGradient ||
       preparedLut1D_ != options.lutSize1D || preparedLut2D_ != options.lutSize2D) {
     prepared_.reset();
@@ -24,6 +33,11 @@ void FrameCache::prepare(const FrameInputs& in, const RenderOptions& options) {
     preparedOnTheFly_ = options.onTheFlyGradient;
     preparedLut1D_ = options.lutSize1D;
     preparedLut2D_ = options.lutSize2D;
+    restyle = true;  // a new table starts without styles
+  }
+  if (restyle) {
+    setLabelStyles(*prepared_, in.labelStyles ? *in.labelStyles : LabelStyleTable{});
+    styles_ = in.labelStyles;
   }
 }
 
@@ -34,6 +48,8 @@ RenderResult FrameCache::render(const FrameInputs& in, const OrbitCamera& camera
 
 void FrameCache::clear() {
   prepared_.reset();
+  styles_.reset();
+  labels_.reset();
   preparedTf_.reset();
   scene_.reset();
   sceneInputs_ = {};

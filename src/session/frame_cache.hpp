@@ -11,6 +11,7 @@
 #include "analysis/lh.hpp"
 #include "core/volume.hpp"
 #include "render/renderer.hpp"
+#include "tf/label_style.hpp"
 #include "tf/transfer_function.hpp"
 
 namespace lhvis {
@@ -22,6 +23,10 @@ struct FrameInputs {
   std::shared_ptr<const TransferFunction> tf;
   // The scene's LH values: standard or mirrored (the LH function's histogram kind).
   LhHistogramKind lhKind = LhHistogramKind::Standard;
+  // Per-voxel labels (the classification's, on the volume's grid) and their styles (hidden,
+  // faded, recoloured objects: the viewer's one click with the connected split); both or neither.
+  std::shared_ptr<const std::vector<uint16_t>> labels;
+  std::shared_ptr<const LabelStyleTable> labelStyles;
 };
 
 // One thread at a time. Keeps the parts of the latest inputs alive while their scene is cached.
@@ -29,7 +34,8 @@ class FrameCache {
  public:
   // Builds the scene when the inputs' fields differ from the cached ones (by identity), and the
   // prepared tables when the function or the options that shape them (on-the-fly gradient, table
-  // sizes) differ. Throws what RenderScene and prepareTransferFunction throw.
+  // sizes) differ; new labels or label styles only swap the labels and restyle (microseconds).
+  // Throws what RenderScene, prepareTransferFunction, setLabels and setLabelStyles throw.
   void prepare(const FrameInputs& in, const RenderOptions& options);
   // prepare, then one frame (render()).
   RenderResult render(const FrameInputs& in, const OrbitCamera& camera, const RenderOptions& options);
@@ -45,6 +51,8 @@ class FrameCache {
   bool preparedOnTheFly_ = false;
   int preparedLut1D_ = 0, preparedLut2D_ = 0;
   std::unique_ptr<PreparedTf> prepared_;
+  std::shared_ptr<const std::vector<uint16_t>> labels_;  // what the scene borrows
+  std::shared_ptr<const LabelStyleTable> styles_;        // what prepared_ is styled with
 };
 
 }  // namespace lhvis
