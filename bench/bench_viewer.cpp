@@ -30,7 +30,7 @@ namespace {
 
 struct DataSet {
   std::string name, file;
-  int clicks[3][3];  // voxels on boundaries (found with lhvis trace)
+  int clicks[3][3];  // voxels of high |grad f| (boundaries, checked with lhvis trace)
 };
 
 nlohmann::json readJson(const fs::path& p) {
@@ -56,9 +56,9 @@ int main(int argc, char** argv) {
     return 0;
   }
   const std::vector<DataSet> all = {
-      {"engine", "engine/engine_256x256x128_uint8.nhdr", {{60, 128, 64}, {128, 40, 64}, {180, 128, 90}}},
-      {"bonsai", "bonsai/bonsai_256x256x256_uint8.nhdr", {{128, 128, 40}, {100, 128, 128}, {128, 160, 200}}},
-      {"tooth", "tooth/tooth.nrrd", {{30, 47, 80}, {51, 20, 80}, {51, 47, 140}}},
+      {"engine", "engine/engine_256x256x128_uint8.nhdr", {{153, 124, 30}, {138, 120, 79}, {140, 93, 108}}},
+      {"bonsai", "bonsai/bonsai_256x256x256_uint8.nhdr", {{77, 48, 101}, {147, 2, 116}, {128, 128, 128}}},
+      {"tooth", "tooth/tooth.nrrd", {{30, 47, 80}, {51, 47, 140}, {30, 47, 60}}},
   };
   const fs::path tmp = fs::temp_directory_path() / fmt::format("lhvis_bench_viewer_{}", ::getpid());
   fs::create_directories(tmp);

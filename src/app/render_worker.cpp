@@ -4,9 +4,12 @@
 #include <cmath>
 #include <exception>
 
+#include "core/error.hpp"
+
 namespace lhvis::app {
 
-RenderWorker::RenderWorker(double targetSeconds) : target_(targetSeconds), thread_([this] { run(); }) {}
+RenderWorker::RenderWorker(double targetSeconds, int threads)
+    : target_(targetSeconds), arena_(threads), thread_([this] { run(); }) {}
 
 RenderWorker::~RenderWorker() {
   {
@@ -21,6 +24,9 @@ void RenderWorker::submit(RenderRequest request) {
   {
     std::lock_guard lock(mutex_);
     pending_ = std::move(request);
+    // A full-resolution frame being drawn is out of date: it stops at its next tile. A reduced
+    // one always finishes, so that a drag that issues a request every frame still shows frames.
+    if (working_ && fullPass_) cancel_.cancel();
   }
   wake_.notify_all();
 }
@@ -61,7 +67,9 @@ void RenderWorker::run() {
       request = std::move(*pending_);
       pending_.reset();
       working_ = true;
+      cancel_.cancelled.store(false);
     }
+    request.options.cancel = &cancel_;
     auto publish = [&](RenderedFrame f) {
       std::lock_guard lock(mutex_);
       done_ = std::move(f);
@@ -87,6 +95,11 @@ void RenderWorker::run() {
         publish({std::move(r.image), request.generation, false, std::chrono::duration<double>(t1 - t0).count(), t1, {}});
       }
       if (!newer()) {
+        {
+          // Cancellable once its cost is known (the first frame measures it and always finishes).
+          std::lock_guard lock(mutex_);
+          fullPass_ = perPixel > 0;
+        }
         const auto t0 = std::chrono::steady_clock::now();
         RenderResult r = renderAt(request, 1.0);
         const auto t1 = std::chrono::steady_clock::now();
@@ -97,6 +110,8 @@ void RenderWorker::run() {
         }
         publish({std::move(r.image), request.generation, true, seconds, t1, {}});
       }
+    } catch (const CancelledError&) {
+      // A newer request replaced it; that one is drawn next.
     } catch (const std::exception& e) {
       RenderedFrame f;
       f.generation = request.generation;
@@ -107,6 +122,7 @@ void RenderWorker::run() {
     }
     std::lock_guard lock(mutex_);
     working_ = false;
+    fullPass_ = false;
   }
 }
 

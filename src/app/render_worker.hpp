@@ -36,7 +36,8 @@ struct RenderedFrame {
 class RenderWorker {
  public:
   // targetSeconds: a reduced frame is drawn first when a full one is expected to take longer.
-  explicit RenderWorker(double targetSeconds = 0.03);
+  // threads: the most threads a frame uses (0: all).
+  explicit RenderWorker(double targetSeconds = 0.03, int threads = 0);
   ~RenderWorker();
   RenderWorker(const RenderWorker&) = delete;
   RenderWorker& operator=(const RenderWorker&) = delete;
@@ -59,6 +60,8 @@ class RenderWorker {
   std::optional<RenderRequest> pending_;
   std::optional<RenderedFrame> done_;
   bool working_ = false;
+  bool fullPass_ = false;  // the frame being drawn is at full resolution
+  CancelToken cancel_;  // set when a newer request comes in while one is drawn
   bool stop_ = false;
   double secondsPerPixel_ = 0;
   FrameCache cache_;  // worker thread only

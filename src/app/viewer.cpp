@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 
 #include <fmt/format.h>
@@ -24,6 +25,14 @@ namespace {
 // kept but faint, so the selection stands out while its surroundings stay readable.
 constexpr float kSelectedOpacity = 0.5f;
 constexpr float kOthersFactor = 0.12f;
+
+// The 3D frames' threads: all of them. (Leaving one core of a 2-core machine to the frame loop
+// was measured too: with the window redrawn only on change it made every figure of bench_viewer
+// worse.) LHVIS_VIEW_RENDER_THREADS overrides, for such measurements.
+int renderThreads() {
+  if (const char* env = std::getenv("LHVIS_VIEW_RENDER_THREADS")) return std::max(1, std::atoi(env));
+  return threadCount();
+}
 
 double msSince(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t).count();
@@ -75,7 +84,7 @@ nlohmann::ordered_json colorJson(const Color4& c) { return {c.r, c.g, c.b}; }
 
 }  // namespace
 
-Viewer::Viewer(std::shared_ptr<ArtifactStore> store) : store_(std::move(store)), worker_(std::make_unique<RenderWorker>()) {
+Viewer::Viewer(std::shared_ptr<ArtifactStore> store) : store_(std::move(store)), worker_(std::make_unique<RenderWorker>(0.03, renderThreads())) {
   state_.status = "no volume: open one (File > Open, drop a file, or lhvis view VOLUME)";
 }
 
@@ -125,7 +134,7 @@ void Viewer::changed3D() { ++generation_; }
 
 void Viewer::changedStyles() {
   rebuildLhFunction();
-  slicesDirty_ = lhDirty_ = true;
+  sliceDirty_ = 7u, lhDirty_ = true;
   changed3D();
 }
 
@@ -146,6 +155,7 @@ void Viewer::changedClusters() {
 // Commands
 
 void Viewer::apply(const Command& c) {
+  ++drawVersion_;
   std::visit(
       Overloaded{
           [&](const cmd::Open& o) { open(o.path); },
@@ -246,18 +256,18 @@ void Viewer::apply(const Command& c) {
             if (o.position < 0 || o.position >= n)
               throw InputError(fmt::format("slice {} {}", toString(o.axis), o.position), fmt::format("outside 0..{}", n - 1));
             state_.slice[a] = o.position;
-            slicesDirty_ = true;
+            sliceDirty_ |= 1u << a;
           },
           [&](const cmd::Window& o) {
             if (!(o.width > 0)) throw InputError("window", "the window width must be positive");
             state_.windowWidth = o.width;
             state_.windowLevel = o.level;
-            slicesDirty_ = true;
+            sliceDirty_ = 7u;
           },
           [&](const cmd::Overlay& o) {
             if (!(o.opacity >= 0 && o.opacity <= 1)) throw InputError("overlay", "the opacity must lie in [0, 1]");
             state_.overlayOpacity = o.opacity;
-            slicesDirty_ = true;
+            sliceDirty_ = 7u;
           },
           [&](const cmd::LhView& o) {
             state_.lhMirrored = o.mirrored;
@@ -446,7 +456,7 @@ void Viewer::open(const std::string& path) {
 }
 
 void Viewer::installVolume(Volume v, const std::string& path) {
-  worker_ = std::make_unique<RenderWorker>();  // drops frames of the old volume
+  worker_ = std::make_unique<RenderWorker>(0.03, renderThreads());  // drops frames of the old volume
   if (analysisImages_.valid()) analysisImages_.get();  // the old volume's
   const ValueRange range = v.range();
   const Dims d = v.dims();
@@ -472,7 +482,10 @@ void Viewer::installVolume(Volume v, const std::string& path) {
   frame3DFull_ = false;
   session_->startAnalysis();
   state_.analysis = JobState::Running;
-  slicesDirty_ = lhDirty_ = true;
+  // The interface timings count from the moment a volume is on screen (not the program's start).
+  timings_ = {};
+  lastUpdate_ = {};
+  sliceDirty_ = 7u, lhDirty_ = true;
   changed3D();
   if (pendingSession_) {
     ViewerState s = std::move(*pendingSession_);
@@ -668,6 +681,15 @@ void Viewer::update() {
       state_.status = session_ ? "kept " + state_.volumePath : "no volume";
     }
   }
+  static const bool profile = std::getenv("LHVIS_VIEW_PROFILE") != nullptr;
+  auto tp = std::chrono::steady_clock::now();
+  auto mark = [&](const char* what) {
+    const auto t = std::chrono::steady_clock::now();
+    const double ms = std::chrono::duration<double, std::milli>(t - tp).count();
+    if (profile && ms > 5) std::fprintf(stderr, "  update: %s %.1f ms\n", what, ms);
+    tp = t;
+  };
+  mark("read");
   if (session_ && state_.analysis == JobState::Running) {
     const JobState st = session_->pollAnalysis();
     state_.progress = session_->analysisProgress();
@@ -684,6 +706,7 @@ void Viewer::update() {
       }
     }
   }
+  mark("analysis");
   if (session_ && state_.labelling) {
     const JobState st = session_->pollLabelling();
     if (st != JobState::Running) {
@@ -693,6 +716,7 @@ void Viewer::update() {
       changedStyles();
     }
   }
+  mark("labelling");
   if (std::optional<RenderedFrame> f = worker_->poll()) {
     if (!f->error.empty()) {
       state_.error = f->error;
@@ -714,6 +738,7 @@ void Viewer::update() {
       clickFullPending_ = false;
     }
   }
+  mark("frame");
   if (analysisImages_.valid() && analysisImages_.wait_for(std::chrono::seconds(0)) == std::future_status::ready) {
     auto [image, gmax] = analysisImages_.get();
     histogram2DImage_.image = std::move(image);
@@ -721,13 +746,17 @@ void Viewer::update() {
     gradientMax_ = gmax;
     if (state_.tf2D.name == "default") state_.tf2D = defaultTf2D(session_->range(), gradientMax_);
   }
-  if (session_ && slicesDirty_) refreshSlices();
+  mark("analysis images");
+  if (session_ && sliceDirty_) refreshSlices();
+  mark("slices");
   if (session_ && lhDirty_) refreshLhImage();
+  mark("lh image");
   if (clusteringPending_) {
     timings_.lastClusteringToUpdate = msSince(clusteringTime_);
     clusteringPending_ = false;
   }
   submitFrame();
+  mark("submit");
 
   if (state_.reading) {
     state_.status = "reading " + readingPath_ + " ...";
@@ -747,6 +776,15 @@ void Viewer::update() {
       if (state_.labelling) s += " - labelling objects ...";
     }
     state_.status = s;
+  }
+  // What the window shows, in short: a change means a redraw.
+  const std::string signature =
+      fmt::format("{}|{}|{}|{}|{}|{}|{}|{}|{}|{}|{}|{}", state_.status, state_.error, state_.message, frame3D_.version,
+                  slices_[0].version, slices_[1].version, slices_[2].version, lhImage_.version, histogram2DImage_.version,
+                  static_cast<int>(state_.analysis), state_.labelling, frame3DFull_);
+  if (signature != drawnSignature_) {
+    drawnSignature_ = signature;
+    ++drawVersion_;
   }
 }
 
@@ -789,11 +827,49 @@ int Viewer::clusterOfHistogramBin(int l, int h) const {
   return cl;
 }
 
+namespace {
+
+// One slice view's pixels: the grey value through the window, blended with the overlay colour of
+// the voxel's cluster (0 alpha: none). cluster(i) gives the voxel's cluster index into colour.
+template <class T, class ClusterOf>
+void composeSlice(const Volume& v, SliceAxis axis, int64_t position, double lo, double scale, const std::vector<Color4>& colour,
+                  const ClusterOf& clusterOf, Image8& out) {
+  const Geometry& g = v.geometry();
+  const T* data = v.data<T>();
+  const SliceExtent e = sliceExtent(g, axis);
+  out = Image8(static_cast<int>(e.width), static_cast<int>(e.height), 4);
+  parallelFor(0, e.height, 16, [&](int64_t v0, int64_t v1) {
+    for (int64_t vv = v0; vv < v1; ++vv)
+      for (int64_t u = 0; u < e.width; ++u) {
+        const VoxelIndex p = sliceVoxel(g, axis, position, u, vv);
+        const int64_t idx = g.dims.index(p.x, p.y, p.z);
+        const float f = static_cast<float>(std::clamp((static_cast<double>(data[idx]) - lo) * scale, 0.0, 255.0));
+        float r = f, gg = f, b = f;
+        if (!colour.empty()) {
+          const int cl = clusterOf(idx);
+          if (cl >= 0) {
+            const Color4& k = colour[static_cast<std::size_t>(cl)];
+            if (k.a > 0) {
+              r = r * (1 - k.a) + 255.0f * k.r * k.a;
+              gg = gg * (1 - k.a) + 255.0f * k.g * k.a;
+              b = b * (1 - k.a) + 255.0f * k.b * k.a;
+            }
+          }
+        }
+        uint8_t* px = out.at(static_cast<int>(u), static_cast<int>(vv));
+        px[0] = static_cast<uint8_t>(r + 0.5f), px[1] = static_cast<uint8_t>(gg + 0.5f), px[2] = static_cast<uint8_t>(b + 0.5f);
+        px[3] = 255;
+      }
+  });
+}
+
+}  // namespace
+
 void Viewer::refreshSlices() {
-  slicesDirty_ = false;
+  const unsigned dirty = sliceDirty_;
+  sliceDirty_ = 0;
   Session& s = *session_;
   const Volume& v = s.volume();
-  const Geometry& g = v.geometry();
   const double lo = state_.windowLevel - 0.5 * state_.windowWidth, scale = 255.0 / state_.windowWidth;
   // The overlay: each voxel's cluster (or object) in the colour the LH function gives it, where
   // the function shows it; selected clusters at the full overlay opacity, the others fainter.
@@ -817,42 +893,24 @@ void Viewer::refreshSlices() {
       colour[static_cast<std::size_t>(st.id)] = {st.color.r, st.color.g, st.color.b, alpha};
     }
   }
+  auto clusterOf = [&](int64_t idx) -> int {
+    int cl;
+    if (c->labelled) {
+      const uint16_t l = c->labels[static_cast<std::size_t>(idx)];
+      if (l == 0 || (!labelVisible_.empty() && !labelVisible_[l])) return -1;
+      cl = c->labelInfo[l - 1].cluster;
+    } else {
+      const LhSample smp = c->options.mirrored ? a->lh.mirrored(idx) : a->lh.values[static_cast<std::size_t>(idx)];
+      cl = c->result.binCluster[static_cast<std::size_t>(classifiedBin(*c, *full, smp))];
+    }
+    return cl >= 0 ? remap[static_cast<std::size_t>(cl)] : -1;
+  };
   for (SliceAxis axis : {SliceAxis::Axial, SliceAxis::Coronal, SliceAxis::Sagittal}) {
-    const SliceExtent e = sliceExtent(g, axis);
-    PanelImage& out = slices_[static_cast<int>(axis)];
-    out.image = Image8(static_cast<int>(e.width), static_cast<int>(e.height), 4);
-    const int64_t pos = state_.slice[static_cast<int>(axis)];
-    parallelFor(0, e.height, 16, [&](int64_t v0, int64_t v1) {
-      for (int64_t vv = v0; vv < v1; ++vv)
-        for (int64_t u = 0; u < e.width; ++u) {
-          const VoxelIndex p = sliceVoxel(g, axis, pos, u, vv);
-          const int64_t idx = g.dims.index(p.x, p.y, p.z);
-          const double f = std::clamp((v.valueAt(p.x, p.y, p.z) - lo) * scale, 0.0, 255.0);
-          float r = static_cast<float>(f), gg = r, b = r;
-          if (!colour.empty()) {
-            int cl;
-            if (c->labelled) {
-              const uint16_t l = c->labels[static_cast<std::size_t>(idx)];
-              cl = l > 0 ? c->labelInfo[l - 1].cluster : -1;
-              if (l > 0 && !labelVisible_.empty() && !labelVisible_[l]) cl = -1;
-            } else {
-              const LhSample smp = c->options.mirrored ? a->lh.mirrored(idx) : a->lh.values[static_cast<std::size_t>(idx)];
-              cl = c->result.binCluster[static_cast<std::size_t>(classifiedBin(*c, *full, smp))];
-            }
-            if (cl >= 0) {
-              cl = remap[static_cast<std::size_t>(cl)];
-              const Color4& k = colour[static_cast<std::size_t>(cl)];
-              if (k.a > 0) {
-                r = r * (1 - k.a) + 255.0f * k.r * k.a;
-                gg = gg * (1 - k.a) + 255.0f * k.g * k.a;
-                b = b * (1 - k.a) + 255.0f * k.b * k.a;
-              }
-            }
-          }
-          uint8_t* px = out.image.at(static_cast<int>(u), static_cast<int>(vv));
-          px[0] = static_cast<uint8_t>(r + 0.5f), px[1] = static_cast<uint8_t>(gg + 0.5f), px[2] = static_cast<uint8_t>(b + 0.5f);
-          px[3] = 255;
-        }
+    const int ai = static_cast<int>(axis);
+    if (!(dirty & (1u << ai))) continue;
+    PanelImage& out = slices_[ai];
+    dispatchVoxelType(v.type(), [&](auto t) {
+      composeSlice<decltype(t)>(v, axis, state_.slice[ai], lo, scale, colour, clusterOf, out.image);
     });
     ++out.version;
   }

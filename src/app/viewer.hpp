@@ -128,7 +128,13 @@ class Viewer {
 
   const ViewerState& state() const { return state_; }
   // An error from outside apply (the GUI's own), shown like the viewer's.
-  void reportError(std::string message) { state_.error = std::move(message); }
+  void reportError(std::string message) {
+    state_.error = std::move(message);
+    ++drawVersion_;
+  }
+  // Changes whenever anything the window shows may have changed (a command, a new image, the
+  // status line, the progress): the GUI redraws only then, or on input.
+  uint64_t drawVersion() const { return drawVersion_; }
   // The volume once it is read (the slice views work from then on), else null.
   const Volume* volume() const;
   bool analysisDone() const;
@@ -202,11 +208,14 @@ class Viewer {
   double gradientMax_ = 1;
 
   uint64_t generation_ = 0, submitted_ = 0, shownGeneration_ = 0;
-  bool slicesDirty_ = true, lhDirty_ = true;
+  unsigned sliceDirty_ = 7u;  // one bit per slice view (bit = SliceAxis value)
+  bool lhDirty_ = true;
   std::chrono::steady_clock::time_point lastUpdate_{}, clickTime_{}, clusteringTime_{};
   uint64_t clickGeneration_ = 0;
   bool clickPending_ = false, clickFullPending_ = false, clusteringPending_ = false;
   ViewerTimings timings_;
+  uint64_t drawVersion_ = 0;
+  std::string drawnSignature_;
 };
 
 }  // namespace lhvis::app

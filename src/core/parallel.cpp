@@ -54,10 +54,11 @@ void parallelFor(int64_t begin, int64_t end, int64_t grain, const std::function<
 }
 
 struct TaskArena::Impl {
-  tbb::task_arena arena{threadCount()};
+  explicit Impl(int n) : arena(n > 0 ? std::min(n, threadCount()) : threadCount()) {}
+  tbb::task_arena arena;
 };
 
-TaskArena::TaskArena() : impl_(std::make_unique<Impl>()) {}
+TaskArena::TaskArena(int concurrency) : impl_(std::make_unique<Impl>(concurrency)) {}
 TaskArena::~TaskArena() = default;
 
 void TaskArena::execute(const std::function<void()>& work) { impl_->arena.execute(work); }

@@ -31,7 +31,8 @@ void parallelForChunks(int64_t begin, int64_t end, int64_t grain,
 // and stalling for it. The worker threads are shared; results are unchanged.
 class TaskArena {
  public:
-  TaskArena();
+  // concurrency: the most threads its work uses (0: threadCount()).
+  explicit TaskArena(int concurrency = 0);
   ~TaskArena();
   TaskArena(const TaskArena&) = delete;
   TaskArena& operator=(const TaskArena&) = delete;

@@ -149,6 +149,20 @@ void computeCellMasks(const RenderScene& scene, PreparedTf& p, const OpacitySat&
 
 }  // namespace
 
+namespace {
+
+// Both tables have the same texels and domain, and opacity > 0 at the same texels.
+bool sameOccupancy(const LookupTable& a, const LookupTable& b) {
+  if (a.width != b.width || a.height != b.height || a.xLo != b.xLo || a.xHi != b.xHi || a.yLo != b.yLo || a.yHi != b.yHi ||
+      a.filter != b.filter || a.texels.size() != b.texels.size())
+    return false;
+  for (std::size_t i = 0; i < a.texels.size(); ++i)
+    if ((a.texels[i].a > 0) != (b.texels[i].a > 0)) return false;
+  return true;
+}
+
+}  // namespace
+
 void validate(const RenderOptions& o) {
   auto bad = [](const char* field, const std::string& what) { throw OptionError(field, what); };
   if (o.width < 1 || o.height < 1 || o.width > 16384 || o.height > 16384)
@@ -345,10 +359,12 @@ void renderTiles(const RenderScene& scene, const FrameParams& params, const Prep
   f.tilesX = (o.width + f.tile - 1) / f.tile;
   const int tilesY = (o.height + f.tile - 1) / f.tile;
   std::vector<RenderStats> perTile(static_cast<std::size_t>(f.tilesX) * tilesY);
+  const CancelToken* cancel = o.cancel;
   parallelFor(0, static_cast<int64_t>(f.tilesX) * tilesY, 1, [&](int64_t t0, int64_t t1) {
     // The label step is compiled into the loop only for frames that have labels.
     for (int64_t t = t0; t < t1; ++t)
-      if (f.params.labels)
+      if (cancel && cancel->isCancelled()) throw CancelledError();
+      else if (f.params.labels)
         renderTile<Kind, true, T>(f, t, perTile[static_cast<std::size_t>(t)], out);
       else
         renderTile<Kind, false, T>(f, t, perTile[static_cast<std::size_t>(t)], out);
@@ -365,7 +381,8 @@ void renderTiles(const RenderScene& scene, const FrameParams& params, const Prep
 
 }  // namespace
 
-PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunction& tf, const RenderOptions& options) {
+PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunction& tf, const RenderOptions& options,
+                                   const PreparedTf* previous) {
   validate(options);
   PreparedTf p;
   p.kind = kindOf(tf);
@@ -412,6 +429,18 @@ PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunct
   // The kernels read each kind's table with that kind's filter (ray_kernel.hpp, classify).
   LHVIS_ASSERT((p.table.filter == LutFilter::Nearest) == (p.kind == TfKind::Lh), "table filter of a {} function",
                toString(p.kind));
+
+  // The empty-space maps depend on the table only through which texels have opacity > 0.
+  if (previous && previous->kind == p.kind && previous->usesFieldGradient == p.usesFieldGradient &&
+      previous->brickDistance.size() == static_cast<std::size_t>(b.count()) && sameOccupancy(previous->table, p.table)) {
+    p.brickDistance = previous->brickDistance;
+    p.cellMasks = previous->cellMasks;
+    p.cellWords = previous->cellWords;
+    p.occupiedLo = previous->occupiedLo;
+    p.occupiedHi = previous->occupiedHi;
+    p.bricksEmpty = previous->bricksEmpty;
+    return p;
+  }
 
   // Which bricks may contribute: any texel their value ranges can reach has opacity > 0.
   const OpacitySat sat(p.table);

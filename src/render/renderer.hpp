@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <vector>
 
+#include "core/progress.hpp"
 #include "io/png.hpp"
 #include "render/camera.hpp"
 #include "render/frame.hpp"
@@ -37,6 +38,9 @@ struct RenderOptions {
   int lutSize1D = 1024;           // texels of the 1D table
   int lutSize2D = 256;            // texels per side of the intensity x gradient-magnitude table
   bool keepFloatPixels = false;   // also return the unrounded float image (RenderResult::pixels)
+  // When set, render() checks it before each tile and throws CancelledError once it is set (the
+  // viewer drops a frame a newer one replaces). Not part of the picture.
+  const CancelToken* cancel = nullptr;
 };
 
 // Work counters of a frame, summed over its rays (deterministic: integers).
@@ -75,7 +79,13 @@ struct PreparedTf {
 // its grid) and finds the bricks it gives zero opacity. Throws InputError("transfer function", ...)
 // for an LH function without LH values in the scene, or for a histogram kind (standard/mirrored)
 // other than the scene's; validation errors of tf as InputError("transfer function", ...).
-PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunction& tf, const RenderOptions& options);
+//
+// previous (optional): the function prepared before for the same scene and options. When the new
+// table gives opacity > 0 at exactly the texels where previous's does (a new colour, or opacities
+// that change but stay above zero: the viewer's click and its colour edits), its empty-space maps
+// are the same and are copied instead of computed again (milliseconds instead of tens of them).
+PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunction& tf, const RenderOptions& options,
+                                   const PreparedTf* previous = nullptr);
 
 // Restyles the labels: replaces tf's label styles by the table's texels (labelStyleTexels) and
 // touches nothing else. The tables, the empty-space maps and the occupied box stay valid because

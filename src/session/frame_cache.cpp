@@ -27,8 +27,12 @@ void FrameCache::prepare(const FrameInputs& in, const RenderOptions& options) {
   bool restyle = styles_ != in.labelStyles;
   if (!prepared_ || preparedTf_ != in.tf || preparedOnTheFly_ != options.onTheFlyGradient ||
       preparedLut1D_ != options.lutSize1D || preparedLut2D_ != options.lutSize2D) {
-    prepared_.reset();
-    prepared_ = std::make_unique<PreparedTf>(prepareTransferFunction(*scene_, *in.tf, options));
+    // The previous tables of this scene and options let a change of colours or of opacities that
+    // stay above zero reuse the empty-space maps.
+    const bool sameOptions = prepared_ && preparedOnTheFly_ == options.onTheFlyGradient && preparedLut1D_ == options.lutSize1D &&
+                             preparedLut2D_ == options.lutSize2D;
+    auto next = std::make_unique<PreparedTf>(prepareTransferFunction(*scene_, *in.tf, options, sameOptions ? prepared_.get() : nullptr));
+    prepared_ = std::move(next);
     preparedTf_ = in.tf;
     preparedOnTheFly_ = options.onTheFlyGradient;
     preparedLut1D_ = options.lutSize1D;

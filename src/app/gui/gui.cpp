@@ -8,6 +8,8 @@
 #include <imgui.h>
 
 #include <algorithm>
+#include <chrono>
+#include <cstdlib>
 #include <cmath>
 #include <cstdio>
 #include <optional>
@@ -522,6 +524,16 @@ void dropCallback(GLFWwindow* window, int count, const char** paths) {
   if (pending && count > 0) pending->push_back(cmd::Open{paths[0]});
 }
 
+// Input since the last drawn frame (GLFW's callbacks, chained before ImGui's).
+bool gInput = true;
+void onCursor(GLFWwindow*, double, double) { gInput = true; }
+void onButton(GLFWwindow*, int, int, int) { gInput = true; }
+void onScroll(GLFWwindow*, double, double) { gInput = true; }
+void onKey(GLFWwindow*, int, int, int, int) { gInput = true; }
+void onChar(GLFWwindow*, unsigned) { gInput = true; }
+void onSize(GLFWwindow*, int, int) { gInput = true; }
+void onFocus(GLFWwindow*, int) { gInput = true; }
+
 void glfwError(int code, const char* text) { std::fprintf(stderr, "lhvis view: GLFW error %d: %s\n", code, text); }
 
 }  // namespace
@@ -555,13 +567,20 @@ int runViewer(const ViewArguments& args) {
     return 1;
   }
   glfwMakeContextCurrent(window);
-  glfwSwapInterval(1);
+  glfwSwapInterval(0);  // no waiting for a vertical blank: the frame loop paces itself (Xvfb has none)
   IMGUI_CHECKVERSION();
   ImGui::CreateContext();
   ImGuiIO& io = ImGui::GetIO();
   io.IniFilename = nullptr;  // the layout is the program's, the same on every start (scripts rely on it)
   ImGui::StyleColorsDark();
-  ImGui_ImplGlfw_InitForOpenGL(window, true);
+  glfwSetCursorPosCallback(window, onCursor);
+  glfwSetMouseButtonCallback(window, onButton);
+  glfwSetScrollCallback(window, onScroll);
+  glfwSetKeyCallback(window, onKey);
+  glfwSetCharCallback(window, onChar);
+  glfwSetFramebufferSizeCallback(window, onSize);
+  glfwSetWindowFocusCallback(window, onFocus);
+  ImGui_ImplGlfw_InitForOpenGL(window, true);  // installs its callbacks and calls the ones above
   ImGui_ImplOpenGL3_Init("#version 330");
 
   int status = 0;
@@ -588,13 +607,22 @@ int runViewer(const ViewArguments& args) {
     }
     std::optional<std::pair<Panel, fs::path>> capture;
     int lastW = args.width, lastH = args.height;
+    uint64_t drawnVersion = ~uint64_t{0};
+    int settleFrames = 3;
     bool finished = false;
+    // LHVIS_VIEW_PROFILE=1 prints every frame that takes longer than 40 ms, by phase.
+    const bool profile = std::getenv("LHVIS_VIEW_PROFILE") != nullptr;
+    using Clock = std::chrono::steady_clock;
     while (!glfwWindowShouldClose(window) && !viewer.state().quit && !finished) {
+      const auto t0 = Clock::now();
       // Idle frames wait for input (a frame at least every 50 ms keeps progress moving); busy ones
-      // run at the display's rate.
+      // run as fast as they draw. (Waiting up to 1/30 s between busy frames too gave the CPU ray
+      // caster a little more of a 2-core machine, but doubled the longest gap between frames.)
       if (viewer.busy() || player) glfwPollEvents();
       else glfwWaitEventsTimeout(0.05);
+      const auto t1 = Clock::now();
       viewer.update();
+      const auto t2 = Clock::now();
       applyAll(dropped);
       if (player) {
         try {
@@ -611,12 +639,26 @@ int runViewer(const ViewArguments& args) {
         glfwSetWindowSize(window, s.windowWidthPx, s.windowHeightPx);
         lastW = s.windowWidthPx, lastH = s.windowHeightPx;
       }
+      const auto t3 = Clock::now();
+      // A frame is drawn when something it shows changed, on input, or for a screenshot; the
+      // software OpenGL of a machine without a GPU spends tens of milliseconds on one, which the
+      // background work needs more when nothing on screen changes. ImGui settles its layout in
+      // the first frames after input, hence a few more.
+      if (gInput) settleFrames = 3;
+      if (viewer.drawVersion() == drawnVersion && settleFrames == 0 && !capture) {
+        glfwWaitEventsTimeout(0.004);
+        continue;
+      }
+      gInput = false;
+      if (settleFrames > 0) --settleFrames;
+      drawnVersion = viewer.drawVersion();
       ImGui_ImplOpenGL3_NewFrame();
       ImGui_ImplGlfw_NewFrame();
       ImGui::NewFrame();
       std::vector<Command> cmds;
       gui.frame(cmds);
       ImGui::Render();
+      const auto t4 = Clock::now();
       int fbW = 0, fbH = 0;
       glfwGetFramebufferSize(window, &fbW, &fbH);
       glViewport(0, 0, fbW, fbH);
@@ -638,8 +680,15 @@ int runViewer(const ViewArguments& args) {
         capture.reset();
         if (player) player->screenshotTaken();
       }
+      const auto t5 = Clock::now();
       glfwSwapBuffers(window);
+      const auto t6 = Clock::now();
       applyAll(cmds);
+      const auto t7 = Clock::now();
+      auto ms = [](Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
+      if (profile && ms(t0, t7) > 40)
+        std::fprintf(stderr, "frame %.1f ms: events %.1f, update %.1f, script %.1f, panels %.1f, draw %.1f, swap %.1f, commands %.1f\n",
+                     ms(t0, t7), ms(t0, t1), ms(t1, t2), ms(t2, t3), ms(t3, t4), ms(t4, t5), ms(t5, t6), ms(t6, t7));
     }
   }
   ImGui_ImplOpenGL3_Shutdown();
