@@ -934,7 +934,7 @@ void Viewer::refreshLhImage() {
     for (const ClusterStyle& s : lhTf_->clusters) {
       if (s.id < 0) continue;
       if (static_cast<std::size_t>(s.id) >= styleOf.size()) styleOf.resize(static_cast<std::size_t>(s.id) + 1);
-      styleOf[static_cast<std::size_t>(s.id)] = {s.color.r, s.color.g, s.color.b, s.visible ? 1.0f : 0.35f};
+      styleOf[static_cast<std::size_t>(s.id)] = {s.color.r, s.color.g, s.color.b, s.visible ? 1.0f : 0.6f};
     }
   }
   for (int hb = 0; hb < n; ++hb)
@@ -949,7 +949,9 @@ void Viewer::refreshLhImage() {
       const int cl = clusterOfHistogramBin(lb, hb);
       if (cl >= 0 && static_cast<std::size_t>(cl) < styleOf.size()) {
         const Color4& k = styleOf[static_cast<std::size_t>(cl)];
-        const float bright = static_cast<float>(0.35 + 0.65 * t) * (selected.empty() || selected.count(cl) ? 1.0f : 0.6f) * k.a;
+        // As lh_clusters.png: the cluster's colour, brighter for more voxels (log scale); hidden
+        // clusters and, with a selection, the unselected ones dimmer.
+        const float bright = static_cast<float>(0.45 + 0.55 * t) * (selected.empty() || selected.count(cl) ? 1.0f : 0.7f) * k.a;
         px[0] = static_cast<uint8_t>(255 * std::min(1.0f, k.r * bright));
         px[1] = static_cast<uint8_t>(255 * std::min(1.0f, k.g * bright));
         px[2] = static_cast<uint8_t>(255 * std::min(1.0f, k.b * bright));
