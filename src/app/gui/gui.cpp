@@ -23,6 +23,7 @@
 #include "app/viewer.hpp"
 #include "core/error.hpp"
 #include "io/png.hpp"
+#include "render/camera.hpp"
 
 namespace lhvis::app::gui {
 namespace {
@@ -357,6 +358,35 @@ void Gui::view3DPanel(std::vector<Command>& out) {
   if (!viewer_.frame3DFull() && !frame3D_.empty()) dl->AddText({r.min.x + 6, r.max.y - 20}, IM_COL32(200, 200, 200, 160), "refining ...");
   panels_[static_cast<int>(Panel::View3D)] = r;
   panelSeen_[static_cast<int>(Panel::View3D)] = true;
+  // The crosshair of the slice views: the voxel where the three slices meet, projected.
+  if (const Volume* vol = viewer_.volume()) {
+    try {
+      const CameraFrame cam = resolveCamera(s.camera, vol->geometry(), w, h);
+      const Vec3d p = vol->geometry().indexToWorld(Vec3d{double(s.slice[0]), double(s.slice[1]), double(s.slice[2])});
+      const Vec3d d = p - Vec3d{cam.eye.x, cam.eye.y, cam.eye.z};
+      const Vec3d fw{cam.forward.x, cam.forward.y, cam.forward.z}, rt{cam.right.x, cam.right.y, cam.right.z},
+          up{cam.up.x, cam.up.y, cam.up.z};
+      double sx = 0, sy = 0;
+      bool visible = true;
+      if (cam.orthographic) {
+        sx = dot(d, rt) / cam.halfWidth, sy = dot(d, up) / cam.halfHeight;
+      } else {
+        const double z = dot(d, fw);
+        visible = z > 1e-6;
+        if (visible) sx = dot(d, rt) / (z * cam.tanHalfX), sy = dot(d, up) / (z * cam.tanHalfY);
+      }
+      if (visible && std::abs(sx) <= 1 && std::abs(sy) <= 1) {
+        const ImVec2 c{r.min.x + static_cast<float>((sx + 1) / 2) * w, r.min.y + static_cast<float>((1 - sy) / 2) * h};
+        const ImU32 col = IM_COL32(255, 220, 60, 170);
+        dl->AddLine({c.x - 9, c.y}, {c.x - 3, c.y}, col, 1.5f);
+        dl->AddLine({c.x + 3, c.y}, {c.x + 9, c.y}, col, 1.5f);
+        dl->AddLine({c.x, c.y - 9}, {c.x, c.y - 3}, col, 1.5f);
+        dl->AddLine({c.x, c.y + 3}, {c.x, c.y + 9}, col, 1.5f);
+      }
+    } catch (const std::exception&) {
+      // A camera the library refuses draws no crosshair; the view shows the error.
+    }
+  }
   const ImGuiIO& io = ImGui::GetIO();
   if (ImGui::IsItemActive() && (io.MouseDelta.x != 0 || io.MouseDelta.y != 0)) {
     const bool pan = ImGui::IsMouseDown(ImGuiMouseButton_Right) || io.KeyShift;
