@@ -54,7 +54,7 @@ TEST(Cache, TruncatedOrCorruptEntryIsDetectedAndRecomputed) {
     if (name.starts_with("lh-")) fs::resize_file(e.path(), fs::file_size(e.path()) - 100);
     if (name.starts_with("gradient-")) {
       std::fstream f(e.path(), std::ios::in | std::ios::out | std::ios::binary);
-      f.seekp(1000);
+      f.seekp(4096 + 1000);  // in the payload, which starts on the second page
       f.put('\x5a');
     }
   }
@@ -98,13 +98,49 @@ TEST(Cache, ChangedParameterOrInputMisses) {
 
 TEST(Cache, EvictsLeastRecentlyUsedBeyondLimit) {
   test::TempDir tmp;
-  DiskCache cache(tmp.path(), 3000);
+  DiskCache cache(tmp.path(), 12000);
   std::vector<char> blob(1000, 'x');
   cache.store("a", blob.data(), blob.size());
   cache.store("b", blob.data(), blob.size());
-  cache.store("c", blob.data(), blob.size());  // three entries of 1128 bytes exceed 3000: "a" goes
+  cache.store("c", blob.data(), blob.size());  // three entries of 4096 + 1000 bytes exceed 12000: "a" goes
   EXPECT_FALSE(fs::exists(cache.entryPath("a")));
   EXPECT_TRUE(fs::exists(cache.entryPath("c")));
+}
+
+}  // namespace
+}  // namespace lhvis
+
+namespace lhvis {
+namespace {
+
+// A large entry is mapped into a page block of its array (no copy into fresh memory): the values
+// are the stored ones, the array can be written (copy on write: the entry stays as it was), and
+// a flipped byte is still found by the payload's hash.
+TEST(Cache, LargeEntriesAreMappedCopyOnWriteAndStillChecked) {
+  test::TempDir tmp;
+  DiskCache cache(tmp.path());
+  UninitVector<float> data;
+  resizeLarge(data, (3u << 20) / sizeof(float) + 123);  // over a page block, not a whole number of pages
+  for (std::size_t i = 0; i < data.size(); ++i) data[i] = static_cast<float>(i % 1000) * 0.5f;
+  cache.store("big", data.data(), data.size() * sizeof(float));
+  UninitVector<float> back;
+  resizeLarge(back, data.size());
+  ASSERT_TRUE(cache.load("big", back.data(), back.size() * sizeof(float)));
+  EXPECT_EQ(0, std::memcmp(back.data(), data.data(), data.size() * sizeof(float)));
+  back[5] = -1.0f;  // a private copy of that page
+  UninitVector<float> again;
+  resizeLarge(again, data.size());
+  ASSERT_TRUE(cache.load("big", again.data(), again.size() * sizeof(float)));
+  EXPECT_EQ(again[5], data[5]);
+  {
+    std::fstream f(cache.entryPath("big"), std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(4096 + (2u << 20));
+    f.put('\x5a');
+  }
+  UninitVector<float> bad;
+  resizeLarge(bad, data.size());
+  EXPECT_FALSE(cache.load("big", bad.data(), bad.size() * sizeof(float)));
+  EXPECT_FALSE(fs::exists(cache.entryPath("big")));  // a corrupt entry is discarded
 }
 
 }  // namespace

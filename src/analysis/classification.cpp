@@ -5,6 +5,7 @@
 
 #include <fmt/format.h>
 
+#include "core/memory.hpp"
 #include "core/parallel.hpp"
 
 namespace lhvis {
@@ -110,16 +111,32 @@ void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, 
   if (o.mirrored && lh.secondDerivative.size() != lh.values.size())
     throw OptionError("ClassificationOptions.mirrored", "the mirrored LH values need the second directional derivative of every voxel");
   const auto n = static_cast<int64_t>(lh.values.size());
-  c.labels.assign(static_cast<std::size_t>(n), 0);
+  c.labels.clear();
+  resizeLarge(c.labels, static_cast<std::size_t>(n));
   c.labelInfo.clear();
   c.split = false;
   {
+    // The label of every full-resolution bin pair, once (classifiedBin's rule): the voxel loop is
+    // then two bin indices and one lookup.
+    const int bins = full.bins;
+    std::vector<uint16_t> labelOf(static_cast<std::size_t>(bins) * bins);
+    for (int h = 0; h < bins; ++h)
+      for (int l = 0; l < bins; ++l) {
+        const int dl = downsampledBin(l, bins, c.histogram.bins), dh = downsampledBin(h, bins, c.histogram.bins);
+        labelOf[static_cast<std::size_t>(h) * bins + l] =
+            static_cast<uint16_t>(c.result.binCluster[static_cast<std::size_t>(dh * c.histogram.bins + dl)] + 1);
+      }
+    const LhBinner binOf(full);
+    const bool swapSides = o.mirrored;
     ProgressStage progress(ctx, "labels", static_cast<uint64_t>(n));
     parallelFor(0, n, 1 << 16, [&](int64_t b, int64_t e) {
+      const std::size_t stride = static_cast<std::size_t>(bins);
       for (int64_t i = b; i < e; ++i) {
-        const LhSample s = o.mirrored ? lh.mirrored(i) : lh.values[static_cast<std::size_t>(i)];
-        const int32_t cl = c.result.binCluster[static_cast<std::size_t>(classifiedBin(c, full, s))];
-        c.labels[static_cast<std::size_t>(i)] = static_cast<uint16_t>(cl + 1);
+        const LhSample s = lh.values[static_cast<std::size_t>(i)];
+        std::size_t l = static_cast<std::size_t>(binOf(s.low)), h = static_cast<std::size_t>(binOf(s.high));
+        // Mirrored LH (thesis 4.4.2): L and H swapped where f'' > 0.
+        if (swapSides && lh.secondDerivative[static_cast<std::size_t>(i)] > 0.0f) std::swap(l, h);
+        c.labels[static_cast<std::size_t>(i)] = labelOf[h * stride + l];
       }
       progress.advance(static_cast<uint64_t>(e - b));
     });
@@ -163,7 +180,7 @@ Classification classify(const LhField& lh, const LhHistogram& full, const Dims& 
   return c;
 }
 
-int clusterOfVoxel(const Classification& c, const LhHistogram& full, const LhTracer& tracer, const std::vector<float>& d2,
+int clusterOfVoxel(const Classification& c, const LhHistogram& full, const LhTracer& tracer, const FloatField& d2,
                    int64_t i, int64_t j, int64_t k, LhTrace* trace) {
   LhTrace t = tracer.trace(i, j, k, trace != nullptr);
   LhSample s{t.low, t.high};

@@ -105,7 +105,7 @@ inline int classifiedBin(const Classification& c, const LhHistogram& full, LhSam
 
 // The one click (thesis 4.4.5): trace voxel (i, j, k), find its bin, follow mean shift to its
 // cluster. Returns the cluster id or -1; fills trace when given.
-int clusterOfVoxel(const Classification& c, const LhHistogram& full, const LhTracer& tracer, const std::vector<float>& d2,
+int clusterOfVoxel(const Classification& c, const LhHistogram& full, const LhTracer& tracer, const FloatField& d2,
                    int64_t i, int64_t j, int64_t k, LhTrace* trace = nullptr);
 
 }  // namespace lhvis

@@ -400,11 +400,12 @@ Volume gradientMagnitudeVolume(const GradientField& g, const Geometry& geometry)
   return out;
 }
 
-std::vector<float> secondDirectionalDerivative(const Volume& v, const GradientField& g, SecondDerivativeMethod m,
+UninitVector<float> secondDirectionalDerivative(const Volume& v, const GradientField& g, SecondDerivativeMethod m,
                                                const DerivativeOptions& o, const TaskContext& ctx) {
   const int64_t n = v.voxelCount();
   const Vec3d sp = v.geometry().spacing;
-  std::vector<float> result = makeLarge<float>(static_cast<std::size_t>(n));
+  UninitVector<float> result;
+  resizeLarge(result, static_cast<std::size_t>(n));
   // Below this magnitude the direction is noise; report 0 (no preferred side).
   constexpr float kTiny = 1e-12f;
   if (m == SecondDerivativeMethod::GradientOfMagnitude) {

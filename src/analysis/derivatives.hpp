@@ -68,7 +68,7 @@ std::optional<SecondDerivativeMethod> parseSecondDerivativeMethod(std::string_vi
 // Second directional derivative along the gradient, per mm^2, one float per voxel (0 where the
 // gradient vanishes). Hessian: the derivative kernel of o for every derivative involved;
 // GradientOfMagnitude: central differences of the |g| that o's kernel produced.
-std::vector<float> secondDirectionalDerivative(const Volume& v, const GradientField& g, SecondDerivativeMethod m,
+UninitVector<float> secondDirectionalDerivative(const Volume& v, const GradientField& g, SecondDerivativeMethod m,
                                                const DerivativeOptions& o, const TaskContext& ctx = {});
 
 // --- The separable filter bank underneath (exposed for tests and for other filters) ---

@@ -712,7 +712,7 @@ LhTrace LhTracer::trace(int64_t i, int64_t j, int64_t k, bool recordPaths) const
   return r;
 }
 
-LhField LhTracer::traceAll(std::vector<float> secondDerivative, const TaskContext& ctx) const {
+LhField LhTracer::traceAll(FloatField secondDerivative, const TaskContext& ctx) const {
   const Impl& t = *impl_;
   LhField out;
   out.dims = t.dims;
@@ -786,7 +786,7 @@ LhTrace traceVoxel(const Volume& v, const GradientField& g, const LhOptions& o, 
   return LhTracer(v, g, o).trace(i, j, k, recordPaths);
 }
 
-LhField computeLh(const Volume& v, const GradientField& g, const LhOptions& o, std::vector<float> secondDerivative,
+LhField computeLh(const Volume& v, const GradientField& g, const LhOptions& o, FloatField secondDerivative,
                   const TaskContext& ctx) {
   return LhTracer(v, g, o, ctx).traceAll(std::move(secondDerivative), ctx);
 }

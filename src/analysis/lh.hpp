@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "analysis/derivatives.hpp"
+#include "core/memory.hpp"
 #include "core/progress.hpp"
 #include "core/volume.hpp"
 
@@ -59,11 +60,16 @@ struct LhSample {
   float low, high;  // F_L <= F_H, in the input's intensity units
 };
 
+// Per-voxel arrays: resize() leaves them uninitialized, and large ones are page blocks that the
+// cache can map its entries into (core/memory.hpp).
+using LhValues = UninitVector<LhSample>;
+using FloatField = UninitVector<float>;
+
 // LH values of every voxel plus what the mirrored histogram needs.
 struct LhField {
   Dims dims;
-  std::vector<LhSample> values;   // x fastest
-  std::vector<float> secondDerivative;  // f'' along the gradient per voxel (empty if not computed)
+  LhValues values;              // x fastest
+  FloatField secondDerivative;  // f'' along the gradient per voxel (empty if not computed)
   // Mirrored LH (thesis 2.5, 4.4.2): L and H swapped where f'' > 0.
   LhSample mirrored(int64_t index) const;
 };
@@ -111,7 +117,7 @@ class LhTracer {
   LhTrace trace(int64_t i, int64_t j, int64_t k, bool recordPaths = false) const;
   // LH values of every voxel (thesis 4.2.2), in parallel; bit-identical for any thread count.
   // secondDerivative (f'' per voxel, may be empty) is moved into the field for the mirrored histogram.
-  LhField traceAll(std::vector<float> secondDerivative = {}, const TaskContext& ctx = {}) const;
+  LhField traceAll(FloatField secondDerivative = {}, const TaskContext& ctx = {}) const;
   const LhThresholds& thresholds() const;
   const Dims& dims() const;
 
@@ -134,7 +140,7 @@ int setLhVectorLanes(int lanes);
 int lhVectorLanes();
 int lhMaxVectorLanes();
 
-LhField computeLh(const Volume& v, const GradientField& g, const LhOptions& o, std::vector<float> secondDerivative = {},
+LhField computeLh(const Volume& v, const GradientField& g, const LhOptions& o, FloatField secondDerivative = {},
                   const TaskContext& ctx = {});
 
 }  // namespace lhvis

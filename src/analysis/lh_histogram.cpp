@@ -55,6 +55,55 @@ LhHistogram buildLhHistogram(const LhField& lh, bool mirrored, int bins, ValueRa
   return h;
 }
 
+LhHistogramPair buildLhHistograms(const LhField& lh, int bins, ValueRange range, const TaskContext& ctx) {
+  LHVIS_ASSERT(bins >= 2, "bins {}", bins);
+  LhHistogramPair out;
+  for (LhHistogram* h : {&out.standard, &out.mirrored}) {
+    h->bins = bins;
+    h->min = range.min;
+    h->max = range.max > range.min ? range.max : range.min + 1;
+  }
+  const auto cells = static_cast<std::size_t>(bins) * bins;
+  const auto n = static_cast<int64_t>(lh.values.size());
+  const bool hasD2 = lh.secondDerivative.size() == lh.values.size();
+  // As buildLhHistogram: a fixed number of partial histograms, integer sums.
+  constexpr int64_t kParts = 8;
+  const int64_t grain = std::max<int64_t>(1, (n + kParts - 1) / kParts);
+  const int64_t chunks = chunkCount(0, n, grain);
+  std::vector<std::vector<uint32_t>> partS(static_cast<std::size_t>(chunks)), partM(static_cast<std::size_t>(chunks));
+  ProgressStage progress(ctx, "histogram", static_cast<uint64_t>(n));
+  const LhBinner binOf(out.standard);
+  parallelForChunks(0, n, grain, [&](int64_t c, int64_t b, int64_t e) {
+    auto& ls = partS[static_cast<std::size_t>(c)];
+    auto& lm = partM[static_cast<std::size_t>(c)];
+    ls.assign(cells, 0);
+    lm.assign(cells, 0);
+    const std::size_t stride = static_cast<std::size_t>(bins);
+    constexpr int64_t kStep = 1 << 16;  // progress and cancellation every 64 k voxels
+    for (int64_t i0 = b; i0 < e; i0 += kStep) {
+      const int64_t i1 = std::min(e, i0 + kStep);
+      for (int64_t i = i0; i < i1; ++i) {
+        const LhSample s = lh.values[static_cast<std::size_t>(i)];
+        const std::size_t l = static_cast<std::size_t>(binOf(s.low)), h = static_cast<std::size_t>(binOf(s.high));
+        ++ls[h * stride + l];
+        // Mirrored LH (thesis 4.4.2): L and H swapped where f'' > 0.
+        const bool swap = hasD2 && lh.secondDerivative[static_cast<std::size_t>(i)] > 0.0f;
+        ++lm[swap ? l * stride + h : h * stride + l];
+      }
+      progress.advance(static_cast<uint64_t>(i1 - i0));
+    }
+  });
+  out.standard.counts.assign(cells, 0);
+  out.mirrored.counts.assign(cells, 0);
+  for (int64_t c = 0; c < chunks; ++c)
+    for (std::size_t i = 0; i < cells; ++i) {
+      out.standard.counts[i] += partS[static_cast<std::size_t>(c)][i];
+      out.mirrored.counts[i] += partM[static_cast<std::size_t>(c)][i];
+    }
+  progress.finish();
+  return out;
+}
+
 LhHistogram downsampleHistogram(const LhHistogram& full, int size) {
   LHVIS_ASSERT(size >= 2 && size <= full.bins, "size {} for {} bins", size, full.bins);
   LhHistogram d;

@@ -52,6 +52,25 @@ int defaultLhBins(const Volume& v);
 // Deterministic. Expects bins >= 2.
 LhHistogram buildLhHistogram(const LhField& lh, bool mirrored, int bins, ValueRange range, const TaskContext& ctx = {});
 
+// Both histograms at once, standard and mirrored (thesis 4.4.1, 4.4.2), in one pass over the
+// voxels: each voxel's two bins are found once and counted in each. Equal to two
+// buildLhHistogram calls; without lh.secondDerivative the mirrored one equals the standard one.
+struct LhHistogramPair {
+  LhHistogram standard, mirrored;
+};
+LhHistogramPair buildLhHistograms(const LhField& lh, int bins, ValueRange range, const TaskContext& ctx = {});
+
+// The bin index of each value, as buildLhHistogram counts it (binOf's rule), for a tight loop.
+class LhBinner {
+ public:
+  explicit LhBinner(const LhHistogram& h) : min_(h.min), inv_(1.0 / h.binWidth()), bins_(h.bins) {}
+  int operator()(float v) const { return nearestBinClamped((v - min_) * inv_, bins_); }
+
+ private:
+  double min_, inv_;
+  int bins_;
+};
+
 // Merges bins: full bin b goes to floor(b * size / bins) (thesis 4.4: cluster a downsampled copy).
 // Expects 2 <= size <= full.bins. The result's min/max are the centres of its first/last bins.
 LhHistogram downsampleHistogram(const LhHistogram& full, int size);

@@ -69,10 +69,10 @@ GradientField gradientCached(const Volume& v, const DerivativeOptions& o, Artifa
   return g;
 }
 
-std::vector<float> secondDerivativeCached(const Volume& v, const GradientField& g, const LhOptions& o, ArtifactStore* store,
+FloatField secondDerivativeCached(const Volume& v, const GradientField& g, const LhOptions& o, ArtifactStore* store,
                                           const TaskContext& ctx, bool* hit) {
   const std::string k = artifactKey(v, "d2", derivativeText(o.derivatives) + " " + std::string(toString(o.secondDerivative)));
-  std::vector<float> d2;
+  FloatField d2;
   const bool found = loadVector(store, k, static_cast<std::size_t>(v.voxelCount()), d2);
   if (hit) *hit = found;
   if (found) return d2;
@@ -104,7 +104,7 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, Artifact
     r.cacheHits["gradient"] = hit;
     r.timings["derivatives"] = sw.seconds();
   }
-  std::vector<float> d2;
+  FloatField d2;
   {
     Stopwatch sw;
     bool hit = false;
@@ -115,7 +115,7 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, Artifact
   {
     Stopwatch sw;
     const std::string k = artifactKey(v, "lh", lhText(o.lh));
-    std::vector<LhSample> values;
+    LhValues values;
     r.cacheHits["lh"] = loadVector(store, k, n, values);
     if (r.cacheHits["lh"]) {
       r.lh.dims = v.dims();
@@ -130,8 +130,28 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, Artifact
   {
     Stopwatch sw;
     const int bins = o.lhBins > 0 ? o.lhBins : defaultLhBins(v);
-    r.histogram = buildLhHistogram(r.lh, false, bins, v.range(), ctx);
-    r.mirroredHistogram = buildLhHistogram(r.lh, true, bins, v.range(), ctx);
+    // Both histograms are small (2 x bins^2 counts) and cost a pass over every voxel: cached too.
+    const std::string k = artifactKey(v, "histograms",
+                                      fmt::format("{} second_derivative={} bins={}", lhText(o.lh), toString(o.lh.secondDerivative), bins));
+    const std::size_t cells = static_cast<std::size_t>(bins) * bins;
+    std::vector<uint32_t> both;
+    r.cacheHits["histogram"] = loadVector(store, k, 2 * cells, both);
+    if (r.cacheHits["histogram"]) {
+      for (LhHistogram* h : {&r.histogram, &r.mirroredHistogram}) {
+        h->bins = bins;
+        h->min = v.range().min;
+        h->max = v.range().max > v.range().min ? v.range().max : v.range().min + 1;
+      }
+      r.histogram.counts.assign(both.begin(), both.begin() + static_cast<std::ptrdiff_t>(cells));
+      r.mirroredHistogram.counts.assign(both.begin() + static_cast<std::ptrdiff_t>(cells), both.end());
+    } else {
+      LhHistogramPair pair = buildLhHistograms(r.lh, bins, v.range(), ctx);
+      r.histogram = std::move(pair.standard);
+      r.mirroredHistogram = std::move(pair.mirrored);
+      both = r.histogram.counts;
+      both.insert(both.end(), r.mirroredHistogram.counts.begin(), r.mirroredHistogram.counts.end());
+      storeVector(store, k, both);
+    }
     r.timings["histogram"] = sw.seconds();
   }
   return r;

@@ -48,7 +48,7 @@ void validate(const AnalysisOptions& o);
 GradientField gradientCached(const Volume& v, const DerivativeOptions& o, ArtifactStore* store, const TaskContext& ctx,
                              bool* hit = nullptr);
 // f'' along the gradient per voxel, likewise cached.
-std::vector<float> secondDerivativeCached(const Volume& v, const GradientField& g, const LhOptions& o, ArtifactStore* store,
+FloatField secondDerivativeCached(const Volume& v, const GradientField& g, const LhOptions& o, ArtifactStore* store,
                                           const TaskContext& ctx, bool* hit = nullptr);
 
 // Runs the pipeline. store may be null (no cache). Throws OptionError for bad options,

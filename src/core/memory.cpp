@@ -1,6 +1,7 @@
 #include "core/memory.hpp"
 
 #include <cstdint>
+#include <new>
 
 #include <sys/mman.h>
 
@@ -11,6 +12,29 @@ void adviseHugePages(void* p, std::size_t bytes) {
   const auto begin = (reinterpret_cast<std::uintptr_t>(p) + kHuge - 1) & ~(kHuge - 1);
   const auto end = (reinterpret_cast<std::uintptr_t>(p) + bytes) & ~(kHuge - 1);
   if (end > begin) ::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+}
+
+namespace {
+std::size_t roundToPages(std::size_t bytes) { return (bytes + kPageBytes - 1) & ~(kPageBytes - 1); }
+}  // namespace
+
+void* allocatePages(std::size_t bytes) {
+  void* p = ::mmap(nullptr, roundToPages(bytes), PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (p == MAP_FAILED) throw std::bad_alloc();
+  return p;
+}
+
+void freePages(void* p, std::size_t bytes) noexcept {
+  if (p) ::munmap(p, roundToPages(bytes));
+}
+
+bool mapFilePages(void* dst, std::size_t bytes, int fd, uint64_t offset) {
+  if (bytes == 0 || bytes % kPageBytes || offset % kPageBytes || reinterpret_cast<std::uintptr_t>(dst) % kPageBytes) return false;
+  void* p = ::mmap(dst, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_FIXED, fd, static_cast<off_t>(offset));
+  if (p == dst) return true;
+  // A failed MAP_FIXED may have dropped the range: put fresh memory back, so dst stays usable.
+  ::mmap(dst, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS | MAP_FIXED, -1, 0);
+  return false;
 }
 
 }  // namespace lhvis

@@ -3,6 +3,7 @@
 // arithmetic when first touched (measured: 744k faults, over half the gradient stage on bonsai).
 // These helpers ask the kernel for transparent huge pages (2 MiB) before the memory is touched.
 #include <cstddef>
+#include <cstdint>
 #include <memory>
 #include <new>
 #include <type_traits>
@@ -15,11 +16,27 @@ namespace lhvis {
 // where the kernel does not support it.
 void adviseHugePages(void* p, std::size_t bytes);
 
+// Large blocks (kPageBlockBytes or more) are mapped from the kernel directly, page-aligned, and
+// given back by unmapping: such a block can have a file mapped over its pages (mapFilePages), so
+// that an array loaded from the cache is read from the page cache instead of copied into fresh
+// memory, which the kernel must clear first (on this class of VM that clearing costs more than
+// the read).
+inline constexpr std::size_t kPageBlockBytes = std::size_t{1} << 20;
+inline constexpr std::size_t kPageBytes = 4096;
+void* allocatePages(std::size_t bytes);  // throws std::bad_alloc
+void freePages(void* p, std::size_t bytes) noexcept;
+
+// Maps bytes (a multiple of kPageBytes) of file descriptor fd from offset (a multiple of
+// kPageBytes) over [dst, dst + bytes), copy-on-write: dst must be page-aligned and lie inside a
+// block of allocatePages. Returns false (and changes nothing) where the kernel refuses.
+bool mapFilePages(void* dst, std::size_t bytes, int fd, uint64_t offset);
+
 // An allocator whose resize() leaves trivial elements uninitialized: for arrays that are written in
 // full right after allocation, so that the (parallel) writer touches the fresh pages first instead of
-// a single-threaded zero fill.
+// a single-threaded zero fill. Blocks of kPageBlockBytes or more come from allocatePages.
 template <class T>
 struct DefaultInitAllocator : std::allocator<T> {
+  using value_type = T;
   template <class U>
   struct rebind {
     using other = DefaultInitAllocator<U>;
@@ -27,6 +44,18 @@ struct DefaultInitAllocator : std::allocator<T> {
   DefaultInitAllocator() = default;
   template <class U>
   DefaultInitAllocator(const DefaultInitAllocator<U>&) noexcept {}
+  T* allocate(std::size_t n) {
+    if (n * sizeof(T) >= kPageBlockBytes) return static_cast<T*>(allocatePages(n * sizeof(T)));
+    return std::allocator<T>::allocate(n);
+  }
+  void deallocate(T* p, std::size_t n) noexcept {
+    if (n * sizeof(T) >= kPageBlockBytes) freePages(p, n * sizeof(T));
+    else std::allocator<T>::deallocate(p, n);
+  }
+  template <class U>
+  bool operator==(const DefaultInitAllocator<U>&) const noexcept {
+    return true;
+  }
   template <class U>
   void construct(U* p) noexcept(std::is_nothrow_default_constructible_v<U>) {
     ::new (static_cast<void*>(p)) U;

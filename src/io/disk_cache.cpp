@@ -7,7 +7,12 @@
 #include <fstream>
 #include <vector>
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include "core/error.hpp"
+#include "core/memory.hpp"
 #include "core/hash.hpp"
 #include "io/atomic_file.hpp"
 
@@ -26,6 +31,8 @@ struct EntryHeader {
   char key[96];
 };
 static_assert(sizeof(EntryHeader) == 128);
+// The payload starts on a page boundary, so that a load can map it (format version 2).
+constexpr std::size_t kPayloadOffset = kPageBytes;
 
 }  // namespace
 
@@ -46,29 +53,46 @@ fs::path DiskCache::entryPath(const std::string& key) const { return dir_ / (key
 
 bool DiskCache::contains(const std::string& key, std::size_t bytes) {
   std::error_code ec;
-  return fs::file_size(entryPath(key), ec) == sizeof(EntryHeader) + bytes && !ec;
+  return fs::file_size(entryPath(key), ec) == kPayloadOffset + bytes && !ec;
 }
 
 bool DiskCache::load(const std::string& key, void* dst, std::size_t bytes) {
   const fs::path p = entryPath(key);
-  std::ifstream in(p, std::ios::binary);
-  if (!in) return false;
+  const int fd = ::open(p.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return false;
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
   auto discard = [&] {
-    in.close();
     std::error_code ec;
     fs::remove(p, ec);
     return false;
   };
   EntryHeader h{};
-  in.read(reinterpret_cast<char*>(&h), sizeof h);
-  if (in.gcount() != sizeof h || std::memcmp(h.magic, kMagic, 8) != 0 || h.version != kFormatVersion ||
-      h.keyLength != key.size() || key.size() > sizeof h.key || std::memcmp(h.key, key.data(), key.size()) != 0)
+  if (::pread(fd, &h, sizeof h, 0) != static_cast<ssize_t>(sizeof h) || std::memcmp(h.magic, kMagic, 8) != 0 ||
+      h.version != kFormatVersion || h.keyLength != key.size() || key.size() > sizeof h.key ||
+      std::memcmp(h.key, key.data(), key.size()) != 0)
     return discard();
   if (h.payloadBytes != bytes) return false;  // another size was asked for: not corrupt, just not this
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || static_cast<uint64_t>(st.st_size) != kPayloadOffset + bytes) return discard();
+  // The whole pages of a large payload are mapped from the file (read from the page cache, copy
+  // on write) when dst is a page block of allocatePages; the rest is read. Entries are replaced
+  // by renaming a new file over them and evicted by unlinking, never truncated in place, so a
+  // mapping stays valid for as long as it lives.
+  std::size_t done = 0;
+  const std::size_t pages = bytes & ~(kPageBytes - 1);
+  if (bytes >= kPageBlockBytes && reinterpret_cast<std::uintptr_t>(dst) % kPageBytes == 0 &&
+      mapFilePages(dst, pages, fd, kPayloadOffset))
+    done = pages;
+  while (done < bytes) {
+    const ssize_t r = ::pread(fd, static_cast<char*>(dst) + done, bytes - done, static_cast<off_t>(kPayloadOffset + done));
+    if (r <= 0) return discard();
+    done += static_cast<std::size_t>(r);
+  }
+  if (hashBytes(dst, bytes) != h.payloadHash) return discard();
   std::error_code ec;
-  if (fs::file_size(p, ec) != sizeof h + bytes) return discard();
-  in.read(static_cast<char*>(dst), static_cast<std::streamsize>(bytes));
-  if (static_cast<std::size_t>(in.gcount()) != bytes || hashBytes(dst, bytes) != h.payloadHash) return discard();
   fs::last_write_time(p, fs::file_time_type::clock::now(), ec);  // LRU: mark as recently used
   return true;
 }
@@ -85,6 +109,8 @@ void DiskCache::store(const std::string& key, const void* data, std::size_t byte
   try {
     AtomicFile f(entryPath(key));
     f.write(&h, sizeof h);
+    static const std::vector<char> pad(kPayloadOffset - sizeof h, 0);
+    f.write(pad.data(), pad.size());
     f.write(data, bytes);
     f.commit();
   } catch (const InputError& e) {

@@ -13,7 +13,7 @@ namespace lhvis {
 
 class DiskCache final : public ArtifactStore {
  public:
-  static constexpr uint32_t kFormatVersion = 1;
+  static constexpr uint32_t kFormatVersion = 2;  // 2: the payload at a page boundary
   // Creates the folder if needed; throws InputError if it cannot. maxBytes bounds the folder.
   explicit DiskCache(std::filesystem::path dir, uint64_t maxBytes = uint64_t{8} << 30);
   static std::filesystem::path defaultDirectory();

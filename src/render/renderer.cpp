@@ -387,6 +387,10 @@ PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunct
   PreparedTf p;
   p.kind = kindOf(tf);
   const BrickGrid& b = scene.bricks();
+  // The gradient's brick ranges, only where the 2D function's test reads them.
+  const BrickGrid* gb = p.kind == TfKind::IntensityGradient2D && scene.gradient() && !options.onTheFlyGradient
+                            ? &scene.gradientRanges()
+                            : &b;
   const bool fieldGradient = scene.gradient() && !options.onTheFlyGradient;
   switch (p.kind) {
     case TfKind::Intensity1D: {
@@ -459,7 +463,7 @@ PreparedTf prepareTransferFunction(const RenderScene& scene, const TransferFunct
             break;
           case TfKind::IntensityGradient2D:
             rx = lutIndexRange(b.valueMin[i], b.valueMax[i], t.xLo, t.xHi, t.width);
-            if (fieldGradient) ry = lutIndexRange(b.gradientMin[i], b.gradientMax[i], t.yLo, t.yHi, t.height);
+            if (fieldGradient) ry = lutIndexRange(gb->gradientMin[i], gb->gradientMax[i], t.yLo, t.yHi, t.height);
             break;
           case TfKind::Lh:
             rx = lutIndexRange(b.lowMin[i], b.lowMax[i], t.xLo, t.xHi, t.width);

@@ -52,11 +52,16 @@ void valueRanges(const Volume& v, BrickGrid& b) {
   });
 }
 
-// Per-brick min and max of `channels` floats per voxel (channel c of each texel).
-void fieldRanges(const float* texels, int channels, const Dims& n, BrickGrid& b, int channel, std::vector<float>& mins,
-                 std::vector<float>& maxs) {
-  mins.assign(static_cast<std::size_t>(b.count()), 0.0f);
-  maxs.assign(static_cast<std::size_t>(b.count()), 0.0f);
+// Per-brick min and max of C channels of texels with `stride` floats per voxel (channels
+// first..first+C-1), all in one pass: each brick's voxels are visited row by row, each row once per
+// brick column through a pointer (no index arithmetic per voxel).
+template <int C>
+void fieldRanges(const float* texels, int stride, int first, const Dims& n, const BrickGrid& b, std::vector<float>* mins,
+                 std::vector<float>* maxs) {
+  for (int c = 0; c < C; ++c) {
+    mins[c].assign(static_cast<std::size_t>(b.count()), 0.0f);
+    maxs[c].assign(static_cast<std::size_t>(b.count()), 0.0f);
+  }
   parallelFor(0, b.nz, 1, [&](int64_t z0, int64_t z1) {
     for (int64_t bz = z0; bz < z1; ++bz)
       for (int64_t by = 0; by < b.ny; ++by)
@@ -64,17 +69,19 @@ void fieldRanges(const float* texels, int channels, const Dims& n, BrickGrid& b,
           const int64_t x0 = bx * b.size, y0 = by * b.size, zz0 = bz * b.size;
           const int64_t x1 = std::min(x0 + b.size, n.x - 1), y1 = std::min(y0 + b.size, n.y - 1),
                         zz1 = std::min(zz0 + b.size, n.z - 1);
-          float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+          float lo[C], hi[C];
+          for (int c = 0; c < C; ++c) lo[c] = std::numeric_limits<float>::infinity(), hi[c] = -lo[c];
           for (int64_t z = zz0; z <= zz1; ++z)
-            for (int64_t y = y0; y <= y1; ++y)
-              for (int64_t x = x0; x <= x1; ++x) {
-                const float f = texels[n.index(x, y, z) * channels + channel];
-                lo = std::min(lo, f);
-                hi = std::max(hi, f);
-              }
+            for (int64_t y = y0; y <= y1; ++y) {
+              const float* row = texels + n.index(x0, y, z) * stride + first;
+              for (int64_t x = 0; x <= x1 - x0; ++x, row += stride)
+                for (int c = 0; c < C; ++c) {
+                  lo[c] = std::min(lo[c], row[c]);
+                  hi[c] = std::max(hi[c], row[c]);
+                }
+            }
           const std::size_t i = static_cast<std::size_t>(bx + b.nx * (by + b.ny * bz));
-          mins[i] = lo;
-          maxs[i] = hi;
+          for (int c = 0; c < C; ++c) mins[c][i] = lo[c], maxs[c][i] = hi[c];
         }
   });
 }
@@ -128,7 +135,8 @@ RenderScene::RenderScene(const Volume& volume, const GradientField* gradient, co
   bricks_.valueMin.resize(static_cast<std::size_t>(bricks_.count()));
   bricks_.valueMax.resize(static_cast<std::size_t>(bricks_.count()));
   dispatchVoxelType(volume.type(), [&](auto t) { valueRanges<decltype(t)>(volume, bricks_); });
-  if (gradient) fieldRanges(gradientTexels(), 4, n, bricks_, 3, bricks_.gradientMin, bricks_.gradientMax);
+  // The gradient's ranges serve the 2D function only: computed when one is prepared
+  // (gradientRanges()).
   if (lh) {
     if (options.lhHistogram == LhHistogramKind::Mirrored) {
       if (lh->secondDerivative.size() != lh->values.size())
@@ -138,9 +146,22 @@ RenderScene::RenderScene(const Volume& volume, const GradientField* gradient, co
       for (std::size_t i = 0; i < mirroredLh_.size(); ++i)
         if (lh->secondDerivative[i] > 0) std::swap(mirroredLh_[i].low, mirroredLh_[i].high);
     }
-    fieldRanges(lhTexels(), 2, n, bricks_, 0, bricks_.lowMin, bricks_.lowMax);
-    fieldRanges(lhTexels(), 2, n, bricks_, 1, bricks_.highMin, bricks_.highMax);
+    std::vector<float> mins[2], maxs[2];
+    fieldRanges<2>(lhTexels(), 2, 0, n, bricks_, mins, maxs);
+    bricks_.lowMin = std::move(mins[0]), bricks_.lowMax = std::move(maxs[0]);
+    bricks_.highMin = std::move(mins[1]), bricks_.highMax = std::move(maxs[1]);
   }
+}
+
+const BrickGrid& RenderScene::gradientRanges() const {
+  std::call_once(gradientRangesOnce_, [&] {
+    if (!gradient_) return;
+    std::vector<float> mins[1], maxs[1];
+    fieldRanges<1>(gradientTexels(), 4, 3, volume_->dims(), bricks_, mins, maxs);
+    bricks_.gradientMin = std::move(mins[0]);
+    bricks_.gradientMax = std::move(maxs[0]);
+  });
+  return bricks_;
 }
 
 void RenderScene::setLabels(const Dims& dims, std::span<const uint16_t> labels) {
@@ -160,7 +181,7 @@ void RenderScene::setLabels(const Dims& dims, std::span<const uint16_t> labels) 
 
 const float* RenderScene::lhTexels() const {
   if (!lh_) return nullptr;
-  const std::vector<LhSample>& v = options_.lhHistogram == LhHistogramKind::Mirrored ? mirroredLh_ : lh_->values;
+  const LhValues& v = options_.lhHistogram == LhHistogramKind::Mirrored ? mirroredLh_ : lh_->values;
   return reinterpret_cast<const float*>(v.data());
 }
 

@@ -55,6 +55,9 @@ class RenderScene {
   LhHistogramKind lhHistogram() const { return options_.lhHistogram; }
   const SceneOptions& options() const { return options_; }
   const BrickGrid& bricks() const { return bricks_; }
+  // The same with gradientMin/gradientMax filled (of the precomputed field; empty without one):
+  // computed on first use (thread-safe), since only the 2D function's empty-space test needs them.
+  const BrickGrid& gradientRanges() const;
 
   // Borrows a label volume for the label styles (setLabelStyles, renderer.hpp): one uint16 label
   // per voxel, x fastest, on the volume's grid; the classification's labels (0: no cluster; with
@@ -87,8 +90,9 @@ class RenderScene {
   const uint16_t* labels_ = nullptr;
   SceneOptions options_;
   ValueRange range_;
-  BrickGrid bricks_;
-  std::vector<LhSample> mirroredLh_;
+  mutable BrickGrid bricks_;  // mutable: the gradient ranges come on demand
+  mutable std::once_flag gradientRangesOnce_;
+  LhValues mirroredLh_;
 
   mutable std::once_flag statsOnce_;
   mutable double gradientMax_ = 0;

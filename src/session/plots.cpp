@@ -46,7 +46,7 @@ struct ProfilePoint {
   float f, gm, d2;
 };
 
-std::vector<ProfilePoint> profile(const LhTrace& t, const std::vector<float>& d2, const Dims& dims, const Vec3d& spacing) {
+std::vector<ProfilePoint> profile(const LhTrace& t, const FloatField& d2, const Dims& dims, const Vec3d& spacing) {
   const double voxel = std::min({spacing.x, spacing.y, spacing.z});
   const GridView<float> d2v{d2.data(), dims};
   auto d2At = [&](const Vec3d& p) {
@@ -82,7 +82,7 @@ void drawPanel(Canvas& c, const PlotArea& a, const std::vector<ProfilePoint>& pt
 
 }  // namespace
 
-Image8 plotTraceProfile(const LhTrace& t, const std::vector<float>& d2, const Geometry& geometry, const std::string& title) {
+Image8 plotTraceProfile(const LhTrace& t, const FloatField& d2, const Geometry& geometry, const std::string& title) {
   const std::vector<ProfilePoint> pts = profile(t, d2, geometry.dims, geometry.spacing);
   const int w = 720, panelH = 150, left = 80, right = 20, top = 36, gap = 40;
   Canvas c(w, top + 3 * panelH + 2 * gap + 50, Rgb8{24, 24, 28});

@@ -19,6 +19,6 @@ Image8 plotBandwidthSweep(const std::vector<SweepPoint>& points, const std::stri
 // f, |grad f| and f'' (sampled from d2, f'' per voxel on geometry's grid) along the trace's two
 // paths, against the signed path length in voxels of the smallest spacing (L side negative).
 // Expects a trace with its paths recorded.
-Image8 plotTraceProfile(const LhTrace& trace, const std::vector<float>& d2, const Geometry& geometry, const std::string& title);
+Image8 plotTraceProfile(const LhTrace& trace, const FloatField& d2, const Geometry& geometry, const std::string& title);
 
 }  // namespace lhvis

@@ -152,7 +152,7 @@ struct Session::Impl {
   std::string lhSource = "computed";
   // Derivatives computed without a whole analysis (for a trace).
   std::shared_ptr<GradientField> gradient;
-  std::optional<std::vector<float>> secondDerivative;
+  std::optional<FloatField> secondDerivative;
   std::optional<LhTracer> tracer;
   std::optional<LhHistogram> builtHistogram[2];  // standard, mirrored (when the analysis lacks them)
 
@@ -277,7 +277,7 @@ struct Session::Impl {
     return *gradient;
   }
 
-  const std::vector<float>& d2(const TaskContext& ctx) {
+  const FloatField& d2(const TaskContext& ctx) {
     settle();
     if (analysis && analysis->lh.secondDerivative.size() == analysis->lh.values.size()) return analysis->lh.secondDerivative;
     if (!secondDerivative) {
@@ -486,7 +486,7 @@ std::string Session::analysisError() const { return impl_->jobError; }
 void Session::cancelAnalysis() { impl_->stopJob(); }
 
 const GradientField& Session::gradient(const TaskContext& ctx) { return impl_->gradientField(ctx); }
-const std::vector<float>& Session::secondDerivative(const TaskContext& ctx) { return impl_->d2(ctx); }
+const FloatField& Session::secondDerivative(const TaskContext& ctx) { return impl_->d2(ctx); }
 const LhHistogram& Session::fullHistogram(bool mirrored, const TaskContext& ctx) { return impl_->histogram(mirrored, ctx); }
 LhThresholds Session::lhThresholds() { return lhvis::lhThresholds(impl_->analysisOptions.lh, impl_->loadVolume()); }
 
@@ -564,7 +564,7 @@ LhTrace Session::traceVoxel(int64_t i, int64_t j, int64_t k, bool recordPaths, c
   const Dims d = impl_->geometry.dims;
   if (!d.contains(i, j, k))
     throw InputError(fmt::format("voxel {} {} {}", i, j, k), fmt::format("outside the volume ({}x{}x{})", d.x, d.y, d.z));
-  const std::vector<float>& d2 = impl_->d2(ctx);
+  const FloatField& d2 = impl_->d2(ctx);
   LhTrace t = impl_->lhTracer(ctx).trace(i, j, k, recordPaths);
   t.secondDerivative = d2[static_cast<std::size_t>(d.index(i, j, k))];
   return t;
@@ -576,7 +576,7 @@ VoxelClass Session::classifyVoxel(int64_t i, int64_t j, int64_t k, bool recordPa
     throw InputError(fmt::format("voxel {} {} {}", i, j, k), fmt::format("outside the volume ({}x{}x{})", d.x, d.y, d.z));
   const Classification& c = impl_->cluster(ctx);
   const LhHistogram& full = impl_->histogram(c.options.mirrored, ctx);
-  const std::vector<float>& d2 = impl_->d2(ctx);
+  const FloatField& d2 = impl_->d2(ctx);
   VoxelClass out;
   out.cluster = clusterOfVoxel(c, full, impl_->lhTracer(ctx), d2, i, j, k, &out.trace);
   if (!recordPaths) {

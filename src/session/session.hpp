@@ -128,7 +128,7 @@ class Session {
   // The derivatives alone (the analysis' when there, else from the cache or computed): what one
   // trace needs. The full-resolution LH histogram of the standard or mirrored values.
   const GradientField& gradient(const TaskContext& ctx = {});
-  const std::vector<float>& secondDerivative(const TaskContext& ctx = {});
+  const FloatField& secondDerivative(const TaskContext& ctx = {});
   const LhHistogram& fullHistogram(bool mirrored, const TaskContext& ctx = {});
   // The tracing thresholds in the data's units (for reports).
   LhThresholds lhThresholds();
