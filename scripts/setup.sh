@@ -7,7 +7,7 @@ packages=(
   # build
   build-essential cmake ninja-build pkg-config git
   # libraries
-  libinsighttoolkit5-dev libtbb-dev libcli11-dev nlohmann-json3-dev libfmt-dev libpng-dev zlib1g-dev
+  libinsighttoolkit5-dev libtbb-dev libcli11-dev nlohmann-json3-dev libfmt-dev libpng-dev zlib1g-dev libisal-dev
   # the viewer: windows, widgets, OpenGL (Mesa's llvmpipe where there is no GPU)
   libglfw3-dev libimgui-dev libepoxy-dev libgl-dev libegl-dev libgl1-mesa-dri libegl-mesa0
   # tests and benchmarks

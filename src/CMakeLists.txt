@@ -13,7 +13,7 @@ target_include_directories(lhvis_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 # contraction there, so that every a * b + c rounds twice in both.
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/analysis/lh.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 target_link_libraries(lhvis_core PUBLIC lhvis_flags fmt::fmt TBB::tbb nlohmann_json::nlohmann_json
-                                 PRIVATE ${ITK_LIBRARIES} PNG::PNG ZLIB::ZLIB)
+                                 PRIVATE ${ITK_LIBRARIES} PNG::PNG ZLIB::ZLIB PkgConfig::ISAL)
 # ITK headers are visible to the library's own sources only; only io/itk_reader.cpp includes them.
 # /usr/include must not become an -isystem path (it breaks libstdc++'s #include_next).
 set(lhvis_itk_includes ${ITK_INCLUDE_DIRS})

@@ -5,7 +5,8 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 file(GLOB lhvis_test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 add_executable(lhvis_tests ${lhvis_test_sources} support.cpp image_compare.cpp)
-target_link_libraries(lhvis_tests PRIVATE lhvis_core lhvis_app GTest::gtest GTest::gtest_main ${ITK_LIBRARIES} PNG::PNG)
+target_link_libraries(lhvis_tests PRIVATE lhvis_core lhvis_app GTest::gtest GTest::gtest_main ${ITK_LIBRARIES} PNG::PNG
+                                          ZLIB::ZLIB)
 # Tests may use ITK directly (to build inputs such as DICOM series, and to read outputs back).
 target_include_directories(lhvis_tests SYSTEM PRIVATE ${LHVIS_ITK_INCLUDES})
 target_compile_definitions(lhvis_tests PRIVATE

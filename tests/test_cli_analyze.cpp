@@ -1,6 +1,10 @@
 // `lhvis analyze` and `lhvis trace` through the real executable: outputs parse, with the input's grid.
+#include <algorithm>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <set>
+#include <string>
 
 #include <gtest/gtest.h>
 #include <itkImageFileReader.h>
@@ -115,6 +119,112 @@ TEST(CliAnalyze, BadParametersExitTwoWithOneLine) {
     EXPECT_EQ(r.exitCode, 2) << c.needle;
     EXPECT_NE(r.err.find(c.needle), std::string::npos) << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  }
+}
+
+std::set<std::string> filesIn(const fs::path& dir) {
+  std::set<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.insert(e.path().filename().string());
+  return names;
+}
+
+TEST(CliAnalyze, ReportsSecondsPerFileWritten) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "p.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--size", "32", "-o", phantom, "-q"}).exitCode, 0);
+  const auto out = tmp / "out";
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", out.string(), "--no-cache", "-q"}).exitCode, 0);
+  const auto j = nlohmann::json::parse(slurp(out / "report.json"));
+  const auto& files = j["timings_s"]["write_files"];
+  for (const std::string& f : filesIn(out)) {
+    if (f == "report.json") continue;  // written after the timings are known
+    ASSERT_TRUE(files.contains(f)) << f;
+    EXPECT_GE(files[f].get<double>(), 0.0) << f;
+  }
+  EXPECT_EQ(files.size(), filesIn(out).size() - 1);
+  EXPECT_TRUE(j["timings_s"].contains("write"));
+  EXPECT_EQ(j["field_encoding"], "raw");
+}
+
+// --outputs classification: exactly the classification's files and the report, and `lhvis cluster`
+// on that folder (LH values from a new trace, no lh.nrrd) writes what it writes on a full folder.
+TEST(CliAnalyze, OutputsClassificationWritesOnlyThoseFilesAndClusterStillWorks) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "p.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "junction", "--size", "40", "-o", phantom, "-q"}).exitCode, 0);
+  const auto some = tmp / "some", all = tmp / "all";
+  auto r = test::runLhvis({"analyze", phantom, "-o", some.string(), "--no-cache", "-q", "--outputs", "classification"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  EXPECT_EQ(filesIn(some), (std::set<std::string>{"labels.nrrd", "labels.seg.nrrd", "labels.ctbl", "clusters.json",
+                                                  "lh_clusters.png", "tf.json", "report.json"}));
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", all.string(), "--no-cache", "-q"}).exitCode, 0);
+  for (const char* f : {"labels.nrrd", "labels.ctbl", "clusters.json", "lh_clusters.png", "tf.json"})
+    EXPECT_EQ(slurp(some / f), slurp(all / f)) << f;
+  for (const auto& dir : {some, all}) {
+    r = test::runLhvis({"cluster", dir.string(), "--bandwidth", "0.15", "--no-cache", "-q"});
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+  }
+  for (const char* f : {"labels.nrrd", "clusters.json", "tf.json"}) EXPECT_EQ(slurp(some / f), slurp(all / f)) << f;
+  const auto j = nlohmann::json::parse(slurp(some / "report.json"));
+  EXPECT_EQ(j["outputs"], nlohmann::json::array({"labels", "clusters", "tf", "report"}));
+}
+
+TEST(CliAnalyze, OutputsListWritesThoseAndRemovesWhatAnEarlierRunLeft) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "p.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--size", "24", "-o", phantom, "-q"}).exitCode, 0);
+  const auto out = tmp / "out";
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", out.string(), "--no-cache", "-q"}).exitCode, 0);
+  std::ofstream(out / "notes.txt") << "mine";
+  const auto r = test::runLhvis({"analyze", phantom, "-o", out.string(), "--no-cache", "-q", "--outputs", "lh,tf,histograms"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  // The stale gradient_magnitude.nrrd, labels and pictures are gone; a file that is not an output stays.
+  EXPECT_EQ(filesIn(out), (std::set<std::string>{"lh.nrrd", "tf.json", "lh_histogram.nrrd", "lh_histogram_mirrored.nrrd",
+                                                 "report.json", "notes.txt"}));
+  const auto j = nlohmann::json::parse(slurp(out / "report.json"));
+  EXPECT_EQ(j["outputs"], nlohmann::json::array({"lh", "histograms", "tf", "report"}));
+  EXPECT_EQ(j["timings_s"]["write_files"].size(), 4u);
+}
+
+TEST(CliAnalyze, FieldEncodingGzipHoldsTheSameValues) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "p.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "balls", "--size", "36", "-o", phantom, "-q"}).exitCode, 0);
+  const auto raw = tmp / "raw", gz = tmp / "gz";
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", raw.string(), "--no-cache", "-q"}).exitCode, 0);
+  const auto r = test::runLhvis({"analyze", phantom, "-o", gz.string(), "--no-cache", "-q", "--field-encoding", "gzip"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  for (const char* f : {"lh.nrrd", "gradient_magnitude.nrrd"}) {
+    EXPECT_NE(slurp(raw / f).find("encoding: raw\n"), std::string::npos) << f;
+    EXPECT_NE(slurp(gz / f).find("encoding: gzip\n"), std::string::npos) << f;
+    EXPECT_LT(fs::file_size(gz / f), fs::file_size(raw / f)) << f;
+  }
+  EXPECT_EQ(readVectorVolume(raw / "lh.nrrd", 2).data, readVectorVolume(gz / "lh.nrrd", 2).data);
+  const Volume a = readVolume(raw / "gradient_magnitude.nrrd"), b = readVolume(gz / "gradient_magnitude.nrrd");
+  ASSERT_EQ(a.byteSize(), b.byteSize());
+  EXPECT_EQ(0, std::memcmp(a.bytes(), b.bytes(), a.byteSize()));
+}
+
+TEST(CliAnalyze, BadOutputsOrEncodingExitTwoWithOneLine) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "p.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--size", "16", "-o", phantom, "-q"}).exitCode, 0);
+  struct Case {
+    std::vector<std::string> flags;
+    std::vector<std::string> needles;
+  } cases[] = {{{"--outputs", "lh,bogus"}, {"--outputs", "bogus"}},
+               {{"--outputs", "lh,,tf"}, {"--outputs", "empty"}},
+               {{"--outputs", "everything"}, {"--outputs", "everything"}},
+               {{"--field-encoding", "zstd"}, {"--field-encoding zstd"}}};
+  for (const auto& c : cases) {
+    const auto out = tmp / "o";
+    std::vector<std::string> args = {"analyze", phantom, "-o", out.string(), "--no-cache", "-q"};
+    args.insert(args.end(), c.flags.begin(), c.flags.end());
+    const auto r = test::runLhvis(args);
+    EXPECT_EQ(r.exitCode, 2) << c.flags[1];
+    for (const auto& n : c.needles) EXPECT_NE(r.err.find(n), std::string::npos) << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_FALSE(fs::exists(out / "report.json")) << "the flag is checked before any work";
   }
 }
 

@@ -7,6 +7,12 @@
 // this test proves that moving the pipeline into the library changed no output. A change that
 // means to change an output updates the baseline in the same commit, and says why.
 //
+// lh.nrrd, gradient_magnitude.nrrd and labels.nrrd are compared by their values, not their bytes
+// (valueHash): since issue 11 the first two are written raw by default and large label volumes are
+// compressed with ISA-L instead of zlib, which changes their bytes and nothing they hold. Their
+// entries were recorded after checking that the baseline program's files give the same value
+// hashes as the new program's (LHVIS_GOLDEN_EXE=<the earlier build>, then the new one).
+//
 // A missing or differing entry fails and writes the candidate manifest to
 // <build>/golden/cli_outputs/NAME.sha256. LHVIS_UPDATE_GOLDEN=1 writes the baselines in place;
 // LHVIS_GOLDEN_EXE=/path/to/lhvis runs another build of the program instead (to record a baseline
@@ -17,11 +23,13 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <zlib.h>
 
 #include "support.hpp"
 
@@ -32,6 +40,48 @@ namespace fs = std::filesystem;
 std::string sha256OfText(const std::string& text, const fs::path& scratch) {
   std::ofstream(scratch, std::ios::binary) << text;
   return test::sha256(scratch);
+}
+
+// The files compared by value: the hash of the NRRD header without its "encoding:" line, then the
+// payload as it decodes (gzip inflated by zlib, raw as it is). Any change of a header field or of
+// a value bit changes it; the encoding and the compressor do not.
+const std::set<std::string> kValueHashed = {"lh.nrrd", "gradient_magnitude.nrrd", "labels.nrrd"};
+
+std::string valueHash(const fs::path& file, const fs::path& scratch) {
+  std::ifstream in(file, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  const std::size_t end = bytes.find("\n\n");
+  if (!in.good() && bytes.empty()) return "missing";
+  if (end == std::string::npos) return "no NRRD header";
+  std::istringstream header(bytes.substr(0, end + 1));
+  std::string line, text, encoding;
+  while (std::getline(header, line)) {
+    if (line.rfind("encoding:", 0) == 0) encoding = line.substr(line.find(':') + 1);
+    else text += line + "\n";
+  }
+  text += "\n";
+  const std::string payload = bytes.substr(end + 2);
+  if (encoding == " raw") {
+    text += payload;
+  } else if (encoding == " gzip") {
+    z_stream zs{};
+    if (inflateInit2(&zs, 15 + 16) != Z_OK) return "zlib failed";
+    zs.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(payload.data()));
+    zs.avail_in = static_cast<uInt>(payload.size());
+    std::vector<char> chunk(1 << 20);
+    int rc = Z_OK;
+    while (rc == Z_OK) {
+      zs.next_out = reinterpret_cast<Bytef*>(chunk.data());
+      zs.avail_out = static_cast<uInt>(chunk.size());
+      rc = inflate(&zs, Z_NO_FLUSH);
+      text.append(chunk.data(), chunk.size() - zs.avail_out);
+    }
+    inflateEnd(&zs);
+    if (rc != Z_STREAM_END) return "corrupt gzip payload";
+  } else {
+    return "unknown encoding" + encoding;
+  }
+  return sha256OfText(text, scratch);
 }
 
 // Drops the lines of s that contain any of the words (timings, temporary paths).
@@ -82,7 +132,8 @@ TEST_P(CliOutputs, AreByteIdenticalToTheBaseline) {
     args.push_back("--quiet");
     const test::RunResult r = test::runProgram(exe, args);
     EXPECT_EQ(r.exitCode, 0) << step << ": " << r.err;
-    for (const auto& f : files) got[step + "/" + f] = test::sha256(dir / f);
+    for (const auto& f : files)
+      got[step + "/" + f] = kValueHashed.count(f) ? valueHash(dir / f, w / "values.bin") : test::sha256(dir / f);
     return r;
   };
   if (ds.input.empty()) {

@@ -7,6 +7,8 @@
 #include <stdexcept>
 #include <string>
 
+#include <isa-l/crc.h>
+#include <isa-l/igzip_lib.h>
 #include <zlib.h>
 
 #include "core/error.hpp"
@@ -53,22 +55,36 @@ std::vector<unsigned char> deflateSerial(const void* data, std::size_t bytes, ZF
   return out;
 }
 
-// Raw deflate of one block. Z_SYNC_FLUSH ends it on a byte boundary (with an empty stored block),
-// so independently compressed blocks concatenate into one valid deflate stream, as pigz does; the
-// last block ends the stream with Z_FINISH.
-std::vector<unsigned char> deflateBlock(const unsigned char* p, std::size_t n, int level, int strategy, bool last) {
-  z_stream zs{};
-  if (deflateInit2(&zs, level, Z_DEFLATED, -15, 8, strategy) != Z_OK) throw std::runtime_error("zlib: deflateInit2 failed");
-  std::vector<unsigned char> out(deflateBound(&zs, static_cast<uLong>(n)) + 64);
-  zs.next_in = const_cast<unsigned char*>(p);
-  zs.avail_in = static_cast<uInt>(n);
-  zs.next_out = out.data();
-  zs.avail_out = static_cast<uInt>(out.size());
-  const int rc = deflate(&zs, last ? Z_FINISH : Z_SYNC_FLUSH);
-  const bool ok = last ? rc == Z_STREAM_END : rc == Z_OK;
-  out.resize(out.size() - zs.avail_out);
-  deflateEnd(&zs);
-  if (!ok || zs.avail_in != 0) throw std::runtime_error("zlib: deflate failed");
+// Raw deflate of one block with ISA-L's igzip at its level 1. SYNC_FLUSH ends the block on a byte
+// boundary (with an empty stored block), so independently compressed blocks concatenate into one
+// valid deflate stream, as pigz does; the last block ends the stream. ISA-L rather than zlib
+// (4x slower on these payloads) or libdeflate (no flush that ends a block without ending the
+// stream): docs/performance.md, "Writing the analysis folder".
+std::vector<unsigned char> deflateBlock(const unsigned char* p, std::size_t n, bool last) {
+  thread_local std::vector<uint8_t> levelBuffer(ISAL_DEF_LVL1_DEFAULT);
+  isal_zstream zs;
+  isal_deflate_init(&zs);
+  zs.gzip_flag = IGZIP_DEFLATE;
+  zs.level = 1;
+  zs.level_buf = levelBuffer.data();
+  zs.level_buf_size = static_cast<uint32_t>(levelBuffer.size());
+  zs.flush = SYNC_FLUSH;
+  zs.end_of_stream = last ? 1 : 0;
+  zs.next_in = const_cast<uint8_t*>(p);
+  zs.avail_in = static_cast<uint32_t>(n);
+  // Incompressible input grows by a few bytes per 64 KiB stored block; more room when even that is short.
+  std::vector<unsigned char> out(n + n / 64 + 1024);
+  std::size_t produced = 0;
+  while (true) {
+    zs.next_out = out.data() + produced;
+    zs.avail_out = static_cast<uint32_t>(out.size() - produced);
+    if (isal_deflate(&zs) != COMP_OK) throw std::runtime_error("isa-l: deflate failed");
+    produced = out.size() - zs.avail_out;
+    const bool done = zs.avail_in == 0 && (last ? zs.internal_state.state == ZSTATE_END : zs.avail_out > 0);
+    if (done) break;
+    out.resize(out.size() * 2);
+  }
+  out.resize(produced);
   return out;
 }
 
@@ -76,50 +92,128 @@ void putLe32(std::vector<unsigned char>& v, uint32_t x) {
   for (int i = 0; i < 4; ++i) v.push_back(static_cast<unsigned char>(x >> (8 * i)));
 }
 
+void reportDone(const BlocksDone& done, uint64_t blocks) {
+  if (done) done(blocks);
+}
+
 }  // namespace
 
-std::vector<unsigned char> deflateBuffer(const void* data, std::size_t bytes, ZFormat format, int level, ZStrategy zs) {
+void StridedBytes::copy(std::size_t offset, std::size_t n, unsigned char* out) const {
+  if (packed()) {
+    std::memcpy(out, data + offset, n);
+    return;
+  }
+  std::size_t e = offset / elementBytes, within = offset % elementBytes;
+  if (elementBytes == 4 && within == 0) {
+    // float32 channels (|g|): a fixed-size copy the compiler turns into one load and store
+    for (; n >= 4; n -= 4, out += 4, ++e) std::memcpy(out, data + e * stride, 4);
+  }
+  while (n > 0) {
+    const std::size_t take = std::min(n, elementBytes - within);
+    std::memcpy(out, data + e * stride + within, take);
+    out += take;
+    n -= take;
+    within = 0;
+    ++e;
+  }
+}
+
+StridedBytes packedBytes(const void* data, std::size_t bytes) {
+  return StridedBytes{static_cast<const unsigned char*>(data), 1, 1, bytes};
+}
+
+void writeDeflated(const StridedBytes& src, ZFormat format, int level, ZStrategy zs, const ByteSink& sink,
+                   const BlocksDone& done) {
   const int strategy = zs == ZStrategy::RunLength ? Z_RLE : Z_DEFAULT_STRATEGY;
-  // Large payloads are compressed in fixed 4 MiB blocks in parallel: the same output for any
-  // thread count, one gzip member / zlib stream that every reader inflates as usual.
-  constexpr std::size_t kBlock = std::size_t{4} << 20;
-  if (bytes < 2 * kBlock) return deflateSerial(data, bytes, format, level, strategy);
-  const auto* p = static_cast<const unsigned char*>(data);
-  const auto blocks = static_cast<int64_t>((bytes + kBlock - 1) / kBlock);
-  std::vector<std::vector<unsigned char>> parts(static_cast<std::size_t>(blocks));
-  std::vector<uLong> sums(static_cast<std::size_t>(blocks));
-  parallelFor(0, blocks, 1, [&](int64_t b0, int64_t b1) {
-    for (int64_t b = b0; b < b1; ++b) {
-      const std::size_t off = static_cast<std::size_t>(b) * kBlock, n = std::min(kBlock, bytes - off);
-      parts[static_cast<std::size_t>(b)] = deflateBlock(p + off, n, level, strategy, b == blocks - 1);
-      sums[static_cast<std::size_t>(b)] = format == ZFormat::Gzip ? crc32(0L, p + off, static_cast<uInt>(n))
-                                                                  : adler32(1L, p + off, static_cast<uInt>(n));
+  const std::size_t bytes = src.bytes();
+  const bool gzip = format == ZFormat::Gzip;
+  if (bytes < 2 * kBlockBytes) {
+    // One zlib call: small files keep the bytes zlib's own gzip/zlib framing gives them.
+    std::vector<unsigned char> gathered;
+    const unsigned char* p = src.data;
+    if (!src.packed()) {
+      gathered.resize(bytes);
+      src.copy(0, bytes, gathered.data());
+      p = gathered.data();
     }
-  });
-  uLong sum = format == ZFormat::Gzip ? crc32(0L, Z_NULL, 0) : adler32(0L, Z_NULL, 0);
-  for (int64_t b = 0; b < blocks; ++b) {
-    const std::size_t off = static_cast<std::size_t>(b) * kBlock, n = std::min(kBlock, bytes - off);
-    sum = format == ZFormat::Gzip ? crc32_combine(sum, sums[static_cast<std::size_t>(b)], static_cast<z_off_t>(n))
-                                  : adler32_combine(sum, sums[static_cast<std::size_t>(b)], static_cast<z_off_t>(n));
+    const auto z = deflateSerial(p, bytes, format, level, strategy);
+    sink(z.data(), z.size());
+    reportDone(done, payloadBlocks(bytes));
+    return;
   }
-  std::size_t total = 18;
-  for (const auto& part : parts) total += part.size();
-  std::vector<unsigned char> out;
-  out.reserve(total);
-  if (format == ZFormat::Gzip) {
+  // Fixed blocks compressed in parallel: the same output for any thread count, one gzip member /
+  // zlib stream that every reader inflates as usual. A batch at a time, written in order, so the
+  // compressed file is never held whole.
+  const auto blocks = static_cast<int64_t>((bytes + kBlockBytes - 1) / kBlockBytes);
+  const int64_t batch = std::max<int64_t>(8, 4 * threadCount());
+  if (gzip) {
     const unsigned char header[10] = {0x1f, 0x8b, 8, 0, 0, 0, 0, 0, 0, 0xff};
-    out.insert(out.end(), header, header + 10);
+    sink(header, sizeof header);
   } else {
-    out.push_back(0x78);  // deflate, 32 KiB window
-    out.push_back(0x01);  // fastest level, no dictionary; (0x78 << 8 | 0x01) % 31 == 0
+    const unsigned char header[2] = {0x78, 0x01};  // deflate, 32 KiB window, fastest; 0x7801 % 31 == 0
+    sink(header, sizeof header);
   }
-  for (const auto& part : parts) out.insert(out.end(), part.begin(), part.end());
-  if (format == ZFormat::Gzip) {
-    putLe32(out, static_cast<uint32_t>(sum));
-    putLe32(out, static_cast<uint32_t>(bytes & 0xffffffffu));
+  uLong sum = gzip ? crc32(0L, Z_NULL, 0) : adler32(0L, Z_NULL, 0);
+  std::vector<std::vector<unsigned char>> parts(static_cast<std::size_t>(std::min(batch, blocks)));
+  std::vector<uLong> sums(parts.size());
+  for (int64_t b0 = 0; b0 < blocks; b0 += batch) {
+    const int64_t b1 = std::min(blocks, b0 + batch);
+    parallelFor(b0, b1, 1, [&](int64_t first, int64_t last) {
+      std::vector<unsigned char> gathered(src.packed() ? 0 : kBlockBytes);
+      for (int64_t b = first; b < last; ++b) {
+        const std::size_t off = static_cast<std::size_t>(b) * kBlockBytes, n = std::min(kBlockBytes, bytes - off);
+        const unsigned char* p = src.data + off;
+        if (!src.packed()) {
+          src.copy(off, n, gathered.data());
+          p = gathered.data();
+        }
+        const auto slot = static_cast<std::size_t>(b - b0);
+        parts[slot] = deflateBlock(p, n, b == blocks - 1);
+        sums[slot] = gzip ? crc32_gzip_refl(0, p, n) : adler32(1L, p, static_cast<uInt>(n));
+      }
+    });
+    for (int64_t b = b0; b < b1; ++b) {
+      const auto slot = static_cast<std::size_t>(b - b0);
+      const std::size_t n = std::min(kBlockBytes, bytes - static_cast<std::size_t>(b) * kBlockBytes);
+      sum = gzip ? crc32_combine(sum, sums[slot], static_cast<z_off_t>(n))
+                 : adler32_combine(sum, sums[slot], static_cast<z_off_t>(n));
+      sink(parts[slot].data(), parts[slot].size());
+      std::vector<unsigned char>().swap(parts[slot]);
+      reportDone(done, 1);
+    }
+  }
+  std::vector<unsigned char> trailer;
+  if (gzip) {
+    putLe32(trailer, static_cast<uint32_t>(sum));
+    putLe32(trailer, static_cast<uint32_t>(bytes & 0xffffffffu));
   } else {
-    for (int i = 3; i >= 0; --i) out.push_back(static_cast<unsigned char>(sum >> (8 * i)));  // big-endian
+    for (int i = 3; i >= 0; --i) trailer.push_back(static_cast<unsigned char>(sum >> (8 * i)));  // big-endian
   }
+  sink(trailer.data(), trailer.size());
+}
+
+void writeStored(const StridedBytes& src, const ByteSink& sink, const BlocksDone& done) {
+  const std::size_t bytes = src.bytes();
+  std::vector<unsigned char> gathered(src.packed() ? 0 : std::min(bytes, kBlockBytes));
+  for (std::size_t off = 0; off < bytes; off += kBlockBytes) {
+    const std::size_t n = std::min(kBlockBytes, bytes - off);
+    if (src.packed()) {
+      sink(src.data + off, n);
+    } else {
+      src.copy(off, n, gathered.data());
+      sink(gathered.data(), n);
+    }
+    reportDone(done, 1);
+  }
+  if (bytes == 0) reportDone(done, 1);
+}
+
+std::vector<unsigned char> deflateBuffer(const void* data, std::size_t bytes, ZFormat format, int level, ZStrategy zs) {
+  std::vector<unsigned char> out;
+  writeDeflated(packedBytes(data, bytes), format, level, zs, [&](const void* p, std::size_t n) {
+    const auto* c = static_cast<const unsigned char*>(p);
+    out.insert(out.end(), c, c + n);
+  });
   return out;
 }
 

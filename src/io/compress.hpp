@@ -1,8 +1,9 @@
 #pragma once
-// zlib helpers (private to io/).
+// Deflate helpers (private to io/): zlib for small payloads and for reading, ISA-L for large ones.
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <vector>
 
 namespace lhvis::detail {
@@ -13,7 +14,49 @@ enum class ZFormat { Gzip, Zlib };
 // or 25% larger (LH) at 1.8-2.7x the speed. Integer volumes (labels) compress far better with
 // the full search.
 enum class ZStrategy { Default, RunLength };
-// Compresses with deflate at a fast level (derived volumes are large and mostly smooth).
+
+// The bytes of a payload that may be strided: count elements of elementBytes bytes each, the first
+// at data and each stride bytes after the one before (stride == elementBytes: packed). Lets a
+// writer take one channel of an interleaved array (|g| of the 16-byte gradient texels) without
+// copying it out first.
+struct StridedBytes {
+  const unsigned char* data = nullptr;
+  std::size_t elementBytes = 1;
+  std::size_t stride = 1;
+  std::size_t count = 0;
+  std::size_t bytes() const { return elementBytes * count; }
+  bool packed() const { return stride == elementBytes; }
+  // Copies the payload's bytes [offset, offset + n) to out. Expects offset + n <= bytes().
+  void copy(std::size_t offset, std::size_t n, unsigned char* out) const;
+};
+// A packed payload of bytes bytes.
+StridedBytes packedBytes(const void* data, std::size_t bytes);
+
+// Large payloads are written in blocks of this size: compressed in parallel (independent deflate
+// blocks joined into one stream), and one progress step each.
+inline constexpr std::size_t kBlockBytes = std::size_t{4} << 20;
+// The progress steps writeDeflated and writeStored report for a payload of bytes bytes: one per
+// block, at least one.
+inline uint64_t payloadBlocks(std::size_t bytes) { return bytes == 0 ? 1 : (bytes + kBlockBytes - 1) / kBlockBytes; }
+
+// Where written bytes go (a file), in order.
+using ByteSink = std::function<void(const void* data, std::size_t bytes)>;
+// Called after each block went to the sink with the number of blocks it stands for (may be null).
+using BlocksDone = std::function<void(uint64_t blocks)>;
+
+// Sends src through sink as one gzip member or zlib stream. Payloads of at least two blocks are
+// compressed in fixed blocks in parallel with ISA-L (igzip level 1), a few blocks at a time
+// (memory: a batch of compressed blocks, never the whole output), with the same bytes for any
+// thread count; smaller ones in one zlib call at level with strategy, so that small files keep
+// the bytes they always had. Throws std::runtime_error if the compressor fails; whatever sink
+// throws passes.
+void writeDeflated(const StridedBytes& src, ZFormat format, int level, ZStrategy strategy, const ByteSink& sink,
+                   const BlocksDone& done = {});
+// Sends src's bytes through sink unchanged, a block at a time (a strided source is gathered into
+// one block-sized buffer).
+void writeStored(const StridedBytes& src, const ByteSink& sink, const BlocksDone& done = {});
+
+// writeDeflated into memory (MetaImage needs the compressed size before the payload).
 std::vector<unsigned char> deflateBuffer(const void* data, std::size_t bytes, ZFormat format, int level = 1,
                                          ZStrategy strategy = ZStrategy::Default);
 

@@ -68,11 +68,36 @@ NrrdArray nrrdArrayOf(const Geometry& g, VoxelType type, const void* data) {
 
 NrrdArray nrrdArrayOf(const Volume& v) { return nrrdArrayOf(v.geometry(), v.type(), v.bytes()); }
 
+std::string_view toString(NrrdEncoding e) { return e == NrrdEncoding::Raw ? "raw" : "gzip"; }
+
+std::optional<NrrdEncoding> parseNrrdEncoding(std::string_view s) {
+  if (s == "raw") return NrrdEncoding::Raw;
+  if (s == "gzip") return NrrdEncoding::Gzip;
+  return std::nullopt;
+}
+
+namespace {
+
+detail::StridedBytes payloadOf(const NrrdArray& a) {
+  std::size_t count = 1;
+  for (const auto& ax : a.axes) count *= static_cast<std::size_t>(ax.size);
+  const std::size_t element = voxelSize(a.type);
+  return {static_cast<const unsigned char*>(a.data), element, a.stride ? a.stride : element, count};
+}
+
+}  // namespace
+
+uint64_t nrrdWriteSteps(const NrrdArray& a) { return detail::payloadBlocks(payloadOf(a).bytes()); }
+
 void writeNrrd(const fs::path& path, const NrrdArray& a, bool gzip) {
-  int64_t count = 1;
-  for (const auto& ax : a.axes) count *= ax.size;
-  const std::size_t bytes = static_cast<std::size_t>(count) * voxelSize(a.type);
-  const bool hasSpace = std::any_of(a.axes.begin(), a.axes.end(), [](const NrrdAxis& x) { return x.spaceDirection.has_value(); });
+  writeNrrd(path, a, NrrdWriteOptions{gzip ? NrrdEncoding::Gzip : NrrdEncoding::Raw, nullptr});
+}
+
+void writeNrrd(const fs::path& path, const NrrdArray& a, const NrrdWriteOptions& options) {
+  const detail::StridedBytes payload = payloadOf(a);
+  const bool gzip = options.encoding == NrrdEncoding::Gzip;
+  const bool hasSpace =
+      std::any_of(a.axes.begin(), a.axes.end(), [](const NrrdAxis& x) { return x.spaceDirection.has_value(); });
   const bool hasMinMax = std::any_of(a.axes.begin(), a.axes.end(), [](const NrrdAxis& x) { return x.min.has_value(); });
   const bool hasCentering = std::any_of(a.axes.begin(), a.axes.end(), [](const NrrdAxis& x) { return !x.centering.empty(); });
   const bool hasLabels = std::any_of(a.axes.begin(), a.axes.end(), [](const NrrdAxis& x) { return !x.label.empty(); });
@@ -129,13 +154,16 @@ void writeNrrd(const fs::path& path, const NrrdArray& a, bool gzip) {
 
   AtomicFile f(path);
   f.write(h);
+  const detail::ByteSink sink = [&f](const void* p, std::size_t n) { f.write(p, n); };
+  const detail::BlocksDone done = [&options](uint64_t blocks) {
+    if (options.progress) options.progress->advance(blocks);
+  };
   if (gzip) {
     const bool floating = a.type == VoxelType::Float32;
-    const auto z = detail::deflateBuffer(a.data, bytes, detail::ZFormat::Gzip, 1,
-                                         floating ? detail::ZStrategy::RunLength : detail::ZStrategy::Default);
-    f.write(z.data(), z.size());
+    detail::writeDeflated(payload, detail::ZFormat::Gzip, 1,
+                          floating ? detail::ZStrategy::RunLength : detail::ZStrategy::Default, sink, done);
   } else {
-    f.write(a.data, bytes);
+    detail::writeStored(payload, sink, done);
   }
   f.commit();
 }

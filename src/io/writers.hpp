@@ -4,9 +4,11 @@
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
+#include "core/progress.hpp"
 #include "core/volume.hpp"
 
 namespace lhvis {
@@ -26,13 +28,35 @@ struct NrrdAxis {
 struct NrrdArray {
   VoxelType type = VoxelType::UInt8;
   std::vector<NrrdAxis> axes;
-  const void* data = nullptr;  // native little-endian, product(sizes) * voxelSize(type) bytes
+  const void* data = nullptr;  // native little-endian, product(sizes) elements of voxelSize(type) bytes
+  // Bytes from one element to the next in data; 0: packed (voxelSize(type)). A larger stride writes
+  // one channel of an interleaved array (|g| of the gradient texels) without copying it out.
+  std::size_t stride = 0;
   std::optional<Vec3d> spaceOrigin;
   std::vector<std::pair<std::string, std::string>> keyValues;  // "key:=value" lines
   std::string content;
 };
 
-// Writes a NRRD file (attached header), gzip-encoded when gzip is true. Atomic.
+// How a NRRD payload is stored. Raw is the fastest to write and to read and costs the full size;
+// gzip is one standard gzip stream (large payloads: blocks compressed in parallel and joined, as
+// pigz does), which 3D Slicer, ITK, teem and Python's gzip module read.
+enum class NrrdEncoding { Raw, Gzip };
+std::string_view toString(NrrdEncoding e);                          // "raw", "gzip"
+std::optional<NrrdEncoding> parseNrrdEncoding(std::string_view s);  // the same names
+
+struct NrrdWriteOptions {
+  NrrdEncoding encoding = NrrdEncoding::Gzip;
+  // Advanced by nrrdWriteSteps(array) in all while the payload is written (may be null); its
+  // cancellation is checked at each step.
+  ProgressStage* progress = nullptr;
+};
+// The progress steps writeNrrd reports for an array: one per 4 MiB block of payload, at least one.
+uint64_t nrrdWriteSteps(const NrrdArray& array);
+
+// Writes a NRRD file (attached header). Atomic. Throws InputError when the file cannot be written,
+// CancelledError when the progress stage's token is set.
+void writeNrrd(const std::filesystem::path& path, const NrrdArray& array, const NrrdWriteOptions& options);
+// The same, gzip-encoded when gzip is true.
 void writeNrrd(const std::filesystem::path& path, const NrrdArray& array, bool gzip = true);
 // Describes voxels of this type on this grid as a NRRD array (three space axes with spacing and
 // direction); data must hold geometry.dims.count() voxels and outlive the array.

@@ -1,6 +1,8 @@
 #include "session/analysis_folder.hpp"
 
+#include <chrono>
 #include <fstream>
+#include <functional>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -14,7 +16,27 @@
 namespace lhvis {
 namespace fs = std::filesystem;
 
-void writeHistogramNrrd(const fs::path& path, const LhHistogram& h, const std::string& content) {
+namespace {
+
+// Times each file and advances the write stage: writers of large NRRD payloads advance it per
+// block themselves, every other file counts one step when it is done.
+class WriteLog {
+ public:
+  WriteLog(ProgressStage* progress, FileTimings* timings) : progress_(progress), timings_(timings) {}
+  void file(const std::string& name, const std::function<void()>& write, bool advancesItself = false) {
+    const auto start = std::chrono::steady_clock::now();
+    write();
+    if (timings_) (*timings_)[name] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (progress_ && !advancesItself) progress_->advance(1);
+  }
+  ProgressStage* progress() const { return progress_; }
+
+ private:
+  ProgressStage* progress_;
+  FileTimings* timings_;
+};
+
+NrrdArray histogramArray(const LhHistogram& h, const std::string& content) {
   NrrdArray a;
   a.type = VoxelType::UInt32;
   a.data = h.counts.data();
@@ -29,50 +51,173 @@ void writeHistogramNrrd(const fs::path& path, const LhHistogram& h, const std::s
     ax.label = label;
     a.axes.push_back(ax);
   }
-  writeNrrd(path, a, true);
+  return a;
+}
+
+NrrdArray lhArray(const Geometry& g, const AnalysisResult& r, const std::string& name) {
+  NrrdArray a = nrrdArrayOf(g, VoxelType::Float32, r.lh.values.data());
+  NrrdAxis comp;
+  comp.size = 2;
+  comp.kind = "vector";
+  comp.label = "L,H";
+  a.axes.insert(a.axes.begin(), comp);
+  a.content = "LH values (L then H) of " + name;
+  return a;
+}
+
+// |g| is the fourth float of each 16-byte gradient texel: written with that stride, block by
+// block, instead of first copying it into a volume of its own (a quarter of the field's size).
+NrrdArray gradientMagnitudeArray(const Geometry& g, const AnalysisResult& r, const std::string& name) {
+  LHVIS_ASSERT(static_cast<int64_t>(r.gradient.samples.size()) == g.dims.count(), "gradient samples {} for {} voxels",
+               r.gradient.samples.size(), g.dims.count());
+  NrrdArray a = nrrdArrayOf(g, VoxelType::Float32, &r.gradient.samples.data()->magnitude);
+  a.stride = sizeof(GradientSample);
+  a.content = "gradient magnitude per mm of " + name;
+  return a;
+}
+
+}  // namespace
+
+std::string_view toString(AnalysisOutput o) {
+  switch (o) {
+    case AnalysisOutput::Lh:
+      return "lh";
+    case AnalysisOutput::GradientMagnitude:
+      return "gradient_magnitude";
+    case AnalysisOutput::Histograms:
+      return "histograms";
+    case AnalysisOutput::HistogramImages:
+      return "histogram_images";
+    case AnalysisOutput::Labels:
+      return "labels";
+    case AnalysisOutput::Clusters:
+      return "clusters";
+    case AnalysisOutput::Tf:
+      return "tf";
+    case AnalysisOutput::Report:
+      return "report";
+  }
+  return "report";
+}
+
+std::optional<AnalysisOutput> parseAnalysisOutput(std::string_view s) {
+  for (AnalysisOutput o : kAllAnalysisOutputs)
+    if (toString(o) == s) return o;
+  return std::nullopt;
+}
+
+const std::vector<std::string>& analysisOutputFiles(AnalysisOutput o) {
+  static const std::map<AnalysisOutput, std::vector<std::string>> files = {
+      {AnalysisOutput::Lh, {"lh.nrrd"}},
+      {AnalysisOutput::GradientMagnitude, {"gradient_magnitude.nrrd"}},
+      {AnalysisOutput::Histograms, {"lh_histogram.nrrd", "lh_histogram_mirrored.nrrd"}},
+      {AnalysisOutput::HistogramImages, {"lh_histogram.png", "lh_histogram_gray.png", "lh_histogram_mirrored.png"}},
+      {AnalysisOutput::Labels, {"labels.nrrd", "labels.seg.nrrd", "labels.ctbl"}},
+      {AnalysisOutput::Clusters, {"clusters.json", "lh_clusters.png"}},
+      {AnalysisOutput::Tf, {"tf.json"}},
+      {AnalysisOutput::Report, {"report.json"}}};
+  return files.at(o);
+}
+
+AnalysisOutputs AnalysisOutputs::classification() {
+  AnalysisOutputs o;
+  o.selected = {AnalysisOutput::Labels, AnalysisOutput::Clusters, AnalysisOutput::Tf, AnalysisOutput::Report};
+  return o;
+}
+
+std::set<AnalysisOutput> parseAnalysisOutputs(std::string_view spec) {
+  if (spec == "all") return AnalysisOutputs::all().selected;
+  if (spec == "classification") return AnalysisOutputs::classification().selected;
+  std::string known = "all, classification";
+  for (AnalysisOutput o : kAllAnalysisOutputs) known += fmt::format(", {}", toString(o));
+  std::set<AnalysisOutput> selected{AnalysisOutput::Report};
+  std::size_t begin = 0;
+  while (true) {
+    const std::size_t comma = spec.find(',', begin);
+    const std::string_view name =
+        spec.substr(begin, comma == std::string_view::npos ? std::string_view::npos : comma - begin);
+    const auto o = parseAnalysisOutput(name);
+    if (!o) {
+      throw OptionError("AnalysisOutputs.selected",
+                        name.empty()
+                            ? fmt::format("'{}' has an empty name; give {} or a comma-separated list", spec, known)
+                            : fmt::format("unknown output '{}' (known: {})", name, known));
+    }
+    selected.insert(*o);
+    if (comma == std::string_view::npos) break;
+    begin = comma + 1;
+  }
+  return selected;
+}
+
+void writeHistogramNrrd(const fs::path& path, const LhHistogram& h, const std::string& content) {
+  writeNrrd(path, histogramArray(h, content), true);
+}
+
+uint64_t analysisWriteSteps(const Geometry& g, const AnalysisResult& r, const AnalysisOutputs& o) {
+  uint64_t steps = 0;
+  if (o.has(AnalysisOutput::Lh)) steps += nrrdWriteSteps(lhArray(g, r, ""));
+  if (o.has(AnalysisOutput::GradientMagnitude)) steps += nrrdWriteSteps(nrrdArrayOf(g, VoxelType::Float32, nullptr));
+  if (o.has(AnalysisOutput::Histograms))
+    steps += nrrdWriteSteps(histogramArray(r.histogram, "")) + nrrdWriteSteps(histogramArray(r.mirroredHistogram, ""));
+  if (o.has(AnalysisOutput::HistogramImages)) steps += 3;
+  if (o.has(AnalysisOutput::Labels)) steps += nrrdWriteSteps(nrrdArrayOf(g, VoxelType::UInt16, nullptr)) + 2;
+  if (o.has(AnalysisOutput::Clusters)) steps += 2;
+  if (o.has(AnalysisOutput::Tf)) steps += 1;
+  return steps;
 }
 
 void writeAnalysisOutputs(const fs::path& dir, const Volume& v, const AnalysisResult& r, const std::string& inputName,
-                          ProgressStage* progress) {
+                          const AnalysisOutputs& outputs, ProgressStage* progress, FileTimings* timings) {
   const std::string name = fs::path(inputName).filename().string();
-  auto done = [progress] {
-    if (progress) progress->advance(1);
-  };
-  {
-    NrrdArray a = nrrdArrayOf(v);
-    a.type = VoxelType::Float32;
-    a.data = r.lh.values.data();
-    NrrdAxis comp;
-    comp.size = 2;
-    comp.kind = "vector";
-    comp.label = "L,H";
-    a.axes.insert(a.axes.begin(), comp);
-    a.content = "LH values (L then H) of " + name;
-    writeNrrd(dir / "lh.nrrd", a, true);
-    done();
+  WriteLog log(progress, timings);
+  const NrrdWriteOptions field{outputs.fieldEncoding, progress};
+  const NrrdWriteOptions small{NrrdEncoding::Gzip, progress};
+  if (outputs.has(AnalysisOutput::Lh))
+    log.file(
+        "lh.nrrd", [&] { writeNrrd(dir / "lh.nrrd", lhArray(v.geometry(), r, name), field); }, true);
+  if (outputs.has(AnalysisOutput::GradientMagnitude)) {
+    log.file(
+        "gradient_magnitude.nrrd",
+        [&] { writeNrrd(dir / "gradient_magnitude.nrrd", gradientMagnitudeArray(v.geometry(), r, name), field); },
+        true);
   }
-  {
-    const Volume gm = gradientMagnitudeVolume(r.gradient, v.geometry());
-    NrrdArray a = nrrdArrayOf(gm);
-    a.content = "gradient magnitude per mm of " + name;
-    writeNrrd(dir / "gradient_magnitude.nrrd", a, true);
-    done();
+  if (outputs.has(AnalysisOutput::Histograms)) {
+    log.file(
+        "lh_histogram.nrrd",
+        [&] { writeNrrd(dir / "lh_histogram.nrrd", histogramArray(r.histogram, "LH histogram of " + name), small); },
+        true);
+    log.file(
+        "lh_histogram_mirrored.nrrd",
+        [&] {
+          writeNrrd(dir / "lh_histogram_mirrored.nrrd",
+                    histogramArray(r.mirroredHistogram, "mirrored LH histogram of " + name), small);
+        },
+        true);
   }
-  writeHistogramNrrd(dir / "lh_histogram.nrrd", r.histogram, "LH histogram of " + name);
-  done();
-  writeHistogramNrrd(dir / "lh_histogram_mirrored.nrrd", r.mirroredHistogram, "mirrored LH histogram of " + name);
-  done();
-  HistogramImageOptions io;
-  io.title = "LH histogram (log) - " + name;
-  writePng(dir / "lh_histogram.png", renderHistogramImage(r.histogram, io));
-  done();
-  io.colors = HistogramColors::Gray;
-  writePng(dir / "lh_histogram_gray.png", renderHistogramImage(r.histogram, io));
-  done();
-  io.colors = HistogramColors::Viridis;
-  io.title = "mirrored LH histogram (log) - " + name;
-  writePng(dir / "lh_histogram_mirrored.png", renderHistogramImage(r.mirroredHistogram, io));
-  done();
+  if (outputs.has(AnalysisOutput::HistogramImages)) {
+    HistogramImageOptions io;
+    io.title = "LH histogram (log) - " + name;
+    log.file("lh_histogram.png", [&] { writePng(dir / "lh_histogram.png", renderHistogramImage(r.histogram, io)); });
+    io.colors = HistogramColors::Gray;
+    log.file("lh_histogram_gray.png",
+             [&] { writePng(dir / "lh_histogram_gray.png", renderHistogramImage(r.histogram, io)); });
+    io.colors = HistogramColors::Viridis;
+    io.title = "mirrored LH histogram (log) - " + name;
+    log.file("lh_histogram_mirrored.png",
+             [&] { writePng(dir / "lh_histogram_mirrored.png", renderHistogramImage(r.mirroredHistogram, io)); });
+  }
+}
+
+void removeUnselectedOutputs(const fs::path& dir, const AnalysisOutputs& outputs) {
+  for (AnalysisOutput o : kAllAnalysisOutputs) {
+    if (outputs.has(o)) continue;
+    for (const std::string& f : analysisOutputFiles(o)) {
+      std::error_code ec;
+      fs::remove(dir / f, ec);
+      if (ec) throw InputError(dir / f, "cannot remove the output of an earlier run: " + ec.message());
+    }
+  }
 }
 
 AnalysisReport readAnalysisReport(const fs::path& reportPath) {
@@ -113,7 +258,8 @@ AnalysisReport readAnalysisReport(const fs::path& reportPath) {
 
 void writeReport(const fs::path& path, const std::string& input, const std::string& format, const Volume& v,
                  const AnalysisOptions& o, const AnalysisResult& r, const ClassificationOptions& co, int histogramBins,
-                 const std::map<std::string, double>& timings) {
+                 const std::map<std::string, double>& timings, const FileTimings& writeFiles,
+                 const AnalysisOutputs& outputs) {
   nlohmann::ordered_json j;
   const Geometry& g = v.geometry();
   j["lhvis_report_version"] = 1;
@@ -147,8 +293,14 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
       {"cluster_mirrored", co.mirrored},
       {"canonical", fmt::format("{} histogram_size={} cluster_mirrored={}", describeParameters(o), co.histogramSize, co.mirrored)},
   };
+  j["outputs"] = nlohmann::json::array();
+  for (AnalysisOutput out : kAllAnalysisOutputs)
+    if (outputs.has(out)) j["outputs"].push_back(std::string(toString(out)));
+  j["field_encoding"] = std::string(toString(outputs.fieldEncoding));
   j["cache_hits"] = r.cacheHits;
   j["timings_s"] = timings;
+  // report.json itself is not among them: it is written after they are known.
+  j["timings_s"]["write_files"] = writeFiles;
   uint64_t onDiagonal = 0;
   for (int b = 0; b < r.histogram.bins; ++b) onDiagonal += r.histogram.at(b, b);
   j["histogram"] = {{"bins", r.histogram.bins},
@@ -163,7 +315,8 @@ namespace {
 
 std::string colorText(Rgb8 c) { return fmt::format("{:.6g} {:.6g} {:.6g}", c.r / 255.0, c.g / 255.0, c.b / 255.0); }
 
-void writeLabels(const fs::path& dir, const Geometry& geometry, const Classification& c, const std::string& inputName) {
+void writeLabels(const fs::path& dir, const Geometry& geometry, const Classification& c, const std::string& inputName,
+                 WriteLog& log) {
   NrrdArray a = nrrdArrayOf(geometry, VoxelType::UInt16, c.labels.data());
   a.content = "lhvis cluster labels of " + inputName;
   // 3D Slicer segmentation metadata (a labelmap with one layer): names, colours, label values.
@@ -185,12 +338,19 @@ void writeLabels(const fs::path& dir, const Geometry& geometry, const Classifica
                                                      li.extent[4], li.extent[5])});
     a.keyValues.push_back({p + "Tags", "lhvis.cluster:" + std::to_string(li.cluster) + "|"});
   }
-  writeNrrd(dir / "labels.nrrd", a, true);
+  log.file(
+      "labels.nrrd",
+      [&] {
+        writeNrrd(dir / "labels.nrrd", a, NrrdWriteOptions{NrrdEncoding::Gzip, log.progress()});
+      },
+      true);
   // The same file under the name Slicer recognizes as a segmentation.
-  std::error_code ec;
-  fs::remove(dir / "labels.seg.nrrd", ec);
-  fs::create_hard_link(dir / "labels.nrrd", dir / "labels.seg.nrrd", ec);
-  if (ec) writeNrrd(dir / "labels.seg.nrrd", a, true);
+  log.file("labels.seg.nrrd", [&] {
+    std::error_code ec;
+    fs::remove(dir / "labels.seg.nrrd", ec);
+    fs::create_hard_link(dir / "labels.nrrd", dir / "labels.seg.nrrd", ec);
+    if (ec) writeNrrd(dir / "labels.seg.nrrd", a, true);
+  });
   // A colour table for loading labels.nrrd as a plain label map.
   // Slicer's discrete colour table: "index name R G B A", no spaces in names.
   std::string ctbl = fmt::format("# Color table file labels.ctbl (lhvis clusters of {})\n# {} values\n0 background 0 0 0 0\n",
@@ -202,7 +362,7 @@ void writeLabels(const fs::path& dir, const Geometry& geometry, const Classifica
       else if (ch == '|') ch = '-';
     ctbl += fmt::format("{} {} {} {} {} 255\n", li.label, name, li.color.r, li.color.g, li.color.b);
   }
-  writeFileAtomically(dir / "labels.ctbl", ctbl);
+  log.file("labels.ctbl", [&] { writeFileAtomically(dir / "labels.ctbl", ctbl); });
 }
 
 nlohmann::ordered_json clustersJson(const Classification& c, const LhHistogram& full) {
@@ -251,24 +411,31 @@ nlohmann::ordered_json clustersJson(const Classification& c, const LhHistogram& 
 
 }  // namespace
 
-void writeClassificationOutputs(const fs::path& dir, const Geometry& geometry, const LhHistogram& full, const Classification& c,
-                                const LhTransferFunction& tf, const std::string& inputName) {
+void writeClassificationOutputs(const fs::path& dir, const Geometry& geometry, const LhHistogram& full,
+                                const Classification& c, const LhTransferFunction& tf, const std::string& inputName,
+                                const AnalysisOutputs& outputs, ProgressStage* progress, FileTimings* timings) {
   const std::string name = fs::path(inputName).filename().string();
-  writeFileAtomically(dir / "clusters.json", clustersJson(c, full).dump(2) + "\n");
-  writeLabels(dir, geometry, c, name);
-  // The full-resolution histogram with each bin in its cluster's colour (thesis figures 5.1-5.9).
-  const LhHistogram& shown = full;
-  HistogramImageOptions io;
-  io.title = fmt::format("{}LH clusters - {} ({} clusters, bandwidth {:.3g})", c.options.mirrored ? "mirrored " : "", name,
-                         c.clusters.size(), c.options.meanShift.bandwidth);
-  io.overlay = [&](int l, int h) -> std::optional<Rgb8> {
-    const int dl = downsampledBin(l, full.bins, c.histogram.bins), dh = downsampledBin(h, full.bins, c.histogram.bins);
-    const int32_t cl = c.result.binCluster[static_cast<std::size_t>(dh * c.histogram.bins + dl)];
-    if (cl < 0) return std::nullopt;
-    return c.clusters[static_cast<std::size_t>(cl)].color;
-  };
-  writePng(dir / "lh_clusters.png", renderHistogramImage(shown, io));
-  saveTransferFunction(dir / "tf.json", tf);
+  WriteLog log(progress, timings);
+  if (outputs.has(AnalysisOutput::Clusters))
+    log.file("clusters.json",
+             [&] { writeFileAtomically(dir / "clusters.json", clustersJson(c, full).dump(2) + "\n"); });
+  if (outputs.has(AnalysisOutput::Labels)) writeLabels(dir, geometry, c, name, log);
+  if (outputs.has(AnalysisOutput::Clusters)) {
+    // The full-resolution histogram with each bin in its cluster's colour (thesis figures 5.1-5.9).
+    const LhHistogram& shown = full;
+    HistogramImageOptions io;
+    io.title = fmt::format("{}LH clusters - {} ({} clusters, bandwidth {:.3g})", c.options.mirrored ? "mirrored " : "",
+                           name, c.clusters.size(), c.options.meanShift.bandwidth);
+    io.overlay = [&](int l, int h) -> std::optional<Rgb8> {
+      const int dl = downsampledBin(l, full.bins, c.histogram.bins),
+                dh = downsampledBin(h, full.bins, c.histogram.bins);
+      const int32_t cl = c.result.binCluster[static_cast<std::size_t>(dh * c.histogram.bins + dl)];
+      if (cl < 0) return std::nullopt;
+      return c.clusters[static_cast<std::size_t>(cl)].color;
+    };
+    log.file("lh_clusters.png", [&] { writePng(dir / "lh_clusters.png", renderHistogramImage(shown, io)); });
+  }
+  if (outputs.has(AnalysisOutput::Tf)) log.file("tf.json", [&] { saveTransferFunction(dir / "tf.json", tf); });
 }
 
 }  // namespace lhvis

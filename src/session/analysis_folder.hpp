@@ -4,37 +4,103 @@
 // and reading its report back (what `lhvis cluster` and Session::openAnalysisFolder need). The
 // Session calls these; they are public for tests and tools that write single files.
 #include <filesystem>
+#include <iterator>
 #include <map>
+#include <optional>
+#include <set>
 #include <string>
+#include <string_view>
+#include <vector>
 
 #include "analysis/classification.hpp"
 #include "analysis/pipeline.hpp"
 #include "core/progress.hpp"
+#include "io/writers.hpp"
 #include "tf/transfer_function.hpp"
 
 namespace lhvis {
 
-// lh.nrrd, gradient_magnitude.nrrd, lh_histogram(.nrrd|.png|_gray.png), lh_histogram_mirrored(.nrrd|.png):
-// kAnalysisOutputFiles files; progress (may be null) advances by one per file. inputName names
-// the input in the files' content fields (its file name is used).
+// What `lhvis analyze` writes, in groups of files (report.json is always written):
+enum class AnalysisOutput {
+  Lh,                 // lh.nrrd
+  GradientMagnitude,  // gradient_magnitude.nrrd
+  Histograms,         // lh_histogram.nrrd, lh_histogram_mirrored.nrrd
+  HistogramImages,    // lh_histogram.png, lh_histogram_gray.png, lh_histogram_mirrored.png
+  Labels,             // labels.nrrd, labels.seg.nrrd, labels.ctbl
+  Clusters,           // clusters.json, lh_clusters.png
+  Tf,                 // tf.json
+  Report,             // report.json
+};
+inline constexpr AnalysisOutput kAllAnalysisOutputs[] = {AnalysisOutput::Lh,         AnalysisOutput::GradientMagnitude,
+                                                         AnalysisOutput::Histograms, AnalysisOutput::HistogramImages,
+                                                         AnalysisOutput::Labels,     AnalysisOutput::Clusters,
+                                                         AnalysisOutput::Tf,         AnalysisOutput::Report};
+// "lh", "gradient_magnitude", "histograms", "histogram_images", "labels", "clusters", "tf", "report".
+std::string_view toString(AnalysisOutput o);
+std::optional<AnalysisOutput> parseAnalysisOutput(std::string_view s);
+// The files of an output, in the order they are written.
+const std::vector<std::string>& analysisOutputFiles(AnalysisOutput o);
+
+struct AnalysisOutputs {
+  std::set<AnalysisOutput> selected{std::begin(kAllAnalysisOutputs), std::end(kAllAnalysisOutputs)};
+  // lh.nrrd and gradient_magnitude.nrrd, the large per-voxel float fields. Raw by default: on a
+  // 512 x 512 x 300 CT, gzip (even in parallel) took seconds for these two against a fraction of a
+  // second raw, for 47% and 88% of the raw size (docs/performance.md, "Writing the analysis folder").
+  NrrdEncoding fieldEncoding = NrrdEncoding::Raw;
+  // Whether the output is written; report.json always is.
+  bool has(AnalysisOutput o) const { return o == AnalysisOutput::Report || selected.count(o) > 0; }
+  // Whether any output needs a label per voxel (labels, clusters.json's voxel counts).
+  bool needsLabels() const { return has(AnalysisOutput::Labels) || has(AnalysisOutput::Clusters); }
+  static AnalysisOutputs all() { return {}; }
+  // labels, clusters, tf and report: what `render --tf auto` and Slicer need, without the large fields.
+  static AnalysisOutputs classification();
+};
+// "all", "classification", or a comma-separated list of output names ("lh,labels,tf"; report is
+// always added). Throws OptionError("AnalysisOutputs.selected", ...) naming an unknown or missing name.
+std::set<AnalysisOutput> parseAnalysisOutputs(std::string_view spec);
+
+// Seconds spent writing each file, by file name.
+using FileTimings = std::map<std::string, double>;
+
+// The progress steps of writing outputs (writeAnalysisOutputs and writeClassificationOutputs
+// together, report.json not counted): one per file plus one per 4 MiB block of the large payloads,
+// so that the bar moves in proportion to the bytes.
+uint64_t analysisWriteSteps(const Geometry& geometry, const AnalysisResult& r, const AnalysisOutputs& outputs);
+
+// The selected ones of lh.nrrd, gradient_magnitude.nrrd, lh_histogram(.nrrd|.png|_gray.png) and
+// lh_histogram_mirrored(.nrrd|.png). gradient_magnitude.nrrd is written straight from the
+// gradient texels' |g| channel (no copy of the field). progress (may be null) advances as
+// analysisWriteSteps counts; timings (may be null) gets each file's seconds. inputName names the
+// input in the files' content fields (its file name is used). Throws InputError when a file cannot
+// be written, CancelledError when the progress stage's token is set.
 void writeAnalysisOutputs(const std::filesystem::path& dir, const Volume& v, const AnalysisResult& r,
-                          const std::string& inputName, ProgressStage* progress = nullptr);
-inline constexpr int kAnalysisOutputFiles = 7;
+                          const std::string& inputName, const AnalysisOutputs& outputs = {},
+                          ProgressStage* progress = nullptr, FileTimings* timings = nullptr);
+
+// Removes from dir the files of the outputs not selected that an earlier run left there, so that a
+// folder describes one run (a stale lh.nrrd would otherwise be read back by `lhvis cluster`).
+// Other files are left alone. Throws InputError when one cannot be removed.
+void removeUnselectedOutputs(const std::filesystem::path& dir, const AnalysisOutputs& outputs);
 
 // A 2D NRRD of counts with axis mins/maxs in intensity units (the histogram's extent).
 void writeHistogramNrrd(const std::filesystem::path& path, const LhHistogram& h, const std::string& content);
 
-// clusters.json, labels.nrrd (a Slicer segmentation, also as labels.seg.nrrd), labels.ctbl,
-// lh_clusters.png and tf.json (tf). Expects a labelled classification of full (the histogram it
-// clustered, at full resolution).
+// The selected ones of clusters.json, labels.nrrd (a Slicer segmentation, also as labels.seg.nrrd),
+// labels.ctbl, lh_clusters.png and tf.json (tf). Expects a classification of full (the histogram
+// it clustered, at full resolution), labelled when labels or clusters are selected. progress and
+// timings as for writeAnalysisOutputs.
 void writeClassificationOutputs(const std::filesystem::path& dir, const Geometry& geometry, const LhHistogram& full,
-                                const Classification& c, const LhTransferFunction& tf, const std::string& inputName);
+                                const Classification& c, const LhTransferFunction& tf, const std::string& inputName,
+                                const AnalysisOutputs& outputs = {}, ProgressStage* progress = nullptr,
+                                FileTimings* timings = nullptr);
 
 // report.json: the input, every analysis and classification parameter (histogramBins: the side
-// actually clustered), the cache hits and the seconds per stage.
-void writeReport(const std::filesystem::path& path, const std::string& input, const std::string& format, const Volume& v,
-                 const AnalysisOptions& o, const AnalysisResult& r, const ClassificationOptions& co, int histogramBins,
-                 const std::map<std::string, double>& timings);
+// actually clustered), the outputs written, the cache hits and the seconds per stage (timings) and
+// per file written (writeFiles, as timings_s.write_files).
+void writeReport(const std::filesystem::path& path, const std::string& input, const std::string& format,
+                 const Volume& v, const AnalysisOptions& o, const AnalysisResult& r, const ClassificationOptions& co,
+                 int histogramBins, const std::map<std::string, double>& timings, const FileTimings& writeFiles = {},
+                 const AnalysisOutputs& outputs = {});
 
 // What a report.json records, as options again.
 struct AnalysisReport {

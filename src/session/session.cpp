@@ -654,21 +654,29 @@ const std::map<std::string, double>& Session::timings() const { return impl_->ti
 const std::map<std::string, bool>& Session::cacheHits() const { return impl_->cacheHits; }
 
 void Session::writeAnalysisFolder(const fs::path& dir, const TaskContext& ctx) {
+  writeAnalysisFolder(dir, AnalysisOutputs::all(), ctx);
+}
+
+void Session::writeAnalysisFolder(const fs::path& dir, const AnalysisOutputs& outputs, const TaskContext& ctx) {
   Impl& m = *impl_;
   const AnalysisResult& r = m.analyze(ctx);
-  const Classification& c = m.labelled(ctx);
+  // A label per voxel only when a file shows it; the report and tf.json need the clusters alone.
+  const Classification& c = outputs.needsLabels() ? m.labelled(ctx) : m.cluster(ctx);
   const LhTransferFunction& tf = m.automatic(ctx);
   const Volume& v = m.loadVolume();
   Stopwatch sw;
+  FileTimings files;
   {
-    ProgressStage writing(ctx, "write", kAnalysisOutputFiles + 1);
-    writeAnalysisOutputs(dir, v, r, m.input.path, &writing);
-    writeClassificationOutputs(dir, v.geometry(), lhvis::fullHistogram(r, c.options.mirrored), c, tf, m.input.path);
+    removeUnselectedOutputs(dir, outputs);
+    ProgressStage writing(ctx, "write", analysisWriteSteps(v.geometry(), r, outputs));
+    writeAnalysisOutputs(dir, v, r, m.input.path, outputs, &writing, &files);
+    writeClassificationOutputs(dir, v.geometry(), lhvis::fullHistogram(r, c.options.mirrored), c, tf, m.input.path, outputs,
+                               &writing, &files);
     writing.finish();
   }
   m.timings["write"] = sw.seconds();
   writeReport(dir / "report.json", m.input.path, m.input.format, v, m.analysisOptions, r, c.options, c.histogram.bins,
-              m.timings);
+              m.timings, files, outputs);
 }
 
 void Session::writeClassificationFiles(const fs::path& dir, const TaskContext& ctx) {

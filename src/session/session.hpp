@@ -73,6 +73,8 @@ struct VoxelClass {
 // colour and with the name the classification gave it, boundaries visible.
 LhTransferFunction automaticTransferFunction(const Classification& c);
 
+struct AnalysisOutputs;  // session/analysis_folder.hpp
+
 class Session {
  public:
   // A session over a volume in memory. store (may be null: no cache) keeps derived arrays between
@@ -188,8 +190,13 @@ class Session {
   // labels, write.
   const std::map<std::string, double>& timings() const;
   const std::map<std::string, bool>& cacheHits() const;
-  // Everything `lhvis analyze` writes into dir (the folder must exist): the analysis outputs, the
-  // classification's files (labelling the voxels first) and report.json, each file atomically.
+  // What `lhvis analyze` writes into dir (the folder must exist): the selected outputs (all by
+  // default: the analysis outputs and the classification's files, labelling the voxels first when
+  // a file needs the labels) and report.json, each file atomically; the files of outputs not
+  // selected are removed when an earlier run left them. Throws InputError when a file cannot be
+  // written, CancelledError when ctx's token is set.
+  void writeAnalysisFolder(const std::filesystem::path& dir, const AnalysisOutputs& outputs, const TaskContext& ctx = {});
+  // All outputs.
   void writeAnalysisFolder(const std::filesystem::path& dir, const TaskContext& ctx = {});
   // The classification's files alone (what `lhvis cluster` rewrites): clusters.json, labels.nrrd,
   // labels.seg.nrrd, labels.ctbl, lh_clusters.png, tf.json.
