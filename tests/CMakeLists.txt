@@ -23,7 +23,7 @@ gtest_discover_tests(lhvis_tests
 if(TARGET lhvis_gui)
   add_executable(lhvis_gui_tests gui/test_view_gui.cpp support.cpp image_compare.cpp)
   target_include_directories(lhvis_gui_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  target_link_libraries(lhvis_gui_tests PRIVATE lhvis_core GTest::gtest GTest::gtest_main PNG::PNG)
+  target_link_libraries(lhvis_gui_tests PRIVATE lhvis_core GTest::gtest GTest::gtest_main PNG::PNG ZLIB::ZLIB)
   target_compile_definitions(lhvis_gui_tests PRIVATE
     LHVIS_EXE="$<TARGET_FILE:lhvis>"
     LHVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -5,6 +5,9 @@
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
+#include <vector>
+
+#include <zlib.h>
 
 #include <sys/wait.h>
 #include <unistd.h>
@@ -103,6 +106,47 @@ std::map<std::string, std::string> readManifest(const fs::path& p) {
   std::string h, k;
   while (in >> h >> k) m[k] = h;
   return m;
+}
+
+
+std::string nrrdValueHash(const fs::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) return "missing";
+  const std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  const std::size_t end = bytes.find("\n\n");
+  if (end == std::string::npos) return "no NRRD header";
+  std::istringstream header(bytes.substr(0, end + 1));
+  std::string line, text, encoding;
+  while (std::getline(header, line)) {
+    if (line.rfind("encoding:", 0) == 0) encoding = line.substr(line.find(':') + 1);
+    else text += line + "\n";
+  }
+  text += "\n";
+  const std::string payload = bytes.substr(end + 2);
+  if (encoding == " raw") {
+    text += payload;
+  } else if (encoding == " gzip") {
+    z_stream zs{};
+    if (inflateInit2(&zs, 15 + 16) != Z_OK) return "zlib failed";
+    zs.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(payload.data()));
+    zs.avail_in = static_cast<uInt>(payload.size());
+    std::vector<char> chunk(1 << 20);
+    int rc = Z_OK;
+    while (rc == Z_OK) {
+      zs.next_out = reinterpret_cast<Bytef*>(chunk.data());
+      zs.avail_out = static_cast<uInt>(chunk.size());
+      rc = inflate(&zs, Z_NO_FLUSH);
+      text.append(chunk.data(), chunk.size() - zs.avail_out);
+    }
+    inflateEnd(&zs);
+    if (rc != Z_STREAM_END) return "corrupt gzip payload";
+  } else {
+    return "unknown encoding" + encoding;
+  }
+  TempDir tmp;
+  const fs::path scratch = tmp / "values.bin";
+  std::ofstream(scratch, std::ios::binary) << text;
+  return sha256(scratch);
 }
 
 }  // namespace lhvis::test

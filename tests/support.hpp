@@ -51,6 +51,11 @@ RunResult runProgram(const std::string& exe, const std::vector<std::string>& arg
 // The SHA-256 of a file's bytes as 64 hex digits (through coreutils' sha256sum); "missing" when the
 // file cannot be read.
 std::string sha256(const std::filesystem::path& p);
+// The SHA-256 of what a NRRD file holds rather than how it is stored: its header without the
+// "encoding:" line, a blank line, then the payload as it decodes (gzip inflated, raw as it is).
+// Any change of a header field or of a value bit changes it; the encoding and the compressor do
+// not. "missing", "corrupt gzip payload", ... when it cannot be computed.
+std::string nrrdValueHash(const std::filesystem::path& file);
 // A manifest of hashes, as sha256sum writes it ("HASH  NAME" per line): name -> hash.
 std::map<std::string, std::string> readManifest(const std::filesystem::path& p);
 

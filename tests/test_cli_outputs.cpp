@@ -29,7 +29,6 @@
 #include <vector>
 
 #include <gtest/gtest.h>
-#include <zlib.h>
 
 #include "support.hpp"
 
@@ -42,47 +41,8 @@ std::string sha256OfText(const std::string& text, const fs::path& scratch) {
   return test::sha256(scratch);
 }
 
-// The files compared by value: the hash of the NRRD header without its "encoding:" line, then the
-// payload as it decodes (gzip inflated by zlib, raw as it is). Any change of a header field or of
-// a value bit changes it; the encoding and the compressor do not.
+// The files compared by their values (test::nrrdValueHash), not their bytes.
 const std::set<std::string> kValueHashed = {"lh.nrrd", "gradient_magnitude.nrrd", "labels.nrrd"};
-
-std::string valueHash(const fs::path& file, const fs::path& scratch) {
-  std::ifstream in(file, std::ios::binary);
-  const std::string bytes((std::istreambuf_iterator<char>(in)), {});
-  const std::size_t end = bytes.find("\n\n");
-  if (!in.good() && bytes.empty()) return "missing";
-  if (end == std::string::npos) return "no NRRD header";
-  std::istringstream header(bytes.substr(0, end + 1));
-  std::string line, text, encoding;
-  while (std::getline(header, line)) {
-    if (line.rfind("encoding:", 0) == 0) encoding = line.substr(line.find(':') + 1);
-    else text += line + "\n";
-  }
-  text += "\n";
-  const std::string payload = bytes.substr(end + 2);
-  if (encoding == " raw") {
-    text += payload;
-  } else if (encoding == " gzip") {
-    z_stream zs{};
-    if (inflateInit2(&zs, 15 + 16) != Z_OK) return "zlib failed";
-    zs.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(payload.data()));
-    zs.avail_in = static_cast<uInt>(payload.size());
-    std::vector<char> chunk(1 << 20);
-    int rc = Z_OK;
-    while (rc == Z_OK) {
-      zs.next_out = reinterpret_cast<Bytef*>(chunk.data());
-      zs.avail_out = static_cast<uInt>(chunk.size());
-      rc = inflate(&zs, Z_NO_FLUSH);
-      text.append(chunk.data(), chunk.size() - zs.avail_out);
-    }
-    inflateEnd(&zs);
-    if (rc != Z_STREAM_END) return "corrupt gzip payload";
-  } else {
-    return "unknown encoding" + encoding;
-  }
-  return sha256OfText(text, scratch);
-}
 
 // Drops the lines of s that contain any of the words (timings, temporary paths).
 std::string withoutLines(const std::string& s, const std::vector<std::string>& words) {
@@ -133,7 +93,7 @@ TEST_P(CliOutputs, AreByteIdenticalToTheBaseline) {
     const test::RunResult r = test::runProgram(exe, args);
     EXPECT_EQ(r.exitCode, 0) << step << ": " << r.err;
     for (const auto& f : files)
-      got[step + "/" + f] = kValueHashed.count(f) ? valueHash(dir / f, w / "values.bin") : test::sha256(dir / f);
+      got[step + "/" + f] = kValueHashed.count(f) ? test::nrrdValueHash(dir / f) : test::sha256(dir / f);
     return r;
   };
   if (ds.input.empty()) {

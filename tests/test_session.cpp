@@ -32,7 +32,7 @@ fs::path writeNested(const test::TempDir& tmp) {
   return p;
 }
 
-// The library alone gives the command line's files, byte for byte: the same baseline manifest
+// The library alone gives the command line's files, byte for byte (the large NRRDs value for value): the same baseline manifest
 // (recorded with the program before the session layer) as test_cli_outputs.cpp.
 TEST(Session, TheWholeChainThroughTheLibraryGivesTheCommandLinesFiles) {
   test::TempDir tmp;
@@ -44,7 +44,11 @@ TEST(Session, TheWholeChainThroughTheLibraryGivesTheCommandLinesFiles) {
   ASSERT_FALSE(want.empty());
   for (const char* f : {"clusters.json", "tf.json", "labels.nrrd", "labels.ctbl", "lh_clusters.png", "lh.nrrd",
                         "gradient_magnitude.nrrd", "lh_histogram.nrrd", "lh_histogram_mirrored.nrrd"})
-    EXPECT_EQ(test::sha256(dir / f), want.at(std::string("analyze/") + f)) << f;
+    EXPECT_EQ(std::string_view(f).ends_with(".nrrd") && std::string_view(f).find("histogram") == std::string_view::npos
+                  ? test::nrrdValueHash(dir / f)
+                  : test::sha256(dir / f),
+              want.at(std::string("analyze/") + f))
+        << f;
   // `lhvis render --tf auto --size 96x96 --azimuth 30 --elevation 20`.
   OrbitCamera cam;
   cam.azimuthDeg = 30;
