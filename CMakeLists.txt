@@ -25,7 +25,7 @@ option(LHVIS_BUILD_BENCH "Build the benchmarks" ON)
 option(LHVIS_BUILD_VIEWER "Build the viewer (lhvis view: GLFW, Dear ImGui, OpenGL through libepoxy)" ON)
 
 find_package(TBB REQUIRED)
-find_package(ITK 5.2 REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIONRRD ITKIOMeta ITKIONIFTI ITKIOGDCM)
+find_package(ITK 5.2 REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIONRRD ITKIOMeta ITKIONIFTI ITKIOGDCM ITKGDCM)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(fmt REQUIRED)

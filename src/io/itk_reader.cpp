@@ -3,20 +3,28 @@
 #include "io/itk_reader.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstring>
+#include <exception>
 #include <mutex>
 #include <sstream>
 #include <vector>
 
+#include <gdcmDirectory.h>
+#include <gdcmImageReader.h>
+#include <gdcmSerieHelper.h>
 #include <itkGDCMImageIO.h>
-#include <itkGDCMSeriesFileNames.h>
 #include <itkImage.h>
-#include <itkImageSeriesReader.h>
+#include <itkImageFileReader.h>
+#include <itkMath.h>
+#include <itkMetaDataObject.h>
 #include <itkMetaImageIO.h>
 #include <itkNiftiImageIO.h>
 #include <itkNrrdImageIO.h>
 
+#include "core/parallel.hpp"
+#include "core/progress.hpp"
 #include "io/header_checks.hpp"
 #include "io/read_checks.hpp"
 #include "io/volume_io.hpp"
@@ -276,69 +284,256 @@ VectorVolume readVectorWithItk(const fs::path& path, int components) {
 }
 
 namespace {
+
+// itk::GDCMSeriesFileNames' scan, with the files parsed on the worker threads. GDCMSeriesFileNames
+// is a thin wrapper of gdcm::SerieHelper, whose SetDirectory parses every file of the folder with
+// gdcm::ImageReader, one after the other and pixel data included, and groups them by series id;
+// its OrderFileList then sorts a group by position along the slice normal (else by instance
+// number, else by file name). Here the same reader parses each file on a worker, and the helper is
+// handed the parsed files in gdcm::Directory's order, as SetDirectory hands them, so the groups,
+// their ids and their order are the helper's own. The ids and file lists are built as
+// GetSeriesUIDs and GetFileNames build them.
+class SeriesScan : public gdcm::SerieHelper {
+ public:
+  SeriesScan() {
+    // What itk::GDCMSeriesFileNames::SetUseSeriesDetails(true) does: the series id also holds the
+    // series number, sequence name, slice thickness, rows and columns.
+    SetUseSeriesDetails(true);
+    CreateDefaultUniqueSeriesIdentifier();
+  }
+
+  // The folder's files (not recursive), in the order SetDirectory would take them.
+  static std::vector<std::string> listFolder(const fs::path& folder) {
+    gdcm::Directory dir;
+    dir.Load(folder.string(), false);
+    return dir.GetFilenames();
+  }
+
+  // Parses every file (one progress unit each); files gdcm cannot read as images are left out,
+  // as SetDirectory leaves them out.
+  void scan(const std::vector<std::string>& files, ProgressStage& stage) {
+    std::vector<gdcm::SmartPointer<gdcm::FileWithName>> parsed(files.size());
+    parallelFor(0, static_cast<int64_t>(files.size()), 1, [&](int64_t b, int64_t e) {
+      for (int64_t i = b; i < e; ++i) {
+        const auto k = static_cast<std::size_t>(i);
+        gdcm::ImageReader reader;
+        reader.SetFileName(files[k].c_str());
+        if (reader.Read()) {
+          gdcm::SmartPointer<gdcm::FileWithName> f = new gdcm::FileWithName(reader.GetFile());
+          f->filename = files[k];
+          // Grouping and ordering read header elements only; the pixel data's presence (which
+          // gdcm's MediaStorage guess looks at) stays, its bytes need not stay in memory for
+          // every file of the folder at once.
+          gdcm::DataSet& ds = f->GetDataSet();
+          const gdcm::Tag pixelData(0x7fe0, 0x0010);
+          if (ds.FindDataElement(pixelData)) {
+            gdcm::DataElement de = ds.GetDataElement(pixelData);
+            de.Empty();
+            ds.Replace(de);
+          }
+          parsed[k] = f;
+        }
+        stage.advance(1);
+      }
+    });
+    for (auto& f : parsed)
+      if (f) (void)AddFile(*f);
+  }
+
+  // GDCMSeriesFileNames::GetSeriesUIDs: the id of each group's first file.
+  std::vector<std::string> seriesIds() {
+    std::vector<std::string> ids;
+    for (gdcm::FileList* l = GetFirstSingleSerieUIDFileSet(); l; l = GetNextSingleSerieUIDFileSet())
+      if (!l->empty()) ids.push_back(CreateUniqueSeriesIdentifier((*l)[0]));
+    return ids;
+  }
+
+  // GDCMSeriesFileNames::GetFileNames(id): the group's files in the helper's order.
+  std::vector<std::string> fileNames(const std::string& id) {
+    for (gdcm::FileList* l = GetFirstSingleSerieUIDFileSet(); l; l = GetNextSingleSerieUIDFileSet()) {
+      if (l->empty() || CreateUniqueSeriesIdentifier((*l)[0]) != id) continue;
+      OrderFileList(l);
+      std::vector<std::string> names;
+      for (const auto& f : *l) names.push_back(f->filename);
+      return names;
+    }
+    return {};
+  }
+};
+
+// A series read as itk::ImageSeriesReader reads it, with its slices parsed on the worker threads
+// straight into the volume. ImageSeriesReader takes the geometry from its first and last files
+// (GenerateOutputInformation), then reads the files one after the other with an ImageFileReader
+// each, into slices of its own buffer (GenerateData), which lhvis then copied into the volume.
+// Every step below is the reader's, in its order, on the same ITK classes; only the slices'
+// reads overlap, each into its own part of the volume, and a failure is the one ITK would have
+// met first.
 template <class T>
-Volume readSeriesTyped(const fs::path& folder, const std::vector<std::string>& files, itk::GDCMImageIO* io,
-                       VoxelType type) {
+Volume readSeriesTyped(const fs::path& folder, const std::vector<std::string>& files, VoxelType type,
+                       ProgressStage& stage) {
   using ImageType = itk::Image<T, 3>;
-  auto reader = itk::ImageSeriesReader<ImageType>::New();
-  reader->SetImageIO(io);
-  reader->SetFileNames(files);
-  reader->Update();
-  ImageType* img = reader->GetOutput();
-  const auto size = img->GetLargestPossibleRegion().GetSize();
+  using ReaderType = itk::ImageFileReader<ImageType>;
+  using SizeType = typename ImageType::SizeType;
+  constexpr unsigned kDim = ImageType::ImageDimension;
+  const int numberOfFiles = static_cast<int>(files.size());
+
+  // GenerateOutputInformation: the first and the last file's information, in that order.
+  auto infoOf = [](const std::string& file) {
+    auto reader = ReaderType::New();
+    reader->SetFileName(file);
+    reader->SetImageIO(itk::GDCMImageIO::New());
+    reader->UpdateOutputInformation();
+    return reader;
+  };
+  const auto firstReader = infoOf(files.front());
+  const ImageType* first = firstReader->GetOutput();
+  auto spacing = first->GetSpacing();
+  const auto origin = first->GetOrigin();
+  auto direction = first->GetDirection();
+  auto largestRegion = first->GetLargestPossibleRegion();
+  unsigned dimensionsInImage = std::min(firstReader->GetImageIO()->GetNumberOfDimensions(), kDim);
+  if (numberOfFiles > 1) {
+    // ComputeMovingDimensionIndex: the axis the files stack along, below any trailing axes of size 1.
+    SizeType dimSize = largestRegion.GetSize();
+    dimensionsInImage = std::min(firstReader->GetImageIO()->GetNumberOfDimensions(), kDim - 1);
+    while (dimensionsInImage > 0 && dimSize[dimensionsInImage - 1] == 1) --dimensionsInImage;
+    dimSize[dimensionsInImage] = static_cast<typename SizeType::SizeValueType>(numberOfFiles);
+    largestRegion.SetSize(dimSize);
+    typename ImageType::IndexType start;
+    start.Fill(0);
+    largestRegion.SetIndex(start);
+
+    using SpacingScalarType = typename ImageType::SpacingValueType;
+    const std::string key("ITK_ImageOrigin");
+    itk::Array<SpacingScalarType> position1(kDim), positionN(kDim);
+    for (unsigned j = 0; j < kDim; ++j) position1[j] = static_cast<SpacingScalarType>(origin[j]);
+    itk::ExposeMetaData<itk::Array<SpacingScalarType>>(firstReader->GetImageIO()->GetMetaDataDictionary(), key,
+                                                       position1);
+    const auto lastReader = infoOf(files.back());
+    for (unsigned j = 0; j < kDim; ++j)
+      positionN[j] = static_cast<SpacingScalarType>(lastReader->GetOutput()->GetOrigin()[j]);
+    itk::ExposeMetaData<itk::Array<SpacingScalarType>>(lastReader->GetImageIO()->GetMetaDataDictionary(), key,
+                                                       positionN);
+    // The slice spacing and the stacking axis' direction: from the first to the last position.
+    itk::Vector<SpacingScalarType, kDim> dirN;
+    for (unsigned j = 0; j < kDim; ++j) dirN[j] = positionN[j] - position1[j];
+    const SpacingScalarType dirNnorm = dirN.GetNorm();
+    if (itk::Math::AlmostEquals(dirNnorm, 0.0)) {
+      spacing[dimensionsInImage] = 1.0;
+    } else {
+      spacing[dimensionsInImage] = dirNnorm / (numberOfFiles - 1);
+      for (unsigned j = 0; j < kDim; ++j) direction[j][dimensionsInImage] = dirN[j] / dirNnorm;
+    }
+  }
+
   Geometry g;
-  g.dims = {static_cast<int64_t>(size[0]), static_cast<int64_t>(size[1]), static_cast<int64_t>(size[2])};
-  for (int i = 0; i < 3; ++i) {
-    g.spacing[i] = img->GetSpacing()[static_cast<unsigned>(i)];
-    g.origin[i] = img->GetOrigin()[static_cast<unsigned>(i)];
-    for (int r = 0; r < 3; ++r)
-      g.direction.m[r][i] = img->GetDirection()[static_cast<unsigned>(r)][static_cast<unsigned>(i)];
+  const SizeType outSize = largestRegion.GetSize();
+  g.dims = {static_cast<int64_t>(outSize[0]), static_cast<int64_t>(outSize[1]), static_cast<int64_t>(outSize[2])};
+  for (unsigned i = 0; i < kDim; ++i) {
+    g.spacing[static_cast<int>(i)] = spacing[i];
+    g.origin[static_cast<int>(i)] = origin[i];
+    for (unsigned r = 0; r < kDim; ++r) g.direction.m[r][i] = direction[r][i];
   }
   checkSpacing(folder, g.spacing);
   Volume v(g, type);
-  std::memcpy(v.mutableBytes(), img->GetBufferPointer(), v.byteSize());
+
+  // GenerateData: every file must have the first's size, one along the stacking axis.
+  SizeType validSize = largestRegion.GetSize();
+  auto sliceRegion = largestRegion;
+  if (dimensionsInImage != kDim) {
+    validSize[dimensionsInImage] = 1;
+    sliceRegion.SetSize(dimensionsInImage, 1);
+    sliceRegion.SetIndex(dimensionsInImage, 0);
+  }
+  const std::size_t slicePixels = sliceRegion.GetNumberOfPixels();
+  T* out = v.data<T>();
+  std::vector<std::exception_ptr> failure(files.size());
+  std::atomic<int> firstFailure{numberOfFiles};
+  parallelFor(0, numberOfFiles, 1, [&](int64_t b, int64_t e) {
+    for (int64_t i = b; i < e; ++i) {
+      // ITK stops at its first failure: slices after one are not needed.
+      if (i > firstFailure.load()) continue;
+      try {
+        auto reader = ReaderType::New();
+        reader->SetFileName(files[static_cast<std::size_t>(i)]);
+        reader->SetImageIO(itk::GDCMImageIO::New());
+        reader->SetUseStreaming(true);
+        ImageType* slice = reader->GetOutput();
+        slice->SetRequestedRegion(sliceRegion);
+        slice->UpdateOutputInformation();
+        slice->PropagateRequestedRegion();
+        if (slice->GetLargestPossibleRegion().GetSize() != validSize) {
+          std::ostringstream m;
+          m << "Size mismatch! The size of  " << files[static_cast<std::size_t>(i)] << " is "
+            << slice->GetLargestPossibleRegion().GetSize() << " and does not match the required size " << validSize
+            << " from file " << files.front();
+          throw InputError(folder, m.str());
+        }
+        // With the size checked, the region to read is the slice (GDCM reads whole files), so
+        // ITK's reader decodes into the volume itself.
+        LHVIS_ASSERT(slice->GetRequestedRegion().GetSize() == sliceRegion.GetSize(), "slice {} reads a partial region",
+                     i);
+        slice->GetPixelContainer()->SetImportPointer(out + static_cast<std::size_t>(i) * slicePixels,
+                                                     static_cast<itk::SizeValueType>(slicePixels), false);
+        slice->UpdateOutputData();
+      } catch (...) {
+        failure[static_cast<std::size_t>(i)] = std::current_exception();
+        int cur = firstFailure.load();
+        while (static_cast<int>(i) < cur && !firstFailure.compare_exchange_weak(cur, static_cast<int>(i))) {
+        }
+      }
+      stage.advance(1);
+    }
+  });
+  if (firstFailure.load() < numberOfFiles) std::rethrow_exception(failure[static_cast<std::size_t>(firstFailure.load())]);
   return v;
 }
+
 }  // namespace
 
-Volume readDicomSeries(const fs::path& folder, const std::string& seriesUid) {
+Volume readDicomSeries(const fs::path& folder, const std::string& seriesUid, const TaskContext& ctx) {
   silenceItkWarnings();
   try {
-    auto names = itk::GDCMSeriesFileNames::New();
-    names->SetUseSeriesDetails(true);
-    names->SetDirectory(folder.string());
-    const auto& uids = names->GetSeriesUIDs();
-    if (uids.empty()) throw InputError(folder, "holds no DICOM images");
-    std::string uid;
-    if (!seriesUid.empty()) {
-      // The scanner's ids are the SeriesInstanceUID with details appended ("<uid>.<more>"): take an
-      // exact id, else the one id that continues the given UID at a component boundary. A plain
-      // starts_with would let "1.2.3.1" pick "1.2.3.12..." as well.
-      std::vector<std::string> matches;
-      for (const auto& u : uids) {
-        if (u == seriesUid) {
-          matches = {u};
-          break;
+    const std::vector<std::string> entries = SeriesScan::listFolder(folder);
+    // One unit per file scanned and one per slice read.
+    ProgressStage stage(ctx, "read", 2 * static_cast<uint64_t>(entries.size()));
+    std::vector<std::string> files;
+    {
+      SeriesScan scan;
+      scan.scan(entries, stage);
+      const std::vector<std::string> uids = scan.seriesIds();
+      if (uids.empty()) throw InputError(folder, "holds no DICOM images");
+      std::string uid;
+      if (!seriesUid.empty()) {
+        // The scanner's ids are the SeriesInstanceUID with details appended ("<uid>.<more>"): take an
+        // exact id, else the one id that continues the given UID at a component boundary. A plain
+        // starts_with would let "1.2.3.1" pick "1.2.3.12..." as well.
+        std::vector<std::string> matches;
+        for (const auto& u : uids) {
+          if (u == seriesUid) {
+            matches = {u};
+            break;
+          }
+          if (u.starts_with(seriesUid) && u[seriesUid.size()] == '.') matches.push_back(u);
         }
-        if (u.starts_with(seriesUid) && u[seriesUid.size()] == '.') matches.push_back(u);
-      }
-      if (matches.empty()) throw InputError(folder, "holds no DICOM series " + seriesUid);
-      if (matches.size() > 1) {
+        if (matches.empty()) throw InputError(folder, "holds no DICOM series " + seriesUid);
+        if (matches.size() > 1) {
+          std::string list;
+          for (const auto& u : matches) list += (list.empty() ? "" : ", ") + u;
+          throw InputError(folder, fmt::format("--series {} matches {} DICOM series ({}); give the whole UID",
+                                               seriesUid, matches.size(), list));
+        }
+        uid = matches.front();
+      } else if (uids.size() > 1) {
         std::string list;
-        for (const auto& u : matches) list += (list.empty() ? "" : ", ") + u;
-        throw InputError(folder, fmt::format("--series {} matches {} DICOM series ({}); give the whole UID", seriesUid,
-                                             matches.size(), list));
+        for (const auto& u : uids) list += (list.empty() ? "" : ", ") + u;
+        throw InputError(folder,
+                         fmt::format("holds {} DICOM series ({}); pick one with --series UID", uids.size(), list));
+      } else {
+        uid = uids.front();
       }
-      uid = matches.front();
-    } else if (uids.size() > 1) {
-      std::string list;
-      for (const auto& u : uids) list += (list.empty() ? "" : ", ") + u;
-      throw InputError(folder,
-                       fmt::format("holds {} DICOM series ({}); pick one with --series UID", uids.size(), list));
-    } else {
-      uid = uids.front();
-    }
-    const auto files = names->GetFileNames(uid);
+      files = scan.fileNames(uid);
+    }  // the scan's parsed headers are released before the volume is allocated
     if (files.empty()) throw InputError(folder, "holds no DICOM images");
     auto io = itk::GDCMImageIO::New();
     io->SetFileName(files.front());
@@ -354,9 +549,10 @@ Volume readDicomSeries(const fs::path& folder, const std::string& seriesUid) {
     checkDims(folder, dims, *type);
     Volume v = dispatchVoxelType(*type, [&](auto t) {
       using T = decltype(t);
-      return readSeriesTyped<T>(folder, files, io.GetPointer(), *type);
+      return readSeriesTyped<T>(folder, files, *type, stage);
     });
     checkFinite(folder, v);
+    stage.finish();
     return v;
   } catch (const itk::ExceptionObject& e) {
     throw InputError(folder, cleanItkMessage(e));

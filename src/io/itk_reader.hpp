@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <string>
 
+#include "core/progress.hpp"
 #include "core/volume.hpp"
 #include "io/volume_io.hpp"
 
@@ -12,7 +13,11 @@ namespace lhvis::detail {
 Volume readWithItk(const std::filesystem::path& path, ReadReport& report);
 // A NRRD, MetaImage or NIfTI file with `components` float32 values per voxel (readVectorVolume).
 VectorVolume readVectorWithItk(const std::filesystem::path& path, int components);
-// A folder of DICOM slices, ordered by position, rescale slope and intercept applied.
-Volume readDicomSeries(const std::filesystem::path& folder, const std::string& seriesUid);
+// A folder of DICOM slices, ordered by position, rescale slope and intercept applied: the volume
+// ITK's series reader (itk::GDCMSeriesFileNames, itk::ImageSeriesReader) gives, bit for bit, with
+// the files scanned and parsed on the worker threads. Reports the stage "read" to ctx (one unit per
+// file scanned and per slice read); throws CancelledError when ctx is cancelled, InputError naming
+// the folder for anything wrong with it.
+Volume readDicomSeries(const std::filesystem::path& folder, const std::string& seriesUid, const TaskContext& ctx = {});
 
 }  // namespace lhvis::detail

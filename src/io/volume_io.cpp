@@ -125,7 +125,7 @@ RawSpec parseRawSpec(std::string_view text) {
   return spec;
 }
 
-Volume readVolume(const fs::path& path, const ReadOptions& options, ReadReport* report) {
+Volume readVolume(const fs::path& path, const ReadOptions& options, ReadReport* report, const TaskContext& ctx) {
   ReadReport local;
   ReadReport& r = report ? *report : local;
   std::error_code ec;
@@ -139,7 +139,7 @@ Volume readVolume(const fs::path& path, const ReadOptions& options, ReadReport* 
   if (options.spacing) throw InputError("--spacing", "only applies to headerless raw files (--raw)");
   if (fs::is_directory(status)) {
     r.format = "DICOM series";
-    return detail::readDicomSeries(path, options.dicomSeries);
+    return detail::readDicomSeries(path, options.dicomSeries, ctx);
   }
   if (::access(path.c_str(), R_OK) != 0) throw InputError(path, std::string("cannot read: ") + std::strerror(errno));
   return detail::readWithItk(path, r);

@@ -9,6 +9,7 @@
 #include <string_view>
 #include <vector>
 
+#include "core/progress.hpp"
 #include "core/volume.hpp"
 
 namespace lhvis {
@@ -38,9 +39,12 @@ struct ReadReport {
   std::vector<std::string> notes;  // e.g. "float64 voxels converted to float32"
 };
 
-// Reads a volume. path may be a file or a DICOM folder. Throws InputError for anything wrong with
-// the input (missing, unknown format, truncated, lying header, unsupported type, NaN voxels, ...).
-Volume readVolume(const std::filesystem::path& path, const ReadOptions& options = {}, ReadReport* report = nullptr);
+// Reads a volume. path may be a file or a DICOM folder. Reports the stage "read" to ctx (DICOM: a
+// unit per file scanned and per slice read; payloads: a unit per block). Throws InputError for
+// anything wrong with the input (missing, unknown format, truncated, lying header, unsupported type,
+// NaN voxels, ...), CancelledError when ctx's token is set.
+Volume readVolume(const std::filesystem::path& path, const ReadOptions& options = {}, ReadReport* report = nullptr,
+                  const TaskContext& ctx = {});
 
 // A float volume with several values per voxel (e.g. lh.nrrd: L and H), interleaved.
 struct VectorVolume {
