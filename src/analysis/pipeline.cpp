@@ -1,3 +1,4 @@
+#include <bit>
 #include "analysis/pipeline.hpp"
 
 #include <chrono>
@@ -69,6 +70,24 @@ GradientField gradientCached(const Volume& v, const DerivativeOptions& o, Artifa
   return g;
 }
 
+std::shared_ptr<const GradientStatistics> gradientStatisticsCached(const Volume& v, const GradientField& g,
+                                                                  const DerivativeOptions& o, ArtifactStore* store) {
+  // Stored as the maximum's bits, then the bins.
+  const std::string k = artifactKey(v, "gradient_stats", derivativeText(o));
+  std::vector<uint64_t> stored;
+  auto s = std::make_shared<GradientStatistics>();
+  if (loadVector(store, k, GradientStatistics::kBins + 1, stored)) {
+    s->max = std::bit_cast<double>(stored[0]);
+    s->histogram.assign(stored.begin() + 1, stored.end());
+    return s;
+  }
+  *s = gradientStatistics(g);
+  stored.assign(1, std::bit_cast<uint64_t>(s->max));
+  stored.insert(stored.end(), s->histogram.begin(), s->histogram.end());
+  storeVector(store, k, stored);
+  return s;
+}
+
 FloatField secondDerivativeCached(const Volume& v, const GradientField& g, const LhOptions& o, ArtifactStore* store,
                                           const TaskContext& ctx, bool* hit) {
   const std::string k = artifactKey(v, "d2", derivativeText(o.derivatives) + " " + std::string(toString(o.secondDerivative)));
@@ -102,6 +121,7 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, Artifact
     bool hit = false;
     r.gradient = gradientCached(v, o.lh.derivatives, store, ctx, &hit);
     r.cacheHits["gradient"] = hit;
+    r.gradientStatistics = gradientStatisticsCached(v, r.gradient, o.lh.derivatives, store);
     r.timings["derivatives"] = sw.seconds();
   }
   FloatField d2;

@@ -3,9 +3,11 @@
 // directional derivatives, LH values, histograms. Each derived array is taken from the artifact
 // store when the same input and parameters were seen before, else computed and stored.
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
+#include "analysis/gradient_stats.hpp"
 #include "analysis/derivatives.hpp"
 #include "analysis/lh.hpp"
 #include "analysis/lh_histogram.hpp"
@@ -25,6 +27,8 @@ struct AnalysisOptions {
 
 struct AnalysisResult {
   GradientField gradient;
+  // Of gradient's |g| (the renderer's gradient weighting reads a percentile); cached with it.
+  std::shared_ptr<const GradientStatistics> gradientStatistics;
   LhField lh;                    // with f'' per voxel
   LhHistogram histogram;         // full resolution, standard
   LhHistogram mirroredHistogram; // full resolution, mirrored (thesis 4.4.2)

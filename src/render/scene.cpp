@@ -22,8 +22,6 @@ static_assert(sizeof(LhSample) == 2 * sizeof(float) && offsetof(LhSample, low) =
 
 namespace {
 
-constexpr int kGradientBins = 4096;
-
 template <class T>
 void valueRanges(const Volume& v, BrickGrid& b) {
   const T* d = v.data<T>();
@@ -189,72 +187,34 @@ const float* RenderScene::gradientTexels() const {
   return gradient_ ? reinterpret_cast<const float*>(gradient_->samples.data()) : nullptr;
 }
 
-void RenderScene::computeGradientStats() const {
+const GradientStatistics& RenderScene::gradientStatistics() const {
   std::call_once(statsOnce_, [&] {
+    if (gradient_) {
+      stats_ = std::make_shared<const GradientStatistics>(lhvis::gradientStatistics(*gradient_));
+      return;
+    }
     const Dims n = volume_->dims();
-    const int64_t count = n.count();
     const Geometry& g = volume_->geometry();
     const Vec3d halfInv{0.5 / g.spacing.x, 0.5 / g.spacing.y, 0.5 / g.spacing.z};
-    // |g| of voxel i, from the field or by central differences.
-    auto magnitudes = [&](int64_t b, int64_t e, auto&& sink) {
-      if (gradient_) {
-        for (int64_t i = b; i < e; ++i) sink(gradient_->samples[static_cast<std::size_t>(i)].magnitude);
-        return;
-      }
-      dispatchVoxelType(volume_->type(), [&](auto t) {
-        using T = decltype(t);
-        const T* d = volume_->data<T>();
-        for (int64_t i = b; i < e; ++i) {
-          const int64_t x = i % n.x, y = (i / n.x) % n.y, z = i / (n.x * n.y);
-          sink(centralMagnitude(d, n, halfInv, x, y, z));
-        }
-      });
-    };
-    constexpr int64_t kGrain = 1 << 18;
-    const int64_t chunks = chunkCount(0, count, kGrain);
-    std::vector<float> partialMax(static_cast<std::size_t>(chunks), 0.0f);
-    parallelForChunks(0, count, kGrain, [&](int64_t c, int64_t b, int64_t e) {
-      float m = 0;
-      magnitudes(b, e, [&](float v) { m = std::max(m, v); });
-      partialMax[static_cast<std::size_t>(c)] = m;
+    dispatchVoxelType(volume_->type(), [&](auto t) {
+      using T = decltype(t);
+      const T* d = volume_->data<T>();
+      stats_ = std::make_shared<const GradientStatistics>(magnitudeStatistics(n.count(), [&](int64_t i) {
+        const int64_t x = i % n.x, y = (i / n.x) % n.y, z = i / (n.x * n.y);
+        return centralMagnitude(d, n, halfInv, x, y, z);
+      }));
     });
-    float mx = 0;
-    for (float m : partialMax) mx = std::max(mx, m);
-    gradientMax_ = mx;
-    // Integer bin counts: the same for any split of the work.
-    std::vector<std::vector<uint64_t>> partial(static_cast<std::size_t>(chunks));
-    parallelForChunks(0, count, kGrain, [&](int64_t c, int64_t b, int64_t e) {
-      std::vector<uint64_t> h(kGradientBins, 0);
-      const float scale = mx > 0 ? kGradientBins / mx : 0.0f;
-      magnitudes(b, e, [&](float v) {
-        ++h[static_cast<std::size_t>(std::min(kGradientBins - 1, static_cast<int>(v * scale)))];
-      });
-      partial[static_cast<std::size_t>(c)] = std::move(h);
-    });
-    gradientHistogram_.assign(kGradientBins, 0);
-    for (const auto& h : partial)
-      for (int i = 0; i < kGradientBins; ++i)
-        gradientHistogram_[static_cast<std::size_t>(i)] += h[static_cast<std::size_t>(i)];
   });
+  return *stats_;
 }
 
-double RenderScene::gradientMagnitudeMax() const {
-  computeGradientStats();
-  return gradientMax_;
+void RenderScene::adoptGradientStatistics(std::shared_ptr<const GradientStatistics> stats) {
+  LHVIS_ASSERT(stats && stats->histogram.size() == GradientStatistics::kBins, "adopted gradient statistics");
+  std::call_once(statsOnce_, [&] { stats_ = std::move(stats); });
 }
 
-double RenderScene::gradientMagnitudePercentile(double p) const {
-  LHVIS_ASSERT(p > 0 && p <= 100, "percentile {}", p);
-  computeGradientStats();
-  uint64_t total = 0;
-  for (uint64_t c : gradientHistogram_) total += c;
-  const double target = p / 100.0 * static_cast<double>(total);
-  uint64_t cumulative = 0;
-  for (int i = 0; i < kGradientBins; ++i) {
-    cumulative += gradientHistogram_[static_cast<std::size_t>(i)];
-    if (static_cast<double>(cumulative) >= target) return gradientMax_ * (i + 1) / kGradientBins;
-  }
-  return gradientMax_;
-}
+double RenderScene::gradientMagnitudeMax() const { return gradientStatistics().max; }
+
+double RenderScene::gradientMagnitudePercentile(double p) const { return gradientStatistics().percentile(p); }
 
 }  // namespace lhvis

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "analysis/derivatives.hpp"
+#include "analysis/gradient_stats.hpp"
 #include "analysis/lh.hpp"
 #include "core/volume.hpp"
 #include "tf/transfer_function.hpp"
@@ -76,13 +77,18 @@ class RenderScene {
   const float* gradientTexels() const;
 
   // Gradient magnitude statistics over all voxels, per mm: of the precomputed field, else of
-  // central differences. Computed on first use (thread-safe), deterministic for any thread count.
+  // central differences. Computed on first use (thread-safe), deterministic for any thread count,
+  // unless adopted.
+  const GradientStatistics& gradientStatistics() const;
+  // Takes statistics computed before (gradientStatistics(field), e.g. from the analysis' cache)
+  // instead of computing them: they must be those of this scene's gradient field. No effect once
+  // the statistics were used or adopted; not to be called during a frame.
+  void adoptGradientStatistics(std::shared_ptr<const GradientStatistics> stats);
   double gradientMagnitudeMax() const;
   // The p-th percentile (p in (0, 100]) of |g|, to 1/4096 of the maximum (a histogram's bin edge).
   double gradientMagnitudePercentile(double p) const;
 
  private:
-  void computeGradientStats() const;
 
   const Volume* volume_;
   const GradientField* gradient_;
@@ -95,8 +101,7 @@ class RenderScene {
   LhValues mirroredLh_;
 
   mutable std::once_flag statsOnce_;
-  mutable double gradientMax_ = 0;
-  mutable std::vector<uint64_t> gradientHistogram_;
+  mutable std::shared_ptr<const GradientStatistics> stats_;
 };
 
 }  // namespace lhvis

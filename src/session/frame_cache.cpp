@@ -15,6 +15,7 @@ void FrameCache::prepare(const FrameInputs& in, const RenderOptions& options) {
     SceneOptions so;
     so.lhHistogram = in.lhKind;
     scene_ = std::make_unique<RenderScene>(*in.volume, in.gradient.get(), in.lh.get(), so);
+    if (in.gradient && in.gradientStatistics) scene_->adoptGradientStatistics(in.gradientStatistics);
     sceneInputs_ = in;
     sceneInputs_.tf.reset();
   }

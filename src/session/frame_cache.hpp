@@ -19,6 +19,8 @@ namespace lhvis {
 struct FrameInputs {
   std::shared_ptr<const Volume> volume;
   std::shared_ptr<const GradientField> gradient;  // null: shading and 2D functions differentiate on the fly
+  // gradient's statistics when known (the analysis caches them); null: the scene computes them.
+  std::shared_ptr<const GradientStatistics> gradientStatistics;
   std::shared_ptr<const LhField> lh;              // the LH values an LH function reads (null otherwise)
   std::shared_ptr<const TransferFunction> tf;
   // The scene's LH values: standard or mirrored (the LH function's histogram kind).

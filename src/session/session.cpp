@@ -637,11 +637,14 @@ FrameInputs Session::frameInputs(const RenderOptions& options, const TaskContext
     in.lhKind = std::get<LhTransferFunction>(*in.tf).histogram;
     if (in.lhKind == LhHistogramKind::Mirrored) m.d2(ctx);
     in.gradient = std::shared_ptr<const GradientField>(m.analysis, &m.analysis->gradient);
+    in.gradientStatistics = m.analysis->gradientStatistics;
     in.lh = std::shared_ptr<const LhField>(m.analysis, &m.analysis->lh);
   } else if ((options.shading || kind != TfKind::Intensity1D) && !options.onTheFlyGradient) {
     const GradientField& g = m.gradientField(ctx);
-    in.gradient = m.analysis && &g == &m.analysis->gradient ? std::shared_ptr<const GradientField>(m.analysis, &g)
-                                                             : std::shared_ptr<const GradientField>(m.gradient);
+    const bool analysed = m.analysis && &g == &m.analysis->gradient;
+    in.gradient = analysed ? std::shared_ptr<const GradientField>(m.analysis, &g)
+                           : std::shared_ptr<const GradientField>(m.gradient);
+    if (analysed) in.gradientStatistics = m.analysis->gradientStatistics;
   }
   return in;
 }
