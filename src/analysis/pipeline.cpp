@@ -123,6 +123,7 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, Artifact
     r.cacheHits["gradient"] = hit;
     r.gradientStatistics = gradientStatisticsCached(v, r.gradient, o.lh.derivatives, store);
     r.timings["derivatives"] = sw.seconds();
+    r.peakResidentMiB["derivatives"] = peakResidentMiB();
   }
   FloatField d2;
   {
@@ -131,6 +132,7 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, Artifact
     d2 = secondDerivativeCached(v, r.gradient, o.lh, store, ctx, &hit);
     r.cacheHits["second_derivative"] = hit;
     r.timings["second_derivative"] = sw.seconds();
+    r.peakResidentMiB["second_derivative"] = peakResidentMiB();
   }
   {
     Stopwatch sw;
@@ -146,6 +148,7 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, Artifact
       storeVector(store, k, r.lh.values);
     }
     r.timings["lh"] = sw.seconds();
+    r.peakResidentMiB["lh"] = peakResidentMiB();
   }
   {
     Stopwatch sw;
@@ -173,6 +176,7 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, Artifact
       storeVector(store, k, both);
     }
     r.timings["histogram"] = sw.seconds();
+    r.peakResidentMiB["histogram"] = peakResidentMiB();
   }
   return r;
 }

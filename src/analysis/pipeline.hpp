@@ -34,6 +34,7 @@ struct AnalysisResult {
   LhHistogram mirroredHistogram; // full resolution, mirrored (thesis 4.4.2)
   std::map<std::string, double> timings;  // seconds per stage: derivatives, second_derivative, lh, histogram
   std::map<std::string, bool> cacheHits;  // gradient, second_derivative, lh
+  std::map<std::string, double> peakResidentMiB;  // the process' peak at the end of each stage
 };
 
 // The full-resolution histogram of the standard or the mirrored LH values.

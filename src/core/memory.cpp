@@ -4,6 +4,7 @@
 #include <new>
 
 #include <sys/mman.h>
+#include <sys/resource.h>
 
 namespace lhvis {
 
@@ -17,6 +18,12 @@ void adviseHugePages(void* p, std::size_t bytes) {
 namespace {
 std::size_t roundToPages(std::size_t bytes) { return (bytes + kPageBytes - 1) & ~(kPageBytes - 1); }
 }  // namespace
+
+double peakResidentMiB() {
+  rusage u{};
+  ::getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
+}
 
 void* allocatePages(std::size_t bytes) {
   void* p = ::mmap(nullptr, roundToPages(bytes), PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);

@@ -23,6 +23,10 @@ void adviseHugePages(void* p, std::size_t bytes);
 // the read).
 inline constexpr std::size_t kPageBlockBytes = std::size_t{1} << 20;
 inline constexpr std::size_t kPageBytes = 4096;
+// The process' peak resident memory so far in MiB (getrusage's ru_maxrss): recorded at the end of
+// each stage, it tells which stage set the peak.
+double peakResidentMiB();
+
 void* allocatePages(std::size_t bytes);  // throws std::bad_alloc
 void freePages(void* p, std::size_t bytes) noexcept;
 

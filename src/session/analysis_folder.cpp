@@ -259,7 +259,7 @@ AnalysisReport readAnalysisReport(const fs::path& reportPath) {
 void writeReport(const fs::path& path, const std::string& input, const std::string& format, const Volume& v,
                  const AnalysisOptions& o, const AnalysisResult& r, const ClassificationOptions& co, int histogramBins,
                  const std::map<std::string, double>& timings, const FileTimings& writeFiles,
-                 const AnalysisOutputs& outputs) {
+                 const AnalysisOutputs& outputs, const std::map<std::string, double>& peakResidentMiB) {
   nlohmann::ordered_json j;
   const Geometry& g = v.geometry();
   j["lhvis_report_version"] = 1;
@@ -301,6 +301,7 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
   j["timings_s"] = timings;
   // report.json itself is not among them: it is written after they are known.
   j["timings_s"]["write_files"] = writeFiles;
+  j["peak_resident_mib"] = peakResidentMiB;
   uint64_t onDiagonal = 0;
   for (int b = 0; b < r.histogram.bins; ++b) onDiagonal += r.histogram.at(b, b);
   j["histogram"] = {{"bins", r.histogram.bins},

@@ -96,11 +96,12 @@ void writeClassificationOutputs(const std::filesystem::path& dir, const Geometry
 
 // report.json: the input, every analysis and classification parameter (histogramBins: the side
 // actually clustered), the outputs written, the cache hits and the seconds per stage (timings) and
-// per file written (writeFiles, as timings_s.write_files).
+// per file written (writeFiles, as timings_s.write_files), and the process' peak resident memory in
+// MiB at the end of each stage (peak_resident_mib).
 void writeReport(const std::filesystem::path& path, const std::string& input, const std::string& format,
                  const Volume& v, const AnalysisOptions& o, const AnalysisResult& r, const ClassificationOptions& co,
                  int histogramBins, const std::map<std::string, double>& timings, const FileTimings& writeFiles = {},
-                 const AnalysisOutputs& outputs = {});
+                 const AnalysisOutputs& outputs = {}, const std::map<std::string, double>& peakResidentMiB = {});
 
 // What a report.json records, as options again.
 struct AnalysisReport {

@@ -11,6 +11,7 @@
 #include <fmt/format.h>
 
 #include "core/error.hpp"
+#include "core/memory.hpp"
 #include "session/analysis_folder.hpp"
 #include "session/frame_cache.hpp"
 
@@ -168,6 +169,7 @@ struct Session::Impl {
   FrameCache frames;  // the session's own render() calls
 
   std::map<std::string, double> timings;
+  std::map<std::string, double> peaks;  // peakResidentMiB() at the end of each stage
   std::map<std::string, bool> cacheHits;
 
   std::unique_ptr<AnalysisJob> job;
@@ -201,6 +203,7 @@ struct Session::Impl {
     Stopwatch sw;
     volume = std::make_shared<const Volume>(readVolume(input.path, input.read, &report));
     timings["read"] = sw.seconds();
+    peaks["read"] = lhvis::peakResidentMiB();
     if (input.format.empty()) input.format = report.format;
     return *volume;
   }
@@ -226,6 +229,7 @@ struct Session::Impl {
 
   void install(AnalysisResult r) {
     for (const auto& [k, v] : r.timings) timings[k] = v;
+    for (const auto& [k, v] : r.peakResidentMiB) peaks[k] = v;
     for (const auto& [k, v] : r.cacheHits) cacheHits[k] = v;
     lhSource = r.cacheHits["lh"] ? "the cache" : "computed";
     dropAnalysis();
@@ -322,6 +326,7 @@ struct Session::Impl {
       Stopwatch sw;
       cached = buildLhHistogram(analysis->lh, mirrored, lhBins(), range, ctx);
       timings["histogram"] = sw.seconds();
+      peaks["histogram"] = lhvis::peakResidentMiB();
     }
     return *cached;
   }
@@ -346,6 +351,7 @@ struct Session::Impl {
     auto c = std::make_shared<Classification>(*classification);
     lhvis::labelVoxels(*c, analysis->lh, full, geometry.dims, ctx);
     timings["labels"] = sw.seconds();
+    peaks["labels"] = lhvis::peakResidentMiB();
     classification = std::move(c);
     return *classification;
   }
@@ -386,6 +392,7 @@ Session Session::open(const fs::path& path, const ReadOptions& read, std::shared
   const double seconds = sw.seconds();
   Session s(std::move(v), SessionInput{path.string(), report.format, read}, std::move(store));
   s.impl_->timings["read"] = seconds;
+  s.impl_->peaks["read"] = lhvis::peakResidentMiB();
   return s;
 }
 
@@ -549,6 +556,7 @@ JobState Session::pollLabelling() {
   }
   m.classification = std::move(job->result);
   m.timings["labels"] = job->seconds;
+  m.peaks["labels"] = lhvis::peakResidentMiB();
   return JobState::Done;
 }
 
@@ -655,6 +663,7 @@ RenderResult Session::render(const OrbitCamera& camera, const RenderOptions& opt
 
 const std::map<std::string, double>& Session::timings() const { return impl_->timings; }
 const std::map<std::string, bool>& Session::cacheHits() const { return impl_->cacheHits; }
+const std::map<std::string, double>& Session::peakResidentMiB() const { return impl_->peaks; }
 
 void Session::writeAnalysisFolder(const fs::path& dir, const TaskContext& ctx) {
   writeAnalysisFolder(dir, AnalysisOutputs::all(), ctx);
@@ -678,8 +687,9 @@ void Session::writeAnalysisFolder(const fs::path& dir, const AnalysisOutputs& ou
     writing.finish();
   }
   m.timings["write"] = sw.seconds();
+  m.peaks["write"] = lhvis::peakResidentMiB();
   writeReport(dir / "report.json", m.input.path, m.input.format, v, m.analysisOptions, r, c.options, c.histogram.bins,
-              m.timings, files, outputs);
+              m.timings, files, outputs, m.peaks);
 }
 
 void Session::writeClassificationFiles(const fs::path& dir, const TaskContext& ctx) {

@@ -190,6 +190,8 @@ class Session {
   // labels, write.
   const std::map<std::string, double>& timings() const;
   const std::map<std::string, bool>& cacheHits() const;
+  // The process' peak resident memory (MiB) at the end of each stage that ran, by stage name.
+  const std::map<std::string, double>& peakResidentMiB() const;
   // What `lhvis analyze` writes into dir (the folder must exist): the selected outputs (all by
   // default: the analysis outputs and the classification's files, labelling the voxels first when
   // a file needs the labels) and report.json, each file atomically; the files of outputs not
