@@ -8,3 +8,6 @@ foreach(src ${lhvis_bench_sources})
   target_link_libraries(${name} PRIVATE lhvis_core benchmark::benchmark)
   target_compile_definitions(${name} PRIVATE LHVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endforeach()
+# bench_end_to_end measures ITK's own reader beside lhvis' (the peer for reading).
+target_link_libraries(bench_end_to_end PRIVATE ${ITK_LIBRARIES})
+target_include_directories(bench_end_to_end SYSTEM PRIVATE ${LHVIS_ITK_INCLUDES})

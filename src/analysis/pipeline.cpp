@@ -125,18 +125,30 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, Artifact
     r.timings["derivatives"] = sw.seconds();
     r.peakResidentMiB["derivatives"] = peakResidentMiB();
   }
+  const int bins = o.lhBins > 0 ? o.lhBins : defaultLhBins(v);
+  const std::size_t cells = static_cast<std::size_t>(bins) * bins;
+  const std::string lhKey = artifactKey(v, "lh", lhText(o.lh));
+  // Both histograms are small (2 x bins^2 counts) and cost a pass over every voxel: cached too.
+  const std::string histogramsKey = artifactKey(
+      v, "histograms", fmt::format("{} second_derivative={} bins={}", lhText(o.lh), toString(o.lh.secondDerivative), bins));
+  // f'' is needed to trace and to bin the mirrored histogram; with both cached, only on request.
+  const bool needD2 = o.secondDerivativeWhenCached || !store || !store->contains(lhKey, n * sizeof(LhSample)) ||
+                      !store->contains(histogramsKey, 2 * cells * sizeof(uint32_t));
   FloatField d2;
-  {
+  bool haveD2 = false;
+  auto loadD2 = [&](FloatField& into) {
     Stopwatch sw;
     bool hit = false;
-    d2 = secondDerivativeCached(v, r.gradient, o.lh, store, ctx, &hit);
+    into = secondDerivativeCached(v, r.gradient, o.lh, store, ctx, &hit);
+    haveD2 = true;
     r.cacheHits["second_derivative"] = hit;
     r.timings["second_derivative"] = sw.seconds();
     r.peakResidentMiB["second_derivative"] = peakResidentMiB();
-  }
+  };
+  if (needD2) loadD2(d2);
   {
     Stopwatch sw;
-    const std::string k = artifactKey(v, "lh", lhText(o.lh));
+    const std::string& k = lhKey;
     LhValues values;
     r.cacheHits["lh"] = loadVector(store, k, n, values);
     if (r.cacheHits["lh"]) {
@@ -144,6 +156,7 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, Artifact
       r.lh.values = std::move(values);
       r.lh.secondDerivative = std::move(d2);
     } else {
+      if (!haveD2) loadD2(d2);  // an entry that was there but failed its check
       r.lh = computeLh(v, r.gradient, o.lh, std::move(d2), ctx);
       storeVector(store, k, r.lh.values);
     }
@@ -152,11 +165,7 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, Artifact
   }
   {
     Stopwatch sw;
-    const int bins = o.lhBins > 0 ? o.lhBins : defaultLhBins(v);
-    // Both histograms are small (2 x bins^2 counts) and cost a pass over every voxel: cached too.
-    const std::string k = artifactKey(v, "histograms",
-                                      fmt::format("{} second_derivative={} bins={}", lhText(o.lh), toString(o.lh.secondDerivative), bins));
-    const std::size_t cells = static_cast<std::size_t>(bins) * bins;
+    const std::string& k = histogramsKey;
     std::vector<uint32_t> both;
     r.cacheHits["histogram"] = loadVector(store, k, 2 * cells, both);
     if (r.cacheHits["histogram"]) {
@@ -168,6 +177,7 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, Artifact
       r.histogram.counts.assign(both.begin(), both.begin() + static_cast<std::ptrdiff_t>(cells));
       r.mirroredHistogram.counts.assign(both.begin() + static_cast<std::ptrdiff_t>(cells), both.end());
     } else {
+      if (!haveD2) loadD2(r.lh.secondDerivative);
       LhHistogramPair pair = buildLhHistograms(r.lh, bins, v.range(), ctx);
       r.histogram = std::move(pair.standard);
       r.mirroredHistogram = std::move(pair.mirrored);

@@ -23,6 +23,10 @@ namespace lhvis {
 struct AnalysisOptions {
   LhOptions lh;
   int lhBins = 0;  // full-resolution bins per axis, 0 or in [8, 8192]; 0: defaultLhBins(volume)
+  // false: when the LH values and the histograms both come from the store, f'' is not loaded
+  // (lh.secondDerivative stays empty, no "second_derivative" timing or cache hit) for a caller
+  // that loads it when it needs it (the Session: mirrored LH values, traces). Changes no result.
+  bool secondDerivativeWhenCached = true;
 };
 
 struct AnalysisResult {

@@ -37,8 +37,10 @@ void freePages(void* p, std::size_t bytes) noexcept {
 
 bool mapFilePages(void* dst, std::size_t bytes, int fd, uint64_t offset) {
   if (bytes == 0 || bytes % kPageBytes || offset % kPageBytes || reinterpret_cast<std::uintptr_t>(dst) % kPageBytes) return false;
-  void* p = ::mmap(dst, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_FIXED, fd, static_cast<off_t>(offset));
-  if (p == dst) return true;
+  // Mapped read-only with every page populated at once (the page cache's pages themselves, no copy,
+  // one call instead of a fault per page), then made writable: a later write copies that page alone.
+  void* p = ::mmap(dst, bytes, PROT_READ, MAP_PRIVATE | MAP_FIXED | MAP_POPULATE, fd, static_cast<off_t>(offset));
+  if (p == dst && ::mprotect(dst, bytes, PROT_READ | PROT_WRITE) == 0) return true;
   // A failed MAP_FIXED may have dropped the range: put fresh memory back, so dst stays usable.
   ::mmap(dst, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS | MAP_FIXED, -1, 0);
   return false;

@@ -36,9 +36,17 @@ void AtomicFile::write(const void* data, std::size_t bytes) {
 }
 
 void AtomicFile::commit() {
-  const bool ok = std::fflush(file_) == 0 && ::fsync(::fileno(file_)) == 0;
-  const int err = errno;
-  std::fclose(file_);
+  // No fsync: the rename makes the file appear whole or not at all for every reader and for a
+  // killed or crashed process; only a power loss right after could leave it unwritten, as with
+  // the files ITK and 3D Slicer write. fsync of the large fields cost seconds (the disk's speed:
+  // 1.9 s for 900 MB on the 512 x 512 x 300 CT, against 0.3 s for the copy to the page cache).
+  // Write errors surface in fwrite, fflush or fclose.
+  bool ok = std::fflush(file_) == 0;
+  int err = errno;
+  if (std::fclose(file_) != 0 && ok) {
+    ok = false;
+    err = errno;
+  }
   file_ = nullptr;
   // On failure the temporary goes at once: the caller may keep this object (and report the error)
   // for a while, and nothing can be written to it any more.

@@ -267,4 +267,63 @@ InflateResult inflateFile(const std::filesystem::path& file, uint64_t offset, ui
   return r;
 }
 
+bool inflateGzipInto(const std::filesystem::path& file, uint64_t offset, void* out, std::size_t bytes) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) throw InputError(file, std::string("cannot open: ") + std::strerror(errno));
+  in.seekg(static_cast<std::streamoff>(offset));
+  if (!in) return false;
+  std::vector<unsigned char> chunk(std::size_t{4} << 20);
+  unsigned char spill[64];  // where bytes beyond out would go: any is an error
+  inflate_state st;
+  isal_inflate_init(&st);
+  st.crc_flag = ISAL_GZIP;
+  st.next_out = static_cast<uint8_t*>(out);
+  st.avail_out = static_cast<uint32_t>(std::min<std::size_t>(bytes, UINT32_MAX));
+  std::size_t outLeft = bytes - st.avail_out;  // beyond what avail_out (32 bits) can say
+  bool eof = false, spilling = false;
+  for (;;) {
+    if (st.avail_in == 0 && !eof) {
+      in.read(reinterpret_cast<char*>(chunk.data()), static_cast<std::streamsize>(chunk.size()));
+      const auto got = static_cast<uint32_t>(in.gcount());
+      eof = got < chunk.size();
+      st.next_in = chunk.data();
+      st.avail_in = got;
+    }
+    if (st.avail_out == 0) {
+      if (outLeft > 0) {
+        const auto n = static_cast<uint32_t>(std::min<std::size_t>(outLeft, UINT32_MAX));
+        outLeft -= n;
+        // next_out already points just past what was written.
+        st.avail_out = n;
+      } else {
+        if (spilling) return false;  // the stream holds more than bytes
+        spilling = true;
+        st.next_out = spill;
+        st.avail_out = sizeof spill;
+      }
+    }
+    const int rc = isal_inflate(&st);
+    if (rc < 0) return false;
+    if (spilling && st.avail_out < sizeof spill) return false;
+    if (st.block_state == ISAL_BLOCK_FINISH) {
+      const bool full = spilling || (st.avail_out == 0 && outLeft == 0);
+      if (full) return true;
+      // Another member may follow: only whitespace-free gzip data counts.
+      if (st.avail_in == 0 && eof) return false;  // ended early
+      uint8_t* nextIn = st.next_in;
+      const uint32_t availIn = st.avail_in;
+      uint8_t* nextOut = st.next_out;
+      const uint32_t availOut = st.avail_out;
+      isal_inflate_reset(&st);
+      st.crc_flag = ISAL_GZIP;
+      st.next_in = nextIn;
+      st.avail_in = availIn;
+      st.next_out = nextOut;
+      st.avail_out = availOut;
+      continue;
+    }
+    if (st.avail_in == 0 && eof && st.avail_out > 0) return false;  // cut short
+  }
+}
+
 }  // namespace lhvis::detail

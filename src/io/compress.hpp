@@ -74,4 +74,12 @@ struct InflateResult {
 // Throws InputError if the file cannot be opened.
 InflateResult inflateFile(const std::filesystem::path& file, uint64_t offset, uint64_t limit, std::size_t headBytes = 0);
 
+// Inflates the gzip stream (one member or several, concatenated) that starts at offset in file
+// straight into out, which it must fill exactly: bytes bytes, no more, no fewer. ISA-L's inflate
+// (about three times zlib's speed), every member's CRC-32 checked. Returns false when the stream
+// is corrupt, ends early or holds more (the caller then reads the file another way, whose error
+// names the problem); out's contents are unspecified then. Throws InputError if the file cannot
+// be opened.
+bool inflateGzipInto(const std::filesystem::path& file, uint64_t offset, void* out, std::size_t bytes);
+
 }  // namespace lhvis::detail

@@ -449,4 +449,23 @@ void checkPayload(const fs::path& path, HeaderFormat format, const Dims& dims, s
     checkNiftiPayload(path);
 }
 
+std::optional<GzipPayload> nrrdGzipPayload(const fs::path& path) {
+  const std::string header = readHeaderText(path);
+  const std::string enc = headerField(header, "encoding", ':');
+  if (enc != "gzip" && enc != "gz") return std::nullopt;
+  std::string dataFile = headerField(header, "data file", ':');
+  if (dataFile.empty()) dataFile = headerField(header, "datafile", ':');
+  const std::string byteSkip = headerField(header, "byte skip", ':'), lineSkip = headerField(header, "line skip", ':');
+  if ((!byteSkip.empty() && byteSkip != "0") || (!lineSkip.empty() && lineSkip != "0")) return std::nullopt;
+  if (!dataFile.empty()) {
+    if (dataFile.starts_with("LIST") || words(dataFile).size() != 1) return std::nullopt;
+    return GzipPayload{path.parent_path() / dataFile, 0};
+  }
+  auto end = header.find("\n\n");
+  std::size_t endLength = 2;
+  if (const auto crlf = header.find("\r\n\r\n"); crlf < end) end = crlf, endLength = 4;
+  if (end == std::string::npos) return std::nullopt;
+  return GzipPayload{path, end + endLength};
+}
+
 }  // namespace lhvis::detail

@@ -4,6 +4,7 @@
 // made of the header.
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <string_view>
 
@@ -31,5 +32,13 @@ void checkNrrdHeader(const std::filesystem::path& path);
 // end of the file) are left to ITK. Nothing for HeaderFormat::Other.
 void checkPayload(const std::filesystem::path& path, HeaderFormat format, const Dims& dims, std::string_view typeName,
                   uint64_t claimed);
+
+// Where a NRRD's payload lies when it is one gzip stream read from its start (attached, or one data
+// file; no byte or line skip): what a reader may inflate itself. nullopt for any other layout.
+struct GzipPayload {
+  std::filesystem::path file;
+  uint64_t offset = 0;
+};
+std::optional<GzipPayload> nrrdGzipPayload(const std::filesystem::path& path);
 
 }  // namespace lhvis::detail

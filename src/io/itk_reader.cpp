@@ -25,6 +25,7 @@
 
 #include "core/parallel.hpp"
 #include "core/progress.hpp"
+#include "io/compress.hpp"
 #include "io/header_checks.hpp"
 #include "io/read_checks.hpp"
 #include "io/volume_io.hpp"
@@ -176,6 +177,23 @@ Geometry geometryFromIO(const fs::path& path, const itk::ImageIOBase& io) {
 
 }  // namespace
 
+namespace {
+
+// A gzip NRRD's payload inflated straight into the volume with ISA-L instead of through teem's
+// zlib (0.45 -> 0.15 s for a 150 MiB CT), when nothing but inflating stands between the file and
+// the voxels: one stream, native (little-endian) byte order, no type conversion. The bytes are
+// the same whoever inflates them; anything unusual (or a stream ISA-L rejects) goes to ITK, whose
+// error then names the problem.
+bool readGzipNrrdDirectly(const fs::path& path, const itk::ImageIOBase& io, Volume& v) {
+  if (headerFormat(io) != HeaderFormat::Nrrd) return false;
+  if (io.GetComponentSize() > 1 && io.GetByteOrder() != itk::IOByteOrderEnum::LittleEndian) return false;
+  if (static_cast<std::size_t>(io.GetComponentSize()) != voxelSize(v.type())) return false;
+  const auto payload = nrrdGzipPayload(path);
+  return payload && inflateGzipInto(payload->file, payload->offset, v.mutableBytes(), v.byteSize());
+}
+
+}  // namespace
+
 Volume readWithItk(const fs::path& path, ReadReport& report) {
   silenceItkWarnings();
   try {
@@ -234,7 +252,7 @@ Volume readWithItk(const fs::path& path, ReadReport& report) {
       io->Read(tmp.data());
       float* d = v.data<float>();
       for (std::size_t i = 0; i < tmp.size(); ++i) d[i] = static_cast<float>(tmp[i]);
-    } else {
+    } else if (!readGzipNrrdDirectly(path, *io, v)) {
       io->Read(v.mutableBytes());
     }
     checkFinite(path, v);

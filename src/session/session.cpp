@@ -115,6 +115,13 @@ struct LabelJob {
   double seconds = 0;
 };
 
+
+// The session loads f'' when something needs it (d2()), not with LH values and histograms that come
+// from the cache.
+AnalysisOptions lazyD2(AnalysisOptions o) {
+  o.secondDerivativeWhenCached = false;
+  return o;
+}
 }  // namespace
 
 void validate(const BandwidthSweep& s) {
@@ -246,7 +253,7 @@ struct Session::Impl {
     settle();
     if (analysis && complete) return *analysis;
     const Volume& v = loadVolume();
-    AnalysisResult r = analyzeVolume(v, analysisOptions, store.get(), ctx);
+    AnalysisResult r = analyzeVolume(v, lazyD2(analysisOptions), store.get(), ctx);
     install(std::move(r));
     return *analysis;
   }
@@ -286,7 +293,11 @@ struct Session::Impl {
     if (analysis && analysis->lh.secondDerivative.size() == analysis->lh.values.size()) return analysis->lh.secondDerivative;
     if (!secondDerivative) {
       const GradientField& g = gradientField(ctx);
-      secondDerivative = secondDerivativeCached(loadVolume(), g, analysisOptions.lh, store.get(), ctx);
+      Stopwatch sw;
+      bool hit = false;
+      secondDerivative = secondDerivativeCached(loadVolume(), g, analysisOptions.lh, store.get(), ctx, &hit);
+      timings["second_derivative"] = sw.seconds();
+      cacheHits["second_derivative"] = hit;
     }
     // An analysis from a folder gets the f'' it lacked (the mirrored LH values need it).
     if (analysis && analysis->lh.secondDerivative.empty()) {
@@ -456,7 +467,7 @@ void Session::startAnalysis(ProgressSink* progress) {
   m.job = std::make_unique<AnalysisJob>();
   AnalysisJob* job = m.job.get();
   job->progress = std::make_unique<ProgressRecorder>(progress);
-  const AnalysisOptions options = m.analysisOptions;
+  const AnalysisOptions options = lazyD2(m.analysisOptions);
   ArtifactStore* store = m.store.get();
   job->thread = std::thread([job, v, options, store] {
     std::optional<AnalysisResult> result;
