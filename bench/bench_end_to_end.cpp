@@ -59,6 +59,11 @@ struct Run {
 // Runs argv in a fresh process (stdout and stderr to log), with extra environment variables.
 Run runChild(const std::vector<std::string>& argv, const std::map<std::string, std::string>& env, const fs::path& log) {
   Run r;
+  // The writeback of what earlier runs wrote would otherwise compete with this one (on 2 cores
+  // it took a third of the CPU): each run starts on a quiet machine; its own writeback is not timed.
+  std::fflush(stdout);  // else the child flushes a copy of what is buffered
+  std::fflush(stderr);
+  ::sync();
   const double t0 = now();
   const pid_t pid = fork();
   if (pid == 0) {

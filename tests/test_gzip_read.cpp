@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 #include <zlib.h>
 
+#include "core/progress.hpp"
 #include "io/compress.hpp"
 #include "io/volume_io.hpp"
 #include "io/writers.hpp"
@@ -128,6 +129,47 @@ TEST(GzipRead, NrrdReadDirectlyEqualsTheVolumeWrittenAndDamageStillNamesTheFile)
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("d.nhdr"), std::string::npos) << e.what();
   }
+}
+
+class StageSink final : public ProgressSink {
+ public:
+  void beginStage(const std::string& name, uint64_t total) override {
+    names.push_back(name);
+    totals.push_back(total);
+  }
+  void update(uint64_t done, uint64_t) override { last = done; }
+  void endStage(bool completed) override { completions.push_back(completed); }
+  std::vector<std::string> names;
+  std::vector<uint64_t> totals;
+  std::vector<bool> completions;
+  uint64_t last = 0;
+};
+
+TEST(GzipRead, ReadingReportsProgressPerChunkAndStopsWhenCancelled) {
+  // Noise compresses poorly: 12 MB of it is three 4 MiB chunks of gzip.
+  Geometry g;
+  g.dims = {400, 300, 50};
+  Volume v(g, VoxelType::UInt16);
+  uint32_t x = 3;
+  uint16_t* p = v.data<uint16_t>();
+  for (int64_t i = 0; i < v.voxelCount(); ++i) {
+    x = x * 1664525u + 1013904223u;
+    p[i] = static_cast<uint16_t>(x >> 16);
+  }
+  test::TempDir tmp;
+  writeVolume(tmp / "n.nrrd", v);
+  StageSink sink;
+  const Volume r = readVolume(tmp / "n.nrrd", {}, nullptr, TaskContext{&sink, nullptr});
+  EXPECT_EQ(0, std::memcmp(r.bytes(), v.bytes(), v.byteSize()));
+  ASSERT_EQ(sink.names, std::vector<std::string>{"read"});
+  const uint64_t chunks = (std::filesystem::file_size(tmp / "n.nrrd") + detail::kInflateChunkBytes - 1) / detail::kInflateChunkBytes;
+  EXPECT_GE(sink.totals.front(), 3u);
+  EXPECT_LE(sink.totals.front(), chunks);
+  EXPECT_EQ(sink.last, sink.totals.front());
+  EXPECT_EQ(sink.completions, std::vector<bool>{true});
+  CancelToken cancel;
+  cancel.cancel();
+  EXPECT_THROW((void)readVolume(tmp / "n.nrrd", {}, nullptr, TaskContext{nullptr, &cancel}), CancelledError);
 }
 
 }  // namespace

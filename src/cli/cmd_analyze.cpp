@@ -40,11 +40,12 @@ void runAnalyze(const AnalyzeOptions& o) {
   validate(co);
   const AnalysisOutputs outputs = toAnalysisOutputs(o);
   const std::filesystem::path dir = o.outDir;
-  Session session = Session::open(o.input.path, readOptions(o.input), openCache(o.analysis));
+  TerminalProgress progress(!o.run.quiet);
+  Session session = Session::open(o.input.path, readOptions(o.input), openCache(o.analysis),
+                                  TaskContext{&progress, nullptr});
   session.setAnalysisOptions(ao);
   session.setClassificationOptions(co);
   ensureDirectory(dir);
-  TerminalProgress progress(!o.run.quiet);
   session.writeAnalysisFolder(dir, outputs, TaskContext{&progress, nullptr});
   if (!o.run.quiet) {
     const Classification& c = session.cluster();

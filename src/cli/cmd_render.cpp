@@ -143,10 +143,11 @@ void runRender(const RenderCliOptions& o) {
   validate(ao);
   validate(co);
   const auto t0 = std::chrono::steady_clock::now();
-  Session session = Session::open(o.input.path, readOptions(o.input), openCache(o.analysis));
+  TerminalProgress progress(!o.run.quiet);
+  Session session = Session::open(o.input.path, readOptions(o.input), openCache(o.analysis),
+                                  TaskContext{&progress, nullptr});
   session.setAnalysisOptions(ao);
   session.setClassificationOptions(co);
-  TerminalProgress progress(!o.run.quiet);
   const TaskContext ctx{&progress, nullptr};
   // auto: the automatic LH function of the volume's clustering (thesis 4.4.5), analysed from the
   // cache when it was seen before; a file: an lhvis-tf document or a ParaView preset.

@@ -32,10 +32,11 @@ void runSweep(const SweepOptions& o) {
   const AnalysisOptions ao = toAnalysisOptions(o.analysis);
   const ClassificationOptions co = toClassificationOptions(o.classify);
   validate(ao);
-  Session session = Session::open(o.input.path, readOptions(o.input), openCache(o.analysis));
+  TerminalProgress progress(!o.run.quiet);
+  Session session = Session::open(o.input.path, readOptions(o.input), openCache(o.analysis),
+                                  TaskContext{&progress, nullptr});
   session.setAnalysisOptions(ao);
   session.setClassificationOptions(co);
-  TerminalProgress progress(!o.run.quiet);
   const std::vector<SweepPoint> pts = session.sweepBandwidth(o.sweep, TaskContext{&progress, nullptr});
   const std::string name = std::filesystem::path(o.input.path).filename().string();
   writePng(o.output, plotBandwidthSweep(pts, "clusters vs bandwidth - " + name));

@@ -30,9 +30,10 @@ void runTrace(const TraceOptions& o) {
   applyRunOptions(o.run);
   const AnalysisOptions ao = toAnalysisOptions(o.analysis);
   validate(ao);
-  Session session = Session::open(o.input.path, readOptions(o.input), openCache(o.analysis));
-  session.setAnalysisOptions(ao);
   TerminalProgress progress(!o.run.quiet);
+  Session session = Session::open(o.input.path, readOptions(o.input), openCache(o.analysis),
+                                  TaskContext{&progress, nullptr});
+  session.setAnalysisOptions(ao);
   const TaskContext ctx{&progress, nullptr};
   const LhTrace t = session.traceVoxel(o.voxel[0], o.voxel[1], o.voxel[2], true, ctx);
   const std::string out = o.output.empty() ? fmt::format("trace_{}_{}_{}.png", o.voxel[0], o.voxel[1], o.voxel[2]) : o.output;

@@ -267,12 +267,13 @@ InflateResult inflateFile(const std::filesystem::path& file, uint64_t offset, ui
   return r;
 }
 
-bool inflateGzipInto(const std::filesystem::path& file, uint64_t offset, void* out, std::size_t bytes) {
+bool inflateGzipInto(const std::filesystem::path& file, uint64_t offset, void* out, std::size_t bytes,
+                     const std::function<void()>& chunkRead) {
   std::ifstream in(file, std::ios::binary);
   if (!in) throw InputError(file, std::string("cannot open: ") + std::strerror(errno));
   in.seekg(static_cast<std::streamoff>(offset));
   if (!in) return false;
-  std::vector<unsigned char> chunk(std::size_t{4} << 20);
+  std::vector<unsigned char> chunk(kInflateChunkBytes);
   unsigned char spill[64];  // where bytes beyond out would go: any is an error
   inflate_state st;
   isal_inflate_init(&st);
@@ -288,6 +289,7 @@ bool inflateGzipInto(const std::filesystem::path& file, uint64_t offset, void* o
       eof = got < chunk.size();
       st.next_in = chunk.data();
       st.avail_in = got;
+      if (chunkRead) chunkRead();
     }
     if (st.avail_out == 0) {
       if (outLeft > 0) {

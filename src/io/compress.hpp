@@ -80,6 +80,10 @@ InflateResult inflateFile(const std::filesystem::path& file, uint64_t offset, ui
 // is corrupt, ends early or holds more (the caller then reads the file another way, whose error
 // names the problem); out's contents are unspecified then. Throws InputError if the file cannot
 // be opened.
-bool inflateGzipInto(const std::filesystem::path& file, uint64_t offset, void* out, std::size_t bytes);
+// chunkRead (may be empty) is called after each kInflateChunkBytes of compressed input were read;
+// what it throws passes.
+inline constexpr std::size_t kInflateChunkBytes = std::size_t{4} << 20;
+bool inflateGzipInto(const std::filesystem::path& file, uint64_t offset, void* out, std::size_t bytes,
+                     const std::function<void()>& chunkRead = {});
 
 }  // namespace lhvis::detail

@@ -184,17 +184,26 @@ namespace {
 // the voxels: one stream, native (little-endian) byte order, no type conversion. The bytes are
 // the same whoever inflates them; anything unusual (or a stream ISA-L rejects) goes to ITK, whose
 // error then names the problem.
-bool readGzipNrrdDirectly(const fs::path& path, const itk::ImageIOBase& io, Volume& v) {
+bool readGzipNrrdDirectly(const fs::path& path, const itk::ImageIOBase& io, Volume& v, const TaskContext& ctx) {
   if (headerFormat(io) != HeaderFormat::Nrrd) return false;
   if (io.GetComponentSize() > 1 && io.GetByteOrder() != itk::IOByteOrderEnum::LittleEndian) return false;
   if (static_cast<std::size_t>(io.GetComponentSize()) != voxelSize(v.type())) return false;
   const auto payload = nrrdGzipPayload(path);
-  return payload && inflateGzipInto(payload->file, payload->offset, v.mutableBytes(), v.byteSize());
+  if (!payload) return false;
+  std::error_code ec;
+  const uint64_t size = fs::file_size(payload->file, ec);
+  const uint64_t compressed = ec || size < payload->offset ? 0 : size - payload->offset;
+  ProgressStage stage(ctx, "read", std::max<uint64_t>(1, (compressed + kInflateChunkBytes - 1) / kInflateChunkBytes));
+  const bool ok = inflateGzipInto(payload->file, payload->offset, v.mutableBytes(), v.byteSize(), [&] {
+    stage.advance(1);  // throws CancelledError when cancelled
+  });
+  if (ok) stage.finish();
+  return ok;
 }
 
 }  // namespace
 
-Volume readWithItk(const fs::path& path, ReadReport& report) {
+Volume readWithItk(const fs::path& path, ReadReport& report, const TaskContext& ctx) {
   silenceItkWarnings();
   try {
     itk::ImageIOBase::Pointer io = pickImageIO(path);
@@ -252,7 +261,7 @@ Volume readWithItk(const fs::path& path, ReadReport& report) {
       io->Read(tmp.data());
       float* d = v.data<float>();
       for (std::size_t i = 0; i < tmp.size(); ++i) d[i] = static_cast<float>(tmp[i]);
-    } else if (!readGzipNrrdDirectly(path, *io, v)) {
+    } else if (!readGzipNrrdDirectly(path, *io, v, ctx)) {
       io->Read(v.mutableBytes());
     }
     checkFinite(path, v);

@@ -10,7 +10,9 @@
 namespace lhvis::detail {
 
 // NRRD (.nrrd, .nhdr), MetaImage (.mha, .mhd), NIfTI (.nii, .nii.gz) or a single DICOM file.
-Volume readWithItk(const std::filesystem::path& path, ReadReport& report);
+// Reports the stage "read" to ctx where the payload is inflated by lhvis (a unit per 4 MiB of
+// compressed data); throws CancelledError when ctx is cancelled.
+Volume readWithItk(const std::filesystem::path& path, ReadReport& report, const TaskContext& ctx = {});
 // A NRRD, MetaImage or NIfTI file with `components` float32 values per voxel (readVectorVolume).
 VectorVolume readVectorWithItk(const std::filesystem::path& path, int components);
 // A folder of DICOM slices, ordered by position, rescale slope and intercept applied: the volume

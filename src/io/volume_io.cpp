@@ -142,7 +142,7 @@ Volume readVolume(const fs::path& path, const ReadOptions& options, ReadReport* 
     return detail::readDicomSeries(path, options.dicomSeries, ctx);
   }
   if (::access(path.c_str(), R_OK) != 0) throw InputError(path, std::string("cannot read: ") + std::strerror(errno));
-  return detail::readWithItk(path, r);
+  return detail::readWithItk(path, r, ctx);
 }
 
 VectorVolume readVectorVolume(const fs::path& path, int components) {

@@ -396,10 +396,11 @@ Session::Session(Volume volume, SessionInput input, std::shared_ptr<ArtifactStor
   impl_->store = std::move(store);
 }
 
-Session Session::open(const fs::path& path, const ReadOptions& read, std::shared_ptr<ArtifactStore> store) {
+Session Session::open(const fs::path& path, const ReadOptions& read, std::shared_ptr<ArtifactStore> store,
+                      const TaskContext& ctx) {
   Stopwatch sw;
   ReadReport report;
-  Volume v = readVolume(path, read, &report);
+  Volume v = readVolume(path, read, &report, ctx);
   const double seconds = sw.seconds();
   Session s(std::move(v), SessionInput{path.string(), report.format, read}, std::move(store));
   s.impl_->timings["read"] = seconds;

@@ -82,7 +82,7 @@ class Session {
   explicit Session(Volume volume, SessionInput input = {}, std::shared_ptr<ArtifactStore> store = nullptr);
   // Reads the volume (readVolume). Throws InputError naming the file.
   static Session open(const std::filesystem::path& path, const ReadOptions& read = {},
-                      std::shared_ptr<ArtifactStore> store = nullptr);
+                      std::shared_ptr<ArtifactStore> store = nullptr, const TaskContext& ctx = {});
   // An analysis folder written by writeAnalysisFolder (`lhvis analyze`): the analysis and
   // classification options of its report.json, the LH values of its lh.nrrd (or, without one,
   // from the cache or a new trace of the input volume). The input volume is read when something
