@@ -1,6 +1,7 @@
 // The `lhvis` command line: a thin shell around the core library. Bad input ends with one line on
 // stderr and exit status 2.
 #include <cstdio>
+#include <cstring>
 #include <exception>
 #include <new>
 #include <string>
@@ -9,6 +10,7 @@
 
 #include "cli/commands.hpp"
 #include "core/error.hpp"
+#include "core/interrupt.hpp"
 
 namespace {
 // The contract is one line on stderr; a message from a library may still carry line breaks.
@@ -21,6 +23,10 @@ std::string oneLine(std::string s) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Ctrl-C and SIGTERM cancel the running job through the process' cancel token: it unwinds as a
+  // CancelledError (temporaries removed) and ends with exit status 130. The viewer keeps the
+  // default handling (its own loop and jobs would not end on the token).
+  if (!(argc > 1 && std::strcmp(argv[1], "view") == 0)) lhvis::installInterruptHandlers();
   CLI::App app{"lhvis: classify and render CT/MRI volumes with LH histograms and mean shift clustering"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "lhvis 0.1.0");

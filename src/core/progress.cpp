@@ -1,6 +1,7 @@
 #include "core/progress.hpp"
 
 #include "core/error.hpp"
+#include "core/interrupt.hpp"
 
 namespace lhvis {
 namespace {
@@ -23,7 +24,9 @@ ProgressStage::~ProgressStage() {
 }
 
 void ProgressStage::checkCancel() const {
-  if (ctx_.cancel && ctx_.cancel->isCancelled()) throw CancelledError();
+  // The process' token too (SIGINT, SIGTERM: core/interrupt.hpp), so that every stage of every
+  // program stops on Ctrl-C, whatever token its caller passed.
+  if ((ctx_.cancel && ctx_.cancel->isCancelled()) || processInterrupted()) throw CancelledError();
 }
 
 void ProgressStage::advance(uint64_t n) {

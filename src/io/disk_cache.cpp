@@ -40,6 +40,9 @@ DiskCache::DiskCache(fs::path dir, uint64_t maxBytes) : dir_(std::move(dir)), ma
   std::error_code ec;
   fs::create_directories(dir_, ec);
   if (ec || !fs::is_directory(dir_)) throw InputError(dir_, "cannot create the cache folder: " + ec.message());
+  // Entries half-written by a run that was killed (no destructor removed them) would otherwise
+  // stay for ever and count against the cap.
+  removeStaleTemporaries(dir_);
 }
 
 fs::path DiskCache::defaultDirectory() {
@@ -130,17 +133,22 @@ void DiskCache::evict() {
   std::vector<Entry> entries;
   uint64_t total = 0;
   std::error_code ec;
+  // Everything in the folder counts against the cap (the temporaries of entries being written by
+  // this or a concurrent run, anything else put there); only entries are evicted.
   for (const auto& e : fs::directory_iterator(dir_, ec)) {
-    if (!e.is_regular_file(ec) || e.path().extension() != ".lhc") continue;
-    const uint64_t s = e.file_size(ec);
-    entries.push_back({e.path(), s, e.last_write_time(ec)});
+    std::error_code fe;
+    if (!e.is_regular_file(fe)) continue;
+    const uint64_t s = e.file_size(fe);
+    if (fe) continue;  // gone meanwhile (renamed into place or evicted by another run)
     total += s;
+    if (e.path().extension() == ".lhc") entries.push_back({e.path(), s, e.last_write_time(fe)});
   }
   if (total <= maxBytes_) return;
   std::sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) { return a.time < b.time; });
   for (const auto& e : entries) {
     if (total <= maxBytes_) break;
-    fs::remove(e.path, ec);
+    std::error_code re;
+    fs::remove(e.path, re);
     total -= e.size;
   }
 }

@@ -3,7 +3,9 @@
 // ~/.cache/lhvis. Each entry is one file named by its key: a header (magic, format version, key,
 // payload size, payload hash) and the raw payload. Entries are written to a temporary name and
 // renamed; a truncated or corrupt entry fails its size or hash check and is recomputed. When the
-// folder grows beyond its limit the least recently used entries are removed.
+// folder grows beyond its limit the least recently used entries are removed: every file in the
+// folder counts (temporaries included), only entries are removed. Opening a cache removes the
+// temporaries a killed run left there (removeStaleTemporaries in io/atomic_file.hpp).
 #include <cstdint>
 #include <filesystem>
 

@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 
 #include "core/error.hpp"
+#include "core/interrupt.hpp"
 #include "core/parallel.hpp"
 #include "render/cpu_sampler.hpp"
 #include "render/ray_kernel.hpp"
@@ -363,7 +364,7 @@ void renderTiles(const RenderScene& scene, const FrameParams& params, const Prep
   parallelFor(0, static_cast<int64_t>(f.tilesX) * tilesY, 1, [&](int64_t t0, int64_t t1) {
     // The label step is compiled into the loop only for frames that have labels.
     for (int64_t t = t0; t < t1; ++t)
-      if (cancel && cancel->isCancelled()) throw CancelledError();
+      if ((cancel && cancel->isCancelled()) || processInterrupted()) throw CancelledError();
       else if (f.params.labels)
         renderTile<Kind, true, T>(f, t, perTile[static_cast<std::size_t>(t)], out);
       else

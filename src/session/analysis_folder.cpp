@@ -220,11 +220,53 @@ void removeUnselectedOutputs(const fs::path& dir, const AnalysisOutputs& outputs
   }
 }
 
+void removeAnalysisReport(const fs::path& dir) {
+  std::error_code ec;
+  fs::remove(dir / "report.json", ec);
+  if (ec) throw InputError(dir / "report.json", "cannot remove the report of an earlier run: " + ec.message());
+}
+
+namespace {
+
+// Whether dir holds anything an lhvis analyze writes (a file of an output, or a temporary of one).
+bool hasAnalysisFiles(const fs::path& dir) {
+  std::set<std::string> names;
+  for (AnalysisOutput o : kAllAnalysisOutputs)
+    for (const std::string& f : analysisOutputFiles(o)) names.insert(f);
+  std::error_code ec;
+  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (names.count(name)) return true;
+    if (temporaryFileOwner(name))
+      for (const std::string& f : names)
+        if (name.rfind("." + f + ".tmp-", 0) == 0) return true;
+  }
+  return false;
+}
+
+}  // namespace
+
 AnalysisReport readAnalysisReport(const fs::path& reportPath) {
+  const fs::path dir = reportPath.has_parent_path() ? reportPath.parent_path() : fs::path(".");
   std::ifstream in(reportPath);
-  if (!in) throw InputError(reportPath, "not found: run lhvis analyze first");
+  if (!in) {
+    std::error_code ec;
+    if (fs::exists(reportPath, ec)) throw InputError(reportPath, "cannot be read");
+    if (hasAnalysisFiles(dir))
+      throw InputError(dir, "incomplete analysis folder: no report.json (an interrupted lhvis analyze?)");
+    throw InputError(dir, "no report.json: not an output folder of lhvis analyze (run lhvis analyze VOLUME -o DIR first)");
+  }
   try {
     const nlohmann::json j = nlohmann::json::parse(in);
+    // report.json is written last and lists every file written before it (reports from before
+    // the list have none): a file missing means the folder was changed after, or partly deleted.
+    if (const auto f = j.find("files"); f != j.end()) {
+      for (const auto& [name, bytes] : f->items()) {
+        std::error_code ec;
+        if (!fs::is_regular_file(dir / name, ec))
+          throw InputError(dir, fmt::format("incomplete analysis folder: {} is missing (report.json lists it)", name));
+      }
+    }
     const auto& p = j.at("parameters");
     AnalysisReport r;
     const auto k = parseDerivativeKernel(p.at("derivative").get<std::string>());
@@ -296,6 +338,14 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
   j["outputs"] = nlohmann::json::array();
   for (AnalysisOutput out : kAllAnalysisOutputs)
     if (outputs.has(out)) j["outputs"].push_back(std::string(toString(out)));
+  // Every file written before the report, with its size: what makes the folder complete.
+  j["files"] = nlohmann::ordered_json::object();
+  for (const auto& [name, seconds] : writeFiles) {
+    std::error_code fe;
+    const auto bytes = fs::file_size(path.parent_path() / name, fe);
+    if (fe) throw InputError(path.parent_path() / name, "written but gone before report.json: " + fe.message());
+    j["files"][name] = static_cast<uint64_t>(bytes);
+  }
   j["field_encoding"] = std::string(toString(outputs.fieldEncoding));
   j["cache_hits"] = r.cacheHits;
   j["timings_s"] = timings;

@@ -94,7 +94,12 @@ void writeClassificationOutputs(const std::filesystem::path& dir, const Geometry
                                 const AnalysisOutputs& outputs = {}, ProgressStage* progress = nullptr,
                                 FileTimings* timings = nullptr);
 
-// report.json: the input, every analysis and classification parameter (histogramBins: the side
+// Removes dir/report.json (InputError when it cannot): done before the files of a new analysis are
+// written, so that an interrupted rewrite does not leave a folder that reads as complete.
+void removeAnalysisReport(const std::filesystem::path& dir);
+
+// report.json, written last: "files", every file written before it (the keys of writeFiles) with its
+// size in bytes, the input, every analysis and classification parameter (histogramBins: the side
 // actually clustered), the outputs written, the cache hits and the seconds per stage (timings) and
 // per file written (writeFiles, as timings_s.write_files), and the process' peak resident memory in
 // MiB at the end of each stage (peak_resident_mib).
@@ -112,7 +117,9 @@ struct AnalysisReport {
   bool mirrored = false;
   ValueRange range;          // the input's value range (the histograms span it)
 };
-// Throws InputError naming the file when it is missing or not an lhvis report.
+// Throws InputError naming the file when it is not an lhvis report, and naming the folder when the
+// folder is incomplete: no report.json ("incomplete analysis folder: no report.json (an interrupted
+// lhvis analyze?)" when other analysis files are there), or a file the report lists is missing.
 AnalysisReport readAnalysisReport(const std::filesystem::path& reportPath);
 
 }  // namespace lhvis

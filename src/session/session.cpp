@@ -691,6 +691,8 @@ void Session::writeAnalysisFolder(const fs::path& dir, const AnalysisOutputs& ou
   Stopwatch sw;
   FileTimings files;
   {
+    // report.json goes first and comes back last, naming every file: a folder that has one is complete.
+    removeAnalysisReport(dir);
     removeUnselectedOutputs(dir, outputs);
     ProgressStage writing(ctx, "write", analysisWriteSteps(v.geometry(), r, outputs));
     writeAnalysisOutputs(dir, v, r, m.input.path, outputs, &writing, &files);
