@@ -260,7 +260,12 @@ TEST(AnalysisFolder, ReportListsEveryFileAndAMissingOneMakesTheFolderIncomplete)
     EXPECT_EQ(j["files"][f].get<uint64_t>(), fs::file_size(e.path())) << f;
   }
   EXPECT_EQ(j["files"].size(), n);
-  ASSERT_EQ(test::runLhvis({"cluster", out.string(), "--no-cache", "-q"}).exitCode, 0);
+  // `lhvis cluster` rewrites the classification's files and their sizes in the report.
+  ASSERT_EQ(test::runLhvis({"cluster", out.string(), "--no-cache", "-q", "--bandwidth", "0.35"}).exitCode, 0);
+  const auto j2 = nlohmann::json::parse(slurp(out / "report.json"));
+  EXPECT_NE(j2["files"]["clusters.json"], j["files"]["clusters.json"]) << "the test needs another clusters.json";
+  EXPECT_EQ(j2["files"].size(), n);
+  for (const auto& [f, bytes] : j2["files"].items()) EXPECT_EQ(bytes.get<uint64_t>(), fs::file_size(out / f)) << f;
 
   fs::remove(out / "lh_histogram.png");
   const auto r = test::runLhvis({"cluster", out.string(), "--no-cache", "-q"});

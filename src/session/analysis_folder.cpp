@@ -362,6 +362,29 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
   writeFileAtomically(path, j.dump(2) + "\n");
 }
 
+void updateReportFiles(const fs::path& dir, const std::vector<std::string>& drop, const std::vector<std::string>& add) {
+  const fs::path path = dir / "report.json";
+  std::ifstream in(path);
+  if (!in) return;
+  nlohmann::ordered_json j;
+  try {
+    j = nlohmann::ordered_json::parse(in);
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(path, std::string("is not an lhvis report: ") + e.what());
+  }
+  in.close();
+  if (!j.is_object()) throw InputError(path, "is not an lhvis report");
+  auto& files = j["files"];
+  if (!files.is_object()) files = nlohmann::ordered_json::object();
+  for (const std::string& f : drop) files.erase(f);
+  for (const std::string& f : add) {
+    std::error_code ec;
+    const auto bytes = fs::file_size(dir / f, ec);
+    if (!ec) files[f] = static_cast<uint64_t>(bytes);
+  }
+  writeFileAtomically(path, j.dump(2) + "\n");
+}
+
 namespace {
 
 std::string colorText(Rgb8 c) { return fmt::format("{:.6g} {:.6g} {:.6g}", c.r / 255.0, c.g / 255.0, c.b / 255.0); }

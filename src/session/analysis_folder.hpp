@@ -108,6 +108,14 @@ void writeReport(const std::filesystem::path& path, const std::string& input, co
                  int histogramBins, const std::map<std::string, double>& timings, const FileTimings& writeFiles = {},
                  const AnalysisOutputs& outputs = {}, const std::map<std::string, double>& peakResidentMiB = {});
 
+// Rewrites the "files" list of dir/report.json (when there is one): the names in drop leave it,
+// those in add come in with their current sizes. `lhvis cluster` drops the classification's files
+// before rewriting them and adds them back after, so that an interrupted re-clustering leaves a
+// report that lists no file it does not describe. Throws InputError when the report cannot be
+// read or written.
+void updateReportFiles(const std::filesystem::path& dir, const std::vector<std::string>& drop,
+                       const std::vector<std::string>& add);
+
 // What a report.json records, as options again.
 struct AnalysisReport {
   std::string inputPath;  // absolute when it was recorded so

@@ -709,7 +709,19 @@ void Session::writeAnalysisFolder(const fs::path& dir, const AnalysisOutputs& ou
 void Session::writeClassificationFiles(const fs::path& dir, const TaskContext& ctx) {
   Impl& m = *impl_;
   const Classification& c = m.labelled(ctx);
-  writeClassificationOutputs(dir, m.geometry, m.histogram(c.options.mirrored, ctx), c, m.automatic(ctx), m.input.path);
+  const LhHistogram& full = m.histogram(c.options.mirrored, ctx);
+  const LhTransferFunction& tf = m.automatic(ctx);
+  // The report lists these files only while they are the ones it describes: not while they are
+  // being replaced (an interrupted re-clustering leaves a mix of old and new).
+  std::vector<std::string> names;
+  for (AnalysisOutput o : {AnalysisOutput::Labels, AnalysisOutput::Clusters, AnalysisOutput::Tf})
+    for (const std::string& f : analysisOutputFiles(o)) names.push_back(f);
+  updateReportFiles(dir, names, {});
+  FileTimings written;
+  writeClassificationOutputs(dir, m.geometry, full, c, tf, m.input.path, AnalysisOutputs{}, nullptr, &written);
+  std::vector<std::string> added;
+  for (const auto& [name, seconds] : written) added.push_back(name);
+  updateReportFiles(dir, {}, added);
 }
 
 }  // namespace lhvis
