@@ -612,6 +612,10 @@ std::vector<SweepPoint> Session::sweepBandwidth(const BandwidthSweep& sweep, con
   const LhHistogram& full = impl_->histogram(impl_->classificationOptions.mirrored, ctx);
   std::vector<SweepPoint> points;
   ClassificationOptions o = impl_->classificationOptions;
+  uint64_t count = 0;
+  for (double b = sweep.from; b <= sweep.to + 1e-9; b += sweep.by) ++count;
+  // Up to kMaxSweepPoints mean shifts: a step each, so that the sweep can be cancelled.
+  ProgressStage stage(ctx, "sweep", count);
   for (double b = sweep.from; b <= sweep.to + 1e-9; b += sweep.by) {
     o.meanShift.bandwidth = b;
     Stopwatch sw;
@@ -619,7 +623,9 @@ std::vector<SweepPoint> Session::sweepBandwidth(const BandwidthSweep& sweep, con
     SweepPoint p{b, static_cast<int>(c.clusters.size()), 0, sw.seconds()};
     for (const ClusterInfo& ci : c.clusters) p.boundaries += ci.boundary;
     points.push_back(p);
+    stage.advance(1);
   }
+  stage.finish();
   return points;
 }
 
