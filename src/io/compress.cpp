@@ -217,7 +217,8 @@ std::vector<unsigned char> deflateBuffer(const void* data, std::size_t bytes, ZF
   return out;
 }
 
-InflateResult inflateFile(const std::filesystem::path& file, uint64_t offset, uint64_t limit, std::size_t headBytes) {
+InflateResult inflateFile(const std::filesystem::path& file, uint64_t offset, uint64_t limit, std::size_t headBytes,
+                          uint64_t maxInput) {
   std::ifstream in(file, std::ios::binary);
   if (!in) throw InputError(file, std::string("cannot open: ") + std::strerror(errno));
   in.seekg(static_cast<std::streamoff>(offset));
@@ -229,7 +230,9 @@ InflateResult inflateFile(const std::filesystem::path& file, uint64_t offset, ui
   // Returns false at the end of the file.
   auto refill = [&] {
     if (zs.avail_in > 0) return true;
-    in.read(reinterpret_cast<char*>(inBuf.data()), static_cast<std::streamsize>(kChunk));
+    if (maxInput == 0) return false;
+    in.read(reinterpret_cast<char*>(inBuf.data()), static_cast<std::streamsize>(std::min<uint64_t>(kChunk, maxInput)));
+    maxInput -= static_cast<uint64_t>(in.gcount());
     zs.next_in = inBuf.data();
     zs.avail_in = static_cast<uInt>(in.gcount());
     return zs.avail_in > 0;

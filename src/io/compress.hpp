@@ -72,7 +72,10 @@ struct InflateResult {
 // Inflates the gzip or zlib stream (told apart by its header) that starts at offset in file, until
 // limit bytes came out or the stream ends; concatenated gzip members count as one stream.
 // Throws InputError if the file cannot be opened.
-InflateResult inflateFile(const std::filesystem::path& file, uint64_t offset, uint64_t limit, std::size_t headBytes = 0);
+// maxInput bounds the compressed bytes read (a MetaImage's CompressedDataSize): a stream that
+// needs more ends Truncated.
+InflateResult inflateFile(const std::filesystem::path& file, uint64_t offset, uint64_t limit, std::size_t headBytes = 0,
+                          uint64_t maxInput = UINT64_MAX);
 
 // Inflates the gzip stream (one member or several, concatenated) that starts at offset in file
 // straight into out, which it must fill exactly: bytes bytes, no more, no fewer. ISA-L's inflate

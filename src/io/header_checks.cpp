@@ -11,8 +11,10 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <optional>
 #include <sstream>
+#include <tuple>
 #include <type_traits>
 #include <vector>
 
@@ -92,6 +94,28 @@ std::optional<uint32_t> gzipTrailerSize(const fs::path& p) {
 
 }  // namespace
 
+namespace {
+std::vector<fs::path> listedDataFiles(const fs::path& path, const std::string& header, const std::string& key,
+                                      const std::string& value);
+}  // namespace
+
+void requireRegularFile(const fs::path& subject, const fs::path& file) {
+  std::error_code ec;
+  const auto st = fs::status(file, ec);
+  const std::string what = subject == file ? std::string() : "its data file " + file.string() + " ";
+  if (ec || !fs::exists(st)) {
+    if (subject == file) throw InputError(subject, "no such file");
+    throw InputError(subject, what + "does not exist");
+  }
+  if (fs::is_regular_file(st)) return;
+  const char* kind = fs::is_directory(st)   ? "a folder"
+                     : fs::is_fifo(st)      ? "a named pipe (FIFO)"
+                     : fs::is_character_file(st) || fs::is_block_file(st) ? "a device"
+                     : fs::is_socket(st)    ? "a socket"
+                                            : "not a regular file";
+  throw InputError(subject, fmt::format("{}is {}; lhvis reads regular files only", what, kind));
+}
+
 std::string lowerExtension(const fs::path& p) {
   std::string name = p.filename().string();
   std::transform(name.begin(), name.end(), name.begin(),
@@ -103,14 +127,18 @@ std::string lowerExtension(const fs::path& p) {
 
 void checkNrrdHeader(const fs::path& path) {
   const std::string header = readHeaderText(path);
-  const auto sizes = words(headerField(header, "sizes", ':'));
+  const std::string sizesText = headerField(header, "sizes", ':');
+  const auto sizes = words(sizesText);
   std::string dimsList;
-  bool sizesPositive = true;
+  bool sizesPositive = true, sizesWhole = true;
   for (const auto& w : sizes) {
     int64_t n = 0;
-    if (parseWhole(w, n) && n < 1) sizesPositive = false;
+    if (!parseWhole(w, n)) sizesWhole = false;
+    else if (n < 1) sizesPositive = false;
     dimsList += (dimsList.empty() ? "" : "x") + w;
   }
+  // teem reads "10.5" as 10 and "2x" as 2: a size must be a whole number as written.
+  if (!sizesWhole) throw InputError(path, fmt::format("sizes {} must be whole numbers", sizesText));
   if (!sizesPositive) throw InputError(path, fmt::format("dimensions {} must all be at least 1", dimsList));
   std::string spacings = headerField(header, "spacings", ':');
   for (const auto& w : words(spacings)) {
@@ -122,10 +150,16 @@ void checkNrrdHeader(const fs::path& path) {
   }
   std::string dataFile = headerField(header, "data file", ':');
   if (dataFile.empty()) dataFile = headerField(header, "datafile", ':');
-  if (!dataFile.empty() && !dataFile.starts_with("LIST") && words(dataFile).size() == 1) {
-    const fs::path data = path.parent_path() / dataFile;
-    if (!fs::exists(data)) throw InputError(path, "its data file " + data.string() + " does not exist");
+  if (dataFile.empty()) return;
+  if (dataFile.starts_with("LIST") || words(dataFile).size() != 1) {
+    // A pattern goes to teem's sprintf while it parses the header: checked (and every file it or a
+    // list names) before teem sees it.
+    const std::string key = headerField(header, "data file", ':').empty() ? "datafile" : "data file";
+    for (const fs::path& f : listedDataFiles(path, header, key, dataFile)) requireRegularFile(path, f);
+    return;
   }
+  const fs::path data = fs::path(dataFile).is_absolute() ? fs::path(dataFile) : path.parent_path() / dataFile;
+  requireRegularFile(path, data);
 }
 
 namespace {
@@ -150,23 +184,29 @@ constexpr uint64_t kMaxDeflateRatio = 1032;
 // Throws unless the compressed stream at p inflates to at least claimed bytes (plus skip bytes of
 // its own header, for NIfTI). zlibName is "gzip" or "zlib" for the message.
 void checkCompressed(const fs::path& path, const Payload& p, uint64_t claimed, uint64_t skip, const std::string& claim,
-                     const std::string& zlibName) {
+                     const std::string& zlibName, bool trustTrailer = true,
+                     std::optional<uint64_t> compressedBytes = std::nullopt) {
   const uint64_t need = claimed + skip;
   const std::string data = p.attached ? "the " + zlibName + " data" : "the " + zlibName + " data in " + p.file.string();
+  const uint64_t input = compressedBytes ? std::min(*compressedBytes, p.available) : p.available;
+  // Whatever a trailer says, deflate cannot expand input bytes beyond its ratio.
+  if (static_cast<long double>(input) * kMaxDeflateRatio < static_cast<long double>(need))
+    throw InputError(path, fmt::format("{}, but {} ({} bytes) cannot hold that much (deflate compresses at most {}:1)",
+                                       claim, data, input, kMaxDeflateRatio));
   // A gzip trailer that declares the expected size settles it without inflating (a cut stream
-  // ends in arbitrary bytes, which match only by a 1 in 2^32 chance); anything else is inflated.
-  if (zlibName == "gzip") {
+  // ends in arbitrary bytes, which match only by a 1 in 2^32 chance) where the reader itself
+  // refuses a short stream (NRRD); anything else is inflated.
+  if (zlibName == "gzip" && trustTrailer) {
     if (auto isize = gzipTrailerSize(p.file); isize && *isize == static_cast<uint32_t>(need)) return;
   }
-  if (static_cast<long double>(p.available) * kMaxDeflateRatio < static_cast<long double>(need))
-    throw InputError(path, fmt::format("{}, but {} ({} bytes) cannot hold that much (deflate compresses at most {}:1)",
-                                       claim, data, p.available, kMaxDeflateRatio));
-  const InflateResult r = inflateFile(p.file, p.offset, need);
+  const InflateResult r = inflateFile(p.file, p.offset, need, 0, input);
   if (r.end == InflateResult::End::Limit) return;
   const uint64_t got = r.bytes - std::min(r.bytes, skip);
   switch (r.end) {
     case InflateResult::End::Truncated:
-      throw InputError(path, fmt::format("{}, but {} ends after {} bytes (truncated file)", claim, data, got));
+      throw InputError(path, fmt::format("{}, but {} ends after {} bytes{}", claim, data, got,
+                                         compressedBytes ? fmt::format(" (of CompressedDataSize = {})", *compressedBytes)
+                                                         : " (truncated file)"));
     case InflateResult::End::Corrupt:
       throw InputError(path, fmt::format("{}, but {} is corrupt after {} bytes", claim, data, got));
     default:
@@ -203,8 +243,12 @@ std::vector<fs::path> listedDataFiles(const fs::path& path, const std::string& h
     }
     return files;
   }
-  if (w.size() >= 4 && w[0].find('%') != std::string::npos) {
-    // The pattern goes to snprintf: exactly one integer conversion (%d, %03d, %i, %u), nothing else.
+  if (w[0].find('%') != std::string::npos) {
+    // The pattern goes to teem's and MetaIO's sprintf: exactly one integer conversion (%d, %03d,
+    // %i, %u) of a small field width, nothing else; min, max and step whole numbers within int
+    // (what those libraries print), counted without overflow, naming at most kMaxDataFiles files.
+    constexpr int64_t kMaxDataFiles = 100000;
+    constexpr int kMaxWidth = 32;
     const std::string& pat = w[0];
     const auto pc = pat.find('%');
     auto conv = pc + 1;
@@ -212,13 +256,28 @@ std::vector<fs::path> listedDataFiles(const fs::path& path, const std::string& h
     if (conv >= pat.size() || std::string("diu").find(pat[conv]) == std::string::npos ||
         pat.find('%', conv) != std::string::npos)
       throw InputError(path, "data file pattern " + pat + " must hold exactly one integer conversion such as %03d");
+    int width = 0;
+    if (conv - pc - 1 > 2 || (conv > pc + 1 && (width = std::stoi(pat.substr(pc + 1, conv - pc - 1))) > kMaxWidth))
+      throw InputError(path, fmt::format("data file pattern {} has a field width above {}", pat, kMaxWidth));
+    if (pat.size() + static_cast<std::size_t>(kMaxWidth) > 1024)
+      throw InputError(path, fmt::format("data file pattern {} is longer than 1000 characters", pat.substr(0, 40)));
+    if (w.size() < 4) throw InputError(path, "data file pattern " + value + " needs a min, max and step after it");
     int64_t lo = 0, hi = 0, step = 0;
-    if (!parseWhole(w[1], lo) || !parseWhole(w[2], hi) || !parseWhole(w[3], step) || step == 0) return files;
-    const int64_t n = (hi - lo) / step + 1;
-    if (n <= 0 || n > 100000) throw InputError(path, fmt::format("data file pattern {} names {} files", value, n));
+    auto inInt = [](int64_t v) {
+      return v >= std::numeric_limits<int>::min() && v <= std::numeric_limits<int>::max();
+    };
+    if (!parseWhole(w[1], lo) || !parseWhole(w[2], hi) || !parseWhole(w[3], step) || !inInt(lo) || !inInt(hi) ||
+        !inInt(step))
+      throw InputError(path, fmt::format("data file pattern {}: min, max and step must be whole numbers within "
+                                         "+-2147483647",
+                                         value));
+    if (step == 0) throw InputError(path, fmt::format("data file pattern {}: step must not be 0", value));
+    const int64_t n = (hi - lo) / step + 1;  // no overflow: all three are within int
+    if (n <= 0 || n > kMaxDataFiles)
+      throw InputError(path, fmt::format("data file pattern {} names {} files (at most {})", value, n, kMaxDataFiles));
     for (int64_t i = 0; i < n; ++i) {
-      char name[4096];
-      std::snprintf(name, sizeof name, w[0].c_str(), static_cast<int>(lo + i * step));
+      char name[1100];
+      std::snprintf(name, sizeof name, pat.c_str(), static_cast<int>(lo + i * step));
       files.push_back(dir / name);
     }
   }
@@ -231,7 +290,7 @@ void checkListedDataFiles(const fs::path& path, const std::vector<fs::path>& fil
                           const std::string& claim) {
   long double total = 0;
   for (const fs::path& f : files) {
-    if (!fs::is_regular_file(f)) throw InputError(path, "its data file " + f.string() + " does not exist");
+    requireRegularFile(path, f);
     total += static_cast<long double>(fileSizeOr0(f));
   }
   if (compressed ? total * kMaxDeflateRatio < static_cast<long double>(claimed)
@@ -252,7 +311,10 @@ void checkNrrdPayload(const fs::path& path, uint64_t claimed, const std::string&
   int64_t byteSkip = 0, lineSkip = 0;
   parseWhole(headerField(header, "byte skip", ':'), byteSkip);
   parseWhole(headerField(header, "line skip", ':'), lineSkip);
-  if (byteSkip < 0 || lineSkip != 0) return;  // data at the end, or after lines: ITK checks those reads
+  // exact: the data start at p.offset. Otherwise (data at the end, after skipped lines, after a
+  // header longer than we read) p.available is still an upper bound of what the data can hold.
+  bool exact = byteSkip >= 0 && lineSkip == 0;
+  const uint64_t skip = byteSkip > 0 ? static_cast<uint64_t>(byteSkip) : 0;
   Payload p;
   if (!dataFile.empty()) {
     if (dataFile.starts_with("LIST") || words(dataFile).size() != 1) {  // several data files
@@ -260,20 +322,29 @@ void checkNrrdPayload(const fs::path& path, uint64_t claimed, const std::string&
       if (!files.empty()) checkListedDataFiles(path, files, enc != "raw", claimed, claim);
       return;
     }
-    p = payloadAt(path.parent_path() / dataFile, false, static_cast<uint64_t>(byteSkip));
+    p = payloadAt(path.parent_path() / dataFile, false, enc == "raw" ? skip : 0);
   } else {
     auto end = header.find("\n\n");
     auto endLength = 2;
     if (const auto crlf = header.find("\r\n\r\n"); crlf < end) end = crlf, endLength = 4;
-    if (end == std::string::npos) return;  // a header longer than we look at: leave it to ITK
-    p = payloadAt(path, true, end + static_cast<uint64_t>(endLength) + static_cast<uint64_t>(byteSkip));
+    if (end == std::string::npos) {  // a header longer than we read: the data lie after it
+      p = payloadAt(path, true, header.size());
+      exact = false;
+    } else {
+      p = payloadAt(path, true, end + static_cast<uint64_t>(endLength) + (enc == "raw" ? skip : 0));
+    }
   }
   if (enc == "raw") {
     checkUncompressed(path, p, claimed, claim);
   } else if (enc == "gzip" || enc == "gz") {
-    // With a byte skip teem skips inside the stream; rather than guess, leave that rare case to
-    // teem's own short-read error.
-    if (byteSkip == 0) checkCompressed(path, p, claimed, 0, claim, "gzip");
+    // With a byte skip teem skips inside the stream: the claim plus the skip must come out of it.
+    if (exact && byteSkip == 0) {
+      checkCompressed(path, p, claimed, 0, claim, "gzip");
+    } else if (static_cast<long double>(p.available) * kMaxDeflateRatio < static_cast<long double>(claimed + skip)) {
+      throw InputError(path, fmt::format("{}, but the gzip data in {} ({} bytes) cannot hold that much (deflate "
+                                         "compresses at most {}:1)",
+                                         claim, p.file.string(), p.available, kMaxDeflateRatio));
+    }
   } else if (enc == "ascii" || enc == "text" || enc == "txt" || enc == "hex") {
     // Hex takes two characters per byte, text at least two per value (a digit and a separator),
     // so at least claimed / 2 characters for any voxel size: claimed / 4 leaves a margin.
@@ -282,6 +353,8 @@ void checkNrrdPayload(const fs::path& path, uint64_t claimed, const std::string&
   }
 }
 
+bool isTrue(const std::string& v) { return v == "True" || v == "true" || v == "TRUE" || v == "1"; }
+
 void checkMetaImagePayload(const fs::path& path, uint64_t claimed, const std::string& claim) {
   const std::string header = readHeaderText(path);
   const std::string compressed = headerField(header, "CompressedData", '=');
@@ -289,50 +362,115 @@ void checkMetaImagePayload(const fs::path& path, uint64_t claimed, const std::st
   int64_t headerSize = 0, compressedSize = 0;
   parseWhole(headerField(header, "HeaderSize", '='), headerSize);
   const bool hasCompressedSize = parseWhole(headerField(header, "CompressedDataSize", '='), compressedSize);
-  if (headerSize < 0) return;  // data at the end of the file
+  const bool isCompressed = isTrue(compressed);
+  // HeaderSize = -1: the data are the file's last bytes; what follows the header (or the whole
+  // data file) is still an upper bound.
+  const bool atEnd = headerSize < 0;
+  const uint64_t skip = atEnd ? 0 : static_cast<uint64_t>(headerSize);
   Payload p;
   if (dataFile.empty() || dataFile == "LOCAL" || dataFile == "Local" || dataFile == "local") {
     // The data starts right after the ElementDataFile line (MetaImage requires it to be the last).
     const auto key = header.find("ElementDataFile");
     const auto eol = key == std::string::npos ? key : header.find('\n', key);
-    if (eol == std::string::npos) return;
-    p = payloadAt(path, true, eol + 1 + static_cast<uint64_t>(headerSize));
+    // A header longer than we read: its data lie after what we read.
+    p = payloadAt(path, true, eol == std::string::npos ? header.size() : eol + 1 + skip);
   } else {
     if (dataFile.starts_with("LIST") || dataFile.find('%') != std::string::npos || words(dataFile).size() != 1) {
       const auto files = listedDataFiles(path, header, "ElementDataFile", dataFile);
-      const bool isCompressed = compressed == "True" || compressed == "true" || compressed == "1";
       if (!files.empty()) checkListedDataFiles(path, files, isCompressed, claimed, claim);
       return;
     }
     const fs::path data = path.parent_path() / dataFile;
-    if (!fs::exists(data)) throw InputError(path, "its data file " + data.string() + " does not exist");
-    p = payloadAt(data, false, static_cast<uint64_t>(headerSize));
+    requireRegularFile(path, data);
+    p = payloadAt(data, false, skip);
   }
-  if (compressed == "True" || compressed == "true" || compressed == "1") {
+  if (isCompressed) {
     if (hasCompressedSize && static_cast<uint64_t>(compressedSize) > p.available)
       throw InputError(path,
                        fmt::format("header says CompressedDataSize = {}, but {} holds only {} bytes{} (truncated file)",
                                    compressedSize, p.where(), p.available, p.attached ? " after the header" : ""));
-    checkCompressed(path, p, claimed, 0, claim, "zlib");
+    if (atEnd && hasCompressedSize) p = payloadAt(p.file, p.attached, p.offset + p.available - static_cast<uint64_t>(compressedSize));
+    // MetaIO inflates CompressedDataSize bytes (the rest of the file without it).
+    checkCompressed(path, p, claimed, 0, claim, "zlib", false,
+                    hasCompressedSize ? std::optional<uint64_t>(static_cast<uint64_t>(compressedSize)) : std::nullopt);
   } else {
     checkUncompressed(path, p, claimed, claim);
   }
 }
 
+// The MetaImage header fields MetaIO misreads or loops on: no key twice, NDims a whole number from
+// 1 to 10, DimSize NDims whole numbers of at least 1, HeaderSize at least -1, CompressedData
+// True or False (and CompressedDataSize only with True), a whole CompressedDataSize.
+void checkMetaImageHeader(const fs::path& path) {
+  const std::string header = readHeaderText(path);
+  std::istringstream in(header);
+  std::vector<std::string> keys;
+  for (std::string line; std::getline(in, line);) {
+    const auto eq = line.find('=');
+    if (eq == std::string::npos) continue;
+    const std::string k = trim(line.substr(0, eq));
+    if (std::find(keys.begin(), keys.end(), k) != keys.end())
+      throw InputError(path, fmt::format("header key {} appears twice", k));
+    keys.push_back(k);
+    if (k == "ElementDataFile") break;
+  }
+  const std::string ndText = headerField(header, "NDims", '=');
+  int64_t nd = 0;
+  if (!ndText.empty() && (!parseWhole(ndText, nd) || nd < 1 || nd > 10))
+    throw InputError(path, fmt::format("NDims = {} must be a whole number from 1 to 10", ndText));
+  const std::string dimText = headerField(header, "DimSize", '=');
+  if (!dimText.empty()) {
+    const auto dims = words(dimText);
+    for (const auto& w : dims) {
+      int64_t n = 0;
+      if (!parseWhole(w, n) || n < 1)
+        throw InputError(path, fmt::format("DimSize = {}: every size must be a whole number of at least 1", dimText));
+    }
+    if (nd > 0 && static_cast<int64_t>(dims.size()) != nd)
+      throw InputError(path, fmt::format("DimSize = {} has {} sizes, but NDims = {}", dimText, dims.size(), nd));
+  }
+  const std::string hsText = headerField(header, "HeaderSize", '=');
+  int64_t hs = 0;
+  if (!hsText.empty() && (!parseWhole(hsText, hs) || hs < -1))
+    throw InputError(path, fmt::format("HeaderSize = {} must be a whole number of at least -1", hsText));
+  const std::string comp = headerField(header, "CompressedData", '=');
+  if (!comp.empty() && !isTrue(comp) && comp != "False" && comp != "false" && comp != "FALSE" && comp != "0")
+    throw InputError(path, fmt::format("CompressedData = {} must be True or False", comp));
+  const std::string csText = headerField(header, "CompressedDataSize", '=');
+  int64_t cs = 0;
+  if (!csText.empty()) {
+    if (!parseWhole(csText, cs) || cs < 1)
+      throw InputError(path, fmt::format("CompressedDataSize = {} must be a whole number of at least 1", csText));
+    if (!isTrue(comp))
+      throw InputError(path, fmt::format("CompressedDataSize = {} is given, but not CompressedData = True", csText));
+  }
+  const std::string dataFile = headerField(header, "ElementDataFile", '=');
+  if (dataFile.empty() || dataFile == "LOCAL" || dataFile == "Local" || dataFile == "local") return;
+  if (dataFile.starts_with("LIST") || dataFile.find('%') != std::string::npos || words(dataFile).size() != 1) {
+    for (const fs::path& f : listedDataFiles(path, header, "ElementDataFile", dataFile)) requireRegularFile(path, f);
+    return;
+  }
+  requireRegularFile(path, path.parent_path() / dataFile);
+}
+
 // What a NIfTI-1 or NIfTI-2 header (either byte order) says about the voxels on disk. ITK reports
 // rescaled files (scl_slope != 1) as float32, so the payload's size must come from here instead.
 struct NiftiLayout {
-  uint64_t voxelOffset = 0;
+  uint64_t voxelOffset = 0;     // where the voxels start in a .nii (at least the header's end)
+  uint64_t pairOffset = 0;      // vox_offset as written, where they start in a pair's .img
   uint64_t dataBytes = 0;
   std::string claim;  // "header claims 4x3x2 uint8 = 24 bytes"
 };
 
-std::optional<NiftiLayout> niftiLayout(const unsigned char* h, std::size_t n) {
-  if (n < 4) return std::nullopt;
-  uint32_t size = 0;
-  std::memcpy(&size, h, 4);
-  const bool swap = size != 348 && size != 540;
-  if (swap) size = __builtin_bswap32(size);
+// The header's fields checked as niftilib would not: sizeof_hdr 348 (NIfTI-1, Analyze) or 540
+// (NIfTI-2), dim[0] 1 to 7 and dim[1..dim[0]] at least 1, a datatype niftilib knows with the
+// bitpix it implies, pixdim[1..3] of the image's axes finite and positive. Throws InputError
+// naming the field as written.
+NiftiLayout niftiLayout(const fs::path& path, const unsigned char* h, std::size_t n) {
+  if (n < 348) throw InputError(path, fmt::format("is {} bytes, shorter than a NIfTI header (348)", n));
+  const bool v2 = n >= 8 && (std::memcmp(h + 4, "n+2\0", 4) == 0 || std::memcmp(h + 4, "ni2\0", 4) == 0);
+  if (v2 && n < 544) throw InputError(path, fmt::format("is {} bytes, shorter than a NIfTI-2 header (540)", n));
+  bool swap = false;
   auto read = [&](std::size_t at, auto& v) {
     std::memcpy(&v, h + at, sizeof(v));
     if (swap) {
@@ -345,95 +483,131 @@ std::optional<NiftiLayout> niftiLayout(const unsigned char* h, std::size_t n) {
     }
   };
   int64_t dim[8] = {};
+  double pixdim[8] = {};
   int16_t datatype = 0, bitpix = 0;
+  int32_t sizeofHdr = 0;
   NiftiLayout l;
-  if (size == 348 && n >= 112) {  // NIfTI-1: int16 dim[8] at 40, datatype 70, bitpix 72, float vox_offset 108
+  if (!v2) {  // NIfTI-1: int16 dim[8] at 40, datatype 70, bitpix 72, float pixdim[8] at 76, vox_offset 108
+    int16_t d0 = 0;
+    read(40, d0);
+    swap = d0 < 1 || d0 > 7;  // niftilib's test of the byte order
+    read(40, d0);
+    if (d0 < 1 || d0 > 7) {
+      swap = false;
+      read(40, d0);
+      throw InputError(path, fmt::format("NIfTI header field dim[0] = {} must be 1 to 7", d0));
+    }
+    read(0, sizeofHdr);
+    if (sizeofHdr != 348)
+      throw InputError(path, fmt::format("NIfTI header field sizeof_hdr = {}; a NIfTI-1 header has 348", sizeofHdr));
     for (int i = 0; i < 8; ++i) {
       int16_t d = 0;
+      float f = 0;
       read(40 + 2 * static_cast<std::size_t>(i), d);
-      dim[i] = d;
+      read(76 + 4 * static_cast<std::size_t>(i), f);
+      dim[i] = d, pixdim[i] = f;
     }
     read(70, datatype);
     read(72, bitpix);
-    uint32_t bits = 0;
-    read(108, bits);
     float offset = 0;
-    std::memcpy(&offset, &bits, 4);
+    read(108, offset);
     l.voxelOffset = std::isfinite(offset) && offset > 352 ? static_cast<uint64_t>(offset) : 352;
-  } else if (size == 540 && n >= 176) {  // NIfTI-2: datatype 12, bitpix 14, int64 dim[8] at 16, vox_offset 168
+    l.pairOffset = std::isfinite(offset) && offset > 0 ? static_cast<uint64_t>(offset) : 0;
+  } else {  // NIfTI-2: datatype 12, bitpix 14, int64 dim[8] at 16, double pixdim[8] at 104, vox_offset 168
+    int64_t d0 = 0;
+    read(16, d0);
+    swap = d0 < 1 || d0 > 7;
+    read(16, d0);
+    if (d0 < 1 || d0 > 7) {
+      swap = false;
+      read(16, d0);
+      throw InputError(path, fmt::format("NIfTI header field dim[0] = {} must be 1 to 7", d0));
+    }
+    read(0, sizeofHdr);
+    if (sizeofHdr != 540)
+      throw InputError(path, fmt::format("NIfTI header field sizeof_hdr = {}; a NIfTI-2 header has 540", sizeofHdr));
     read(12, datatype);
     read(14, bitpix);
-    for (int i = 0; i < 8; ++i) read(16 + 8 * static_cast<std::size_t>(i), dim[i]);
+    for (int i = 0; i < 8; ++i) {
+      read(16 + 8 * static_cast<std::size_t>(i), dim[i]);
+      read(104 + 8 * static_cast<std::size_t>(i), pixdim[i]);
+    }
     int64_t offset = 0;
     read(168, offset);
     l.voxelOffset = static_cast<uint64_t>(std::max<int64_t>(offset, 544));
-  } else {
-    return std::nullopt;
+    l.pairOffset = static_cast<uint64_t>(std::max<int64_t>(offset, 0));
   }
-  if (dim[0] < 1 || dim[0] > 7 || bitpix <= 0 || bitpix % 8 != 0) return std::nullopt;
   long double count = 1;
   std::string dims;
+  for (int64_t i = 1; i <= dim[0]; ++i) dims += (dims.empty() ? "" : "x") + std::to_string(dim[i]);
   for (int64_t i = 1; i <= dim[0]; ++i) {
-    if (dim[i] < 1) return std::nullopt;  // ITK's own checks report that
+    if (dim[i] < 1)
+      throw InputError(path, fmt::format("NIfTI header field dim[{}] = {} must be at least 1 (dimensions {})", i, dim[i],
+                                         dims));
     count *= static_cast<long double>(dim[i]);
-    dims += (dims.empty() ? "" : "x") + std::to_string(dim[i]);
   }
-  const long double bytes = count * (bitpix / 8);
-  if (bytes > 1e18L) return std::nullopt;  // beyond any memory: the memory check has refused it already
+  for (int64_t i = 1; i <= std::min<int64_t>(dim[0], 3); ++i)
+    if (!std::isfinite(pixdim[i]) || pixdim[i] == 0)
+      throw InputError(path, fmt::format("NIfTI header field pixdim[{}] = {} (voxel spacing) must be a nonzero number",
+                                         i, pixdim[i]));
+  struct Known {
+    int16_t code;
+    int bytes;
+    const char* name;
+  };
+  static constexpr Known kTypes[] = {{2, 1, "uint8"},     {4, 2, "int16"},    {8, 4, "int32"},      {16, 4, "float32"},
+                                     {32, 8, "complex64"}, {64, 8, "float64"}, {128, 3, "rgb24"},    {256, 1, "int8"},
+                                     {512, 2, "uint16"},   {768, 4, "uint32"}, {1024, 8, "int64"},   {1280, 8, "uint64"},
+                                     {1536, 16, "float128"}, {1792, 16, "complex128"}, {2048, 32, "complex256"},
+                                     {2304, 4, "rgba32"}};
+  const Known* type = nullptr;
+  for (const auto& k : kTypes)
+    if (k.code == datatype) type = &k;
+  if (!type) throw InputError(path, fmt::format("NIfTI header field datatype = {} is not a NIfTI voxel type", datatype));
+  if (bitpix != 8 * type->bytes)
+    throw InputError(path, fmt::format("NIfTI header field bitpix = {} does not match datatype {} ({}, {} bits)", bitpix,
+                                       datatype, type->name, 8 * type->bytes));
+  const long double bytes = count * type->bytes;
+  if (bytes > 1e18L) throw InputError(path, fmt::format("dimensions {} are absurd", dims));
   l.dataBytes = static_cast<uint64_t>(bytes);
-  std::string type;
-  switch (datatype) {
-    case 2:
-      type = "uint8";
-      break;
-    case 4:
-      type = "int16";
-      break;
-    case 8:
-      type = "int32";
-      break;
-    case 16:
-      type = "float32";
-      break;
-    case 64:
-      type = "float64";
-      break;
-    case 256:
-      type = "int8";
-      break;
-    case 512:
-      type = "uint16";
-      break;
-    case 768:
-      type = "uint32";
-      break;
-    case 1024:
-      type = "int64";
-      break;
-    case 1280:
-      type = "uint64";
-      break;
-    default:
-      type = fmt::format("{}-bit", bitpix);
-  }
-  l.claim = fmt::format("header claims {} {} = {} bytes", dims, type, l.dataBytes);
+  l.claim = fmt::format("header claims {} {} = {} bytes", dims, type->name, l.dataBytes);
   return l;
+}
+
+// The header's first bytes (inflated for .nii.gz).
+std::string niftiHead(const fs::path& path) {
+  if (lowerExtension(path) == ".nii.gz") {
+    const InflateResult head = inflateFile(path, 0, 544, 544);
+    return {head.head.begin(), head.head.end()};
+  }
+  return readHeaderText(path, 544);
+}
+
+// A .hdr's image file: .img beside it, else .img.gz.
+fs::path niftiImageFile(const fs::path& hdr) {
+  fs::path img = hdr;
+  img.replace_extension(hdr.extension() == ".HDR" ? ".IMG" : ".img");
+  if (!fs::exists(img) && fs::exists(img.string() + ".gz")) return img.string() + ".gz";
+  return img;
 }
 
 void checkNiftiPayload(const fs::path& path) {
   const std::string ext = lowerExtension(path);
+  const std::string head = niftiHead(path);
+  const NiftiLayout l = niftiLayout(path, reinterpret_cast<const unsigned char*>(head.data()), head.size());
   if (ext == ".nii.gz") {
-    const InflateResult head = inflateFile(path, 0, 544, 544);
-    const auto l = niftiLayout(head.head.data(), head.head.size());
-    if (!l) return;
-    checkCompressed(path, payloadAt(path, true, 0), l->dataBytes, l->voxelOffset, l->claim, "gzip");
+    // niftilib reads a short stream without an error: inflate it (never trust the trailer).
+    checkCompressed(path, payloadAt(path, true, 0), l.dataBytes, l.voxelOffset, l.claim, "gzip", false);
   } else if (ext == ".nii") {
-    const std::string head = readHeaderText(path, 544);
-    const auto l = niftiLayout(reinterpret_cast<const unsigned char*>(head.data()), head.size());
-    if (!l) return;
-    checkUncompressed(path, payloadAt(path, true, l->voxelOffset), l->dataBytes, l->claim);
+    checkUncompressed(path, payloadAt(path, true, l.voxelOffset), l.dataBytes, l.claim);
+  } else if (ext == ".hdr") {
+    const fs::path img = niftiImageFile(path);
+    requireRegularFile(path, img);
+    if (lowerExtension(img) == ".gz")
+      checkCompressed(path, payloadAt(img, false, 0), l.dataBytes, l.pairOffset, l.claim, "gzip", false);
+    else
+      checkUncompressed(path, payloadAt(img, false, l.pairOffset), l.dataBytes, l.claim);
   }
-  // .hdr/.img pairs: the memory check and ITK's own read check stand.
 }
 
 }  // namespace
@@ -447,6 +621,18 @@ void checkPayload(const fs::path& path, HeaderFormat format, const Dims& dims, s
     checkMetaImagePayload(path, claimed, claim);
   else if (format == HeaderFormat::Nifti)
     checkNiftiPayload(path);
+}
+
+void checkHeaderBeforeItk(const fs::path& path, HeaderFormat format) {
+  if (format == HeaderFormat::Nrrd) {
+    checkNrrdHeader(path);
+  } else if (format == HeaderFormat::MetaImage) {
+    checkMetaImageHeader(path);
+  } else if (format == HeaderFormat::Nifti) {
+    const std::string head = niftiHead(path);
+    (void)niftiLayout(path, reinterpret_cast<const unsigned char*>(head.data()), head.size());
+    if (lowerExtension(path) == ".hdr") requireRegularFile(path, niftiImageFile(path));
+  }
 }
 
 std::optional<GzipPayload> nrrdGzipPayload(const fs::path& path) {
@@ -466,6 +652,232 @@ std::optional<GzipPayload> nrrdGzipPayload(const fs::path& path) {
   if (const auto crlf = header.find("\r\n\r\n"); crlf < end) end = crlf, endLength = 4;
   if (end == std::string::npos) return std::nullopt;
   return GzipPayload{path, end + endLength};
+}
+
+}  // namespace lhvis::detail
+
+namespace lhvis::detail {
+
+bool hasDicomPreamble(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  char b[132] = {};
+  in.read(b, 132);
+  return in.gcount() == 132 && std::memcmp(b + 128, "DICM", 4) == 0;
+}
+
+namespace {
+
+// A walk over a DICOM file's elements (meta group explicit VR little endian, then the data set in
+// its transfer syntax), reading only tags and lengths: every length must fit in the file.
+class DicomWalk {
+ public:
+  explicit DicomWalk(const fs::path& p) : in_(p, std::ios::binary) {
+    in_.seekg(0, std::ios::end);
+    size_ = static_cast<uint64_t>(in_.tellg());
+  }
+
+  uint64_t size() const { return size_; }
+  // The elements found at the top level of the data set.
+  struct Element {
+    uint16_t group = 0, element = 0;
+    uint64_t offset = 0, length = 0;
+    bool undefined = false;
+    std::string value;  // the first bytes of short values
+  };
+  std::vector<Element> top;
+  std::string problem;
+
+  bool walk() {
+    uint64_t pos = 132;
+    bool explicitVr = true, bigEndian = false;
+    bool inMeta = true;
+    while (pos < size_) {
+      if (inMeta) {
+        uint16_t g = 0;
+        if (!peek16(pos, g, false)) return cut(pos);
+        if (g != 0x0002) {
+          inMeta = false;
+          const std::string ts = metaTransferSyntax_;
+          explicitVr = ts != "1.2.840.10008.1.2";
+          bigEndian = ts == "1.2.840.10008.1.2.2";
+          continue;
+        }
+      }
+      Element e;
+      if (!element(pos, inMeta ? true : explicitVr, inMeta ? false : bigEndian, e, 0)) return false;
+      if (e.group == 0x0002 && e.element == 0x0010) {
+        metaTransferSyntax_ = e.value;
+        while (!metaTransferSyntax_.empty() && (metaTransferSyntax_.back() == '\0' || metaTransferSyntax_.back() == ' '))
+          metaTransferSyntax_.pop_back();
+      }
+      top.push_back(e);
+    }
+    if (top.empty()) return fail("holds nothing after its DICOM preamble");
+    return true;
+  }
+
+ private:
+  std::ifstream in_;
+  uint64_t size_ = 0;
+  std::string metaTransferSyntax_ = "1.2.840.10008.1.2.1";
+
+  bool fail(const std::string& m) {
+    problem = m;
+    return false;
+  }
+  bool cut(uint64_t pos) { return fail(fmt::format("ends inside a DICOM element at byte {} (truncated file)", pos)); }
+
+  bool bytes(uint64_t pos, void* out, std::size_t n) {
+    if (pos + n > size_) return false;
+    in_.seekg(static_cast<std::streamoff>(pos));
+    in_.read(static_cast<char*>(out), static_cast<std::streamsize>(n));
+    return static_cast<std::size_t>(in_.gcount()) == n;
+  }
+  bool peek16(uint64_t pos, uint16_t& v, bool be) {
+    unsigned char b[2];
+    if (!bytes(pos, b, 2)) return false;
+    v = be ? static_cast<uint16_t>(b[0] << 8 | b[1]) : static_cast<uint16_t>(b[1] << 8 | b[0]);
+    return true;
+  }
+  bool peek32(uint64_t pos, uint32_t& v, bool be) {
+    unsigned char b[4];
+    if (!bytes(pos, b, 4)) return false;
+    v = be ? (uint32_t(b[0]) << 24 | uint32_t(b[1]) << 16 | uint32_t(b[2]) << 8 | b[3])
+           : (uint32_t(b[3]) << 24 | uint32_t(b[2]) << 16 | uint32_t(b[1]) << 8 | b[0]);
+    return true;
+  }
+
+  // One element at pos (advanced past it); items and sequences of undefined length are walked to
+  // their delimiters.
+  bool element(uint64_t& pos, bool explicitVr, bool be, Element& e, int depth) {
+    if (depth > 32) return fail("nests DICOM sequences more than 32 deep");
+    e.offset = pos;
+    if (!peek16(pos, e.group, be) || !peek16(pos + 2, e.element, be)) return cut(pos);
+    uint32_t len = 0;
+    std::string vr;
+    if (e.group == 0xfffe) {  // item or delimiter: no VR
+      if (!peek32(pos + 4, len, be)) return cut(pos);
+      pos += 8;
+    } else if (explicitVr) {
+      char v[2];
+      if (!bytes(pos + 4, v, 2)) return cut(pos);
+      vr.assign(v, 2);
+      static const char* kLong[] = {"OB", "OW", "OF", "OD", "OL", "OV", "SQ", "UT", "UN", "UC", "UR", "SV", "UV"};
+      bool longForm = false;
+      for (const char* l : kLong) longForm |= vr == l;
+      if (longForm) {
+        if (!peek32(pos + 8, len, be)) return cut(pos);
+        pos += 12;
+      } else {
+        uint16_t l16 = 0;
+        if (!peek16(pos + 6, l16, be)) return cut(pos);
+        len = l16;
+        pos += 8;
+      }
+    } else {
+      if (!peek32(pos + 4, len, be)) return cut(pos);
+      pos += 8;
+    }
+    e.offset = pos;
+    if (len == 0xffffffffu) {
+      e.undefined = true;
+      if (e.group == 0xfffe && e.element == 0xe000) {  // item of undefined length: elements to E00D
+        while (true) {
+          Element sub;
+          if (!element(pos, explicitVr, be, sub, depth + 1)) return false;
+          if (sub.group == 0xfffe && sub.element == 0xe00d) return true;
+        }
+      }
+      // A sequence (or encapsulated pixel data, or UN): items to E0DD.
+      const bool implicitSq = !explicitVr && !(e.group == 0x7fe0 && e.element == 0x0010);
+      while (true) {
+        Element item;
+        if (!element(pos, explicitVr || !implicitSq ? explicitVr : explicitVr, be, item, depth + 1)) return false;
+        if (item.group == 0xfffe && item.element == 0xe0dd) return true;
+        if (item.group != 0xfffe) return fail(fmt::format("holds a malformed DICOM sequence at byte {}", item.offset));
+      }
+    }
+    e.length = len;
+    if (pos + len > size_)
+      return fail(fmt::format("ends inside DICOM element ({:04x},{:04x}), which claims {} bytes but {} remain (truncated "
+                              "file)",
+                              e.group, e.element, len, size_ - std::min(size_, pos)));
+    if (e.group == 0xfffe && e.element == 0xe000 && len > 0 && vr.empty() && depth > 0 &&
+        !(e.group == 0x7fe0)) {
+      // An item of defined length inside a sequence: its bytes are skipped whole.
+    }
+    if (len <= 64) {
+      e.value.resize(len);
+      if (len) bytes(pos, e.value.data(), len);
+      if (be && len == 2) std::swap(e.value[0], e.value[1]);
+    }
+    pos += len;
+    return true;
+  }
+};
+
+uint16_t us(const std::string& v) {
+  return v.size() >= 2 ? static_cast<uint16_t>(static_cast<unsigned char>(v[0]) | static_cast<unsigned char>(v[1]) << 8)
+                       : 0;
+}
+
+std::string stripped(std::string v) {
+  while (!v.empty() && (v.back() == '\0' || v.back() == ' ')) v.pop_back();
+  while (!v.empty() && v.front() == ' ') v.erase(0, 1);
+  return v;
+}
+
+}  // namespace
+
+std::optional<std::string> dicomFileProblem(const fs::path& path) {
+  DicomWalk w(path);
+  if (!w.walk()) return w.problem;
+  auto find = [&](uint16_t g, uint16_t e) -> const DicomWalk::Element* {
+    for (const auto& el : w.top)
+      if (el.group == g && el.element == e) return &el;
+    return nullptr;
+  };
+  const auto* samples = find(0x0028, 0x0002);
+  if (samples && us(samples->value) != 1)
+    return fmt::format("has {} samples per pixel (colour); lhvis needs one scalar per voxel", us(samples->value));
+  for (auto [g, e, name] : {std::tuple<uint16_t, uint16_t, const char*>{0x0028, 0x0030, "PixelSpacing"},
+                            {0x0018, 0x1164, "ImagerPixelSpacing"}}) {
+    const auto* el = find(g, e);
+    if (!el || el->undefined) continue;
+    const std::string v = stripped(el->value);
+    if (v.empty()) continue;
+    std::istringstream parts(v);
+    for (std::string part; std::getline(parts, part, '\\');) {
+      part = stripped(part);
+      double d = 0;
+      const auto r = std::from_chars(part.data(), part.data() + part.size(), d);
+      if (r.ec != std::errc() || r.ptr != part.data() + part.size() || !std::isfinite(d) || d <= 0)
+        return fmt::format("DICOM {} ({:04x},{:04x}) is {}; a pixel spacing must be positive", name, g, e, v);
+    }
+  }
+  const auto* pixels = find(0x7fe0, 0x0010);
+  const auto* rows = find(0x0028, 0x0010);
+  const auto* cols = find(0x0028, 0x0011);
+  const auto* bits = find(0x0028, 0x0100);
+  if (!pixels || pixels->undefined || !rows || !cols || !bits) return std::nullopt;  // encapsulated or no image
+  int64_t frames = 1;
+  if (const auto* f = find(0x0028, 0x0008)) {
+    const std::string v = stripped(f->value);
+    int64_t n = 0;
+    if (!v.empty() && (!parseWhole(v, n) || n < 1))
+      return fmt::format("DICOM NumberOfFrames (0028,0008) is {}; it must be a whole number of at least 1", v);
+    if (n >= 1) frames = n;
+  }
+  const int64_t r = us(rows->value), c = us(cols->value), b = us(bits->value);
+  const int64_t s = samples ? us(samples->value) : 1;
+  const long double need =
+      b == 1 ? std::ceil(static_cast<long double>(r) * c * frames * s / 8.0L) : static_cast<long double>(r) * c * frames * s * ((b + 7) / 8);
+  if (need > static_cast<long double>(pixels->length))
+    return fmt::format("DICOM Rows x Columns {}x{} of {} bits{} need {:.0f} bytes of pixel data, but its pixel data "
+                       "element holds {}",
+                       r, c, b, frames > 1 ? fmt::format(" in {} frames", frames) : "", static_cast<double>(need),
+                       pixels->length);
+  return std::nullopt;
 }
 
 }  // namespace lhvis::detail

@@ -41,4 +41,22 @@ struct GzipPayload {
 };
 std::optional<GzipPayload> nrrdGzipPayload(const std::filesystem::path& path);
 
+// Throws InputError(subject, ...) unless file is a regular file (a FIFO, device or socket would
+// block or never end in open() or read()): role names it ("is", "its data file X").
+void requireRegularFile(const std::filesystem::path& subject, const std::filesystem::path& file);
+
+// The header checks that must run before ITK parses the header at all, because ITK (teem,
+// MetaIO, niftilib) would crash, hang or silently change a field: NRRD sizes and data file
+// patterns, MetaImage NDims/DimSize/HeaderSize/compression keys (no key twice), NIfTI sizeof_hdr,
+// dim, datatype/bitpix and pixdim. Throws InputError naming the file and the field as written.
+void checkHeaderBeforeItk(const std::filesystem::path& path, HeaderFormat format);
+
+// Whether the file starts with a DICOM preamble (128 bytes, then "DICM").
+bool hasDicomPreamble(const std::filesystem::path& path);
+// What is wrong with a DICOM file before GDCM parses it (GDCM asserts on a stream that ends
+// early and decodes past the end of a short pixel data element): every element's length must fit
+// in the file, Rows x Columns x BitsAllocated/8 x SamplesPerPixel x NumberOfFrames must fit in
+// the pixel data element, one sample per pixel, positive pixel spacing. nullopt when nothing is.
+std::optional<std::string> dicomFileProblem(const std::filesystem::path& path);
+
 }  // namespace lhvis::detail

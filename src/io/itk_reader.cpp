@@ -7,11 +7,16 @@
 #include <cmath>
 #include <cstring>
 #include <exception>
+#include <iostream>
 #include <mutex>
 #include <sstream>
 #include <vector>
 
+#include <sys/mman.h>
+#include <unistd.h>
+
 #include <gdcmDirectory.h>
+#include <gdcmTrace.h>
 #include <gdcmImageReader.h>
 #include <gdcmSerieHelper.h>
 #include <itkGDCMImageIO.h>
@@ -64,15 +69,92 @@ std::string cleanItkMessage(const itk::ExceptionObject& e) {
 // as several lines; every problem that matters becomes an InputError instead.
 void silenceItkWarnings() {
   static std::once_flag once;
-  std::call_once(once, [] { itk::Object::GlobalWarningDisplayOff(); });
+  std::call_once(once, [] {
+    itk::Object::GlobalWarningDisplayOff();
+    // GDCM's warnings and errors go to its trace stream: to nowhere.
+    static std::ostringstream gdcmTrace;
+    gdcm::Trace::SetStream(gdcmTrace);
+    gdcm::Trace::SetDebug(false);
+    gdcm::Trace::SetWarning(false);
+    gdcm::Trace::SetError(false);
+  });
+}
+
+// What MetaIO and niftilib print straight to stderr (std::cerr, fprintf) while ITK calls them:
+// file descriptor 2 goes to a memory file for the capture's lifetime, and the text is kept so
+// that a failure can fold its useful part into the one InputError line. Not used around a stage
+// that draws progress.
+class StderrCapture {
+ public:
+  explicit StderrCapture(std::string& text) : text_(text) {
+    std::fflush(stderr);
+    std::cerr.flush();
+    fd_ = ::memfd_create("lhvis-library-stderr", MFD_CLOEXEC);
+    if (fd_ < 0) return;
+    saved_ = ::dup(2);
+    if (saved_ < 0 || ::dup2(fd_, 2) < 0) {
+      if (saved_ >= 0) ::close(saved_);
+      ::close(fd_);
+      fd_ = saved_ = -1;
+    }
+  }
+  StderrCapture(const StderrCapture&) = delete;
+  StderrCapture& operator=(const StderrCapture&) = delete;
+  ~StderrCapture() {
+    if (fd_ < 0) return;
+    std::fflush(stderr);
+    std::cerr.flush();
+    ::dup2(saved_, 2);
+    ::close(saved_);
+    char buf[4096];
+    ::lseek(fd_, 0, SEEK_SET);
+    for (ssize_t n; text_.size() < (1 << 16) && (n = ::read(fd_, buf, sizeof buf)) > 0;)
+      text_.append(buf, static_cast<std::size_t>(n));
+    ::close(fd_);
+  }
+
+ private:
+  std::string& text_;
+  int fd_ = -1, saved_ = -1;
+};
+
+// The last line of captured library text that says something, without niftilib's "** ERROR"
+// decoration, cut to 200 characters; empty when there is none.
+std::string libraryLine(const std::string& text) {
+  std::istringstream in(text);
+  std::string line, last;
+  while (std::getline(in, line)) {
+    while (!line.empty() && (line.back() == '\r' || line.back() == ' ')) line.pop_back();
+    std::size_t b = 0;
+    while (b < line.size() && (line[b] == '*' || line[b] == ' ' || line[b] == '-')) ++b;
+    line.erase(0, b);
+    if (line.starts_with("ERROR")) line.erase(0, 5);
+    while (!line.empty() && (line.front() == ':' || line.front() == ' ')) line.erase(0, 1);
+    if (!line.empty()) last = line;
+  }
+  if (last.size() > 200) last = last.substr(0, 200) + "...";
+  return last;
+}
+
+// ITK's message with what the library printed (when it adds anything).
+std::string withLibraryText(std::string message, const std::string& captured) {
+  const std::string lib = libraryLine(captured);
+  if (!lib.empty() && message.find(lib) == std::string::npos) message += " (" + lib + ")";
+  return message;
 }
 
 itk::ImageIOBase::Pointer pickImageIO(const fs::path& path) {
   std::vector<itk::ImageIOBase::Pointer> candidates = {
       itk::NrrdImageIO::New().GetPointer(), itk::MetaImageIO::New().GetPointer(), itk::NiftiImageIO::New().GetPointer(),
       itk::GDCMImageIO::New().GetPointer()};
-  for (auto& io : candidates)
+  for (auto& io : candidates) {
+    // GDCM asserts on (and decodes past) files that end early or lie about their pixel data: a
+    // file with a DICOM preamble is checked before GDCM parses it.
+    if (std::string(io->GetNameOfClass()) == "GDCMImageIO" && hasDicomPreamble(path)) {
+      if (auto problem = dicomFileProblem(path)) throw InputError(path, *problem);
+    }
     if (io->CanReadFile(path.c_str())) return io;
+  }
   const std::string ext = lowerExtension(path);
   if (ext == ".nrrd" || ext == ".nhdr") throw InputError(path, "is not a valid NRRD file (bad or missing NRRD header)");
   if (ext == ".mha" || ext == ".mhd") throw InputError(path, "is not a valid MetaImage file (bad header)");
@@ -205,11 +287,20 @@ bool readGzipNrrdDirectly(const fs::path& path, const itk::ImageIOBase& io, Volu
 
 Volume readWithItk(const fs::path& path, ReadReport& report, const TaskContext& ctx) {
   silenceItkWarnings();
+  std::string libraryText;
   try {
-    itk::ImageIOBase::Pointer io = pickImageIO(path);
-    if (headerFormat(*io) == HeaderFormat::Nrrd) checkNrrdHeader(path);
+    requireRegularFile(path, path);
+    itk::ImageIOBase::Pointer io;
+    {
+      StderrCapture capture(libraryText);
+      io = pickImageIO(path);
+    }
+    checkHeaderBeforeItk(path, headerFormat(*io));
     io->SetFileName(path.string());
-    io->ReadImageInformation();
+    {
+      StderrCapture capture(libraryText);
+      io->ReadImageInformation();
+    }
     {
       const std::string cls = io->GetNameOfClass();
       report.format = cls == "NrrdImageIO"    ? "NRRD"
@@ -258,26 +349,37 @@ Volume readWithItk(const fs::path& path, ReadReport& report, const TaskContext& 
     if (isDouble) {
       report.notes.push_back("float64 voxels converted to float32");
       std::vector<double> tmp(static_cast<std::size_t>(g.dims.count()));
+      StderrCapture capture(libraryText);
       io->Read(tmp.data());
       float* d = v.data<float>();
       for (std::size_t i = 0; i < tmp.size(); ++i) d[i] = static_cast<float>(tmp[i]);
     } else if (!readGzipNrrdDirectly(path, *io, v, ctx)) {
+      StderrCapture capture(libraryText);
       io->Read(v.mutableBytes());
     }
     checkFinite(path, v);
     return v;
   } catch (const itk::ExceptionObject& e) {
-    throw InputError(path, cleanItkMessage(e));
+    throw InputError(path, withLibraryText(cleanItkMessage(e), libraryText));
   }
 }
 
 VectorVolume readVectorWithItk(const fs::path& path, int components) {
   silenceItkWarnings();
+  std::string libraryText;
   try {
-    if (!fs::exists(path)) throw InputError(path, "no such file");
-    itk::ImageIOBase::Pointer io = pickImageIO(path);
+    requireRegularFile(path, path);
+    itk::ImageIOBase::Pointer io;
+    {
+      StderrCapture capture(libraryText);
+      io = pickImageIO(path);
+    }
+    checkHeaderBeforeItk(path, headerFormat(*io));
     io->SetFileName(path.string());
-    io->ReadImageInformation();
+    {
+      StderrCapture capture(libraryText);
+      io->ReadImageInformation();
+    }
     if (io->GetNumberOfDimensions() != 3)
       throw InputError(
           path, fmt::format("is {}D; expected a 3D grid of {}-value voxels", io->GetNumberOfDimensions(), components));
@@ -301,12 +403,15 @@ VectorVolume readVectorWithItk(const fs::path& path, int components) {
     }
     io->SetIORegion(region);
     out.data.resize(static_cast<std::size_t>(out.geometry.dims.count()) * components);
-    io->Read(out.data.data());
+    {
+      StderrCapture capture(libraryText);
+      io->Read(out.data.data());
+    }
     for (float f : out.data)
       if (!std::isfinite(f)) throw InputError(path, "holds NaN or infinite values");
     return out;
   } catch (const itk::ExceptionObject& e) {
-    throw InputError(path, cleanItkMessage(e));
+    throw InputError(path, withLibraryText(cleanItkMessage(e), libraryText));
   }
 }
 
@@ -338,11 +443,30 @@ class SeriesScan : public gdcm::SerieHelper {
 
   // Parses every file (one progress unit each); files gdcm cannot read as images are left out,
   // as SetDirectory leaves them out.
-  void scan(const std::vector<std::string>& files, ProgressStage& stage) {
+  // Every entry must be a regular file, and a file with a DICOM preamble must pass
+  // dicomFileProblem, before gdcm parses it: throws InputError(folder, ...) naming the first
+  // (in the folder's order) that does not.
+  void scan(const fs::path& folder, const std::vector<std::string>& files, ProgressStage& stage) {
     std::vector<gdcm::SmartPointer<gdcm::FileWithName>> parsed(files.size());
+    std::vector<std::string> problems(files.size());
     parallelFor(0, static_cast<int64_t>(files.size()), 1, [&](int64_t b, int64_t e) {
       for (int64_t i = b; i < e; ++i) {
         const auto k = static_cast<std::size_t>(i);
+        std::error_code ec;
+        const auto st = fs::status(files[k], ec);
+        if (ec || !fs::is_regular_file(st)) {
+          problems[k] = fmt::format("its entry {} is {}; lhvis reads regular files only", files[k],
+                                    fs::is_fifo(st) ? "a named pipe (FIFO)" : "not a regular file");
+          stage.advance(1);
+          continue;
+        }
+        if (hasDicomPreamble(files[k])) {
+          if (auto problem = dicomFileProblem(files[k])) {
+            problems[k] = "its file " + files[k] + " " + *problem;
+            stage.advance(1);
+            continue;
+          }
+        }
         gdcm::ImageReader reader;
         reader.SetFileName(files[k].c_str());
         if (reader.Read()) {
@@ -363,6 +487,8 @@ class SeriesScan : public gdcm::SerieHelper {
         stage.advance(1);
       }
     });
+    for (const auto& p : problems)
+      if (!p.empty()) throw InputError(folder, p);
     for (auto& f : parsed)
       if (f) (void)AddFile(*f);
   }
@@ -527,7 +653,7 @@ Volume readDicomSeries(const fs::path& folder, const std::string& seriesUid, con
     std::vector<std::string> files;
     {
       SeriesScan scan;
-      scan.scan(entries, stage);
+      scan.scan(folder, entries, stage);
       const std::vector<std::string> uids = scan.seriesIds();
       if (uids.empty()) throw InputError(folder, "holds no DICOM images");
       std::string uid;

@@ -7,9 +7,11 @@
 #include <fstream>
 #include <limits>
 
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include "core/parallel.hpp"
+#include "io/header_checks.hpp"
 #include "io/itk_reader.hpp"
 #include "io/read_checks.hpp"
 
@@ -22,9 +24,14 @@ uint64_t maxVolumeBytes() {
     const auto* end = env + std::strlen(env);
     if (std::from_chars(env, end, v).ec == std::errc() && v > 0) return v;
   }
+  // Half the machine's memory (the volume and what is derived from it must fit beside each
+  // other), and no more than the process may map (ulimit -v).
+  uint64_t limit = uint64_t{4} << 30;
   const long pages = ::sysconf(_SC_PHYS_PAGES), pageSize = ::sysconf(_SC_PAGESIZE);
-  if (pages > 0 && pageSize > 0) return static_cast<uint64_t>(pages) * static_cast<uint64_t>(pageSize);
-  return uint64_t{8} << 30;
+  if (pages > 0 && pageSize > 0) limit = static_cast<uint64_t>(pages) * static_cast<uint64_t>(pageSize) / 2;
+  struct rlimit as {};
+  if (::getrlimit(RLIMIT_AS, &as) == 0 && as.rlim_cur != RLIM_INFINITY) limit = std::min<uint64_t>(limit, as.rlim_cur);
+  return limit;
 }
 
 namespace {
@@ -133,6 +140,7 @@ Volume readVolume(const fs::path& path, const ReadOptions& options, ReadReport* 
   if (ec || !fs::exists(status)) throw InputError(path, "no such file or folder");
   if (options.raw) {
     if (fs::is_directory(status)) throw InputError(path, "is a folder, but --raw needs a file");
+    detail::requireRegularFile(path, path);
     r.format = "raw";
     return readRaw(path, *options.raw, options.spacing.value_or(Vec3d{1, 1, 1}));
   }
@@ -141,6 +149,7 @@ Volume readVolume(const fs::path& path, const ReadOptions& options, ReadReport* 
     r.format = "DICOM series";
     return detail::readDicomSeries(path, options.dicomSeries, ctx);
   }
+  detail::requireRegularFile(path, path);
   if (::access(path.c_str(), R_OK) != 0) throw InputError(path, std::string("cannot read: ") + std::strerror(errno));
   return detail::readWithItk(path, r, ctx);
 }
