@@ -331,7 +331,16 @@ TEST(DicomSeries, HostileSlices) {
     writeSlices(dir, shuffledStack(6));
     const fs::path victim = dir / "s002.dcm";
     fs::resize_file(victim, fs::file_size(victim) - static_cast<uintmax_t>(cut));
-    expectSame(dir, "a slice cut by " + std::to_string(cut) + " bytes");
+    // ITK's reader reads the cut slice (its missing pixels as whatever GDCM leaves); lhvis refuses
+    // it, naming the file (issue 12).
+    for (int threads : {1, 2, 0}) {
+      setThreadCount(threads);
+      const Outcome got = lhvisRead(dir);
+      EXPECT_FALSE(got.volume) << "a slice cut by " << cut << " bytes";
+      EXPECT_NE(got.error.find("s002.dcm"), std::string::npos) << got.error;
+      EXPECT_NE(got.error.find("truncated file"), std::string::npos) << got.error;
+    }
+    setThreadCount(0);
   }
   auto s = shuffledStack(6);
   s[4].width = 10;

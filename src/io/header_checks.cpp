@@ -421,11 +421,15 @@ void checkMetaImageHeader(const fs::path& path) {
   const std::string dimText = headerField(header, "DimSize", '=');
   if (!dimText.empty()) {
     const auto dims = words(dimText);
+    std::string joined;
+    bool positive = true;
     for (const auto& w : dims) {
       int64_t n = 0;
-      if (!parseWhole(w, n) || n < 1)
-        throw InputError(path, fmt::format("DimSize = {}: every size must be a whole number of at least 1", dimText));
+      if (!parseWhole(w, n)) throw InputError(path, fmt::format("DimSize = {} must be whole numbers", dimText));
+      positive &= n >= 1;
+      joined += (joined.empty() ? "" : "x") + w;
     }
+    if (!positive) throw InputError(path, fmt::format("dimensions {} must all be at least 1", joined));
     if (nd > 0 && static_cast<int64_t>(dims.size()) != nd)
       throw InputError(path, fmt::format("DimSize = {} has {} sizes, but NDims = {}", dimText, dims.size(), nd));
   }
