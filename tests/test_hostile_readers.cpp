@@ -266,10 +266,8 @@ TEST(HostileReaders, FifosAndDevicesAreRefusedWithoutBlocking) {
   fs::create_directories(tmp / "series");
   writeDicomSlice(tmp / "series" / "a.dcm", 0);
   ASSERT_EQ(::mkfifo((tmp / "series" / "b.dcm").c_str(), 0600), 0);
-  // (gdcm's folder listing leaves the pipe out; lhvis refuses any non-regular entry it is handed)
-  const Hostile h = readHostile(tmp / "series");
-  EXPECT_LT(h.seconds, 15.0);
-  EXPECT_TRUE(h.exitCode == 0 || (h.exitCode == 2 && h.err.find("b.dcm") != std::string::npos)) << h.err;
+  line = expectRefused(tmp / "series", (tmp / "series").string());
+  EXPECT_NE(line.find("b.dcm"), std::string::npos) << line;
   // Devices.
   expectRefused("/dev/zero");
   fs::create_symlink("/dev/zero", tmp / "zero.nrrd");
@@ -346,6 +344,15 @@ TEST(HostileReaders, MetaImageLiesAboutItsPayloadAreRefused) {
   writeBytes(tmp / "end.mha", head + "HeaderSize = -1\nElementDataFile = LOCAL\n" + data);
   EXPECT_EQ(test::runLhvis({"info", (tmp / "end.mha").string()}).exitCode, 0);
 
+  const std::string local = head + "ElementDataFile = LOCAL\n";
+  // MetaIO counts a positive HeaderSize from the start of the file, LOCAL data included.
+  char hs[16];
+  std::snprintf(hs, sizeof hs, "%05zu", local.size() + 19 + 100);  // "HeaderSize = 00nnn\n" is 19 characters
+  writeBytes(tmp / "skip.mha", head + "HeaderSize = " + hs + "\n" + "ElementDataFile = LOCAL\n" +
+                                   std::string(100, '\0') + data);
+  EXPECT_EQ(test::runLhvis({"info", (tmp / "skip.mha").string()}).exitCode, 0);
+  writeBytes(tmp / "skipfar.mha", head + "HeaderSize = 30000\nElementDataFile = LOCAL\n" + data);
+  expectRefused(tmp / "skipfar.mha");
   writeBytes(tmp / "endshort.mha", head + "HeaderSize = -1\nElementDataFile = LOCAL\n" + data.substr(0, 1000));
   expectRefused(tmp / "endshort.mha");
   writeBytes(tmp / "hs.mha", head + "HeaderSize = -7\nElementDataFile = LOCAL\n" + data);

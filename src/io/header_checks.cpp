@@ -245,10 +245,12 @@ std::vector<fs::path> listedDataFiles(const fs::path& path, const std::string& h
   }
   if (w[0].find('%') != std::string::npos) {
     // The pattern goes to teem's and MetaIO's sprintf: exactly one integer conversion (%d, %03d,
-    // %i, %u) of a small field width, nothing else; min, max and step whole numbers within int
-    // (what those libraries print), counted without overflow, naming at most kMaxDataFiles files.
+    // %i, %u), nothing else. teem's name buffer leaves 10 characters beyond the pattern for the
+    // number: a field width of at most 10 and numbers within +-999999999 always fit, and its
+    // int loop (ii += step) cannot overflow. At most kMaxDataFiles files.
     constexpr int64_t kMaxDataFiles = 100000;
-    constexpr int kMaxWidth = 32;
+    constexpr int kMaxWidth = 10;
+    constexpr int64_t kMaxNumber = 999999999;
     const std::string& pat = w[0];
     const auto pc = pat.find('%');
     auto conv = pc + 1;
@@ -263,13 +265,11 @@ std::vector<fs::path> listedDataFiles(const fs::path& path, const std::string& h
       throw InputError(path, fmt::format("data file pattern {} is longer than 1000 characters", pat.substr(0, 40)));
     if (w.size() < 4) throw InputError(path, "data file pattern " + value + " needs a min, max and step after it");
     int64_t lo = 0, hi = 0, step = 0;
-    auto inInt = [](int64_t v) {
-      return v >= std::numeric_limits<int>::min() && v <= std::numeric_limits<int>::max();
-    };
+    auto inInt = [&](int64_t v) { return v >= -kMaxNumber && v <= kMaxNumber; };
     if (!parseWhole(w[1], lo) || !parseWhole(w[2], hi) || !parseWhole(w[3], step) || !inInt(lo) || !inInt(hi) ||
         !inInt(step))
       throw InputError(path, fmt::format("data file pattern {}: min, max and step must be whole numbers within "
-                                         "+-2147483647",
+                                         "+-999999999",
                                          value));
     if (step == 0) throw InputError(path, fmt::format("data file pattern {}: step must not be 0", value));
     const int64_t n = (hi - lo) / step + 1;  // no overflow: all three are within int
@@ -373,7 +373,8 @@ void checkMetaImagePayload(const fs::path& path, uint64_t claimed, const std::st
     const auto key = header.find("ElementDataFile");
     const auto eol = key == std::string::npos ? key : header.find('\n', key);
     // A header longer than we read: its data lie after what we read.
-    p = payloadAt(path, true, eol == std::string::npos ? header.size() : eol + 1 + skip);
+    // MetaIO seeks to a positive HeaderSize from the start of the file, LOCAL data included.
+    p = payloadAt(path, true, skip > 0 ? skip : eol == std::string::npos ? header.size() : eol + 1);
   } else {
     if (dataFile.starts_with("LIST") || dataFile.find('%') != std::string::npos || words(dataFile).size() != 1) {
       const auto files = listedDataFiles(path, header, "ElementDataFile", dataFile);

@@ -435,7 +435,17 @@ class SeriesScan : public gdcm::SerieHelper {
   }
 
   // The folder's files (not recursive), in the order SetDirectory would take them.
+  // A named pipe, device or socket in it is refused first (gdcm's listing prints a multi-line
+  // error for each, and opening a pipe blocks).
   static std::vector<std::string> listFolder(const fs::path& folder) {
+    std::error_code ec;
+    for (const auto& entry : fs::directory_iterator(folder, ec)) {
+      std::error_code sec;
+      const auto st = fs::status(entry.path(), sec);
+      if (sec || fs::is_regular_file(st) || fs::is_directory(st)) continue;
+      throw InputError(folder, fmt::format("its entry {} is {}; lhvis reads regular files only", entry.path().string(),
+                                           fs::is_fifo(st) ? "a named pipe (FIFO)" : "not a regular file"));
+    }
     gdcm::Directory dir;
     dir.Load(folder.string(), false);
     return dir.GetFilenames();
