@@ -273,7 +273,7 @@ TEST(Session, BadOptionsNameTheirField) {
   ao = {};
   ao.lhBins = 3;
   EXPECT_EQ(field([&] { s.setAnalysisOptions(ao); }), "AnalysisOptions.lhBins");
-  EXPECT_EQ(field([&] { s.sweepBandwidth({0.1, 0.2, 1e-9}); }), "BandwidthSweep");
+  EXPECT_EQ(field([&] { s.sweepBandwidth({0.1, 0.2, 1e-9}); }), "BandwidthSweep.by");
   // A bad value leaves the session as it was.
   EXPECT_EQ(s.classificationOptions().meanShift.bandwidth, ClassificationOptions{}.meanShift.bandwidth);
 }

@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 
 #include "core/memory.hpp"
+#include "core/option_check.hpp"
 #include "core/parallel.hpp"
 
 namespace lhvis {
@@ -19,9 +20,9 @@ WeightedGrid2D toGrid(const LhHistogram& h) {
 
 void validate(const ClassificationOptions& o) {
   validate(o.meanShift);
-  if (o.histogramSize < 8 || o.histogramSize > 256)
-    throw OptionError("ClassificationOptions.histogramSize", fmt::format("{} is outside 8..256", o.histogramSize));
-  if (o.minComponentVoxels < 0) throw OptionError("ClassificationOptions.minComponentVoxels", "must not be negative");
+  optcheck::integer("ClassificationOptions.histogramSize", o.histogramSize, 8, 256, "bins per side");
+  if (o.minComponentVoxels < 0)
+    throw OptionError("ClassificationOptions.minComponentVoxels", fmt::format("{} voxels must not be negative", o.minComponentVoxels));
   if (!(o.diagonalFraction >= 0 && o.diagonalFraction < 1))
     throw OptionError("ClassificationOptions.diagonalFraction", fmt::format("{} must be a fraction in [0, 1)", o.diagonalFraction));
 }

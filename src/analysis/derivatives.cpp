@@ -6,6 +6,7 @@
 #include <map>
 
 #include "core/memory.hpp"
+#include "core/option_check.hpp"
 #include "core/parallel.hpp"
 
 namespace lhvis {
@@ -34,6 +35,11 @@ std::optional<SecondDerivativeMethod> parseSecondDerivativeMethod(std::string_vi
   if (s == "gradmag" || s == "gradient-of-magnitude") return SecondDerivativeMethod::GradientOfMagnitude;
   if (s == "hessian") return SecondDerivativeMethod::Hessian;
   return std::nullopt;
+}
+
+void validate(const DerivativeOptions& o) {
+  optcheck::real("DerivativeOptions.sigma", o.sigma, kMinSigma, kMaxSigma, "voxels");
+  optcheck::integer("DerivativeOptions.radius", o.radius, 0, kMaxKernelRadius, "voxels (0: ceil(4 sigma))");
 }
 
 int DerivativeOptions::effectiveRadius() const {

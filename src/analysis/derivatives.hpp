@@ -37,6 +37,11 @@ struct DerivativeOptions {
   int radius = 0;      // Gaussian only; 0 means ceil(4 sigma); smaller values are raised to it
   int effectiveRadius() const;
 };
+// The ranges: sigma in [0.1, 16] voxels (below 0.1 the sampled Gaussian's moments underflow),
+// radius 0 (automatic) up to 64 voxels (ceil(4 sigma) at the largest sigma). OptionError otherwise.
+inline constexpr double kMinSigma = 0.1, kMaxSigma = 16;
+inline constexpr int kMaxKernelRadius = 64;
+void validate(const DerivativeOptions& o);
 
 // One voxel's gradient (per mm) and its magnitude, packed for trilinear interpolation of all four.
 struct alignas(16) GradientSample {

@@ -7,6 +7,7 @@
 #include <cstring>
 
 #include "core/memory.hpp"
+#include "core/option_check.hpp"
 #include "core/parallel.hpp"
 
 #if defined(__AVX2__)
@@ -121,11 +122,17 @@ inline V splatOf(E v) {
 }  // namespace
 
 void validate(const LhOptions& o) {
-  if (!(o.step > 0) || !std::isfinite(o.step)) throw OptionError("LhOptions.step", "the integration step must be positive");
-  if (!(o.maxLength >= o.step)) throw OptionError("LhOptions.maxLength", "the maximum path length must be at least one step");
-  if (!(o.gradientThreshold >= 0)) throw OptionError("LhOptions.gradientThreshold", "must not be negative");
-  if (!(o.monotonicThreshold >= 0)) throw OptionError("LhOptions.monotonicThreshold", "must not be negative");
-  if (!(o.gradientRiseThreshold >= 0)) throw OptionError("LhOptions.gradientRiseThreshold", "must not be negative");
+  validate(o.derivatives);
+  optcheck::real("LhOptions.step", o.step, kMinLhStep, kMaxLhStep, "voxels");
+  optcheck::real("LhOptions.maxLength", o.maxLength, o.step, kMaxLhLength, "voxels (at least one step)");
+  // The work per path is bounded by what was asked for: at most kMaxLhSteps steps each way.
+  if (o.maxLength / o.step > kMaxLhSteps)
+    throw OptionError("LhOptions.maxLength", fmt::format("{} voxels in steps of {} are {:.0f} steps per path; at most {} "
+                                                         "(take a larger step or a shorter length)",
+                                                         o.maxLength, o.step, std::ceil(o.maxLength / o.step), kMaxLhSteps));
+  optcheck::real("LhOptions.gradientThreshold", o.gradientThreshold, 0, 1, "(fraction of the value range per voxel)");
+  optcheck::real("LhOptions.monotonicThreshold", o.monotonicThreshold, 0, 1, "(fraction of the value range)");
+  optcheck::real("LhOptions.gradientRiseThreshold", o.gradientRiseThreshold, 0, 1, "(fraction of the value range per voxel)");
 }
 
 #if defined(__AVX512F__)

@@ -54,6 +54,9 @@ struct LhOptions {
 
 // Throws OptionError naming the field when an option is out of range (a step that is not positive,
 // a maximum length below one step, a negative threshold).
+// The ranges: step in [0.001, 64] voxels, maxLength from one step to 10000 voxels and at most
+// 100000 steps per path, the thresholds in [0, 1]; derivatives as validate(DerivativeOptions).
+inline constexpr double kMinLhStep = 1e-3, kMaxLhStep = 64, kMaxLhLength = 10000, kMaxLhSteps = 100000;
 void validate(const LhOptions& o);
 
 struct LhSample {

@@ -30,6 +30,7 @@
 #include "analysis/mean_shift_ascent.hpp"
 #include "analysis/mean_shift_windows.hpp"
 #include "core/error.hpp"
+#include "core/option_check.hpp"
 #include "core/union_find.hpp"
 
 namespace lhvis {
@@ -75,23 +76,18 @@ void validate(const WeightedGrid2D& grid, const MeanShiftOptions& o) {
 void validate(const MeanShiftOptions& o) {
   auto positive = [](double v) { return std::isfinite(v) && v > 0; };
   auto nonNegative = [](double v) { return std::isfinite(v) && v >= 0; };
-  if (!positive(o.bandwidth))
-    throw OptionError("MeanShiftOptions.bandwidth", fmt::format("{} must be > 0", o.bandwidth));
-  if (o.lengthUnit == LengthUnit::FractionOfSide && o.bandwidth > 1)
-    throw OptionError(
-        "MeanShiftOptions.bandwidth",
-        fmt::format("{} is a fraction of the histogram side: at most 1 (or give it in bins)", o.bandwidth));
+  if (o.lengthUnit == LengthUnit::FractionOfSide)
+    optcheck::real("MeanShiftOptions.bandwidth", o.bandwidth, 0, 1, "(fraction of the histogram side; or give it in bins)", true);
+  else
+    optcheck::real("MeanShiftOptions.bandwidth", o.bandwidth, 0, kMaxSide, "bins", true);
   if (!positive(o.convergenceTolerance))
     throw OptionError("MeanShiftOptions.convergenceTolerance", fmt::format("{} must be > 0", o.convergenceTolerance));
   if (o.maxIterations < 1)
     throw OptionError("MeanShiftOptions.maxIterations", fmt::format("{} must be >= 1", o.maxIterations));
   if (!nonNegative(o.modeMergeDistance))
     throw OptionError("MeanShiftOptions.modeMergeDistance", fmt::format("{} must be >= 0", o.modeMergeDistance));
-  if (!nonNegative(o.minClusterSide))
-    throw OptionError("MeanShiftOptions.minClusterSide", fmt::format("{} must be >= 0", o.minClusterSide));
-  if (!(o.minClusterFraction >= 0 && o.minClusterFraction < 1))
-    throw OptionError("MeanShiftOptions.minClusterFraction",
-                      fmt::format("{} must be a fraction in [0, 1)", o.minClusterFraction));
+  optcheck::real("MeanShiftOptions.minClusterSide", o.minClusterSide, 0, kMaxSide, "bins (0: off)");
+  optcheck::real("MeanShiftOptions.minClusterFraction", o.minClusterFraction, 0, 1, "(fraction of the voxels)", false, true);
 }
 
 namespace {

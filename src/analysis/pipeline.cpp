@@ -7,6 +7,7 @@
 
 #include "core/hash.hpp"
 #include "core/memory.hpp"
+#include "core/option_check.hpp"
 #include "core/parallel.hpp"
 
 namespace lhvis {
@@ -106,10 +107,7 @@ std::string describeParameters(const AnalysisOptions& o) {
 
 void validate(const AnalysisOptions& o) {
   validate(o.lh);
-  if (o.lhBins != 0 && (o.lhBins < 8 || o.lhBins > 8192))
-    throw OptionError("AnalysisOptions.lhBins", fmt::format("{} is outside 8..8192", o.lhBins));
-  if (o.lh.derivatives.kernel == DerivativeKernel::Gaussian && !(o.lh.derivatives.sigma > 0 && o.lh.derivatives.sigma <= 16))
-    throw OptionError("DerivativeOptions.sigma", "must be in (0, 16]");
+  if (o.lhBins != 0) optcheck::integer("AnalysisOptions.lhBins", o.lhBins, 8, 8192, "bins per axis (0: automatic)");
 }
 
 AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, ArtifactStore* store, const TaskContext& ctx) {

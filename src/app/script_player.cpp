@@ -1,16 +1,17 @@
 #include "app/script_player.hpp"
 
-#include <fstream>
+#include <sstream>
 
 #include <fmt/format.h>
 
 #include "core/error.hpp"
+#include "core/user_file.hpp"
 
 namespace lhvis::app {
 
 ScriptPlayer::ScriptPlayer(const std::filesystem::path& script, double timeoutSeconds) : path_(script), timeout_(timeoutSeconds) {
-  std::ifstream in(script);
-  if (!in) throw InputError(script, "cannot read the script");
+  // A regular file of bounded size only (not /dev/zero or a FIFO, which would be read forever).
+  std::istringstream in(readUserFile(script, "viewer script"));
   std::string text;
   int number = 0;
   while (std::getline(in, text)) {

@@ -36,11 +36,14 @@ ReadOptions readOptions(const InputOptions& o) {
 
 void addRunOptions(CLI::App* cmd, RunOptions& o) {
   cmd->add_flag("-q,--quiet", o.quiet, "No progress bar and no summary on stderr");
-  cmd->add_option("--threads", o.threads, "Worker threads (default: all cores); results are identical for any count")
-      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--threads", o.threads, "Worker threads (default: all cores); results are identical for any count");
 }
 
-void applyRunOptions(const RunOptions& o) { setThreadCount(o.threads); }
+void applyRunOptions(const RunOptions& o) {
+  if (o.threads < 0 || o.threads > kMaxThreads)
+    throw InputError("--threads", fmt::format("{} is outside 0..{} threads (0: all cores)", o.threads, kMaxThreads));
+  setThreadCount(o.threads);
+}
 
 TerminalProgress::TerminalProgress(bool enabled)
     : enabled_(enabled && (::isatty(::fileno(stderr)) || std::getenv("LHVIS_FORCE_PROGRESS") != nullptr)) {}

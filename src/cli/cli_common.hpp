@@ -33,7 +33,8 @@ struct RunOptions {
   int threads = 0;
 };
 void addRunOptions(CLI::App* cmd, RunOptions& o);
-// Applies --threads.
+// Applies --threads (InputError for a count outside 0..kMaxThreads).
+inline constexpr int kMaxThreads = 1024;
 void applyRunOptions(const RunOptions& o);
 
 // A progress bar with an ETA on stderr, drawn for stages that run longer than a second and only

@@ -30,7 +30,8 @@ void runCluster(const ClusterOptions& o) {
   const TaskContext ctx{&progress, nullptr};
   Session session = Session::openAnalysisFolder(o.dir, openCache(o.noCache, o.cacheDir), ctx);
   // The folder's histogram side and kind unless the flags say otherwise.
-  co.histogramSize = o.histogramSize > 0 ? o.histogramSize : session.classificationOptions().histogramSize;
+  // 0 (the default) means the folder's; anything else is validated as given.
+  co.histogramSize = o.histogramSize != 0 ? o.histogramSize : session.classificationOptions().histogramSize;
   co.mirrored = o.mirrored || (session.classificationOptions().mirrored && !o.standard);
   session.setClassificationOptions(co);
   const Classification& c = session.labelVoxels(ctx);
@@ -51,7 +52,7 @@ void addClusterCommand(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("cluster", "Re-cluster the LH values in DIR (from lhvis analyze) with new parameters");
   cmd->add_option("DIR", o->dir, "Output folder of lhvis analyze")->required();
   addClassifyOptions(cmd, o->classify, o->flags, false);
-  cmd->add_option("--histogram-size", o->histogramSize, "Side of the downsampled histogram (default: as analyzed)")->group("Clustering");
+  cmd->add_option("--histogram-size", o->histogramSize, "Side of the downsampled histogram, 8..256 (0, the default: as analyzed)")->group("Clustering");
   auto* m = cmd->add_flag("--mirrored", o->mirrored, "Cluster the mirrored LH histogram")->group("Clustering");
   cmd->add_flag("--standard", o->standard, "Cluster the standard LH histogram")->group("Clustering")->excludes(m);
   cmd->add_flag("--no-cache", o->noCache, "Do not use the cache")->group("Analysis");

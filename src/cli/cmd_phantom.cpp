@@ -15,7 +15,7 @@ struct PhantomCliOptions {
   std::vector<double> spacing{1, 1, 1};
   double blur = 1.0;
   double noise = 0.015;
-  uint64_t seed = 1;
+  int64_t seed = 1;  // signed, so that -4 is refused instead of wrapped to 2^64 - 4
   std::string type = "uint8";
   std::string output;
   bool quiet = false;
@@ -32,7 +32,8 @@ void runPhantom(const PhantomCliOptions& o) {
   p.spacing = {o.spacing[0], o.spacing[1], o.spacing[2]};
   p.blurSigma = o.blur;
   p.noiseFraction = o.noise;
-  p.seed = o.seed;
+  if (o.seed < 0) throw InputError("--seed", fmt::format("{} must not be negative", o.seed));
+  p.seed = static_cast<uint64_t>(o.seed);
   const auto t = parseVoxelType(o.type);
   if (!t) throw InputError("--type " + o.type, "unsupported voxel type (uint8 int8 uint16 int16 uint32 int32 float32)");
   p.type = *t;
@@ -63,7 +64,12 @@ void addPhantomCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("-o,--output", o->output, "Output file (.nrrd, .mha, .mhd)")->required();
   cmd->add_flag("-q,--quiet", o->quiet, "No summary on stderr");
-  cmd->callback([o] { runPhantom(*o); });
+  auto names = std::make_shared<FlagNames>();
+  names->add("PhantomOptions.dims", "--size");
+  names->add("PhantomOptions.spacing", "--spacing");
+  names->add("PhantomOptions.blurSigma", "--blur");
+  names->add("PhantomOptions.noiseFraction", "--noise");
+  cmd->callback([o, names] { runWithFlagNames(*names, [&] { runPhantom(*o); }); });
 }
 
 }  // namespace lhvis::cli

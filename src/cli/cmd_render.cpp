@@ -38,6 +38,9 @@ struct RenderCliOptions {
   std::string saveTf;
 };
 
+// A turntable of one frame per tenth of a degree is the most anyone watches.
+constexpr int kMaxTurntableFrames = 3600;
+
 CompositingMode parseMode(const std::string& m) {
   if (m == "dvr" || m == "ftb") return CompositingMode::FrontToBack;
   if (m == "btf") return CompositingMode::BackToFront;
@@ -104,7 +107,8 @@ void runRender(const RenderCliOptions& o) {
   std::string ext = std::filesystem::path(o.output).extension().string();
   for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   if (ext != ".png") throw InputError("-o " + o.output, "the output must be a .png file");
-  if (o.turntable < 0) throw InputError("--turntable", "the number of frames must not be negative");
+  if (o.turntable < 0 || o.turntable > kMaxTurntableFrames)
+    throw InputError("--turntable", fmt::format("{} is outside 0..{} frames", o.turntable, kMaxTurntableFrames));
 
   RenderOptions ro;
   parseSize(o.size, ro.width, ro.height);

@@ -68,7 +68,9 @@ void addSweepCommand(CLI::App& app) {
   addAnalysisOptions(cmd, o->analysis, o->flags);
   addClassifyOptions(cmd, o->classify, o->flags);
   addRunOptions(cmd, o->run);
-  o->flags.add("BandwidthSweep", "--from/--to/--by");
+  o->flags.add("BandwidthSweep.from", "--from");
+  o->flags.add("BandwidthSweep.to", "--to");
+  o->flags.add("BandwidthSweep.by", "--by");
   cmd->callback([o] { runWithFlagNames(o->flags, [&] { runSweep(*o); }); });
 }
 

@@ -58,7 +58,7 @@ void addViewCommand(CLI::App& app, int& exitStatus) {
   cmd->add_option("--size", o->size, "Window size WIDTHxHEIGHT")->capture_default_str();
   cmd->add_flag("--no-cache", o->noCache, "Neither read nor write the cache of derived data");
   cmd->add_option("--cache-dir", o->cacheDir, "Cache folder");
-  cmd->add_option("--threads", o->run.threads, "Worker threads (default: all cores)")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--threads", o->run.threads, "Worker threads (default: all cores)");
   cmd->callback([o, &exitStatus] { exitStatus = runView(*o); });
 }
 

@@ -7,6 +7,7 @@
 #include <fmt/format.h>
 
 #include "core/error.hpp"
+#include "core/option_check.hpp"
 
 namespace lhvis {
 namespace {
@@ -33,13 +34,12 @@ BoundingSphere boundingSphere(const Geometry& g) {
 }
 
 void validate(const OrbitCamera& cam) {
-  if (!(cam.zoom > 0) || !std::isfinite(cam.zoom))
-    throw OptionError("OrbitCamera.zoom", fmt::format("zoom must be positive, got {}", cam.zoom));
-  if (!(cam.fovDeg > 0 && cam.fovDeg < 180))
-    throw OptionError("OrbitCamera.fovDeg", fmt::format("field of view must lie in (0, 180) degrees, got {}", cam.fovDeg));
-  if (!std::isfinite(cam.azimuthDeg)) throw OptionError("OrbitCamera.azimuthDeg", "must be a finite angle");
-  if (!std::isfinite(cam.elevationDeg)) throw OptionError("OrbitCamera.elevationDeg", "must be a finite angle");
-  if (!std::isfinite(cam.rollDeg)) throw OptionError("OrbitCamera.rollDeg", "must be a finite angle");
+  optcheck::real("OrbitCamera.zoom", cam.zoom, kMinZoom, kMaxZoom, "(magnification)");
+  optcheck::real("OrbitCamera.fovDeg", cam.fovDeg, kMinFovDeg, kMaxFovDeg, "degrees");
+  // Angles beyond a million degrees lose their fraction of a degree (and are never meant).
+  optcheck::real("OrbitCamera.azimuthDeg", cam.azimuthDeg, -kMaxAngleDeg, kMaxAngleDeg, "degrees");
+  optcheck::real("OrbitCamera.elevationDeg", cam.elevationDeg, -kMaxAngleDeg, kMaxAngleDeg, "degrees");
+  optcheck::real("OrbitCamera.rollDeg", cam.rollDeg, -kMaxAngleDeg, kMaxAngleDeg, "degrees");
   if (cam.distance && !(*cam.distance > 0 && std::isfinite(*cam.distance)))
     throw OptionError("OrbitCamera.distance", fmt::format("distance must be positive, got {}", *cam.distance));
   if (cam.orthoHeight && !(*cam.orthoHeight > 0 && std::isfinite(*cam.orthoHeight)))
@@ -49,7 +49,8 @@ void validate(const OrbitCamera& cam) {
     throw OptionError("OrbitCamera.lookAt", "must be a finite point");
   const Vec3d f0 = normalize(cam.front);
   Vec3d u0 = cam.up - f0 * dot(cam.up, f0);
-  if (!(length(f0) > 0) || !(length(u0) >= 1e-9 * std::max(1.0, length(cam.up))))
+  if (!std::isfinite(length(cam.front)) || !std::isfinite(length(cam.up)) || !(length(f0) > 0) ||
+      !(length(u0) >= 1e-9 * std::max(1.0, length(cam.up))))
     throw OptionError("OrbitCamera.front", "front and up directions must be non-zero, finite and not parallel");
 }
 

@@ -61,6 +61,9 @@ BoundingSphere boundingSphere(const Geometry& g);
 // parallel.
 CameraFrame resolveCamera(const OrbitCamera& camera, const Geometry& geometry, int width, int height);
 // The checks of resolveCamera that need no image or volume.
+// The ranges: zoom in [0.001, 1000], field of view in [0.1, 179] degrees, angles within a million
+// degrees, front and up finite, not zero and not parallel; OptionError otherwise.
+inline constexpr double kMinZoom = 1e-3, kMaxZoom = 1e3, kMinFovDeg = 0.1, kMaxFovDeg = 179, kMaxAngleDeg = 1e6;
 void validate(const OrbitCamera& camera);
 
 // The world ray through the centre of pixel (px, py) (px to the right, py down, from 0): origin

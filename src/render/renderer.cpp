@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 
 #include "core/error.hpp"
+#include "core/option_check.hpp"
 #include "core/parallel.hpp"
 #include "render/cpu_sampler.hpp"
 #include "render/ray_kernel.hpp"
@@ -165,10 +166,12 @@ bool sameOccupancy(const LookupTable& a, const LookupTable& b) {
 
 void validate(const RenderOptions& o) {
   auto bad = [](const char* field, const std::string& what) { throw OptionError(field, what); };
-  if (o.width < 1 || o.height < 1 || o.width > 16384 || o.height > 16384)
-    bad("RenderOptions.size", fmt::format("image size {}x{} must lie in [1, 16384] per side", o.width, o.height));
-  if (!(o.step > 0) || !std::isfinite(o.step)) bad("RenderOptions.step", fmt::format("step must be positive, got {}", o.step));
-  if (o.step * 1e5 < 1) bad("RenderOptions.step", fmt::format("step {} is too small (at least 1e-5 voxels)", o.step));
+  if (o.width < 1 || o.height < 1 || o.width > kMaxImageSide || o.height > kMaxImageSide)
+    bad("RenderOptions.size", fmt::format("image size {}x{} must lie in [1, {}] pixels per side", o.width, o.height, kMaxImageSide));
+  if (int64_t{o.width} * o.height > kMaxImagePixels)
+    bad("RenderOptions.size", fmt::format("image size {}x{} has {} pixels; at most {} ({}x{})", o.width, o.height,
+                                          int64_t{o.width} * o.height, kMaxImagePixels, 8192, 8192));
+  optcheck::real("RenderOptions.step", o.step, kMinRenderStep, kMaxRenderStep, "voxels");
   if (!(o.referenceStep > 0) || !std::isfinite(o.referenceStep))
     bad("RenderOptions.referenceStep", fmt::format("reference step must be positive, got {}", o.referenceStep));
   if (!(o.terminationOpacity > 0 && o.terminationOpacity <= 1))
@@ -183,8 +186,8 @@ void validate(const RenderOptions& o) {
   if (!(m.ambient >= 0 && m.diffuse >= 0 && m.specular >= 0 && m.shininess >= 0))
     bad("RenderOptions.material", "material coefficients must not be negative");
   const Vec3d& l = o.lightDirection;
-  if (!(length(l) > 0) || !std::isfinite(l.x) || !std::isfinite(l.y) || !std::isfinite(l.z))
-    bad("RenderOptions.lightDirection", "the light direction must be finite and not zero");
+  if (!(length(l) > 0) || !std::isfinite(length(l)))
+    bad("RenderOptions.lightDirection", fmt::format("the light direction ({}, {}, {}) must be finite and not zero", l.x, l.y, l.z));
 }
 
 namespace {

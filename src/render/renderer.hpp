@@ -114,6 +114,11 @@ struct RenderResult {
 };
 
 // Throws OptionError naming the RenderOptions field when an option is out of range (see render).
+// The ranges: image sides in [1, 16384] pixels and at most 8192x8192 pixels in all, step in
+// [0.001, 1000] voxels; OptionError otherwise.
+inline constexpr int kMaxImageSide = 16384;
+inline constexpr int64_t kMaxImagePixels = int64_t{8192} * 8192;
+inline constexpr double kMinRenderStep = 1e-3, kMaxRenderStep = 1000;
 void validate(const RenderOptions& options);
 
 // Renders one frame. Results are identical for any thread count. Throws OptionError naming the

@@ -11,6 +11,7 @@
 #include <fmt/format.h>
 
 #include "core/error.hpp"
+#include "core/option_check.hpp"
 #include "core/memory.hpp"
 #include "session/analysis_folder.hpp"
 #include "session/frame_cache.hpp"
@@ -125,10 +126,14 @@ AnalysisOptions lazyD2(AnalysisOptions o) {
 }  // namespace
 
 void validate(const BandwidthSweep& s) {
-  if (!(s.from > 0 && s.to >= s.from && s.to <= 1 && s.by > 0))
-    throw OptionError("BandwidthSweep", "need 0 < from <= to <= 1 and by > 0");
-  if ((s.to - s.from) / s.by + 1 > kMaxSweepPoints)
-    throw OptionError("BandwidthSweep", fmt::format("more than {} bandwidths; take a larger step", kMaxSweepPoints));
+  const char* unit = "(fraction of the histogram side)";
+  optcheck::real("BandwidthSweep.from", s.from, 0, 1, unit, true);
+  optcheck::real("BandwidthSweep.to", s.to, s.from, 1, unit);
+  optcheck::real("BandwidthSweep.by", s.by, 0, 1, unit, true);
+  const double points = std::floor((s.to - s.from + 1e-9) / s.by) + 1;  // as sweepBandwidth counts them
+  if (points > kMaxSweepPoints)
+    throw OptionError("BandwidthSweep.by", fmt::format("{} from {} to {} are {:.0f} bandwidths; at most {} (take a larger step)",
+                                                       s.by, s.from, s.to, points, kMaxSweepPoints));
 }
 
 LhTransferFunction automaticTransferFunction(const Classification& c) {

@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 
 #include "core/error.hpp"
+#include "core/user_file.hpp"
 #include "io/atomic_file.hpp"
 #include "tf/tf_json_util.hpp"
 
@@ -341,11 +342,9 @@ ordered_json exportParaViewPreset(const TransferFunction1D& tf, const std::strin
 }
 
 TransferFunction1D loadParaViewPreset(const std::filesystem::path& path, const ParaViewImportOptions& options) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, "cannot open (no such file or not readable)");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return importParaViewPreset(parseJsonText(ss.str(), path.string()), path.string(), options);
+  const std::string subject = path.string();
+  const json j = parseJsonText(readUserFile(path, "ParaView preset"), subject);
+  return readingJson(subject, [&] { return importParaViewPreset(j, subject, options); });
 }
 
 void saveParaViewPreset(const std::filesystem::path& path, const TransferFunction1D& tf, const std::string& name) {

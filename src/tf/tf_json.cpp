@@ -10,6 +10,7 @@
 #include <fmt/format.h>
 
 #include "core/error.hpp"
+#include "core/user_file.hpp"
 #include "io/atomic_file.hpp"
 #include "tf/paraview_preset.hpp"
 #include "tf/tf_json_util.hpp"
@@ -241,16 +242,7 @@ LhTransferFunction fromJsonLh(const Reader& r, const json& j) {
   return tf;
 }
 
-std::string readFile(const std::filesystem::path& path) {
-  std::error_code ec;
-  if (!std::filesystem::exists(path, ec)) throw InputError(path, "no such file");
-  if (std::filesystem::is_directory(path, ec)) throw InputError(path, "is a folder, not a transfer function file");
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, std::string("cannot open: ") + std::strerror(errno));
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+std::string readFile(const std::filesystem::path& path) { return readUserFile(path, "transfer function file"); }
 
 }  // namespace
 
@@ -263,7 +255,8 @@ ordered_json toJson(const TransferFunction& tf) {
   return {};
 }
 
-TransferFunction transferFunctionFromJson(const json& j, const std::string& subject) {
+namespace {
+TransferFunction fromJsonDocument(const json& j, const std::string& subject) {
   const Reader r(subject);
   if (!j.is_object()) r.fail("", "a transfer function must be a JSON object {\"format\": \"lhvis-tf\", ...}");
   if (!j.contains("format") || !j["format"].is_string() || j["format"].get<std::string>() != "lhvis-tf")
@@ -276,6 +269,11 @@ TransferFunction transferFunctionFromJson(const json& j, const std::string& subj
   if (kind == "2d") return fromJson2D(r, j);
   if (kind == "lh") return fromJsonLh(r, j);
   r.fail("/kind", fmt::format("unknown kind \"{}\" (expected \"1d\", \"2d\" or \"lh\")", kind));
+}
+}  // namespace
+
+TransferFunction transferFunctionFromJson(const json& j, const std::string& subject) {
+  return readingJson(subject, [&] { return fromJsonDocument(j, subject); });
 }
 
 std::string transferFunctionToString(const TransferFunction& tf) { return toJson(tf).dump(2) + "\n"; }
@@ -290,7 +288,7 @@ TransferFunction loadTransferFunction(const std::filesystem::path& path, const s
   if (looksLikeParaViewPreset(j)) {
     ParaViewImportOptions o;
     o.name = presetName;
-    return importParaViewPreset(j, subject, o);
+    return readingJson(subject, [&] { return importParaViewPreset(j, subject, o); });
   }
   return transferFunctionFromJson(j, subject);
 }

@@ -18,15 +18,33 @@ namespace lhvis::tfjson {
 
 using nlohmann::json;
 
-// Parses JSON text; a syntax error becomes InputError(subject, "not valid JSON: ... line L, column C ...").
+// nlohmann's message without its "[json.exception.parse_error.101] " prefix: users need the
+// position and the problem, not the id.
+inline std::string jsonProblem(const json::exception& e) {
+  std::string m = e.what();
+  if (const auto p = m.find("] "); m.rfind("[json.exception", 0) == 0 && p != std::string::npos) m = m.substr(p + 2);
+  return m;
+}
+
+// Parses JSON text; a syntax error, or a number the parser cannot hold (1e999: out_of_range.406),
+// becomes InputError(subject, "not valid JSON: ... line L, column C ...").
 inline json parseJsonText(std::string_view text, const std::string& subject) {
   try {
     return json::parse(text.begin(), text.end());
-  } catch (const json::parse_error& e) {
-    std::string m = e.what();
-    // Drop nlohmann's "[json.exception.parse_error.101] " prefix: users need the position, not the id.
-    if (const auto p = m.find("] "); m.rfind("[json.exception", 0) == 0 && p != std::string::npos) m = m.substr(p + 2);
-    throw InputError(subject, "not valid JSON: " + m);
+  } catch (const json::exception& e) {
+    throw InputError(subject, "not valid JSON: " + jsonProblem(e));
+  }
+}
+
+// Runs fn, which reads a parsed document of `subject`; a json::exception that a typed check missed
+// (a type_error or out_of_range from the document's content) is still the file's fault:
+// InputError(subject, ...), never an internal error.
+template <class Fn>
+auto readingJson(const std::string& subject, Fn&& fn) -> decltype(fn()) {
+  try {
+    return fn();
+  } catch (const json::exception& e) {
+    throw InputError(subject, jsonProblem(e));
   }
 }
 
