@@ -665,10 +665,10 @@ TEST(CliPhantom, BadOptionsLeaveNoFile) {
   TempDir tmp;
   const std::string out = (tmp / "p.nrrd").string();
   EXPECT_EQ(errorLine(runLhvis({"phantom", "--size", "1", "-o", out})),
-            "phantom: dimensions 1x1x1 must each be at least 2 and at most 2^31 voxels in all");
+            "--size: dimensions 1x1x1 must each be at least 2 and at most 2^31 voxels in all");
   EXPECT_EQ(errorLine(runLhvis({"phantom", "--type", "float64", "-o", out})),
             "--type float64: unsupported voxel type (uint8 int8 uint16 int16 uint32 int32 float32)");
-  EXPECT_EQ(errorLine(runLhvis({"phantom", "--blur", "0", "-o", out})), "phantom: blur sigma must be positive");
+  EXPECT_EQ(errorLine(runLhvis({"phantom", "--blur", "0", "-o", out})), "--blur: 0 is outside (0, 16] voxels");
   expectError(runLhvis({"phantom", "--size", "8", "-o", (tmp / "p.png").string()}), tmp / "p.png",
               "cannot write this format: use .nrrd, .mha or .mhd");
   EXPECT_TRUE(entries(tmp.path()).empty());

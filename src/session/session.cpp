@@ -133,7 +133,8 @@ void validate(const BandwidthSweep& s) {
   const double points = std::floor((s.to - s.from + 1e-9) / s.by) + 1;  // as sweepBandwidth counts them
   if (points > kMaxSweepPoints)
     throw OptionError("BandwidthSweep.by", fmt::format("{} from {} to {} are {:.0f} bandwidths; at most {} (take a larger step)",
-                                                       s.by, s.from, s.to, points, kMaxSweepPoints));
+                                                       s.by, s.from, s.to, std::floor((s.to - s.from) / s.by) + 1,
+                                                       kMaxSweepPoints));
 }
 
 LhTransferFunction automaticTransferFunction(const Classification& c) {
