@@ -173,7 +173,7 @@ TEST_F(Interrupt, SigintDuringTheAnalysisExits130WithOneLineAndNoTemporaries) {
   EXPECT_EQ(p.wait(), 130) << p.err();
   const std::string err = p.err();
   EXPECT_EQ(lineCount(err), 1) << err;
-  EXPECT_EQ(err.rfind("lhvis: ", 0), 0u) << err;
+  EXPECT_EQ(err, "lhvis: interrupted by SIGINT; nothing half-written was left\n");
   EXPECT_TRUE(temporariesIn(out).empty());
   EXPECT_TRUE(temporariesIn(cache).empty());
   EXPECT_FALSE(fs::exists(out / "report.json"));
@@ -198,6 +198,7 @@ TEST_F(Interrupt, SigtermDuringTheWriteLeavesAFolderThatSaysItIsIncomplete) {
   p.signal(SIGTERM);
   EXPECT_EQ(p.wait(), 130) << p.err();
   EXPECT_EQ(lineCount(p.err()), 1) << p.err();
+  EXPECT_NE(p.err().find("interrupted by SIGTERM"), std::string::npos) << p.err();
   EXPECT_TRUE(temporariesIn(out).empty());
   EXPECT_TRUE(temporariesIn(cache).empty());
   EXPECT_FALSE(fs::exists(out / "report.json"));

@@ -1,5 +1,6 @@
 // The `lhvis` command line: a thin shell around the core library. Bad input ends with one line on
 // stderr and exit status 2.
+#include <csignal>
 #include <cstdio>
 #include <cstring>
 #include <exception>
@@ -92,7 +93,9 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "lhvis: %s\n", oneLine(e.what()).c_str());
     return 2;
   } catch (const lhvis::CancelledError&) {
-    std::fprintf(stderr, "lhvis: cancelled\n");
+    const int sig = lhvis::interruptSignal();
+    if (sig != 0) std::fprintf(stderr, "lhvis: interrupted by %s; nothing half-written was left\n", sig == SIGTERM ? "SIGTERM" : "SIGINT");
+    else std::fprintf(stderr, "lhvis: cancelled\n");
     return 130;
   } catch (const std::filesystem::filesystem_error& e) {
     // The last resort for a file system call that a reader or writer did not guard: a path the
