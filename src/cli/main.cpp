@@ -60,6 +60,9 @@ int main(int argc, char** argv) {
   // CancelledError (temporaries removed) and ends with exit status 130. The viewer keeps the
   // default handling (its own loop and jobs would not end on the token).
   if (!(argc > 1 && std::strcmp(argv[1], "view") == 0)) lhvis::installInterruptHandlers();
+  // A file-size limit (ulimit -f) makes a write fail with EFBIG, reported like a full disk, rather
+  // than killing the process with SIGXFSZ half-way through a file.
+  std::signal(SIGXFSZ, SIG_IGN);
   CLI::App app{"lhvis: classify and render CT/MRI volumes with LH histograms and mean shift clustering"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "lhvis 0.1.0");
