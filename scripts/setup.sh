@@ -6,6 +6,8 @@ set -euo pipefail
 packages=(
   # build
   build-essential cmake ninja-build pkg-config git
+  # fuzzing (the fuzz preset: libFuzzer harnesses, fuzz/)
+  clang-14 libfuzzer-14-dev
   # libraries
   libinsighttoolkit5-dev libtbb-dev libcli11-dev nlohmann-json3-dev libfmt-dev libpng-dev zlib1g-dev libisal-dev
   # the viewer: windows, widgets, OpenGL (Mesa's llvmpipe where there is no GPU)

@@ -14,6 +14,12 @@ target_compile_definitions(lhvis_tests PRIVATE
   LHVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   LHVIS_BINARY_DIR="${PROJECT_BINARY_DIR}")
 add_dependencies(lhvis_tests lhvis)
+# test_fuzz_regressions.cpp replays kept fuzz inputs through the standalone harnesses (fuzz/).
+foreach(h IN LISTS lhvis_fuzz_harnesses)
+  if(TARGET fuzz_${h}_standalone)
+    add_dependencies(lhvis_tests fuzz_${h}_standalone)
+  endif()
+endforeach()
 gtest_discover_tests(lhvis_tests
   DISCOVERY_TIMEOUT 120
   PROPERTIES TIMEOUT 600 ENVIRONMENT "LHVIS_CACHE_DIR=${PROJECT_BINARY_DIR}/test-cache")

@@ -18,13 +18,18 @@ namespace lhvis::tfjson {
 
 using nlohmann::json;
 
-// Parses JSON text; a syntax error becomes InputError(subject, "not valid JSON: ... line L, column C ...").
+// Parses JSON text; a syntax error (or a number out of double's range) becomes InputError(subject, "not valid JSON: ... line L, column C ...").
 inline json parseJsonText(std::string_view text, const std::string& subject) {
   try {
     return json::parse(text.begin(), text.end());
   } catch (const json::parse_error& e) {
     std::string m = e.what();
     // Drop nlohmann's "[json.exception.parse_error.101] " prefix: users need the position, not the id.
+    if (const auto p = m.find("] "); m.rfind("[json.exception", 0) == 0 && p != std::string::npos) m = m.substr(p + 2);
+    throw InputError(subject, "not valid JSON: " + m);
+  } catch (const json::exception& e) {
+    // A number beyond double's range ("1e999") is json::out_of_range 406, not a parse_error.
+    std::string m = e.what();
     if (const auto p = m.find("] "); m.rfind("[json.exception", 0) == 0 && p != std::string::npos) m = m.substr(p + 2);
     throw InputError(subject, "not valid JSON: " + m);
   }
