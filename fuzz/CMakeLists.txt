@@ -35,16 +35,11 @@ if(LHVIS_BUILD_TESTS)
   # ../shared/data exists), once, before the smoke runs.
   add_test(NAME fuzz_seeds COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/make_seeds.sh $<TARGET_FILE:lhvis> ${lhvis_fuzz_seeds})
   set_tests_properties(fuzz_seeds PROPERTIES FIXTURES_SETUP lhvis_fuzz_seeds LABELS fuzz TIMEOUT 120)
-  # The DICOM harnesses replay their seeds and regressions only, without mutations, until the
-  # reader guards GDCM: Debian's GDCM keeps its assert()s, and most corrupt DICOM files abort the
-  # process inside gdcm::Reader (fuzz/known_crashes/, docs/reliability.md). Set
-  # LHVIS_FUZZ_DICOM_MUTATIONS=300 to see them.
-  set(LHVIS_FUZZ_DICOM_MUTATIONS 0 CACHE STRING "Mutations of the DICOM harnesses' CTest smoke runs")
+  # Every harness: its seeds, its kept regressions and 300 deterministic mutations. (The DICOM ones
+  # mutate too since the reader walks each file before GDCM sees it: Debian's GDCM keeps its
+  # assert()s, and corrupt DICOM used to abort the process inside gdcm::Reader.)
   foreach(h IN LISTS lhvis_fuzz_harnesses)
     set(mutations 300)
-    if(h MATCHES "^dicom")
-      set(mutations ${LHVIS_FUZZ_DICOM_MUTATIONS})
-    endif()
     add_test(NAME fuzz_smoke_${h}
              COMMAND fuzz_${h}_standalone --mutations ${mutations} ${lhvis_fuzz_seeds}/${h} ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${h})
     set_tests_properties(fuzz_smoke_${h} PROPERTIES FIXTURES_REQUIRED lhvis_fuzz_seeds LABELS fuzz TIMEOUT 120)

@@ -50,32 +50,31 @@ TEST(FuzzRegressions, EveryKeptInputIsAnsweredWithoutACrash) {
   if (replayed == 0) GTEST_SKIP() << "no kept inputs under " << root;
 }
 
-// Inputs that still crash a reader (fuzz/known_crashes/<harness>/), all in the ITK/GDCM path:
-//  - dicom_file/pixel_data_shorter_than_image.dcm: a 512 x 512 slice whose pixel data element
-//    claims 22351 bytes and holds 12: GDCM's RAWCodec copies the full image out of the shorter
-//    buffer (SIGSEGV in memcpy under gdcm::Bitmap::GetBuffer, from itk::GDCMImageIO::Read in
-//    detail::readWithItk).
-//  - dicom_file/gdcm_assert_*.dcm, dicom_folder/*.dcmset: corrupt headers that fail an assert()
-//    inside gdcm::Reader::Read (Debian's GDCM keeps them: FileMetaInformation::ReadCompat
-//    "is.good()", ReadExplicitDataElement, (VR16)ExplicitDataElement::ReadPreValue "Should not
-//    happen"): SIGABRT, from itk::GDCMImageIO::CanReadFile in pickImageIO (one file) and from
-//    SeriesScan::scan (a folder).
-//  - nifti/itk_vnl_assert_finite_orientation*.nii: non-finite quatern/srow values: vnl_svd's
-//    assert_finite aborts in itk::NiftiImageIO::SetImageIOOrientationFromNIfTI (from
-//    ReadImageInformation, itk_reader.cpp).
-//  - nifti/ubsan_vox_offset_float_to_uint64.nii: vox_offset 2.7e20 cast to uint64_t
-//    (header_checks.cpp, NIfTI-1 branch): undefined behaviour, reported by UBSan (the fuzz and
-//    asan builds); the release build reads on.
-//  - metaimage/itk_metaio_huge_allocation.mha: MetaIO's M_ReadElements allocates 2^63 - 1 bytes
-//    for compressed data: std::bad_alloc escapes readVolume (release: terminate).
-//  - metaimage/timeout.mha: "NDims = 18446744073709551615": MetaIO's MET_Read loops on it (hangs).
-// The readers have to check these headers before ITK and GDCM parse them (or parse where an abort
-// cannot take the process down).
-TEST(FuzzKnownCrashes, HeadersThatItkAndGdcmCannotTake) {
-  GTEST_SKIP() << "known crash, fixed by the reader work";
-  const fs::path root = test::sourceDir() / "fuzz" / "known_crashes";
-  for (const auto& e : fs::recursive_directory_iterator(root))
-    if (e.is_regular_file()) expectNoCrash(fs::relative(e.path(), root).begin()->string(), e.path());
+// What the kept inputs under fuzz/regressions/ held before the readers checked them (each is now
+// an InputError, replayed above):
+//  - dicom_file/pixel_data_shorter_than_image.dcm: pixel data shorter than the image (SIGSEGV in
+//    GDCM's RAWCodec memcpy); dicom_file/gdcm_assert_*.dcm, dicom_folder/*.dcmset: corrupt
+//    headers failing an assert() inside gdcm::Reader (Debian's GDCM keeps them): an unknown value
+//    representation, a file meta group alone, an item at the top level, a typed attribute with
+//    another VR. The DICOM walk (io/header_checks.cpp) refuses each before GDCM parses the file,
+//    and GDCM is never asked about a file without the DICOM preamble.
+//  - nifti/itk_vnl_assert_finite_orientation*.nii: non-finite quatern/srow values (vnl_svd's
+//    assert_finite aborted in ITK's NIfTI orientation code); nifti/ubsan_*: vox_offset 2.7e20
+//    cast to uint64_t (undefined behaviour).
+//  - metaimage/itk_metaio_huge_allocation.mha: MetaIO allocated 2^63 - 1 bytes (std::bad_alloc);
+//    metaimage/timeout.mha: NDims = 18446744073709551615 made MET_Read loop.
+TEST(FuzzRegressions, FormerCrashesAreOneLineErrorsOfTheRealProgram) {
+  const fs::path root = test::sourceDir() / "fuzz" / "regressions";
+  int checked = 0;
+  for (const char* h : {"dicom_file", "nifti", "metaimage"})
+    for (const auto& e : fs::directory_iterator(root / h)) {
+      const test::RunResult r = test::runLhvis({"info", e.path().string()}, "timeout -s KILL 30");
+      EXPECT_EQ(r.exitCode, 2) << e.path() << ": " << r.err;
+      EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << e.path() << ": " << r.err;
+      EXPECT_NE(r.err.find(e.path().string()), std::string::npos) << r.err;
+      ++checked;
+    }
+  EXPECT_GE(checked, 12);  // 7 DICOM files, 3 NIfTI, 2 MetaImage
 }
 
 // The fix the fuzzers led to in the JSON readers: a number beyond double's range is bad input.

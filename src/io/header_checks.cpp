@@ -516,6 +516,20 @@ NiftiLayout niftiLayout(const fs::path& path, const unsigned char* h, std::size_
     read(72, bitpix);
     float offset = 0;
     read(108, offset);
+    if (!(offset < 4.0e18f))  // beyond any file (and beyond uint64_t); NaN too
+      throw InputError(path, fmt::format("NIfTI header field vox_offset = {} is beyond any file", offset));
+    // ITK turns the orientation into a matrix and aborts (vnl) on a value that is not a number.
+    static constexpr std::pair<std::size_t, const char*> kOrientation1[] = {
+        {256, "quatern_b"}, {260, "quatern_c"}, {264, "quatern_d"}, {268, "qoffset_x"}, {272, "qoffset_y"},
+        {276, "qoffset_z"}, {280, "srow_x[0]"}, {284, "srow_x[1]"}, {288, "srow_x[2]"}, {292, "srow_x[3]"},
+        {296, "srow_y[0]"}, {300, "srow_y[1]"}, {304, "srow_y[2]"}, {308, "srow_y[3]"}, {312, "srow_z[0]"},
+        {316, "srow_z[1]"}, {320, "srow_z[2]"}, {324, "srow_z[3]"}, {76, "pixdim[0] (qfac)"}};
+    for (const auto& [at, name] : kOrientation1) {
+      float f = 0;
+      read(at, f);
+      if (!std::isfinite(f))
+        throw InputError(path, fmt::format("NIfTI header field {} = {} (orientation) must be a number", name, f));
+    }
     l.voxelOffset = std::isfinite(offset) && offset > 352 ? static_cast<uint64_t>(offset) : 352;
     l.pairOffset = std::isfinite(offset) && offset > 0 ? static_cast<uint64_t>(offset) : 0;
   } else {  // NIfTI-2: datatype 12, bitpix 14, int64 dim[8] at 16, double pixdim[8] at 104, vox_offset 168
@@ -539,6 +553,17 @@ NiftiLayout niftiLayout(const fs::path& path, const unsigned char* h, std::size_
     }
     int64_t offset = 0;
     read(168, offset);
+    static constexpr std::pair<std::size_t, const char*> kOrientation2[] = {
+        {352, "quatern_b"}, {360, "quatern_c"}, {368, "quatern_d"}, {376, "qoffset_x"}, {384, "qoffset_y"},
+        {392, "qoffset_z"}, {400, "srow_x[0]"}, {408, "srow_x[1]"}, {416, "srow_x[2]"}, {424, "srow_x[3]"},
+        {432, "srow_y[0]"}, {440, "srow_y[1]"}, {448, "srow_y[2]"}, {456, "srow_y[3]"}, {464, "srow_z[0]"},
+        {472, "srow_z[1]"}, {480, "srow_z[2]"}, {488, "srow_z[3]"}, {104, "pixdim[0] (qfac)"}};
+    for (const auto& [at, name] : kOrientation2) {
+      double f = 0;
+      read(at, f);
+      if (!std::isfinite(f))
+        throw InputError(path, fmt::format("NIfTI header field {} = {} (orientation) must be a number", name, f));
+    }
     l.voxelOffset = static_cast<uint64_t>(std::max<int64_t>(offset, 544));
     l.pairOffset = static_cast<uint64_t>(std::max<int64_t>(offset, 0));
   }
@@ -687,6 +712,7 @@ class DicomWalk {
     uint16_t group = 0, element = 0;
     uint64_t offset = 0, length = 0;
     bool undefined = false;
+    std::string vr;     // explicit VR only
     std::string value;  // the first bytes of short values
   };
   std::vector<Element> top;
@@ -710,6 +736,11 @@ class DicomWalk {
       }
       Element e;
       if (!element(pos, inMeta ? true : explicitVr, inMeta ? false : bigEndian, e, 0)) return false;
+      // Items and delimiters belong inside sequences (GDCM asserts on one at the top level).
+      if (e.group == 0xfffe) return fail(fmt::format("holds a DICOM item outside any sequence at byte {}", e.offset));
+      // The file meta group comes first and once (GDCM's meta reader asserts otherwise).
+      if (!inMeta && e.group == 0x0002)
+        return fail(fmt::format("holds a file meta element (0002,{:04x}) after the data set began", e.element));
       if (e.group == 0x0002 && e.element == 0x0010) {
         metaTransferSyntax_ = e.value;
         while (!metaTransferSyntax_.empty() && (metaTransferSyntax_.back() == '\0' || metaTransferSyntax_.back() == ' '))
@@ -718,6 +749,10 @@ class DicomWalk {
       top.push_back(e);
     }
     if (top.empty()) return fail("holds nothing after its DICOM preamble");
+    // GDCM asserts when the stream ends right after the file meta group.
+    bool dataSet = false;
+    for (const Element& el : top) dataSet |= el.group != 0x0002;
+    if (!dataSet) return fail("holds a file meta group but no data set (no image)");
     return true;
   }
 
@@ -767,6 +802,15 @@ class DicomWalk {
       char v[2];
       if (!bytes(pos + 4, v, 2)) return cut(pos);
       vr.assign(v, 2);
+      // GDCM asserts ("Should not happen") on a value representation it does not know.
+      static const char* kVrs[] = {"AE", "AS", "AT", "CS", "DA", "DS", "DT", "FD", "FL", "IS", "LO", "LT", "OB",
+                                   "OD", "OF", "OL", "OV", "OW", "PN", "SH", "SL", "SQ", "SS", "ST", "SV", "TM",
+                                   "UC", "UI", "UL", "UN", "UR", "US", "UT", "UV"};
+      bool known = false;
+      for (const char* k : kVrs) known |= vr == k;
+      if (!known)
+        return fail(fmt::format("holds DICOM element ({:04x},{:04x}) with an invalid value representation at byte {}",
+                                e.group, e.element, pos));
       static const char* kLong[] = {"OB", "OW", "OF", "OD", "OL", "OV", "SQ", "UT", "UN", "UC", "UR", "SV", "UV"};
       bool longForm = false;
       for (const char* l : kLong) longForm |= vr == l;
@@ -784,6 +828,7 @@ class DicomWalk {
       pos += 8;
     }
     e.offset = pos;
+    e.vr = vr;
     if (len == 0xffffffffu) {
       e.undefined = true;
       if (e.group == 0xfffe && e.element == 0xe000) {  // item of undefined length: elements to E00D
@@ -842,6 +887,23 @@ std::optional<std::string> dicomFileProblem(const fs::path& path) {
       if (el.group == g && el.element == e) return &el;
     return nullptr;
   };
+  // The attributes GDCM reads through typed gdcm::Attribute<> (image pixel module, geometry,
+  // rescale): with another value representation, or a binary one of the wrong length, it asserts.
+  static const std::tuple<uint16_t, uint16_t, const char*> kTyped[] = {
+      {0x0018, 0x0050, "DS"}, {0x0018, 0x0088, "DS"}, {0x0020, 0x0013, "IS"}, {0x0020, 0x0032, "DS"},
+      {0x0020, 0x0037, "DS"}, {0x0028, 0x0002, "US"}, {0x0028, 0x0004, "CS"}, {0x0028, 0x0006, "US"},
+      {0x0028, 0x0008, "IS"}, {0x0028, 0x0010, "US"}, {0x0028, 0x0011, "US"}, {0x0028, 0x0030, "DS"},
+      {0x0028, 0x0100, "US"}, {0x0028, 0x0101, "US"}, {0x0028, 0x0102, "US"}, {0x0028, 0x0103, "US"},
+      {0x0028, 0x1050, "DS"}, {0x0028, 0x1051, "DS"}, {0x0028, 0x1052, "DS"}, {0x0028, 0x1053, "DS"},
+      {0x0018, 0x1164, "DS"}};
+  for (const auto& el : w.top)
+    for (const auto& [g, e, vr] : kTyped) {
+      if (el.group != g || el.element != e) continue;
+      if (!el.vr.empty() && el.vr != vr && el.vr != "UN")
+        return fmt::format("holds DICOM element ({:04x},{:04x}) as {}, which must be {}", g, e, el.vr, vr);
+      if (std::string_view(vr) == "US" && !el.undefined && el.length != 2)
+        return fmt::format("holds DICOM element ({:04x},{:04x}) of {} bytes, which must be 2 (US)", g, e, el.length);
+    }
   const auto* samples = find(0x0028, 0x0002);
   if (samples && us(samples->value) != 1)
     return fmt::format("has {} samples per pixel (colour); lhvis needs one scalar per voxel", us(samples->value));

@@ -150,7 +150,10 @@ itk::ImageIOBase::Pointer pickImageIO(const fs::path& path) {
   for (auto& io : candidates) {
     // GDCM asserts on (and decodes past) files that end early or lie about their pixel data: a
     // file with a DICOM preamble is checked before GDCM parses it.
-    if (std::string(io->GetNameOfClass()) == "GDCMImageIO" && hasDicomPreamble(path)) {
+    // GDCM sees only files with the preamble that pass the walk: without one (ACR-NEMA, a raw data
+    // set, or no DICOM at all) it is not asked, since on malformed bytes it aborts the process.
+    if (std::string(io->GetNameOfClass()) == "GDCMImageIO") {
+      if (!hasDicomPreamble(path)) continue;
       if (auto problem = dicomFileProblem(path)) throw InputError(path, *problem);
     }
     if (io->CanReadFile(path.c_str())) return io;
@@ -470,12 +473,16 @@ class SeriesScan : public gdcm::SerieHelper {
           stage.advance(1);
           continue;
         }
-        if (hasDicomPreamble(files[k])) {
-          if (auto problem = dicomFileProblem(files[k])) {
-            problems[k] = "its file " + files[k] + " " + *problem;
-            stage.advance(1);
-            continue;
-          }
+        // Files without a DICOM preamble are left out as stray files (GDCM, asked to parse
+        // arbitrary bytes, may abort the process); those with one must pass the walk.
+        if (!hasDicomPreamble(files[k])) {
+          stage.advance(1);
+          continue;
+        }
+        if (auto problem = dicomFileProblem(files[k])) {
+          problems[k] = "its file " + files[k] + " " + *problem;
+          stage.advance(1);
+          continue;
         }
         gdcm::ImageReader reader;
         reader.SetFileName(files[k].c_str());
