@@ -80,6 +80,10 @@ endif()
 if(LHVIS_TSAN)
   target_compile_options(lhvis_flags INTERFACE -fsanitize=thread -fno-omit-frame-pointer)
   target_link_options(lhvis_flags INTERFACE -fsanitize=thread)
+  # Debian's libtbb is not instrumented, so ThreadSanitizer cannot see its scheduler's
+  # synchronisation and reports every parallel loop; under TSan the loops run on std::threads
+  # (core/parallel.cpp), the same chunks, whose creation and join TSan does see.
+  target_compile_definitions(lhvis_flags INTERFACE LHVIS_PARALLEL_STD_THREADS=1)
 endif()
 if(LHVIS_ASSERTS)
   target_compile_definitions(lhvis_flags INTERFACE LHVIS_ENABLE_ASSERTS=1)

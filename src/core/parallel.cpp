@@ -1,8 +1,12 @@
 #include "core/parallel.hpp"
 
 #include <algorithm>
+#include <atomic>
+#include <exception>
 #include <memory>
+#include <mutex>
 #include <thread>
+#include <vector>
 
 #include <tbb/blocked_range.h>
 #include <tbb/global_control.h>
@@ -41,6 +45,31 @@ void parallelForChunks(int64_t begin, int64_t end, int64_t grain,
     for (int64_t c = 0; c < chunks; ++c) body(c, begin + c * grain, std::min(end, begin + (c + 1) * grain));
     return;
   }
+#if LHVIS_PARALLEL_STD_THREADS
+  // The ThreadSanitizer build (see CMakeLists.txt): the same chunks, taken in turn by
+  // threadCount() std::threads; the first exception is rethrown after the join.
+  std::atomic<int64_t> next{0};
+  std::exception_ptr error;
+  std::mutex errorMutex;
+  auto worker = [&] {
+    for (int64_t c; (c = next.fetch_add(1)) < chunks;) {
+      try {
+        body(c, begin + c * grain, std::min(end, begin + (c + 1) * grain));
+      } catch (...) {
+        std::lock_guard lock(errorMutex);
+        if (!error) error = std::current_exception();
+        next.store(chunks);
+      }
+    }
+  };
+  std::vector<std::thread> threads;
+  const int64_t n = std::min<int64_t>(threadCount(), chunks);
+  for (int64_t t = 1; t < n; ++t) threads.emplace_back(worker);
+  worker();
+  for (auto& t : threads) t.join();
+  if (error) std::rethrow_exception(error);
+  return;
+#endif
   tbb::parallel_for(
       tbb::blocked_range<int64_t>(0, chunks, 1),
       [&](const tbb::blocked_range<int64_t>& r) {
