@@ -879,9 +879,13 @@ std::string stripped(std::string v) {
 
 }  // namespace
 
-std::optional<std::string> dicomFileProblem(const fs::path& path) {
+std::optional<std::string> dicomFileProblem(const fs::path& path, const DicomTagCheck& undefinedLength) {
   DicomWalk w(path);
   if (!w.walk()) return w.problem;
+  if (undefinedLength)
+    for (const auto& el : w.top)
+      if (el.undefined && !(el.group == 0x7fe0 && el.element == 0x0010))
+        if (auto problem = undefinedLength(el.group, el.element)) return problem;
   auto find = [&](uint16_t g, uint16_t e) -> const DicomWalk::Element* {
     for (const auto& el : w.top)
       if (el.group == g && el.element == e) return &el;
@@ -904,6 +908,9 @@ std::optional<std::string> dicomFileProblem(const fs::path& path) {
       if (std::string_view(vr) == "US" && !el.undefined && el.length != 2)
         return fmt::format("holds DICOM element ({:04x},{:04x}) of {} bytes, which must be 2 (US)", g, e, el.length);
     }
+  // The retired Recognition Code: GDCM asserts that it says ACR-NEMA when it is there.
+  if (const auto* rc = find(0x0008, 0x0010); rc && !rc->undefined && stripped(rc->value).rfind("ACR-NEMA", 0) != 0)
+    return std::string("holds a Recognition Code (0008,0010) that is not ACR-NEMA's (a retired element GDCM checks)");
   const auto* samples = find(0x0028, 0x0002);
   if (samples && us(samples->value) != 1)
     return fmt::format("has {} samples per pixel (colour); lhvis needs one scalar per voxel", us(samples->value));
@@ -937,11 +944,20 @@ std::optional<std::string> dicomFileProblem(const fs::path& path) {
   }
   const int64_t r = us(rows->value), c = us(cols->value), b = us(bits->value);
   const int64_t s = samples ? us(samples->value) : 1;
+  if (b != 1 && b != 8 && b != 16 && b != 32 && b != 64)
+    return fmt::format("DICOM BitsAllocated (0028,0100) is {}; lhvis reads 1, 8, 16, 32 or 64", b);
   const long double need =
       b == 1 ? std::ceil(static_cast<long double>(r) * c * frames * s / 8.0L) : static_cast<long double>(r) * c * frames * s * ((b + 7) / 8);
   if (need > static_cast<long double>(pixels->length))
     return fmt::format("DICOM Rows x Columns {}x{} of {} bits{} need {:.0f} bytes of pixel data, but its pixel data "
                        "element holds {}",
+                       r, c, b, frames > 1 ? fmt::format(" in {} frames", frames) : "", static_cast<double>(need),
+                       pixels->length);
+  // Native pixel data holds exactly the image, padded to an even length (GDCM's raw decoder
+  // asserts on any other length).
+  if (static_cast<long double>(pixels->length) > need + 1)
+    return fmt::format("DICOM Rows x Columns {}x{} of {} bits{} need {:.0f} bytes of pixel data, but its pixel data "
+                       "element holds {} (more than the image)",
                        r, c, b, frames > 1 ? fmt::format(" in {} frames", frames) : "", static_cast<double>(need),
                        pixels->length);
   return std::nullopt;

@@ -4,6 +4,7 @@
 // made of the header.
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -57,6 +58,10 @@ bool hasDicomPreamble(const std::filesystem::path& path);
 // early and decodes past the end of a short pixel data element): every element's length must fit
 // in the file, Rows x Columns x BitsAllocated/8 x SamplesPerPixel x NumberOfFrames must fit in
 // the pixel data element, one sample per pixel, positive pixel spacing. nullopt when nothing is.
-std::optional<std::string> dicomFileProblem(const std::filesystem::path& path);
+// undefinedLength (may be empty) judges each top-level element of undefined length other than the
+// pixel data (a sequence, structurally): the reader asks GDCM's dictionary whether the tag may be
+// one (GDCM asserts when an attribute its dictionary types as a string holds a sequence).
+using DicomTagCheck = std::function<std::optional<std::string>(uint16_t group, uint16_t element)>;
+std::optional<std::string> dicomFileProblem(const std::filesystem::path& path, const DicomTagCheck& undefinedLength = {});
 
 }  // namespace lhvis::detail

@@ -16,6 +16,9 @@
 #include <unistd.h>
 
 #include <gdcmDirectory.h>
+#include <gdcmDict.h>
+#include <gdcmDicts.h>
+#include <gdcmGlobal.h>
 #include <gdcmTrace.h>
 #include <gdcmImageReader.h>
 #include <gdcmSerieHelper.h>
@@ -143,6 +146,18 @@ std::string withLibraryText(std::string message, const std::string& captured) {
   return message;
 }
 
+// GDCM's dictionary on a top-level element of undefined length: a problem unless the tag may be a
+// sequence (SQ), or is one GDCM does not know or stores as bytes (UN, OB, OW).
+std::optional<std::string> sequenceAllowed(uint16_t group, uint16_t element) {
+  const gdcm::Dicts& dicts = gdcm::Global::GetInstance().GetDicts();
+  const gdcm::DictEntry& entry = dicts.GetDictEntry(gdcm::Tag(group, element));
+  const gdcm::VR vr = entry.GetVR();
+  if (vr == gdcm::VR::INVALID || vr == gdcm::VR::UN || (vr & gdcm::VR::SQ) || (vr & gdcm::VR::OB) || (vr & gdcm::VR::OW))
+    return std::nullopt;
+  return fmt::format("holds DICOM element ({:04x},{:04x}) as a sequence of undefined length, which must be {}", group,
+                     element, gdcm::VR::GetVRString(vr));
+}
+
 itk::ImageIOBase::Pointer pickImageIO(const fs::path& path) {
   std::vector<itk::ImageIOBase::Pointer> candidates = {
       itk::NrrdImageIO::New().GetPointer(), itk::MetaImageIO::New().GetPointer(), itk::NiftiImageIO::New().GetPointer(),
@@ -154,7 +169,7 @@ itk::ImageIOBase::Pointer pickImageIO(const fs::path& path) {
     // set, or no DICOM at all) it is not asked, since on malformed bytes it aborts the process.
     if (std::string(io->GetNameOfClass()) == "GDCMImageIO") {
       if (!hasDicomPreamble(path)) continue;
-      if (auto problem = dicomFileProblem(path)) throw InputError(path, *problem);
+      if (auto problem = dicomFileProblem(path, sequenceAllowed)) throw InputError(path, *problem);
     }
     if (io->CanReadFile(path.c_str())) return io;
   }
@@ -479,7 +494,7 @@ class SeriesScan : public gdcm::SerieHelper {
           stage.advance(1);
           continue;
         }
-        if (auto problem = dicomFileProblem(files[k])) {
+        if (auto problem = dicomFileProblem(files[k], sequenceAllowed)) {
           problems[k] = "its file " + files[k] + " " + *problem;
           stage.advance(1);
           continue;
