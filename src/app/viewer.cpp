@@ -1253,7 +1253,9 @@ void Viewer::loadSession(const fs::path& path) {
     if (j.contains("lh_from_file"))
       s.lhFromFile = std::get<LhTransferFunction>(transferFunctionFromJson(j["lh_from_file"], path.string() + " lh_from_file"));
     s.clusterEdits.clear();
-    for (const auto& [id, e] : j.value("cluster_edits", nlohmann::json::object()).items()) {
+    // The edits held by name: items() of the temporary j.value() returns would outlive it.
+    const nlohmann::json edits = j.value("cluster_edits", nlohmann::json::object());
+    for (const auto& [id, e] : edits.items()) {
       ClusterEdit ce;
       if (e.contains("color")) ce.color = Color4{e["color"].at(0).get<float>(), e["color"].at(1).get<float>(), e["color"].at(2).get<float>(), 1};
       if (e.contains("opacity")) ce.opacity = e["opacity"].get<float>();
