@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/progress.hpp"
 #include "core/volume.hpp"
 
 namespace lhvis::test {
@@ -61,5 +62,22 @@ std::map<std::string, std::string> readManifest(const std::filesystem::path& p);
 
 // The source tree (for golden images under tests/golden).
 std::filesystem::path sourceDir();
+
+
+// A progress sink that records what it is told: stage names and totals, the last count, and
+// whether each stage completed (tests of progress reporting and cancellation).
+class RecordingSink final : public ProgressSink {
+ public:
+  void beginStage(const std::string& name, uint64_t total) override {
+    names.push_back(name);
+    totals.push_back(total);
+  }
+  void update(uint64_t done, uint64_t) override { last = done; }
+  void endStage(bool completed) override { completions.push_back(completed); }
+  std::vector<std::string> names;
+  std::vector<uint64_t> totals;
+  std::vector<bool> completions;
+  uint64_t last = 0;
+};
 
 }  // namespace lhvis::test

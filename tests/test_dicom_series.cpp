@@ -392,24 +392,11 @@ TEST(DicomSeries, SeriesIdsAreItks) {
 }
 
 // Reading reports one unit per file scanned and per slice read, and stops when cancelled.
-class CountingSink final : public ProgressSink {
- public:
-  void beginStage(const std::string& name, uint64_t total) override {
-    names.push_back(name);
-    totals.push_back(total);
-  }
-  void update(uint64_t done, uint64_t) override { last = done; }
-  void endStage(bool completed) override { completions.push_back(completed); }
-  std::vector<std::string> names;
-  std::vector<uint64_t> totals;
-  std::vector<bool> completions;
-  uint64_t last = 0;
-};
 
 TEST(DicomSeries, ProgressAndCancel) {
   TempDir tmp;
   writeSlices(tmp / "s", shuffledStack(12));
-  CountingSink sink;
+  test::RecordingSink sink;
   (void)readVolume(tmp / "s", {}, nullptr, TaskContext{&sink, nullptr});
   ASSERT_EQ(sink.names, std::vector<std::string>{"read"});
   EXPECT_EQ(sink.totals.front(), 24u) << "12 files scanned, 12 slices read";

@@ -131,19 +131,6 @@ TEST(GzipRead, NrrdReadDirectlyEqualsTheVolumeWrittenAndDamageStillNamesTheFile)
   }
 }
 
-class StageSink final : public ProgressSink {
- public:
-  void beginStage(const std::string& name, uint64_t total) override {
-    names.push_back(name);
-    totals.push_back(total);
-  }
-  void update(uint64_t done, uint64_t) override { last = done; }
-  void endStage(bool completed) override { completions.push_back(completed); }
-  std::vector<std::string> names;
-  std::vector<uint64_t> totals;
-  std::vector<bool> completions;
-  uint64_t last = 0;
-};
 
 TEST(GzipRead, ReadingReportsProgressPerChunkAndStopsWhenCancelled) {
   // Noise compresses poorly: 12 MB of it is three 4 MiB chunks of gzip.
@@ -158,7 +145,7 @@ TEST(GzipRead, ReadingReportsProgressPerChunkAndStopsWhenCancelled) {
   }
   test::TempDir tmp;
   writeVolume(tmp / "n.nrrd", v);
-  StageSink sink;
+  test::RecordingSink sink;
   const Volume r = readVolume(tmp / "n.nrrd", {}, nullptr, TaskContext{&sink, nullptr});
   EXPECT_EQ(0, std::memcmp(r.bytes(), v.bytes(), v.byteSize()));
   ASSERT_EQ(sink.names, std::vector<std::string>{"read"});
