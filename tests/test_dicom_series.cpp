@@ -350,6 +350,44 @@ TEST(DicomSeries, HostileSlices) {
   EXPECT_TRUE(got.error.starts_with("holds 2 DICOM series (")) << got.error;
 }
 
+// The photometric interpretation: MONOCHROME1 (inverted grey scale) is read as ITK reads it;
+// text that is neither grey-scale term is refused before GDCM, which would match "MONOCHROME" by
+// prefix as MONOCHROME1 and, for signed 12-bit pixels, abort in its inversion (a fuzz finding).
+TEST(DicomSeries, PhotometricInterpretation) {
+  TempDir tmp;
+  auto s = shuffledStack(4);
+  for (auto& c : s) c.unsignedPixels = true;
+  writeSlices(tmp / "mono1", s);
+  for (const auto& c : s) patchBytes(tmp / "mono1" / c.file, "MONOCHROME2", "MONOCHROME1");
+  expectSame(tmp / "mono1", "MONOCHROME1");
+  writeSlices(tmp / "prefix", s);
+  patchBytes(tmp / "prefix" / "s001.dcm", "MONOCHROME2", std::string("MONOCHROME\0", 11));
+  Outcome got = lhvisRead(tmp / "prefix");
+  EXPECT_FALSE(got.volume);
+  EXPECT_NE(got.error.find("s001.dcm"), std::string::npos) << got.error;
+  EXPECT_NE(got.error.find("PhotometricInterpretation (0028,0004) \"MONOCHROME\"; lhvis reads grey-scale"),
+            std::string::npos)
+      << got.error;
+  writeSlices(tmp / "palette", s);
+  patchBytes(tmp / "palette" / "s002.dcm", "MONOCHROME2", "RGB        ");
+  got = lhvisRead(tmp / "palette");
+  EXPECT_FALSE(got.volume);
+  EXPECT_NE(got.error.find("\"RGB\""), std::string::npos) << got.error;
+  // Signed pixels, 12 of 16 bits stored, MONOCHROME1: GDCM's inversion would abort.
+  auto signedStack = shuffledStack(3);
+  writeSlices(tmp / "signed12", signedStack);
+  // (0028,0101) BitsStored = 16 as GDCM writes it (implicit VR little endian: tag, 4-byte length).
+  const std::string bitsStored16("\x28\x00\x01\x01\x02\x00\x00\x00\x10\x00", 10);
+  const std::string bitsStored12("\x28\x00\x01\x01\x02\x00\x00\x00\x0c\x00", 10);
+  for (const auto& c : signedStack) {
+    patchBytes(tmp / "signed12" / c.file, "MONOCHROME2", "MONOCHROME1");
+    patchBytes(tmp / "signed12" / c.file, bitsStored16, bitsStored12);
+  }
+  got = lhvisRead(tmp / "signed12");
+  EXPECT_FALSE(got.volume);
+  EXPECT_NE(got.error.find("signed 12-bit MONOCHROME1"), std::string::npos) << got.error;
+}
+
 // A multi-frame file groups with single-frame slices of its series but cannot be stacked with
 // them: ITK's series reader refuses it ("Size mismatch"), wherever it lies in the order.
 TEST(DicomSeries, MultiFrameFileAmongSlices) {

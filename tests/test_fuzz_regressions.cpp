@@ -2,8 +2,8 @@
 // harnesses of the build (fuzz/fuzz_<name>_standalone, each input once, no mutations): every file
 // under fuzz/regressions/<name>/ must be answered without a crash (a volume, or InputError). The
 // CTest smoke runs (label "fuzz") replay the same folders; this test names the file that fails.
-// Inputs under fuzz/known_crashes/<name>/ still crash a reader: their test is skipped until the
-// reader work fixes them, when the files move to fuzz/regressions/ and the skip goes.
+// An input that still crashes a reader while its fix is open is kept under fuzz/known_crashes/<name>/
+// (not replayed); once fixed it moves to fuzz/regressions/. None is open now.
 #include <algorithm>
 #include <filesystem>
 #include <string>

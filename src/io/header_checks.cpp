@@ -877,6 +877,17 @@ std::string stripped(std::string v) {
   return v;
 }
 
+// The text of a string attribute as a message may show it: control bytes as \xNN, at most 32 bytes.
+std::string printable(std::string_view v) {
+  std::string out;
+  for (const char ch : v.substr(0, 32)) {
+    const auto c = static_cast<unsigned char>(ch);
+    out += c >= 0x20 && c < 0x7f ? std::string(1, ch) : fmt::format("\\x{:02x}", c);
+  }
+  if (v.size() > 32) out += "...";
+  return out;
+}
+
 }  // namespace
 
 std::optional<std::string> dicomFileProblem(const fs::path& path, const DicomTagCheck& undefinedLength) {
@@ -914,6 +925,25 @@ std::optional<std::string> dicomFileProblem(const fs::path& path, const DicomTag
   const auto* samples = find(0x0028, 0x0002);
   if (samples && us(samples->value) != 1)
     return fmt::format("has {} samples per pixel (colour); lhvis needs one scalar per voxel", us(samples->value));
+  // GDCM's MONOCHROME1 inversion (gdcm::ImageCodec::DoInvertMonochrome) asserts on signed pixels
+  // of 16 bits allocated and 12 stored: exactly that combination is refused (unsigned 12-bit
+  // MONOCHROME1, the common one, is read).
+  // The photometric interpretation: one of the two grey-scale terms, exactly (GDCM matches other
+  // text by prefix, so "MONOCHROME" would be read, and inverted, as MONOCHROME1).
+  const auto* pi = find(0x0028, 0x0004);
+  const std::string photometric = pi && !pi->undefined ? stripped(pi->value) : std::string();
+  if (pi && photometric != "MONOCHROME1" && photometric != "MONOCHROME2")
+    return fmt::format("has PhotometricInterpretation (0028,0004) \"{}\"; lhvis reads grey-scale images "
+                       "(MONOCHROME1 or MONOCHROME2)",
+                       printable(photometric));
+  if (photometric == "MONOCHROME1") {
+    const auto* allocated = find(0x0028, 0x0100);
+    const auto* stored = find(0x0028, 0x0101);
+    const auto* representation = find(0x0028, 0x0103);
+    if (allocated && stored && representation && us(allocated->value) == 16 && us(stored->value) == 12 &&
+        us(representation->value) == 1)
+      return std::string("has signed 12-bit MONOCHROME1 pixels (inverted grey scale), which GDCM cannot invert");
+  }
   for (auto [g, e, name] : {std::tuple<uint16_t, uint16_t, const char*>{0x0028, 0x0030, "PixelSpacing"},
                             {0x0018, 0x1164, "ImagerPixelSpacing"}}) {
     const auto* el = find(g, e);
