@@ -7,6 +7,7 @@
 #include <sstream>
 #include <vector>
 
+#include <fmt/format.h>
 #include <zlib.h>
 
 #include <sys/wait.h>
@@ -88,6 +89,18 @@ RunResult runProgram(const std::string& exe, const std::vector<std::string>& arg
   r.out = slurp(tmp.path() / "out");
   r.err = slurp(tmp.path() / "err");
   return r;
+}
+
+std::string noGiantAllocation(int megabytes) {
+#if defined(__SANITIZE_ADDRESS__)
+  return fmt::format("export ASAN_OPTIONS=\"$ASAN_OPTIONS:max_allocation_size_mb={}:allocator_may_return_null=1\";",
+                     megabytes);
+#elif defined(__SANITIZE_THREAD__)
+  return fmt::format("export TSAN_OPTIONS=\"$TSAN_OPTIONS:max_allocation_size_mb={}:allocator_may_return_null=1\";",
+                     megabytes);
+#else
+  return fmt::format("ulimit -v {};", int64_t{megabytes} * 1000);
+#endif
 }
 
 std::string sha256(const fs::path& p) {

@@ -49,6 +49,21 @@ RunResult runLhvis(const std::vector<std::string>& args, const std::string& extr
 // The same with another executable (e.g. an earlier build of lhvis, for byte-for-byte comparisons).
 RunResult runProgram(const std::string& exe, const std::vector<std::string>& args, const std::string& extraEnv = "");
 
+// Built with AddressSanitizer or ThreadSanitizer (the asan and tsan presets): instrumented code,
+// other optimisation than the release build whose floating-point results the golden files hold.
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+inline constexpr bool kSanitizerBuild = true;
+#else
+inline constexpr bool kSanitizerBuild = false;
+#endif
+
+// A shell prefix for runLhvis under which a giant allocation fails visibly instead of succeeding
+// in virtual memory: an address-space limit of `megabytes` (ulimit -v). The sanitizers reserve
+// terabytes of shadow space and cannot start under such a limit, so there the cap is on single
+// allocations instead (max_allocation_size_mb: one above it makes lhvis abort or exit 1, and the
+// test sees it).
+std::string noGiantAllocation(int megabytes);
+
 // The SHA-256 of a file's bytes as 64 hex digits (through coreutils' sha256sum); "missing" when the
 // file cannot be read.
 std::string sha256(const std::filesystem::path& p);

@@ -32,14 +32,8 @@ using test::runLhvis;
 using test::RunResult;
 using test::TempDir;
 
-// Where a giant allocation must fail visibly rather than succeed in virtual memory: a 4 GB
-// address-space limit. AddressSanitizer reserves terabytes of shadow space, so under it the cap is
-// on single allocations instead (1 GB; an allocation above it makes lhvis abort or exit 1).
-#if defined(__SANITIZE_ADDRESS__)
-const std::string kNoGiantAllocation = "ASAN_OPTIONS=max_allocation_size=1000000000:allocator_may_return_null=1";
-#else
-const std::string kNoGiantAllocation = "ulimit -v 4000000;";
-#endif
+// Where a giant allocation must fail visibly rather than succeed in virtual memory: 4 GB.
+const std::string kNoGiantAllocation = test::noGiantAllocation(4000);
 
 // Exit status 2, nothing on stdout, and exactly one line on stderr: "lhvis: <subject>: <problem>".
 // Returns the line without "lhvis: " and the newline.

@@ -158,6 +158,15 @@ TEST_P(CliOutputs, AreByteIdenticalToTheBaseline) {
     GTEST_SKIP() << "wrote " << baseline;
   }
   const std::map<std::string, std::string> want = test::readManifest(baseline);
+  if (test::kSanitizerBuild) {
+    // The baselines hold the release build's floating-point results; an instrumented build
+    // (other optimisation) runs every command under the sanitizer and checks that it wrote every
+    // file the baseline lists, but not their bytes.
+    for (const auto& [k, v] : want) EXPECT_TRUE(got.count(k)) << ds.name << ": " << k << " was not written";
+    for (const auto& [k, v] : got) EXPECT_NE(v, "missing") << ds.name << ": " << k;
+    if (!HasFailure()) GTEST_SKIP() << "sanitizer build: every command ran and wrote its files; bytes are compared by release builds";
+    return;
+  }
   bool same = want.size() == got.size();
   for (const auto& [k, v] : got) {
     const auto it = want.find(k);

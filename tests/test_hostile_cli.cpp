@@ -97,8 +97,8 @@ TEST_F(HostileCli, AnalysisFlagsRefuseNonFiniteAndOutOfRangeValues) {
     for (const std::string& v : kBadReals)
       expectRefused({"analyze", volume_, "-o", out("a1"), "-q", "--no-cache", flag, v}, flag);
   // Integers: text, fractions and out-of-range values.
-  for (const std::string& flag : {"--radius", "--lh-bins", "--histogram-size", "--min-component-size", "--threads"})
-    for (const std::string& v : {"nan", "abc", "1e-12", "-4"}) {
+  for (const std::string flag : {"--radius", "--lh-bins", "--histogram-size", "--min-component-size", "--threads"})
+    for (const std::string v : {"nan", "abc", "1e-12", "-4"}) {
       if (v == std::string("-4") && flag == std::string("--min-component-size")) continue;  // tested below
       expectRefused({"analyze", volume_, "-o", out("a1"), "-q", "--no-cache", flag, v}, flag);
     }
@@ -124,7 +124,7 @@ TEST_F(HostileCli, RenderFlagsRefuseNonFiniteAndOutOfRangeValues) {
   auto r = [&](const std::string& flag, const std::string& v) {
     return std::vector<std::string>{"render", volume_, "--tf", tf_, "-o", out("r.png"), "-q", "--no-cache", "--size", "16x16", flag, v};
   };
-  for (const std::string& flag : {"--azimuth", "--elevation", "--roll", "--zoom", "--fov", "--step", "--lh-step"})
+  for (const std::string flag : {"--azimuth", "--elevation", "--roll", "--zoom", "--fov", "--step", "--lh-step"})
     for (const std::string& v : kBadReals) {
       const bool angle = flag == "--azimuth" || flag == "--elevation" || flag == "--roll";
       if (!(angle && v == "-4")) expectRefused(r(flag, v), flag);  // -4 degrees is a fine angle
@@ -133,15 +133,15 @@ TEST_F(HostileCli, RenderFlagsRefuseNonFiniteAndOutOfRangeValues) {
   for (const auto& [flag, v] : std::vector<std::pair<std::string, std::string>>{
            {"--zoom", "1e-12"}, {"--zoom", "1e300"}, {"--fov", "1e-12"}, {"--azimuth", "1e300"}, {"--step", "1e-12"}})
     expectRefused(r(flag, v), flag);
-  for (const std::string& v : {"nan,0,1", "inf,0,1", "1e300,1e300,1e300", "0,0,0"}) expectRefused(r("--light", v), "--light");
-  for (const std::string& v : {"nan,0,1", "1e300,1e300,1e300"}) expectRefused(r("--front", v), "--front");
-  for (const std::string& v : {"nan", "-4", "abc", "1e300"}) expectRefused(r("--turntable", v), "--turntable");
-  for (const std::string& v : {"0x16", "-4x16", "nanx16", "16x", "99999999999x16"}) expectRefused(r("--size", v), "--size");
+  for (const std::string v : {"nan,0,1", "inf,0,1", "1e300,1e300,1e300", "0,0,0"}) expectRefused(r("--light", v), "--light");
+  for (const std::string v : {"nan,0,1", "1e300,1e300,1e300"}) expectRefused(r("--front", v), "--front");
+  for (const std::string v : {"nan", "-4", "abc", "1e300"}) expectRefused(r("--turntable", v), "--turntable");
+  for (const std::string v : {"0x16", "-4x16", "nanx16", "16x", "99999999999x16"}) expectRefused(r("--size", v), "--size");
   EXPECT_FALSE(fs::exists(out("r.png")));
 }
 
 TEST_F(HostileCli, SweepFlagsAreNamedOneByOne) {
-  for (const std::string& flag : {"--from", "--to", "--by"})
+  for (const std::string flag : {"--from", "--to", "--by"})
     for (const std::string& v : kBadReals)
       expectRefused({"sweep", volume_, "-o", out("s.png"), "-q", "--no-cache", flag, v}, flag);
   expectRefused({"sweep", volume_, "-o", out("s.png"), "-q", "--no-cache", "--by", "0"}, "--by");
@@ -149,25 +149,25 @@ TEST_F(HostileCli, SweepFlagsAreNamedOneByOne) {
 }
 
 TEST_F(HostileCli, ClusterRefusesOutOfRangeHistogramSizesInsteadOfUsingThem) {
-  for (const std::string& v : {"-4", "4", "1000", "nan", "abc"})
+  for (const std::string v : {"-4", "4", "1000", "nan", "abc"})
     expectRefused({"cluster", analysis_, "-q", "--no-cache", "--histogram-size", v}, "--histogram-size");
   for (const std::string& v : kBadReals) expectRefused({"cluster", analysis_, "-q", "--no-cache", "--bandwidth", v}, "--bandwidth");
   expectRefused({"cluster", analysis_, "-q", "--no-cache", "--min-cluster-size", "1e300"}, "--min-cluster-size");
 }
 
 TEST_F(HostileCli, PhantomTraceInfoAndViewFlags) {
-  for (const std::string& flag : {"--blur", "--noise"})
+  for (const std::string flag : {"--blur", "--noise"})
     for (const std::string& v : kBadReals) expectRefused({"phantom", "-q", "--size", "8", "-o", out("ph.nrrd"), flag, v}, flag);
-  for (const std::string& v : {"nan,1,1", "inf,1,1", "0,1,1", "1e300,1,1"})
+  for (const std::string v : {"nan,1,1", "inf,1,1", "0,1,1", "1e300,1,1"})
     expectRefused({"phantom", "-q", "--size", "8", "-o", out("ph.nrrd"), "--spacing", v}, "--spacing");
-  for (const std::string& v : {"-4", "nan", "1e300", "3000000000,3000000000,3000000000"})
+  for (const std::string v : {"-4", "nan", "1e300", "3000000000,3000000000,3000000000"})
     expectRefused({"phantom", "-q", "-o", out("ph.nrrd"), "--size", v}, "--size");
   expectRefused({"phantom", "-q", "--size", "8", "-o", out("ph.nrrd"), "--seed", "-4"}, "--seed");
   EXPECT_FALSE(fs::exists(out("ph.nrrd")));
   expectRefused({"trace", volume_, "nan", "3", "3", "-q", "--no-cache", "-o", out("t.png")}, "");
   expectRefused({"trace", volume_, "3", "3", "3", "-q", "--no-cache", "-o", out("t.png"), "--max-length", "inf"}, "--max-length");
-  for (const std::string& v : {"nan", "0", "-4", "100000"}) expectRefused({"info", volume_, "--bins", v}, "--bins");
-  for (const std::string& v : {"nanx800", "0x800", "-4x800", "99999x800"}) expectRefused({"view", volume_, "--size", v}, "--size");
+  for (const std::string v : {"nan", "0", "-4", "100000"}) expectRefused({"info", volume_, "--bins", v}, "--bins");
+  for (const std::string v : {"nanx800", "0x800", "-4x800", "99999x800"}) expectRefused({"view", volume_, "--size", v}, "--size");
   expectRefused({"view", volume_, "--threads", "-4"}, "--threads");
 }
 

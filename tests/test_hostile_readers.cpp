@@ -33,10 +33,10 @@ struct Hostile {
   double seconds = 0;
 };
 
-// `lhvis info file` with a 20 s limit (exit 124 when it hangs) and a 2 GB address-space limit.
+// `lhvis info file` with a 20 s limit (exit 124 when it hangs) and no allocation beyond 2 GB.
 Hostile readHostile(const fs::path& file) {
   const auto t0 = std::chrono::steady_clock::now();
-  const auto r = test::runLhvis({"info", file.string()}, "ulimit -v 2000000; timeout -s KILL 20");
+  const auto r = test::runLhvis({"info", file.string()}, test::noGiantAllocation(2000) + " timeout -s KILL 20");
   Hostile h;
   h.exitCode = r.exitCode;
   h.err = r.err;
