@@ -1,7 +1,8 @@
 #pragma once
-// Checks of NRRD, MetaImage and NIfTI headers against their files, run before ITK reads anything
-// (private to io/). They include no ITK: the ITK adapter (itk_reader.cpp) passes what ITK's ImageIO
+// Checks of NRRD, MetaImage and NIfTI headers against their files (header_checks.cpp), and the
+// DICOM element walk (dicom_checks.cpp), run before ITK reads anything (private to io/). They include no ITK: the ITK adapter (itk_reader.cpp) passes what ITK's ImageIO
 // made of the header.
+#include <charconv>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -12,6 +13,13 @@
 #include "core/volume.hpp"
 
 namespace lhvis::detail {
+
+// Whether s is exactly one number of type T (std::from_chars: no sign for unsigned, no spaces).
+template <class T>
+bool parseWhole(const std::string& s, T& out) {
+  const auto r = std::from_chars(s.data(), s.data() + s.size(), out);
+  return r.ec == std::errc() && r.ptr == s.data() + s.size();
+}
 
 // The formats whose headers are checked here (ITK reads DICOM, Other, without these checks).
 enum class HeaderFormat { Nrrd, MetaImage, Nifti, Other };
