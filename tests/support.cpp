@@ -103,6 +103,20 @@ std::string noGiantAllocation(int megabytes) {
 #endif
 }
 
+std::string deflated(const void* data, std::size_t n, bool gzip) {
+  z_stream zs{};
+  EXPECT_EQ(deflateInit2(&zs, 6, Z_DEFLATED, gzip ? 15 + 16 : 15, 8, Z_DEFAULT_STRATEGY), Z_OK);
+  std::string out(deflateBound(&zs, static_cast<uLong>(n)) + 64, '\0');
+  zs.next_in = static_cast<Bytef*>(const_cast<void*>(data));
+  zs.avail_in = static_cast<uInt>(n);
+  zs.next_out = reinterpret_cast<Bytef*>(out.data());
+  zs.avail_out = static_cast<uInt>(out.size());
+  EXPECT_EQ(deflate(&zs, Z_FINISH), Z_STREAM_END);
+  out.resize(zs.total_out);
+  deflateEnd(&zs);
+  return out;
+}
+
 std::string sha256(const fs::path& p) {
   const std::string cmd = "sha256sum " + quote(p.string()) + " 2>/dev/null";
   std::FILE* f = popen(cmd.c_str(), "r");

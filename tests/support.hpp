@@ -64,6 +64,11 @@ inline constexpr bool kSanitizerBuild = false;
 // test sees it).
 std::string noGiantAllocation(int megabytes);
 
+// data deflated by zlib (level 6) as any other tool would write it: one gzip member (gzip) or one
+// zlib stream.
+std::string deflated(const void* data, std::size_t n, bool gzip = true);
+inline std::string deflated(const std::string& data, bool gzip = true) { return deflated(data.data(), data.size(), gzip); }
+
 // The SHA-256 of a file's bytes as 64 hex digits (through coreutils' sha256sum); "missing" when the
 // file cannot be read.
 std::string sha256(const std::filesystem::path& p);

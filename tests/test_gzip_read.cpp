@@ -7,7 +7,6 @@
 #include <vector>
 
 #include <gtest/gtest.h>
-#include <zlib.h>
 
 #include "core/progress.hpp"
 #include "io/compress.hpp"
@@ -29,20 +28,8 @@ std::vector<unsigned char> sample(std::size_t n) {
   return b;
 }
 
-// One gzip member of data by zlib (level 6), as any other tool would write it.
-std::string gzipMember(const unsigned char* data, std::size_t n) {
-  z_stream zs{};
-  EXPECT_EQ(deflateInit2(&zs, 6, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY), Z_OK);
-  std::string out(deflateBound(&zs, n) + 64, '\0');
-  zs.next_in = const_cast<unsigned char*>(data);
-  zs.avail_in = static_cast<uInt>(n);
-  zs.next_out = reinterpret_cast<Bytef*>(out.data());
-  zs.avail_out = static_cast<uInt>(out.size());
-  EXPECT_EQ(deflate(&zs, Z_FINISH), Z_STREAM_END);
-  out.resize(zs.total_out);
-  deflateEnd(&zs);
-  return out;
-}
+// One gzip member of data by zlib, as any other tool would write it.
+std::string gzipMember(const unsigned char* data, std::size_t n) { return test::deflated(data, n, true); }
 
 fs::path writeFile(const fs::path& p, const std::string& prefix, const std::string& body) {
   std::ofstream(p, std::ios::binary) << prefix << body;
