@@ -26,6 +26,23 @@ file(GLOB lhvis_app_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/app/*.
 add_library(lhvis_app STATIC ${lhvis_app_sources})
 target_link_libraries(lhvis_app PUBLIC lhvis_core)
 
+# The OpenGL ray caster (src/render/gl): the GLSL twin of the CPU ray march, headless through EGL.
+# GL and EGL (through libepoxy) are included here and in the viewer's window only; the core
+# library stays GL-free. The shader is embedded at build time with the shared constants in front.
+if(LHVIS_BUILD_GL)
+  set(lhvis_gl_shader_cpp ${CMAKE_CURRENT_BINARY_DIR}/gl_shader_source.cpp)
+  add_custom_command(OUTPUT ${lhvis_gl_shader_cpp}
+    COMMAND ${CMAKE_COMMAND} -DSHADER=${CMAKE_CURRENT_SOURCE_DIR}/render/gl/ray_cast.comp
+            -DCONSTANTS=${CMAKE_CURRENT_SOURCE_DIR}/render/ray_constants.h -DOUT=${lhvis_gl_shader_cpp}
+            -P ${CMAKE_CURRENT_SOURCE_DIR}/render/gl/embed_shader.cmake
+    DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/render/gl/ray_cast.comp ${CMAKE_CURRENT_SOURCE_DIR}/render/ray_constants.h
+            ${CMAKE_CURRENT_SOURCE_DIR}/render/gl/embed_shader.cmake
+    COMMENT "Embedding the GLSL ray caster")
+  file(GLOB lhvis_gl_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/render/gl/*.cpp)
+  add_library(lhvis_gl STATIC ${lhvis_gl_sources} ${lhvis_gl_shader_cpp})
+  target_link_libraries(lhvis_gl PUBLIC lhvis_core PRIVATE PkgConfig::EPOXY ${CMAKE_DL_LIBS})
+endif()
+
 # The viewer's window: GLFW, Dear ImGui and OpenGL (through libepoxy) live here only.
 if(LHVIS_BUILD_VIEWER)
   file(GLOB lhvis_gui_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/app/gui/*.cpp)
@@ -33,6 +50,10 @@ endif()
 if(LHVIS_BUILD_VIEWER AND lhvis_gui_sources)
   add_library(lhvis_gui STATIC ${lhvis_gui_sources})
   target_link_libraries(lhvis_gui PUBLIC lhvis_app PRIVATE glfw PkgConfig::EPOXY PkgConfig::IMGUI)
+  if(TARGET lhvis_gl)
+    target_link_libraries(lhvis_gui PRIVATE lhvis_gl)
+    target_compile_definitions(lhvis_gui PRIVATE LHVIS_HAVE_GL=1)
+  endif()
   target_compile_definitions(lhvis_gui PRIVATE GLFW_INCLUDE_NONE)
 endif()
 
@@ -40,6 +61,10 @@ endif()
 file(GLOB lhvis_cli_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
 add_executable(lhvis ${lhvis_cli_sources})
 target_link_libraries(lhvis PRIVATE lhvis_core lhvis_app CLI11::CLI11)
+if(TARGET lhvis_gl)
+  target_link_libraries(lhvis PRIVATE lhvis_gl)
+  target_compile_definitions(lhvis PRIVATE LHVIS_HAVE_GL=1)
+endif()
 if(TARGET lhvis_gui)
   target_link_libraries(lhvis PRIVATE lhvis_gui)
   target_compile_definitions(lhvis PRIVATE LHVIS_HAVE_VIEWER=1)

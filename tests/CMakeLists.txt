@@ -4,6 +4,8 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 file(GLOB lhvis_test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+# The GL ray caster's tests (test_gl_*.cpp) need an OpenGL context: their own executable below.
+list(FILTER lhvis_test_sources EXCLUDE REGEX "/test_gl_[^/]*\\.cpp$")
 add_executable(lhvis_tests ${lhvis_test_sources} support.cpp image_compare.cpp)
 target_link_libraries(lhvis_tests PRIVATE lhvis_core lhvis_app GTest::gtest GTest::gtest_main ${ITK_LIBRARIES} PNG::PNG
                                           ZLIB::ZLIB)
@@ -36,6 +38,22 @@ if(TARGET lhvis_gui)
     LHVIS_BINARY_DIR="${PROJECT_BINARY_DIR}")
   add_dependencies(lhvis_gui_tests lhvis)
   gtest_discover_tests(lhvis_gui_tests
+    DISCOVERY_TIMEOUT 120
+    PROPERTIES TIMEOUT 600 LABELS gl ENVIRONMENT "LHVIS_CACHE_DIR=${PROJECT_BINARY_DIR}/test-cache")
+endif()
+
+# The OpenGL ray caster against the CPU one: a headless EGL context (Mesa's llvmpipe through the
+# surfaceless platform in CI, no display needed), hence its own executable and the label "gl".
+if(TARGET lhvis_gl)
+  file(GLOB lhvis_gl_test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_gl_*.cpp)
+  add_executable(lhvis_gl_tests ${lhvis_gl_test_sources} support.cpp image_compare.cpp)
+  target_link_libraries(lhvis_gl_tests PRIVATE lhvis_gl lhvis_core GTest::gtest GTest::gtest_main PNG::PNG ZLIB::ZLIB)
+  target_compile_definitions(lhvis_gl_tests PRIVATE
+    LHVIS_EXE="$<TARGET_FILE:lhvis>"
+    LHVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    LHVIS_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  add_dependencies(lhvis_gl_tests lhvis)
+  gtest_discover_tests(lhvis_gl_tests
     DISCOVERY_TIMEOUT 120
     PROPERTIES TIMEOUT 600 LABELS gl ENVIRONMENT "LHVIS_CACHE_DIR=${PROJECT_BINARY_DIR}/test-cache")
 endif()

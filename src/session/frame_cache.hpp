@@ -43,6 +43,9 @@ class FrameCache {
   RenderResult render(const FrameInputs& in, const OrbitCamera& camera, const RenderOptions& options);
   // The cached scene, or null before the first prepare.
   const RenderScene* scene() const { return scene_.get(); }
+  // The cached prepared tables (styled), or null before the first prepare (the GL ray caster
+  // renders them).
+  const PreparedTf* prepared() const { return prepared_.get(); }
   // Drops the scene and tables (and the parts they keep alive).
   void clear();
 
