@@ -1,9 +1,13 @@
-// `lhvis render VOLUME --tf FILE -o out.png`: the CPU ray caster as a command.
+// `lhvis render VOLUME --tf FILE -o out.png`: the CPU ray caster, or the OpenGL one
+// (--renderer gpu|auto, headless through EGL), as a command.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <optional>
+#include <string>
+#include <vector>
 
 #include "cli/analysis_options.hpp"
 #include "cli/cli_common.hpp"
@@ -11,6 +15,10 @@
 #include "io/png.hpp"
 #include "session/session.hpp"
 #include "tf/tf_json.hpp"
+#if LHVIS_HAVE_GL
+#include "render/gl/gl_context.hpp"
+#include "render/gl/gl_ray_caster.hpp"
+#endif
 
 namespace lhvis::cli {
 namespace {
@@ -36,7 +44,48 @@ struct RenderCliOptions {
   ClassifyCliOptions classify;
   FlagNames flags;
   std::string saveTf;
+  std::string renderer = "cpu";
+  int repeat = 0;
 };
+
+// The frames' renderer: the CPU ray caster, or the OpenGL one on a headless context.
+struct FrameRenderer {
+  std::string description = "CPU";
+#if LHVIS_HAVE_GL
+  std::unique_ptr<GlContext> context;
+  std::unique_ptr<GlFrameRenderer> gl;
+#endif
+  bool gpu() const {
+#if LHVIS_HAVE_GL
+    return gl != nullptr;
+#else
+    return false;
+#endif
+  }
+};
+
+// --renderer: cpu; gpu (a 4.5 context or exit 2); auto (a hardware GPU, else the CPU with a note).
+FrameRenderer chooseRenderer(const std::string& name, bool quiet) {
+  FrameRenderer r;
+  if (name == "cpu") return r;
+  if (name != "gpu" && name != "auto") throw InputError("--renderer " + name, "expected cpu, gpu or auto");
+#if LHVIS_HAVE_GL
+  try {
+    r.context = GlContext::createHeadless(name == "auto" ? GlContext::Prefer::Hardware : GlContext::Prefer::Any);
+  } catch (const GlUnavailableError& e) {
+    if (name == "gpu") throw InputError("--renderer gpu", e.what());
+    if (!quiet) std::fprintf(stderr, "lhvis: --renderer auto: %s; rendering on the CPU\n", e.what());
+    return r;
+  }
+  const GlInfo& i = r.context->info();
+  r.gl = std::make_unique<GlFrameRenderer>(i);
+  r.description = fmt::format("GPU: {} ({}, OpenGL {})", i.renderer, i.platform, i.version);
+#else
+  if (name == "gpu") throw InputError("--renderer gpu", "this lhvis was built without the OpenGL ray caster (LHVIS_BUILD_GL=OFF)");
+  if (!quiet) std::fprintf(stderr, "lhvis: --renderer auto: built without the OpenGL ray caster; rendering on the CPU\n");
+#endif
+  return r;
+}
 
 // A turntable of one frame per tenth of a degree is the most anyone watches.
 constexpr int kMaxTurntableFrames = 3600;
@@ -160,25 +209,65 @@ void runRender(const RenderCliOptions& o) {
   } else {
     session.setTransferFunction(loadTransferFunction(o.tf, o.preset));
   }
+  if (o.repeat < 0 || o.repeat > 100000) throw InputError("--repeat", fmt::format("{} is outside 0..100000", o.repeat));
+  FrameRenderer renderer = chooseRenderer(o.renderer, o.run.quiet);
   const int frames = std::max(1, o.turntable);
   RenderStats total;
   double renderSeconds = 0;
+#if LHVIS_HAVE_GL
+  // The GPU renders what the session's render() would (the same scene and prepared tables).
+  const FrameInputs inputs = renderer.gpu() ? session.frameInputs(ro, ctx) : FrameInputs{};
+#endif
+  auto renderFrame = [&](const OrbitCamera& c) {
+#if LHVIS_HAVE_GL
+    if (renderer.gpu()) return renderer.gl->render(inputs, c, ro);
+#endif
+    return session.render(c, ro, ctx);
+  };
   for (int f = 0; f < frames; ++f) {
     OrbitCamera c = cam;
     c.azimuthDeg = cam.azimuthDeg + 360.0 * f / frames;
     const auto r0 = std::chrono::steady_clock::now();
-    const RenderResult r = session.render(c, ro, ctx);
+    const RenderResult r = renderFrame(c);
     renderSeconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - r0).count();
     writePng(o.turntable > 0 ? framePath(o.output, f) : std::filesystem::path(o.output), r.image);
     total.samples += r.stats.samples;
     total.raysHit += r.stats.raysHit;
   }
+#if LHVIS_HAVE_GL
+  if (renderer.gpu() && !renderer.gl->note().empty()) std::fprintf(stderr, "lhvis: %s\n", renderer.gl->note().c_str());
+#endif
+  // --repeat N: N more frames of the first view, timed one by one by the wall clock (the GPU's
+  // from dispatch to glFinish, without read-back), for benchmarks.
+  std::vector<double> ms;
+  for (int i = 0; i < o.repeat; ++i) {
+#if LHVIS_HAVE_GL
+    if (renderer.gpu()) {
+      ms.push_back(renderer.gl->timeFrame(inputs, cam, ro));
+      continue;
+    }
+#endif
+    const auto r0 = std::chrono::steady_clock::now();
+    session.render(cam, ro, ctx);
+    ms.push_back(1000.0 * std::chrono::duration<double>(std::chrono::steady_clock::now() - r0).count());
+  }
   if (!o.run.quiet) {
     const double all = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    std::fprintf(stderr, "wrote %s%s: %dx%d, %s, %d frame%s, %.1f ms per frame (%.2f s in all), %.3g samples per frame\n",
+    const std::string samples =
+        renderer.gpu() ? std::string() : fmt::format(", {:.3g} samples per frame", static_cast<double>(total.samples) / frames);
+    std::fprintf(stderr, "wrote %s%s: %dx%d, %s, %s, %d frame%s, %.1f ms per frame (%.2f s in all)%s\n",
                  o.turntable > 0 ? framePath(o.output, 0).string().c_str() : o.output.c_str(), o.turntable > 1 ? " ..." : "",
-                 ro.width, ro.height, o.mode.c_str(), frames, frames > 1 ? "s" : "", 1000.0 * renderSeconds / frames, all,
-                 static_cast<double>(total.samples) / frames);
+                 ro.width, ro.height, o.mode.c_str(), renderer.description.c_str(), frames, frames > 1 ? "s" : "",
+                 1000.0 * renderSeconds / frames, all, samples.c_str());
+  }
+  if (!ms.empty()) {
+    std::vector<double> sorted = ms;
+    std::sort(sorted.begin(), sorted.end());
+    const double median = sorted[sorted.size() / 2];
+    // Printed with --quiet too: it is what --repeat asks for.
+    std::printf("repeat: %d frames %dx%d on %s: median %.2f ms (%.1f frames per second), min %.2f, max %.2f%s\n",
+                o.repeat, ro.width, ro.height, renderer.description.c_str(), median, 1000.0 / median, sorted.front(),
+                sorted.back(), renderer.gpu() ? " (per frame: dispatch to glFinish, no read-back)" : " (wall time per frame)");
   }
 }
 
@@ -186,7 +275,7 @@ void runRender(const RenderCliOptions& o) {
 
 void addRenderCommand(CLI::App& app) {
   auto o = std::make_shared<RenderCliOptions>();
-  CLI::App* cmd = app.add_subcommand("render", "Render a volume with a transfer function into a PNG (CPU ray caster)");
+  CLI::App* cmd = app.add_subcommand("render", "Render a volume with a transfer function into a PNG (CPU or OpenGL ray caster)");
   addInputOptions(cmd, o->input);
   cmd->add_option("--tf", o->tf,
                   "Transfer function: auto (the automatic LH function of the volume's clustering), an lhvis-tf JSON file "
@@ -221,6 +310,12 @@ void addRenderCommand(CLI::App& app) {
       ->delimiter(',');
   cmd->add_flag("--no-early-termination", o->noEarlyTermination, "March every ray to its end (for comparisons)");
   cmd->add_flag("--no-skipping", o->noSkipping, "No empty-space skipping (for comparisons)");
+  cmd->add_option("--renderer", o->renderer,
+                  "cpu (the CPU ray caster), gpu (OpenGL 4.5 through EGL, headless; exit 2 without a context) or auto "
+                  "(a hardware GPU when there is one, else the CPU; llvmpipe is not one)")
+      ->capture_default_str();
+  cmd->add_option("--repeat", o->repeat,
+                  "Render the first view N more times and print the median time and frames per second (benchmarks)");
   addAnalysisOptions(cmd, o->analysis, o->flags, "--lh-step");
   addClassifyOptions(cmd, o->classify, o->flags);
   addRunOptions(cmd, o->run);

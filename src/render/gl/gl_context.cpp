@@ -3,6 +3,7 @@
 #include <dlfcn.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <cctype>
 #include <vector>
 
@@ -121,6 +122,9 @@ std::unique_ptr<GlContext> GlContext::createHeadless(Prefer prefer) {
     throw GlUnavailableError("no OpenGL context: libEGL.so.1 is not installed (Debian: libegl1, and a driver: "
                              "libegl-mesa0 or NVIDIA's)");
   }
+  // Mesa's EGL prints a warning per platform that fails, on several lines; what failed is in the
+  // one message thrown below instead (a user's EGL_LOG_LEVEL is kept).
+  setenv("EGL_LOG_LEVEL", "fatal", 0);
   std::unique_ptr<GlContext> c(new GlContext());
   std::vector<std::string> tried;
   EGLDisplay& display = c->impl_->display;
@@ -151,6 +155,7 @@ std::unique_ptr<GlContext> GlContext::createHeadless(Prefer prefer) {
       tried.push_back(fmt::format("EGL device {}: {}", i, why));
     }
     if (devices.empty()) tried.push_back("EGL devices: none");
+    else if (tried.empty()) tried.push_back("EGL devices: software ones only (Mesa's surfaceless platform is tried for those)");
   } else {
     tried.push_back("EGL devices: no EGL_EXT_platform_device");
   }

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <type_traits>
@@ -151,7 +152,6 @@ struct GlRayCaster::Impl {
   GLuint program = 0;
   GLint locScale = -1, locOffset = -1;
   GLuint frameUbo = 0;
-  GLuint timer = 0;
   // per scene
   GLuint volume = 0, gradient = 0, lh = 0, brickMax = 0;
   float valueScale = 1, valueOffset = 0;
@@ -178,7 +178,6 @@ GlRayCaster::GlRayCaster() : impl_(std::make_unique<Impl>()) {
   m.locOffset = glGetUniformLocation(m.program, "uValueOffset");
   glCreateBuffers(1, &m.frameUbo);
   glNamedBufferStorage(m.frameUbo, sizeof(FrameParams), nullptr, GL_DYNAMIC_STORAGE_BIT);
-  glGenQueries(1, &m.timer);
   m.dummyFloat = makeTexture3D(GL_R32F, 1, 1, 1, GL_NEAREST);
   const float zero = 0;
   glTextureSubImage3D(m.dummyFloat, 0, 0, 0, 0, 1, 1, 1, GL_RED, GL_FLOAT, &zero);
@@ -193,7 +192,6 @@ GlRayCaster::~GlRayCaster() {
                     &m.dummyUint})
     deleteTexture(*t);
   for (GLuint* b : {&m.frameUbo, &m.lut, &m.cellMasks, &m.styles}) deleteBuffer(*b);
-  if (m.timer) glDeleteQueries(1, &m.timer);
   if (m.program) glDeleteProgram(m.program);
 }
 
@@ -363,13 +361,11 @@ double GlRayCaster::renderWithoutReadback(const RenderScene& scene, const Prepar
                                           const OrbitCamera& camera, const RenderOptions& o) {
   validate(o);
   sync(scene, tf, version);
-  glBeginQuery(GL_TIME_ELAPSED, impl_->timer);
+  glFinish();  // nothing of earlier work in the measurement
+  const auto t0 = std::chrono::steady_clock::now();
   dispatch(scene, tf, camera, o);
-  glEndQuery(GL_TIME_ELAPSED);
   glFinish();
-  GLuint64 ns = 0;
-  glGetQueryObjectui64v(impl_->timer, GL_QUERY_RESULT, &ns);
-  return static_cast<double>(ns) * 1e-6;
+  return 1000.0 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
 // --- large volumes -------------------------------------------------------------------------------

@@ -61,8 +61,9 @@ class GlRayCaster {
   // CancelledError when options.cancel is set.
   RenderResult render(const RenderScene& scene, const PreparedTf& tf, const GlSceneVersion& version,
                       const OrbitCamera& camera, const RenderOptions& options);
-  // The same frame without reading it back: dispatches the shader and waits for it (glFinish),
-  // for timing. Returns the frame's milliseconds on the GPU (a timer query).
+  // The same frame without reading it back, for timing: waits for earlier work (glFinish),
+  // dispatches the shader and waits for it. Returns the wall-clock milliseconds of that (a timer
+  // query would leave out the driver's submission; llvmpipe answers it with 0).
   double renderWithoutReadback(const RenderScene& scene, const PreparedTf& tf, const GlSceneVersion& version,
                                const OrbitCamera& camera, const RenderOptions& options);
 
@@ -112,7 +113,7 @@ class GlFrameRenderer {
   ~GlFrameRenderer();
 
   RenderResult render(const FrameInputs& in, const OrbitCamera& camera, const RenderOptions& options);
-  // Milliseconds on the GPU of the same frame without read-back (after a render of it).
+  // Milliseconds of the same frame without read-back (GlRayCaster::renderWithoutReadback).
   double timeFrame(const FrameInputs& in, const OrbitCamera& camera, const RenderOptions& options);
 
   // The downsampling level of the latest frame (0: full size) and, when above 0, one line saying
