@@ -2,6 +2,8 @@
 // headless EGL context (llvmpipe here): the GPU's PNG is the CPU's within the GL tests' PSNR
 // bound, auto takes the CPU when the only OpenGL is a software one and says so, and a machine
 // without a usable context gets one line and exit status 2.
+#include <cstdlib>
+#include <fstream>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -74,6 +76,34 @@ TEST_F(GlCli, NoContextIsOneLineAndStatus2) {
   EXPECT_EQ(bad.exitCode, 2);
   EXPECT_EQ(lines(bad.err), 1) << bad.err;
   EXPECT_NE(bad.err.find("--renderer vulkan: expected cpu, gpu or auto"), std::string::npos) << bad.err;
+}
+
+// The viewer's 3D view on the OpenGL ray caster (forced with --renderer gpu, as llvmpipe is not a
+// hardware GPU) under Xvfb: the same screenshot as with the CPU's, and the status bar says which.
+TEST_F(GlCli, ViewerDrawsTheSameThreeDViewOnTheGpu) {
+  if (std::system("command -v xvfb-run >/dev/null 2>&1") != 0) GTEST_SKIP() << "xvfb-run not installed";
+  auto play = [&](const std::string& renderer) {
+    const std::filesystem::path script = tmp / ("script_" + renderer + ".txt");
+    std::ofstream(script) << "wait\nscreenshot 3d " << (tmp / (renderer + ".png")).string() << "\nquit\n";
+    return test::runProgram("xvfb-run", {"-a", "-s", "-screen 0 1280x800x24", "timeout", "300", LHVIS_EXE, "view",
+                                         (tmp / "p.nrrd").string(), "--script", script.string(), "--no-cache",
+                                         "--renderer", renderer});
+  };
+  const test::RunResult gpu = play("gpu");
+  ASSERT_EQ(gpu.exitCode, 0) << gpu.err;
+  const test::RunResult cpu = play("cpu");
+  ASSERT_EQ(cpu.exitCode, 0) << cpu.err;
+  const Image8 a = readPng(tmp / "cpu.png"), b = readPng(tmp / "gpu.png");
+  EXPECT_GT(a.width, 100);
+  EXPECT_GE(test::psnr(a, b), 40.0);
+  // A bad --renderer, and a forced GPU where there is none: one line, status 2, no window.
+  const test::RunResult bad = test::runLhvis({"view", "--renderer", "metal"});
+  EXPECT_EQ(bad.exitCode, 2);
+  EXPECT_EQ(lines(bad.err), 1) << bad.err;
+  const test::RunResult none = test::runLhvis({"view", "--renderer", "gpu"},
+                                              "EGL_PLATFORM=none LIBGL_DRIVERS_PATH=/nonexistent __EGL_VENDOR_LIBRARY_FILENAMES=/nonexistent.json");
+  EXPECT_EQ(none.exitCode, 2);
+  EXPECT_EQ(lines(none.err), 1) << none.err;
 }
 
 }  // namespace

@@ -8,8 +8,8 @@
 
 namespace lhvis::app {
 
-RenderWorker::RenderWorker(double targetSeconds, int threads)
-    : target_(targetSeconds), arena_(threads), thread_([this] { run(); }) {}
+RenderWorker::RenderWorker(double targetSeconds, int threads, FrameBackendFactory backend)
+    : target_(targetSeconds), arena_(threads), backendFactory_(std::move(backend)), thread_([this] { run(); }) {}
 
 RenderWorker::~RenderWorker() {
   {
@@ -43,6 +43,11 @@ bool RenderWorker::busy() const {
   return working_ || pending_.has_value();
 }
 
+std::string RenderWorker::backendDescription() const {
+  std::lock_guard lock(mutex_);
+  return backendDescription_;
+}
+
 double RenderWorker::secondsPerPixel() const {
   std::lock_guard lock(mutex_);
   return secondsPerPixel_;
@@ -53,11 +58,28 @@ RenderResult RenderWorker::renderAt(const RenderRequest& r, double scale) {
   o.width = std::max(1, static_cast<int>(std::lround(o.width * scale)));
   o.height = std::max(1, static_cast<int>(std::lround(o.height * scale)));
   RenderResult result;
-  arena_.execute([&] { result = cache_.render(r.inputs, r.camera, o); });
+  arena_.execute([&] { result = backend_ ? backend_->render(r.inputs, r.camera, o) : cache_.render(r.inputs, r.camera, o); });
   return result;
 }
 
 void RenderWorker::run() {
+  std::string description = "CPU";
+  if (backendFactory_) {
+    try {
+      backend_ = backendFactory_();
+      if (backend_) description = backend_->description();
+    } catch (const std::exception& e) {
+      description = std::string("CPU (") + e.what() + ")";
+    }
+  }
+  {
+    std::lock_guard lock(mutex_);
+    backendDescription_ = description;
+  }
+  struct DropBackend {  // on this thread, where its context is current
+    std::unique_ptr<FrameBackend>& b;
+    ~DropBackend() { b.reset(); }
+  } dropBackend{backend_};
   for (;;) {
     RenderRequest request;
     {

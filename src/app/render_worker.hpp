@@ -8,7 +8,10 @@
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
+#include <functional>
+#include <memory>
 #include <mutex>
+#include <string>
 #include <optional>
 #include <thread>
 
@@ -33,11 +36,25 @@ struct RenderedFrame {
   std::string error;       // a render that threw (bad options or function): what it said
 };
 
+// Another renderer of the frames than the CPU ray caster (the viewer's window plugs in the OpenGL
+// one, src/render/gl, so that this layer stays GL-free): made on the worker thread by its factory,
+// so that a GL context it creates is current there, and used for every frame after. render takes
+// what FrameCache::render takes and may throw what it throws.
+class FrameBackend {
+ public:
+  virtual ~FrameBackend() = default;
+  virtual RenderResult render(const FrameInputs& inputs, const OrbitCamera& camera, const RenderOptions& options) = 0;
+  virtual std::string description() const = 0;  // e.g. "GPU: NVIDIA H100 ..."
+};
+// Returns the backend, or null for the CPU; an exception says why there is none (the worker then
+// renders on the CPU and says so in backendDescription).
+using FrameBackendFactory = std::function<std::unique_ptr<FrameBackend>()>;
+
 class RenderWorker {
  public:
   // targetSeconds: a reduced frame is drawn first when a full one is expected to take longer.
-  // threads: the most threads a frame uses (0: all).
-  explicit RenderWorker(double targetSeconds = 0.03, int threads = 0);
+  // threads: the most threads a frame uses (0: all). backend: see FrameBackend (empty: the CPU).
+  explicit RenderWorker(double targetSeconds = 0.03, int threads = 0, FrameBackendFactory backend = {});
   ~RenderWorker();
   RenderWorker(const RenderWorker&) = delete;
   RenderWorker& operator=(const RenderWorker&) = delete;
@@ -49,6 +66,9 @@ class RenderWorker {
   bool busy() const;
   // The time a full frame took per pixel, last measured (seconds), 0 before the first.
   double secondsPerPixel() const;
+  // What renders the frames: "CPU", the backend's description, or "CPU (" + why the backend
+  // could not be made + ")"; "" until the worker thread has started.
+  std::string backendDescription() const;
 
  private:
   void run();
@@ -66,6 +86,9 @@ class RenderWorker {
   double secondsPerPixel_ = 0;
   FrameCache cache_;  // worker thread only
   TaskArena arena_;   // the frames' parallel loops, apart from the frame loop's
+  FrameBackendFactory backendFactory_;
+  std::unique_ptr<FrameBackend> backend_;  // worker thread only (made and destroyed there)
+  std::string backendDescription_;         // under mutex_
   std::thread thread_;
 };
 

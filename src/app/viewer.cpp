@@ -84,7 +84,8 @@ nlohmann::ordered_json colorJson(const Color4& c) { return {c.r, c.g, c.b}; }
 
 }  // namespace
 
-Viewer::Viewer(std::shared_ptr<ArtifactStore> store) : store_(std::move(store)), worker_(std::make_unique<RenderWorker>(0.03, renderThreads())) {
+Viewer::Viewer(std::shared_ptr<ArtifactStore> store, FrameBackendFactory backend)
+    : store_(std::move(store)), backend_(std::move(backend)), worker_(std::make_unique<RenderWorker>(0.03, renderThreads(), backend_)) {
   state_.status = "no volume: open one (File > Open, drop a file, or lhvis view VOLUME)";
 }
 
@@ -456,7 +457,7 @@ void Viewer::open(const std::string& path) {
 }
 
 void Viewer::installVolume(Volume v, const std::string& path) {
-  worker_ = std::make_unique<RenderWorker>(0.03, renderThreads());  // drops frames of the old volume
+  worker_ = std::make_unique<RenderWorker>(0.03, renderThreads(), backend_);  // drops frames of the old volume
   if (analysisImages_.valid()) analysisImages_.get();  // the old volume's
   const ValueRange range = v.range();
   const Dims d = v.dims();

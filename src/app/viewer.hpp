@@ -112,7 +112,8 @@ struct VoxelInfo {
 
 class Viewer {
  public:
-  explicit Viewer(std::shared_ptr<ArtifactStore> store = nullptr);
+  // backend: the 3D frames' renderer other than the CPU's (RenderWorker, FrameBackend); empty: the CPU.
+  explicit Viewer(std::shared_ptr<ArtifactStore> store = nullptr, FrameBackendFactory backend = {});
   ~Viewer();
   Viewer(const Viewer&) = delete;
   Viewer& operator=(const Viewer&) = delete;
@@ -127,6 +128,9 @@ class Viewer {
   void update();
 
   const ViewerState& state() const { return state_; }
+  // What renders the 3D frames (RenderWorker::backendDescription): "CPU", "GPU: ...", or the CPU
+  // with the reason the GPU could not be used.
+  std::string rendererDescription() const { return worker_ ? worker_->backendDescription() : std::string(); }
   // An error from outside apply (the GUI's own), shown like the viewer's.
   void reportError(std::string message) {
     state_.error = std::move(message);
@@ -195,6 +199,7 @@ class Viewer {
   std::future<Volume> reading_;
   std::future<std::pair<Image8, double>> analysisImages_;  // the 2D histogram and max |g|
   std::string readingPath_;
+  FrameBackendFactory backend_;
   std::unique_ptr<RenderWorker> worker_;
   std::optional<ViewerState> pendingSession_;  // a loaded session waiting for its volume
   bool keepEdits_ = false;                      // the next clustering keeps the edits (a loaded session)

@@ -8,6 +8,9 @@
 #if LHVIS_HAVE_VIEWER
 #include "app/gui/gui.hpp"
 #endif
+#if LHVIS_HAVE_GL
+#include "render/gl/gl_context.hpp"
+#endif
 
 namespace lhvis::cli {
 namespace {
@@ -19,6 +22,7 @@ struct ViewOptions {
   RunOptions run;
   bool noCache = false;
   std::string cacheDir;
+  std::string renderer = "auto";
 };
 
 int runView(const ViewOptions& o) {
@@ -33,8 +37,23 @@ int runView(const ViewOptions& o) {
     throw InputError("--size " + o.size, "expected WIDTHxHEIGHT, e.g. 1280x800");
   }
   if (w < 320 || h < 240 || w > 8192 || h > 8192) throw InputError("--size " + o.size, "the window must be 320x240 to 8192x8192");
+  if (o.renderer != "cpu" && o.renderer != "gpu" && o.renderer != "auto")
+    throw InputError("--renderer " + o.renderer, "expected cpu, gpu or auto");
+  if (o.renderer == "gpu") {
+    // Forced: no viewer without the context (made again on the render thread, where it is used).
+#if LHVIS_HAVE_GL
+    try {
+      GlContext::createHeadless();
+    } catch (const GlUnavailableError& e) {
+      throw InputError("--renderer gpu", e.what());
+    }
+#else
+    throw InputError("--renderer gpu", "this lhvis was built without the OpenGL ray caster (LHVIS_BUILD_GL=OFF)");
+#endif
+  }
 #if LHVIS_HAVE_VIEWER
   app::gui::ViewArguments a;
+  a.renderer = o.renderer;
   a.volume = o.volume;
   a.script = o.script;
   a.width = w;
@@ -59,6 +78,10 @@ void addViewCommand(CLI::App& app, int& exitStatus) {
   cmd->add_flag("--no-cache", o->noCache, "Neither read nor write the cache of derived data");
   cmd->add_option("--cache-dir", o->cacheDir, "Cache folder");
   cmd->add_option("--threads", o->run.threads, "Worker threads (default: all cores)");
+  cmd->add_option("--renderer", o->renderer,
+                  "The 3D view's ray caster: auto (OpenGL when a hardware GPU is there, else the CPU), gpu (OpenGL 4.5, "
+                  "llvmpipe included) or cpu")
+      ->capture_default_str();
   cmd->callback([o, &exitStatus] { exitStatus = runView(*o); });
 }
 

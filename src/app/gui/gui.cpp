@@ -24,6 +24,10 @@
 #include "core/error.hpp"
 #include "io/png.hpp"
 #include "render/camera.hpp"
+#if LHVIS_HAVE_GL
+#include "render/gl/gl_context.hpp"
+#include "render/gl/gl_ray_caster.hpp"
+#endif
 
 namespace lhvis::app::gui {
 namespace {
@@ -532,6 +536,11 @@ void Gui::statusBar(std::vector<Command>& out) {
     ImGui::SameLine();
     ImGui::TextColored({1.0f, 0.45f, 0.4f, 1.0f}, "  %s", s.error.c_str());
   }
+  const std::string renderer = viewer_.rendererDescription();
+  if (!renderer.empty()) {
+    ImGui::SameLine();
+    ImGui::TextDisabled("  3D: %s", renderer.c_str());
+  }
   ImGui::End();
 }
 
@@ -567,6 +576,47 @@ void onFocus(GLFWwindow*, int) { gInput = true; }
 void glfwError(int code, const char* text) { std::fprintf(stderr, "lhvis view: GLFW error %d: %s\n", code, text); }
 
 }  // namespace
+
+#if LHVIS_HAVE_GL
+// The OpenGL ray caster for the 3D view, on the render worker's thread: a headless EGL context
+// of its own there (the window's context belongs to the frame loop's thread), frames read back
+// into the images the 3D panel shows as it shows the CPU's.
+class GlBackend final : public FrameBackend {
+ public:
+  explicit GlBackend(std::unique_ptr<GlContext> c) : context_(std::move(c)), renderer_(context_->info()) {}
+  RenderResult render(const FrameInputs& in, const OrbitCamera& camera, const RenderOptions& options) override {
+    RenderResult r = renderer_.render(in, camera, options);
+    if (!renderer_.note().empty() && renderer_.note() != reported_) {
+      reported_ = renderer_.note();
+      std::fprintf(stderr, "lhvis view: %s\n", reported_.c_str());
+    }
+    return r;
+  }
+  std::string description() const override {
+    const GlInfo& i = context_->info();
+    return renderer_.level() > 0 ? fmt::format("GPU: {} (level {})", i.renderer, renderer_.level()) : "GPU: " + i.renderer;
+  }
+
+ private:
+  std::unique_ptr<GlContext> context_;  // declared first: destroyed last, after the renderer's GL objects
+  GlFrameRenderer renderer_;
+  std::string reported_;
+};
+#endif
+
+// --renderer: cpu (no backend), gpu (any OpenGL 4.5, llvmpipe included), auto (a hardware GPU).
+FrameBackendFactory backendFor(const std::string& renderer) {
+#if LHVIS_HAVE_GL
+  if (renderer == "cpu") return {};
+  const GlContext::Prefer prefer = renderer == "gpu" ? GlContext::Prefer::Any : GlContext::Prefer::Hardware;
+  return [prefer]() -> std::unique_ptr<FrameBackend> {
+    return std::make_unique<GlBackend>(GlContext::createHeadless(prefer));
+  };
+#else
+  (void)renderer;
+  return {};
+#endif
+}
 
 int runViewer(const ViewArguments& args) {
   std::optional<ScriptPlayer> player;
@@ -615,7 +665,7 @@ int runViewer(const ViewArguments& args) {
 
   int status = 0;
   {
-    Viewer viewer(args.store);
+    Viewer viewer(args.store, backendFor(args.renderer));
     Gui gui(window, viewer);
     std::vector<Command> dropped;
     glfwSetWindowUserPointer(window, &dropped);

@@ -15,6 +15,9 @@ struct ViewArguments {
   std::string script;  // played, then the viewer exits (may be empty)
   int width = 1280, height = 800;
   std::shared_ptr<ArtifactStore> store;
+  // The 3D view's ray caster: "auto" (the OpenGL one when a hardware GPU is there, else the CPU),
+  // "gpu" (the OpenGL one on any OpenGL 4.5, llvmpipe included) or "cpu".
+  std::string renderer = "auto";
 };
 
 // Runs the viewer until its window closes, or until the script ends. Returns 0; 2 when the script
