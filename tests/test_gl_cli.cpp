@@ -29,8 +29,14 @@ class GlCli : public ::testing::Test {
     ASSERT_EQ(r.exitCode, 0) << r.err;
   }
   std::vector<std::string> renderArgs(const std::string& out, const std::string& renderer) {
-    return {"render", (tmp / "p.nrrd").string(), "--tf", "auto", "-o", (tmp / out).string(), "--size", "112x96",
-            "--elevation", "20", "--azimuth", "30", "--renderer", renderer, "--no-cache"};
+    return {"render",      (tmp / "p.nrrd").string(),
+            "--tf",        "auto",
+            "-o",          (tmp / out).string(),
+            "--size",      "112x96",
+            "--elevation", "20",
+            "--azimuth",   "30",
+            "--renderer",  renderer,
+            "--no-cache"};
   }
   test::TempDir tmp;
 };
@@ -66,8 +72,9 @@ TEST_F(GlCli, AutoTakesTheCpuOnASoftwareRasterizer) {
 
 TEST_F(GlCli, NoContextIsOneLineAndStatus2) {
   // No driver Mesa can load and no platform: every way to a context fails.
-  const test::RunResult r =
-      test::runLhvis(renderArgs("none.png", "gpu"), "EGL_PLATFORM=none LIBGL_DRIVERS_PATH=/nonexistent __EGL_VENDOR_LIBRARY_FILENAMES=/nonexistent.json");
+  const test::RunResult r = test::runLhvis(
+      renderArgs("none.png", "gpu"),
+      "EGL_PLATFORM=none LIBGL_DRIVERS_PATH=/nonexistent __EGL_VENDOR_LIBRARY_FILENAMES=/nonexistent.json");
   EXPECT_EQ(r.exitCode, 2) << r.err;
   EXPECT_EQ(lines(r.err), 1) << r.err;
   EXPECT_NE(r.err.find("--renderer gpu: no OpenGL"), std::string::npos) << r.err;
@@ -85,9 +92,9 @@ TEST_F(GlCli, ViewerDrawsTheSameThreeDViewOnTheGpu) {
   auto play = [&](const std::string& renderer) {
     const std::filesystem::path script = tmp / ("script_" + renderer + ".txt");
     std::ofstream(script) << "wait\nscreenshot 3d " << (tmp / (renderer + ".png")).string() << "\nquit\n";
-    return test::runProgram("xvfb-run", {"-a", "-s", "-screen 0 1280x800x24", "timeout", "300", LHVIS_EXE, "view",
-                                         (tmp / "p.nrrd").string(), "--script", script.string(), "--no-cache",
-                                         "--renderer", renderer});
+    return test::runProgram(
+        "xvfb-run", {"-a", "-s", "-screen 0 1280x800x24", "timeout", "300", LHVIS_EXE, "view",
+                     (tmp / "p.nrrd").string(), "--script", script.string(), "--no-cache", "--renderer", renderer});
   };
   const test::RunResult gpu = play("gpu");
   ASSERT_EQ(gpu.exitCode, 0) << gpu.err;
@@ -100,8 +107,9 @@ TEST_F(GlCli, ViewerDrawsTheSameThreeDViewOnTheGpu) {
   const test::RunResult bad = test::runLhvis({"view", "--renderer", "metal"});
   EXPECT_EQ(bad.exitCode, 2);
   EXPECT_EQ(lines(bad.err), 1) << bad.err;
-  const test::RunResult none = test::runLhvis({"view", "--renderer", "gpu"},
-                                              "EGL_PLATFORM=none LIBGL_DRIVERS_PATH=/nonexistent __EGL_VENDOR_LIBRARY_FILENAMES=/nonexistent.json");
+  const test::RunResult none = test::runLhvis(
+      {"view", "--renderer", "gpu"},
+      "EGL_PLATFORM=none LIBGL_DRIVERS_PATH=/nonexistent __EGL_VENDOR_LIBRARY_FILENAMES=/nonexistent.json");
   EXPECT_EQ(none.exitCode, 2);
   EXPECT_EQ(lines(none.err), 1) << none.err;
 }

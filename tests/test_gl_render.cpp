@@ -45,8 +45,10 @@ GlContext* context() {
       why = e.what();
     }
   }
-  if (c) c->makeCurrent();
-  else ADD_FAILURE() << why << " (install Mesa: libegl-mesa0 libgl1-mesa-dri, scripts/setup.sh)";
+  if (c)
+    c->makeCurrent();
+  else
+    ADD_FAILURE() << why << " (install Mesa: libegl-mesa0 libgl1-mesa-dri, scripts/setup.sh)";
   return c.get();
 }
 
@@ -177,7 +179,8 @@ Volume phantom(PhantomKind kind, Dims dims, VoxelType type) {
 }
 
 const Scene& nestedPhantom() {  // uint16 (the R16 path), with LH values
-  static std::unique_ptr<Scene> s = makeScene(phantom(PhantomKind::NestedSpheres, {64, 60, 56}, VoxelType::UInt16), true);
+  static std::unique_ptr<Scene> s =
+      makeScene(phantom(PhantomKind::NestedSpheres, {64, 60, 56}, VoxelType::UInt16), true);
   return *s;
 }
 

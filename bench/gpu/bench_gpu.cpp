@@ -69,32 +69,44 @@ int main(int argc, char** argv) {
       }
       return argv[++i];
     };
-    if (a == "--name") name = next();
-    else if (a == "--size") parseSize(next(), width, height);
-    else if (a == "--check-size") parseSize(next(), checkW, checkH);
-    else if (a == "--views") views = std::max(1, std::atoi(next().c_str()));
-    else if (a == "--frames") frames = std::max(1, std::atoi(next().c_str()));
-    else if (a == "--step") step = std::atof(next().c_str());
-    else if (a == "--cache") cacheDir = next();
-    else if (a == "--no-shading") shading = false;
-    else if (!a.empty() && a[0] != '-' && volume.empty()) volume = a;
+    if (a == "--name")
+      name = next();
+    else if (a == "--size")
+      parseSize(next(), width, height);
+    else if (a == "--check-size")
+      parseSize(next(), checkW, checkH);
+    else if (a == "--views")
+      views = std::max(1, std::atoi(next().c_str()));
+    else if (a == "--frames")
+      frames = std::max(1, std::atoi(next().c_str()));
+    else if (a == "--step")
+      step = std::atof(next().c_str());
+    else if (a == "--cache")
+      cacheDir = next();
+    else if (a == "--no-shading")
+      shading = false;
+    else if (!a.empty() && a[0] != '-' && volume.empty())
+      volume = a;
     else {
-      std::fprintf(stderr, "bench_gpu: unknown argument %s (see the comment at the top of bench/gpu/bench_gpu.cpp)\n", a.c_str());
+      std::fprintf(stderr, "bench_gpu: unknown argument %s (see the comment at the top of bench/gpu/bench_gpu.cpp)\n",
+                   a.c_str());
       return 2;
     }
   }
   if (volume.empty()) {
-    std::fprintf(stderr, "usage: bench_gpu VOLUME [--name NAME] [--size WxH] [--check-size WxH] [--views N] [--frames N] [--step S] [--cache DIR]\n");
+    std::fprintf(stderr,
+                 "usage: bench_gpu VOLUME [--name NAME] [--size WxH] [--check-size WxH] [--views N] [--frames N] "
+                 "[--step S] [--cache DIR]\n");
     return 2;
   }
   if (name.empty()) name = std::filesystem::path(volume).stem().string();
   try {
     std::unique_ptr<GlContext> context = GlContext::createHeadless();
     const GlInfo& info = context->info();
-    std::printf("GL_RENDERER: %s | GL_VENDOR: %s | GL_VERSION: %s | %s | max 3D texture %d | available memory %s\n",
-                info.renderer.c_str(), info.vendor.c_str(), info.version.c_str(), info.platform.c_str(),
-                info.max3DTextureSize,
-                info.availableMemoryKiB >= 0 ? fmt::format("{} MiB", info.availableMemoryKiB / 1024).c_str() : "unknown");
+    std::printf(
+        "GL_RENDERER: %s | GL_VENDOR: %s | GL_VERSION: %s | %s | max 3D texture %d | available memory %s\n",
+        info.renderer.c_str(), info.vendor.c_str(), info.version.c_str(), info.platform.c_str(), info.max3DTextureSize,
+        info.availableMemoryKiB >= 0 ? fmt::format("{} MiB", info.availableMemoryKiB / 1024).c_str() : "unknown");
     std::shared_ptr<ArtifactStore> cache;
     if (!cacheDir.empty()) cache = std::make_shared<DiskCache>(cacheDir);
     auto t0 = std::chrono::steady_clock::now();
@@ -138,11 +150,14 @@ int main(int argc, char** argv) {
     t0 = std::chrono::steady_clock::now();
     session.render(cam, big);
     const double cpuMs = 1000 * seconds(t0);
-    std::printf("%s: %lldx%lldx%lld | preparation %.1f s | check %dx%d: PSNR %.1f dB %s | GPU %dx%d, step %.2g%s: median %.2f ms "
-                "(%.1f frames per second), slowest view %.2f ms (%.1f fps), %d views x %d frames in %.1f s | CPU one frame %.0f ms\n",
-                name.c_str(), static_cast<long long>(n.x), static_cast<long long>(n.y), static_cast<long long>(n.z), prepSeconds,
-                checkW, checkH, db, db >= 40 ? "(ok)" : "(BELOW 40 dB)", width, height, step, shading ? ", shaded" : "", median,
-                1000 / median, worst, 1000 / worst, views, frames, gpuSeconds, cpuMs);
+    std::printf(
+        "%s: %lldx%lldx%lld | preparation %.1f s | check %dx%d: PSNR %.1f dB %s | GPU %dx%d, step %.2g%s: median %.2f "
+        "ms "
+        "(%.1f frames per second), slowest view %.2f ms (%.1f fps), %d views x %d frames in %.1f s | CPU one frame "
+        "%.0f ms\n",
+        name.c_str(), static_cast<long long>(n.x), static_cast<long long>(n.y), static_cast<long long>(n.z),
+        prepSeconds, checkW, checkH, db, db >= 40 ? "(ok)" : "(BELOW 40 dB)", width, height, step,
+        shading ? ", shaded" : "", median, 1000 / median, worst, 1000 / worst, views, frames, gpuSeconds, cpuMs);
     return db >= 40 ? 0 : 1;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bench_gpu: %s\n", e.what());

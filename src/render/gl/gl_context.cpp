@@ -3,8 +3,8 @@
 #include <dlfcn.h>
 
 #include <algorithm>
-#include <cstdlib>
 #include <cctype>
+#include <cstdlib>
 #include <vector>
 
 #include <epoxy/egl.h>
@@ -84,8 +84,7 @@ bool tryDisplay(EGLDisplay dpy, EGLDisplay& outDisplay, EGLContext& outContext, 
     why = std::move(w);
     return false;
   };
-  if (!epoxy_has_egl_extension(dpy, "EGL_KHR_surfaceless_context"))
-    return fail("no EGL_KHR_surfaceless_context");
+  if (!epoxy_has_egl_extension(dpy, "EGL_KHR_surfaceless_context")) return fail("no EGL_KHR_surfaceless_context");
   if (!eglBindAPI(EGL_OPENGL_API)) return fail("eglBindAPI(EGL_OPENGL_API) failed");
   EGLConfig config = nullptr;
   if (!epoxy_has_egl_extension(dpy, "EGL_KHR_no_config_context")) {
@@ -93,8 +92,9 @@ bool tryDisplay(EGLDisplay dpy, EGLDisplay& outDisplay, EGLContext& outContext, 
     EGLint n = 0;
     if (!eglChooseConfig(dpy, attribs, &config, 1, &n) || n < 1) return fail("no OpenGL config");
   }
-  const EGLint ctxAttribs[] = {EGL_CONTEXT_MAJOR_VERSION, 4, EGL_CONTEXT_MINOR_VERSION, 5,
-                               EGL_CONTEXT_OPENGL_PROFILE_MASK, EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT, EGL_NONE};
+  const EGLint ctxAttribs[] = {
+      EGL_CONTEXT_MAJOR_VERSION,           4,       EGL_CONTEXT_MINOR_VERSION, 5, EGL_CONTEXT_OPENGL_PROFILE_MASK,
+      EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT, EGL_NONE};
   EGLContext ctx = eglCreateContext(dpy, config, EGL_NO_CONTEXT, ctxAttribs);
   if (ctx == EGL_NO_CONTEXT) return fail(fmt::format("no OpenGL 4.5 core context (0x{:x})", eglGetError()));
   if (!eglMakeCurrent(dpy, EGL_NO_SURFACE, EGL_NO_SURFACE, ctx)) {
@@ -119,8 +119,9 @@ std::unique_ptr<GlContext> GlContext::createHeadless(Prefer prefer) {
   if (void* lib = dlopen("libEGL.so.1", RTLD_LAZY | RTLD_LOCAL)) {
     dlclose(lib);
   } else {
-    throw GlUnavailableError("no OpenGL context: libEGL.so.1 is not installed (Debian: libegl1, and a driver: "
-                             "libegl-mesa0 or NVIDIA's)");
+    throw GlUnavailableError(
+        "no OpenGL context: libEGL.so.1 is not installed (Debian: libegl1, and a driver: "
+        "libegl-mesa0 or NVIDIA's)");
   }
   // Mesa's EGL prints a warning per platform that fails, on several lines; what failed is in the
   // one message thrown below instead (a user's EGL_LOG_LEVEL is kept).
@@ -154,8 +155,10 @@ std::unique_ptr<GlContext> GlContext::createHeadless(Prefer prefer) {
       }
       tried.push_back(fmt::format("EGL device {}: {}", i, why));
     }
-    if (devices.empty()) tried.push_back("EGL devices: none");
-    else if (tried.empty()) tried.push_back("EGL devices: software ones only (Mesa's surfaceless platform is tried for those)");
+    if (devices.empty())
+      tried.push_back("EGL devices: none");
+    else if (tried.empty())
+      tried.push_back("EGL devices: software ones only (Mesa's surfaceless platform is tried for those)");
   } else {
     tried.push_back("EGL devices: no EGL_EXT_platform_device");
   }

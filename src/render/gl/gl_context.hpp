@@ -23,8 +23,8 @@ class GlUnavailableError : public Error {
 struct GlInfo {
   std::string platform;  // "EGL device", "EGL surfaceless", "EGL default display", or "current" (a window's)
   std::string vendor, renderer, version;
-  bool software = false;          // a software rasterizer (llvmpipe, softpipe, swrast): not a hardware GPU
-  int max3DTextureSize = 0;       // GL_MAX_3D_TEXTURE_SIZE
+  bool software = false;             // a software rasterizer (llvmpipe, softpipe, swrast): not a hardware GPU
+  int max3DTextureSize = 0;          // GL_MAX_3D_TEXTURE_SIZE
   int64_t maxStorageBlockBytes = 0;  // GL_MAX_SHADER_STORAGE_BLOCK_SIZE
   int64_t availableMemoryKiB = -1;   // GL_NVX_gpu_memory_info's current available memory; -1: unknown
 };

@@ -67,7 +67,8 @@ GLuint compileProgram() {
 GLuint makeTexture3D(GLenum internalFormat, int64_t nx, int64_t ny, int64_t nz, GLenum filter) {
   GLuint t = 0;
   glCreateTextures(GL_TEXTURE_3D, 1, &t);
-  glTextureStorage3D(t, 1, internalFormat, static_cast<GLsizei>(nx), static_cast<GLsizei>(ny), static_cast<GLsizei>(nz));
+  glTextureStorage3D(t, 1, internalFormat, static_cast<GLsizei>(nx), static_cast<GLsizei>(ny),
+                     static_cast<GLsizei>(nz));
   glTextureParameteri(t, GL_TEXTURE_MIN_FILTER, static_cast<GLint>(filter));
   glTextureParameteri(t, GL_TEXTURE_MAG_FILTER, static_cast<GLint>(filter));
   for (GLenum w : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R})
@@ -77,7 +78,8 @@ GLuint makeTexture3D(GLenum internalFormat, int64_t nx, int64_t ny, int64_t nz, 
 
 // Uploads nz slices of nx x ny texels from `data` (converted slab by slab by `convert` when given).
 template <class Src, class Dst, class Convert>
-void uploadSlabs(GLuint tex, const Dims& n, GLenum format, GLenum type, const Src* data, int channels, Convert convert) {
+void uploadSlabs(GLuint tex, const Dims& n, GLenum format, GLenum type, const Src* data, int channels,
+                 Convert convert) {
   glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
   const int64_t slice = n.x * n.y;
   const int64_t slab = std::max<int64_t>(1, kUploadSlabVoxels / std::max<int64_t>(slice, 1));
@@ -134,11 +136,16 @@ struct VolumeFormat {
 };
 VolumeFormat volumeFormat(VoxelType t) {
   switch (t) {
-    case VoxelType::UInt8: return {GL_R8, GL_RED, GL_UNSIGNED_BYTE, 255.0f, 0.0f, 1};
-    case VoxelType::Int8: return {GL_R8, GL_RED, GL_UNSIGNED_BYTE, 255.0f, -128.0f, 1};  // stored v + 128
-    case VoxelType::UInt16: return {GL_R16, GL_RED, GL_UNSIGNED_SHORT, 65535.0f, 0.0f, 2};
-    case VoxelType::Int16: return {GL_R16, GL_RED, GL_UNSIGNED_SHORT, 65535.0f, -32768.0f, 2};  // stored v + 32768
-    default: return {GL_R32F, GL_RED, GL_FLOAT, 1.0f, 0.0f, 4};  // 32-bit types as float, as the CPU reads them
+    case VoxelType::UInt8:
+      return {GL_R8, GL_RED, GL_UNSIGNED_BYTE, 255.0f, 0.0f, 1};
+    case VoxelType::Int8:
+      return {GL_R8, GL_RED, GL_UNSIGNED_BYTE, 255.0f, -128.0f, 1};  // stored v + 128
+    case VoxelType::UInt16:
+      return {GL_R16, GL_RED, GL_UNSIGNED_SHORT, 65535.0f, 0.0f, 2};
+    case VoxelType::Int16:
+      return {GL_R16, GL_RED, GL_UNSIGNED_SHORT, 65535.0f, -32768.0f, 2};  // stored v + 32768
+    default:
+      return {GL_R32F, GL_RED, GL_FLOAT, 1.0f, 0.0f, 4};  // 32-bit types as float, as the CPU reads them
   }
 }
 
@@ -160,6 +167,7 @@ struct GlRayCaster::Impl {
   // per prepared function
   GLuint lut = 0, brickDistance = 0, cellMasks = 0;
   GLuint styles = 0;
+  bool cellMasksFit = true;
   // the output
   GLuint out = 0;
   int outW = 0, outH = 0;
@@ -188,8 +196,8 @@ GlRayCaster::GlRayCaster() : impl_(std::make_unique<Impl>()) {
 
 GlRayCaster::~GlRayCaster() {
   Impl& m = *impl_;
-  for (GLuint* t : {&m.volume, &m.gradient, &m.lh, &m.brickMax, &m.labels, &m.brickDistance, &m.out, &m.dummyFloat,
-                    &m.dummyUint})
+  for (GLuint* t :
+       {&m.volume, &m.gradient, &m.lh, &m.brickMax, &m.labels, &m.brickDistance, &m.out, &m.dummyFloat, &m.dummyUint})
     deleteTexture(*t);
   for (GLuint* b : {&m.frameUbo, &m.lut, &m.cellMasks, &m.styles}) deleteBuffer(*b);
   if (m.program) glDeleteProgram(m.program);
@@ -213,8 +221,12 @@ void GlRayCaster::sync(const RenderScene& scene, const PreparedTf& tf, const GlS
     m.volume = makeTexture3D(vf.internal, n.x, n.y, n.z, GL_LINEAR);
     const Volume& vol = scene.volume();
     switch (vol.type()) {
-      case VoxelType::UInt8: uploadSlabs(m.volume, n, vf.format, vf.type, vol.data<uint8_t>(), 1); break;
-      case VoxelType::UInt16: uploadSlabs(m.volume, n, vf.format, vf.type, vol.data<uint16_t>(), 1); break;
+      case VoxelType::UInt8:
+        uploadSlabs(m.volume, n, vf.format, vf.type, vol.data<uint8_t>(), 1);
+        break;
+      case VoxelType::UInt16:
+        uploadSlabs(m.volume, n, vf.format, vf.type, vol.data<uint16_t>(), 1);
+        break;
       case VoxelType::Int8:
         uploadSlabs<int8_t, uint8_t>(m.volume, n, vf.format, vf.type, vol.data<int8_t>(), 1,
                                      [](int8_t x) { return static_cast<uint8_t>(int{x} + 128); });
@@ -231,7 +243,9 @@ void GlRayCaster::sync(const RenderScene& scene, const PreparedTf& tf, const GlS
         uploadSlabs<int32_t, float>(m.volume, n, vf.format, vf.type, vol.data<int32_t>(), 1,
                                     [](int32_t x) { return static_cast<float>(x); });
         break;
-      case VoxelType::Float32: uploadSlabs(m.volume, n, vf.format, vf.type, vol.data<float>(), 1); break;
+      case VoxelType::Float32:
+        uploadSlabs(m.volume, n, vf.format, vf.type, vol.data<float>(), 1);
+        break;
     }
     m.sceneBytes += n.count() * vf.bytes;
     if (const float* g = scene.gradientTexels()) {
@@ -274,7 +288,10 @@ void GlRayCaster::sync(const RenderScene& scene, const PreparedTf& tf, const GlS
     const std::size_t lutBytes = tf.table.texels.size() * sizeof(Color4);
     const std::size_t maskBytes = tf.cellMasks.size() * sizeof(uint32_t);
     m.lut = makeBuffer(tf.table.texels.data(), lutBytes);
-    m.cellMasks = makeBuffer(tf.cellMasks.data(), maskBytes);
+    GLint64 maxBlock = 0;
+    glGetInteger64v(GL_MAX_SHADER_STORAGE_BLOCK_SIZE, &maxBlock);
+    m.cellMasksFit = static_cast<int64_t>(maskBytes) <= maxBlock;
+    m.cellMasks = m.cellMasksFit ? makeBuffer(tf.cellMasks.data(), maskBytes) : makeBuffer(nullptr, 0);
     const Dims nb{bg.nx, bg.ny, bg.nz};
     m.brickDistance = makeTexture3D(GL_R8UI, nb.x, nb.y, nb.z, GL_NEAREST);
     uploadSlabs(m.brickDistance, nb, GL_RED_INTEGER, GL_UNSIGNED_BYTE, tf.brickDistance.data(), 1);
@@ -301,7 +318,10 @@ void GlRayCaster::dispatch(const RenderScene& scene, const PreparedTf& tf, const
   Impl& m = *impl_;
   if ((o.cancel && o.cancel->isCancelled()) || processInterrupted()) throw CancelledError();
   const CameraFrame cam = resolveCamera(camera, scene.geometry(), o.width, o.height);
-  const FrameParams params = makeFrameParams(scene, cam, tf, o);
+  FrameParams params = makeFrameParams(scene, cam, tf, o);
+  // The cell masks refine the brick test and nothing depends on them: without room for their
+  // buffer (GL_MAX_SHADER_STORAGE_BLOCK_SIZE) the frame skips whole bricks only, the same picture.
+  if (!m.cellMasksFit) params.cellMasks = 0;
   if (m.outW != o.width || m.outH != o.height) {
     deleteTexture(m.out);
     glCreateTextures(GL_TEXTURE_2D, 1, &m.out);
@@ -383,7 +403,8 @@ std::vector<float> halve(const std::vector<float>& src, const Dims& n, int chann
   out = reducedDims(n, 1);
   std::vector<float> dst(static_cast<std::size_t>(out.count() * channels));
   auto at = [&](int64_t i, int64_t j, int64_t k, int c) {
-    i = std::clamp<int64_t>(i, 0, n.x - 1), j = std::clamp<int64_t>(j, 0, n.y - 1), k = std::clamp<int64_t>(k, 0, n.z - 1);
+    i = std::clamp<int64_t>(i, 0, n.x - 1), j = std::clamp<int64_t>(j, 0, n.y - 1),
+    k = std::clamp<int64_t>(k, 0, n.z - 1);
     return src[static_cast<std::size_t>(n.index(i, j, k) * channels + c)];
   };
   constexpr float w[3] = {0.25f, 0.5f, 0.25f};
@@ -500,7 +521,8 @@ GlFrameRenderer::GlFrameRenderer(const GlInfo& info, const GlLimits& limits) : i
   if (limits.max3DTextureSize > 0) maxSize_ = std::min(maxSize_, limits.max3DTextureSize);
   maxBytes_ = 0;  // none
   if (info.availableMemoryKiB > 0) maxBytes_ = info.availableMemoryKiB * 1024 / 10 * 8;
-  if (limits.maxTextureBytes > 0) maxBytes_ = maxBytes_ > 0 ? std::min(maxBytes_, limits.maxTextureBytes) : limits.maxTextureBytes;
+  if (limits.maxTextureBytes > 0)
+    maxBytes_ = maxBytes_ > 0 ? std::min(maxBytes_, limits.maxTextureBytes) : limits.maxTextureBytes;
 }
 
 GlFrameRenderer::~GlFrameRenderer() = default;
@@ -517,8 +539,9 @@ const FrameInputs& GlFrameRenderer::inputsFor(const FrameInputs& in, RenderOptio
     ++level;
     const Dims d = reducedDims(n, level);
     if (d.x < 2 || d.y < 2 || d.z < 2)
-      throw InputError("volume", fmt::format("{}x{}x{} voxels do not fit the GPU at any level (3D textures up to {}, {} MiB)",
-                                             n.x, n.y, n.z, maxSize_, maxBytes_ >> 20));
+      throw InputError(
+          "volume", fmt::format("{}x{}x{} voxels do not fit the GPU at any level (3D textures up to {}, {} MiB)", n.x,
+                                n.y, n.z, maxSize_, maxBytes_ >> 20));
   }
   if (level == 0) {
     level_ = 0;
@@ -553,14 +576,16 @@ const FrameInputs& GlFrameRenderer::inputsFor(const FrameInputs& in, RenderOptio
 GlSceneVersion GlFrameRenderer::versionOf(const FrameInputs& in, const RenderOptions& o) {
   GlSceneVersion v = version_;
   const bool first = counter_ == 0;
-  if (first || last_.volume != in.volume || last_.gradient != in.gradient || last_.lh != in.lh || last_.lhKind != in.lhKind) {
+  if (first || last_.volume != in.volume || last_.gradient != in.gradient || last_.lh != in.lh ||
+      last_.lhKind != in.lhKind) {
     v.scene = ++counter_;
     v.labels = ++counter_;
     v.tf = ++counter_;
     v.styles = ++counter_;
   }
   if (last_.labels != in.labels) v.labels = ++counter_;
-  if (last_.tf != in.tf || lastOnTheFly_ != o.onTheFlyGradient || lastLut1D_ != o.lutSize1D || lastLut2D_ != o.lutSize2D) {
+  if (last_.tf != in.tf || lastOnTheFly_ != o.onTheFlyGradient || lastLut1D_ != o.lutSize1D ||
+      lastLut2D_ != o.lutSize2D) {
     v.tf = ++counter_;
     v.styles = ++counter_;
   }

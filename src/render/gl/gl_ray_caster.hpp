@@ -74,7 +74,8 @@ class GlRayCaster {
  private:
   struct Impl;
   void sync(const RenderScene& scene, const PreparedTf& tf, const GlSceneVersion& version);
-  void dispatch(const RenderScene& scene, const PreparedTf& tf, const OrbitCamera& camera, const RenderOptions& options);
+  void dispatch(const RenderScene& scene, const PreparedTf& tf, const OrbitCamera& camera,
+                const RenderOptions& options);
   std::unique_ptr<Impl> impl_;
   GlUploadStats uploads_;
 };
