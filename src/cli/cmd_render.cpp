@@ -46,6 +46,8 @@ struct RenderCliOptions {
   std::string saveTf;
   std::string renderer = "cpu";
   int repeat = 0;
+  int gpuMaxTexture = 0;  // GlLimits, for trying the large-volume path on any GPU
+  int64_t gpuMemoryMiB = 0;
 };
 
 // The frames' renderer: the CPU ray caster, or the OpenGL one on a headless context.
@@ -65,7 +67,7 @@ struct FrameRenderer {
 };
 
 // --renderer: cpu; gpu (a 4.5 context or exit 2); auto (a hardware GPU, else the CPU with a note).
-FrameRenderer chooseRenderer(const std::string& name, bool quiet) {
+FrameRenderer chooseRenderer(const std::string& name, bool quiet, int maxTexture, int64_t memoryMiB) {
   FrameRenderer r;
   if (name == "cpu") return r;
   if (name != "gpu" && name != "auto") throw InputError("--renderer " + name, "expected cpu, gpu or auto");
@@ -78,9 +80,13 @@ FrameRenderer chooseRenderer(const std::string& name, bool quiet) {
     return r;
   }
   const GlInfo& i = r.context->info();
-  r.gl = std::make_unique<GlFrameRenderer>(i);
+  GlLimits limits;
+  limits.max3DTextureSize = maxTexture;
+  limits.maxTextureBytes = memoryMiB << 20;
+  r.gl = std::make_unique<GlFrameRenderer>(i, limits);
   r.description = fmt::format("GPU: {} ({}, OpenGL {})", i.renderer, i.platform, i.version);
 #else
+  (void)maxTexture, (void)memoryMiB;
   if (name == "gpu") throw InputError("--renderer gpu", "this lhvis was built without the OpenGL ray caster (LHVIS_BUILD_GL=OFF)");
   if (!quiet) std::fprintf(stderr, "lhvis: --renderer auto: built without the OpenGL ray caster; rendering on the CPU\n");
 #endif
@@ -210,7 +216,11 @@ void runRender(const RenderCliOptions& o) {
     session.setTransferFunction(loadTransferFunction(o.tf, o.preset));
   }
   if (o.repeat < 0 || o.repeat > 100000) throw InputError("--repeat", fmt::format("{} is outside 0..100000", o.repeat));
-  FrameRenderer renderer = chooseRenderer(o.renderer, o.run.quiet);
+  if (o.gpuMaxTexture < 0 || o.gpuMaxTexture == 1 || o.gpuMaxTexture > 1 << 20)
+    throw InputError("--gpu-max-texture", fmt::format("{} is outside 2..{} texels (0: the driver's)", o.gpuMaxTexture, 1 << 20));
+  if (o.gpuMemoryMiB < 0 || o.gpuMemoryMiB > (int64_t{1} << 30))
+    throw InputError("--gpu-memory", fmt::format("{} MiB is outside 0..{} (0: the driver's)", o.gpuMemoryMiB, int64_t{1} << 30));
+  FrameRenderer renderer = chooseRenderer(o.renderer, o.run.quiet, o.gpuMaxTexture, o.gpuMemoryMiB);
   const int frames = std::max(1, o.turntable);
   RenderStats total;
   double renderSeconds = 0;
@@ -314,6 +324,11 @@ void addRenderCommand(CLI::App& app) {
                   "cpu (the CPU ray caster), gpu (OpenGL 4.5 through EGL, headless; exit 2 without a context) or auto "
                   "(a hardware GPU when there is one, else the CPU; llvmpipe is not one)")
       ->capture_default_str();
+  cmd->add_option("--gpu-max-texture", o->gpuMaxTexture,
+                  "With the GPU: treat 3D textures above N texels per side as too large (0: the driver's limit); "
+                  "larger volumes are downsampled, with a note");
+  cmd->add_option("--gpu-memory", o->gpuMemoryMiB,
+                  "With the GPU: at most this many MiB of textures (0: 80% of what the driver reports, if it does)");
   cmd->add_option("--repeat", o->repeat,
                   "Render the first view N more times and print the median time and frames per second (benchmarks)");
   addAnalysisOptions(cmd, o->analysis, o->flags, "--lh-step");

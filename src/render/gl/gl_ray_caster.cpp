@@ -311,6 +311,17 @@ void GlRayCaster::sync(const RenderScene& scene, const PreparedTf& tf, const GlS
     m.haveStyles = true;
   }
   m.version = v;
+  // The driver may refuse memory the budget allowed (no NVX figure, other programs on the GPU):
+  // drop everything so that the caller can try a smaller level.
+  if (glGetError() == GL_OUT_OF_MEMORY) {
+    for (GLuint* t : {&m.volume, &m.gradient, &m.lh, &m.brickMax, &m.labels, &m.brickDistance}) deleteTexture(*t);
+    for (GLuint* b : {&m.lut, &m.cellMasks, &m.styles}) deleteBuffer(*b);
+    m.haveScene = m.haveLabels = m.haveTable = m.haveStyles = false;
+    m.sceneBytes = m.labelBytes = m.tableBytes = m.styleBytes = 0;
+    while (glGetError() != GL_NO_ERROR) {
+    }
+    throw GlOutOfMemoryError(fmt::format("the GPU is out of memory for a {}x{}x{} volume", n.x, n.y, n.z));
+  }
 }
 
 void GlRayCaster::dispatch(const RenderScene& scene, const PreparedTf& tf, const OrbitCamera& camera,
@@ -534,7 +545,7 @@ const FrameInputs& GlFrameRenderer::inputsFor(const FrameInputs& in, RenderOptio
     const bool sides = d.x <= maxSize_ && d.y <= maxSize_ && d.z <= maxSize_;
     return sides && (maxBytes_ <= 0 || glTextureBytes(in, level) <= maxBytes_);
   };
-  int level = 0;
+  int level = minLevel_;
   while (!fits(level)) {
     ++level;
     const Dims d = reducedDims(n, level);
@@ -565,6 +576,7 @@ const FrameInputs& GlFrameRenderer::inputsFor(const FrameInputs& in, RenderOptio
         n.x, n.y, n.z, glTextureBytes(in, 0) >> 20, maxSize_,
         maxBytes_ > 0 ? fmt::format(", {} MiB for textures", maxBytes_ >> 20) : std::string(), level, d.x, d.y, d.z,
         int64_t{1} << level);
+    if (minLevel_ > 0) note_ += fmt::format(" (the driver ran out of memory at level {})", minLevel_ - 1);
   }
   level_ = level;
   // The function and the styles are the caller's latest (they do not depend on the grid).
@@ -600,11 +612,19 @@ GlSceneVersion GlFrameRenderer::versionOf(const FrameInputs& in, const RenderOpt
 
 RenderResult GlFrameRenderer::render(const FrameInputs& in, const OrbitCamera& camera, const RenderOptions& options) {
   LHVIS_ASSERT(in.volume && in.tf, "frame inputs without {}", in.volume ? "a transfer function" : "a volume");
-  RenderOptions o = options;
-  const FrameInputs& use = inputsFor(in, o);
-  cache_.prepare(use, o);
-  const GlSceneVersion v = versionOf(use, o);
-  return caster_.render(*cache_.scene(), *cache_.prepared(), v, camera, o);
+  for (;;) {
+    RenderOptions o = options;
+    const FrameInputs& use = inputsFor(in, o);
+    cache_.prepare(use, o);
+    const GlSceneVersion v = versionOf(use, o);
+    try {
+      return caster_.render(*cache_.scene(), *cache_.prepared(), v, camera, o);
+    } catch (const GlOutOfMemoryError&) {
+      // The next level down, for this volume and the ones after (inputsFor throws when none is left).
+      minLevel_ = level_ + 1;
+      counter_ = 0;  // everything goes again
+    }
+  }
 }
 
 double GlFrameRenderer::timeFrame(const FrameInputs& in, const OrbitCamera& camera, const RenderOptions& options) {

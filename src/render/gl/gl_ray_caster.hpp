@@ -44,6 +44,12 @@ struct GlUploadStats {
   int64_t total() const { return scenes + labels + tables + styles; }
 };
 
+// The driver refused the memory for a scene's textures (GL_OUT_OF_MEMORY); nothing of it stays.
+class GlOutOfMemoryError : public Error {
+ public:
+  using Error::Error;
+};
+
 class GlRayCaster {
  public:
   // Expects an OpenGL 4.5 context current on the calling thread for the object's whole life (a
@@ -57,8 +63,9 @@ class GlRayCaster {
   // One frame, read back into an RGBA8 image rounded as the CPU rounds (RenderResult::pixels,
   // with keepFloatPixels, holds those 8-bit values / 255: the shader writes bytes). Uploads what
   // version says changed since the previous call. stats: rays, raysHit (not counted: -1), bricks
-  // and empty bricks; the shader counts no samples. Throws what makeFrameParams throws, and
-  // CancelledError when options.cancel is set.
+  // and empty bricks; the shader counts no samples. Throws what makeFrameParams throws,
+  // CancelledError when options.cancel is set, and GlOutOfMemoryError when the driver has no
+  // memory for the scene (the next call uploads everything again).
   RenderResult render(const RenderScene& scene, const PreparedTf& tf, const GlSceneVersion& version,
                       const OrbitCamera& camera, const RenderOptions& options);
   // The same frame without reading it back, for timing: waits for earlier work (glFinish),
@@ -105,8 +112,9 @@ RenderOptions downsampledRenderOptions(const RenderOptions& options, int level);
 // them) and a GlRayCaster, with versions from the identity of the FrameInputs' parts. When the
 // volume's data exceed the limits (a side above the 3D texture size, or more bytes than the
 // memory budget), it renders downsampleFrameInputs at the smallest level that fits and says so in
-// note(); never a crash or a black image for want of memory (a volume that fits at no level with
-// sides >= 2 throws InputError("volume", ...)).
+// note(); when the driver still runs out of memory (GlOutOfMemoryError) it goes down a level and
+// stays there. Never a crash or a black image for want of memory (a volume that fits at no level
+// with sides >= 2 throws InputError("volume", ...)).
 class GlFrameRenderer {
  public:
   // Expects the context info of the current context (GlContext::info or queryCurrentGlInfo).
@@ -146,6 +154,7 @@ class GlFrameRenderer {
   FrameInputs source_;  // what reduced_ was made from
   FrameInputs reduced_;
   int level_ = 0;
+  int minLevel_ = 0;  // raised when the driver ran out of memory
   std::string note_;
 };
 
