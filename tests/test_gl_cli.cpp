@@ -56,6 +56,27 @@ TEST_F(GlCli, GpuGivesTheCpuPicture) {
   EXPECT_GE(test::psnr(a, b), 40.0);
 }
 
+TEST_F(GlCli, ATextureLimitDownsamplesWithANote) {
+  std::vector<std::string> args = renderArgs("small.png", "gpu");
+  args.insert(args.end(), {"--gpu-max-texture", "30"});  // 56 -> 28 per side: level 1
+  const test::RunResult r = test::runLhvis(args);
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  EXPECT_NE(r.err.find("rendering downsampling level 1, 28x26x24"), std::string::npos) << r.err;
+  const test::RunResult cpu = test::runLhvis(renderArgs("full.png", "cpu"));
+  ASSERT_EQ(cpu.exitCode, 0) << cpu.err;
+  // Half the resolution: close, not equal (the GL tests compare it with the CPU at that level).
+  const double db = test::psnr(readPng(tmp / "full.png"), readPng(tmp / "small.png"));
+  EXPECT_GT(db, 22.0);
+  EXPECT_LT(db, 60.0);
+  for (const char* bad : {"1", "-3"}) {
+    std::vector<std::string> b = renderArgs("bad.png", "gpu");
+    b.insert(b.end(), {"--gpu-max-texture", bad});
+    const test::RunResult e = test::runLhvis(b);
+    EXPECT_EQ(e.exitCode, 2) << bad;
+    EXPECT_EQ(lines(e.err), 1) << e.err;
+  }
+}
+
 TEST_F(GlCli, AutoTakesTheCpuOnASoftwareRasterizer) {
   const test::RunResult r = test::runLhvis(renderArgs("auto.png", "auto"));
   ASSERT_EQ(r.exitCode, 0) << r.err;
