@@ -11,9 +11,3 @@ endforeach()
 # bench_end_to_end measures ITK's own reader beside lhvis' (the peer for reading).
 target_link_libraries(bench_end_to_end PRIVATE ${ITK_LIBRARIES})
 target_include_directories(bench_end_to_end SYSTEM PRIVATE ${LHVIS_ITK_INCLUDES})
-
-# The OpenGL ray caster's frame rates (bench/gpu/run_gpu_bench.sh runs it).
-if(TARGET lhvis_gl)
-  add_executable(bench_gpu ${CMAKE_CURRENT_SOURCE_DIR}/gpu/bench_gpu.cpp)
-  target_link_libraries(bench_gpu PRIVATE lhvis_gl lhvis_core)
-endif()

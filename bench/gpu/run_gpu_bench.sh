@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The GPU benchmark of issue 14, from nothing: builds lhvis (cmake --preset release), prints the
-# GPU model (nvidia-smi and GL_RENDERER), checks the OpenGL ray caster's picture against the CPU
-# one (PSNR, >= 40 dB required) and reports frames per second at 1920x1080 for engine, bonsai
+# The GPU benchmark of issue 14, from nothing: builds lhvis (cmake --preset release, in
+# build/gpu-bench), prints the GPU model (nvidia-smi and GL_RENDERER), checks the OpenGL ray
+# caster's picture against the CPU one (PSNR, >= 40 dB required) and reports frames per second
+# at 1920x1080 for engine, bonsai
 # and a 512^3 uint16 volume (the nested-spheres phantom), with the automatic LH transfer function
 # (`lhvis render --tf auto`: the analysis and clustering first), shading and step 0.5.
 #
@@ -10,7 +11,7 @@
 # DATA_DIR: the folder with engine/ and bonsai/ (default: ../shared/data next to the repository).
 # --quick:  a smoke run for machines without a GPU (Mesa's llvmpipe): 480x270, a 128^3 phantom,
 #           fewer views and frames; its figures are llvmpipe's, not a GPU's.
-# --work:   where the phantom, the analysis cache and the log go (default: build/release/gpu-bench).
+# --work:   where the phantom, the analysis cache and the log go (default: build/gpu-bench/run).
 # Meant to finish within 10 minutes on a machine with one NVIDIA GPU and 16 cores (most of it the
 # build). Exit status 1 when a picture check fails, 2 for bad arguments or no OpenGL context.
 set -euo pipefail
@@ -29,7 +30,7 @@ while [ $# -gt 0 ]; do
   esac
   shift
 done
-[ -n "$work" ] || work="$root/build/release/gpu-bench"
+[ -n "$work" ] || work="$root/build/gpu-bench/run"
 mkdir -p "$work"
 log="$work/run_gpu_bench.log"
 : >"$log"
@@ -49,11 +50,19 @@ fi
 
 say "== build ($(nproc) cores)"
 cd "$root"
-cmake --preset release >"$work/cmake.log" 2>&1 || { cat "$work/cmake.log"; exit 2; }
-cmake --build build/release --target lhvis bench_gpu -- -j"$(nproc)" >"$work/build.log" 2>&1 || { tail -30 "$work/build.log"; exit 2; }
-lhvis="$root/build/release/src/lhvis"
-bench="$root/build/release/bench/bench_gpu"
-say "built in $(( $(date +%s) - start )) s"
+# The release preset in a folder of its own, without the tests, fuzzers, benchmarks and viewer
+# (fewer packages needed, a shorter build; build/release stays as it was).
+bdir="$root/build/gpu-bench"
+if ! cmake --preset release -B "$bdir" -DLHVIS_BUILD_TESTS=OFF -DLHVIS_BUILD_FUZZ=OFF -DLHVIS_BUILD_BENCH=OFF \
+    -DLHVIS_BUILD_VIEWER=OFF -DLHVIS_BUILD_GL=ON >"$work/cmake.log" 2>&1; then
+  tail -20 "$work/cmake.log"
+  echo "run_gpu_bench.sh: cmake failed (missing packages? scripts/setup.sh installs them)" >&2
+  exit 2
+fi
+cmake --build "$bdir" --target lhvis bench_gpu -- -j"$(nproc)" >"$work/build.log" 2>&1 || { tail -30 "$work/build.log"; exit 2; }
+lhvis="$bdir/src/lhvis"
+bench="$bdir/bench/gpu/bench_gpu"
+say "built in $(( $(date +%s) - start )) s ($bdir)"
 
 say "== GPU"
 if command -v nvidia-smi >/dev/null 2>&1; then
