@@ -8,7 +8,9 @@
 // transfer function gives a PSNR far below it, and no picture passes by being blank.
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <cstdlib>
+#include <map>
 #include <memory>
 #include <string>
 
@@ -195,6 +197,99 @@ TEST(GlRender, ContextIsOpenGl45) {
   EXPECT_TRUE(isSoftwareRenderer("llvmpipe (LLVM 15.0.6, 256 bits)"));
   EXPECT_TRUE(isSoftwareRenderer("softpipe"));
   EXPECT_FALSE(isSoftwareRenderer("NVIDIA H100 80GB HBM3/PCIe/SSE2"));
+}
+
+// The driver's layout of the shader's uniform block is frame.hpp's, member for member (what the
+// static_asserts there promise for std140, checked on the driver that runs it).
+TEST(GlRender, UniformBlockIsFrameParamsByteForByte) {
+  ASSERT_TRUE(context());
+  EXPECT_EQ(caster().frameBlockSize(), static_cast<int>(sizeof(FrameParams)));
+  const std::map<std::string, std::size_t> expected = {
+      {"camera.eye", offsetof(FrameParams, camera) + offsetof(CameraFrame, eye)},
+      {"camera.tanHalfX", offsetof(FrameParams, camera) + offsetof(CameraFrame, tanHalfX)},
+      {"camera.forward", offsetof(FrameParams, camera) + offsetof(CameraFrame, forward)},
+      {"camera.tanHalfY", offsetof(FrameParams, camera) + offsetof(CameraFrame, tanHalfY)},
+      {"camera.right", offsetof(FrameParams, camera) + offsetof(CameraFrame, right)},
+      {"camera.halfWidth", offsetof(FrameParams, camera) + offsetof(CameraFrame, halfWidth)},
+      {"camera.up", offsetof(FrameParams, camera) + offsetof(CameraFrame, up)},
+      {"camera.halfHeight", offsetof(FrameParams, camera) + offsetof(CameraFrame, halfHeight)},
+      {"camera.width", offsetof(FrameParams, camera) + offsetof(CameraFrame, width)},
+      {"camera.height", offsetof(FrameParams, camera) + offsetof(CameraFrame, height)},
+      {"camera.orthographic", offsetof(FrameParams, camera) + offsetof(CameraFrame, orthographic)},
+      {"camera.pad0", offsetof(FrameParams, camera) + offsetof(CameraFrame, pad0)},
+      {"worldToIndex", offsetof(FrameParams, worldToIndex)},
+      {"worldToGrid", offsetof(FrameParams, worldToGrid)},
+      {"worldOrigin", offsetof(FrameParams, worldOrigin)},
+      {"step", offsetof(FrameParams, step)},
+      {"toLight", offsetof(FrameParams, toLight)},
+      {"invStep", offsetof(FrameParams, invStep)},
+      {"boxHi", offsetof(FrameParams, boxHi)},
+      {"stepRatio", offsetof(FrameParams, stepRatio)},
+      {"halfInvSpacing", offsetof(FrameParams, halfInvSpacing)},
+      {"terminationOpacity", offsetof(FrameParams, terminationOpacity)},
+      {"occupiedLo", offsetof(FrameParams, occupiedLo)},
+      {"minGradient2", offsetof(FrameParams, minGradient2)},
+      {"occupiedHi", offsetof(FrameParams, occupiedHi)},
+      {"gradientWeightInv", offsetof(FrameParams, gradientWeightInv)},
+      {"background.r", offsetof(FrameParams, background) + offsetof(Color4, r)},
+      {"background.g", offsetof(FrameParams, background) + offsetof(Color4, g)},
+      {"background.b", offsetof(FrameParams, background) + offsetof(Color4, b)},
+      {"background.a", offsetof(FrameParams, background) + offsetof(Color4, a)},
+      {"material.ambient", offsetof(FrameParams, material) + offsetof(Material, ambient)},
+      {"material.diffuse", offsetof(FrameParams, material) + offsetof(Material, diffuse)},
+      {"material.specular", offsetof(FrameParams, material) + offsetof(Material, specular)},
+      {"material.shininess", offsetof(FrameParams, material) + offsetof(Material, shininess)},
+      {"lut1D.lo", offsetof(FrameParams, lut1D) + offsetof(LutParams1D, lo)},
+      {"lut1D.hi", offsetof(FrameParams, lut1D) + offsetof(LutParams1D, hi)},
+      {"lut1D.scale", offsetof(FrameParams, lut1D) + offsetof(LutParams1D, scale)},
+      {"lut1D.size", offsetof(FrameParams, lut1D) + offsetof(LutParams1D, size)},
+      {"lut2D.xLo", offsetof(FrameParams, lut2D) + offsetof(LutParams2D, xLo)},
+      {"lut2D.xHi", offsetof(FrameParams, lut2D) + offsetof(LutParams2D, xHi)},
+      {"lut2D.yLo", offsetof(FrameParams, lut2D) + offsetof(LutParams2D, yLo)},
+      {"lut2D.yHi", offsetof(FrameParams, lut2D) + offsetof(LutParams2D, yHi)},
+      {"lut2D.xScale", offsetof(FrameParams, lut2D) + offsetof(LutParams2D, xScale)},
+      {"lut2D.yScale", offsetof(FrameParams, lut2D) + offsetof(LutParams2D, yScale)},
+      {"lut2D.width", offsetof(FrameParams, lut2D) + offsetof(LutParams2D, width)},
+      {"lut2D.height", offsetof(FrameParams, lut2D) + offsetof(LutParams2D, height)},
+      {"volumeX", offsetof(FrameParams, volumeX)},
+      {"volumeY", offsetof(FrameParams, volumeY)},
+      {"volumeZ", offsetof(FrameParams, volumeZ)},
+      {"mode", offsetof(FrameParams, mode)},
+      {"tfKind", offsetof(FrameParams, tfKind)},
+      {"shading", offsetof(FrameParams, shading)},
+      {"earlyTermination", offsetof(FrameParams, earlyTermination)},
+      {"emptySpaceSkipping", offsetof(FrameParams, emptySpaceSkipping)},
+      {"precomputedGradient", offsetof(FrameParams, precomputedGradient)},
+      {"bricksX", offsetof(FrameParams, bricksX)},
+      {"bricksY", offsetof(FrameParams, bricksY)},
+      {"bricksZ", offsetof(FrameParams, bricksZ)},
+      {"brickShift", offsetof(FrameParams, brickShift)},
+      {"cellMasks", offsetof(FrameParams, cellMasks)},
+      {"cellWords", offsetof(FrameParams, cellWords)},
+      {"fpad0", offsetof(FrameParams, pad0)},
+      {"rectX0", offsetof(FrameParams, rectX0)},
+      {"rectY0", offsetof(FrameParams, rectY0)},
+      {"rectX1", offsetof(FrameParams, rectX1)},
+      {"rectY1", offsetof(FrameParams, rectY1)},
+      {"labels", offsetof(FrameParams, labels)},
+      {"labelCount", offsetof(FrameParams, labelCount)},
+      {"fpad1", offsetof(FrameParams, pad1)},
+      {"fpad2", offsetof(FrameParams, pad2)},
+  };
+  const std::vector<GlRayCaster::BlockMember> members = caster().frameBlockMembers();
+  // Drivers may leave out members the shader never reads (the pads); every one they report must
+  // sit where C++ puts it, and the ones the march reads must all be there.
+  EXPECT_GE(members.size(), expected.size() - 4);
+  int matched = 0;
+  for (const GlRayCaster::BlockMember& m : members) {
+    const std::string prefix = "FrameParamsBlock.";
+    ASSERT_EQ(m.name.rfind(prefix, 0), 0u) << m.name;
+    const auto it = expected.find(m.name.substr(prefix.size()));
+    ASSERT_NE(it, expected.end()) << m.name << " is not a FrameParams member";
+    EXPECT_EQ(m.offset, static_cast<int>(it->second)) << m.name;
+    ++matched;
+  }
+  EXPECT_GE(matched, 60);
 }
 
 TEST(GlRender, PhantomMatchesCpuForEveryKindAndMode) {

@@ -203,6 +203,36 @@ GlRayCaster::~GlRayCaster() {
   if (m.program) glDeleteProgram(m.program);
 }
 
+int GlRayCaster::frameBlockSize() const {
+  const GLuint block = glGetUniformBlockIndex(impl_->program, "FrameParamsBlock");
+  GLint size = 0;
+  if (block != GL_INVALID_INDEX) glGetActiveUniformBlockiv(impl_->program, block, GL_UNIFORM_BLOCK_DATA_SIZE, &size);
+  return size;
+}
+
+std::vector<GlRayCaster::BlockMember> GlRayCaster::frameBlockMembers() const {
+  std::vector<BlockMember> out;
+  const GLuint program = impl_->program;
+  const GLuint block = glGetUniformBlockIndex(program, "FrameParamsBlock");
+  if (block == GL_INVALID_INDEX) return out;
+  GLint count = 0;
+  glGetActiveUniformBlockiv(program, block, GL_UNIFORM_BLOCK_ACTIVE_UNIFORMS, &count);
+  std::vector<GLint> indices(static_cast<std::size_t>(count));
+  glGetActiveUniformBlockiv(program, block, GL_UNIFORM_BLOCK_ACTIVE_UNIFORM_INDICES, indices.data());
+  for (GLint i : indices) {
+    const GLuint index = static_cast<GLuint>(i);
+    GLint offset = 0, length = 0;
+    glGetActiveUniformsiv(program, 1, &index, GL_UNIFORM_OFFSET, &offset);
+    glGetActiveUniformsiv(program, 1, &index, GL_UNIFORM_NAME_LENGTH, &length);
+    std::string name(static_cast<std::size_t>(std::max(length, 1)), '\0');
+    GLsizei written = 0;
+    glGetActiveUniformName(program, index, length, &written, name.data());
+    name.resize(static_cast<std::size_t>(written));
+    out.push_back({name, offset});
+  }
+  return out;
+}
+
 int64_t GlRayCaster::residentBytes() const {
   const Impl& m = *impl_;
   return m.sceneBytes + m.labelBytes + m.tableBytes + m.styleBytes + int64_t{m.outW} * m.outH * 4;

@@ -16,6 +16,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "render/camera.hpp"
 #include "render/gl/gl_context.hpp"
@@ -75,6 +76,15 @@ class GlRayCaster {
                                const OrbitCamera& camera, const RenderOptions& options);
 
   const GlUploadStats& uploads() const { return uploads_; }
+  // The shader's FrameParams block as the driver laid it out: its size in bytes and each active
+  // member's name (as GL reports it, e.g. "FrameParamsBlock.camera.eye") with its byte offset, for
+  // the test that it is frame.hpp's layout on this driver.
+  struct BlockMember {
+    std::string name;
+    int offset = 0;
+  };
+  int frameBlockSize() const;
+  std::vector<BlockMember> frameBlockMembers() const;
   // Bytes of the textures and buffers held now.
   int64_t residentBytes() const;
 
