@@ -324,6 +324,36 @@ TEST(GlRender, PhantomMatchesCpuForEveryKindAndMode) {
   compareOne("phantom_1d_plain_ortho", s, tf1, plain, ortho);
 }
 
+// The mirrored LH values (thesis 4.4.2: F_L and F_H swapped where f'' > 0), which the scene makes
+// from f'' and the GPU reads as it reads the standard ones.
+TEST(GlRender, MirroredLhMatchesCpu) {
+  ASSERT_TRUE(context());
+  Scene s;
+  s.volume = phantom(PhantomKind::NestedSpheres, {56, 52, 48}, VoxelType::UInt8);
+  s.gradient = computeGradient(s.volume, DerivativeOptions{});
+  s.lh = computeLh(s.volume, s.gradient, LhOptions{},
+                   secondDirectionalDerivative(s.volume, s.gradient, SecondDerivativeMethod::GradientOfMagnitude,
+                                               DerivativeOptions{}));
+  SceneOptions so;
+  so.lhHistogram = LhHistogramKind::Mirrored;
+  s.scene = std::make_unique<RenderScene>(s.volume, &s.gradient, &s.lh, so);
+  s.version = nextVersion();
+  // Both halves of the mirrored plane: F_L < F_H (f'' <= 0) and F_L > F_H (f'' > 0) of the boundaries.
+  LhTransferFunction tf = boundaryLh(*s.scene);
+  tf.histogram = LhHistogramKind::Mirrored;
+  const int n = tf.grid.width;
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) {
+      const double l = (i + 0.5) / n, h = (j + 0.5) / n;
+      if ((l < 0.3 && h > 0.4) || (h < 0.3 && l > 0.4)) tf.binCluster[static_cast<std::size_t>(i + n * j)] = 0;
+    }
+  int64_t swapped = 0;
+  const float* t = s.scene->lhTexels();
+  for (int64_t v = 0; v < s.volume.voxelCount(); ++v) swapped += t[2 * v] > t[2 * v + 1];
+  EXPECT_GT(swapped, 1000);  // the mirrored half of the plane is in use
+  compareOne("phantom_lh_mirrored", s, tf, smallOptions(), oblique(), 0.02);
+}
+
 TEST(GlRender, ADifferentTransferFunctionFailsTheMetric) {
   ASSERT_TRUE(context());
   const Scene& s = nestedPhantom();
