@@ -1,8 +1,9 @@
 // The OpenGL ray caster's frame rate on one volume, with the check that its picture is the CPU's:
 //
 //   bench_gpu VOLUME [--name NAME] [--size 1920x1080] [--check-size 480x270] [--views 8]
-//             [--frames 20] [--step 0.5] [--cache DIR] [--no-shading]
+//             [--frames 20] [--step 0.5] [--cache DIR] [--no-shading] [--allow-software]
 //
+// Without --allow-software it refuses a software rasterizer (llvmpipe): exit status 2.
 // The scene is what `lhvis render VOLUME --tf auto` draws: the automatic LH transfer function of
 // the volume's clustering (the analysis from the cache when DIR has it), gradient-weighted,
 // Blinn-Phong shading, front-to-back with early termination and empty-space skipping. First one
@@ -59,7 +60,7 @@ int main(int argc, char** argv) {
   std::string volume, name, cacheDir;
   int width = 1920, height = 1080, checkW = 480, checkH = 270, views = 8, frames = 20;
   double step = 0.5;
-  bool shading = true;
+  bool shading = true, allowSoftware = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -85,6 +86,8 @@ int main(int argc, char** argv) {
       cacheDir = next();
     else if (a == "--no-shading")
       shading = false;
+    else if (a == "--allow-software")
+      allowSoftware = true;
     else if (!a.empty() && a[0] != '-' && volume.empty())
       volume = a;
     else {
@@ -101,7 +104,9 @@ int main(int argc, char** argv) {
   }
   if (name.empty()) name = std::filesystem::path(volume).stem().string();
   try {
-    std::unique_ptr<GlContext> context = GlContext::createHeadless();
+    // A hardware GPU only, unless asked: llvmpipe at 1920x1080 takes seconds per frame.
+    std::unique_ptr<GlContext> context =
+        GlContext::createHeadless(allowSoftware ? GlContext::Prefer::Any : GlContext::Prefer::Hardware);
     const GlInfo& info = context->info();
     std::printf(
         "GL_RENDERER: %s | GL_VENDOR: %s | GL_VERSION: %s | %s | max 3D texture %d | available memory %s\n",

@@ -43,9 +43,9 @@ if [ ! -f "$data/engine/engine_256x256x128_uint8.nhdr" ] || [ ! -f "$data/bonsai
 fi
 
 if [ "$quick" = 1 ]; then
-  size=480x270 check=240x135 views=2 frames=3 phantom=128
+  size=480x270 check=240x135 views=2 frames=3 phantom=128 software=--allow-software
 else
-  size=1920x1080 check=480x270 views=8 frames=20 phantom=512
+  size=1920x1080 check=480x270 views=8 frames=20 phantom=512 software=""
 fi
 
 say "== build ($(nproc) cores)"
@@ -81,14 +81,19 @@ say "phantom: $vol512"
 export LHVIS_CACHE_DIR="$work/cache"
 status=0
 run() {  # name volume
-  local t0=$(date +%s)
+  local t0
+  t0=$(date +%s)
   # The analysis and clustering of --tf auto (lhvis analyze's), written once; bench_gpu reads them
   # from the cache.
   "$lhvis" analyze "$2" -o "$work/$1.analysis" --outputs classification -q --cache-dir "$LHVIS_CACHE_DIR"
-  if ! "$bench" "$2" --name "$1" --size "$size" --check-size "$check" --views "$views" --frames "$frames" \
-      --step 0.5 --cache "$LHVIS_CACHE_DIR" 2>&1 | tee -a "$log"; then
-    status=1
+  local rc=0
+  "$bench" "$2" --name "$1" --size "$size" --check-size "$check" --views "$views" --frames "$frames" \
+    --step 0.5 --cache "$LHVIS_CACHE_DIR" $software 2>&1 | tee -a "$log" || rc=$?
+  if [ "$rc" = 2 ]; then
+    say "no hardware GPU (or no OpenGL 4.5 context): nothing to measure; --quick runs on llvmpipe"
+    exit 2
   fi
+  [ "$rc" = 0 ] || status=1
   say "($1: $(( $(date +%s) - t0 )) s with its analysis)"
 }
 say "== frames (automatic LH transfer function, shading, step 0.5, $size)"
