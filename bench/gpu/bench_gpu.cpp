@@ -3,7 +3,8 @@
 //   bench_gpu VOLUME [--name NAME] [--size 1920x1080] [--check-size 480x270] [--views 8]
 //             [--frames 20] [--step 0.5] [--cache DIR] [--no-shading] [--allow-software]
 //
-// Without --allow-software it refuses a software rasterizer (llvmpipe): exit status 2.
+// Without --allow-software it refuses a software rasterizer (llvmpipe): exit status 2. --probe
+// (no VOLUME needed) only makes the context and prints the GL lines.
 // The scene is what `lhvis render VOLUME --tf auto` draws: the automatic LH transfer function of
 // the volume's clustering (the analysis from the cache when DIR has it), gradient-weighted,
 // Blinn-Phong shading, front-to-back with early termination and empty-space skipping. First one
@@ -60,7 +61,7 @@ int main(int argc, char** argv) {
   std::string volume, name, cacheDir;
   int width = 1920, height = 1080, checkW = 480, checkH = 270, views = 8, frames = 20;
   double step = 0.5;
-  bool shading = true, allowSoftware = false;
+  bool shading = true, allowSoftware = false, probe = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -88,6 +89,8 @@ int main(int argc, char** argv) {
       shading = false;
     else if (a == "--allow-software")
       allowSoftware = true;
+    else if (a == "--probe")
+      probe = true;
     else if (!a.empty() && a[0] != '-' && volume.empty())
       volume = a;
     else {
@@ -96,7 +99,7 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-  if (volume.empty()) {
+  if (volume.empty() && !probe) {
     std::fprintf(stderr,
                  "usage: bench_gpu VOLUME [--name NAME] [--size WxH] [--check-size WxH] [--views N] [--frames N] "
                  "[--step S] [--cache DIR]\n");

@@ -70,6 +70,10 @@ if command -v nvidia-smi >/dev/null 2>&1; then
 else
   say "nvidia-smi: not found (no NVIDIA driver on this machine)"
 fi
+if ! "$bench" --probe $software 2>&1 | tee -a "$log"; then
+  say "no hardware GPU with OpenGL 4.5 through EGL: nothing to measure (--quick runs on llvmpipe)"
+  exit 2
+fi
 
 say "== volumes"
 vol512="$work/nested_${phantom}_uint16.nrrd"
