@@ -115,6 +115,7 @@ int main(int argc, char** argv) {
         "GL_RENDERER: %s | GL_VENDOR: %s | GL_VERSION: %s | %s | max 3D texture %d | available memory %s\n",
         info.renderer.c_str(), info.vendor.c_str(), info.version.c_str(), info.platform.c_str(), info.max3DTextureSize,
         info.availableMemoryKiB >= 0 ? fmt::format("{} MiB", info.availableMemoryKiB / 1024).c_str() : "unknown");
+    if (probe) return 0;
     std::shared_ptr<ArtifactStore> cache;
     if (!cacheDir.empty()) cache = std::make_shared<DiskCache>(cacheDir);
     auto t0 = std::chrono::steady_clock::now();
