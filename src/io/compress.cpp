@@ -62,7 +62,7 @@ std::vector<unsigned char> deflateSerial(const void* data, std::size_t bytes, ZF
 // stream): docs/performance.md, "Writing the analysis folder".
 std::vector<unsigned char> deflateBlock(const unsigned char* p, std::size_t n, bool last) {
   thread_local std::vector<uint8_t> levelBuffer(ISAL_DEF_LVL1_DEFAULT);
-  isal_zstream zs;
+  isal_zstream zs{};
   isal_deflate_init(&zs);
   zs.gzip_flag = IGZIP_DEFLATE;
   zs.level = 1;
