@@ -11,3 +11,9 @@ endforeach()
 # bench_end_to_end measures ITK's own reader beside lhvis' (the peer for reading).
 target_link_libraries(bench_end_to_end PRIVATE ${ITK_LIBRARIES})
 target_include_directories(bench_end_to_end SYSTEM PRIVATE ${LHVIS_ITK_INCLUDES})
+
+# The classification quality suite (issue 13): build/<preset>/bench/lhvis_quality. Its cases and
+# scores (quality/quality_suite.cpp) are compiled into the tests as well (tests/test_quality.cpp).
+add_executable(lhvis_quality quality/lhvis_quality.cpp quality/quality_suite.cpp)
+target_link_libraries(lhvis_quality PRIVATE lhvis_core)
+target_include_directories(lhvis_quality PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/quality)

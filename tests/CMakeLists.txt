@@ -4,7 +4,9 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 file(GLOB lhvis_test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
-add_executable(lhvis_tests ${lhvis_test_sources} support.cpp image_compare.cpp)
+add_executable(lhvis_tests ${lhvis_test_sources} support.cpp image_compare.cpp
+                           ${PROJECT_SOURCE_DIR}/bench/quality/quality_suite.cpp)
+target_include_directories(lhvis_tests PRIVATE ${PROJECT_SOURCE_DIR}/bench/quality)
 target_link_libraries(lhvis_tests PRIVATE lhvis_core lhvis_app GTest::gtest GTest::gtest_main ${ITK_LIBRARIES} PNG::PNG
                                           ZLIB::ZLIB)
 # Tests may use ITK directly (to build inputs such as DICOM series, and to read outputs back).

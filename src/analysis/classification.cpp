@@ -18,6 +18,8 @@ WeightedGrid2D toGrid(const LhHistogram& h) {
   return g;
 }
 
+ClassificationOptions thesisClassificationOptions() { return ClassificationOptions{}; }
+
 void validate(const ClassificationOptions& o) {
   validate(o.meanShift);
   optcheck::integer("ClassificationOptions.histogramSize", o.histogramSize, 8, 256, "bins per side");
@@ -103,6 +105,7 @@ Classification classifyHistogram(const LhHistogram& full, double valueRange, con
   c.histogram = downsampleHistogram(full, std::min(o.histogramSize, full.bins));
   c.grid = toGrid(c.histogram);
   c.result = meanShift(c.grid, o.meanShift);
+  c.chosenBandwidth = o.meanShift.bandwidth;
   describeClusters(c, valueRange, o.diagonalFraction);
   return c;
 }

@@ -30,6 +30,11 @@ struct ClassificationOptions {
   double diagonalFraction = 0.04;
 };
 
+// The thesis' plain method (4.3, 4.4): weighted mean shift on the whole downsampled histogram at
+// bandwidth 0.2 of its side, thin clusters merged, the automatic transfer function of 4.4.5 as
+// lhvis first made it. `--method thesis`; the quality suite's baseline.
+ClassificationOptions thesisClassificationOptions();
+
 // Throws OptionError naming the field when an option is out of range (histogramSize outside
 // [8, 256], a negative minComponentVoxels, diagonalFraction outside [0, 1), and every check of
 // meanShift's options, validate(MeanShiftOptions)).
@@ -71,6 +76,7 @@ struct Classification {
   LhHistogram histogram;          // the downsampled histogram that was clustered
   WeightedGrid2D grid;            // the same, as mean shift's input
   MeanShiftResult result;
+  double chosenBandwidth = 0;     // the bandwidth mean shift ran at (options.meanShift's unit)
   std::vector<ClusterInfo> clusters;
   std::vector<uint16_t> labels;      // per voxel, x fastest; 0 = no cluster (empty until labelVoxels)
   std::vector<LabelInfo> labelInfo;  // per label value >= 1, in label order

@@ -24,7 +24,7 @@ struct PhantomCliOptions {
 void runPhantom(const PhantomCliOptions& o) {
   PhantomOptions p;
   const auto kind = parsePhantomKind(o.kind);
-  if (!kind) throw InputError("--kind " + o.kind, "unknown phantom (nested, balls, junction, container)");
+  if (!kind) throw InputError("--kind " + o.kind, "unknown phantom (nested, balls, junction, container, thinlayer, five)");
   p.kind = *kind;
   if (o.dims.size() == 1) p.dims = {o.dims[0], o.dims[0], o.dims[0]};
   else if (o.dims.size() == 3) p.dims = {o.dims[0], o.dims[1], o.dims[2]};
@@ -53,7 +53,7 @@ void runPhantom(const PhantomCliOptions& o) {
 void addPhantomCommand(CLI::App& app) {
   auto o = std::make_shared<PhantomCliOptions>();
   CLI::App* cmd = app.add_subcommand("phantom", "Write a synthetic CT-like volume with known materials");
-  cmd->add_option("--kind", o->kind, "nested (air, tissue, bone spheres), balls (two bone balls), junction (three materials), container (an object of two materials in a thin, denser holder)")
+  cmd->add_option("--kind", o->kind, "nested (air, tissue, bone spheres), balls (two bone balls), junction (three materials), container (an object of two materials in a thin, denser holder), thinlayer (bone under a 1.5-voxel skin), five (five materials, boundaries of very different sizes)")
       ->capture_default_str();
   cmd->add_option("--size", o->dims, "N or X,Y,Z voxels")->delimiter(',')->capture_default_str();
   cmd->add_option("--spacing", o->spacing, "SX,SY,SZ in mm")->expected(3)->delimiter(',')->capture_default_str();

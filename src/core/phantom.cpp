@@ -71,6 +71,18 @@ ContainerShape containerShape(double extent) {
   return c;
 }
 
+// The thin layer: a bone ball of radius kLayerBallRadius (fraction of the smallest side) under a
+// skin kLayerVoxels voxels (of the smallest spacing) thick.
+constexpr double kLayerBallRadius = 0.3, kLayerVoxels = 1.5;
+
+// Five materials (fractions of the smallest side, about the centre): a ball of a, radius kFiveA;
+// inside it a ball of b (radius kFiveB, centre kFiveBX along x) around a ball of c (kFiveC, same
+// centre), and a tiny ball of d (kFiveD at kFiveDX). Every blurred boundary stays at least 0.1 of
+// the side clear of the others.
+constexpr double kFiveA = 0.44, kFiveB = 0.22, kFiveBX = -0.12, kFiveC = 0.08, kFiveD = 0.045, kFiveDX = 0.27;
+
+double layerThickness(const PhantomOptions& o) { return kLayerVoxels * std::min({o.spacing.x, o.spacing.y, o.spacing.z}); }
+
 // The interval |x| < a seen through a 1D Gaussian of standard deviation s.
 double blurredInterval(double x, double a, double s) { return normalCdf((a - x) / s) - normalCdf((-a - x) / s); }
 
@@ -111,12 +123,15 @@ std::string_view toString(PhantomKind k) {
     case PhantomKind::TwoBalls: return "balls";
     case PhantomKind::Junction: return "junction";
     case PhantomKind::Container: return "container";
+    case PhantomKind::ThinLayer: return "thinlayer";
+    case PhantomKind::FiveMaterials: return "five";
   }
   return "nested";
 }
 
 std::optional<PhantomKind> parsePhantomKind(std::string_view name) {
-  for (PhantomKind k : {PhantomKind::NestedSpheres, PhantomKind::TwoBalls, PhantomKind::Junction, PhantomKind::Container})
+  for (PhantomKind k : {PhantomKind::NestedSpheres, PhantomKind::TwoBalls, PhantomKind::Junction, PhantomKind::Container,
+                        PhantomKind::ThinLayer, PhantomKind::FiveMaterials})
     if (name == toString(k)) return k;
   return std::nullopt;
 }
@@ -142,6 +157,20 @@ std::vector<PhantomMaterial> phantomMaterials(const PhantomOptions& o) {
         default: break;
       }
       return {{"air", air}, {"core", core}, {"shell", shell}, {"holder", holder}};
+    }
+    case PhantomKind::ThinLayer: return {{"air", air}, {"skin", tissue}, {"bone", bone}};
+    case PhantomKind::FiveMaterials: {
+      double v[5] = {-1000, -500, 0, 500, 1000};
+      switch (o.type) {
+        case VoxelType::UInt8: v[0] = 20, v[1] = 70, v[2] = 120, v[3] = 170, v[4] = 230; break;
+        case VoxelType::Int8: v[0] = -100, v[1] = -50, v[2] = 0, v[3] = 50, v[4] = 100; break;
+        case VoxelType::UInt16:
+        case VoxelType::UInt32:
+          for (double& x : v) x += 1024;
+          break;
+        default: break;
+      }
+      return {{"air", v[0]}, {"a", v[1]}, {"b", v[2]}, {"c", v[3]}, {"d", v[4]}};
     }
     default: return {{"air", air}, {"tissue", tissue}, {"bone", bone}};
   }
@@ -171,6 +200,17 @@ int phantomMaterialAt(const PhantomOptions& o, const Vec3d& voxel) {
       if (inOuter && !inInner) return 3;
       if (inInner && p.z > c.floor0 && p.z < c.floor1) return 3;
       return 0;
+    }
+    case PhantomKind::ThinLayer: {
+      const double r = length(p), R = kLayerBallRadius * l.extent;
+      return r < R ? 2 : (r < R + layerThickness(o) ? 1 : 0);
+    }
+    case PhantomKind::FiveMaterials: {
+      const Vec3d b{kFiveBX * l.extent, 0, 0}, d{kFiveDX * l.extent, 0, 0};
+      if (length(p - b) < kFiveC * l.extent) return 3;
+      if (length(p - b) < kFiveB * l.extent) return 2;
+      if (length(p - d) < kFiveD * l.extent) return 4;
+      return length(p) < kFiveA * l.extent ? 1 : 0;
     }
   }
   return 0;
@@ -209,6 +249,20 @@ double phantomIntensityAt(const PhantomOptions& o, const Vec3d& voxel) {
       const double holder = outerXY - innerXY + innerXY * floorZ;
       return m[0].value + (m[2].value - m[0].value) * blurredBall(r, c.shellRadius, s) +
              (m[1].value - m[2].value) * blurredBall(r, c.coreRadius, s) + (m[3].value - m[0].value) * holder;
+    }
+    case PhantomKind::ThinLayer: {
+      const double r = length(p), R = kLayerBallRadius * l.extent;
+      return m[0].value + (m[1].value - m[0].value) * blurredBall(r, R + layerThickness(o), s) +
+             (m[2].value - m[1].value) * blurredBall(r, R, s);
+    }
+    case PhantomKind::FiveMaterials: {
+      // Nested and disjoint balls: the sum of their blurred indicators, each weighted by the step
+      // in value it makes over the material around it.
+      const Vec3d b{kFiveBX * l.extent, 0, 0}, d{kFiveDX * l.extent, 0, 0};
+      return m[0].value + (m[1].value - m[0].value) * blurredBall(length(p), kFiveA * l.extent, s) +
+             (m[2].value - m[1].value) * blurredBall(length(p - b), kFiveB * l.extent, s) +
+             (m[3].value - m[2].value) * blurredBall(length(p - b), kFiveC * l.extent, s) +
+             (m[4].value - m[1].value) * blurredBall(length(p - d), kFiveD * l.extent, s);
     }
   }
   return 0;

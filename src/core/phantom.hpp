@@ -21,10 +21,17 @@ enum class PhantomKind {
   // it touches the volume's border). The object's boundary with air and the holder's lie close
   // in LH space: only their connectivity tells them apart.
   Container,
+  // A bone ball under a skin only kLayerVoxels (1.5) voxels of the smallest spacing thick, in air:
+  // the skin's intensity never reaches its plateau, so LH paths run from air nearly to bone.
+  ThinLayer,
+  // Five materials whose boundaries differ in size by two orders of magnitude: air around a large
+  // ball of a, holding a ball of b (with a small ball of c inside it) and a tiny ball of d. The
+  // boundary voxels of air|a are about 40% of all boundary voxels, those of a|d about 1%.
+  FiveMaterials,
 };
 
 std::string_view toString(PhantomKind k);
-std::optional<PhantomKind> parsePhantomKind(std::string_view name);  // "nested", "balls", "junction"
+std::optional<PhantomKind> parsePhantomKind(std::string_view name);  // "nested", "balls", "junction", "container", "thinlayer", "five"
 
 struct PhantomOptions {
   PhantomKind kind = PhantomKind::NestedSpheres;
@@ -46,6 +53,9 @@ struct PhantomMaterial {
 // units -1000, 40, 1000; unsigned 16/32-bit: those plus 1024 (the usual CT storage offset).
 // The container: air, core, shell, holder: uint8 20, 100, 180, 220; int8 -100, 0, 60, 100;
 // Hounsfield units -1000, 40, 700, 1000 (+1024 unsigned).
+// The thin layer: air, skin, bone, valued as air, tissue, bone.
+// Five materials: air, a, b, c, d: uint8 20, 70, 120, 170, 230; int8 -100, -50, 0, 50, 100;
+// Hounsfield units -1000, -500, 0, 500, 1000 (+1024 unsigned).
 std::vector<PhantomMaterial> phantomMaterials(const PhantomOptions& o);
 
 // The material id of the sharp (unblurred) geometry at a position given in voxel coordinates.

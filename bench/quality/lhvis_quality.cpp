@@ -1,0 +1,140 @@
+// The classification quality suite (issue 13; definitions in docs/classification.md): every case
+// of quality_suite.hpp under every method, one analysis per case (the methods only re-cluster).
+// Prints a summary table and a per-boundary table (Markdown) and writes both as JSON.
+//
+//   lhvis_quality [--side 64] [--cases a,b] [--methods thesis,default] [--json quality.json]
+//                 [--markdown quality.md]
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "quality_suite.hpp"
+#include "session/session.hpp"
+
+using namespace lhvis;
+using namespace lhvis::quality;
+
+namespace {
+
+std::vector<std::string> splitList(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream in(s);
+  std::string item;
+  while (std::getline(in, item, ','))
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+// The methods the suite compares, by name: the thesis' baseline, each option of issue 13 alone on
+// top of it, and lhvis' defaults.
+std::vector<Method> allMethods() {
+  std::vector<Method> m;
+  m.push_back(thesisMethod());
+  for (const Method& x : improvementMethods()) m.push_back(x);
+  m.push_back(defaultMethod());
+  return m;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int side = 64;
+  std::string caseList, methodList, jsonPath = "quality.json", markdownPath;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "%s needs a value\n", a.c_str());
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    if (a == "--side") side = std::stoi(next());
+    else if (a == "--cases") caseList = next();
+    else if (a == "--methods") methodList = next();
+    else if (a == "--json") jsonPath = next();
+    else if (a == "--markdown") markdownPath = next();
+    else {
+      std::fprintf(stderr, "usage: lhvis_quality [--side N] [--cases a,b] [--methods m,n] [--json FILE] [--markdown FILE]\n");
+      return 2;
+    }
+  }
+  std::vector<QualityCase> cases = suiteCases(side);
+  if (!caseList.empty()) {
+    std::vector<QualityCase> chosen;
+    for (const std::string& n : splitList(caseList)) chosen.push_back(suiteCase(n, side));
+    cases = chosen;
+  }
+  std::vector<Method> methods = allMethods();
+  if (!methodList.empty()) {
+    std::vector<Method> chosen;
+    for (const std::string& n : splitList(methodList)) {
+      bool found = false;
+      for (const Method& m : methods)
+        if (m.name == n) chosen.push_back(m), found = true;
+      if (!found) {
+        std::fprintf(stderr, "unknown method %s\n", n.c_str());
+        return 2;
+      }
+    }
+    methods = chosen;
+  }
+
+  const auto start = std::chrono::steady_clock::now();
+  std::vector<CaseResult> results;
+  nlohmann::json json = nlohmann::json::array();
+  for (const QualityCase& qc : cases) {
+    const Truth truth = computeTruth(qc.phantom);
+    Session session(makeCaseVolume(qc));
+    for (const Method& m : methods) {
+      const CaseResult r = evaluate(session, qc, truth, m);
+      results.push_back(r);
+      nlohmann::json j{{"case", r.caseName},          {"method", r.method},
+                       {"clusters", r.clusters},      {"boundary_clusters", r.boundaryClusters},
+                       {"bandwidth", r.bandwidth},    {"all_own", r.allOwn()},
+                       {"min_purity", r.minPurity()}, {"min_coverage", r.minCoverage()},
+                       {"min_visibility", r.minVisibility()}, {"material_visibility", r.materialVisibility}};
+      for (const BoundaryScore& b : r.boundaries)
+        j["boundaries"].push_back({{"name", b.name},
+                                   {"voxels", b.voxels},
+                                   {"best", b.bestName},
+                                   {"purity", b.purity},
+                                   {"coverage", b.coverage},
+                                   {"own", b.own},
+                                   {"visibility", b.visibility}});
+      json.push_back(j);
+    }
+    std::fprintf(stderr, "%s done\n", qc.name.c_str());
+  }
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+
+  std::string md;
+  md += fmt::format("Quality suite: {} cases at {} voxels per side, {} methods, {:.1f} s.\n\n", cases.size(), side,
+                    methods.size(), seconds);
+  md += "| case | method | bandwidth | clusters | own / boundaries | min purity | min coverage | min visibility | materials' share |\n";
+  md += "|---|---|---|---|---|---|---|---|---|\n";
+  for (const CaseResult& r : results) {
+    int own = 0;
+    for (const auto& b : r.boundaries) own += b.own;
+    md += fmt::format("| {} | {} | {:.3f} | {} ({} boundary) | {} / {} | {:.2f} | {:.2f} | {:.3f} | {:.3f} |\n", r.caseName, r.method,
+                      r.bandwidth, r.clusters, r.boundaryClusters, own, r.boundaries.size(), r.minPurity(), r.minCoverage(),
+                      r.minVisibility(), r.materialVisibility);
+  }
+  md += "\n| case | method | true boundary | voxels | best label | purity | coverage | own | visibility |\n";
+  md += "|---|---|---|---|---|---|---|---|---|\n";
+  for (const CaseResult& r : results)
+    for (const auto& b : r.boundaries)
+      md += fmt::format("| {} | {} | {} | {} | {} | {:.2f} | {:.2f} | {} | {:.3f} |\n", r.caseName, r.method, b.name, b.voxels,
+                        b.bestName, b.purity, b.coverage, b.own ? "yes" : "no", b.visibility);
+  std::cout << md;
+  if (!markdownPath.empty()) std::ofstream(markdownPath) << md;
+  std::ofstream(jsonPath) << json.dump(1) << "\n";
+  return 0;
+}

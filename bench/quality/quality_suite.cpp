@@ -1,0 +1,307 @@
+#include "quality_suite.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+
+#include <fmt/format.h>
+
+#include "analysis/classification.hpp"
+#include "core/error.hpp"
+#include "core/parallel.hpp"
+#include "session/session.hpp"
+#include "tf/transfer_function.hpp"
+
+namespace lhvis::quality {
+namespace {
+
+uint64_t mix(uint64_t x) {
+  x += 0x9e3779b97f4a7c15ull;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+  return x ^ (x >> 31);
+}
+double unit(uint64_t h) { return static_cast<double>(h >> 11) * (1.0 / 9007199254740992.0); }
+
+QualityCase makeCase(std::string name, std::string description, PhantomKind kind, int side) {
+  QualityCase c;
+  c.name = std::move(name);
+  c.description = std::move(description);
+  c.phantom.kind = kind;
+  c.phantom.dims = {side, side, side};
+  return c;
+}
+
+}  // namespace
+
+std::vector<QualityCase> suiteCases(int side) {
+  std::vector<QualityCase> cases;
+  // Noise as a fraction of the air-bone contrast: the phantom's default (0.015) and two louder.
+  const double noise[3] = {0.015, 0.04, 0.08};
+  const char* level[3] = {"low", "mid", "high"};
+  for (int i = 0; i < 3; ++i) {
+    QualityCase c = makeCase(fmt::format("nested-{}", level[i]), fmt::format("air, tissue, bone spheres; noise {}", noise[i]),
+                             PhantomKind::NestedSpheres, side);
+    c.phantom.noiseFraction = noise[i];
+    cases.push_back(c);
+  }
+  cases.push_back(makeCase("container", "core in a denser shell, in a still denser holder touching the border",
+                           PhantomKind::Container, side));
+  cases.push_back(makeCase("thinlayer", "bone under a 1.5-voxel skin", PhantomKind::ThinLayer, side));
+  cases.push_back(makeCase("junction", "air, tissue, bone meeting in a line", PhantomKind::Junction, side));
+  cases.push_back(makeCase("five", "five materials; boundary sizes from 1% to 40%", PhantomKind::FiveMaterials, side));
+  {
+    QualityCase c = makeCase("anisotropic", "nested spheres, slices 2.5 times as thick", PhantomKind::NestedSpheres, side);
+    c.phantom.dims.z = std::max(8, static_cast<int>(std::lround(side / 2.5)));
+    c.phantom.spacing = {1, 1, 2.5};
+    cases.push_back(c);
+  }
+  struct Tail {
+    const char* name;
+    VoxelType type;
+    double max;
+  };
+  for (const Tail& t : {Tail{"tail-u8", VoxelType::UInt8, 255}, Tail{"tail-u16", VoxelType::UInt16, 65535},
+                        Tail{"tail-hu", VoxelType::Int16, 20000}}) {
+    QualityCase c = makeCase(t.name, fmt::format("nested spheres, {}, 0.05% bright outliers up to {}", toString(t.type), t.max),
+                             PhantomKind::NestedSpheres, side);
+    c.phantom.type = t.type;
+    c.tailFraction = 0.0005;
+    c.tailMax = t.max;
+    cases.push_back(c);
+  }
+  return cases;
+}
+
+QualityCase suiteCase(const std::string& name, int side) {
+  for (QualityCase& c : suiteCases(side))
+    if (c.name == name) return c;
+  throw InputError(name, "no such quality case");
+}
+
+Volume makeCaseVolume(const QualityCase& c) {
+  Volume v = makePhantom(c.phantom);
+  if (c.tailFraction <= 0) return v;
+  const auto materials = phantomMaterials(c.phantom);
+  double top = materials.front().value;
+  for (const auto& m : materials) top = std::max(top, m.value);
+  const int64_t n = v.dims().count();
+  dispatchVoxelType(v.type(), [&](auto t) {
+    using T = decltype(t);
+    T* d = v.data<T>();
+    for (int64_t i = 0; i < n; ++i) {
+      const uint64_t h = mix(c.phantom.seed * 0x2545f4914f6cdd1dull ^ static_cast<uint64_t>(i));
+      if (unit(h) >= c.tailFraction) continue;
+      const double value = top + (c.tailMax - top) * unit(mix(h));
+      d[i] = static_cast<T>(std::min(value, static_cast<double>(std::numeric_limits<T>::max())));
+    }
+  });
+  return v;
+}
+
+Truth computeTruth(const PhantomOptions& p) {
+  Truth t;
+  const auto materials = phantomMaterials(p);
+  t.materials = static_cast<int>(materials.size());
+  for (const auto& m : materials) t.names.push_back(m.name);
+  const double sigma = p.blurSigma * std::min({p.spacing.x, p.spacing.y, p.spacing.z});
+  const double radius = kTruthRadiusSigmas * sigma;
+  // The offsets (mm) of a lattice of step radius / 4 within the ball, nearest first (ties in
+  // lattice order, so every voxel searches in the same order).
+  struct Offset {
+    Vec3d voxels;
+    double distance;
+  };
+  std::vector<Offset> offsets;
+  const double h = radius / 4;
+  for (int k = -4; k <= 4; ++k)
+    for (int j = -4; j <= 4; ++j)
+      for (int i = -4; i <= 4; ++i) {
+        const Vec3d mm{i * h, j * h, k * h};
+        const double d = length(mm);
+        if (d == 0 || d > radius + 1e-9) continue;
+        offsets.push_back({Vec3d{mm.x / p.spacing.x, mm.y / p.spacing.y, mm.z / p.spacing.z}, d});
+      }
+  std::stable_sort(offsets.begin(), offsets.end(), [](const Offset& a, const Offset& b) { return a.distance < b.distance; });
+
+  const Dims d = p.dims;
+  // Per voxel: material * 16 + the other material + 1 (0: none within the radius).
+  std::vector<uint16_t> code(static_cast<std::size_t>(d.count()));
+  parallelFor(0, d.z, 1, [&](int64_t z0, int64_t z1) {
+    for (int64_t z = z0; z < z1; ++z)
+      for (int64_t y = 0; y < d.y; ++y)
+        for (int64_t x = 0; x < d.x; ++x) {
+          const Vec3d c{double(x), double(y), double(z)};
+          const int m = phantomMaterialAt(p, c);
+          int other = -1;
+          for (const Offset& o : offsets) {
+            const int mo = phantomMaterialAt(p, c + o.voxels);
+            if (mo != m) {
+              other = mo;
+              break;
+            }
+          }
+          code[static_cast<std::size_t>(d.index(x, y, z))] = static_cast<uint16_t>(m * 16 + other + 1);
+        }
+  });
+  t.voxels.assign(t.names.size(), 0);
+  t.label.resize(code.size());
+  std::map<int, int> pairClass;
+  for (std::size_t i = 0; i < code.size(); ++i) {
+    const int m = code[i] / 16, other = code[i] % 16 - 1;
+    int cls = m;
+    if (other >= 0) {
+      const int a = std::min(m, other), b = std::max(m, other);
+      auto [it, added] = pairClass.try_emplace(a * 16 + b, static_cast<int>(t.names.size()));
+      if (added) {
+        t.names.push_back(materials[static_cast<std::size_t>(a)].name + "|" + materials[static_cast<std::size_t>(b)].name);
+        t.voxels.push_back(0);
+      }
+      cls = it->second;
+    }
+    t.label[i] = static_cast<uint8_t>(cls);
+    ++t.voxels[static_cast<std::size_t>(cls)];
+  }
+  return t;
+}
+
+Method thesisMethod() {
+  Method m;
+  m.name = "thesis";
+  m.options = thesisClassificationOptions();
+  return m;
+}
+
+std::vector<Method> improvementMethods() {
+  std::vector<Method> out;
+  return out;
+}
+
+Method defaultMethod() {
+  Method m;
+  m.name = "default";
+  return m;
+}
+
+bool CaseResult::allOwn() const {
+  return std::all_of(boundaries.begin(), boundaries.end(), [](const BoundaryScore& b) { return b.own; });
+}
+double CaseResult::minPurity() const {
+  double v = 1;
+  for (const auto& b : boundaries) v = std::min(v, b.purity);
+  return v;
+}
+double CaseResult::minCoverage() const {
+  double v = 1;
+  for (const auto& b : boundaries) v = std::min(v, b.coverage);
+  return v;
+}
+double CaseResult::minVisibility() const {
+  double v = 1;
+  for (const auto& b : boundaries) v = std::min(v, b.visibility);
+  return v;
+}
+
+std::vector<double> visibilityShares(Session& session, const Truth& truth) {
+  const AnalysisResult& a = session.analyze();
+  const Classification& c = session.cluster();
+  const LhTransferFunction& tf = session.automaticTransferFunction();
+  const LhHistogram& full = session.fullHistogram(c.options.mirrored);
+  const Dims d = a.lh.dims;
+  // Opacity per bin of the clustered histogram: the dilated cluster map (thesis 4.4.5, figure 4.9)
+  // and each cluster's style.
+  const std::vector<int32_t> map = dilateClusterMap(tf);
+  std::map<int, float> opacityOf;
+  for (const ClusterStyle& s : tf.clusters) opacityOf[s.id] = s.visible ? s.color.a : 0.0f;
+  std::vector<float> binOpacity(map.size(), 0.0f);
+  for (std::size_t b = 0; b < map.size(); ++b)
+    if (map[b] >= 0) binOpacity[b] = opacityOf[map[b]];
+  // The gradient weighting (thesis 4.5.3, figure 4.10) as the renderer applies it.
+  double reference = tf.gradientWeighting.reference;
+  if (reference <= 0 && a.gradientStatistics) reference = a.gradientStatistics->percentile(tf.gradientWeighting.percentile);
+  std::vector<float> alpha(static_cast<std::size_t>(d.count()));
+  for (int64_t i = 0; i < d.count(); ++i) {
+    LhSample s = a.lh.values[static_cast<std::size_t>(i)];
+    if (c.options.mirrored && a.lh.secondDerivative[static_cast<std::size_t>(i)] > 0.0f) std::swap(s.low, s.high);
+    float o = binOpacity[static_cast<std::size_t>(classifiedBin(c, full, s))];
+    if (tf.gradientWeighting.enabled && reference > 0)
+      o *= static_cast<float>(std::min(1.0, a.gradient.samples[static_cast<std::size_t>(i)].magnitude / reference));
+    alpha[static_cast<std::size_t>(i)] = o;
+  }
+  std::vector<double> share(static_cast<std::size_t>(truth.classes()), 0.0);
+  // Rays along each axis, both ways, through every voxel column; emission-absorption front to
+  // back: a sample of opacity a behind transmittance T contributes T a.
+  const int64_t n[3] = {d.x, d.y, d.z};
+  const int64_t stride[3] = {1, d.x, d.x * d.y};
+  for (int axis = 0; axis < 3; ++axis) {
+    const int u = (axis + 1) % 3, v = (axis + 2) % 3;
+    for (int64_t iv = 0; iv < n[v]; ++iv)
+      for (int64_t iu = 0; iu < n[u]; ++iu)
+        for (int dir = 0; dir < 2; ++dir) {
+          double transmittance = 1;
+          for (int64_t s = 0; s < n[axis] && transmittance > 1e-4; ++s) {
+            const int64_t w = dir == 0 ? s : n[axis] - 1 - s;
+            const auto i = static_cast<std::size_t>(iu * stride[u] + iv * stride[v] + w * stride[axis]);
+            const double o = alpha[i];
+            if (o <= 0) continue;
+            share[truth.label[i]] += transmittance * o;
+            transmittance *= 1 - o;
+          }
+        }
+  }
+  double total = 0;
+  for (double s : share) total += s;
+  if (total > 0)
+    for (double& s : share) s /= total;
+  return share;
+}
+
+CaseResult evaluate(Session& session, const QualityCase& qc, const Truth& truth, const Method& method) {
+  session.setClassificationOptions(method.options);
+  const Classification& c = session.labelVoxels();
+  CaseResult r;
+  r.caseName = qc.name;
+  r.method = method.name;
+  r.clusters = static_cast<int>(c.clusters.size());
+  for (const ClusterInfo& ci : c.clusters) r.boundaryClusters += ci.boundary ? 1 : 0;
+  r.bandwidth = c.chosenBandwidth;
+  // Voxels per (label, class).
+  const int classes = truth.classes();
+  const std::size_t labels = c.labelInfo.size() + 1;
+  std::vector<int64_t> joint(labels * static_cast<std::size_t>(classes), 0), perLabel(labels, 0);
+  for (std::size_t i = 0; i < c.labels.size(); ++i) {
+    const std::size_t l = std::min<std::size_t>(c.labels[i], labels - 1);
+    ++joint[l * static_cast<std::size_t>(classes) + truth.label[i]];
+    ++perLabel[l];
+  }
+  const std::vector<double> share = visibilityShares(session, truth);
+  for (int k = 0; k < truth.materials; ++k) r.materialVisibility += share[static_cast<std::size_t>(k)];
+  for (int k = truth.materials; k < classes; ++k) {
+    BoundaryScore b;
+    b.name = truth.names[static_cast<std::size_t>(k)];
+    b.voxels = truth.voxels[static_cast<std::size_t>(k)];
+    double bestJaccard = 0;
+    for (std::size_t l = 1; l < labels; ++l) {
+      const int64_t both = joint[l * static_cast<std::size_t>(classes) + static_cast<std::size_t>(k)];
+      if (both == 0) continue;
+      const double jaccard = static_cast<double>(both) / static_cast<double>(perLabel[l] + b.voxels - both);
+      if (jaccard > bestJaccard) {
+        bestJaccard = jaccard;
+        b.bestLabel = static_cast<int>(l);
+        b.purity = static_cast<double>(both) / static_cast<double>(perLabel[l]);
+        b.coverage = static_cast<double>(both) / static_cast<double>(b.voxels);
+      }
+    }
+    if (b.bestLabel > 0) b.bestName = c.labelInfo[static_cast<std::size_t>(b.bestLabel - 1)].name;
+    b.visibility = share[static_cast<std::size_t>(k)];
+    r.boundaries.push_back(b);
+  }
+  for (BoundaryScore& b : r.boundaries)
+    b.own = b.bestLabel > 0 && std::count_if(r.boundaries.begin(), r.boundaries.end(), [&](const BoundaryScore& o) {
+              return o.bestLabel == b.bestLabel;
+            }) == 1;
+  return r;
+}
+
+}  // namespace lhvis::quality
