@@ -99,6 +99,7 @@ int main(int argc, char** argv) {
       nlohmann::json j{{"case", r.caseName},          {"method", r.method},
                        {"clusters", r.clusters},      {"boundary_clusters", r.boundaryClusters},
                        {"bandwidth", r.bandwidth},    {"all_own", r.allOwn()},
+                       {"histogram_bins", r.histogramBins}, {"histogram_range", {r.rangeLow, r.rangeHigh}},
                        {"min_purity", r.minPurity()}, {"min_coverage", r.minCoverage()},
                        {"min_visibility", r.minVisibility()}, {"material_visibility", r.materialVisibility}};
       for (const BoundaryScore& b : r.boundaries)
@@ -118,13 +119,13 @@ int main(int argc, char** argv) {
   std::string md;
   md += fmt::format("Quality suite: {} cases at {} voxels per side, {} methods, {:.1f} s.\n\n", cases.size(), side,
                     methods.size(), seconds);
-  md += "| case | method | bandwidth | clusters | own / boundaries | min purity | min coverage | min visibility | materials' share |\n";
-  md += "|---|---|---|---|---|---|---|---|---|\n";
+  md += "| case | method | bins (range) | bandwidth | clusters | own / boundaries | min purity | min coverage | min visibility | materials' share |\n";
+  md += "|---|---|---|---|---|---|---|---|---|---|\n";
   for (const CaseResult& r : results) {
     int own = 0;
     for (const auto& b : r.boundaries) own += b.own;
-    md += fmt::format("| {} | {} | {:.3f} | {} ({} boundary) | {} / {} | {:.2f} | {:.2f} | {:.3f} | {:.3f} |\n", r.caseName, r.method,
-                      r.bandwidth, r.clusters, r.boundaryClusters, own, r.boundaries.size(), r.minPurity(), r.minCoverage(),
+    md += fmt::format("| {} | {} | {} ({:.0f} to {:.0f}) | {:.3f} | {} ({} boundary) | {} / {} | {:.2f} | {:.2f} | {:.3f} | {:.3f} |\n",
+                      r.caseName, r.method, r.histogramBins, r.rangeLow, r.rangeHigh, r.bandwidth, r.clusters, r.boundaryClusters, own, r.boundaries.size(), r.minPurity(), r.minCoverage(),
                       r.minVisibility(), r.materialVisibility);
   }
   md += "\n| case | method | true boundary | voxels | best label | purity | coverage | own | visibility |\n";

@@ -175,6 +175,10 @@ Method thesisMethod() {
 
 std::vector<Method> improvementMethods() {
   std::vector<Method> out;
+  Method m = thesisMethod();
+  m.name = "robust-range";
+  m.analysis.histogramPercentile = 0.001;
+  out.push_back(m);
   return out;
 }
 
@@ -258,6 +262,7 @@ std::vector<double> visibilityShares(Session& session, const Truth& truth) {
 }
 
 CaseResult evaluate(Session& session, const QualityCase& qc, const Truth& truth, const Method& method) {
+  session.setAnalysisOptions(method.analysis);
   session.setClassificationOptions(method.options);
   const Classification& c = session.labelVoxels();
   CaseResult r;
@@ -266,6 +271,9 @@ CaseResult evaluate(Session& session, const QualityCase& qc, const Truth& truth,
   r.clusters = static_cast<int>(c.clusters.size());
   for (const ClusterInfo& ci : c.clusters) r.boundaryClusters += ci.boundary ? 1 : 0;
   r.bandwidth = c.chosenBandwidth;
+  r.histogramBins = c.histogram.bins;
+  r.rangeLow = c.histogram.extent().min;
+  r.rangeHigh = c.histogram.extent().max;
   // Voxels per (label, class).
   const int classes = truth.classes();
   const std::size_t labels = c.labelInfo.size() + 1;

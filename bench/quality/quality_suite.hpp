@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "analysis/classification.hpp"
+#include "analysis/pipeline.hpp"
 #include "core/phantom.hpp"
 #include "core/volume.hpp"
 
@@ -61,6 +62,7 @@ Truth computeTruth(const PhantomOptions& phantom);
 // function is made).
 struct Method {
   std::string name;
+  AnalysisOptions analysis;
   ClassificationOptions options;
 };
 // The thesis' plain method (weighted mean shift on the whole histogram at bandwidth 0.2, thin
@@ -85,6 +87,8 @@ struct CaseResult {
   std::string caseName, method;
   int clusters = 0, boundaryClusters = 0;
   double bandwidth = 0;     // the bandwidth the classification used (fraction of the side)
+  int histogramBins = 0;    // the side of the clustered histogram
+  double rangeLow = 0, rangeHigh = 0;  // the intensities it spans
   std::vector<BoundaryScore> boundaries;
   double materialVisibility = 0;  // the share of the picture's opacity from material voxels
   bool allOwn() const;

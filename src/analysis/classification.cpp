@@ -126,9 +126,8 @@ void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, 
     std::vector<uint16_t> labelOf(static_cast<std::size_t>(bins) * bins);
     for (int h = 0; h < bins; ++h)
       for (int l = 0; l < bins; ++l) {
-        const int dl = downsampledBin(l, bins, c.histogram.bins), dh = downsampledBin(h, bins, c.histogram.bins);
         labelOf[static_cast<std::size_t>(h) * bins + l] =
-            static_cast<uint16_t>(c.result.binCluster[static_cast<std::size_t>(dh * c.histogram.bins + dl)] + 1);
+            static_cast<uint16_t>(c.result.binCluster[static_cast<std::size_t>(clusteredBinIndex(c, full, l, h))] + 1);
       }
     const LhBinner binOf(full);
     const bool swapSides = o.mirrored;

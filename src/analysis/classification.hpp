@@ -102,12 +102,16 @@ void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, 
 Classification classify(const LhField& lh, const LhHistogram& full, const Dims& dims, double valueRange,
                         const ClassificationOptions& options, const TaskContext& ctx = {});
 
+// The clustered bin index (h * side + l) of the full-resolution bin pair (l, h) of full.
+inline int clusteredBinIndex(const Classification& c, const LhHistogram& full, int l, int h) {
+  return downsampledBin(h, full.bins, c.histogram.bins) * c.histogram.bins + downsampledBin(l, full.bins, c.histogram.bins);
+}
+
 // The full-resolution bin pair -> downsampled bin of an (L, H) sample.
 inline int classifiedBin(const Classification& c, const LhHistogram& full, LhSample s) {
-  const int l = downsampledBin(full.binOf(s.low), full.bins, c.histogram.bins);
-  const int h = downsampledBin(full.binOf(s.high), full.bins, c.histogram.bins);
-  return h * c.histogram.bins + l;
+  return clusteredBinIndex(c, full, full.binOf(s.low), full.binOf(s.high));
 }
+
 
 // The one click (thesis 4.4.5): trace voxel (i, j, k), find its bin, follow mean shift to its
 // cluster. Returns the cluster id or -1; fills trace when given.

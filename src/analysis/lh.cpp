@@ -52,7 +52,7 @@ LhSample LhField::mirrored(int64_t index) const {
 LhThresholds lhThresholds(const LhOptions& o, const Volume& v) {
   const Vec3d sp = v.geometry().spacing;
   const double voxelMm = std::min({sp.x, sp.y, sp.z});
-  const double width = v.range().width();
+  const double width = o.thresholdRange > 0 ? o.thresholdRange : v.range().width();
   LhThresholds t;
   t.gradient = static_cast<float>(o.gradientThreshold * width / voxelMm);
   t.monotonic = static_cast<float>(o.monotonicThreshold * width);
@@ -133,6 +133,7 @@ void validate(const LhOptions& o) {
   optcheck::real("LhOptions.gradientThreshold", o.gradientThreshold, 0, 1, "(fraction of the value range per voxel)");
   optcheck::real("LhOptions.monotonicThreshold", o.monotonicThreshold, 0, 1, "(fraction of the value range)");
   optcheck::real("LhOptions.gradientRiseThreshold", o.gradientRiseThreshold, 0, 1, "(fraction of the value range per voxel)");
+  optcheck::real("LhOptions.thresholdRange", o.thresholdRange, 0, 1e300, "(intensity units; 0: the value range)");
 }
 
 #if defined(__AVX512F__)

@@ -50,6 +50,10 @@ struct LhOptions {
   // (any fall sets the flag, any rise stops), which noise triggers early.
   double gradientRiseThreshold = 0.005;
   SecondDerivativeMethod secondDerivative = SecondDerivativeMethod::GradientOfMagnitude;
+  // The intensity width the three thresholds above are fractions of; 0: the volume's value range.
+  // The analysis sets it to the robust histogram range (AnalysisOptions::histogramPercentile), so
+  // that a sparse bright tail does not raise the thresholds past the boundaries' gradients.
+  double thresholdRange = 0;
 };
 
 // Throws OptionError naming the field when an option is out of range (a step that is not positive,

@@ -1,6 +1,8 @@
 #include <bit>
 #include "analysis/pipeline.hpp"
 
+#include "analysis/intensity_histogram.hpp"
+
 #include <chrono>
 
 #include <fmt/format.h>
@@ -26,7 +28,8 @@ std::string lhText(const LhOptions& o) {
   return fmt::format("derivatives={} integrator={} step={:.17g} max_length={:.17g} gradient_threshold={:.17g} "
                      "monotonic_threshold={:.17g} rise_criterion={} rise_threshold={:.17g}",
                      derivativeText(o.derivatives), toString(o.integrator), o.step, o.maxLength, o.gradientThreshold,
-                     o.monotonicThreshold, o.gradientRiseCriterion, o.gradientRiseThreshold);
+                     o.monotonicThreshold, o.gradientRiseCriterion, o.gradientRiseThreshold) +
+         (o.thresholdRange > 0 ? fmt::format(" threshold_range={:.17g}", o.thresholdRange) : std::string());
 }
 
 class Stopwatch {
@@ -102,16 +105,56 @@ FloatField secondDerivativeCached(const Volume& v, const GradientField& g, const
 }
 
 std::string describeParameters(const AnalysisOptions& o) {
-  return fmt::format("{} second_derivative={} lh_bins={}", lhText(o.lh), toString(o.lh.secondDerivative), o.lhBins);
+  std::string s = fmt::format("{} second_derivative={} lh_bins={}", lhText(o.lh), toString(o.lh.secondDerivative), o.lhBins);
+  if (o.histogramPercentile > 0) s += fmt::format(" histogram_percentile={}", o.histogramPercentile);
+  return s;
+}
+
+LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o) {
+  LhOptions lh = o.lh;
+  if (o.histogramPercentile > 0 && lh.thresholdRange <= 0) {
+    const ValueRange r = histogramRange(v, o);
+    if (r.width() < v.range().width()) lh.thresholdRange = r.width();
+  }
+  return lh;
+}
+
+ValueRange histogramRange(const Volume& v, const AnalysisOptions& o) {
+  const ValueRange full = v.range();
+  if (o.histogramPercentile <= 0 || !(full.max > full.min)) return full;
+  // Quantiles of the voxel values to 1/4096 of the range: a tail of a few outliers spreads over
+  // many bins, each nearly empty, while the materials fill a few.
+  constexpr int kBins = 4096;
+  const IntensityHistogram ih = computeIntensityHistogram(v, kBins);
+  uint64_t total = 0;
+  for (uint64_t n : ih.counts) total += n;
+  auto quantile = [&](double q, bool upper) {
+    const double target = q * static_cast<double>(total);
+    uint64_t sum = 0;
+    for (int b = 0; b < kBins; ++b) {
+      sum += ih.counts[static_cast<std::size_t>(b)];
+      if (static_cast<double>(sum) >= target && sum > 0) return ih.min + (b + (upper ? 1 : 0)) * ih.binWidth();
+    }
+    return ih.max;
+  };
+  const double lo = quantile(o.histogramPercentile, false), hi = quantile(1.0 - o.histogramPercentile, true);
+  const double margin = 0.1 * (hi - lo);
+  const ValueRange robust{std::max(full.min, lo - margin), std::min(full.max, hi + margin)};
+  if (!(robust.max > robust.min) || robust.width() > 0.5 * full.width()) return full;
+  return robust;
 }
 
 void validate(const AnalysisOptions& o) {
   validate(o.lh);
   if (o.lhBins != 0) optcheck::integer("AnalysisOptions.lhBins", o.lhBins, 8, 8192, "bins per axis (0: automatic)");
+  if (!(o.histogramPercentile >= 0 && o.histogramPercentile < 0.5))
+    throw OptionError("AnalysisOptions.histogramPercentile", fmt::format("{} must be a fraction in [0, 0.5)", o.histogramPercentile));
 }
 
-AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, ArtifactStore* store, const TaskContext& ctx) {
-  validate(o);
+AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& options, ArtifactStore* store, const TaskContext& ctx) {
+  validate(options);
+  AnalysisOptions o = options;
+  o.lh = lhOptionsFor(v, options);
   AnalysisResult r;
   const std::size_t n = static_cast<std::size_t>(v.voxelCount());
   {
@@ -127,8 +170,11 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, Artifact
   const std::size_t cells = static_cast<std::size_t>(bins) * bins;
   const std::string lhKey = artifactKey(v, "lh", lhText(o.lh));
   // Both histograms are small (2 x bins^2 counts) and cost a pass over every voxel: cached too.
-  const std::string histogramsKey = artifactKey(
-      v, "histograms", fmt::format("{} second_derivative={} bins={}", lhText(o.lh), toString(o.lh.secondDerivative), bins));
+  const ValueRange range = histogramRange(v, o);
+  std::string histogramText = fmt::format("{} second_derivative={} bins={}", lhText(o.lh), toString(o.lh.secondDerivative), bins);
+  // The whole value range is a function of the volume (in the key already); a robust one is named.
+  if (o.histogramPercentile > 0) histogramText += fmt::format(" range={},{}", range.min, range.max);
+  const std::string histogramsKey = artifactKey(v, "histograms", histogramText);
   // f'' is needed to trace and to bin the mirrored histogram; with both cached, only on request.
   const bool needD2 = o.secondDerivativeWhenCached || !store || !store->contains(lhKey, n * sizeof(LhSample)) ||
                       !store->contains(histogramsKey, 2 * cells * sizeof(uint32_t));
@@ -169,14 +215,14 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, Artifact
     if (r.cacheHits["histogram"]) {
       for (LhHistogram* h : {&r.histogram, &r.mirroredHistogram}) {
         h->bins = bins;
-        h->min = v.range().min;
-        h->max = v.range().max > v.range().min ? v.range().max : v.range().min + 1;
+        h->min = range.min;
+        h->max = range.max > range.min ? range.max : range.min + 1;
       }
       r.histogram.counts.assign(both.begin(), both.begin() + static_cast<std::ptrdiff_t>(cells));
       r.mirroredHistogram.counts.assign(both.begin() + static_cast<std::ptrdiff_t>(cells), both.end());
     } else {
       if (!haveD2) loadD2(r.lh.secondDerivative);
-      LhHistogramPair pair = buildLhHistograms(r.lh, bins, v.range(), ctx);
+      LhHistogramPair pair = buildLhHistograms(r.lh, bins, range, ctx);
       r.histogram = std::move(pair.standard);
       r.mirroredHistogram = std::move(pair.mirrored);
       both = r.histogram.counts;

@@ -23,6 +23,12 @@ namespace lhvis {
 struct AnalysisOptions {
   LhOptions lh;
   int lhBins = 0;  // full-resolution bins per axis, 0 or in [8, 8192]; 0: defaultLhBins(volume)
+  // A robust histogram range for data with a sparse bright (or dark) tail (issue 13): in (0, 0.5),
+  // the LH histograms span the histogramPercentile- to (1 - histogramPercentile)-quantile of the
+  // voxel values, widened by a tenth of that span on each side, when that keeps at most half of
+  // the value range (histogramRange); values outside count in the first or last bin. 0: the whole
+  // value range (the thesis).
+  double histogramPercentile = 0;
   // false: when the LH values and the histograms both come from the store, f'' is not loaded
   // (lh.secondDerivative stays empty, no "second_derivative" timing or cache hit) for a caller
   // that loads it when it needs it (the Session: mirrored LH values, traces). Changes no result.
@@ -45,6 +51,14 @@ struct AnalysisResult {
 inline const LhHistogram& fullHistogram(const AnalysisResult& r, bool mirrored) {
   return mirrored ? r.mirroredHistogram : r.histogram;
 }
+
+// The intensities the LH histograms span: the volume's value range, or its robust part
+// (AnalysisOptions::histogramPercentile).
+ValueRange histogramRange(const Volume& v, const AnalysisOptions& o);
+
+// The tracing options the analysis uses: o.lh, with thresholdRange set to the robust histogram
+// range's width when AnalysisOptions::histogramPercentile narrows the range.
+LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o);
 
 // A canonical text of every parameter that affects the arrays (for the report).
 std::string describeParameters(const AnalysisOptions& o);

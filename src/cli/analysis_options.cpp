@@ -32,6 +32,11 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
       ->group(g)
       ->capture_default_str();
   cmd->add_option("--lh-bins", o.options.lhBins, "LH histogram bins per axis (0: one per level up to 1024)")->group(g)->capture_default_str();
+  cmd->add_option("--histogram-percentile", o.options.histogramPercentile,
+                  "Robust LH histogram range: span the p- to (1-p)-quantile of the values plus a tenth on each side, when "
+                  "a sparse tail would take more than half of the range (0: the whole range)")
+      ->group(g)
+      ->capture_default_str();
   cmd->add_flag("--no-cache", o.noCache, "Neither read nor write the cache of derived data")->group(g);
   cmd->add_option("--cache-dir", o.cacheDir, "Cache folder (default $LHVIS_CACHE_DIR, $XDG_CACHE_HOME/lhvis or ~/.cache/lhvis)")
       ->group(g);
@@ -43,6 +48,7 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
   names.add("LhOptions.monotonicThreshold", "--monotonic-threshold");
   names.add("LhOptions.gradientRiseThreshold", "--rise-threshold");
   names.add("AnalysisOptions.lhBins", "--lh-bins");
+  names.add("AnalysisOptions.histogramPercentile", "--histogram-percentile");
 }
 
 AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {

@@ -292,6 +292,11 @@ AnalysisReport readAnalysisReport(const fs::path& reportPath) {
     r.inputPath = input.value("absolute_path", input.at("path").get<std::string>());
     r.format = input.value("format", std::string());
     r.range = {input.at("range").at(0).get<double>(), input.at("range").at(1).get<double>()};
+    r.histogramRange = r.range;
+    if (p.contains("histogram_percentile")) {
+      o.histogramPercentile = p.at("histogram_percentile").get<double>();
+      r.histogramRange = {p.at("histogram_range").at(0).get<double>(), p.at("histogram_range").at(1).get<double>()};
+    }
     return r;
   } catch (const nlohmann::json::exception& e) {
     throw InputError(reportPath, std::string("is not an lhvis report: ") + e.what());
@@ -314,7 +319,7 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
                 {"voxel_type", std::string(toString(v.type()))},
                 {"spacing", {g.spacing.x, g.spacing.y, g.spacing.z}},
                 {"range", {v.range().min, v.range().max}}};
-  const LhThresholds th = lhThresholds(o.lh, v);
+  const LhThresholds th = lhThresholds(lhOptionsFor(v, o), v);
   j["parameters"] = {
       {"derivative", std::string(toString(o.lh.derivatives.kernel))},
       {"sigma", o.lh.derivatives.sigma},
@@ -335,6 +340,12 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
       {"cluster_mirrored", co.mirrored},
       {"canonical", fmt::format("{} histogram_size={} cluster_mirrored={}", describeParameters(o), co.histogramSize, co.mirrored)},
   };
+  // Only when on, so that the reports of the whole-range default stay as they were.
+  if (o.histogramPercentile > 0) {
+    const ValueRange hr = histogramRange(v, o);
+    j["parameters"]["histogram_percentile"] = o.histogramPercentile;
+    j["parameters"]["histogram_range"] = {hr.min, hr.max};
+  }
   j["outputs"] = nlohmann::json::array();
   for (AnalysisOutput out : kAllAnalysisOutputs)
     if (outputs.has(out)) j["outputs"].push_back(std::string(toString(out)));
@@ -501,9 +512,7 @@ void writeClassificationOutputs(const fs::path& dir, const Geometry& geometry, c
     io.title = fmt::format("{}LH clusters - {} ({} clusters, bandwidth {:.3g})", c.options.mirrored ? "mirrored " : "",
                            name, c.clusters.size(), c.options.meanShift.bandwidth);
     io.overlay = [&](int l, int h) -> std::optional<Rgb8> {
-      const int dl = downsampledBin(l, full.bins, c.histogram.bins),
-                dh = downsampledBin(h, full.bins, c.histogram.bins);
-      const int32_t cl = c.result.binCluster[static_cast<std::size_t>(dh * c.histogram.bins + dl)];
+      const int32_t cl = c.result.binCluster[static_cast<std::size_t>(clusteredBinIndex(c, full, l, h))];
       if (cl < 0) return std::nullopt;
       return c.clusters[static_cast<std::size_t>(cl)].color;
     };

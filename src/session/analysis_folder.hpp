@@ -123,7 +123,8 @@ struct AnalysisReport {
   AnalysisOptions analysis;  // lhBins: the bins the histograms were built with
   int histogramSize = 128;   // the side that was clustered
   bool mirrored = false;
-  ValueRange range;          // the input's value range (the histograms span it)
+  ValueRange range;          // the input's value range
+  ValueRange histogramRange; // the range the histograms span (range unless analysis.histogramPercentile)
 };
 // Throws InputError naming the file when it is not an lhvis report, and naming the folder when the
 // folder is incomplete: no report.json ("incomplete analysis folder: no report.json (an interrupted

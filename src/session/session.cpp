@@ -39,7 +39,8 @@ bool sameOptions(const AnalysisOptions& a, const AnalysisOptions& b) {
          x.maxLength == y.maxLength && x.gradientThreshold == y.gradientThreshold &&
          x.monotonicThreshold == y.monotonicThreshold && x.gradientRiseCriterion == y.gradientRiseCriterion &&
          x.gradientRiseThreshold == y.gradientRiseThreshold && x.secondDerivative == y.secondDerivative &&
-         a.lhBins == b.lhBins;
+         x.thresholdRange == y.thresholdRange &&
+         a.lhBins == b.lhBins && a.histogramPercentile == b.histogramPercentile;
 }
 
 bool sameOptions(const MeanShiftOptions& a, const MeanShiftOptions& b) {
@@ -153,7 +154,8 @@ struct Session::Impl {
   SessionInput input;
   std::shared_ptr<const Volume> volume;
   Geometry geometry;
-  ValueRange range;
+  ValueRange range;        // what the histograms span (histogramRange)
+  ValueRange volumeRange;  // the volume's own
   std::shared_ptr<ArtifactStore> store;
 
   AnalysisOptions analysisOptions;
@@ -317,7 +319,7 @@ struct Session::Impl {
   const LhTracer& lhTracer(const TaskContext& ctx) {
     if (!tracer) {
       const GradientField& g = gradientField(ctx);
-      tracer.emplace(loadVolume(), g, analysisOptions.lh, ctx);
+      tracer.emplace(loadVolume(), g, lhOptionsFor(loadVolume(), analysisOptions), ctx);
     }
     return *tracer;
   }
@@ -397,7 +399,7 @@ Session::Session(Volume volume, SessionInput input, std::shared_ptr<ArtifactStor
   impl_->input = std::move(input);
   if (impl_->input.format.empty()) impl_->input.format = "memory";
   impl_->geometry = volume.geometry();
-  impl_->range = volume.range();
+  impl_->range = impl_->volumeRange = volume.range();
   impl_->volume = std::make_shared<const Volume>(std::move(volume));
   impl_->store = std::move(store);
 }
@@ -423,7 +425,8 @@ Session Session::openAnalysisFolder(const fs::path& dir, std::shared_ptr<Artifac
   impl->analysisOptions = report.analysis;
   impl->classificationOptions.histogramSize = report.histogramSize;
   impl->classificationOptions.mirrored = report.mirrored;
-  impl->range = report.range;
+  impl->volumeRange = report.range;
+  impl->range = report.histogramRange;
   if (fs::exists(dir / "lh.nrrd")) {
     const VectorVolume vv = readVectorVolume(dir / "lh.nrrd", 2);
     AnalysisResult r;
@@ -458,6 +461,9 @@ void Session::setAnalysisOptions(const AnalysisOptions& options) {
   impl_->stopJob();
   impl_->stopLabelJob();
   impl_->analysisOptions = options;
+  // The histograms' range follows the options (AnalysisOptions::histogramPercentile); a session
+  // from an analysis folder without its volume reads it when it needs it.
+  impl_->range = options.histogramPercentile > 0 ? histogramRange(impl_->loadVolume(), options) : impl_->volumeRange;
   impl_->dropAnalysis();
 }
 
@@ -513,7 +519,10 @@ void Session::cancelAnalysis() { impl_->stopJob(); }
 const GradientField& Session::gradient(const TaskContext& ctx) { return impl_->gradientField(ctx); }
 const FloatField& Session::secondDerivative(const TaskContext& ctx) { return impl_->d2(ctx); }
 const LhHistogram& Session::fullHistogram(bool mirrored, const TaskContext& ctx) { return impl_->histogram(mirrored, ctx); }
-LhThresholds Session::lhThresholds() { return lhvis::lhThresholds(impl_->analysisOptions.lh, impl_->loadVolume()); }
+LhThresholds Session::lhThresholds() {
+  const Volume& v = impl_->loadVolume();
+  return lhvis::lhThresholds(lhOptionsFor(v, impl_->analysisOptions), v);
+}
 
 const ClassificationOptions& Session::classificationOptions() const { return impl_->classificationOptions; }
 
