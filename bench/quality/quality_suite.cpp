@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <numbers>
 
 #include <fmt/format.h>
 
@@ -107,39 +108,66 @@ Truth computeTruth(const PhantomOptions& p) {
   for (const auto& m : materials) t.names.push_back(m.name);
   const double sigma = p.blurSigma * std::min({p.spacing.x, p.spacing.y, p.spacing.z});
   const double radius = kTruthRadiusSigmas * sigma;
-  // The offsets (mm) of a lattice of step radius / 4 within the ball, nearest first (ties in
-  // lattice order, so every voxel searches in the same order).
+  // The offsets (in voxels) searched for another material, nearest first: 10 radii up to the truth
+  // radius along each of 128 directions spread evenly over the sphere (a Fibonacci lattice; the
+  // largest angle between a direction and its nearest neighbour is about 0.2 rad, so a plane at
+  // distance d < 0.98 radius is always found). Ties keep the generation order, so every voxel
+  // searches in the same order.
   struct Offset {
     Vec3d voxels;
     double distance;
   };
   std::vector<Offset> offsets;
-  const double h = radius / 4;
-  for (int k = -4; k <= 4; ++k)
-    for (int j = -4; j <= 4; ++j)
-      for (int i = -4; i <= 4; ++i) {
-        const Vec3d mm{i * h, j * h, k * h};
-        const double d = length(mm);
-        if (d == 0 || d > radius + 1e-9) continue;
-        offsets.push_back({Vec3d{mm.x / p.spacing.x, mm.y / p.spacing.y, mm.z / p.spacing.z}, d});
-      }
+  constexpr int kDirections = 128, kRadii = 10;
+  const double golden = std::numbers::pi * (3.0 - std::sqrt(5.0));
+  for (int r = 1; r <= kRadii; ++r)
+    for (int i = 0; i < kDirections; ++i) {
+      const double z = 1.0 - (2.0 * i + 1.0) / kDirections, rho = std::sqrt(1.0 - z * z), phi = golden * i;
+      const double dist = radius * r / kRadii;
+      const Vec3d mm{dist * rho * std::cos(phi), dist * rho * std::sin(phi), dist * z};
+      offsets.push_back({Vec3d{mm.x / p.spacing.x, mm.y / p.spacing.y, mm.z / p.spacing.z}, dist});
+    }
   std::stable_sort(offsets.begin(), offsets.end(), [](const Offset& a, const Offset& b) { return a.distance < b.distance; });
 
   const Dims d = p.dims;
+  // The material at every voxel centre: a voxel whose box of centres reaching one voxel past the
+  // radius holds its own material only is inside it (every region of the phantoms is at least 1.5
+  // voxels thick, so one within the radius has a centre in that box); the others are searched.
+  std::vector<uint8_t> centre(static_cast<std::size_t>(d.count()));
+  parallelFor(0, d.z, 1, [&](int64_t z0, int64_t z1) {
+    for (int64_t z = z0; z < z1; ++z)
+      for (int64_t y = 0; y < d.y; ++y)
+        for (int64_t x = 0; x < d.x; ++x)
+          centre[static_cast<std::size_t>(d.index(x, y, z))] =
+              static_cast<uint8_t>(phantomMaterialAt(p, Vec3d{double(x), double(y), double(z)}));
+  });
+  const int64_t reach[3] = {static_cast<int64_t>(std::ceil(radius / p.spacing.x)) + 1,
+                            static_cast<int64_t>(std::ceil(radius / p.spacing.y)) + 1,
+                            static_cast<int64_t>(std::ceil(radius / p.spacing.z)) + 1};
   // Per voxel: material * 16 + the other material + 1 (0: none within the radius).
   std::vector<uint16_t> code(static_cast<std::size_t>(d.count()));
   parallelFor(0, d.z, 1, [&](int64_t z0, int64_t z1) {
     for (int64_t z = z0; z < z1; ++z)
       for (int64_t y = 0; y < d.y; ++y)
         for (int64_t x = 0; x < d.x; ++x) {
-          const Vec3d c{double(x), double(y), double(z)};
-          const int m = phantomMaterialAt(p, c);
+          const int m = centre[static_cast<std::size_t>(d.index(x, y, z))];
+          bool mixed = false;
+          for (int64_t k = std::max<int64_t>(0, z - reach[2]); k <= std::min(d.z - 1, z + reach[2]) && !mixed; ++k)
+            for (int64_t j = std::max<int64_t>(0, y - reach[1]); j <= std::min(d.y - 1, y + reach[1]) && !mixed; ++j)
+              for (int64_t i = std::max<int64_t>(0, x - reach[0]); i <= std::min(d.x - 1, x + reach[0]); ++i)
+                if (centre[static_cast<std::size_t>(d.index(i, j, k))] != m) {
+                  mixed = true;
+                  break;
+                }
           int other = -1;
-          for (const Offset& o : offsets) {
-            const int mo = phantomMaterialAt(p, c + o.voxels);
-            if (mo != m) {
-              other = mo;
-              break;
+          if (mixed) {
+            const Vec3d c{double(x), double(y), double(z)};
+            for (const Offset& o : offsets) {
+              const int mo = phantomMaterialAt(p, c + o.voxels);
+              if (mo != m) {
+                other = mo;
+                break;
+              }
             }
           }
           code[static_cast<std::size_t>(d.index(x, y, z))] = static_cast<uint16_t>(m * 16 + other + 1);

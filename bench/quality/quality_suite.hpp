@@ -44,8 +44,8 @@ Volume makeCaseVolume(const QualityCase& c);
 
 // The known answer per voxel. A voxel lies on the boundary between its own material m (that of the
 // sharp geometry at its centre, phantomMaterialAt) and the material m' of the nearest point within
-// kTruthRadiusSigmas PSF sigmas (in mm) whose material differs; a voxel with no other material that
-// close is material m. Classes: the materials first (0 .. materials - 1), then the boundaries that
+// kTruthRadiusSigmas PSF sigmas (in mm; the PSF's support) whose material differs, searched along
+// 128 directions at 10 distances; a voxel with no other material that close is material m. Classes: the materials first (0 .. materials - 1), then the boundaries that
 // occur, as unordered pairs, in the order of their first voxel.
 inline constexpr double kTruthRadiusSigmas = 3.0;
 struct Truth {

@@ -1,0 +1,196 @@
+// The classification quality suite's small cases (bench/quality/quality_suite.hpp; the whole suite
+// is bench/quality/lhvis_quality): known answers for the truth labels, and the scores of the
+// thesis' method and of lhvis' options against fixed thresholds. The cases are 40 voxels a side
+// (about 0.1 s of analysis each); the thresholds were read off the suite at that size and sit a
+// margin below the measured values, far above what a failing method gets (see each test).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+
+#include "analysis/pipeline.hpp"
+#include "core/error.hpp"
+#include "core/parallel.hpp"
+#include "quality_suite.hpp"
+#include "session/session.hpp"
+#include "support.hpp"
+
+using namespace lhvis;
+using namespace lhvis::quality;
+
+namespace {
+
+constexpr int kSide = 40;
+
+CaseResult run(const std::string& name, const Method& m) {
+  const QualityCase qc = suiteCase(name, kSide);
+  const Truth truth = computeTruth(qc.phantom);
+  Session s(makeCaseVolume(qc));
+  return evaluate(s, qc, truth, m);
+}
+
+const BoundaryScore& boundary(const CaseResult& r, const std::string& name) {
+  for (const BoundaryScore& b : r.boundaries)
+    if (b.name == name) return b;
+  throw std::runtime_error("no boundary " + name);
+}
+
+Method robustRange() {
+  Method m = thesisMethod();
+  m.analysis.histogramPercentile = 0.001;
+  return m;
+}
+
+}  // namespace
+
+// The truth of the nested spheres: three materials and the two boundaries; a boundary's voxels are
+// those within 3 sigma of the sphere, so their count is about the shell's volume, 4 pi R^2 6 sigma
+// (plus the curvature term), counted on the voxel lattice: within 3% (the lattice's error at 40^3).
+TEST(QualityTruth, NestedSpheresShellVolumes) {
+  const QualityCase qc = suiteCase("nested-low", kSide);
+  const Truth t = computeTruth(qc.phantom);
+  ASSERT_EQ(t.materials, 3);
+  ASSERT_EQ(t.classes(), 5);
+  EXPECT_EQ(t.names[3], "air|tissue");
+  EXPECT_EQ(t.names[4], "tissue|bone");
+  const double sigma = qc.phantom.blurSigma, w = kTruthRadiusSigmas * sigma;
+  for (auto [cls, fraction] : {std::pair{3, 0.36}, std::pair{4, 0.18}}) {
+    const double r = fraction * kSide;
+    const double shell = 4.0 / 3.0 * std::numbers::pi * (std::pow(r + w, 3) - std::pow(r - w, 3));
+    EXPECT_NEAR(static_cast<double>(t.voxels[static_cast<std::size_t>(cls)]), shell, 0.03 * shell) << t.names[static_cast<std::size_t>(cls)];
+  }
+  int64_t all = 0;
+  for (int64_t n : t.voxels) all += n;
+  EXPECT_EQ(all, qc.phantom.dims.count());
+}
+
+// Three materials meeting: all three pairs occur; the five materials: the four boundaries of the
+// design (air|a, a|b, b|c, a|d) and no other (their shells stay apart).
+TEST(QualityTruth, JunctionAndFiveMaterials) {
+  Truth j = computeTruth(suiteCase("junction", kSide).phantom);
+  ASSERT_EQ(j.classes(), 6);
+  std::vector<std::string> names(j.names.begin() + 3, j.names.end());
+  std::sort(names.begin(), names.end());
+  EXPECT_EQ(names, (std::vector<std::string>{"air|bone", "air|tissue", "tissue|bone"}));
+  Truth f = computeTruth(suiteCase("five", 48).phantom);
+  names.assign(f.names.begin() + 5, f.names.end());
+  std::sort(names.begin(), names.end());
+  EXPECT_EQ(names, (std::vector<std::string>{"air|a", "a|b", "a|d", "b|c"}));  // sorted: 'i' < '|' 
+  // The sizes the case is about: a|d about 1% of the boundary voxels, air|a about two thirds.
+  int64_t boundaryVoxels = 0;
+  for (int c = f.materials; c < f.classes(); ++c) boundaryVoxels += f.voxels[static_cast<std::size_t>(c)];
+  for (int c = f.materials; c < f.classes(); ++c) {
+    const double share = static_cast<double>(f.voxels[static_cast<std::size_t>(c)]) / static_cast<double>(boundaryVoxels);
+    if (f.names[static_cast<std::size_t>(c)] == "a|d") EXPECT_LT(share, 0.015);
+    if (f.names[static_cast<std::size_t>(c)] == "air|a") EXPECT_GT(share, 0.6);
+  }
+}
+
+// The thesis' method on the nested spheres: each boundary its own cluster, pure and complete.
+// (A method that merged them would score purity below 0.8 for tissue|bone: it is a fifth of the
+// boundary voxels.)
+TEST(QualityScores, ThesisFindsNestedBoundaries) {
+  const CaseResult r = run("nested-low", thesisMethod());
+  ASSERT_EQ(r.boundaries.size(), 2u);
+  EXPECT_TRUE(r.allOwn());
+  EXPECT_GT(r.minPurity(), 0.9);
+  EXPECT_GT(r.minCoverage(), 0.8);
+  // Every boundary shows, and the materials' interiors do not (the gradient weighting).
+  EXPECT_GT(r.minVisibility(), 0.1);
+  EXPECT_LT(r.materialVisibility, 0.05);
+  double total = r.materialVisibility;
+  for (const BoundaryScore& b : r.boundaries) total += b.visibility;
+  EXPECT_NEAR(total, 1.0, 1e-9);
+}
+
+// The failure issue 13 starts from: the object's boundary with air and the holder's have nearly
+// the same L and H, so the thesis' method gives them one cluster.
+TEST(QualityScores, ThesisMergesObjectAndHolder) {
+  const CaseResult r = run("container", thesisMethod());
+  EXPECT_EQ(boundary(r, "air|shell").bestLabel, boundary(r, "air|holder").bestLabel);
+  EXPECT_FALSE(boundary(r, "air|shell").own);
+  EXPECT_LT(boundary(r, "air|shell").purity, 0.2);
+}
+
+// A sparse bright tail in 16-bit data: over the whole range the populated part gets a few of the
+// clustered bins, and the tracing thresholds (fractions of the range) exceed the boundaries'
+// gradients, so the thesis' method finds neither boundary; the robust range finds both.
+TEST(QualityScores, RobustRangeFindsBoundariesUnderABrightTail) {
+  for (const char* name : {"tail-u16", "tail-hu"}) {
+    const CaseResult thesis = run(name, thesisMethod());
+    EXPECT_FALSE(thesis.allOwn()) << name;
+    EXPECT_LT(thesis.minPurity(), 0.2) << name;
+    const CaseResult robust = run(name, robustRange());
+    EXPECT_TRUE(robust.allOwn()) << name;
+    EXPECT_GT(robust.minPurity(), 0.85) << name;
+    EXPECT_GT(robust.minCoverage(), 0.8) << name;
+    EXPECT_GT(robust.minVisibility(), 0.05) << name;
+  }
+}
+
+// Without a tail the robust range changes nothing: the same histogram range, the same scores.
+TEST(QualityScores, RobustRangeLeavesTailFreeDataAlone) {
+  const QualityCase qc = suiteCase("nested-mid", kSide);
+  const Volume v = makeCaseVolume(qc);
+  AnalysisOptions o;
+  o.histogramPercentile = 0.001;
+  EXPECT_EQ(histogramRange(v, o).min, v.range().min);
+  EXPECT_EQ(histogramRange(v, o).max, v.range().max);
+  EXPECT_EQ(lhOptionsFor(v, o).thresholdRange, 0.0);
+  const CaseResult a = run("nested-mid", thesisMethod()), b = run("nested-mid", robustRange());
+  EXPECT_EQ(a.minPurity(), b.minPurity());
+  EXPECT_EQ(a.minCoverage(), b.minCoverage());
+  EXPECT_EQ(a.minVisibility(), b.minVisibility());
+}
+
+// The robust range of the 16-bit tail case: the materials span 24 .. 2024 (air 24, bone 2024) and
+// noise of 30; the range is their quantiles widened by a tenth, to 1/4096 of the whole range (16).
+TEST(QualityScores, RobustRangeOfATail) {
+  const Volume v = makeCaseVolume(suiteCase("tail-u16", kSide));
+  AnalysisOptions o;
+  o.histogramPercentile = 0.001;
+  const ValueRange r = histogramRange(v, o);
+  EXPECT_GT(v.range().max, 30000);
+  EXPECT_NEAR(r.min, v.range().min, 1.0);  // air's noise reaches below 0: clamped to the range
+  EXPECT_GT(r.max, 2024 + 100);
+  EXPECT_LT(r.max, 2024 + 0.1 * 2100 + 150);
+  EXPECT_EQ(lhOptionsFor(v, o).thresholdRange, r.width());
+}
+
+TEST(QualityOptions, HistogramPercentileValidated) {
+  AnalysisOptions o;
+  for (double bad : {-0.1, 0.5, std::nan("")}) {
+    o.histogramPercentile = bad;
+    try {
+      validate(o);
+      ADD_FAILURE() << bad;
+    } catch (const OptionError& e) {
+      EXPECT_EQ(e.field(), "AnalysisOptions.histogramPercentile");
+    }
+  }
+}
+
+// The flag names itself in the message (FlagNames), and the run writes nothing.
+TEST(QualityOptions, HistogramPercentileFlag) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "p.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "nested", "--size", "16", "-o", phantom, "-q"}).exitCode, 0);
+  const auto r = test::runLhvis({"analyze", phantom, "--histogram-percentile", "0.7", "--no-cache", "-q", "-o", (tmp / "a").string()});
+  EXPECT_EQ(r.exitCode, 2);
+  EXPECT_NE(r.err.find("--histogram-percentile: 0.7 must be a fraction in [0, 0.5)"), std::string::npos) << r.err;
+}
+
+// Scores are the same for one thread and for all.
+TEST(QualityScores, SameForAnyThreadCount) {
+  const int before = threadCount();
+  setThreadCount(1);
+  const CaseResult one = run("five", robustRange());
+  setThreadCount(before);
+  const CaseResult all = run("five", robustRange());
+  ASSERT_EQ(one.boundaries.size(), all.boundaries.size());
+  for (std::size_t i = 0; i < one.boundaries.size(); ++i) {
+    EXPECT_EQ(one.boundaries[i].purity, all.boundaries[i].purity);
+    EXPECT_EQ(one.boundaries[i].coverage, all.boundaries[i].coverage);
+    EXPECT_EQ(one.boundaries[i].visibility, all.boundaries[i].visibility);
+  }
+}
