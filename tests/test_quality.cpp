@@ -37,7 +37,7 @@ const BoundaryScore& boundary(const CaseResult& r, const std::string& name) {
 
 Method robustRange() {
   Method m = thesisMethod();
-  m.analysis.histogramPercentile = 0.001;
+  m.analysis.histogramPercentile = AnalysisOptions{}.histogramPercentile;
   return m;
 }
 
@@ -178,6 +178,51 @@ TEST(QualityOptions, HistogramPercentileFlag) {
   const auto r = test::runLhvis({"analyze", phantom, "--histogram-percentile", "0.7", "--no-cache", "-q", "-o", (tmp / "a").string()});
   EXPECT_EQ(r.exitCode, 2);
   EXPECT_NE(r.err.find("--histogram-percentile: 0.7 must be a fraction in [0, 0.5)"), std::string::npos) << r.err;
+  const auto m = test::runLhvis({"analyze", phantom, "--method", "plain", "--no-cache", "-q", "-o", (tmp / "b").string()});
+  EXPECT_EQ(m.exitCode, 2);
+  EXPECT_NE(m.err.find("--method plain: unknown method (default, thesis)"), std::string::npos) << m.err;
+}
+
+// The thesis' method is the whole range; lhvis' default is the robust one.
+TEST(QualityOptions, ThesisMethodIsTheWholeRange) {
+  EXPECT_EQ(thesisMethod().analysis.histogramPercentile, 0.0);
+  EXPECT_GT(AnalysisOptions{}.histogramPercentile, 0.0);
+  const Volume v = makeCaseVolume(suiteCase("tail-hu", kSide));
+  const ValueRange whole = histogramRange(v, thesisMethod().analysis), robust = histogramRange(v, AnalysisOptions{});
+  EXPECT_EQ(whole.max, v.range().max);
+  EXPECT_LT(robust.max, 0.1 * v.range().max);
+}
+
+// Holders: with the connected split, the holder's boundary with air and the object's are objects
+// of their own, the holder flagged (it runs through the volume along z), and the automatic picture
+// shows the object: every boundary its own object, pure, and visible.
+TEST(QualityScores, SplitAndFadedHoldersSeparateObjectAndHolder) {
+  Method m = thesisMethod();
+  m.options.splitConnected = true;
+  m.options.holderOpacity = 0.15;
+  m.options.minComponentVoxels = 200;
+  // At 64 a side: at 40 the object's blurred boundary and the floor's lie within 5 voxels.
+  const QualityCase qc = suiteCase("container", 64);
+  Session s(makeCaseVolume(qc));
+  const CaseResult r = evaluate(s, qc, computeTruth(qc.phantom), m);
+  EXPECT_TRUE(r.allOwn());
+  EXPECT_GT(r.minPurity(), 0.85);
+  EXPECT_GT(r.minVisibility(), 0.05);
+  EXPECT_GT(boundary(r, "air|shell").visibility, 0.15);
+}
+
+TEST(QualityOptions, ClassificationOptionsValidated) {
+  ClassificationOptions o;
+  o.holderOpacity = 1.5;
+  EXPECT_THROW(validate(o), OptionError);
+  o = {};
+  o.opacitySizeExponent = -1;
+  try {
+    validate(o);
+    ADD_FAILURE();
+  } catch (const OptionError& e) {
+    EXPECT_EQ(e.field(), "ClassificationOptions.opacitySizeExponent");
+  }
 }
 
 // Scores are the same for one thread and for all.

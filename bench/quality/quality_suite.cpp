@@ -197,6 +197,7 @@ Truth computeTruth(const PhantomOptions& p) {
 Method thesisMethod() {
   Method m;
   m.name = "thesis";
+  m.analysis.histogramPercentile = 0;
   m.options = thesisClassificationOptions();
   return m;
 }
@@ -206,6 +207,18 @@ std::vector<Method> improvementMethods() {
   Method m = thesisMethod();
   m.name = "robust-range";
   m.analysis.histogramPercentile = 0.001;
+  out.push_back(m);
+  for (double e : {0.5, 1.0}) {
+    m = thesisMethod();
+    m.name = fmt::format("opacity-size-{}", e);
+    m.options.opacitySizeExponent = e;
+    out.push_back(m);
+  }
+  m = thesisMethod();
+  m.name = "split-holders";
+  m.options.splitConnected = true;
+  m.options.holderOpacity = 0.15;
+  m.options.minComponentVoxels = 200;
   out.push_back(m);
   return out;
 }
@@ -237,7 +250,7 @@ double CaseResult::minVisibility() const {
 
 std::vector<double> visibilityShares(Session& session, const Truth& truth) {
   const AnalysisResult& a = session.analyze();
-  const Classification& c = session.cluster();
+  const Classification& c = session.labelVoxels();
   const LhTransferFunction& tf = session.automaticTransferFunction();
   const LhHistogram& full = session.fullHistogram(c.options.mirrored);
   const Dims d = a.lh.dims;
@@ -252,11 +265,17 @@ std::vector<double> visibilityShares(Session& session, const Truth& truth) {
   // The gradient weighting (thesis 4.5.3, figure 4.10) as the renderer applies it.
   double reference = tf.gradientWeighting.reference;
   if (reference <= 0 && a.gradientStatistics) reference = a.gradientStatistics->percentile(tf.gradientWeighting.percentile);
+  const float holderFactor = c.options.splitConnected ? static_cast<float>(c.options.holderOpacity) : 1.0f;
   std::vector<float> alpha(static_cast<std::size_t>(d.count()));
   for (int64_t i = 0; i < d.count(); ++i) {
     LhSample s = a.lh.values[static_cast<std::size_t>(i)];
     if (c.options.mirrored && a.lh.secondDerivative[static_cast<std::size_t>(i)] > 0.0f) std::swap(s.low, s.high);
     float o = binOpacity[static_cast<std::size_t>(classifiedBin(c, full, s))];
+    // Holders drawn fainter (ClassificationOptions::holderOpacity): the label style the session adds.
+    if (holderFactor < 1 && c.labelled && c.split) {
+      const uint16_t l = c.labels[static_cast<std::size_t>(i)];
+      if (l > 0 && c.labelInfo[l - 1u].holder) o *= holderFactor;
+    }
     if (tf.gradientWeighting.enabled && reference > 0)
       o *= static_cast<float>(std::min(1.0, a.gradient.samples[static_cast<std::size_t>(i)].magnitude / reference));
     alpha[static_cast<std::size_t>(i)] = o;

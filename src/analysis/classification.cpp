@@ -25,6 +25,8 @@ void validate(const ClassificationOptions& o) {
   optcheck::integer("ClassificationOptions.histogramSize", o.histogramSize, 8, 256, "bins per side");
   if (o.minComponentVoxels < 0)
     throw OptionError("ClassificationOptions.minComponentVoxels", fmt::format("{} voxels must not be negative", o.minComponentVoxels));
+  optcheck::real("ClassificationOptions.holderOpacity", o.holderOpacity, 0, 1, "(factor of the opacity)");
+  optcheck::real("ClassificationOptions.opacitySizeExponent", o.opacitySizeExponent, 0, 4, "(exponent of the size ratio)");
   if (!(o.diagonalFraction >= 0 && o.diagonalFraction < 1))
     throw OptionError("ClassificationOptions.diagonalFraction", fmt::format("{} must be a fraction in [0, 1)", o.diagonalFraction));
 }
@@ -173,6 +175,12 @@ void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, 
     }
   }
   fillLabelStats(c.labels, dims, c.labelInfo);
+  if (c.split)
+    for (LabelInfo& li : c.labelInfo) {
+      const int64_t last[3] = {dims.x - 1, dims.y - 1, dims.z - 1};
+      for (int a = 0; a < 3; ++a)
+        if (li.voxels > 0 && li.extent[2 * a] == 0 && li.extent[2 * a + 1] == last[a]) li.holder = true;
+    }
   c.labelled = true;
 }
 

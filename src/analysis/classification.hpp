@@ -28,6 +28,15 @@ struct ClassificationOptions {
   // |L - H| at most this fraction of the value range is a homogeneous material on the diagonal;
   // the others are boundaries between two materials.
   double diagonalFraction = 0.04;
+  // The automatic transfer function's opacity by boundary size (AutoLhOptions::sizeExponent):
+  // boundary i of w_i voxels is drawn with the maximal opacity times (w_min / w_i)^this. 0: by
+  // the upper material's intensity (the thesis' method as lhvis first made it).
+  double opacitySizeExponent = 0;
+  // Holders (issue 13, thesis chapter 6): with splitConnected, an object that touches two
+  // opposite faces of the volume (a tube, a table or a plate running through it, where a
+  // specimen lies inside) is a holder; the automatic picture draws holders with this factor of
+  // their opacity (a label style). 1: off.
+  double holderOpacity = 1.0;
 };
 
 // The thesis' plain method (4.3, 4.4): weighted mean shift on the whole downsampled histogram at
@@ -69,6 +78,7 @@ struct LabelInfo {
   int64_t extent[6] = {0, -1, 0, -1, 0, -1};  // i0 i1 j0 j1 k0 k1 (inclusive), for Slicer
   std::string name;
   Rgb8 color;
+  bool holder = false;  // touches two opposite faces of the volume (ClassificationOptions::holderOpacity)
 };
 
 struct Classification {

@@ -173,7 +173,7 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& options, Ar
   const ValueRange range = histogramRange(v, o);
   std::string histogramText = fmt::format("{} second_derivative={} bins={}", lhText(o.lh), toString(o.lh.secondDerivative), bins);
   // The whole value range is a function of the volume (in the key already); a robust one is named.
-  if (o.histogramPercentile > 0) histogramText += fmt::format(" range={},{}", range.min, range.max);
+  if (range.min != v.range().min || range.max != v.range().max) histogramText += fmt::format(" range={},{}", range.min, range.max);
   const std::string histogramsKey = artifactKey(v, "histograms", histogramText);
   // f'' is needed to trace and to bin the mirrored histogram; with both cached, only on request.
   const bool needD2 = o.secondDerivativeWhenCached || !store || !store->contains(lhKey, n * sizeof(LhSample)) ||

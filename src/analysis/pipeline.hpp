@@ -27,8 +27,9 @@ struct AnalysisOptions {
   // the LH histograms span the histogramPercentile- to (1 - histogramPercentile)-quantile of the
   // voxel values, widened by a tenth of that span on each side, when that keeps at most half of
   // the value range (histogramRange); values outside count in the first or last bin. 0: the whole
-  // value range (the thesis).
-  double histogramPercentile = 0;
+  // value range (the thesis, `--method thesis`). The default won on the quality suite's tails
+  // (docs/classification.md); where the range does not narrow, every output is that of 0.
+  double histogramPercentile = 0.001;
   // false: when the LH values and the histograms both come from the store, f'' is not loaded
   // (lh.secondDerivative stays empty, no "second_derivative" timing or cache hit) for a caller
   // that loads it when it needs it (the Session: mirrored LH values, traces). Changes no result.
@@ -60,7 +61,8 @@ ValueRange histogramRange(const Volume& v, const AnalysisOptions& o);
 // range's width when AnalysisOptions::histogramPercentile narrows the range.
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o);
 
-// A canonical text of every parameter that affects the arrays (for the report).
+// A canonical text of every parameter that affects the arrays (for the report): histogramPercentile
+// only when it is not 0 (the report names it only where it narrowed the range).
 std::string describeParameters(const AnalysisOptions& o);
 
 // Throws OptionError naming the field when an option is out of range (lhBins, the Gaussian's

@@ -37,6 +37,10 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
                   "a sparse tail would take more than half of the range (0: the whole range)")
       ->group(g)
       ->capture_default_str();
+  cmd->add_option("--method", o.method,
+                  "default (lhvis: a robust histogram range) or thesis (the thesis' plain method: the whole value range)")
+      ->group(g)
+      ->capture_default_str();
   cmd->add_flag("--no-cache", o.noCache, "Neither read nor write the cache of derived data")->group(g);
   cmd->add_option("--cache-dir", o.cacheDir, "Cache folder (default $LHVIS_CACHE_DIR, $XDG_CACHE_HOME/lhvis or ~/.cache/lhvis)")
       ->group(g);
@@ -53,6 +57,8 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
 
 AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
   AnalysisOptions o = c.options;
+  if (c.method == "thesis") o.histogramPercentile = 0;
+  else if (c.method != "default") throw InputError("--method " + c.method, "unknown method (default, thesis)");
   const auto k = parseDerivativeKernel(c.kernel);
   if (!k) throw InputError("--derivative " + c.kernel, "unknown derivative kernel (central, sobel, gaussian)");
   o.lh.derivatives.kernel = *k;
@@ -91,6 +97,16 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
       ->group(g)
       ->capture_default_str();
   cmd->add_flag("--split-connected", c.splitConnected, "Give each 26-connected object of a cluster its own label")->group(g);
+  cmd->add_option("--holder-opacity", c.holderOpacity,
+                  "With --split-connected: draw objects touching two opposite faces of the volume (holders, tables) "
+                  "with this factor of their opacity in the automatic picture (1: off)")
+      ->group(g)
+      ->capture_default_str();
+  cmd->add_option("--opacity-by-size", c.opacitySizeExponent,
+                  "Automatic opacity by boundary size: the largest opacity times (smallest / own voxels)^this (0: by "
+                  "the upper intensity)")
+      ->group(g)
+      ->capture_default_str();
   cmd->add_option("--min-component-size", c.minComponentVoxels, "With --split-connected: smaller fragments join their neighbour")
       ->group(g)
       ->capture_default_str();
@@ -104,6 +120,8 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
   names.add("MeanShiftOptions.minClusterSide", "--min-cluster-size");
   names.add("MeanShiftOptions.minClusterFraction", "--min-cluster-voxels");
   names.add("ClassificationOptions.minComponentVoxels", "--min-component-size");
+  names.add("ClassificationOptions.holderOpacity", "--holder-opacity");
+  names.add("ClassificationOptions.opacitySizeExponent", "--opacity-by-size");
   names.add("ClassificationOptions.histogramSize", "--histogram-size");
   names.add("ClassificationOptions.mirrored", "--mirrored");
 }

@@ -24,6 +24,9 @@ struct AnalysisCliOptions {
   bool noRiseCriterion = !LhOptions{}.gradientRiseCriterion;
   bool noCache = false;
   std::string cacheDir;
+  // "default" (lhvis' defaults) or "thesis" (the thesis' plain method: the whole value range; the
+  // clustering flags' defaults are the thesis' already), parsed by toAnalysisOptions.
+  std::string method = "default";
 };
 
 // stepFlag names the integration-step flag (render uses --step for its sample distance).

@@ -320,6 +320,12 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
                 {"spacing", {g.spacing.x, g.spacing.y, g.spacing.z}},
                 {"range", {v.range().min, v.range().max}}};
   const LhThresholds th = lhThresholds(lhOptionsFor(v, o), v);
+  // The robust range only where it narrowed the histograms' range: elsewhere the arrays are those of
+  // the whole range, and so is the report.
+  const ValueRange hr = histogramRange(v, o);
+  const bool narrowed = hr.min != v.range().min || hr.max != v.range().max;
+  AnalysisOptions described = o;
+  if (!narrowed) described.histogramPercentile = 0;
   j["parameters"] = {
       {"derivative", std::string(toString(o.lh.derivatives.kernel))},
       {"sigma", o.lh.derivatives.sigma},
@@ -338,11 +344,9 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
       {"lh_bins", r.histogram.bins},
       {"histogram_size", histogramBins},
       {"cluster_mirrored", co.mirrored},
-      {"canonical", fmt::format("{} histogram_size={} cluster_mirrored={}", describeParameters(o), co.histogramSize, co.mirrored)},
+      {"canonical", fmt::format("{} histogram_size={} cluster_mirrored={}", describeParameters(described), co.histogramSize, co.mirrored)},
   };
-  // Only when on, so that the reports of the whole-range default stay as they were.
-  if (o.histogramPercentile > 0) {
-    const ValueRange hr = histogramRange(v, o);
+  if (narrowed) {
     j["parameters"]["histogram_percentile"] = o.histogramPercentile;
     j["parameters"]["histogram_range"] = {hr.min, hr.max};
   }

@@ -53,7 +53,8 @@ bool sameOptions(const MeanShiftOptions& a, const MeanShiftOptions& b) {
 bool sameOptions(const ClassificationOptions& a, const ClassificationOptions& b) {
   return sameOptions(a.meanShift, b.meanShift) && a.histogramSize == b.histogramSize && a.mirrored == b.mirrored &&
          a.splitConnected == b.splitConnected && a.minComponentVoxels == b.minComponentVoxels &&
-         a.diagonalFraction == b.diagonalFraction;
+         a.diagonalFraction == b.diagonalFraction && a.opacitySizeExponent == b.opacitySizeExponent &&
+         a.holderOpacity == b.holderOpacity;
 }
 
 // Forwards to the client's sink and keeps the latest state for polling.
@@ -145,7 +146,9 @@ LhTransferFunction automaticTransferFunction(const Classification& c) {
   std::vector<LhClusterSummary> summaries;
   for (const ClusterInfo& ci : c.clusters)
     summaries.push_back({ci.id, ci.modeLow, ci.modeHigh, ci.histogramWeight, ci.boundary, ci.name, ci.color});
-  LhTransferFunction tf = makeAutomaticLhTf(grid, c.result.binCluster, summaries);
+  AutoLhOptions autoOptions;
+  autoOptions.sizeExponent = c.options.opacitySizeExponent;
+  LhTransferFunction tf = makeAutomaticLhTf(grid, c.result.binCluster, summaries, autoOptions);
   tf.histogram = c.options.mirrored ? LhHistogramKind::Mirrored : LhHistogramKind::Standard;
   return tf;
 }
@@ -399,7 +402,8 @@ Session::Session(Volume volume, SessionInput input, std::shared_ptr<ArtifactStor
   impl_->input = std::move(input);
   if (impl_->input.format.empty()) impl_->input.format = "memory";
   impl_->geometry = volume.geometry();
-  impl_->range = impl_->volumeRange = volume.range();
+  impl_->volumeRange = volume.range();
+  impl_->range = histogramRange(volume, impl_->analysisOptions);
   impl_->volume = std::make_shared<const Volume>(std::move(volume));
   impl_->store = std::move(store);
 }
@@ -680,6 +684,18 @@ FrameInputs Session::frameInputs(const RenderOptions& options, const TaskContext
     in.gradient = std::shared_ptr<const GradientField>(m.analysis, &m.analysis->gradient);
     in.gradientStatistics = m.analysis->gradientStatistics;
     in.lh = std::shared_ptr<const LhField>(m.analysis, &m.analysis->lh);
+    // The automatic picture fades holders (ClassificationOptions::holderOpacity) by a label style.
+    const ClassificationOptions& co = m.classificationOptions;
+    if (!m.userTf && co.splitConnected && co.holderOpacity < 1) {
+      m.labelled(ctx);
+      const std::shared_ptr<const Classification> c = m.classification;
+      LabelStyleTable table;
+      table.styles.resize(c->labelInfo.size() + 1);
+      for (const LabelInfo& li : c->labelInfo)
+        if (li.holder) table.styles[li.label].opacity = static_cast<float>(co.holderOpacity);
+      in.labels = std::shared_ptr<const std::vector<uint16_t>>(c, &c->labels);
+      in.labelStyles = std::make_shared<const LabelStyleTable>(std::move(table));
+    }
   } else if ((options.shading || kind != TfKind::Intensity1D) && !options.onTheFlyGradient) {
     const GradientField& g = m.gradientField(ctx);
     const bool analysed = m.analysis && &g == &m.analysis->gradient;

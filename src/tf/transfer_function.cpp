@@ -254,8 +254,10 @@ LhTransferFunction makeAutomaticLhTf(const LhGrid& grid, std::vector<int32_t> bi
   tf.binCluster = std::move(binCluster);
   tf.dilation = options.dilation;
   double lowestUpper = std::numeric_limits<double>::infinity(), highestUpper = -lowestUpper;
+  double lightest = std::numeric_limits<double>::infinity();
   for (const LhClusterSummary& c : clusters)
     if (c.boundary) {
+      if (c.weight > 0) lightest = std::min(lightest, c.weight);
       lowestUpper = std::min(lowestUpper, std::max(c.modeLow, c.modeHigh));
       highestUpper = std::max(highestUpper, std::max(c.modeLow, c.modeHigh));
     }
@@ -271,6 +273,11 @@ LhTransferFunction makeAutomaticLhTf(const LhGrid& grid, std::vector<int32_t> bi
       const double upper = std::max(c.modeLow, c.modeHigh);
       const double t = highestUpper > lowestUpper ? (upper - lowestUpper) / (highestUpper - lowestUpper) : 1.0;
       s.color.a = static_cast<float>(options.minBoundaryOpacity + t * (options.boundaryOpacity - options.minBoundaryOpacity));
+      if (options.sizeExponent > 0) {
+        const double ratio = c.weight > 0 && std::isfinite(lightest) ? lightest / c.weight : 1.0;
+        s.color.a = std::max(options.minBoundaryOpacity,
+                             static_cast<float>(options.boundaryOpacity * std::pow(ratio, options.sizeExponent)));
+      }
     }
     tf.clusters.push_back(s);
   }

@@ -196,6 +196,11 @@ struct AutoLhOptions {
   float boundaryOpacity = 0.6f;
   float minBoundaryOpacity = 0.06f;
   int dilation = 3;
+  // Opacity by size instead (issue 13), when > 0: boundary i of w_i voxels gets boundaryOpacity *
+  // (w_min / w_i)^sizeExponent, at least minBoundaryOpacity, w_min the smallest boundary's; a large
+  // boundary (the outermost skin, a holder) is seen over a large area, so it is made thinner in
+  // proportion, and a small inner one is not hidden behind it. 0: by upper intensity (above).
+  double sizeExponent = 0;
 };
 
 // The automatic LH transfer function (thesis 4.4.5) that `lhvis analyze` writes: every cluster in
