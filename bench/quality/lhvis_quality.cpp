@@ -4,6 +4,7 @@
 //
 //   lhvis_quality [--side 64] [--cases a,b] [--methods thesis,default] [--json quality.json]
 //                 [--markdown quality.md]
+//   lhvis_quality --ranges FILE...   (whether the default robust range narrows each volume's)
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -16,6 +17,7 @@
 #include <nlohmann/json.hpp>
 
 #include "quality_suite.hpp"
+#include "io/volume_io.hpp"
 #include "session/session.hpp"
 
 using namespace lhvis;
@@ -39,6 +41,13 @@ std::vector<Method> allMethods() {
   m.push_back(thesisMethod());
   for (const Method& x : improvementMethods()) m.push_back(x);
   m.push_back(defaultMethod());
+  // The best combination: the defaults with the connected split and faded holders.
+  Method holders = defaultMethod();
+  holders.name = "default+split-holders";
+  holders.options.splitConnected = true;
+  holders.options.holderOpacity = 0.15;
+  holders.options.minComponentVoxels = 200;
+  m.push_back(holders);
   return m;
 }
 
@@ -61,6 +70,16 @@ int main(int argc, char** argv) {
     else if (a == "--methods") methodList = next();
     else if (a == "--json") jsonPath = next();
     else if (a == "--markdown") markdownPath = next();
+    else if (a == "--ranges") {
+      // The real scans' check: does the default robust range narrow a scan's histogram range?
+      for (++i; i < argc; ++i) {
+        const Volume v = readVolume(argv[i]);
+        const ValueRange r = histogramRange(v, AnalysisOptions{});
+        std::printf("%s: values %g .. %g, histogram %g .. %g%s\n", argv[i], v.range().min, v.range().max, r.min, r.max,
+                    r.min == v.range().min && r.max == v.range().max ? "" : "  (narrowed)");
+      }
+      return 0;
+    }
     else {
       std::fprintf(stderr, "usage: lhvis_quality [--side N] [--cases a,b] [--methods m,n] [--json FILE] [--markdown FILE]\n");
       return 2;
