@@ -57,7 +57,8 @@ TEST(QualityTruth, NestedSpheresShellVolumes) {
   for (auto [cls, fraction] : {std::pair{3, 0.36}, std::pair{4, 0.18}}) {
     const double r = fraction * kSide;
     const double shell = 4.0 / 3.0 * std::numbers::pi * (std::pow(r + w, 3) - std::pow(r - w, 3));
-    EXPECT_NEAR(static_cast<double>(t.voxels[static_cast<std::size_t>(cls)]), shell, 0.03 * shell) << t.names[static_cast<std::size_t>(cls)];
+    EXPECT_NEAR(static_cast<double>(t.voxels[static_cast<std::size_t>(cls)]), shell, 0.03 * shell)
+        << t.names[static_cast<std::size_t>(cls)];
   }
   int64_t all = 0;
   for (int64_t n : t.voxels) all += n;
@@ -75,14 +76,19 @@ TEST(QualityTruth, JunctionAndFiveMaterials) {
   Truth f = computeTruth(suiteCase("five", 48).phantom);
   names.assign(f.names.begin() + 5, f.names.end());
   std::sort(names.begin(), names.end());
-  EXPECT_EQ(names, (std::vector<std::string>{"air|a", "a|b", "a|d", "b|c"}));  // sorted: 'i' < '|' 
+  EXPECT_EQ(names, (std::vector<std::string>{"air|a", "a|b", "a|d", "b|c"}));  // sorted: 'i' < '|'
   // The sizes the case is about: a|d about 1% of the boundary voxels, air|a about two thirds.
   int64_t boundaryVoxels = 0;
   for (int c = f.materials; c < f.classes(); ++c) boundaryVoxels += f.voxels[static_cast<std::size_t>(c)];
   for (int c = f.materials; c < f.classes(); ++c) {
-    const double share = static_cast<double>(f.voxels[static_cast<std::size_t>(c)]) / static_cast<double>(boundaryVoxels);
-    if (f.names[static_cast<std::size_t>(c)] == "a|d") EXPECT_LT(share, 0.015);
-    if (f.names[static_cast<std::size_t>(c)] == "air|a") EXPECT_GT(share, 0.6);
+    const double share =
+        static_cast<double>(f.voxels[static_cast<std::size_t>(c)]) / static_cast<double>(boundaryVoxels);
+    if (f.names[static_cast<std::size_t>(c)] == "a|d") {
+      EXPECT_LT(share, 0.015);
+    }
+    if (f.names[static_cast<std::size_t>(c)] == "air|a") {
+      EXPECT_GT(share, 0.6);
+    }
   }
 }
 
@@ -175,10 +181,12 @@ TEST(QualityOptions, HistogramPercentileFlag) {
   test::TempDir tmp;
   const auto phantom = (tmp / "p.nrrd").string();
   ASSERT_EQ(test::runLhvis({"phantom", "--kind", "nested", "--size", "16", "-o", phantom, "-q"}).exitCode, 0);
-  const auto r = test::runLhvis({"analyze", phantom, "--histogram-percentile", "0.7", "--no-cache", "-q", "-o", (tmp / "a").string()});
+  const auto r = test::runLhvis(
+      {"analyze", phantom, "--histogram-percentile", "0.7", "--no-cache", "-q", "-o", (tmp / "a").string()});
   EXPECT_EQ(r.exitCode, 2);
   EXPECT_NE(r.err.find("--histogram-percentile: 0.7 must be a fraction in [0, 0.5)"), std::string::npos) << r.err;
-  const auto m = test::runLhvis({"analyze", phantom, "--method", "plain", "--no-cache", "-q", "-o", (tmp / "b").string()});
+  const auto m =
+      test::runLhvis({"analyze", phantom, "--method", "plain", "--no-cache", "-q", "-o", (tmp / "b").string()});
   EXPECT_EQ(m.exitCode, 2);
   EXPECT_NE(m.err.find("--method plain: unknown method (default, thesis)"), std::string::npos) << m.err;
 }

@@ -16,8 +16,8 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "quality_suite.hpp"
 #include "io/volume_io.hpp"
+#include "quality_suite.hpp"
 #include "session/session.hpp"
 
 using namespace lhvis;
@@ -65,11 +65,16 @@ int main(int argc, char** argv) {
       }
       return argv[++i];
     };
-    if (a == "--side") side = std::stoi(next());
-    else if (a == "--cases") caseList = next();
-    else if (a == "--methods") methodList = next();
-    else if (a == "--json") jsonPath = next();
-    else if (a == "--markdown") markdownPath = next();
+    if (a == "--side")
+      side = std::stoi(next());
+    else if (a == "--cases")
+      caseList = next();
+    else if (a == "--methods")
+      methodList = next();
+    else if (a == "--json")
+      jsonPath = next();
+    else if (a == "--markdown")
+      markdownPath = next();
     else if (a == "--ranges") {
       // The real scans' check: does the default robust range narrow a scan's histogram range?
       for (++i; i < argc; ++i) {
@@ -79,9 +84,9 @@ int main(int argc, char** argv) {
                     r.min == v.range().min && r.max == v.range().max ? "" : "  (narrowed)");
       }
       return 0;
-    }
-    else {
-      std::fprintf(stderr, "usage: lhvis_quality [--side N] [--cases a,b] [--methods m,n] [--json FILE] [--markdown FILE]\n");
+    } else {
+      std::fprintf(stderr,
+                   "usage: lhvis_quality [--side N] [--cases a,b] [--methods m,n] [--json FILE] [--markdown FILE]\n");
       return 2;
     }
   }
@@ -115,12 +120,18 @@ int main(int argc, char** argv) {
     for (const Method& m : methods) {
       const CaseResult r = evaluate(session, qc, truth, m);
       results.push_back(r);
-      nlohmann::json j{{"case", r.caseName},          {"method", r.method},
-                       {"clusters", r.clusters},      {"boundary_clusters", r.boundaryClusters},
-                       {"bandwidth", r.bandwidth},    {"all_own", r.allOwn()},
-                       {"histogram_bins", r.histogramBins}, {"histogram_range", {r.rangeLow, r.rangeHigh}},
-                       {"min_purity", r.minPurity()}, {"min_coverage", r.minCoverage()},
-                       {"min_visibility", r.minVisibility()}, {"material_visibility", r.materialVisibility}};
+      nlohmann::json j{{"case", r.caseName},
+                       {"method", r.method},
+                       {"clusters", r.clusters},
+                       {"boundary_clusters", r.boundaryClusters},
+                       {"bandwidth", r.bandwidth},
+                       {"all_own", r.allOwn()},
+                       {"histogram_bins", r.histogramBins},
+                       {"histogram_range", {r.rangeLow, r.rangeHigh}},
+                       {"min_purity", r.minPurity()},
+                       {"min_coverage", r.minCoverage()},
+                       {"min_visibility", r.minVisibility()},
+                       {"material_visibility", r.materialVisibility}};
       for (const BoundaryScore& b : r.boundaries)
         j["boundaries"].push_back({{"name", b.name},
                                    {"voxels", b.voxels},
@@ -138,21 +149,25 @@ int main(int argc, char** argv) {
   std::string md;
   md += fmt::format("Quality suite: {} cases at {} voxels per side, {} methods, {:.1f} s.\n\n", cases.size(), side,
                     methods.size(), seconds);
-  md += "| case | method | bins (range) | bandwidth | clusters | own / boundaries | min purity | min coverage | min visibility | materials' share |\n";
+  md +=
+      "| case | method | bins (range) | bandwidth | clusters | own / boundaries | min purity | min coverage | min "
+      "visibility | materials' share |\n";
   md += "|---|---|---|---|---|---|---|---|---|---|\n";
   for (const CaseResult& r : results) {
     int own = 0;
     for (const auto& b : r.boundaries) own += b.own;
-    md += fmt::format("| {} | {} | {} ({:.0f} to {:.0f}) | {:.3f} | {} ({} boundary) | {} / {} | {:.2f} | {:.2f} | {:.3f} | {:.3f} |\n",
-                      r.caseName, r.method, r.histogramBins, r.rangeLow, r.rangeHigh, r.bandwidth, r.clusters, r.boundaryClusters, own, r.boundaries.size(), r.minPurity(), r.minCoverage(),
-                      r.minVisibility(), r.materialVisibility);
+    md += fmt::format(
+        "| {} | {} | {} ({:.0f} to {:.0f}) | {:.3f} | {} ({} boundary) | {} / {} | {:.2f} | {:.2f} | {:.3f} | {:.3f} "
+        "|\n",
+        r.caseName, r.method, r.histogramBins, r.rangeLow, r.rangeHigh, r.bandwidth, r.clusters, r.boundaryClusters,
+        own, r.boundaries.size(), r.minPurity(), r.minCoverage(), r.minVisibility(), r.materialVisibility);
   }
   md += "\n| case | method | true boundary | voxels | best label | purity | coverage | own | visibility |\n";
   md += "|---|---|---|---|---|---|---|---|---|\n";
   for (const CaseResult& r : results)
     for (const auto& b : r.boundaries)
-      md += fmt::format("| {} | {} | {} | {} | {} | {:.2f} | {:.2f} | {} | {:.3f} |\n", r.caseName, r.method, b.name, b.voxels,
-                        b.bestName, b.purity, b.coverage, b.own ? "yes" : "no", b.visibility);
+      md += fmt::format("| {} | {} | {} | {} | {} | {:.2f} | {:.2f} | {} | {:.3f} |\n", r.caseName, r.method, b.name,
+                        b.voxels, b.bestName, b.purity, b.coverage, b.own ? "yes" : "no", b.visibility);
   std::cout << md;
   if (!markdownPath.empty()) std::ofstream(markdownPath) << md;
   std::ofstream(jsonPath) << json.dump(1) << "\n";

@@ -42,8 +42,9 @@ std::vector<QualityCase> suiteCases(int side) {
   const double noise[3] = {0.015, 0.04, 0.08};
   const char* level[3] = {"low", "mid", "high"};
   for (int i = 0; i < 3; ++i) {
-    QualityCase c = makeCase(fmt::format("nested-{}", level[i]), fmt::format("air, tissue, bone spheres; noise {}", noise[i]),
-                             PhantomKind::NestedSpheres, side);
+    QualityCase c =
+        makeCase(fmt::format("nested-{}", level[i]), fmt::format("air, tissue, bone spheres; noise {}", noise[i]),
+                 PhantomKind::NestedSpheres, side);
     c.phantom.noiseFraction = noise[i];
     cases.push_back(c);
   }
@@ -53,7 +54,8 @@ std::vector<QualityCase> suiteCases(int side) {
   cases.push_back(makeCase("junction", "air, tissue, bone meeting in a line", PhantomKind::Junction, side));
   cases.push_back(makeCase("five", "five materials; boundary sizes from 1% to 40%", PhantomKind::FiveMaterials, side));
   {
-    QualityCase c = makeCase("anisotropic", "nested spheres, slices 2.5 times as thick", PhantomKind::NestedSpheres, side);
+    QualityCase c =
+        makeCase("anisotropic", "nested spheres, slices 2.5 times as thick", PhantomKind::NestedSpheres, side);
     c.phantom.dims.z = std::max(8, static_cast<int>(std::lround(side / 2.5)));
     c.phantom.spacing = {1, 1, 2.5};
     cases.push_back(c);
@@ -65,8 +67,9 @@ std::vector<QualityCase> suiteCases(int side) {
   };
   for (const Tail& t : {Tail{"tail-u8", VoxelType::UInt8, 255}, Tail{"tail-u16", VoxelType::UInt16, 65535},
                         Tail{"tail-hu", VoxelType::Int16, 20000}}) {
-    QualityCase c = makeCase(t.name, fmt::format("nested spheres, {}, 0.05% bright outliers up to {}", toString(t.type), t.max),
-                             PhantomKind::NestedSpheres, side);
+    QualityCase c =
+        makeCase(t.name, fmt::format("nested spheres, {}, 0.05% bright outliers up to {}", toString(t.type), t.max),
+                 PhantomKind::NestedSpheres, side);
     c.phantom.type = t.type;
     c.tailFraction = 0.0005;
     c.tailMax = t.max;
@@ -127,7 +130,8 @@ Truth computeTruth(const PhantomOptions& p) {
       const Vec3d mm{dist * rho * std::cos(phi), dist * rho * std::sin(phi), dist * z};
       offsets.push_back({Vec3d{mm.x / p.spacing.x, mm.y / p.spacing.y, mm.z / p.spacing.z}, dist});
     }
-  std::stable_sort(offsets.begin(), offsets.end(), [](const Offset& a, const Offset& b) { return a.distance < b.distance; });
+  std::stable_sort(offsets.begin(), offsets.end(),
+                   [](const Offset& a, const Offset& b) { return a.distance < b.distance; });
 
   const Dims d = p.dims;
   // The material at every voxel centre: a voxel whose box of centres reaching one voxel past the
@@ -183,7 +187,8 @@ Truth computeTruth(const PhantomOptions& p) {
       const int a = std::min(m, other), b = std::max(m, other);
       auto [it, added] = pairClass.try_emplace(a * 16 + b, static_cast<int>(t.names.size()));
       if (added) {
-        t.names.push_back(materials[static_cast<std::size_t>(a)].name + "|" + materials[static_cast<std::size_t>(b)].name);
+        t.names.push_back(materials[static_cast<std::size_t>(a)].name + "|" +
+                          materials[static_cast<std::size_t>(b)].name);
         t.voxels.push_back(0);
       }
       cls = it->second;
@@ -264,7 +269,8 @@ std::vector<double> visibilityShares(Session& session, const Truth& truth) {
     if (map[b] >= 0) binOpacity[b] = opacityOf[map[b]];
   // The gradient weighting (thesis 4.5.3, figure 4.10) as the renderer applies it.
   double reference = tf.gradientWeighting.reference;
-  if (reference <= 0 && a.gradientStatistics) reference = a.gradientStatistics->percentile(tf.gradientWeighting.percentile);
+  if (reference <= 0 && a.gradientStatistics)
+    reference = a.gradientStatistics->percentile(tf.gradientWeighting.percentile);
   const float holderFactor = c.options.splitConnected ? static_cast<float>(c.options.holderOpacity) : 1.0f;
   std::vector<float> alpha(static_cast<std::size_t>(d.count()));
   for (int64_t i = 0; i < d.count(); ++i) {
@@ -353,9 +359,8 @@ CaseResult evaluate(Session& session, const QualityCase& qc, const Truth& truth,
     r.boundaries.push_back(b);
   }
   for (BoundaryScore& b : r.boundaries)
-    b.own = b.bestLabel > 0 && std::count_if(r.boundaries.begin(), r.boundaries.end(), [&](const BoundaryScore& o) {
-              return o.bestLabel == b.bestLabel;
-            }) == 1;
+    b.own = b.bestLabel > 0 && std::count_if(r.boundaries.begin(), r.boundaries.end(),
+                                             [&](const BoundaryScore& o) { return o.bestLabel == b.bestLabel; }) == 1;
   return r;
 }
 

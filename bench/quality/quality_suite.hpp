@@ -45,13 +45,13 @@ Volume makeCaseVolume(const QualityCase& c);
 // The known answer per voxel. A voxel lies on the boundary between its own material m (that of the
 // sharp geometry at its centre, phantomMaterialAt) and the material m' of the nearest point within
 // kTruthRadiusSigmas PSF sigmas (in mm; the PSF's support) whose material differs, searched along
-// 128 directions at 10 distances; a voxel with no other material that close is material m. Classes: the materials first (0 .. materials - 1), then the boundaries that
-// occur, as unordered pairs, in the order of their first voxel.
+// 128 directions at 10 distances; a voxel with no other material that close is material m. Classes: the materials first
+// (0 .. materials - 1), then the boundaries that occur, as unordered pairs, in the order of their first voxel.
 inline constexpr double kTruthRadiusSigmas = 3.0;
 struct Truth {
-  std::vector<uint8_t> label;       // per voxel, x fastest: the class
-  std::vector<std::string> names;   // per class: "air", "air|tissue"
-  std::vector<int64_t> voxels;      // per class
+  std::vector<uint8_t> label;      // per voxel, x fastest: the class
+  std::vector<std::string> names;  // per class: "air", "air|tissue"
+  std::vector<int64_t> voxels;     // per class
   int materials = 0;
   int classes() const { return static_cast<int>(names.size()); }
   bool isBoundary(int c) const { return c >= materials; }
@@ -75,19 +75,19 @@ std::vector<Method> improvementMethods();
 struct BoundaryScore {
   std::string name;
   int64_t voxels = 0;
-  int bestLabel = 0;        // the voxel label (cluster or object) that matches it best; 0: none
+  int bestLabel = 0;  // the voxel label (cluster or object) that matches it best; 0: none
   std::string bestName;
-  double purity = 0;        // |best ∩ B| / |best|
-  double coverage = 0;      // |best ∩ B| / |B|
-  bool own = false;         // no other true boundary has the same best label
-  double visibility = 0;    // its share of the picture's accumulated opacity
+  double purity = 0;      // |best ∩ B| / |best|
+  double coverage = 0;    // |best ∩ B| / |B|
+  bool own = false;       // no other true boundary has the same best label
+  double visibility = 0;  // its share of the picture's accumulated opacity
 };
 
 struct CaseResult {
   std::string caseName, method;
   int clusters = 0, boundaryClusters = 0;
-  double bandwidth = 0;     // the bandwidth the classification used (fraction of the side)
-  int histogramBins = 0;    // the side of the clustered histogram
+  double bandwidth = 0;                // the bandwidth the classification used (fraction of the side)
+  int histogramBins = 0;               // the side of the clustered histogram
   double rangeLow = 0, rangeHigh = 0;  // the intensities it spans
   std::vector<BoundaryScore> boundaries;
   double materialVisibility = 0;  // the share of the picture's opacity from material voxels
