@@ -247,3 +247,32 @@ TEST(QualityScores, SameForAnyThreadCount) {
     EXPECT_EQ(one.boundaries[i].visibility, all.boundaries[i].visibility);
   }
 }
+
+// The bandwidth chosen by stability: on the five materials the widest run of bandwidths with one
+// partition (of two boundaries or more) is at 0.1, where mean shift gives exactly the four true
+// boundaries a cluster each (at the thesis' 0.2 noise adds clusters); the choice is reported.
+TEST(QualityScores, StableBandwidthOnFiveMaterials) {
+  Method m = thesisMethod();
+  m.options.stableBandwidth = true;
+  const QualityCase qc = suiteCase("five", 64);
+  Session s(makeCaseVolume(qc));
+  const CaseResult r = evaluate(s, qc, computeTruth(qc.phantom), m);
+  EXPECT_DOUBLE_EQ(r.bandwidth, 0.1);
+  EXPECT_EQ(s.cluster().options.meanShift.bandwidth, r.bandwidth);
+  EXPECT_EQ(r.boundaryClusters, 4);
+  EXPECT_TRUE(r.allOwn());
+  EXPECT_GT(r.minPurity(), 0.95);
+}
+
+TEST(QualityOptions, StableBandwidthNeedsAFractionOfTheSide) {
+  ClassificationOptions o;
+  o.stableBandwidth = true;
+  o.meanShift.lengthUnit = LengthUnit::Bins;
+  o.meanShift.bandwidth = 20;
+  try {
+    validate(o);
+    ADD_FAILURE();
+  } catch (const OptionError& e) {
+    EXPECT_EQ(e.field(), "ClassificationOptions.stableBandwidth");
+  }
+}

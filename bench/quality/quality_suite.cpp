@@ -220,6 +220,10 @@ std::vector<Method> improvementMethods() {
     out.push_back(m);
   }
   m = thesisMethod();
+  m.name = "stable-bandwidth";
+  m.options.stableBandwidth = true;
+  out.push_back(m);
+  m = thesisMethod();
   m.name = "split-holders";
   m.options.splitConnected = true;
   m.options.holderOpacity = 0.15;

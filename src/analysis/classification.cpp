@@ -25,6 +25,8 @@ void validate(const ClassificationOptions& o) {
   optcheck::integer("ClassificationOptions.histogramSize", o.histogramSize, 8, 256, "bins per side");
   if (o.minComponentVoxels < 0)
     throw OptionError("ClassificationOptions.minComponentVoxels", fmt::format("{} voxels must not be negative", o.minComponentVoxels));
+  if (o.stableBandwidth && o.meanShift.lengthUnit != LengthUnit::FractionOfSide)
+    throw OptionError("ClassificationOptions.stableBandwidth", "chooses a fraction of the histogram side; not with a bandwidth in bins");
   optcheck::real("ClassificationOptions.holderOpacity", o.holderOpacity, 0, 1, "(factor of the opacity)");
   optcheck::real("ClassificationOptions.opacitySizeExponent", o.opacitySizeExponent, 0, 4, "(exponent of the size ratio)");
   if (!(o.diagonalFraction >= 0 && o.diagonalFraction < 1))
@@ -106,8 +108,50 @@ Classification classifyHistogram(const LhHistogram& full, double valueRange, con
   c.options = o;
   c.histogram = downsampleHistogram(full, std::min(o.histogramSize, full.bins));
   c.grid = toGrid(c.histogram);
-  c.result = meanShift(c.grid, o.meanShift);
-  c.chosenBandwidth = o.meanShift.bandwidth;
+  if (!o.stableBandwidth) {
+    c.result = meanShift(c.grid, o.meanShift);
+    c.chosenBandwidth = o.meanShift.bandwidth;
+    describeClusters(c, valueRange, o.diagonalFraction);
+    return c;
+  }
+  // Thesis 5.1: the result depends mainly on the bandwidth; take the one whose partition survives
+  // the widest change of it (from 0.05 to 0.3 of the side: the thesis' useful range and a margin).
+  struct Point {
+    double bandwidth;
+    int clusters, boundaries;
+  };
+  std::vector<Point> sweep;
+  const int steps = static_cast<int>(std::floor((kStableBandwidthTo - kStableBandwidthFrom) / kStableBandwidthStep + 1e-9));
+  static_assert(kStableBandwidthFrom < 0.2 && kStableBandwidthTo > 0.2);
+  for (int i = 0; i <= steps; ++i) {
+    Classification trial;
+    trial.histogram = c.histogram;
+    trial.options = o;
+    trial.options.meanShift.bandwidth = kStableBandwidthFrom + i * kStableBandwidthStep;
+    trial.result = meanShift(c.grid, trial.options.meanShift);
+    describeClusters(trial, valueRange, o.diagonalFraction);
+    int boundaries = 0;
+    for (const ClusterInfo& ci : trial.clusters) boundaries += ci.boundary ? 1 : 0;
+    sweep.push_back({trial.options.meanShift.bandwidth, static_cast<int>(trial.clusters.size()), boundaries});
+  }
+  // Partitions with fewer than two boundaries are left out: at wide bandwidths everything merges
+  // into one or two clusters, a partition that is stable and useless.
+  std::size_t bestFirst = 0, bestLength = 0;
+  for (std::size_t first = 0; first < sweep.size();) {
+    std::size_t last = first;
+    while (last + 1 < sweep.size() && sweep[last + 1].clusters == sweep[first].clusters &&
+           sweep[last + 1].boundaries == sweep[first].boundaries)
+      ++last;
+    if (sweep[first].boundaries >= 2 && last - first + 1 >= bestLength) bestFirst = first, bestLength = last - first + 1;
+    first = last + 1;
+  }
+  if (bestLength == 0) {  // no such partition: the thesis' bandwidth
+    bestFirst = static_cast<std::size_t>(std::lround((0.2 - kStableBandwidthFrom) / kStableBandwidthStep));
+    bestLength = 1;
+  }
+  c.options.meanShift.bandwidth = sweep[bestFirst + (bestLength - 1) / 2].bandwidth;
+  c.result = meanShift(c.grid, c.options.meanShift);
+  c.chosenBandwidth = c.options.meanShift.bandwidth;
   describeClusters(c, valueRange, o.diagonalFraction);
   return c;
 }

@@ -37,7 +37,16 @@ struct ClassificationOptions {
   // specimen lies inside) is a holder; the automatic picture draws holders with this factor of
   // their opacity (a label style). 1: off.
   double holderOpacity = 1.0;
+  // The bandwidth chosen per data set (issue 13): mean shift runs at kStableBandwidths (fractions of
+  // the side), and the bandwidth used is the middle of the widest run of consecutive ones that give
+  // the same number of clusters and of boundaries, of those with two boundaries or more (the most
+  // stable partition; ties: the wider bandwidths; none: 0.2). Classification::chosenBandwidth and options.meanShift.bandwidth report it.
+  // meanShift.bandwidth is then ignored; it needs lengthUnit FractionOfSide. false: meanShift.bandwidth.
+  bool stableBandwidth = false;
 };
+
+// The bandwidths ClassificationOptions::stableBandwidth tries: 0.05, 0.075, ..., 0.3.
+inline constexpr double kStableBandwidthFrom = 0.05, kStableBandwidthTo = 0.3, kStableBandwidthStep = 0.025;
 
 // The thesis' plain method (4.3, 4.4): weighted mean shift on the whole downsampled histogram at
 // bandwidth 0.2 of its side, thin clusters merged, the automatic transfer function of 4.4.5 as

@@ -84,6 +84,10 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
       ->group(g)
       ->capture_default_str();
   cmd->add_flag("--bandwidth-in-bins", o.bandwidthInBins, "Read --bandwidth in bins instead")->group(g);
+  cmd->add_flag("--stable-bandwidth", c.stableBandwidth,
+                "Choose the bandwidth per data set: the middle of the widest run of bandwidths from 0.05 to 0.3 that "
+                "give the same clusters (clusters.json reports it); --bandwidth is then ignored")
+      ->group(g);
   cmd->add_option("--kernel", o.kernel, "Mean shift kernel: epanechnikov or normal (thesis Eq. 4.15-4.18)")
       ->group(g)
       ->capture_default_str();
@@ -121,6 +125,7 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
   names.add("MeanShiftOptions.minClusterFraction", "--min-cluster-voxels");
   names.add("ClassificationOptions.minComponentVoxels", "--min-component-size");
   names.add("ClassificationOptions.holderOpacity", "--holder-opacity");
+  names.add("ClassificationOptions.stableBandwidth", "--stable-bandwidth");
   names.add("ClassificationOptions.opacitySizeExponent", "--opacity-by-size");
   names.add("ClassificationOptions.histogramSize", "--histogram-size");
   names.add("ClassificationOptions.mirrored", "--mirrored");
