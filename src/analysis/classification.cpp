@@ -102,18 +102,12 @@ void fillLabelStats(const std::vector<uint16_t>& labels, const Dims& d, std::vec
 
 }  // namespace
 
-Classification classifyHistogram(const LhHistogram& full, double valueRange, const ClassificationOptions& o) {
-  validate(o);
-  Classification c;
-  c.options = o;
-  c.histogram = downsampleHistogram(full, std::min(o.histogramSize, full.bins));
-  c.grid = toGrid(c.histogram);
-  if (!o.stableBandwidth) {
-    c.result = meanShift(c.grid, o.meanShift);
-    c.chosenBandwidth = o.meanShift.bandwidth;
-    describeClusters(c, valueRange, o.diagonalFraction);
-    return c;
-  }
+namespace {
+
+// ClassificationOptions::stableBandwidth: the bandwidth whose partition survives the widest change
+// of it. Kept apart from describeClusters, so that the plain path compiles as it did.
+double stableBandwidth(const WeightedGrid2D& grid, const LhHistogram& histogram, double valueRange,
+                       const ClassificationOptions& o) {
   // Thesis 5.1: the result depends mainly on the bandwidth; take the one whose partition survives
   // the widest change of it (from 0.05 to 0.3 of the side: the thesis' useful range and a margin).
   struct Point {
@@ -124,15 +118,16 @@ Classification classifyHistogram(const LhHistogram& full, double valueRange, con
   const int steps = static_cast<int>(std::floor((kStableBandwidthTo - kStableBandwidthFrom) / kStableBandwidthStep + 1e-9));
   static_assert(kStableBandwidthFrom < 0.2 && kStableBandwidthTo > 0.2);
   for (int i = 0; i <= steps; ++i) {
-    Classification trial;
-    trial.histogram = c.histogram;
-    trial.options = o;
-    trial.options.meanShift.bandwidth = kStableBandwidthFrom + i * kStableBandwidthStep;
-    trial.result = meanShift(c.grid, trial.options.meanShift);
-    describeClusters(trial, valueRange, o.diagonalFraction);
+    MeanShiftOptions ms = o.meanShift;
+    ms.bandwidth = kStableBandwidthFrom + i * kStableBandwidthStep;
+    const MeanShiftResult r = meanShift(grid, ms);
     int boundaries = 0;
-    for (const ClusterInfo& ci : trial.clusters) boundaries += ci.boundary ? 1 : 0;
-    sweep.push_back({trial.options.meanShift.bandwidth, static_cast<int>(trial.clusters.size()), boundaries});
+    for (const MeanShiftCluster& m : r.clusters)
+      boundaries += isBoundaryMode(histogram.intensityAt(m.mode.x), histogram.intensityAt(m.mode.y), valueRange,
+                                   o.diagonalFraction)
+                        ? 1
+                        : 0;
+    sweep.push_back({ms.bandwidth, static_cast<int>(r.clusters.size()), boundaries});
   }
   // Partitions with fewer than two boundaries are left out: at wide bandwidths everything merges
   // into one or two clusters, a partition that is stable and useless.
@@ -149,7 +144,18 @@ Classification classifyHistogram(const LhHistogram& full, double valueRange, con
     bestFirst = static_cast<std::size_t>(std::lround((0.2 - kStableBandwidthFrom) / kStableBandwidthStep));
     bestLength = 1;
   }
-  c.options.meanShift.bandwidth = sweep[bestFirst + (bestLength - 1) / 2].bandwidth;
+  return sweep[bestFirst + (bestLength - 1) / 2].bandwidth;
+}
+
+}  // namespace
+
+Classification classifyHistogram(const LhHistogram& full, double valueRange, const ClassificationOptions& o) {
+  validate(o);
+  Classification c;
+  c.options = o;
+  c.histogram = downsampleHistogram(full, std::min(o.histogramSize, full.bins));
+  c.grid = toGrid(c.histogram);
+  c.options.meanShift.bandwidth = o.stableBandwidth ? stableBandwidth(c.grid, c.histogram, valueRange, o) : o.meanShift.bandwidth;
   c.result = meanShift(c.grid, c.options.meanShift);
   c.chosenBandwidth = c.options.meanShift.bandwidth;
   describeClusters(c, valueRange, o.diagonalFraction);

@@ -631,6 +631,7 @@ std::vector<SweepPoint> Session::sweepBandwidth(const BandwidthSweep& sweep, con
   const LhHistogram& full = impl_->histogram(impl_->classificationOptions.mirrored, ctx);
   std::vector<SweepPoint> points;
   ClassificationOptions o = impl_->classificationOptions;
+  o.stableBandwidth = false;  // the sweep sets the bandwidth itself
   uint64_t count = 0;
   for (double b = sweep.from; b <= sweep.to + 1e-9; b += sweep.by) ++count;
   // Up to kMaxSweepPoints mean shifts: a step each, so that the sweep can be cancelled.
