@@ -18,11 +18,17 @@ WeightedGrid2D toGrid(const LhHistogram& h) {
   return g;
 }
 
+ClassificationOptions thesisClassificationOptions() { return ClassificationOptions{}; }
+
 void validate(const ClassificationOptions& o) {
   validate(o.meanShift);
   optcheck::integer("ClassificationOptions.histogramSize", o.histogramSize, 8, 256, "bins per side");
   if (o.minComponentVoxels < 0)
     throw OptionError("ClassificationOptions.minComponentVoxels", fmt::format("{} voxels must not be negative", o.minComponentVoxels));
+  if (o.stableBandwidth && o.meanShift.lengthUnit != LengthUnit::FractionOfSide)
+    throw OptionError("ClassificationOptions.stableBandwidth", "chooses a fraction of the histogram side; not with a bandwidth in bins");
+  optcheck::real("ClassificationOptions.holderOpacity", o.holderOpacity, 0, 1, "(factor of the opacity)");
+  optcheck::real("ClassificationOptions.opacitySizeExponent", o.opacitySizeExponent, 0, 4, "(exponent of the size ratio)");
   if (!(o.diagonalFraction >= 0 && o.diagonalFraction < 1))
     throw OptionError("ClassificationOptions.diagonalFraction", fmt::format("{} must be a fraction in [0, 1)", o.diagonalFraction));
 }
@@ -96,13 +102,62 @@ void fillLabelStats(const std::vector<uint16_t>& labels, const Dims& d, std::vec
 
 }  // namespace
 
+namespace {
+
+// ClassificationOptions::stableBandwidth: the bandwidth whose partition survives the widest change
+// of it. Kept apart from describeClusters, so that the plain path compiles as it did.
+double stableBandwidth(const WeightedGrid2D& grid, const LhHistogram& histogram, double valueRange,
+                       const ClassificationOptions& o) {
+  // Thesis 5.1: the result depends mainly on the bandwidth; take the one whose partition survives
+  // the widest change of it (from 0.05 to 0.3 of the side: the thesis' useful range and a margin).
+  struct Point {
+    double bandwidth;
+    int clusters, boundaries;
+  };
+  std::vector<Point> sweep;
+  const int steps = static_cast<int>(std::floor((kStableBandwidthTo - kStableBandwidthFrom) / kStableBandwidthStep + 1e-9));
+  static_assert(kStableBandwidthFrom < 0.2 && kStableBandwidthTo > 0.2);
+  for (int i = 0; i <= steps; ++i) {
+    MeanShiftOptions ms = o.meanShift;
+    ms.bandwidth = kStableBandwidthFrom + i * kStableBandwidthStep;
+    const MeanShiftResult r = meanShift(grid, ms);
+    int boundaries = 0;
+    for (const MeanShiftCluster& m : r.clusters)
+      boundaries += isBoundaryMode(histogram.intensityAt(m.mode.x), histogram.intensityAt(m.mode.y), valueRange,
+                                   o.diagonalFraction)
+                        ? 1
+                        : 0;
+    sweep.push_back({ms.bandwidth, static_cast<int>(r.clusters.size()), boundaries});
+  }
+  // Partitions with fewer than two boundaries are left out: at wide bandwidths everything merges
+  // into one or two clusters, a partition that is stable and useless.
+  std::size_t bestFirst = 0, bestLength = 0;
+  for (std::size_t first = 0; first < sweep.size();) {
+    std::size_t last = first;
+    while (last + 1 < sweep.size() && sweep[last + 1].clusters == sweep[first].clusters &&
+           sweep[last + 1].boundaries == sweep[first].boundaries)
+      ++last;
+    if (sweep[first].boundaries >= 2 && last - first + 1 >= bestLength) bestFirst = first, bestLength = last - first + 1;
+    first = last + 1;
+  }
+  if (bestLength == 0) {  // no such partition: the thesis' bandwidth
+    bestFirst = static_cast<std::size_t>(std::lround((0.2 - kStableBandwidthFrom) / kStableBandwidthStep));
+    bestLength = 1;
+  }
+  return sweep[bestFirst + (bestLength - 1) / 2].bandwidth;
+}
+
+}  // namespace
+
 Classification classifyHistogram(const LhHistogram& full, double valueRange, const ClassificationOptions& o) {
   validate(o);
   Classification c;
   c.options = o;
   c.histogram = downsampleHistogram(full, std::min(o.histogramSize, full.bins));
   c.grid = toGrid(c.histogram);
-  c.result = meanShift(c.grid, o.meanShift);
+  c.options.meanShift.bandwidth = o.stableBandwidth ? stableBandwidth(c.grid, c.histogram, valueRange, o) : o.meanShift.bandwidth;
+  c.result = meanShift(c.grid, c.options.meanShift);
+  c.chosenBandwidth = c.options.meanShift.bandwidth;
   describeClusters(c, valueRange, o.diagonalFraction);
   return c;
 }
@@ -123,9 +178,8 @@ void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, 
     std::vector<uint16_t> labelOf(static_cast<std::size_t>(bins) * bins);
     for (int h = 0; h < bins; ++h)
       for (int l = 0; l < bins; ++l) {
-        const int dl = downsampledBin(l, bins, c.histogram.bins), dh = downsampledBin(h, bins, c.histogram.bins);
         labelOf[static_cast<std::size_t>(h) * bins + l] =
-            static_cast<uint16_t>(c.result.binCluster[static_cast<std::size_t>(dh * c.histogram.bins + dl)] + 1);
+            static_cast<uint16_t>(c.result.binCluster[static_cast<std::size_t>(clusteredBinIndex(c, full, l, h))] + 1);
       }
     const LhBinner binOf(full);
     const bool swapSides = o.mirrored;
@@ -171,6 +225,12 @@ void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, 
     }
   }
   fillLabelStats(c.labels, dims, c.labelInfo);
+  if (c.split)
+    for (LabelInfo& li : c.labelInfo) {
+      const int64_t last[3] = {dims.x - 1, dims.y - 1, dims.z - 1};
+      for (int a = 0; a < 3; ++a)
+        if (li.voxels > 0 && li.extent[2 * a] == 0 && li.extent[2 * a + 1] == last[a]) li.holder = true;
+    }
   c.labelled = true;
 }
 

@@ -28,7 +28,30 @@ struct ClassificationOptions {
   // |L - H| at most this fraction of the value range is a homogeneous material on the diagonal;
   // the others are boundaries between two materials.
   double diagonalFraction = 0.04;
+  // The automatic transfer function's opacity by boundary size (AutoLhOptions::sizeExponent):
+  // boundary i of w_i voxels is drawn with the maximal opacity times (w_min / w_i)^this. 0: by
+  // the upper material's intensity (the thesis' method as lhvis first made it).
+  double opacitySizeExponent = 0;
+  // Holders (issue 13, thesis chapter 6): with splitConnected, an object that touches two
+  // opposite faces of the volume (a tube, a table or a plate running through it, where a
+  // specimen lies inside) is a holder; the automatic picture draws holders with this factor of
+  // their opacity (a label style). 1: off.
+  double holderOpacity = 1.0;
+  // The bandwidth chosen per data set (issue 13): mean shift runs at kStableBandwidths (fractions of
+  // the side), and the bandwidth used is the middle of the widest run of consecutive ones that give
+  // the same number of clusters and of boundaries, of those with two boundaries or more (the most
+  // stable partition; ties: the wider bandwidths; none: 0.2). Classification::chosenBandwidth and options.meanShift.bandwidth report it.
+  // meanShift.bandwidth is then ignored; it needs lengthUnit FractionOfSide. false: meanShift.bandwidth.
+  bool stableBandwidth = false;
 };
+
+// The bandwidths ClassificationOptions::stableBandwidth tries: 0.05, 0.075, ..., 0.3.
+inline constexpr double kStableBandwidthFrom = 0.05, kStableBandwidthTo = 0.3, kStableBandwidthStep = 0.025;
+
+// The thesis' plain method (4.3, 4.4): weighted mean shift on the whole downsampled histogram at
+// bandwidth 0.2 of its side, thin clusters merged, the automatic transfer function of 4.4.5 as
+// lhvis first made it. `--method thesis`; the quality suite's baseline.
+ClassificationOptions thesisClassificationOptions();
 
 // Throws OptionError naming the field when an option is out of range (histogramSize outside
 // [8, 256], a negative minComponentVoxels, diagonalFraction outside [0, 1), and every check of
@@ -64,6 +87,7 @@ struct LabelInfo {
   int64_t extent[6] = {0, -1, 0, -1, 0, -1};  // i0 i1 j0 j1 k0 k1 (inclusive), for Slicer
   std::string name;
   Rgb8 color;
+  bool holder = false;  // touches two opposite faces of the volume (ClassificationOptions::holderOpacity)
 };
 
 struct Classification {
@@ -71,6 +95,7 @@ struct Classification {
   LhHistogram histogram;          // the downsampled histogram that was clustered
   WeightedGrid2D grid;            // the same, as mean shift's input
   MeanShiftResult result;
+  double chosenBandwidth = 0;     // the bandwidth mean shift ran at (options.meanShift's unit)
   std::vector<ClusterInfo> clusters;
   std::vector<uint16_t> labels;      // per voxel, x fastest; 0 = no cluster (empty until labelVoxels)
   std::vector<LabelInfo> labelInfo;  // per label value >= 1, in label order
@@ -96,12 +121,16 @@ void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, 
 Classification classify(const LhField& lh, const LhHistogram& full, const Dims& dims, double valueRange,
                         const ClassificationOptions& options, const TaskContext& ctx = {});
 
+// The clustered bin index (h * side + l) of the full-resolution bin pair (l, h) of full.
+inline int clusteredBinIndex(const Classification& c, const LhHistogram& full, int l, int h) {
+  return downsampledBin(h, full.bins, c.histogram.bins) * c.histogram.bins + downsampledBin(l, full.bins, c.histogram.bins);
+}
+
 // The full-resolution bin pair -> downsampled bin of an (L, H) sample.
 inline int classifiedBin(const Classification& c, const LhHistogram& full, LhSample s) {
-  const int l = downsampledBin(full.binOf(s.low), full.bins, c.histogram.bins);
-  const int h = downsampledBin(full.binOf(s.high), full.bins, c.histogram.bins);
-  return h * c.histogram.bins + l;
+  return clusteredBinIndex(c, full, full.binOf(s.low), full.binOf(s.high));
 }
+
 
 // The one click (thesis 4.4.5): trace voxel (i, j, k), find its bin, follow mean shift to its
 // cluster. Returns the cluster id or -1; fills trace when given.
