@@ -453,6 +453,25 @@ TEST(CliInput, FloatInfinity) {
               "2 float voxels are NaN or infinite (the first at x=0 y=1 z=1)");
 }
 
+// Finite values whose differences per millimetre overflow float's |g|^2 (a step from 0 to 1e20):
+// the gradient statistics used to index their histogram with NaN (a segfault in lhvis analyze).
+TEST(CliInput, ValuesTooLargeForFloatGradients) {
+  TempDir tmp;
+  writeFile(tmp / "big.nrrd", nrrdHeader("float", "2 2 2", "raw") + floats({0, 0, 0, 0, 1e20f, 1e20f, 1e20f, 1e20f}));
+  for (const char* command : {"info", "analyze"}) {
+    std::vector<std::string> args = {command, (tmp / "big.nrrd").string()};
+    if (std::string(command) == "analyze") args.insert(args.end(), {"-o", (tmp / "out").string(), "--no-cache", "-q"});
+    expectError(runLhvis(args), tmp / "big.nrrd",
+                "values from 0 to 1e+20 over voxels 1 mm apart: gradients of up to 1e+20 per mm would overflow 32-bit "
+                "floats (lhvis handles at most 1e+18 per mm; rescale the values)");
+  }
+  EXPECT_FALSE(fs::exists(tmp / "out" / "report.json"));
+  // The same values with 1e6 mm between voxels are 1e14 per mm: read.
+  writeFile(tmp / "far.nrrd", nrrdHeader("float", "2 2 2", "raw", "1000000 1000000 1000000") +
+                                  floats({0, 0, 0, 0, 1e20f, 1e20f, 1e20f, 1e20f}));
+  EXPECT_EQ(runLhvis({"info", (tmp / "far.nrrd").string()}).exitCode, 0);
+}
+
 TEST(CliInput, TruncatedAttachedNrrdRaw) {
   TempDir tmp;
   writeFile(tmp / "x.nrrd", nrrdHeader("uint8", "10 10 10", "raw") + std::string(999, '\0'));

@@ -2,11 +2,13 @@
 // them beside the gradient, and a scene that adopts them renders what one that computes them does.
 #include <bit>
 #include <cstring>
+#include <limits>
 
 #include <gtest/gtest.h>
 
 #include "analysis/gradient_stats.hpp"
 #include "analysis/pipeline.hpp"
+#include "core/error.hpp"
 #include "core/parallel.hpp"
 #include "core/phantom.hpp"
 #include "io/disk_cache.hpp"
@@ -37,6 +39,37 @@ TEST(GradientStatistics, KnownAnswers) {
   EXPECT_EQ(z.max, 0.0);
   EXPECT_EQ(z.histogram[0], 10u);
   EXPECT_EQ(z.percentile(99), 0.0);
+}
+
+// An infinite |g| (a volume made in memory whose differences overflow float) is counted, not used as
+// an index: the maximum is infinite, the scale zero, so every voxel falls in bin 0 (NaN products).
+TEST(GradientStatistics, InfiniteMagnitudesDoNotIndexOutsideTheBins) {
+  const float inf = std::numeric_limits<float>::infinity();
+  const GradientStatistics s = magnitudeStatistics(8, [inf](int64_t i) { return i < 4 ? 0.0f : inf; });
+  EXPECT_EQ(s.max, static_cast<double>(inf));
+  uint64_t total = 0;
+  for (uint64_t c : s.histogram) total += c;
+  EXPECT_EQ(total, 8u);
+  EXPECT_EQ(s.histogram[0], 8u);
+}
+
+// The analysis refuses a volume whose gradients would overflow float, naming the problem.
+TEST(GradientStatistics, AnalysisRefusesValuesTooLargeForFloatGradients) {
+  Geometry g;
+  g.dims = {4, 4, 4};
+  Volume v(g, VoxelType::Float32);
+  float* d = v.data<float>();
+  for (int64_t i = 0; i < v.voxelCount(); ++i) d[i] = i % 2 ? 1e20f : 0.0f;
+  try {
+    (void)analyzeVolume(v, AnalysisOptions{}, nullptr);
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("would overflow 32-bit floats"), std::string::npos) << e.what();
+  }
+  g.spacing = {1e3, 1e3, 1e3};  // 1e17 per mm: fine
+  Volume far(g, VoxelType::Float32);
+  std::memcpy(far.mutableBytes(), v.bytes(), v.byteSize());
+  EXPECT_FALSE(valueScaleProblem(far));
 }
 
 TEST(GradientStatistics, SameForAnyThreadCount) {

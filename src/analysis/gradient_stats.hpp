@@ -43,8 +43,13 @@ GradientStatistics magnitudeStatistics(int64_t count, const MagnitudeAt& magnitu
   parallelForChunks(0, count, kGrain, [&](int64_t c, int64_t b, int64_t e) {
     std::vector<uint64_t> h(kBins, 0);
     const float scale = mx > 0 ? kBins / mx : 0.0f;
-    for (int64_t i = b; i < e; ++i)
-      ++h[static_cast<std::size_t>(std::min(kBins - 1, static_cast<int>(magnitudeAt(i) * scale)))];
+    for (int64_t i = b; i < e; ++i) {
+      // Bins from the float product, clamped before the conversion (an infinite or NaN |g|, from a
+      // volume made in memory, must not become an index: NaN and below 0 count in bin 0).
+      const float x = magnitudeAt(i) * scale;
+      const int bin = x >= static_cast<float>(kBins - 1) ? kBins - 1 : x > 0 ? static_cast<int>(x) : 0;
+      ++h[static_cast<std::size_t>(bin)];
+    }
     partial[static_cast<std::size_t>(c)] = std::move(h);
   });
   s.histogram.assign(kBins, 0);

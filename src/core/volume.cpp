@@ -8,6 +8,8 @@
 #include <new>
 #include <vector>
 
+#include <fmt/format.h>
+
 #include "core/memory.hpp"
 #include "core/parallel.hpp"
 
@@ -105,4 +107,17 @@ bool isOblique(const Mat3d& direction) {
   }
   return false;
 }
+
+std::optional<std::string> valueScaleProblem(const Volume& v) {
+  if (v.empty()) return std::nullopt;
+  const Vec3d& sp = v.geometry().spacing;
+  const double h = std::min({sp.x, sp.y, sp.z});
+  const ValueRange r = v.range();
+  const double perMm = r.width() / h;
+  if (perMm <= kMaxValueSpanPerMm) return std::nullopt;
+  return fmt::format("values from {:g} to {:g} over voxels {:g} mm apart: gradients of up to {:.3g} per mm would overflow "
+                     "32-bit floats (lhvis handles at most {:g} per mm; rescale the values)",
+                     r.min, r.max, h, perMm, kMaxValueSpanPerMm);
+}
+
 }  // namespace lhvis

@@ -106,4 +106,12 @@ namespace lhvis {
 std::string axisCodes(const Mat3d& direction);
 // True when an axis is not within 0.01 degrees of a world axis.
 bool isOblique(const Mat3d& direction);
+
+// The largest span of values per millimetre of the smallest spacing that the derivatives' 32-bit
+// float arithmetic holds: |g|^2 of three components must stay finite (FLT_MAX = 3.4e38, so
+// |g| < 1.06e19), with a margin of ten for the kernels' weights.
+inline constexpr double kMaxValueSpanPerMm = 1e18;
+// Why the volume's gradients would overflow float (its values span more than kMaxValueSpanPerMm
+// times its smallest spacing), nullopt when they cannot. Readers and the analysis refuse such volumes.
+std::optional<std::string> valueScaleProblem(const Volume& v);
 }  // namespace lhvis
