@@ -6,6 +6,7 @@
 #include <cstring>
 #include <limits>
 #include <new>
+#include <utility>
 #include <vector>
 
 #include "core/memory.hpp"
@@ -16,7 +17,9 @@ namespace {
 constexpr std::size_t kAlignment = 64;  // a cache line; also enough for any SIMD load
 }
 
-void Volume::AlignedFree::operator()(std::byte* p) const { std::free(p); }
+void Volume::AlignedFree::operator()(std::byte* p) const {
+  if (!owner) std::free(p);
+}
 
 Volume::Volume(const Geometry& geometry, VoxelType type) : geometry_(geometry), type_(type) {
   LHVIS_ASSERT(geometry.dims.x > 0 && geometry.dims.y > 0 && geometry.dims.z > 0, "dims {}x{}x{}", geometry.dims.x,
@@ -31,6 +34,13 @@ Volume::Volume(const Geometry& geometry, VoxelType type) : geometry_(geometry), 
   parallelFor(0, static_cast<int64_t>(rounded), 1 << 22, [&](int64_t b, int64_t e) {
     std::memset(data_.get() + b, 0, static_cast<std::size_t>(e - b));
   });
+}
+
+Volume::Volume(const Geometry& geometry, VoxelType type, std::byte* data, std::shared_ptr<const void> owner)
+    : geometry_(geometry), type_(type), data_(data, AlignedFree{std::move(owner)}) {
+  LHVIS_ASSERT(geometry.dims.x > 0 && geometry.dims.y > 0 && geometry.dims.z > 0, "dims {}x{}x{}", geometry.dims.x,
+               geometry.dims.y, geometry.dims.z);
+  LHVIS_ASSERT(data != nullptr && data_.get_deleter().owner != nullptr, "wrapped voxels need data and an owner");
 }
 
 Volume Volume::clone() const {

@@ -35,6 +35,10 @@ class Volume {
   // Allocates a zero-filled grid. Expects dims with every side >= 1; the caller has checked sizes
   // against memory (io does that for files). Throws std::bad_alloc when memory runs out.
   Volume(const Geometry& geometry, VoxelType type);
+  // Wraps voxels it does not own, without a copy (the Python module's numpy arrays, and several
+  // sessions over one volume): data holds geometry.dims.count() voxels of type, x fastest, and
+  // stays valid while owner lives; the volume keeps owner until it is destroyed.
+  Volume(const Geometry& geometry, VoxelType type, std::byte* data, std::shared_ptr<const void> owner);
 
   Volume(Volume&&) noexcept = default;
   Volume& operator=(Volume&&) noexcept = default;
@@ -76,7 +80,9 @@ class Volume {
   ValueRange range() const;
 
  private:
+  // Frees memory the volume allocated; memory it wraps is released with its owner instead.
   struct AlignedFree {
+    std::shared_ptr<const void> owner;
     void operator()(std::byte* p) const;
   };
   Geometry geometry_;

@@ -439,6 +439,8 @@ void writeLabels(const fs::path& dir, const Geometry& geometry, const Classifica
   log.file("labels.ctbl", [&] { writeFileAtomically(dir / "labels.ctbl", ctbl); });
 }
 
+}  // namespace
+
 nlohmann::ordered_json clustersJson(const Classification& c, const LhHistogram& full) {
   nlohmann::ordered_json j;
   j["format"] = "lhvis-clusters";
@@ -482,8 +484,6 @@ nlohmann::ordered_json clustersJson(const Classification& c, const LhHistogram& 
                            {"color", {li.color.r, li.color.g, li.color.b}}});
   return j;
 }
-
-}  // namespace
 
 void writeClassificationOutputs(const fs::path& dir, const Geometry& geometry, const LhHistogram& full,
                                 const Classification& c, const LhTransferFunction& tf, const std::string& inputName,

@@ -12,6 +12,8 @@
 #include <string_view>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "analysis/classification.hpp"
 #include "analysis/pipeline.hpp"
 #include "core/progress.hpp"
@@ -93,6 +95,10 @@ void writeClassificationOutputs(const std::filesystem::path& dir, const Geometry
                                 const Classification& c, const LhTransferFunction& tf, const std::string& inputName,
                                 const AnalysisOutputs& outputs = {}, ProgressStage* progress = nullptr,
                                 FileTimings* timings = nullptr);
+
+// The content of clusters.json: the parameters, the clustered histogram's extent, the clusters
+// and (when c is labelled) the labels. The Python module gives the same to its users.
+nlohmann::ordered_json clustersJson(const Classification& c, const LhHistogram& full);
 
 // Removes dir/report.json (InputError when it cannot): done before the files of a new analysis are
 // written, so that an interrupted rewrite does not leave a folder that reads as complete.
