@@ -54,7 +54,7 @@ def data_dir():
     return None
 
 
-_NRRD_TYPES = {"uint8": "u1", "int16": "i2", "uchar": "u1", "int8": "i1", "uint16": "u2", "ushort": "u2", "int16": "i2", "short": "i2",
+_NRRD_TYPES = {"uint8": "u1", "uchar": "u1", "int8": "i1", "uint16": "u2", "ushort": "u2", "int16": "i2", "short": "i2",
                "uint32": "u4", "uint": "u4", "int32": "i4", "int": "i4", "float": "f4", "double": "f8"}
 
 
