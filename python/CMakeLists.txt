@@ -58,6 +58,11 @@ if(LHVIS_BUILD_TESTS)
       ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;LHVIS_EXE=$<TARGET_FILE:lhvis>;LHVIS_SOURCE_DIR=${PROJECT_SOURCE_DIR};PYTHONDONTWRITEBYTECODE=1"
       LABELS python TIMEOUT 300)
   endif()
+  # The install: into a temporary prefix, imported from there.
+  add_test(NAME python_install
+           COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR} -DPREFIX=${CMAKE_CURRENT_BINARY_DIR}/install_test
+                   -DPYTHON=${Python_EXECUTABLE} -DSITE_DIR=${LHVIS_PYTHON_INSTALL_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/install_test.cmake)
+  set_tests_properties(python_install PROPERTIES LABELS python)
 endif()
 set(LHVIS_PYTHON_ENABLED ON PARENT_SCOPE)
 set(LHVIS_PYTHON_NOTE " (${Python_EXECUTABLE}, pybind11 ${pybind11_VERSION}; installs into ${LHVIS_PYTHON_INSTALL_DIR})" PARENT_SCOPE)

@@ -11,6 +11,8 @@ import lhvis
 # Options that make the LH trace of a small phantom take a second or more on two cores: a tiny
 # step and no stopping criterion but the path length.
 SLOW = dict(step=0.01, monotonic_threshold=0, gradient_threshold=0, no_rise_criterion=True, max_length=64)
+# The same for render, whose step is the sample distance and lh_step the trace's.
+SLOW_RENDER = {**{k: v for k, v in SLOW.items() if k != "step"}, "lh_step": SLOW["step"]}
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +49,7 @@ def test_keyboard_interrupt_cancels_the_analysis(slow_volume):
     timer.start()
     try:
         with pytest.raises(KeyboardInterrupt):
-            lhvis.render(slow_volume, "auto", width=32, height=32, **SLOW)
+            lhvis.render(slow_volume, "auto", width=32, height=32, **SLOW_RENDER)
     finally:
         timer.cancel()
 
