@@ -14,6 +14,8 @@ packages=(
   libglfw3-dev libimgui-dev libepoxy-dev libgl-dev libegl-dev libgl1-mesa-dri libegl-mesa0
   # tests and benchmarks
   libgtest-dev libgmock-dev googletest libbenchmark-dev
+  # the Python module (import lhvis, python/) and its tests
+  pybind11-dev python3-dev python3-numpy python3-pytest
   # peers for the benchmarks (bench/peers/*.py) and an X server for VTK's offscreen rendering
   python3 python3-numpy python3-scipy python3-sklearn python3-vtk9 xvfb xauth
 )

@@ -244,6 +244,7 @@ class ProgressRelay final : public ProgressSink {
     total_ = total;
   }
   void update(uint64_t done, uint64_t total) override {
+    if (total > 0 && done >= total) return;  // the end comes once, from endStage
     std::lock_guard lock(mutex_);
     if (!events_.empty() && events_.back().stage == stage_) events_.back() = {stage_, done, total};
     else events_.push_back({stage_, done, total});
