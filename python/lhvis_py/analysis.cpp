@@ -51,6 +51,11 @@ py::object voxelClassDict(const VoxelClass& vc, const Classification& c, int64_t
   return d;
 }
 
+// The analysis' arrays are complete after analyze(); a view of a missing one would read nothing.
+void expectSize(std::size_t size, const Dims& dims, const char* what) {
+  if (size != static_cast<std::size_t>(dims.count())) raise(PyExc_RuntimeError, std::string(what) + " is not available");
+}
+
 py::array histogramArray(const LhHistogram& h, std::shared_ptr<const void> keep) {
   const auto n = static_cast<py::ssize_t>(h.bins);
   const auto s = static_cast<py::ssize_t>(sizeof(uint32_t));
@@ -103,6 +108,7 @@ valid on their own.)")
       }, "The whole of clusters.json (format, version, parameters, histogram, clusters, labels) as a dict.")
       .def_property_readonly("labels", [](const ClassificationHandle& c) {
         const Dims& d = c.analysis->lh.dims;
+        expectSize(c.classification->labels.size(), d, "the labels");
         const auto s = static_cast<py::ssize_t>(sizeof(uint16_t));
         return viewOf<uint16_t>({d.z, d.y, d.x}, {s * d.x * d.y, s * d.x, s}, c.classification->labels.data(), c.classification);
       }, "uint16 label per voxel (z, y, x), 0: no cluster; read-only, no copy (labels.nrrd's voxels).")
@@ -137,17 +143,20 @@ the Analysis is gone.)")
       .def_property_readonly("volume", [](const AnalysisHandle& a) { return a.volume; })
       .def_property_readonly("gradient_magnitude", [](const AnalysisHandle& a) {
         const Dims& d = a.result->gradient.dims;
+        expectSize(a.result->gradient.samples.size(), d, "the gradient");
         const auto s = static_cast<py::ssize_t>(sizeof(GradientSample));
         return viewOf<float>({d.z, d.y, d.x}, {s * d.x * d.y, s * d.x, s}, &a.result->gradient.samples.data()->magnitude, a.result);
       }, "|grad f| per mm, float32 (z, y, x): a strided view of the gradient field (gradient_magnitude.nrrd's voxels).")
       .def_property_readonly("gradient", [](const AnalysisHandle& a) {
         const Dims& d = a.result->gradient.dims;
+        expectSize(a.result->gradient.samples.size(), d, "the gradient");
         const auto s = static_cast<py::ssize_t>(sizeof(GradientSample));
         return viewOf<float>({d.z, d.y, d.x, 3}, {s * d.x * d.y, s * d.x, s, static_cast<py::ssize_t>(sizeof(float))},
                              &a.result->gradient.samples.data()->gx, a.result);
       }, "grad f per mm, float32 (z, y, x, 3) with (gx, gy, gz) last: a view of the gradient field.")
       .def_property_readonly("lh", [](const AnalysisHandle& a) {
         const Dims& d = a.result->lh.dims;
+        expectSize(a.result->lh.values.size(), d, "the LH values");
         const auto s = static_cast<py::ssize_t>(sizeof(LhSample));
         return viewOf<float>({2, d.z, d.y, d.x}, {static_cast<py::ssize_t>(sizeof(float)), s * d.x * d.y, s * d.x, s},
                              &a.result->lh.values.data()->low, a.result);
@@ -160,6 +169,7 @@ the Analysis is gone.)")
         // Not loaded with LH values from the cache: the session's (a copy, since the session owns it alone).
         auto lock = lockSession(*a.box);
         const FloatField& f = a.box->session.secondDerivative();
+        expectSize(f.size(), d, "f''");
         auto copy = std::make_shared<std::vector<float>>(f.begin(), f.end());
         return viewOf<float>({d.z, d.y, d.x}, {s * d.x * d.y, s * d.x, s}, copy->data(), copy);
       }, "f'' along the gradient per mm^2, float32 (z, y, x) (a copy only when the LH values came from the cache).")

@@ -214,14 +214,22 @@ py::object jsonToPython(const J& j) {
 py::object toPython(const nlohmann::ordered_json& j) { return jsonToPython(j); }
 py::object toPython(const nlohmann::json& j) { return jsonToPython(j); }
 
-std::unique_lock<std::mutex> lockSession(SessionBox& box) {
-  std::unique_lock lock(box.mutex, std::defer_lock);
+SessionLock::SessionLock(SessionBox& box) : box_(box) {
+  if (box.holder.load() == std::this_thread::get_id())
+    raise(PyExc_RuntimeError, "this analysis is busy on this thread (called from its own progress callback?)");
   // Waiting with the GIL held would deadlock against a thread that holds the session and takes the
   // GIL back to report progress.
   py::gil_scoped_release release;
-  lock.lock();
-  return lock;
+  box.mutex.lock();
+  box.holder.store(std::this_thread::get_id());
 }
+
+SessionLock::~SessionLock() {
+  box_.holder.store(std::thread::id{});
+  box_.mutex.unlock();
+}
+
+SessionLock lockSession(SessionBox& box) { return SessionLock(box); }
 
 std::shared_ptr<SessionBox> makeSession(const VolumeHandle& v, std::shared_ptr<ArtifactStore> store) {
   checkFinite(*v.volume, v.input.path.empty() ? "volume" : v.input.path);

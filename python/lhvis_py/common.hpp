@@ -6,6 +6,7 @@
 // The module is a thin layer over the session (docs/architecture.md): conversions, lifetimes and
 // errors, no algorithm. Every array it returns views the library's memory, kept alive by a capsule
 // that owns a shared_ptr to it, so an array outlives the Python object it came from.
+#include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <functional>
@@ -14,6 +15,7 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -140,9 +142,23 @@ py::object toPython(const nlohmann::json& j);
 struct SessionBox {
   explicit SessionBox(Session s) : session(std::move(s)) {}
   std::mutex mutex;
+  std::atomic<std::thread::id> holder{};  // the thread that holds mutex
   Session session;
 };
-std::unique_lock<std::mutex> lockSession(SessionBox& box);
+// Holds a SessionBox's mutex (and says which thread does).
+class SessionLock {
+ public:
+  explicit SessionLock(SessionBox& box);
+  ~SessionLock();
+  SessionLock(const SessionLock&) = delete;
+  SessionLock& operator=(const SessionLock&) = delete;
+
+ private:
+  SessionBox& box_;
+};
+// RuntimeError when this thread holds it already (a progress callback that calls back into the
+// analysis it reports on would otherwise wait for itself).
+SessionLock lockSession(SessionBox& box);
 std::shared_ptr<SessionBox> makeSession(const VolumeHandle& v, std::shared_ptr<ArtifactStore> store);
 
 // --- long work

@@ -167,3 +167,11 @@ def test_a_failing_progress_callback_stops_the_work(volume):
         lhvis.analyze(volume, progress=progress)
     with pytest.raises(TypeError, match="progress: expected a callable"):
         lhvis.analyze(volume, progress=3)
+
+
+def test_a_progress_callback_that_calls_back_into_its_analysis_is_refused(analysis):
+    def progress(stage, done, total):
+        analysis.timings  # the session is busy with this very call: would wait for itself
+    with pytest.raises(RuntimeError, match="this analysis is busy on this thread"):
+        analysis.cluster(bandwidth=0.25, split_connected=True, progress=progress)
+    assert analysis.cluster(bandwidth=0.25).clusters  # and the analysis is still usable
