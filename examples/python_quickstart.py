@@ -20,7 +20,7 @@ import lhvis
 
 repo = pathlib.Path(__file__).resolve().parents[1]
 data = pathlib.Path(os.environ.get("LHVIS_DATA_DIR", repo.parent / "shared" / "data"))
-scan = pathlib.Path(sys.argv[1]) if len(sys.argv) > 1 else data / "tooth" / "tooth.nrrd"
+scan = pathlib.Path(sys.argv[1]) if len(sys.argv) > 1 and sys.argv[1] else data / "tooth" / "tooth.nrrd"
 out = pathlib.Path(sys.argv[2]) if len(sys.argv) > 2 else repo / "out" / "python_quickstart"
 out.mkdir(parents=True, exist_ok=True)
 
