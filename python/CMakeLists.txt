@@ -4,6 +4,11 @@
 #
 # The interpreter: Debian's /usr/bin/python3 unless Python_EXECUTABLE names another (a pyenv or
 # venv python first on PATH usually lacks numpy and Debian's pybind11).
+# Sanitizer builds leave it out: an instrumented extension needs its runtime preloaded into python.
+if(LHVIS_SANITIZE OR LHVIS_TSAN OR LHVIS_LIBFUZZER)
+  set(LHVIS_PYTHON_NOTE " (off in sanitizer builds: python would need the sanitizer runtime preloaded)" PARENT_SCOPE)
+  return()
+endif()
 if(NOT DEFINED Python_EXECUTABLE AND EXISTS /usr/bin/python3)
   set(Python_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "The Python the module is built for")
 endif()

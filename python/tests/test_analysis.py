@@ -18,8 +18,13 @@ def test_arrays_equal_the_analysis_folder(analysis, analysis_dir):
     gm = lhvis.read(analysis_dir / "gradient_magnitude.nrrd").array
     assert analysis.gradient_magnitude.dtype == np.float32
     assert np.array_equal(analysis.gradient_magnitude, gm)
-    assert np.array_equal(np.linalg.norm(analysis.gradient.astype(np.float64), axis=-1), gm, ) or \
-        np.allclose(np.linalg.norm(analysis.gradient, axis=-1), gm, rtol=1e-5, atol=1e-6)
+    g = analysis.gradient  # (z, y, x, 3): |g| is the float sum of these squares, rounded once more
+    assert g.shape == (40, 40, 40, 3)
+    # Both view the packed texels (gx, gy, gz, |g|): |g| starts three floats after gx.
+    address = lambda a: a.__array_interface__["data"][0]  # noqa: E731
+    assert address(analysis.gradient_magnitude) == address(g) + 12
+    assert np.may_share_memory(g, analysis.gradient_magnitude)
+    assert np.allclose(np.linalg.norm(g.astype(np.float64), axis=-1), gm, rtol=1e-6, atol=1e-6)
     header, h = read_nrrd(analysis_dir / "lh_histogram.nrrd")
     assert np.array_equal(analysis.histogram, h)  # [H, L]: F_L fastest in the file
     lo, hi = analysis.histogram_range
@@ -87,6 +92,25 @@ def test_write_folder_writes_what_the_command_line_writes(analysis, analysis_dir
     analysis.write_folder(d)
     for name in ("lh.nrrd", "gradient_magnitude.nrrd", "labels.nrrd", "clusters.json", "tf.json", "lh_histogram.nrrd"):
         assert (d / name).read_bytes() == (analysis_dir / name).read_bytes(), name
+
+
+def test_second_derivative_and_threads(volume, analysis):
+    d2 = analysis.second_derivative
+    assert d2.shape == (40, 40, 40) and d2.dtype == np.float32 and not d2.flags.writeable
+    for voxel in ((12, 20, 20), (28, 20, 20), (20, 9, 20)):
+        assert lhvis.trace(volume, *voxel)["second_derivative"] == d2[voxel[2], voxel[1], voxel[0]]
+    # The mirrored pair swaps L and H where f'' > 0 (thesis 4.4.2): the histogram's total is the same.
+    assert analysis.mirrored_histogram.sum() == analysis.histogram.sum()
+    # Results are identical for any thread count.
+    try:
+        lhvis.set_threads(1)
+        assert lhvis.threads() == 1
+        one = lhvis.analyze(volume)
+    finally:
+        lhvis.set_threads(0)
+    assert np.array_equal(one.lh, analysis.lh) and np.array_equal(one.histogram, analysis.histogram)
+    with pytest.raises(ValueError, match=r"threads: -1 is outside 0..1024 threads"):
+        lhvis.set_threads(-1)
 
 
 def test_classify_voxel_agrees_with_the_labels(analysis):
