@@ -66,7 +66,8 @@ py::object Keywords::pop(const char* name) {
 
 void Keywords::finish() const {
   for (const auto& item : kwargs_)
-    raise(PyExc_TypeError, function_ + "() got an unexpected keyword argument '" + std::string(py::str(item.first)) + "'");
+    raise(PyExc_TypeError,
+          function_ + "() got an unexpected keyword argument '" + std::string(py::str(item.first)) + "'");
 }
 
 AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const std::string& stepKeyword) {
@@ -98,7 +99,8 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   names.add("AnalysisOptions.lhBins", "lh_bins");
   // The enumerations as the command line names them (its messages, under the keyword).
   const auto k = parseDerivativeKernel(derivative);
-  if (!k) raise(PyExc_ValueError, "derivative " + derivative + ": unknown derivative kernel (central, sobel, gaussian)");
+  if (!k)
+    raise(PyExc_ValueError, "derivative " + derivative + ": unknown derivative kernel (central, sobel, gaussian)");
   lh.derivatives.kernel = *k;
   const auto integ = parseIntegrator(integrator);
   if (!integ) raise(PyExc_ValueError, "integrator " + integrator + ": unknown integrator (euler, rk2, heun)");
@@ -159,9 +161,9 @@ void checkFinite(const Volume& v, const std::string& subject) {
     }
   if (bad == 0) return;
   const Dims& dm = v.dims();
-  throw InputError(subject, fmt::format("{} float voxel{} NaN or infinite (the first at x={} y={} z={})", bad,
-                                        bad == 1 ? " is" : "s are", first % dm.x, (first / dm.x) % dm.y,
-                                        first / (dm.x * dm.y)));
+  throw InputError(subject,
+                   fmt::format("{} float voxel{} NaN or infinite (the first at x={} y={} z={})", bad,
+                               bad == 1 ? " is" : "s are", first % dm.x, (first / dm.x) % dm.y, first / (dm.x * dm.y)));
 }
 
 namespace {
@@ -190,12 +192,18 @@ namespace {
 template <class J>
 py::object jsonToPython(const J& j) {
   switch (j.type()) {
-    case nlohmann::json::value_t::null: return py::none();
-    case nlohmann::json::value_t::boolean: return py::bool_(j.template get<bool>());
-    case nlohmann::json::value_t::number_integer: return py::int_(j.template get<int64_t>());
-    case nlohmann::json::value_t::number_unsigned: return py::int_(j.template get<uint64_t>());
-    case nlohmann::json::value_t::number_float: return py::float_(j.template get<double>());
-    case nlohmann::json::value_t::string: return py::str(j.template get<std::string>());
+    case nlohmann::json::value_t::null:
+      return py::none();
+    case nlohmann::json::value_t::boolean:
+      return py::bool_(j.template get<bool>());
+    case nlohmann::json::value_t::number_integer:
+      return py::int_(j.template get<int64_t>());
+    case nlohmann::json::value_t::number_unsigned:
+      return py::int_(j.template get<uint64_t>());
+    case nlohmann::json::value_t::number_float:
+      return py::float_(j.template get<double>());
+    case nlohmann::json::value_t::string:
+      return py::str(j.template get<std::string>());
     case nlohmann::json::value_t::array: {
       py::list l;
       for (const auto& e : j) l.append(jsonToPython(e));
@@ -206,7 +214,8 @@ py::object jsonToPython(const J& j) {
       for (const auto& [k, e] : j.items()) d[py::str(k)] = jsonToPython(e);
       return d;
     }
-    default: return py::none();
+    default:
+      return py::none();
   }
 }
 }  // namespace
@@ -254,8 +263,10 @@ class ProgressRelay final : public ProgressSink {
   void update(uint64_t done, uint64_t total) override {
     if (total > 0 && done >= total) return;  // the end comes once, from endStage
     std::lock_guard lock(mutex_);
-    if (!events_.empty() && events_.back().stage == stage_) events_.back() = {stage_, done, total};
-    else events_.push_back({stage_, done, total});
+    if (!events_.empty() && events_.back().stage == stage_)
+      events_.back() = {stage_, done, total};
+    else
+      events_.push_back({stage_, done, total});
   }
   void endStage(bool completed) override {
     if (!completed) return;

@@ -18,10 +18,10 @@
 #include <thread>
 #include <vector>
 
-#include <nlohmann/json.hpp>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
+#include <nlohmann/json.hpp>
 
 #include "core/error.hpp"
 #include "core/progress.hpp"
@@ -84,11 +84,16 @@ class Keywords {
  private:
   template <class T>
   static std::string typeName() {
-    if constexpr (std::is_same_v<T, bool>) return "a bool";
-    else if constexpr (std::is_integral_v<T>) return "an int";
-    else if constexpr (std::is_floating_point_v<T>) return "a number";
-    else if constexpr (std::is_same_v<T, std::string>) return "a str";
-    else return "of the expected type";
+    if constexpr (std::is_same_v<T, bool>)
+      return "a bool";
+    else if constexpr (std::is_integral_v<T>)
+      return "an int";
+    else if constexpr (std::is_floating_point_v<T>)
+      return "a number";
+    else if constexpr (std::is_same_v<T, std::string>)
+      return "a str";
+    else
+      return "of the expected type";
   }
   py::kwargs kwargs_;
   std::string function_;

@@ -89,12 +89,11 @@ std::optional<VoxelType> voxelTypeOfDtype(const py::dtype& d) {
 // The numpy array as a volume. A C-contiguous, aligned, native-order array of a voxel type is
 // wrapped without a copy, the array kept alive by the volume; float64 is converted to float32 (a
 // copy, as the readers convert float64 files). Anything else is a ValueError.
-VolumeHandle volumeFromArray(const py::handle& object, const std::optional<Vec3d>& spacing, const std::optional<Vec3d>& origin,
-                             const std::optional<Mat3d>& direction) {
+VolumeHandle volumeFromArray(const py::handle& object, const std::optional<Vec3d>& spacing,
+                             const std::optional<Vec3d>& origin, const std::optional<Mat3d>& direction) {
   if (!py::isinstance<py::array>(object)) raise(PyExc_TypeError, "array: expected a numpy array (z, y, x)");
   py::array a = py::reinterpret_borrow<py::array>(object);
-  if (a.ndim() != 3)
-    raise(PyExc_ValueError, fmt::format("array: expected 3 dimensions (z, y, x), got {}", a.ndim()));
+  if (a.ndim() != 3) raise(PyExc_ValueError, fmt::format("array: expected 3 dimensions (z, y, x), got {}", a.ndim()));
   if (a.shape(0) < 1 || a.shape(1) < 1 || a.shape(2) < 1)
     raise(PyExc_ValueError, fmt::format("array: every side must be at least 1, got shape ({}, {}, {})", a.shape(0),
                                         a.shape(1), a.shape(2)));
@@ -102,9 +101,10 @@ VolumeHandle volumeFromArray(const py::handle& object, const std::optional<Vec3d
   const bool isFloat64 = dt.kind() == 'f' && dt.itemsize() == 8;
   std::optional<VoxelType> type = isFloat64 ? VoxelType::Float32 : voxelTypeOfDtype(dt);
   if (!type)
-    raise(PyExc_ValueError, fmt::format("array: unsupported dtype {} (uint8, int8, uint16, int16, uint32, int32, float32; "
-                                        "float64 is converted to float32)",
-                                        std::string(py::str(dt.attr("name")))));
+    raise(PyExc_ValueError,
+          fmt::format("array: unsupported dtype {} (uint8, int8, uint16, int16, uint32, int32, float32; "
+                      "float64 is converted to float32)",
+                      std::string(py::str(dt.attr("name")))));
   if (std::string(py::str(dt.attr("byteorder"))) == ">")
     raise(PyExc_ValueError, "array: big-endian dtype (convert with a.astype(a.dtype.newbyteorder('=')))");
   if (!(a.flags() & py::array::c_style))
@@ -116,7 +116,8 @@ VolumeHandle volumeFromArray(const py::handle& object, const std::optional<Vec3d
   if (direction) g.direction = *direction;
   for (int i = 0; i < 3; ++i)
     if (!(g.spacing[i] > 0) || !std::isfinite(g.spacing[i]))
-      raise(PyExc_ValueError, fmt::format("spacing: {} {} {}: must be positive and finite", g.spacing.x, g.spacing.y, g.spacing.z));
+      raise(PyExc_ValueError,
+            fmt::format("spacing: {} {} {}: must be positive and finite", g.spacing.x, g.spacing.y, g.spacing.z));
   VolumeHandle h;
   h.input.format = "memory";
   const bool aligned = (reinterpret_cast<uintptr_t>(a.data()) % static_cast<uintptr_t>(dt.itemsize())) == 0;
@@ -155,8 +156,9 @@ std::string pathOf(const py::handle& o, const char* keyword) {
   }
 }
 
-VolumeHandle readPath(const std::string& path, const std::optional<std::string>& raw, const std::optional<std::string>& series,
-                      const std::optional<Vec3d>& spacing, const WorkKeywords& work) {
+VolumeHandle readPath(const std::string& path, const std::optional<std::string>& raw,
+                      const std::optional<std::string>& series, const std::optional<Vec3d>& spacing,
+                      const WorkKeywords& work) {
   ReadOptions ro;
   if (raw) {
     try {
@@ -171,7 +173,8 @@ VolumeHandle readPath(const std::string& path, const std::optional<std::string>&
   ReadReport report;
   std::optional<Volume> v;
   try {
-    runInterruptible([&](const TaskContext& ctx) { v.emplace(readVolume(path, ro, &report, ctx)); }, work.progress, work.cancel);
+    runInterruptible([&](const TaskContext& ctx) { v.emplace(readVolume(path, ro, &report, ctx)); }, work.progress,
+                     work.cancel);
   } catch (const InputError& e) {
     rethrowReadError(e, path);
   }
@@ -194,7 +197,8 @@ void bindVolumes(py::module_& m) {
 read) from any thread: pass it as cancel=token and call token.cancel(); the work stops at its next
 progress step and raises lhvis.CancelledError.)")
       .def(py::init<>())
-      .def("cancel", [](PyCancelToken& t) { t.token->cancel(); }, "Ask the work that holds this token to stop.")
+      .def(
+          "cancel", [](PyCancelToken& t) { t.token->cancel(); }, "Ask the work that holds this token to stop.")
       .def_property_readonly("cancelled", [](const PyCancelToken& t) { return t.token->isCancelled(); });
 
   py::class_<VolumeHandle>(m, "Volume", R"(A 3D scalar volume: voxels in their native type and the geometry that
@@ -209,44 +213,65 @@ order, as on the command line; direction's columns are the world directions of x
 
 The volume does not copy the array: change its voxels only while no analysis runs on it (each
 analyze, trace or render looks at the voxels as they are when it starts).)")
-      .def(py::init([](const py::handle& array, const std::optional<py::object>& spacing, const std::optional<py::object>& origin,
-                       const std::optional<py::object>& direction) {
+      .def(py::init([](const py::handle& array, const std::optional<py::object>& spacing,
+                       const std::optional<py::object>& origin, const std::optional<py::object>& direction) {
              return volumeFromArray(array, spacing ? std::optional(vec3(*spacing, "spacing")) : std::nullopt,
                                     origin ? std::optional(vec3(*origin, "origin")) : std::nullopt,
                                     direction ? std::optional(mat3(*direction)) : std::nullopt);
            }),
            py::arg("array"), py::kw_only(), py::arg("spacing") = py::none(), py::arg("origin") = py::none(),
            py::arg("direction") = py::none())
-      .def_property_readonly("array", [](const VolumeHandle& h) { return volumeArray(h.volume); },
-                             "The voxels as a read-only numpy array (z, y, x) over the volume's memory (no copy).")
-      .def_property_readonly("shape", [](const VolumeHandle& h) {
-        const Dims& d = h.volume->dims();
-        return py::make_tuple(d.z, d.y, d.x);
-      }, "(z, y, x), the array's shape.")
-      .def_property_readonly("dims", [](const VolumeHandle& h) {
-        const Dims& d = h.volume->dims();
-        return py::make_tuple(d.x, d.y, d.z);
-      }, "(x, y, z) voxels, the command line's order.")
-      .def_property_readonly("dtype", [](const VolumeHandle& h) { return std::string(toString(h.volume->type())); },
-                             "The voxel type's name (uint8, int16, float32, ...).")
-      .def_property_readonly("spacing", [](const VolumeHandle& h) {
-        const Vec3d& s = h.volume->geometry().spacing;
-        return py::make_tuple(s.x, s.y, s.z);
-      }, "Voxel spacing in mm, (x, y, z).")
-      .def_property_readonly("origin", [](const VolumeHandle& h) {
-        const Vec3d& o = h.volume->geometry().origin;
-        return py::make_tuple(o.x, o.y, o.z);
-      }, "World position of voxel (0, 0, 0) in mm (LPS).")
-      .def_property_readonly("direction", [](const VolumeHandle& h) { return directionArray(h.volume->geometry().direction); },
-                             "3x3 direction cosines (a copy); column i is the world direction of axis i (x, y, z).")
-      .def_property_readonly("range", [](const VolumeHandle& h) {
-        const ValueRange r = h.volume->range();
-        return py::make_tuple(r.min, r.max);
-      }, "(min, max) voxel value.")
-      .def_property_readonly("path", [](const VolumeHandle& h) { return h.input.path; }, "The file it was read from ('' for an array).")
-      .def_property_readonly("format", [](const VolumeHandle& h) { return h.input.format; },
-                             "The reader's name for the format (NRRD, MetaImage, NIfTI, DICOM series, raw; memory).")
-      .def_property_readonly("notes", [](const VolumeHandle& h) { return h.notes; }, "What the reader converted.")
+      .def_property_readonly(
+          "array", [](const VolumeHandle& h) { return volumeArray(h.volume); },
+          "The voxels as a read-only numpy array (z, y, x) over the volume's memory (no copy).")
+      .def_property_readonly(
+          "shape",
+          [](const VolumeHandle& h) {
+            const Dims& d = h.volume->dims();
+            return py::make_tuple(d.z, d.y, d.x);
+          },
+          "(z, y, x), the array's shape.")
+      .def_property_readonly(
+          "dims",
+          [](const VolumeHandle& h) {
+            const Dims& d = h.volume->dims();
+            return py::make_tuple(d.x, d.y, d.z);
+          },
+          "(x, y, z) voxels, the command line's order.")
+      .def_property_readonly(
+          "dtype", [](const VolumeHandle& h) { return std::string(toString(h.volume->type())); },
+          "The voxel type's name (uint8, int16, float32, ...).")
+      .def_property_readonly(
+          "spacing",
+          [](const VolumeHandle& h) {
+            const Vec3d& s = h.volume->geometry().spacing;
+            return py::make_tuple(s.x, s.y, s.z);
+          },
+          "Voxel spacing in mm, (x, y, z).")
+      .def_property_readonly(
+          "origin",
+          [](const VolumeHandle& h) {
+            const Vec3d& o = h.volume->geometry().origin;
+            return py::make_tuple(o.x, o.y, o.z);
+          },
+          "World position of voxel (0, 0, 0) in mm (LPS).")
+      .def_property_readonly(
+          "direction", [](const VolumeHandle& h) { return directionArray(h.volume->geometry().direction); },
+          "3x3 direction cosines (a copy); column i is the world direction of axis i (x, y, z).")
+      .def_property_readonly(
+          "range",
+          [](const VolumeHandle& h) {
+            const ValueRange r = h.volume->range();
+            return py::make_tuple(r.min, r.max);
+          },
+          "(min, max) voxel value.")
+      .def_property_readonly(
+          "path", [](const VolumeHandle& h) { return h.input.path; }, "The file it was read from ('' for an array).")
+      .def_property_readonly(
+          "format", [](const VolumeHandle& h) { return h.input.format; },
+          "The reader's name for the format (NRRD, MetaImage, NIfTI, DICOM series, raw; memory).")
+      .def_property_readonly(
+          "notes", [](const VolumeHandle& h) { return h.notes; }, "What the reader converted.")
       .def("__repr__", [](const VolumeHandle& h) {
         const Geometry& g = h.volume->geometry();
         return fmt::format("lhvis.Volume({}x{}x{} {}, spacing {:g} {:g} {:g}, {})", g.dims.x, g.dims.y, g.dims.z,
@@ -254,102 +279,116 @@ analyze, trace or render looks at the voxels as they are when it starts).)")
                            h.input.path.empty() ? h.input.format : h.input.path);
       });
 
-  m.def("read",
-        [](const py::object& path, const std::optional<std::string>& raw, const std::optional<std::string>& series,
-           const std::optional<py::object>& spacing, py::kwargs kwargs) {
-          Keywords kw(std::move(kwargs), "read");
-          const WorkKeywords work = takeWorkKeywords(kw);
-          kw.finish();
-          return readPath(pathOf(path, "path"), raw, series, spacing ? std::optional(vec3(*spacing, "spacing")) : std::nullopt,
-                          work);
-        },
-        py::arg("path"), py::kw_only(), py::arg("raw") = py::none(), py::arg("series") = py::none(),
-        py::arg("spacing") = py::none(),
-        R"(Read a volume: .nrrd/.nhdr, .mha/.mhd, .nii/.nii.gz, a DICOM folder, or a headerless raw file with
+  m.def(
+      "read",
+      [](const py::object& path, const std::optional<std::string>& raw, const std::optional<std::string>& series,
+         const std::optional<py::object>& spacing, py::kwargs kwargs) {
+        Keywords kw(std::move(kwargs), "read");
+        const WorkKeywords work = takeWorkKeywords(kw);
+        kw.finish();
+        return readPath(pathOf(path, "path"), raw, series,
+                        spacing ? std::optional(vec3(*spacing, "spacing")) : std::nullopt, work);
+      },
+      py::arg("path"), py::kw_only(), py::arg("raw") = py::none(), py::arg("series") = py::none(),
+      py::arg("spacing") = py::none(),
+      R"(Read a volume: .nrrd/.nhdr, .mha/.mhd, .nii/.nii.gz, a DICOM folder, or a headerless raw file with
 raw="DIMS:TYPE[:little|big][:skip=BYTES]" (e.g. "256x256x113:uint16:big") and spacing=(x, y, z).
 series= picks the SeriesInstanceUID of a DICOM folder with several. The readers and their checks
 are the command line's; a bad file raises ValueError with its message, a missing one
 FileNotFoundError. Volume.array views the voxels read, without a copy. progress= and cancel= as
 for analyze.)");
 
-  m.def("write",
-        [](const py::object& path, const py::object& data, const std::optional<py::object>& spacing,
-           const std::optional<py::object>& origin, const std::optional<py::object>& direction) {
-          const std::string p = pathOf(path, "path");
-          VolumeHandle h;
-          if (py::isinstance<VolumeHandle>(data)) {
-            if (spacing || origin || direction)
-              raise(PyExc_TypeError, "write: spacing, origin and direction are for arrays (a Volume has its own)");
-            h = data.cast<VolumeHandle>();
-          } else {
-            h = volumeFromArray(data, spacing ? std::optional(vec3(*spacing, "spacing")) : std::nullopt,
-                                origin ? std::optional(vec3(*origin, "origin")) : std::nullopt,
-                                direction ? std::optional(mat3(*direction)) : std::nullopt);
-          }
-          try {
-            py::gil_scoped_release release;
-            writeVolume(p, *h.volume);
-          } catch (const InputError& e) {
-            rethrowWriteError(e, p);
-          }
-        },
-        py::arg("path"), py::arg("data"), py::kw_only(), py::arg("spacing") = py::none(), py::arg("origin") = py::none(),
-        py::arg("direction") = py::none(),
-        R"(Write a Volume or a numpy array (z, y, x; as for Volume(array, ...)) by extension: .nrrd (gzip) or
+  m.def(
+      "write",
+      [](const py::object& path, const py::object& data, const std::optional<py::object>& spacing,
+         const std::optional<py::object>& origin, const std::optional<py::object>& direction) {
+        const std::string p = pathOf(path, "path");
+        VolumeHandle h;
+        if (py::isinstance<VolumeHandle>(data)) {
+          if (spacing || origin || direction)
+            raise(PyExc_TypeError, "write: spacing, origin and direction are for arrays (a Volume has its own)");
+          h = data.cast<VolumeHandle>();
+        } else {
+          h = volumeFromArray(data, spacing ? std::optional(vec3(*spacing, "spacing")) : std::nullopt,
+                              origin ? std::optional(vec3(*origin, "origin")) : std::nullopt,
+                              direction ? std::optional(mat3(*direction)) : std::nullopt);
+        }
+        try {
+          py::gil_scoped_release release;
+          writeVolume(p, *h.volume);
+        } catch (const InputError& e) {
+          rethrowWriteError(e, p);
+        }
+      },
+      py::arg("path"), py::arg("data"), py::kw_only(), py::arg("spacing") = py::none(), py::arg("origin") = py::none(),
+      py::arg("direction") = py::none(),
+      R"(Write a Volume or a numpy array (z, y, x; as for Volume(array, ...)) by extension: .nrrd (gzip) or
 .mha/.mhd (MetaImage, compressed), atomically (a temporary name, renamed).)");
 
-  m.def("phantom",
-        [](const std::string& kind, const py::object& size, const std::optional<py::object>& spacing, double blur, double noise,
-           int64_t seed, const std::string& type) {
-          PhantomOptions p;
-          const auto k = parsePhantomKind(kind);
-          if (!k) raise(PyExc_ValueError, "kind " + kind + ": unknown phantom (nested, balls, junction, container)");
-          p.kind = *k;
-          std::vector<int64_t> dims;
-          if (py::isinstance<py::int_>(size)) dims = {size.cast<int64_t>()};
-          else {
-            try {
-              dims = size.cast<std::vector<int64_t>>();
-            } catch (const py::cast_error&) {
-              raise(PyExc_TypeError, "size: expected N or (x, y, z)");
-            }
+  m.def(
+      "phantom",
+      [](const std::string& kind, const py::object& size, const std::optional<py::object>& spacing, double blur,
+         double noise, int64_t seed, const std::string& type) {
+        PhantomOptions p;
+        const auto k = parsePhantomKind(kind);
+        if (!k) raise(PyExc_ValueError, "kind " + kind + ": unknown phantom (nested, balls, junction, container)");
+        p.kind = *k;
+        std::vector<int64_t> dims;
+        if (py::isinstance<py::int_>(size))
+          dims = {size.cast<int64_t>()};
+        else {
+          try {
+            dims = size.cast<std::vector<int64_t>>();
+          } catch (const py::cast_error&) {
+            raise(PyExc_TypeError, "size: expected N or (x, y, z)");
           }
-          if (dims.size() == 1) p.dims = {dims[0], dims[0], dims[0]};
-          else if (dims.size() == 3) p.dims = {dims[0], dims[1], dims[2]};
-          else raise(PyExc_ValueError, "size: give one size N or three sizes (x, y, z)");
-          if (spacing) p.spacing = vec3(*spacing, "spacing");
-          p.blurSigma = blur;
-          p.noiseFraction = noise;
-          if (seed < 0) raise(PyExc_ValueError, fmt::format("seed: {} must not be negative", seed));
-          p.seed = static_cast<uint64_t>(seed);
-          const auto t = parseVoxelType(type);
-          if (!t) raise(PyExc_ValueError, "type " + type + ": unsupported voxel type (uint8 int8 uint16 int16 uint32 int32 float32)");
-          p.type = *t;
-          KeywordNames names;
-          names.add("PhantomOptions.dims", "size");
-          names.add("PhantomOptions.spacing", "spacing");
-          names.add("PhantomOptions.blurSigma", "blur");
-          names.add("PhantomOptions.noiseFraction", "noise");
-          std::optional<Volume> v;
-          names.run([&] {
-            py::gil_scoped_release release;
-            v.emplace(makePhantom(p));
-          });
-          VolumeHandle h;
-          h.volume = std::make_shared<const Volume>(std::move(*v));
-          h.input.format = "memory";
-          return h;
-        },
-        py::arg("kind") = "nested", py::kw_only(), py::arg("size") = 64, py::arg("spacing") = py::none(), py::arg("blur") = 1.0,
-        py::arg("noise") = 0.015, py::arg("seed") = 1, py::arg("type") = "uint8",
-        R"(A synthetic CT-like volume with known materials, as `lhvis phantom` writes it: kind nested (air,
+        }
+        if (dims.size() == 1)
+          p.dims = {dims[0], dims[0], dims[0]};
+        else if (dims.size() == 3)
+          p.dims = {dims[0], dims[1], dims[2]};
+        else
+          raise(PyExc_ValueError, "size: give one size N or three sizes (x, y, z)");
+        if (spacing) p.spacing = vec3(*spacing, "spacing");
+        p.blurSigma = blur;
+        p.noiseFraction = noise;
+        if (seed < 0) raise(PyExc_ValueError, fmt::format("seed: {} must not be negative", seed));
+        p.seed = static_cast<uint64_t>(seed);
+        const auto t = parseVoxelType(type);
+        if (!t)
+          raise(PyExc_ValueError,
+                "type " + type + ": unsupported voxel type (uint8 int8 uint16 int16 uint32 int32 float32)");
+        p.type = *t;
+        KeywordNames names;
+        names.add("PhantomOptions.dims", "size");
+        names.add("PhantomOptions.spacing", "spacing");
+        names.add("PhantomOptions.blurSigma", "blur");
+        names.add("PhantomOptions.noiseFraction", "noise");
+        std::optional<Volume> v;
+        names.run([&] {
+          py::gil_scoped_release release;
+          v.emplace(makePhantom(p));
+        });
+        VolumeHandle h;
+        h.volume = std::make_shared<const Volume>(std::move(*v));
+        h.input.format = "memory";
+        return h;
+      },
+      py::arg("kind") = "nested", py::kw_only(), py::arg("size") = 64, py::arg("spacing") = py::none(),
+      py::arg("blur") = 1.0, py::arg("noise") = 0.015, py::arg("seed") = 1, py::arg("type") = "uint8",
+      R"(A synthetic CT-like volume with known materials, as `lhvis phantom` writes it: kind nested (air,
 tissue, bone spheres), balls, junction or container; size N or (x, y, z); spacing (x, y, z) mm;
 blur (point spread sigma, voxels); noise (fraction of the air-bone contrast); seed; type.)");
 
-  m.def("set_threads", [](int n) {
-        if (n < 0 || n > 1024) raise(PyExc_ValueError, fmt::format("threads: {} is outside 0..1024 threads (0: all cores)", n));
+  m.def(
+      "set_threads",
+      [](int n) {
+        if (n < 0 || n > 1024)
+          raise(PyExc_ValueError, fmt::format("threads: {} is outside 0..1024 threads (0: all cores)", n));
         setThreadCount(n);
-      }, py::arg("threads"), "Worker threads for all later work (0: all cores), as --threads; results are identical for any count.");
+      },
+      py::arg("threads"),
+      "Worker threads for all later work (0: all cores), as --threads; results are identical for any count.");
   m.def("threads", &threadCount, "The worker thread count in use.");
 }
 
