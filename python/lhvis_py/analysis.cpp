@@ -337,7 +337,8 @@ low, high, second_derivative, low_stop, high_stop.)")
 with the library's defaults: derivative='gaussian'|'central'|'sobel', sigma, radius, integrator=
 'heun'|'rk2'|'euler', step, max_length, gradient_threshold, monotonic_threshold, rise_threshold,
 no_rise_criterion, second_derivative='gradmag'|'hessian', lh_bins; cache_dir (a folder for the cache
-of derived arrays; none by default, unlike the command line). Bad values raise ValueError with the
+of derived arrays, '' for the command line's default folder; no cache when not given, unlike the
+command line). Bad values raise ValueError with the
 command line's message under the keyword's name.
 
 progress=callable(stage, done, total) is called on the calling thread about 20 times a second and
