@@ -23,6 +23,13 @@ namespace lhvis {
 struct AnalysisOptions {
   LhOptions lh;
   int lhBins = 0;  // full-resolution bins per axis, 0 or in [8, 8192]; 0: defaultLhBins(volume)
+  // A robust histogram range for data with a sparse bright (or dark) tail (issue 13): in (0, 0.5),
+  // the LH histograms span the histogramPercentile- to (1 - histogramPercentile)-quantile of the
+  // voxel values, widened by a tenth of that span on each side, when that keeps at most half of
+  // the value range (histogramRange); values outside count in the first or last bin. 0: the whole
+  // value range (the thesis, `--method thesis`). The default won on the quality suite's tails
+  // (docs/classification.md); where the range does not narrow, every output is that of 0.
+  double histogramPercentile = 0.001;
   // false: when the LH values and the histograms both come from the store, f'' is not loaded
   // (lh.secondDerivative stays empty, no "second_derivative" timing or cache hit) for a caller
   // that loads it when it needs it (the Session: mirrored LH values, traces). Changes no result.
@@ -46,7 +53,16 @@ inline const LhHistogram& fullHistogram(const AnalysisResult& r, bool mirrored) 
   return mirrored ? r.mirroredHistogram : r.histogram;
 }
 
-// A canonical text of every parameter that affects the arrays (for the report).
+// The intensities the LH histograms span: the volume's value range, or its robust part
+// (AnalysisOptions::histogramPercentile).
+ValueRange histogramRange(const Volume& v, const AnalysisOptions& o);
+
+// The tracing options the analysis uses: o.lh, with thresholdRange set to the robust histogram
+// range's width when AnalysisOptions::histogramPercentile narrows the range.
+LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o);
+
+// A canonical text of every parameter that affects the arrays (for the report): histogramPercentile
+// only when it is not 0 (the report names it only where it narrowed the range).
 std::string describeParameters(const AnalysisOptions& o);
 
 // Throws OptionError naming the field when an option is out of range (lhBins, the Gaussian's

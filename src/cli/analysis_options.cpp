@@ -32,6 +32,15 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
       ->group(g)
       ->capture_default_str();
   cmd->add_option("--lh-bins", o.options.lhBins, "LH histogram bins per axis (0: one per level up to 1024)")->group(g)->capture_default_str();
+  cmd->add_option("--histogram-percentile", o.options.histogramPercentile,
+                  "Robust LH histogram range: span the p- to (1-p)-quantile of the values plus a tenth on each side, when "
+                  "a sparse tail would take more than half of the range (0: the whole range)")
+      ->group(g)
+      ->capture_default_str();
+  cmd->add_option("--method", o.method,
+                  "default (lhvis: a robust histogram range) or thesis (the thesis' plain method: the whole value range)")
+      ->group(g)
+      ->capture_default_str();
   cmd->add_flag("--no-cache", o.noCache, "Neither read nor write the cache of derived data")->group(g);
   cmd->add_option("--cache-dir", o.cacheDir, "Cache folder (default $LHVIS_CACHE_DIR, $XDG_CACHE_HOME/lhvis or ~/.cache/lhvis)")
       ->group(g);
@@ -43,10 +52,13 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
   names.add("LhOptions.monotonicThreshold", "--monotonic-threshold");
   names.add("LhOptions.gradientRiseThreshold", "--rise-threshold");
   names.add("AnalysisOptions.lhBins", "--lh-bins");
+  names.add("AnalysisOptions.histogramPercentile", "--histogram-percentile");
 }
 
 AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
   AnalysisOptions o = c.options;
+  if (c.method == "thesis") o.histogramPercentile = 0;
+  else if (c.method != "default") throw InputError("--method " + c.method, "unknown method (default, thesis)");
   const auto k = parseDerivativeKernel(c.kernel);
   if (!k) throw InputError("--derivative " + c.kernel, "unknown derivative kernel (central, sobel, gaussian)");
   o.lh.derivatives.kernel = *k;
@@ -72,6 +84,10 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
       ->group(g)
       ->capture_default_str();
   cmd->add_flag("--bandwidth-in-bins", o.bandwidthInBins, "Read --bandwidth in bins instead")->group(g);
+  cmd->add_flag("--stable-bandwidth", c.stableBandwidth,
+                "Choose the bandwidth per data set: the middle of the widest run of bandwidths from 0.05 to 0.3 that "
+                "give the same clusters (clusters.json reports it); --bandwidth is then ignored")
+      ->group(g);
   cmd->add_option("--kernel", o.kernel, "Mean shift kernel: epanechnikov or normal (thesis Eq. 4.15-4.18)")
       ->group(g)
       ->capture_default_str();
@@ -85,6 +101,16 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
       ->group(g)
       ->capture_default_str();
   cmd->add_flag("--split-connected", c.splitConnected, "Give each 26-connected object of a cluster its own label")->group(g);
+  cmd->add_option("--holder-opacity", c.holderOpacity,
+                  "With --split-connected: draw objects touching two opposite faces of the volume (holders, tables) "
+                  "with this factor of their opacity in the automatic picture (1: off)")
+      ->group(g)
+      ->capture_default_str();
+  cmd->add_option("--opacity-by-size", c.opacitySizeExponent,
+                  "Automatic opacity by boundary size: the largest opacity times (smallest / own voxels)^this (0: by "
+                  "the upper intensity)")
+      ->group(g)
+      ->capture_default_str();
   cmd->add_option("--min-component-size", c.minComponentVoxels, "With --split-connected: smaller fragments join their neighbour")
       ->group(g)
       ->capture_default_str();
@@ -98,6 +124,9 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
   names.add("MeanShiftOptions.minClusterSide", "--min-cluster-size");
   names.add("MeanShiftOptions.minClusterFraction", "--min-cluster-voxels");
   names.add("ClassificationOptions.minComponentVoxels", "--min-component-size");
+  names.add("ClassificationOptions.holderOpacity", "--holder-opacity");
+  names.add("ClassificationOptions.stableBandwidth", "--stable-bandwidth");
+  names.add("ClassificationOptions.opacitySizeExponent", "--opacity-by-size");
   names.add("ClassificationOptions.histogramSize", "--histogram-size");
   names.add("ClassificationOptions.mirrored", "--mirrored");
 }

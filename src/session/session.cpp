@@ -39,7 +39,8 @@ bool sameOptions(const AnalysisOptions& a, const AnalysisOptions& b) {
          x.maxLength == y.maxLength && x.gradientThreshold == y.gradientThreshold &&
          x.monotonicThreshold == y.monotonicThreshold && x.gradientRiseCriterion == y.gradientRiseCriterion &&
          x.gradientRiseThreshold == y.gradientRiseThreshold && x.secondDerivative == y.secondDerivative &&
-         a.lhBins == b.lhBins;
+         x.thresholdRange == y.thresholdRange &&
+         a.lhBins == b.lhBins && a.histogramPercentile == b.histogramPercentile;
 }
 
 bool sameOptions(const MeanShiftOptions& a, const MeanShiftOptions& b) {
@@ -52,7 +53,8 @@ bool sameOptions(const MeanShiftOptions& a, const MeanShiftOptions& b) {
 bool sameOptions(const ClassificationOptions& a, const ClassificationOptions& b) {
   return sameOptions(a.meanShift, b.meanShift) && a.histogramSize == b.histogramSize && a.mirrored == b.mirrored &&
          a.splitConnected == b.splitConnected && a.minComponentVoxels == b.minComponentVoxels &&
-         a.diagonalFraction == b.diagonalFraction;
+         a.diagonalFraction == b.diagonalFraction && a.opacitySizeExponent == b.opacitySizeExponent &&
+         a.holderOpacity == b.holderOpacity && a.stableBandwidth == b.stableBandwidth;
 }
 
 // Forwards to the client's sink and keeps the latest state for polling.
@@ -144,7 +146,9 @@ LhTransferFunction automaticTransferFunction(const Classification& c) {
   std::vector<LhClusterSummary> summaries;
   for (const ClusterInfo& ci : c.clusters)
     summaries.push_back({ci.id, ci.modeLow, ci.modeHigh, ci.histogramWeight, ci.boundary, ci.name, ci.color});
-  LhTransferFunction tf = makeAutomaticLhTf(grid, c.result.binCluster, summaries);
+  AutoLhOptions autoOptions;
+  autoOptions.sizeExponent = c.options.opacitySizeExponent;
+  LhTransferFunction tf = makeAutomaticLhTf(grid, c.result.binCluster, summaries, autoOptions);
   tf.histogram = c.options.mirrored ? LhHistogramKind::Mirrored : LhHistogramKind::Standard;
   return tf;
 }
@@ -153,7 +157,8 @@ struct Session::Impl {
   SessionInput input;
   std::shared_ptr<const Volume> volume;
   Geometry geometry;
-  ValueRange range;
+  ValueRange range;        // what the histograms span (histogramRange)
+  ValueRange volumeRange;  // the volume's own
   std::shared_ptr<ArtifactStore> store;
 
   AnalysisOptions analysisOptions;
@@ -317,7 +322,7 @@ struct Session::Impl {
   const LhTracer& lhTracer(const TaskContext& ctx) {
     if (!tracer) {
       const GradientField& g = gradientField(ctx);
-      tracer.emplace(loadVolume(), g, analysisOptions.lh, ctx);
+      tracer.emplace(loadVolume(), g, lhOptionsFor(loadVolume(), analysisOptions), ctx);
     }
     return *tracer;
   }
@@ -397,7 +402,8 @@ Session::Session(Volume volume, SessionInput input, std::shared_ptr<ArtifactStor
   impl_->input = std::move(input);
   if (impl_->input.format.empty()) impl_->input.format = "memory";
   impl_->geometry = volume.geometry();
-  impl_->range = volume.range();
+  impl_->volumeRange = volume.range();
+  impl_->range = histogramRange(volume, impl_->analysisOptions);
   impl_->volume = std::make_shared<const Volume>(std::move(volume));
   impl_->store = std::move(store);
 }
@@ -423,7 +429,8 @@ Session Session::openAnalysisFolder(const fs::path& dir, std::shared_ptr<Artifac
   impl->analysisOptions = report.analysis;
   impl->classificationOptions.histogramSize = report.histogramSize;
   impl->classificationOptions.mirrored = report.mirrored;
-  impl->range = report.range;
+  impl->volumeRange = report.range;
+  impl->range = report.histogramRange;
   if (fs::exists(dir / "lh.nrrd")) {
     const VectorVolume vv = readVectorVolume(dir / "lh.nrrd", 2);
     AnalysisResult r;
@@ -458,6 +465,9 @@ void Session::setAnalysisOptions(const AnalysisOptions& options) {
   impl_->stopJob();
   impl_->stopLabelJob();
   impl_->analysisOptions = options;
+  // The histograms' range follows the options (AnalysisOptions::histogramPercentile); a session
+  // from an analysis folder without its volume reads it when it needs it.
+  impl_->range = options.histogramPercentile > 0 ? histogramRange(impl_->loadVolume(), options) : impl_->volumeRange;
   impl_->dropAnalysis();
 }
 
@@ -513,7 +523,10 @@ void Session::cancelAnalysis() { impl_->stopJob(); }
 const GradientField& Session::gradient(const TaskContext& ctx) { return impl_->gradientField(ctx); }
 const FloatField& Session::secondDerivative(const TaskContext& ctx) { return impl_->d2(ctx); }
 const LhHistogram& Session::fullHistogram(bool mirrored, const TaskContext& ctx) { return impl_->histogram(mirrored, ctx); }
-LhThresholds Session::lhThresholds() { return lhvis::lhThresholds(impl_->analysisOptions.lh, impl_->loadVolume()); }
+LhThresholds Session::lhThresholds() {
+  const Volume& v = impl_->loadVolume();
+  return lhvis::lhThresholds(lhOptionsFor(v, impl_->analysisOptions), v);
+}
 
 const ClassificationOptions& Session::classificationOptions() const { return impl_->classificationOptions; }
 
@@ -618,6 +631,7 @@ std::vector<SweepPoint> Session::sweepBandwidth(const BandwidthSweep& sweep, con
   const LhHistogram& full = impl_->histogram(impl_->classificationOptions.mirrored, ctx);
   std::vector<SweepPoint> points;
   ClassificationOptions o = impl_->classificationOptions;
+  o.stableBandwidth = false;  // the sweep sets the bandwidth itself
   uint64_t count = 0;
   for (double b = sweep.from; b <= sweep.to + 1e-9; b += sweep.by) ++count;
   // Up to kMaxSweepPoints mean shifts: a step each, so that the sweep can be cancelled.
@@ -671,6 +685,18 @@ FrameInputs Session::frameInputs(const RenderOptions& options, const TaskContext
     in.gradient = std::shared_ptr<const GradientField>(m.analysis, &m.analysis->gradient);
     in.gradientStatistics = m.analysis->gradientStatistics;
     in.lh = std::shared_ptr<const LhField>(m.analysis, &m.analysis->lh);
+    // The automatic picture fades holders (ClassificationOptions::holderOpacity) by a label style.
+    const ClassificationOptions& co = m.classificationOptions;
+    if (!m.userTf && co.splitConnected && co.holderOpacity < 1) {
+      m.labelled(ctx);
+      const std::shared_ptr<const Classification> c = m.classification;
+      LabelStyleTable table;
+      table.styles.resize(c->labelInfo.size() + 1);
+      for (const LabelInfo& li : c->labelInfo)
+        if (li.holder) table.styles[li.label].opacity = static_cast<float>(co.holderOpacity);
+      in.labels = std::shared_ptr<const std::vector<uint16_t>>(c, &c->labels);
+      in.labelStyles = std::make_shared<const LabelStyleTable>(std::move(table));
+    }
   } else if ((options.shading || kind != TfKind::Intensity1D) && !options.onTheFlyGradient) {
     const GradientField& g = m.gradientField(ctx);
     const bool analysed = m.analysis && &g == &m.analysis->gradient;
