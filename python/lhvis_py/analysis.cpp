@@ -266,7 +266,8 @@ the Analysis is gone.)")
       .def("cluster", &clusterAnalysis, R"(Mean shift on the downsampled LH histogram and a label per voxel; never
 traces again. Keywords (the flags of `lhvis analyze`): bandwidth=0.2 (fraction of the histogram
 side, or bins with bandwidth_in_bins=True), kernel='epanechnikov'|'normal', min_cluster_size (bins),
-min_cluster_voxels (fraction), split_connected, min_component_size, histogram_size=128, mirrored;
+min_cluster_voxels (fraction), stable_bandwidth, split_connected, min_component_size,
+holder_opacity, opacity_by_size, histogram_size=128, mirrored;
 progress=, cancel= as for analyze. Returns a Classification.)")
       .def(
           "classify_voxel",
@@ -336,7 +337,8 @@ low, high, second_derivative, low_stop, high_stop.)")
 `lhvis analyze` computes before clustering). Keywords, the flags of `lhvis analyze` in snake_case
 with the library's defaults: derivative='gaussian'|'central'|'sobel', sigma, radius, integrator=
 'heun'|'rk2'|'euler', step, max_length, gradient_threshold, monotonic_threshold, rise_threshold,
-no_rise_criterion, second_derivative='gradmag'|'hessian', lh_bins; cache_dir (a folder for the cache
+no_rise_criterion, second_derivative='gradmag'|'hessian', lh_bins, histogram_percentile,
+method='default'|'thesis'; cache_dir (a folder for the cache
 of derived arrays, '' for the command line's default folder; no cache when not given, unlike the
 command line). Bad values raise ValueError with the
 command line's message under the keyword's name.

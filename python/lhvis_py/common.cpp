@@ -88,6 +88,9 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   kw.take("no_rise_criterion", noRiseCriterion);
   kw.take("second_derivative", secondDerivative);
   kw.take("lh_bins", a.options.lhBins);
+  kw.take("histogram_percentile", a.options.histogramPercentile);
+  std::string method = "default";
+  kw.take("method", method);
   const py::object cacheDir = kw.pop("cache_dir");
   names.add("DerivativeOptions.sigma", "sigma");
   names.add("DerivativeOptions.radius", "radius");
@@ -97,6 +100,9 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   names.add("LhOptions.monotonicThreshold", "monotonic_threshold");
   names.add("LhOptions.gradientRiseThreshold", "rise_threshold");
   names.add("AnalysisOptions.lhBins", "lh_bins");
+  names.add("AnalysisOptions.histogramPercentile", "histogram_percentile");
+  if (method == "thesis") a.options.histogramPercentile = 0;
+  else if (method != "default") raise(PyExc_ValueError, "method " + method + ": unknown method (default, thesis)");
   // The enumerations as the command line names them (its messages, under the keyword).
   const auto k = parseDerivativeKernel(derivative);
   if (!k)
@@ -126,7 +132,10 @@ ClassificationOptions takeClassificationKeywords(Keywords& kw, KeywordNames& nam
   kw.take("kernel", kernel);
   kw.take("min_cluster_size", c.meanShift.minClusterSide);
   kw.take("min_cluster_voxels", c.meanShift.minClusterFraction);
+  kw.take("stable_bandwidth", c.stableBandwidth);
   kw.take("split_connected", c.splitConnected);
+  kw.take("holder_opacity", c.holderOpacity);
+  kw.take("opacity_by_size", c.opacitySizeExponent);
   kw.take("min_component_size", c.minComponentVoxels);
   kw.take("histogram_size", c.histogramSize);
   kw.take("mirrored", c.mirrored);
@@ -134,6 +143,9 @@ ClassificationOptions takeClassificationKeywords(Keywords& kw, KeywordNames& nam
   names.add("MeanShiftOptions.minClusterSide", "min_cluster_size");
   names.add("MeanShiftOptions.minClusterFraction", "min_cluster_voxels");
   names.add("ClassificationOptions.minComponentVoxels", "min_component_size");
+  names.add("ClassificationOptions.holderOpacity", "holder_opacity");
+  names.add("ClassificationOptions.stableBandwidth", "stable_bandwidth");
+  names.add("ClassificationOptions.opacitySizeExponent", "opacity_by_size");
   names.add("ClassificationOptions.histogramSize", "histogram_size");
   names.add("ClassificationOptions.mirrored", "mirrored");
   const auto k = parseMeanShiftKernel(kernel);

@@ -199,3 +199,14 @@ def test_a_progress_callback_that_calls_back_into_its_analysis_is_refused(analys
     with pytest.raises(RuntimeError, match="this analysis is busy on this thread"):
         analysis.cluster(bandwidth=0.25, split_connected=True, progress=progress)
     assert analysis.cluster(bandwidth=0.25).clusters  # and the analysis is still usable
+
+
+def test_the_method_and_bandwidth_choice_flags(volume, phantom_file, work):
+    d = work / "analysis_method"
+    run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--method", "thesis", "--stable-bandwidth",
+            "--opacity-by-size", "0.5", "--outputs", "classification")
+    c = lhvis.analyze(volume, method="thesis").cluster(stable_bandwidth=True, opacity_by_size=0.5)
+    assert c.to_dict() == json.loads((d / "clusters.json").read_text())
+    assert c.transfer_function().to_json() == lhvis.TransferFunction.load(d / "tf.json").to_json()
+    with pytest.raises(ValueError, match=r"^method plain: unknown method \(default, thesis\)$"):
+        lhvis.analyze(volume, method="plain")
