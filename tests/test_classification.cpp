@@ -135,6 +135,46 @@ TEST(Classification, OneClickFindsTheBoundaryCluster) {
   EXPECT_NEAR(t.high, 100, 18);
 }
 
+// ClassificationOptions::separateDiagonal: the one click follows mean shift in the part of the
+// voxel's bin, so it finds the cluster the voxel is labelled with; every non-empty bin has a
+// cluster, the clusters' voxel counts sum to the histogram's, the boundary bins' clusters are
+// boundaries, and the option off gives the thesis' clusters bit for bit.
+TEST(Classification, OffDiagonalApartClickAgreesWithLabels) {
+  PhantomOptions po;
+  po.dims = {48, 48, 48};
+  const Volume v = makePhantom(po);
+  const AnalysisResult r = analyzeVolume(v, AnalysisOptions{}, nullptr);
+  ClassificationOptions co;
+  const Classification plain = classify(r.lh, r.histogram, v.dims(), v.range().width(), co);
+  EXPECT_TRUE(plain.parts.empty());
+  co.separateDiagonal = true;
+  co.boundaryWeighting = ClassificationOptions::BoundaryWeighting::Sqrt;
+  const Classification c = classify(r.lh, r.histogram, v.dims(), v.range().width(), co);
+  ASSERT_EQ(c.parts.size(), 3u);
+  double total = 0, clustered = 0;
+  for (std::size_t b = 0; b < c.grid.weights.size(); ++b) {
+    total += c.grid.weights[b];
+    if (c.grid.weights[b] > 0) EXPECT_GE(c.result.binCluster[b], 0) << b;
+  }
+  int boundaries = 0;
+  for (const ClusterInfo& ci : c.clusters) clustered += ci.histogramWeight, boundaries += ci.boundary ? 1 : 0;
+  EXPECT_DOUBLE_EQ(clustered, total);
+  EXPECT_GE(boundaries, 2);  // air|tissue and tissue|bone
+  const LhTracer tracer(v, r.gradient, LhOptions{});
+  int checked = 0;
+  for (int64_t i = 0; i < 48; i += 3)
+    for (int64_t k = 20; k < 28; k += 3) {
+      const int cl = clusterOfVoxel(c, r.histogram, tracer, r.lh.secondDerivative, i, 24, k);
+      EXPECT_EQ(cl + 1, c.labels[static_cast<std::size_t>(v.dims().index(i, 24, k))]) << i << " " << k;
+      ++checked;
+    }
+  EXPECT_GT(checked, 40);
+  // Off: the plain mean shift, as before the option.
+  const MeanShiftResult whole = meanShift(toGrid(plain.histogram), co.meanShift);
+  EXPECT_EQ(plain.result.binCluster, whole.binCluster);
+  EXPECT_EQ(plain.result.clusters, whole.clusters);
+}
+
 TEST(Classification, EngineHasTheBoundariesOfThesisFigure54) {
   LHVIS_REQUIRE_DATA();
   Volume v = readVolume(test::dataPath("engine/engine_256x256x128_uint8.nhdr"));

@@ -276,3 +276,84 @@ TEST(QualityOptions, StableBandwidthNeedsAFractionOfTheSide) {
     EXPECT_EQ(e.field(), "ClassificationOptions.stableBandwidth");
   }
 }
+
+// The diagonal apart (ClassificationOptions::separateDiagonal) with square-root weights: on the
+// five materials at 64 a side the thesis' method gives 7 boundary clusters for 4 boundaries (a|b
+// and air|a split by noise; coverage of a|b 0.55, b|c 0.011 of the picture); clustered apart from
+// the materials' peaks, the boundaries get exactly one cluster each (a|b coverage 0.71, b|c's
+// purity 0.95 -> 1.00, its share of the picture 0.021).
+TEST(QualityScores, OffDiagonalApartGivesEachOfFiveBoundariesOneCluster) {
+  const QualityCase qc = suiteCase("five", 64);
+  const Truth truth = computeTruth(qc.phantom);
+  Session plain(makeCaseVolume(qc));
+  const CaseResult thesis = evaluate(plain, qc, truth, thesisMethod());
+  EXPECT_GT(thesis.boundaryClusters, 4);
+  EXPECT_LT(boundary(thesis, "a|b").coverage, 0.6);
+  EXPECT_LT(boundary(thesis, "b|c").visibility, 0.015);
+  Method m = thesisMethod();
+  m.options.separateDiagonal = true;
+  m.options.boundaryWeighting = ClassificationOptions::BoundaryWeighting::Sqrt;
+  Session s(makeCaseVolume(qc));
+  const CaseResult r = evaluate(s, qc, truth, m);
+  EXPECT_EQ(r.boundaryClusters, 4);
+  EXPECT_TRUE(r.allOwn());
+  EXPECT_GT(r.minPurity(), 0.97);
+  EXPECT_GT(boundary(r, "a|b").coverage, 0.65);
+  EXPECT_GT(boundary(r, "b|c").visibility, 0.015);
+}
+
+// The same scores with the diagonal apart for one thread and for all.
+TEST(QualityScores, OffDiagonalApartSameForAnyThreadCount) {
+  Method m = thesisMethod();
+  m.options.separateDiagonal = true;
+  m.options.boundaryWeighting = ClassificationOptions::BoundaryWeighting::Log;
+  const int before = threadCount();
+  setThreadCount(1);
+  const CaseResult one = run("nested-high", m);
+  setThreadCount(before);
+  const CaseResult all = run("nested-high", m);
+  EXPECT_EQ(one.clusters, all.clusters);
+  ASSERT_EQ(one.boundaries.size(), all.boundaries.size());
+  for (std::size_t i = 0; i < one.boundaries.size(); ++i) {
+    EXPECT_EQ(one.boundaries[i].purity, all.boundaries[i].purity);
+    EXPECT_EQ(one.boundaries[i].coverage, all.boundaries[i].coverage);
+    EXPECT_EQ(one.boundaries[i].visibility, all.boundaries[i].visibility);
+  }
+}
+
+TEST(QualityOptions, BoundaryWeightingNeedsTheDiagonalApart) {
+  using W = ClassificationOptions::BoundaryWeighting;
+  ClassificationOptions o;
+  o.boundaryWeighting = W::Sqrt;
+  try {
+    validate(o);
+    ADD_FAILURE();
+  } catch (const OptionError& e) {
+    EXPECT_EQ(e.field(), "ClassificationOptions.boundaryWeighting");
+  }
+  o.separateDiagonal = true;
+  EXPECT_NO_THROW(validate(o));
+  o.boundaryWeighting = static_cast<W>(7);
+  EXPECT_THROW(validate(o), OptionError);
+  for (W w : {W::None, W::Sqrt, W::Log}) EXPECT_EQ(parseBoundaryWeighting(toString(w)), w);
+  EXPECT_FALSE(parseBoundaryWeighting("cube"));
+  EXPECT_FALSE(ClassificationOptions{}.separateDiagonal);  // off by default (docs/classification.md)
+}
+
+TEST(QualityOptions, BoundaryWeightsFlag) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "p.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "nested", "--size", "16", "-o", phantom, "-q"}).exitCode, 0);
+  const auto bad = test::runLhvis(
+      {"analyze", phantom, "--boundary-weights", "cube", "--no-cache", "-q", "-o", (tmp / "a").string()});
+  EXPECT_EQ(bad.exitCode, 2);
+  EXPECT_NE(bad.err.find("--boundary-weights cube: unknown boundary weighting (none, sqrt, log)"), std::string::npos)
+      << bad.err;
+  const auto alone =
+      test::runLhvis({"analyze", phantom, "--boundary-weights", "sqrt", "--no-cache", "-q", "-o", (tmp / "b").string()});
+  EXPECT_EQ(alone.exitCode, 2);
+  EXPECT_NE(alone.err.find("--boundary-weights"), std::string::npos) << alone.err;
+  const auto ok = test::runLhvis({"analyze", phantom, "--separate-diagonal", "--boundary-weights", "log", "--no-cache",
+                                  "-q", "-o", (tmp / "c").string()});
+  EXPECT_EQ(ok.exitCode, 0) << ok.err;
+}

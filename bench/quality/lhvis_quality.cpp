@@ -48,6 +48,20 @@ std::vector<Method> allMethods() {
   holders.options.holderOpacity = 0.15;
   holders.options.minComponentVoxels = 200;
   m.push_back(holders);
+  // The diagonal apart on top of the defaults, with and without the split.
+  using W = ClassificationOptions::BoundaryWeighting;
+  for (W w : {W::Sqrt, W::Log}) {
+    Method d = defaultMethod();
+    d.name = fmt::format("default+offdiag-{}", toString(w));
+    d.options.separateDiagonal = true;
+    d.options.boundaryWeighting = w;
+    m.push_back(d);
+    d = holders;
+    d.name = fmt::format("default+split-holders+offdiag-{}", toString(w));
+    d.options.separateDiagonal = true;
+    d.options.boundaryWeighting = w;
+    m.push_back(d);
+  }
   return m;
 }
 

@@ -223,6 +223,14 @@ std::vector<Method> improvementMethods() {
   m.name = "stable-bandwidth";
   m.options.stableBandwidth = true;
   out.push_back(m);
+  using W = ClassificationOptions::BoundaryWeighting;
+  for (W w : {W::None, W::Sqrt, W::Log}) {
+    m = thesisMethod();
+    m.name = fmt::format("offdiag-{}", toString(w));
+    m.options.separateDiagonal = true;
+    m.options.boundaryWeighting = w;
+    out.push_back(m);
+  }
   m = thesisMethod();
   m.name = "split-holders";
   m.options.splitConnected = true;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 #include <fmt/format.h>
 
@@ -20,6 +21,24 @@ WeightedGrid2D toGrid(const LhHistogram& h) {
 
 ClassificationOptions thesisClassificationOptions() { return ClassificationOptions{}; }
 
+std::string_view toString(ClassificationOptions::BoundaryWeighting w) {
+  using W = ClassificationOptions::BoundaryWeighting;
+  switch (w) {
+    case W::None: return "none";
+    case W::Sqrt: return "sqrt";
+    case W::Log: return "log";
+  }
+  return "none";
+}
+
+std::optional<ClassificationOptions::BoundaryWeighting> parseBoundaryWeighting(std::string_view s) {
+  using W = ClassificationOptions::BoundaryWeighting;
+  if (s == "none") return W::None;
+  if (s == "sqrt") return W::Sqrt;
+  if (s == "log") return W::Log;
+  return std::nullopt;
+}
+
 void validate(const ClassificationOptions& o) {
   validate(o.meanShift);
   optcheck::integer("ClassificationOptions.histogramSize", o.histogramSize, 8, 256, "bins per side");
@@ -29,6 +48,13 @@ void validate(const ClassificationOptions& o) {
     throw OptionError("ClassificationOptions.stableBandwidth", "chooses a fraction of the histogram side; not with a bandwidth in bins");
   optcheck::real("ClassificationOptions.holderOpacity", o.holderOpacity, 0, 1, "(factor of the opacity)");
   optcheck::real("ClassificationOptions.opacitySizeExponent", o.opacitySizeExponent, 0, 4, "(exponent of the size ratio)");
+  using W = ClassificationOptions::BoundaryWeighting;
+  if (o.boundaryWeighting != W::None && o.boundaryWeighting != W::Sqrt && o.boundaryWeighting != W::Log)
+    throw OptionError("ClassificationOptions.boundaryWeighting", "is not none, sqrt or log");
+  if (o.boundaryWeighting != W::None && !o.separateDiagonal)
+    throw OptionError("ClassificationOptions.boundaryWeighting",
+                      fmt::format("{} weights the boundary part of the histogram; it needs separateDiagonal",
+                                  toString(o.boundaryWeighting)));
   if (!(o.diagonalFraction >= 0 && o.diagonalFraction < 1))
     throw OptionError("ClassificationOptions.diagonalFraction", fmt::format("{} must be a fraction in [0, 1)", o.diagonalFraction));
 }
@@ -104,6 +130,130 @@ void fillLabelStats(const std::vector<uint16_t>& labels, const Dims& d, std::vec
 
 namespace {
 
+// ClassificationOptions::separateDiagonal: the part of bin (x, y) of the clustered histogram: 0 on
+// the diagonal (a material, isBoundaryMode's rule at the bin centre), 1 above it (H > L), 2 below.
+int partOfBin(const LhHistogram& h, int x, int y, double valueRange, double diagonalFraction) {
+  const double l = h.intensityAt(x + 0.5), hi = h.intensityAt(y + 0.5);
+  if (!isBoundaryMode(l, hi, valueRange, diagonalFraction)) return 0;
+  return hi > l ? 1 : 2;
+}
+
+constexpr int kParts = 3;
+
+// Mean shift on each part alone (the boundary parts with their weights transformed), the results
+// joined into one: clusters ordered by decreasing voxel count, ties by mode (y, then x), as
+// meanShift orders its own; modes sorted by (x, then y).
+MeanShiftResult separatedMeanShift(const WeightedGrid2D& grid, const LhHistogram& h, double valueRange,
+                                   const ClassificationOptions& o, const MeanShiftOptions& ms,
+                                   std::vector<Classification::Part>* partsOut) {
+  using W = ClassificationOptions::BoundaryWeighting;
+  std::vector<Classification::Part> parts(kParts);
+  std::vector<int> partOf(grid.weights.size());
+  for (int y = 0; y < grid.height; ++y)
+    for (int x = 0; x < grid.width; ++x)
+      partOf[static_cast<std::size_t>(y) * grid.width + x] = partOfBin(h, x, y, valueRange, o.diagonalFraction);
+  for (int p = 0; p < kParts; ++p) {
+    Classification::Part& part = parts[static_cast<std::size_t>(p)];
+    part.grid.width = grid.width;
+    part.grid.height = grid.height;
+    part.grid.weights.assign(grid.weights.size(), 0.0);
+    for (std::size_t b = 0; b < grid.weights.size(); ++b) {
+      if (partOf[b] != p) continue;
+      const double n = grid.weights[b];
+      part.grid.weights[b] = p == 0 || o.boundaryWeighting == W::None ? n
+                             : o.boundaryWeighting == W::Sqrt         ? std::sqrt(n)
+                                                                      : std::log1p(n);
+    }
+    part.result = meanShift(part.grid, ms);
+  }
+  // A boundary part's cluster whose mode lies within twice diagonalFraction of the diagonal is a
+  // material's noise halo (interior voxels whose L and H differ by noise, just outside the
+  // diagonal band), not a boundary: it joins the material cluster with the nearest mode.
+  struct Entry {
+    int part, id;
+    MeanShiftCluster cluster;
+    std::vector<std::pair<int, int>> members;  // (part, local id) of the clusters it holds
+  };
+  std::vector<Entry> all;
+  std::vector<std::vector<int>> entryOf(kParts);
+  for (int p = 0; p < kParts; ++p) {
+    const MeanShiftResult& r = parts[static_cast<std::size_t>(p)].result;
+    std::vector<double> voxels(r.clusters.size(), 0.0);
+    for (std::size_t b = 0; b < r.binCluster.size(); ++b)
+      if (r.binCluster[b] >= 0) voxels[static_cast<std::size_t>(r.binCluster[b])] += grid.weights[b];
+    entryOf[static_cast<std::size_t>(p)].assign(r.clusters.size(), -1);
+    for (const MeanShiftCluster& m : r.clusters) {
+      int into = -1;
+      if (p > 0 && !isBoundaryMode(h.intensityAt(m.mode.x), h.intensityAt(m.mode.y), valueRange, 2 * o.diagonalFraction)) {
+        double best = 0;
+        for (const MeanShiftCluster& mat : parts[0].result.clusters) {
+          const double dx = mat.mode.x - m.mode.x, dy = mat.mode.y - m.mode.y, d = dx * dx + dy * dy;
+          if (into < 0 || d < best) into = entryOf[0][static_cast<std::size_t>(mat.id)], best = d;
+        }
+      }
+      if (into >= 0) {
+        Entry& e = all[static_cast<std::size_t>(into)];
+        e.cluster.weight += voxels[static_cast<std::size_t>(m.id)];
+        e.cluster.binCount += m.binCount;
+        e.cluster.box.minX = std::min(e.cluster.box.minX, m.box.minX), e.cluster.box.maxX = std::max(e.cluster.box.maxX, m.box.maxX);
+        e.cluster.box.minY = std::min(e.cluster.box.minY, m.box.minY), e.cluster.box.maxY = std::max(e.cluster.box.maxY, m.box.maxY);
+        e.members.push_back({p, m.id});
+        entryOf[static_cast<std::size_t>(p)][static_cast<std::size_t>(m.id)] = into;
+        continue;
+      }
+      Entry e{p, m.id, m, {{p, m.id}}};
+      e.cluster.weight = voxels[static_cast<std::size_t>(m.id)];
+      entryOf[static_cast<std::size_t>(p)][static_cast<std::size_t>(m.id)] = static_cast<int>(all.size());
+      all.push_back(std::move(e));
+    }
+  }
+  std::sort(all.begin(), all.end(), [](const Entry& a, const Entry& b) {
+    if (a.cluster.weight != b.cluster.weight) return a.cluster.weight > b.cluster.weight;
+    if (a.cluster.mode.y != b.cluster.mode.y) return a.cluster.mode.y < b.cluster.mode.y;
+    if (a.cluster.mode.x != b.cluster.mode.x) return a.cluster.mode.x < b.cluster.mode.x;
+    return a.part < b.part;
+  });
+  MeanShiftResult out;
+  out.width = grid.width;
+  out.height = grid.height;
+  out.bandwidthBins = parts[0].result.bandwidthBins;
+  for (auto& part : parts) part.clusterId.assign(part.result.clusters.size(), -1);
+  for (std::size_t i = 0; i < all.size(); ++i) {
+    MeanShiftCluster m = all[i].cluster;
+    m.id = static_cast<int>(i);
+    m.color = paletteColor(m.id);
+    out.clusters.push_back(m);
+    for (const auto& [p, local] : all[i].members)
+      parts[static_cast<std::size_t>(p)].clusterId[static_cast<std::size_t>(local)] = m.id;
+  }
+  out.binCluster.assign(grid.weights.size(), -1);
+  for (std::size_t b = 0; b < grid.weights.size(); ++b) {
+    const auto& part = parts[static_cast<std::size_t>(partOf[b])];
+    const int32_t local = part.result.binCluster[b];
+    out.binCluster[b] = local < 0 ? -1 : part.clusterId[static_cast<std::size_t>(local)];
+  }
+  for (const auto& part : parts) {
+    for (const MeanShiftMode& md : part.result.modes)
+      out.modes.push_back({md.position, md.cluster < 0 ? -1 : part.clusterId[static_cast<std::size_t>(md.cluster)]});
+    out.stats.windowSums += part.result.stats.windowSums;
+    out.stats.terminals += part.result.stats.terminals;
+    out.stats.refineSteps += part.result.stats.refineSteps;
+  }
+  std::stable_sort(out.modes.begin(), out.modes.end(), [](const MeanShiftMode& a, const MeanShiftMode& b) {
+    return a.position.x != b.position.x ? a.position.x < b.position.x : a.position.y < b.position.y;
+  });
+  if (partsOut) *partsOut = std::move(parts);
+  return out;
+}
+
+// The clustering of the options: mean shift on the whole grid, or the parts apart.
+MeanShiftResult clusterGrid(const WeightedGrid2D& grid, const LhHistogram& h, double valueRange,
+                            const ClassificationOptions& o, const MeanShiftOptions& ms,
+                            std::vector<Classification::Part>* parts) {
+  if (!o.separateDiagonal) return meanShift(grid, ms);
+  return separatedMeanShift(grid, h, valueRange, o, ms, parts);
+}
+
 // ClassificationOptions::stableBandwidth: the bandwidth whose partition survives the widest change
 // of it. Kept apart from describeClusters, so that the plain path compiles as it did.
 double stableBandwidth(const WeightedGrid2D& grid, const LhHistogram& histogram, double valueRange,
@@ -120,7 +270,7 @@ double stableBandwidth(const WeightedGrid2D& grid, const LhHistogram& histogram,
   for (int i = 0; i <= steps; ++i) {
     MeanShiftOptions ms = o.meanShift;
     ms.bandwidth = kStableBandwidthFrom + i * kStableBandwidthStep;
-    const MeanShiftResult r = meanShift(grid, ms);
+    const MeanShiftResult r = clusterGrid(grid, histogram, valueRange, o, ms, nullptr);
     int boundaries = 0;
     for (const MeanShiftCluster& m : r.clusters)
       boundaries += isBoundaryMode(histogram.intensityAt(m.mode.x), histogram.intensityAt(m.mode.y), valueRange,
@@ -156,8 +306,9 @@ Classification classifyHistogram(const LhHistogram& full, double valueRange, con
   c.histogram = downsampleHistogram(full, std::min(o.histogramSize, full.bins));
   c.grid = toGrid(c.histogram);
   c.options.meanShift.bandwidth = o.stableBandwidth ? stableBandwidth(c.grid, c.histogram, valueRange, o) : o.meanShift.bandwidth;
-  c.result = meanShift(c.grid, c.options.meanShift);
+  c.result = clusterGrid(c.grid, c.histogram, valueRange, c.options, c.options.meanShift, &c.parts);
   c.chosenBandwidth = c.options.meanShift.bandwidth;
+  c.valueRange = valueRange;
   describeClusters(c, valueRange, o.diagonalFraction);
   return c;
 }
@@ -254,7 +405,16 @@ int clusterOfVoxel(const Classification& c, const LhHistogram& full, const LhTra
   // clusterAt ascends from the bin centre otherwise.
   const int bl = downsampledBin(full.binOf(s.low), full.bins, c.histogram.bins);
   const int bh = downsampledBin(full.binOf(s.high), full.bins, c.histogram.bins);
-  const int cluster = clusterAt(c.grid, c.options.meanShift, c.result, BinPoint{bl + 0.5, bh + 0.5});
+  int cluster = -1;
+  if (c.parts.empty()) {
+    cluster = clusterAt(c.grid, c.options.meanShift, c.result, BinPoint{bl + 0.5, bh + 0.5});
+  } else {
+    // separateDiagonal: mean shift within the part of the bin, as classifyHistogram ran it.
+    const Classification::Part& part = c.parts[static_cast<std::size_t>(
+        partOfBin(c.histogram, bl, bh, c.valueRange, c.options.diagonalFraction))];
+    const int local = clusterAt(part.grid, c.options.meanShift, part.result, BinPoint{bl + 0.5, bh + 0.5});
+    cluster = local < 0 ? -1 : part.clusterId[static_cast<std::size_t>(local)];
+  }
   if (trace) *trace = std::move(t);
   return cluster;
 }

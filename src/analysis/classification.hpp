@@ -4,7 +4,9 @@
 // connected objects (thesis chapter 6), and the one click that finds a voxel's cluster.
 #include <cmath>
 #include <cstdint>
+#include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "analysis/components.hpp"
@@ -43,7 +45,23 @@ struct ClassificationOptions {
   // stable partition; ties: the wider bandwidths; none: 0.2). Classification::chosenBandwidth and options.meanShift.bandwidth report it.
   // meanShift.bandwidth is then ignored; it needs lengthUnit FractionOfSide. false: meanShift.bandwidth.
   bool stableBandwidth = false;
+  // The diagonal apart (issue 13): the bins within diagonalFraction of the diagonal (the bin
+  // centre's (L, H) by isBoundaryMode's rule: the materials) are clustered alone, and the other
+  // bins (the boundaries; above and below the diagonal apart, for mirrored histograms) alone, so
+  // that a material's peak cannot absorb a boundary next to it. The clusters of the parts are
+  // ordered together by decreasing voxel count (ties: mode y, then x), as mean shift orders its
+  // own. false: the whole histogram at once (the thesis).
+  bool separateDiagonal = false;
+  // With separateDiagonal: the weight of each boundary bin in its mean shift run, a function of its
+  // voxel count n: n (None), sqrt(n) (Sqrt) or log(1 + n) (Log), so that small boundaries are not
+  // absorbed by large ones. Cluster weights (ClusterInfo::histogramWeight) stay voxel counts.
+  enum class BoundaryWeighting { None, Sqrt, Log };
+  BoundaryWeighting boundaryWeighting = BoundaryWeighting::None;
 };
+
+std::string_view toString(ClassificationOptions::BoundaryWeighting w);
+// "none", "sqrt", "log"; nullopt for anything else.
+std::optional<ClassificationOptions::BoundaryWeighting> parseBoundaryWeighting(std::string_view s);
 
 // The bandwidths ClassificationOptions::stableBandwidth tries: 0.05, 0.075, ..., 0.3.
 inline constexpr double kStableBandwidthFrom = 0.05, kStableBandwidthTo = 0.3, kStableBandwidthStep = 0.025;
@@ -55,7 +73,8 @@ ClassificationOptions thesisClassificationOptions();
 
 // Throws OptionError naming the field when an option is out of range (histogramSize outside
 // [8, 256], a negative minComponentVoxels, diagonalFraction outside [0, 1), and every check of
-// meanShift's options, validate(MeanShiftOptions)).
+// meanShift's options, validate(MeanShiftOptions); a boundaryWeighting other than None without
+// separateDiagonal).
 void validate(const ClassificationOptions& options);
 
 // The boundary rule (thesis 4.4.3): the mode (L, H), in intensity units, lies off the diagonal by
@@ -101,6 +120,16 @@ struct Classification {
   std::vector<LabelInfo> labelInfo;  // per label value >= 1, in label order
   bool labelled = false;             // labels and labelInfo are filled
   bool split = false;                // labels are 26-connected objects (options.splitConnected)
+  // options.separateDiagonal: each part's grid (its bins' weights, the others' 0), mean shift
+  // result and the cluster ids of its clusters (result's ids by the part's own); empty otherwise.
+  // result is their union; the one click follows mean shift in the part of the clicked bin.
+  struct Part {
+    WeightedGrid2D grid;
+    MeanShiftResult result;
+    std::vector<int> clusterId;
+  };
+  std::vector<Part> parts;
+  double valueRange = 0;  // classifyHistogram's (the unit of options.diagonalFraction)
 };
 
 // The weighted grid of a histogram (counts as weights).

@@ -88,6 +88,14 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
                 "Choose the bandwidth per data set: the middle of the widest run of bandwidths from 0.05 to 0.3 that "
                 "give the same clusters (clusters.json reports it); --bandwidth is then ignored")
       ->group(g);
+  cmd->add_flag("--separate-diagonal", c.separateDiagonal,
+                "Cluster the histogram's diagonal (materials) and its off-diagonal part (boundaries) apart")
+      ->group(g);
+  cmd->add_option("--boundary-weights", o.boundaryWeights,
+                  "With --separate-diagonal: weigh each boundary bin by none (its count), sqrt or log (log(1 + count)), "
+                  "so that small boundaries keep a cluster of their own")
+      ->group(g)
+      ->capture_default_str();
   cmd->add_option("--kernel", o.kernel, "Mean shift kernel: epanechnikov or normal (thesis Eq. 4.15-4.18)")
       ->group(g)
       ->capture_default_str();
@@ -127,6 +135,8 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
   names.add("ClassificationOptions.holderOpacity", "--holder-opacity");
   names.add("ClassificationOptions.stableBandwidth", "--stable-bandwidth");
   names.add("ClassificationOptions.opacitySizeExponent", "--opacity-by-size");
+  names.add("ClassificationOptions.separateDiagonal", "--separate-diagonal");
+  names.add("ClassificationOptions.boundaryWeighting", "--boundary-weights");
   names.add("ClassificationOptions.histogramSize", "--histogram-size");
   names.add("ClassificationOptions.mirrored", "--mirrored");
 }
@@ -136,6 +146,9 @@ ClassificationOptions toClassificationOptions(const ClassifyCliOptions& c) {
   const auto k = parseMeanShiftKernel(c.kernel);
   if (!k) throw InputError("--kernel " + c.kernel, "unknown mean shift kernel (epanechnikov, normal)");
   o.meanShift.kernel = *k;
+  const auto w = parseBoundaryWeighting(c.boundaryWeights);
+  if (!w) throw InputError("--boundary-weights " + c.boundaryWeights, "unknown boundary weighting (none, sqrt, log)");
+  o.boundaryWeighting = *w;
   o.meanShift.lengthUnit = c.bandwidthInBins ? LengthUnit::Bins : LengthUnit::FractionOfSide;
   return o;
 }

@@ -41,6 +41,7 @@ struct ClassifyCliOptions {
   ClassificationOptions options;  // numbers and switches bound to the flags directly
   std::string kernel = std::string(toString(MeanShiftOptions{}.kernel));
   bool bandwidthInBins = false;
+  std::string boundaryWeights = std::string(toString(ClassificationOptions{}.boundaryWeighting));
 };
 
 // The clustering flags. withHistogramFlags adds --histogram-size and --mirrored (analyze, sweep,

@@ -54,7 +54,8 @@ bool sameOptions(const ClassificationOptions& a, const ClassificationOptions& b)
   return sameOptions(a.meanShift, b.meanShift) && a.histogramSize == b.histogramSize && a.mirrored == b.mirrored &&
          a.splitConnected == b.splitConnected && a.minComponentVoxels == b.minComponentVoxels &&
          a.diagonalFraction == b.diagonalFraction && a.opacitySizeExponent == b.opacitySizeExponent &&
-         a.holderOpacity == b.holderOpacity && a.stableBandwidth == b.stableBandwidth;
+         a.holderOpacity == b.holderOpacity && a.stableBandwidth == b.stableBandwidth &&
+         a.separateDiagonal == b.separateDiagonal && a.boundaryWeighting == b.boundaryWeighting;
 }
 
 // Forwards to the client's sink and keeps the latest state for polling.
