@@ -357,3 +357,20 @@ TEST(QualityOptions, BoundaryWeightsFlag) {
                                   "-q", "-o", (tmp / "c").string()});
   EXPECT_EQ(ok.exitCode, 0) << ok.err;
 }
+
+// The materials' noise halos: with the diagonal apart, the noisy interior voxels whose L and H
+// differ by more than diagonalFraction form clusters next to the diagonal (with square-root
+// weights, nested-mid at 64 a side: 4 boundary clusters for 2 boundaries, and the tissue|bone
+// share of the picture 0.10 instead of 0.38); a boundary cluster whose mode has |H - L| below the
+// bandwidth joins the nearest material, and the partition is the thesis' again.
+TEST(QualityScores, OffDiagonalApartJoinsMaterialHalos) {
+  Method m = thesisMethod();
+  m.options.separateDiagonal = true;
+  m.options.boundaryWeighting = ClassificationOptions::BoundaryWeighting::Sqrt;
+  const QualityCase qc = suiteCase("nested-mid", 64);
+  Session s(makeCaseVolume(qc));
+  const CaseResult r = evaluate(s, qc, computeTruth(qc.phantom), m);
+  EXPECT_EQ(r.boundaryClusters, 2);
+  EXPECT_TRUE(r.allOwn());
+  EXPECT_GT(r.minVisibility(), 0.3);
+}

@@ -50,7 +50,7 @@ std::vector<Method> allMethods() {
   m.push_back(holders);
   // The diagonal apart on top of the defaults, with and without the split.
   using W = ClassificationOptions::BoundaryWeighting;
-  for (W w : {W::Sqrt, W::Log}) {
+  for (W w : {W::None, W::Sqrt, W::Log}) {
     Method d = defaultMethod();
     d.name = fmt::format("default+offdiag-{}", toString(w));
     d.options.separateDiagonal = true;

@@ -166,9 +166,10 @@ MeanShiftResult separatedMeanShift(const WeightedGrid2D& grid, const LhHistogram
     }
     part.result = meanShift(part.grid, ms);
   }
-  // A boundary part's cluster whose mode lies within twice diagonalFraction of the diagonal is a
-  // material's noise halo (interior voxels whose L and H differ by noise, just outside the
-  // diagonal band), not a boundary: it joins the material cluster with the nearest mode.
+  // A boundary part's cluster whose mode has |H - L| below the bandwidth (in bins) is a material's
+  // noise halo (interior voxels whose L and H differ by noise, just outside the diagonal band), or
+  // a boundary of a contrast below the bandwidth, which mean shift on the whole histogram would not
+  // resolve either: it joins the material cluster with the nearest mode.
   struct Entry {
     int part, id;
     MeanShiftCluster cluster;
@@ -184,7 +185,7 @@ MeanShiftResult separatedMeanShift(const WeightedGrid2D& grid, const LhHistogram
     entryOf[static_cast<std::size_t>(p)].assign(r.clusters.size(), -1);
     for (const MeanShiftCluster& m : r.clusters) {
       int into = -1;
-      if (p > 0 && !isBoundaryMode(h.intensityAt(m.mode.x), h.intensityAt(m.mode.y), valueRange, 2 * o.diagonalFraction)) {
+      if (p > 0 && std::abs(m.mode.y - m.mode.x) < r.bandwidthBins) {
         double best = 0;
         for (const MeanShiftCluster& mat : parts[0].result.clusters) {
           const double dx = mat.mode.x - m.mode.x, dy = mat.mode.y - m.mode.y, d = dx * dx + dy * dy;
