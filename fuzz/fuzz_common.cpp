@@ -77,8 +77,8 @@ void read(const fs::path& path, const ReadOptions& options) {
     unsigned sum = 0;
     for (std::size_t i = 0; i < v.byteSize(); i += 4093) sum += bytes[i];
     if (v.byteSize() > 0) sum += bytes[v.byteSize() - 1];
-    static volatile unsigned sink;
-    sink = sum;
+    static volatile unsigned sink = 0;
+    sink = sink + sum;
     note("ok");
   } catch (const InputError& e) {
     note(e.what());

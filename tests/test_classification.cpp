@@ -154,7 +154,9 @@ TEST(Classification, OffDiagonalApartClickAgreesWithLabels) {
   double total = 0, clustered = 0;
   for (std::size_t b = 0; b < c.grid.weights.size(); ++b) {
     total += c.grid.weights[b];
-    if (c.grid.weights[b] > 0) EXPECT_GE(c.result.binCluster[b], 0) << b;
+    if (c.grid.weights[b] > 0) {
+      EXPECT_GE(c.result.binCluster[b], 0) << b;
+    }
   }
   int boundaries = 0;
   for (const ClusterInfo& ci : c.clusters) clustered += ci.histogramWeight, boundaries += ci.boundary ? 1 : 0;
