@@ -337,7 +337,7 @@ TEST(QualityOptions, BoundaryWeightingNeedsTheDiagonalApart) {
   EXPECT_THROW(validate(o), OptionError);
   for (W w : {W::None, W::Sqrt, W::Log}) EXPECT_EQ(parseBoundaryWeighting(toString(w)), w);
   EXPECT_FALSE(parseBoundaryWeighting("cube"));
-  EXPECT_FALSE(ClassificationOptions{}.separateDiagonal);  // off by default (docs/classification.md)
+  EXPECT_FALSE(ClassificationOptions{}.separateDiagonal);  // off by default (docs/quality.md)
 }
 
 TEST(QualityOptions, BoundaryWeightsFlag) {

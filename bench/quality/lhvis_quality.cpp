@@ -1,4 +1,4 @@
-// The classification quality suite (issue 13; definitions in docs/classification.md): every case
+// The classification quality suite (issue 13; definitions in docs/quality.md): every case
 // of quality_suite.hpp under every method, one analysis per case (the methods only re-cluster).
 // Prints a summary table and a per-boundary table (Markdown) and writes both as JSON.
 //

@@ -3,7 +3,7 @@
 // material it lies in, or which boundary it lies on), the methods to compare (the thesis' plain
 // mean shift and lhvis' options), and the scores of a method on a case: per true boundary the
 // best cluster's purity and coverage, whether it got a cluster of its own, and its share of the
-// automatic transfer function's picture. docs/classification.md defines every score.
+// automatic transfer function's picture. docs/quality.md defines every score.
 //
 // The bench program bench/quality/lhvis_quality.cpp runs the whole suite; tests/test_quality.cpp
 // runs small cases against fixed thresholds.

@@ -28,7 +28,7 @@ struct AnalysisOptions {
   // voxel values, widened by a tenth of that span on each side, when that keeps at most half of
   // the value range (histogramRange); values outside count in the first or last bin. 0: the whole
   // value range (the thesis, `--method thesis`). The default won on the quality suite's tails
-  // (docs/classification.md); where the range does not narrow, every output is that of 0.
+  // (docs/quality.md); where the range does not narrow, every output is that of 0.
   double histogramPercentile = 0.001;
   // false: when the LH values and the histograms both come from the store, f'' is not loaded
   // (lh.secondDerivative stays empty, no "second_derivative" timing or cache hit) for a caller
