@@ -458,18 +458,18 @@ TEST(CliInput, FloatInfinity) {
 TEST(CliInput, ValuesTooLargeForFloatGradients) {
   TempDir tmp;
   writeFile(tmp / "big.nrrd", nrrdHeader("float", "2 2 2", "raw") + floats({0, 0, 0, 0, 1e20f, 1e20f, 1e20f, 1e20f}));
-  for (const char* command : {"info", "analyze"}) {
-    std::vector<std::string> args = {command, (tmp / "big.nrrd").string()};
-    if (std::string(command) == "analyze") args.insert(args.end(), {"-o", (tmp / "out").string(), "--no-cache", "-q"});
-    expectError(runLhvis(args), tmp / "big.nrrd",
-                "values from 0 to 1e+20 over voxels 1 mm apart: gradients of up to 1e+20 per mm would overflow 32-bit "
-                "floats (lhvis handles at most 1e+18 per mm; rescale the values)");
-  }
+  // Reading them is fine (lhvis info); analysing them is not.
+  EXPECT_EQ(runLhvis({"info", (tmp / "big.nrrd").string()}).exitCode, 0);
+  expectError(runLhvis({"analyze", (tmp / "big.nrrd").string(), "-o", (tmp / "out").string(), "--no-cache", "-q"}),
+              tmp / "big.nrrd",
+              "values from 0 to 1e+20 over voxels 1 mm apart: gradients of up to 1e+20 per mm would overflow 32-bit "
+              "floats (lhvis handles at most 1e+18 per mm; rescale the values)");
   EXPECT_FALSE(fs::exists(tmp / "out" / "report.json"));
-  // The same values with 1e6 mm between voxels are 1e14 per mm: read.
+  // The same values with 1e6 mm between voxels are 1e14 per mm: analysed.
   writeFile(tmp / "far.nrrd", nrrdHeader("float", "2 2 2", "raw", "1000000 1000000 1000000") +
                                   floats({0, 0, 0, 0, 1e20f, 1e20f, 1e20f, 1e20f}));
-  EXPECT_EQ(runLhvis({"info", (tmp / "far.nrrd").string()}).exitCode, 0);
+  const RunResult far = runLhvis({"analyze", (tmp / "far.nrrd").string(), "-o", (tmp / "far").string(), "--no-cache", "-q"});
+  EXPECT_EQ(far.exitCode, 0) << far.err;
 }
 
 TEST(CliInput, TruncatedAttachedNrrdRaw) {

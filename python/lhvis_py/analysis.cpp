@@ -11,28 +11,7 @@ namespace {
 namespace fs = std::filesystem;
 
 // What `lhvis trace --json` prints (without the plot's file name).
-py::object traceDict(const LhTrace& t, int64_t i, int64_t j, int64_t k) {
-  nlohmann::ordered_json o;
-  const bool mirrored = t.secondDerivative > 0;
-  o["voxel"] = {i, j, k};
-  o["value"] = t.value;
-  o["low"] = t.low;
-  o["high"] = t.high;
-  o["second_derivative"] = t.secondDerivative;
-  o["mirrored"] = {mirrored ? t.high : t.low, mirrored ? t.low : t.high};
-  o["low_stop"] = std::string(toString(t.lowReason));
-  o["high_stop"] = std::string(toString(t.highReason));
-  auto path = [](const std::vector<LhPathPoint>& p) {
-    nlohmann::ordered_json a = nlohmann::ordered_json::array();
-    for (const auto& q : p)
-      a.push_back(
-          {{"position", {q.position.x, q.position.y, q.position.z}}, {"f", q.density}, {"gm", q.gradientMagnitude}});
-    return a;
-  };
-  o["low_path"] = path(t.lowPath);
-  o["high_path"] = path(t.highPath);
-  return toPython(o);
-}
+py::object traceDict(const LhTrace& t, int64_t i, int64_t j, int64_t k) { return toPython(traceJson(t, i, j, k)); }
 
 py::object voxelClassDict(const VoxelClass& vc, const Classification& c, int64_t i, int64_t j, int64_t k) {
   py::dict d;

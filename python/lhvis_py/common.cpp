@@ -365,4 +365,15 @@ WorkKeywords takeWorkKeywords(Keywords& kw) {
   return w;
 }
 
+Vec3d vec3(const py::handle& o, const char* keyword) {
+  std::vector<double> v;
+  try {
+    v = o.cast<std::vector<double>>();
+  } catch (const py::cast_error&) {
+    raise(PyExc_TypeError, std::string(keyword) + ": expected three numbers (x, y, z)");
+  }
+  if (v.size() != 3) raise(PyExc_ValueError, std::string(keyword) + ": expected three numbers (x, y, z)");
+  return {v[0], v[1], v[2]};
+}
+
 }  // namespace lhvis::python

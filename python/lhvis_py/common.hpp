@@ -36,6 +36,10 @@ namespace py = pybind11;
 
 // Python's ValueError, OSError or TypeError with a message (one line, as the command line prints).
 [[noreturn]] void raise(PyObject* type, const std::string& message);
+
+// Three numbers (a sequence) as a Vec3d: TypeError when o is not a sequence of numbers, ValueError
+// when it has another length; both name the keyword.
+Vec3d vec3(const py::handle& o, const char* keyword);
 std::string oneLine(std::string s);
 // Rethrows a library InputError about reading path: FileNotFoundError or PermissionError (OSError)
 // when the file is missing or unreadable, else the ValueError it translates to; the message is the

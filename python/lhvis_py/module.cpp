@@ -39,17 +39,6 @@ void translateErrors(std::exception_ptr p) {
   }
 }
 
-Vec3d vec3(const py::handle& o, const char* keyword) {
-  std::vector<double> v;
-  try {
-    v = o.cast<std::vector<double>>();
-  } catch (const py::cast_error&) {
-    raise(PyExc_TypeError, std::string(keyword) + ": expected three numbers (x, y, z)");
-  }
-  if (v.size() != 3) raise(PyExc_ValueError, std::string(keyword) + ": expected three numbers (x, y, z)");
-  return {v[0], v[1], v[2]};
-}
-
 Mat3d mat3(const py::handle& o) {
   py::array_t<double, py::array::c_style | py::array::forcecast> a;
   try {

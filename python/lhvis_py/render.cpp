@@ -29,17 +29,6 @@ TransferFunction loadTf(const std::string& path, const std::string& preset) {
   }
 }
 
-Vec3d vec3(const py::handle& o, const char* keyword) {
-  std::vector<double> v;
-  try {
-    v = o.cast<std::vector<double>>();
-  } catch (const py::cast_error&) {
-    raise(PyExc_TypeError, std::string(keyword) + ": expected three numbers (x, y, z)");
-  }
-  if (v.size() != 3) raise(PyExc_ValueError, std::string(keyword) + ": expected three numbers (x, y, z)");
-  return {v[0], v[1], v[2]};
-}
-
 CompositingMode parseMode(const std::string& m) {
   if (m == "dvr" || m == "ftb") return CompositingMode::FrontToBack;
   if (m == "btf") return CompositingMode::BackToFront;

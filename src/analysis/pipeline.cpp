@@ -153,7 +153,7 @@ void validate(const AnalysisOptions& o) {
 
 AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& options, ArtifactStore* store, const TaskContext& ctx) {
   validate(options);
-  // The readers refuse such files; a volume made in memory (the Python module, a test) is checked here.
+  // The session checks first, naming the file; every other caller of the library is checked here.
   if (auto problem = valueScaleProblem(v)) throw InputError("volume", *problem);
   AnalysisOptions o = options;
   o.lh = lhOptionsFor(v, options);

@@ -10,6 +10,7 @@
 #include "cli/cli_common.hpp"
 #include "cli/commands.hpp"
 #include "io/png.hpp"
+#include "session/analysis_folder.hpp"
 #include "session/plots.hpp"
 #include "session/session.hpp"
 
@@ -42,22 +43,7 @@ void runTrace(const TraceOptions& o) {
   writePng(out, plotTraceProfile(t, session.secondDerivative(ctx), session.geometry(), title));
   const bool mirrored = t.secondDerivative > 0;
   if (o.json) {
-    nlohmann::ordered_json j;
-    j["voxel"] = o.voxel;
-    j["value"] = t.value;
-    j["low"] = t.low;
-    j["high"] = t.high;
-    j["second_derivative"] = t.secondDerivative;
-    j["mirrored"] = {mirrored ? t.high : t.low, mirrored ? t.low : t.high};
-    j["low_stop"] = std::string(toString(t.lowReason));
-    j["high_stop"] = std::string(toString(t.highReason));
-    auto path = [](const std::vector<LhPathPoint>& p) {
-      nlohmann::json a = nlohmann::json::array();
-      for (const auto& q : p) a.push_back({{"position", {q.position.x, q.position.y, q.position.z}}, {"f", q.density}, {"gm", q.gradientMagnitude}});
-      return a;
-    };
-    j["low_path"] = path(t.lowPath);
-    j["high_path"] = path(t.highPath);
+    nlohmann::ordered_json j = traceJson(t, o.voxel[0], o.voxel[1], o.voxel[2]);
     j["plot"] = out;
     std::cout << j.dump(2) << "\n";
     return;

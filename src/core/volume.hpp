@@ -118,6 +118,7 @@ bool isOblique(const Mat3d& direction);
 // |g| < 1.06e19), with a margin of ten for the kernels' weights.
 inline constexpr double kMaxValueSpanPerMm = 1e18;
 // Why the volume's gradients would overflow float (its values span more than kMaxValueSpanPerMm
-// times its smallest spacing), nullopt when they cannot. Readers and the analysis refuse such volumes.
+// times its smallest spacing), nullopt when they cannot. The analysis refuses such volumes (the
+// session naming their file); reading them is fine.
 std::optional<std::string> valueScaleProblem(const Volume& v);
 }  // namespace lhvis

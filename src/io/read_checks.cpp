@@ -38,10 +38,7 @@ void checkSpacing(const fs::path& file, const Vec3d& s) {
 }
 
 void checkFinite(const fs::path& file, const Volume& v) {
-  if (v.type() != VoxelType::Float32) {
-    if (auto problem = valueScaleProblem(v)) throw InputError(file, *problem);
-    return;
-  }
+  if (v.type() != VoxelType::Float32) return;
   const float* d = v.data<float>();
   const int64_t n = v.voxelCount();
   std::atomic<int64_t> first{std::numeric_limits<int64_t>::max()};
@@ -65,7 +62,6 @@ void checkFinite(const fs::path& file, const Volume& v) {
     throw InputError(file, fmt::format("{} float voxel{} NaN or infinite (the first at x={} y={} z={})", bad,
                                        bad == 1 ? " is" : "s are", i % dm.x, (i / dm.x) % dm.y, i / (dm.x * dm.y)));
   }
-  if (auto problem = valueScaleProblem(v)) throw InputError(file, *problem);
 }
 
 }  // namespace lhvis::detail

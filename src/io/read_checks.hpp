@@ -11,8 +11,7 @@ namespace lhvis::detail {
 void checkDims(const std::filesystem::path& file, const Dims& dims, VoxelType type);
 // Throws InputError unless every spacing is finite and > 0.
 void checkSpacing(const std::filesystem::path& file, const Vec3d& spacing);
-// Throws InputError if a float volume holds NaN or infinite voxels, or if any volume's values span
-// so much per millimetre that its gradients would overflow float (valueScaleProblem).
+// Throws InputError if a float volume holds NaN or infinite voxels.
 void checkFinite(const std::filesystem::path& file, const Volume& v);
 // "256x256x128"
 std::string dimsText(const Dims& d);

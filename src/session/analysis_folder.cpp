@@ -525,4 +525,27 @@ void writeClassificationOutputs(const fs::path& dir, const Geometry& geometry, c
   if (outputs.has(AnalysisOutput::Tf)) log.file("tf.json", [&] { saveTransferFunction(dir / "tf.json", tf); });
 }
 
+nlohmann::ordered_json traceJson(const LhTrace& t, int64_t i, int64_t j, int64_t k) {
+  nlohmann::ordered_json o;
+  const bool mirrored = t.secondDerivative > 0;
+  o["voxel"] = {i, j, k};
+  o["value"] = t.value;
+  o["low"] = t.low;
+  o["high"] = t.high;
+  o["second_derivative"] = t.secondDerivative;
+  o["mirrored"] = {mirrored ? t.high : t.low, mirrored ? t.low : t.high};
+  o["low_stop"] = std::string(toString(t.lowReason));
+  o["high_stop"] = std::string(toString(t.highReason));
+  auto path = [](const std::vector<LhPathPoint>& p) {
+    nlohmann::json a = nlohmann::json::array();
+    for (const auto& q : p)
+      a.push_back(
+          {{"position", {q.position.x, q.position.y, q.position.z}}, {"f", q.density}, {"gm", q.gradientMagnitude}});
+    return a;
+  };
+  o["low_path"] = path(t.lowPath);
+  o["high_path"] = path(t.highPath);
+  return o;
+}
+
 }  // namespace lhvis

@@ -100,6 +100,10 @@ void writeClassificationOutputs(const std::filesystem::path& dir, const Geometry
 // and (when c is labelled) the labels. The Python module gives the same to its users.
 nlohmann::ordered_json clustersJson(const Classification& c, const LhHistogram& full);
 
+// What `lhvis trace --json` prints about voxel (i, j, k)'s trace, without the plot's file name:
+// its value, L, H, f'', the mirrored pair, why each path stopped, and both paths' points.
+nlohmann::ordered_json traceJson(const LhTrace& t, int64_t i, int64_t j, int64_t k);
+
 // Removes dir/report.json (InputError when it cannot): done before the files of a new analysis are
 // written, so that an interrupted rewrite does not leave a folder that reads as complete.
 void removeAnalysisReport(const std::filesystem::path& dir);

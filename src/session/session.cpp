@@ -256,6 +256,12 @@ struct Session::Impl {
     complete = true;
   }
 
+  // The analysis refuses values its float gradients cannot hold (valueScaleProblem); here the
+  // message names the file they came from.
+  void checkValueScale(const Volume& v) const {
+    if (auto problem = valueScaleProblem(v)) throw InputError(input.path.empty() ? "volume" : input.path, *problem);
+  }
+
   // A background analysis is waited for before anything else touches the analysis or the store.
   void settle() {
     if (job) finishJob();
@@ -265,6 +271,7 @@ struct Session::Impl {
     settle();
     if (analysis && complete) return *analysis;
     const Volume& v = loadVolume();
+    checkValueScale(v);
     AnalysisResult r = analyzeVolume(v, lazyD2(analysisOptions), store.get(), ctx);
     install(std::move(r));
     return *analysis;
@@ -480,6 +487,7 @@ void Session::startAnalysis(ProgressSink* progress) {
   Impl& m = *impl_;
   if (m.job || (m.analysis && m.complete)) return;
   m.loadVolume();
+  m.checkValueScale(*m.volume);
   std::shared_ptr<const Volume> v = m.volume;
   m.jobError.clear();
   m.job = std::make_unique<AnalysisJob>();
