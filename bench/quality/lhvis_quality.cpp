@@ -3,10 +3,13 @@
 // Prints a summary table and a per-boundary table (Markdown) and writes both as JSON.
 //
 //   lhvis_quality [--side 64] [--cases a,b] [--methods thesis,default] [--json quality.json]
-//                 [--markdown quality.md]
+//                 [--markdown quality.md] [--pictures DIR]
+//   --pictures DIR: also writes each case's automatic picture by each method, DIR/CASE_METHOD.png
+//                   (192 x 192, azimuth 30, elevation 25: what `lhvis render --tf auto` draws)
 //   lhvis_quality --ranges FILE...   (whether the default robust range narrows each volume's)
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -16,6 +19,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "io/png.hpp"
 #include "io/volume_io.hpp"
 #include "quality_suite.hpp"
 #include "session/session.hpp"
@@ -69,7 +73,7 @@ std::vector<Method> allMethods() {
 
 int main(int argc, char** argv) {
   int side = 64;
-  std::string caseList, methodList, jsonPath = "quality.json", markdownPath;
+  std::string caseList, methodList, jsonPath = "quality.json", markdownPath, picturesDir;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -89,6 +93,8 @@ int main(int argc, char** argv) {
       jsonPath = next();
     else if (a == "--markdown")
       markdownPath = next();
+    else if (a == "--pictures")
+      picturesDir = next();
     else if (a == "--ranges") {
       // The real scans' check: does the default robust range narrow a scan's histogram range?
       for (++i; i < argc; ++i) {
@@ -134,6 +140,15 @@ int main(int argc, char** argv) {
     for (const Method& m : methods) {
       const CaseResult r = evaluate(session, qc, truth, m);
       results.push_back(r);
+      if (!picturesDir.empty()) {
+        session.useAutomaticTransferFunction();
+        RenderOptions ro;
+        ro.width = ro.height = 192;
+        OrbitCamera camera;
+        camera.azimuthDeg = 30;
+        camera.elevationDeg = 25;
+        writePng(std::filesystem::path(picturesDir) / fmt::format("{}_{}.png", qc.name, m.name), session.render(camera, ro).image);
+      }
       nlohmann::json j{{"case", r.caseName},
                        {"method", r.method},
                        {"clusters", r.clusters},
