@@ -465,6 +465,11 @@ struct NiftiLayout {
 // (NIfTI-2), dim[0] 1 to 7 and dim[1..dim[0]] at least 1, a datatype niftilib knows with the
 // bitpix it implies, pixdim[1..3] of the image's axes finite and positive. Throws InputError
 // naming the field as written.
+// The orientation fields of both NIfTI headers, in their order in the file.
+constexpr const char* kNiftiOrientationFields[] = {
+    "quatern_b", "quatern_c", "quatern_d", "qoffset_x", "qoffset_y", "qoffset_z", "srow_x[0]", "srow_x[1]", "srow_x[2]",
+    "srow_x[3]", "srow_y[0]", "srow_y[1]", "srow_y[2]", "srow_y[3]", "srow_z[0]", "srow_z[1]", "srow_z[2]", "srow_z[3]"};
+
 NiftiLayout niftiLayout(const fs::path& path, const unsigned char* h, std::size_t n) {
   if (n < 348) throw InputError(path, fmt::format("is {} bytes, shorter than a NIfTI header (348)", n));
   const bool v2 = n >= 8 && (std::memcmp(h + 4, "n+2\0", 4) == 0 || std::memcmp(h + 4, "ni2\0", 4) == 0);
@@ -479,6 +484,19 @@ NiftiLayout niftiLayout(const fs::path& path, const unsigned char* h, std::size_
         v = static_cast<std::remove_reference_t<decltype(v)>>(__builtin_bswap32(static_cast<uint32_t>(v)));
       else
         v = static_cast<std::remove_reference_t<decltype(v)>>(__builtin_bswap64(static_cast<uint64_t>(v)));
+    }
+  };
+  // ITK turns the orientation into a matrix and aborts (vnl) on a value that is not a number:
+  // the 18 fields from quatern_b to srow_z[3], sizeof(T) bytes apart from `first`, then qfac.
+  auto checkOrientation = [&](auto zero, std::size_t first, std::size_t qfacAt) {
+    using T = decltype(zero);
+    for (std::size_t i = 0; i <= std::size(kNiftiOrientationFields); ++i) {
+      const bool qfac = i == std::size(kNiftiOrientationFields);
+      T f = 0;
+      read(qfac ? qfacAt : first + sizeof(T) * i, f);
+      if (!std::isfinite(f))
+        throw InputError(path, fmt::format("NIfTI header field {} = {} (orientation) must be a number",
+                                           qfac ? "pixdim[0] (qfac)" : kNiftiOrientationFields[i], f));
     }
   };
   int64_t dim[8] = {};
@@ -512,18 +530,7 @@ NiftiLayout niftiLayout(const fs::path& path, const unsigned char* h, std::size_
     read(108, offset);
     if (!(offset < 4.0e18f))  // beyond any file (and beyond uint64_t); NaN too
       throw InputError(path, fmt::format("NIfTI header field vox_offset = {} is beyond any file", offset));
-    // ITK turns the orientation into a matrix and aborts (vnl) on a value that is not a number.
-    static constexpr std::pair<std::size_t, const char*> kOrientation1[] = {
-        {256, "quatern_b"}, {260, "quatern_c"}, {264, "quatern_d"}, {268, "qoffset_x"}, {272, "qoffset_y"},
-        {276, "qoffset_z"}, {280, "srow_x[0]"}, {284, "srow_x[1]"}, {288, "srow_x[2]"}, {292, "srow_x[3]"},
-        {296, "srow_y[0]"}, {300, "srow_y[1]"}, {304, "srow_y[2]"}, {308, "srow_y[3]"}, {312, "srow_z[0]"},
-        {316, "srow_z[1]"}, {320, "srow_z[2]"}, {324, "srow_z[3]"}, {76, "pixdim[0] (qfac)"}};
-    for (const auto& [at, name] : kOrientation1) {
-      float f = 0;
-      read(at, f);
-      if (!std::isfinite(f))
-        throw InputError(path, fmt::format("NIfTI header field {} = {} (orientation) must be a number", name, f));
-    }
+    checkOrientation(float{}, 256, 76);
     l.voxelOffset = std::isfinite(offset) && offset > 352 ? static_cast<uint64_t>(offset) : 352;
     l.pairOffset = std::isfinite(offset) && offset > 0 ? static_cast<uint64_t>(offset) : 0;
   } else {  // NIfTI-2: datatype 12, bitpix 14, int64 dim[8] at 16, double pixdim[8] at 104, vox_offset 168
@@ -547,17 +554,7 @@ NiftiLayout niftiLayout(const fs::path& path, const unsigned char* h, std::size_
     }
     int64_t offset = 0;
     read(168, offset);
-    static constexpr std::pair<std::size_t, const char*> kOrientation2[] = {
-        {352, "quatern_b"}, {360, "quatern_c"}, {368, "quatern_d"}, {376, "qoffset_x"}, {384, "qoffset_y"},
-        {392, "qoffset_z"}, {400, "srow_x[0]"}, {408, "srow_x[1]"}, {416, "srow_x[2]"}, {424, "srow_x[3]"},
-        {432, "srow_y[0]"}, {440, "srow_y[1]"}, {448, "srow_y[2]"}, {456, "srow_y[3]"}, {464, "srow_z[0]"},
-        {472, "srow_z[1]"}, {480, "srow_z[2]"}, {488, "srow_z[3]"}, {104, "pixdim[0] (qfac)"}};
-    for (const auto& [at, name] : kOrientation2) {
-      double f = 0;
-      read(at, f);
-      if (!std::isfinite(f))
-        throw InputError(path, fmt::format("NIfTI header field {} = {} (orientation) must be a number", name, f));
-    }
+    checkOrientation(double{}, 352, 104);
     l.voxelOffset = static_cast<uint64_t>(std::max<int64_t>(offset, 544));
     l.pairOffset = static_cast<uint64_t>(std::max<int64_t>(offset, 0));
   }
