@@ -1,3 +1,4 @@
+#include <algorithm>
 // Hostile files through every reader entry point (issue 12): each is built here byte by byte (DICOM
 // through ITK's own writer, then corrupted), read by the real executable (`lhvis info`) under a
 // time limit and, where the header claims gigabytes, a 2 GB address-space limit. Every one must
@@ -102,6 +103,21 @@ std::string niftiHeader(const NiftiSpec& s) {
   const float slope = 1;
   put(112, &slope, 4);
   put(344, s.magic.data(), 4);
+  return h;
+}
+
+// The same header in the other byte order (big-endian on this machine): every field's bytes reversed.
+std::string niftiHeaderSwapped(const NiftiSpec& s) {
+  std::string h = niftiHeader(s);
+  auto reverse = [&](std::size_t at, std::size_t size, std::size_t count) {
+    for (std::size_t i = 0; i < count; ++i) std::reverse(h.begin() + static_cast<std::ptrdiff_t>(at + i * size),
+                                                         h.begin() + static_cast<std::ptrdiff_t>(at + (i + 1) * size));
+  };
+  reverse(0, 4, 1);    // sizeof_hdr
+  reverse(40, 2, 8);   // dim
+  reverse(70, 2, 2);   // datatype, bitpix
+  reverse(76, 4, 8);   // pixdim
+  reverse(108, 4, 2);  // vox_offset, scl_slope
   return h;
 }
 
@@ -297,6 +313,17 @@ TEST(HostileReaders, NiftiWithOddBitpixOrSizeofHdrOrShortPairsIsRefused) {
   EXPECT_NE(line.find("pair.img"), std::string::npos) << line;
   writeBytes(tmp / "pair.img", std::string(64000, '\1'));
   EXPECT_EQ(test::runLhvis({"info", (tmp / "pair.hdr").string()}).exitCode, 0);
+  // Big-endian: the checks read the header's floats by their bytes (a fractional spacing and
+  // vox_offset 352 were once byte-swapped as integer values and refused).
+  NiftiSpec big = s;
+  big.pixdim[0] = 0.5f;
+  writeBytes(tmp / "big.nii", niftiHeaderSwapped(big) + std::string(64000, '\x05'));
+  const test::RunResult r = test::runLhvis({"info", (tmp / "big.nii").string()});
+  EXPECT_EQ(r.exitCode, 0) << r.err;
+  EXPECT_NE(r.out.find("0.5"), std::string::npos) << r.out;
+  big.bitpix = 7;
+  writeBytes(tmp / "big_bitpix.nii", niftiHeaderSwapped(big) + std::string(100, '\x05'));
+  expectRefused(tmp / "big_bitpix.nii");
 }
 
 TEST(HostileReaders, NiftiGzipWithForgedTrailerIsRefusedFast) {

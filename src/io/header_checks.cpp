@@ -5,6 +5,7 @@
 #include "io/header_checks.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cctype>
 #include <charconv>
 #include <cmath>
@@ -475,16 +476,23 @@ NiftiLayout niftiLayout(const fs::path& path, const unsigned char* h, std::size_
   const bool v2 = n >= 8 && (std::memcmp(h + 4, "n+2\0", 4) == 0 || std::memcmp(h + 4, "ni2\0", 4) == 0);
   if (v2 && n < 544) throw InputError(path, fmt::format("is {} bytes, shorter than a NIfTI-2 header (540)", n));
   bool swap = false;
+  // A field as stored, its bytes reversed when the header is the other byte order (the bytes, not
+  // the value: a float's bits go through an unsigned integer of its size unchanged).
   auto read = [&](std::size_t at, auto& v) {
-    std::memcpy(&v, h + at, sizeof(v));
+    using T = std::remove_reference_t<decltype(v)>;
+    using Bits = std::conditional_t<sizeof(T) == 2, uint16_t, std::conditional_t<sizeof(T) == 4, uint32_t, uint64_t>>;
+    static_assert(sizeof(T) == sizeof(Bits));
+    Bits b = 0;
+    std::memcpy(&b, h + at, sizeof(b));
     if (swap) {
-      if constexpr (sizeof(v) == 2)
-        v = static_cast<std::remove_reference_t<decltype(v)>>(__builtin_bswap16(static_cast<uint16_t>(v)));
-      else if constexpr (sizeof(v) == 4)
-        v = static_cast<std::remove_reference_t<decltype(v)>>(__builtin_bswap32(static_cast<uint32_t>(v)));
+      if constexpr (sizeof(b) == 2)
+        b = __builtin_bswap16(b);
+      else if constexpr (sizeof(b) == 4)
+        b = __builtin_bswap32(b);
       else
-        v = static_cast<std::remove_reference_t<decltype(v)>>(__builtin_bswap64(static_cast<uint64_t>(v)));
+        b = __builtin_bswap64(b);
     }
+    v = std::bit_cast<T>(b);
   };
   // ITK turns the orientation into a matrix and aborts (vnl) on a value that is not a number:
   // the 18 fields from quatern_b to srow_z[3], sizeof(T) bytes apart from `first`, then qfac.
