@@ -5,13 +5,15 @@ set -euo pipefail
 
 packages=(
   # build
-  build-essential cmake ninja-build pkg-config git
+  build-essential cmake ninja-build pkg-config git ccache
   # fuzzing (the fuzz preset: libFuzzer harnesses, fuzz/)
   clang-14 libfuzzer-14-dev
   # libraries
   libinsighttoolkit5-dev libtbb-dev libcli11-dev nlohmann-json3-dev libfmt-dev libpng-dev zlib1g-dev libisal-dev
   # the viewer: windows, widgets, OpenGL (Mesa's llvmpipe where there is no GPU)
   libglfw3-dev libimgui-dev libepoxy-dev libgl-dev libegl-dev libgl1-mesa-dri libegl-mesa0
+  # MPI (lhvis analyze under mpirun, issue 15; -DLHVIS_BUILD_MPI=OFF builds without it)
+  libopenmpi-dev openmpi-bin
   # tests and benchmarks
   libgtest-dev libgmock-dev googletest libbenchmark-dev
   # the Python module (import lhvis, python/) and its tests
