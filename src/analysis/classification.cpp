@@ -84,17 +84,22 @@ void describeClusters(Classification& c, double valueRange, double diagonalFract
   }
 }
 
-// Voxel counts and extents per label value.
 void fillLabelStats(const std::vector<uint16_t>& labels, const Dims& d, std::vector<LabelInfo>& info) {
+  addLabelStats(labels.data(), d, 0, d.z, info);
+}
+
+}  // namespace
+
+void addLabelStats(const uint16_t* labels, const Dims& d, int64_t z0, int64_t z1, std::vector<LabelInfo>& info) {
   const std::size_t n = info.size();
-  std::vector<std::vector<LabelInfo>> part(static_cast<std::size_t>(chunkCount(0, d.z, 1)));
-  parallelForChunks(0, d.z, 1, [&](int64_t c, int64_t z0, int64_t z1) {
+  std::vector<std::vector<LabelInfo>> part(static_cast<std::size_t>(chunkCount(z0, z1, 1)));
+  parallelForChunks(z0, z1, 1, [&](int64_t c, int64_t zb, int64_t ze) {
     auto& local = part[static_cast<std::size_t>(c)];
     local.assign(n + 1, LabelInfo{});
-    for (int64_t z = z0; z < z1; ++z)
+    for (int64_t z = zb; z < ze; ++z)
       for (int64_t y = 0; y < d.y; ++y)
         for (int64_t x = 0; x < d.x; ++x) {
-          const uint16_t l = labels[static_cast<std::size_t>(d.index(x, y, z))];
+          const uint16_t l = labels[static_cast<std::size_t>(d.index(x, y, z - z0))];
           if (l == 0 || l > n) continue;
           LabelInfo& li = local[l];
           if (li.voxels++ == 0) {
@@ -126,7 +131,18 @@ void fillLabelStats(const std::vector<uint16_t>& labels, const Dims& d, std::vec
   }
 }
 
-}  // namespace
+std::vector<LabelInfo> clusterLabelInfo(const Classification& c) {
+  std::vector<LabelInfo> info;
+  for (const ClusterInfo& ci : c.clusters) {
+    LabelInfo li;
+    li.label = ci.label;
+    li.cluster = ci.id;
+    li.name = ci.name;
+    li.color = ci.color;
+    info.push_back(li);
+  }
+  return info;
+}
 
 namespace {
 
@@ -367,14 +383,7 @@ void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, 
       c.labelInfo.push_back(li);
     }
   } else {
-    for (const ClusterInfo& ci : c.clusters) {
-      LabelInfo li;
-      li.label = ci.label;
-      li.cluster = ci.id;
-      li.name = ci.name;
-      li.color = ci.color;
-      c.labelInfo.push_back(li);
-    }
+    c.labelInfo = clusterLabelInfo(c);
   }
   fillLabelStats(c.labels, dims, c.labelInfo);
   if (c.split)

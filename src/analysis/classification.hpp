@@ -146,6 +146,12 @@ Classification classifyHistogram(const LhHistogram& full, double valueRange, con
 // mirrored LH values lack the second derivative, CancelledError when ctx's token is set.
 void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, const Dims& dims, const TaskContext& ctx = {});
 
+// labelVoxels' parts for labels made slab by slab (issue 15): the label infos of the clusters (one
+// label per cluster, no voxels yet), and the voxel counts and extents of slices [z0, z1) of a grid
+// of dims d added to info (labels: those slices' labels, x fastest; the same sums as one pass).
+std::vector<LabelInfo> clusterLabelInfo(const Classification& c);
+void addLabelStats(const uint16_t* labels, const Dims& d, int64_t z0, int64_t z1, std::vector<LabelInfo>& info);
+
 // classifyHistogram, then labelVoxels.
 Classification classify(const LhField& lh, const LhHistogram& full, const Dims& dims, double valueRange,
                         const ClassificationOptions& options, const TaskContext& ctx = {});

@@ -434,7 +434,10 @@ UninitVector<float> secondDirectionalDerivative(const Volume& v, const GradientF
           for (int64_t x = 0; x < d.x; ++x) {
             const int64_t i = row + x;
             const GradientSample& a = gs[i];
-            if (!(a.magnitude > kTiny)) continue;
+            if (!(a.magnitude > kTiny)) {
+              result[static_cast<std::size_t>(i)] = 0.0f;  // the array is not zeroed
+              continue;
+            }
             const int64_t xm = x > 0 ? -1 : 0, xp = x < d.x - 1 ? 1 : 0;
             const float cx = (x > 0 && x < d.x - 1) || d.x == 1 ? hx : 2 * hx;
             const float mx = cx * (gs[i + xp].magnitude - gs[i + xm].magnitude);
@@ -470,7 +473,10 @@ UninitVector<float> secondDirectionalDerivative(const Volume& v, const GradientF
       const auto& a = g.samples[static_cast<std::size_t>(i)];
       const H6& q = h[static_cast<std::size_t>(i)];
       const float m2 = a.magnitude * a.magnitude;
-      if (m2 <= kTiny) continue;
+      if (m2 <= kTiny) {
+        result[static_cast<std::size_t>(i)] = 0.0f;  // no preferred side (the array is not zeroed)
+        continue;
+      }
       const float hx = q.xx * a.gx + q.xy * a.gy + q.xz * a.gz;
       const float hy = q.xy * a.gx + q.yy * a.gy + q.yz * a.gz;
       const float hz = q.xz * a.gx + q.yz * a.gy + q.zz * a.gz;

@@ -45,4 +45,29 @@ IntensityHistogram computeIntensityHistogram(const Volume& v, int bins) {
   return h;
 }
 
+void addIntensityCounts(const Volume& v, const ValueRange& r, std::vector<uint64_t>& counts) {
+  const int bins = static_cast<int>(counts.size());
+  LHVIS_ASSERT(bins >= 1, "bins {}", bins);
+  const int64_t n = v.voxelCount();
+  constexpr int64_t kGrain = 1 << 20;
+  const auto chunks = static_cast<std::size_t>(chunkCount(0, n, kGrain));
+  std::vector<std::vector<uint64_t>> partial(chunks);
+  const double scale = r.width() > 0 ? bins / r.width() : 0.0;
+  dispatchVoxelType(v.type(), [&](auto t) {
+    using T = decltype(t);
+    const T* d = v.data<T>();
+    parallelForChunks(0, n, kGrain, [&](int64_t c, int64_t b, int64_t e) {
+      auto& local = partial[static_cast<std::size_t>(c)];
+      local.assign(static_cast<std::size_t>(bins), 0);
+      for (int64_t i = b; i < e; ++i) {
+        const double x = static_cast<double>(d[i]);
+        const int bin = std::min(bins - 1, static_cast<int>((x - r.min) * scale));
+        ++local[static_cast<std::size_t>(bin)];
+      }
+    });
+  });
+  for (std::size_t c = 0; c < chunks; ++c)
+    for (int b = 0; b < bins; ++b) counts[static_cast<std::size_t>(b)] += partial[c][static_cast<std::size_t>(b)];
+}
+
 }  // namespace lhvis

@@ -16,5 +16,8 @@ struct IntensityHistogram {
 
 // bins >= 1. Deterministic for any thread count (integer counts; the mean is summed per fixed chunk).
 IntensityHistogram computeIntensityHistogram(const Volume& v, int bins);
+// Adds v's voxels to counts.size() bins over range (computeIntensityHistogram's binning with
+// range instead of v's own): a volume seen slab by slab gets the whole one's counts.
+void addIntensityCounts(const Volume& v, const ValueRange& range, std::vector<uint64_t>& counts);
 
 }  // namespace lhvis

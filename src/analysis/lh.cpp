@@ -49,10 +49,24 @@ LhSample LhField::mirrored(int64_t index) const {
   return s;
 }
 
+int64_t streamingHalo(const LhOptions& o, const Vec3d& spacing, int axis) {
+  const double voxelMm = std::min({spacing.x, spacing.y, spacing.z});
+  const double stepMm = o.step * voxelMm;
+  const int maxSteps = std::max(1, static_cast<int>(std::floor(o.maxLength / o.step + 1e-9)));
+  const double axisMm = axis == 0 ? spacing.x : axis == 1 ? spacing.y : spacing.z;
+  // A path moves at most one step per step (its direction is normalised), its Runge-Kutta stage
+  // point no further than the step's end.
+  const auto reach = static_cast<int64_t>(std::ceil(maxSteps * stepMm / axisMm)) + 2;
+  const int64_t radius = o.derivatives.kernel == DerivativeKernel::Gaussian ? o.derivatives.effectiveRadius() : 1;
+  return reach + radius + 1;
+}
+
 LhThresholds lhThresholds(const LhOptions& o, const Volume& v) {
-  const Vec3d sp = v.geometry().spacing;
+  return lhThresholds(o, o.thresholdRange > 0 ? o.thresholdRange : v.range().width(), v.geometry().spacing);
+}
+
+LhThresholds lhThresholds(const LhOptions& o, double width, const Vec3d& sp) {
   const double voxelMm = std::min({sp.x, sp.y, sp.z});
-  const double width = o.thresholdRange > 0 ? o.thresholdRange : v.range().width();
   LhThresholds t;
   t.gradient = static_cast<float>(o.gradientThreshold * width / voxelMm);
   t.monotonic = static_cast<float>(o.monotonicThreshold * width);
@@ -153,7 +167,10 @@ struct LhTracer::Impl {
   const GradientSample* gradient = nullptr;
   const void* values = nullptr;
   VoxelType type = VoxelType::UInt8;
-  int64_t nx = 0, ny = 0, nz = 0, sy = 0, sz = 0;
+  int64_t nx = 0, ny = 0, nz = 0, sy = 0, sz = 0;  // the whole grid's sides; the arrays' strides
+  // LhWindow: the arrays hold rows [wy0, wy0 + wny) of slices [wz0, wz0 + wnz); memory index =
+  // x + y sy + z sz - memOffset for whole-grid (x, y, z). Without a window wy0 = wz0 = 0.
+  int64_t wy0 = 0, wz0 = 0, wny = 0, wnz = 0, memOffset = 0, memCount = 0;
   int64_t ox = 0, oy = 0, oz = 0;  // offsets to the upper corner of a cell (0 on axes of size 1)
   V4 maxP{};                       // largest position on each axis (lane 3: 0)
   V4i maxCell{};                   // largest lower cell corner on each axis
@@ -192,7 +209,7 @@ struct LhTracer::Impl {
     V4i c = __builtin_convertvector(p, V4i);  // p >= 0: truncation is floor
     c = c < maxCell ? c : maxCell;
     const V4 f = p - __builtin_convertvector(c, V4);
-    const int64_t base = c[0] + c[1] * sy + c[2] * sz;
+    const int64_t base = c[0] + c[1] * sy + c[2] * sz - memOffset;
     const GradientSample* q = gradient + base;
     const float fx = f[0], fy = f[1], fz = f[2];
     const V4 c00 = lerp(load(q), load(q + ox), fx);
@@ -226,8 +243,10 @@ struct LhTracer::Impl {
     return true;
   }
 
+  // The whole-grid position of the voxel at memory index idx.
   V4 seedOf(int64_t idx) const {
-    return V4{static_cast<float>(idx % nx), static_cast<float>((idx / nx) % ny), static_cast<float>(idx / sz), 0.0f};
+    return V4{static_cast<float>(idx % nx), static_cast<float>((idx / nx) % wny + wy0), static_cast<float>(idx / sz + wz0),
+              0.0f};
   }
 
   // The state of one path between steps (paths advance in lockstep batches; see traceRange).
@@ -359,25 +378,33 @@ struct LhTracer::Impl {
   // The paths of the box [x0, x1) x [y0, y1) x [z0, z1) in order: each voxel on a boundary gives
   // two, its H path (sign +1) and then its L path (-1); homogeneous voxels get L = H = f on the
   // way (thesis 4.2: inside a material).
+  // Where LH values go: whole-grid voxel (x, y, z) at data[x + y sy + z sz - base].
+  struct OutLayout {
+    LhSample* data;
+    int64_t sy, sz, base;
+  };
   template <class T>
   struct SeedQueue {
     const Impl& t;
     int64_t x0, x1, y0, y1, z1;
-    LhSample* out;
+    OutLayout out;
     int64_t x, y, z;
-    int64_t pendingLow = -1;  // a voxel whose L path still has to start
+    int64_t pendingLow = -1;  // a voxel (memory index) whose L path still has to start
+    LhSample* pendingOut = nullptr;
 
-    // The next path: its voxel, its direction and where its value goes. False when none is left.
+    // The next path: its voxel's memory index, its direction and where its value goes. False when
+    // none is left.
     bool next(int64_t& idx, float& sign, float*& dst) {
       if (pendingLow >= 0) {
         idx = pendingLow;
         sign = -1.0f;
-        dst = &out[idx].low;
+        dst = &pendingOut->low;
         pendingLow = -1;
         return true;
       }
       while (z < z1) {
-        const int64_t i = x + y * t.sy + z * t.sz;
+        const int64_t i = x + y * t.sy + z * t.sz - t.memOffset;
+        LhSample* o = out.data + (x + y * out.sy + z * out.sz - out.base);
         if (++x == x1) {
           x = x0;
           if (++y == y1) {
@@ -387,13 +414,14 @@ struct LhTracer::Impl {
         }
         if (t.gradient[i].magnitude < t.th.gradient) {
           const float f = static_cast<float>(static_cast<const T*>(t.values)[i]);
-          out[i] = {f, f};
+          *o = {f, f};
           continue;
         }
         idx = i;
         sign = +1.0f;
-        dst = &out[i].high;
+        dst = &o->high;
         pendingLow = i;
+        pendingOut = o;
         return true;
       }
       return false;
@@ -450,7 +478,7 @@ struct LhTracer::Impl {
       b = Lanes<W>::gather(static_cast<const float*>(values), idx + ox32);
     } else if constexpr (sizeof(T) <= 2) {
       constexpr int32_t kPerWord = 4 / sizeof(T), kBits = 8 * sizeof(T);
-      const I8 lastStart = splatOf<I8>(static_cast<int32_t>(dims.count() - kPerWord));
+      const I8 lastStart = splatOf<I8>(static_cast<int32_t>(memCount - kPerWord));
       const I8 start = idx < lastStart ? idx : lastStart;
       const I8 word = Lanes<W>::gatherBytes(values, start * static_cast<int32_t>(sizeof(T)));
       const I8 mask = splatOf<I8>((1 << kBits) - 1);
@@ -480,7 +508,8 @@ struct LhTracer::Impl {
     cz = cz < mz ? cz : mz;
     const F8 fx = px - __builtin_convertvector(cx, F8), fy = py - __builtin_convertvector(cy, F8);
     const F8 fz = pz - __builtin_convertvector(cz, F8);
-    const I8 base = cx + cy * splatOf<I8>(static_cast<int32_t>(sy)) + cz * splatOf<I8>(static_cast<int32_t>(sz));
+    const I8 base = cx + (cy - static_cast<int32_t>(wy0)) * splatOf<I8>(static_cast<int32_t>(sy)) +
+                    (cz - static_cast<int32_t>(wz0)) * splatOf<I8>(static_cast<int32_t>(sz));
     const auto ox32 = static_cast<int32_t>(ox), oy32 = static_cast<int32_t>(oy), oz32 = static_cast<int32_t>(oz);
     const I8 i000 = base, i100 = base + ox32, i010 = base + oy32, i110 = base + (oy32 + ox32);
     const I8 i001 = base + oz32, i101 = base + (oz32 + ox32), i011 = base + (oz32 + oy32), i111 = base + (oz32 + oy32 + ox32);
@@ -590,7 +619,7 @@ struct LhTracer::Impl {
   // Flattened: every helper above inlines into the loop (GCC left the per-channel lambda and the
   // sampling out of line, passing the vectors through memory).
   template <int W, class T, Integrator kIntegrator>
-  [[gnu::flatten]] void traceBoxSimd(int64_t x0, int64_t x1, int64_t y0, int64_t y1, int64_t z0, int64_t z1, LhSample* out,
+  [[gnu::flatten]] void traceBoxSimd(int64_t x0, int64_t x1, int64_t y0, int64_t y1, int64_t z0, int64_t z1, OutLayout out,
                     const float* dens) const {
     State<W> L{};
     float* dst[W] = {};
@@ -628,8 +657,11 @@ struct LhTracer::Impl {
   // paths advance in lockstep and out-of-order execution overlaps them; a box (tile) keeps the
   // field its paths touch in the L2 cache. Every path's arithmetic is the same as when traced alone
   // (traceOne): the result depends neither on the batching nor on the tiling.
+  // The voxels [0, nx) x [y0, y1) x [z0, z1) in tiles, in parallel.
+  void traceTiles(int64_t y0, int64_t y1, int64_t z0, int64_t z1, OutLayout out, const TaskContext& ctx) const;
+
   template <class T, Integrator kIntegrator>
-  void traceBox(int64_t x0, int64_t x1, int64_t y0, int64_t y1, int64_t z0, int64_t z1, LhSample* out) const {
+  void traceBox(int64_t x0, int64_t x1, int64_t y0, int64_t y1, int64_t z0, int64_t z1, OutLayout out) const {
     constexpr int kBatch = 8;
     Path slot[kBatch];
     float* dst[kBatch];
@@ -664,13 +696,19 @@ struct LhTracer::Impl {
   }
 };
 
-LhTracer::LhTracer(const Volume& v, const GradientField& g, const LhOptions& o, const TaskContext&)
+LhTracer::LhTracer(const Volume& v, const GradientField& g, const LhOptions& o, const TaskContext& ctx)
+    : LhTracer(v, g, o, LhWindow{v.dims(), 0, 0}, ctx) {}
+
+LhTracer::LhTracer(const Volume& v, const GradientField& g, const LhOptions& o, const LhWindow& w, const TaskContext&)
     : impl_(std::make_unique<Impl>()) {
   validate(o);
   LHVIS_ASSERT(g.dims == v.dims() && g.samples.size() == static_cast<std::size_t>(v.voxelCount()),
                "gradient {}x{}x{} vs volume", g.dims.x, g.dims.y, g.dims.z);
+  const Dims& a = v.dims();  // the arrays
+  const Dims& d = w.whole;   // the grid
+  LHVIS_ASSERT(a.x == d.x && w.y0 >= 0 && w.z0 >= 0 && w.y0 + a.y <= d.y && w.z0 + a.z <= d.z,
+               "window {}x{}x{} at y {} z {} of {}x{}x{}", a.x, a.y, a.z, w.y0, w.z0, d.x, d.y, d.z);
   Impl& t = *impl_;
-  const Dims& d = v.dims();
   t.gradient = g.samples.data();
   t.values = v.bytes();
   t.type = v.type();
@@ -678,14 +716,23 @@ LhTracer::LhTracer(const Volume& v, const GradientField& g, const LhOptions& o, 
   t.nx = d.x;
   t.ny = d.y;
   t.nz = d.z;
-  t.sy = d.x;
-  t.sz = d.x * d.y;
+  t.wy0 = w.y0;
+  t.wz0 = w.z0;
+  t.wny = a.y;
+  t.wnz = a.z;
+  t.sy = a.x;
+  t.sz = a.x * a.y;
+  t.memOffset = w.y0 * t.sy + w.z0 * t.sz;
+  t.memCount = a.count();
+  // Cell offsets by the whole grid's sides: a window of a grid with more than one slice holds the
+  // next slice of every cell its paths reach.
   t.ox = d.x > 1 ? 1 : 0;
   t.oy = d.y > 1 ? t.sy : 0;
   t.oz = d.z > 1 ? t.sz : 0;
   t.maxP = V4{static_cast<float>(d.x - 1), static_cast<float>(d.y - 1), static_cast<float>(d.z - 1), 0.0f};
   t.maxCell = V4i{static_cast<int32_t>(std::max<int64_t>(d.x - 2, 0)), static_cast<int32_t>(std::max<int64_t>(d.y - 2, 0)),
                   static_cast<int32_t>(std::max<int64_t>(d.z - 2, 0)), 0};
+  LHVIS_ASSERT(a == d || o.thresholdRange > 0, "a windowed tracer needs the whole volume's threshold range");
   t.th = lhThresholds(o, v);
   const Vec3d sp = v.geometry().spacing;
   t.stepScale = V4{static_cast<float>(t.th.stepMm / sp.x), static_cast<float>(t.th.stepMm / sp.y),
@@ -704,6 +751,7 @@ const Dims& LhTracer::dims() const { return impl_->dims; }
 LhTrace LhTracer::trace(int64_t i, int64_t j, int64_t k, bool recordPaths) const {
   const Impl& t = *impl_;
   LHVIS_ASSERT(t.dims.contains(i, j, k), "voxel ({}, {}, {})", i, j, k);
+  LHVIS_ASSERT(t.memOffset == 0 && t.memCount == t.dims.count(), "trace() on a windowed tracer");
   const int64_t idx = t.dims.index(i, j, k);
   LhTrace r;
   t.dispatch([&]<class T, Integrator kIntegrator>() {
@@ -720,34 +768,30 @@ LhTrace LhTracer::trace(int64_t i, int64_t j, int64_t k, bool recordPaths) const
   return r;
 }
 
-LhField LhTracer::traceAll(FloatField secondDerivative, const TaskContext& ctx) const {
-  const Impl& t = *impl_;
-  LhField out;
-  out.dims = t.dims;
-  resizeLarge(out.values, static_cast<std::size_t>(t.dims.count()));
-  out.secondDerivative = std::move(secondDerivative);
-  const Dims d = t.dims;
+void LhTracer::Impl::traceTiles(int64_t y0, int64_t y1, int64_t z0, int64_t z1, OutLayout out, const TaskContext& ctx) const {
+  const Impl& t = *this;
+  const int64_t nxAll = t.nx;
   // Tiles of kTile^3 voxels are the unit of work; any split gives the same values.
   constexpr int64_t kTile = 32;
-  const int64_t tx = (d.x + kTile - 1) / kTile, ty = (d.y + kTile - 1) / kTile, tz = (d.z + kTile - 1) / kTile;
+  const int64_t tx = (nxAll + kTile - 1) / kTile, ty = (y1 - y0 + kTile - 1) / kTile, tz = (z1 - z0 + kTile - 1) / kTile;
   ProgressStage progress(ctx, "lh", static_cast<uint64_t>(tx * ty * tz));
   t.dispatch([&]<class T, Integrator kIntegrator>() {
 #if defined(__AVX2__)
-    // The AVX path gathers with 32-bit indices (4 per gradient sample): grids below 2^29 voxels
+    // The AVX path gathers with 32-bit indices (4 per gradient sample): arrays below 2^29 voxels
     // (and of at least one 32-bit word). It reads float, 8- and 16-bit voxels in place, 32-bit
     // integers from a float copy.
     const int lanes = gVectorLanes.load();
-    const bool simd = lanes > 0 && d.count() < (int64_t{1} << 29) - 64 && d.count() >= 4;
+    const bool simd = lanes > 0 && t.memCount < (int64_t{1} << 29) - 64 && t.memCount >= 4;
     UninitVector<float> converted;
     const float* dens = nullptr;
     if (simd) {
       if constexpr (std::is_same_v<T, float> || sizeof(T) <= 2) {
         dens = nullptr;
       } else {
-        resizeLarge(converted, static_cast<std::size_t>(d.count()));
+        resizeLarge(converted, static_cast<std::size_t>(t.memCount));
         const T* v = static_cast<const T*>(t.values);
         float* c = converted.data();
-        parallelFor(0, d.count(), int64_t{1} << 20, [&](int64_t b, int64_t e) {
+        parallelFor(0, t.memCount, int64_t{1} << 20, [&](int64_t b, int64_t e) {
           for (int64_t i = b; i < e; ++i) c[i] = static_cast<float>(v[i]);
         });
         dens = c;
@@ -757,27 +801,46 @@ LhField LhTracer::traceAll(FloatField secondDerivative, const TaskContext& ctx) 
     parallelFor(0, tx * ty * tz, 1, [&](int64_t b0, int64_t b1) {
       for (int64_t b = b0; b < b1; ++b) {
         const int64_t bx = b % tx, by = (b / tx) % ty, bz = b / (tx * ty);
-        const int64_t bx0 = bx * kTile, bx1 = std::min(d.x, (bx + 1) * kTile), by0 = by * kTile;
-        const int64_t by1 = std::min(d.y, (by + 1) * kTile), bz0 = bz * kTile, bz1 = std::min(d.z, (bz + 1) * kTile);
+        const int64_t bx0 = bx * kTile, bx1 = std::min(nxAll, (bx + 1) * kTile), by0 = y0 + by * kTile;
+        const int64_t by1 = std::min(y1, by0 + kTile), bz0 = z0 + bz * kTile, bz1 = std::min(z1, bz0 + kTile);
 #if defined(__AVX2__)
         if (simd) {
 #if defined(__AVX512F__)
           if (lanes == 16) {
-            t.traceBoxSimd<16, T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out.values.data(), dens);
+            t.traceBoxSimd<16, T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out, dens);
             continue;
           }
 #endif
-          t.traceBoxSimd<8, T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out.values.data(), dens);
+          t.traceBoxSimd<8, T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out, dens);
           continue;
         }
 #endif
-        t.traceBox<T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out.values.data());
+        t.traceBox<T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out);
       }
       progress.advance(static_cast<uint64_t>(b1 - b0));
     });
   });
   progress.finish();
+}
+
+LhField LhTracer::traceAll(FloatField secondDerivative, const TaskContext& ctx) const {
+  const Impl& t = *impl_;
+  LHVIS_ASSERT(t.memOffset == 0 && t.memCount == t.dims.count(), "traceAll() on a windowed tracer");
+  LhField out;
+  out.dims = t.dims;
+  resizeLarge(out.values, static_cast<std::size_t>(t.dims.count()));
+  out.secondDerivative = std::move(secondDerivative);
+  t.traceTiles(0, t.ny, 0, t.nz, Impl::OutLayout{out.values.data(), t.sy, t.sz, 0}, ctx);
   return out;
+}
+
+void LhTracer::traceBox(int64_t y0, int64_t y1, int64_t z0, int64_t z1, LhSample* out, const TaskContext& ctx) const {
+  const Impl& t = *impl_;
+  LHVIS_ASSERT(y0 >= t.wy0 && y1 <= t.wy0 + t.wny && z0 >= t.wz0 && z1 <= t.wz0 + t.wnz && y0 <= y1 && z0 <= z1,
+               "box y [{}, {}) z [{}, {}) outside the window", y0, y1, z0, z1);
+  if (y0 == y1 || z0 == z1) return;
+  const int64_t sy = t.nx, sz = t.nx * (y1 - y0);
+  t.traceTiles(y0, y1, z0, z1, Impl::OutLayout{out, sy, sz, y0 * sy + z0 * sz}, ctx);
 }
 
 int setLhVectorLanes(int lanes) {

@@ -94,6 +94,8 @@ struct LhThresholds {
   int maxSteps = 32;
 };
 LhThresholds lhThresholds(const LhOptions& o, const Volume& v);
+// The same for the width the thresholds are fractions of and the grid's spacing.
+LhThresholds lhThresholds(const LhOptions& o, double rangeWidth, const Vec3d& spacing);
 
 // One traced path, for the viewer's click and `lhvis trace`.
 struct LhPathPoint {
@@ -108,6 +110,22 @@ struct LhTrace {
   std::vector<LhPathPoint> lowPath, highPath;  // seed first; filled when paths are requested
 };
 
+// Where a tracer's arrays lie in a larger grid (a slab with its halo, issue 15): the volume and the
+// gradient it is given hold the voxels [0, whole.x) x [y0, y0 + ny) x [z0, z0 + nz) of a grid of
+// dims whole (x is never cut). Positions, the faces a path may leave by and every value are those
+// of the whole grid, so a voxel's LH value is bit for bit the whole volume's as long as its paths
+// stay inside the arrays (the caller's halo: streamingHalo in session/streamed_analysis.hpp).
+struct LhWindow {
+  Dims whole;
+  int64_t y0 = 0, z0 = 0;
+};
+
+// The halo a window needs along axis (0 x, 1 y, 2 z), in voxels of that axis, so that its core
+// voxels get the whole grid's LH values, gradients and f'': the longest path (maxLength in the
+// smallest spacing's voxels, converted to this axis' spacing), one cell for the interpolation and
+// one for rounding, the derivative kernel's radius, and one for f'' (central differences of |g|).
+int64_t streamingHalo(const LhOptions& o, const Vec3d& spacing, int axis);
+
 // The tracer: prepared once per volume, then callable for one voxel (the viewer's click, well under
 // a millisecond) or for all voxels. Both use the same code, so a click gives exactly the value the
 // whole-volume run gives. It keeps references to the volume and the gradient field, which must
@@ -116,6 +134,9 @@ class LhTracer {
  public:
   // Expects g computed from v. Throws InputError for invalid options.
   LhTracer(const Volume& v, const GradientField& g, const LhOptions& o, const TaskContext& ctx = {});
+  // The same over a window of a larger grid; v's own range is not used (o.thresholdRange must be
+  // set: the whole volume's). Only traceBox may be called.
+  LhTracer(const Volume& v, const GradientField& g, const LhOptions& o, const LhWindow& window, const TaskContext& ctx = {});
   ~LhTracer();
   LhTracer(LhTracer&&) noexcept;
   LhTracer& operator=(LhTracer&&) noexcept;
@@ -125,6 +146,10 @@ class LhTracer {
   // LH values of every voxel (thesis 4.2.2), in parallel; bit-identical for any thread count.
   // secondDerivative (f'' per voxel, may be empty) is moved into the field for the mirrored histogram.
   LhField traceAll(FloatField secondDerivative = {}, const TaskContext& ctx = {}) const;
+  // LH values of the voxels [0, whole.x) x [y0, y1) x [z0, z1) (whole-grid coordinates) into out,
+  // packed (x fastest), in parallel: the values traceAll gives them. Expects the box inside the
+  // arrays (for a tracer without a window: inside the grid).
+  void traceBox(int64_t y0, int64_t y1, int64_t z0, int64_t z1, LhSample* out, const TaskContext& ctx = {}) const;
   const LhThresholds& thresholds() const;
   const Dims& dims() const;
 

@@ -14,9 +14,10 @@ uint64_t LhHistogram::total() const {
   return t;
 }
 
-int defaultLhBins(const Volume& v) {
-  const ValueRange r = v.range();
-  if (isIntegerType(v.type())) {
+int defaultLhBins(const Volume& v) { return defaultLhBins(v.type(), v.range()); }
+
+int defaultLhBins(VoxelType type, const ValueRange& r) {
+  if (isIntegerType(type)) {
     const double levels = r.max - r.min + 1;
     if (levels <= 1024) return std::max(2, static_cast<int>(levels));
   }

@@ -47,6 +47,7 @@ struct LhHistogram {
 // One bin per intensity level for integer data with at most 1024 levels (the thesis' choice for
 // 8-bit data); otherwise 1024 bins (the thesis scaled 16-bit data to 12 bits; --lh-bins overrides).
 int defaultLhBins(const Volume& v);
+int defaultLhBins(VoxelType type, const ValueRange& range);
 
 // Counts every voxel's (L, H) (or the mirrored pair) into bins x bins bins spanning range.
 // Deterministic. Expects bins >= 2.

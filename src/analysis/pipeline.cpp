@@ -124,20 +124,25 @@ ValueRange histogramRange(const Volume& v, const AnalysisOptions& o) {
   if (o.histogramPercentile <= 0 || !(full.max > full.min)) return full;
   // Quantiles of the voxel values to 1/4096 of the range: a tail of a few outliers spreads over
   // many bins, each nearly empty, while the materials fill a few.
-  constexpr int kBins = 4096;
-  const IntensityHistogram ih = computeIntensityHistogram(v, kBins);
+  const IntensityHistogram ih = computeIntensityHistogram(v, kRobustRangeBins);
+  return robustHistogramRange(full, ih.counts, o.histogramPercentile);
+}
+
+ValueRange robustHistogramRange(const ValueRange& full, const std::vector<uint64_t>& counts, double percentile) {
+  const int kBins = static_cast<int>(counts.size());
+  const double binWidth = (full.max - full.min) / static_cast<double>(kBins);
   uint64_t total = 0;
-  for (uint64_t n : ih.counts) total += n;
+  for (uint64_t n : counts) total += n;
   auto quantile = [&](double q, bool upper) {
     const double target = q * static_cast<double>(total);
     uint64_t sum = 0;
     for (int b = 0; b < kBins; ++b) {
-      sum += ih.counts[static_cast<std::size_t>(b)];
-      if (static_cast<double>(sum) >= target && sum > 0) return ih.min + (b + (upper ? 1 : 0)) * ih.binWidth();
+      sum += counts[static_cast<std::size_t>(b)];
+      if (static_cast<double>(sum) >= target && sum > 0) return full.min + (b + (upper ? 1 : 0)) * binWidth;
     }
-    return ih.max;
+    return full.max;
   };
-  const double lo = quantile(o.histogramPercentile, false), hi = quantile(1.0 - o.histogramPercentile, true);
+  const double lo = quantile(percentile, false), hi = quantile(1.0 - percentile, true);
   const double margin = 0.1 * (hi - lo);
   const ValueRange robust{std::max(full.min, lo - margin), std::min(full.max, hi + margin)};
   if (!(robust.max > robust.min) || robust.width() > 0.5 * full.width()) return full;

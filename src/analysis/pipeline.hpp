@@ -56,6 +56,10 @@ inline const LhHistogram& fullHistogram(const AnalysisResult& r, bool mirrored) 
 // The intensities the LH histograms span: the volume's value range, or its robust part
 // (AnalysisOptions::histogramPercentile).
 ValueRange histogramRange(const Volume& v, const AnalysisOptions& o);
+// The robust range from the value range and its kRobustRangeBins-bin intensity counts
+// (addIntensityCounts over full): what histogramRange returns, for a volume seen slab by slab.
+inline constexpr int kRobustRangeBins = 4096;
+ValueRange robustHistogramRange(const ValueRange& full, const std::vector<uint64_t>& counts, double percentile);
 
 // The tracing options the analysis uses: o.lh, with thresholdRange set to the robust histogram
 // range's width when AnalysisOptions::histogramPercentile narrows the range.

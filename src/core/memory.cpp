@@ -1,12 +1,26 @@
 #include "core/memory.hpp"
 
 #include <cstdint>
+#include <fstream>
 #include <new>
+#include <string>
 
 #include <sys/mman.h>
 #include <sys/resource.h>
 
 namespace lhvis {
+
+uint64_t availableMemoryBytes() {
+  std::ifstream in("/proc/meminfo");
+  std::string key;
+  uint64_t kib = 0;
+  std::string unit;
+  while (in >> key >> kib) {
+    std::getline(in, unit);
+    if (key == "MemAvailable:") return kib * 1024;
+  }
+  return 0;
+}
 
 void adviseHugePages(void* p, std::size_t bytes) {
   constexpr std::uintptr_t kHuge = std::uintptr_t{2} << 20;

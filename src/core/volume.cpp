@@ -120,9 +120,12 @@ bool isOblique(const Mat3d& direction) {
 
 std::optional<std::string> valueScaleProblem(const Volume& v) {
   if (v.empty()) return std::nullopt;
-  const Vec3d& sp = v.geometry().spacing;
+  return valueScaleProblem(v.range(), v.geometry());
+}
+
+std::optional<std::string> valueScaleProblem(const ValueRange& r, const Geometry& g) {
+  const Vec3d& sp = g.spacing;
   const double h = std::min({sp.x, sp.y, sp.z});
-  const ValueRange r = v.range();
   const double perMm = r.width() / h;
   if (perMm <= kMaxValueSpanPerMm) return std::nullopt;
   return fmt::format("values from {:g} to {:g} over voxels {:g} mm apart: gradients of up to {:.3g} per mm would overflow "

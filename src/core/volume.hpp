@@ -121,4 +121,6 @@ inline constexpr double kMaxValueSpanPerMm = 1e18;
 // times its smallest spacing), nullopt when they cannot. The analysis refuses such volumes (the
 // session naming their file); reading them is fine.
 std::optional<std::string> valueScaleProblem(const Volume& v);
+// The same for a volume known by its range and grid (a streamed one).
+std::optional<std::string> valueScaleProblem(const ValueRange& r, const Geometry& g);
 }  // namespace lhvis

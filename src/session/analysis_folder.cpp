@@ -1,5 +1,6 @@
 #include "session/analysis_folder.hpp"
 
+
 #include <chrono>
 #include <fstream>
 #include <functional>
@@ -55,7 +56,21 @@ NrrdArray histogramArray(const LhHistogram& h, const std::string& content) {
 }
 
 NrrdArray lhArray(const Geometry& g, const AnalysisResult& r, const std::string& name) {
-  NrrdArray a = nrrdArrayOf(g, VoxelType::Float32, r.lh.values.data());
+  return lhNrrdArray(g, r.lh.values.data(), name);
+}
+
+// |g| is the fourth float of each 16-byte gradient texel: written with that stride, block by
+// block, instead of first copying it into a volume of its own (a quarter of the field's size).
+NrrdArray gradientMagnitudeArray(const Geometry& g, const AnalysisResult& r, const std::string& name) {
+  LHVIS_ASSERT(static_cast<int64_t>(r.gradient.samples.size()) == g.dims.count(), "gradient samples {} for {} voxels",
+               r.gradient.samples.size(), g.dims.count());
+  return gradientMagnitudeNrrdArray(g, &r.gradient.samples.data()->magnitude, sizeof(GradientSample), name);
+}
+
+}  // namespace
+
+NrrdArray lhNrrdArray(const Geometry& g, const LhSample* data, const std::string& name) {
+  NrrdArray a = nrrdArrayOf(g, VoxelType::Float32, data);
   NrrdAxis comp;
   comp.size = 2;
   comp.kind = "vector";
@@ -65,18 +80,12 @@ NrrdArray lhArray(const Geometry& g, const AnalysisResult& r, const std::string&
   return a;
 }
 
-// |g| is the fourth float of each 16-byte gradient texel: written with that stride, block by
-// block, instead of first copying it into a volume of its own (a quarter of the field's size).
-NrrdArray gradientMagnitudeArray(const Geometry& g, const AnalysisResult& r, const std::string& name) {
-  LHVIS_ASSERT(static_cast<int64_t>(r.gradient.samples.size()) == g.dims.count(), "gradient samples {} for {} voxels",
-               r.gradient.samples.size(), g.dims.count());
-  NrrdArray a = nrrdArrayOf(g, VoxelType::Float32, &r.gradient.samples.data()->magnitude);
-  a.stride = sizeof(GradientSample);
+NrrdArray gradientMagnitudeNrrdArray(const Geometry& g, const float* data, std::size_t stride, const std::string& name) {
+  NrrdArray a = nrrdArrayOf(g, VoxelType::Float32, data);
+  a.stride = stride;
   a.content = "gradient magnitude per mm of " + name;
   return a;
 }
-
-}  // namespace
 
 std::string_view toString(AnalysisOutput o) {
   switch (o) {
@@ -167,7 +176,7 @@ uint64_t analysisWriteSteps(const Geometry& g, const AnalysisResult& r, const An
   return steps;
 }
 
-void writeAnalysisOutputs(const fs::path& dir, const Volume& v, const AnalysisResult& r, const std::string& inputName,
+void writeAnalysisOutputs(const fs::path& dir, const Geometry& geometry, const AnalysisResult& r, const std::string& inputName,
                           const AnalysisOutputs& outputs, ProgressStage* progress, FileTimings* timings) {
   const std::string name = fs::path(inputName).filename().string();
   WriteLog log(progress, timings);
@@ -175,11 +184,11 @@ void writeAnalysisOutputs(const fs::path& dir, const Volume& v, const AnalysisRe
   const NrrdWriteOptions small{NrrdEncoding::Gzip, progress};
   if (outputs.has(AnalysisOutput::Lh))
     log.file(
-        "lh.nrrd", [&] { writeNrrd(dir / "lh.nrrd", lhArray(v.geometry(), r, name), field); }, true);
+        "lh.nrrd", [&] { writeNrrd(dir / "lh.nrrd", lhArray(geometry, r, name), field); }, true);
   if (outputs.has(AnalysisOutput::GradientMagnitude)) {
     log.file(
         "gradient_magnitude.nrrd",
-        [&] { writeNrrd(dir / "gradient_magnitude.nrrd", gradientMagnitudeArray(v.geometry(), r, name), field); },
+        [&] { writeNrrd(dir / "gradient_magnitude.nrrd", gradientMagnitudeArray(geometry, r, name), field); },
         true);
   }
   if (outputs.has(AnalysisOutput::Histograms)) {
@@ -303,12 +312,17 @@ AnalysisReport readAnalysisReport(const fs::path& reportPath) {
   }
 }
 
-void writeReport(const fs::path& path, const std::string& input, const std::string& format, const Volume& v,
+VolumeSummary volumeSummary(const Volume& v, const AnalysisOptions& o) {
+  return VolumeSummary{v.geometry(), v.type(), v.range(), histogramRange(v, o)};
+}
+
+void writeReport(const fs::path& path, const std::string& input, const std::string& format, const VolumeSummary& v,
                  const AnalysisOptions& o, const AnalysisResult& r, const ClassificationOptions& co, int histogramBins,
                  const std::map<std::string, double>& timings, const FileTimings& writeFiles,
-                 const AnalysisOutputs& outputs, const std::map<std::string, double>& peakResidentMiB) {
+                 const AnalysisOutputs& outputs, const std::map<std::string, double>& peakResidentMiB,
+                 const nlohmann::ordered_json* extra) {
   nlohmann::ordered_json j;
-  const Geometry& g = v.geometry();
+  const Geometry& g = v.geometry;
   j["lhvis_report_version"] = 1;
   std::error_code ec;
   const std::string absolute = std::filesystem::absolute(input, ec).lexically_normal().string();
@@ -316,14 +330,17 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
                 {"absolute_path", absolute},
                 {"format", format},
                 {"dims", {g.dims.x, g.dims.y, g.dims.z}},
-                {"voxel_type", std::string(toString(v.type()))},
+                {"voxel_type", std::string(toString(v.type))},
                 {"spacing", {g.spacing.x, g.spacing.y, g.spacing.z}},
-                {"range", {v.range().min, v.range().max}}};
-  const LhThresholds th = lhThresholds(lhOptionsFor(v, o), v);
+                {"range", {v.range.min, v.range.max}}};
   // The robust range only where it narrowed the histograms' range: elsewhere the arrays are those of
   // the whole range, and so is the report.
-  const ValueRange hr = histogramRange(v, o);
-  const bool narrowed = hr.min != v.range().min || hr.max != v.range().max;
+  const ValueRange hr = v.histogramRange;
+  const bool narrowed = hr.min != v.range.min || hr.max != v.range.max;
+  // lhOptionsFor's rule: the thresholds are fractions of the robust width where it is narrower.
+  LhOptions traced = o.lh;
+  if (o.histogramPercentile > 0 && traced.thresholdRange <= 0 && hr.width() < v.range.width()) traced.thresholdRange = hr.width();
+  const LhThresholds th = lhThresholds(traced, traced.thresholdRange > 0 ? traced.thresholdRange : v.range.width(), g.spacing);
   AnalysisOptions described = o;
   if (!narrowed) described.histogramPercentile = 0;
   j["parameters"] = {
@@ -374,6 +391,8 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
                     {"max", r.histogram.max},
                     {"voxels", r.histogram.total()},
                     {"on_diagonal", onDiagonal}};
+  if (extra)
+    for (const auto& [key, value] : extra->items()) j[key] = value;
   writeFileAtomically(path, j.dump(2) + "\n");
 }
 
@@ -404,16 +423,18 @@ namespace {
 
 std::string colorText(Rgb8 c) { return fmt::format("{:.6g} {:.6g} {:.6g}", c.r / 255.0, c.g / 255.0, c.b / 255.0); }
 
-void writeLabels(const fs::path& dir, const Geometry& geometry, const Classification& c, const std::string& inputName,
-                 WriteLog& log) {
-  NrrdArray a = nrrdArrayOf(geometry, VoxelType::UInt16, c.labels.data());
+}  // namespace
+
+NrrdArray labelsNrrdArray(const Geometry& geometry, const std::vector<LabelInfo>& info, const uint16_t* data,
+                          const std::string& inputName) {
+  NrrdArray a = nrrdArrayOf(geometry, VoxelType::UInt16, data);
   a.content = "lhvis cluster labels of " + inputName;
   // 3D Slicer segmentation metadata (a labelmap with one layer): names, colours, label values.
   a.keyValues.push_back({"Segmentation_MasterRepresentation", "Binary labelmap"});
   a.keyValues.push_back({"Segmentation_ContainedRepresentationNames", "Binary labelmap|"});
   a.keyValues.push_back({"Segmentation_ReferenceImageExtentOffset", "0 0 0"});
   int n = 0;
-  for (const LabelInfo& li : c.labelInfo) {
+  for (const LabelInfo& li : info) {
     if (li.voxels == 0) continue;
     const std::string p = fmt::format("Segment{}_", n++);
     a.keyValues.push_back({p + "ID", fmt::format("lhvis_{}", li.label)});
@@ -427,10 +448,19 @@ void writeLabels(const fs::path& dir, const Geometry& geometry, const Classifica
                                                      li.extent[4], li.extent[5])});
     a.keyValues.push_back({p + "Tags", "lhvis.cluster:" + std::to_string(li.cluster) + "|"});
   }
+  return a;
+}
+
+namespace {
+
+void writeLabels(const fs::path& dir, const Geometry& geometry, const Classification& c, const std::string& inputName,
+                 WriteLog& log, const LabelsFileWriter* streamed) {
+  const NrrdArray a = labelsNrrdArray(geometry, c.labelInfo, c.labels.data(), inputName);
   log.file(
       "labels.nrrd",
       [&] {
-        writeNrrd(dir / "labels.nrrd", a, NrrdWriteOptions{NrrdEncoding::Gzip, log.progress()});
+        if (streamed) (*streamed)(a);
+        else writeNrrd(dir / "labels.nrrd", a, NrrdWriteOptions{NrrdEncoding::Gzip, log.progress()});
       },
       true);
   // The same file under the name Slicer recognizes as a segmentation.
@@ -438,7 +468,8 @@ void writeLabels(const fs::path& dir, const Geometry& geometry, const Classifica
     std::error_code ec;
     fs::remove(dir / "labels.seg.nrrd", ec);
     fs::create_hard_link(dir / "labels.nrrd", dir / "labels.seg.nrrd", ec);
-    if (ec) writeNrrd(dir / "labels.seg.nrrd", a, true);
+    if (ec) fs::copy_file(dir / "labels.nrrd", dir / "labels.seg.nrrd", fs::copy_options::overwrite_existing, ec);
+    if (ec) throw InputError(dir / "labels.seg.nrrd", "cannot be written: " + ec.message());
   });
   // A colour table for loading labels.nrrd as a plain label map.
   // Slicer's discrete colour table: "index name R G B A", no spaces in names.
@@ -502,13 +533,14 @@ nlohmann::ordered_json clustersJson(const Classification& c, const LhHistogram& 
 
 void writeClassificationOutputs(const fs::path& dir, const Geometry& geometry, const LhHistogram& full,
                                 const Classification& c, const LhTransferFunction& tf, const std::string& inputName,
-                                const AnalysisOutputs& outputs, ProgressStage* progress, FileTimings* timings) {
+                                const AnalysisOutputs& outputs, ProgressStage* progress, FileTimings* timings,
+                                const LabelsFileWriter* streamedLabels) {
   const std::string name = fs::path(inputName).filename().string();
   WriteLog log(progress, timings);
   if (outputs.has(AnalysisOutput::Clusters))
     log.file("clusters.json",
              [&] { writeFileAtomically(dir / "clusters.json", clustersJson(c, full).dump(2) + "\n"); });
-  if (outputs.has(AnalysisOutput::Labels)) writeLabels(dir, geometry, c, name, log);
+  if (outputs.has(AnalysisOutput::Labels)) writeLabels(dir, geometry, c, name, log, streamedLabels);
   if (outputs.has(AnalysisOutput::Clusters)) {
     // The full-resolution histogram with each bin in its cluster's colour (thesis figures 5.1-5.9).
     const LhHistogram& shown = full;

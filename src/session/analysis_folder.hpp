@@ -4,6 +4,7 @@
 // and reading its report back (what `lhvis cluster` and Session::openAnalysisFolder need). The
 // Session calls these; they are public for tests and tools that write single files.
 #include <filesystem>
+#include <functional>
 #include <iterator>
 #include <map>
 #include <optional>
@@ -75,7 +76,7 @@ uint64_t analysisWriteSteps(const Geometry& geometry, const AnalysisResult& r, c
 // analysisWriteSteps counts; timings (may be null) gets each file's seconds. inputName names the
 // input in the files' content fields (its file name is used). Throws InputError when a file cannot
 // be written, CancelledError when the progress stage's token is set.
-void writeAnalysisOutputs(const std::filesystem::path& dir, const Volume& v, const AnalysisResult& r,
+void writeAnalysisOutputs(const std::filesystem::path& dir, const Geometry& g, const AnalysisResult& r,
                           const std::string& inputName, const AnalysisOutputs& outputs = {},
                           ProgressStage* progress = nullptr, FileTimings* timings = nullptr);
 
@@ -91,10 +92,22 @@ void writeHistogramNrrd(const std::filesystem::path& path, const LhHistogram& h,
 // labels.ctbl, lh_clusters.png and tf.json (tf). Expects a classification of full (the histogram
 // it clustered, at full resolution), labelled when labels or clusters are selected. progress and
 // timings as for writeAnalysisOutputs.
+// streamedLabels (may be null): writes labels.nrrd with the header it is given, its payload made
+// elsewhere (a streamed analysis: c.labels is empty, c.labelInfo filled).
+using LabelsFileWriter = std::function<void(const NrrdArray& header)>;
 void writeClassificationOutputs(const std::filesystem::path& dir, const Geometry& geometry, const LhHistogram& full,
                                 const Classification& c, const LhTransferFunction& tf, const std::string& inputName,
                                 const AnalysisOutputs& outputs = {}, ProgressStage* progress = nullptr,
-                                FileTimings* timings = nullptr);
+                                FileTimings* timings = nullptr, const LabelsFileWriter* streamedLabels = nullptr);
+
+// The NRRD descriptions of lh.nrrd (L and H per voxel), gradient_magnitude.nrrd (stride: bytes from
+// one |g| to the next, 0: packed floats) and labels.nrrd (with the Slicer segment of each label
+// of info that has voxels); inputName names the input in their content fields. data may be null
+// (a header for a payload written in pieces).
+NrrdArray lhNrrdArray(const Geometry& g, const LhSample* data, const std::string& inputName);
+NrrdArray gradientMagnitudeNrrdArray(const Geometry& g, const float* data, std::size_t stride, const std::string& inputName);
+NrrdArray labelsNrrdArray(const Geometry& g, const std::vector<LabelInfo>& info, const uint16_t* data,
+                          const std::string& inputName);
 
 // The content of clusters.json: the parameters, the clustered histogram's extent, the clusters
 // and (when c is labelled) the labels. The Python module gives the same to its users.
@@ -113,10 +126,19 @@ void removeAnalysisReport(const std::filesystem::path& dir);
 // actually clustered), the outputs written, the cache hits and the seconds per stage (timings) and
 // per file written (writeFiles, as timings_s.write_files), and the process' peak resident memory in
 // MiB at the end of each stage (peak_resident_mib).
+// What the report says about the input volume: its grid, type, value range and the histograms' range.
+struct VolumeSummary {
+  Geometry geometry;
+  VoxelType type = VoxelType::UInt8;
+  ValueRange range, histogramRange;
+};
+VolumeSummary volumeSummary(const Volume& v, const AnalysisOptions& o);
+// extra (may be null): more top-level fields (a streamed analysis' "streaming").
 void writeReport(const std::filesystem::path& path, const std::string& input, const std::string& format,
-                 const Volume& v, const AnalysisOptions& o, const AnalysisResult& r, const ClassificationOptions& co,
+                 const VolumeSummary& v, const AnalysisOptions& o, const AnalysisResult& r, const ClassificationOptions& co,
                  int histogramBins, const std::map<std::string, double>& timings, const FileTimings& writeFiles = {},
-                 const AnalysisOutputs& outputs = {}, const std::map<std::string, double>& peakResidentMiB = {});
+                 const AnalysisOutputs& outputs = {}, const std::map<std::string, double>& peakResidentMiB = {},
+                 const nlohmann::ordered_json* extra = nullptr);
 
 // Rewrites the "files" list of dir/report.json (when there is one): the names in drop leave it,
 // those in add come in with their current sizes. `lhvis cluster` drops the classification's files

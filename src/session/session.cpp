@@ -742,14 +742,14 @@ void Session::writeAnalysisFolder(const fs::path& dir, const AnalysisOutputs& ou
     removeAnalysisReport(dir);
     removeUnselectedOutputs(dir, outputs);
     ProgressStage writing(ctx, "write", analysisWriteSteps(v.geometry(), r, outputs));
-    writeAnalysisOutputs(dir, v, r, m.input.path, outputs, &writing, &files);
+    writeAnalysisOutputs(dir, v.geometry(), r, m.input.path, outputs, &writing, &files);
     writeClassificationOutputs(dir, v.geometry(), lhvis::fullHistogram(r, c.options.mirrored), c, tf, m.input.path, outputs,
                                &writing, &files);
     writing.finish();
   }
   m.timings["write"] = sw.seconds();
   m.peaks["write"] = lhvis::peakResidentMiB();
-  writeReport(dir / "report.json", m.input.path, m.input.format, v, m.analysisOptions, r, c.options, c.histogram.bins,
+  writeReport(dir / "report.json", m.input.path, m.input.format, volumeSummary(v, m.analysisOptions), m.analysisOptions, r, c.options, c.histogram.bins,
               m.timings, files, outputs, m.peaks);
 }
 
