@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <stdexcept>
 
 #include "core/option_check.hpp"
 #include "core/parallel.hpp"
@@ -268,31 +269,39 @@ double phantomIntensityAt(const PhantomOptions& o, const Vec3d& voxel) {
   return 0;
 }
 
+void makePhantomSlices(const PhantomOptions& o, int64_t z0, int64_t z1, void* out) {
+  validate(o);
+  if (z0 < 0 || z1 < z0 || z1 > o.dims.z)
+    throw std::out_of_range(fmt::format("phantom slices [{}, {}) outside 0..{}", z0, z1, o.dims.z));
+  const auto m = phantomMaterials(o);
+  const double noise = o.noiseFraction * std::abs(m.back().value - m.front().value);
+  dispatchVoxelType(o.type, [&](auto t) {
+    using T = decltype(t);
+    T* d = static_cast<T*>(out);
+    const int64_t first = o.dims.index(0, 0, z0);
+    const double lo = static_cast<double>(std::numeric_limits<T>::lowest());
+    const double hi = static_cast<double>(std::numeric_limits<T>::max());
+    parallelFor(z0, z1, 1, [&](int64_t b0, int64_t b1) {
+      for (int64_t z = b0; z < b1; ++z)
+        for (int64_t y = 0; y < o.dims.y; ++y)
+          for (int64_t x = 0; x < o.dims.x; ++x) {
+            const int64_t idx = o.dims.index(x, y, z);
+            double val = phantomIntensityAt(o, Vec3d{double(x), double(y), double(z)});
+            if (noise > 0) val += noise * gaussianNoise(o.seed, static_cast<uint64_t>(idx));
+            if constexpr (std::is_floating_point_v<T>) d[idx - first] = static_cast<T>(val);
+            else d[idx - first] = static_cast<T>(std::clamp(std::round(val), lo, hi));
+          }
+    });
+  });
+}
+
 Volume makePhantom(const PhantomOptions& o) {
   validate(o);
   Geometry g;
   g.dims = o.dims;
   g.spacing = o.spacing;
   Volume v(g, o.type);
-  const auto m = phantomMaterials(o);
-  const double noise = o.noiseFraction * std::abs(m.back().value - m.front().value);
-  dispatchVoxelType(o.type, [&](auto t) {
-    using T = decltype(t);
-    T* d = v.data<T>();
-    const double lo = static_cast<double>(std::numeric_limits<T>::lowest());
-    const double hi = static_cast<double>(std::numeric_limits<T>::max());
-    parallelFor(0, o.dims.z, 1, [&](int64_t z0, int64_t z1) {
-      for (int64_t z = z0; z < z1; ++z)
-        for (int64_t y = 0; y < o.dims.y; ++y)
-          for (int64_t x = 0; x < o.dims.x; ++x) {
-            const int64_t idx = o.dims.index(x, y, z);
-            double val = phantomIntensityAt(o, Vec3d{double(x), double(y), double(z)});
-            if (noise > 0) val += noise * gaussianNoise(o.seed, static_cast<uint64_t>(idx));
-            if constexpr (std::is_floating_point_v<T>) d[idx] = static_cast<T>(val);
-            else d[idx] = static_cast<T>(std::clamp(std::round(val), lo, hi));
-          }
-    });
-  });
+  makePhantomSlices(o, 0, o.dims.z, v.mutableBytes());
   return v;
 }
 

@@ -66,5 +66,9 @@ double phantomIntensityAt(const PhantomOptions& o, const Vec3d& voxel);
 
 // The volume. Throws InputError for non-positive dims, spacing or blur, or a negative noise level.
 Volume makePhantom(const PhantomOptions& o);
+// The voxels of slices [z0, z1) of makePhantom(o), bit for bit (makePhantom is this over all
+// slices), into out: dims.x * dims.y * (z1 - z0) voxels of o.type, x fastest, native byte order.
+// Throws as makePhantom does, std::out_of_range unless 0 <= z0 <= z1 <= dims.z.
+void makePhantomSlices(const PhantomOptions& o, int64_t z0, int64_t z1, void* out);
 
 }  // namespace lhvis

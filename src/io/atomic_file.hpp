@@ -24,6 +24,8 @@ class AtomicFile {
   // Flushes, closes and renames onto the target. Throws InputError on failure.
   void commit();
   const std::filesystem::path& target() const { return target_; }
+  // The temporary file's path (other writers, e.g. other processes, may open it to write parts).
+  const std::filesystem::path& temporary() const { return temp_; }
 
  private:
   std::filesystem::path target_, temp_;

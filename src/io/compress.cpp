@@ -122,13 +122,99 @@ StridedBytes packedBytes(const void* data, std::size_t bytes) {
   return StridedBytes{static_cast<const unsigned char*>(data), 1, 1, bytes};
 }
 
+namespace {
+
+// Blocks compressed per parallel batch: a few per thread keeps every thread busy; the output does
+// not depend on it.
+int64_t batchBlocks() { return std::max<int64_t>(8, 4 * threadCount()); }
+
+// Payloads below two blocks: one zlib call, so that small files keep the bytes zlib's own
+// gzip/zlib framing gives them.
+void deflateSmall(const unsigned char* p, std::size_t bytes, ZFormat format, int level, ZStrategy zs,
+                  const ByteSink& sink, const BlocksDone& done) {
+  const auto z = deflateSerial(p, bytes, format, level, zs == ZStrategy::RunLength ? Z_RLE : Z_DEFAULT_STRATEGY);
+  sink(z.data(), z.size());
+  reportDone(done, payloadBlocks(bytes));
+}
+
+}  // namespace
+
+// The block path shared by writeDeflated and DeflateStream: fixed kBlockBytes blocks compressed in
+// parallel (the same output for any thread count), joined into one gzip member / zlib stream that
+// every reader inflates as usual, a batch at a time and written in order, so the compressed
+// payload is never held whole.
+class BlockDeflater {
+ public:
+  BlockDeflater(ZFormat format, const ByteSink& sink, const BlocksDone& done)
+      : gzip_(format == ZFormat::Gzip), sink_(sink), done_(done) {
+    if (gzip_) {
+      const unsigned char header[10] = {0x1f, 0x8b, 8, 0, 0, 0, 0, 0, 0, 0xff};
+      sink_(header, sizeof header);
+    } else {
+      const unsigned char header[2] = {0x78, 0x01};  // deflate, 32 KiB window, fastest; 0x7801 % 31 == 0
+      sink_(header, sizeof header);
+    }
+    sum_ = gzip_ ? crc32(0L, Z_NULL, 0) : adler32(0L, Z_NULL, 0);
+  }
+
+  // Where block i of a batch lies and how long it is: a pointer to its bytes, gathered into scratch
+  // (resized as needed) when they are not contiguous.
+  using BlockSource = std::function<const unsigned char*(int64_t i, std::vector<unsigned char>& scratch, std::size_t& n)>;
+  // Compresses count blocks in parallel and sends them to the sink in order, one BlocksDone each;
+  // the last of them ends the deflate stream when endsStream.
+  void batch(int64_t count, const BlockSource& source, bool endsStream) {
+    parts_.resize(static_cast<std::size_t>(count));
+    sums_.resize(static_cast<std::size_t>(count));
+    sizes_.resize(static_cast<std::size_t>(count));
+    parallelFor(0, count, 1, [&](int64_t first, int64_t last) {
+      std::vector<unsigned char> scratch;
+      for (int64_t b = first; b < last; ++b) {
+        const auto slot = static_cast<std::size_t>(b);
+        std::size_t n = 0;
+        const unsigned char* p = source(b, scratch, n);
+        parts_[slot] = deflateBlock(p, n, endsStream && b == count - 1);
+        sums_[slot] = gzip_ ? crc32_gzip_refl(0, p, n) : adler32(1L, p, static_cast<uInt>(n));
+        sizes_[slot] = n;
+      }
+    });
+    for (std::size_t slot = 0; slot < parts_.size(); ++slot) {
+      const std::size_t n = sizes_[slot];
+      sum_ = gzip_ ? crc32_combine(sum_, sums_[slot], static_cast<z_off_t>(n))
+                   : adler32_combine(sum_, sums_[slot], static_cast<z_off_t>(n));
+      total_ += n;
+      sink_(parts_[slot].data(), parts_[slot].size());
+      std::vector<unsigned char>().swap(parts_[slot]);
+      reportDone(done_, 1);
+    }
+  }
+
+  // The trailer: the checksum (and for gzip the size mod 2^32) of every block's bytes.
+  void finish() {
+    std::vector<unsigned char> trailer;
+    if (gzip_) {
+      putLe32(trailer, static_cast<uint32_t>(sum_));
+      putLe32(trailer, static_cast<uint32_t>(total_ & 0xffffffffu));
+    } else {
+      for (int i = 3; i >= 0; --i) trailer.push_back(static_cast<unsigned char>(sum_ >> (8 * i)));  // big-endian
+    }
+    sink_(trailer.data(), trailer.size());
+  }
+
+ private:
+  bool gzip_;
+  const ByteSink& sink_;
+  const BlocksDone& done_;
+  uLong sum_ = 0;
+  uint64_t total_ = 0;
+  std::vector<std::vector<unsigned char>> parts_;
+  std::vector<uLong> sums_;
+  std::vector<std::size_t> sizes_;
+};
+
 void writeDeflated(const StridedBytes& src, ZFormat format, int level, ZStrategy zs, const ByteSink& sink,
                    const BlocksDone& done) {
-  const int strategy = zs == ZStrategy::RunLength ? Z_RLE : Z_DEFAULT_STRATEGY;
   const std::size_t bytes = src.bytes();
-  const bool gzip = format == ZFormat::Gzip;
   if (bytes < 2 * kBlockBytes) {
-    // One zlib call: small files keep the bytes zlib's own gzip/zlib framing gives them.
     std::vector<unsigned char> gathered;
     const unsigned char* p = src.data;
     if (!src.packed()) {
@@ -136,61 +222,104 @@ void writeDeflated(const StridedBytes& src, ZFormat format, int level, ZStrategy
       src.copy(0, bytes, gathered.data());
       p = gathered.data();
     }
-    const auto z = deflateSerial(p, bytes, format, level, strategy);
-    sink(z.data(), z.size());
-    reportDone(done, payloadBlocks(bytes));
+    deflateSmall(p, bytes, format, level, zs, sink, done);
     return;
   }
-  // Fixed blocks compressed in parallel: the same output for any thread count, one gzip member /
-  // zlib stream that every reader inflates as usual. A batch at a time, written in order, so the
-  // compressed file is never held whole.
   const auto blocks = static_cast<int64_t>((bytes + kBlockBytes - 1) / kBlockBytes);
-  const int64_t batch = std::max<int64_t>(8, 4 * threadCount());
-  if (gzip) {
-    const unsigned char header[10] = {0x1f, 0x8b, 8, 0, 0, 0, 0, 0, 0, 0xff};
-    sink(header, sizeof header);
-  } else {
-    const unsigned char header[2] = {0x78, 0x01};  // deflate, 32 KiB window, fastest; 0x7801 % 31 == 0
-    sink(header, sizeof header);
-  }
-  uLong sum = gzip ? crc32(0L, Z_NULL, 0) : adler32(0L, Z_NULL, 0);
-  std::vector<std::vector<unsigned char>> parts(static_cast<std::size_t>(std::min(batch, blocks)));
-  std::vector<uLong> sums(parts.size());
+  const int64_t batch = batchBlocks();
+  BlockDeflater deflater(format, sink, done);
   for (int64_t b0 = 0; b0 < blocks; b0 += batch) {
     const int64_t b1 = std::min(blocks, b0 + batch);
-    parallelFor(b0, b1, 1, [&](int64_t first, int64_t last) {
-      std::vector<unsigned char> gathered(src.packed() ? 0 : kBlockBytes);
-      for (int64_t b = first; b < last; ++b) {
-        const std::size_t off = static_cast<std::size_t>(b) * kBlockBytes, n = std::min(kBlockBytes, bytes - off);
-        const unsigned char* p = src.data + off;
-        if (!src.packed()) {
-          src.copy(off, n, gathered.data());
-          p = gathered.data();
-        }
-        const auto slot = static_cast<std::size_t>(b - b0);
-        parts[slot] = deflateBlock(p, n, b == blocks - 1);
-        sums[slot] = gzip ? crc32_gzip_refl(0, p, n) : adler32(1L, p, static_cast<uInt>(n));
-      }
-    });
-    for (int64_t b = b0; b < b1; ++b) {
-      const auto slot = static_cast<std::size_t>(b - b0);
-      const std::size_t n = std::min(kBlockBytes, bytes - static_cast<std::size_t>(b) * kBlockBytes);
-      sum = gzip ? crc32_combine(sum, sums[slot], static_cast<z_off_t>(n))
-                 : adler32_combine(sum, sums[slot], static_cast<z_off_t>(n));
-      sink(parts[slot].data(), parts[slot].size());
-      std::vector<unsigned char>().swap(parts[slot]);
-      reportDone(done, 1);
+    deflater.batch(
+        b1 - b0,
+        [&](int64_t i, std::vector<unsigned char>& scratch, std::size_t& n) -> const unsigned char* {
+          const std::size_t off = static_cast<std::size_t>(b0 + i) * kBlockBytes;
+          n = std::min(kBlockBytes, bytes - off);
+          if (src.packed()) return src.data + off;
+          scratch.resize(kBlockBytes);
+          src.copy(off, n, scratch.data());
+          return scratch.data();
+        },
+        b1 == blocks);
+  }
+  deflater.finish();
+}
+
+// DeflateStream holds up to batchBlocks() + 1 blocks: when that many are in, the first
+// batchBlocks() are compressed (more input follows them, so none of them ends the stream) and the
+// last one moves to the front. Until the first batch it cannot know whether the payload reaches
+// two blocks, so finish() decides between the one zlib call and the block path, as writeDeflated
+// decides by the size: any split of the input into feed() calls gives writeDeflated's bytes.
+struct DeflateStream::State {
+  ZFormat format;
+  int level;
+  ZStrategy strategy;
+  ByteSink sink;
+  BlocksDone done;
+  std::size_t capacity = static_cast<std::size_t>(batchBlocks() + 1) * kBlockBytes;
+  std::vector<unsigned char> buffer;
+  std::unique_ptr<BlockDeflater> deflater;
+  uint64_t fed = 0;
+  bool finished = false;
+
+  void compress(int64_t count, bool endsStream) {
+    if (!deflater) deflater = std::make_unique<BlockDeflater>(format, sink, done);
+    const std::size_t size = buffer.size();
+    deflater->batch(
+        count,
+        [&](int64_t i, std::vector<unsigned char>&, std::size_t& n) -> const unsigned char* {
+          const std::size_t off = static_cast<std::size_t>(i) * kBlockBytes;
+          n = std::min(kBlockBytes, size - off);
+          return buffer.data() + off;
+        },
+        endsStream);
+  }
+};
+
+DeflateStream::DeflateStream(ZFormat format, int level, ZStrategy strategy, ByteSink sink, BlocksDone done)
+    : s_(std::make_unique<State>()) {
+  s_->format = format;
+  s_->level = level;
+  s_->strategy = strategy;
+  s_->sink = std::move(sink);
+  s_->done = std::move(done);
+}
+
+DeflateStream::~DeflateStream() = default;
+
+void DeflateStream::feed(const void* data, std::size_t bytes) {
+  if (s_->finished) throw std::logic_error("DeflateStream::feed after finish");
+  const auto* p = static_cast<const unsigned char*>(data);
+  while (bytes > 0) {
+    const std::size_t take = std::min(bytes, s_->capacity - s_->buffer.size());
+    s_->buffer.insert(s_->buffer.end(), p, p + take);
+    p += take;
+    bytes -= take;
+    s_->fed += take;
+    if (s_->buffer.size() == s_->capacity) {
+      const int64_t batch = batchBlocks();
+      s_->compress(batch, false);
+      const std::size_t kept = static_cast<std::size_t>(batch) * kBlockBytes;
+      s_->buffer.erase(s_->buffer.begin(), s_->buffer.begin() + static_cast<std::ptrdiff_t>(kept));
     }
   }
-  std::vector<unsigned char> trailer;
-  if (gzip) {
-    putLe32(trailer, static_cast<uint32_t>(sum));
-    putLe32(trailer, static_cast<uint32_t>(bytes & 0xffffffffu));
-  } else {
-    for (int i = 3; i >= 0; --i) trailer.push_back(static_cast<unsigned char>(sum >> (8 * i)));  // big-endian
-  }
-  sink(trailer.data(), trailer.size());
 }
+
+void DeflateStream::finish() {
+  if (s_->finished) throw std::logic_error("DeflateStream::finish twice");
+  s_->finished = true;
+  const std::size_t size = s_->buffer.size();
+  if (!s_->deflater && size < 2 * kBlockBytes) {
+    deflateSmall(s_->buffer.data(), size, s_->format, s_->level, s_->strategy, s_->sink, s_->done);
+  } else {
+    // With a batch compressed, at least one full block is still held (the last ends the stream).
+    s_->compress(static_cast<int64_t>((size + kBlockBytes - 1) / kBlockBytes), true);
+    s_->deflater->finish();
+  }
+  std::vector<unsigned char>().swap(s_->buffer);
+}
+
+uint64_t DeflateStream::bytesIn() const { return s_->fed; }
 
 void writeStored(const StridedBytes& src, const ByteSink& sink, const BlocksDone& done) {
   const std::size_t bytes = src.bytes();

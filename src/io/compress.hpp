@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <vector>
 
 namespace lhvis::detail {
@@ -14,6 +15,8 @@ enum class ZFormat { Gzip, Zlib };
 // or 25% larger (LH) at 1.8-2.7x the speed. Integer volumes (labels) compress far better with
 // the full search.
 enum class ZStrategy { Default, RunLength };
+// What the NRRD writers (writeNrrd, StreamedNrrdWriter) use: run-length matching for float32 voxels.
+inline ZStrategy nrrdGzipStrategy(bool float32Voxels) { return float32Voxels ? ZStrategy::RunLength : ZStrategy::Default; }
 
 // The bytes of a payload that may be strided: count elements of elementBytes bytes each, the first
 // at data and each stride bytes after the one before (stride == elementBytes: packed). Lets a
@@ -52,6 +55,30 @@ using BlocksDone = std::function<void(uint64_t blocks)>;
 // throws passes.
 void writeDeflated(const StridedBytes& src, ZFormat format, int level, ZStrategy strategy, const ByteSink& sink,
                    const BlocksDone& done = {});
+// writeDeflated's output for a payload given in pieces: feed() the bytes in order, then finish().
+// The same bytes as writeDeflated(all of them, format, level, strategy) for any split of the
+// input into feed() calls (tests/test_slab_io.cpp), with the same BlocksDone calls. Holds up to
+// (max(8, 4 x threads) + 1) x 4 MiB of input: until two blocks came in, it cannot know which of
+// writeDeflated's two paths the payload takes; after that, full blocks are compressed a batch
+// at a time as they fill (the last block of the payload is held back until finish(), since it
+// ends the deflate stream). Throws as writeDeflated does; std::logic_error for feed() after
+// finish() or finish() twice.
+class BlockDeflater;
+class DeflateStream {
+ public:
+  DeflateStream(ZFormat format, int level, ZStrategy strategy, ByteSink sink, BlocksDone done = {});
+  ~DeflateStream();
+  DeflateStream(const DeflateStream&) = delete;
+  DeflateStream& operator=(const DeflateStream&) = delete;
+  void feed(const void* data, std::size_t bytes);
+  void finish();
+  uint64_t bytesIn() const;  // bytes fed so far
+
+ private:
+  struct State;
+  std::unique_ptr<State> s_;
+};
+
 // Sends src's bytes through sink unchanged, a block at a time (a strided source is gathered into
 // one block-sized buffer).
 void writeStored(const StridedBytes& src, const ByteSink& sink, const BlocksDone& done = {});

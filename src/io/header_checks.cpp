@@ -664,23 +664,104 @@ void checkHeaderBeforeItk(const fs::path& path, HeaderFormat format) {
   }
 }
 
-std::optional<GzipPayload> nrrdGzipPayload(const fs::path& path) {
+namespace {
+
+std::optional<PayloadLocation> nrrdPayloadLocation(const fs::path& path, std::string& why) {
   const std::string header = readHeaderText(path);
   const std::string enc = headerField(header, "encoding", ':');
-  if (enc != "gzip" && enc != "gz") return std::nullopt;
+  PayloadLocation loc;
+  if (enc == "raw") {
+    loc.encoding = PayloadLocation::Encoding::Raw;
+  } else if (enc == "gzip" || enc == "gz") {
+    loc.encoding = PayloadLocation::Encoding::Gzip;
+  } else {
+    why = "NRRD encoding " + enc + " (only raw and gzip are read in slabs)";
+    return std::nullopt;
+  }
   std::string dataFile = headerField(header, "data file", ':');
   if (dataFile.empty()) dataFile = headerField(header, "datafile", ':');
   const std::string byteSkip = headerField(header, "byte skip", ':'), lineSkip = headerField(header, "line skip", ':');
-  if ((!byteSkip.empty() && byteSkip != "0") || (!lineSkip.empty() && lineSkip != "0")) return std::nullopt;
+  if ((!byteSkip.empty() && byteSkip != "0") || (!lineSkip.empty() && lineSkip != "0")) {
+    why = "the NRRD header skips bytes or lines before the data";
+    return std::nullopt;
+  }
   if (!dataFile.empty()) {
-    if (dataFile.starts_with("LIST") || words(dataFile).size() != 1) return std::nullopt;
-    return GzipPayload{path.parent_path() / dataFile, 0};
+    if (dataFile.starts_with("LIST") || words(dataFile).size() != 1) {
+      why = "the NRRD data are spread over several files";
+      return std::nullopt;
+    }
+    loc.file = path.parent_path() / dataFile;
+    return loc;
   }
   auto end = header.find("\n\n");
   std::size_t endLength = 2;
   if (const auto crlf = header.find("\r\n\r\n"); crlf < end) end = crlf, endLength = 4;
-  if (end == std::string::npos) return std::nullopt;
-  return GzipPayload{path, end + endLength};
+  if (end == std::string::npos) {
+    why = "the NRRD header is longer than 64 KiB";
+    return std::nullopt;
+  }
+  loc.file = path;
+  loc.offset = end + endLength;
+  return loc;
+}
+
+std::optional<PayloadLocation> metaImagePayloadLocation(const fs::path& path, std::string& why) {
+  const std::string header = readHeaderText(path);
+  if (!isTrue(headerField(header, "BinaryData", '='))) {
+    why = "the MetaImage data are not marked BinaryData = True";
+    return std::nullopt;
+  }
+  const std::string dataFile = headerField(header, "ElementDataFile", '=');
+  int64_t headerSize = 0, compressedSize = 0;
+  parseWhole(headerField(header, "HeaderSize", '='), headerSize);
+  PayloadLocation loc;
+  if (isTrue(headerField(header, "CompressedData", '='))) {
+    loc.encoding = PayloadLocation::Encoding::Zlib;
+    if (parseWhole(headerField(header, "CompressedDataSize", '='), compressedSize))
+      loc.compressedBytes = static_cast<uint64_t>(compressedSize);
+  }
+  if (headerSize < 0) {
+    why = "the MetaImage data lie at the end of the file (HeaderSize = -1)";
+    return std::nullopt;
+  }
+  const auto skip = static_cast<uint64_t>(headerSize);
+  if (dataFile.empty() || dataFile == "LOCAL" || dataFile == "Local" || dataFile == "local") {
+    const auto key = header.find("ElementDataFile");
+    const auto eol = key == std::string::npos ? key : header.find('\n', key);
+    if (skip == 0 && eol == std::string::npos) {
+      why = "the MetaImage header is longer than 64 KiB";
+      return std::nullopt;
+    }
+    loc.file = path;
+    loc.offset = skip > 0 ? skip : eol + 1;  // MetaIO seeks to a positive HeaderSize from the file's start
+    return loc;
+  }
+  if (dataFile.starts_with("LIST") || dataFile.find('%') != std::string::npos || words(dataFile).size() != 1) {
+    why = "the MetaImage data are spread over several files";
+    return std::nullopt;
+  }
+  loc.file = path.parent_path() / dataFile;
+  loc.offset = skip;
+  return loc;
+}
+
+}  // namespace
+
+std::optional<PayloadLocation> payloadLocation(const fs::path& path, HeaderFormat format, std::string* why) {
+  std::string reason;
+  std::optional<PayloadLocation> loc;
+  if (format == HeaderFormat::Nrrd) loc = nrrdPayloadLocation(path, reason);
+  else if (format == HeaderFormat::MetaImage) loc = metaImagePayloadLocation(path, reason);
+  else reason = "only NRRD and MetaImage files are read in slabs";
+  if (!loc && why) *why = reason;
+  return loc;
+}
+
+std::optional<GzipPayload> nrrdGzipPayload(const fs::path& path) {
+  std::string why;
+  const auto loc = nrrdPayloadLocation(path, why);
+  if (!loc || loc->encoding != PayloadLocation::Encoding::Gzip) return std::nullopt;
+  return GzipPayload{loc->file, loc->offset};
 }
 
 }  // namespace lhvis::detail

@@ -50,6 +50,22 @@ struct GzipPayload {
 };
 std::optional<GzipPayload> nrrdGzipPayload(const std::filesystem::path& path);
 
+// Where a NRRD's or MetaImage's voxels lie when a reader can take them from one place itself: one
+// file, from one offset, stored raw or as one deflate stream (slab reading, io/slab_source.hpp).
+struct PayloadLocation {
+  enum class Encoding { Raw, Gzip, Zlib };  // Zlib: a MetaImage's compressed data (zlib framing)
+  std::filesystem::path file;               // the header file itself when the data are attached
+  uint64_t offset = 0;                      // where the data start in file
+  Encoding encoding = Encoding::Raw;
+  std::optional<uint64_t> compressedBytes;  // a MetaImage's CompressedDataSize
+};
+// The payload's location, read from the header as the checks above read it, or nullopt with *why
+// saying what stands in the way (an encoding other than raw and gzip, byte or line skips, several
+// data files, MetaImage data at the end of the file or in text, a header longer than 64 KiB).
+// Expects a header that passed checkHeaderBeforeItk and checkPayload.
+std::optional<PayloadLocation> payloadLocation(const std::filesystem::path& path, HeaderFormat format,
+                                               std::string* why);
+
 // Throws InputError(subject, ...) unless file is a regular file (a FIFO, device or socket would
 // block or never end in open() or read()): role names it ("is", "its data file X").
 void requireRegularFile(const std::filesystem::path& subject, const std::filesystem::path& file);

@@ -303,60 +303,89 @@ bool readGzipNrrdDirectly(const fs::path& path, const itk::ImageIOBase& io, Volu
 
 }  // namespace
 
+namespace {
+
+// What readWithItk and probeVolume know once the header is read and checked.
+struct CheckedHeader {
+  itk::ImageIOBase::Pointer io;
+  Geometry geometry;
+  VoxelType type = VoxelType::UInt8;  // what the volume holds (float64 files: float32)
+  bool isDouble = false;              // the file holds float64 voxels
+};
+
+// Every check readWithItk makes before it reads the voxels, in its order: the header checks before
+// ITK, ITK's ImageIO's ReadImageInformation, 3D and one component, a supported type, the
+// dimensions (against memory when boundByMemory), spacing and the payload's size. Fills
+// report.format. ITK's messages go to libraryText.
+CheckedHeader readCheckedHeader(const fs::path& path, ReadReport& report, std::string& libraryText,
+                                bool boundByMemory) {
+  CheckedHeader h;
+  requireRegularFile(path, path);
+  itk::ImageIOBase::Pointer& io = h.io;
+  {
+    StderrCapture capture(libraryText);
+    io = pickImageIO(path);
+  }
+  checkHeaderBeforeItk(path, headerFormat(*io));
+  io->SetFileName(path.string());
+  {
+    StderrCapture capture(libraryText);
+    io->ReadImageInformation();
+  }
+  {
+    const std::string cls = io->GetNameOfClass();
+    report.format = cls == "NrrdImageIO"    ? "NRRD"
+                    : cls == "MetaImageIO"  ? "MetaImage"
+                    : cls == "NiftiImageIO" ? "NIfTI"
+                                            : "DICOM";
+  }
+  const unsigned nd = io->GetNumberOfDimensions();
+  if (nd < 3) {
+    throw InputError(path, fmt::format("is a {}D image; lhvis needs a 3D volume", nd));
+  }
+  for (unsigned i = 3; i < nd; ++i)
+    if (io->GetDimensions(i) > 1)
+      throw InputError(
+          path, fmt::format("is a {}D image with {} volumes; lhvis reads one 3D volume", nd, io->GetDimensions(i)));
+  if (io->GetNumberOfComponents() != 1)
+    throw InputError(path,
+                     fmt::format("has {} values per voxel (colour or vector data); lhvis needs one scalar per voxel",
+                                 io->GetNumberOfComponents()));
+  const auto comp = io->GetComponentType();
+  const bool isDouble = h.isDouble = comp == itk::IOComponentEnum::DOUBLE;
+  const auto type = isDouble ? std::optional(VoxelType::Float32) : mapComponent(comp);
+  if (!type)
+    throw InputError(
+        path, fmt::format("unsupported voxel type {} (supported: uint8 int8 uint16 int16 uint32 int32 float32, "
+                          "float64 is converted to float32)",
+                          typeName(comp)));
+  Geometry& g = h.geometry;
+  {
+    const unsigned n = std::min(nd, 3u);
+    int64_t d[3] = {1, 1, 1};
+    for (unsigned i = 0; i < n; ++i) d[i] = static_cast<int64_t>(io->GetDimensions(i));
+    checkDims(path, Dims{d[0], d[1], d[2]}, isDouble ? VoxelType::Float32 : *type, boundByMemory);
+    if (isDouble) checkDims(path, Dims{d[0] * 2, d[1], d[2]}, VoxelType::Float32, boundByMemory);
+    g = geometryFromIO(path, *io);
+  }
+  const uint64_t claimed = static_cast<uint64_t>(g.dims.count()) * io->GetComponentSize();
+  checkPayload(path, headerFormat(*io), g.dims, typeName(io->GetComponentType()), claimed);
+  h.type = *type;
+  return h;
+}
+
+}  // namespace
+
 Volume readWithItk(const fs::path& path, ReadReport& report, const TaskContext& ctx) {
   silenceItkWarnings();
   std::string libraryText;
   try {
-    requireRegularFile(path, path);
-    itk::ImageIOBase::Pointer io;
-    {
-      StderrCapture capture(libraryText);
-      io = pickImageIO(path);
-    }
-    checkHeaderBeforeItk(path, headerFormat(*io));
-    io->SetFileName(path.string());
-    {
-      StderrCapture capture(libraryText);
-      io->ReadImageInformation();
-    }
-    {
-      const std::string cls = io->GetNameOfClass();
-      report.format = cls == "NrrdImageIO"    ? "NRRD"
-                      : cls == "MetaImageIO"  ? "MetaImage"
-                      : cls == "NiftiImageIO" ? "NIfTI"
-                                              : "DICOM";
-    }
+    CheckedHeader h = readCheckedHeader(path, report, libraryText, true);
+    itk::ImageIOBase::Pointer& io = h.io;
+    const Geometry& g = h.geometry;
+    const auto type = std::optional(h.type);
+    const bool isDouble = h.isDouble;
     const unsigned nd = io->GetNumberOfDimensions();
-    if (nd < 3) {
-      throw InputError(path, fmt::format("is a {}D image; lhvis needs a 3D volume", nd));
-    }
-    for (unsigned i = 3; i < nd; ++i)
-      if (io->GetDimensions(i) > 1)
-        throw InputError(
-            path, fmt::format("is a {}D image with {} volumes; lhvis reads one 3D volume", nd, io->GetDimensions(i)));
-    if (io->GetNumberOfComponents() != 1)
-      throw InputError(path,
-                       fmt::format("has {} values per voxel (colour or vector data); lhvis needs one scalar per voxel",
-                                   io->GetNumberOfComponents()));
-    const auto comp = io->GetComponentType();
-    const bool isDouble = comp == itk::IOComponentEnum::DOUBLE;
-    const auto type = isDouble ? std::optional(VoxelType::Float32) : mapComponent(comp);
-    if (!type)
-      throw InputError(
-          path, fmt::format("unsupported voxel type {} (supported: uint8 int8 uint16 int16 uint32 int32 float32, "
-                            "float64 is converted to float32)",
-                            typeName(comp)));
-    Geometry g;
-    {
-      const unsigned n = std::min(nd, 3u);
-      int64_t d[3] = {1, 1, 1};
-      for (unsigned i = 0; i < n; ++i) d[i] = static_cast<int64_t>(io->GetDimensions(i));
-      checkDims(path, Dims{d[0], d[1], d[2]}, isDouble ? VoxelType::Float32 : *type);
-      if (isDouble) checkDims(path, Dims{d[0] * 2, d[1], d[2]}, VoxelType::Float32);
-      g = geometryFromIO(path, *io);
-    }
-    const uint64_t claimed = static_cast<uint64_t>(g.dims.count()) * io->GetComponentSize();
-    checkPayload(path, headerFormat(*io), g.dims, typeName(io->GetComponentType()), claimed);
     itk::ImageIORegion region(nd);
     for (unsigned i = 0; i < nd; ++i) {
       region.SetIndex(i, 0);
@@ -377,6 +406,31 @@ Volume readWithItk(const fs::path& path, ReadReport& report, const TaskContext& 
     }
     checkFinite(path, v);
     return v;
+  } catch (const itk::ExceptionObject& e) {
+    throw InputError(path, withLibraryText(cleanItkMessage(e), libraryText));
+  }
+}
+
+VolumeProbe probeVolume(const fs::path& path, ReadReport& report) {
+  silenceItkWarnings();
+  std::string libraryText;
+  try {
+    const CheckedHeader h = readCheckedHeader(path, report, libraryText, false);
+    VolumeProbe p;
+    p.geometry = h.geometry;
+    p.type = h.type;
+    p.byteOrder = h.io->GetByteOrder() == itk::IOByteOrderEnum::BigEndian ? ByteOrder::Big : ByteOrder::Little;
+    const HeaderFormat format = headerFormat(*h.io);
+    if (h.isDouble) {
+      p.whyNot = "its float64 voxels are converted to float32 when read";
+    } else if (format != HeaderFormat::Nrrd && format != HeaderFormat::MetaImage) {
+      p.whyNot = report.format + " files are read whole";
+    } else if (static_cast<std::size_t>(h.io->GetComponentSize()) != voxelSize(h.type)) {
+      p.whyNot = "its voxels are converted when read";
+    } else {
+      p.payload = payloadLocation(path, format, &p.whyNot);
+    }
+    return p;
   } catch (const itk::ExceptionObject& e) {
     throw InputError(path, withLibraryText(cleanItkMessage(e), libraryText));
   }

@@ -5,6 +5,7 @@
 
 #include "core/progress.hpp"
 #include "core/volume.hpp"
+#include "io/header_checks.hpp"
 #include "io/volume_io.hpp"
 
 namespace lhvis::detail {
@@ -13,6 +14,19 @@ namespace lhvis::detail {
 // Reports the stage "read" to ctx where the payload is inflated by lhvis (a unit per 4 MiB of
 // compressed data); throws CancelledError when ctx is cancelled.
 Volume readWithItk(const std::filesystem::path& path, ReadReport& report, const TaskContext& ctx = {});
+// What a NRRD, MetaImage, NIfTI or DICOM file's header says, checked as readWithItk checks it before
+// it reads the voxels (the same InputErrors), except that the payload is not bounded by memory;
+// no voxel is read. payload says where lhvis can read the voxels in slabs itself (io/slab_source):
+// nullopt, with whyNot, for anything else (NIfTI, DICOM, float64 converted to float32, NRRD
+// skips, several data files, ...). Fills report.format as readWithItk does.
+struct VolumeProbe {
+  Geometry geometry;
+  VoxelType type = VoxelType::UInt8;
+  ByteOrder byteOrder = ByteOrder::Little;  // of the payload's voxels
+  std::optional<PayloadLocation> payload;
+  std::string whyNot;
+};
+VolumeProbe probeVolume(const std::filesystem::path& path, ReadReport& report);
 // A NRRD, MetaImage or NIfTI file with `components` float32 values per voxel (readVectorVolume).
 VectorVolume readVectorWithItk(const std::filesystem::path& path, int components);
 // A folder of DICOM slices, ordered by position, rescale slope and intercept applied: the volume

@@ -17,14 +17,14 @@ namespace fs = std::filesystem;
 
 std::string dimsText(const Dims& d) { return fmt::format("{}x{}x{}", d.x, d.y, d.z); }
 
-void checkDims(const fs::path& file, const Dims& dims, VoxelType type) {
+void checkDims(const fs::path& file, const Dims& dims, VoxelType type, bool boundByMemory) {
   if (dims.x < 1 || dims.y < 1 || dims.z < 1)
     throw InputError(file, fmt::format("dimensions {} must all be at least 1", dimsText(dims)));
   constexpr int64_t kMaxSide = int64_t{1} << 31;
   if (dims.x > kMaxSide || dims.y > kMaxSide || dims.z > kMaxSide)
     throw InputError(file, fmt::format("dimensions {} are absurd (a side above 2^31)", dimsText(dims)));
   const long double bytes = static_cast<long double>(dims.x) * dims.y * dims.z * voxelSize(type);
-  if (bytes > static_cast<long double>(maxVolumeBytes()))
+  if (boundByMemory && bytes > static_cast<long double>(maxVolumeBytes()))
     throw InputError(
         file,
         fmt::format("dimensions {} {} need {:.3g} bytes, more than the {:.3g} bytes of memory allowed", dimsText(dims),
@@ -39,8 +39,10 @@ void checkSpacing(const fs::path& file, const Vec3d& s) {
 
 void checkFinite(const fs::path& file, const Volume& v) {
   if (v.type() != VoxelType::Float32) return;
-  const float* d = v.data<float>();
-  const int64_t n = v.voxelCount();
+  checkFinite(file, v.data<float>(), v.voxelCount(), v.dims(), 0);
+}
+
+void checkFinite(const fs::path& file, const float* d, int64_t n, const Dims& dm, int64_t firstIndex) {
   std::atomic<int64_t> first{std::numeric_limits<int64_t>::max()};
   std::atomic<int64_t> count{0};
   parallelFor(0, n, 1 << 20, [&](int64_t b, int64_t e) {
@@ -56,8 +58,7 @@ void checkFinite(const fs::path& file, const Volume& v) {
     }
   });
   if (count > 0) {
-    const int64_t i = first.load();
-    const Dims& dm = v.dims();
+    const int64_t i = first.load() + firstIndex;
     const int64_t bad = count.load();
     throw InputError(file, fmt::format("{} float voxel{} NaN or infinite (the first at x={} y={} z={})", bad,
                                        bad == 1 ? " is" : "s are", i % dm.x, (i / dm.x) % dm.y, i / (dm.x * dm.y)));

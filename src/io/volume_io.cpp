@@ -54,19 +54,30 @@ bool parseNumber(std::string_view s, T& out) {
   return r.ec == std::errc() && r.ptr == s.data() + s.size();
 }
 
-template <class T>
-void byteSwap(T* d, int64_t n) {
-  if constexpr (sizeof(T) == 2) {
-    auto* p = reinterpret_cast<uint16_t*>(d);
-    for (int64_t i = 0; i < n; ++i) p[i] = __builtin_bswap16(p[i]);
-  } else if constexpr (sizeof(T) == 4) {
-    auto* p = reinterpret_cast<uint32_t*>(d);
-    for (int64_t i = 0; i < n; ++i) p[i] = __builtin_bswap32(p[i]);
+Volume readRaw(const fs::path& path, const RawSpec& spec, const Vec3d& spacing) {
+  detail::checkRawFile(path, spec, spacing, true);
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path, std::string("cannot open: ") + std::strerror(errno));
+  Geometry g;
+  g.dims = spec.dims;
+  g.spacing = spacing;
+  Volume v(g, spec.type);
+  in.seekg(static_cast<std::streamoff>(spec.headerBytes));
+  in.read(reinterpret_cast<char*>(v.mutableBytes()), static_cast<std::streamsize>(v.byteSize()));
+  if (static_cast<std::size_t>(in.gcount()) != v.byteSize()) throw InputError(path, "read failed (file changed while reading?)");
+  if (spec.order == ByteOrder::Big) {
+    detail::swapBytes(v.mutableBytes(), v.voxelCount(), voxelSize(spec.type));
   }
+  detail::checkFinite(path, v);
+  return v;
 }
 
-Volume readRaw(const fs::path& path, const RawSpec& spec, const Vec3d& spacing) {
-  detail::checkDims(path, spec.dims, spec.type);
+}  // namespace
+
+namespace detail {
+
+void checkRawFile(const fs::path& path, const RawSpec& spec, const Vec3d& spacing, bool boundByMemory) {
+  detail::checkDims(path, spec.dims, spec.type, boundByMemory);
   detail::checkSpacing(path, spacing);
   std::error_code ec;
   const uint64_t fileSize = fs::file_size(path, ec);
@@ -82,27 +93,39 @@ Volume readRaw(const fs::path& path, const RawSpec& spec, const Vec3d& spacing) 
                                            ? fmt::format("{} + {}", payload, spec.headerBytes)
                                            : fmt::format("{}", payload + spec.headerBytes)));
   }
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, std::string("cannot open: ") + std::strerror(errno));
-  Geometry g;
-  g.dims = spec.dims;
-  g.spacing = spacing;
-  Volume v(g, spec.type);
-  in.seekg(static_cast<std::streamoff>(spec.headerBytes));
-  in.read(reinterpret_cast<char*>(v.mutableBytes()), static_cast<std::streamsize>(v.byteSize()));
-  if (static_cast<std::size_t>(in.gcount()) != v.byteSize()) throw InputError(path, "read failed (file changed while reading?)");
-  if (spec.order == ByteOrder::Big && voxelSize(spec.type) > 1) {
-    dispatchVoxelType(spec.type, [&](auto t) {
-      using T = decltype(t);
-      T* d = v.data<T>();
-      parallelFor(0, v.voxelCount(), 1 << 20, [&](int64_t b, int64_t e) { byteSwap(d + b, e - b); });
-    });
-  }
-  detail::checkFinite(path, v);
-  return v;
 }
 
-}  // namespace
+InputKind checkReadInput(const fs::path& path, const ReadOptions& options) {
+  std::error_code ec;
+  const auto status = fs::status(path, ec);
+  if (ec || !fs::exists(status)) throw InputError(path, "no such file or folder");
+  if (options.raw) {
+    if (fs::is_directory(status)) throw InputError(path, "is a folder, but --raw needs a file");
+    requireRegularFile(path, path);
+    return InputKind::Raw;
+  }
+  if (options.spacing) throw InputError("--spacing", "only applies to headerless raw files (--raw)");
+  if (fs::is_directory(status)) return InputKind::DicomFolder;
+  requireRegularFile(path, path);
+  if (::access(path.c_str(), R_OK) != 0) throw InputError(path, std::string("cannot read: ") + std::strerror(errno));
+  return InputKind::File;
+}
+
+void swapBytes(void* data, int64_t count, std::size_t voxelBytes) {
+  if (voxelBytes == 2) {
+    auto* p = static_cast<uint16_t*>(data);
+    parallelFor(0, count, 1 << 20, [&](int64_t b, int64_t e) {
+      for (int64_t i = b; i < e; ++i) p[i] = __builtin_bswap16(p[i]);
+    });
+  } else if (voxelBytes == 4) {
+    auto* p = static_cast<uint32_t*>(data);
+    parallelFor(0, count, 1 << 20, [&](int64_t b, int64_t e) {
+      for (int64_t i = b; i < e; ++i) p[i] = __builtin_bswap32(p[i]);
+    });
+  }
+}
+
+}  // namespace detail
 
 RawSpec parseRawSpec(std::string_view text) {
   const std::string subject = "--raw " + std::string(text);
@@ -135,22 +158,16 @@ RawSpec parseRawSpec(std::string_view text) {
 Volume readVolume(const fs::path& path, const ReadOptions& options, ReadReport* report, const TaskContext& ctx) {
   ReadReport local;
   ReadReport& r = report ? *report : local;
-  std::error_code ec;
-  const auto status = fs::status(path, ec);
-  if (ec || !fs::exists(status)) throw InputError(path, "no such file or folder");
-  if (options.raw) {
-    if (fs::is_directory(status)) throw InputError(path, "is a folder, but --raw needs a file");
-    detail::requireRegularFile(path, path);
-    r.format = "raw";
-    return readRaw(path, *options.raw, options.spacing.value_or(Vec3d{1, 1, 1}));
+  switch (detail::checkReadInput(path, options)) {
+    case detail::InputKind::Raw:
+      r.format = "raw";
+      return readRaw(path, *options.raw, options.spacing.value_or(Vec3d{1, 1, 1}));
+    case detail::InputKind::DicomFolder:
+      r.format = "DICOM series";
+      return detail::readDicomSeries(path, options.dicomSeries, ctx);
+    case detail::InputKind::File:
+      break;
   }
-  if (options.spacing) throw InputError("--spacing", "only applies to headerless raw files (--raw)");
-  if (fs::is_directory(status)) {
-    r.format = "DICOM series";
-    return detail::readDicomSeries(path, options.dicomSeries, ctx);
-  }
-  detail::requireRegularFile(path, path);
-  if (::access(path.c_str(), R_OK) != 0) throw InputError(path, std::string("cannot read: ") + std::strerror(errno));
   return detail::readWithItk(path, r, ctx);
 }
 

@@ -89,13 +89,13 @@ detail::StridedBytes payloadOf(const NrrdArray& a) {
 
 uint64_t nrrdWriteSteps(const NrrdArray& a) { return detail::payloadBlocks(payloadOf(a).bytes()); }
 
+
 void writeNrrd(const fs::path& path, const NrrdArray& a, bool gzip) {
   writeNrrd(path, a, NrrdWriteOptions{gzip ? NrrdEncoding::Gzip : NrrdEncoding::Raw, nullptr});
 }
 
-void writeNrrd(const fs::path& path, const NrrdArray& a, const NrrdWriteOptions& options) {
-  const detail::StridedBytes payload = payloadOf(a);
-  const bool gzip = options.encoding == NrrdEncoding::Gzip;
+std::string nrrdHeaderText(const NrrdArray& a, NrrdEncoding encoding) {
+  const bool gzip = encoding == NrrdEncoding::Gzip;
   const bool hasSpace =
       std::any_of(a.axes.begin(), a.axes.end(), [](const NrrdAxis& x) { return x.spaceDirection.has_value(); });
   const bool hasMinMax = std::any_of(a.axes.begin(), a.axes.end(), [](const NrrdAxis& x) { return x.min.has_value(); });
@@ -151,7 +151,13 @@ void writeNrrd(const fs::path& path, const NrrdArray& a, const NrrdWriteOptions&
   if (hasSpace && a.spaceOrigin) h += "space origin: " + vec(*a.spaceOrigin) + "\n";
   for (const auto& [k, val] : a.keyValues) h += k + ":=" + val + "\n";
   h += "\n";
+  return h;
+}
 
+void writeNrrd(const fs::path& path, const NrrdArray& a, const NrrdWriteOptions& options) {
+  const detail::StridedBytes payload = payloadOf(a);
+  const bool gzip = options.encoding == NrrdEncoding::Gzip;
+  const std::string h = nrrdHeaderText(a, options.encoding);
   AtomicFile f(path);
   f.write(h);
   const detail::ByteSink sink = [&f](const void* p, std::size_t n) { f.write(p, n); };
@@ -159,9 +165,7 @@ void writeNrrd(const fs::path& path, const NrrdArray& a, const NrrdWriteOptions&
     if (options.progress) options.progress->advance(blocks);
   };
   if (gzip) {
-    const bool floating = a.type == VoxelType::Float32;
-    detail::writeDeflated(payload, detail::ZFormat::Gzip, 1,
-                          floating ? detail::ZStrategy::RunLength : detail::ZStrategy::Default, sink, done);
+    detail::writeDeflated(payload, detail::ZFormat::Gzip, 1, detail::nrrdGzipStrategy(a.type == VoxelType::Float32), sink, done);
   } else {
     detail::writeStored(payload, sink, done);
   }

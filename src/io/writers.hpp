@@ -53,6 +53,9 @@ struct NrrdWriteOptions {
 // The progress steps writeNrrd reports for an array: one per 4 MiB block of payload, at least one.
 uint64_t nrrdWriteSteps(const NrrdArray& array);
 
+// The header writeNrrd writes for this array and encoding, up to and with the blank line that
+// ends it (array.data is not used).
+std::string nrrdHeaderText(const NrrdArray& array, NrrdEncoding encoding);
 // Writes a NRRD file (attached header). Atomic. Throws InputError when the file cannot be written,
 // CancelledError when the progress stage's token is set.
 void writeNrrd(const std::filesystem::path& path, const NrrdArray& array, const NrrdWriteOptions& options);
