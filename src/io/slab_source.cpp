@@ -166,6 +166,7 @@ class InflateSlabSource final : public SlabSource {
       inflateInto(static_cast<unsigned char*>(out) + done, step);
       done += step;
     }
+    if (produced_ == payloadBytes()) checkStreamEnd();
     finishSlab(header_, g_, type_, order_, z0, z1, out);
   }
   std::string describe() const override {
@@ -225,6 +226,24 @@ class InflateSlabSource final : public SlabSource {
     produced_ += n;
   }
   uint64_t payloadBytes() const { return static_cast<uint64_t>(g_.dims.count()) * voxelSize(type_); }
+  // With the payload's last byte out, the stream's end (gzip: its CRC-32 and size) is checked:
+  // what slabs before it gave is only verified there. Data after the payload are ignored, as the
+  // readers ignore them.
+  void checkStreamEnd() {
+    if (memberEnded_) return;
+    unsigned char spill[64];
+    zs_.next_out = spill;
+    zs_.avail_out = sizeof spill;
+    while (!memberEnded_ && zs_.avail_out == sizeof spill) {
+      if (!refill())
+        throw InputError(header_, fmt::format("{} end before the stream's end (truncated file)", data()));
+      const int rc = inflate(&zs_, Z_NO_FLUSH);
+      if (rc == Z_STREAM_END) memberEnded_ = true;
+      else if (rc != Z_OK && rc != Z_BUF_ERROR)
+        throw InputError(header_, fmt::format("{} are corrupt at the stream's end ({})", data(),
+                                              zs_.msg ? zs_.msg : "inflate failed"));
+    }
+  }
 
   fs::path header_;
   detail::PayloadLocation loc_;
