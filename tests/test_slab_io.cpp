@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 
 #include "core/error.hpp"
+#include "core/parallel.hpp"
 #include "core/phantom.hpp"
 #include "io/slab_source.hpp"
 #include "io/stream_writers.hpp"
@@ -358,7 +359,11 @@ TEST_P(StreamedWriter, RandomAppendSplitsGiveWriteNrrdsBytes) {
   writeNrrd(tmp / "reference.nrrd", a, NrrdWriteOptions{encoding, nullptr});
   const std::string reference = fileBytes(tmp / "reference.nrrd");
   std::mt19937 rng(5);
-  for (int split = 0; split < 3; ++split) {
+  // Two threads: DeflateStream then compresses 8 blocks a batch (max(8, 4 x threads)), so the
+  // 48 MiB payload crosses a batch boundary on any machine (the reference was written with all
+  // threads: the bytes do not depend on the count).
+  TaskArena arena(2);
+  for (int split = 0; split < 3; ++split) arena.execute([&] {
     StreamedNrrdWriter w(tmp / "streamed.nrrd", a, encoding);
     ASSERT_EQ(w.payloadBytes(), bytes);
     std::size_t off = 0;
@@ -374,7 +379,7 @@ TEST_P(StreamedWriter, RandomAppendSplitsGiveWriteNrrdsBytes) {
     w.commit();
     EXPECT_TRUE(fileBytes(tmp / "streamed.nrrd") == reference) << "split " << split;
     fs::remove(tmp / "streamed.nrrd");
-  }
+  });
 }
 
 INSTANTIATE_TEST_SUITE_P(
