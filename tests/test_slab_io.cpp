@@ -363,23 +363,24 @@ TEST_P(StreamedWriter, RandomAppendSplitsGiveWriteNrrdsBytes) {
   // 48 MiB payload crosses a batch boundary on any machine (the reference was written with all
   // threads: the bytes do not depend on the count).
   TaskArena arena(2);
-  for (int split = 0; split < 3; ++split) arena.execute([&] {
-    StreamedNrrdWriter w(tmp / "streamed.nrrd", a, encoding);
-    ASSERT_EQ(w.payloadBytes(), bytes);
-    std::size_t off = 0;
-    while (off < bytes) {
-      // Pieces from 1 byte to a few blocks, so that splits fall inside and across blocks.
-      const std::size_t n = std::min(bytes - off, split == 0 ? std::size_t{1} + rng() % 4099
-                                                  : split == 1 ? std::size_t{1} + rng() % (std::size_t{9} << 20)
-                                                               : bytes);
-      w.append(data.data() + off, n);
-      off += n;
-    }
-    EXPECT_FALSE(fs::exists(tmp / "streamed.nrrd"));
-    w.commit();
-    EXPECT_TRUE(fileBytes(tmp / "streamed.nrrd") == reference) << "split " << split;
-    fs::remove(tmp / "streamed.nrrd");
-  });
+  for (int split = 0; split < 3; ++split)
+    arena.execute([&] {
+      StreamedNrrdWriter w(tmp / "streamed.nrrd", a, encoding);
+      ASSERT_EQ(w.payloadBytes(), bytes);
+      std::size_t off = 0;
+      while (off < bytes) {
+        // Pieces from 1 byte to a few blocks, so that splits fall inside and across blocks.
+        const std::size_t n = std::min(bytes - off, split == 0   ? std::size_t{1} + rng() % 4099
+                                                    : split == 1 ? std::size_t{1} + rng() % (std::size_t{9} << 20)
+                                                                 : bytes);
+        w.append(data.data() + off, n);
+        off += n;
+      }
+      EXPECT_FALSE(fs::exists(tmp / "streamed.nrrd"));
+      w.commit();
+      EXPECT_TRUE(fileBytes(tmp / "streamed.nrrd") == reference) << "split " << split;
+      fs::remove(tmp / "streamed.nrrd");
+    });
 }
 
 INSTANTIATE_TEST_SUITE_P(

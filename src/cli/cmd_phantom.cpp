@@ -42,7 +42,8 @@ void runPhantom(const PhantomCliOptions& o) {
   if (!t) throw InputError("--type " + o.type, "unsupported voxel type (uint8 int8 uint16 int16 uint32 int32 float32)");
   p.type = *t;
   std::string ext = std::filesystem::path(o.output).extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
   if (ext == ".nhdr") {
     // Slab by slab: a phantom larger than memory (issue 15's test volumes).
     TerminalProgress progress(!o.quiet);
@@ -74,7 +75,9 @@ void addPhantomCommand(CLI::App& app) {
   cmd->add_option("--seed", o->seed, "Noise seed")->capture_default_str();
   cmd->add_option("--type", o->type, "Voxel type (uint8: air 20, tissue 100, bone 200; int16: Hounsfield units)")
       ->capture_default_str();
-  cmd->add_option("-o,--output", o->output, "Output file (.nrrd, .mha, .mhd; .nhdr: a detached header and its .raw, written slab by slab)")->required();
+  cmd->add_option("-o,--output", o->output,
+                  "Output file (.nrrd, .mha, .mhd; .nhdr: a detached header and its .raw, written slab by slab)")
+      ->required();
   cmd->add_flag("-q,--quiet", o->quiet, "No summary on stderr");
   auto names = std::make_shared<FlagNames>();
   names->add("PhantomOptions.dims", "--size");

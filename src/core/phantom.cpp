@@ -288,8 +288,10 @@ void makePhantomSlices(const PhantomOptions& o, int64_t z0, int64_t z1, void* ou
             const int64_t idx = o.dims.index(x, y, z);
             double val = phantomIntensityAt(o, Vec3d{double(x), double(y), double(z)});
             if (noise > 0) val += noise * gaussianNoise(o.seed, static_cast<uint64_t>(idx));
-            if constexpr (std::is_floating_point_v<T>) d[idx - first] = static_cast<T>(val);
-            else d[idx - first] = static_cast<T>(std::clamp(std::round(val), lo, hi));
+            if constexpr (std::is_floating_point_v<T>)
+              d[idx - first] = static_cast<T>(val);
+            else
+              d[idx - first] = static_cast<T>(std::clamp(std::round(val), lo, hi));
           }
     });
   });

@@ -159,7 +159,8 @@ class BlockDeflater {
 
   // Where block i of a batch lies and how long it is: a pointer to its bytes, gathered into scratch
   // (resized as needed) when they are not contiguous.
-  using BlockSource = std::function<const unsigned char*(int64_t i, std::vector<unsigned char>& scratch, std::size_t& n)>;
+  using BlockSource =
+      std::function<const unsigned char*(int64_t i, std::vector<unsigned char>& scratch, std::size_t& n)>;
   // Compresses count blocks in parallel and sends them to the sink in order, one BlocksDone each;
   // the last of them ends the deflate stream when endsStream.
   void batch(int64_t count, const BlockSource& source, bool endsStream) {

@@ -16,7 +16,9 @@ enum class ZFormat { Gzip, Zlib };
 // the full search.
 enum class ZStrategy { Default, RunLength };
 // What the NRRD writers (writeNrrd, StreamedNrrdWriter) use: run-length matching for float32 voxels.
-inline ZStrategy nrrdGzipStrategy(bool float32Voxels) { return float32Voxels ? ZStrategy::RunLength : ZStrategy::Default; }
+inline ZStrategy nrrdGzipStrategy(bool float32Voxels) {
+  return float32Voxels ? ZStrategy::RunLength : ZStrategy::Default;
+}
 
 // The bytes of a payload that may be strided: count elements of elementBytes bytes each, the first
 // at data and each stride bytes after the one before (stride == elementBytes: packed). Lets a

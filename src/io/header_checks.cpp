@@ -750,9 +750,12 @@ std::optional<PayloadLocation> metaImagePayloadLocation(const fs::path& path, st
 std::optional<PayloadLocation> payloadLocation(const fs::path& path, HeaderFormat format, std::string* why) {
   std::string reason;
   std::optional<PayloadLocation> loc;
-  if (format == HeaderFormat::Nrrd) loc = nrrdPayloadLocation(path, reason);
-  else if (format == HeaderFormat::MetaImage) loc = metaImagePayloadLocation(path, reason);
-  else reason = "only NRRD and MetaImage files are read in slabs";
+  if (format == HeaderFormat::Nrrd)
+    loc = nrrdPayloadLocation(path, reason);
+  else if (format == HeaderFormat::MetaImage)
+    loc = metaImagePayloadLocation(path, reason);
+  else
+    reason = "only NRRD and MetaImage files are read in slabs";
   if (!loc && why) *why = reason;
   return loc;
 }

@@ -355,10 +355,10 @@ CheckedHeader readCheckedHeader(const fs::path& path, ReadReport& report, std::s
   const bool isDouble = h.isDouble = comp == itk::IOComponentEnum::DOUBLE;
   const auto type = isDouble ? std::optional(VoxelType::Float32) : mapComponent(comp);
   if (!type)
-    throw InputError(
-        path, fmt::format("unsupported voxel type {} (supported: uint8 int8 uint16 int16 uint32 int32 float32, "
-                          "float64 is converted to float32)",
-                          typeName(comp)));
+    throw InputError(path,
+                     fmt::format("unsupported voxel type {} (supported: uint8 int8 uint16 int16 uint32 int32 float32, "
+                                 "float64 is converted to float32)",
+                                 typeName(comp)));
   Geometry& g = h.geometry;
   {
     const unsigned n = std::min(nd, 3u);

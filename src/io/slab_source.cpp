@@ -97,8 +97,13 @@ class VolumeSlabSource final : public SlabSource {
 class RawSlabSource final : public SlabSource {
  public:
   RawSlabSource(fs::path header, fs::path file, uint64_t offset, const Geometry& g, VoxelType type, ByteOrder order)
-      : header_(std::move(header)), file_(std::move(file)), handle_(header_, file_), offset_(offset), g_(g),
-        type_(type), order_(order) {}
+      : header_(std::move(header)),
+        file_(std::move(file)),
+        handle_(header_, file_),
+        offset_(offset),
+        g_(g),
+        type_(type),
+        order_(order) {}
   const Geometry& geometry() const override { return g_; }
   VoxelType type() const override { return type_; }
   void read(int64_t z0, int64_t z1, void* out, const TaskContext& ctx) override {
@@ -137,8 +142,14 @@ class InflateSlabSource final : public SlabSource {
  public:
   InflateSlabSource(fs::path header, const detail::PayloadLocation& loc, const Geometry& g, VoxelType type,
                     ByteOrder order)
-      : header_(std::move(header)), loc_(loc), handle_(header_, loc.file), g_(g), type_(type), order_(order),
-        name_(loc.encoding == detail::PayloadLocation::Encoding::Gzip ? "gzip" : "zlib"), in_(1 << 20) {
+      : header_(std::move(header)),
+        loc_(loc),
+        handle_(header_, loc.file),
+        g_(g),
+        type_(type),
+        order_(order),
+        name_(loc.encoding == detail::PayloadLocation::Encoding::Gzip ? "gzip" : "zlib"),
+        in_(1 << 20) {
     if (inflateInit2(&zs_, 15 + 32) != Z_OK) throw std::runtime_error("zlib: inflateInit2 failed");
     restart();
   }
@@ -235,10 +246,10 @@ class InflateSlabSource final : public SlabSource {
     zs_.next_out = spill;
     zs_.avail_out = sizeof spill;
     while (!memberEnded_ && zs_.avail_out == sizeof spill) {
-      if (!refill())
-        throw InputError(header_, fmt::format("{} end before the stream's end (truncated file)", data()));
+      if (!refill()) throw InputError(header_, fmt::format("{} end before the stream's end (truncated file)", data()));
       const int rc = inflate(&zs_, Z_NO_FLUSH);
-      if (rc == Z_STREAM_END) memberEnded_ = true;
+      if (rc == Z_STREAM_END)
+        memberEnded_ = true;
       else if (rc != Z_OK && rc != Z_BUF_ERROR)
         throw InputError(header_, fmt::format("{} are corrupt at the stream's end ({})", data(),
                                               zs_.msg ? zs_.msg : "inflate failed"));
@@ -293,8 +304,8 @@ std::unique_ptr<SlabSource> openSlabSource(const fs::path& path, const ReadOptio
   detail::VolumeProbe probe = detail::probeVolume(path, r);
   if (!probe.payload) return refuse(probe.whyNot);
   if (probe.payload->encoding == detail::PayloadLocation::Encoding::Raw)
-    return std::make_unique<RawSlabSource>(path, probe.payload->file, probe.payload->offset, probe.geometry,
-                                           probe.type, probe.byteOrder);
+    return std::make_unique<RawSlabSource>(path, probe.payload->file, probe.payload->offset, probe.geometry, probe.type,
+                                           probe.byteOrder);
   return std::make_unique<InflateSlabSource>(path, *probe.payload, probe.geometry, probe.type, probe.byteOrder);
 }
 

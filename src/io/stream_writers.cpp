@@ -29,7 +29,7 @@ struct StreamedNrrdWriter::State {
   enum class Mode { None, Append, WriteAt } mode = Mode::None;
   uint64_t appended = 0;
   std::unique_ptr<detail::DeflateStream> deflate;
-  std::mutex mutex;                                    // guards ranges and mode for writeAt
+  std::mutex mutex;                                   // guards ranges and mode for writeAt
   std::vector<std::pair<uint64_t, uint64_t>> ranges;  // written by writeAt: [begin, end)
   bool committed = false;
 
@@ -73,8 +73,10 @@ void StreamedNrrdWriter::append(const void* data, std::size_t bytes) {
   if (bytes > s_->payloadBytes - s_->appended)
     throw std::logic_error(fmt::format("StreamedNrrdWriter::append: {} bytes after {} exceed the payload's {}", bytes,
                                        s_->appended, s_->payloadBytes));
-  if (s_->deflate) s_->deflate->feed(data, bytes);
-  else s_->file->write(data, bytes);
+  if (s_->deflate)
+    s_->deflate->feed(data, bytes);
+  else
+    s_->file->write(data, bytes);
   s_->appended += bytes;
 }
 
@@ -92,8 +94,7 @@ void StreamedNrrdWriter::writeAt(uint64_t payloadOffset, const void* data, std::
   const int fd = ::fileno(s_->file->file());
   const auto* p = static_cast<const char*>(data);
   for (std::size_t done = 0; done < bytes;) {
-    const ssize_t w =
-        ::pwrite(fd, p + done, bytes - done, static_cast<off_t>(s_->headerBytes + payloadOffset + done));
+    const ssize_t w = ::pwrite(fd, p + done, bytes - done, static_cast<off_t>(s_->headerBytes + payloadOffset + done));
     if (w < 0 && errno == EINTR) continue;
     if (w <= 0) throw InputError(s_->path, std::string("write failed: ") + std::strerror(errno));
     done += static_cast<std::size_t>(w);

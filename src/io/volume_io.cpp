@@ -64,7 +64,8 @@ Volume readRaw(const fs::path& path, const RawSpec& spec, const Vec3d& spacing) 
   Volume v(g, spec.type);
   in.seekg(static_cast<std::streamoff>(spec.headerBytes));
   in.read(reinterpret_cast<char*>(v.mutableBytes()), static_cast<std::streamsize>(v.byteSize()));
-  if (static_cast<std::size_t>(in.gcount()) != v.byteSize()) throw InputError(path, "read failed (file changed while reading?)");
+  if (static_cast<std::size_t>(in.gcount()) != v.byteSize())
+    throw InputError(path, "read failed (file changed while reading?)");
   if (spec.order == ByteOrder::Big) {
     detail::swapBytes(v.mutableBytes(), v.voxelCount(), voxelSize(spec.type));
   }

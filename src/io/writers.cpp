@@ -89,7 +89,6 @@ detail::StridedBytes payloadOf(const NrrdArray& a) {
 
 uint64_t nrrdWriteSteps(const NrrdArray& a) { return detail::payloadBlocks(payloadOf(a).bytes()); }
 
-
 void writeNrrd(const fs::path& path, const NrrdArray& a, bool gzip) {
   writeNrrd(path, a, NrrdWriteOptions{gzip ? NrrdEncoding::Gzip : NrrdEncoding::Raw, nullptr});
 }
@@ -165,7 +164,8 @@ void writeNrrd(const fs::path& path, const NrrdArray& a, const NrrdWriteOptions&
     if (options.progress) options.progress->advance(blocks);
   };
   if (gzip) {
-    detail::writeDeflated(payload, detail::ZFormat::Gzip, 1, detail::nrrdGzipStrategy(a.type == VoxelType::Float32), sink, done);
+    detail::writeDeflated(payload, detail::ZFormat::Gzip, 1, detail::nrrdGzipStrategy(a.type == VoxelType::Float32),
+                          sink, done);
   } else {
     detail::writeStored(payload, sink, done);
   }
