@@ -180,6 +180,23 @@ TEST(SlabSource, LargeGzipNrrdTakesTheBlockPath) {
   expectStreamsLikeReadVolume(tmp / "big.nrrd", {}, "gzip stream");
 }
 
+TEST(SlabSource, GzipFromOtherToolsAndConcatenatedMembers) {
+  // zlib level 6 (as gzip or Python would write it), one member and the payload split over two
+  // members at an odd offset: both are one stream to readVolume, and to the slab source.
+  test::TempDir tmp;
+  const Volume v = makePhantom(phantom(VoxelType::Int16, {96, 96, 120}));
+  const std::string voxels(reinterpret_cast<const char*>(v.bytes()), v.byteSize());
+  const std::string h = nrrdHeaderText(nrrdArrayOf(v), NrrdEncoding::Gzip);
+  writeBytes(tmp / "one.nrrd", h + test::deflated(voxels));
+  const std::size_t cut = voxels.size() / 3 + 1;
+  writeBytes(tmp / "two.nrrd", h + test::deflated(voxels.substr(0, cut)) + test::deflated(voxels.substr(cut)));
+  expectStreamsLikeReadVolume(tmp / "one.nrrd", {}, "gzip stream");
+  expectStreamsLikeReadVolume(tmp / "two.nrrd", {}, "gzip stream");
+  auto s = openSlabSource(tmp / "two.nrrd", {}, nullptr);
+  ASSERT_TRUE(s);
+  EXPECT_TRUE(readInSlabs(*s, 13) == bytesOf(v));
+}
+
 TEST(SlabSource, BigEndianRawAndNrrd) {
   test::TempDir tmp;
   const Volume v = makePhantom(phantom(VoxelType::UInt16, {40, 36, 50}));

@@ -1,5 +1,5 @@
 // Slab reading: raw payloads by pread at their offset, deflate streams inflated sequentially with
-// zlib, in-memory volumes by copy. Where the payload lies and what the header claims come from
+// ISA-L, in-memory volumes by copy. Where the payload lies and what the header claims come from
 // the readers' own code (itk_reader.cpp's probeVolume, header_checks.cpp's payloadLocation), so a
 // slab source sees the same volume readVolume does.
 #include "io/slab_source.hpp"
@@ -11,11 +11,12 @@
 #include <vector>
 
 #include <fcntl.h>
+#include <isa-l/igzip_lib.h>
 #include <unistd.h>
-#include <zlib.h>
 
 #include "core/error.hpp"
 #include "core/interrupt.hpp"
+#include "io/compress.hpp"
 #include "io/header_checks.hpp"
 #include "io/itk_reader.hpp"
 #include "io/read_checks.hpp"
@@ -135,9 +136,10 @@ class RawSlabSource final : public SlabSource {
   ByteOrder order_;
 };
 
-// A gzip or zlib payload, inflated sequentially with zlib; the stream's position stays between
-// calls (a slab before it restarts from the payload's start). Concatenated gzip members count as
-// one stream, as readVolume's inflaters count them.
+// A gzip or zlib payload, inflated sequentially with ISA-L (about three times zlib's speed), the
+// wrapper's checksum checked at the stream's end; the stream's position stays between calls (a
+// slab before it restarts from the payload's start). Concatenated gzip members count as one
+// stream, as readVolume's inflaters count them.
 class InflateSlabSource final : public SlabSource {
  public:
   InflateSlabSource(fs::path header, const detail::PayloadLocation& loc, const Geometry& g, VoxelType type,
@@ -148,14 +150,11 @@ class InflateSlabSource final : public SlabSource {
         g_(g),
         type_(type),
         order_(order),
-        name_(loc.encoding == detail::PayloadLocation::Encoding::Gzip ? "gzip" : "zlib"),
-        in_(1 << 20) {
-    if (inflateInit2(&zs_, 15 + 32) != Z_OK) throw std::runtime_error("zlib: inflateInit2 failed");
+        gzip_(loc.encoding == detail::PayloadLocation::Encoding::Gzip),
+        in_(detail::kInflateChunkBytes),
+        st_(std::make_unique<inflate_state>()) {
     restart();
   }
-  ~InflateSlabSource() override { inflateEnd(&zs_); }
-  InflateSlabSource(const InflateSlabSource&) = delete;
-  InflateSlabSource& operator=(const InflateSlabSource&) = delete;
 
   const Geometry& geometry() const override { return g_; }
   VoxelType type() const override { return type_; }
@@ -181,14 +180,20 @@ class InflateSlabSource final : public SlabSource {
     finishSlab(header_, g_, type_, order_, z0, z1, out);
   }
   std::string describe() const override {
-    return fmt::format("{} stream at offset {} of {}", name_, loc_.offset, loc_.file.filename().string());
+    return fmt::format("{} stream at offset {} of {}", gzip_ ? "gzip" : "zlib", loc_.offset,
+                       loc_.file.filename().string());
   }
 
  private:
+  void resetMember() {
+    isal_inflate_reset(st_.get());
+    st_->crc_flag = gzip_ ? ISAL_GZIP : ISAL_ZLIB;
+  }
   void restart() {
-    inflateReset(&zs_);
-    zs_.next_in = nullptr;
-    zs_.avail_in = 0;
+    isal_inflate_init(st_.get());
+    st_->crc_flag = gzip_ ? ISAL_GZIP : ISAL_ZLIB;
+    st_->next_in = nullptr;
+    st_->avail_in = 0;
     inPos_ = loc_.offset;
     inLeft_ = loc_.compressedBytes.value_or(UINT64_MAX);
     produced_ = 0;
@@ -196,64 +201,74 @@ class InflateSlabSource final : public SlabSource {
   }
   // Returns false when no compressed input is left.
   bool refill() {
-    if (zs_.avail_in > 0) return true;
+    if (st_->avail_in > 0) return true;
     if (inLeft_ == 0) return false;
     const std::size_t want = static_cast<std::size_t>(std::min<uint64_t>(in_.size(), inLeft_));
     const std::size_t got = handle_.readAt(inPos_, in_.data(), want, header_, loc_.file);
     inPos_ += got;
     inLeft_ -= got;
     if (got < want) inLeft_ = 0;
-    zs_.next_in = in_.data();
-    zs_.avail_in = static_cast<uInt>(got);
+    st_->next_in = in_.data();
+    st_->avail_in = static_cast<uint32_t>(got);
     return got > 0;
   }
   std::string data() const {
-    return loc_.file == header_ ? "the " + name_ + " data" : "the " + name_ + " data in " + loc_.file.string();
+    const std::string name = gzip_ ? "gzip" : "zlib";
+    return loc_.file == header_ ? "the " + name + " data" : "the " + name + " data in " + loc_.file.string();
+  }
+  // One isal_inflate call. Returns false when it made no progress for want of input (the stream
+  // is cut short); throws InputError when the data are corrupt (at bytes of the payload).
+  bool step(uint64_t at) {
+    const bool more = refill();
+    const uint32_t before = st_->avail_out;
+    const int rc = isal_inflate(st_.get());
+    if (rc < 0)
+      throw InputError(header_, fmt::format("{} are corrupt after {} bytes{}", data(), at,
+                                            rc == ISAL_INCORRECT_CHECKSUM ? " (checksum mismatch)" : ""));
+    if (st_->block_state == ISAL_BLOCK_FINISH) memberEnded_ = true;
+    return more || memberEnded_ || st_->avail_out != before;
+  }
+  // Another gzip member may follow an ended one; returns false when none does.
+  bool nextMember() {
+    if (!refill() || st_->avail_in < 2 || st_->next_in[0] != 0x1f || st_->next_in[1] != 0x8b) return false;
+    uint8_t* nextIn = st_->next_in;
+    const uint32_t availIn = st_->avail_in;
+    uint8_t* nextOut = st_->next_out;
+    const uint32_t availOut = st_->avail_out;
+    resetMember();
+    st_->next_in = nextIn;
+    st_->avail_in = availIn;
+    st_->next_out = nextOut;
+    st_->avail_out = availOut;
+    memberEnded_ = false;
+    return true;
   }
   // Inflates the payload's next n bytes (n < 4 GiB) into out.
   void inflateInto(unsigned char* out, std::size_t n) {
-    zs_.next_out = out;
-    zs_.avail_out = static_cast<uInt>(n);
-    while (zs_.avail_out > 0) {
-      if (memberEnded_) {
-        // Another gzip member may follow; anything else means the stream holds too little.
-        if (!refill() || zs_.avail_in < 2 || zs_.next_in[0] != 0x1f || zs_.next_in[1] != 0x8b)
-          throw InputError(header_, fmt::format("{} hold only {} bytes of the {} the header claims", data(),
-                                                produced_ + (n - zs_.avail_out), payloadBytes()));
-        inflateReset(&zs_);
-        memberEnded_ = false;
-      }
-      if (!refill())
-        throw InputError(header_, fmt::format("{} end after {} bytes of {} (truncated file)", data(),
-                                              produced_ + (n - zs_.avail_out), payloadBytes()));
-      const int rc = inflate(&zs_, Z_NO_FLUSH);
-      if (rc == Z_STREAM_END) {
-        memberEnded_ = true;
-      } else if (rc != Z_OK && rc != Z_BUF_ERROR) {
-        throw InputError(header_, fmt::format("{} are corrupt after {} bytes ({})", data(),
-                                              produced_ + (n - zs_.avail_out), zs_.msg ? zs_.msg : "inflate failed"));
-      }
+    st_->next_out = out;
+    st_->avail_out = static_cast<uint32_t>(n);
+    while (st_->avail_out > 0) {
+      const uint64_t at = produced_ + (n - st_->avail_out);
+      if (memberEnded_ && !nextMember())
+        throw InputError(header_,
+                         fmt::format("{} hold only {} bytes of the {} the header claims", data(), at, payloadBytes()));
+      if (!step(at))
+        throw InputError(header_,
+                         fmt::format("{} end after {} bytes of {} (truncated file)", data(), at, payloadBytes()));
     }
     produced_ += n;
   }
   uint64_t payloadBytes() const { return static_cast<uint64_t>(g_.dims.count()) * voxelSize(type_); }
-  // With the payload's last byte out, the stream's end (gzip: its CRC-32 and size) is checked:
-  // what slabs before it gave is only verified there. Data after the payload are ignored, as the
-  // readers ignore them.
+  // With the payload's last byte out, the stream's end is checked (its checksum, and for gzip its
+  // size): what slabs before it gave is only verified there. Data after the payload are ignored,
+  // as the readers ignore them.
   void checkStreamEnd() {
-    if (memberEnded_) return;
     unsigned char spill[64];
-    zs_.next_out = spill;
-    zs_.avail_out = sizeof spill;
-    while (!memberEnded_ && zs_.avail_out == sizeof spill) {
-      if (!refill()) throw InputError(header_, fmt::format("{} end before the stream's end (truncated file)", data()));
-      const int rc = inflate(&zs_, Z_NO_FLUSH);
-      if (rc == Z_STREAM_END)
-        memberEnded_ = true;
-      else if (rc != Z_OK && rc != Z_BUF_ERROR)
-        throw InputError(header_, fmt::format("{} are corrupt at the stream's end ({})", data(),
-                                              zs_.msg ? zs_.msg : "inflate failed"));
-    }
+    st_->next_out = spill;
+    st_->avail_out = sizeof spill;
+    while (!memberEnded_ && st_->avail_out == sizeof spill)
+      if (!step(produced_))
+        throw InputError(header_, fmt::format("{} end before the stream's end (truncated file)", data()));
   }
 
   fs::path header_;
@@ -262,9 +277,9 @@ class InflateSlabSource final : public SlabSource {
   Geometry g_;
   VoxelType type_;
   ByteOrder order_;
-  std::string name_;
+  bool gzip_;
   std::vector<unsigned char> in_;
-  z_stream zs_{};
+  std::unique_ptr<inflate_state> st_;
   uint64_t inPos_ = 0, inLeft_ = 0, produced_ = 0;
   bool memberEnded_ = false;
 };
