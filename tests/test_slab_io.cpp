@@ -2,6 +2,7 @@
 // bytes readVolume's volume holds there, and a StreamedNrrdWriter's file must be byte for byte
 // writeNrrd's. Known answers: the in-memory readers and writers themselves.
 #include <algorithm>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <random>
@@ -320,6 +321,43 @@ TEST(SlabSource, UnstreamableLayoutsSayWhy) {
   EXPECT_NE(why.find("skips"), std::string::npos) << why;
   // Errors stay readVolume's errors.
   EXPECT_THROW((void)openSlabSource(tmp / "missing.nrrd", {}, &why), InputError);
+}
+
+TEST(SlabSource, VolumesAboveTheMemoryBoundStream) {
+  // What the slab sources are for: readVolume refuses a payload above maxVolumeBytes(), the slab
+  // source reads it (its other checks stay).
+  test::TempDir tmp;
+  const Volume v = makePhantom(phantom(VoxelType::UInt16, {40, 36, 50}));
+  writeNrrd(tmp / "g.nrrd", nrrdArrayOf(v), true);
+  writePhantomStreamed(phantom(VoxelType::UInt16, {40, 36, 50}), tmp / "p.nhdr");
+  ASSERT_EQ(::setenv("LHVIS_MAX_VOLUME_BYTES", "100000", 1), 0);
+  struct Restore {
+    ~Restore() { ::unsetenv("LHVIS_MAX_VOLUME_BYTES"); }
+  } restore;
+  for (const char* name : {"g.nrrd", "p.nhdr"}) {
+    EXPECT_THROW((void)readVolume(tmp / name), InputError) << name;
+    std::string why;
+    auto s = openSlabSource(tmp / name, {}, &why);
+    ASSERT_TRUE(s) << name << ": " << why;
+    EXPECT_TRUE(readInSlabs(*s, 3) == bytesOf(v)) << name;
+  }
+}
+
+TEST(SlabSource, CancelledReadsThrow) {
+  test::TempDir tmp;
+  const Volume v = makePhantom(phantom(VoxelType::UInt8, {16, 16, 16}));
+  writeNrrd(tmp / "g.nrrd", nrrdArrayOf(v), true);
+  writeNrrd(tmp / "r.nrrd", nrrdArrayOf(v), false);
+  CancelToken token;
+  token.cancel();
+  std::vector<unsigned char> out(v.byteSize());
+  for (const char* name : {"g.nrrd", "r.nrrd"}) {
+    auto s = openSlabSource(tmp / name, {}, nullptr);
+    ASSERT_TRUE(s);
+    EXPECT_THROW(s->read(0, 16, out.data(), TaskContext{nullptr, &token}), CancelledError) << name;
+    s->read(0, 16, out.data());  // the source stays usable
+    EXPECT_TRUE(out == bytesOf(v)) << name;
+  }
 }
 
 TEST(SlabSource, VolumeSlabSourceServesTheVolume) {
