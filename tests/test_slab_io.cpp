@@ -501,6 +501,23 @@ TEST(StreamedNrrdWriterTest, MissingBytesAndMisuseAreRefused) {
   }
   EXPECT_FALSE(fs::exists(tmp / "gap.nrrd"));
   EXPECT_FALSE(fs::exists(tmp / "short.nrrd"));
+  {
+    // Another writer of the temporary file (a future MPI rank) fills the gap; declared, it counts.
+    StreamedNrrdWriter w(tmp / "shared.nrrd", a, NrrdEncoding::Raw);
+    std::vector<unsigned char> ones(1 << 20, 1);
+    w.writeAt(0, ones.data(), 1 << 19);
+    {
+      std::fstream other(w.temporaryPath(), std::ios::binary | std::ios::in | std::ios::out);
+      other.seekp(static_cast<std::streamoff>(w.headerBytes() + (1 << 19)));
+      other.write(reinterpret_cast<const char*>(ones.data()), 1 << 19);
+    }
+    EXPECT_THROW(w.commit(), std::logic_error);
+    w.markWrittenElsewhere(1 << 19, 1 << 19);
+    w.commit();
+    a.data = ones.data();
+    writeNrrd(tmp / "ones.nrrd", a, NrrdWriteOptions{NrrdEncoding::Raw, nullptr});
+    EXPECT_TRUE(fileBytes(tmp / "shared.nrrd") == fileBytes(tmp / "ones.nrrd"));
+  }
 }
 
 TEST(StreamedNrrdWriterTest, UncommittedWriterLeavesNoFile) {

@@ -33,6 +33,8 @@ struct StreamedNrrdWriter::State {
   std::vector<std::pair<uint64_t, uint64_t>> ranges;  // written by writeAt: [begin, end)
   bool committed = false;
 
+  // writeAt's and markWrittenElsewhere's checks; switches to writeAt mode.
+  void beginWriteAt(const char* what, uint64_t offset, uint64_t bytes);
   void requireOpen(const char* what) const {
     if (committed) throw std::logic_error(std::string("StreamedNrrdWriter::") + what + " after commit");
   }
@@ -80,17 +82,26 @@ void StreamedNrrdWriter::append(const void* data, std::size_t bytes) {
   s_->appended += bytes;
 }
 
+void StreamedNrrdWriter::State::beginWriteAt(const char* what, uint64_t offset, uint64_t bytes) {
+  if (encoding != NrrdEncoding::Raw)
+    throw std::logic_error(fmt::format("StreamedNrrdWriter::{} needs raw encoding", what));
+  if (offset > payloadBytes || bytes > payloadBytes - offset)
+    throw std::logic_error(fmt::format("StreamedNrrdWriter::{}: [{}, +{}) outside the payload's {} bytes", what, offset,
+                                       bytes, payloadBytes));
+  std::lock_guard lock(mutex);
+  requireOpen(what);
+  if (mode == Mode::Append) throw std::logic_error(fmt::format("StreamedNrrdWriter::{} after append", what));
+  mode = Mode::WriteAt;
+}
+
+void StreamedNrrdWriter::markWrittenElsewhere(uint64_t payloadOffset, uint64_t bytes) {
+  s_->beginWriteAt("markWrittenElsewhere", payloadOffset, bytes);
+  std::lock_guard lock(s_->mutex);
+  s_->ranges.emplace_back(payloadOffset, payloadOffset + bytes);
+}
+
 void StreamedNrrdWriter::writeAt(uint64_t payloadOffset, const void* data, std::size_t bytes) {
-  if (s_->encoding != NrrdEncoding::Raw) throw std::logic_error("StreamedNrrdWriter::writeAt needs raw encoding");
-  if (payloadOffset > s_->payloadBytes || bytes > s_->payloadBytes - payloadOffset)
-    throw std::logic_error(fmt::format("StreamedNrrdWriter::writeAt: [{}, +{}) outside the payload's {} bytes",
-                                       payloadOffset, bytes, s_->payloadBytes));
-  {
-    std::lock_guard lock(s_->mutex);
-    s_->requireOpen("writeAt");
-    if (s_->mode == State::Mode::Append) throw std::logic_error("StreamedNrrdWriter::writeAt after append");
-    s_->mode = State::Mode::WriteAt;
-  }
+  s_->beginWriteAt("writeAt", payloadOffset, bytes);
   const int fd = ::fileno(s_->file->file());
   const auto* p = static_cast<const char*>(data);
   for (std::size_t done = 0; done < bytes;) {

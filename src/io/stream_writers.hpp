@@ -45,10 +45,13 @@ class StreamedNrrdWriter {
   // onto path. Throws std::logic_error when bytes are missing (the writer stays uncommitted),
   // InputError when the file cannot be written.
   void commit();
-  // The temporary file (e.g. for other processes that write parts of a raw payload themselves at
-  // headerBytes() + offset; they then count as writeAt() calls that this writer did not see, so
-  // commit()'s check only covers this writer's own writes).
+  // The temporary file, e.g. for other processes (a future MPI build) that write parts of a raw
+  // payload themselves at headerBytes() + offset; declare those with markWrittenElsewhere.
   const std::filesystem::path& temporaryPath() const;
+  // Counts payload bytes [payloadOffset, payloadOffset + bytes) as written (by another writer of
+  // temporaryPath()) for commit()'s check, as a writeAt() would. Raw only; thread-safe; throws
+  // std::logic_error as writeAt does.
+  void markWrittenElsewhere(uint64_t payloadOffset, uint64_t bytes);
 
  private:
   struct State;
