@@ -65,7 +65,6 @@ void writeDeflated(const StridedBytes& src, ZFormat format, int level, ZStrategy
 // at a time as they fill (the last block of the payload is held back until finish(), since it
 // ends the deflate stream). Throws as writeDeflated does; std::logic_error for feed() after
 // finish() or finish() twice.
-class BlockDeflater;
 class DeflateStream {
  public:
   DeflateStream(ZFormat format, int level, ZStrategy strategy, ByteSink sink, BlocksDone done = {});
