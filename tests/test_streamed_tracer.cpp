@@ -102,6 +102,22 @@ TEST_P(WindowedTracer, SlabsAndBandsWithTheHaloGiveTheWholeVolumesBits) {
   }
 }
 
+// Short paths: windows well inside the grid on both cut axes (no window starts at row or slice 0).
+TEST_P(WindowedTracer, WindowsInsideTheGrid) {
+  const Volume v = makePhantom(phantom(VoxelType::UInt16, {1, 1, 1}, {48, 64, 72}));
+  LhOptions o;
+  o.maxLength = 6;
+  o = wholeRange(v, o);
+  const int64_t hy = streamingHalo(o, {1, 1, 1}, 1), hz = streamingHalo(o, {1, 1, 1}, 2);
+  ASSERT_EQ(hz, 13);
+  for (auto [y0, y1, z0, z1] : {std::array<int64_t, 4>{20, 37, 30, 41}, {40, 64, 50, 72}, {17, 18, 33, 34}}) {
+    const Mismatches m = compareCore(v, o, y0, y1, z0, z1, hy, hz);
+    EXPECT_EQ(m.lh, 0) << "y " << y0 << ".." << y1 << " z " << z0 << ".." << z1;
+    EXPECT_EQ(m.gradient, 0);
+    EXPECT_EQ(m.d2, 0);
+  }
+}
+
 TEST_P(WindowedTracer, TheHessianAndCentralDifferencesToo) {
   const Volume v = makePhantom(phantom(VoxelType::UInt16, {1, 1, 1}));
   for (DerivativeKernel k : {DerivativeKernel::CentralDifference, DerivativeKernel::Sobel}) {

@@ -550,6 +550,9 @@ struct LhTracer::Impl {
     I8 stopped = L.steps >= splatOf<I8>(th.maxSteps);
     L.steps += 1;
     stopped |= ~(L.mag > zero);  // a flat point
+    // Where stopped lanes sample (their results are discarded): the arrays' first voxel, so that
+    // every gather stays inside them (a window's first row and slice are not the grid's 0).
+    const F8 restY = splatOf<F8>(static_cast<float>(wy0)), restZ = splatOf<F8>(static_cast<float>(wz0));
     I8 live = ~stopped;
     const F8 t1 = L.sign / L.mag;
     const F8 k1x = L.gx * t1 * ssx, k1y = L.gy * t1 * ssy, k1z = L.gz * t1 * ssz;
@@ -560,8 +563,8 @@ struct LhTracer::Impl {
       constexpr bool kHeun = kIntegrator == Integrator::Heun;
       constexpr float c = kHeun ? 1.0f : 2.0f / 3.0f, w1 = kHeun ? 0.5f : 0.25f, w2 = 1.0f - w1;
       const F8 qx = select(live, clampX(L.px + c * k1x, maxX), zero);
-      const F8 qy = select(live, clampX(L.py + c * k1y, maxY), zero);
-      const F8 qz = select(live, clampX(L.pz + c * k1z, maxZ), zero);
+      const F8 qy = select(live, clampX(L.py + c * k1y, maxY), restY);
+      const F8 qz = select(live, clampX(L.pz + c * k1z, maxZ), restZ);
       F8 mx, my, mz, unused;
       sample8<W, T, false>(qx, qy, qz, dens, mx, my, mz, unused);
       const F8 m2 = Lanes<W>::sqrt(mx * mx + my * my + mz * mz);
@@ -583,7 +586,7 @@ struct LhTracer::Impl {
       live &= ~leaves;
       ex = select(in, ex, cx), ey = select(in, ey, cy), ez = select(in, ez, cz);
     }
-    ex = select(live, ex, zero), ey = select(live, ey, zero), ez = select(live, ez, zero);
+    ex = select(live, ex, zero), ey = select(live, ey, restY), ez = select(live, ez, restZ);
     F8 vx, vy, vz, fNext;
     sample8<W, T, true>(ex, ey, ez, dens, vx, vy, vz, fNext);
     // First criterion.
@@ -611,7 +614,9 @@ struct LhTracer::Impl {
     L.px = ex, L.py = ey, L.pz = ez;
     L.fPrev = fNext;
     L.gx = vx, L.gy = vy, L.gz = vz;
-    L.mag = mag;
+    // A stopped lane stays stopped (|g| 0: flat) until its caller refills it: an idle lane would
+    // otherwise start a path of its own from where it rests and wander out of a window.
+    L.mag = select(stopped, zero, mag);
     return stopped;
   }
 
@@ -624,6 +629,7 @@ struct LhTracer::Impl {
     State<W> L{};
     float* dst[W] = {};
     unsigned active = 0;
+    const V4 rest{0.0f, static_cast<float>(wy0), static_cast<float>(wz0), 0.0f};  // where idle lanes sample
     SeedQueue<T> queue{*this, x0, x1, y0, y1, z1, out, x0, y0, z0};
     auto refill = [&](int l) {
       int64_t idx;
@@ -634,7 +640,7 @@ struct LhTracer::Impl {
     };
     for (int l = 0; l < W; ++l) {
       if (refill(l)) active |= 1u << l;
-      else setLane(L, l, V4{}, V4{}, 1.0f);
+      else setLane(L, l, rest, V4{}, 1.0f);
     }
     while (active) {
       typename Lanes<W>::F result;
@@ -645,7 +651,7 @@ struct LhTracer::Impl {
         *dst[l] = result[l];
         if (!refill(l)) {
           active &= ~(1u << l);
-          setLane(L, l, V4{}, V4{}, 1.0f);
+          setLane(L, l, rest, V4{}, 1.0f);
         }
       }
     }

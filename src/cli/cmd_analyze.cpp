@@ -6,8 +6,16 @@
 #include "cli/analysis_options.hpp"
 #include "cli/cli_common.hpp"
 #include "cli/commands.hpp"
+#include <cmath>
+
+#include <fmt/format.h>
+
+#include "core/memory.hpp"
+#include "io/slab_source.hpp"
+#include "io/volume_io.hpp"
 #include "session/analysis_folder.hpp"
 #include "session/session.hpp"
+#include "session/streamed_analysis.hpp"
 
 namespace lhvis::cli {
 namespace {
@@ -21,7 +29,92 @@ struct AnalyzeOptions {
   std::string outDir;
   std::string outputs = "all";
   std::string fieldEncoding{toString(AnalysisOutputs{}.fieldEncoding)};
+  std::string memoryLimit;  // "4G", "512M", bytes; empty: in core unless it would not fit
+  int64_t slabSlices = 0, bandRows = 0;
 };
+
+// "4G", "4GiB", "1.5g", "512M", "100k", "123456" (bytes); binary units.
+uint64_t parseByteSize(const std::string& text) {
+  std::size_t used = 0;
+  double value = 0;
+  try {
+    value = std::stod(text, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  std::string unit = text.substr(used);
+  for (char& c : unit) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (unit.size() > 1 && (unit.ends_with("ib") || unit.ends_with("b"))) unit = unit.substr(0, unit.find('i') != std::string::npos ? unit.find('i') : unit.size() - 1);
+  double scale = 0;
+  if (unit.empty() || unit == "b") scale = 1;
+  else if (unit == "k") scale = 1024.0;
+  else if (unit == "m") scale = 1024.0 * 1024;
+  else if (unit == "g") scale = 1024.0 * 1024 * 1024;
+  else if (unit == "t") scale = 1024.0 * 1024 * 1024 * 1024;
+  if (used == 0 || scale == 0 || !(value > 0) || !std::isfinite(value) || value * scale > 1e18)
+    throw InputError("--memory-limit " + text, "give a size such as 4G, 512M or a number of bytes");
+  return static_cast<uint64_t>(value * scale);
+}
+
+double gib(uint64_t bytes) { return static_cast<double>(bytes) / (uint64_t{1} << 30); }
+
+// The streamed analysis (--memory-limit, or a volume whose in-core analysis would not fit).
+// Returns false when the in-core analysis should run instead.
+bool runStreamed(const AnalyzeOptions& o, const AnalysisOptions& ao, const ClassificationOptions& co,
+                 const AnalysisOutputs& outputs, TerminalProgress& progress) {
+  const bool forced = !o.memoryLimit.empty() || o.slabSlices > 0 || o.bandRows > 0;
+  StreamingOptions so;
+  so.memoryLimit = o.memoryLimit.empty() ? 0 : parseByteSize(o.memoryLimit);
+  so.slabSlices = o.slabSlices;
+  so.bandRows = o.bandRows;
+  std::string whyNot;
+  ReadReport report;
+  std::unique_ptr<SlabSource> source = openSlabSource(o.input.path, readOptions(o.input), &whyNot, &report);
+  if (!forced) {
+    // Automatic: only when the in-core analysis would not fit in the memory available now.
+    if (!source) return false;
+    const uint64_t need = inCoreWorkingSetBytes(source->geometry(), source->type(), outputs);
+    const uint64_t available = availableMemoryBytes();
+    if (available == 0 || need <= available) return false;
+    if (streamingProblem(co)) return false;  // the in-core run then says what does not fit
+    so.memoryLimit = available / 10 * 8;
+    if (!o.run.quiet)
+      std::fprintf(stderr, "the in-core analysis of %s would need %.1f GiB, %.1f GiB are available: analysing it in slabs "
+                           "within %.1f GiB (--memory-limit sets the limit)\n",
+                   o.input.path.c_str(), gib(need), gib(available), gib(so.memoryLimit));
+  }
+  if (auto problem = streamingProblem(co)) throw InputError("--split-connected", *problem);
+  std::string format = report.format;
+  if (!source) {
+    // A file that cannot be read slab by slab (DICOM, NIfTI, ...): read whole, then analysed in slabs.
+    Volume v = readVolume(o.input.path, readOptions(o.input), &report, TaskContext{&progress, nullptr});
+    format = report.format;
+    if (so.memoryLimit > 0 && v.byteSize() > so.memoryLimit)
+      throw InputError(o.input.path, fmt::format("cannot be read slab by slab ({}), and its voxels alone ({:.2f} GiB) exceed "
+                                                 "--memory-limit",
+                                                 whyNot, gib(v.byteSize())));
+    if (!o.run.quiet) std::fprintf(stderr, "%s cannot be read slab by slab (%s): read whole, analysed in slabs\n", o.input.path.c_str(), whyNot.c_str());
+    source = volumeSlabSource(std::make_shared<const Volume>(std::move(v)));
+  }
+  if (!o.analysis.noCache && !o.run.quiet) std::fprintf(stderr, "note: a streamed analysis does not use the cache\n");
+  const std::filesystem::path dir = o.outDir;
+  ensureDirectory(dir);
+  const StreamedAnalysisSummary s =
+      analyzeStreamed(*source, o.input.path, format, ao, co, outputs, dir, so, TaskContext{&progress, nullptr});
+  if (!o.run.quiet) {
+    const Dims d = source->geometry().dims;
+    std::fprintf(stderr,
+                 "analyzed %s in slabs: %lldx%lldx%lld, %lld slabs of %lld slices x %lld bands of %lld rows (halo %lld), "
+                 "LH %.2f s, total %.2f s, peak %.0f MiB (planned %.0f MiB), wrote %s\n",
+                 o.input.path.c_str(), static_cast<long long>(d.x), static_cast<long long>(d.y), static_cast<long long>(d.z),
+                 static_cast<long long>(s.plan.slabs), static_cast<long long>(s.plan.slabSlices),
+                 static_cast<long long>(s.plan.bands), static_cast<long long>(s.plan.bandRows),
+                 static_cast<long long>(s.plan.haloSlices), s.timings.at("lh"), s.timings.at("total"), peakResidentMiB(),
+                 static_cast<double>(s.plan.workingSetBytes) / (1 << 20), dir.c_str());
+    for (const std::string& n : s.notes) std::fprintf(stderr, "note: %s\n", n.c_str());
+  }
+  return true;
+}
 
 AnalysisOutputs toAnalysisOutputs(const AnalyzeOptions& o) {
   AnalysisOutputs out;
@@ -41,6 +134,7 @@ void runAnalyze(const AnalyzeOptions& o) {
   const AnalysisOutputs outputs = toAnalysisOutputs(o);
   const std::filesystem::path dir = o.outDir;
   TerminalProgress progress(!o.run.quiet);
+  if (runStreamed(o, ao, co, outputs, progress)) return;
   Session session = Session::open(o.input.path, readOptions(o.input), openCache(o.analysis),
                                   TaskContext{&progress, nullptr});
   session.setAnalysisOptions(ao);
@@ -77,6 +171,14 @@ void addAnalyzeCommand(CLI::App& app) {
                   "NRRD encoding of lh.nrrd and gradient_magnitude.nrrd: raw (fast to write and read) or gzip "
                   "(47% and 88% of the size on a CT, seconds longer to write)")
       ->capture_default_str();
+  cmd->add_option("--memory-limit", o->memoryLimit,
+                  "Analyse in z-slabs (and y-bands) with halos within this much memory (4G, 512M, bytes): every "
+                  "output is the in-core one, bit for bit. Without it, slabs are used only when the in-core analysis "
+                  "would not fit in the memory available");
+  cmd->add_option("--slab-slices", o->slabSlices, "Streamed: core slices per slab (0: the most that fit; for tests)");
+  cmd->add_option("--band-rows", o->bandRows, "Streamed: core rows per band (0: whole slices when they fit; for tests)");
+  o->flags.add("StreamingOptions.slabSlices", "--slab-slices");
+  o->flags.add("StreamingOptions.bandRows", "--band-rows");
   addAnalysisOptions(cmd, o->analysis, o->flags);
   addClassifyOptions(cmd, o->classify, o->flags);
   addRunOptions(cmd, o->run);

@@ -114,8 +114,19 @@ void StreamedNrrdWriter::writeAt(uint64_t payloadOffset, const void* data, std::
   s_->ranges.emplace_back(payloadOffset, payloadOffset + bytes);
 }
 
-void StreamedNrrdWriter::commit() {
+void StreamedNrrdWriter::commit() { commit(nullptr); }
+
+void StreamedNrrdWriter::commit(const NrrdArray* header) {
   s_->requireOpen("commit");
+  std::string text;
+  if (header) {
+    uint64_t count = 1;
+    for (const auto& ax : header->axes) count *= static_cast<uint64_t>(ax.size);
+    if (count * voxelSize(header->type) != s_->payloadBytes)
+      throw std::logic_error("StreamedNrrdWriter::commit: the new header describes another payload size");
+    if (s_->mode == State::Mode::WriteAt) throw std::logic_error("StreamedNrrdWriter::commit: a new header needs append mode");
+    text = nrrdHeaderText(*header, s_->encoding);
+  }
   if (s_->mode == State::Mode::WriteAt) {
     std::lock_guard lock(s_->mutex);
     std::sort(s_->ranges.begin(), s_->ranges.end());
@@ -132,6 +143,27 @@ void StreamedNrrdWriter::commit() {
                                        s_->appended, s_->payloadBytes));
   }
   if (s_->deflate) s_->deflate->finish();
+  if (header) {
+    // The payload as written, behind the new header, in a new temporary file.
+    if (std::fflush(s_->file->file()) != 0)
+      throw InputError(s_->path, std::string("write failed: ") + std::strerror(errno));
+    std::FILE* in = std::fopen(s_->file->temporary().c_str(), "rb");
+    if (!in || std::fseek(in, static_cast<long>(s_->headerBytes), SEEK_SET) != 0) {
+      if (in) std::fclose(in);
+      throw InputError(s_->path, std::string("cannot read the payload back: ") + std::strerror(errno));
+    }
+    AtomicFile out(s_->path);
+    out.write(text);
+    std::vector<char> buffer(std::size_t{4} << 20);
+    for (std::size_t n; (n = std::fread(buffer.data(), 1, buffer.size(), in)) > 0;) out.write(buffer.data(), n);
+    const bool failed = std::ferror(in) != 0;
+    std::fclose(in);
+    if (failed) throw InputError(s_->path, "cannot read the payload back");
+    out.commit();
+    s_->file.reset();  // removes the first temporary
+    s_->committed = true;
+    return;
+  }
   s_->file->commit();
   s_->committed = true;
 }

@@ -45,6 +45,10 @@ class StreamedNrrdWriter {
   // onto path. Throws std::logic_error when bytes are missing (the writer stays uncommitted),
   // InputError when the file cannot be written.
   void commit();
+  // The same with the header of header instead of the description's (the same type and sizes):
+  // for a header that depends on the payload (labels.nrrd's segments name each label's voxel
+  // count and extent). Append mode; the compressed payload is copied behind the new header.
+  void commit(const NrrdArray* header);
   // The temporary file, e.g. for other processes (a future MPI build) that write parts of a raw
   // payload themselves at headerBytes() + offset; declare those with markWrittenElsewhere.
   const std::filesystem::path& temporaryPath() const;

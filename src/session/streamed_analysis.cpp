@@ -1,0 +1,523 @@
+#include "session/streamed_analysis.hpp"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+
+#include <fmt/format.h>
+
+#include "analysis/intensity_histogram.hpp"
+#include "analysis/lh_histogram.hpp"
+#include "core/error.hpp"
+#include "core/memory.hpp"
+#include "core/parallel.hpp"
+#include "io/atomic_file.hpp"
+#include "io/slab_source.hpp"
+#include "io/stream_writers.hpp"
+#include "session/session.hpp"
+
+namespace lhvis {
+namespace fs = std::filesystem;
+
+namespace {
+
+class Stopwatch {
+ public:
+  double seconds() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
+
+ private:
+  std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
+};
+
+// A scratch file in the output folder (the bins between pass 2 and pass 3), named as AtomicFile
+// names its temporaries so that a killed run's one is cleaned up by the next run; removed when
+// destroyed.
+class ScratchFile {
+ public:
+  ScratchFile(const fs::path& dir, const std::string& name) {
+    static std::atomic<int> counter{0};
+    path_ = dir / fmt::format(".{}.tmp-{}-{}", name, static_cast<long>(::getpid()), counter++);
+    fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
+    if (fd_ < 0) throw InputError(path_, std::string("cannot create a scratch file: ") + std::strerror(errno));
+  }
+  ~ScratchFile() {
+    if (fd_ >= 0) ::close(fd_);
+    std::error_code ec;
+    fs::remove(path_, ec);
+  }
+  ScratchFile(const ScratchFile&) = delete;
+  ScratchFile& operator=(const ScratchFile&) = delete;
+
+  void writeAt(uint64_t offset, const void* data, std::size_t bytes) {
+    const auto* p = static_cast<const char*>(data);
+    while (bytes > 0) {
+      const ssize_t n = ::pwrite(fd_, p, bytes, static_cast<off_t>(offset));
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) throw InputError(path_, std::string("cannot write a scratch file: ") + std::strerror(errno));
+      p += n, offset += static_cast<uint64_t>(n), bytes -= static_cast<std::size_t>(n);
+    }
+  }
+  void readAt(uint64_t offset, void* data, std::size_t bytes) const {
+    auto* p = static_cast<char*>(data);
+    while (bytes > 0) {
+      const ssize_t n = ::pread(fd_, p, bytes, static_cast<off_t>(offset));
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) throw InputError(path_, std::string("cannot read a scratch file back: ") + std::strerror(errno));
+      p += n, offset += static_cast<uint64_t>(n), bytes -= static_cast<std::size_t>(n);
+    }
+  }
+
+ private:
+  fs::path path_;
+  int fd_ = -1;
+};
+
+// A volume over memory it does not own (a slab's buffer).
+Volume wrap(const Geometry& whole, VoxelType type, int64_t ny, int64_t nz, std::byte* data) {
+  Geometry g = whole;
+  g.dims = Dims{whole.dims.x, ny, nz};
+  return Volume(g, type, data, std::shared_ptr<const void>(data, [](const void*) {}));
+}
+
+// Bytes of the largest slab's buffers for core sizes (cz slices, cy rows).
+struct Budget {
+  const Geometry& g;
+  std::size_t typeBytes;
+  int64_t hz, hy;
+  bool lh, gm, lhGzip, gmGzip, wideType;
+  uint64_t histogramBytes;
+
+  uint64_t bytes(int64_t cz, int64_t cy) const {
+    const auto nx = static_cast<uint64_t>(g.dims.x), ny = static_cast<uint64_t>(g.dims.y);
+    const uint64_t wz = static_cast<uint64_t>(std::min<int64_t>(g.dims.z, cz + 2 * hz));
+    const uint64_t wy = static_cast<uint64_t>(std::min<int64_t>(g.dims.y, cy + 2 * hy));
+    const bool banded = cy < g.dims.y;
+    const uint64_t slabWindow = nx * ny * wz * typeBytes;  // the slab's volume window
+    const uint64_t window = nx * wy * wz;                  // a band's window voxels
+    uint64_t b = slabWindow + window * (sizeof(GradientSample) + sizeof(float));  // gradient, f''
+    if (banded) b += window * typeBytes;                 // the band's copy of the volume
+    if (wideType) b += window * sizeof(float);           // the tracer's float copy of 32-bit voxels
+    const uint64_t core = nx * static_cast<uint64_t>(cy) * static_cast<uint64_t>(cz);
+    b += core * (sizeof(LhSample) + sizeof(float) + sizeof(uint16_t) + sizeof(float));  // LH, f'', bins, |g|
+    const uint64_t slabCore = nx * ny * static_cast<uint64_t>(cz);
+    if (lh && lhGzip) b += slabCore * sizeof(LhSample);  // in file order until the slab is complete
+    if (gm && gmGzip) b += slabCore * sizeof(float);
+    return b + histogramBytes;
+  }
+};
+
+// The process' own memory that no plan can shrink (code, libraries, the allocator's arenas).
+constexpr uint64_t kBaselineBytes = uint64_t{160} << 20;
+
+}  // namespace
+
+uint64_t inCoreWorkingSetBytes(const Geometry& g, VoxelType type, const AnalysisOutputs& outputs) {
+  const auto n = static_cast<uint64_t>(g.dims.count());
+  // The volume, the gradient texels, f'', the LH values and the labels, all held at once.
+  uint64_t b = n * (voxelSize(type) + sizeof(GradientSample) + sizeof(float) + sizeof(LhSample));
+  if (outputs.needsLabels()) b += n * sizeof(uint16_t);
+  return b + kBaselineBytes;
+}
+
+std::optional<std::string> streamingProblem(const ClassificationOptions& co) {
+  if (co.splitConnected)
+    return std::string("--split-connected needs the whole label map in memory (26-connected objects across "
+                       "slabs are not joined): analyse without a memory limit, or without the split");
+  return std::nullopt;
+}
+
+SlabPlan planSlabs(const Geometry& g, VoxelType type, const AnalysisOptions& ao, const AnalysisOutputs& outputs,
+                   const StreamingOptions& so) {
+  const Dims& d = g.dims;
+  if (so.slabSlices < 0 || so.slabSlices > d.z)
+    throw OptionError("StreamingOptions.slabSlices", fmt::format("{} must be in [0, {}] (0: from the limit)", so.slabSlices, d.z));
+  if (so.bandRows < 0 || so.bandRows > d.y)
+    throw OptionError("StreamingOptions.bandRows", fmt::format("{} must be in [0, {}] (0: from the limit)", so.bandRows, d.y));
+  const int bins = ao.lhBins > 0 ? ao.lhBins : 1024;
+  Budget budget{g,
+                voxelSize(type),
+                streamingHalo(ao.lh, g.spacing, 2),
+                streamingHalo(ao.lh, g.spacing, 1),
+                outputs.has(AnalysisOutput::Lh),
+                outputs.has(AnalysisOutput::GradientMagnitude),
+                outputs.fieldEncoding == NrrdEncoding::Gzip,
+                outputs.fieldEncoding == NrrdEncoding::Gzip,
+                voxelSize(type) == 4 && type != VoxelType::Float32,
+                // Two histograms of uint32 and their uint64 sums.
+                static_cast<uint64_t>(bins) * bins * 2 * (sizeof(uint32_t) + sizeof(uint64_t))};
+  auto overhead = [&](int64_t cz, int64_t cy) {
+    const double wz = static_cast<double>(std::min<int64_t>(d.z, cz + 2 * budget.hz));
+    const double wy = static_cast<double>(std::min<int64_t>(d.y, cy + 2 * budget.hy));
+    return wz * wy / (static_cast<double>(cz) * static_cast<double>(cy));
+  };
+  const uint64_t limit = so.memoryLimit;
+  const uint64_t room = limit > kBaselineBytes ? limit - kBaselineBytes : 0;
+  int64_t bestZ = 0, bestY = 0;
+  double bestCost = 0;
+  auto consider = [&](int64_t cz, int64_t cy) {
+    if (limit > 0 && budget.bytes(cz, cy) > room) return;
+    const double cost = overhead(cz, cy);
+    // Fewer, larger pieces win ties (less per-slab work); within 1% the larger slab.
+    if (bestZ == 0 || cost < bestCost * 0.99 || (cost <= bestCost * 1.01 && cz * cy > bestZ * bestY)) {
+      bestZ = cz, bestY = cy, bestCost = cost;
+    }
+  };
+  const std::vector<int64_t> zs = [&] {
+    std::vector<int64_t> v;
+    if (so.slabSlices > 0) return std::vector<int64_t>{so.slabSlices};
+    const int64_t step = std::max<int64_t>(1, d.z / 256);
+    for (int64_t z = step; z < d.z; z += step) v.push_back(z);
+    v.push_back(d.z);
+    return v;
+  }();
+  const std::vector<int64_t> ys = [&] {
+    if (so.bandRows > 0) return std::vector<int64_t>{so.bandRows};
+    std::vector<int64_t> v;
+    const int64_t step = std::max<int64_t>(1, d.y / 64);
+    for (int64_t y = step; y < d.y; y += step) v.push_back(y);
+    v.push_back(d.y);
+    return v;
+  }();
+  for (int64_t cz : zs)
+    for (int64_t cy : ys) consider(cz, cy);
+  if (bestZ == 0) {
+    uint64_t least = UINT64_MAX;
+    for (int64_t cz : zs)
+      for (int64_t cy : ys) least = std::min(least, budget.bytes(cz, cy));
+    throw InputError("--memory-limit", fmt::format("{} MiB is too small for a {}x{}x{} volume with these options: at least "
+                                                   "{} MiB are needed",
+                                                   limit >> 20, d.x, d.y, d.z, (least + kBaselineBytes + (1u << 20) - 1) >> 20));
+  }
+  SlabPlan p;
+  p.slabSlices = bestZ;
+  p.bandRows = bestY;
+  p.haloSlices = budget.hz;
+  p.haloRows = budget.hy;
+  p.slabs = (d.z + bestZ - 1) / bestZ;
+  p.bands = (d.y + bestY - 1) / bestY;
+  p.workingSetBytes = budget.bytes(bestZ, bestY) + kBaselineBytes;
+  p.windowOverhead = overhead(bestZ, bestY);
+  return p;
+}
+
+namespace {
+
+// What one process of the analysis does with the slabs [slab0, slab1) of the plan.
+struct Streamer {
+  SlabSource& src;
+  const Geometry& g;
+  VoxelType type;
+  const SlabPlan& plan;
+  const TaskContext& ctx;
+  TaskContext inner;  // the stages inside a slab: cancellation, no progress bars of their own
+
+  Streamer(SlabSource& s, const Geometry& geometry, VoxelType t, const SlabPlan& p, const TaskContext& c)
+      : src(s), g(geometry), type(t), plan(p), ctx(c), inner{nullptr, c.cancel} {}
+
+  std::size_t sliceBytes() const { return static_cast<std::size_t>(g.dims.x * g.dims.y) * voxelSize(type); }
+
+  // Calls f(z0, z1, volume of slices [z0, z1)) for chunks of at most `slices` slices, in order.
+  template <class F>
+  void forEachChunk(int64_t slices, ProgressStage& progress, F&& f) {
+    UninitVector<std::byte> buffer;
+    for (int64_t z0 = 0; z0 < g.dims.z; z0 += slices) {
+      const int64_t z1 = std::min(g.dims.z, z0 + slices);
+      resizeLarge(buffer, static_cast<std::size_t>(z1 - z0) * sliceBytes());
+      src.read(z0, z1, buffer.data(), inner);
+      const Volume v = wrap(g, type, g.dims.y, z1 - z0, buffer.data());
+      f(z0, z1, v);
+      progress.advance(static_cast<uint64_t>(z1 - z0));
+    }
+  }
+};
+
+}  // namespace
+
+StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inputPath, const std::string& format,
+                                        const AnalysisOptions& options, const ClassificationOptions& co,
+                                        const AnalysisOutputs& outputs, const fs::path& dir, const StreamingOptions& so,
+                                        const TaskContext& ctx) {
+  validate(options);
+  validate(co);
+  if (auto problem = streamingProblem(co)) throw OptionError("ClassificationOptions.splitConnected", *problem);
+  const Geometry& g = src.geometry();
+  const VoxelType type = src.type();
+  const Dims& d = g.dims;
+  StreamedAnalysisSummary sum;
+  sum.plan = planSlabs(g, type, options, outputs, so);
+  const SlabPlan& plan = sum.plan;
+  Streamer st(src, g, type, plan, ctx);
+  const std::string name = fs::path(inputPath).filename().string();
+
+  // ---- pass 1: the value range, then the robust range's intensity histogram ----
+  Stopwatch total;
+  {
+    Stopwatch sw;
+    const bool robust = options.histogramPercentile > 0;
+    ProgressStage progress(ctx, "range", static_cast<uint64_t>(d.z) * (robust ? 2 : 1));
+    bool first = true;
+    ValueRange r{};
+    st.forEachChunk(plan.slabSlices, progress, [&](int64_t, int64_t, const Volume& v) {
+      const ValueRange s = v.range();
+      if (first) r = s;
+      else r = {std::min(r.min, s.min), std::max(r.max, s.max)};
+      first = false;
+    });
+    sum.range = r;
+    if (auto problem = valueScaleProblem(r, g)) throw InputError(inputPath, *problem);
+    sum.histogramRange = r;
+    if (robust && r.max > r.min) {
+      std::vector<uint64_t> counts(kRobustRangeBins, 0);
+      st.forEachChunk(plan.slabSlices, progress, [&](int64_t, int64_t, const Volume& v) {
+        addIntensityCounts(v, r, counts);
+      });
+      sum.histogramRange = robustHistogramRange(r, counts, options.histogramPercentile);
+    }
+    progress.finish();
+    sum.timings["range"] = sw.seconds();
+    sum.peakResidentMiB["range"] = peakResidentMiB();
+  }
+  const ValueRange& range = sum.histogramRange;
+  LhOptions lhTrace = options.lh;
+  // Every slab's tracer takes its thresholds from the whole volume's range (lhOptionsFor's rule:
+  // the robust width where it narrowed the range), never from its own voxels.
+  if (lhTrace.thresholdRange <= 0)
+    lhTrace.thresholdRange = range.width() < sum.range.width() ? range.width() : sum.range.width();
+  const int bins = options.lhBins > 0 ? options.lhBins : defaultLhBins(type, sum.range);
+  LhHistogram shape;  // what buildLhHistograms makes of this range (the labels' bins)
+  shape.bins = bins;
+  shape.min = range.min;
+  shape.max = range.max > range.min ? range.max : range.min + 1;
+  const int side = std::min(co.histogramSize, bins);  // classifyHistogram's clustered size
+  const LhBinner binOf(shape);
+
+  removeAnalysisReport(dir);
+  removeUnselectedOutputs(dir, outputs);
+  FileTimings files;
+
+  // ---- pass 2: derivatives, LH values, histograms, bins ----
+  const std::size_t cells = static_cast<std::size_t>(bins) * bins;
+  std::vector<uint64_t> standard(cells, 0), mirrored(cells, 0);
+  ScratchFile binFile(dir, "lhvis-bins");
+  {
+    Stopwatch sw;
+    const bool writeLh = outputs.has(AnalysisOutput::Lh), writeGm = outputs.has(AnalysisOutput::GradientMagnitude);
+    const bool gzipFields = outputs.fieldEncoding == NrrdEncoding::Gzip;
+    std::unique_ptr<StreamedNrrdWriter> lhFile, gmFile;
+    if (writeLh) lhFile = std::make_unique<StreamedNrrdWriter>(dir / "lh.nrrd", lhNrrdArray(g, nullptr, name), outputs.fieldEncoding);
+    if (writeGm)
+      gmFile = std::make_unique<StreamedNrrdWriter>(dir / "gradient_magnitude.nrrd", gradientMagnitudeNrrdArray(g, nullptr, 0, name),
+                                                    outputs.fieldEncoding);
+    const int64_t nx = d.x, ny = d.y;
+    const std::size_t tb = voxelSize(type);
+    ProgressStage progress(ctx, "lh", static_cast<uint64_t>(plan.slabs * plan.bands));
+    UninitVector<std::byte> window, band;
+    int64_t bufZ0 = 0, bufZ1 = 0;  // the slices window holds
+    UninitVector<LhSample> slabLh;
+    UninitVector<float> slabGm;
+    for (int64_t s = 0; s < plan.slabs; ++s) {
+      const int64_t z0 = s * plan.slabSlices, z1 = std::min(d.z, z0 + plan.slabSlices);
+      const int64_t wz0 = std::max<int64_t>(0, z0 - plan.haloSlices), wz1 = std::min(d.z, z1 + plan.haloSlices);
+      // Slide the window: keep the slices both slabs need, read the new ones (each slice once).
+      {
+        const std::size_t slice = static_cast<std::size_t>(nx * ny) * tb;
+        UninitVector<std::byte> next;
+        if (window.empty()) resizeLarge(window, static_cast<std::size_t>(std::min(d.z, plan.slabSlices + 2 * plan.haloSlices)) * slice);
+        const int64_t keep0 = std::max(wz0, bufZ0), keep1 = std::min(wz1, bufZ1);
+        if (keep1 > keep0 && keep0 > bufZ0)
+          std::memmove(window.data(), window.data() + static_cast<std::size_t>(keep0 - bufZ0) * slice,
+                       static_cast<std::size_t>(keep1 - keep0) * slice);
+        const int64_t have = keep1 > keep0 ? keep1 - wz0 : 0;
+        if (wz0 + have < wz1)
+          src.read(wz0 + have, wz1, window.data() + static_cast<std::size_t>(have) * slice, st.inner);
+        bufZ0 = wz0, bufZ1 = wz1;
+      }
+      const int64_t slabVoxels = nx * ny * (z1 - z0);
+      if (writeLh && gzipFields) resizeLarge(slabLh, static_cast<std::size_t>(slabVoxels));
+      if (writeGm && gzipFields) resizeLarge(slabGm, static_cast<std::size_t>(slabVoxels));
+      for (int64_t b = 0; b < plan.bands; ++b) {
+        const int64_t y0 = b * plan.bandRows, y1 = std::min(ny, y0 + plan.bandRows);
+        const int64_t wy0 = plan.bands == 1 ? 0 : std::max<int64_t>(0, y0 - plan.haloRows);
+        const int64_t wy1 = plan.bands == 1 ? ny : std::min(ny, y1 + plan.haloRows);
+        const int64_t wny = wy1 - wy0, wnz = wz1 - wz0;
+        std::byte* voxels = window.data();
+        if (plan.bands > 1) {
+          // The band's rows of every window slice, packed.
+          resizeLarge(band, static_cast<std::size_t>(nx * wny * wnz) * tb);
+          const std::size_t rowBytes = static_cast<std::size_t>(nx * wny) * tb;
+          parallelFor(0, wnz, 1, [&](int64_t zb, int64_t ze) {
+            for (int64_t z = zb; z < ze; ++z)
+              std::memcpy(band.data() + static_cast<std::size_t>(z) * rowBytes,
+                          window.data() + (static_cast<std::size_t>(z * ny + wy0) * static_cast<std::size_t>(nx)) * tb, rowBytes);
+          });
+          voxels = band.data();
+        }
+        const Volume v = wrap(g, type, wny, wnz, voxels);
+        const GradientField grad = computeGradient(v, lhTrace.derivatives, st.inner);
+        FloatField d2w = secondDirectionalDerivative(v, grad, lhTrace.secondDerivative, lhTrace.derivatives, st.inner);
+        const LhTracer tracer(v, grad, lhTrace, LhWindow{d, wy0, wz0}, st.inner);
+        const int64_t cy = y1 - y0, cz = z1 - z0, coreVoxels = nx * cy * cz;
+        LhField core;
+        core.dims = Dims{nx, cy, cz};
+        resizeLarge(core.values, static_cast<std::size_t>(coreVoxels));
+        resizeLarge(core.secondDerivative, static_cast<std::size_t>(coreVoxels));
+        tracer.traceBox(y0, y1, z0, z1, core.values.data(), st.inner);
+        UninitVector<float> gm;
+        if (writeGm) resizeLarge(gm, static_cast<std::size_t>(coreVoxels));
+        // Window index of core voxel (0, y, z) (whole-grid y, z).
+        auto windowIndex = [&](int64_t y, int64_t z) { return ((z - wz0) * wny + (y - wy0)) * nx; };
+        parallelFor(0, cz * cy, 1, [&](int64_t rb, int64_t re) {
+          for (int64_t r = rb; r < re; ++r) {
+            const int64_t y = y0 + r % cy, z = z0 + r / cy;
+            const int64_t from = windowIndex(y, z), to = r * nx;
+            std::memcpy(core.secondDerivative.data() + to, d2w.data() + from, static_cast<std::size_t>(nx) * sizeof(float));
+            if (writeGm)
+              for (int64_t x = 0; x < nx; ++x) gm[static_cast<std::size_t>(to + x)] = grad.samples[static_cast<std::size_t>(from + x)].magnitude;
+          }
+        });
+        // Histograms of the core voxels, summed into the whole volume's.
+        const LhHistogramPair pair = buildLhHistograms(core, bins, range, st.inner);
+        for (std::size_t c = 0; c < cells; ++c) {
+          standard[c] += pair.standard.counts[c];
+          mirrored[c] += pair.mirrored.counts[c];
+        }
+        // Each voxel's clustered bin (labelVoxels' rule), for the labels of pass 3.
+        UninitVector<uint16_t> clustered;
+        resizeLarge(clustered, static_cast<std::size_t>(coreVoxels));
+        parallelFor(0, coreVoxels, 1 << 16, [&](int64_t i0, int64_t i1) {
+          for (int64_t i = i0; i < i1; ++i) {
+            const LhSample sm = core.values[static_cast<std::size_t>(i)];
+            int l = binOf(sm.low), h = binOf(sm.high);
+            if (co.mirrored && core.secondDerivative[static_cast<std::size_t>(i)] > 0.0f) std::swap(l, h);
+            clustered[static_cast<std::size_t>(i)] =
+                static_cast<uint16_t>(downsampledBin(h, bins, side) * side + downsampledBin(l, bins, side));
+          }
+        });
+        // Rows of the band go to their places: whole-volume voxel (0, y, z) is at (z ny + y) nx.
+        for (int64_t z = z0; z < z1; ++z) {
+          const int64_t from = (z - z0) * cy * nx, n = cy * nx;
+          const auto at = static_cast<uint64_t>((z * ny + y0) * nx);
+          binFile.writeAt(at * sizeof(uint16_t), clustered.data() + from, static_cast<std::size_t>(n) * sizeof(uint16_t));
+          if (writeLh) {
+            if (gzipFields)
+              std::memcpy(slabLh.data() + ((z - z0) * ny + y0) * nx, core.values.data() + from, static_cast<std::size_t>(n) * sizeof(LhSample));
+            else
+              lhFile->writeAt(at * sizeof(LhSample), core.values.data() + from, static_cast<std::size_t>(n) * sizeof(LhSample));
+          }
+          if (writeGm) {
+            if (gzipFields)
+              std::memcpy(slabGm.data() + ((z - z0) * ny + y0) * nx, gm.data() + from, static_cast<std::size_t>(n) * sizeof(float));
+            else
+              gmFile->writeAt(at * sizeof(float), gm.data() + from, static_cast<std::size_t>(n) * sizeof(float));
+          }
+        }
+        progress.advance(1);
+      }
+      if (writeLh && gzipFields) lhFile->append(slabLh.data(), static_cast<std::size_t>(slabVoxels) * sizeof(LhSample));
+      if (writeGm && gzipFields) gmFile->append(slabGm.data(), static_cast<std::size_t>(slabVoxels) * sizeof(float));
+    }
+    progress.finish();
+    {
+      Stopwatch w;
+      if (lhFile) lhFile->commit();
+      if (lhFile) files["lh.nrrd"] = w.seconds();
+      Stopwatch w2;
+      if (gmFile) gmFile->commit();
+      if (gmFile) files["gradient_magnitude.nrrd"] = w2.seconds();
+    }
+    sum.timings["lh"] = sw.seconds();
+    sum.peakResidentMiB["lh"] = peakResidentMiB();
+  }
+
+  // ---- the histograms, mean shift once ----
+  AnalysisResult r;
+  for (auto [h, counts] : {std::pair{&r.histogram, &standard}, std::pair{&r.mirroredHistogram, &mirrored}}) {
+    h->bins = shape.bins;
+    h->min = shape.min;
+    h->max = shape.max;
+    h->counts.resize(cells);
+    for (std::size_t c = 0; c < cells; ++c) {
+      const uint64_t n = (*counts)[c];
+      if (n > UINT32_MAX) ++sum.saturatedBins;
+      h->counts[c] = static_cast<uint32_t>(std::min<uint64_t>(n, UINT32_MAX));
+    }
+  }
+  if (sum.saturatedBins > 0)
+    sum.notes.push_back(fmt::format("{} histogram bins hold more than 2^32 - 1 voxels and were clamped to that count",
+                                    sum.saturatedBins));
+  Stopwatch msw;
+  const LhHistogram& full = fullHistogram(r, co.mirrored);
+  Classification c = classifyHistogram(full, range.width(), co);
+  sum.timings["mean_shift"] = msw.seconds();
+  LHVIS_ASSERT(c.histogram.bins == side, "clustered side {} vs {}", c.histogram.bins, side);
+
+  // ---- pass 3: labels ----
+  std::optional<StreamedNrrdWriter> labelsFile;  // its header, with the labels' segments, at commit
+  if (outputs.needsLabels()) {
+    Stopwatch sw;
+    c.labelInfo = clusterLabelInfo(c);
+    if (outputs.has(AnalysisOutput::Labels))
+      labelsFile.emplace(dir / "labels.nrrd", labelsNrrdArray(g, {}, nullptr, name), NrrdEncoding::Gzip);
+    const int64_t slices = std::max<int64_t>(1, std::min<int64_t>(d.z, (int64_t{64} << 20) / std::max<int64_t>(1, d.x * d.y)));
+    ProgressStage progress(ctx, "labels", static_cast<uint64_t>(d.z));
+    UninitVector<uint16_t> chunk;
+    const std::vector<int32_t>& binCluster = c.result.binCluster;
+    for (int64_t z0 = 0; z0 < d.z; z0 += slices) {
+      const int64_t z1 = std::min(d.z, z0 + slices), n = d.x * d.y * (z1 - z0);
+      resizeLarge(chunk, static_cast<std::size_t>(n));
+      binFile.readAt(static_cast<uint64_t>(d.x * d.y * z0) * sizeof(uint16_t), chunk.data(),
+                     static_cast<std::size_t>(n) * sizeof(uint16_t));
+      parallelFor(0, n, 1 << 16, [&](int64_t i0, int64_t i1) {
+        for (int64_t i = i0; i < i1; ++i)
+          chunk[static_cast<std::size_t>(i)] = static_cast<uint16_t>(binCluster[chunk[static_cast<std::size_t>(i)]] + 1);
+      });
+      addLabelStats(chunk.data(), d, z0, z1, c.labelInfo);
+      if (labelsFile) labelsFile->append(chunk.data(), static_cast<std::size_t>(n) * sizeof(uint16_t));
+      progress.advance(static_cast<uint64_t>(z1 - z0));
+    }
+    c.labelled = true;
+    progress.finish();
+    sum.timings["labels"] = sw.seconds();
+    sum.peakResidentMiB["labels"] = peakResidentMiB();
+  }
+
+  // ---- the small files, the labels' header, the report ----
+  {
+    Stopwatch sw;
+    const LhTransferFunction tf = automaticTransferFunction(c);
+    AnalysisOutputs small = outputs;
+    small.selected.erase(AnalysisOutput::Lh);
+    small.selected.erase(AnalysisOutput::GradientMagnitude);
+    writeAnalysisOutputs(dir, g, r, inputPath, small, nullptr, &files);
+    const LabelsFileWriter writeLabels = [&](const NrrdArray& header) { labelsFile->commit(&header); };
+    writeClassificationOutputs(dir, g, full, c, tf, inputPath, outputs, nullptr, &files, labelsFile ? &writeLabels : nullptr);
+    sum.timings["write"] = sw.seconds();
+    sum.peakResidentMiB["write"] = peakResidentMiB();
+  }
+  sum.timings["total"] = total.seconds();
+  nlohmann::ordered_json streaming;
+  streaming["memory_limit_bytes"] = so.memoryLimit;
+  streaming["slab_slices"] = plan.slabSlices;
+  streaming["band_rows"] = plan.bandRows;
+  streaming["halo_slices"] = plan.haloSlices;
+  streaming["halo_rows"] = plan.haloRows;
+  streaming["slabs"] = plan.slabs;
+  streaming["bands"] = plan.bands;
+  streaming["planned_working_set_mib"] = static_cast<double>(plan.workingSetBytes) / (1 << 20);
+  streaming["window_overhead"] = plan.windowOverhead;
+  streaming["source"] = src.describe();
+  streaming["saturated_bins"] = sum.saturatedBins;
+  streaming["notes"] = sum.notes;
+  VolumeSummary vs{g, type, sum.range, range};
+  AnalysisOptions reported = options;
+  writeReport(dir / "report.json", inputPath, format, vs, reported, r, co, c.histogram.bins, sum.timings, files, outputs,
+              sum.peakResidentMiB, &streaming);
+  return sum;
+}
+
+}  // namespace lhvis
