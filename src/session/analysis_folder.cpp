@@ -392,7 +392,7 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
                     {"voxels", r.histogram.total()},
                     {"on_diagonal", onDiagonal}};
   if (extra)
-    for (const auto& [key, value] : extra->items()) j[key] = value;
+    for (auto it = extra->begin(); it != extra->end(); ++it) j[it.key()] = *it;
   writeFileAtomically(path, j.dump(2) + "\n");
 }
 

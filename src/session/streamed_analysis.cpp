@@ -515,8 +515,10 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   streaming["notes"] = sum.notes;
   VolumeSummary vs{g, type, sum.range, range};
   AnalysisOptions reported = options;
+  nlohmann::ordered_json extra;
+  extra["streaming"] = streaming;
   writeReport(dir / "report.json", inputPath, format, vs, reported, r, co, c.histogram.bins, sum.timings, files, outputs,
-              sum.peakResidentMiB, &streaming);
+              sum.peakResidentMiB, &extra);
   return sum;
 }
 

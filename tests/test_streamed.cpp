@@ -1,0 +1,273 @@
+// The streamed analysis (issue 15): a volume cut into z-slabs and y-bands with halos gives the
+// in-core analysis folder byte for byte (report.json apart), on phantoms of every kind of voxel,
+// mirrored and gzip fields, anisotropic spacing, and two real scans; the plan keeps its working set
+// within the limit; an interrupted run leaves no output under a final name.
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "core/phantom.hpp"
+#include "io/slab_source.hpp"
+#include "io/volume_io.hpp"
+#include "io/writers.hpp"
+#include "session/analysis_folder.hpp"
+#include "session/session.hpp"
+#include "session/streamed_analysis.hpp"
+#include "support.hpp"
+
+namespace lhvis {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string readAll(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+// The files of dir other than report.json, by name (the scratch files are hidden: none may remain).
+std::vector<std::string> filesOf(const fs::path& dir) {
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+void analyzeInCore(const fs::path& input, const AnalysisOptions& ao, const ClassificationOptions& co,
+                   const AnalysisOutputs& outputs, const fs::path& dir) {
+  Session s = Session::open(input, {}, nullptr);
+  s.setAnalysisOptions(ao);
+  s.setClassificationOptions(co);
+  fs::create_directories(dir);
+  s.writeAnalysisFolder(dir, outputs);
+}
+
+StreamedAnalysisSummary analyzeInSlabs(const fs::path& input, const AnalysisOptions& ao, const ClassificationOptions& co,
+                                       const AnalysisOutputs& outputs, const fs::path& dir, StreamingOptions so) {
+  std::string why;
+  ReadReport report;
+  auto src = openSlabSource(input, {}, &why, &report);
+  EXPECT_TRUE(src) << why;
+  if (!src) return {};
+  fs::create_directories(dir);
+  return analyzeStreamed(*src, input.string(), report.format, ao, co, outputs, dir, so);
+}
+
+// Every file of a equals b's, byte for byte, except report.json; both hold the same names.
+void expectSameFolders(const fs::path& a, const fs::path& b) {
+  const auto names = filesOf(a);
+  EXPECT_EQ(names, filesOf(b));
+  for (const std::string& n : names) {
+    if (n == "report.json") continue;
+    EXPECT_TRUE(readAll(a / n) == readAll(b / n)) << n << " differs";
+  }
+}
+
+struct Case {
+  std::string name;
+  PhantomOptions phantom;
+  AnalysisOptions analysis;
+  ClassificationOptions classification;
+  AnalysisOutputs outputs;
+  int64_t slabSlices = 0, bandRows = 0;
+};
+
+std::vector<Case> cases() {
+  std::vector<Case> v;
+  {
+    Case c{"nested-uint16-bands"};
+    c.phantom.dims = {48, 44, 52};
+    c.phantom.type = VoxelType::UInt16;
+    c.phantom.noiseFraction = 0.03;
+    c.slabSlices = 7;
+    c.bandRows = 11;
+    v.push_back(c);
+  }
+  {
+    Case c{"container-int16-mirrored-gzip-fields"};
+    c.phantom.kind = PhantomKind::Container;
+    c.phantom.dims = {40, 40, 46};
+    c.phantom.type = VoxelType::Int16;
+    c.classification.mirrored = true;
+    c.outputs.fieldEncoding = NrrdEncoding::Gzip;
+    c.slabSlices = 5;
+    c.bandRows = 17;
+    v.push_back(c);
+  }
+  {
+    Case c{"five-float32-anisotropic-short-paths"};
+    c.phantom.kind = PhantomKind::FiveMaterials;
+    c.phantom.dims = {44, 40, 30};
+    c.phantom.spacing = {0.7, 0.7, 1.8};
+    c.phantom.type = VoxelType::Float32;
+    c.analysis.lh.maxLength = 10;
+    c.analysis.lh.integrator = Integrator::Euler;
+    c.slabSlices = 3;
+    c.bandRows = 9;
+    v.push_back(c);
+  }
+  {
+    Case c{"tail-uint8-robust-range-hessian-slabs"};
+    c.phantom.dims = {40, 36, 44};
+    c.analysis.lh.secondDerivative = SecondDerivativeMethod::Hessian;
+    c.analysis.lh.derivatives.kernel = DerivativeKernel::Sobel;
+    c.slabSlices = 6;  // whole slices
+    v.push_back(c);
+  }
+  return v;
+}
+
+class StreamedFolder : public ::testing::TestWithParam<Case> {};
+
+TEST_P(StreamedFolder, GivesTheInCoreFolderByteForByte) {
+  const Case& c = GetParam();
+  test::TempDir tmp;
+  Volume v = makePhantom(c.phantom);
+  if (c.name.starts_with("tail")) {
+    // A sparse bright tail: the robust range narrows the histograms (issue 13).
+    auto* d = v.data<uint8_t>();
+    for (int64_t i = 0; i < v.voxelCount(); i += 997) d[i] = 255;
+  }
+  const fs::path input = tmp.path() / "p.nrrd";
+  writeNrrd(input, nrrdArrayOf(v), true);
+  analyzeInCore(input, c.analysis, c.classification, c.outputs, tmp.path() / "core");
+  StreamingOptions so;
+  so.slabSlices = c.slabSlices;
+  so.bandRows = c.bandRows;
+  const StreamedAnalysisSummary s = analyzeInSlabs(input, c.analysis, c.classification, c.outputs, tmp.path() / "slabs", so);
+  EXPECT_GT(s.plan.slabs, 2);
+  if (c.bandRows > 0) EXPECT_GT(s.plan.bands, 1);
+  expectSameFolders(tmp.path() / "core", tmp.path() / "slabs");
+  const auto report = nlohmann::json::parse(readAll(tmp.path() / "slabs" / "report.json"));
+  EXPECT_EQ(report["streaming"]["slabs"], s.plan.slabs);
+  EXPECT_EQ(report["streaming"]["bands"], s.plan.bands);
+  const auto core = nlohmann::json::parse(readAll(tmp.path() / "core" / "report.json"));
+  EXPECT_EQ(report["parameters"], core["parameters"]);
+  EXPECT_EQ(report["histogram"], core["histogram"]);
+  EXPECT_EQ(report["input"]["range"], core["input"]["range"]);
+  EXPECT_EQ(report["files"], core["files"]);
+}
+
+INSTANTIATE_TEST_SUITE_P(Cases, StreamedFolder, ::testing::ValuesIn(cases()), [](const auto& info) {
+  std::string n = info.param.name;
+  for (char& ch : n)
+    if (ch == '-') ch = '_';
+  return n;
+});
+
+// The check can fail: a different option in the streamed run changes the files.
+TEST(StreamedAnalysis, ComparisonSeesADifferentRun) {
+  test::TempDir tmp;
+  PhantomOptions p;
+  p.dims = {32, 32, 32};
+  const fs::path input = tmp.path() / "p.nrrd";
+  writeNrrd(input, nrrdArrayOf(makePhantom(p)), true);
+  analyzeInCore(input, {}, {}, {}, tmp.path() / "core");
+  AnalysisOptions other;
+  other.lh.maxLength = 5;
+  StreamingOptions so;
+  so.slabSlices = 8;
+  analyzeInSlabs(input, other, {}, {}, tmp.path() / "slabs", so);
+  EXPECT_NE(readAll(tmp.path() / "core" / "lh.nrrd"), readAll(tmp.path() / "slabs" / "lh.nrrd"));
+}
+
+void realScan(const std::string& file, int64_t slabSlices, int64_t bandRows) {
+  LHVIS_REQUIRE_DATA();
+  test::TempDir tmp;
+  const fs::path input = test::dataPath(file);
+  analyzeInCore(input, {}, {}, {}, tmp.path() / "core");
+  StreamingOptions so;
+  so.slabSlices = slabSlices;
+  so.bandRows = bandRows;
+  const auto s = analyzeInSlabs(input, {}, {}, {}, tmp.path() / "slabs", so);
+  EXPECT_GT(s.plan.slabs, 3);
+  expectSameFolders(tmp.path() / "core", tmp.path() / "slabs");
+}
+
+TEST(StreamedRealScans, Tooth) { realScan("tooth/tooth.nrrd", 16, 40); }
+TEST(StreamedRealScans, HeadsqAnisotropicInt16) { realScan("headsq/headsq_64x64x93_int16.nhdr", 9, 0); }
+
+TEST(SlabPlan, StaysWithinTheLimitAtTheLeastOverhead) {
+  Geometry g;
+  g.dims = {512, 512, 400};
+  const AnalysisOutputs outputs = AnalysisOutputs::classification();
+  StreamingOptions so;
+  so.memoryLimit = uint64_t{2} << 30;
+  const SlabPlan p = planSlabs(g, VoxelType::UInt16, {}, outputs, so);
+  EXPECT_LE(p.workingSetBytes, so.memoryLimit);
+  EXPECT_LT(p.windowOverhead, 1.8);
+  EXPECT_EQ(p.slabs, (400 + p.slabSlices - 1) / p.slabSlices);
+  EXPECT_EQ(p.bands, (512 + p.bandRows - 1) / p.bandRows);
+  // Without a limit: one slab, one band.
+  so.memoryLimit = 0;
+  const SlabPlan all = planSlabs(g, VoxelType::UInt16, {}, outputs, so);
+  EXPECT_EQ(all.slabs, 1);
+  EXPECT_EQ(all.bands, 1);
+  EXPECT_DOUBLE_EQ(all.windowOverhead, 1.0);
+  // At 1 GiB whole slices would leave slabs thinner than their halos: bands cost less.
+  so.memoryLimit = uint64_t{1} << 30;
+  const SlabPlan q = planSlabs(g, VoxelType::UInt16, {}, outputs, so);
+  EXPECT_LE(q.workingSetBytes, so.memoryLimit);
+  EXPECT_LT(q.windowOverhead, 2.5);
+  // 2048^2 slices under 4 GiB: the halo of 39 slices alone would not fit whole slices; bands.
+  g.dims = {2048, 2048, 2048};
+  so.memoryLimit = uint64_t{4} << 30;
+  const SlabPlan big = planSlabs(g, VoxelType::UInt16, {}, outputs, so);
+  EXPECT_LE(big.workingSetBytes, so.memoryLimit);
+  EXPECT_GT(big.bands, 1);
+  EXPECT_LT(big.windowOverhead, 3.0);
+  // Too little: the message names the flag and the least limit that works.
+  so.memoryLimit = uint64_t{200} << 20;
+  try {
+    planSlabs(g, VoxelType::UInt16, {}, outputs, so);
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("--memory-limit"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("at least"), std::string::npos) << e.what();
+  }
+  so = {};
+  so.slabSlices = 5000;
+  EXPECT_THROW(planSlabs(g, VoxelType::UInt16, {}, outputs, so), OptionError);
+}
+
+TEST(StreamedAnalysis, SplitConnectedIsRefusedWithAReason) {
+  ClassificationOptions co;
+  co.splitConnected = true;
+  ASSERT_TRUE(streamingProblem(co));
+  EXPECT_NE(streamingProblem(co)->find("--split-connected"), std::string::npos);
+  EXPECT_FALSE(streamingProblem({}));
+}
+
+// An interrupted run: no report.json, no output under its final name, no scratch file.
+TEST(StreamedAnalysis, CancelledRunLeavesNoFinalFile) {
+  test::TempDir tmp;
+  PhantomOptions p;
+  p.dims = {40, 40, 60};
+  const fs::path input = tmp.path() / "p.nrrd";
+  writeNrrd(input, nrrdArrayOf(makePhantom(p)), true);
+  struct CancelAt : ProgressSink {
+    CancelToken token;
+    std::string stage;
+    // Once the LH pass began: lh.nrrd, gradient_magnitude.nrrd and the bins are open by then.
+    void beginStage(const std::string& name, uint64_t) override {
+      stage = name;
+      if (name == "lh") token.cancel();
+    }
+    void update(uint64_t, uint64_t) override {}
+    void endStage(bool) override {}
+  } sink;
+  std::string why;
+  auto src = openSlabSource(input, {}, &why);
+  ASSERT_TRUE(src);
+  const fs::path dir = tmp.path() / "out";
+  fs::create_directories(dir);
+  StreamingOptions so;
+  so.slabSlices = 4;
+  EXPECT_THROW(analyzeStreamed(*src, input.string(), "NRRD", {}, {}, {}, dir, so, TaskContext{&sink, &sink.token}),
+               CancelledError);
+  EXPECT_TRUE(filesOf(dir).empty()) << fmt::format("{}", fmt::join(filesOf(dir), " "));
+}
+
+}  // namespace
+}  // namespace lhvis
