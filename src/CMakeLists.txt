@@ -59,8 +59,18 @@ endif()
 
 # The `lhvis` command line: one small file per subcommand.
 file(GLOB lhvis_cli_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
+# MPI ranks for the streamed analysis (src/mpi: the only code that includes mpi.h).
+if(LHVIS_BUILD_MPI AND MPI_C_FOUND)
+  add_library(lhvis_mpi STATIC mpi/mpi_ranks.cpp)
+  target_link_libraries(lhvis_mpi PUBLIC lhvis_core PRIVATE MPI::MPI_C fmt::fmt)
+  target_compile_definitions(lhvis_mpi PUBLIC LHVIS_HAVE_MPI=1)
+endif()
+
 add_executable(lhvis ${lhvis_cli_sources})
 target_link_libraries(lhvis PRIVATE lhvis_core lhvis_app CLI11::CLI11)
+if(TARGET lhvis_mpi)
+  target_link_libraries(lhvis PRIVATE lhvis_mpi)
+endif()
 if(TARGET lhvis_gl)
   target_link_libraries(lhvis PRIVATE lhvis_gl)
   target_compile_definitions(lhvis PRIVATE LHVIS_HAVE_GL=1)

@@ -678,7 +678,7 @@ TEST(CliPhantom, BadOptionsLeaveNoFile) {
   TempDir tmp;
   const std::string out = (tmp / "p.nrrd").string();
   EXPECT_EQ(errorLine(runLhvis({"phantom", "--size", "1", "-o", out})),
-            "--size: dimensions 1x1x1 must each be at least 2 and at most 2^31 voxels in all");
+            "--size: dimensions 1x1x1 must each be at least 2 and at most 2^40 voxels in all");
   EXPECT_EQ(errorLine(runLhvis({"phantom", "--type", "float64", "-o", out})),
             "--type float64: unsupported voxel type (uint8 int8 uint16 int16 uint32 int32 float32)");
   EXPECT_EQ(errorLine(runLhvis({"phantom", "--blur", "0", "-o", out})), "--blur: 0 is outside (0, 16] voxels");

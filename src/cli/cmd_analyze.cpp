@@ -16,6 +16,9 @@
 #include "session/analysis_folder.hpp"
 #include "session/session.hpp"
 #include "session/streamed_analysis.hpp"
+#if defined(LHVIS_HAVE_MPI)
+#include "mpi/mpi_ranks.hpp"
+#endif
 
 namespace lhvis::cli {
 namespace {
@@ -61,8 +64,8 @@ double gib(uint64_t bytes) { return static_cast<double>(bytes) / (uint64_t{1} <<
 // The streamed analysis (--memory-limit, or a volume whose in-core analysis would not fit).
 // Returns false when the in-core analysis should run instead.
 bool runStreamed(const AnalyzeOptions& o, const AnalysisOptions& ao, const ClassificationOptions& co,
-                 const AnalysisOutputs& outputs, TerminalProgress& progress) {
-  const bool forced = !o.memoryLimit.empty() || o.slabSlices > 0 || o.bandRows > 0;
+                 const AnalysisOutputs& outputs, TerminalProgress& progress, Ranks& ranks) {
+  const bool forced = !o.memoryLimit.empty() || o.slabSlices > 0 || o.bandRows > 0 || ranks.size() > 1;
   StreamingOptions so;
   so.memoryLimit = o.memoryLimit.empty() ? 0 : parseByteSize(o.memoryLimit);
   so.slabSlices = o.slabSlices;
@@ -98,19 +101,24 @@ bool runStreamed(const AnalyzeOptions& o, const AnalysisOptions& ao, const Class
   }
   if (!o.analysis.noCache && !o.run.quiet) std::fprintf(stderr, "note: a streamed analysis does not use the cache\n");
   const std::filesystem::path dir = o.outDir;
-  ensureDirectory(dir);
+  if (ranks.rank() == 0) ensureDirectory(dir);
+  if (auto failed = ranks.agree("")) throw InputError(fmt::format("rank {}", failed->first), failed->second);
+  // Without a limit or a slab size, as many slabs as ranks.
+  if (ranks.size() > 1 && so.memoryLimit == 0 && so.slabSlices == 0)
+    so.slabSlices = (source->geometry().dims.z + ranks.size() - 1) / ranks.size();
   const StreamedAnalysisSummary s =
-      analyzeStreamed(*source, o.input.path, format, ao, co, outputs, dir, so, TaskContext{&progress, nullptr});
-  if (!o.run.quiet) {
+      analyzeStreamed(*source, o.input.path, format, ao, co, outputs, dir, so, TaskContext{&progress, nullptr}, ranks);
+  if (!o.run.quiet && ranks.rank() == 0) {
     const Dims d = source->geometry().dims;
     std::fprintf(stderr,
                  "analyzed %s in slabs: %lldx%lldx%lld, %lld slabs of %lld slices x %lld bands of %lld rows (halo %lld), "
-                 "LH %.2f s, total %.2f s, peak %.0f MiB (planned %.0f MiB), wrote %s\n",
+                 "LH %.2f s, total %.2f s, peak %.0f MiB (planned %.0f MiB)%s, wrote %s\n",
                  o.input.path.c_str(), static_cast<long long>(d.x), static_cast<long long>(d.y), static_cast<long long>(d.z),
                  static_cast<long long>(s.plan.slabs), static_cast<long long>(s.plan.slabSlices),
                  static_cast<long long>(s.plan.bands), static_cast<long long>(s.plan.bandRows),
                  static_cast<long long>(s.plan.haloSlices), s.timings.at("lh"), s.timings.at("total"), peakResidentMiB(),
-                 static_cast<double>(s.plan.workingSetBytes) / (1 << 20), dir.c_str());
+                 static_cast<double>(s.plan.workingSetBytes) / (1 << 20),
+                 ranks.size() > 1 ? fmt::format(" on rank 0 of {}", ranks.size()).c_str() : "", dir.c_str());
     for (const std::string& n : s.notes) std::fprintf(stderr, "note: %s\n", n.c_str());
   }
   return true;
@@ -133,8 +141,21 @@ void runAnalyze(const AnalyzeOptions& o) {
   validate(co);
   const AnalysisOutputs outputs = toAnalysisOutputs(o);
   const std::filesystem::path dir = o.outDir;
+#if defined(LHVIS_HAVE_MPI)
+  if (launchedByMpi()) {
+    // `mpirun -np N lhvis analyze ...`: the ranks share the slabs. Only rank 0 speaks (progress,
+    // the summary, the agreed error); the others' stderr goes nowhere.
+    MpiSession mpi;
+    if (mpi.ranks().rank() != 0) {
+      if (!std::freopen("/dev/null", "w", stderr)) {}
+    }
+    TerminalProgress progress(!o.run.quiet && mpi.ranks().rank() == 0);
+    runStreamed(o, ao, co, outputs, progress, mpi.ranks());
+    return;
+  }
+#endif
   TerminalProgress progress(!o.run.quiet);
-  if (runStreamed(o, ao, co, outputs, progress)) return;
+  if (runStreamed(o, ao, co, outputs, progress, singleProcess())) return;
   Session session = Session::open(o.input.path, readOptions(o.input), openCache(o.analysis),
                                   TaskContext{&progress, nullptr});
   session.setAnalysisOptions(ao);

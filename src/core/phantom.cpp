@@ -104,12 +104,12 @@ double gaussianNoise(uint64_t seed, uint64_t index) {
 }
 
 void validate(const PhantomOptions& o) {
-  constexpr int64_t kMaxVoxels = int64_t{1} << 31;
+  constexpr int64_t kMaxVoxels = int64_t{1} << 40;  // streamed phantoms (.nhdr) need not fit in memory
   const bool sidesOk = o.dims.x >= 2 && o.dims.y >= 2 && o.dims.z >= 2 && o.dims.x <= kMaxVoxels && o.dims.y <= kMaxVoxels &&
                        o.dims.z <= kMaxVoxels;
   // The product only once each side is bounded (three sides of 2^31 still fit in 2^93 > int64: divide).
   if (!sidesOk || o.dims.x > kMaxVoxels / o.dims.y / o.dims.z)
-    throw OptionError("PhantomOptions.dims", fmt::format("dimensions {}x{}x{} must each be at least 2 and at most 2^31 voxels in all",
+    throw OptionError("PhantomOptions.dims", fmt::format("dimensions {}x{}x{} must each be at least 2 and at most 2^40 voxels in all",
                                                          o.dims.x, o.dims.y, o.dims.z));
   for (double s : {o.spacing.x, o.spacing.y, o.spacing.z}) optcheck::real("PhantomOptions.spacing", s, 0, 1e6, "mm", true);
   optcheck::real("PhantomOptions.blurSigma", o.blurSigma, 0, 16, "voxels", true);

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <limits>
 
 #include <fmt/format.h>
 
@@ -19,6 +20,7 @@
 #include "io/atomic_file.hpp"
 #include "io/slab_source.hpp"
 #include "io/stream_writers.hpp"
+#include "io/writers.hpp"
 #include "session/session.hpp"
 
 namespace lhvis {
@@ -53,6 +55,11 @@ class ScratchFile {
   ScratchFile(const ScratchFile&) = delete;
   ScratchFile& operator=(const ScratchFile&) = delete;
 
+  const fs::path& path() const { return path_; }
+  void resize(uint64_t bytes) {
+    if (::ftruncate(fd_, static_cast<off_t>(bytes)) != 0)
+      throw InputError(path_, std::string("cannot size a scratch file: ") + std::strerror(errno));
+  }
   void writeAt(uint64_t offset, const void* data, std::size_t bytes) {
     const auto* p = static_cast<const char*>(data);
     while (bytes > 0) {
@@ -221,12 +228,13 @@ struct Streamer {
 
   std::size_t sliceBytes() const { return static_cast<std::size_t>(g.dims.x * g.dims.y) * voxelSize(type); }
 
-  // Calls f(z0, z1, volume of slices [z0, z1)) for chunks of at most `slices` slices, in order.
+  // Calls f(z0, z1, volume of slices [z0, z1)) for chunks of at most `slices` slices of
+  // [zBegin, zEnd), in order.
   template <class F>
-  void forEachChunk(int64_t slices, ProgressStage& progress, F&& f) {
+  void forEachChunk(int64_t zBegin, int64_t zEnd, int64_t slices, ProgressStage& progress, F&& f) {
     UninitVector<std::byte> buffer;
-    for (int64_t z0 = 0; z0 < g.dims.z; z0 += slices) {
-      const int64_t z1 = std::min(g.dims.z, z0 + slices);
+    for (int64_t z0 = zBegin; z0 < zEnd; z0 += slices) {
+      const int64_t z1 = std::min(zEnd, z0 + slices);
       resizeLarge(buffer, static_cast<std::size_t>(z1 - z0) * sliceBytes());
       src.read(z0, z1, buffer.data(), inner);
       const Volume v = wrap(g, type, g.dims.y, z1 - z0, buffer.data());
@@ -241,10 +249,14 @@ struct Streamer {
 StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inputPath, const std::string& format,
                                         const AnalysisOptions& options, const ClassificationOptions& co,
                                         const AnalysisOutputs& outputs, const fs::path& dir, const StreamingOptions& so,
-                                        const TaskContext& ctx) {
+                                        const TaskContext& ctx, Ranks& ranks) {
   validate(options);
   validate(co);
   if (auto problem = streamingProblem(co)) throw OptionError("ClassificationOptions.splitConnected", *problem);
+  const bool many = ranks.size() > 1, root = ranks.rank() == 0;
+  if (many && outputs.fieldEncoding == NrrdEncoding::Gzip &&
+      (outputs.has(AnalysisOutput::Lh) || outputs.has(AnalysisOutput::GradientMagnitude)))
+    throw OptionError("AnalysisOutputs.fieldEncoding", "gzip fields are one stream in file order: with several ranks write them raw");
   const Geometry& g = src.geometry();
   const VoxelType type = src.type();
   const Dims& d = g.dims;
@@ -253,29 +265,53 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   const SlabPlan& plan = sum.plan;
   Streamer st(src, g, type, plan, ctx);
   const std::string name = fs::path(inputPath).filename().string();
+  // This rank's slabs: a contiguous run, so that each reads its part of the file in order.
+  const int64_t slab0 = plan.slabs * ranks.rank() / ranks.size(), slab1 = plan.slabs * (ranks.rank() + 1) / ranks.size();
+  const int64_t zBegin = std::min(d.z, slab0 * plan.slabSlices), zEnd = std::min(d.z, slab1 * plan.slabSlices);
+  // Runs step on every rank and agrees on the outcome: with one process the step's own exception
+  // passes; with several, every rank throws the first failed rank's error (no rank waits forever
+  // in a collective another rank never reaches).
+  auto together = [&](const auto& step) {
+    if (!many) {
+      step();
+      return;
+    }
+    std::string error;
+    try {
+      step();
+    } catch (const std::exception& e) {
+      error = e.what();
+    }
+    if (auto failed = ranks.agree(error)) throw InputError(fmt::format("rank {}", failed->first), failed->second);
+  };
 
   // ---- pass 1: the value range, then the robust range's intensity histogram ----
   Stopwatch total;
   {
     Stopwatch sw;
     const bool robust = options.histogramPercentile > 0;
-    ProgressStage progress(ctx, "range", static_cast<uint64_t>(d.z) * (robust ? 2 : 1));
-    bool first = true;
-    ValueRange r{};
-    st.forEachChunk(plan.slabSlices, progress, [&](int64_t, int64_t, const Volume& v) {
-      const ValueRange s = v.range();
-      if (first) r = s;
-      else r = {std::min(r.min, s.min), std::max(r.max, s.max)};
-      first = false;
+    ProgressStage progress(ctx, "range", static_cast<uint64_t>(zEnd - zBegin) * (robust ? 2 : 1));
+    std::vector<double> lo{std::numeric_limits<double>::infinity()}, hi{-std::numeric_limits<double>::infinity()};
+    together([&] {
+      st.forEachChunk(zBegin, zEnd, plan.slabSlices, progress, [&](int64_t, int64_t, const Volume& v) {
+        const ValueRange r = v.range();
+        lo[0] = std::min(lo[0], r.min), hi[0] = std::max(hi[0], r.max);
+      });
     });
+    ranks.minimum(lo);
+    ranks.maximum(hi);
+    const ValueRange r{lo[0], hi[0]};
     sum.range = r;
     if (auto problem = valueScaleProblem(r, g)) throw InputError(inputPath, *problem);
     sum.histogramRange = r;
     if (robust && r.max > r.min) {
       std::vector<uint64_t> counts(kRobustRangeBins, 0);
-      st.forEachChunk(plan.slabSlices, progress, [&](int64_t, int64_t, const Volume& v) {
-        addIntensityCounts(v, r, counts);
+      together([&] {
+        st.forEachChunk(zBegin, zEnd, plan.slabSlices, progress, [&](int64_t, int64_t, const Volume& v) {
+          addIntensityCounts(v, r, counts);
+        });
       });
+      ranks.sum(counts, true);
       sum.histogramRange = robustHistogramRange(r, counts, options.histogramPercentile);
     }
     progress.finish();
@@ -295,38 +331,65 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   shape.max = range.max > range.min ? range.max : range.min + 1;
   const int side = std::min(co.histogramSize, bins);  // classifyHistogram's clustered size
   const LhBinner binOf(shape);
+  const bool writeLh = outputs.has(AnalysisOutput::Lh), writeGm = outputs.has(AnalysisOutput::GradientMagnitude);
+  const bool gzipFields = outputs.fieldEncoding == NrrdEncoding::Gzip;
+  const uint64_t voxels = static_cast<uint64_t>(d.count());
 
-  removeAnalysisReport(dir);
-  removeUnselectedOutputs(dir, outputs);
+  // ---- the output files: created by rank 0, written by every rank at its offsets ----
   FileTimings files;
-
-  // ---- pass 2: derivatives, LH values, histograms, bins ----
-  const std::size_t cells = static_cast<std::size_t>(bins) * bins;
-  std::vector<uint64_t> standard(cells, 0), mirrored(cells, 0);
-  ScratchFile binFile(dir, "lhvis-bins");
-  {
-    Stopwatch sw;
-    const bool writeLh = outputs.has(AnalysisOutput::Lh), writeGm = outputs.has(AnalysisOutput::GradientMagnitude);
-    const bool gzipFields = outputs.fieldEncoding == NrrdEncoding::Gzip;
-    std::unique_ptr<StreamedNrrdWriter> lhFile, gmFile;
+  std::unique_ptr<StreamedNrrdWriter> lhFile, gmFile;
+  std::unique_ptr<ScratchFile> binScratch, labelScratch;
+  std::string paths;  // the temporaries, for the other ranks
+  together([&] {
+    if (!root) return;
+    removeAnalysisReport(dir);
+    removeUnselectedOutputs(dir, outputs);
     if (writeLh) lhFile = std::make_unique<StreamedNrrdWriter>(dir / "lh.nrrd", lhNrrdArray(g, nullptr, name), outputs.fieldEncoding);
     if (writeGm)
       gmFile = std::make_unique<StreamedNrrdWriter>(dir / "gradient_magnitude.nrrd", gradientMagnitudeNrrdArray(g, nullptr, 0, name),
                                                     outputs.fieldEncoding);
+    binScratch = std::make_unique<ScratchFile>(dir, "lhvis-bins");
+    binScratch->resize(voxels * sizeof(uint16_t));
+    if (many && outputs.has(AnalysisOutput::Labels)) {
+      labelScratch = std::make_unique<ScratchFile>(dir, "lhvis-labels");
+      labelScratch->resize(voxels * sizeof(uint16_t));
+    }
+    paths = binScratch->path().string() + "\n" + (labelScratch ? labelScratch->path().string() : "") + "\n" +
+            (lhFile && !gzipFields ? lhFile->temporaryPath().string() : "") + "\n" +
+            (gmFile && !gzipFields ? gmFile->temporaryPath().string() : "") + "\n";
+  });
+  ranks.broadcast(paths);
+  std::vector<std::string> path;
+  for (std::size_t a = 0, b; (b = paths.find('\n', a)) != std::string::npos; a = b + 1) path.push_back(paths.substr(a, b - a));
+  const uint64_t lhHeader = nrrdHeaderText(lhNrrdArray(g, nullptr, name), NrrdEncoding::Raw).size();
+  const uint64_t gmHeader = nrrdHeaderText(gradientMagnitudeNrrdArray(g, nullptr, 0, name), NrrdEncoding::Raw).size();
+  std::unique_ptr<SharedFile> binShared, labelShared, lhShared, gmShared;
+  together([&] {
+    binShared = ranks.open(path.at(0));
+    if (!path.at(1).empty()) labelShared = ranks.open(path.at(1));
+    if (!path.at(2).empty()) lhShared = ranks.open(path.at(2));
+    if (!path.at(3).empty()) gmShared = ranks.open(path.at(3));
+  });
+
+  // ---- pass 2: derivatives, LH values, histograms, bins ----
+  const std::size_t cells = static_cast<std::size_t>(bins) * bins;
+  std::vector<uint64_t> standard(cells, 0), mirrored(cells, 0);
+  {
+    Stopwatch sw;
     const int64_t nx = d.x, ny = d.y;
     const std::size_t tb = voxelSize(type);
-    ProgressStage progress(ctx, "lh", static_cast<uint64_t>(plan.slabs * plan.bands));
+    ProgressStage progress(ctx, "lh", static_cast<uint64_t>((slab1 - slab0) * plan.bands));
+    together([&] {
     UninitVector<std::byte> window, band;
     int64_t bufZ0 = 0, bufZ1 = 0;  // the slices window holds
     UninitVector<LhSample> slabLh;
     UninitVector<float> slabGm;
-    for (int64_t s = 0; s < plan.slabs; ++s) {
+    for (int64_t s = slab0; s < slab1; ++s) {
       const int64_t z0 = s * plan.slabSlices, z1 = std::min(d.z, z0 + plan.slabSlices);
       const int64_t wz0 = std::max<int64_t>(0, z0 - plan.haloSlices), wz1 = std::min(d.z, z1 + plan.haloSlices);
       // Slide the window: keep the slices both slabs need, read the new ones (each slice once).
       {
         const std::size_t slice = static_cast<std::size_t>(nx * ny) * tb;
-        UninitVector<std::byte> next;
         if (window.empty()) resizeLarge(window, static_cast<std::size_t>(std::min(d.z, plan.slabSlices + 2 * plan.haloSlices)) * slice);
         const int64_t keep0 = std::max(wz0, bufZ0), keep1 = std::min(wz1, bufZ1);
         if (keep1 > keep0 && keep0 > bufZ0)
@@ -345,7 +408,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
         const int64_t wy0 = plan.bands == 1 ? 0 : std::max<int64_t>(0, y0 - plan.haloRows);
         const int64_t wy1 = plan.bands == 1 ? ny : std::min(ny, y1 + plan.haloRows);
         const int64_t wny = wy1 - wy0, wnz = wz1 - wz0;
-        std::byte* voxels = window.data();
+        std::byte* voxelsOf = window.data();
         if (plan.bands > 1) {
           // The band's rows of every window slice, packed.
           resizeLarge(band, static_cast<std::size_t>(nx * wny * wnz) * tb);
@@ -355,9 +418,9 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
               std::memcpy(band.data() + static_cast<std::size_t>(z) * rowBytes,
                           window.data() + (static_cast<std::size_t>(z * ny + wy0) * static_cast<std::size_t>(nx)) * tb, rowBytes);
           });
-          voxels = band.data();
+          voxelsOf = band.data();
         }
-        const Volume v = wrap(g, type, wny, wnz, voxels);
+        const Volume v = wrap(g, type, wny, wnz, voxelsOf);
         const GradientField grad = computeGradient(v, lhTrace.derivatives, st.inner);
         FloatField d2w = secondDirectionalDerivative(v, grad, lhTrace.secondDerivative, lhTrace.derivatives, st.inner);
         const LhTracer tracer(v, grad, lhTrace, LhWindow{d, wy0, wz0}, st.inner);
@@ -402,18 +465,18 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
         for (int64_t z = z0; z < z1; ++z) {
           const int64_t from = (z - z0) * cy * nx, n = cy * nx;
           const auto at = static_cast<uint64_t>((z * ny + y0) * nx);
-          binFile.writeAt(at * sizeof(uint16_t), clustered.data() + from, static_cast<std::size_t>(n) * sizeof(uint16_t));
+          binShared->writeAt(at * sizeof(uint16_t), clustered.data() + from, static_cast<std::size_t>(n) * sizeof(uint16_t));
           if (writeLh) {
             if (gzipFields)
               std::memcpy(slabLh.data() + ((z - z0) * ny + y0) * nx, core.values.data() + from, static_cast<std::size_t>(n) * sizeof(LhSample));
             else
-              lhFile->writeAt(at * sizeof(LhSample), core.values.data() + from, static_cast<std::size_t>(n) * sizeof(LhSample));
+              lhShared->writeAt(lhHeader + at * sizeof(LhSample), core.values.data() + from, static_cast<std::size_t>(n) * sizeof(LhSample));
           }
           if (writeGm) {
             if (gzipFields)
               std::memcpy(slabGm.data() + ((z - z0) * ny + y0) * nx, gm.data() + from, static_cast<std::size_t>(n) * sizeof(float));
             else
-              gmFile->writeAt(at * sizeof(float), gm.data() + from, static_cast<std::size_t>(n) * sizeof(float));
+              gmShared->writeAt(gmHeader + at * sizeof(float), gm.data() + from, static_cast<std::size_t>(n) * sizeof(float));
           }
         }
         progress.advance(1);
@@ -422,72 +485,137 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
       if (writeGm && gzipFields) gmFile->append(slabGm.data(), static_cast<std::size_t>(slabVoxels) * sizeof(float));
     }
     progress.finish();
-    {
+    });
+    lhShared.reset();  // collective close
+    gmShared.reset();
+    together([&] {
+      if (!root) return;
       Stopwatch w;
-      if (lhFile) lhFile->commit();
-      if (lhFile) files["lh.nrrd"] = w.seconds();
+      if (lhFile) {
+        if (!gzipFields) lhFile->markWrittenElsewhere(0, lhFile->payloadBytes());
+        lhFile->commit();
+        files["lh.nrrd"] = w.seconds();
+      }
       Stopwatch w2;
-      if (gmFile) gmFile->commit();
-      if (gmFile) files["gradient_magnitude.nrrd"] = w2.seconds();
-    }
+      if (gmFile) {
+        if (!gzipFields) gmFile->markWrittenElsewhere(0, gmFile->payloadBytes());
+        gmFile->commit();
+        files["gradient_magnitude.nrrd"] = w2.seconds();
+      }
+    });
     sum.timings["lh"] = sw.seconds();
     sum.peakResidentMiB["lh"] = peakResidentMiB();
   }
 
-  // ---- the histograms, mean shift once ----
+  // ---- the histograms on rank 0, mean shift once there, its clusters to every rank ----
+  ranks.sum(standard, false);
+  ranks.sum(mirrored, false);
   AnalysisResult r;
-  for (auto [h, counts] : {std::pair{&r.histogram, &standard}, std::pair{&r.mirroredHistogram, &mirrored}}) {
-    h->bins = shape.bins;
-    h->min = shape.min;
-    h->max = shape.max;
-    h->counts.resize(cells);
-    for (std::size_t c = 0; c < cells; ++c) {
-      const uint64_t n = (*counts)[c];
-      if (n > UINT32_MAX) ++sum.saturatedBins;
-      h->counts[c] = static_cast<uint32_t>(std::min<uint64_t>(n, UINT32_MAX));
+  Classification c;
+  std::vector<int32_t> binCluster;
+  together([&] {
+    if (!root) return;
+    for (auto [h, counts] : {std::pair{&r.histogram, &standard}, std::pair{&r.mirroredHistogram, &mirrored}}) {
+      h->bins = shape.bins;
+      h->min = shape.min;
+      h->max = shape.max;
+      h->counts.resize(cells);
+      for (std::size_t k = 0; k < cells; ++k) {
+        const uint64_t n = (*counts)[k];
+        if (n > UINT32_MAX) ++sum.saturatedBins;
+        h->counts[k] = static_cast<uint32_t>(std::min<uint64_t>(n, UINT32_MAX));
+      }
     }
-  }
-  if (sum.saturatedBins > 0)
-    sum.notes.push_back(fmt::format("{} histogram bins hold more than 2^32 - 1 voxels and were clamped to that count",
-                                    sum.saturatedBins));
-  Stopwatch msw;
-  const LhHistogram& full = fullHistogram(r, co.mirrored);
-  Classification c = classifyHistogram(full, range.width(), co);
-  sum.timings["mean_shift"] = msw.seconds();
-  LHVIS_ASSERT(c.histogram.bins == side, "clustered side {} vs {}", c.histogram.bins, side);
+    if (sum.saturatedBins > 0)
+      sum.notes.push_back(fmt::format("{} histogram bins hold more than 2^32 - 1 voxels and were clamped to that count",
+                                      sum.saturatedBins));
+    Stopwatch msw;
+    c = classifyHistogram(fullHistogram(r, co.mirrored), range.width(), co);
+    sum.timings["mean_shift"] = msw.seconds();
+    LHVIS_ASSERT(c.histogram.bins == side, "clustered side {} vs {}", c.histogram.bins, side);
+    binCluster = c.result.binCluster;
+    binCluster.push_back(static_cast<int32_t>(c.clusters.size()));  // the number of clusters, last
+  });
+  ranks.broadcast(binCluster);
+  const auto clusterCount = static_cast<std::size_t>(binCluster.back());
+  binCluster.pop_back();
 
-  // ---- pass 3: labels ----
+  // ---- pass 3: labels where the slabs are, their counts and extents combined ----
   std::optional<StreamedNrrdWriter> labelsFile;  // its header, with the labels' segments, at commit
+  std::vector<LabelInfo> stats(clusterCount);
+  for (std::size_t k = 0; k < clusterCount; ++k) stats[k].label = static_cast<uint16_t>(k + 1);
   if (outputs.needsLabels()) {
     Stopwatch sw;
-    c.labelInfo = clusterLabelInfo(c);
-    if (outputs.has(AnalysisOutput::Labels))
-      labelsFile.emplace(dir / "labels.nrrd", labelsNrrdArray(g, {}, nullptr, name), NrrdEncoding::Gzip);
-    const int64_t slices = std::max<int64_t>(1, std::min<int64_t>(d.z, (int64_t{64} << 20) / std::max<int64_t>(1, d.x * d.y)));
-    ProgressStage progress(ctx, "labels", static_cast<uint64_t>(d.z));
-    UninitVector<uint16_t> chunk;
-    const std::vector<int32_t>& binCluster = c.result.binCluster;
-    for (int64_t z0 = 0; z0 < d.z; z0 += slices) {
-      const int64_t z1 = std::min(d.z, z0 + slices), n = d.x * d.y * (z1 - z0);
-      resizeLarge(chunk, static_cast<std::size_t>(n));
-      binFile.readAt(static_cast<uint64_t>(d.x * d.y * z0) * sizeof(uint16_t), chunk.data(),
-                     static_cast<std::size_t>(n) * sizeof(uint16_t));
-      parallelFor(0, n, 1 << 16, [&](int64_t i0, int64_t i1) {
-        for (int64_t i = i0; i < i1; ++i)
-          chunk[static_cast<std::size_t>(i)] = static_cast<uint16_t>(binCluster[chunk[static_cast<std::size_t>(i)]] + 1);
-      });
-      addLabelStats(chunk.data(), d, z0, z1, c.labelInfo);
-      if (labelsFile) labelsFile->append(chunk.data(), static_cast<std::size_t>(n) * sizeof(uint16_t));
-      progress.advance(static_cast<uint64_t>(z1 - z0));
+    together([&] {
+      if (root && outputs.has(AnalysisOutput::Labels))
+        labelsFile.emplace(dir / "labels.nrrd", labelsNrrdArray(g, {}, nullptr, name), NrrdEncoding::Gzip);
+      const int64_t slices = std::max<int64_t>(1, std::min<int64_t>(d.z, (int64_t{64} << 20) / std::max<int64_t>(1, d.x * d.y)));
+      ProgressStage progress(ctx, "labels", static_cast<uint64_t>(zEnd - zBegin));
+      UninitVector<uint16_t> chunk;
+      for (int64_t z0 = zBegin; z0 < zEnd; z0 += slices) {
+        const int64_t z1 = std::min(zEnd, z0 + slices), n = d.x * d.y * (z1 - z0);
+        const uint64_t at = static_cast<uint64_t>(d.x * d.y * z0) * sizeof(uint16_t);
+        resizeLarge(chunk, static_cast<std::size_t>(n));
+        binShared->readAt(at, chunk.data(), static_cast<std::size_t>(n) * sizeof(uint16_t));
+        parallelFor(0, n, 1 << 16, [&](int64_t i0, int64_t i1) {
+          for (int64_t i = i0; i < i1; ++i)
+            chunk[static_cast<std::size_t>(i)] = static_cast<uint16_t>(binCluster[chunk[static_cast<std::size_t>(i)]] + 1);
+        });
+        addLabelStats(chunk.data(), d, z0, z1, stats);
+        if (labelShared) labelShared->writeAt(at, chunk.data(), static_cast<std::size_t>(n) * sizeof(uint16_t));
+        else if (labelsFile) labelsFile->append(chunk.data(), static_cast<std::size_t>(n) * sizeof(uint16_t));
+        progress.advance(static_cast<uint64_t>(z1 - z0));
+      }
+      progress.finish();
+    });
+    labelShared.reset();
+    binShared.reset();
+    // Counts add up; an extent is the smallest and largest of the ranks' (a rank without voxels of
+    // a label has none to give).
+    std::vector<uint64_t> counts(clusterCount);
+    std::vector<double> lows(3 * clusterCount, std::numeric_limits<double>::infinity()),
+        highs(3 * clusterCount, -std::numeric_limits<double>::infinity());
+    for (std::size_t k = 0; k < clusterCount; ++k) {
+      counts[k] = static_cast<uint64_t>(stats[k].voxels);
+      if (stats[k].voxels == 0) continue;
+      for (int a = 0; a < 3; ++a) {
+        lows[3 * k + a] = static_cast<double>(stats[k].extent[2 * a]);
+        highs[3 * k + a] = static_cast<double>(stats[k].extent[2 * a + 1]);
+      }
     }
-    c.labelled = true;
-    progress.finish();
+    ranks.sum(counts, false);
+    ranks.minimum(lows);
+    ranks.maximum(highs);
+    together([&] {
+      if (!root) return;
+      c.labelInfo = clusterLabelInfo(c);
+      for (std::size_t k = 0; k < clusterCount; ++k) {
+        LabelInfo& li = c.labelInfo[k];
+        li.voxels = static_cast<int64_t>(counts[k]);
+        if (li.voxels == 0) continue;
+        for (int a = 0; a < 3; ++a) {
+          li.extent[2 * a] = static_cast<int64_t>(lows[3 * k + a]);
+          li.extent[2 * a + 1] = static_cast<int64_t>(highs[3 * k + a]);
+        }
+      }
+      c.labelled = true;
+      if (labelScratch && labelsFile) {
+        // Every rank's labels are in the scratch file: one gzip stream in file order.
+        UninitVector<uint16_t> chunk(static_cast<std::size_t>(4) << 20);
+        for (uint64_t at = 0; at < voxels; at += chunk.size()) {
+          const std::size_t n = static_cast<std::size_t>(std::min<uint64_t>(chunk.size(), voxels - at));
+          labelScratch->readAt(at * sizeof(uint16_t), chunk.data(), n * sizeof(uint16_t));
+          labelsFile->append(chunk.data(), n * sizeof(uint16_t));
+        }
+      }
+    });
     sum.timings["labels"] = sw.seconds();
     sum.peakResidentMiB["labels"] = peakResidentMiB();
   }
 
-  // ---- the small files, the labels' header, the report ----
-  {
+  // ---- the small files, the labels' header, the report: rank 0 ----
+  together([&] {
+    if (!root) return;
     Stopwatch sw;
     const LhTransferFunction tf = automaticTransferFunction(c);
     AnalysisOutputs small = outputs;
@@ -495,30 +623,32 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     small.selected.erase(AnalysisOutput::GradientMagnitude);
     writeAnalysisOutputs(dir, g, r, inputPath, small, nullptr, &files);
     const LabelsFileWriter writeLabels = [&](const NrrdArray& header) { labelsFile->commit(&header); };
-    writeClassificationOutputs(dir, g, full, c, tf, inputPath, outputs, nullptr, &files, labelsFile ? &writeLabels : nullptr);
+    writeClassificationOutputs(dir, g, fullHistogram(r, co.mirrored), c, tf, inputPath, outputs, nullptr, &files,
+                               labelsFile ? &writeLabels : nullptr);
     sum.timings["write"] = sw.seconds();
     sum.peakResidentMiB["write"] = peakResidentMiB();
-  }
-  sum.timings["total"] = total.seconds();
-  nlohmann::ordered_json streaming;
-  streaming["memory_limit_bytes"] = so.memoryLimit;
-  streaming["slab_slices"] = plan.slabSlices;
-  streaming["band_rows"] = plan.bandRows;
-  streaming["halo_slices"] = plan.haloSlices;
-  streaming["halo_rows"] = plan.haloRows;
-  streaming["slabs"] = plan.slabs;
-  streaming["bands"] = plan.bands;
-  streaming["planned_working_set_mib"] = static_cast<double>(plan.workingSetBytes) / (1 << 20);
-  streaming["window_overhead"] = plan.windowOverhead;
-  streaming["source"] = src.describe();
-  streaming["saturated_bins"] = sum.saturatedBins;
-  streaming["notes"] = sum.notes;
-  VolumeSummary vs{g, type, sum.range, range};
-  AnalysisOptions reported = options;
-  nlohmann::ordered_json extra;
-  extra["streaming"] = streaming;
-  writeReport(dir / "report.json", inputPath, format, vs, reported, r, co, c.histogram.bins, sum.timings, files, outputs,
-              sum.peakResidentMiB, &extra);
+    sum.timings["total"] = total.seconds();
+    nlohmann::ordered_json streaming;
+    streaming["memory_limit_bytes"] = so.memoryLimit;
+    streaming["ranks"] = ranks.size();
+    streaming["slab_slices"] = plan.slabSlices;
+    streaming["band_rows"] = plan.bandRows;
+    streaming["halo_slices"] = plan.haloSlices;
+    streaming["halo_rows"] = plan.haloRows;
+    streaming["slabs"] = plan.slabs;
+    streaming["bands"] = plan.bands;
+    streaming["planned_working_set_mib"] = static_cast<double>(plan.workingSetBytes) / (1 << 20);
+    streaming["window_overhead"] = plan.windowOverhead;
+    streaming["source"] = src.describe();
+    streaming["saturated_bins"] = sum.saturatedBins;
+    streaming["notes"] = sum.notes;
+    nlohmann::ordered_json extra;
+    extra["streaming"] = streaming;
+    const VolumeSummary vs{g, type, sum.range, range};
+    writeReport(dir / "report.json", inputPath, format, vs, options, r, co, c.histogram.bins, sum.timings, files, outputs,
+                sum.peakResidentMiB, &extra);
+  });
+  if (!root) sum.timings["total"] = total.seconds();
   return sum;
 }
 

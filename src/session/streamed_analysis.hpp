@@ -34,6 +34,7 @@
 #include "core/progress.hpp"
 #include "core/volume.hpp"
 #include "session/analysis_folder.hpp"
+#include "session/ranks.hpp"
 
 namespace lhvis {
 
@@ -83,9 +84,15 @@ struct StreamedAnalysisSummary {
 // format name the input in the files and the report. Throws InputError (the input, a file that
 // cannot be written, a limit too small), OptionError, CancelledError; an interrupted run leaves
 // no report.json, and no partial output file under its final name.
+// With several ranks (an MPI job) each reads and traces a contiguous run of slabs; the statistics
+// and histograms are combined (the histograms reduced to rank 0), mean shift runs once on rank 0
+// and its clusters go to every rank; the raw outputs and the labels are written by each rank at
+// their offsets in the one final file (gzip fields are refused: one stream in file order); rank 0
+// writes the small files and the report. A rank that fails makes every rank throw its error.
 StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inputPath, const std::string& format,
                                         const AnalysisOptions& ao, const ClassificationOptions& co,
                                         const AnalysisOutputs& outputs, const std::filesystem::path& dir,
-                                        const StreamingOptions& so, const TaskContext& ctx = {});
+                                        const StreamingOptions& so, const TaskContext& ctx = {},
+                                        Ranks& ranks = singleProcess());
 
 }  // namespace lhvis
