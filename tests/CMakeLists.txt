@@ -18,6 +18,12 @@ target_compile_definitions(lhvis_tests PRIVATE
   LHVIS_EXE="$<TARGET_FILE:lhvis>"
   LHVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   LHVIS_BINARY_DIR="${PROJECT_BINARY_DIR}")
+# test_mpi.cpp runs `mpirun -np 2|3 lhvis analyze` when lhvis was built with MPI.
+if(TARGET lhvis_mpi)
+  target_compile_definitions(lhvis_tests PRIVATE LHVIS_TEST_MPI=1)
+else()
+  target_compile_definitions(lhvis_tests PRIVATE LHVIS_TEST_MPI=0)
+endif()
 add_dependencies(lhvis_tests lhvis)
 # test_fuzz_regressions.cpp replays kept fuzz inputs through the standalone harnesses (fuzz/).
 foreach(h IN LISTS lhvis_fuzz_harnesses)

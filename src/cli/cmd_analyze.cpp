@@ -200,6 +200,7 @@ void addAnalyzeCommand(CLI::App& app) {
   cmd->add_option("--band-rows", o->bandRows, "Streamed: core rows per band (0: whole slices when they fit; for tests)");
   o->flags.add("StreamingOptions.slabSlices", "--slab-slices");
   o->flags.add("StreamingOptions.bandRows", "--band-rows");
+  o->flags.add("AnalysisOutputs.fieldEncoding", "--field-encoding");
   addAnalysisOptions(cmd, o->analysis, o->flags);
   addClassifyOptions(cmd, o->classify, o->flags);
   addRunOptions(cmd, o->run);

@@ -1,0 +1,163 @@
+// `mpirun -np N lhvis analyze` (issue 15): 2 and 3 ranks (oversubscribed on CI's 2 cores) give the
+// one-process folder byte for byte; a rank that fails (a payload corrupt in its slabs) or is
+// killed ends every rank, with the failing rank's message and no file under a final name.
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <fstream>
+#include <thread>
+
+#include "core/phantom.hpp"
+#include "io/writers.hpp"
+#include "support.hpp"
+
+namespace lhvis {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Root may run mpirun in CI containers; oversubscription lets 3 ranks share 2 cores.
+const std::string kEnv =
+    "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1 "
+    "OMPI_MCA_btl_vader_single_copy_mechanism=none";
+
+#define LHVIS_REQUIRE_MPI()                                                                               \
+  do {                                                                                                    \
+    if (!LHVIS_TEST_MPI) GTEST_SKIP() << "lhvis was built without MPI (LHVIS_BUILD_MPI=OFF or no MPI)";   \
+    if (std::system("command -v mpirun >/dev/null 2>&1") != 0) GTEST_SKIP() << "mpirun is not installed"; \
+  } while (0)
+
+std::string readAll(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+std::vector<std::string> namesIn(const fs::path& dir, bool hidden) {
+  std::vector<std::string> v;
+  if (!fs::exists(dir)) return v;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    const std::string n = e.path().filename().string();
+    if (hidden || n[0] != '.') v.push_back(n);
+  }
+  std::sort(v.begin(), v.end());
+  return v;
+}
+
+test::RunResult mpirun(int ranks, std::vector<std::string> args) {
+  std::vector<std::string> all = {"-np", std::to_string(ranks), LHVIS_EXE};
+  all.insert(all.end(), args.begin(), args.end());
+  return test::runProgram("mpirun", all, kEnv);
+}
+
+void expectSameFolders(const fs::path& a, const fs::path& b) {
+  const auto names = namesIn(a, true);
+  EXPECT_EQ(names, namesIn(b, true));
+  for (const std::string& n : names)
+    if (n != "report.json") EXPECT_TRUE(readAll(a / n) == readAll(b / n)) << n << " differs";
+}
+
+fs::path phantomFile(const fs::path& dir, Dims dims, VoxelType type = VoxelType::UInt16) {
+  PhantomOptions p;
+  p.dims = dims;
+  p.type = type;
+  p.noiseFraction = 0.03;
+  const fs::path f = dir / "p.nrrd";
+  writeNrrd(f, nrrdArrayOf(makePhantom(p)), true);
+  return f;
+}
+
+TEST(MpiRanks, TwoRanksGiveTheOneProcessFolder) {
+  LHVIS_REQUIRE_MPI();
+  test::TempDir tmp;
+  const fs::path in = phantomFile(tmp.path(), {48, 44, 60});
+  ASSERT_EQ(test::runLhvis({"analyze", in.string(), "-o", (tmp.path() / "one").string(), "-q", "--no-cache"}).exitCode, 0);
+  const auto r = mpirun(2, {"analyze", in.string(), "-o", (tmp.path() / "two").string(), "--no-cache"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  EXPECT_NE(r.err.find("on rank 0 of 2"), std::string::npos) << r.err;
+  expectSameFolders(tmp.path() / "one", tmp.path() / "two");
+  const auto report = nlohmann::json::parse(readAll(tmp.path() / "two" / "report.json"));
+  EXPECT_EQ(report["streaming"]["ranks"], 2);
+  EXPECT_EQ(report["streaming"]["slabs"], 2);
+}
+
+TEST(MpiRanks, ThreeRanksWithBandsAndMirroredLabels) {
+  LHVIS_REQUIRE_MPI();
+  test::TempDir tmp;
+  const fs::path in = phantomFile(tmp.path(), {40, 48, 52}, VoxelType::Int16);
+  ASSERT_EQ(test::runLhvis({"analyze", in.string(), "-o", (tmp.path() / "one").string(), "-q", "--no-cache", "--mirrored"})
+                .exitCode,
+            0);
+  const auto r = mpirun(3, {"analyze", in.string(), "-o", (tmp.path() / "three").string(), "--no-cache", "--mirrored",
+                            "--slab-slices", "5", "--band-rows", "17"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  expectSameFolders(tmp.path() / "one", tmp.path() / "three");
+  const auto report = nlohmann::json::parse(readAll(tmp.path() / "three" / "report.json"));
+  EXPECT_EQ(report["streaming"]["ranks"], 3);
+  EXPECT_GT(report["streaming"]["bands"].get<int>(), 1);
+}
+
+TEST(MpiRanks, RealScanTwoRanks) {
+  LHVIS_REQUIRE_MPI();
+  LHVIS_REQUIRE_DATA();
+  test::TempDir tmp;
+  const std::string in = test::dataPath("headsq/headsq_64x64x93_int16.nhdr").string();
+  ASSERT_EQ(test::runLhvis({"analyze", in, "-o", (tmp.path() / "one").string(), "-q", "--no-cache"}).exitCode, 0);
+  const auto r = mpirun(2, {"analyze", in, "-o", (tmp.path() / "two").string(), "-q", "--no-cache", "--slab-slices", "10"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  expectSameFolders(tmp.path() / "one", tmp.path() / "two");
+}
+
+// The payload is corrupt only where rank 1's slabs are: rank 0 reads its part fine, and still
+// every rank stops with rank 1's message, status 2, and the folder holds nothing.
+TEST(MpiRanks, ARankWithABadPayloadEndsEveryRank) {
+  LHVIS_REQUIRE_MPI();
+  test::TempDir tmp;
+  const fs::path good = phantomFile(tmp.path(), {48, 44, 60});
+  std::string bytes = readAll(good);
+  const std::size_t payload = bytes.find("\n\n") + 2, n = bytes.size() - payload;
+  for (std::size_t k = payload + n * 7 / 10; k < payload + n * 7 / 10 + 64; ++k) bytes[k] = static_cast<char>(bytes[k] ^ 0x5a);
+  const fs::path bad = tmp.path() / "bad.nrrd";
+  std::ofstream(bad, std::ios::binary) << bytes;
+  const fs::path out = tmp.path() / "out";
+  const auto r = mpirun(2, {"analyze", bad.string(), "-o", out.string(), "--no-cache"});
+  EXPECT_EQ(r.exitCode, 2) << r.err;
+  EXPECT_NE(r.err.find("rank 1: "), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("bad.nrrd"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("corrupt"), std::string::npos) << r.err;
+  EXPECT_TRUE(namesIn(out, true).empty()) << fmt::format("{}", fmt::join(namesIn(out, true), " "));
+}
+
+// SIGKILL of one rank while the LH pass runs: mpirun ends the job, nonzero; no file under a final
+// name (a killed process leaves its temporaries, which the next run in the folder removes).
+TEST(MpiRanks, AKilledRankEndsTheJobWithoutFinalFiles) {
+  LHVIS_REQUIRE_MPI();
+  test::TempDir tmp;
+  const fs::path in = phantomFile(tmp.path(), {96, 96, 160});
+  const fs::path out = tmp.path() / "out";
+  const std::string script = fmt::format(
+      "{} mpirun -np 2 '{}' analyze '{}' -o '{}' -q --no-cache --slab-slices 4 --band-rows 24 & job=$!; "
+      "for i in $(seq 1 600); do ls -a '{}' 2>/dev/null | grep -q '^\\.lh\\.nrrd\\.tmp' && break; sleep 0.05; done; "
+      "sleep 0.3; victim=$(pgrep -P $job -f 'lhvis' | tail -n 1); echo victim $victim; kill -9 $victim; wait $job; "
+      "echo status $?",
+      kEnv, LHVIS_EXE, in.string(), out.string(), out.string());
+  const auto r = test::runProgram("bash", {"-c", script});
+  EXPECT_NE(r.out.find("victim "), std::string::npos) << r.out << r.err;
+  EXPECT_EQ(r.out.find("status 0"), std::string::npos) << r.out << r.err;
+  EXPECT_TRUE(namesIn(out, false).empty()) << fmt::format("{}", fmt::join(namesIn(out, false), " "));
+  // The next run in the folder cleans up and succeeds.
+  const auto again = mpirun(2, {"analyze", in.string(), "-o", out.string(), "-q", "--no-cache", "--outputs", "classification"});
+  ASSERT_EQ(again.exitCode, 0) << again.err;
+  EXPECT_TRUE(fs::exists(out / "labels.nrrd"));
+}
+
+TEST(MpiRanks, GzipFieldsAreRefusedWithSeveralRanks) {
+  LHVIS_REQUIRE_MPI();
+  test::TempDir tmp;
+  const fs::path in = phantomFile(tmp.path(), {32, 32, 32});
+  const auto r = mpirun(2, {"analyze", in.string(), "-o", (tmp.path() / "o").string(), "--no-cache", "--field-encoding", "gzip"});
+  EXPECT_EQ(r.exitCode, 2) << r.err;
+  EXPECT_NE(r.err.find("--field-encoding"), std::string::npos) << r.err;
+}
+
+}  // namespace
+}  // namespace lhvis
