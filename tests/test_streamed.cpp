@@ -269,5 +269,61 @@ TEST(StreamedAnalysis, CancelledRunLeavesNoFinalFile) {
   EXPECT_TRUE(filesOf(dir).empty()) << fmt::format("{}", fmt::join(filesOf(dir), " "));
 }
 
+TEST(CliStreamed, MemoryLimitFlagAndItsErrors) {
+  test::TempDir tmp;
+  PhantomOptions p;
+  p.dims = {40, 40, 48};
+  const fs::path input = tmp.path() / "p.nrrd";
+  writeNrrd(input, nrrdArrayOf(makePhantom(p)), true);
+  const std::string in = input.string();
+  auto ok = test::runLhvis({"analyze", in, "-o", (tmp.path() / "a").string(), "--no-cache", "--memory-limit", "512M"});
+  ASSERT_EQ(ok.exitCode, 0) << ok.err;
+  EXPECT_NE(ok.err.find("in slabs"), std::string::npos) << ok.err;
+  EXPECT_EQ(ok.err.find("does not use the cache"), std::string::npos) << ok.err;  // --no-cache: no note
+  const auto report = nlohmann::json::parse(readAll(tmp.path() / "a" / "report.json"));
+  EXPECT_EQ(report["streaming"]["memory_limit_bytes"], uint64_t{512} << 20);
+  for (const char* bad : {"abc", "-1G", "4X", "0"}) {
+    const auto r = test::runLhvis({"analyze", in, "-o", (tmp.path() / "b").string(), "--memory-limit", bad});
+    EXPECT_EQ(r.exitCode, 2) << bad;
+    EXPECT_NE(r.err.find("--memory-limit"), std::string::npos) << r.err;
+  }
+  const auto small = test::runLhvis({"analyze", in, "-o", (tmp.path() / "c").string(), "--memory-limit", "1M"});
+  EXPECT_EQ(small.exitCode, 2);
+  EXPECT_NE(small.err.find("at least"), std::string::npos) << small.err;
+  const auto split = test::runLhvis({"analyze", in, "-o", (tmp.path() / "d").string(), "--memory-limit", "1G", "--split-connected"});
+  EXPECT_EQ(split.exitCode, 2);
+  EXPECT_NE(split.err.find("--split-connected"), std::string::npos) << split.err;
+  EXPECT_FALSE(fs::exists(tmp.path() / "c" / "report.json"));
+}
+
+// A volume whose in-core analysis would not fit in the memory available is analysed in slabs
+// without being asked, with the same files.
+TEST(CliStreamed, SlabsWhenTheInCoreAnalysisWouldNotFit) {
+  test::TempDir tmp;
+  PhantomOptions p;
+  p.dims = {160, 160, 200};  // about 150 MiB in core besides the process' own 160 MiB
+  const fs::path input = tmp.path() / "p.nrrd";
+  writeNrrd(input, nrrdArrayOf(makePhantom(p)), true);
+  const std::string in = input.string();
+  ASSERT_EQ(test::runLhvis({"analyze", in, "-o", (tmp.path() / "core").string(), "-q", "--no-cache"}).exitCode, 0);
+  const auto r = test::runLhvis({"analyze", in, "-o", (tmp.path() / "auto").string(), "--no-cache"},
+                                "LHVIS_AVAILABLE_MEMORY_BYTES=300000000");
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  EXPECT_NE(r.err.find("would need"), std::string::npos) << r.err;
+  expectSameFolders(tmp.path() / "core", tmp.path() / "auto");
+}
+
+// A file that cannot be read slab by slab (NIfTI) is read whole and analysed in slabs, saying so.
+TEST(CliStreamed, UnstreamableFileIsReadWhole) {
+  LHVIS_REQUIRE_DATA();
+  test::TempDir tmp;
+  const std::string in = test::dataPath("chris_t1_mri/chris_t1.nii.gz").string();
+  const auto r = test::runLhvis({"analyze", in, "-o", (tmp.path() / "o").string(), "--no-cache", "--outputs", "classification",
+                                 "--memory-limit", "2G"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  EXPECT_NE(r.err.find("cannot be read slab by slab"), std::string::npos) << r.err;
+  EXPECT_TRUE(fs::exists(tmp.path() / "o" / "labels.nrrd"));
+}
+
 }  // namespace
 }  // namespace lhvis

@@ -1,6 +1,7 @@
 #include "core/memory.hpp"
 
 #include <cstdint>
+#include <cstdlib>
 #include <fstream>
 #include <new>
 #include <string>
@@ -11,6 +12,8 @@
 namespace lhvis {
 
 uint64_t availableMemoryBytes() {
+  // Tests pretend to have less (the automatic switch to a streamed analysis).
+  if (const char* e = std::getenv("LHVIS_AVAILABLE_MEMORY_BYTES")) return std::strtoull(e, nullptr, 10);
   std::ifstream in("/proc/meminfo");
   std::string key;
   uint64_t kib = 0;

@@ -26,7 +26,8 @@ inline constexpr std::size_t kPageBytes = 4096;
 // The process' peak resident memory so far in MiB (getrusage's ru_maxrss): recorded at the end of
 // each stage, it tells which stage set the peak.
 double peakResidentMiB();
-// The memory available to a new allocation now (MemAvailable of /proc/meminfo, bytes); 0 when unknown.
+// The memory available to a new allocation now (MemAvailable of /proc/meminfo, bytes; the
+// environment variable LHVIS_AVAILABLE_MEMORY_BYTES overrides it); 0 when unknown.
 uint64_t availableMemoryBytes();
 
 void* allocatePages(std::size_t bytes);  // throws std::bad_alloc
