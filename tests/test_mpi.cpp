@@ -32,12 +32,13 @@ std::string readAll(const fs::path& p) {
   return std::string(std::istreambuf_iterator<char>(in), {});
 }
 
+// The files under dir (the pyramid's folder included), relative; hidden: temporaries too.
 std::vector<std::string> namesIn(const fs::path& dir, bool hidden) {
   std::vector<std::string> v;
   if (!fs::exists(dir)) return v;
-  for (const auto& e : fs::directory_iterator(dir)) {
+  for (const auto& e : fs::recursive_directory_iterator(dir)) {
     const std::string n = e.path().filename().string();
-    if (hidden || n[0] != '.') v.push_back(n);
+    if (e.is_regular_file() && (hidden || n[0] != '.')) v.push_back(fs::relative(e.path(), dir).string());
   }
   std::sort(v.begin(), v.end());
   return v;
@@ -49,9 +50,12 @@ test::RunResult mpirun(int ranks, std::vector<std::string> args) {
   return test::runProgram("mpirun", all, kEnv);
 }
 
+// b may hold a pyramid that a (an in-core run) does not.
 void expectSameFolders(const fs::path& a, const fs::path& b) {
   const auto names = namesIn(a, true);
-  EXPECT_EQ(names, namesIn(b, true));
+  auto other = namesIn(b, true);
+  std::erase_if(other, [](const std::string& n) { return n.starts_with("pyramid/"); });
+  EXPECT_EQ(names, other);
   for (const std::string& n : names)
     if (n != "report.json") EXPECT_TRUE(readAll(a / n) == readAll(b / n)) << n << " differs";
 }
@@ -78,6 +82,12 @@ TEST(MpiRanks, TwoRanksGiveTheOneProcessFolder) {
   const auto report = nlohmann::json::parse(readAll(tmp.path() / "two" / "report.json"));
   EXPECT_EQ(report["streaming"]["ranks"], 2);
   EXPECT_EQ(report["streaming"]["slabs"], 2);
+  // The pyramid the two ranks made together is the one process' streamed one.
+  ASSERT_EQ(test::runLhvis({"analyze", in.string(), "-o", (tmp.path() / "slabs").string(), "-q", "--no-cache", "--slab-slices", "7"})
+                .exitCode,
+            0);
+  ASSERT_TRUE(fs::exists(tmp.path() / "two" / "pyramid" / "level_1.nrrd"));
+  EXPECT_TRUE(readAll(tmp.path() / "two" / "pyramid" / "level_1.nrrd") == readAll(tmp.path() / "slabs" / "pyramid" / "level_1.nrrd"));
 }
 
 TEST(MpiRanks, ThreeRanksWithBandsAndMirroredLabels) {

@@ -29,7 +29,8 @@ std::string readAll(const fs::path& p) {
 // The files of dir other than report.json, by name (the scratch files are hidden: none may remain).
 std::vector<std::string> filesOf(const fs::path& dir) {
   std::vector<std::string> names;
-  for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
+  for (const auto& e : fs::directory_iterator(dir))
+    if (e.path().filename() != "pyramid") names.push_back(e.path().filename().string());  // streamed runs only
   std::sort(names.begin(), names.end());
   return names;
 }
@@ -146,7 +147,10 @@ TEST_P(StreamedFolder, GivesTheInCoreFolderByteForByte) {
   EXPECT_EQ(report["parameters"], core["parameters"]);
   EXPECT_EQ(report["histogram"], core["histogram"]);
   EXPECT_EQ(report["input"]["range"], core["input"]["range"]);
-  EXPECT_EQ(report["files"], core["files"]);
+  auto files = report["files"];
+  files.erase("pyramid/level_1.nrrd");  // the streamed run's own
+  EXPECT_EQ(files, core["files"]);
+  EXPECT_EQ(report["streaming"]["pyramid_levels"], 1);
 }
 
 INSTANTIATE_TEST_SUITE_P(Cases, StreamedFolder, ::testing::ValuesIn(cases()), [](const auto& info) {
@@ -187,6 +191,38 @@ void realScan(const std::string& file, int64_t slabSlices, int64_t bandRows) {
 
 TEST(StreamedRealScans, Tooth) { realScan("tooth/tooth.nrrd", 16, 40); }
 TEST(StreamedRealScans, HeadsqAnisotropicInt16) { realScan("headsq/headsq_64x64x93_int16.nhdr", 9, 0); }
+
+// Pyramid level K: the mean of each block of 2^K voxels a side (fewer at the far faces), rounded
+// for integers, on a grid with 2^K times the spacing whose origin is the first block's centre.
+TEST(StreamedPyramid, LevelsAreBlockMeans) {
+  test::TempDir tmp;
+  PhantomOptions p;
+  p.dims = {37, 30, 41};  // odd sides: partial blocks
+  p.spacing = {0.5, 0.5, 1.25};
+  p.type = VoxelType::Int16;
+  const Volume v = makePhantom(p);
+  const fs::path input = tmp.path() / "p.nrrd";
+  writeNrrd(input, nrrdArrayOf(v), true);
+  StreamingOptions so;
+  so.slabSlices = 5;
+  analyzeInSlabs(input, {}, {}, AnalysisOutputs::classification(), tmp.path() / "o", so);
+  EXPECT_EQ(pyramidLevelsIn(tmp.path() / "o"), std::vector<int>{1});
+  const Volume l1 = readVolume(pyramidFile(tmp.path() / "o", 1));
+  ASSERT_EQ(l1.dims(), (Dims{19, 15, 21}));
+  EXPECT_EQ(l1.geometry().spacing, (Vec3d{1, 1, 2.5}));
+  EXPECT_EQ(l1.geometry().origin, v.geometry().indexToWorld({0.5, 0.5, 0.5}));
+  for (auto [x, y, z] : {std::array<int64_t, 3>{0, 0, 0}, {9, 7, 10}, {18, 14, 20}, {18, 0, 3}}) {
+    double s = 0;
+    int n = 0;
+    for (int64_t k = 2 * z; k < std::min<int64_t>(41, 2 * z + 2); ++k)
+      for (int64_t j = 2 * y; j < std::min<int64_t>(30, 2 * y + 2); ++j)
+        for (int64_t i = 2 * x; i < std::min<int64_t>(37, 2 * x + 2); ++i, ++n) s += v.valueAt(i, j, k);
+    EXPECT_EQ(l1.valueAt(x, y, z), std::round(s / n)) << x << " " << y << " " << z;
+  }
+  // Levels down to 256^3: a 2048^3 volume has four.
+  EXPECT_EQ(pyramidLevels({2048, 2048, 2048}).size(), 3u);
+  EXPECT_EQ(pyramidLevels({2048, 2048, 2048}).back(), (Dims{256, 256, 256}));
+}
 
 TEST(SlabPlan, StaysWithinTheLimitAtTheLeastOverhead) {
   Geometry g;

@@ -246,6 +246,93 @@ struct Streamer {
 
 }  // namespace
 
+std::vector<Dims> pyramidLevels(const Dims& d) {
+  std::vector<Dims> levels;
+  for (int64_t f = 2;; f *= 2) {
+    const Dims l{(d.x + f - 1) / f, (d.y + f - 1) / f, (d.z + f - 1) / f};
+    levels.push_back(l);
+    if (l.count() <= kPyramidSmallestVoxels || (l.x == 1 && l.y == 1 && l.z == 1)) break;
+  }
+  return levels;
+}
+
+Geometry pyramidGeometry(const Geometry& g, int level) {
+  const double f = static_cast<double>(int64_t{1} << level);
+  Geometry l = g;
+  l.dims = pyramidLevels(g.dims).at(static_cast<std::size_t>(level - 1));
+  l.spacing = g.spacing * f;
+  l.origin = g.indexToWorld(Vec3d{(f - 1) / 2, (f - 1) / 2, (f - 1) / 2});
+  return l;
+}
+
+fs::path pyramidFile(const fs::path& dir, int level) { return dir / "pyramid" / fmt::format("level_{}.nrrd", level); }
+
+std::vector<int> pyramidLevelsIn(const fs::path& dir) {
+  std::vector<int> levels;
+  for (int k = 1; k < 32; ++k)
+    if (fs::exists(pyramidFile(dir, k))) levels.push_back(k);
+  return levels;
+}
+
+namespace {
+
+// Level K of the pyramid, made from the slices as they pass: each output slice sums 2^K input
+// slices (blocks at the far faces hold fewer), in a fixed order, so any split into slabs or ranks
+// gives the same voxels. Written raw at its offsets (every rank its own slices).
+class PyramidLevel {
+ public:
+  PyramidLevel(const Geometry& g, VoxelType type, int level) : g_(g), type_(type), f_(int64_t{1} << level) {
+    dims_ = pyramidLevels(g.dims).at(static_cast<std::size_t>(level - 1));
+    sum_.assign(static_cast<std::size_t>(dims_.x * dims_.y), 0.0);
+  }
+  const Dims& dims() const { return dims_; }
+  // Adds slices [z0, z1) of the volume (v holds them); writes each completed output slice.
+  void add(int64_t z0, const Volume& v, SharedFile& file, uint64_t headerBytes) {
+    const Dims& d = g_.dims;
+    dispatchVoxelType(type_, [&](auto t) {
+      using T = decltype(t);
+      const T* p = v.data<T>();
+      for (int64_t z = z0; z < z0 + v.dims().z; ++z) {
+        const T* slice = p + (z - z0) * d.x * d.y;
+        parallelFor(0, dims_.y, 1, [&](int64_t yb, int64_t ye) {
+          for (int64_t oy = yb; oy < ye; ++oy)
+            for (int64_t y = oy * f_; y < std::min(d.y, (oy + 1) * f_); ++y)
+              for (int64_t x = 0; x < d.x; ++x) sum_[static_cast<std::size_t>(oy * dims_.x + x / f_)] += static_cast<double>(slice[y * d.x + x]);
+        });
+        const int64_t oz = z / f_;
+        if (z == std::min(d.z, (oz + 1) * f_) - 1) flush<T>(oz, file, headerBytes);
+      }
+    });
+  }
+
+ private:
+  template <class T>
+  void flush(int64_t oz, SharedFile& file, uint64_t headerBytes) {
+    const Dims& d = g_.dims;
+    const int64_t nz = std::min(d.z, (oz + 1) * f_) - oz * f_;
+    std::vector<T> out(sum_.size());
+    for (int64_t oy = 0; oy < dims_.y; ++oy) {
+      const int64_t ny = std::min(d.y, (oy + 1) * f_) - oy * f_;
+      for (int64_t ox = 0; ox < dims_.x; ++ox) {
+        const int64_t nx = std::min(d.x, (ox + 1) * f_) - ox * f_;
+        const double mean = sum_[static_cast<std::size_t>(oy * dims_.x + ox)] / static_cast<double>(nx * ny * nz);
+        if constexpr (std::is_floating_point_v<T>) out[static_cast<std::size_t>(oy * dims_.x + ox)] = static_cast<T>(mean);
+        else out[static_cast<std::size_t>(oy * dims_.x + ox)] = static_cast<T>(std::round(mean));
+      }
+    }
+    file.writeAt(headerBytes + static_cast<uint64_t>(oz) * out.size() * sizeof(T), out.data(), out.size() * sizeof(T));
+    std::fill(sum_.begin(), sum_.end(), 0.0);
+  }
+
+  Geometry g_;
+  VoxelType type_;
+  int64_t f_;
+  Dims dims_;
+  std::vector<double> sum_;
+};
+
+}  // namespace
+
 StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inputPath, const std::string& format,
                                         const AnalysisOptions& options, const ClassificationOptions& co,
                                         const AnalysisOutputs& outputs, const fs::path& dir, const StreamingOptions& so,
@@ -285,19 +372,66 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     if (auto failed = ranks.agree(error)) throw InputError(fmt::format("rank {}", failed->first), failed->second);
   };
 
-  // ---- pass 1: the value range, then the robust range's intensity histogram ----
+  // ---- the pyramid's files (rank 0 creates them; every rank writes its slices) ----
   Stopwatch total;
+  int pyramidTop = 0;  // levels 1..pyramidTop
+  if (so.pyramid) {
+    pyramidTop = static_cast<int>(pyramidLevels(d).size());
+    // Blocks of 2^K slices must not straddle two ranks.
+    for (int r = 0; r < ranks.size(); ++r) {
+      const int64_t start = std::min(d.z, plan.slabs * r / ranks.size() * plan.slabSlices);
+      while (pyramidTop > 0 && start % (int64_t{1} << pyramidTop) != 0 && start != d.z) --pyramidTop;
+    }
+    if (pyramidTop == 0)
+      sum.notes.push_back("no pyramid: the ranks' slabs do not start at multiples of 2 slices");
+  }
+  std::vector<std::unique_ptr<StreamedNrrdWriter>> pyramidFiles;
+  std::vector<std::unique_ptr<SharedFile>> pyramidShared;
+  std::vector<PyramidLevel> pyramid;
+  std::vector<uint64_t> pyramidHeader;
+  {
+    std::string paths;
+    together([&] {
+      if (!root || pyramidTop == 0) return;
+      removeAnalysisReport(dir);
+      std::error_code ec;
+      fs::remove_all(dir / "pyramid", ec);
+      fs::create_directories(dir / "pyramid", ec);
+      if (ec) throw InputError(dir / "pyramid", "cannot be created: " + ec.message());
+      for (int k = 1; k <= pyramidTop; ++k) {
+        NrrdArray a = nrrdArrayOf(pyramidGeometry(g, k), type, nullptr);
+        a.content = fmt::format("level {} (1/{}) of the pyramid of {}", k, 1 << k, name);
+        pyramidFiles.push_back(std::make_unique<StreamedNrrdWriter>(pyramidFile(dir, k), a, NrrdEncoding::Raw));
+        paths += pyramidFiles.back()->temporaryPath().string() + "\n";
+      }
+    });
+    ranks.broadcast(paths);
+    together([&] {
+      int k = 1;
+      for (std::size_t a = 0, b; (b = paths.find('\n', a)) != std::string::npos; a = b + 1, ++k) {
+        pyramidShared.push_back(ranks.open(paths.substr(a, b - a)));
+        pyramid.emplace_back(g, type, k);
+        NrrdArray desc = nrrdArrayOf(pyramidGeometry(g, k), type, nullptr);
+        desc.content = fmt::format("level {} (1/{}) of the pyramid of {}", k, 1 << k, name);
+        pyramidHeader.push_back(nrrdHeaderText(desc, NrrdEncoding::Raw).size());
+      }
+    });
+  }
+
+  // ---- pass 1: the value range (and the pyramid), then the robust range's intensity histogram ----
   {
     Stopwatch sw;
     const bool robust = options.histogramPercentile > 0;
     ProgressStage progress(ctx, "range", static_cast<uint64_t>(zEnd - zBegin) * (robust ? 2 : 1));
     std::vector<double> lo{std::numeric_limits<double>::infinity()}, hi{-std::numeric_limits<double>::infinity()};
     together([&] {
-      st.forEachChunk(zBegin, zEnd, plan.slabSlices, progress, [&](int64_t, int64_t, const Volume& v) {
+      st.forEachChunk(zBegin, zEnd, plan.slabSlices, progress, [&](int64_t z0, int64_t, const Volume& v) {
         const ValueRange r = v.range();
         lo[0] = std::min(lo[0], r.min), hi[0] = std::max(hi[0], r.max);
+        for (std::size_t k = 0; k < pyramid.size(); ++k) pyramid[k].add(z0, v, *pyramidShared[k], pyramidHeader[k]);
       });
     });
+    pyramidShared.clear();  // collective close; committed with the other outputs at the end
     ranks.minimum(lo);
     ranks.maximum(hi);
     const ValueRange r{lo[0], hi[0]};
@@ -622,6 +756,12 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     small.selected.erase(AnalysisOutput::Lh);
     small.selected.erase(AnalysisOutput::GradientMagnitude);
     writeAnalysisOutputs(dir, g, r, inputPath, small, nullptr, &files);
+    for (std::size_t k = 0; k < pyramidFiles.size(); ++k) {
+      Stopwatch w;
+      pyramidFiles[k]->markWrittenElsewhere(0, pyramidFiles[k]->payloadBytes());
+      pyramidFiles[k]->commit();
+      files[fmt::format("pyramid/level_{}.nrrd", k + 1)] = w.seconds();
+    }
     const LabelsFileWriter writeLabels = [&](const NrrdArray& header) { labelsFile->commit(&header); };
     writeClassificationOutputs(dir, g, fullHistogram(r, co.mirrored), c, tf, inputPath, outputs, nullptr, &files,
                                labelsFile ? &writeLabels : nullptr);
@@ -636,6 +776,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     streaming["halo_slices"] = plan.haloSlices;
     streaming["halo_rows"] = plan.haloRows;
     streaming["slabs"] = plan.slabs;
+    streaming["pyramid_levels"] = pyramidTop;
     streaming["bands"] = plan.bands;
     streaming["planned_working_set_mib"] = static_cast<double>(plan.workingSetBytes) / (1 << 20);
     streaming["window_overhead"] = plan.windowOverhead;

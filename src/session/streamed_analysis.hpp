@@ -44,7 +44,23 @@ struct StreamingOptions {
   uint64_t memoryLimit = 0;  // bytes the analysis may use (the plan's working set); 0: no limit
   int64_t slabSlices = 0;    // core slices per slab; 0: the most that fit the limit
   int64_t bandRows = 0;      // core rows per band; 0: whole slices when they fit, else the best split
+  // The multi-resolution pyramid for rendering what does not fit (pyramid/level_K.nrrd in the
+  // output folder, made in the range pass): level K is the volume averaged over blocks of 2^K
+  // voxels a side, levels down to at most kPyramidSmallestVoxels voxels. With several ranks only
+  // the levels whose blocks never straddle two ranks' slices.
+  bool pyramid = true;
 };
+inline constexpr int64_t kPyramidSmallestVoxels = int64_t{1} << 24;  // 256^3
+
+// The levels of a volume's pyramid: dims of level K = ceil(d / 2^K), K = 1.. until a level holds at
+// most kPyramidSmallestVoxels voxels (at least one level).
+std::vector<Dims> pyramidLevels(const Dims& d);
+// Level K's grid: spacing 2^K times, origin at the centre of the first block.
+Geometry pyramidGeometry(const Geometry& g, int level);
+// The file of level K in an analysis folder: DIR/pyramid/level_K.nrrd.
+std::filesystem::path pyramidFile(const std::filesystem::path& dir, int level);
+// The levels an analysis folder's pyramid holds, finest first (empty when it has none).
+std::vector<int> pyramidLevelsIn(const std::filesystem::path& dir);
 
 // How the volume is cut.
 struct SlabPlan {
