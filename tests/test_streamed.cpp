@@ -361,5 +361,32 @@ TEST(CliStreamed, UnstreamableFileIsReadWhole) {
   EXPECT_TRUE(fs::exists(tmp.path() / "o" / "labels.nrrd"));
 }
 
+// A volume whose render would not fit: without --pyramid an error saying what to give, with it
+// the finest level that fits, named in a message; never an allocation failure.
+TEST(CliStreamed, RenderUsesAPyramidLevelWhenTheVolumeDoesNotFit) {
+  test::TempDir tmp;
+  PhantomOptions p;
+  p.dims = {96, 96, 120};
+  const fs::path input = tmp.path() / "q.nrrd";
+  writeNrrd(input, nrrdArrayOf(makePhantom(p)), true);
+  const std::string in = input.string(), dir = (tmp.path() / "a").string(), png = (tmp.path() / "q.png").string();
+  ASSERT_EQ(test::runLhvis({"analyze", in, "-o", dir, "-q", "--no-cache", "--outputs", "classification", "--memory-limit", "1G"})
+                .exitCode,
+            0);
+  const std::string small = "LHVIS_AVAILABLE_MEMORY_BYTES=180000000";  // the volume needs about 190 MiB, level 1 165
+  const auto none = test::runLhvis({"render", in, "--tf", "auto", "-o", png, "--size", "64x64"}, small);
+  EXPECT_EQ(none.exitCode, 2);
+  EXPECT_NE(none.err.find("--pyramid"), std::string::npos) << none.err;
+  EXPECT_FALSE(fs::exists(png));
+  const auto level = test::runLhvis({"render", in, "--tf", "auto", "-o", png, "--size", "64x64", "--pyramid", dir}, small);
+  ASSERT_EQ(level.exitCode, 0) << level.err;
+  EXPECT_NE(level.err.find("rendering level 1 of its pyramid (1/2, 48x48x60)"), std::string::npos) << level.err;
+  EXPECT_TRUE(fs::exists(png));
+  // Enough memory: the volume itself, even with --pyramid.
+  const auto whole = test::runLhvis({"render", in, "--tf", "auto", "-o", png, "--size", "64x64", "--pyramid", dir});
+  ASSERT_EQ(whole.exitCode, 0) << whole.err;
+  EXPECT_EQ(whole.err.find("pyramid"), std::string::npos) << whole.err;
+}
+
 }  // namespace
 }  // namespace lhvis

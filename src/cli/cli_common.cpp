@@ -1,3 +1,4 @@
+#include <cmath>
 #include "cli/cli_common.hpp"
 
 #include <cstdio>
@@ -103,5 +104,30 @@ void ensureDirectory(const std::filesystem::path& dir) {
   std::filesystem::create_directories(dir, ec);
   if (ec || !std::filesystem::is_directory(dir)) throw InputError(dir, "cannot create output folder: " + ec.message());
 }
+
+// "4G", "4GiB", "1.5g", "512M", "100k", "123456" (bytes); binary units.
+uint64_t parseByteSize(const std::string& flag, const std::string& text) {
+  std::size_t used = 0;
+  double value = 0;
+  try {
+    value = std::stod(text, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  std::string unit = text.substr(used);
+  for (char& c : unit) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (unit.size() > 1 && (unit.ends_with("ib") || unit.ends_with("b"))) unit = unit.substr(0, unit.find('i') != std::string::npos ? unit.find('i') : unit.size() - 1);
+  double scale = 0;
+  if (unit.empty() || unit == "b") scale = 1;
+  else if (unit == "k") scale = 1024.0;
+  else if (unit == "m") scale = 1024.0 * 1024;
+  else if (unit == "g") scale = 1024.0 * 1024 * 1024;
+  else if (unit == "t") scale = 1024.0 * 1024 * 1024 * 1024;
+  if (used == 0 || scale == 0 || !(value > 0) || !std::isfinite(value) || value * scale > 1e18)
+    throw InputError(flag + " " + text, "give a size such as 4G, 512M or a number of bytes");
+  return static_cast<uint64_t>(value * scale);
+}
+
+double gib(uint64_t bytes) { return static_cast<double>(bytes) / (uint64_t{1} << 30); }
 
 }  // namespace lhvis::cli

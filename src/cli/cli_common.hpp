@@ -73,4 +73,9 @@ void runWithFlagNames(const FlagNames& names, const std::function<void()>& fn);
 // Creates the output folder (and parents). Throws InputError if that fails.
 void ensureDirectory(const std::filesystem::path& dir);
 
+// A size in bytes as typed after flag: "4G", "4GiB", "1.5g", "512M", "100k", "123456" (binary
+// units). Throws InputError naming the flag and the text.
+uint64_t parseByteSize(const std::string& flag, const std::string& text);
+double gib(uint64_t bytes);
+
 }  // namespace lhvis::cli

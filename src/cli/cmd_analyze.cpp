@@ -36,30 +36,6 @@ struct AnalyzeOptions {
   int64_t slabSlices = 0, bandRows = 0;
 };
 
-// "4G", "4GiB", "1.5g", "512M", "100k", "123456" (bytes); binary units.
-uint64_t parseByteSize(const std::string& text) {
-  std::size_t used = 0;
-  double value = 0;
-  try {
-    value = std::stod(text, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  std::string unit = text.substr(used);
-  for (char& c : unit) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  if (unit.size() > 1 && (unit.ends_with("ib") || unit.ends_with("b"))) unit = unit.substr(0, unit.find('i') != std::string::npos ? unit.find('i') : unit.size() - 1);
-  double scale = 0;
-  if (unit.empty() || unit == "b") scale = 1;
-  else if (unit == "k") scale = 1024.0;
-  else if (unit == "m") scale = 1024.0 * 1024;
-  else if (unit == "g") scale = 1024.0 * 1024 * 1024;
-  else if (unit == "t") scale = 1024.0 * 1024 * 1024 * 1024;
-  if (used == 0 || scale == 0 || !(value > 0) || !std::isfinite(value) || value * scale > 1e18)
-    throw InputError("--memory-limit " + text, "give a size such as 4G, 512M or a number of bytes");
-  return static_cast<uint64_t>(value * scale);
-}
-
-double gib(uint64_t bytes) { return static_cast<double>(bytes) / (uint64_t{1} << 30); }
 
 // The streamed analysis (--memory-limit, or a volume whose in-core analysis would not fit).
 // Returns false when the in-core analysis should run instead.
@@ -67,7 +43,7 @@ bool runStreamed(const AnalyzeOptions& o, const AnalysisOptions& ao, const Class
                  const AnalysisOutputs& outputs, TerminalProgress& progress, Ranks& ranks) {
   const bool forced = !o.memoryLimit.empty() || o.slabSlices > 0 || o.bandRows > 0 || ranks.size() > 1;
   StreamingOptions so;
-  so.memoryLimit = o.memoryLimit.empty() ? 0 : parseByteSize(o.memoryLimit);
+  so.memoryLimit = o.memoryLimit.empty() ? 0 : parseByteSize("--memory-limit", o.memoryLimit);
   so.slabSlices = o.slabSlices;
   so.bandRows = o.bandRows;
   std::string whyNot;

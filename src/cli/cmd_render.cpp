@@ -13,7 +13,10 @@
 #include "cli/cli_common.hpp"
 #include "cli/commands.hpp"
 #include "io/png.hpp"
+#include "core/memory.hpp"
+#include "io/slab_source.hpp"
 #include "session/session.hpp"
+#include "session/streamed_analysis.hpp"
 #include "tf/tf_json.hpp"
 #if LHVIS_HAVE_GL
 #include "render/gl/gl_context.hpp"
@@ -48,7 +51,40 @@ struct RenderCliOptions {
   int repeat = 0;
   int gpuMaxTexture = 0;  // GlLimits, for trying the large-volume path on any GPU
   int64_t gpuMemoryMiB = 0;
+  std::string pyramid;      // an analysis folder with pyramid/level_K.nrrd
+  std::string memoryLimit;  // the most the render may hold; empty: the memory available
 };
+
+// The input to render: the volume itself, or the finest level of --pyramid whose in-core
+// analysis and frame fit when the volume's would not (issue 15); never a volume that cannot be
+// allocated: then an error that says what to give.
+std::string inputToRender(const RenderCliOptions& o) {
+  std::string why;
+  std::unique_ptr<SlabSource> probe = openSlabSource(o.input.path, readOptions(o.input), &why);
+  if (!probe) return o.input.path;  // a DICOM series, NIfTI: read as before (their readers check memory)
+  const uint64_t limit = o.memoryLimit.empty() ? availableMemoryBytes() : parseByteSize("--memory-limit", o.memoryLimit);
+  const AnalysisOutputs outputs = AnalysisOutputs::classification();
+  const uint64_t need = inCoreWorkingSetBytes(probe->geometry(), probe->type(), outputs);
+  if (limit == 0 || need <= limit) return o.input.path;
+  if (o.pyramid.empty())
+    throw InputError(o.input.path, fmt::format("rendering it needs about {:.2f} GiB in memory, {:.2f} GiB are available: give "
+                                               "--pyramid DIR, the folder `lhvis analyze --memory-limit` wrote, to render a "
+                                               "downsampled level",
+                                               gib(need), gib(limit)));
+  for (int k : pyramidLevelsIn(o.pyramid)) {
+    const Geometry lg = pyramidGeometry(probe->geometry(), k);
+    if (inCoreWorkingSetBytes(lg, probe->type(), outputs) > limit) continue;
+    const std::string file = pyramidFile(o.pyramid, k).string();
+    if (!o.run.quiet)
+      std::fprintf(stderr, "%s needs about %.2f GiB to render, %.2f GiB are available: rendering level %d of its pyramid "
+                           "(1/%d, %lldx%lldx%lld), %s\n",
+                   o.input.path.c_str(), gib(need), gib(limit), k, 1 << k, static_cast<long long>(lg.dims.x),
+                   static_cast<long long>(lg.dims.y), static_cast<long long>(lg.dims.z), file.c_str());
+    return file;
+  }
+  throw InputError(o.pyramid, fmt::format("holds no pyramid level of {} that fits in {:.2f} GiB (levels: pyramid/level_K.nrrd)",
+                                          o.input.path, gib(limit)));
+}
 
 // The frames' renderer: the CPU ray caster, or the OpenGL one on a headless context.
 struct FrameRenderer {
@@ -203,7 +239,8 @@ void runRender(const RenderCliOptions& o) {
   validate(co);
   const auto t0 = std::chrono::steady_clock::now();
   TerminalProgress progress(!o.run.quiet);
-  Session session = Session::open(o.input.path, readOptions(o.input), openCache(o.analysis),
+  const std::string input = inputToRender(o);
+  Session session = Session::open(input, input == o.input.path ? readOptions(o.input) : ReadOptions{}, openCache(o.analysis),
                                   TaskContext{&progress, nullptr});
   session.setAnalysisOptions(ao);
   session.setClassificationOptions(co);
@@ -287,6 +324,10 @@ void addRenderCommand(CLI::App& app) {
   auto o = std::make_shared<RenderCliOptions>();
   CLI::App* cmd = app.add_subcommand("render", "Render a volume with a transfer function into a PNG (CPU or OpenGL ray caster)");
   addInputOptions(cmd, o->input);
+  cmd->add_option("--pyramid", o->pyramid,
+                  "An analysis folder of `lhvis analyze --memory-limit` (its pyramid/): when the volume does not fit in "
+                  "memory, render the finest level of its pyramid that does, saying which");
+  cmd->add_option("--memory-limit", o->memoryLimit, "The memory the render may use (4G, 512M; default: what is available)");
   cmd->add_option("--tf", o->tf,
                   "Transfer function: auto (the automatic LH function of the volume's clustering), an lhvis-tf JSON file "
                   "(1d, 2d, lh) or a ParaView colour-map preset")
