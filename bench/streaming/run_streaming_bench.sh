@@ -50,9 +50,11 @@ import json, sys
 r = json.load(open(sys.argv[1]))
 d = r["input"]["dims"]
 t = r["timings_s"]
-print(d[0] * d[1] * d[2], round(t.get("lh", 0), 2), json.dumps({k: round(v, 2) for k, v in t.items() if k != "write_files"}),
-      json.dumps(r["peak_resident_mib"]), json.dumps(r.get("streaming", {}).get("slabs")), json.dumps(r.get("streaming", {}).get("bands")),
-      json.dumps(r.get("streaming", {}).get("window_overhead")))
+c = dict(separators=(",", ":"))
+s = r.get("streaming", {})
+print(d[0] * d[1] * d[2], round(t.get("lh", 0), 2), json.dumps({k: round(v, 2) for k, v in t.items() if k != "write_files"}, **c),
+      json.dumps({k: round(v) for k, v in r["peak_resident_mib"].items()}, **c), s.get("slabs", 1), s.get("bands", 1),
+      round(s.get("window_overhead", 1), 2))
 EOF
 }
 
