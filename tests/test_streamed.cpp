@@ -77,7 +77,8 @@ struct Case {
 std::vector<Case> cases() {
   std::vector<Case> v;
   {
-    Case c{"nested-uint16-bands"};
+    Case c;
+    c.name = "nested-uint16-bands";
     c.phantom.dims = {48, 44, 52};
     c.phantom.type = VoxelType::UInt16;
     c.phantom.noiseFraction = 0.03;
@@ -86,7 +87,8 @@ std::vector<Case> cases() {
     v.push_back(c);
   }
   {
-    Case c{"container-int16-mirrored-gzip-fields"};
+    Case c;
+    c.name = "container-int16-mirrored-gzip-fields";
     c.phantom.kind = PhantomKind::Container;
     c.phantom.dims = {40, 40, 46};
     c.phantom.type = VoxelType::Int16;
@@ -97,7 +99,8 @@ std::vector<Case> cases() {
     v.push_back(c);
   }
   {
-    Case c{"five-float32-anisotropic-short-paths"};
+    Case c;
+    c.name = "five-float32-anisotropic-short-paths";
     c.phantom.kind = PhantomKind::FiveMaterials;
     c.phantom.dims = {44, 40, 30};
     c.phantom.spacing = {0.7, 0.7, 1.8};
@@ -109,7 +112,8 @@ std::vector<Case> cases() {
     v.push_back(c);
   }
   {
-    Case c{"tail-uint8-robust-range-hessian-slabs"};
+    Case c;
+    c.name = "tail-uint8-robust-range-hessian-slabs";
     c.phantom.dims = {40, 36, 44};
     c.analysis.lh.secondDerivative = SecondDerivativeMethod::Hessian;
     c.analysis.lh.derivatives.kernel = DerivativeKernel::Sobel;
@@ -138,7 +142,9 @@ TEST_P(StreamedFolder, GivesTheInCoreFolderByteForByte) {
   so.bandRows = c.bandRows;
   const StreamedAnalysisSummary s = analyzeInSlabs(input, c.analysis, c.classification, c.outputs, tmp.path() / "slabs", so);
   EXPECT_GT(s.plan.slabs, 2);
-  if (c.bandRows > 0) EXPECT_GT(s.plan.bands, 1);
+  if (c.bandRows > 0) {
+    EXPECT_GT(s.plan.bands, 1);
+  }
   expectSameFolders(tmp.path() / "core", tmp.path() / "slabs");
   const auto report = nlohmann::json::parse(readAll(tmp.path() / "slabs" / "report.json"));
   EXPECT_EQ(report["streaming"]["slabs"], s.plan.slabs);
@@ -153,8 +159,8 @@ TEST_P(StreamedFolder, GivesTheInCoreFolderByteForByte) {
   EXPECT_EQ(report["streaming"]["pyramid_levels"], 1);
 }
 
-INSTANTIATE_TEST_SUITE_P(Cases, StreamedFolder, ::testing::ValuesIn(cases()), [](const auto& info) {
-  std::string n = info.param.name;
+INSTANTIATE_TEST_SUITE_P(Cases, StreamedFolder, ::testing::ValuesIn(cases()), [](const auto& param) {
+  std::string n = param.param.name;
   for (char& ch : n)
     if (ch == '-') ch = '_';
   return n;

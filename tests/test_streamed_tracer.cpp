@@ -142,8 +142,8 @@ TEST_P(WindowedTracer, AHaloTooSmallChangesValues) {
   EXPECT_GT(m.gradient, 0);
 }
 
-INSTANTIATE_TEST_SUITE_P(Lanes, WindowedTracer, ::testing::Values(0, 16), [](const auto& info) {
-  return info.param == 0 ? std::string("Scalar") : std::string("Widest");
+INSTANTIATE_TEST_SUITE_P(Lanes, WindowedTracer, ::testing::Values(0, 16), [](const auto& lanes) {
+  return lanes.param == 0 ? std::string("Scalar") : std::string("Widest");
 });
 
 TEST(StreamingHalo, CoversTheLongestPathInEachAxisSpacing) {

@@ -1,5 +1,6 @@
 #include <bit>
 #include "analysis/pipeline.hpp"
+#include "core/stopwatch.hpp"
 
 #include "analysis/intensity_histogram.hpp"
 
@@ -31,14 +32,6 @@ std::string lhText(const LhOptions& o) {
                      o.monotonicThreshold, o.gradientRiseCriterion, o.gradientRiseThreshold) +
          (o.thresholdRange > 0 ? fmt::format(" threshold_range={:.17g}", o.thresholdRange) : std::string());
 }
-
-class Stopwatch {
- public:
-  double seconds() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
-
- private:
-  std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
-};
 
 // Loads n elements stored under key into v; allocates only when the entry exists.
 template <class T, class A>

@@ -55,10 +55,12 @@ class SingleProcess final : public Ranks {
     if (error.empty()) return std::nullopt;
     return std::pair{0, error};
   }
-  std::unique_ptr<SharedFile> open(const std::filesystem::path& path) override { return std::make_unique<LocalFile>(path); }
+  std::unique_ptr<SharedFile> open(const std::filesystem::path& path) override { return openLocalFile(path); }
 };
 
 }  // namespace
+
+std::unique_ptr<SharedFile> openLocalFile(const std::filesystem::path& path) { return std::make_unique<LocalFile>(path); }
 
 Ranks& singleProcess() {
   static SingleProcess p;

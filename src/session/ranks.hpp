@@ -42,6 +42,10 @@ class Ranks {
   virtual std::unique_ptr<SharedFile> open(const std::filesystem::path& path) = 0;
 };
 
+// A local file opened for reading and writing at offsets (pread/pwrite): what one process' Ranks
+// opens, and the streamed analysis' scratch files. Throws InputError naming the file.
+std::unique_ptr<SharedFile> openLocalFile(const std::filesystem::path& path);
+
 // One process: every operation is the identity.
 Ranks& singleProcess();
 

@@ -1,4 +1,5 @@
 #include "session/session.hpp"
+#include "core/stopwatch.hpp"
 
 #include <chrono>
 #include <cmath>
@@ -20,14 +21,6 @@ namespace lhvis {
 namespace fs = std::filesystem;
 
 namespace {
-
-class Stopwatch {
- public:
-  double seconds() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
-
- private:
-  std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
-};
 
 bool sameOptions(const DerivativeOptions& a, const DerivativeOptions& b) {
   return a.kernel == b.kernel && a.sigma == b.sigma && a.effectiveRadius() == b.effectiveRadius();

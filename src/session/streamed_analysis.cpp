@@ -1,4 +1,5 @@
 #include "session/streamed_analysis.hpp"
+#include "core/stopwatch.hpp"
 
 #include <fcntl.h>
 #include <unistd.h>
@@ -28,14 +29,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-class Stopwatch {
- public:
-  double seconds() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
-
- private:
-  std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
-};
-
 // A scratch file in the output folder (the bins between pass 2 and pass 3), named as AtomicFile
 // names its temporaries so that a killed run's one is cleaned up by the next run; removed when
 // destroyed.
@@ -44,11 +37,13 @@ class ScratchFile {
   ScratchFile(const fs::path& dir, const std::string& name) {
     static std::atomic<int> counter{0};
     path_ = dir / fmt::format(".{}.tmp-{}-{}", name, static_cast<long>(::getpid()), counter++);
-    fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
-    if (fd_ < 0) throw InputError(path_, std::string("cannot create a scratch file: ") + std::strerror(errno));
+    const int fd = ::open(path_.c_str(), O_RDWR | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
+    if (fd < 0) throw InputError(path_, std::string("cannot create a scratch file: ") + std::strerror(errno));
+    ::close(fd);
+    file_ = openLocalFile(path_);
   }
   ~ScratchFile() {
-    if (fd_ >= 0) ::close(fd_);
+    file_.reset();
     std::error_code ec;
     fs::remove(path_, ec);
   }
@@ -57,31 +52,15 @@ class ScratchFile {
 
   const fs::path& path() const { return path_; }
   void resize(uint64_t bytes) {
-    if (::ftruncate(fd_, static_cast<off_t>(bytes)) != 0)
-      throw InputError(path_, std::string("cannot size a scratch file: ") + std::strerror(errno));
+    std::error_code ec;
+    fs::resize_file(path_, bytes, ec);
+    if (ec) throw InputError(path_, "cannot size a scratch file: " + ec.message());
   }
-  void writeAt(uint64_t offset, const void* data, std::size_t bytes) {
-    const auto* p = static_cast<const char*>(data);
-    while (bytes > 0) {
-      const ssize_t n = ::pwrite(fd_, p, bytes, static_cast<off_t>(offset));
-      if (n < 0 && errno == EINTR) continue;
-      if (n <= 0) throw InputError(path_, std::string("cannot write a scratch file: ") + std::strerror(errno));
-      p += n, offset += static_cast<uint64_t>(n), bytes -= static_cast<std::size_t>(n);
-    }
-  }
-  void readAt(uint64_t offset, void* data, std::size_t bytes) const {
-    auto* p = static_cast<char*>(data);
-    while (bytes > 0) {
-      const ssize_t n = ::pread(fd_, p, bytes, static_cast<off_t>(offset));
-      if (n < 0 && errno == EINTR) continue;
-      if (n <= 0) throw InputError(path_, std::string("cannot read a scratch file back: ") + std::strerror(errno));
-      p += n, offset += static_cast<uint64_t>(n), bytes -= static_cast<std::size_t>(n);
-    }
-  }
+  void readAt(uint64_t offset, void* data, std::size_t bytes) { file_->readAt(offset, data, bytes); }
 
  private:
   fs::path path_;
-  int fd_ = -1;
+  std::unique_ptr<SharedFile> file_;
 };
 
 // A volume over memory it does not own (a slab's buffer).
