@@ -313,15 +313,11 @@ struct CheckedHeader {
   bool isDouble = false;              // the file holds float64 voxels
 };
 
-// Every check readWithItk makes before it reads the voxels, in its order: the header checks before
-// ITK, ITK's ImageIO's ReadImageInformation, 3D and one component, a supported type, the
-// dimensions (against memory when boundByMemory), spacing and the payload's size. Fills
-// report.format. ITK's messages go to libraryText.
-CheckedHeader readCheckedHeader(const fs::path& path, ReadReport& report, std::string& libraryText,
-                                bool boundByMemory) {
-  CheckedHeader h;
+// A regular file's ImageIO with its header read: the header checks that must run before ITK,
+// then ReadImageInformation; ITK's messages go to libraryText.
+itk::ImageIOBase::Pointer openImageIO(const fs::path& path, std::string& libraryText) {
   requireRegularFile(path, path);
-  itk::ImageIOBase::Pointer& io = h.io;
+  itk::ImageIOBase::Pointer io;
   {
     StderrCapture capture(libraryText);
     io = pickImageIO(path);
@@ -332,6 +328,18 @@ CheckedHeader readCheckedHeader(const fs::path& path, ReadReport& report, std::s
     StderrCapture capture(libraryText);
     io->ReadImageInformation();
   }
+  return io;
+}
+
+// Every check readWithItk makes before it reads the voxels, in its order: the header checks before
+// ITK, ITK's ImageIO's ReadImageInformation, 3D and one component, a supported type, the
+// dimensions (against memory when boundByMemory), spacing and the payload's size. Fills
+// report.format. ITK's messages go to libraryText.
+CheckedHeader readCheckedHeader(const fs::path& path, ReadReport& report, std::string& libraryText,
+                                bool boundByMemory) {
+  CheckedHeader h;
+  h.io = openImageIO(path, libraryText);
+  itk::ImageIOBase::Pointer& io = h.io;
   {
     const std::string cls = io->GetNameOfClass();
     report.format = cls == "NrrdImageIO"    ? "NRRD"
@@ -440,18 +448,7 @@ VectorVolume readVectorWithItk(const fs::path& path, int components) {
   silenceItkWarnings();
   std::string libraryText;
   try {
-    requireRegularFile(path, path);
-    itk::ImageIOBase::Pointer io;
-    {
-      StderrCapture capture(libraryText);
-      io = pickImageIO(path);
-    }
-    checkHeaderBeforeItk(path, headerFormat(*io));
-    io->SetFileName(path.string());
-    {
-      StderrCapture capture(libraryText);
-      io->ReadImageInformation();
-    }
+    itk::ImageIOBase::Pointer io = openImageIO(path, libraryText);
     if (io->GetNumberOfDimensions() != 3)
       throw InputError(
           path, fmt::format("is {}D; expected a 3D grid of {}-value voxels", io->GetNumberOfDimensions(), components));
