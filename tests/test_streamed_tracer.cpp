@@ -33,20 +33,21 @@ struct Mismatches {
 
 // Traces the core [y0, y1) x [z0, z1) through a window with the given halos and counts the core
 // voxels whose values differ (in bits) from the whole volume's.
+// trace false: the derivatives only (a window too small for the paths must not be traced: its
+// paths would read outside the arrays, which the halo exists to prevent).
 Mismatches compareCore(const Volume& v, const LhOptions& o, int64_t y0, int64_t y1, int64_t z0, int64_t z1, int64_t haloY,
-                       int64_t haloZ) {
+                       int64_t haloZ, bool trace = true) {
   const Dims& d = v.dims();
   const GradientField g = computeGradient(v, o.derivatives);
   const FloatField d2 = secondDirectionalDerivative(v, g, o.secondDerivative, o.derivatives);
-  const LhField whole = LhTracer(v, g, o).traceAll();
+  const LhField whole = trace ? LhTracer(v, g, o).traceAll() : LhField{};
   const int64_t wy0 = std::max<int64_t>(0, y0 - haloY), wy1 = std::min(d.y, y1 + haloY);
   const int64_t wz0 = std::max<int64_t>(0, z0 - haloZ), wz1 = std::min(d.z, z1 + haloZ);
   const Volume w = window(v, wy0, wy1, wz0, wz1);
   const GradientField gw = computeGradient(w, o.derivatives);
   const FloatField d2w = secondDirectionalDerivative(w, gw, o.secondDerivative, o.derivatives);
-  const LhTracer tracer(w, gw, o, LhWindow{d, wy0, wz0});
   std::vector<LhSample> core(static_cast<std::size_t>(d.x * (y1 - y0) * (z1 - z0)));
-  tracer.traceBox(y0, y1, z0, z1, core.data());
+  if (trace) LhTracer(w, gw, o, LhWindow{d, wy0, wz0}).traceBox(y0, y1, z0, z1, core.data());
   Mismatches m;
   for (int64_t z = z0; z < z1; ++z)
     for (int64_t y = y0; y < y1; ++y)
@@ -54,7 +55,7 @@ Mismatches compareCore(const Volume& v, const LhOptions& o, int64_t y0, int64_t 
         const auto i = static_cast<std::size_t>(d.index(x, y, z));
         const auto c = static_cast<std::size_t>(x + d.x * ((y - y0) + (y1 - y0) * (z - z0)));
         const auto wi = static_cast<std::size_t>(x + d.x * ((y - wy0) + (wy1 - wy0) * (z - wz0)));
-        m.lh += std::memcmp(&whole.values[i], &core[c], sizeof(LhSample)) != 0;
+        if (trace) m.lh += std::memcmp(&whole.values[i], &core[c], sizeof(LhSample)) != 0;
         m.gradient += std::memcmp(&g.samples[i], &gw.samples[wi], sizeof(GradientSample)) != 0;
         m.d2 += std::memcmp(&d2[i], &d2w[wi], sizeof(float)) != 0;
       }
@@ -133,13 +134,13 @@ TEST_P(WindowedTracer, TheHessianAndCentralDifferencesToo) {
 }
 
 // The check can fail: a halo of two voxels leaves the Gaussian kernel's reflection at the window's
-// faces inside the core's reach.
+// faces inside the core (its derivatives differ; tracing such a window is not allowed).
 TEST_P(WindowedTracer, AHaloTooSmallChangesValues) {
   const Volume v = makePhantom(phantom(VoxelType::UInt16, {1, 1, 1}));
   const LhOptions o = wholeRange(v);
-  const Mismatches m = compareCore(v, o, 0, v.dims().y, 16, 28, 2, 2);
-  EXPECT_GT(m.lh, 0);
+  const Mismatches m = compareCore(v, o, 0, v.dims().y, 16, 28, 2, 2, false);
   EXPECT_GT(m.gradient, 0);
+  EXPECT_GT(m.d2, 0);
 }
 
 INSTANTIATE_TEST_SUITE_P(Lanes, WindowedTracer, ::testing::Values(0, 16), [](const auto& lanes) {
