@@ -16,10 +16,14 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// Root may run mpirun in CI containers; oversubscription lets 3 ranks share 2 cores.
+// Root may run mpirun in CI containers; oversubscription lets 3 ranks share 2 cores. Under the
+// asan preset the ranks run without LeakSanitizer: OpenMPI leaks in MPI_Finalize from its
+// dlopen'ed components, whose frames have no module name a suppression could match (memory
+// errors are still reported).
 const std::string kEnv =
-    "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1 "
-    "OMPI_MCA_btl_vader_single_copy_mechanism=none";
+    std::string("OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1 "
+                "OMPI_MCA_btl_vader_single_copy_mechanism=none") +
+    (test::kSanitizerBuild ? " ASAN_OPTIONS=detect_leaks=0" : "");
 
 #define LHVIS_REQUIRE_MPI()                                                                               \
   do {                                                                                                    \

@@ -75,7 +75,7 @@ struct Budget {
   const Geometry& g;
   std::size_t typeBytes;
   int64_t hz, hy;
-  bool lh, gm, lhGzip, gmGzip, wideType;
+  bool lh, gm, gzipFields, wideType;
   uint64_t histogramBytes;
 
   uint64_t bytes(int64_t cz, int64_t cy) const {
@@ -91,8 +91,9 @@ struct Budget {
     const uint64_t core = nx * static_cast<uint64_t>(cy) * static_cast<uint64_t>(cz);
     b += core * (sizeof(LhSample) + sizeof(float) + sizeof(uint16_t) + sizeof(float));  // LH, f'', bins, |g|
     const uint64_t slabCore = nx * ny * static_cast<uint64_t>(cz);
-    if (lh && lhGzip) b += slabCore * sizeof(LhSample);  // in file order until the slab is complete
-    if (gm && gmGzip) b += slabCore * sizeof(float);
+    // Gzip fields are held in file order until their slab is complete.
+    if (lh && gzipFields) b += slabCore * sizeof(LhSample);
+    if (gm && gzipFields) b += slabCore * sizeof(float);
     return b + histogramBytes;
   }
 };
@@ -131,7 +132,6 @@ SlabPlan planSlabs(const Geometry& g, VoxelType type, const AnalysisOptions& ao,
                 streamingHalo(ao.lh, g.spacing, 1),
                 outputs.has(AnalysisOutput::Lh),
                 outputs.has(AnalysisOutput::GradientMagnitude),
-                outputs.fieldEncoding == NrrdEncoding::Gzip,
                 outputs.fieldEncoding == NrrdEncoding::Gzip,
                 voxelSize(type) == 4 && type != VoxelType::Float32,
                 // Two histograms of uint32 and their uint64 sums.
