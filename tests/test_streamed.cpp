@@ -2,6 +2,7 @@
 // in-core analysis folder byte for byte (report.json apart), on phantoms of every kind of voxel,
 // mirrored and gzip fields, anisotropic spacing, and two real scans; the plan keeps its working set
 // within the limit; an interrupted run leaves no output under a final name.
+#include <cstring>
 #include <fstream>
 
 #include <gtest/gtest.h>
@@ -196,6 +197,35 @@ void realScan(const std::string& file, int64_t slabSlices, int64_t bandRows) {
 }
 
 TEST(StreamedRealScans, Tooth) { realScan("tooth/tooth.nrrd", 16, 40); }
+
+// A DICOM series, read file by file: every slab is readVolume's, and the analysis in slabs gives
+// the in-core folder (120 files of 512 x 512, uint16; classification outputs, to keep it short).
+TEST(StreamedRealScans, DicomSeriesFileByFile) {
+  LHVIS_REQUIRE_DATA();
+  const fs::path folder = test::dataPath("vs_t1_mri_dicom/dicom");
+  std::string why;
+  ReadReport report;
+  auto src = openSlabSource(folder, {}, &why, &report);
+  ASSERT_TRUE(src) << why;
+  EXPECT_EQ(report.format, "DICOM series");
+  const Volume v = readVolume(folder);
+  EXPECT_EQ(src->geometry(), v.geometry());
+  EXPECT_EQ(src->type(), v.type());
+  const std::size_t slice = src->sliceBytes();
+  for (auto [z0, z1] : {std::pair<int64_t, int64_t>{0, 7}, {50, 51}, {113, 120}, {7, 50}}) {
+    std::vector<std::byte> buf(static_cast<std::size_t>(z1 - z0) * slice);
+    src->read(z0, z1, buf.data());
+    EXPECT_EQ(std::memcmp(buf.data(), v.bytes() + static_cast<std::size_t>(z0) * slice, buf.size()), 0) << z0;
+  }
+  test::TempDir tmp;
+  const AnalysisOutputs outputs = AnalysisOutputs::classification();
+  analyzeInCore(folder, {}, {}, outputs, tmp.path() / "core");
+  StreamingOptions so;
+  so.slabSlices = 40;
+  fs::create_directories(tmp.path() / "slabs");
+  analyzeStreamed(*src, folder.string(), report.format, {}, {}, outputs, tmp.path() / "slabs", so);
+  expectSameFolders(tmp.path() / "core", tmp.path() / "slabs");
+}
 TEST(StreamedRealScans, HeadsqAnisotropicInt16) { realScan("headsq/headsq_64x64x93_int16.nhdr", 9, 0); }
 
 // Pyramid level K: the mean of each block of 2^K voxels a side (fewer at the far faces), rounded

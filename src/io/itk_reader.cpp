@@ -597,20 +597,19 @@ class SeriesScan : public gdcm::SerieHelper {
   }
 };
 
-// A series read as itk::ImageSeriesReader reads it, with its slices parsed on the worker threads
-// straight into the volume. ImageSeriesReader takes the geometry from its first and last files
-// (GenerateOutputInformation), then reads the files one after the other with an ImageFileReader
-// each, into slices of its own buffer (GenerateData), which lhvis then copied into the volume.
-// Every step below is the reader's, in its order, on the same ITK classes; only the slices'
-// reads overlap, each into its own part of the volume, and a failure is the one ITK would have
-// met first.
+// A series as itk::ImageSeriesReader reads it: the geometry from its first and last files
+// (GenerateOutputInformation), then the files one after the other with an ImageFileReader each,
+// into slices of its own buffer (GenerateData), which lhvis then copied into the volume. Every
+// step below is the reader's, in its order, on the same ITK classes; only the slices' reads
+// overlap, each into its own part of the output, and a failure is the one ITK would have met
+// first.
 template <class T>
-Volume readSeriesTyped(const fs::path& folder, const std::vector<std::string>& files, VoxelType type,
-                       ProgressStage& stage) {
+void seriesLayoutTyped(DicomSeriesLayout& L) {
   using ImageType = itk::Image<T, 3>;
   using ReaderType = itk::ImageFileReader<ImageType>;
   using SizeType = typename ImageType::SizeType;
   constexpr unsigned kDim = ImageType::ImageDimension;
+  const std::vector<std::string>& files = L.files;
   const int numberOfFiles = static_cast<int>(files.size());
 
   // GenerateOutputInformation: the first and the last file's information, in that order.
@@ -662,18 +661,33 @@ Volume readSeriesTyped(const fs::path& folder, const std::vector<std::string>& f
     }
   }
 
-  Geometry g;
+  Geometry& g = L.geometry;
   const SizeType outSize = largestRegion.GetSize();
   g.dims = {static_cast<int64_t>(outSize[0]), static_cast<int64_t>(outSize[1]), static_cast<int64_t>(outSize[2])};
   for (unsigned i = 0; i < kDim; ++i) {
     g.spacing[static_cast<int>(i)] = spacing[i];
     g.origin[static_cast<int>(i)] = origin[i];
     for (unsigned r = 0; r < kDim; ++r) g.direction.m[r][i] = direction[r][i];
+    L.largest[i] = static_cast<int64_t>(outSize[i]);
   }
-  checkSpacing(folder, g.spacing);
-  Volume v(g, type);
+  L.stackingAxis = dimensionsInImage;
+  checkSpacing(L.folder, g.spacing);
+}
 
-  // GenerateData: every file must have the first's size, one along the stacking axis.
+// GenerateData for files [z0, z1): every file must have the first's size, one along the stacking
+// axis; each decodes straight into its slice of out.
+template <class T>
+void readSlicesTyped(const DicomSeriesLayout& L, int64_t z0, int64_t z1, T* out, ProgressStage& stage) {
+  using ImageType = itk::Image<T, 3>;
+  using ReaderType = itk::ImageFileReader<ImageType>;
+  using SizeType = typename ImageType::SizeType;
+  constexpr unsigned kDim = ImageType::ImageDimension;
+  const std::vector<std::string>& files = L.files;
+  typename ImageType::RegionType largestRegion;
+  SizeType size;
+  for (unsigned i = 0; i < kDim; ++i) size[i] = static_cast<typename SizeType::SizeValueType>(L.largest[i]);
+  largestRegion.SetSize(size);
+  const unsigned dimensionsInImage = L.stackingAxis;
   SizeType validSize = largestRegion.GetSize();
   auto sliceRegion = largestRegion;
   if (dimensionsInImage != kDim) {
@@ -682,10 +696,9 @@ Volume readSeriesTyped(const fs::path& folder, const std::vector<std::string>& f
     sliceRegion.SetIndex(dimensionsInImage, 0);
   }
   const std::size_t slicePixels = sliceRegion.GetNumberOfPixels();
-  T* out = v.data<T>();
-  std::vector<std::exception_ptr> failure(files.size());
-  std::atomic<int> firstFailure{numberOfFiles};
-  parallelFor(0, numberOfFiles, 1, [&](int64_t b, int64_t e) {
+  std::vector<std::exception_ptr> failure(static_cast<std::size_t>(z1 - z0));
+  std::atomic<int64_t> firstFailure{z1};
+  parallelFor(z0, z1, 1, [&](int64_t b, int64_t e) {
     for (int64_t i = b; i < e; ++i) {
       // ITK stops at its first failure: slices after one are not needed.
       if (i > firstFailure.load()) continue;
@@ -703,26 +716,86 @@ Volume readSeriesTyped(const fs::path& folder, const std::vector<std::string>& f
           m << "Size mismatch! The size of  " << files[static_cast<std::size_t>(i)] << " is "
             << slice->GetLargestPossibleRegion().GetSize() << " and does not match the required size " << validSize
             << " from file " << files.front();
-          throw InputError(folder, m.str());
+          throw InputError(L.folder, m.str());
         }
         // With the size checked, the region to read is the slice (GDCM reads whole files), so
-        // ITK's reader decodes into the volume itself.
+        // ITK's reader decodes into the output itself.
         LHVIS_ASSERT(slice->GetRequestedRegion().GetSize() == sliceRegion.GetSize(), "slice {} reads a partial region",
                      i);
-        slice->GetPixelContainer()->SetImportPointer(out + static_cast<std::size_t>(i) * slicePixels,
+        slice->GetPixelContainer()->SetImportPointer(out + static_cast<std::size_t>(i - z0) * slicePixels,
                                                      static_cast<itk::SizeValueType>(slicePixels), false);
         slice->UpdateOutputData();
       } catch (...) {
-        failure[static_cast<std::size_t>(i)] = std::current_exception();
-        int cur = firstFailure.load();
-        while (static_cast<int>(i) < cur && !firstFailure.compare_exchange_weak(cur, static_cast<int>(i))) {
+        failure[static_cast<std::size_t>(i - z0)] = std::current_exception();
+        int64_t cur = firstFailure.load();
+        while (i < cur && !firstFailure.compare_exchange_weak(cur, i)) {
         }
       }
       stage.advance(1);
     }
   });
-  if (firstFailure.load() < numberOfFiles) std::rethrow_exception(failure[static_cast<std::size_t>(firstFailure.load())]);
-  return v;
+  if (firstFailure.load() < z1) std::rethrow_exception(failure[static_cast<std::size_t>(firstFailure.load() - z0)]);
+}
+
+// The scan, the series' choice and everything readDicomSeries checks before it allocates; the
+// stage gets one unit per file scanned.
+DicomSeriesLayout scanSeries(const fs::path& folder, const std::string& seriesUid, ProgressStage& stage,
+                             const std::vector<std::string>& entries, bool boundByMemory) {
+  DicomSeriesLayout L;
+  L.folder = folder;
+  std::vector<std::string>& files = L.files;
+  {
+    SeriesScan scan;
+    scan.scan(folder, entries, stage);
+    const std::vector<std::string> uids = scan.seriesIds();
+    if (uids.empty()) throw InputError(folder, "holds no DICOM images");
+    std::string uid;
+    if (!seriesUid.empty()) {
+      // The scanner's ids are the SeriesInstanceUID with details appended ("<uid>.<more>"): take an
+      // exact id, else the one id that continues the given UID at a component boundary. A plain
+      // starts_with would let "1.2.3.1" pick "1.2.3.12..." as well.
+      std::vector<std::string> matches;
+      for (const auto& u : uids) {
+        if (u == seriesUid) {
+          matches = {u};
+          break;
+        }
+        if (u.starts_with(seriesUid) && u[seriesUid.size()] == '.') matches.push_back(u);
+      }
+      if (matches.empty()) throw InputError(folder, "holds no DICOM series " + seriesUid);
+      if (matches.size() > 1) {
+        std::string list;
+        for (const auto& u : matches) list += (list.empty() ? "" : ", ") + u;
+        throw InputError(folder, fmt::format("--series {} matches {} DICOM series ({}); give the whole UID",
+                                             seriesUid, matches.size(), list));
+      }
+      uid = matches.front();
+    } else if (uids.size() > 1) {
+      std::string list;
+      for (const auto& u : uids) list += (list.empty() ? "" : ", ") + u;
+      throw InputError(folder,
+                       fmt::format("holds {} DICOM series ({}); pick one with --series UID", uids.size(), list));
+    } else {
+      uid = uids.front();
+    }
+    files = scan.fileNames(uid);
+  }  // the scan's parsed headers are released before the volume is allocated
+  if (files.empty()) throw InputError(folder, "holds no DICOM images");
+  auto io = itk::GDCMImageIO::New();
+  io->SetFileName(files.front());
+  io->ReadImageInformation();
+  if (io->GetNumberOfComponents() != 1)
+    throw InputError(folder, fmt::format("DICOM series has {} values per pixel (colour); lhvis needs one scalar",
+                                         io->GetNumberOfComponents()));
+  const auto comp = io->GetComponentType();
+  const auto type = comp == itk::IOComponentEnum::DOUBLE ? std::optional(VoxelType::Float32) : mapComponent(comp);
+  if (!type) throw InputError(folder, fmt::format("unsupported DICOM pixel type {}", typeName(comp)));
+  L.type = *type;
+  const Dims dims{static_cast<int64_t>(io->GetDimensions(0)), static_cast<int64_t>(io->GetDimensions(1)),
+                  static_cast<int64_t>(files.size())};
+  checkDims(folder, dims, *type, boundByMemory);
+  dispatchVoxelType(*type, [&](auto t) { seriesLayoutTyped<decltype(t)>(L); });
+  return L;
 }
 
 }  // namespace
@@ -733,65 +806,47 @@ Volume readDicomSeries(const fs::path& folder, const std::string& seriesUid, con
     const std::vector<std::string> entries = SeriesScan::listFolder(folder);
     // One unit per file scanned and one per slice read.
     ProgressStage stage(ctx, "read", 2 * static_cast<uint64_t>(entries.size()));
-    std::vector<std::string> files;
-    {
-      SeriesScan scan;
-      scan.scan(folder, entries, stage);
-      const std::vector<std::string> uids = scan.seriesIds();
-      if (uids.empty()) throw InputError(folder, "holds no DICOM images");
-      std::string uid;
-      if (!seriesUid.empty()) {
-        // The scanner's ids are the SeriesInstanceUID with details appended ("<uid>.<more>"): take an
-        // exact id, else the one id that continues the given UID at a component boundary. A plain
-        // starts_with would let "1.2.3.1" pick "1.2.3.12..." as well.
-        std::vector<std::string> matches;
-        for (const auto& u : uids) {
-          if (u == seriesUid) {
-            matches = {u};
-            break;
-          }
-          if (u.starts_with(seriesUid) && u[seriesUid.size()] == '.') matches.push_back(u);
-        }
-        if (matches.empty()) throw InputError(folder, "holds no DICOM series " + seriesUid);
-        if (matches.size() > 1) {
-          std::string list;
-          for (const auto& u : matches) list += (list.empty() ? "" : ", ") + u;
-          throw InputError(folder, fmt::format("--series {} matches {} DICOM series ({}); give the whole UID",
-                                               seriesUid, matches.size(), list));
-        }
-        uid = matches.front();
-      } else if (uids.size() > 1) {
-        std::string list;
-        for (const auto& u : uids) list += (list.empty() ? "" : ", ") + u;
-        throw InputError(folder,
-                         fmt::format("holds {} DICOM series ({}); pick one with --series UID", uids.size(), list));
-      } else {
-        uid = uids.front();
-      }
-      files = scan.fileNames(uid);
-    }  // the scan's parsed headers are released before the volume is allocated
-    if (files.empty()) throw InputError(folder, "holds no DICOM images");
-    auto io = itk::GDCMImageIO::New();
-    io->SetFileName(files.front());
-    io->ReadImageInformation();
-    if (io->GetNumberOfComponents() != 1)
-      throw InputError(folder, fmt::format("DICOM series has {} values per pixel (colour); lhvis needs one scalar",
-                                           io->GetNumberOfComponents()));
-    const auto comp = io->GetComponentType();
-    const auto type = comp == itk::IOComponentEnum::DOUBLE ? std::optional(VoxelType::Float32) : mapComponent(comp);
-    if (!type) throw InputError(folder, fmt::format("unsupported DICOM pixel type {}", typeName(comp)));
-    const Dims dims{static_cast<int64_t>(io->GetDimensions(0)), static_cast<int64_t>(io->GetDimensions(1)),
-                    static_cast<int64_t>(files.size())};
-    checkDims(folder, dims, *type);
-    Volume v = dispatchVoxelType(*type, [&](auto t) {
+    const DicomSeriesLayout L = scanSeries(folder, seriesUid, stage, entries, true);
+    Volume v(L.geometry, L.type);
+    dispatchVoxelType(L.type, [&](auto t) {
       using T = decltype(t);
-      return readSeriesTyped<T>(folder, files, *type, stage);
+      readSlicesTyped<T>(L, 0, static_cast<int64_t>(L.files.size()), v.data<T>(), stage);
     });
     checkFinite(folder, v);
     stage.finish();
     return v;
   } catch (const itk::ExceptionObject& e) {
     throw InputError(folder, cleanItkMessage(e));
+  }
+}
+
+DicomSeriesLayout openDicomSeries(const fs::path& folder, const std::string& seriesUid, const TaskContext& ctx) {
+  silenceItkWarnings();
+  try {
+    const std::vector<std::string> entries = SeriesScan::listFolder(folder);
+    ProgressStage stage(ctx, "scan", static_cast<uint64_t>(entries.size()));
+    DicomSeriesLayout L = scanSeries(folder, seriesUid, stage, entries, false);
+    stage.finish();
+    return L;
+  } catch (const itk::ExceptionObject& e) {
+    throw InputError(folder, cleanItkMessage(e));
+  }
+}
+
+void readDicomSlices(const DicomSeriesLayout& L, int64_t z0, int64_t z1, void* out, const TaskContext& ctx) {
+  silenceItkWarnings();
+  try {
+    ProgressStage stage(ctx, "read", static_cast<uint64_t>(z1 - z0));
+    dispatchVoxelType(L.type, [&](auto t) {
+      using T = decltype(t);
+      readSlicesTyped<T>(L, z0, z1, static_cast<T*>(out), stage);
+      if constexpr (std::is_same_v<T, float>)
+        checkFinite(L.folder, static_cast<const float*>(out), L.geometry.dims.x * L.geometry.dims.y * (z1 - z0),
+                    L.geometry.dims, L.geometry.dims.x * L.geometry.dims.y * z0);
+    });
+    stage.finish();
+  } catch (const itk::ExceptionObject& e) {
+    throw InputError(L.folder, cleanItkMessage(e));
   }
 }
 

@@ -36,4 +36,20 @@ VectorVolume readVectorWithItk(const std::filesystem::path& path, int components
 // the folder for anything wrong with it.
 Volume readDicomSeries(const std::filesystem::path& folder, const std::string& seriesUid, const TaskContext& ctx = {});
 
+// The same series read slice by slice (issue 15: a series larger than memory): openDicomSeries
+// scans the folder, picks the series and works out its grid and type exactly as readDicomSeries
+// does (the same checks, without the memory bound), reading no pixels; readDicomSlices then reads
+// files [z0, z1) into out, the bytes readDicomSeries' volume holds there (rescale applied, float
+// voxels checked to be finite).
+struct DicomSeriesLayout {
+  std::filesystem::path folder;
+  std::vector<std::string> files;  // in slice order
+  Geometry geometry;
+  VoxelType type = VoxelType::UInt8;
+  unsigned stackingAxis = 2;       // ImageSeriesReader's moving dimension
+  int64_t largest[3] = {0, 0, 0};  // the largest region's size
+};
+DicomSeriesLayout openDicomSeries(const std::filesystem::path& folder, const std::string& seriesUid, const TaskContext& ctx = {});
+void readDicomSlices(const DicomSeriesLayout& layout, int64_t z0, int64_t z1, void* out, const TaskContext& ctx = {});
+
 }  // namespace lhvis::detail

@@ -94,6 +94,23 @@ class VolumeSlabSource final : public SlabSource {
   std::shared_ptr<const Volume> v_;
 };
 
+// A DICOM series: slices by their files (readDicomSeries' reads, file by file), in any order.
+class DicomSlabSource final : public SlabSource {
+ public:
+  explicit DicomSlabSource(detail::DicomSeriesLayout layout) : L_(std::move(layout)) {}
+  const Geometry& geometry() const override { return L_.geometry; }
+  VoxelType type() const override { return L_.type; }
+  void read(int64_t z0, int64_t z1, void* out, const TaskContext& ctx) override {
+    checkRange(L_.geometry, z0, z1);
+    checkCancel(ctx);
+    if (z1 > z0) detail::readDicomSlices(L_, z0, z1, out, ctx);
+  }
+  std::string describe() const override { return fmt::format("DICOM series of {} files, read file by file", L_.files.size()); }
+
+ private:
+  detail::DicomSeriesLayout L_;
+};
+
 // A raw payload: slabs by pread, in any order at the same cost.
 class RawSlabSource final : public SlabSource {
  public:
@@ -312,7 +329,7 @@ std::unique_ptr<SlabSource> openSlabSource(const fs::path& path, const ReadOptio
     }
     case detail::InputKind::DicomFolder:
       r.format = "DICOM series";
-      return refuse("DICOM series are read whole");
+      return std::make_unique<DicomSlabSource>(detail::openDicomSeries(path, options.dicomSeries));
     case detail::InputKind::File:
       break;
   }

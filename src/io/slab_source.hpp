@@ -46,10 +46,11 @@ std::unique_ptr<SlabSource> volumeSlabSource(std::shared_ptr<const Volume> v);
 
 // Opens path for slab reading: NRRD (.nrrd attached or .nhdr detached, raw or gzip encoding, one
 // data file, no byte or line skip), MetaImage (.mha/.mhd, raw or zlib-compressed, one data file,
-// HeaderSize >= 0) and headerless raw (options.raw), either byte order. The header is parsed and
+// HeaderSize >= 0), headerless raw (options.raw), either byte order, and DICOM series (a folder:
+// scanned and sorted as readVolume does, then read file by file). The header is parsed and
 // checked as readVolume checks it (the same InputErrors, through the same code), except that the
 // payload is not bounded by memory; a compressed MetaImage payload is inflated once here to check
-// its size, as readVolume does. Layouts that cannot be streamed (NIfTI, DICOM, NRRD skips or
+// its size, as readVolume does. Layouts that cannot be streamed (NIfTI, single DICOM files, NRRD skips or
 // several data files, float64 converted to float32, ...) return nullptr and set *whyNot (may be
 // null) to the reason, so the caller can say "cannot be streamed: REASON" and read it whole.
 // Fills report (may be null) as readVolume does. Throws InputError for a missing or invalid file.
