@@ -46,6 +46,9 @@ bool runStreamed(const AnalyzeOptions& o, const AnalysisOptions& ao, const Class
   so.memoryLimit = o.memoryLimit.empty() ? 0 : parseByteSize("--memory-limit", o.memoryLimit);
   so.slabSlices = o.slabSlices;
   so.bandRows = o.bandRows;
+  // The automatic switch does not scan a DICOM folder twice (its slab source parses every file's
+  // header): a series streams when asked to (--memory-limit); read in core, its reader checks memory.
+  if (!forced && std::filesystem::is_directory(o.input.path)) return false;
   std::string whyNot;
   ReadReport report;
   std::unique_ptr<SlabSource> source = openSlabSource(o.input.path, readOptions(o.input), &whyNot, &report);
@@ -65,7 +68,8 @@ bool runStreamed(const AnalyzeOptions& o, const AnalysisOptions& ao, const Class
   if (auto problem = streamingProblem(co)) throw InputError("--split-connected", *problem);
   std::string format = report.format;
   if (!source) {
-    // A file that cannot be read slab by slab (DICOM, NIfTI, ...): read whole, then analysed in slabs.
+    // A file that cannot be read slab by slab (NIfTI, a single DICOM file, ...): read whole, then
+    // analysed in slabs.
     Volume v = readVolume(o.input.path, readOptions(o.input), &report, TaskContext{&progress, nullptr});
     format = report.format;
     if (so.memoryLimit > 0 && v.byteSize() > so.memoryLimit)

@@ -59,9 +59,12 @@ struct RenderCliOptions {
 // analysis and frame fit when the volume's would not (issue 15); never a volume that cannot be
 // allocated: then an error that says what to give.
 std::string inputToRender(const RenderCliOptions& o) {
+  // A DICOM folder is not scanned twice (its slab source parses every file); NIfTI: read as before
+  // (their readers check memory).
+  if (std::filesystem::is_directory(o.input.path)) return o.input.path;
   std::string why;
   std::unique_ptr<SlabSource> probe = openSlabSource(o.input.path, readOptions(o.input), &why);
-  if (!probe) return o.input.path;  // a DICOM series, NIfTI: read as before (their readers check memory)
+  if (!probe) return o.input.path;
   const uint64_t limit = o.memoryLimit.empty() ? availableMemoryBytes() : parseByteSize("--memory-limit", o.memoryLimit);
   const AnalysisOutputs outputs = AnalysisOutputs::classification();
   const uint64_t need = inCoreWorkingSetBytes(probe->geometry(), probe->type(), outputs);
