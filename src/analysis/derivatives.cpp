@@ -408,9 +408,15 @@ Volume gradientMagnitudeVolume(const GradientField& g, const Geometry& geometry)
 
 UninitVector<float> secondDirectionalDerivative(const Volume& v, const GradientField& g, SecondDerivativeMethod m,
                                                const DerivativeOptions& o, const TaskContext& ctx) {
+  UninitVector<float> result;
+  secondDirectionalDerivative(v, g, m, o, result, ctx);
+  return result;
+}
+
+void secondDirectionalDerivative(const Volume& v, const GradientField& g, SecondDerivativeMethod m, const DerivativeOptions& o,
+                                 UninitVector<float>& result, const TaskContext& ctx) {
   const int64_t n = v.voxelCount();
   const Vec3d sp = v.geometry().spacing;
-  UninitVector<float> result;
   resizeLarge(result, static_cast<std::size_t>(n));
   // Below this magnitude the direction is noise; report 0 (no preferred side).
   constexpr float kTiny = 1e-12f;
@@ -450,7 +456,7 @@ UninitVector<float> secondDirectionalDerivative(const Volume& v, const GradientF
       }
     });
     progress.finish();
-    return result;
+    return;
   }
   // Thesis Eq. 4.7: g^T H g / |g|^2, the Hessian from separable second and mixed derivatives.
   const Kernel1D s = derivativeKernel(o, 0), d1 = derivativeKernel(o, 1), d2 = derivativeKernel(o, 2);
@@ -483,7 +489,6 @@ UninitVector<float> secondDirectionalDerivative(const Volume& v, const GradientF
       result[static_cast<std::size_t>(i)] = (a.gx * hx + a.gy * hy + a.gz * hz) / m2;
     }
   });
-  return result;
 }
 
 }  // namespace lhvis

@@ -75,6 +75,9 @@ std::optional<SecondDerivativeMethod> parseSecondDerivativeMethod(std::string_vi
 // GradientOfMagnitude: central differences of the |g| that o's kernel produced.
 UninitVector<float> secondDirectionalDerivative(const Volume& v, const GradientField& g, SecondDerivativeMethod m,
                                                const DerivativeOptions& o, const TaskContext& ctx = {});
+// The same into result, reusing its memory when it has the size (the slabs of a streamed analysis).
+void secondDirectionalDerivative(const Volume& v, const GradientField& g, SecondDerivativeMethod m, const DerivativeOptions& o,
+                                 UninitVector<float>& result, const TaskContext& ctx = {});
 
 // --- The separable filter bank underneath (exposed for tests and for other filters) ---
 

@@ -495,6 +495,12 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     together([&] {
     UninitVector<std::byte> window, band;
     int64_t bufZ0 = 0, bufZ1 = 0;  // the slices window holds
+    // Every band's arrays reuse the last band's memory (fresh pages cost more than the copies).
+    GradientField grad;
+    FloatField d2w;
+    LhField core;
+    UninitVector<float> gm;
+    UninitVector<uint16_t> clustered;
     UninitVector<LhSample> slabLh;
     UninitVector<float> slabGm;
     for (int64_t s = slab0; s < slab1; ++s) {
@@ -534,16 +540,14 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
           voxelsOf = band.data();
         }
         const Volume v = wrap(g, type, wny, wnz, voxelsOf);
-        const GradientField grad = computeGradient(v, lhTrace.derivatives, st.inner);
-        FloatField d2w = secondDirectionalDerivative(v, grad, lhTrace.secondDerivative, lhTrace.derivatives, st.inner);
+        computeGradient(v, lhTrace.derivatives, grad, st.inner);
+        secondDirectionalDerivative(v, grad, lhTrace.secondDerivative, lhTrace.derivatives, d2w, st.inner);
         const LhTracer tracer(v, grad, lhTrace, LhWindow{d, wy0, wz0}, st.inner);
         const int64_t cy = y1 - y0, cz = z1 - z0, coreVoxels = nx * cy * cz;
-        LhField core;
         core.dims = Dims{nx, cy, cz};
         resizeLarge(core.values, static_cast<std::size_t>(coreVoxels));
         resizeLarge(core.secondDerivative, static_cast<std::size_t>(coreVoxels));
         tracer.traceBox(y0, y1, z0, z1, core.values.data(), st.inner);
-        UninitVector<float> gm;
         if (writeGm) resizeLarge(gm, static_cast<std::size_t>(coreVoxels));
         // Window index of core voxel (0, y, z) (whole-grid y, z).
         auto windowIndex = [&](int64_t y, int64_t z) { return ((z - wz0) * wny + (y - wy0)) * nx; };
@@ -563,7 +567,6 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
           mirrored[c] += pair.mirrored.counts[c];
         }
         // Each voxel's clustered bin (labelVoxels' rule), for the labels of pass 3.
-        UninitVector<uint16_t> clustered;
         resizeLarge(clustered, static_cast<std::size_t>(coreVoxels));
         parallelFor(0, coreVoxels, 1 << 16, [&](int64_t i0, int64_t i1) {
           for (int64_t i = i0; i < i1; ++i) {
