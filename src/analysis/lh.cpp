@@ -738,7 +738,7 @@ LhTracer::LhTracer(const Volume& v, const GradientField& g, const LhOptions& o, 
   t.maxP = V4{static_cast<float>(d.x - 1), static_cast<float>(d.y - 1), static_cast<float>(d.z - 1), 0.0f};
   t.maxCell = V4i{static_cast<int32_t>(std::max<int64_t>(d.x - 2, 0)), static_cast<int32_t>(std::max<int64_t>(d.y - 2, 0)),
                   static_cast<int32_t>(std::max<int64_t>(d.z - 2, 0)), 0};
-  LHVIS_ASSERT(a == d || o.thresholdRange > 0, "a windowed tracer needs the whole volume's threshold range");
+  LHVIS_ASSERT(a == d || o.thresholdRange > 0 || v.range().width() == 0, "a windowed tracer needs the whole volume's threshold range");
   t.th = lhThresholds(o, v);
   const Vec3d sp = v.geometry().spacing;
   t.stepScale = V4{static_cast<float>(t.th.stepMm / sp.x), static_cast<float>(t.th.stepMm / sp.y),
