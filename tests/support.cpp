@@ -1,3 +1,4 @@
+#include <cstring>
 #include "support.hpp"
 
 #include <atomic>
@@ -75,6 +76,23 @@ std::string slurp(const fs::path& p) {
 
 RunResult runLhvis(const std::vector<std::string>& args, const std::string& extraEnv) {
   return runProgram(LHVIS_EXE, args, extraEnv);
+}
+
+std::string tinyNifti(float slope, float intercept) {
+  std::string h(352, '\0');
+  auto put = [&](std::size_t at, auto v) { std::memcpy(h.data() + at, &v, sizeof(v)); };  // little-endian host
+  put(0, int32_t{348});
+  const int16_t dim[8] = {3, 4, 3, 2, 1, 1, 1, 1};
+  for (int i = 0; i < 8; ++i) put(40 + 2 * static_cast<std::size_t>(i), dim[i]);
+  put(70, int16_t{2});  // DT_UINT8
+  put(72, int16_t{8});  // bits per voxel
+  for (int i = 0; i < 4; ++i) put(76 + 4 * static_cast<std::size_t>(i), 1.0f);  // pixdim
+  put(108, 352.0f);                                                               // vox_offset
+  put(112, slope);                                                                // scl_slope
+  put(116, intercept);                                                            // scl_inter
+  h.replace(344, 4, std::string("n+1\0", 4));
+  for (int i = 0; i < 24; ++i) h += static_cast<char>(i);
+  return h;
 }
 
 RunResult runProgram(const std::string& exe, const std::vector<std::string>& args, const std::string& extraEnv) {

@@ -40,6 +40,10 @@ class TempDir {
 // A float32 volume with f(i, j, k) at voxel (i, j, k) (x fastest), for tests against analytic fields.
 Volume floatField(Dims d, Vec3d spacing, const std::function<double(double, double, double)>& f);
 
+// A NIfTI-1 file (header and payload) of 4x3x2 uint8 voxels 0..23, spacing 1, with scl_slope and
+// scl_inter as given (0: none).
+std::string tinyNifti(float slope = 0, float intercept = 0);
+
 struct RunResult {
   int exitCode = -1;
   std::string out, err;

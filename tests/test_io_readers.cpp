@@ -199,26 +199,9 @@ TEST(IoReadersGeometry, DicomSeriesSortedByIncreasingZ) {
 // A NIfTI-1 file of 4x3x2 uint8 voxels 0..23 with scl_slope 2 and scl_inter 1: ITK hands out the
 // rescaled values as float32, while the file holds 24 bytes. The payload check must count the
 // bytes on disk, not ITK's float32 size (it once rejected such files as truncated).
-std::string rescaledNifti() {
-  std::string h(352, '\0');
-  auto put = [&](std::size_t at, auto v) { std::memcpy(h.data() + at, &v, sizeof(v)); };  // little-endian host
-  put(0, int32_t{348});
-  const int16_t dim[8] = {3, 4, 3, 2, 1, 1, 1, 1};
-  for (int i = 0; i < 8; ++i) put(40 + 2 * static_cast<std::size_t>(i), dim[i]);
-  put(70, int16_t{2});  // DT_UINT8
-  put(72, int16_t{8});  // bits per voxel
-  for (int i = 0; i < 4; ++i) put(76 + 4 * static_cast<std::size_t>(i), 1.0f);  // pixdim
-  put(108, 352.0f);  // vox_offset
-  put(112, 2.0f);    // scl_slope
-  put(116, 1.0f);    // scl_inter
-  h.replace(344, 4, std::string("n+1\0", 4));
-  for (int i = 0; i < 24; ++i) h += static_cast<char>(i);
-  return h;
-}
-
 TEST(IoReadersNifti, RescaledVoxelsReadAsFloat) {
   test::TempDir tmp;
-  const std::string bytes = rescaledNifti();
+  const std::string bytes = test::tinyNifti(2.0f, 1.0f);
   std::ofstream(tmp / "r.nii", std::ios::binary) << bytes;
   gzFile gz = gzopen((tmp / "r.nii.gz").c_str(), "wb");
   ASSERT_NE(gz, nullptr);

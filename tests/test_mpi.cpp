@@ -60,8 +60,9 @@ void expectSameFolders(const fs::path& a, const fs::path& b) {
   auto other = namesIn(b, true);
   std::erase_if(other, [](const std::string& n) { return n.starts_with("pyramid/"); });
   EXPECT_EQ(names, other);
-  for (const std::string& n : names)
+  for (const std::string& n : names) {
     if (n != "report.json") EXPECT_TRUE(readAll(a / n) == readAll(b / n)) << n << " differs";
+  }
 }
 
 fs::path phantomFile(const fs::path& dir, Dims dims, VoxelType type = VoxelType::UInt16) {

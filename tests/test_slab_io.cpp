@@ -285,25 +285,9 @@ TEST(SlabSource, TruncatedAndCorruptPayloadsThrowNamingTheFile) {
   expectInputErrorNaming([&] { n->read(5, 6, nanOut.data()); }, tmp / "nan.nrrd", "NaN slice");
 }
 
-// A plain NIfTI-1 file of 4x3x2 uint8 voxels.
-std::string plainNifti() {
-  std::string h(352, '\0');
-  auto put = [&](std::size_t at, auto v) { std::memcpy(h.data() + at, &v, sizeof(v)); };  // little-endian host
-  put(0, int32_t{348});
-  const int16_t dim[8] = {3, 4, 3, 2, 1, 1, 1, 1};
-  for (int i = 0; i < 8; ++i) put(40 + 2 * static_cast<std::size_t>(i), dim[i]);
-  put(70, int16_t{2});  // DT_UINT8
-  put(72, int16_t{8});
-  for (int i = 0; i < 4; ++i) put(76 + 4 * static_cast<std::size_t>(i), 1.0f);
-  put(108, 352.0f);
-  h.replace(344, 4, std::string("n+1\0", 4));
-  for (int i = 0; i < 24; ++i) h += static_cast<char>(i);
-  return h;
-}
-
 TEST(SlabSource, UnstreamableLayoutsSayWhy) {
   test::TempDir tmp;
-  writeBytes(tmp / "v.nii", plainNifti());
+  writeBytes(tmp / "v.nii", test::tinyNifti());
   ASSERT_EQ(readVolume(tmp / "v.nii").dims(), (Dims{4, 3, 2}));
   std::string why;
   ReadReport report;

@@ -332,7 +332,8 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   Streamer st(src, g, type, plan, ctx);
   const std::string name = fs::path(inputPath).filename().string();
   // This rank's slabs: a contiguous run, so that each reads its part of the file in order.
-  const int64_t slab0 = plan.slabs * ranks.rank() / ranks.size(), slab1 = plan.slabs * (ranks.rank() + 1) / ranks.size();
+  auto firstSlabOf = [&](int rank) { return plan.slabs * rank / ranks.size(); };
+  const int64_t slab0 = firstSlabOf(ranks.rank()), slab1 = firstSlabOf(ranks.rank() + 1);
   const int64_t zBegin = std::min(d.z, slab0 * plan.slabSlices), zEnd = std::min(d.z, slab1 * plan.slabSlices);
   // Runs step on every rank and agrees on the outcome: with one process the step's own exception
   // passes; with several, every rank throws the first failed rank's error (no rank waits forever
@@ -358,7 +359,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     pyramidTop = static_cast<int>(pyramidLevels(d).size());
     // Blocks of 2^K slices must not straddle two ranks.
     for (int r = 0; r < ranks.size(); ++r) {
-      const int64_t start = std::min(d.z, plan.slabs * r / ranks.size() * plan.slabSlices);
+      const int64_t start = std::min(d.z, firstSlabOf(r) * plan.slabSlices);
       while (pyramidTop > 0 && start % (int64_t{1} << pyramidTop) != 0 && start != d.z) --pyramidTop;
     }
     if (pyramidTop == 0)
@@ -368,6 +369,11 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   std::vector<std::unique_ptr<SharedFile>> pyramidShared;
   std::vector<PyramidLevel> pyramid;
   std::vector<uint64_t> pyramidHeader;
+  auto pyramidArray = [&](int k) {
+    NrrdArray a = nrrdArrayOf(pyramidGeometry(g, k), type, nullptr);
+    a.content = fmt::format("level {} (1/{}) of the pyramid of {}", k, 1 << k, name);
+    return a;
+  };
   {
     std::string paths;
     together([&] {
@@ -378,9 +384,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
       fs::create_directories(dir / "pyramid", ec);
       if (ec) throw InputError(dir / "pyramid", "cannot be created: " + ec.message());
       for (int k = 1; k <= pyramidTop; ++k) {
-        NrrdArray a = nrrdArrayOf(pyramidGeometry(g, k), type, nullptr);
-        a.content = fmt::format("level {} (1/{}) of the pyramid of {}", k, 1 << k, name);
-        pyramidFiles.push_back(std::make_unique<StreamedNrrdWriter>(pyramidFile(dir, k), a, NrrdEncoding::Raw));
+        pyramidFiles.push_back(std::make_unique<StreamedNrrdWriter>(pyramidFile(dir, k), pyramidArray(k), NrrdEncoding::Raw));
         paths += pyramidFiles.back()->temporaryPath().string() + "\n";
       }
     });
@@ -390,9 +394,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
       for (std::size_t a = 0, b; (b = paths.find('\n', a)) != std::string::npos; a = b + 1, ++k) {
         pyramidShared.push_back(ranks.open(paths.substr(a, b - a)));
         pyramid.emplace_back(g, type, k);
-        NrrdArray desc = nrrdArrayOf(pyramidGeometry(g, k), type, nullptr);
-        desc.content = fmt::format("level {} (1/{}) of the pyramid of {}", k, 1 << k, name);
-        pyramidHeader.push_back(nrrdHeaderText(desc, NrrdEncoding::Raw).size());
+        pyramidHeader.push_back(nrrdHeaderText(pyramidArray(k), NrrdEncoding::Raw).size());
       }
     });
   }
