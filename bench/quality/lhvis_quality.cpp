@@ -66,6 +66,14 @@ std::vector<Method> allMethods() {
     d.options.boundaryWeighting = w;
     m.push_back(d);
   }
+  // Everything that wins a case, together: how far the options reach.
+  Method all = holders;
+  all.name = "default+all";
+  all.options.separateDiagonal = true;
+  all.analysis.lh.gradientThreshold = 0.01;
+  all.analysis.lh.relativeGradientThreshold = 0.1;
+  all.analysis.lh.derivatives.isotropic = true;
+  m.push_back(all);
   return m;
 }
 

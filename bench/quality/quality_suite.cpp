@@ -237,6 +237,19 @@ std::vector<Method> improvementMethods() {
   m.options.holderOpacity = 0.15;
   m.options.minComponentVoxels = 200;
   out.push_back(m);
+  m = thesisMethod();
+  m.name = "balanced";
+  m.options.visibilityExponent = ClassificationOptions{}.visibilityExponent;
+  out.push_back(m);
+  m = thesisMethod();
+  m.name = "faint-tails";
+  m.analysis.lh.gradientThreshold = 0.01;
+  m.analysis.lh.relativeGradientThreshold = 0.1;
+  out.push_back(m);
+  m = thesisMethod();
+  m.name = "kernel-mm";
+  m.analysis.lh.derivatives.isotropic = true;
+  out.push_back(m);
   return out;
 }
 

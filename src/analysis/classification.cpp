@@ -19,7 +19,11 @@ WeightedGrid2D toGrid(const LhHistogram& h) {
   return g;
 }
 
-ClassificationOptions thesisClassificationOptions() { return ClassificationOptions{}; }
+ClassificationOptions thesisClassificationOptions() {
+  ClassificationOptions o;
+  o.visibilityExponent = 0;
+  return o;
+}
 
 std::string_view toString(ClassificationOptions::BoundaryWeighting w) {
   using W = ClassificationOptions::BoundaryWeighting;
@@ -47,6 +51,7 @@ void validate(const ClassificationOptions& o) {
   if (o.stableBandwidth && o.meanShift.lengthUnit != LengthUnit::FractionOfSide)
     throw OptionError("ClassificationOptions.stableBandwidth", "chooses a fraction of the histogram side; not with a bandwidth in bins");
   optcheck::real("ClassificationOptions.holderOpacity", o.holderOpacity, 0, 1, "(factor of the opacity)");
+  optcheck::real("ClassificationOptions.visibilityExponent", o.visibilityExponent, 0, 2, "(0: off)");
   optcheck::real("ClassificationOptions.opacitySizeExponent", o.opacitySizeExponent, 0, 4, "(exponent of the size ratio)");
   using W = ClassificationOptions::BoundaryWeighting;
   if (o.boundaryWeighting != W::None && o.boundaryWeighting != W::Sqrt && o.boundaryWeighting != W::Log)
@@ -81,6 +86,37 @@ void describeClusters(Classification& c, double valueRange, double diagonalFract
     const double lo = std::min(ci.modeLow, ci.modeHigh), hi = std::max(ci.modeLow, ci.modeHigh);
     ci.name = ci.boundary ? fmt::format("boundary {:.0f}|{:.0f}", lo, hi) : fmt::format("material {:.0f}", 0.5 * (lo + hi));
     c.clusters.push_back(ci);
+  }
+}
+
+// Holders (ClassificationOptions::holderOpacity): an object that runs through the volume along an
+// axis, a tube, a rod or a table: it touches both faces across that axis, and its cut by each of
+// them holds at least kHolderCut of its voxels per slice on average (a prism's cut is one slice of
+// it). An object that only grazes a face, as a head does a field of view that it fills, is cut by
+// a few voxels there and is not a holder.
+constexpr double kHolderCut = 0.5;
+void markHolders(const std::vector<uint16_t>& labels, const Dims& d, std::vector<LabelInfo>& info) {
+  const int64_t sides[3] = {d.x, d.y, d.z};
+  for (int a = 0; a < 3; ++a) {
+    if (sides[a] < 2) continue;
+    // Voxels of each label in the first and in the last slice across axis a.
+    std::vector<int64_t> first(info.size() + 1, 0), last(info.size() + 1, 0);
+    const int u = (a + 1) % 3, v = (a + 2) % 3;
+    for (int end = 0; end < 2; ++end) {
+      std::vector<int64_t>& count = end == 0 ? first : last;
+      int64_t p[3];
+      p[a] = end == 0 ? 0 : sides[a] - 1;
+      for (p[v] = 0; p[v] < sides[v]; ++p[v])
+        for (p[u] = 0; p[u] < sides[u]; ++p[u]) {
+          const uint16_t l = labels[static_cast<std::size_t>(d.index(p[0], p[1], p[2]))];
+          if (l > 0 && l <= info.size()) ++count[l];
+        }
+    }
+    for (LabelInfo& li : info) {
+      if (li.voxels <= 0) continue;
+      const double perSlice = static_cast<double>(li.voxels) / static_cast<double>(sides[a]);
+      if (first[li.label] >= kHolderCut * perSlice && last[li.label] >= kHolderCut * perSlice) li.holder = true;
+    }
   }
 }
 
@@ -386,12 +422,7 @@ void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, 
     c.labelInfo = clusterLabelInfo(c);
   }
   fillLabelStats(c.labels, dims, c.labelInfo);
-  if (c.split)
-    for (LabelInfo& li : c.labelInfo) {
-      const int64_t last[3] = {dims.x - 1, dims.y - 1, dims.z - 1};
-      for (int a = 0; a < 3; ++a)
-        if (li.voxels > 0 && li.extent[2 * a] == 0 && li.extent[2 * a + 1] == last[a]) li.holder = true;
-    }
+  if (c.split) markHolders(c.labels, dims, c.labelInfo);
   c.labelled = true;
 }
 

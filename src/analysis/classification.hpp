@@ -34,6 +34,14 @@ struct ClassificationOptions {
   // boundary i of w_i voxels is drawn with the maximal opacity times (w_min / w_i)^this. 0: by
   // the upper material's intensity (the thesis' method as lhvis first made it).
   double opacitySizeExponent = 0;
+  // Balanced visibility (issue 13, tf/visibility_balance.hpp): the automatic transfer function's
+  // boundary opacities are chosen so that boundary i's share of the picture's accumulated opacity
+  // (axis-aligned rays through a probe of the volume, gradient weighting included) is proportional
+  // to its voxel count to this power: 0.5 gives a boundary of 1% of the voxels beside one of 65%
+  // about 11% of the picture. Needs the voxels (the Session and the streamed analysis have them).
+  // 0: off, the opacities by intensity or size above (the thesis). The default won on the quality
+  // suite (docs/quality.md).
+  double visibilityExponent = 0.25;
   // Holders (issue 13, thesis chapter 6): with splitConnected, an object that touches two
   // opposite faces of the volume (a tube, a table or a plate running through it, where a
   // specimen lies inside) is a holder; the automatic picture draws holders with this factor of
@@ -68,7 +76,7 @@ inline constexpr double kStableBandwidthFrom = 0.05, kStableBandwidthTo = 0.3, k
 
 // The thesis' plain method (4.3, 4.4): weighted mean shift on the whole downsampled histogram at
 // bandwidth 0.2 of its side, thin clusters merged, the automatic transfer function of 4.4.5 as
-// lhvis first made it. `--method thesis`; the quality suite's baseline.
+// lhvis first made it (no balanced visibility). `--method thesis`; the quality suite's baseline.
 ClassificationOptions thesisClassificationOptions();
 
 // Throws OptionError naming the field when an option is out of range (histogramSize outside

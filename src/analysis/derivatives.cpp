@@ -47,6 +47,19 @@ int DerivativeOptions::effectiveRadius() const {
   return std::max(radius, static_cast<int>(std::ceil(4.0 * sigma)));
 }
 
+DerivativeOptions DerivativeOptions::forAxis(const Vec3d& spacing, int axis) const {
+  if (kernel != DerivativeKernel::Gaussian || !isotropic) return *this;
+  const double smallest = std::min({spacing.x, spacing.y, spacing.z});
+  const double s = axis == 0 ? spacing.x : axis == 1 ? spacing.y : spacing.z;
+  DerivativeOptions o = *this;
+  o.sigma = std::max(kMinSigma, sigma * smallest / s);
+  o.radius = 0;
+  o.isotropic = false;
+  // Never wider than the smallest spacing's axis (the halo and the cache key use that radius).
+  if (o.effectiveRadius() > effectiveRadius()) o.radius = effectiveRadius();
+  return o;
+}
+
 Kernel1D identityKernel() { return {0, {1.0f}}; }
 
 Kernel1D derivativeKernel(const DerivativeOptions& o, int order) {
@@ -358,11 +371,15 @@ void applySeparable(const float* data, const Dims& dims, std::vector<SeparableOu
 namespace {
 
 std::vector<SeparableOutput> gradientOutputs(const DerivativeOptions& o, const Vec3d& spacing, GradientSample* out) {
-  const Kernel1D s = derivativeKernel(o, 0), dk = derivativeKernel(o, 1);
+  Kernel1D s[3], dk[3];
+  for (int a = 0; a < 3; ++a) {
+    s[a] = derivativeKernel(o.forAxis(spacing, a), 0);
+    dk[a] = derivativeKernel(o.forAxis(spacing, a), 1);
+  }
   std::vector<SeparableOutput> outs(3);
-  outs[0] = {dk, s, s, static_cast<float>(1.0 / spacing.x), out ? &out->gx : nullptr, 4};
-  outs[1] = {s, dk, s, static_cast<float>(1.0 / spacing.y), out ? &out->gy : nullptr, 4};
-  outs[2] = {s, s, dk, static_cast<float>(1.0 / spacing.z), out ? &out->gz : nullptr, 4};
+  outs[0] = {dk[0], s[1], s[2], static_cast<float>(1.0 / spacing.x), out ? &out->gx : nullptr, 4};
+  outs[1] = {s[0], dk[1], s[2], static_cast<float>(1.0 / spacing.y), out ? &out->gy : nullptr, 4};
+  outs[2] = {s[0], s[1], dk[2], static_cast<float>(1.0 / spacing.z), out ? &out->gz : nullptr, 4};
   return outs;
 }
 
@@ -459,19 +476,25 @@ void secondDirectionalDerivative(const Volume& v, const GradientField& g, Second
     return;
   }
   // Thesis Eq. 4.7: g^T H g / |g|^2, the Hessian from separable second and mixed derivatives.
-  const Kernel1D s = derivativeKernel(o, 0), d1 = derivativeKernel(o, 1), d2 = derivativeKernel(o, 2);
+  Kernel1D sk[3], d1k[3], d2k[3];
+  for (int a = 0; a < 3; ++a) {
+    const DerivativeOptions oa = o.forAxis(sp, a);
+    sk[a] = derivativeKernel(oa, 0);
+    d1k[a] = derivativeKernel(oa, 1);
+    d2k[a] = derivativeKernel(oa, 2);
+  }
   struct H6 {
     float xx, yy, zz, xy, xz, yz;
   };
   std::vector<H6> h = makeLarge<H6>(static_cast<std::size_t>(n));
   H6* hp = h.data();
   std::vector<SeparableOutput> outs = {
-      {d2, s, s, static_cast<float>(1.0 / (sp.x * sp.x)), &hp->xx, 6},
-      {s, d2, s, static_cast<float>(1.0 / (sp.y * sp.y)), &hp->yy, 6},
-      {s, s, d2, static_cast<float>(1.0 / (sp.z * sp.z)), &hp->zz, 6},
-      {d1, d1, s, static_cast<float>(1.0 / (sp.x * sp.y)), &hp->xy, 6},
-      {d1, s, d1, static_cast<float>(1.0 / (sp.x * sp.z)), &hp->xz, 6},
-      {s, d1, d1, static_cast<float>(1.0 / (sp.y * sp.z)), &hp->yz, 6},
+      {d2k[0], sk[1], sk[2], static_cast<float>(1.0 / (sp.x * sp.x)), &hp->xx, 6},
+      {sk[0], d2k[1], sk[2], static_cast<float>(1.0 / (sp.y * sp.y)), &hp->yy, 6},
+      {sk[0], sk[1], d2k[2], static_cast<float>(1.0 / (sp.z * sp.z)), &hp->zz, 6},
+      {d1k[0], d1k[1], sk[2], static_cast<float>(1.0 / (sp.x * sp.y)), &hp->xy, 6},
+      {d1k[0], sk[1], d1k[2], static_cast<float>(1.0 / (sp.x * sp.z)), &hp->xz, 6},
+      {sk[0], d1k[1], d1k[2], static_cast<float>(1.0 / (sp.y * sp.z)), &hp->yz, 6},
   };
   applySeparable(v, outs, ctx, "f''");
   parallelFor(0, n, 1 << 16, [&](int64_t b, int64_t e) {

@@ -35,6 +35,13 @@ struct DerivativeOptions {
   DerivativeKernel kernel = DerivativeKernel::Gaussian;
   double sigma = 1.0;  // Gaussian only, in voxels
   int radius = 0;      // Gaussian only; 0 means ceil(4 sigma); smaller values are raised to it
+  // Gaussian only (issue 13): sigma is in voxels of the smallest spacing on every axis, so that the
+  // kernel is isotropic in mm (an axis of spacing s gets sigma * smallest / s voxels, at least
+  // kMinSigma, and its own radius, never above radius). false: sigma voxels on every axis, which
+  // on thick slices blurs across them several times as far as within them.
+  bool isotropic = false;
+  // This axis' kernel options for a grid of the given spacing (the options themselves unless isotropic).
+  DerivativeOptions forAxis(const Vec3d& spacing, int axis) const;
   int effectiveRadius() const;
 };
 // The ranges: sigma in [0.1, 16] voxels (below 0.1 the sampled Gaussian's moments underflow),

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <limits>
 #include <type_traits>
 #include <cstring>
 
@@ -39,6 +40,7 @@ std::string_view toString(StopReason r) {
     case StopReason::GradientRises: return "gradient-rises";
     case StopReason::LeftVolume: return "left-volume";
     case StopReason::MaxLength: return "max-length";
+    case StopReason::FaintTail: return "faint-tail";
   }
   return "homogeneous";
 }
@@ -148,6 +150,8 @@ void validate(const LhOptions& o) {
   optcheck::real("LhOptions.monotonicThreshold", o.monotonicThreshold, 0, 1, "(fraction of the value range)");
   optcheck::real("LhOptions.gradientRiseThreshold", o.gradientRiseThreshold, 0, 1, "(fraction of the value range per voxel)");
   optcheck::real("LhOptions.thresholdRange", o.thresholdRange, 0, 1e300, "(intensity units; 0: the value range)");
+  optcheck::real("LhOptions.relativeGradientThreshold", o.relativeGradientThreshold, 0, 0.999,
+                 "(fraction of the largest |g| on the voxel's paths; 0: off)");
 }
 
 #if defined(__AVX512F__)
@@ -178,7 +182,13 @@ struct LhTracer::Impl {
   LhThresholds th;
   Integrator integrator = Integrator::Heun;
   bool riseCriterion = true;
+  float relative = 0;  // LhOptions::relativeGradientThreshold
   Dims dims;
+
+  // The |g| beyond which a path's seed is in a faint tail (relativeGradientThreshold); infinity when off.
+  float faintLimit(float seedMagnitude) const {
+    return relative > 0 ? seedMagnitude / relative : std::numeric_limits<float>::infinity();
+  }
 
   bool inside(const V4& p) const {
     const V4i ok = (p >= V4{}) & (p <= maxP);
@@ -253,7 +263,7 @@ struct LhTracer::Impl {
   struct Path {
     V4 p;    // position (lane 3: 0)
     V4 cur;  // (g, f) at p
-    float mag, fPrev, gmMax, gmMin, fAtMin, sign;
+    float mag, fPrev, gmMax, gmMin, fAtMin, sign, faint;
     int steps;
     bool falling;
   };
@@ -267,6 +277,7 @@ struct LhTracer::Impl {
     s.gmMax = s.gmMin = s.mag;
     s.fAtMin = c[3];
     s.sign = sign;
+    s.faint = faintLimit(s.mag);
     s.steps = 0;
     s.falling = false;
     return s;
@@ -314,6 +325,13 @@ struct LhTracer::Impl {
     }
     const float mag = magnitudeOf(v);
     if (record) record->push_back({Vec3d{next[0], next[1], next[2]}, fNext, mag});
+    // The seed lies in the faint tail of this boundary (relativeGradientThreshold): NaN marks it,
+    // and its voxel becomes homogeneous (settleFaint).
+    if (mag > s.faint) {
+      reason = StopReason::FaintTail;
+      result = std::numeric_limits<float>::quiet_NaN();
+      return false;
+    }
     // Second criterion (thesis 4.2.2, figure 4.4): the flag is set once the |g| maximum along the
     // path has been passed (|g| dropped more than the noise threshold below it); after that a rise
     // of more than the threshold above the lowest |g| means a saddle or the next boundary is ahead,
@@ -371,6 +389,7 @@ struct LhTracer::Impl {
       while (step<T, kIntegrator>(s, result[d], reason, d == 0 ? highPath : lowPath)) {
       }
     }
+    if (std::isnan(result[0]) || std::isnan(result[1])) return {c[3], c[3]};
     return {result[1], result[0]};
   }
 
@@ -442,7 +461,7 @@ struct LhTracer::Impl {
   static F lerp8(F a, F b, F t) { return a + (b - a) * t; }
   template <int W>
   struct State {
-    typename Lanes<W>::F px, py, pz, gx, gy, gz, mag, fPrev, gmMax, gmMin, fAtMin, sign;
+    typename Lanes<W>::F px, py, pz, gx, gy, gz, mag, fPrev, gmMax, gmMin, fAtMin, sign, faint;
     typename Lanes<W>::I steps, falling;
   };
 
@@ -452,7 +471,7 @@ struct LhTracer::Impl {
     L.px[l] = s.p[0], L.py[l] = s.p[1], L.pz[l] = s.p[2];
     L.gx[l] = c[0], L.gy[l] = c[1], L.gz[l] = c[2];
     L.mag[l] = s.mag, L.fPrev[l] = s.fPrev, L.gmMax[l] = s.gmMax, L.gmMin[l] = s.gmMin, L.fAtMin[l] = s.fAtMin;
-    L.sign[l] = sign, L.steps[l] = 0, L.falling[l] = 0;
+    L.sign[l] = sign, L.faint[l] = s.faint, L.steps[l] = 0, L.falling[l] = 0;
   }
 
   template <class F8>
@@ -595,6 +614,11 @@ struct LhTracer::Impl {
     live &= monotonic;
     const F8 mag = Lanes<W>::sqrt(vx * vx + vy * vy + vz * vz);
     result = L.fPrev;
+    // A faint tail, as in step().
+    const I8 faint = live & (mag > L.faint);
+    result = select(faint, splatOf<F8>(std::numeric_limits<float>::quiet_NaN()), result);
+    stopped |= faint;
+    live &= ~faint;
     if (riseCriterion) {
       // Second criterion, as in step().
       const F8 rise = splatOf<F8>(th.rise);
@@ -657,6 +681,19 @@ struct LhTracer::Impl {
     }
   }
 #endif
+
+  // A voxel of the box one of whose paths ended in a faint tail (NaN) becomes homogeneous: L = H = f.
+  template <class T>
+  void settleFaint(int64_t x0, int64_t x1, int64_t y0, int64_t y1, int64_t z0, int64_t z1, OutLayout out) const {
+    for (int64_t z = z0; z < z1; ++z)
+      for (int64_t y = y0; y < y1; ++y)
+        for (int64_t x = x0; x < x1; ++x) {
+          LhSample& o = out.data[x + y * out.sy + z * out.sz - out.base];
+          if (!std::isnan(o.low) && !std::isnan(o.high)) continue;
+          const float f = static_cast<float>(static_cast<const T*>(values)[x + y * sy + z * sz - memOffset]);
+          o = {f, f};
+        }
+  }
 
   // Traces the voxels of the box [x0, x1) x [y0, y1) x [z0, z1), writing LH values to out. Each
   // path is one long chain of dependent operations (sample, normalize, step), so kBatch independent
@@ -745,6 +782,7 @@ LhTracer::LhTracer(const Volume& v, const GradientField& g, const LhOptions& o, 
                    static_cast<float>(t.th.stepMm / sp.z), 0.0f};
   t.integrator = o.integrator;
   t.riseCriterion = o.gradientRiseCriterion;
+  t.relative = static_cast<float>(o.relativeGradientThreshold);
 }
 
 LhTracer::~LhTracer() = default;
@@ -814,14 +852,17 @@ void LhTracer::Impl::traceTiles(int64_t y0, int64_t y1, int64_t z0, int64_t z1, 
 #if defined(__AVX512F__)
           if (lanes == 16) {
             t.traceBoxSimd<16, T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out, dens);
+            if (t.relative > 0) t.settleFaint<T>(bx0, bx1, by0, by1, bz0, bz1, out);
             continue;
           }
 #endif
           t.traceBoxSimd<8, T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out, dens);
+          if (t.relative > 0) t.settleFaint<T>(bx0, bx1, by0, by1, bz0, bz1, out);
           continue;
         }
 #endif
         t.traceBox<T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out);
+        if (t.relative > 0) t.settleFaint<T>(bx0, bx1, by0, by1, bz0, bz1, out);
       }
       progress.advance(static_cast<uint64_t>(b1 - b0));
     });

@@ -31,6 +31,8 @@ enum class StopReason : uint8_t {
   GradientRises,       // gradient magnitude rises again after falling (figure 4.4's flag)
   LeftVolume,          // the step leaves the grid (less than half of it stays inside when clamped to the faces)
   MaxLength,           // the path reached the maximum length
+  FaintTail,           // the path meets a |g| above the seed's / relativeGradientThreshold: the seed lies in
+                       // the faint tail of a boundary's gradient profile, L = H = f (LhOptions::relativeGradientThreshold)
 };
 std::string_view toString(StopReason r);
 
@@ -54,6 +56,15 @@ struct LhOptions {
   // The analysis sets it to the robust histogram range (AnalysisOptions::histogramPercentile), so
   // that a sparse bright tail does not raise the thresholds past the boundaries' gradients.
   double thresholdRange = 0;
+  // The boundary's own threshold (issue 13), in [0, 1): a voxel is homogeneous (L = H = f) also when
+  // either of its paths meets a |g| larger than the voxel's own |g| divided by this: it lies in the
+  // faint tail of that boundary's blurred profile. gradientThreshold, a fraction of the value range,
+  // cuts every boundary's profile at one |g|, so a strong boundary's band of boundary voxels is wide
+  // and a weak one's narrow; this cuts each at a fraction of its own peak, so the band's width
+  // depends on the blur, not on the contrast (for a Gaussian edge of width s, 0.1 keeps the voxels
+  // within 2.15 s of the edge: the PSF's 3 sigmas for a PSF and a derivative kernel of one voxel
+  // each). 0: off (the thesis).
+  double relativeGradientThreshold = 0;
 };
 
 // Throws OptionError naming the field when an option is out of range (a step that is not positive,

@@ -22,6 +22,7 @@ constexpr int kAlgorithmVersion = 2;  // 2: LH without FMA contraction (the AVX 
 std::string derivativeText(const DerivativeOptions& d) {
   std::string s = std::string(toString(d.kernel));
   if (d.kernel == DerivativeKernel::Gaussian) s += fmt::format(" sigma={:.17g} radius={}", d.sigma, d.effectiveRadius());
+  if (d.kernel == DerivativeKernel::Gaussian && d.isotropic) s += " isotropic";
   return s;
 }
 
@@ -30,7 +31,9 @@ std::string lhText(const LhOptions& o) {
                      "monotonic_threshold={:.17g} rise_criterion={} rise_threshold={:.17g}",
                      derivativeText(o.derivatives), toString(o.integrator), o.step, o.maxLength, o.gradientThreshold,
                      o.monotonicThreshold, o.gradientRiseCriterion, o.gradientRiseThreshold) +
-         (o.thresholdRange > 0 ? fmt::format(" threshold_range={:.17g}", o.thresholdRange) : std::string());
+         (o.thresholdRange > 0 ? fmt::format(" threshold_range={:.17g}", o.thresholdRange) : std::string()) +
+         (o.relativeGradientThreshold > 0 ? fmt::format(" relative_threshold={:.17g}", o.relativeGradientThreshold)
+                                          : std::string());
 }
 
 // Loads n elements stored under key into v; allocates only when the entry exists.

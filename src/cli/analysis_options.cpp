@@ -19,6 +19,16 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
                   "Homogeneous below this gradient magnitude (fraction of the value range per voxel)")
       ->group(g)
       ->capture_default_str();
+  cmd->add_option("--relative-threshold", lh.relativeGradientThreshold,
+                  "Homogeneous also where a path meets a |g| above the voxel's own |g| divided by this: the faint tail "
+                  "of a boundary, cut at this fraction of its own peak (0: off, the thesis)")
+      ->group(g)
+      ->capture_default_str();
+  cmd->add_option("--kernel-units", o.kernelUnits,
+                  "Gaussian sigma in mm (voxels of the smallest spacing on every axis: isotropic on thick slices) or "
+                  "in voxels of each axis (the thesis)")
+      ->group(g)
+      ->capture_default_str();
   cmd->add_option("--monotonic-threshold", lh.monotonicThreshold,
                   "Noise threshold of the monotonicity criterion (fraction of the value range)")
       ->group(g)
@@ -49,6 +59,7 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
   names.add("LhOptions.step", stepFlag);
   names.add("LhOptions.maxLength", "--max-length");
   names.add("LhOptions.gradientThreshold", "--gradient-threshold");
+  names.add("LhOptions.relativeGradientThreshold", "--relative-threshold");
   names.add("LhOptions.monotonicThreshold", "--monotonic-threshold");
   names.add("LhOptions.gradientRiseThreshold", "--rise-threshold");
   names.add("AnalysisOptions.lhBins", "--lh-bins");
@@ -62,6 +73,9 @@ AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
   const auto k = parseDerivativeKernel(c.kernel);
   if (!k) throw InputError("--derivative " + c.kernel, "unknown derivative kernel (central, sobel, gaussian)");
   o.lh.derivatives.kernel = *k;
+  if (c.kernelUnits == "mm") o.lh.derivatives.isotropic = true;
+  else if (c.kernelUnits == "voxels") o.lh.derivatives.isotropic = false;
+  else throw InputError("--kernel-units " + c.kernelUnits, "unknown kernel units (mm, voxels)");
   const auto integ = parseIntegrator(c.integrator);
   if (!integ) throw InputError("--integrator " + c.integrator, "unknown integrator (euler, rk2, heun)");
   o.lh.integrator = *integ;
@@ -119,6 +133,12 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
                   "the upper intensity)")
       ->group(g)
       ->capture_default_str();
+  cmd->add_option("--balance-visibility", o.balanceVisibility,
+                  fmt::format("Balanced automatic opacity: every boundary gets at least half of its share of the picture "
+                              "by voxel count to this power, the others keep their proportions (0: off, opacity by the "
+                              "upper intensity; default {}, 0 with --method thesis)",
+                              ClassificationOptions{}.visibilityExponent))
+      ->group(g);
   cmd->add_option("--min-component-size", c.minComponentVoxels, "With --split-connected: smaller fragments join their neighbour")
       ->group(g)
       ->capture_default_str();
@@ -135,14 +155,17 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
   names.add("ClassificationOptions.holderOpacity", "--holder-opacity");
   names.add("ClassificationOptions.stableBandwidth", "--stable-bandwidth");
   names.add("ClassificationOptions.opacitySizeExponent", "--opacity-by-size");
+  names.add("ClassificationOptions.visibilityExponent", "--balance-visibility");
   names.add("ClassificationOptions.separateDiagonal", "--separate-diagonal");
   names.add("ClassificationOptions.boundaryWeighting", "--boundary-weights");
   names.add("ClassificationOptions.histogramSize", "--histogram-size");
   names.add("ClassificationOptions.mirrored", "--mirrored");
 }
 
-ClassificationOptions toClassificationOptions(const ClassifyCliOptions& c) {
+ClassificationOptions toClassificationOptions(const ClassifyCliOptions& c, const std::string& method) {
   ClassificationOptions o = c.options;
+  if (c.balanceVisibility >= 0) o.visibilityExponent = c.balanceVisibility;
+  else if (method == "thesis") o.visibilityExponent = thesisClassificationOptions().visibilityExponent;
   const auto k = parseMeanShiftKernel(c.kernel);
   if (!k) throw InputError("--kernel " + c.kernel, "unknown mean shift kernel (epanechnikov, normal)");
   o.meanShift.kernel = *k;

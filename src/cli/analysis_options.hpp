@@ -22,6 +22,7 @@ struct AnalysisCliOptions {
   std::string integrator = std::string(toString(LhOptions{}.integrator));
   std::string secondDerivative = std::string(toString(LhOptions{}.secondDerivative));
   bool noRiseCriterion = !LhOptions{}.gradientRiseCriterion;
+  std::string kernelUnits = DerivativeOptions{}.isotropic ? "mm" : "voxels";
   bool noCache = false;
   std::string cacheDir;
   // "default" (lhvis' defaults) or "thesis" (the thesis' plain method: the whole value range; the
@@ -42,13 +43,16 @@ struct ClassifyCliOptions {
   std::string kernel = std::string(toString(MeanShiftOptions{}.kernel));
   bool bandwidthInBins = false;
   std::string boundaryWeights = std::string(toString(ClassificationOptions{}.boundaryWeighting));
+  // --balance-visibility; negative: the method's (lhvis' default, 0 for --method thesis).
+  double balanceVisibility = -1;
 };
 
 // The clustering flags. withHistogramFlags adds --histogram-size and --mirrored (analyze, sweep,
 // render); `lhvis cluster` has its own, which default to the analysis folder's.
 void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, bool withHistogramFlags = true);
 // The options with the kernel parsed and the bandwidth's unit set; throws InputError naming
-// --kernel for an unknown name.
-ClassificationOptions toClassificationOptions(const ClassifyCliOptions& o);
+// --kernel for an unknown name. method: --method's value ("thesis": the options lhvis added to
+// the thesis' method are off unless given).
+ClassificationOptions toClassificationOptions(const ClassifyCliOptions& o, const std::string& method = "default");
 
 }  // namespace lhvis::cli

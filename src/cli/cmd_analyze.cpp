@@ -116,7 +116,7 @@ AnalysisOutputs toAnalysisOutputs(const AnalyzeOptions& o) {
 void runAnalyze(const AnalyzeOptions& o) {
   applyRunOptions(o.run);
   const AnalysisOptions ao = toAnalysisOptions(o.analysis);
-  const ClassificationOptions co = toClassificationOptions(o.classify);
+  const ClassificationOptions co = toClassificationOptions(o.classify, o.analysis.method);
   validate(ao);
   validate(co);
   const AnalysisOutputs outputs = toAnalysisOutputs(o);

@@ -237,7 +237,7 @@ void runRender(const RenderCliOptions& o) {
   validate(cam);
   const bool automatic = o.tf == "auto";
   const AnalysisOptions ao = toAnalysisOptions(o.analysis);
-  const ClassificationOptions co = toClassificationOptions(o.classify);
+  const ClassificationOptions co = toClassificationOptions(o.classify, o.analysis.method);
   validate(ao);
   validate(co);
   const auto t0 = std::chrono::steady_clock::now();

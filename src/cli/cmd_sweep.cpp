@@ -30,7 +30,7 @@ void runSweep(const SweepOptions& o) {
   applyRunOptions(o.run);
   validate(o.sweep);
   const AnalysisOptions ao = toAnalysisOptions(o.analysis);
-  const ClassificationOptions co = toClassificationOptions(o.classify);
+  const ClassificationOptions co = toClassificationOptions(o.classify, o.analysis.method);
   validate(ao);
   TerminalProgress progress(!o.run.quiet);
   Session session = Session::open(o.input.path, readOptions(o.input), openCache(o.analysis),

@@ -521,13 +521,16 @@ nlohmann::ordered_json clustersJson(const Classification& c, const LhHistogram& 
                              {"color", {ci.color.r, ci.color.g, ci.color.b}}});
   }
   j["labels"] = nlohmann::json::array();
-  for (const LabelInfo& li : c.labelInfo)
+  for (const LabelInfo& li : c.labelInfo) {
     j["labels"].push_back({{"label", li.label},
                            {"cluster", li.cluster},
                            {"name", li.name},
                            {"voxels", li.voxels},
                            {"extent", {li.extent[0], li.extent[1], li.extent[2], li.extent[3], li.extent[4], li.extent[5]}},
                            {"color", {li.color.r, li.color.g, li.color.b}}});
+    // Objects (split labels) say whether they run through the volume (ClassificationOptions::holderOpacity).
+    if (c.split) j["labels"].back()["holder"] = li.holder;
+  }
   return j;
 }
 

@@ -1,4 +1,5 @@
 #include "session/session.hpp"
+
 #include "core/stopwatch.hpp"
 
 #include <chrono>
@@ -16,6 +17,7 @@
 #include "core/memory.hpp"
 #include "session/analysis_folder.hpp"
 #include "session/frame_cache.hpp"
+#include "session/visibility_probe.hpp"
 
 namespace lhvis {
 namespace fs = std::filesystem;
@@ -23,7 +25,8 @@ namespace fs = std::filesystem;
 namespace {
 
 bool sameOptions(const DerivativeOptions& a, const DerivativeOptions& b) {
-  return a.kernel == b.kernel && a.sigma == b.sigma && a.effectiveRadius() == b.effectiveRadius();
+  return a.kernel == b.kernel && a.sigma == b.sigma && a.effectiveRadius() == b.effectiveRadius() &&
+         a.isotropic == b.isotropic;
 }
 
 bool sameOptions(const AnalysisOptions& a, const AnalysisOptions& b) {
@@ -32,7 +35,7 @@ bool sameOptions(const AnalysisOptions& a, const AnalysisOptions& b) {
          x.maxLength == y.maxLength && x.gradientThreshold == y.gradientThreshold &&
          x.monotonicThreshold == y.monotonicThreshold && x.gradientRiseCriterion == y.gradientRiseCriterion &&
          x.gradientRiseThreshold == y.gradientRiseThreshold && x.secondDerivative == y.secondDerivative &&
-         x.thresholdRange == y.thresholdRange &&
+         x.thresholdRange == y.thresholdRange && x.relativeGradientThreshold == y.relativeGradientThreshold &&
          a.lhBins == b.lhBins && a.histogramPercentile == b.histogramPercentile;
 }
 
@@ -48,7 +51,8 @@ bool sameOptions(const ClassificationOptions& a, const ClassificationOptions& b)
          a.splitConnected == b.splitConnected && a.minComponentVoxels == b.minComponentVoxels &&
          a.diagonalFraction == b.diagonalFraction && a.opacitySizeExponent == b.opacitySizeExponent &&
          a.holderOpacity == b.holderOpacity && a.stableBandwidth == b.stableBandwidth &&
-         a.separateDiagonal == b.separateDiagonal && a.boundaryWeighting == b.boundaryWeighting;
+         a.separateDiagonal == b.separateDiagonal && a.boundaryWeighting == b.boundaryWeighting &&
+         a.visibilityExponent == b.visibilityExponent;
 }
 
 // Forwards to the client's sink and keeps the latest state for polling.
@@ -133,7 +137,7 @@ void validate(const BandwidthSweep& s) {
                                                        kMaxSweepPoints));
 }
 
-LhTransferFunction automaticTransferFunction(const Classification& c) {
+LhTransferFunction automaticTransferFunction(const Classification& c, const VisibilityProbe* probe) {
   LhGrid grid;
   grid.width = grid.height = c.histogram.bins;
   grid.low = grid.high = c.histogram.extent();
@@ -144,6 +148,25 @@ LhTransferFunction automaticTransferFunction(const Classification& c) {
   autoOptions.sizeExponent = c.options.opacitySizeExponent;
   LhTransferFunction tf = makeAutomaticLhTf(grid, c.result.binCluster, summaries, autoOptions);
   tf.histogram = c.options.mirrored ? LhHistogramKind::Mirrored : LhHistogramKind::Standard;
+  if (probe && c.options.visibilityExponent > 0) {
+    int32_t ids = 0;
+    for (const ClusterStyle& s : tf.clusters) ids = std::max(ids, s.id + 1);
+    std::vector<float> opacity(static_cast<std::size_t>(ids), 0.0f);
+    std::vector<double> voxels(static_cast<std::size_t>(ids), 0.0);
+    std::vector<bool> balanced(static_cast<std::size_t>(ids), false);
+    for (const ClusterStyle& s : tf.clusters) {
+      const auto id = static_cast<std::size_t>(s.id);
+      opacity[id] = s.visible ? s.color.a : 0.0f;
+      voxels[id] = s.weight.value_or(0.0);
+      balanced[id] = s.visible;
+    }
+    VisibilityBalanceOptions bo;
+    bo.exponent = c.options.visibilityExponent;
+    bo.maxOpacity = autoOptions.boundaryOpacity;
+    balanceVisibility(*probe, voxels, balanced, opacity, bo);
+    for (ClusterStyle& s : tf.clusters)
+      if (s.visible) s.color.a = opacity[static_cast<std::size_t>(s.id)];
+  }
   return tf;
 }
 
@@ -172,6 +195,8 @@ struct Session::Impl {
   std::shared_ptr<const Classification> classification;
   uint64_t classificationVersion = 0;  // bumped whenever the classification is dropped
   std::optional<LhTransferFunction> automaticTf;
+  std::shared_ptr<const ProbeSamples> probe;  // of the analysis, for balanced visibility
+  fs::path folder;                            // the analysis folder it was opened from, if any
   std::optional<TransferFunction> userTf;  // set by hand; the automatic one otherwise
   uint64_t tfVersion = 0;                  // bumped whenever the function frames use may change
 
@@ -235,6 +260,7 @@ struct Session::Impl {
     tracer.reset();
     builtHistogram[0].reset();
     builtHistogram[1].reset();
+    probe.reset();
     dropClassification();
     dropRendering();
   }
@@ -380,8 +406,33 @@ struct Session::Impl {
   }
 
   const LhTransferFunction& automatic(const TaskContext& ctx) {
-    if (!automaticTf) automaticTf = lhvis::automaticTransferFunction(cluster(ctx));
+    if (automaticTf) return *automaticTf;
+    const Classification& c = cluster(ctx);
+    if (c.options.visibilityExponent <= 0) {
+      automaticTf = lhvis::automaticTransferFunction(c);
+      return *automaticTf;
+    }
+    // Balanced visibility needs the voxels: the probe of the analysis, once per analysis.
+    const LhHistogram& full = histogram(c.options.mirrored, ctx);
+    if (c.options.mirrored) d2(ctx);
+    if (!probe) probe = std::make_shared<const ProbeSamples>(makeProbe(ctx));
+    const double reference = probeGradientReference(*probe, GradientWeighting{}.percentile);
+    const VisibilityProbe p = visibilityProbe(c, full, *probe, reference);
+    automaticTf = lhvis::automaticTransferFunction(c, &p);
     return *automaticTf;
+  }
+
+  // The probe's |g|: the analysis' gradient, else an analysis folder's gradient_magnitude.nrrd
+  // (so that re-clustering a folder does not need its volume), else the volume's gradient.
+  ProbeSamples makeProbe(const TaskContext& ctx) {
+    if (analysis->gradient.samples.empty() && !folder.empty() && fs::exists(folder / "gradient_magnitude.nrrd")) {
+      const Volume gm = readVolume(folder / "gradient_magnitude.nrrd");
+      if (gm.dims() == analysis->lh.dims && gm.type() == VoxelType::Float32) {
+        const float* m = gm.data<float>();
+        return probeSamples(analysis->lh, [m](std::size_t i) { return m[i]; });
+      }
+    }
+    return probeSamples(analysis->lh, gradientField(ctx));
   }
 
   const TransferFunction& currentTf(const TaskContext& ctx) {
@@ -426,6 +477,7 @@ Session Session::openAnalysisFolder(const fs::path& dir, std::shared_ptr<Artifac
   const AnalysisReport report = readAnalysisReport(dir / "report.json");
   auto impl = std::make_unique<Impl>();
   impl->input = SessionInput{report.inputPath, report.format, {}};
+  impl->folder = dir;
   impl->store = std::move(store);
   impl->analysisOptions = report.analysis;
   impl->classificationOptions.histogramSize = report.histogramSize;

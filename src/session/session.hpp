@@ -30,6 +30,7 @@
 #include "render/renderer.hpp"
 #include "session/frame_cache.hpp"
 #include "tf/transfer_function.hpp"
+#include "tf/visibility_balance.hpp"
 
 namespace lhvis {
 
@@ -70,8 +71,10 @@ struct VoxelClass {
 };
 
 // The automatic LH transfer function of a classification (thesis 4.4.5): every cluster in the
-// colour and with the name the classification gave it, boundaries visible.
-LhTransferFunction automaticTransferFunction(const Classification& c);
+// colour and with the name the classification gave it, boundaries visible. With
+// ClassificationOptions::visibilityExponent and a probe of the voxels, the boundaries' opacities
+// are balanced (balanceVisibility); without a probe they stay those of makeAutomaticLhTf.
+LhTransferFunction automaticTransferFunction(const Classification& c, const VisibilityProbe* probe = nullptr);
 
 struct AnalysisOutputs;  // session/analysis_folder.hpp
 

@@ -23,6 +23,7 @@
 #include "io/stream_writers.hpp"
 #include "io/writers.hpp"
 #include "session/session.hpp"
+#include "session/visibility_probe.hpp"
 
 namespace lhvis {
 namespace fs = std::filesystem;
@@ -489,6 +490,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   // ---- pass 2: derivatives, LH values, histograms, bins ----
   const std::size_t cells = static_cast<std::size_t>(bins) * bins;
   std::vector<uint64_t> standard(cells, 0), mirrored(cells, 0);
+  ProbeSamples probe = emptyProbeSamples(d);
   {
     Stopwatch sw;
     const int64_t nx = d.x, ny = d.y;
@@ -562,6 +564,13 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
               for (int64_t x = 0; x < nx; ++x) gm[static_cast<std::size_t>(to + x)] = grad.samples[static_cast<std::size_t>(from + x)].magnitude;
           }
         });
+        // The balanced visibility's samples (session/visibility_probe.hpp) among the core voxels.
+        addProbeSamples(probe, y0, y1, z0, z1, [&](int64_t x, int64_t y, int64_t z, LhSample& lv, bool& positive, float& m) {
+          const auto ci = static_cast<std::size_t>(((z - z0) * cy + (y - y0)) * nx + x);
+          lv = core.values[ci];
+          positive = core.secondDerivative[ci] > 0.0f;
+          m = grad.samples[static_cast<std::size_t>(windowIndex(y, z) + x)].magnitude;
+        });
         // Histograms of the core voxels, summed into the whole volume's.
         const LhHistogramPair pair = buildLhHistograms(core, bins, range, st.inner);
         for (std::size_t c = 0; c < cells; ++c) {
@@ -628,6 +637,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   // ---- the histograms on rank 0, mean shift once there, its clusters to every rank ----
   ranks.sum(standard, false);
   ranks.sum(mirrored, false);
+  if (co.visibilityExponent > 0) gatherProbeSamples(probe, ranks);
   AnalysisResult r;
   Classification c;
   std::vector<int32_t> binCluster;
@@ -735,7 +745,11 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   together([&] {
     if (!root) return;
     Stopwatch sw;
-    const LhTransferFunction tf = automaticTransferFunction(c);
+    std::optional<VisibilityProbe> visibility;
+    if (co.visibilityExponent > 0)
+      visibility = visibilityProbe(c, fullHistogram(r, co.mirrored), probe,
+                                   probeGradientReference(probe, GradientWeighting{}.percentile));
+    const LhTransferFunction tf = automaticTransferFunction(c, visibility ? &*visibility : nullptr);
     AnalysisOutputs small = outputs;
     small.selected.erase(AnalysisOutput::Lh);
     small.selected.erase(AnalysisOutput::GradientMagnitude);

@@ -1,0 +1,141 @@
+#include "tf/visibility_balance.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "core/error.hpp"
+#include "core/parallel.hpp"
+
+namespace lhvis {
+
+int visibilityProbeStep(const Dims& volume, int64_t maxSamples) {
+  int step = 1;
+  while (visibilityProbeDims(volume, step).count() > std::max<int64_t>(1, maxSamples)) ++step;
+  return step;
+}
+
+Dims visibilityProbeDims(const Dims& volume, int step) {
+  const auto side = [step](int64_t n) { return (n + step - 1) / step; };
+  return Dims{side(volume.x), side(volume.y), side(volume.z)};
+}
+
+std::vector<double> visibilityShares(const VisibilityProbe& probe, const std::vector<float>& opacity) {
+  const Dims d = probe.dims;
+  const auto n = static_cast<std::size_t>(d.count());
+  LHVIS_ASSERT(probe.cluster.size() == n && probe.weight.size() == n, "probe of {} samples, {} clusters, {} weights", n,
+               probe.cluster.size(), probe.weight.size());
+  const std::size_t k = opacity.size();
+  // Each sample's opacity for a ray through step voxels of it.
+  std::vector<float> alpha(n, 0.0f);
+  for (std::size_t i = 0; i < n; ++i) {
+    const int32_t c = probe.cluster[i];
+    if (c < 0 || static_cast<std::size_t>(c) >= k) continue;
+    const double a = std::clamp(static_cast<double>(opacity[static_cast<std::size_t>(c)]) * probe.weight[i], 0.0, 1.0);
+    alpha[i] = static_cast<float>(probe.step == 1 ? a : 1.0 - std::pow(1.0 - a, probe.step));
+  }
+  const int64_t sides[3] = {d.x, d.y, d.z};
+  const int64_t stride[3] = {1, d.x, d.x * d.y};
+  std::vector<double> share(k, 0.0);
+  for (int axis = 0; axis < 3; ++axis) {
+    const int u = (axis + 1) % 3, v = (axis + 2) % 3;
+    // One partial sum per line of columns (fixed chunks), added in order: the same for any thread count.
+    std::vector<std::vector<double>> part(static_cast<std::size_t>(sides[v]), std::vector<double>(k, 0.0));
+    parallelFor(0, sides[v], 1, [&](int64_t v0, int64_t v1) {
+      for (int64_t iv = v0; iv < v1; ++iv) {
+        std::vector<double>& acc = part[static_cast<std::size_t>(iv)];
+        for (int64_t iu = 0; iu < sides[u]; ++iu)
+          for (int dir = 0; dir < 2; ++dir) {
+            double transmittance = 1;
+            for (int64_t s = 0; s < sides[axis] && transmittance > 1e-4; ++s) {
+              const int64_t w = dir == 0 ? s : sides[axis] - 1 - s;
+              const auto i = static_cast<std::size_t>(iu * stride[u] + iv * stride[v] + w * stride[axis]);
+              const double a = alpha[i];
+              if (a <= 0) continue;
+              acc[static_cast<std::size_t>(probe.cluster[i])] += transmittance * a;
+              transmittance *= 1 - a;
+            }
+          }
+      }
+    });
+    for (const auto& p : part)
+      for (std::size_t c = 0; c < k; ++c) share[c] += p[c];
+  }
+  double total = 0;
+  for (double s : share) total += s;
+  if (total > 0)
+    for (double& s : share) s /= total;
+  return share;
+}
+
+void balanceVisibility(const VisibilityProbe& probe, const std::vector<double>& voxels, const std::vector<bool>& balanced,
+                       std::vector<float>& opacity, const VisibilityBalanceOptions& o) {
+  const std::size_t k = opacity.size();
+  LHVIS_ASSERT(voxels.size() == k && balanced.size() == k, "{} opacities, {} sizes, {} flags", k, voxels.size(),
+               balanced.size());
+  // A cluster the probe does not see (smaller than its step), or one of less than minFraction of
+  // the balanced clusters' voxels (a few voxels of noise no opacity makes a part of the picture),
+  // is not balanced: it keeps its opacity and takes no part.
+  std::vector<bool> take(balanced);
+  {
+    std::vector<float> probeOpacity(opacity);
+    for (std::size_t c = 0; c < k; ++c)
+      if (balanced[c]) probeOpacity[c] = o.maxOpacity;
+    const std::vector<double> seen = visibilityShares(probe, probeOpacity);
+    double all = 0;
+    for (std::size_t c = 0; c < k; ++c)
+      if (balanced[c]) all += voxels[c];
+    for (std::size_t c = 0; c < k; ++c)
+      take[c] = balanced[c] && voxels[c] > o.minFraction * all && seen[c] > 0;
+  }
+  // The floors: half of each cluster's share by w^exponent.
+  std::vector<double> floor(k, 0.0);
+  double sum = 0;
+  for (std::size_t c = 0; c < k; ++c)
+    if (take[c]) sum += floor[c] = std::pow(voxels[c], o.exponent);
+  if (sum <= 0) return;
+  for (double& f : floor) f *= o.floorFraction / sum;
+  // The targets: the shares the opacities give now, with every cluster below its floor lifted to it
+  // and the others scaled down together to make room (their proportions, the automatic function's
+  // choice, kept); repeated until no scaled cluster falls below its floor (water filling).
+  const std::vector<double> start = visibilityShares(probe, opacity);
+  double startTotal = 0;
+  for (std::size_t c = 0; c < k; ++c)
+    if (take[c]) startTotal += start[c];
+  if (startTotal <= 0) return;
+  std::vector<double> target(k, 0.0);
+  std::vector<bool> lifted(k, false);
+  for (std::size_t round = 0; round <= k; ++round) {
+    double liftedMass = 0, restMass = 0;
+    for (std::size_t c = 0; c < k; ++c) {
+      if (!take[c]) continue;
+      if (lifted[c]) liftedMass += floor[c];
+      else restMass += start[c] / startTotal;
+    }
+    bool changed = false;
+    for (std::size_t c = 0; c < k; ++c) {
+      if (!take[c]) continue;
+      target[c] = lifted[c] ? floor[c] : (restMass > 0 ? start[c] / startTotal * (1 - liftedMass) / restMass : 0);
+      if (!lifted[c] && target[c] < floor[c]) lifted[c] = changed = true;
+    }
+    if (!changed) break;
+  }
+  // Every cluster at or above its floor: the opacities stay exactly as they were.
+  if (std::none_of(lifted.begin(), lifted.end(), [](bool b) { return b; })) return;
+  for (int it = 0; it < o.iterations; ++it) {
+    const std::vector<double> share = visibilityShares(probe, opacity);
+    // The balanced clusters' shares among themselves (the others keep what they have).
+    double inBalance = 0;
+    for (std::size_t c = 0; c < k; ++c)
+      if (take[c]) inBalance += share[c];
+    if (inBalance <= 0) return;
+    for (std::size_t c = 0; c < k; ++c) {
+      if (!take[c]) continue;
+      const double s = share[c] / inBalance, goal = target[c];
+      // A cluster with no share at all (hidden or empty in the probe) is raised by the most one step allows.
+      const double ratio = s > 0 ? std::clamp(goal / s, 0.25, 4.0) : 4.0;
+      opacity[c] = std::clamp(static_cast<float>(opacity[c] * std::sqrt(ratio)), o.minOpacity, o.maxOpacity);
+    }
+  }
+}
+
+}  // namespace lhvis

@@ -1,0 +1,63 @@
+#pragma once
+// Balanced visibility (issue 13): the automatic transfer function's boundary opacities chosen so
+// that each boundary cluster gets its share of the picture, instead of the outer, large boundaries
+// hiding the small inner ones behind them.
+//
+// A boundary's share of the picture is its part of the opacity accumulated by rays through the
+// volume: rays along +x, -x, +y, -y, +z and -z through every column of a probe grid (every step-th
+// voxel on each axis), emission-absorption front to back, a sample of opacity a behind
+// transmittance T contributing T a to its cluster. The balance gives every boundary i at least a
+// floor, half of its share by w_i^exponent (w_i its voxel count): with 0.25, a boundary of 1% of
+// the voxels next to one of 65% is sure of about 7% of the picture instead of the 1-2% the
+// opacities by intensity leave it; boundaries above their floors keep the proportions the automatic function
+// gave them, scaled down together to make room. It is computed on the data's own clusters only:
+// nothing here knows a truth.
+#include <cstdint>
+#include <vector>
+
+#include "core/volume.hpp"
+
+namespace lhvis {
+
+// The probe: per sample (x fastest) the cluster id of its voxel (-1: none, or a cluster that is not
+// drawn) and the voxel's gradient weight in [0, 1] (thesis 4.5.3: the renderer's min(1, |g| / ref)).
+struct VisibilityProbe {
+  Dims dims;     // the probe grid
+  int step = 1;  // voxels between neighbouring samples, on every axis
+  std::vector<int32_t> cluster;
+  std::vector<float> weight;
+};
+
+// The step of the probe of a volume: the least one that keeps the probe within maxSamples (at least 1).
+inline constexpr int64_t kVisibilityProbeSamples = int64_t{96} * 96 * 96;
+int visibilityProbeStep(const Dims& volume, int64_t maxSamples = kVisibilityProbeSamples);
+// The probe's sides for a volume and a step: ceil(side / step).
+Dims visibilityProbeDims(const Dims& volume, int step);
+
+// Each cluster's share (index: cluster id, ids in [0, clusterCount)) of the accumulated opacity,
+// where cluster id has opacity opacity[id] per voxel (0: not drawn); one sample stands for step
+// voxels, so its opacity is 1 - (1 - a w)^step. The shares sum to 1 (all 0 when nothing is opaque).
+std::vector<double> visibilityShares(const VisibilityProbe& probe, const std::vector<float>& opacity);
+
+struct VisibilityBalanceOptions {
+  // Floors: boundary i gets at least floorFraction * voxels_i^exponent / sum_j voxels_j^exponent of
+  // the picture; the others keep the proportions the automatic function gave them.
+  double exponent = 0.25;
+  double floorFraction = 0.5;
+  double minFraction = 0.005;  // smaller clusters (fraction of the balanced clusters' voxels) are left alone
+  float maxOpacity = 0.6f;  // the largest opacity any balanced cluster gets (the automatic function's)
+  float minOpacity = 0.01f;
+  int iterations = 24;
+};
+
+// Balances opacity[id] for the clusters with balanced[id] set (sizes: the cluster count), whose
+// voxel counts are voxels[id]; the others keep theirs, and so does a balanced cluster the probe
+// does not see and one below minFraction. The targets are the shares the given opacities give, with
+// the clusters below their floors lifted to them and the others scaled down together (water
+// filling); each iteration multiplies every opacity by sqrt(target / share), within [minOpacity,
+// maxOpacity]. When no cluster is below its floor the opacities stay as given. Deterministic (a
+// fixed number of iterations, sums in a fixed order).
+void balanceVisibility(const VisibilityProbe& probe, const std::vector<double>& voxels, const std::vector<bool>& balanced,
+                       std::vector<float>& opacity, const VisibilityBalanceOptions& options = {});
+
+}  // namespace lhvis
