@@ -1,4 +1,5 @@
 // The automatic classification on phantoms with known materials and on the engine scan.
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -294,6 +295,37 @@ TEST(Classification, ContainerObjectAndHolderShareAClusterAndSplitApart) {
   }
   EXPECT_EQ(touching, 1) << "the holder";
   EXPECT_EQ(inside, 1) << "the object";
+}
+
+// Holders (ClassificationOptions::holderOpacity): an object that runs through the volume, a rod
+// along z cut by both z faces with all of its cross-section, is one; a ball that grazes all six
+// faces (cut by each in a disc much smaller than an average slice of its shell) is not, though it
+// touches both faces on every axis, as a head filling the field of view does.
+TEST(Classification, HoldersRunThroughTheVolumeGrazingObjectsDoNot) {
+  auto blurred = [](double t) { return 0.5 * std::erfc(-t / std::sqrt(2.0)); };
+  const Dims d{32, 32, 32};
+  auto rod = [&] {
+    return test::floatField(d, {1, 1, 1}, [&](double x, double y, double) {
+      return 20 + 180 * blurred(4 - std::abs(x - 15.5)) * blurred(4 - std::abs(y - 15.5));
+    });
+  };
+  auto ball = [&] {
+    return test::floatField(d, {1, 1, 1}, [&](double x, double y, double z) {
+      return 20 + 180 * blurred(14 - std::sqrt((x - 15.5) * (x - 15.5) + (y - 15.5) * (y - 15.5) + (z - 15.5) * (z - 15.5)));
+    });
+  };
+  for (const bool holder : {true, false}) {
+    const Classified c = classifyVolume(holder ? rod() : ball(), 0.2, true);
+    const LabelInfo* largest = nullptr;
+    for (const LabelInfo& li : c.classes.labelInfo) {
+      const ClusterInfo& ci = c.classes.clusters[static_cast<std::size_t>(li.cluster)];
+      if (ci.boundary && (!largest || li.voxels > largest->voxels)) largest = &li;
+    }
+    ASSERT_NE(largest, nullptr);
+    EXPECT_EQ(largest->extent[4], 0);  // both touch the z faces
+    EXPECT_EQ(largest->extent[5], d.z - 1);
+    EXPECT_EQ(largest->holder, holder) << largest->name << (holder ? " (the rod)" : " (the ball)");
+  }
 }
 
 }  // namespace

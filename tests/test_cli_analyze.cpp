@@ -111,7 +111,10 @@ TEST(CliAnalyze, BadParametersExitTwoWithOneLine) {
                {{"--integrator", "rk4"}, "--integrator rk4"},
                {{"--step", "0"}, "--step"},
                {{"--histogram-size", "1000"}, "--histogram-size"},
-               {{"--second-derivative", "laplace"}, "--second-derivative"}};
+               {{"--second-derivative", "laplace"}, "--second-derivative"},
+               {{"--kernel-units", "inches"}, "--kernel-units inches"},
+               {{"--relative-threshold", "1.5"}, "--relative-threshold"},
+               {{"--balance-visibility", "5"}, "--balance-visibility"}};
   for (const auto& c : cases) {
     std::vector<std::string> args = {"analyze", phantom, "-o", (tmp / "o").string(), "--no-cache", "-q"};
     args.insert(args.end(), c.flags.begin(), c.flags.end());
@@ -167,6 +170,28 @@ TEST(CliAnalyze, OutputsClassificationWritesOnlyThoseFilesAndClusterStillWorks) 
   for (const char* f : {"labels.nrrd", "clusters.json", "tf.json"}) EXPECT_EQ(slurp(some / f), slurp(all / f)) << f;
   const auto j = nlohmann::json::parse(slurp(some / "report.json"));
   EXPECT_EQ(j["outputs"], nlohmann::json::array({"labels", "clusters", "tf", "report"}));
+}
+
+// Balanced visibility (the default) re-clusters an analysis folder from its own files: the probe's
+// |g| comes from gradient_magnitude.nrrd, so the volume may be gone, and tf.json is analyze's.
+// --method thesis turns the balance off (as --balance-visibility 0 does), and the report says which.
+TEST(CliAnalyze, BalancedVisibilityFromTheFolderAndOffForTheThesis) {
+  test::TempDir tmp;
+  const auto phantom = tmp / "p.nrrd";
+  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "junction", "--size", "40", "-o", phantom.string(), "-q"}).exitCode, 0);
+  const auto dir = tmp / "a", thesis = tmp / "t", off = tmp / "off";
+  ASSERT_EQ(test::runLhvis({"analyze", phantom.string(), "-o", dir.string(), "--no-cache", "-q"}).exitCode, 0);
+  ASSERT_EQ(test::runLhvis({"analyze", phantom.string(), "-o", thesis.string(), "--method", "thesis", "--no-cache", "-q"}).exitCode, 0);
+  ASSERT_EQ(test::runLhvis({"analyze", phantom.string(), "-o", off.string(), "--balance-visibility", "0", "--no-cache", "-q"}).exitCode, 0);
+  const std::string tf = slurp(dir / "tf.json");
+  EXPECT_NE(tf, slurp(off / "tf.json"));  // the junction's air|tissue boundary is lifted
+  EXPECT_EQ(slurp(thesis / "tf.json"), slurp(off / "tf.json"));
+  EXPECT_EQ(nlohmann::json::parse(slurp(dir / "report.json"))["parameters"]["balance_visibility"], 0.25);
+  EXPECT_EQ(nlohmann::json::parse(slurp(thesis / "report.json"))["parameters"]["balance_visibility"], 0.0);
+  fs::remove(phantom);
+  const auto r = test::runLhvis({"cluster", dir.string(), "--no-cache", "-q"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  EXPECT_EQ(slurp(dir / "tf.json"), tf);
 }
 
 TEST(CliAnalyze, OutputsListWritesThoseAndRemovesWhatAnEarlierRunLeft) {

@@ -9,6 +9,7 @@
 
 #include "analysis/lh.hpp"
 #include "analysis/lh_histogram.hpp"
+#include "core/error.hpp"
 #include "core/parallel.hpp"
 #include "core/phantom.hpp"
 #include "support.hpp"
@@ -278,6 +279,7 @@ TEST(Lh, EveryVoxelOfTheBatchEqualsItsOneVoxelTrace) {
     double step;
     bool rise;
     Dims dims = {33, 30, 27};  // not multiples of the 32^3 tiles or of the lanes
+    double relative = 0;       // LhOptions::relativeGradientThreshold
   } cases[] = {{PhantomKind::NestedSpheres, VoxelType::UInt8, {1, 1, 1}, 1.0, true},
                {PhantomKind::Junction, VoxelType::Float32, {1, 1, 1}, 1.0, true},
                {PhantomKind::TwoBalls, VoxelType::Int16, {1.6, 1.6, 0.75}, 0.5, true},
@@ -289,7 +291,10 @@ TEST(Lh, EveryVoxelOfTheBatchEqualsItsOneVoxelTrace) {
                // Axes of size 1 (no upper cell corner there) and a volume of a few words.
                {PhantomKind::NestedSpheres, VoxelType::UInt8, {1, 1, 1}, 1.0, true, {40, 36, 1}},
                {PhantomKind::Junction, VoxelType::Int16, {1, 1, 1}, 1.0, true, {1, 30, 27}},
-               {PhantomKind::Junction, VoxelType::UInt8, {1, 1, 1}, 1.0, true, {5, 3, 2}}};
+               {PhantomKind::Junction, VoxelType::UInt8, {1, 1, 1}, 1.0, true, {5, 3, 2}},
+               // The faint-tail threshold: stopped lanes mark their voxel, which becomes homogeneous.
+               {PhantomKind::NestedSpheres, VoxelType::UInt8, {1, 1, 1}, 1.0, true, {33, 30, 27}, 0.1},
+               {PhantomKind::Junction, VoxelType::Float32, {1, 1, 2}, 0.5, false, {33, 30, 27}, 0.2}};
   for (const Case& c : cases) {
     PhantomOptions po;
     po.kind = c.kind;
@@ -313,6 +318,7 @@ TEST(Lh, EveryVoxelOfTheBatchEqualsItsOneVoxelTrace) {
       o.integrator = integ;
       o.step = c.step;
       o.gradientRiseCriterion = c.rise;
+      o.relativeGradientThreshold = c.relative;
       const LhField all = computeLh(v, g, o);
       // Every other width the build has (16 and 8 lanes, the scalar paths) gives the same bits.
       const int standard = lhVectorLanes();
@@ -383,6 +389,43 @@ TEST(LhHistogram, NearestBinIsRoundClamped) {
   EXPECT_EQ(h.binOf(99.49), 99);
   EXPECT_EQ(h.binOf(-3), 0);
   EXPECT_EQ(h.binOf(300), 255);
+}
+
+// The faint-tail threshold (LhOptions::relativeGradientThreshold) on a blurred step along x, the
+// edge at x = 32, |g| a Gaussian of sigma s around it: a voxel whose |g| is below r times the peak
+// its H or L path climbs to is homogeneous (L = H = f), one above it keeps its boundary's LH value;
+// without the threshold both are traced. gradientThreshold is 0, so only the new rule decides.
+TEST(Lh, FaintTailVoxelsAreHomogeneous) {
+  const double s = 2.0;
+  const Volume v = field({64, 3, 3}, [&](double x, double, double) { return 1000 * normalCdf((x - 32) / s); });
+  const GradientField g = computeGradient(v, DerivativeOptions{});
+  LhOptions o;
+  o.gradientThreshold = 0;
+  const LhTracer plain(v, g, o);
+  o.relativeGradientThreshold = 0.1;
+  const LhTracer faint(v, g, o);
+  // The blurred profile's |g| falls to 10% of its peak at about 2.15 sigma_e of the edge
+  // (sigma_e = sqrt(s^2 + 1), the derivative kernel's sigma 1 added): 4.8 voxels.
+  for (int x : {26, 38}) {  // 6 voxels out: in the tail (8 out, f barely changes and no path starts)
+    const LhTrace t = faint.trace(x, 1, 1);
+    EXPECT_EQ(t.low, t.high) << "x = " << x;
+    EXPECT_EQ(t.low, t.value) << "x = " << x;
+    const LhTrace p = plain.trace(x, 1, 1);
+    EXPECT_LT(p.low + 100, p.high) << "x = " << x;  // traced across the edge without the rule
+  }
+  for (int x : {29, 31, 33, 35}) {  // within 3 voxels: on the boundary
+    const LhTrace t = faint.trace(x, 1, 1);
+    EXPECT_LT(t.low, 50) << "x = " << x;
+    EXPECT_GT(t.high, 950) << "x = " << x;
+  }
+  LhOptions bad;
+  bad.relativeGradientThreshold = 1.5;
+  try {
+    validate(bad);
+    ADD_FAILURE();
+  } catch (const OptionError& e) {
+    EXPECT_EQ(e.field(), "LhOptions.relativeGradientThreshold");
+  }
 }
 
 }  // namespace

@@ -374,3 +374,68 @@ TEST(QualityScores, OffDiagonalApartJoinsMaterialHalos) {
   EXPECT_TRUE(r.allOwn());
   EXPECT_GT(r.minVisibility(), 0.3);
 }
+
+namespace {
+Method improvement(const std::string& name) {
+  for (const Method& m : improvementMethods())
+    if (m.name == name) return m;
+  throw std::runtime_error("no method " + name);
+}
+}  // namespace
+
+// Balanced visibility (on by default): the clusters stay those of the thesis' method, and the
+// smallest boundaries get more of the picture: the junction's air|tissue (behind the other two
+// from most sides) from 0.10 to 0.18 at 40 a side, the five materials' smallest from 0.016 to 0.029.
+TEST(QualityScores, BalancedVisibilityLiftsTheSmallestBoundaries) {
+  for (const char* name : {"junction", "five"}) {
+    const CaseResult thesis = run(name, thesisMethod());
+    const CaseResult balanced = run(name, improvement("balanced"));
+    EXPECT_EQ(thesis.minPurity(), balanced.minPurity()) << name;
+    EXPECT_EQ(thesis.minCoverage(), balanced.minCoverage()) << name;
+    EXPECT_GT(balanced.minVisibility(), 1.5 * thesis.minVisibility()) << name;
+  }
+  EXPECT_GT(run("junction", defaultMethod()).minVisibility(), 0.15);
+}
+
+TEST(QualityScores, BalancedVisibilitySameForAnyThreadCount) {
+  const int before = threadCount();
+  setThreadCount(1);
+  const CaseResult one = run("junction", defaultMethod());
+  setThreadCount(before);
+  const CaseResult all = run("junction", defaultMethod());
+  for (std::size_t i = 0; i < one.boundaries.size(); ++i) EXPECT_EQ(one.boundaries[i].visibility, all.boundaries[i].visibility);
+}
+
+// The faint-tail threshold with a lower absolute one widens every boundary to its blur's extent:
+// nested-mid's coverage 0.82 -> 0.91 at 40 a side, purity still above 0.9.
+TEST(QualityScores, FaintTailsCoverMoreOfEachBoundary) {
+  const CaseResult thesis = run("nested-mid", thesisMethod());
+  const CaseResult faint = run("nested-mid", improvement("faint-tails"));
+  EXPECT_LT(thesis.minCoverage(), 0.85);
+  EXPECT_GT(faint.minCoverage(), 0.88);
+  EXPECT_GT(faint.minPurity(), 0.88);
+}
+
+// Kernels in mm on slices 2.5 times as thick: the gradient no longer blurs across slices 2.5 times
+// as far as within them, so the boundaries are as thin as the truth's: purity 0.92 -> 0.98.
+TEST(QualityScores, MmKernelsKeepThickSliceBoundariesPure) {
+  const CaseResult thesis = run("anisotropic", thesisMethod());
+  const CaseResult mm = run("anisotropic", improvement("kernel-mm"));
+  EXPECT_LT(thesis.minPurity(), 0.94);
+  EXPECT_GT(mm.minPurity(), 0.96);
+  EXPECT_TRUE(mm.allOwn());
+}
+
+// The thesis' method has none of lhvis' additions; the defaults balance the visibility.
+TEST(QualityOptions, ThesisMethodHasNoBalance) {
+  EXPECT_EQ(thesisMethod().options.visibilityExponent, 0.0);
+  EXPECT_GT(ClassificationOptions{}.visibilityExponent, 0.0);
+  ClassificationOptions o;
+  o.visibilityExponent = 3;
+  try {
+    validate(o);
+    ADD_FAILURE();
+  } catch (const OptionError& e) {
+    EXPECT_EQ(e.field(), "ClassificationOptions.visibilityExponent");
+  }
+}

@@ -293,6 +293,11 @@ AnalysisReport readAnalysisReport(const fs::path& reportPath) {
     o.lh.monotonicThreshold = p.at("monotonic_threshold").get<double>();
     o.lh.gradientRiseCriterion = p.at("rise_criterion").get<bool>();
     o.lh.gradientRiseThreshold = p.at("rise_threshold").get<double>();
+    // Reports from before issue 13's options have neither: the thesis' values.
+    o.lh.relativeGradientThreshold = p.value("relative_threshold", 0.0);
+    const std::string units = p.value("kernel_units", std::string("voxels"));
+    if (units != "mm" && units != "voxels") throw InputError(reportPath, "unknown kernel_units \"" + units + "\" (mm, voxels)");
+    o.lh.derivatives.isotropic = units == "mm";
     o.lh.secondDerivative = *d2;
     o.lhBins = p.at("lh_bins").get<int>();
     r.histogramSize = p.at("histogram_size").get<int>();
@@ -357,10 +362,13 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
       {"rise_criterion", o.lh.gradientRiseCriterion},
       {"rise_threshold", o.lh.gradientRiseThreshold},
       {"rise_threshold_per_mm", th.rise},
+      {"relative_threshold", o.lh.relativeGradientThreshold},
+      {"kernel_units", o.lh.derivatives.isotropic ? "mm" : "voxels"},
       {"second_derivative", std::string(toString(o.lh.secondDerivative))},
       {"lh_bins", r.histogram.bins},
       {"histogram_size", histogramBins},
       {"cluster_mirrored", co.mirrored},
+      {"balance_visibility", co.visibilityExponent},
       {"canonical", fmt::format("{} histogram_size={} cluster_mirrored={}", describeParameters(described), co.histogramSize, co.mirrored)},
   };
   if (narrowed) {

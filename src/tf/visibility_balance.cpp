@@ -121,6 +121,7 @@ void balanceVisibility(const VisibilityProbe& probe, const std::vector<double>& 
   }
   // Every cluster at or above its floor: the opacities stay exactly as they were.
   if (std::none_of(lifted.begin(), lifted.end(), [](bool b) { return b; })) return;
+  const std::vector<float> given = opacity;
   for (int it = 0; it < o.iterations; ++it) {
     const std::vector<double> share = visibilityShares(probe, opacity);
     // The balanced clusters' shares among themselves (the others keep what they have).
@@ -131,9 +132,12 @@ void balanceVisibility(const VisibilityProbe& probe, const std::vector<double>& 
     for (std::size_t c = 0; c < k; ++c) {
       if (!take[c]) continue;
       const double s = share[c] / inBalance, goal = target[c];
-      // A cluster with no share at all (hidden or empty in the probe) is raised by the most one step allows.
-      const double ratio = s > 0 ? std::clamp(goal / s, 0.25, 4.0) : 4.0;
-      opacity[c] = std::clamp(static_cast<float>(opacity[c] * std::sqrt(ratio)), o.minOpacity, o.maxOpacity);
+      // By the odds (share / (1 - share)): a large cluster's share near 1 moves as fast as a small
+      // one's near 0. A cluster with no share at all is raised by the most one step allows.
+      const auto odds = [](double x) { return x / std::max(1e-12, 1 - x); };
+      const double ratio = s > 0 ? std::clamp(odds(goal) / odds(s), 1.0 / 16, 16.0) : 16.0;
+      const float lowest = std::max(o.minOpacity, static_cast<float>(given[c] * o.keepFraction));
+      opacity[c] = std::clamp(static_cast<float>(opacity[c] * std::sqrt(ratio)), std::min(lowest, given[c]), o.maxOpacity);
     }
   }
 }

@@ -44,17 +44,22 @@ struct VisibilityBalanceOptions {
   // the picture; the others keep the proportions the automatic function gave them.
   double exponent = 0.25;
   double floorFraction = 0.5;
-  double minFraction = 0.005;  // smaller clusters (fraction of the balanced clusters' voxels) are left alone
+  double minFraction = 0.005;
+  // No cluster is drawn with less than this fraction of its given opacity (nor below minOpacity):
+  // the automatic function's picture stays recognisable (at 0.25 aneurism's main vessels faded to
+  // a quarter for the small vessels' speckle; docs/quality.md), at the price of floors not reached.
+  double keepFraction = 0.5;  // smaller clusters (fraction of the balanced clusters' voxels) are left alone
   float maxOpacity = 0.6f;  // the largest opacity any balanced cluster gets (the automatic function's)
   float minOpacity = 0.01f;
-  int iterations = 24;
+  int iterations = 32;
 };
 
 // Balances opacity[id] for the clusters with balanced[id] set (sizes: the cluster count), whose
 // voxel counts are voxels[id]; the others keep theirs, and so does a balanced cluster the probe
 // does not see and one below minFraction. The targets are the shares the given opacities give, with
 // the clusters below their floors lifted to them and the others scaled down together (water
-// filling); each iteration multiplies every opacity by sqrt(target / share), within [minOpacity,
+// filling); each iteration multiplies every opacity by the square root of its target's odds over its
+// share's (odds: x / (1 - x)), within [minOpacity,
 // maxOpacity]. When no cluster is below its floor the opacities stay as given. Deterministic (a
 // fixed number of iterations, sums in a fixed order).
 void balanceVisibility(const VisibilityProbe& probe, const std::vector<double>& voxels, const std::vector<bool>& balanced,
