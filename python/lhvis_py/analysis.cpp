@@ -46,7 +46,7 @@ py::array histogramArray(const LhHistogram& h, std::shared_ptr<const void> keep)
 ClassificationHandle clusterAnalysis(const AnalysisHandle& a, py::kwargs kwargs) {
   Keywords kw(std::move(kwargs), "cluster");
   KeywordNames names;
-  const ClassificationOptions co = takeClassificationKeywords(kw, names);
+  const ClassificationOptions co = takeClassificationKeywords(kw, names, a.method);
   const WorkKeywords work = takeWorkKeywords(kw);
   kw.finish();
   auto lock = lockSession(*a.box);
@@ -246,14 +246,15 @@ the Analysis is gone.)")
 traces again. Keywords (the flags of `lhvis analyze`): bandwidth=0.2 (fraction of the histogram
 side, or bins with bandwidth_in_bins=True), kernel='epanechnikov'|'normal', min_cluster_size (bins),
 min_cluster_voxels (fraction), stable_bandwidth, split_connected, min_component_size,
-holder_opacity, opacity_by_size, histogram_size=128, mirrored;
+holder_opacity, opacity_by_size, balance_visibility=0.25 (0: the thesis' automatic opacities, the
+default after analyze(method='thesis')), histogram_size=128, mirrored;
 progress=, cancel= as for analyze. Returns a Classification.)")
       .def(
           "classify_voxel",
           [](const AnalysisHandle& a, int64_t x, int64_t y, int64_t z, py::kwargs kwargs) {
             Keywords kw(std::move(kwargs), "classify_voxel");
             KeywordNames names;
-            const ClassificationOptions co = takeClassificationKeywords(kw, names);
+            const ClassificationOptions co = takeClassificationKeywords(kw, names, a.method);
             kw.finish();
             return classifyWith(*a.box, co, x, y, z);
           },
@@ -278,7 +279,7 @@ low, high, second_derivative, low_stop, high_stop.)")
           [](const AnalysisHandle& a, const py::object& dir, py::kwargs kwargs) {
             Keywords kw(std::move(kwargs), "write_folder");
             KeywordNames names;
-            const ClassificationOptions co = takeClassificationKeywords(kw, names);
+            const ClassificationOptions co = takeClassificationKeywords(kw, names, a.method);
             const WorkKeywords work = takeWorkKeywords(kw);
             kw.finish();
             const fs::path d = std::string(py::str(py::module_::import("os").attr("fspath")(dir)));
@@ -305,7 +306,7 @@ low, high, second_derivative, low_stop, high_stop.)")
         AnalysisKeywords ak = takeAnalysisKeywords(kw, names);
         const WorkKeywords work = takeWorkKeywords(kw);
         kw.finish();
-        AnalysisHandle a{makeSession(v, ak.store), nullptr, v};
+        AnalysisHandle a{makeSession(v, ak.store), nullptr, v, ak.method};
         auto lock = lockSession(*a.box);
         names.run([&] { a.box->session.setAnalysisOptions(ak.options); });
         runInterruptible([&](const TaskContext& ctx) { a.box->session.analyze(ctx); }, work.progress, work.cancel);
@@ -315,8 +316,8 @@ low, high, second_derivative, low_stop, high_stop.)")
       py::arg("volume"), R"(Analyse a volume: derivatives, second derivatives, LH values and the LH histograms (what
 `lhvis analyze` computes before clustering). Keywords, the flags of `lhvis analyze` in snake_case
 with the library's defaults: derivative='gaussian'|'central'|'sobel', sigma, radius, integrator=
-'heun'|'rk2'|'euler', step, max_length, gradient_threshold, monotonic_threshold, rise_threshold,
-no_rise_criterion, second_derivative='gradmag'|'hessian', lh_bins, histogram_percentile,
+'heun'|'rk2'|'euler', step, max_length, gradient_threshold, relative_threshold, kernel_units=
+'voxels'|'mm', monotonic_threshold, rise_threshold, no_rise_criterion, second_derivative='gradmag'|'hessian', lh_bins, histogram_percentile,
 method='default'|'thesis'; cache_dir (a folder for the cache
 of derived arrays, '' for the command line's default folder; no cache when not given, unlike the
 command line). Bad values raise ValueError with the

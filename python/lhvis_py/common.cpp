@@ -83,6 +83,12 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   kw.take(stepKeyword.c_str(), lh.step);
   kw.take("max_length", lh.maxLength);
   kw.take("gradient_threshold", lh.gradientThreshold);
+  kw.take("relative_threshold", lh.relativeGradientThreshold);
+  std::string kernelUnits = lh.derivatives.isotropic ? "mm" : "voxels";
+  kw.take("kernel_units", kernelUnits);
+  if (kernelUnits != "mm" && kernelUnits != "voxels")
+    raise(PyExc_ValueError, "kernel_units " + kernelUnits + ": unknown kernel units (mm, voxels)");
+  lh.derivatives.isotropic = kernelUnits == "mm";
   kw.take("monotonic_threshold", lh.monotonicThreshold);
   kw.take("rise_threshold", lh.gradientRiseThreshold);
   kw.take("no_rise_criterion", noRiseCriterion);
@@ -97,10 +103,12 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   names.add("LhOptions.step", stepKeyword);
   names.add("LhOptions.maxLength", "max_length");
   names.add("LhOptions.gradientThreshold", "gradient_threshold");
+  names.add("LhOptions.relativeGradientThreshold", "relative_threshold");
   names.add("LhOptions.monotonicThreshold", "monotonic_threshold");
   names.add("LhOptions.gradientRiseThreshold", "rise_threshold");
   names.add("AnalysisOptions.lhBins", "lh_bins");
   names.add("AnalysisOptions.histogramPercentile", "histogram_percentile");
+  a.method = method;
   if (method == "thesis") a.options.histogramPercentile = 0;
   else if (method != "default") raise(PyExc_ValueError, "method " + method + ": unknown method (default, thesis)");
   // The enumerations as the command line names them (its messages, under the keyword).
@@ -123,8 +131,9 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   return a;
 }
 
-ClassificationOptions takeClassificationKeywords(Keywords& kw, KeywordNames& names) {
+ClassificationOptions takeClassificationKeywords(Keywords& kw, KeywordNames& names, const std::string& method) {
   ClassificationOptions c;
+  if (method == "thesis") c.visibilityExponent = thesisClassificationOptions().visibilityExponent;
   std::string kernel(toString(c.meanShift.kernel));
   bool bandwidthInBins = false;
   kw.take("bandwidth", c.meanShift.bandwidth);
@@ -136,6 +145,7 @@ ClassificationOptions takeClassificationKeywords(Keywords& kw, KeywordNames& nam
   kw.take("split_connected", c.splitConnected);
   kw.take("holder_opacity", c.holderOpacity);
   kw.take("opacity_by_size", c.opacitySizeExponent);
+  kw.take("balance_visibility", c.visibilityExponent);
   kw.take("min_component_size", c.minComponentVoxels);
   kw.take("histogram_size", c.histogramSize);
   kw.take("mirrored", c.mirrored);
@@ -146,6 +156,7 @@ ClassificationOptions takeClassificationKeywords(Keywords& kw, KeywordNames& nam
   names.add("ClassificationOptions.holderOpacity", "holder_opacity");
   names.add("ClassificationOptions.stableBandwidth", "stable_bandwidth");
   names.add("ClassificationOptions.opacitySizeExponent", "opacity_by_size");
+  names.add("ClassificationOptions.visibilityExponent", "balance_visibility");
   names.add("ClassificationOptions.histogramSize", "histogram_size");
   names.add("ClassificationOptions.mirrored", "mirrored");
   const auto k = parseMeanShiftKernel(kernel);

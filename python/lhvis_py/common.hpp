@@ -108,11 +108,13 @@ class Keywords {
 
 struct AnalysisKeywords {
   AnalysisOptions options;
+  std::string method = "default";  // method=: "thesis" also turns the clustering's additions off
   std::shared_ptr<ArtifactStore> store;  // cache_dir: a DiskCache there; none by default
 };
 // stepKeyword: "step" (analyze, trace) or "lh_step" (render, where step is the sample distance).
 AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const std::string& stepKeyword = "step");
-ClassificationOptions takeClassificationKeywords(Keywords& kw, KeywordNames& names);
+// method: the analysis' (AnalysisKeywords::method): "thesis" makes balance_visibility 0 unless given.
+ClassificationOptions takeClassificationKeywords(Keywords& kw, KeywordNames& names, const std::string& method = "default");
 
 // --- volumes
 
@@ -203,6 +205,7 @@ struct AnalysisHandle {
   std::shared_ptr<SessionBox> box;
   std::shared_ptr<const AnalysisResult> result;
   VolumeHandle volume;
+  std::string method = "default";  // analyze's method=
 };
 struct ClassificationHandle {
   std::shared_ptr<SessionBox> box;

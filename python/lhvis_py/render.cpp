@@ -178,11 +178,11 @@ a 1D one from points, or take a classification's automatic one.)")
         std::optional<ClassificationOptions> co;
         if (py::isinstance<VolumeHandle>(source)) {
           AnalysisKeywords ak = takeAnalysisKeywords(kw, names, "lh_step");
-          co = takeClassificationKeywords(kw, names);
+          co = takeClassificationKeywords(kw, names, ak.method);
           box = makeSession(source.cast<const VolumeHandle&>(), ak.store);
           names.run([&] { box->session.setAnalysisOptions(ak.options); });
         } else if (py::isinstance<AnalysisHandle>(source)) {
-          co = takeClassificationKeywords(kw, names);
+          co = takeClassificationKeywords(kw, names, source.cast<const AnalysisHandle&>().method);
           box = source.cast<const AnalysisHandle&>().box;
         } else if (py::isinstance<ClassificationHandle>(source)) {
           const auto& c = source.cast<const ClassificationHandle&>();

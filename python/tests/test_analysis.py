@@ -210,3 +210,18 @@ def test_the_method_and_bandwidth_choice_flags(volume, phantom_file, work):
     assert c.transfer_function().to_json() == lhvis.TransferFunction.load(d / "tf.json").to_json()
     with pytest.raises(ValueError, match=r"^method plain: unknown method \(default, thesis\)$"):
         lhvis.analyze(volume, method="plain")
+
+
+def test_issue_13_keywords(volume, phantom_file, work):
+    d = work / "analysis_issue13"
+    run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--balance-visibility", "0", "--relative-threshold",
+            "0.1", "--kernel-units", "mm", "--outputs", "classification")
+    c = lhvis.analyze(volume, relative_threshold=0.1, kernel_units="mm").cluster(balance_visibility=0)
+    assert c.to_dict() == json.loads((d / "clusters.json").read_text())
+    assert c.transfer_function().to_json() == lhvis.TransferFunction.load(d / "tf.json").to_json()
+    with pytest.raises(ValueError, match=r"^kernel_units inches: unknown kernel units \(mm, voxels\)$"):
+        lhvis.analyze(volume, kernel_units="inches")
+    with pytest.raises(ValueError, match=r"^relative_threshold"):
+        lhvis.analyze(volume, relative_threshold=2)
+    with pytest.raises(ValueError, match=r"^balance_visibility"):
+        lhvis.analyze(volume).cluster(balance_visibility=-1)
