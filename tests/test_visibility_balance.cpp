@@ -119,11 +119,10 @@ TEST(VisibilityBalance, SameForAnyThreadCount) {
 
 TEST(VisibilityProbe, StepKeepsTheProbeSmall) {
   EXPECT_EQ(visibilityProbeStep({64, 64, 64}), 1);
-  EXPECT_EQ(visibilityProbeStep({96, 96, 96}), 1);
-  EXPECT_EQ(visibilityProbeStep({97, 96, 96}), 2);
-  EXPECT_EQ(visibilityProbeStep({256, 256, 256}), 3);
-  EXPECT_EQ(visibilityProbeStep({512, 512, 275}), 5);  // 103 x 103 x 55 samples
-  EXPECT_EQ(visibilityProbeDims({512, 512, 275}, 5), (Dims{103, 103, 55}));
+  EXPECT_EQ(visibilityProbeStep({65, 64, 64}), 2);
+  EXPECT_EQ(visibilityProbeStep({256, 256, 256}), 4);
+  EXPECT_EQ(visibilityProbeStep({512, 512, 275}), 7);  // 74 x 74 x 40 samples
+  EXPECT_EQ(visibilityProbeDims({512, 512, 275}, 7), (Dims{74, 74, 40}));
   EXPECT_EQ(visibilityProbeStep({1, 1, 1}), 1);
 }
 

@@ -413,12 +413,14 @@ struct Session::Impl {
       return *automaticTf;
     }
     // Balanced visibility needs the voxels: the probe of the analysis, once per analysis.
+    Stopwatch sw;
     const LhHistogram& full = histogram(c.options.mirrored, ctx);
     if (c.options.mirrored) d2(ctx);
     if (!probe) probe = std::make_shared<const ProbeSamples>(makeProbe(ctx));
     const double reference = probeGradientReference(*probe, GradientWeighting{}.percentile);
     const VisibilityProbe p = visibilityProbe(c, full, *probe, reference);
     automaticTf = lhvis::automaticTransferFunction(c, &p);
+    timings["balance_visibility"] = sw.seconds();
     return *automaticTf;
   }
 

@@ -31,7 +31,9 @@ std::vector<double> visibilityShares(const VisibilityProbe& probe, const std::ve
     const int32_t c = probe.cluster[i];
     if (c < 0 || static_cast<std::size_t>(c) >= k) continue;
     const double a = std::clamp(static_cast<double>(opacity[static_cast<std::size_t>(c)]) * probe.weight[i], 0.0, 1.0);
-    alpha[i] = static_cast<float>(probe.step == 1 ? a : 1.0 - std::pow(1.0 - a, probe.step));
+    double t = 1;  // (1 - a)^step, by multiplication (step is a small integer)
+    for (int k = 0; k < probe.step; ++k) t *= 1 - a;
+    alpha[i] = static_cast<float>(1 - t);
   }
   const int64_t sides[3] = {d.x, d.y, d.z};
   const int64_t stride[3] = {1, d.x, d.x * d.y};
@@ -129,6 +131,12 @@ void balanceVisibility(const VisibilityProbe& probe, const std::vector<double>& 
     for (std::size_t c = 0; c < k; ++c)
       if (take[c]) inBalance += share[c];
     if (inBalance <= 0) return;
+    // Every share within 2% of its target: done (the picture cannot tell the rest).
+    bool close = true;
+    for (std::size_t c = 0; c < k; ++c)
+      if (take[c] && std::abs(share[c] / inBalance - target[c]) > 0.02 * target[c]) close = false;
+    if (close) break;
+    bool moved = false;
     for (std::size_t c = 0; c < k; ++c) {
       if (!take[c]) continue;
       const double s = share[c] / inBalance, goal = target[c];
@@ -137,8 +145,11 @@ void balanceVisibility(const VisibilityProbe& probe, const std::vector<double>& 
       const auto odds = [](double x) { return x / std::max(1e-12, 1 - x); };
       const double ratio = s > 0 ? std::clamp(odds(goal) / odds(s), 1.0 / 16, 16.0) : 16.0;
       const float lowest = std::max(o.minOpacity, static_cast<float>(given[c] * o.keepFraction));
-      opacity[c] = std::clamp(static_cast<float>(opacity[c] * std::sqrt(ratio)), std::min(lowest, given[c]), o.maxOpacity);
+      const float next = std::clamp(static_cast<float>(opacity[c] * std::sqrt(ratio)), std::min(lowest, given[c]), o.maxOpacity);
+      if (std::abs(next - opacity[c]) > 1e-3f * opacity[c]) moved = true;
+      opacity[c] = next;
     }
+    if (!moved) break;  // every opacity at its bound or settled
   }
 }
 

@@ -29,7 +29,7 @@ struct VisibilityProbe {
 };
 
 // The step of the probe of a volume: the least one that keeps the probe within maxSamples (at least 1).
-inline constexpr int64_t kVisibilityProbeSamples = int64_t{96} * 96 * 96;
+inline constexpr int64_t kVisibilityProbeSamples = int64_t{64} * 64 * 64;
 int visibilityProbeStep(const Dims& volume, int64_t maxSamples = kVisibilityProbeSamples);
 // The probe's sides for a volume and a step: ceil(side / step).
 Dims visibilityProbeDims(const Dims& volume, int step);
