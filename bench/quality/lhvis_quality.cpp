@@ -7,6 +7,8 @@
 //   --pictures DIR: also writes each case's automatic picture by each method, DIR/CASE_METHOD.png
 //                   (192 x 192, azimuth 30, elevation 25: what `lhvis render --tf auto` draws)
 //   lhvis_quality --ranges FILE...   (whether the default robust range narrows each volume's)
+//   lhvis_quality --shares FILE...   (each boundary's opacity and share of the picture, unbalanced
+//                                     and balanced)
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -23,6 +25,7 @@
 #include "io/volume_io.hpp"
 #include "quality_suite.hpp"
 #include "session/session.hpp"
+#include "session/visibility_probe.hpp"
 
 using namespace lhvis;
 using namespace lhvis::quality;
@@ -112,9 +115,39 @@ int main(int argc, char** argv) {
                     r.min == v.range().min && r.max == v.range().max ? "" : "  (narrowed)");
       }
       return 0;
+    } else if (a == "--shares") {
+      // The real scans' balance: each visible boundary's opacity and share of the picture (on the
+      // balance's probe), by the thesis' opacities and by the defaults' balanced ones.
+      for (++i; i < argc; ++i) {
+        std::printf("%s\n", argv[i]);
+        for (const double e : {0.0, ClassificationOptions{}.visibilityExponent}) {
+          Session session = Session::open(argv[i]);
+          ClassificationOptions co;
+          co.visibilityExponent = e;
+          session.setClassificationOptions(co);
+          const LhTransferFunction& tf = session.automaticTransferFunction();
+          const Classification& c = session.labelVoxels();
+          const AnalysisResult& r = session.analyze();
+          const ProbeSamples samples = probeSamples(r.lh, r.gradient);
+          const VisibilityProbe probe = visibilityProbe(c, fullHistogram(r, c.options.mirrored), samples,
+                                                        probeGradientReference(samples, GradientWeighting{}.percentile));
+          int32_t ids = 0;
+          for (const ClusterStyle& st : tf.clusters) ids = std::max(ids, st.id + 1);
+          std::vector<float> opacity(static_cast<std::size_t>(ids), 0.0f);
+          for (const ClusterStyle& st : tf.clusters)
+            if (st.visible) opacity[static_cast<std::size_t>(st.id)] = st.color.a;
+          const std::vector<double> share = visibilityShares(probe, opacity);
+          std::printf("  %s:", e > 0 ? "balanced" : "thesis  ");
+          for (const ClusterStyle& st : tf.clusters)
+            if (st.visible) std::printf("  %s %.3f (%.1f%%)", st.name.c_str(), st.color.a, 100 * share[static_cast<std::size_t>(st.id)]);
+          std::printf("\n");
+        }
+      }
+      return 0;
     } else {
       std::fprintf(stderr,
-                   "usage: lhvis_quality [--side N] [--cases a,b] [--methods m,n] [--json FILE] [--markdown FILE]\n");
+                   "usage: lhvis_quality [--side N] [--cases a,b] [--methods m,n] [--json FILE] [--markdown FILE]\n"
+                   "       lhvis_quality --ranges FILE... | --shares FILE...\n");
       return 2;
     }
   }
