@@ -13,6 +13,7 @@
 #include "core/parallel.hpp"
 #include "session/session.hpp"
 #include "tf/transfer_function.hpp"
+#include "tf/visibility_balance.hpp"
 
 namespace lhvis::quality {
 namespace {
@@ -311,32 +312,9 @@ std::vector<double> visibilityShares(Session& session, const Truth& truth) {
       o *= static_cast<float>(std::min(1.0, a.gradient.samples[static_cast<std::size_t>(i)].magnitude / reference));
     alpha[static_cast<std::size_t>(i)] = o;
   }
-  std::vector<double> share(static_cast<std::size_t>(truth.classes()), 0.0);
-  // Rays along each axis, both ways, through every voxel column; emission-absorption front to
-  // back: a sample of opacity a behind transmittance T contributes T a.
-  const int64_t n[3] = {d.x, d.y, d.z};
-  const int64_t stride[3] = {1, d.x, d.x * d.y};
-  for (int axis = 0; axis < 3; ++axis) {
-    const int u = (axis + 1) % 3, v = (axis + 2) % 3;
-    for (int64_t iv = 0; iv < n[v]; ++iv)
-      for (int64_t iu = 0; iu < n[u]; ++iu)
-        for (int dir = 0; dir < 2; ++dir) {
-          double transmittance = 1;
-          for (int64_t s = 0; s < n[axis] && transmittance > 1e-4; ++s) {
-            const int64_t w = dir == 0 ? s : n[axis] - 1 - s;
-            const auto i = static_cast<std::size_t>(iu * stride[u] + iv * stride[v] + w * stride[axis]);
-            const double o = alpha[i];
-            if (o <= 0) continue;
-            share[truth.label[i]] += transmittance * o;
-            transmittance *= 1 - o;
-          }
-        }
-  }
-  double total = 0;
-  for (double s : share) total += s;
-  if (total > 0)
-    for (double& s : share) s /= total;
-  return share;
+  // Rays along each axis, both ways, through every voxel column (tf/visibility_balance.hpp).
+  const std::vector<int32_t> cls(truth.label.begin(), truth.label.end());
+  return rayShares(d, alpha, cls, static_cast<std::size_t>(truth.classes()));
 }
 
 CaseResult evaluate(Session& session, const QualityCase& qc, const Truth& truth, const Method& method) {

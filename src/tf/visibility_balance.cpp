@@ -19,29 +19,17 @@ Dims visibilityProbeDims(const Dims& volume, int step) {
   return Dims{side(volume.x), side(volume.y), side(volume.z)};
 }
 
-std::vector<double> visibilityShares(const VisibilityProbe& probe, const std::vector<float>& opacity) {
-  const Dims d = probe.dims;
+std::vector<double> rayShares(const Dims& d, const std::vector<float>& alpha, const std::vector<int32_t>& cls,
+                              std::size_t classes) {
   const auto n = static_cast<std::size_t>(d.count());
-  LHVIS_ASSERT(probe.cluster.size() == n && probe.weight.size() == n, "probe of {} samples, {} clusters, {} weights", n,
-               probe.cluster.size(), probe.weight.size());
-  const std::size_t k = opacity.size();
-  // Each sample's opacity for a ray through step voxels of it.
-  std::vector<float> alpha(n, 0.0f);
-  for (std::size_t i = 0; i < n; ++i) {
-    const int32_t c = probe.cluster[i];
-    if (c < 0 || static_cast<std::size_t>(c) >= k) continue;
-    const double a = std::clamp(static_cast<double>(opacity[static_cast<std::size_t>(c)]) * probe.weight[i], 0.0, 1.0);
-    double t = 1;  // (1 - a)^step, by multiplication (step is a small integer)
-    for (int k = 0; k < probe.step; ++k) t *= 1 - a;
-    alpha[i] = static_cast<float>(1 - t);
-  }
+  LHVIS_ASSERT(alpha.size() == n && cls.size() == n, "{} voxels, {} opacities, {} classes", n, alpha.size(), cls.size());
   const int64_t sides[3] = {d.x, d.y, d.z};
   const int64_t stride[3] = {1, d.x, d.x * d.y};
-  std::vector<double> share(k, 0.0);
+  std::vector<double> share(classes, 0.0);
   for (int axis = 0; axis < 3; ++axis) {
     const int u = (axis + 1) % 3, v = (axis + 2) % 3;
     // One partial sum per line of columns (fixed chunks), added in order: the same for any thread count.
-    std::vector<std::vector<double>> part(static_cast<std::size_t>(sides[v]), std::vector<double>(k, 0.0));
+    std::vector<std::vector<double>> part(static_cast<std::size_t>(sides[v]), std::vector<double>(classes, 0.0));
     parallelFor(0, sides[v], 1, [&](int64_t v0, int64_t v1) {
       for (int64_t iv = v0; iv < v1; ++iv) {
         std::vector<double>& acc = part[static_cast<std::size_t>(iv)];
@@ -52,21 +40,39 @@ std::vector<double> visibilityShares(const VisibilityProbe& probe, const std::ve
               const int64_t w = dir == 0 ? s : sides[axis] - 1 - s;
               const auto i = static_cast<std::size_t>(iu * stride[u] + iv * stride[v] + w * stride[axis]);
               const double a = alpha[i];
-              if (a <= 0) continue;
-              acc[static_cast<std::size_t>(probe.cluster[i])] += transmittance * a;
+              if (a <= 0 || cls[i] < 0 || static_cast<std::size_t>(cls[i]) >= classes) continue;
+              acc[static_cast<std::size_t>(cls[i])] += transmittance * a;
               transmittance *= 1 - a;
             }
           }
       }
     });
     for (const auto& p : part)
-      for (std::size_t c = 0; c < k; ++c) share[c] += p[c];
+      for (std::size_t c = 0; c < classes; ++c) share[c] += p[c];
   }
   double total = 0;
-  for (double s : share) total += s;
+  for (double x : share) total += x;
   if (total > 0)
-    for (double& s : share) s /= total;
+    for (double& x : share) x /= total;
   return share;
+}
+
+std::vector<double> visibilityShares(const VisibilityProbe& probe, const std::vector<float>& opacity) {
+  const auto n = static_cast<std::size_t>(probe.dims.count());
+  LHVIS_ASSERT(probe.cluster.size() == n && probe.weight.size() == n, "probe of {} samples, {} clusters, {} weights", n,
+               probe.cluster.size(), probe.weight.size());
+  const std::size_t k = opacity.size();
+  // Each sample's opacity for a ray through step voxels of it.
+  std::vector<float> alpha(n, 0.0f);
+  for (std::size_t i = 0; i < n; ++i) {
+    const int32_t c = probe.cluster[i];
+    if (c < 0 || static_cast<std::size_t>(c) >= k) continue;
+    const double a = std::clamp(static_cast<double>(opacity[static_cast<std::size_t>(c)]) * probe.weight[i], 0.0, 1.0);
+    double t = 1;  // (1 - a)^step, by multiplication (step is a small integer)
+    for (int s = 0; s < probe.step; ++s) t *= 1 - a;
+    alpha[i] = static_cast<float>(1 - t);
+  }
+  return rayShares(probe.dims, alpha, probe.cluster, k);
 }
 
 void balanceVisibility(const VisibilityProbe& probe, const std::vector<double>& voxels, const std::vector<bool>& balanced,

@@ -34,6 +34,14 @@ int visibilityProbeStep(const Dims& volume, int64_t maxSamples = kVisibilityProb
 // The probe's sides for a volume and a step: ceil(side / step).
 Dims visibilityProbeDims(const Dims& volume, int step);
 
+// The share of each class (cls: per voxel of a grid of dims d, x fastest; -1: none) of the opacity
+// accumulated by rays along +x, -x, +y, -y, +z and -z through every column, one sample of opacity
+// alpha per voxel, front to back (a sample behind transmittance T contributes T alpha); the
+// shares sum to 1 (all 0 when nothing is opaque). The quality suite's visibility score is this
+// with the truth's classes.
+std::vector<double> rayShares(const Dims& d, const std::vector<float>& alpha, const std::vector<int32_t>& cls,
+                              std::size_t classes);
+
 // Each cluster's share (index: cluster id, ids in [0, clusterCount)) of the accumulated opacity,
 // where cluster id has opacity opacity[id] per voxel (0: not drawn); one sample stands for step
 // voxels, so its opacity is 1 - (1 - a w)^step. The shares sum to 1 (all 0 when nothing is opaque).
