@@ -150,8 +150,9 @@ void balanceVisibility(const VisibilityProbe& probe, const std::vector<double>& 
       // one's near 0. A cluster with no share at all is raised by the most one step allows.
       const auto odds = [](double x) { return x / std::max(1e-12, 1 - x); };
       const double ratio = s > 0 ? std::clamp(odds(goal) / odds(s), 1.0 / 16, 16.0) : 16.0;
-      const float lowest = std::max(o.minOpacity, static_cast<float>(given[c] * o.keepFraction));
-      const float next = std::clamp(static_cast<float>(opacity[c] * std::sqrt(ratio)), std::min(lowest, given[c]), o.maxOpacity);
+      const float lowest = std::min(given[c], std::max(o.minOpacity, static_cast<float>(given[c] * o.keepFraction)));
+      const float next =
+          std::clamp(static_cast<float>(opacity[c] * std::sqrt(ratio)), lowest, std::max(lowest, o.maxOpacity));
       if (std::abs(next - opacity[c]) > 1e-3f * opacity[c]) moved = true;
       opacity[c] = next;
     }
