@@ -1,7 +1,9 @@
 // Mean shift on LH-like histograms (128^2 and 256^2, bandwidths 0.1 / 0.2 / 0.3 of the side, both
 // kernels), with the plain reference and a thesis-style loop (continuous ascent, O(h^2) window loop,
-// the thesis' bin memo) as peers measured in the same run; and connected components on a 256^3
-// label volume.
+// the thesis' bin memo) as peers measured in the same run; connected components on a 256^3
+// label volume; and the automatic function's balanced visibility on a full 64^3 probe (the
+// largest, that of any volume above 64^3) with a hidden inner boundary to lift, next to one
+// measurement of the picture's shares (what each of its iterations costs).
 //
 //   ./build/release/bench/bench_mean_shift --benchmark_min_time=0.2 --benchmark_repetitions=5
 //   (add --benchmark_report_aggregates_only=true for the statistics alone)
@@ -19,6 +21,7 @@
 #include "analysis/components.hpp"
 #include "analysis/mean_shift.hpp"
 #include "core/parallel.hpp"
+#include "tf/visibility_balance.hpp"
 
 namespace lhvis {
 namespace {
@@ -154,6 +157,55 @@ void BM_Components256(benchmark::State& state) {
   state.SetLabel("256^3, min voxels " + std::to_string(state.range(0)));
 }
 BENCHMARK(BM_Components256)->Arg(8)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", minimum);
+
+// A 64^3 probe: a large outer shell (cluster 0), a middle shell (1) and a small inner ball (2)
+// behind both, as skin, bone and a small structure inside.
+const VisibilityProbe& probe64(std::vector<double>& voxels) {
+  static std::vector<double> counts(3, 0);
+  static const VisibilityProbe p = [] {
+    VisibilityProbe q;
+    q.dims = {64, 64, 64};
+    const auto n = static_cast<std::size_t>(q.dims.count());
+    q.cluster.assign(n, -1);
+    q.weight.assign(n, 1.0f);
+    for (int64_t z = 0; z < 64; ++z)
+      for (int64_t y = 0; y < 64; ++y)
+        for (int64_t x = 0; x < 64; ++x) {
+          const double r = std::hypot(x - 31.5, y - 31.5, z - 31.5);
+          const int c = r >= 26 && r < 30 ? 0 : r >= 14 && r < 17 ? 1 : r < 4 ? 2 : -1;
+          if (c < 0) continue;
+          const auto i = static_cast<std::size_t>(q.dims.index(x, y, z));
+          q.cluster[i] = c;
+          q.weight[i] = static_cast<float>(0.5 + 0.5 * test::hashUniform(3, i));  // gradient weights
+          ++counts[static_cast<std::size_t>(c)];
+        }
+    return q;
+  }();
+  voxels = counts;
+  return p;
+}
+
+void BM_VisibilityShares64(benchmark::State& state) {
+  std::vector<double> voxels;
+  const VisibilityProbe& p = probe64(voxels);
+  for (auto _ : state) benchmark::DoNotOptimize(visibilityShares(p, {0.06f, 0.6f, 0.06f}).data());
+  state.SetLabel("64^3 probe, 3 clusters");
+}
+BENCHMARK(BM_VisibilityShares64)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", minimum);
+
+void BM_BalanceVisibility64(benchmark::State& state) {
+  std::vector<double> voxels;
+  const VisibilityProbe& p = probe64(voxels);
+  std::vector<float> opacity;
+  for (auto _ : state) {
+    opacity = {0.06f, 0.6f, 0.06f};
+    balanceVisibility(p, voxels, {true, true, true}, opacity);
+    benchmark::DoNotOptimize(opacity.data());
+  }
+  state.counters["inner_opacity"] = opacity[2];
+  state.SetLabel("64^3 probe, 3 clusters, the inner one lifted");
+}
+BENCHMARK(BM_BalanceVisibility64)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", minimum);
 
 }  // namespace
 }  // namespace lhvis
