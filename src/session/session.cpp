@@ -196,7 +196,7 @@ struct Session::Impl {
   uint64_t classificationVersion = 0;  // bumped whenever the classification is dropped
   std::optional<LhTransferFunction> automaticTf;
   std::shared_ptr<const ProbeSamples> probe;  // of the analysis, for balanced visibility
-  fs::path folder;                            // the analysis folder it was opened from, if any
+  fs::path folder;  // the analysis folder it was opened from, while its analysis is the folder's
   std::optional<TransferFunction> userTf;  // set by hand; the automatic one otherwise
   uint64_t tfVersion = 0;                  // bumped whenever the function frames use may change
 
@@ -261,6 +261,7 @@ struct Session::Impl {
     builtHistogram[0].reset();
     builtHistogram[1].reset();
     probe.reset();
+    folder.clear();  // the folder's files no longer describe the analysis
     dropClassification();
     dropRendering();
   }
