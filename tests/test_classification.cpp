@@ -2,6 +2,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <numbers>
 
 #include <gtest/gtest.h>
 #include <itkNrrdImageIO.h>
@@ -300,7 +301,9 @@ TEST(Classification, ContainerObjectAndHolderShareAClusterAndSplitApart) {
 // Holders (ClassificationOptions::holderOpacity): an object that runs through the volume, a rod
 // along z cut by both z faces with all of its cross-section, is one; a ball that grazes all six
 // faces (cut by each in a disc much smaller than an average slice of its shell) is not, though it
-// touches both faces on every axis, as a head filling the field of view does.
+// touches both faces on every axis, as a head filling the field of view does; nor is a body that
+// runs through along z with an outline that changes along it (its radius 6 voxels at the faces, 14
+// in the middle), as a chest does.
 TEST(Classification, HoldersRunThroughTheVolumeGrazingObjectsDoNot) {
   auto blurred = [](double t) { return 0.5 * std::erfc(-t / std::sqrt(2.0)); };
   const Dims d{32, 32, 32};
@@ -314,8 +317,15 @@ TEST(Classification, HoldersRunThroughTheVolumeGrazingObjectsDoNot) {
       return 20 + 180 * blurred(14 - std::sqrt((x - 15.5) * (x - 15.5) + (y - 15.5) * (y - 15.5) + (z - 15.5) * (z - 15.5)));
     });
   };
-  for (const bool holder : {true, false}) {
-    const Classified c = classifyVolume(holder ? rod() : ball(), 0.2, true);
+  auto body = [&] {
+    return test::floatField(d, {1, 1, 1}, [&](double x, double y, double z) {
+      const double r = 6 + 8 * std::sin(std::numbers::pi * z / 31);
+      return 20 + 180 * blurred(r - std::hypot(x - 15.5, y - 15.5));
+    });
+  };
+  for (const int kind : {0, 1, 2}) {
+    const bool holder = kind == 0;
+    const Classified c = classifyVolume(kind == 0 ? rod() : kind == 1 ? ball() : body(), 0.2, true);
     const LabelInfo* largest = nullptr;
     for (const LabelInfo& li : c.classes.labelInfo) {
       const ClusterInfo& ci = c.classes.clusters[static_cast<std::size_t>(li.cluster)];
@@ -324,7 +334,7 @@ TEST(Classification, HoldersRunThroughTheVolumeGrazingObjectsDoNot) {
     ASSERT_NE(largest, nullptr);
     EXPECT_EQ(largest->extent[4], 0);  // both touch the z faces
     EXPECT_EQ(largest->extent[5], d.z - 1);
-    EXPECT_EQ(largest->holder, holder) << largest->name << (holder ? " (the rod)" : " (the ball)");
+    EXPECT_EQ(largest->holder, holder) << largest->name << (kind == 0 ? " (the rod)" : kind == 1 ? " (the ball)" : " (the body)");
   }
 }
 

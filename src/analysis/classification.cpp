@@ -90,11 +90,46 @@ void describeClusters(Classification& c, double valueRange, double diagonalFract
 }
 
 // Holders (ClassificationOptions::holderOpacity): an object that runs through the volume along an
-// axis, a tube, a rod or a table: it touches both faces across that axis, and its cut by each of
-// them holds at least kHolderCut of its voxels per slice on average (a prism's cut is one slice of
-// it). An object that only grazes a face, as a head does a field of view that it fills, is cut by
-// a few voxels there and is not a holder.
-constexpr double kHolderCut = 0.5;
+// axis, a tube, a rod or a table:
+// - it touches both faces across that axis, and its cut by each of them holds at least kHolderCut
+//   of its voxels per slice on average (a prism's cut is one slice of it): an object that only
+//   grazes a face, as a head does a field of view that it fills, is cut by a few voxels there;
+// - its cross-section stays the same along the axis: the cuts by five slices evenly spaced across
+//   it, each against the next, overlap by a Jaccard index of at least kHolderSameCut. A chest CT's
+//   body also runs through the field of view along z, but its boundary's cross-section (skin,
+//   lungs, vessels) changes from slice to slice: 0.07 on LIDC2, where the container phantom's
+//   holder, noisy thin walls and all, keeps 0.44.
+constexpr double kHolderCut = 0.5, kHolderSameCut = 0.25;
+// The least Jaccard index between the object's cuts by five slices evenly spaced across axis a.
+double crossSectionSimilarity(const std::vector<uint16_t>& labels, const Dims& d, int a, uint16_t label) {
+  const int64_t sides[3] = {d.x, d.y, d.z};
+  const int u = (a + 1) % 3, v = (a + 2) % 3;
+  auto cut = [&](int64_t at) {
+    std::vector<bool> m(static_cast<std::size_t>(sides[u] * sides[v]));
+    int64_t p[3];
+    p[a] = at;
+    for (p[v] = 0; p[v] < sides[v]; ++p[v])
+      for (p[u] = 0; p[u] < sides[u]; ++p[u])
+        m[static_cast<std::size_t>(p[v] * sides[u] + p[u])] = labels[static_cast<std::size_t>(d.index(p[0], p[1], p[2]))] == label;
+    return m;
+  };
+  double least = 1;
+  std::vector<bool> prev = cut(0);
+  for (int k = 1; k <= 4; ++k) {
+    const std::vector<bool> next = cut((sides[a] - 1) * k / 4);
+    int64_t both = 0, either = 0;
+    for (std::size_t i = 0; i < next.size(); ++i) {
+      both += prev[i] && next[i];
+      either += prev[i] || next[i];
+    }
+    least = std::min(least, either > 0 ? static_cast<double>(both) / static_cast<double>(either) : 0.0);
+    prev = next;
+  }
+  return least;
+}
+bool sameCrossSection(const std::vector<uint16_t>& labels, const Dims& d, int a, uint16_t label) {
+  return crossSectionSimilarity(labels, d, a, label) >= kHolderSameCut;
+}
 void markHolders(const std::vector<uint16_t>& labels, const Dims& d, std::vector<LabelInfo>& info) {
   const int64_t sides[3] = {d.x, d.y, d.z};
   for (int a = 0; a < 3; ++a) {
@@ -115,7 +150,9 @@ void markHolders(const std::vector<uint16_t>& labels, const Dims& d, std::vector
     for (LabelInfo& li : info) {
       if (li.voxels <= 0) continue;
       const double perSlice = static_cast<double>(li.voxels) / static_cast<double>(sides[a]);
-      if (first[li.label] >= kHolderCut * perSlice && last[li.label] >= kHolderCut * perSlice) li.holder = true;
+      if (first[li.label] >= kHolderCut * perSlice && last[li.label] >= kHolderCut * perSlice &&
+          sameCrossSection(labels, d, a, li.label))
+        li.holder = true;
     }
   }
 }
