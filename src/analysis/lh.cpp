@@ -768,21 +768,20 @@ void LhTracer::Impl::traceTiles(int64_t y0, int64_t y1, int64_t z0, int64_t z1, 
         const int64_t bx = b % tx, by = (b / tx) % ty, bz = b / (tx * ty);
         const int64_t bx0 = bx * kTile, bx1 = std::min(nxAll, (bx + 1) * kTile), by0 = y0 + by * kTile;
         const int64_t by1 = std::min(y1, by0 + kTile), bz0 = z0 + bz * kTile, bz1 = std::min(z1, bz0 + kTile);
+        bool traced = false;
 #if defined(__AVX2__)
         if (simd) {
 #if defined(__AVX512F__)
           if (lanes == 16) {
             t.traceBoxSimd<16, T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out, dens);
-            if (t.relative > 0) t.settleFaint<T>(bx0, bx1, by0, by1, bz0, bz1, out);
-            continue;
+            traced = true;
           }
 #endif
-          t.traceBoxSimd<8, T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out, dens);
-          if (t.relative > 0) t.settleFaint<T>(bx0, bx1, by0, by1, bz0, bz1, out);
-          continue;
+          if (!traced) t.traceBoxSimd<8, T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out, dens);
+          traced = true;
         }
 #endif
-        t.traceBox<T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out);
+        if (!traced) t.traceBox<T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out);
         if (t.relative > 0) t.settleFaint<T>(bx0, bx1, by0, by1, bz0, bz1, out);
       }
       progress.advance(static_cast<uint64_t>(b1 - b0));
