@@ -24,8 +24,12 @@ struct Classified {
   Classification classes;
 };
 
-Classified classifyVolume(Volume v, double bandwidth, bool split = false) {
+// The thesis' homogeneity threshold alone unless tails: the faint tails (LhOptions::
+// tailGradientThreshold) label voxels 3 to 4 voxels from an interface as boundary, where the tests
+// below count interiors.
+Classified classifyVolume(Volume v, double bandwidth, bool split = false, bool tails = false) {
   AnalysisOptions ao;
+  if (!tails) ao.lh.tailGradientThreshold = 0;
   AnalysisResult r = analyzeVolume(v, ao, nullptr);
   ClassificationOptions co;
   co.meanShift.bandwidth = bandwidth;
@@ -94,6 +98,42 @@ TEST(Classification, NestedSpheresBoundariesAndMaterialsApartWithMatchingLabels)
     std::printf("  %-12s recall %.4f of %lld voxels\n", expect[e].what, recall, static_cast<long long>(n[e]));
     EXPECT_GE(recall, e < 3 ? 0.99 : 0.90) << expect[e].what;
   }
+}
+
+// The faint tails label the voxels 2 to 3 voxels from an interface by their boundary, where the
+// thesis' threshold left 40% of them to the materials; the clusters stay the thesis' ones.
+TEST(Classification, FaintTailsWidenTheBoundaryLabelsAndKeepTheClusters) {
+  PhantomOptions po;
+  po.dims = {64, 64, 64};
+  const Classified thesis = classifyVolume(makePhantom(po), 0.2, false, false);
+  const Classified tails = classifyVolume(makePhantom(po), 0.2, false, true);
+  ASSERT_EQ(thesis.classes.clusters.size(), tails.classes.clusters.size());
+  for (std::size_t k = 0; k < thesis.classes.clusters.size(); ++k) {
+    EXPECT_EQ(thesis.classes.clusters[k].name, tails.classes.clusters[k].name);
+    EXPECT_EQ(thesis.classes.clusters[k].histogramWeight, tails.classes.clusters[k].histogramWeight);
+  }
+  const auto air = nearestCluster(tails.classes, 20, 100).first, bone = nearestCluster(tails.classes, 100, 200).first;
+  const Dims d = tails.volume.dims();
+  const double R1 = 0.36 * 64, R2 = 0.18 * 64;
+  const Vec3d centre{31.5, 31.5, 31.5};
+  int64_t n = 0, before = 0, after = 0;
+  for (int64_t z = 0; z < d.z; ++z)
+    for (int64_t y = 0; y < d.y; ++y)
+      for (int64_t x = 0; x < d.x; ++x) {
+        const double rr = length(Vec3d{double(x), double(y), double(z)} - centre);
+        int want = -1;
+        if (std::abs(std::abs(rr - R1) - 2.5) < 0.5) want = air;
+        else if (std::abs(std::abs(rr - R2) - 2.5) < 0.5) want = bone;
+        if (want < 0) continue;
+        const std::size_t i = static_cast<std::size_t>(d.index(x, y, z));
+        ++n;
+        before += thesis.classes.labels[i] == want + 1;
+        after += tails.classes.labels[i] == want + 1;
+      }
+  std::printf("  2 to 3 voxels out: %lld voxels, on their boundary %.3f (thesis) and %.3f (tails)\n",
+              static_cast<long long>(n), double(before) / double(n), double(after) / double(n));
+  EXPECT_LT(double(before) / double(n), 0.7);  // 0.61
+  EXPECT_GT(double(after) / double(n), 0.85);  // 0.92
 }
 
 TEST(Classification, TwoBallsOneClusterTwoObjectsWhenSplit) {

@@ -9,6 +9,7 @@
 
 #include "analysis/lh.hpp"
 #include "analysis/lh_histogram.hpp"
+#include "analysis/pipeline.hpp"
 #include "core/error.hpp"
 #include "core/parallel.hpp"
 #include "core/phantom.hpp"
@@ -131,11 +132,12 @@ struct PhantomStats {
 // Voxels within 0.5 voxel of a sharp interface between exactly two materials count as boundary;
 // voxels farther than 4 sigma + 1 from every interface count as interior. Voxels near a junction of
 // three materials are left out: the two-material model of LH values does not hold there.
-PhantomStats phantomStats(const PhantomOptions& po, const DerivativeOptions& d, double tol) {
+PhantomStats phantomStats(const PhantomOptions& po, const DerivativeOptions& d, double tol, bool tails = false) {
   const Volume v = makePhantom(po);
   const GradientField g = computeGradient(v, d);
   LhOptions o;
   o.derivatives = d;
+  if (!tails) o.tailGradientThreshold = 0;  // the thesis' homogeneity threshold alone
   const LhField lh = computeLh(v, g, o);
   const auto mats = phantomMaterials(po);
   const Dims dm = v.dims();
@@ -280,6 +282,7 @@ TEST(Lh, EveryVoxelOfTheBatchEqualsItsOneVoxelTrace) {
     bool rise;
     Dims dims = {33, 30, 27};  // not multiples of the 32^3 tiles or of the lanes
     double relative = 0;       // LhOptions::relativeGradientThreshold
+    double tail = LhOptions{}.tailGradientThreshold;  // the faint tails (on by default)
   } cases[] = {{PhantomKind::NestedSpheres, VoxelType::UInt8, {1, 1, 1}, 1.0, true},
                {PhantomKind::Junction, VoxelType::Float32, {1, 1, 1}, 1.0, true},
                {PhantomKind::TwoBalls, VoxelType::Int16, {1.6, 1.6, 0.75}, 0.5, true},
@@ -294,7 +297,9 @@ TEST(Lh, EveryVoxelOfTheBatchEqualsItsOneVoxelTrace) {
                {PhantomKind::Junction, VoxelType::UInt8, {1, 1, 1}, 1.0, true, {5, 3, 2}},
                // The faint-tail threshold: stopped lanes mark their voxel, which becomes homogeneous.
                {PhantomKind::NestedSpheres, VoxelType::UInt8, {1, 1, 1}, 1.0, true, {33, 30, 27}, 0.1},
-               {PhantomKind::Junction, VoxelType::Float32, {1, 1, 2}, 0.5, false, {33, 30, 27}, 0.2}};
+               {PhantomKind::Junction, VoxelType::Float32, {1, 1, 2}, 0.5, false, {33, 30, 27}, 0.2},
+               // The thesis' threshold alone (no tails).
+               {PhantomKind::NestedSpheres, VoxelType::Int16, {1, 1, 1}, 1.0, true, {33, 30, 27}, 0, 0}};
   for (const Case& c : cases) {
     PhantomOptions po;
     po.kind = c.kind;
@@ -319,6 +324,7 @@ TEST(Lh, EveryVoxelOfTheBatchEqualsItsOneVoxelTrace) {
       o.step = c.step;
       o.gradientRiseCriterion = c.rise;
       o.relativeGradientThreshold = c.relative;
+      o.tailGradientThreshold = c.tail;
       const LhField all = computeLh(v, g, o);
       // Every other width the build has (16 and 8 lanes, the scalar paths) gives the same bits.
       const int standard = lhVectorLanes();
@@ -426,6 +432,51 @@ TEST(Lh, FaintTailVoxelsAreHomogeneous) {
   } catch (const OptionError& e) {
     EXPECT_EQ(e.field(), "LhOptions.relativeGradientThreshold");
   }
+}
+
+// The faint tails (LhOptions::tailGradientThreshold): voxels with |g| between the two thresholds
+// are traced, the others keep the thesis' LH values bit for bit, and the histograms count the
+// tails as homogeneous, so they equal the thesis' histograms.
+TEST(Lh, FaintTailsAreTracedButTheHistogramsAreTheThesisOnes) {
+  PhantomOptions po;
+  po.dims = {48, 48, 48};
+  const Volume v = makePhantom(po);
+  const GradientField g = computeGradient(v, DerivativeOptions{});
+  LhOptions thesis;
+  thesis.tailGradientThreshold = 0;
+  const LhOptions tails;  // the defaults: 0.01, cut at 0.1 of the boundary's peak
+  ASSERT_TRUE(tails.tails());
+  const LhField a = computeLh(v, g, thesis), b = computeLh(v, g, tails);
+  const float below = lhThresholds(tails, v).gradient, floor = lhThresholds(tails, v).tail;
+  int64_t traced = 0, tailVoxels = 0;
+  for (std::size_t i = 0; i < a.values.size(); ++i) {
+    const float m = g.samples[i].magnitude;
+    if (m >= below) {
+      ASSERT_EQ(a.values[i].low, b.values[i].low) << i;
+      ASSERT_EQ(a.values[i].high, b.values[i].high) << i;
+    } else {
+      ASSERT_EQ(a.values[i].low, a.values[i].high) << i;  // homogeneous for the thesis
+      if (m < floor) ASSERT_EQ(b.values[i].low, b.values[i].high) << i;
+      tailVoxels += m >= floor;
+      traced += b.values[i].low < b.values[i].high;
+    }
+  }
+  // The tails reach a shell of about one voxel more around each sphere: thousands of voxels; most
+  // of them are traced (the rest meet a |g| above ten times their own).
+  EXPECT_GT(tailVoxels, 2000);
+  EXPECT_GT(traced, tailVoxels / 2);
+  const ValueRange range = v.range();
+  const LhHistogramPair ha = buildLhHistograms(a, 181, range), hb = buildLhHistograms(b, 181, range, {}, tailValue(v, g, tails));
+  EXPECT_EQ(ha.standard.counts, hb.standard.counts);
+  EXPECT_EQ(ha.mirrored.counts, hb.mirrored.counts);
+  // Without the rule the tails would move counts off the diagonal.
+  EXPECT_NE(ha.standard.counts, buildLhHistograms(b, 181, range).standard.counts);
+  LhOptions bad;
+  bad.tailRelativeThreshold = 1;
+  EXPECT_THROW(validate(bad), OptionError);
+  bad = LhOptions{};
+  bad.tailGradientThreshold = 0.05;  // above the gradient threshold: no tails
+  EXPECT_FALSE(bad.tails());
 }
 
 }  // namespace

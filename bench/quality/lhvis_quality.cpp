@@ -69,6 +69,15 @@ std::vector<Method> allMethods() {
     d.options.boundaryWeighting = w;
     m.push_back(d);
   }
+  { Method t = defaultMethod(); t.name = "default+tail"; m.push_back(t); t = holders; t.name = "default+split-holders+tail"; m.push_back(t); }
+  // The faint tails on top of the defaults, with and without the split.
+  for (const Method& base : {defaultMethod(), holders}) {
+    Method f = base;
+    f.name = base.name + "+faint-tails";
+    f.analysis.lh.gradientThreshold = 0.01;
+    f.analysis.lh.relativeGradientThreshold = 0.1;
+    m.push_back(f);
+  }
   // Everything that wins a case, together: how far the options reach.
   Method all = holders;
   all.name = "default+all";
@@ -209,7 +218,8 @@ int main(int argc, char** argv) {
                                    {"purity", b.purity},
                                    {"coverage", b.coverage},
                                    {"own", b.own},
-                                   {"visibility", b.visibility}});
+                                   {"visibility", b.visibility},
+                                   {"spread", b.spread}});
       json.push_back(j);
     }
     std::fprintf(stderr, "%s done\n", qc.name.c_str());
@@ -232,12 +242,18 @@ int main(int argc, char** argv) {
         r.caseName, r.method, r.histogramBins, r.rangeLow, r.rangeHigh, r.bandwidth, r.clusters, r.boundaryClusters,
         own, r.boundaries.size(), r.minPurity(), r.minCoverage(), r.minVisibility(), r.materialVisibility);
   }
-  md += "\n| case | method | true boundary | voxels | best label | purity | coverage | own | visibility |\n";
-  md += "|---|---|---|---|---|---|---|---|---|\n";
+  md +=
+      "\n| case | method | true boundary | voxels | best label | purity | coverage | own | visibility | where its "
+      "voxels went |\n";
+  md += "|---|---|---|---|---|---|---|---|---|---|\n";
   for (const CaseResult& r : results)
-    for (const auto& b : r.boundaries)
-      md += fmt::format("| {} | {} | {} | {} | {} | {:.2f} | {:.2f} | {} | {:.3f} |\n", r.caseName, r.method, b.name,
-                        b.voxels, b.bestName, b.purity, b.coverage, b.own ? "yes" : "no", b.visibility);
+    for (const auto& b : r.boundaries) {
+      std::string spread;
+      for (const auto& [name, fraction] : b.spread)
+        spread += fmt::format("{}{} {:.2f}", spread.empty() ? "" : ", ", name, fraction);
+      md += fmt::format("| {} | {} | {} | {} | {} | {:.2f} | {:.2f} | {} | {:.3f} | {} |\n", r.caseName, r.method,
+                        b.name, b.voxels, b.bestName, b.purity, b.coverage, b.own ? "yes" : "no", b.visibility, spread);
+    }
   std::cout << md;
   if (!markdownPath.empty()) std::ofstream(markdownPath) << md;
   std::ofstream(jsonPath) << json.dump(1) << "\n";

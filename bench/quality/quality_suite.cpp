@@ -204,6 +204,7 @@ Method thesisMethod() {
   Method m;
   m.name = "thesis";
   m.analysis.histogramPercentile = 0;
+  m.analysis.lh.tailGradientThreshold = 0;
   m.options = thesisClassificationOptions();
   return m;
 }
@@ -358,6 +359,14 @@ CaseResult evaluate(Session& session, const QualityCase& qc, const Truth& truth,
       }
     }
     if (b.bestLabel > 0) b.bestName = c.labelInfo[static_cast<std::size_t>(b.bestLabel - 1)].name;
+    std::vector<std::pair<int64_t, std::size_t>> held;
+    for (std::size_t l = 0; l < labels; ++l)
+      if (const int64_t n = joint[l * static_cast<std::size_t>(classes) + static_cast<std::size_t>(k)]; n > 0)
+        held.emplace_back(-n, l);
+    std::sort(held.begin(), held.end());
+    for (std::size_t j = 0; j < std::min<std::size_t>(4, held.size()); ++j)
+      b.spread.emplace_back(held[j].second == 0 ? std::string("unlabelled") : c.labelInfo[held[j].second - 1].name,
+                            static_cast<double>(-held[j].first) / static_cast<double>(b.voxels));
     b.visibility = share[static_cast<std::size_t>(k)];
     r.boundaries.push_back(b);
   }

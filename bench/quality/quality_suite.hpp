@@ -81,6 +81,9 @@ struct BoundaryScore {
   double coverage = 0;    // |best ∩ B| / |B|
   bool own = false;       // no other true boundary has the same best label
   double visibility = 0;  // its share of the picture's accumulated opacity
+  // Where its voxels went: the labels holding the most of them (0: "unlabelled"), largest first,
+  // with the fraction of its voxels each holds (at most four).
+  std::vector<std::pair<std::string, double>> spread;
 };
 
 struct CaseResult {

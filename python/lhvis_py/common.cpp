@@ -84,6 +84,8 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   kw.take("max_length", lh.maxLength);
   kw.take("gradient_threshold", lh.gradientThreshold);
   kw.take("relative_threshold", lh.relativeGradientThreshold);
+  kw.take("tail_threshold", lh.tailGradientThreshold);
+  kw.take("tail_relative", lh.tailRelativeThreshold);
   std::string kernelUnits = lh.derivatives.isotropic ? "mm" : "voxels";
   kw.take("kernel_units", kernelUnits);
   if (kernelUnits != "mm" && kernelUnits != "voxels")
@@ -104,12 +106,14 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   names.add("LhOptions.maxLength", "max_length");
   names.add("LhOptions.gradientThreshold", "gradient_threshold");
   names.add("LhOptions.relativeGradientThreshold", "relative_threshold");
+  names.add("LhOptions.tailGradientThreshold", "tail_threshold");
+  names.add("LhOptions.tailRelativeThreshold", "tail_relative");
   names.add("LhOptions.monotonicThreshold", "monotonic_threshold");
   names.add("LhOptions.gradientRiseThreshold", "rise_threshold");
   names.add("AnalysisOptions.lhBins", "lh_bins");
   names.add("AnalysisOptions.histogramPercentile", "histogram_percentile");
   a.method = method;
-  if (method == "thesis") a.options.histogramPercentile = 0;
+  if (method == "thesis") a.options.histogramPercentile = 0, a.options.lh.tailGradientThreshold = 0;
   else if (method != "default") raise(PyExc_ValueError, "method " + method + ": unknown method (default, thesis)");
   // The enumerations as the command line names them (its messages, under the keyword).
   const auto k = parseDerivativeKernel(derivative);

@@ -399,8 +399,31 @@ Classification classifyHistogram(const LhHistogram& full, double valueRange, con
   c.result = clusterGrid(c.grid, c.histogram, valueRange, c.options, c.options.meanShift, &c.parts);
   c.chosenBandwidth = c.options.meanShift.bandwidth;
   c.valueRange = valueRange;
+  c.voxelCluster = nearestClusterFill(c.result.binCluster, c.histogram.bins);
   describeClusters(c, valueRange, o.diagonalFraction);
   return c;
+}
+
+std::vector<int32_t> nearestClusterFill(const std::vector<int32_t>& binCluster, int side) {
+  std::vector<int32_t> out = binCluster;
+  // Breadth first from every bin with a cluster at once, in index order: deterministic.
+  std::vector<int32_t> queue;
+  queue.reserve(out.size());
+  for (std::size_t b = 0; b < out.size(); ++b)
+    if (out[b] >= 0) queue.push_back(static_cast<int32_t>(b));
+  for (std::size_t q = 0; q < queue.size(); ++q) {
+    const int32_t b = queue[q], x = b % side, y = b / side;
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dx = -1; dx <= 1; ++dx) {
+        const int32_t nx = x + dx, ny = y + dy;
+        if ((dx == 0 && dy == 0) || nx < 0 || ny < 0 || nx >= side || ny >= side) continue;
+        const int32_t n = ny * side + nx;
+        if (out[static_cast<std::size_t>(n)] >= 0) continue;
+        out[static_cast<std::size_t>(n)] = out[static_cast<std::size_t>(b)];
+        queue.push_back(n);
+      }
+  }
+  return out;
 }
 
 void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, const Dims& dims, const TaskContext& ctx) {
@@ -420,7 +443,7 @@ void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, 
     for (int h = 0; h < bins; ++h)
       for (int l = 0; l < bins; ++l) {
         labelOf[static_cast<std::size_t>(h) * bins + l] =
-            static_cast<uint16_t>(c.result.binCluster[static_cast<std::size_t>(clusteredBinIndex(c, full, l, h))] + 1);
+            static_cast<uint16_t>(c.voxelCluster[static_cast<std::size_t>(clusteredBinIndex(c, full, l, h))] + 1);
       }
     const LhBinner binOf(full);
     const bool swapSides = o.mirrored;

@@ -122,6 +122,11 @@ struct Classification {
   LhHistogram histogram;          // the downsampled histogram that was clustered
   WeightedGrid2D grid;            // the same, as mean shift's input
   MeanShiftResult result;
+  // The cluster of each clustered bin for a voxel: result.binCluster where the bin has one, else
+  // that of the nearest bin that has one (8-neighbour steps; ties to the bin reached first in
+  // index order). Only voxels the histogram does not count (the faint tails, lh_histogram.hpp)
+  // land in bins without a cluster; -1 only when no bin has one.
+  std::vector<int32_t> voxelCluster;
   double chosenBandwidth = 0;     // the bandwidth mean shift ran at (options.meanShift's unit)
   std::vector<ClusterInfo> clusters;
   std::vector<uint16_t> labels;      // per voxel, x fastest; 0 = no cluster (empty until labelVoxels)
@@ -139,6 +144,9 @@ struct Classification {
   std::vector<Part> parts;
   double valueRange = 0;  // classifyHistogram's (the unit of options.diagonalFraction)
 };
+
+// Classification::voxelCluster's rule for a side x side map of cluster ids (-1: none).
+std::vector<int32_t> nearestClusterFill(const std::vector<int32_t>& binCluster, int side);
 
 // The weighted grid of a histogram (counts as weights).
 WeightedGrid2D toGrid(const LhHistogram& h);

@@ -103,12 +103,20 @@ struct LhTracer::Impl {
   LhThresholds th;
   Integrator integrator = Integrator::Heun;
   bool riseCriterion = true;
-  float relative = 0;  // LhOptions::relativeGradientThreshold
+  float relative = 0;      // LhOptions::relativeGradientThreshold
+  float tailRelative = 0;  // LhOptions::tailRelativeThreshold, where the tails are on
   Dims dims;
 
-  // The |g| beyond which a path's seed is in a faint tail (relativeGradientThreshold); infinity when off.
+  // The |g| below which a voxel is homogeneous: the tails' threshold where they are on.
+  float homogeneousBelow() const { return th.tail > 0 ? th.tail : th.gradient; }
+  // Whether a path can end in a faint tail (NaN), so that settleFaint has to run.
+  bool faintCuts() const { return relative > 0 || tailRelative > 0; }
+  // The |g| beyond which a path's seed is in a faint tail (relativeGradientThreshold, and
+  // tailRelativeThreshold for a tail voxel: |g| below gradientThreshold); infinity when off.
   float faintLimit(float seedMagnitude) const {
-    return relative > 0 ? seedMagnitude / relative : std::numeric_limits<float>::infinity();
+    float limit = relative > 0 ? seedMagnitude / relative : std::numeric_limits<float>::infinity();
+    if (tailRelative > 0 && seedMagnitude < th.gradient) limit = std::min(limit, seedMagnitude / tailRelative);
+    return limit;
   }
 
   bool inside(const V4& p) const {
@@ -299,7 +307,7 @@ struct LhTracer::Impl {
   LhSample traceOne(int64_t idx, StopReason& rl, StopReason& rh, std::vector<LhPathPoint>* lowPath,
                     std::vector<LhPathPoint>* highPath) const {
     const V4 c = atVoxel<T>(idx);
-    if (gradient[idx].magnitude < th.gradient) {
+    if (gradient[idx].magnitude < homogeneousBelow()) {
       rl = rh = StopReason::Homogeneous;
       return {c[3], c[3]};
     }
@@ -352,7 +360,7 @@ struct LhTracer::Impl {
             ++z;
           }
         }
-        if (t.gradient[i].magnitude < t.th.gradient) {
+        if (t.gradient[i].magnitude < t.homogeneousBelow()) {
           const float f = static_cast<float>(static_cast<const T*>(t.values)[i]);
           *o = {f, f};
           continue;
@@ -704,6 +712,7 @@ LhTracer::LhTracer(const Volume& v, const GradientField& g, const LhOptions& o, 
   t.integrator = o.integrator;
   t.riseCriterion = o.gradientRiseCriterion;
   t.relative = static_cast<float>(o.relativeGradientThreshold);
+  t.tailRelative = t.th.tail > 0 ? static_cast<float>(o.tailRelativeThreshold) : 0.0f;
 }
 
 LhTracer::~LhTracer() = default;
@@ -782,7 +791,7 @@ void LhTracer::Impl::traceTiles(int64_t y0, int64_t y1, int64_t z0, int64_t z1, 
         }
 #endif
         if (!traced) t.traceBox<T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out);
-        if (t.relative > 0) t.settleFaint<T>(bx0, bx1, by0, by1, bz0, bz1, out);
+        if (t.faintCuts()) t.settleFaint<T>(bx0, bx1, by0, by1, bz0, bz1, out);
       }
       progress.advance(static_cast<uint64_t>(b1 - b0));
     });

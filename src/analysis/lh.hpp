@@ -65,6 +65,18 @@ struct LhOptions {
   // within 2.15 s of the edge: the PSF's 3 sigmas for a PSF and a derivative kernel of one voxel
   // each). 0: off (the thesis).
   double relativeGradientThreshold = 0;
+  // The faint tails (issue 13), in [0, gradientThreshold): voxels whose |g| lies between this and
+  // gradientThreshold are traced too, and their L and H label them, but the LH histograms count
+  // them as homogeneous (L = H = f, lh_histogram.hpp's tail rule), so the clusters are those of
+  // gradientThreshold alone. A boundary's band of labelled voxels then reaches further into its
+  // blurred profile (for a contrast of a quarter of the range, a PSF and a derivative kernel of one
+  // voxel each, from about 1.7 to about 2.6 PSF sigmas). 0: off (the thesis).
+  double tailGradientThreshold = 0.01;
+  // A tail voxel stays homogeneous when one of its paths meets a |g| larger than its own |g|
+  // divided by this, in (0, 1): it lies too far out in a much stronger boundary's profile (the rule
+  // of relativeGradientThreshold, for the tail voxels alone). 0: no such cut.
+  double tailRelativeThreshold = 0.1;
+  bool tails() const { return tailGradientThreshold > 0 && tailGradientThreshold < gradientThreshold; }
 };
 
 // Throws OptionError naming the field when an option is out of range (a step that is not positive,
@@ -99,6 +111,7 @@ namespace lhvis {
 // Thresholds of LhOptions turned into the data's units, and the step in grid coordinates.
 struct LhThresholds {
   float gradient = 0;   // per mm
+  float tail = 0;       // per mm (LhOptions::tailGradientThreshold; 0: no tails)
   float monotonic = 0;  // intensity units
   float rise = 0;       // per mm
   double stepMm = 1;    // physical step length

@@ -24,7 +24,8 @@ int defaultLhBins(VoxelType type, const ValueRange& r) {
   return 1024;
 }
 
-LhHistogram buildLhHistogram(const LhField& lh, bool mirrored, int bins, ValueRange range, const TaskContext& ctx) {
+LhHistogram buildLhHistogram(const LhField& lh, bool mirrored, int bins, ValueRange range, const TaskContext& ctx,
+                             const TailValue& tail) {
   LHVIS_ASSERT(bins >= 2, "bins {}", bins);
   LhHistogram h;
   h.bins = bins;
@@ -45,7 +46,9 @@ LhHistogram buildLhHistogram(const LhField& lh, bool mirrored, int bins, ValueRa
     local.assign(cells, 0);
     auto binOf = [&](float v) { return static_cast<std::size_t>(nearestBinClamped((v - h.min) * inv, bins)); };
     for (int64_t i = b; i < e; ++i) {
-      const LhSample s = mirrored ? lh.mirrored(i) : lh.values[static_cast<std::size_t>(i)];
+      LhSample s = mirrored ? lh.mirrored(i) : lh.values[static_cast<std::size_t>(i)];
+      if (tail && s.low != s.high)
+        if (const float f = tail(i); f == f) s = {f, f};
       ++local[binOf(s.high) * static_cast<std::size_t>(bins) + binOf(s.low)];
     }
     progress.advance(static_cast<uint64_t>(e - b));
@@ -56,7 +59,8 @@ LhHistogram buildLhHistogram(const LhField& lh, bool mirrored, int bins, ValueRa
   return h;
 }
 
-LhHistogramPair buildLhHistograms(const LhField& lh, int bins, ValueRange range, const TaskContext& ctx) {
+LhHistogramPair buildLhHistograms(const LhField& lh, int bins, ValueRange range, const TaskContext& ctx,
+                                  const TailValue& tail) {
   LHVIS_ASSERT(bins >= 2, "bins {}", bins);
   LhHistogramPair out;
   for (LhHistogram* h : {&out.standard, &out.mirrored}) {
@@ -84,7 +88,9 @@ LhHistogramPair buildLhHistograms(const LhField& lh, int bins, ValueRange range,
     for (int64_t i0 = b; i0 < e; i0 += kStep) {
       const int64_t i1 = std::min(e, i0 + kStep);
       for (int64_t i = i0; i < i1; ++i) {
-        const LhSample s = lh.values[static_cast<std::size_t>(i)];
+        LhSample s = lh.values[static_cast<std::size_t>(i)];
+        if (tail && s.low != s.high)
+          if (const float f = tail(i); f == f) s = {f, f};
         const std::size_t l = static_cast<std::size_t>(binOf(s.low)), h = static_cast<std::size_t>(binOf(s.high));
         ++ls[h * stride + l];
         // Mirrored LH (thesis 4.4.2): L and H swapped where f'' > 0.

@@ -49,9 +49,17 @@ struct LhHistogram {
 int defaultLhBins(const Volume& v);
 int defaultLhBins(VoxelType type, const ValueRange& range);
 
+// The faint tails' rule (LhOptions::tailGradientThreshold): the histograms count a tail voxel, one
+// traced although its |g| is below gradientThreshold, as homogeneous, at (f, f), where the
+// thresholds without tails would have put it; so the clusters are those of gradientThreshold, and
+// the tails only get labels. TailValue(i): f of voxel i (index into lh.values) where it is such a
+// voxel, NaN elsewhere; empty: no tails.
+using TailValue = std::function<float(int64_t)>;
+
 // Counts every voxel's (L, H) (or the mirrored pair) into bins x bins bins spanning range.
 // Deterministic. Expects bins >= 2.
-LhHistogram buildLhHistogram(const LhField& lh, bool mirrored, int bins, ValueRange range, const TaskContext& ctx = {});
+LhHistogram buildLhHistogram(const LhField& lh, bool mirrored, int bins, ValueRange range, const TaskContext& ctx = {},
+                             const TailValue& tail = {});
 
 // Both histograms at once, standard and mirrored (thesis 4.4.1, 4.4.2), in one pass over the
 // voxels: each voxel's two bins are found once and counted in each. Equal to two
@@ -59,7 +67,8 @@ LhHistogram buildLhHistogram(const LhField& lh, bool mirrored, int bins, ValueRa
 struct LhHistogramPair {
   LhHistogram standard, mirrored;
 };
-LhHistogramPair buildLhHistograms(const LhField& lh, int bins, ValueRange range, const TaskContext& ctx = {});
+LhHistogramPair buildLhHistograms(const LhField& lh, int bins, ValueRange range, const TaskContext& ctx = {},
+                                  const TailValue& tail = {});
 
 // The bin index of each value, as buildLhHistogram counts it (binOf's rule), for a tight loop.
 class LhBinner {

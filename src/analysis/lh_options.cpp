@@ -66,6 +66,7 @@ LhThresholds lhThresholds(const LhOptions& o, double width, const Vec3d& sp) {
   const double voxelMm = std::min({sp.x, sp.y, sp.z});
   LhThresholds t;
   t.gradient = static_cast<float>(o.gradientThreshold * width / voxelMm);
+  t.tail = o.tails() ? static_cast<float>(o.tailGradientThreshold * width / voxelMm) : 0.0f;
   t.monotonic = static_cast<float>(o.monotonicThreshold * width);
   t.rise = static_cast<float>(o.gradientRiseThreshold * width / voxelMm);
   t.stepMm = o.step * voxelMm;
@@ -88,6 +89,10 @@ void validate(const LhOptions& o) {
   optcheck::real("LhOptions.thresholdRange", o.thresholdRange, 0, 1e300, "(intensity units; 0: the value range)");
   optcheck::real("LhOptions.relativeGradientThreshold", o.relativeGradientThreshold, 0, 0.999,
                  "(fraction of the largest |g| on the voxel's paths; 0: off)");
+  optcheck::real("LhOptions.tailGradientThreshold", o.tailGradientThreshold, 0, 1,
+                 "(fraction of the value range per voxel; 0: off, and off where not below the gradient threshold)");
+  optcheck::real("LhOptions.tailRelativeThreshold", o.tailRelativeThreshold, 0, 0.999,
+                 "(fraction of the largest |g| on a tail voxel's paths; 0: no cut)");
 }
 
 }  // namespace lhvis

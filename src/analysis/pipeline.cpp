@@ -5,6 +5,7 @@
 #include "analysis/intensity_histogram.hpp"
 
 #include <chrono>
+#include <limits>
 
 #include <fmt/format.h>
 
@@ -33,7 +34,10 @@ std::string lhText(const LhOptions& o) {
                      o.monotonicThreshold, o.gradientRiseCriterion, o.gradientRiseThreshold) +
          (o.thresholdRange > 0 ? fmt::format(" threshold_range={:.17g}", o.thresholdRange) : std::string()) +
          (o.relativeGradientThreshold > 0 ? fmt::format(" relative_threshold={:.17g}", o.relativeGradientThreshold)
-                                          : std::string());
+                                          : std::string()) +
+         (o.tails() ? fmt::format(" tail_threshold={:.17g} tail_relative={:.17g}", o.tailGradientThreshold,
+                                  o.tailRelativeThreshold)
+                    : std::string());
 }
 
 // Loads n elements stored under key into v; allocates only when the entry exists.
@@ -113,6 +117,19 @@ LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o) {
     if (r.width() < v.range().width()) lh.thresholdRange = r.width();
   }
   return lh;
+}
+
+TailValue tailValue(const Volume& v, const GradientField& g, const LhOptions& traced) {
+  if (!traced.tails()) return {};
+  const float below = lhThresholds(traced, v).gradient;
+  const GradientSample* gs = g.samples.data();
+  return dispatchVoxelType(v.type(), [&](auto tag) -> TailValue {
+    using T = decltype(tag);
+    const T* values = v.data<T>();
+    return [values, gs, below](int64_t i) {
+      return gs[i].magnitude < below ? static_cast<float>(values[i]) : std::numeric_limits<float>::quiet_NaN();
+    };
+  });
 }
 
 ValueRange histogramRange(const Volume& v, const AnalysisOptions& o) {
@@ -225,7 +242,7 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& options, Ar
       r.mirroredHistogram.counts.assign(both.begin() + static_cast<std::ptrdiff_t>(cells), both.end());
     } else {
       if (!haveD2) loadD2(r.lh.secondDerivative);
-      LhHistogramPair pair = buildLhHistograms(r.lh, bins, range, ctx);
+      LhHistogramPair pair = buildLhHistograms(r.lh, bins, range, ctx, tailValue(v, r.gradient, o.lh));
       r.histogram = std::move(pair.standard);
       r.mirroredHistogram = std::move(pair.mirrored);
       both = r.histogram.counts;

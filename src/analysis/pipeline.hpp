@@ -65,6 +65,11 @@ ValueRange robustHistogramRange(const ValueRange& full, const std::vector<uint64
 // range's width when AnalysisOptions::histogramPercentile narrows the range.
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o);
 
+// The faint tails' rule for the histograms (lh_histogram.hpp's TailValue) of a volume traced with
+// these options (lhOptionsFor's) and this gradient: the voxels whose |g| is below the gradient
+// threshold; empty when the tails are off. Keeps pointers to v and g.
+TailValue tailValue(const Volume& v, const GradientField& g, const LhOptions& traced);
+
 // A canonical text of every parameter that affects the arrays (for the report): histogramPercentile
 // only when it is not 0 (the report names it only where it narrowed the range).
 std::string describeParameters(const AnalysisOptions& o);

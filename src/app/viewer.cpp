@@ -807,7 +807,7 @@ VoxelInfo Viewer::voxelInfo(int64_t x, int64_t y, int64_t z) const {
   std::shared_ptr<const Classification> c = s.classificationShared();
   if (!c) return info;
   const LhSample sample = c->options.mirrored ? a.lh.mirrored(static_cast<int64_t>(i)) : a.lh.values[i];
-  info.cluster = c->result.binCluster[static_cast<std::size_t>(classifiedBin(*c, s.fullHistogram(c->options.mirrored), sample))];
+  info.cluster = c->voxelCluster[static_cast<std::size_t>(classifiedBin(*c, s.fullHistogram(c->options.mirrored), sample))];
   for (const auto& [from, into] : state_.merges)
     if (info.cluster == from) info.cluster = into;
   if (c->labelled) info.label = c->labels[i];
@@ -900,7 +900,7 @@ void Viewer::refreshSlices() {
       cl = c->labelInfo[l - 1].cluster;
     } else {
       const LhSample smp = c->options.mirrored ? a->lh.mirrored(idx) : a->lh.values[static_cast<std::size_t>(idx)];
-      cl = c->result.binCluster[static_cast<std::size_t>(classifiedBin(*c, *full, smp))];
+      cl = c->voxelCluster[static_cast<std::size_t>(classifiedBin(*c, *full, smp))];
     }
     return cl >= 0 ? remap[static_cast<std::size_t>(cl)] : -1;
   };

@@ -24,6 +24,17 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
                   "of a boundary, cut at this fraction of its own peak (0: off, the thesis)")
       ->group(g)
       ->capture_default_str();
+  cmd->add_option("--tail-threshold", lh.tailGradientThreshold,
+                  "The faint tails: voxels with |g| between this and the gradient threshold are traced and labelled "
+                  "by their L and H, but count as homogeneous in the histograms, so the clusters stay those of the "
+                  "gradient threshold (fraction of the value range per voxel; 0: off, the thesis and --method thesis)")
+      ->group(g)
+      ->capture_default_str();
+  cmd->add_option("--tail-relative", lh.tailRelativeThreshold,
+                  "With --tail-threshold: a tail voxel stays homogeneous where a path meets a |g| above its own divided "
+                  "by this (0: no such cut)")
+      ->group(g)
+      ->capture_default_str();
   cmd->add_option("--kernel-units", o.kernelUnits,
                   "Gaussian sigma in mm (voxels of the smallest spacing on every axis: isotropic on thick slices) or "
                   "in voxels of each axis (the thesis)")
@@ -60,6 +71,8 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
   names.add("LhOptions.maxLength", "--max-length");
   names.add("LhOptions.gradientThreshold", "--gradient-threshold");
   names.add("LhOptions.relativeGradientThreshold", "--relative-threshold");
+  names.add("LhOptions.tailGradientThreshold", "--tail-threshold");
+  names.add("LhOptions.tailRelativeThreshold", "--tail-relative");
   names.add("LhOptions.monotonicThreshold", "--monotonic-threshold");
   names.add("LhOptions.gradientRiseThreshold", "--rise-threshold");
   names.add("AnalysisOptions.lhBins", "--lh-bins");
@@ -68,7 +81,7 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
 
 AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
   AnalysisOptions o = c.options;
-  if (c.method == "thesis") o.histogramPercentile = 0;
+  if (c.method == "thesis") o.histogramPercentile = 0, o.lh.tailGradientThreshold = 0;
   else if (c.method != "default") throw InputError("--method " + c.method, "unknown method (default, thesis)");
   const auto k = parseDerivativeKernel(c.kernel);
   if (!k) throw InputError("--derivative " + c.kernel, "unknown derivative kernel (central, sobel, gaussian)");

@@ -6,11 +6,15 @@
 #include <cstring>
 #include <fstream>
 #include <limits>
+#include <map>
 
 #include <sys/resource.h>
 #include <unistd.h>
 
+#include <fmt/format.h>
+
 #include "core/parallel.hpp"
+#include "io/compress.hpp"
 #include "io/header_checks.hpp"
 #include "io/itk_reader.hpp"
 #include "io/read_checks.hpp"
@@ -170,6 +174,39 @@ Volume readVolume(const fs::path& path, const ReadOptions& options, ReadReport* 
       break;
   }
   return detail::readWithItk(path, r, ctx);
+}
+
+std::optional<std::vector<uint32_t>> readHistogramCounts(const fs::path& path, int side) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in || side < 1) return std::nullopt;
+  std::string line;
+  std::map<std::string, std::string> field;
+  uint64_t offset = 0;
+  if (!std::getline(in, line) || !line.starts_with("NRRD")) return std::nullopt;
+  offset += line.size() + 1;
+  while (std::getline(in, line) && !line.empty() && offset < (1u << 16)) {
+    offset += line.size() + 1;
+    if (line[0] == '#') continue;
+    const auto colon = line.find(": ");
+    if (colon != std::string::npos) field[line.substr(0, colon)] = line.substr(colon + 2);
+  }
+  if (!in) return std::nullopt;
+  offset += 1;
+  const std::string sizes = fmt::format("{} {}", side, side);
+  if (field["type"] != "uint32" || field["dimension"] != "2" || field["sizes"] != sizes ||
+      (field.count("endian") && field["endian"] != "little"))
+    return std::nullopt;
+  std::vector<uint32_t> counts(static_cast<std::size_t>(side) * static_cast<std::size_t>(side));
+  const std::size_t bytes = counts.size() * sizeof(uint32_t);
+  if (field["encoding"] == "gzip") {
+    if (!detail::inflateGzipInto(path, offset, counts.data(), bytes)) return std::nullopt;
+  } else if (field["encoding"] == "raw") {
+    in.seekg(static_cast<std::streamoff>(offset));
+    if (!in.read(reinterpret_cast<char*>(counts.data()), static_cast<std::streamsize>(bytes))) return std::nullopt;
+  } else {
+    return std::nullopt;
+  }
+  return counts;
 }
 
 VectorVolume readVectorVolume(const fs::path& path, int components) {

@@ -56,6 +56,10 @@ struct VectorVolume {
 // converted to float). Throws InputError naming the file when it is not such a file.
 VectorVolume readVectorVolume(const std::filesystem::path& path, int components);
 
+// The counts of a side x side uint32 NRRD as lhvis writes its LH histograms (writeHistogramNrrd:
+// dimension 2, little endian, raw or gzip); nullopt when the file is not one of that side.
+std::optional<std::vector<uint32_t>> readHistogramCounts(const std::filesystem::path& path, int side);
+
 // The largest payload a reader accepts, in bytes: the machine's physical memory (override with the
 // environment variable LHVIS_MAX_VOLUME_BYTES).
 uint64_t maxVolumeBytes();

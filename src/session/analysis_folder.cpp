@@ -295,6 +295,8 @@ AnalysisReport readAnalysisReport(const fs::path& reportPath) {
     o.lh.gradientRiseThreshold = p.at("rise_threshold").get<double>();
     // Reports from before issue 13's options have neither: the thesis' values.
     o.lh.relativeGradientThreshold = p.value("relative_threshold", 0.0);
+    o.lh.tailGradientThreshold = p.value("tail_threshold", 0.0);
+    o.lh.tailRelativeThreshold = p.value("tail_relative", LhOptions{}.tailRelativeThreshold);
     const std::string units = p.value("kernel_units", std::string("voxels"));
     if (units != "mm" && units != "voxels") throw InputError(reportPath, "unknown kernel_units \"" + units + "\" (mm, voxels)");
     o.lh.derivatives.isotropic = units == "mm";
@@ -363,6 +365,8 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
       {"rise_threshold", o.lh.gradientRiseThreshold},
       {"rise_threshold_per_mm", th.rise},
       {"relative_threshold", o.lh.relativeGradientThreshold},
+      {"tail_threshold", o.lh.tails() ? o.lh.tailGradientThreshold : 0.0},
+      {"tail_relative", o.lh.tailRelativeThreshold},
       {"kernel_units", o.lh.derivatives.isotropic ? "mm" : "voxels"},
       {"second_derivative", std::string(toString(o.lh.secondDerivative))},
       {"lh_bins", r.histogram.bins},

@@ -15,6 +15,7 @@
 #include "core/error.hpp"
 #include "core/option_check.hpp"
 #include "core/memory.hpp"
+#include "io/volume_io.hpp"
 #include "session/analysis_folder.hpp"
 #include "session/frame_cache.hpp"
 #include "session/visibility_probe.hpp"
@@ -36,6 +37,7 @@ bool sameOptions(const AnalysisOptions& a, const AnalysisOptions& b) {
          x.monotonicThreshold == y.monotonicThreshold && x.gradientRiseCriterion == y.gradientRiseCriterion &&
          x.gradientRiseThreshold == y.gradientRiseThreshold && x.secondDerivative == y.secondDerivative &&
          x.thresholdRange == y.thresholdRange && x.relativeGradientThreshold == y.relativeGradientThreshold &&
+         x.tailGradientThreshold == y.tailGradientThreshold && x.tailRelativeThreshold == y.tailRelativeThreshold &&
          a.lhBins == b.lhBins && a.histogramPercentile == b.histogramPercentile;
 }
 
@@ -371,10 +373,26 @@ struct Session::Impl {
     const LhHistogram& h = lhvis::fullHistogram(a, mirrored);
     if (h.bins > 0) return h;
     auto& cached = builtHistogram[mirrored ? 1 : 0];
+    // With the faint tails the LH values alone cannot make the histograms (lh_histogram.hpp): an
+    // analysis folder's histogram files are read instead, while the analysis is the folder's.
+    if (!cached && analysisOptions.lh.tails() && !folder.empty()) {
+      if (auto counts = readHistogramCounts(folder / (mirrored ? "lh_histogram_mirrored.nrrd" : "lh_histogram.nrrd"), lhBins())) {
+        LhHistogram h;
+        h.bins = lhBins();
+        h.min = range.min;
+        h.max = range.max > range.min ? range.max : range.min + 1;
+        h.counts = std::move(*counts);
+        cached = std::move(h);
+      }
+    }
     if (!cached) {
       if (mirrored) d2(ctx);
+      // The faint tails count as homogeneous: their |g| and f come from the volume.
+      TailValue tails;
+      if (analysisOptions.lh.tails())
+        tails = tailValue(loadVolume(), gradientField(ctx), lhOptionsFor(loadVolume(), analysisOptions));
       Stopwatch sw;
-      cached = buildLhHistogram(analysis->lh, mirrored, lhBins(), range, ctx);
+      cached = buildLhHistogram(analysis->lh, mirrored, lhBins(), range, ctx, tails);
       timings["histogram"] = sw.seconds();
       peaks["histogram"] = lhvis::peakResidentMiB();
     }

@@ -571,8 +571,16 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
           positive = core.secondDerivative[ci] > 0.0f;
           m = grad.samples[static_cast<std::size_t>(windowIndex(y, z) + x)].magnitude;
         });
-        // Histograms of the core voxels, summed into the whole volume's.
-        const LhHistogramPair pair = buildLhHistograms(core, bins, range, st.inner);
+        // Histograms of the core voxels, summed into the whole volume's; the faint tails counted as
+        // homogeneous (tailValue), as in core.
+        const TailValue windowTail = tailValue(v, grad, lhTrace);
+        TailValue coreTail;
+        if (windowTail)
+          coreTail = [&](int64_t i) {
+            const int64_t x = i % nx, r = i / nx;
+            return windowTail(windowIndex(y0 + r % cy, z0 + r / cy) + x);
+          };
+        const LhHistogramPair pair = buildLhHistograms(core, bins, range, st.inner, coreTail);
         for (std::size_t c = 0; c < cells; ++c) {
           standard[c] += pair.standard.counts[c];
           mirrored[c] += pair.mirrored.counts[c];
@@ -661,7 +669,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     c = classifyHistogram(fullHistogram(r, co.mirrored), range.width(), co);
     sum.timings["mean_shift"] = msw.seconds();
     LHVIS_ASSERT(c.histogram.bins == side, "clustered side {} vs {}", c.histogram.bins, side);
-    binCluster = c.result.binCluster;
+    binCluster = c.voxelCluster;
     binCluster.push_back(static_cast<int32_t>(c.clusters.size()));  // the number of clusters, last
   });
   ranks.broadcast(binCluster);

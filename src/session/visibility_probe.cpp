@@ -76,7 +76,7 @@ VisibilityProbe visibilityProbe(const Classification& c, const LhHistogram& full
   for (std::size_t i = 0; i < n; ++i) {
     LhSample v = s.lh[i];
     if (c.options.mirrored && s.positiveSecondDerivative[i]) std::swap(v.low, v.high);
-    p.cluster[i] = c.result.binCluster[static_cast<std::size_t>(classifiedBin(c, full, v))];
+    p.cluster[i] = c.voxelCluster[static_cast<std::size_t>(classifiedBin(c, full, v))];
     p.weight[i] = reference > 0 ? static_cast<float>(std::min(1.0, s.magnitude[i] / reference)) : 1.0f;
   }
   return p;
