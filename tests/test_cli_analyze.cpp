@@ -114,6 +114,8 @@ TEST(CliAnalyze, BadParametersExitTwoWithOneLine) {
                {{"--second-derivative", "laplace"}, "--second-derivative"},
                {{"--kernel-units", "inches"}, "--kernel-units inches"},
                {{"--relative-threshold", "1.5"}, "--relative-threshold"},
+               {{"--tail-threshold", "2"}, "--tail-threshold"},
+               {{"--tail-relative", "1"}, "--tail-relative"},
                {{"--balance-visibility", "5"}, "--balance-visibility"}};
   for (const auto& c : cases) {
     std::vector<std::string> args = {"analyze", phantom, "-o", (tmp / "o").string(), "--no-cache", "-q"};
@@ -172,9 +174,12 @@ TEST(CliAnalyze, OutputsClassificationWritesOnlyThoseFilesAndClusterStillWorks) 
   EXPECT_EQ(j["outputs"], nlohmann::json::array({"labels", "clusters", "tf", "report"}));
 }
 
-// Balanced visibility (the default) re-clusters an analysis folder from its own files: the probe's
-// |g| comes from gradient_magnitude.nrrd, so the volume may be gone, and tf.json is analyze's.
-// --method thesis turns the balance off (as --balance-visibility 0 does), and the report says which.
+// Balanced visibility and the faint tails (the defaults) re-cluster an analysis folder from its own
+// files: the probe's |g| comes from gradient_magnitude.nrrd and the histograms (which count the
+// tails as homogeneous) from lh_histogram*.nrrd, so the volume may be gone, and tf.json and the
+// labels are analyze's. --method thesis turns both off (as --balance-visibility 0 and
+// --tail-threshold 0 do), and the report says which. Without the histogram files the volume is
+// needed, and its absence is one clear error.
 TEST(CliAnalyze, BalancedVisibilityFromTheFolderAndOffForTheThesis) {
   test::TempDir tmp;
   const auto phantom = tmp / "p.nrrd";
@@ -188,10 +193,25 @@ TEST(CliAnalyze, BalancedVisibilityFromTheFolderAndOffForTheThesis) {
   EXPECT_EQ(slurp(thesis / "tf.json"), slurp(off / "tf.json"));
   EXPECT_EQ(nlohmann::json::parse(slurp(dir / "report.json"))["parameters"]["balance_visibility"], 0.25);
   EXPECT_EQ(nlohmann::json::parse(slurp(thesis / "report.json"))["parameters"]["balance_visibility"], 0.0);
+  EXPECT_EQ(nlohmann::json::parse(slurp(dir / "report.json"))["parameters"]["tail_threshold"], 0.01);
+  EXPECT_EQ(nlohmann::json::parse(slurp(thesis / "report.json"))["parameters"]["tail_threshold"], 0.0);
+  EXPECT_EQ(slurp(dir / "labels.nrrd"), slurp(off / "labels.nrrd"));     // the balance changes no label
+  EXPECT_NE(slurp(thesis / "labels.nrrd"), slurp(off / "labels.nrrd"));  // the tails do
+  const std::string labels = slurp(dir / "labels.nrrd");
+  const auto bare = tmp / "bare";
+  ASSERT_EQ(test::runLhvis({"analyze", phantom.string(), "-o", bare.string(), "--outputs", "lh,gradient_magnitude,labels",
+                            "--no-cache", "-q"})
+                .exitCode,
+            0);
   fs::remove(phantom);
   const auto r = test::runLhvis({"cluster", dir.string(), "--no-cache", "-q"});
   ASSERT_EQ(r.exitCode, 0) << r.err;
   EXPECT_EQ(slurp(dir / "tf.json"), tf);
+  EXPECT_EQ(slurp(dir / "labels.nrrd"), labels);
+  const auto gone = test::runLhvis({"cluster", bare.string(), "--no-cache", "-q"});
+  EXPECT_EQ(gone.exitCode, 2);
+  EXPECT_NE(gone.err.find("the input volume of this analysis is gone"), std::string::npos) << gone.err;
+  EXPECT_EQ(std::count(gone.err.begin(), gone.err.end(), '\n'), 1) << gone.err;
 }
 
 TEST(CliAnalyze, OutputsListWritesThoseAndRemovesWhatAnEarlierRunLeft) {

@@ -223,5 +223,12 @@ def test_issue_13_keywords(volume, phantom_file, work):
         lhvis.analyze(volume, kernel_units="inches")
     with pytest.raises(ValueError, match=r"^relative_threshold"):
         lhvis.analyze(volume, relative_threshold=2)
+    d = work / "analysis_tails"
+    run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--tail-threshold", "0.005", "--tail-relative",
+            "0.2", "--outputs", "classification")
+    c = lhvis.analyze(volume, tail_threshold=0.005, tail_relative=0.2).cluster()
+    assert c.to_dict() == json.loads((d / "clusters.json").read_text())
+    with pytest.raises(ValueError, match=r"^tail_relative"):
+        lhvis.analyze(volume, tail_relative=1)
     with pytest.raises(ValueError, match=r"^balance_visibility"):
         lhvis.analyze(volume).cluster(balance_visibility=-1)
