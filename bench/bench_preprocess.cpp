@@ -160,6 +160,11 @@ int main(int argc, char** argv) {
         gCurrent = fmt::format("lh {} h=1", toString(integ));
       t[gCurrent] = best(repeats, [&] { lh = computeLh(v, g, o); });
       }
+      // The faint tails (on by default) trace more voxels: the thesis' homogeneity threshold alone.
+      LhOptions thesis;
+      thesis.tailGradientThreshold = 0;
+      gCurrent = "lh heun h=1 without tails";
+      t[gCurrent] = best(repeats, [&] { computeLh(v, g, thesis); });
       LhOptions o;
       o.step = 0.25;
       gCurrent = "lh heun h=0.25";

@@ -416,6 +416,25 @@ TEST(QualityScores, FaintTailsCoverMoreOfEachBoundary) {
   EXPECT_GT(faint.minPurity(), 0.88);
 }
 
+// The tails (on by default) cover more of each boundary with the thesis' clusters: the same number,
+// the same histogram weights; the missing coverage was in the material labels.
+TEST(QualityScores, TailsCoverMoreOfEachBoundaryWithTheSameClusters) {
+  const QualityCase qc = suiteCase("nested-mid", kSide);
+  const Truth truth = computeTruth(qc.phantom);
+  Session s(makeCaseVolume(qc));
+  const CaseResult thesis = evaluate(s, qc, truth, thesisMethod());
+  const std::vector<ClusterInfo> before = s.labelVoxels().clusters;
+  EXPECT_GT(boundary(thesis, "air|tissue").spread.size(), 1u);
+  const CaseResult tails = evaluate(s, qc, truth, improvement("tails"));
+  const std::vector<ClusterInfo> after = s.labelVoxels().clusters;
+  ASSERT_EQ(before.size(), after.size());
+  for (std::size_t k = 0; k < before.size(); ++k) EXPECT_EQ(before[k].histogramWeight, after[k].histogramWeight);
+  EXPECT_LT(thesis.minCoverage(), 0.86);
+  EXPECT_GT(tails.minCoverage(), 0.88);
+  EXPECT_GT(tails.minPurity(), 0.9);
+  EXPECT_TRUE(tails.allOwn());
+}
+
 // Kernels in mm on slices 2.5 times as thick: the gradient no longer blurs across slices 2.5 times
 // as far as within them, so the boundaries are as thin as the truth's: purity 0.92 -> 0.98.
 TEST(QualityScores, MmKernelsKeepThickSliceBoundariesPure) {

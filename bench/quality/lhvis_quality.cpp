@@ -69,8 +69,8 @@ std::vector<Method> allMethods() {
     d.options.boundaryWeighting = w;
     m.push_back(d);
   }
-  { Method t = defaultMethod(); t.name = "default+tail"; m.push_back(t); t = holders; t.name = "default+split-holders+tail"; m.push_back(t); }
-  // The faint tails on top of the defaults, with and without the split.
+  // The relative threshold for every voxel (not only the tails) on top of the defaults, with and
+  // without the split.
   for (const Method& base : {defaultMethod(), holders}) {
     Method f = base;
     f.name = base.name + "+faint-tails";

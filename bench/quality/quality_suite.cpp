@@ -249,6 +249,10 @@ std::vector<Method> improvementMethods() {
   m.analysis.lh.relativeGradientThreshold = 0.1;
   out.push_back(m);
   m = thesisMethod();
+  m.name = "tails";
+  m.analysis.lh.tailGradientThreshold = LhOptions{}.tailGradientThreshold;
+  out.push_back(m);
+  m = thesisMethod();
   m.name = "kernel-mm";
   m.analysis.lh.derivatives.isotropic = true;
   out.push_back(m);
