@@ -338,6 +338,56 @@ TEST(Classification, ContainerObjectAndHolderShareAClusterAndSplitApart) {
   EXPECT_EQ(inside, 1) << "the object";
 }
 
+// The holders apart (ClassificationOptions::holdersApart, the default): the container's one
+// cluster for the object's and the holder's boundaries with air becomes two labels, the holder's
+// marked and after the clusters'; every voxel keeps its cluster. The nested spheres (nothing runs
+// through) keep the clusters' labels bit for bit; the thesis' options do not part holders.
+TEST(Classification, HoldersApartPartTheContainersHolderAndLeaveTheRestAlone) {
+  auto both = [](PhantomKind kind) {
+    PhantomOptions po;
+    po.kind = kind;
+    po.dims = {64, 64, 64};
+    const Volume v = makePhantom(po);
+    const AnalysisResult r = analyzeVolume(v, AnalysisOptions{}, nullptr);
+    ClassificationOptions apart, together;
+    together.holdersApart = false;
+    return std::pair{classify(r.lh, r.histogram, v.dims(), v.range().width(), apart),
+                     classify(r.lh, r.histogram, v.dims(), v.range().width(), together)};
+  };
+  const auto [a, b] = both(PhantomKind::Container);
+  ASSERT_TRUE(a.holdersApart);
+  EXPECT_FALSE(b.holdersApart);
+  ASSERT_EQ(a.labelInfo.size(), b.labelInfo.size() + 1);
+  const LabelInfo& h = a.labelInfo.back();
+  ASSERT_GE(h.cluster, 0);
+  EXPECT_TRUE(h.holder);
+  EXPECT_TRUE(a.clusters[static_cast<std::size_t>(h.cluster)].boundary);
+  EXPECT_EQ(h.name, a.clusters[static_cast<std::size_t>(h.cluster)].name + " holder");
+  EXPECT_EQ(h.extent[4], 0);  // it runs through along z
+  EXPECT_EQ(h.extent[5], 63);
+  const LabelInfo& object = a.labelInfo[static_cast<std::size_t>(h.cluster)];
+  EXPECT_FALSE(object.holder);
+  EXPECT_GT(object.voxels, 1000);
+  EXPECT_LT(object.voxels, h.voxels);
+  EXPECT_EQ(object.voxels + h.voxels, b.labelInfo[static_cast<std::size_t>(h.cluster)].voxels);
+  int64_t moved = 0, otherwise = 0;
+  for (std::size_t i = 0; i < a.labels.size(); ++i) {
+    if (a.labels[i] == h.label) moved += b.labels[i] != h.cluster + 1;
+    else otherwise += a.labels[i] != b.labels[i];
+  }
+  EXPECT_EQ(moved, 0);
+  EXPECT_EQ(otherwise, 0);
+  const auto [n1, n2] = both(PhantomKind::NestedSpheres);
+  EXPECT_FALSE(n1.holdersApart);
+  EXPECT_EQ(n1.labels, n2.labels);
+  EXPECT_EQ(n1.labelInfo.size(), n2.labelInfo.size());
+  // The junction's three regions all run through the volume: nothing would be left to show.
+  const auto [j1, j2] = both(PhantomKind::Junction);
+  EXPECT_FALSE(j1.holdersApart);
+  EXPECT_EQ(j1.labels, j2.labels);
+  EXPECT_FALSE(thesisClassificationOptions().holdersApart);
+}
+
 // Holders (ClassificationOptions::holderOpacity): an object that runs through the volume, a rod
 // along z cut by both z faces with all of its cross-section, is one; a ball that grazes all six
 // faces (cut by each in a disc much smaller than an average slice of its shell) is not, though it

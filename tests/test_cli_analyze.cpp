@@ -214,6 +214,36 @@ TEST(CliAnalyze, BalancedVisibilityFromTheFolderAndOffForTheThesis) {
   EXPECT_EQ(std::count(gone.err.begin(), gone.err.end(), '\n'), 1) << gone.err;
 }
 
+// The holders apart (the default) on the container phantom: one more label, the holder's, and the
+// automatic picture draws it faint; --no-holders-apart and --method thesis keep one label per
+// cluster and the holder as opaque as the object.
+TEST(CliAnalyze, HoldersApartByDefaultOffWithAFlagAndForTheThesis) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "c.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "container", "--size", "64", "-o", phantom, "-q"}).exitCode, 0);
+  const auto apart = tmp / "apart", together = tmp / "together", thesis = tmp / "thesis";
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", apart.string(), "--no-cache", "-q"}).exitCode, 0);
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", together.string(), "--no-cache", "-q", "--no-holders-apart"}).exitCode, 0);
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", thesis.string(), "--no-cache", "-q", "--method", "thesis"}).exitCode, 0);
+  const auto a = nlohmann::json::parse(slurp(apart / "clusters.json")), t = nlohmann::json::parse(slurp(together / "clusters.json"));
+  EXPECT_TRUE(a["parameters"]["holders_apart"].get<bool>());
+  EXPECT_FALSE(t["parameters"]["holders_apart"].get<bool>());
+  EXPECT_EQ(a["labels"].size(), t["labels"].size() + 1);
+  EXPECT_TRUE(a["labels"].back()["holder"].get<bool>());
+  EXPECT_NE(a["labels"].back()["name"].get<std::string>().find(" holder"), std::string::npos);
+  EXPECT_FALSE(nlohmann::json::parse(slurp(thesis / "clusters.json"))["parameters"]["holders_apart"].get<bool>());
+  EXPECT_TRUE(slurp(apart / "labels.nrrd") != slurp(together / "labels.nrrd"));
+  // Slicer's files name the holder's segment.
+  EXPECT_NE(slurp(apart / "labels.ctbl").find("holder"), std::string::npos);
+  const auto faint = tmp / "faint.png", opaque = tmp / "opaque.png";
+  ASSERT_EQ(test::runLhvis({"render", phantom, "--tf", "auto", "-o", faint.string(), "--size", "96x96", "--no-cache", "-q"}).exitCode, 0);
+  ASSERT_EQ(test::runLhvis({"render", phantom, "--tf", "auto", "-o", opaque.string(), "--size", "96x96", "--no-cache", "-q",
+                            "--no-holders-apart"})
+                .exitCode,
+            0);
+  EXPECT_TRUE(slurp(faint) != slurp(opaque));
+}
+
 TEST(CliAnalyze, OutputsListWritesThoseAndRemovesWhatAnEarlierRunLeft) {
   test::TempDir tmp;
   const auto phantom = (tmp / "p.nrrd").string();

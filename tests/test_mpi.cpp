@@ -65,8 +65,10 @@ void expectSameFolders(const fs::path& a, const fs::path& b) {
   }
 }
 
-fs::path phantomFile(const fs::path& dir, Dims dims, VoxelType type = VoxelType::UInt16) {
+fs::path phantomFile(const fs::path& dir, Dims dims, VoxelType type = VoxelType::UInt16,
+                     PhantomKind kind = PhantomKind::NestedSpheres) {
   PhantomOptions p;
+  p.kind = kind;
   p.dims = dims;
   p.type = type;
   p.noiseFraction = 0.03;
@@ -109,6 +111,20 @@ TEST(MpiRanks, ThreeRanksWithBandsAndMirroredLabels) {
   const auto report = nlohmann::json::parse(readAll(tmp.path() / "three" / "report.json"));
   EXPECT_EQ(report["streaming"]["ranks"], 3);
   EXPECT_GT(report["streaming"]["bands"].get<int>(), 1);
+}
+
+// The holders apart (on by default): rank 0 reads every rank's labels back and parts the holder.
+TEST(MpiRanks, TwoRanksPartTheContainersHolderAsOneProcessDoes) {
+  LHVIS_REQUIRE_MPI();
+  test::TempDir tmp;
+  const fs::path in = phantomFile(tmp.path(), {64, 64, 64}, VoxelType::UInt8, PhantomKind::Container);
+  ASSERT_EQ(test::runLhvis({"analyze", in.string(), "-o", (tmp.path() / "one").string(), "-q", "--no-cache"}).exitCode, 0);
+  const auto r = mpirun(2, {"analyze", in.string(), "-o", (tmp.path() / "two").string(), "--no-cache", "--slab-slices", "8"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  expectSameFolders(tmp.path() / "one", tmp.path() / "two");
+  const auto clusters = nlohmann::json::parse(readAll(tmp.path() / "two" / "clusters.json"));
+  EXPECT_TRUE(clusters["parameters"]["holders_apart"].get<bool>());
+  EXPECT_TRUE(clusters["labels"].back()["holder"].get<bool>());
 }
 
 TEST(MpiRanks, RealScanTwoRanks) {

@@ -100,6 +100,15 @@ std::vector<Case> cases() {
     v.push_back(c);
   }
   {
+    // The holders apart (on by default) take the whole label map at the end of pass 3.
+    Case c;
+    c.name = "container-uint8-holders-apart";
+    c.phantom.kind = PhantomKind::Container;
+    c.phantom.dims = {64, 64, 64};  // at 48 the object's boundary band touches the holder's: one object
+    c.slabSlices = 8;
+    v.push_back(c);
+  }
+  {
     Case c;
     c.name = "five-float32-anisotropic-short-paths";
     c.phantom.kind = PhantomKind::FiveMaterials;
@@ -147,6 +156,12 @@ TEST_P(StreamedFolder, GivesTheInCoreFolderByteForByte) {
     EXPECT_GT(s.plan.bands, 1);
   }
   expectSameFolders(tmp.path() / "core", tmp.path() / "slabs");
+  if (c.name.find("holders-apart") != std::string::npos) {
+    const auto clusters = nlohmann::json::parse(readAll(tmp.path() / "slabs" / "clusters.json"));
+    EXPECT_TRUE(clusters["parameters"]["holders_apart"].get<bool>());
+    EXPECT_EQ(clusters["labels"].size(), clusters["clusters"].size() + 1);
+    EXPECT_TRUE(clusters["labels"].back()["holder"].get<bool>());
+  }
   const auto report = nlohmann::json::parse(readAll(tmp.path() / "slabs" / "report.json"));
   EXPECT_EQ(report["streaming"]["slabs"], s.plan.slabs);
   EXPECT_EQ(report["streaming"]["bands"], s.plan.bands);

@@ -240,6 +240,10 @@ std::vector<Method> improvementMethods() {
   m.options.minComponentVoxels = 200;
   out.push_back(m);
   m = thesisMethod();
+  m.name = "holders-apart";
+  m.options.holdersApart = true;
+  out.push_back(m);
+  m = thesisMethod();
   m.name = "balanced";
   m.options.visibilityExponent = ClassificationOptions{}.visibilityExponent;
   out.push_back(m);
@@ -302,14 +306,14 @@ std::vector<double> visibilityShares(Session& session, const Truth& truth) {
   double reference = tf.gradientWeighting.reference;
   if (reference <= 0 && a.gradientStatistics)
     reference = a.gradientStatistics->percentile(tf.gradientWeighting.percentile);
-  const float holderFactor = c.options.splitConnected ? static_cast<float>(c.options.holderOpacity) : 1.0f;
+  const float holderFactor = c.split || c.holdersApart ? static_cast<float>(c.options.holderOpacity) : 1.0f;
   std::vector<float> alpha(static_cast<std::size_t>(d.count()));
   for (int64_t i = 0; i < d.count(); ++i) {
     LhSample s = a.lh.values[static_cast<std::size_t>(i)];
     if (c.options.mirrored && a.lh.secondDerivative[static_cast<std::size_t>(i)] > 0.0f) std::swap(s.low, s.high);
     float o = binOpacity[static_cast<std::size_t>(classifiedBin(c, full, s))];
     // Holders drawn fainter (ClassificationOptions::holderOpacity): the label style the session adds.
-    if (holderFactor < 1 && c.labelled && c.split) {
+    if (holderFactor < 1 && c.labelled) {
       const uint16_t l = c.labels[static_cast<std::size_t>(i)];
       if (l > 0 && c.labelInfo[l - 1u].holder) o *= holderFactor;
     }

@@ -230,5 +230,10 @@ def test_issue_13_keywords(volume, phantom_file, work):
     assert c.to_dict() == json.loads((d / "clusters.json").read_text())
     with pytest.raises(ValueError, match=r"^tail_relative"):
         lhvis.analyze(volume, tail_relative=1)
+    d = work / "analysis_holders"
+    run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--no-holders-apart", "--holder-opacity", "0.3",
+            "--outputs", "classification")
+    c = lhvis.analyze(volume).cluster(holders_apart=False, holder_opacity=0.3)
+    assert c.to_dict() == json.loads((d / "clusters.json").read_text())
     with pytest.raises(ValueError, match=r"^balance_visibility"):
         lhvis.analyze(volume).cluster(balance_visibility=-1)

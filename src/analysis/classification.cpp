@@ -22,6 +22,7 @@ WeightedGrid2D toGrid(const LhHistogram& h) {
 ClassificationOptions thesisClassificationOptions() {
   ClassificationOptions o;
   o.visibilityExponent = 0;
+  o.holdersApart = false;
   return o;
 }
 
@@ -461,6 +462,13 @@ void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, 
     });
     progress.finish();
   }
+  if (!o.splitConnected && o.holdersApart) {
+    c.labelInfo = clusterLabelInfo(c);
+    fillLabelStats(c.labels, dims, c.labelInfo);
+    c.holdersApart = separateHolders(c, dims, c.labels, c.labelInfo, ctx);
+    c.labelled = true;
+    return;
+  }
   if (o.splitConnected) {
     ComponentOptions co;
     co.minVoxels = o.minComponentVoxels;
@@ -484,6 +492,88 @@ void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, 
   fillLabelStats(c.labels, dims, c.labelInfo);
   if (c.split) markHolders(c.labels, dims, c.labelInfo);
   c.labelled = true;
+}
+
+bool separateHolders(const Classification& c, const Dims& dims, std::span<uint16_t> labels, std::vector<LabelInfo>& info,
+                     const TaskContext& ctx) {
+  // Only a boundary cluster that spans the volume along an axis (its objects lie within its extent)
+  // can have a holder: without one there is nothing to do.
+  const int64_t sides[3] = {dims.x, dims.y, dims.z};
+  bool candidate = false;
+  for (std::size_t k = 0; k < c.clusters.size() && k < info.size(); ++k)
+    if (c.clusters[k].boundary && info[k].voxels > 0)
+      for (int a = 0; a < 3; ++a) candidate |= sides[a] >= 2 && info[k].extent[2 * a] == 0 && info[k].extent[2 * a + 1] == sides[a] - 1;
+  if (!candidate) return false;
+  // The objects of every cluster (small fragments absorbed, as the split absorbs them) and which
+  // of them are holders.
+  ComponentOptions co;
+  co.minVoxels = c.options.minComponentVoxels;
+  const ComponentLabels comp = splitComponents(dims, labels, co, ctx);
+  std::vector<LabelInfo> objects;
+  for (std::size_t l = 1; l < comp.sourceLabel.size(); ++l) {
+    LabelInfo li;
+    li.label = static_cast<uint16_t>(l);
+    li.cluster = comp.sourceLabel[l] - 1;
+    objects.push_back(li);
+  }
+  fillLabelStats(comp.labels, dims, objects);
+  markHolders(comp.labels, dims, objects);
+  // Per boundary cluster, its holder objects and whether it has voxels outside them.
+  const std::size_t clusters = c.clusters.size();
+  std::vector<std::vector<uint16_t>> holders(clusters);
+  std::vector<int64_t> held(clusters, 0);
+  for (const LabelInfo& o : objects)
+    if (o.holder && o.cluster >= 0 && c.clusters[static_cast<std::size_t>(o.cluster)].boundary) {
+      holders[static_cast<std::size_t>(o.cluster)].push_back(o.label);
+      held[static_cast<std::size_t>(o.cluster)] += o.voxels;
+    }
+  // Holders are drawn faint to show what they hold: where every boundary runs through the volume
+  // (a stack of slabs, the junction phantom's prisms) there is nothing to show, and nothing is apart.
+  int64_t free = 0;
+  for (std::size_t k = 0; k < clusters; ++k)
+    if (c.clusters[k].boundary) free += std::max<int64_t>(0, info[k].voxels - held[k]);
+  if (free < std::max<int64_t>(1, c.options.minComponentVoxels)) return false;
+  std::vector<uint16_t> newLabel(comp.sourceLabel.size(), 0);  // per object: its holder label, 0: none
+  std::vector<LabelInfo> added;
+  bool changed = false;
+  for (std::size_t k = 0; k < clusters; ++k) {
+    if (holders[k].empty()) continue;
+    LabelInfo& own = info[k];
+    changed = true;
+    if (held[k] >= own.voxels) {  // the cluster is one holder throughout (absorbed fragments aside)
+      own.holder = true;
+      continue;
+    }
+    int n = 0;
+    for (uint16_t obj : holders[k]) {
+      LabelInfo li;
+      li.label = static_cast<uint16_t>(info.size() + added.size() + 1);
+      li.cluster = static_cast<int>(k);
+      li.name = holders[k].size() == 1 ? own.name + " holder" : fmt::format("{} holder #{}", own.name, ++n);
+      li.color = paletteColor(static_cast<int>(clusters + added.size() + 1));
+      li.holder = true;
+      newLabel[obj] = li.label;
+      added.push_back(li);
+    }
+  }
+  if (!changed) return false;
+  if (info.size() + added.size() > 65535) throw Error(fmt::format("{} labels with the holders apart: more than 65535", info.size() + added.size()));
+  // A voxel of a holder object takes the holder's label if it is of the holder's cluster (a
+  // fragment of another cluster absorbed into the object keeps its own).
+  if (!added.empty()) {
+    const auto n = static_cast<int64_t>(labels.size());
+    parallelFor(0, n, 1 << 16, [&](int64_t b, int64_t e) {
+      for (int64_t i = b; i < e; ++i) {
+        const uint16_t obj = comp.labels[static_cast<std::size_t>(i)];
+        const uint16_t to = newLabel[obj];
+        if (to && labels[static_cast<std::size_t>(i)] == comp.sourceLabel[obj]) labels[static_cast<std::size_t>(i)] = to;
+      }
+    });
+  }
+  for (LabelInfo& li : info) li.voxels = 0, std::fill(li.extent, li.extent + 6, 0), li.extent[1] = li.extent[3] = li.extent[5] = -1;
+  for (LabelInfo& li : added) info.push_back(li);
+  addLabelStats(labels.data(), dims, 0, dims.z, info);
+  return true;
 }
 
 Classification classify(const LhField& lh, const LhHistogram& full, const Dims& dims, double valueRange,

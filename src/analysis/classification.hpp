@@ -42,11 +42,21 @@ struct ClassificationOptions {
   // 0: off, the opacities by intensity or size above (the thesis). The default won on the quality
   // suite (docs/quality.md).
   double visibilityExponent = 0.25;
-  // Holders (issue 13, thesis chapter 6): with splitConnected, an object that touches two
-  // opposite faces of the volume (a tube, a table or a plate running through it, where a
-  // specimen lies inside) is a holder; the automatic picture draws holders with this factor of
+  // Holders (issue 13, thesis chapter 6): a 26-connected object that runs through the volume (a
+  // tube, a table or a plate, where a specimen lies inside; markHolders' rule in
+  // classification.cpp) is a holder; the automatic picture draws holders with this factor of
   // their opacity (a label style). 1: off.
-  double holderOpacity = 1.0;
+  double holderOpacity = 0.15;
+  // Holders apart (issue 13), without splitConnected: every cluster keeps one label, except that
+  // the holders among a boundary cluster's objects get labels of their own (after the clusters'),
+  // so that a specimen's boundary with air and its holder's, one cluster by their L and H, are two
+  // labels and the holder can be drawn faint (holderOpacity). A boundary cluster that is one holder
+  // throughout keeps its label, marked as a holder. Materials are left alone (the automatic picture
+  // does not show them), and so is a volume where every boundary runs through it (less than
+  // minComponentVoxels of boundary voxels outside holders: nothing would be shown). Where no
+  // boundary object runs through the volume the labels are exactly the clusters'. false: the
+  // clusters' labels (the thesis).
+  bool holdersApart = true;
   // The bandwidth chosen per data set (issue 13): mean shift runs at kStableBandwidths (fractions of
   // the side), and the bandwidth used is the middle of the widest run of consecutive ones that give
   // the same number of clusters and of boundaries, of those with two boundaries or more (the most
@@ -133,6 +143,7 @@ struct Classification {
   std::vector<LabelInfo> labelInfo;  // per label value >= 1, in label order
   bool labelled = false;             // labels and labelInfo are filled
   bool split = false;                // labels are 26-connected objects (options.splitConnected)
+  bool holdersApart = false;         // the holders have labels of their own (options.holdersApart)
   // options.separateDiagonal: each part's grid (its bins' weights, the others' 0), mean shift
   // result and the cluster ids of its clusters (result's ids by the part's own); empty otherwise.
   // result is their union; the one click follows mean shift in the part of the clicked bin.
@@ -167,6 +178,13 @@ void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, 
 // of dims d added to info (labels: those slices' labels, x fastest; the same sums as one pass).
 std::vector<LabelInfo> clusterLabelInfo(const Classification& c);
 void addLabelStats(const uint16_t* labels, const Dims& d, int64_t z0, int64_t z1, std::vector<LabelInfo>& info);
+// ClassificationOptions::holdersApart on a whole volume's cluster labels (labelVoxels' rule; the
+// streamed analysis calls it on the labels of its pass 3): labels and info (clusterLabelInfo's,
+// with their counts) become the holders-apart ones, counts and extents included; the holders'
+// labels follow the clusters' in the order of their objects' first voxels. False, leaving both
+// alone, when no boundary object runs through the volume.
+bool separateHolders(const Classification& c, const Dims& dims, std::span<uint16_t> labels, std::vector<LabelInfo>& info,
+                     const TaskContext& ctx = {});
 
 // classifyHistogram, then labelVoxels.
 Classification classify(const LhField& lh, const LhHistogram& full, const Dims& dims, double valueRange,

@@ -125,6 +125,7 @@ void Viewer::saveSession(const fs::path& path) const {
                          {"histogram_size", c.histogramSize},
                          {"mirrored", c.mirrored},
                          {"split_connected", c.splitConnected},
+                         {"holders_apart", c.holdersApart},
                          {"min_component_size", c.minComponentVoxels}};
   j["camera"] = {{"azimuth", state_.camera.azimuthDeg}, {"elevation", state_.camera.elevationDeg},
                  {"roll", state_.camera.rollDeg}, {"zoom", state_.camera.zoom}};
@@ -207,6 +208,7 @@ void Viewer::loadSession(const fs::path& path) {
     c.histogramSize = jc.value("histogram_size", c.histogramSize);
     c.mirrored = jc.value("mirrored", false);
     c.splitConnected = jc.value("split_connected", false);
+    c.holdersApart = jc.value("holders_apart", ClassificationOptions{}.holdersApart);
     c.minComponentVoxels = jc.value("min_component_size", c.minComponentVoxels);
     validate(c);
     const auto& cam = j.at("camera");

@@ -136,9 +136,14 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
       ->group(g)
       ->capture_default_str();
   cmd->add_flag("--split-connected", c.splitConnected, "Give each 26-connected object of a cluster its own label")->group(g);
+  cmd->add_flag("--no-holders-apart", o.noHoldersApart,
+                "Keep one label per cluster even where one of a boundary cluster's objects runs through the volume (a "
+                "holder, a table); by default such holders get labels of their own and are drawn faint (as "
+                "--method thesis)")
+      ->group(g);
   cmd->add_option("--holder-opacity", c.holderOpacity,
-                  "With --split-connected: draw objects touching two opposite faces of the volume (holders, tables) "
-                  "with this factor of their opacity in the automatic picture (1: off)")
+                  "Draw holders (objects that run through the volume, cut by two opposite faces with the same "
+                  "cross-section all along) with this factor of their opacity in the automatic picture (1: off)")
       ->group(g)
       ->capture_default_str();
   cmd->add_option("--opacity-by-size", c.opacitySizeExponent,
@@ -179,6 +184,7 @@ ClassificationOptions toClassificationOptions(const ClassifyCliOptions& c, const
   ClassificationOptions o = c.options;
   if (c.balanceVisibility >= 0) o.visibilityExponent = c.balanceVisibility;
   else if (method == "thesis") o.visibilityExponent = thesisClassificationOptions().visibilityExponent;
+  o.holdersApart = !c.noHoldersApart && method != "thesis";
   const auto k = parseMeanShiftKernel(c.kernel);
   if (!k) throw InputError("--kernel " + c.kernel, "unknown mean shift kernel (epanechnikov, normal)");
   o.meanShift.kernel = *k;

@@ -45,6 +45,7 @@ struct ClassifyCliOptions {
   std::string boundaryWeights = std::string(toString(ClassificationOptions{}.boundaryWeighting));
   // --balance-visibility; negative: the method's (lhvis' default, 0 for --method thesis).
   double balanceVisibility = -1;
+  bool noHoldersApart = false;  // --no-holders-apart (off with --method thesis too)
 };
 
 // The clustering flags. withHistogramFlags adds --histogram-size and --mirrored (analyze, sweep,

@@ -516,7 +516,8 @@ nlohmann::ordered_json clustersJson(const Classification& c, const LhHistogram& 
                      {"min_cluster_weight", m.minClusterFraction * static_cast<double>(c.histogram.total())},
                      {"mode_merge_distance", m.modeMergeDistance},
                      {"convergence_tolerance", m.convergenceTolerance},
-                     {"split_connected", c.split}};
+                     {"split_connected", c.split},
+                     {"holders_apart", c.holdersApart}};
   j["histogram"] = {{"bins", c.histogram.bins}, {"first_bin_center", c.histogram.min}, {"last_bin_center", c.histogram.max}};
   j["clusters"] = nlohmann::json::array();
   for (const ClusterInfo& ci : c.clusters) {
@@ -540,8 +541,9 @@ nlohmann::ordered_json clustersJson(const Classification& c, const LhHistogram& 
                            {"voxels", li.voxels},
                            {"extent", {li.extent[0], li.extent[1], li.extent[2], li.extent[3], li.extent[4], li.extent[5]}},
                            {"color", {li.color.r, li.color.g, li.color.b}}});
-    // Objects (split labels) say whether they run through the volume (ClassificationOptions::holderOpacity).
-    if (c.split) j["labels"].back()["holder"] = li.holder;
+    // Objects (split labels, or the holders apart) say whether they run through the volume
+    // (ClassificationOptions::holderOpacity).
+    if (c.split || c.holdersApart) j["labels"].back()["holder"] = li.holder;
   }
   return j;
 }

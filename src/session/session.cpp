@@ -52,7 +52,7 @@ bool sameOptions(const ClassificationOptions& a, const ClassificationOptions& b)
   return sameOptions(a.meanShift, b.meanShift) && a.histogramSize == b.histogramSize && a.mirrored == b.mirrored &&
          a.splitConnected == b.splitConnected && a.minComponentVoxels == b.minComponentVoxels &&
          a.diagonalFraction == b.diagonalFraction && a.opacitySizeExponent == b.opacitySizeExponent &&
-         a.holderOpacity == b.holderOpacity && a.stableBandwidth == b.stableBandwidth &&
+         a.holderOpacity == b.holderOpacity && a.holdersApart == b.holdersApart && a.stableBandwidth == b.stableBandwidth &&
          a.separateDiagonal == b.separateDiagonal && a.boundaryWeighting == b.boundaryWeighting &&
          a.visibilityExponent == b.visibilityExponent;
 }
@@ -762,15 +762,19 @@ FrameInputs Session::frameInputs(const RenderOptions& options, const TaskContext
     in.lh = std::shared_ptr<const LhField>(m.analysis, &m.analysis->lh);
     // The automatic picture fades holders (ClassificationOptions::holderOpacity) by a label style.
     const ClassificationOptions& co = m.classificationOptions;
-    if (!m.userTf && co.splitConnected && co.holderOpacity < 1) {
+    // Only where there is a holder: otherwise the labels would cost a texture and change nothing.
+    if (!m.userTf && (co.splitConnected || co.holdersApart) && co.holderOpacity < 1) {
       m.labelled(ctx);
       const std::shared_ptr<const Classification> c = m.classification;
       LabelStyleTable table;
       table.styles.resize(c->labelInfo.size() + 1);
+      bool any = false;
       for (const LabelInfo& li : c->labelInfo)
-        if (li.holder) table.styles[li.label].opacity = static_cast<float>(co.holderOpacity);
-      in.labels = std::shared_ptr<const std::vector<uint16_t>>(c, &c->labels);
-      in.labelStyles = std::make_shared<const LabelStyleTable>(std::move(table));
+        if (li.holder) table.styles[li.label].opacity = static_cast<float>(co.holderOpacity), any = true;
+      if (any) {
+        in.labels = std::shared_ptr<const std::vector<uint16_t>>(c, &c->labels);
+        in.labelStyles = std::make_shared<const LabelStyleTable>(std::move(table));
+      }
     }
   } else if ((options.shading || kind != TfKind::Intensity1D) && !options.onTheFlyGradient) {
     const GradientField& g = m.gradientField(ctx);

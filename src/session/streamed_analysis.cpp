@@ -466,7 +466,9 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
                                                     outputs.fieldEncoding);
     binScratch = std::make_unique<ScratchFile>(dir, "lhvis-bins");
     binScratch->resize(voxels * sizeof(uint16_t));
-    if (many && outputs.has(AnalysisOutput::Labels)) {
+    // The holders apart (ClassificationOptions::holdersApart) need the whole label map at the end:
+    // the labels go through a scratch file then, as with several ranks.
+    if ((many && outputs.has(AnalysisOutput::Labels)) || (co.holdersApart && !co.splitConnected && outputs.needsLabels())) {
       labelScratch = std::make_unique<ScratchFile>(dir, "lhvis-labels");
       labelScratch->resize(voxels * sizeof(uint16_t));
     }
@@ -735,7 +737,29 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
         }
       }
       c.labelled = true;
-      if (labelScratch && labelsFile) {
+      bool labelsWritten = false;
+      if (labelScratch && co.holdersApart && !co.splitConnected) {
+        // The holders apart, on the whole label map (labelVoxels' rule, so the in-core labels): it
+        // and the objects' labels take about 4 bytes a voxel.
+        const uint64_t need = 4 * voxels;
+        if (so.memoryLimit > 0 && need > so.memoryLimit) {
+          sum.notes.push_back(fmt::format("holders apart skipped: the whole label map needs {} MiB, more than the memory "
+                                          "limit (labels are one per cluster)",
+                                          need >> 20));
+        } else {
+          UninitVector<uint16_t> all;
+          resizeLarge(all, static_cast<std::size_t>(voxels));
+          labelScratch->readAt(0, all.data(), static_cast<std::size_t>(voxels) * sizeof(uint16_t));
+          c.holdersApart = separateHolders(c, d, std::span<uint16_t>(all.data(), all.size()), c.labelInfo, ctx);
+          if (labelsFile) {
+            constexpr std::size_t kChunk = std::size_t{4} << 20;
+            for (std::size_t at = 0; at < all.size(); at += kChunk)
+              labelsFile->append(all.data() + at, std::min(kChunk, all.size() - at) * sizeof(uint16_t));
+            labelsWritten = true;
+          }
+        }
+      }
+      if (labelScratch && labelsFile && !labelsWritten) {
         // Every rank's labels are in the scratch file: one gzip stream in file order.
         UninitVector<uint16_t> chunk(static_cast<std::size_t>(4) << 20);
         for (uint64_t at = 0; at < voxels; at += chunk.size()) {
