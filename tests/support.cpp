@@ -95,6 +95,13 @@ std::string tinyNifti(float slope, float intercept) {
   return h;
 }
 
+RunResult runUnderXvfb(const std::vector<std::string>& args) {
+  RunResult r = runProgram("xvfb-run", args);
+  for (int again = 0; again < 3 && r.exitCode == 5 && r.err.find("cleaning up temporary directory") != std::string::npos; ++again)
+    r = runProgram("xvfb-run", args);
+  return r;
+}
+
 RunResult runProgram(const std::string& exe, const std::vector<std::string>& args, const std::string& extraEnv) {
   TempDir tmp;
   std::string cmd = extraEnv.empty() ? "" : extraEnv + " ";

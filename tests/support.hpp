@@ -52,6 +52,10 @@ struct RunResult {
 RunResult runLhvis(const std::vector<std::string>& args, const std::string& extraEnv = "");
 // The same with another executable (e.g. an earlier build of lhvis, for byte-for-byte comparisons).
 RunResult runProgram(const std::string& exe, const std::vector<std::string>& args, const std::string& extraEnv = "");
+// xvfb-run with these arguments. xvfb-run itself exits 5 when it cannot remove its temporary
+// folder after the program exited (a race with the X server's own cleanup, seen under parallel
+// tests): the program's status is lost then, so the run is repeated (at most three times more).
+RunResult runUnderXvfb(const std::vector<std::string>& args);
 
 // Built with AddressSanitizer or ThreadSanitizer (the asan and tsan presets): instrumented code,
 // other optimisation than the release build whose floating-point results the golden files hold.

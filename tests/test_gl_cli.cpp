@@ -113,8 +113,8 @@ TEST_F(GlCli, ViewerDrawsTheSameThreeDViewOnTheGpu) {
   auto play = [&](const std::string& renderer) {
     const std::filesystem::path script = tmp / ("script_" + renderer + ".txt");
     std::ofstream(script) << "wait\nscreenshot 3d " << (tmp / (renderer + ".png")).string() << "\nquit\n";
-    return test::runProgram(
-        "xvfb-run", {"-a", "-s", "-screen 0 1280x800x24", "timeout", "300", LHVIS_EXE, "view",
+    return test::runUnderXvfb(
+        {"-a", "-s", "-screen 0 1280x800x24", "timeout", "300", LHVIS_EXE, "view",
                      (tmp / "p.nrrd").string(), "--script", script.string(), "--no-cache", "--renderer", renderer});
   };
   const test::RunResult gpu = play("gpu");

@@ -21,7 +21,7 @@ namespace fs = std::filesystem;
 
 TEST(ViewerScript, EveryCommandRoundTripsThroughItsScriptLine) {
   const char* lines[] = {"open \"/tmp/a b/c.nrrd\"", "wait", "cancel", "click 1 2 3", "shift-click 4 5 6", "clear-selection",
-                         "bandwidth 0.15", "kernel normal", "mirrored on", "split off", "orbit 30 -20", "rotate 5 1",
+                         "bandwidth 0.15", "kernel normal", "mirrored on", "split off", "holders off", "orbit 30 -20", "rotate 5 1",
                          "pan 0.1 -0.2", "zoom 1.5", "reset-camera", "mode mip", "shading off", "step 0.25", "slice coronal 12",
                          "window 200 100", "overlay 0.3", "lh-view mirrored", "tf x.json", "save-tf y.json", "tf-mode 2d",
                          "tf1d-add 100 1 0 0 0.5", "tf1d-move 2 120 0.25", "tf1d-color 1 0 1 0 1", "tf1d-delete 0",
@@ -37,7 +37,7 @@ TEST(ViewerScript, EveryCommandRoundTripsThroughItsScriptLine) {
   }
   EXPECT_FALSE(parseCommand("").has_value());
   EXPECT_FALSE(parseCommand("   # a comment").has_value());
-  for (const char* bad : {"clik 1 2 3", "click 1 2", "click 1 2 x", "bandwidth", "bandwidth nan", "split maybe", "mode xray",
+  for (const char* bad : {"clik 1 2 3", "click 1 2", "click 1 2 x", "bandwidth", "bandwidth nan", "split maybe", "holders maybe", "mode xray",
                           "screenshot front a.png", "tf2d-add 1 1 1 1 0 0 1 1", "cluster 1 size 3", "open \"unclosed"}) {
     EXPECT_THROW(parseCommand(bad), ScriptError) << bad;
   }

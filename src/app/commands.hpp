@@ -9,7 +9,7 @@
 //   cancel                            cancels the running analysis
 //   click X Y Z | shift-click X Y Z   the one click on voxel (X, Y, Z) (in the axial view: X, Y of slice Z)
 //   clear-selection
-//   bandwidth B | kernel epanechnikov|normal | mirrored on|off | split on|off
+//   bandwidth B | kernel epanechnikov|normal | mirrored on|off | split on|off | holders on|off
 //   orbit AZIMUTH ELEVATION           the camera's angles in degrees (absolute)
 //   rotate DAZIMUTH DELEVATION        relative (what a mouse drag issues)
 //   pan DX DY                         fractions of the view's height
@@ -62,6 +62,7 @@ struct Bandwidth { double value = 0.2; };
 struct Kernel { MeanShiftKernel kernel = MeanShiftKernel::Epanechnikov; };
 struct Mirrored { bool on = false; };
 struct Split { bool on = false; };
+struct HoldersApart { bool on = true; };
 struct Orbit { double azimuth = 0, elevation = 0; };
 struct Rotate { double dAzimuth = 0, dElevation = 0; };
 struct Pan { double dx = 0, dy = 0; };
@@ -101,7 +102,7 @@ struct Quit {};
 }  // namespace cmd
 
 using Command = std::variant<cmd::Open, cmd::Wait, cmd::Cancel, cmd::Click, cmd::ClearSelection, cmd::Bandwidth, cmd::Kernel,
-                             cmd::Mirrored, cmd::Split, cmd::Orbit, cmd::Rotate, cmd::Pan, cmd::Zoom, cmd::ResetCamera,
+                             cmd::Mirrored, cmd::Split, cmd::HoldersApart, cmd::Orbit, cmd::Rotate, cmd::Pan, cmd::Zoom, cmd::ResetCamera,
                              cmd::Mode, cmd::Shading, cmd::Step, cmd::Slice, cmd::Window, cmd::Overlay, cmd::LhView,
                              cmd::LoadTf, cmd::SaveTf, cmd::SetTfMode, cmd::Tf1DAdd, cmd::Tf1DMove, cmd::Tf1DColor,
                              cmd::Tf1DDelete, cmd::Tf2DAdd, cmd::Tf2DMove, cmd::Tf2DColor, cmd::Tf2DDelete,

@@ -192,6 +192,11 @@ void Viewer::apply(const Command& c) {
             x.splitConnected = o.on;
             setClassification(x);
           },
+          [&](const cmd::HoldersApart& o) {
+            ClassificationOptions x = state_.classification;
+            x.holdersApart = o.on;
+            setClassification(x);
+          },
           [&](const cmd::Orbit& o) {
             OrbitCamera cam = state_.camera;
             cam.azimuthDeg = o.azimuth;
@@ -503,7 +508,7 @@ void Viewer::setClassification(const ClassificationOptions& o) {
   clusteringPending_ = true;
   if (analysisDone()) {
     state_.lhFromFile.reset();
-    if (checked.splitConnected) {
+    if (checked.splitConnected || checked.holdersApart) {
       session_->startLabelling();
       state_.labelling = true;
     } else {
@@ -603,6 +608,19 @@ void Viewer::rebuildLhFunction() {
       for (const LabelInfo& li : c->labelInfo)
         if (selected.count(li.cluster) && !labels.count(li.label)) labelVisible_[li.label] = 0;
   }
+  // Holders (apart, or objects of the split) are drawn at the holder opacity, as in the automatic
+  // picture, unless a click landed on one.
+  labelOpacity_.clear();
+  if (c && c->labelled && (c->split || c->holdersApart) && c->options.holderOpacity < 1) {
+    std::set<uint16_t> clicked;
+    for (const ClickedVoxel& v : state_.selection)
+      if (v.label > 0) clicked.insert(v.label);
+    for (const LabelInfo& li : c->labelInfo)
+      if (li.holder && !clicked.count(li.label)) {
+        if (labelOpacity_.empty()) labelOpacity_.assign(c->labelInfo.size() + 1, 1.0f);
+        labelOpacity_[li.label] = static_cast<float>(c->options.holderOpacity);
+      }
+  }
   lhTf_ = std::move(tf);
 }
 
@@ -641,14 +659,18 @@ void Viewer::submitFrame() {
   session_->setTransferFunction(std::move(tf));
   RenderRequest r;
   r.inputs = session_->frameInputs(o);
-  // The clicked objects alone of a selected cluster (the connected split): the others hidden.
-  if (analysisDone() && state_.tfMode == TfMode::Lh && !labelVisible_.empty() &&
-      std::find(labelVisible_.begin(), labelVisible_.end(), 0) != labelVisible_.end()) {
+  // The clicked objects alone of a selected cluster (the connected split): the others hidden; the
+  // holders faint.
+  const bool hiding = !labelVisible_.empty() && std::find(labelVisible_.begin(), labelVisible_.end(), 0) != labelVisible_.end();
+  if (analysisDone() && state_.tfMode == TfMode::Lh && (hiding || !labelOpacity_.empty())) {
     std::shared_ptr<const Classification> c = session_->classificationShared();
     if (c && c->labelled && c->labels.size() == static_cast<std::size_t>(session_->geometry().dims.count())) {
       auto styles = std::make_shared<LabelStyleTable>();
-      styles->styles.resize(labelVisible_.size());
-      for (std::size_t l = 0; l < labelVisible_.size(); ++l) styles->styles[l].visible = labelVisible_[l] != 0;
+      styles->styles.resize(c->labelInfo.size() + 1);
+      for (std::size_t l = 0; l < labelVisible_.size() && l < styles->styles.size(); ++l)
+        styles->styles[l].visible = labelVisible_[l] != 0;
+      for (std::size_t l = 0; l < labelOpacity_.size() && l < styles->styles.size(); ++l)
+        styles->styles[l].opacity = labelOpacity_[l];
       r.inputs.labels = std::shared_ptr<const std::vector<uint16_t>>(c, &c->labels);
       r.inputs.labelStyles = std::move(styles);
     }
@@ -697,7 +719,7 @@ void Viewer::update() {
       if (st == JobState::Failed) state_.error = session_->analysisError();
       if (st == JobState::Done) {
         refreshAnalysisImages();
-        if (state_.classification.splitConnected) {
+        if (state_.classification.splitConnected || state_.classification.holdersApart) {
           session_->startLabelling();
           state_.labelling = true;
         }

@@ -44,6 +44,7 @@ nlohmann::ordered_json Viewer::stateJson() const {
   j["kernel"] = std::string(toString(m.kernel));
   j["mirrored"] = state_.classification.mirrored;
   j["split"] = state_.classification.splitConnected;
+  j["holders_apart"] = state_.classification.holdersApart;
   j["tf_mode"] = std::string(toString(state_.tfMode));
   const std::set<int> selected = selectedClusters();
   j["clusters"] = nlohmann::json::array();

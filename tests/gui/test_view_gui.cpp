@@ -36,7 +36,7 @@ Played play(const test::TempDir& tmp, const std::string& volume, const std::stri
   std::vector<std::string> args = {"-a", "-s", "-screen 0 1600x1200x24", "timeout", "300", LHVIS_EXE, "view"};
   if (!volume.empty()) args.push_back(volume);
   args.insert(args.end(), {"--script", file.string(), "--no-cache"});
-  return {test::runProgram("xvfb-run", args), tmp.path()};
+  return {test::runUnderXvfb(args), tmp.path()};
 }
 
 nlohmann::json readJson(const fs::path& p) {
@@ -74,6 +74,18 @@ double fractionWithHue(const Image8& img, const std::vector<double>& colour, dou
 }
 
 // The fraction of pixels that differ from the 3D view's background (about 18, 18, 20).
+// The mean of R + G + B above the background's over a rectangle.
+double brightness(const Image8& img, int x0, int y0, int x1, int y1) {
+  double sum = 0;
+  int64_t n = 0;
+  for (int y = y0; y < y1; ++y)
+    for (int x = x0; x < x1; ++x, ++n) {
+      const uint8_t* p = img.at(x, y);
+      sum += std::max(0, p[0] + p[1] + p[2] - 56);
+    }
+  return n ? sum / double(n) : 0;
+}
+
 double fractionLit(const Image8& img, int x0 = 0, int y0 = 0, int x1 = -1, int y1 = -1) {
   if (x1 < 0) x1 = img.width;
   if (y1 < 0) y1 = img.height;
@@ -132,8 +144,10 @@ TEST(ViewGui, OneClickOnTheNestedPhantomShowsTheClusterEverywhere) {
 }
 
 // The container: an object inside a holder whose boundary with air falls into the object's
-// cluster. The automatic function shows the holder, which hides the object; one click on the
-// object's outer boundary with the connected split shows the object and hides the holder.
+// cluster. With the holders apart (the default) the holder is faint and the object shows; with
+// them off ("holders off") the automatic function shows the holder, which hides the object; one
+// click on the object's outer boundary with the connected split shows the object and hides the
+// holder.
 TEST(ViewGui, OneClickOnTheContainersObjectHidesItsHolder) {
   test::TempDir tmp;
   const fs::path vol = tmp / "container.nrrd";
@@ -151,8 +165,9 @@ TEST(ViewGui, OneClickOnTheContainersObjectHidesItsHolder) {
   while (x < 79 && phantomMaterialAt(po, {double(x), cx, double(z)}) != 0) ++x;
   const std::string click = fmt::format("click {} 40 {}\n", x, z);
   const auto p = play(tmp, vol.string(),
-                      "size 1280 800\nwait\norbit 0 10\nscreenshot 3d $D/before.png\nstate $D/s0.json\nsplit on\nwait\n" + click +
-                          "state $D/s1.json\nscreenshot 3d $D/after.png\nscreenshot axial $D/axial.png\nquit\n");
+                      "size 1280 800\nwait\norbit 0 10\nscreenshot 3d $D/apart.png\nholders off\nwait\nscreenshot 3d "
+                      "$D/before.png\nstate $D/s0.json\nsplit on\nwait\n" +
+                          click + "state $D/s1.json\nscreenshot 3d $D/after.png\nscreenshot axial $D/axial.png\nquit\n");
   ASSERT_EQ(p.run.exitCode, 0) << p.run.err;
   const auto s1 = readJson(p.dir / "s1.json");
   ASSERT_EQ(s1["selected"].size(), 1u) << s1.dump(2);
@@ -175,6 +190,16 @@ TEST(ViewGui, OneClickOnTheContainersObjectHidesItsHolder) {
     return 0.5 * (fractionLit(img, x0 + side * 22 / 100, y0 + side * 45 / 100, x0 + side * 26 / 100, y0 + side * 55 / 100) +
                   fractionLit(img, x0 + side * 74 / 100, y0 + side * 45 / 100, x0 + side * 78 / 100, y0 + side * 55 / 100));
   };
+  const Image8 apart = readPng(p.dir / "apart.png");
+  auto wallLight = [&](const Image8& img) {
+    return brightness(img, x0 + side * 22 / 100, y0 + side * 45 / 100, x0 + side * 26 / 100, y0 + side * 55 / 100) +
+           brightness(img, x0 + side * 74 / 100, y0 + side * 45 / 100, x0 + side * 78 / 100, y0 + side * 55 / 100);
+  };
+  std::printf("  the walls' light: %.1f with the holders apart, %.1f without\n", wallLight(apart), wallLight(before));
+  EXPECT_LT(wallLight(apart), 0.6 * wallLight(before)) << "the holder apart is faint";  // 0.49
+  EXPECT_GT(fractionLit(apart, w / 2 - side / 12, h / 2 - side / 12, w / 2 + side / 12, h / 2 + side / 12), 0.5)
+      << "the object shows through it";
+  EXPECT_FALSE(readJson(p.dir / "s0.json").value("holders_apart", true));
   EXPECT_GT(walls(before), 0.9) << "the holder shows before the click";
   EXPECT_LT(walls(after), 0.05) << "the holder is hidden after it";
   EXPECT_GT(fractionLit(after, w / 2 - side / 12, h / 2 - side / 12, w / 2 + side / 12, h / 2 + side / 12), 0.5) << "the object shows";

@@ -461,6 +461,8 @@ void Gui::editorPanel(std::vector<Command>& out) {
     if (ImGui::Checkbox("mirrored LH", &mirrored)) out.push_back(cmd::Mirrored{mirrored});
     ImGui::SameLine();
     if (ImGui::Checkbox("split connected objects", &split)) out.push_back(cmd::Split{split});
+    bool holders = s.classification.holdersApart;
+    if (ImGui::Checkbox("holders apart (faint)", &holders)) out.push_back(cmd::HoldersApart{holders});
     if (!s.selection.empty()) {
       ImGui::SameLine();
       if (ImGui::SmallButton("clear selection")) out.push_back(cmd::ClearSelection{});
