@@ -78,6 +78,18 @@ std::vector<Method> allMethods() {
     f.analysis.lh.relativeGradientThreshold = 0.1;
     m.push_back(f);
   }
+  for (double t : {0.005, 0.0075, 0.015}) {
+    Method x = defaultMethod();
+    x.name = fmt::format("default+tail-{}", t);
+    x.analysis.lh.tailGradientThreshold = t;
+    m.push_back(x);
+  }
+  for (double r : {0.05, 0.2}) {
+    Method x = defaultMethod();
+    x.name = fmt::format("default+tail-relative-{}", r);
+    x.analysis.lh.tailRelativeThreshold = r;
+    m.push_back(x);
+  }
   // Everything that wins a case, together: how far the options reach.
   Method all = holders;
   all.name = "default+all";
