@@ -545,7 +545,13 @@ void Viewer::click(const cmd::Click& c) {
   const ClusterInfo& ci = cl.clusters[static_cast<std::size_t>(vc.cluster)];
   state_.message = fmt::format("voxel ({}, {}, {}): L = {:.4g}, H = {:.4g}: {} cluster {} ({})", c.x, c.y, c.z, vc.trace.low,
                                vc.trace.high, c.add ? "added" : "selected", ci.id, ci.name);
-  if (state_.selection.back().label > 0) state_.message += fmt::format(", object label {}", state_.selection.back().label);
+  // The object with the split; with the holders apart, only a holder's label says more than the cluster.
+  if (const uint16_t l = state_.selection.back().label; l > 0) {
+    const std::shared_ptr<const Classification> lc = session_->classificationShared();
+    if (lc && lc->labelled && lc->split) state_.message += fmt::format(", object label {}", l);
+    else if (lc && lc->labelled && l <= lc->labelInfo.size() && lc->labelInfo[l - 1u].holder)
+      state_.message += fmt::format(", {} (label {})", lc->labelInfo[l - 1u].name, l);
+  }
   changedStyles();
   clickTime_ = std::chrono::steady_clock::now();
   clickGeneration_ = generation_;
