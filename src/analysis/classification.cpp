@@ -494,16 +494,19 @@ void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, 
   c.labelled = true;
 }
 
-bool separateHolders(const Classification& c, const Dims& dims, std::span<uint16_t> labels, std::vector<LabelInfo>& info,
-                     const TaskContext& ctx) {
-  // Only a boundary cluster that spans the volume along an axis (its objects lie within its extent)
-  // can have a holder: without one there is nothing to do.
+bool mayHaveHolders(const Classification& c, const Dims& dims, const std::vector<LabelInfo>& info) {
+  // A holder spans the volume along an axis, and an object lies within its cluster's extent.
   const int64_t sides[3] = {dims.x, dims.y, dims.z};
-  bool candidate = false;
   for (std::size_t k = 0; k < c.clusters.size() && k < info.size(); ++k)
     if (c.clusters[k].boundary && info[k].voxels > 0)
-      for (int a = 0; a < 3; ++a) candidate |= sides[a] >= 2 && info[k].extent[2 * a] == 0 && info[k].extent[2 * a + 1] == sides[a] - 1;
-  if (!candidate) return false;
+      for (int a = 0; a < 3; ++a)
+        if (sides[a] >= 2 && info[k].extent[2 * a] == 0 && info[k].extent[2 * a + 1] == sides[a] - 1) return true;
+  return false;
+}
+
+bool separateHolders(const Classification& c, const Dims& dims, std::span<uint16_t> labels, std::vector<LabelInfo>& info,
+                     const TaskContext& ctx) {
+  if (!mayHaveHolders(c, dims, info)) return false;
   // The objects of every cluster (small fragments absorbed, as the split absorbs them) and which
   // of them are holders.
   ComponentOptions co;
@@ -570,7 +573,8 @@ bool separateHolders(const Classification& c, const Dims& dims, std::span<uint16
       }
     });
   }
-  for (LabelInfo& li : info) li.voxels = 0, std::fill(li.extent, li.extent + 6, 0), li.extent[1] = li.extent[3] = li.extent[5] = -1;
+  const LabelInfo empty;
+  for (LabelInfo& li : info) li.voxels = 0, std::copy(empty.extent, empty.extent + 6, li.extent);
   for (LabelInfo& li : added) info.push_back(li);
   addLabelStats(labels.data(), dims, 0, dims.z, info);
   return true;

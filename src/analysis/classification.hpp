@@ -185,6 +185,9 @@ void addLabelStats(const uint16_t* labels, const Dims& d, int64_t z0, int64_t z1
 // alone, when no boundary object runs through the volume.
 bool separateHolders(const Classification& c, const Dims& dims, std::span<uint16_t> labels, std::vector<LabelInfo>& info,
                      const TaskContext& ctx = {});
+// Whether separateHolders can part anything, from the clusters' label infos alone (counts and
+// extents): a boundary cluster spans the volume along an axis. False: it would return false.
+bool mayHaveHolders(const Classification& c, const Dims& dims, const std::vector<LabelInfo>& info);
 
 // classifyHistogram, then labelVoxels.
 Classification classify(const LhField& lh, const LhHistogram& full, const Dims& dims, double valueRange,

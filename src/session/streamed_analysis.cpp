@@ -738,7 +738,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
       }
       c.labelled = true;
       bool labelsWritten = false;
-      if (labelScratch && co.holdersApart && !co.splitConnected) {
+      if (labelScratch && co.holdersApart && !co.splitConnected && mayHaveHolders(c, d, c.labelInfo)) {
         // The holders apart, on the whole label map (labelVoxels' rule, so the in-core labels): it
         // and the objects' labels take about 4 bytes a voxel.
         const uint64_t need = 4 * voxels;
