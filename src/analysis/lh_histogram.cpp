@@ -24,13 +24,18 @@ int defaultLhBins(VoxelType type, const ValueRange& r) {
   return 1024;
 }
 
-LhHistogram buildLhHistogram(const LhField& lh, bool mirrored, int bins, ValueRange range, const TaskContext& ctx,
-                             const TailValue& tail) {
-  LHVIS_ASSERT(bins >= 2, "bins {}", bins);
+LhHistogram histogramShape(int bins, ValueRange range) {
   LhHistogram h;
   h.bins = bins;
   h.min = range.min;
   h.max = range.max > range.min ? range.max : range.min + 1;
+  return h;
+}
+
+LhHistogram buildLhHistogram(const LhField& lh, bool mirrored, int bins, ValueRange range, const TaskContext& ctx,
+                             const TailValue& tail) {
+  LHVIS_ASSERT(bins >= 2, "bins {}", bins);
+  LhHistogram h = histogramShape(bins, range);
   const auto cells = static_cast<std::size_t>(bins) * bins;
   h.counts.assign(cells, 0);
   const auto n = static_cast<int64_t>(lh.values.size());
@@ -62,12 +67,7 @@ LhHistogram buildLhHistogram(const LhField& lh, bool mirrored, int bins, ValueRa
 LhHistogramPair buildLhHistograms(const LhField& lh, int bins, ValueRange range, const TaskContext& ctx,
                                   const TailValue& tail) {
   LHVIS_ASSERT(bins >= 2, "bins {}", bins);
-  LhHistogramPair out;
-  for (LhHistogram* h : {&out.standard, &out.mirrored}) {
-    h->bins = bins;
-    h->min = range.min;
-    h->max = range.max > range.min ? range.max : range.min + 1;
-  }
+  LhHistogramPair out{histogramShape(bins, range), histogramShape(bins, range)};
   const auto cells = static_cast<std::size_t>(bins) * bins;
   const auto n = static_cast<int64_t>(lh.values.size());
   const bool hasD2 = lh.secondDerivative.size() == lh.values.size();

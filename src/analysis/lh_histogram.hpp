@@ -56,6 +56,10 @@ int defaultLhBins(VoxelType type, const ValueRange& range);
 // voxel, NaN elsewhere; empty: no tails.
 using TailValue = std::function<float(int64_t)>;
 
+// The histogram buildLhHistogram counts into, without counts: bins x bins bins whose centres run
+// from range.min to range.max (to range.min + 1 for a range of one value).
+LhHistogram histogramShape(int bins, ValueRange range);
+
 // Counts every voxel's (L, H) (or the mirrored pair) into bins x bins bins spanning range.
 // Deterministic. Expects bins >= 2.
 LhHistogram buildLhHistogram(const LhField& lh, bool mirrored, int bins, ValueRange range, const TaskContext& ctx = {},

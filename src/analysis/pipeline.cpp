@@ -233,11 +233,7 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& options, Ar
     std::vector<uint32_t> both;
     r.cacheHits["histogram"] = loadVector(store, k, 2 * cells, both);
     if (r.cacheHits["histogram"]) {
-      for (LhHistogram* h : {&r.histogram, &r.mirroredHistogram}) {
-        h->bins = bins;
-        h->min = range.min;
-        h->max = range.max > range.min ? range.max : range.min + 1;
-      }
+      r.histogram = r.mirroredHistogram = histogramShape(bins, range);
       r.histogram.counts.assign(both.begin(), both.begin() + static_cast<std::ptrdiff_t>(cells));
       r.mirroredHistogram.counts.assign(both.begin() + static_cast<std::ptrdiff_t>(cells), both.end());
     } else {

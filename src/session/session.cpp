@@ -377,10 +377,7 @@ struct Session::Impl {
     // analysis folder's histogram files are read instead, while the analysis is the folder's.
     if (!cached && analysisOptions.lh.tails() && !folder.empty()) {
       if (auto counts = readHistogramCounts(folder / (mirrored ? "lh_histogram_mirrored.nrrd" : "lh_histogram.nrrd"), lhBins())) {
-        LhHistogram h;
-        h.bins = lhBins();
-        h.min = range.min;
-        h.max = range.max > range.min ? range.max : range.min + 1;
+        LhHistogram h = histogramShape(lhBins(), range);
         h.counts = std::move(*counts);
         cached = std::move(h);
       }

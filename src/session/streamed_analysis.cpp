@@ -441,10 +441,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   if (lhTrace.thresholdRange <= 0)
     lhTrace.thresholdRange = range.width() < sum.range.width() ? range.width() : sum.range.width();
   const int bins = options.lhBins > 0 ? options.lhBins : defaultLhBins(type, sum.range);
-  LhHistogram shape;  // what buildLhHistograms makes of this range (the labels' bins)
-  shape.bins = bins;
-  shape.min = range.min;
-  shape.max = range.max > range.min ? range.max : range.min + 1;
+  const LhHistogram shape = histogramShape(bins, range);  // the labels' bins
   const int side = std::min(co.histogramSize, bins);  // classifyHistogram's clustered size
   const LhBinner binOf(shape);
   const bool writeLh = outputs.has(AnalysisOutput::Lh), writeGm = outputs.has(AnalysisOutput::GradientMagnitude);
@@ -654,9 +651,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   together([&] {
     if (!root) return;
     for (auto [h, counts] : {std::pair{&r.histogram, &standard}, std::pair{&r.mirroredHistogram, &mirrored}}) {
-      h->bins = shape.bins;
-      h->min = shape.min;
-      h->max = shape.max;
+      *h = shape;
       h->counts.resize(cells);
       for (std::size_t k = 0; k < cells; ++k) {
         const uint64_t n = (*counts)[k];
