@@ -138,8 +138,8 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
   cmd->add_flag("--split-connected", c.splitConnected, "Give each 26-connected object of a cluster its own label")->group(g);
   cmd->add_flag("--no-holders-apart", o.noHoldersApart,
                 "Keep one label per cluster even where one of a boundary cluster's objects runs through the volume (a "
-                "holder, a table); by default such holders get labels of their own and are drawn faint (as "
-                "--method thesis)")
+                "holder, a table); by default such holders get labels of their own and are drawn faint (--method "
+                "thesis keeps one label per cluster too)")
       ->group(g);
   cmd->add_option("--holder-opacity", c.holderOpacity,
                   "Draw holders (objects that run through the volume, cut by two opposite faces with the same "
@@ -157,7 +157,7 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
                               "upper intensity; default {}, 0 with --method thesis)",
                               ClassificationOptions{}.visibilityExponent))
       ->group(g);
-  cmd->add_option("--min-component-size", c.minComponentVoxels, "With --split-connected: smaller fragments join their neighbour")
+  cmd->add_option("--min-component-size", c.minComponentVoxels, "With --split-connected, and for finding holders: smaller fragments join their neighbour")
       ->group(g)
       ->capture_default_str();
   if (withHistogramFlags) {
