@@ -615,16 +615,12 @@ void Viewer::rebuildLhFunction() {
   }
   // Holders (apart, or objects of the split) are drawn at the holder opacity, as in the automatic
   // picture, unless a click landed on one.
-  labelOpacity_.clear();
-  if (c && c->labelled && (c->split || c->holdersApart) && c->options.holderOpacity < 1) {
+  holderStyles_.reset();
+  if (c) {
     std::set<uint16_t> clicked;
     for (const ClickedVoxel& v : state_.selection)
       if (v.label > 0) clicked.insert(v.label);
-    for (const LabelInfo& li : c->labelInfo)
-      if (li.holder && !clicked.count(li.label)) {
-        if (labelOpacity_.empty()) labelOpacity_.assign(c->labelInfo.size() + 1, 1.0f);
-        labelOpacity_[li.label] = static_cast<float>(c->options.holderOpacity);
-      }
+    holderStyles_ = holderLabelStyles(*c, clicked);
   }
   lhTf_ = std::move(tf);
 }
@@ -667,15 +663,13 @@ void Viewer::submitFrame() {
   // The clicked objects alone of a selected cluster (the connected split): the others hidden; the
   // holders faint.
   const bool hiding = !labelVisible_.empty() && std::find(labelVisible_.begin(), labelVisible_.end(), 0) != labelVisible_.end();
-  if (analysisDone() && state_.tfMode == TfMode::Lh && (hiding || !labelOpacity_.empty())) {
+  if (analysisDone() && state_.tfMode == TfMode::Lh && (hiding || holderStyles_)) {
     std::shared_ptr<const Classification> c = session_->classificationShared();
     if (c && c->labelled && c->labels.size() == static_cast<std::size_t>(session_->geometry().dims.count())) {
-      auto styles = std::make_shared<LabelStyleTable>();
+      auto styles = std::make_shared<LabelStyleTable>(holderStyles_.value_or(LabelStyleTable{}));
       styles->styles.resize(c->labelInfo.size() + 1);
       for (std::size_t l = 0; l < labelVisible_.size() && l < styles->styles.size(); ++l)
         styles->styles[l].visible = labelVisible_[l] != 0;
-      for (std::size_t l = 0; l < labelOpacity_.size() && l < styles->styles.size(); ++l)
-        styles->styles[l].opacity = labelOpacity_[l];
       r.inputs.labels = std::shared_ptr<const std::vector<uint16_t>>(c, &c->labels);
       r.inputs.labelStyles = std::move(styles);
     }

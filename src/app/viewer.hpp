@@ -206,7 +206,7 @@ class Viewer {
 
   std::optional<LhTransferFunction> lhTf_;  // the automatic function with edits and selection
   std::vector<uint8_t> labelVisible_;       // per label value (with the split): shown or hidden
-  std::vector<float> labelOpacity_;         // per label value: the holders' factor (empty: no holder)
+  std::optional<LabelStyleTable> holderStyles_;  // the holders drawn faint (holderLabelStyles); none: no holder
 
   PanelImage frame3D_, slices_[3], lhImage_, histogram2DImage_;
   bool frame3DFull_ = false;

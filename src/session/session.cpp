@@ -127,6 +127,17 @@ AnalysisOptions lazyD2(AnalysisOptions o) {
 }
 }  // namespace
 
+std::optional<LabelStyleTable> holderLabelStyles(const Classification& c, const std::set<uint16_t>& shown) {
+  if (!c.labelled || !(c.split || c.holdersApart) || !(c.options.holderOpacity < 1)) return std::nullopt;
+  std::optional<LabelStyleTable> table;
+  for (const LabelInfo& li : c.labelInfo)
+    if (li.holder && !shown.count(li.label)) {
+      if (!table) table.emplace().styles.resize(c.labelInfo.size() + 1);
+      table->styles[li.label].opacity = static_cast<float>(c.options.holderOpacity);
+    }
+  return table;
+}
+
 void validate(const BandwidthSweep& s) {
   const char* unit = "(fraction of the histogram side)";
   optcheck::real("BandwidthSweep.from", s.from, 0, 1, unit, true);
@@ -763,14 +774,9 @@ FrameInputs Session::frameInputs(const RenderOptions& options, const TaskContext
     if (!m.userTf && (co.splitConnected || co.holdersApart) && co.holderOpacity < 1) {
       m.labelled(ctx);
       const std::shared_ptr<const Classification> c = m.classification;
-      LabelStyleTable table;
-      table.styles.resize(c->labelInfo.size() + 1);
-      bool any = false;
-      for (const LabelInfo& li : c->labelInfo)
-        if (li.holder) table.styles[li.label].opacity = static_cast<float>(co.holderOpacity), any = true;
-      if (any) {
+      if (std::optional<LabelStyleTable> table = holderLabelStyles(*c)) {
         in.labels = std::shared_ptr<const std::vector<uint16_t>>(c, &c->labels);
-        in.labelStyles = std::make_shared<const LabelStyleTable>(std::move(table));
+        in.labelStyles = std::make_shared<const LabelStyleTable>(std::move(*table));
       }
     }
   } else if ((options.shading || kind != TfKind::Intensity1D) && !options.onTheFlyGradient) {

@@ -19,6 +19,8 @@
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -40,6 +42,12 @@ struct SessionInput {
   std::string format;  // the reader's name for it ("NRRD", "DICOM series", ...; "memory")
   ReadOptions read;    // how to read it again (a session from an analysis folder reads it on demand)
 };
+
+// The label styles that draw holders faint (ClassificationOptions::holderOpacity): every holder
+// label of a labelled classification (the holders apart, or objects of the split) at the holder
+// opacity, except the labels in shown; nullopt when there is none to fade. The automatic picture
+// (Session::frameInputs) and the viewer use it.
+std::optional<LabelStyleTable> holderLabelStyles(const Classification& c, const std::set<uint16_t>& shown = {});
 
 enum class JobState { Idle, Running, Done, Failed, Cancelled };
 
