@@ -159,18 +159,19 @@ TEST(Derivatives, GaussianKernelTapsAreNormalized) {
   EXPECT_NEAR(m2, 2.0, 1e-5);
 }
 
-// Kernels in mm (DerivativeOptions::isotropic, issue 13): on slices 2.5 times as thick the z
+// Kernels in mm (KernelUnits::Millimetres, issue 13): on slices 2.5 times as thick the z
 // kernel has sigma 0.4 voxels, x and y keep 1; on isotropic spacing nothing changes, bit for bit;
 // every kernel stays exact on a linear ramp, so the gradient in physical units is the ramp's.
 TEST(Derivatives, IsotropicKernelsInMm) {
   DerivativeOptions o;
-  o.isotropic = true;
+  o.units = KernelUnits::Millimetres;
   const Vec3d thick{1, 1, 2.5};
   EXPECT_DOUBLE_EQ(o.forAxis(thick, 0).sigma, 1.0);
   EXPECT_DOUBLE_EQ(o.forAxis(thick, 1).sigma, 1.0);
   EXPECT_DOUBLE_EQ(o.forAxis(thick, 2).sigma, 0.4);
   EXPECT_LE(o.forAxis(thick, 2).effectiveRadius(), o.effectiveRadius());
   DerivativeOptions plain;
+  plain.units = KernelUnits::Voxels;
   EXPECT_DOUBLE_EQ(plain.forAxis(thick, 2).sigma, 1.0);
   const Volume ramp = test::floatField({24, 24, 16}, thick, [](double x, double y, double z) { return 3 * x + 2 * y + 5 * 2.5 * z; });
   const GradientField g = computeGradient(ramp, o);

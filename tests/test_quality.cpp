@@ -445,6 +445,26 @@ TEST(QualityScores, MmKernelsKeepThickSliceBoundariesPure) {
   EXPECT_TRUE(mm.allOwn());
 }
 
+// The matched kernel (the default KernelUnits::Auto) measures the phantom's edges, 1 voxel wide
+// across x and y and 0.4 across its thick slices, and narrows the z kernel to about 0.45: the
+// boundaries are nearly as pure as with the kernel in mm, and with the tails the defaults meet
+// every target on thick slices.
+TEST(QualityScores, MatchedKernelKeepsThickSliceBoundariesPureByDefault) {
+  const CaseResult thesis = run("anisotropic", thesisMethod());
+  const CaseResult matched = run("anisotropic", improvement("kernel-auto"));
+  const CaseResult defaults = run("anisotropic", defaultMethod());
+  Method inVoxels = defaultMethod();
+  inVoxels.analysis.lh.derivatives.units = KernelUnits::Voxels;
+  const CaseResult withoutIt = run("anisotropic", inVoxels);
+  EXPECT_LT(thesis.minPurity(), 0.94);
+  EXPECT_GT(matched.minPurity(), 0.96);
+  EXPECT_LT(withoutIt.minPurity(), 0.9);  // the tails' wider bands, blurred across the slices
+  EXPECT_TRUE(defaults.allOwn());
+  EXPECT_GE(defaults.minPurity(), 0.9);
+  EXPECT_GE(defaults.minCoverage(), 0.8);
+  EXPECT_GE(defaults.minVisibility(), 0.05);
+}
+
 // The thesis' method has none of lhvis' additions; the defaults balance the visibility.
 TEST(QualityOptions, ThesisMethodHasNoBalance) {
   EXPECT_EQ(thesisMethod().options.visibilityExponent, 0.0);

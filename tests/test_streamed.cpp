@@ -109,6 +109,15 @@ std::vector<Case> cases() {
     v.push_back(c);
   }
   {
+    // Thick slices: the matched kernel (KernelUnits::Auto) measures the same block of slices.
+    Case c;
+    c.name = "nested-uint8-thick-slices-matched-kernel";
+    c.phantom.dims = {64, 64, 26};
+    c.phantom.spacing = {1, 1, 2.5};
+    c.slabSlices = 5;
+    v.push_back(c);
+  }
+  {
     Case c;
     c.name = "five-float32-anisotropic-short-paths";
     c.phantom.kind = PhantomKind::FiveMaterials;
@@ -163,6 +172,9 @@ TEST_P(StreamedFolder, GivesTheInCoreFolderByteForByte) {
     EXPECT_TRUE(clusters["labels"].back()["holder"].get<bool>());
   }
   const auto report = nlohmann::json::parse(readAll(tmp.path() / "slabs" / "report.json"));
+  if (c.name.find("matched-kernel") != std::string::npos) {
+    EXPECT_LT(report["parameters"]["kernel_axis_scale"][2].get<double>(), 0.6);
+  }
   EXPECT_EQ(report["streaming"]["slabs"], s.plan.slabs);
   EXPECT_EQ(report["streaming"]["bands"], s.plan.bands);
   const auto core = nlohmann::json::parse(readAll(tmp.path() / "core" / "report.json"));

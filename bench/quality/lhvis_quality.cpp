@@ -96,7 +96,7 @@ std::vector<Method> allMethods() {
   all.options.separateDiagonal = true;
   all.analysis.lh.gradientThreshold = 0.01;
   all.analysis.lh.relativeGradientThreshold = 0.1;
-  all.analysis.lh.derivatives.isotropic = true;
+  all.analysis.lh.derivatives.units = KernelUnits::Millimetres;
   m.push_back(all);
   return m;
 }

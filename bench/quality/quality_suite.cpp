@@ -205,6 +205,7 @@ Method thesisMethod() {
   m.name = "thesis";
   m.analysis.histogramPercentile = 0;
   m.analysis.lh.tailGradientThreshold = 0;
+  m.analysis.lh.derivatives.units = KernelUnits::Voxels;
   m.options = thesisClassificationOptions();
   return m;
 }
@@ -258,7 +259,11 @@ std::vector<Method> improvementMethods() {
   out.push_back(m);
   m = thesisMethod();
   m.name = "kernel-mm";
-  m.analysis.lh.derivatives.isotropic = true;
+  m.analysis.lh.derivatives.units = KernelUnits::Millimetres;
+  out.push_back(m);
+  m = thesisMethod();
+  m.name = "kernel-auto";
+  m.analysis.lh.derivatives.units = KernelUnits::Auto;
   out.push_back(m);
   return out;
 }

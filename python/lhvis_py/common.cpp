@@ -86,11 +86,11 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   kw.take("relative_threshold", lh.relativeGradientThreshold);
   kw.take("tail_threshold", lh.tailGradientThreshold);
   kw.take("tail_relative", lh.tailRelativeThreshold);
-  std::string kernelUnits = lh.derivatives.isotropic ? "mm" : "voxels";
+  std::string kernelUnits(toString(lh.derivatives.units));
   kw.take("kernel_units", kernelUnits);
-  if (kernelUnits != "mm" && kernelUnits != "voxels")
-    raise(PyExc_ValueError, "kernel_units " + kernelUnits + ": unknown kernel units (mm, voxels)");
-  lh.derivatives.isotropic = kernelUnits == "mm";
+  const auto units = parseKernelUnits(kernelUnits);
+  if (!units) raise(PyExc_ValueError, "kernel_units " + kernelUnits + ": unknown kernel units (auto, mm, voxels)");
+  lh.derivatives.units = *units;
   kw.take("monotonic_threshold", lh.monotonicThreshold);
   kw.take("rise_threshold", lh.gradientRiseThreshold);
   kw.take("no_rise_criterion", noRiseCriterion);
@@ -113,7 +113,8 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   names.add("AnalysisOptions.lhBins", "lh_bins");
   names.add("AnalysisOptions.histogramPercentile", "histogram_percentile");
   a.method = method;
-  if (method == "thesis") a.options.histogramPercentile = 0, a.options.lh.tailGradientThreshold = 0;
+  if (method == "thesis")
+    a.options.histogramPercentile = 0, a.options.lh.tailGradientThreshold = 0, lh.derivatives.units = KernelUnits::Voxels;
   else if (method != "default") raise(PyExc_ValueError, "method " + method + ": unknown method (default, thesis)");
   // The enumerations as the command line names them (its messages, under the keyword).
   const auto k = parseDerivativeKernel(derivative);

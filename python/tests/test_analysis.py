@@ -219,7 +219,7 @@ def test_issue_13_keywords(volume, phantom_file, work):
     c = lhvis.analyze(volume, relative_threshold=0.1, kernel_units="mm").cluster(balance_visibility=0)
     assert c.to_dict() == json.loads((d / "clusters.json").read_text())
     assert c.transfer_function().to_json() == lhvis.TransferFunction.load(d / "tf.json").to_json()
-    with pytest.raises(ValueError, match=r"^kernel_units inches: unknown kernel units \(mm, voxels\)$"):
+    with pytest.raises(ValueError, match=r"^kernel_units inches: unknown kernel units \(auto, mm, voxels\)$"):
         lhvis.analyze(volume, kernel_units="inches")
     with pytest.raises(ValueError, match=r"^relative_threshold"):
         lhvis.analyze(volume, relative_threshold=2)

@@ -39,6 +39,9 @@ std::optional<SecondDerivativeMethod> parseSecondDerivativeMethod(std::string_vi
 
 void validate(const DerivativeOptions& o) {
   optcheck::real("DerivativeOptions.sigma", o.sigma, kMinSigma, kMaxSigma, "voxels");
+  for (int a = 0; a < 3; ++a)
+    if (!(o.axisScale[a] > 0 && o.axisScale[a] <= 1))
+      throw OptionError("DerivativeOptions.axisScale", fmt::format("{} must be in (0, 1]", o.axisScale[a]));
   optcheck::integer("DerivativeOptions.radius", o.radius, 0, kMaxKernelRadius, "voxels (0: ceil(4 sigma))");
 }
 
@@ -48,16 +51,37 @@ int DerivativeOptions::effectiveRadius() const {
 }
 
 DerivativeOptions DerivativeOptions::forAxis(const Vec3d& spacing, int axis) const {
-  if (kernel != DerivativeKernel::Gaussian || !isotropic) return *this;
-  const double smallest = std::min({spacing.x, spacing.y, spacing.z});
-  const double s = axis == 0 ? spacing.x : axis == 1 ? spacing.y : spacing.z;
+  if (kernel != DerivativeKernel::Gaussian || units == KernelUnits::Voxels) return *this;
+  double factor = axisScale[axis];
+  if (units == KernelUnits::Millimetres) {
+    const double smallest = std::min({spacing.x, spacing.y, spacing.z});
+    factor = smallest / spacing[axis];
+  }
   DerivativeOptions o = *this;
-  o.sigma = std::max(kMinSigma, sigma * smallest / s);
+  o.units = KernelUnits::Voxels;
+  o.axisScale = {1, 1, 1};
+  if (factor == 1) return o;
+  o.sigma = std::max(kMinSigma, sigma * factor);
   o.radius = 0;
-  o.isotropic = false;
-  // Never wider than the smallest spacing's axis (the halo and the cache key use that radius).
+  // Never wider than the unscaled kernel (the halo and the cache key use that radius).
   if (o.effectiveRadius() > effectiveRadius()) o.radius = effectiveRadius();
   return o;
+}
+
+std::string_view toString(KernelUnits u) {
+  switch (u) {
+    case KernelUnits::Voxels: return "voxels";
+    case KernelUnits::Millimetres: return "mm";
+    case KernelUnits::Auto: break;
+  }
+  return "auto";
+}
+
+std::optional<KernelUnits> parseKernelUnits(std::string_view s) {
+  if (s == "voxels") return KernelUnits::Voxels;
+  if (s == "mm") return KernelUnits::Millimetres;
+  if (s == "auto") return KernelUnits::Auto;
+  return std::nullopt;
 }
 
 Kernel1D identityKernel() { return {0, {1.0f}}; }

@@ -29,22 +29,33 @@ enum class DerivativeKernel {
 std::string_view toString(DerivativeKernel k);
 std::optional<DerivativeKernel> parseDerivativeKernel(std::string_view s);  // "central", "sobel", "gaussian"
 
+enum class KernelUnits { Voxels, Millimetres, Auto };
+std::string_view toString(KernelUnits u);                       // "voxels", "mm", "auto"
+std::optional<KernelUnits> parseKernelUnits(std::string_view s);
+
 struct DerivativeOptions {
   // Gaussian sigma 1 by default: on CT-like noise it keeps interior voxels homogeneous (central
   // differences amplify noise ~7x more; see tests/test_lh.cpp NestedSpheresPhantom...).
   DerivativeKernel kernel = DerivativeKernel::Gaussian;
   double sigma = 1.0;  // Gaussian only, in voxels
   int radius = 0;      // Gaussian only; 0 means ceil(4 sigma); smaller values are raised to it
-  // Gaussian only (issue 13): sigma is in voxels of the smallest spacing on every axis, so that the
-  // kernel is isotropic in mm (an axis of spacing s gets sigma * smallest / s voxels, at least
-  // kMinSigma, and its own radius, never above radius). false: sigma voxels on every axis, which
-  // on thick slices blurs across them several times as far as within them.
-  bool isotropic = false;
-  // This axis' kernel options for a grid of the given spacing (the options themselves unless isotropic).
+  // Gaussian only (issue 13), what sigma is measured in on each axis:
+  //   Voxels: sigma voxels on every axis (the thesis), which on thick slices blurs across them
+  //           several times as far in mm as within them;
+  //   Millimetres: voxels of the smallest spacing on every axis, isotropic in mm (an axis of
+  //           spacing s gets sigma * smallest / s voxels, at least kMinSigma, and its own radius,
+  //           never above radius);
+  //   Auto: sigma * axisScale[axis] voxels, axisScale matched to the data's edges per axis
+  //           (edge_width.hpp: between the two above; 1, the kernel in voxels, on equal spacing
+  //           and where the data do not resolve a difference). lhOptionsFor sets axisScale from
+  //           the volume; unset, Auto is Voxels.
+  KernelUnits units = KernelUnits::Auto;
+  Vec3d axisScale{1, 1, 1};  // Auto only; each in (0, 1]
+  // This axis' kernel options for a grid of the given spacing (the options themselves for Voxels).
   DerivativeOptions forAxis(const Vec3d& spacing, int axis) const;
   int effectiveRadius() const;
 };
-// The ranges: sigma in [0.1, 16] voxels (below 0.1 the sampled Gaussian's moments underflow),
+// The ranges: axisScale in (0, 1], sigma in [0.1, 16] voxels (below 0.1 the sampled Gaussian's moments underflow),
 // radius 0 (automatic) up to 64 voxels (ceil(4 sigma) at the largest sigma). OptionError otherwise.
 inline constexpr double kMinSigma = 0.1, kMaxSigma = 16;
 inline constexpr int kMaxKernelRadius = 64;

@@ -2,6 +2,7 @@
 #include "analysis/pipeline.hpp"
 #include "core/stopwatch.hpp"
 
+#include "analysis/edge_width.hpp"
 #include "analysis/intensity_histogram.hpp"
 
 #include <chrono>
@@ -23,7 +24,11 @@ constexpr int kAlgorithmVersion = 2;  // 2: LH without FMA contraction (the AVX 
 std::string derivativeText(const DerivativeOptions& d) {
   std::string s = std::string(toString(d.kernel));
   if (d.kernel == DerivativeKernel::Gaussian) s += fmt::format(" sigma={:.17g} radius={}", d.sigma, d.effectiveRadius());
-  if (d.kernel == DerivativeKernel::Gaussian && d.isotropic) s += " isotropic";
+  if (d.kernel != DerivativeKernel::Gaussian) return s;
+  if (d.units == KernelUnits::Millimetres) s += " isotropic";
+  // Auto with every scale 1 is the kernel in voxels, and shares its cache entries.
+  if (d.units == KernelUnits::Auto && !(d.axisScale == Vec3d{1, 1, 1}))
+    s += fmt::format(" axis_scale={:.17g},{:.17g},{:.17g}", d.axisScale.x, d.axisScale.y, d.axisScale.z);
   return s;
 }
 
@@ -112,6 +117,7 @@ std::string describeParameters(const AnalysisOptions& o) {
 
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o) {
   LhOptions lh = o.lh;
+  lh.derivatives = matchedKernel(v, lh.derivatives);
   if (o.histogramPercentile > 0 && lh.thresholdRange <= 0) {
     const ValueRange r = histogramRange(v, o);
     if (r.width() < v.range().width()) lh.thresholdRange = r.width();
@@ -176,6 +182,7 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& options, Ar
   AnalysisOptions o = options;
   o.lh = lhOptionsFor(v, options);
   AnalysisResult r;
+  r.derivatives = o.lh.derivatives;
   const std::size_t n = static_cast<std::size_t>(v.voxelCount());
   {
     Stopwatch sw;

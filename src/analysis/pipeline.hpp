@@ -37,6 +37,8 @@ struct AnalysisOptions {
 };
 
 struct AnalysisResult {
+  // The kernel as applied: the options' with axisScale matched to the volume (lhOptionsFor).
+  DerivativeOptions derivatives;
   GradientField gradient;
   // Of gradient's |g| (the renderer's gradient weighting reads a percentile); cached with it.
   std::shared_ptr<const GradientStatistics> gradientStatistics;
@@ -61,8 +63,9 @@ ValueRange histogramRange(const Volume& v, const AnalysisOptions& o);
 inline constexpr int kRobustRangeBins = 4096;
 ValueRange robustHistogramRange(const ValueRange& full, const std::vector<uint64_t>& counts, double percentile);
 
-// The tracing options the analysis uses: o.lh, with thresholdRange set to the robust histogram
-// range's width when AnalysisOptions::histogramPercentile narrows the range.
+// The tracing options the analysis uses: o.lh, with the kernel matched to the volume's edges
+// (KernelUnits::Auto, edge_width.hpp's matchedKernel) and thresholdRange set to the robust
+// histogram range's width when AnalysisOptions::histogramPercentile narrows the range.
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o);
 
 // The faint tails' rule for the histograms (lh_histogram.hpp's TailValue) of a volume traced with

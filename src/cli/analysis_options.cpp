@@ -36,8 +36,9 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
       ->group(g)
       ->capture_default_str();
   cmd->add_option("--kernel-units", o.kernelUnits,
-                  "Gaussian sigma in mm (voxels of the smallest spacing on every axis: isotropic on thick slices) or "
-                  "in voxels of each axis (the thesis)")
+                  "Gaussian sigma in voxels of each axis (voxels, the thesis and --method thesis), in mm (voxels of the "
+                  "smallest spacing on every axis: isotropic on thick slices), or auto: in voxels, narrowed on an axis "
+                  "of coarser spacing whose edges the data show sharper, down to mm (report.json: kernel_sigma_voxels)")
       ->group(g)
       ->capture_default_str();
   cmd->add_option("--monotonic-threshold", lh.monotonicThreshold,
@@ -81,14 +82,15 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
 
 AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
   AnalysisOptions o = c.options;
-  if (c.method == "thesis") o.histogramPercentile = 0, o.lh.tailGradientThreshold = 0;
+  const auto units = parseKernelUnits(c.kernelUnits);
+  if (!units) throw InputError("--kernel-units " + c.kernelUnits, "unknown kernel units (auto, mm, voxels)");
+  o.lh.derivatives.units = *units;
+  if (c.method == "thesis")
+    o.histogramPercentile = 0, o.lh.tailGradientThreshold = 0, o.lh.derivatives.units = KernelUnits::Voxels;
   else if (c.method != "default") throw InputError("--method " + c.method, "unknown method (default, thesis)");
   const auto k = parseDerivativeKernel(c.kernel);
   if (!k) throw InputError("--derivative " + c.kernel, "unknown derivative kernel (central, sobel, gaussian)");
   o.lh.derivatives.kernel = *k;
-  if (c.kernelUnits == "mm") o.lh.derivatives.isotropic = true;
-  else if (c.kernelUnits == "voxels") o.lh.derivatives.isotropic = false;
-  else throw InputError("--kernel-units " + c.kernelUnits, "unknown kernel units (mm, voxels)");
   const auto integ = parseIntegrator(c.integrator);
   if (!integ) throw InputError("--integrator " + c.integrator, "unknown integrator (euler, rk2, heun)");
   o.lh.integrator = *integ;

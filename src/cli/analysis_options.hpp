@@ -22,7 +22,7 @@ struct AnalysisCliOptions {
   std::string integrator = std::string(toString(LhOptions{}.integrator));
   std::string secondDerivative = std::string(toString(LhOptions{}.secondDerivative));
   bool noRiseCriterion = !LhOptions{}.gradientRiseCriterion;
-  std::string kernelUnits = DerivativeOptions{}.isotropic ? "mm" : "voxels";
+  std::string kernelUnits = std::string(toString(DerivativeOptions{}.units));
   bool noCache = false;
   std::string cacheDir;
   // "default" (lhvis' defaults) or "thesis" (the thesis' plain method: the whole value range; the

@@ -297,9 +297,13 @@ AnalysisReport readAnalysisReport(const fs::path& reportPath) {
     o.lh.relativeGradientThreshold = p.value("relative_threshold", 0.0);
     o.lh.tailGradientThreshold = p.value("tail_threshold", 0.0);
     o.lh.tailRelativeThreshold = p.value("tail_relative", LhOptions{}.tailRelativeThreshold);
-    const std::string units = p.value("kernel_units", std::string("voxels"));
-    if (units != "mm" && units != "voxels") throw InputError(reportPath, "unknown kernel_units \"" + units + "\" (mm, voxels)");
-    o.lh.derivatives.isotropic = units == "mm";
+    // Reports from before the matched kernel name mm or voxels.
+    const std::string unitsName = p.value("kernel_units", std::string("voxels"));
+    const auto units = parseKernelUnits(unitsName);
+    if (!units) throw InputError(reportPath, "unknown kernel_units \"" + unitsName + "\" (auto, mm, voxels)");
+    o.lh.derivatives.units = *units;
+    if (const auto scale = p.find("kernel_axis_scale"); scale != p.end())
+      for (int a = 0; a < 3; ++a) r.kernelAxisScale[a] = scale->at(static_cast<std::size_t>(a)).get<double>();
     o.lh.secondDerivative = *d2;
     o.lhBins = p.at("lh_bins").get<int>();
     r.histogramSize = p.at("histogram_size").get<int>();
@@ -350,6 +354,9 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
   const LhThresholds th = lhThresholds(traced, traced.thresholdRange > 0 ? traced.thresholdRange : v.range.width(), g.spacing);
   AnalysisOptions described = o;
   if (!narrowed) described.histogramPercentile = 0;
+  // The kernel as applied (AnalysisResult::derivatives): the matched one's scales are the volume's.
+  const DerivativeOptions& kernel = r.derivatives;
+  if (o.lh.derivatives.units == KernelUnits::Auto) described.lh.derivatives.axisScale = kernel.axisScale;
   j["parameters"] = {
       {"derivative", std::string(toString(o.lh.derivatives.kernel))},
       {"sigma", o.lh.derivatives.sigma},
@@ -367,7 +374,7 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
       {"relative_threshold", o.lh.relativeGradientThreshold},
       {"tail_threshold", o.lh.tails() ? o.lh.tailGradientThreshold : 0.0},
       {"tail_relative", o.lh.tailRelativeThreshold},
-      {"kernel_units", o.lh.derivatives.isotropic ? "mm" : "voxels"},
+      {"kernel_units", std::string(toString(o.lh.derivatives.units))},
       {"second_derivative", std::string(toString(o.lh.secondDerivative))},
       {"lh_bins", r.histogram.bins},
       {"histogram_size", histogramBins},
@@ -375,6 +382,12 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
       {"balance_visibility", co.visibilityExponent},
       {"canonical", fmt::format("{} histogram_size={} cluster_mirrored={}", describeParameters(described), co.histogramSize, co.mirrored)},
   };
+  if (kernel.kernel == DerivativeKernel::Gaussian) {
+    j["parameters"]["kernel_sigma_voxels"] = nlohmann::json::array();
+    for (int a = 0; a < 3; ++a) j["parameters"]["kernel_sigma_voxels"].push_back(kernel.forAxis(g.spacing, a).sigma);
+    if (o.lh.derivatives.units == KernelUnits::Auto)
+      j["parameters"]["kernel_axis_scale"] = {kernel.axisScale.x, kernel.axisScale.y, kernel.axisScale.z};
+  }
   if (narrowed) {
     j["parameters"]["histogram_percentile"] = o.histogramPercentile;
     j["parameters"]["histogram_range"] = {hr.min, hr.max};

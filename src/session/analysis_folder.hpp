@@ -157,6 +157,7 @@ struct AnalysisReport {
   bool mirrored = false;
   ValueRange range;          // the input's value range
   ValueRange histogramRange; // the range the histograms span (range unless analysis.histogramPercentile)
+  Vec3d kernelAxisScale{1, 1, 1};  // the matched kernel's scales as applied (KernelUnits::Auto)
 };
 // Throws InputError naming the file when it is not an lhvis report, and naming the folder when the
 // folder is incomplete: no report.json ("incomplete analysis folder: no report.json (an interrupted

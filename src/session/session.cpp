@@ -27,7 +27,7 @@ namespace {
 
 bool sameOptions(const DerivativeOptions& a, const DerivativeOptions& b) {
   return a.kernel == b.kernel && a.sigma == b.sigma && a.effectiveRadius() == b.effectiveRadius() &&
-         a.isotropic == b.isotropic;
+         a.units == b.units && a.axisScale == b.axisScale;
 }
 
 bool sameOptions(const AnalysisOptions& a, const AnalysisOptions& b) {
@@ -203,6 +203,7 @@ struct Session::Impl {
   std::shared_ptr<GradientField> gradient;
   std::optional<FloatField> secondDerivative;
   std::optional<LhTracer> tracer;
+  std::optional<LhOptions> traced;  // lhOptionsFor(volume, analysisOptions), once per options
   std::optional<LhHistogram> builtHistogram[2];  // standard, mirrored (when the analysis lacks them)
 
   std::shared_ptr<const Classification> classification;
@@ -335,7 +336,7 @@ struct Session::Impl {
     if (analysis && !analysis->gradient.samples.empty()) return analysis->gradient;
     if (!gradient) {
       bool hit = false;
-      gradient = std::make_shared<GradientField>(gradientCached(loadVolume(), analysisOptions.lh.derivatives, store.get(), ctx, &hit));
+      gradient = std::make_shared<GradientField>(gradientCached(loadVolume(), tracing().derivatives, store.get(), ctx, &hit));
     }
     return *gradient;
   }
@@ -347,7 +348,7 @@ struct Session::Impl {
       const GradientField& g = gradientField(ctx);
       Stopwatch sw;
       bool hit = false;
-      secondDerivative = secondDerivativeCached(loadVolume(), g, analysisOptions.lh, store.get(), ctx, &hit);
+      secondDerivative = secondDerivativeCached(loadVolume(), g, tracing(), store.get(), ctx, &hit);
       timings["second_derivative"] = sw.seconds();
       cacheHits["second_derivative"] = hit;
     }
@@ -360,10 +361,16 @@ struct Session::Impl {
     return *secondDerivative;
   }
 
+  // The tracing options of the analysis (the kernel matched to the volume, the thresholds' range).
+  const LhOptions& tracing() {
+    if (!traced) traced = lhOptionsFor(loadVolume(), analysisOptions);
+    return *traced;
+  }
+
   const LhTracer& lhTracer(const TaskContext& ctx) {
     if (!tracer) {
       const GradientField& g = gradientField(ctx);
-      tracer.emplace(loadVolume(), g, lhOptionsFor(loadVolume(), analysisOptions), ctx);
+      tracer.emplace(loadVolume(), g, tracing(), ctx);
     }
     return *tracer;
   }
@@ -398,7 +405,7 @@ struct Session::Impl {
       // The faint tails count as homogeneous: their |g| and f come from the volume.
       TailValue tails;
       if (analysisOptions.lh.tails())
-        tails = tailValue(loadVolume(), gradientField(ctx), lhOptionsFor(loadVolume(), analysisOptions));
+        tails = tailValue(loadVolume(), gradientField(ctx), tracing());
       Stopwatch sw;
       cached = buildLhHistogram(analysis->lh, mirrored, lhBins(), range, ctx, tails);
       timings["histogram"] = sw.seconds();
@@ -516,6 +523,8 @@ Session Session::openAnalysisFolder(const fs::path& dir, std::shared_ptr<Artifac
   if (fs::exists(dir / "lh.nrrd")) {
     const VectorVolume vv = readVectorVolume(dir / "lh.nrrd", 2);
     AnalysisResult r;
+    r.derivatives = report.analysis.lh.derivatives;
+    r.derivatives.axisScale = report.kernelAxisScale;
     r.lh.dims = vv.geometry.dims;
     r.lh.values.resize(static_cast<std::size_t>(vv.geometry.dims.count()));
     std::memcpy(r.lh.values.data(), vv.data.data(), vv.data.size() * sizeof(float));
@@ -547,6 +556,7 @@ void Session::setAnalysisOptions(const AnalysisOptions& options) {
   impl_->stopJob();
   impl_->stopLabelJob();
   impl_->analysisOptions = options;
+  impl_->traced.reset();
   // The histograms' range follows the options (AnalysisOptions::histogramPercentile); a session
   // from an analysis folder without its volume reads it when it needs it.
   impl_->range = options.histogramPercentile > 0 ? histogramRange(impl_->loadVolume(), options) : impl_->volumeRange;
@@ -607,8 +617,7 @@ const GradientField& Session::gradient(const TaskContext& ctx) { return impl_->g
 const FloatField& Session::secondDerivative(const TaskContext& ctx) { return impl_->d2(ctx); }
 const LhHistogram& Session::fullHistogram(bool mirrored, const TaskContext& ctx) { return impl_->histogram(mirrored, ctx); }
 LhThresholds Session::lhThresholds() {
-  const Volume& v = impl_->loadVolume();
-  return lhvis::lhThresholds(lhOptionsFor(v, impl_->analysisOptions), v);
+  return lhvis::lhThresholds(impl_->tracing(), impl_->loadVolume());
 }
 
 const ClassificationOptions& Session::classificationOptions() const { return impl_->classificationOptions; }

@@ -13,6 +13,7 @@
 
 #include <fmt/format.h>
 
+#include "analysis/edge_width.hpp"
 #include "analysis/intensity_histogram.hpp"
 #include "analysis/lh_histogram.hpp"
 #include "core/error.hpp"
@@ -440,6 +441,16 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   // the robust width where it narrowed the range), never from its own voxels.
   if (lhTrace.thresholdRange <= 0)
     lhTrace.thresholdRange = range.width() < sum.range.width() ? range.width() : sum.range.width();
+  // The matched kernel (lhOptionsFor's matchedKernel): every rank measures the same central block
+  // of slices, read apart from the slabs, so that the kernel is the in-core analysis' one.
+  if (needsEdgeWidths(lhTrace.derivatives, g.spacing)) {
+    const auto [b0, b1] = edgeWidthBlock(d);
+    UninitVector<std::byte> block;
+    resizeLarge(block, static_cast<std::size_t>(b1 - b0) * st.sliceBytes());
+    src.read(b0, b1, block.data(), st.inner);
+    const Volume v = wrap(g, type, d.y, b1 - b0, block.data());
+    lhTrace.derivatives.axisScale = matchedAxisScale(measureEdgeWidths(v, 0, b1 - b0), g.spacing);
+  }
   const int bins = options.lhBins > 0 ? options.lhBins : defaultLhBins(type, sum.range);
   const LhHistogram shape = histogramShape(bins, range);  // the labels' bins
   const int side = std::min(co.histogramSize, bins);  // classifyHistogram's clustered size
@@ -646,6 +657,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   ranks.sum(mirrored, false);
   if (co.visibilityExponent > 0) gatherProbeSamples(probe, ranks);
   AnalysisResult r;
+  r.derivatives = lhTrace.derivatives;
   Classification c;
   std::vector<int32_t> binCluster;
   together([&] {

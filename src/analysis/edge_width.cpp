@@ -1,0 +1,182 @@
+#include "analysis/edge_width.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <vector>
+
+#include "core/parallel.hpp"
+
+namespace lhvis {
+namespace {
+
+double normalCdf(double x) { return 0.5 * std::erfc(-x / std::numbers::sqrt2); }
+
+// w of a Gaussian step of sigma s (voxels), centred between two samples (edge_width.hpp).
+double stepWidthRatio(double s) {
+  return 1.0 / (std::sqrt(2 * std::numbers::pi) * (2 * normalCdf(1 / (2 * s)) - 1));
+}
+
+constexpr double kSmallestSigma = 0.02;  // stepWidthRatio is a sharp step's to 1e-300 below
+constexpr int kThresholdBins = 4096;
+
+// One axis' w samples: the strongest edges across it (edge_width.hpp's rule).
+template <class T>
+std::vector<double> edgeSamples(const T* f, const Dims& d, const Vec3d& spacing, int axis) {
+  const int64_t n[3] = {d.x, d.y, d.z};
+  const int64_t stride[3] = {1, d.x, d.x * d.y};
+  const int64_t na = n[axis], sa = stride[axis];
+  std::vector<double> out;
+  if (na < 4) return out;
+  auto value = [&](int64_t i) { return static_cast<double>(f[i]); };
+  // Calls body(state, p, i, difference) for every forward difference along the axis, slices
+  // (z) in fixed chunks, each with a State of its own; returns the states in chunk order.
+  auto forEachDifference = [&]<class State>(State init, auto&& body) {
+    std::vector<State> states(static_cast<std::size_t>(chunkCount(0, d.z, 1)), init);
+    parallelForChunks(0, d.z, 1, [&](int64_t c, int64_t z0, int64_t z1) {
+      State& st = states[static_cast<std::size_t>(c)];
+      for (int64_t z = z0; z < z1; ++z)
+        for (int64_t y = 0; y < d.y; ++y)
+          for (int64_t x = 0; x < d.x; ++x) {
+            const int64_t p[3] = {x, y, z};
+            if (p[axis] + 1 >= na) continue;
+            const int64_t i = x + y * d.x + z * stride[2];
+            body(st, p, i, value(i + sa) - value(i));
+          }
+    });
+    return states;
+  };
+  // The threshold: the top kEdgeQuantile of |differences|, to 1/kThresholdBins of the largest.
+  double largest = 0;
+  for (double v : forEachDifference(0.0, [](double& mx, const int64_t*, int64_t, double diff) {
+         mx = std::max(mx, std::abs(diff));
+       }))
+    largest = std::max(largest, v);
+  if (!(largest > 0) || !std::isfinite(largest)) return out;
+  std::vector<uint64_t> counts(kThresholdBins, 0);
+  for (const std::vector<uint64_t>& c :
+       forEachDifference(std::vector<uint64_t>(), [&](std::vector<uint64_t>& h, const int64_t*, int64_t, double diff) {
+         if (h.empty()) h.assign(kThresholdBins, 0);
+         ++h[static_cast<std::size_t>(std::min(kThresholdBins - 1, static_cast<int>(std::abs(diff) / largest * kThresholdBins)))];
+       }))
+    for (std::size_t b = 0; b < c.size(); ++b) counts[b] += c[b];
+  uint64_t total = 0;
+  for (uint64_t c : counts) total += c;
+  const double wanted = kEdgeQuantile * static_cast<double>(total);
+  int first = kThresholdBins - 1;
+  for (uint64_t above = counts[kThresholdBins - 1]; first > 0 && static_cast<double>(above) < wanted;)
+    above += counts[static_cast<std::size_t>(--first)];
+  const double threshold = std::max(largest * first / kThresholdBins, std::numeric_limits<double>::min());
+
+  const double norm = std::sqrt(2 * std::numbers::pi);
+  const auto samples = forEachDifference(std::vector<double>(), [&](std::vector<double>& found, const int64_t* p, int64_t i,
+                                                                     double diff) {
+    const double peak = std::abs(diff);
+    const int64_t j = p[axis];
+    if (peak < threshold || j < 1 || j + 2 >= na) return;
+    // A local maximum along the axis.
+    if (std::abs(value(i) - value(i - sa)) > peak || std::abs(value(i + 2 * sa) - value(i + sa)) >= peak) return;
+    // Across this axis: the gradient's other components (per mm) are small beside this one, so
+    // that the edge's profile along the axis is not widened by its tilt.
+    for (int b = 0; b < 3; ++b) {
+      if (b == axis) continue;
+      if (p[b] < 1 || p[b] + 1 >= n[b]) return;
+      if (std::abs(value(i + stride[b]) - value(i - stride[b])) / (2 * spacing[b]) >= kEdgeDominance * peak / spacing[axis])
+        return;
+    }
+    // The monotone run around the peak, down to a tenth of it on each side.
+    const double sign = diff > 0 ? 1 : -1;
+    auto part = [&](int64_t k) { return sign * (value(i + (k + 1) * sa) - value(i + k * sa)) >= 0.1 * peak; };
+    int64_t lo = -1, steps = 0;  // offsets from i, in differences
+    while (j + lo >= 0 && part(lo)) {
+      if (++steps > kEdgeRunSteps) return;
+      --lo;
+    }
+    if (j + lo < 0) return;  // the run reaches the border
+    int64_t hi = 1;
+    steps = 0;
+    while (j + hi + 1 < na && part(hi)) {
+      if (++steps > kEdgeRunSteps) return;
+      ++hi;
+    }
+    if (j + hi + 1 >= na) return;
+    const double rise = std::abs(value(i + hi * sa) - value(i + (lo + 1) * sa));
+    found.push_back(rise / (peak * norm));
+  });
+  for (const std::vector<double>& found : samples) out.insert(out.end(), found.begin(), found.end());
+  return out;
+}
+
+}  // namespace
+
+double edgeWidthSigma(double w) {
+  if (!(w > stepWidthRatio(kSmallestSigma))) return 0;
+  double lo = kSmallestSigma, hi = 16;
+  if (w >= stepWidthRatio(hi)) return hi;
+  for (int k = 0; k < 60; ++k) {
+    const double mid = 0.5 * (lo + hi);
+    (stepWidthRatio(mid) < w ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+std::pair<int64_t, int64_t> edgeWidthBlock(const Dims& d) {
+  const int64_t slice = std::max<int64_t>(1, d.x * d.y);
+  const int64_t slices = std::min(d.z, std::clamp<int64_t>((int64_t{1} << 22) / slice, 24, 64));
+  const int64_t z0 = (d.z - slices) / 2;
+  return {z0, z0 + slices};
+}
+
+EdgeWidths measureEdgeWidths(const Volume& v, int64_t z0, int64_t z1) {
+  EdgeWidths w;
+  const Dims& whole = v.dims();
+  z0 = std::clamp<int64_t>(z0, 0, whole.z), z1 = std::clamp<int64_t>(z1, z0, whole.z);
+  const Dims block{whole.x, whole.y, z1 - z0};
+  dispatchVoxelType(v.type(), [&](auto tag) {
+    using T = decltype(tag);
+    for (int a = 0; a < 3; ++a) {
+      std::vector<double> s = edgeSamples(v.data<T>() + z0 * whole.x * whole.y, block, v.geometry().spacing, a);
+      w.edges[static_cast<std::size_t>(a)] = static_cast<int64_t>(s.size());
+      if (s.empty()) continue;
+      // The lower median: a value of the multiset, whatever order the threads left it in.
+      auto mid = s.begin() + static_cast<std::ptrdiff_t>((s.size() - 1) / 2);
+      std::nth_element(s.begin(), mid, s.end());
+      w.sigma[static_cast<std::size_t>(a)] = edgeWidthSigma(*mid);
+    }
+  });
+  return w;
+}
+
+bool needsEdgeWidths(const DerivativeOptions& o, const Vec3d& spacing) {
+  const double lo = std::min({spacing.x, spacing.y, spacing.z}), hi = std::max({spacing.x, spacing.y, spacing.z});
+  return o.kernel == DerivativeKernel::Gaussian && o.units == KernelUnits::Auto && hi > lo * (1 + 1e-6);
+}
+
+DerivativeOptions matchedKernel(const Volume& v, const DerivativeOptions& o) {
+  if (!needsEdgeWidths(o, v.geometry().spacing)) return o;
+  DerivativeOptions m = o;
+  const auto [z0, z1] = edgeWidthBlock(v.dims());
+  m.axisScale = matchedAxisScale(measureEdgeWidths(v, z0, z1), v.geometry().spacing);
+  return m;
+}
+
+Vec3d matchedAxisScale(const EdgeWidths& w, const Vec3d& spacing) {
+  const Vec3d none{1, 1, 1};
+  double widest = 0;
+  for (int a = 0; a < 3; ++a) {
+    const double s = w.sigma[static_cast<std::size_t>(a)];
+    if (w.edges[static_cast<std::size_t>(a)] < kMinEdgeSamples || s < kMeasurableSigma) return none;
+    widest = std::max(widest, s);
+  }
+  if (widest < kResolvedSigma) return none;
+  const double smallest = std::min({spacing.x, spacing.y, spacing.z});
+  Vec3d scale = none;
+  for (int a = 0; a < 3; ++a) {
+    const double f = std::clamp(w.sigma[static_cast<std::size_t>(a)] / widest, smallest / spacing[a], 1.0);
+    scale[a] = f > kScaleTolerance ? 1.0 : f;
+  }
+  return scale;
+}
+
+}  // namespace lhvis

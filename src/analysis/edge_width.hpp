@@ -1,0 +1,75 @@
+#pragma once
+// The data's resolution along each grid axis, measured from its edges (issue 13), and the kernel
+// that follows it (KernelUnits::Auto of derivatives.hpp).
+//
+// A boundary seen through a Gaussian point spread of sigma s (in voxels along an axis) is a blurred
+// step: across it the forward differences rise to a peak and fall again. For a step of height D
+// centred between two samples the peak difference is D (2 Phi(1 / (2 s)) - 1), so the ratio
+//   w = D / (peak sqrt(2 pi))
+// is a function of s alone (w -> s for wide edges, w -> 1 / sqrt(2 pi) = 0.40 for a sharp step);
+// edgeWidthSigma inverts it. Each axis' s is the median over the volume's strongest edges across
+// that axis (edges whose difference along it is a local maximum, among the top kEdgeQuantile of
+// differences, with the gradient's other components (per mm) below kEdgeDominance of it, D the
+// rise of the monotone run around the peak down to a tenth of it on each side, at most
+// kEdgeRunSteps). The strongest differences are those of steps centred between two samples,
+// whence the model.
+//
+// The kernel in voxels (the thesis') blurs an axis of thick slices as far in voxels as the others,
+// several times as far in mm; the kernel in mm assumes the point spread is isotropic in mm, which
+// scanners seldom give (a slice profile usually matches its thickness). The matched kernel takes
+// the measurement instead: an axis whose edges are sharper in voxels than the widest axis' gets
+// a kernel that much narrower, down to the kernel in mm and never wider than in voxels. Where the
+// data do not resolve it (every axis' edges sharp to a sample, or too few edges) it is the kernel
+// in voxels, bit for bit.
+#include <array>
+#include <cstdint>
+#include <utility>
+
+#include "analysis/derivatives.hpp"
+#include "core/vec.hpp"
+#include "core/volume.hpp"
+
+namespace lhvis {
+
+inline constexpr double kEdgeQuantile = 0.002;    // the strongest 0.2% of an axis' differences
+inline constexpr double kEdgeDominance = 0.3;     // the gradient's other components (per mm) below 0.3 of it
+inline constexpr int kEdgeRunSteps = 8;           // a run longer than this is no edge of the block
+inline constexpr int64_t kMinEdgeSamples = 20;    // fewer: the axis is not measured
+// An axis' sigma below this is not measured: w is within 10% of a sharp step's 0.40.
+inline constexpr double kMeasurableSigma = 0.3;
+// The widest axis' sigma below this: the data are sharp to a sample on every axis (no ratio of
+// widths to follow) and the kernel stays in voxels.
+inline constexpr double kResolvedSigma = 0.7;
+// Scales above this are 1 (the kernel in voxels): a difference the measurement cannot tell.
+inline constexpr double kScaleTolerance = 0.9;
+
+struct EdgeWidths {
+  std::array<double, 3> sigma{0, 0, 0};     // point spread sigma per axis, voxels; 0: not measured
+  std::array<int64_t, 3> edges{0, 0, 0};    // edge samples the median was taken over
+};
+
+// The sigma of a Gaussian step whose w (above) is this; 0 at or below a sharp step's.
+double edgeWidthSigma(double w);
+
+// The slices both the in-core and the streamed analysis measure: the central block of at most 64
+// slices (fewer for large slices, at least 24, all of them for thinner volumes).
+std::pair<int64_t, int64_t> edgeWidthBlock(const Dims& d);
+
+// The widths of the edges in slices [z0, z1) of a volume (the block above). Deterministic.
+EdgeWidths measureEdgeWidths(const Volume& v, int64_t z0, int64_t z1);
+
+// The factor on the kernel's sigma per axis (DerivativeOptions::axisScale) for these widths on
+// this spacing: in [smallest spacing / the axis' spacing, 1], all 1 where the data do not resolve
+// a difference.
+Vec3d matchedAxisScale(const EdgeWidths& w, const Vec3d& spacing);
+
+// Whether these options on a grid of this spacing need the measurement: a Gaussian kernel in
+// KernelUnits::Auto on spacing that differs between axes (on equal spacing the matched kernel is
+// the kernel in voxels, whatever the widths).
+bool needsEdgeWidths(const DerivativeOptions& o, const Vec3d& spacing);
+
+// The options with axisScale matched to the volume (lhOptionsFor's kernel): o itself unless
+// needsEdgeWidths.
+DerivativeOptions matchedKernel(const Volume& v, const DerivativeOptions& o);
+
+}  // namespace lhvis

@@ -1,0 +1,148 @@
+// The matched kernel (KernelUnits::Auto, edge_width.hpp): the edges' widths per axis against
+// phantoms of a known point spread, the scale it gives the kernel, and what it leaves alone (equal
+// spacing, data sharp to a sample on every axis, the real anisotropic scans).
+#include <cmath>
+#include <cstring>
+#include <numbers>
+
+#include <gtest/gtest.h>
+
+#include "analysis/edge_width.hpp"
+#include "analysis/pipeline.hpp"
+#include "core/parallel.hpp"
+#include "core/phantom.hpp"
+#include "io/volume_io.hpp"
+#include "support.hpp"
+
+namespace lhvis {
+namespace {
+
+// w of a Gaussian step of sigma s centred between two samples, computed here from its definition.
+double ratioOf(double s) {
+  const double peak = std::erf(1 / (2 * s * std::numbers::sqrt2));  // 2 Phi(1 / (2 s)) - 1
+  return 1 / (std::sqrt(2 * std::numbers::pi) * peak);
+}
+
+TEST(EdgeWidth, SigmaInvertsTheSampledStep) {
+  for (double s : {0.35, 0.5, 1.0, 2.0, 4.0}) EXPECT_NEAR(edgeWidthSigma(ratioOf(s)), s, 1e-6 * s) << s;
+  EXPECT_NEAR(ratioOf(1.0), 1.0418, 1e-4);
+  // At or below a sharp step's ratio (1 / sqrt(2 pi)) there is no width to measure.
+  EXPECT_EQ(edgeWidthSigma(1 / std::sqrt(2 * std::numbers::pi)), 0.0);
+  EXPECT_EQ(edgeWidthSigma(0.2), 0.0);
+}
+
+PhantomOptions thickSlices(double blurMm, double sliceMm, int64_t slices) {
+  PhantomOptions p;
+  p.dims = {64, 64, slices};
+  p.spacing = {1, 1, sliceMm};
+  p.blurSigma = blurMm;  // in mm (the smallest spacing is 1)
+  return p;
+}
+
+// A point spread of 1 mm on slices of 2.5 mm: 1 voxel across x and y, 0.4 across z.
+TEST(EdgeWidth, MeasuresThePointSpreadOfEachAxis) {
+  const Volume v = makePhantom(thickSlices(1.0, 2.5, 26));
+  const auto [z0, z1] = edgeWidthBlock(v.dims());
+  EXPECT_EQ(z0, 0);
+  EXPECT_EQ(z1, 26);
+  const EdgeWidths w = measureEdgeWidths(v, z0, z1);
+  for (int a = 0; a < 3; ++a) EXPECT_GE(w.edges[static_cast<std::size_t>(a)], kMinEdgeSamples) << a;
+  EXPECT_NEAR(w.sigma[0], 1.0, 0.1);
+  EXPECT_NEAR(w.sigma[1], 1.0, 0.1);
+  EXPECT_NEAR(w.sigma[2], 0.4, 0.1);
+  const Vec3d scale = matchedAxisScale(w, v.geometry().spacing);
+  EXPECT_EQ(scale.x, 1.0);
+  EXPECT_EQ(scale.y, 1.0);
+  EXPECT_GT(scale.z, 0.4);  // never below the kernel in mm
+  EXPECT_LT(scale.z, 0.6);
+  // Twice as wide on slices twice as thick: 2 voxels across x and y, 1 across z. Without noise:
+  // on wide edges the noise ends the runs early and the widths come out low (1.6 for 2 at the
+  // default noise), which narrows the kernel less, never more.
+  PhantomOptions clean = thickSlices(2.0, 2.0, 32);
+  clean.noiseFraction = 0;
+  const Volume wide = makePhantom(clean);
+  const EdgeWidths ww = measureEdgeWidths(wide, 0, 32);
+  EXPECT_NEAR(ww.sigma[0], 2.0, 0.25);
+  EXPECT_NEAR(ww.sigma[2], 1.0, 0.15);
+  EXPECT_NEAR(matchedAxisScale(ww, wide.geometry().spacing).z, 0.5, 0.08);
+}
+
+TEST(EdgeWidth, SameWidthsForOneThreadAndMany) {
+  const Volume v = makePhantom(thickSlices(1.0, 2.5, 26));
+  setThreadCount(1);
+  const EdgeWidths one = measureEdgeWidths(v, 0, 26);
+  setThreadCount(0);
+  const EdgeWidths many = measureEdgeWidths(v, 0, 26);
+  EXPECT_EQ(one.sigma, many.sigma);
+  EXPECT_EQ(one.edges, many.edges);
+}
+
+TEST(EdgeWidth, ScaleStaysBetweenVoxelsAndMillimetres) {
+  const Vec3d thick{1, 1, 2};
+  EdgeWidths w;
+  w.edges = {100, 100, 100};
+  w.sigma = {1.0, 1.0, 0.35};
+  EXPECT_EQ(matchedAxisScale(w, thick), (Vec3d{1, 1, 0.5}));  // the kernel in mm at most
+  w.sigma = {1.0, 1.0, 0.7};
+  EXPECT_DOUBLE_EQ(matchedAxisScale(w, thick).z, 0.7);
+  w.sigma = {1.0, 1.0, 0.95};
+  EXPECT_EQ(matchedAxisScale(w, thick), (Vec3d{1, 1, 1}));  // within kScaleTolerance
+  // Wider across the thick slices than within them: never a wider kernel than in voxels.
+  w.sigma = {0.7, 0.7, 1.4};
+  EXPECT_EQ(matchedAxisScale(w, thick), (Vec3d{1, 1, 1}));
+  // Sharp to a sample on every axis: no ratio to follow.
+  w.sigma = {0.5, 0.5, 0.35};
+  EXPECT_EQ(matchedAxisScale(w, thick), (Vec3d{1, 1, 1}));
+  // An axis not measured (too sharp, or too few edges): the kernel in voxels.
+  w.sigma = {1.0, 1.0, 0.2};
+  EXPECT_EQ(matchedAxisScale(w, thick), (Vec3d{1, 1, 1}));
+  w.sigma = {1.0, 1.0, 0.5};
+  w.edges = {100, 100, kMinEdgeSamples - 1};
+  EXPECT_EQ(matchedAxisScale(w, thick), (Vec3d{1, 1, 1}));
+}
+
+// What the analysis does with it: thick slices get the narrower kernel along z, equal spacing and
+// sharp data keep the kernel in voxels (no measurement on equal spacing), and the other units are
+// left as they are.
+TEST(EdgeWidth, TheAnalysisMatchesTheKernelOnlyWhereTheDataShowIt) {
+  const Volume thick = makePhantom(thickSlices(1.0, 2.5, 26));
+  AnalysisOptions o;
+  const LhOptions traced = lhOptionsFor(thick, o);
+  EXPECT_EQ(traced.derivatives.units, KernelUnits::Auto);
+  EXPECT_LT(traced.derivatives.axisScale.z, 0.6);
+  EXPECT_LT(traced.derivatives.forAxis(thick.geometry().spacing, 2).sigma, 0.6);
+  EXPECT_EQ(traced.derivatives.forAxis(thick.geometry().spacing, 0).sigma, 1.0);
+  const AnalysisResult r = analyzeVolume(thick, o, nullptr, {});
+  EXPECT_EQ(r.derivatives.axisScale, traced.derivatives.axisScale);
+  for (KernelUnits u : {KernelUnits::Voxels, KernelUnits::Millimetres}) {
+    AnalysisOptions other;
+    other.lh.derivatives.units = u;
+    EXPECT_EQ(lhOptionsFor(thick, other).derivatives.axisScale, (Vec3d{1, 1, 1}));
+  }
+  PhantomOptions equal;
+  equal.dims = {48, 48, 48};
+  EXPECT_FALSE(needsEdgeWidths(o.lh.derivatives, equal.spacing));
+  EXPECT_EQ(lhOptionsFor(makePhantom(equal), o).derivatives.axisScale, (Vec3d{1, 1, 1}));
+  const Volume sharp = makePhantom(thickSlices(0.3, 2.5, 26));
+  EXPECT_EQ(lhOptionsFor(sharp, o).derivatives.axisScale, (Vec3d{1, 1, 1}));
+  // The kernel in voxels, bit for bit, where the scale stays 1.
+  AnalysisOptions voxels;
+  voxels.lh.derivatives.units = KernelUnits::Voxels;
+  const GradientField a = computeGradient(sharp, lhOptionsFor(sharp, o).derivatives);
+  const GradientField b = computeGradient(sharp, voxels.lh.derivatives);
+  EXPECT_EQ(0, std::memcmp(a.samples.data(), b.samples.data(), a.samples.size() * sizeof(GradientSample)));
+}
+
+// The real scans of anisotropic spacing are sharp to a sample on some axis: their kernel stays in
+// voxels (their clusters are those of the kernel in voxels).
+TEST(EdgeWidth, RealAnisotropicScansKeepTheKernelInVoxels) {
+  LHVIS_REQUIRE_DATA();
+  for (const char* file : {"headsq/headsq_64x64x93_int16.nhdr", "lidc2_chest_ct/LIDC2.mha", "vs_t1_mri_dicom/dicom"}) {
+    const Volume v = readVolume(test::dataPath(file));
+    EXPECT_TRUE(needsEdgeWidths(DerivativeOptions{}, v.geometry().spacing)) << file;
+    EXPECT_EQ(matchedKernel(v, DerivativeOptions{}).axisScale, (Vec3d{1, 1, 1})) << file;
+  }
+}
+
+}  // namespace
+}  // namespace lhvis
