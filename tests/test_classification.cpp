@@ -430,3 +430,67 @@ TEST(Classification, HoldersRunThroughTheVolumeGrazingObjectsDoNot) {
 
 }  // namespace
 }  // namespace lhvis
+
+namespace lhvis {
+namespace {
+
+// A heavy material peak beside a light boundary blob stretched towards the diagonal (paths that
+// stopped short of the upper material): the thesis' mean shift gives the blob's lower bins to
+// the material's basin; the reclaimed bins (the default) go back to the boundary, whose mode is
+// nearer, and nothing else changes: the modes, the bins near the diagonal, the total weight.
+TEST(Classification, ReclaimedBinsGoBackToTheBoundaryBesideAHeavyMaterial) {
+  LhHistogram h = histogramShape(128, {0, 127});
+  h.counts.assign(128 * 128, 0);
+  auto add = [&](double cl, double ch, double sl, double sh, double total) {
+    for (int y = 0; y < 128; ++y)
+      for (int x = 0; x < 128; ++x) {
+        const double u = (x - cl) / sl, v = (y - ch) / sh;
+        h.counts[static_cast<std::size_t>(y) * 128 + x] +=
+            static_cast<uint32_t>(std::lround(total * std::exp(-0.5 * (u * u + v * v)) / (2 * M_PI * sl * sh)));
+      }
+  };
+  add(30, 30, 2, 2, 4e5);    // material a, 40% of a scan
+  add(100, 100, 2, 2, 4e5);  // material b
+  add(31, 72, 1.5, 9, 1e4);  // the boundary a|b, its lower bins reaching towards (30, 30)
+  ClassificationOptions thesis = thesisClassificationOptions();
+  ClassificationOptions reclaimed = thesis;
+  reclaimed.reclaimBoundaryBins = true;
+  EXPECT_TRUE(ClassificationOptions{}.reclaimBoundaryBins);
+  const Classification a = classifyHistogram(h, 127, thesis), b = classifyHistogram(h, 127, reclaimed);
+  ASSERT_EQ(a.clusters.size(), b.clusters.size());
+  int boundary = -1, material = -1;
+  double weights[2] = {0, 0};
+  for (std::size_t k = 0; k < a.clusters.size(); ++k) {
+    EXPECT_EQ(a.clusters[k].modeBins, b.clusters[k].modeBins);
+    weights[0] += a.clusters[k].histogramWeight, weights[1] += b.clusters[k].histogramWeight;
+    if (a.clusters[k].boundary) boundary = a.clusters[k].id;
+    if (!a.clusters[k].boundary && a.clusters[k].modeLow < 60) material = a.clusters[k].id;
+  }
+  EXPECT_EQ(weights[0], weights[1]);
+  ASSERT_GE(boundary, 0);
+  ASSERT_GE(material, 0);
+  int taken = 0, returned = 0;
+  for (int y = 0; y < 128; ++y)
+    for (int x = 0; x < 128; ++x) {
+      const std::size_t i = static_cast<std::size_t>(y) * 128 + x;
+      const int before = a.result.binCluster[i], after = b.result.binCluster[i];
+      if (!isBoundaryMode(h.intensityAt(x + 0.5), h.intensityAt(y + 0.5), 127, thesis.diagonalFraction)) {
+        EXPECT_EQ(before, after) << x << "," << y;  // the diagonal band is left alone
+        continue;
+      }
+      if (before == material && h.at(x, y) > 0) ++taken;
+      if (before == material && after == boundary) ++returned;
+      if (after != before) {
+        EXPECT_EQ(before, material);
+        EXPECT_EQ(after, boundary);
+      }
+    }
+  EXPECT_GT(taken, 10);  // the thesis' basin took some of the blob
+  EXPECT_GT(returned, 10);
+  const ClusterInfo& grown = b.clusters[static_cast<std::size_t>(boundary)];
+  EXPECT_GT(grown.histogramWeight, a.clusters[static_cast<std::size_t>(boundary)].histogramWeight);
+  EXPECT_LT(grown.box.minY, a.clusters[static_cast<std::size_t>(boundary)].box.minY);
+}
+
+}  // namespace
+}  // namespace lhvis

@@ -214,6 +214,33 @@ TEST(CliAnalyze, BalancedVisibilityFromTheFolderAndOffForTheThesis) {
   EXPECT_EQ(std::count(gone.err.begin(), gone.err.end(), '\n'), 1) << gone.err;
 }
 
+// The reclaimed boundary bins (the default) on the five materials: the same clusters, more voxels
+// of the boundaries beside material a's heavy peak in their labels; --no-reclaim-boundary-bins and
+// --method thesis keep mean shift's basins.
+TEST(CliAnalyze, ReclaimedBoundaryBinsByDefaultOffWithAFlagAndForTheThesis) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "f.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "five", "--size", "64", "-o", phantom, "-q"}).exitCode, 0);
+  const auto on = tmp / "on", off = tmp / "off", thesis = tmp / "thesis";
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", on.string(), "--no-cache", "-q"}).exitCode, 0);
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", off.string(), "--no-cache", "-q", "--no-reclaim-boundary-bins"}).exitCode, 0);
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", thesis.string(), "--no-cache", "-q", "--method", "thesis",
+                            "--outputs", "classification"}).exitCode, 0);
+  const auto a = nlohmann::json::parse(slurp(on / "clusters.json")), b = nlohmann::json::parse(slurp(off / "clusters.json"));
+  EXPECT_TRUE(a["parameters"]["reclaim_boundary_bins"].get<bool>());
+  EXPECT_FALSE(b["parameters"]["reclaim_boundary_bins"].get<bool>());
+  EXPECT_FALSE(nlohmann::json::parse(slurp(thesis / "clusters.json"))["parameters"]["reclaim_boundary_bins"].get<bool>());
+  ASSERT_EQ(a["clusters"].size(), b["clusters"].size());
+  double moved = 0;
+  for (std::size_t k = 0; k < a["clusters"].size(); ++k) {
+    EXPECT_EQ(a["clusters"][k]["mode"], b["clusters"][k]["mode"]) << k;
+    if (a["clusters"][k]["kind"] == "boundary")
+      moved += a["clusters"][k]["voxels"].get<double>() - b["clusters"][k]["voxels"].get<double>();
+  }
+  EXPECT_GT(moved, 1000);  // voxels that went from a material's label to a boundary's
+  EXPECT_TRUE(slurp(on / "labels.nrrd") != slurp(off / "labels.nrrd"));
+}
+
 // The holders apart (the default) on the container phantom: one more label, the holder's, and the
 // automatic picture draws it faint; --no-holders-apart and --method thesis keep one label per
 // cluster and the holder as opaque as the object.

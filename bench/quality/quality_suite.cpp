@@ -262,6 +262,10 @@ std::vector<Method> improvementMethods() {
   m.analysis.lh.derivatives.units = KernelUnits::Millimetres;
   out.push_back(m);
   m = thesisMethod();
+  m.name = "reclaim-bins";
+  m.options.reclaimBoundaryBins = true;
+  out.push_back(m);
+  m = thesisMethod();
   m.name = "kernel-auto";
   m.analysis.lh.derivatives.units = KernelUnits::Auto;
   out.push_back(m);

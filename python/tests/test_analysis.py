@@ -235,5 +235,11 @@ def test_issue_13_keywords(volume, phantom_file, work):
             "--outputs", "classification")
     c = lhvis.analyze(volume).cluster(holders_apart=False, holder_opacity=0.3)
     assert c.to_dict() == json.loads((d / "clusters.json").read_text())
+    d = work / "analysis_basins"
+    run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--no-reclaim-boundary-bins", "--outputs",
+            "classification")
+    c = lhvis.analyze(volume).cluster(reclaim_boundary_bins=False)
+    assert c.to_dict() == json.loads((d / "clusters.json").read_text())
+    assert c.to_dict()["parameters"]["reclaim_boundary_bins"] is False
     with pytest.raises(ValueError, match=r"^balance_visibility"):
         lhvis.analyze(volume).cluster(balance_visibility=-1)

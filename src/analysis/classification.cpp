@@ -23,6 +23,7 @@ ClassificationOptions thesisClassificationOptions() {
   ClassificationOptions o;
   o.visibilityExponent = 0;
   o.holdersApart = false;
+  o.reclaimBoundaryBins = false;
   return o;
 }
 
@@ -337,6 +338,59 @@ MeanShiftResult separatedMeanShift(const WeightedGrid2D& grid, const LhHistogram
   return out;
 }
 
+constexpr double kReclaimNearer = 0.5;
+// ClassificationOptions::reclaimBoundaryBins: the cluster of bin (x, y) of h, mean shift's being
+// `cluster`, boundary[k] whether cluster k is a boundary.
+int reclaimedCluster(const LhHistogram& h, const std::vector<MeanShiftCluster>& clusters, const std::vector<bool>& boundary,
+                     double valueRange, double diagonalFraction, int x, int y, int cluster) {
+  if (cluster < 0 || boundary[static_cast<std::size_t>(cluster)]) return cluster;
+  if (!isBoundaryMode(h.intensityAt(x + 0.5), h.intensityAt(y + 0.5), valueRange, diagonalFraction)) return cluster;
+  auto distance2 = [&](const MeanShiftCluster& m) {
+    const double dx = m.mode.x - (x + 0.5), dy = m.mode.y - (y + 0.5);
+    return dx * dx + dy * dy;
+  };
+  // Squared distances: the boundary's mode must be kReclaimNearer times as near as the material's.
+  double best = kReclaimNearer * kReclaimNearer * distance2(clusters[static_cast<std::size_t>(cluster)]);
+  int into = cluster;
+  for (const MeanShiftCluster& m : clusters)
+    if (boundary[static_cast<std::size_t>(m.id)] && distance2(m) < best) best = distance2(m), into = m.id;
+  return into;
+}
+
+std::vector<bool> boundaryClusters(const LhHistogram& h, const MeanShiftResult& r, double valueRange, double diagonalFraction) {
+  std::vector<bool> boundary(r.clusters.size());
+  for (const MeanShiftCluster& m : r.clusters)
+    boundary[static_cast<std::size_t>(m.id)] =
+        isBoundaryMode(h.intensityAt(m.mode.x), h.intensityAt(m.mode.y), valueRange, diagonalFraction);
+  return boundary;
+}
+
+// Reclaims the boundary bins of r (a clustering of grid, the histogram h) and recounts the
+// clusters' weights, bins and boxes.
+void reclaimBoundaryBins(MeanShiftResult& r, const WeightedGrid2D& grid, const LhHistogram& h, double valueRange,
+                         double diagonalFraction) {
+  const std::vector<bool> boundary = boundaryClusters(h, r, valueRange, diagonalFraction);
+  bool moved = false;
+  for (int y = 0; y < grid.height; ++y)
+    for (int x = 0; x < grid.width; ++x) {
+      int32_t& b = r.binCluster[static_cast<std::size_t>(y) * grid.width + x];
+      const int into = reclaimedCluster(h, r.clusters, boundary, valueRange, diagonalFraction, x, y, b);
+      moved = moved || into != b;
+      b = into;
+    }
+  if (!moved) return;
+  for (MeanShiftCluster& m : r.clusters) m.weight = 0, m.binCount = 0, m.box = {grid.width, grid.height, -1, -1};
+  for (int y = 0; y < grid.height; ++y)
+    for (int x = 0; x < grid.width; ++x) {
+      const std::size_t i = static_cast<std::size_t>(y) * grid.width + x;
+      if (r.binCluster[i] < 0) continue;
+      MeanShiftCluster& m = r.clusters[static_cast<std::size_t>(r.binCluster[i])];
+      m.weight += grid.weights[i];
+      ++m.binCount;
+      m.box = {std::min(m.box.minX, x), std::min(m.box.minY, y), std::max(m.box.maxX, x), std::max(m.box.maxY, y)};
+    }
+}
+
 // The clustering of the options: mean shift on the whole grid, or the parts apart.
 MeanShiftResult clusterGrid(const WeightedGrid2D& grid, const LhHistogram& h, double valueRange,
                             const ClassificationOptions& o, const MeanShiftOptions& ms,
@@ -398,6 +452,8 @@ Classification classifyHistogram(const LhHistogram& full, double valueRange, con
   c.grid = toGrid(c.histogram);
   c.options.meanShift.bandwidth = o.stableBandwidth ? stableBandwidth(c.grid, c.histogram, valueRange, o) : o.meanShift.bandwidth;
   c.result = clusterGrid(c.grid, c.histogram, valueRange, c.options, c.options.meanShift, &c.parts);
+  if (o.reclaimBoundaryBins && !o.separateDiagonal)
+    reclaimBoundaryBins(c.result, c.grid, c.histogram, valueRange, o.diagonalFraction);
   c.chosenBandwidth = c.options.meanShift.bandwidth;
   c.valueRange = valueRange;
   c.voxelCluster = nearestClusterFill(c.result.binCluster, c.histogram.bins);
@@ -603,6 +659,9 @@ int clusterOfVoxel(const Classification& c, const LhHistogram& full, const LhTra
   int cluster = -1;
   if (c.parts.empty()) {
     cluster = clusterAt(c.grid, c.options.meanShift, c.result, BinPoint{bl + 0.5, bh + 0.5});
+    if (c.options.reclaimBoundaryBins)
+      cluster = reclaimedCluster(c.histogram, c.result.clusters, boundaryClusters(c.histogram, c.result, c.valueRange, c.options.diagonalFraction),
+                                 c.valueRange, c.options.diagonalFraction, bl, bh, cluster);
   } else {
     // separateDiagonal: mean shift within the part of the bin, as classifyHistogram ran it.
     const Classification::Part& part = c.parts[static_cast<std::size_t>(

@@ -75,6 +75,15 @@ struct ClassificationOptions {
   // absorbed by large ones. Cluster weights (ClusterInfo::histogramWeight) stay voxel counts.
   enum class BoundaryWeighting { None, Sqrt, Log };
   BoundaryWeighting boundaryWeighting = BoundaryWeighting::None;
+  // Boundary bins reclaimed (issue 13): on the whole histogram a heavy material's basin can reach
+  // past a lighter boundary's mode (a material of 40% of the voxels beside a boundary of 5%: the
+  // boundary's bins between its mode and the diagonal ascend to the material). A bin off the
+  // diagonal (isBoundaryMode's rule at its centre) that mean shift gave to a material goes to the
+  // boundary cluster whose mode is nearest to it, when that mode is nearer than the material's
+  // (ties: the lower id). The modes stay, and so does every bin near the diagonal; the clusters'
+  // weights, bins and boxes follow their bins. Not with separateDiagonal (its parts never mix).
+  // false: mean shift's basins (the thesis).
+  bool reclaimBoundaryBins = true;
 };
 
 std::string_view toString(ClassificationOptions::BoundaryWeighting w);

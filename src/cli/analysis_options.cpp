@@ -143,6 +143,11 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
                 "holder, a table); by default such holders get labels of their own and are drawn faint (--method "
                 "thesis keeps one label per cluster too)")
       ->group(g);
+  cmd->add_flag("--no-reclaim-boundary-bins", o.noReclaim,
+                "Keep mean shift's basins: by default a histogram bin off the diagonal that a material's basin took "
+                "goes to the boundary cluster whose mode is nearer to it than the material's (--method thesis keeps "
+                "the basins too)")
+      ->group(g);
   cmd->add_option("--holder-opacity", c.holderOpacity,
                   "Draw holders (objects that run through the volume, cut by two opposite faces with the same "
                   "cross-section all along) with this factor of their opacity in the automatic picture (1: off)")
@@ -187,6 +192,7 @@ ClassificationOptions toClassificationOptions(const ClassifyCliOptions& c, const
   if (c.balanceVisibility >= 0) o.visibilityExponent = c.balanceVisibility;
   else if (method == "thesis") o.visibilityExponent = thesisClassificationOptions().visibilityExponent;
   o.holdersApart = !c.noHoldersApart && method != "thesis";
+  o.reclaimBoundaryBins = !c.noReclaim && method != "thesis";
   const auto k = parseMeanShiftKernel(c.kernel);
   if (!k) throw InputError("--kernel " + c.kernel, "unknown mean shift kernel (epanechnikov, normal)");
   o.meanShift.kernel = *k;

@@ -46,6 +46,7 @@ struct ClassifyCliOptions {
   // --balance-visibility; negative: the method's (lhvis' default, 0 for --method thesis).
   double balanceVisibility = -1;
   bool noHoldersApart = false;  // --no-holders-apart (off with --method thesis too)
+  bool noReclaim = false;       // --no-reclaim-boundary-bins (off with --method thesis too)
 };
 
 // The clustering flags. withHistogramFlags adds --histogram-size and --mirrored (analyze, sweep,

@@ -530,7 +530,8 @@ nlohmann::ordered_json clustersJson(const Classification& c, const LhHistogram& 
                      {"mode_merge_distance", m.modeMergeDistance},
                      {"convergence_tolerance", m.convergenceTolerance},
                      {"split_connected", c.split},
-                     {"holders_apart", c.holdersApart}};
+                     {"holders_apart", c.holdersApart},
+                     {"reclaim_boundary_bins", c.options.reclaimBoundaryBins && !c.options.separateDiagonal}};
   j["histogram"] = {{"bins", c.histogram.bins}, {"first_bin_center", c.histogram.min}, {"last_bin_center", c.histogram.max}};
   j["clusters"] = nlohmann::json::array();
   for (const ClusterInfo& ci : c.clusters) {

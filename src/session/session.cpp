@@ -54,7 +54,7 @@ bool sameOptions(const ClassificationOptions& a, const ClassificationOptions& b)
          a.diagonalFraction == b.diagonalFraction && a.opacitySizeExponent == b.opacitySizeExponent &&
          a.holderOpacity == b.holderOpacity && a.holdersApart == b.holdersApart && a.stableBandwidth == b.stableBandwidth &&
          a.separateDiagonal == b.separateDiagonal && a.boundaryWeighting == b.boundaryWeighting &&
-         a.visibilityExponent == b.visibilityExponent;
+         a.visibilityExponent == b.visibilityExponent && a.reclaimBoundaryBins == b.reclaimBoundaryBins;
 }
 
 // Forwards to the client's sink and keeps the latest state for polling.
