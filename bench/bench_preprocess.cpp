@@ -20,6 +20,7 @@
 #include <nlohmann/json.hpp>
 
 #include "analysis/derivatives.hpp"
+#include "analysis/edge_width.hpp"
 #include "analysis/lh.hpp"
 #include "analysis/lh_histogram.hpp"
 #include "core/parallel.hpp"
@@ -147,6 +148,12 @@ int main(int argc, char** argv) {
       t[gCurrent] = best(repeats, [&] { computeGradient(v, sobel); });
       gCurrent = "gradient gaussian s=1";
       t[gCurrent] = best(repeats, [&] { computeGradient(v, gauss); });
+      // KernelUnits::Auto's measurement (on anisotropic spacing only; timed here on every set).
+      gCurrent = "edge widths (the matched kernel's block)";
+      t[gCurrent] = best(repeats, [&] {
+        const auto [z0, z1] = edgeWidthBlock(v.dims());
+        (void)measureEdgeWidths(v, z0, z1);
+      });
       gCurrent = "f'' gradmag";
       t[gCurrent] = best(repeats, [&] { secondDirectionalDerivative(v, g, SecondDerivativeMethod::GradientOfMagnitude, gauss); });
       gCurrent = "f'' hessian";

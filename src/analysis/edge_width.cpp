@@ -21,14 +21,16 @@ double stepWidthRatio(double s) {
 constexpr double kSmallestSigma = 0.02;  // stepWidthRatio is a sharp step's to 1e-300 below
 constexpr int kThresholdBins = 4096;
 
-// One axis' w samples: the strongest edges across it (edge_width.hpp's rule).
+// One axis' w samples: the strongest edges across it (edge_width.hpp's rule), in the block of
+// dims d at f (strides 1, sy, sz), whose differences are at most `largest` (its value range).
 template <class T>
-std::vector<double> edgeSamples(const T* f, const Dims& d, const Vec3d& spacing, int axis) {
+std::vector<double> edgeSamples(const T* f, const Dims& d, int64_t sy, int64_t sz, double largest, const Vec3d& spacing,
+                                int axis) {
   const int64_t n[3] = {d.x, d.y, d.z};
-  const int64_t stride[3] = {1, d.x, d.x * d.y};
+  const int64_t stride[3] = {1, sy, sz};
   const int64_t na = n[axis], sa = stride[axis];
   std::vector<double> out;
-  if (na < 4) return out;
+  if (na < 4 || !(largest > 0) || !std::isfinite(largest)) return out;
   auto value = [&](int64_t i) { return static_cast<double>(f[i]); };
   // Calls body(state, p, i, difference) for every forward difference along the axis, slices
   // (z) in fixed chunks, each with a State of its own; returns the states in chunk order.
@@ -36,29 +38,25 @@ std::vector<double> edgeSamples(const T* f, const Dims& d, const Vec3d& spacing,
     std::vector<State> states(static_cast<std::size_t>(chunkCount(0, d.z, 1)), init);
     parallelForChunks(0, d.z, 1, [&](int64_t c, int64_t z0, int64_t z1) {
       State& st = states[static_cast<std::size_t>(c)];
-      for (int64_t z = z0; z < z1; ++z)
-        for (int64_t y = 0; y < d.y; ++y)
-          for (int64_t x = 0; x < d.x; ++x) {
+      const int64_t x1 = axis == 0 ? d.x - 1 : d.x, y1 = axis == 1 ? d.y - 1 : d.y;
+      for (int64_t z = z0; z < (axis == 2 ? std::min(z1, d.z - 1) : z1); ++z)
+        for (int64_t y = 0; y < y1; ++y) {
+          const int64_t row = y * sy + z * sz;
+          for (int64_t x = 0; x < x1; ++x) {
             const int64_t p[3] = {x, y, z};
-            if (p[axis] + 1 >= na) continue;
-            const int64_t i = x + y * d.x + z * stride[2];
-            body(st, p, i, value(i + sa) - value(i));
+            body(st, p, row + x, value(row + x + sa) - value(row + x));
           }
+        }
     });
     return states;
   };
-  // The threshold: the top kEdgeQuantile of |differences|, to 1/kThresholdBins of the largest.
-  double largest = 0;
-  for (double v : forEachDifference(0.0, [](double& mx, const int64_t*, int64_t, double diff) {
-         mx = std::max(mx, std::abs(diff));
-       }))
-    largest = std::max(largest, v);
-  if (!(largest > 0) || !std::isfinite(largest)) return out;
+  // The threshold: the top kEdgeQuantile of |differences|, to 1/kThresholdBins of the range.
   std::vector<uint64_t> counts(kThresholdBins, 0);
+  const double toBin = kThresholdBins / largest;
   for (const std::vector<uint64_t>& c :
        forEachDifference(std::vector<uint64_t>(), [&](std::vector<uint64_t>& h, const int64_t*, int64_t, double diff) {
          if (h.empty()) h.assign(kThresholdBins, 0);
-         ++h[static_cast<std::size_t>(std::min(kThresholdBins - 1, static_cast<int>(std::abs(diff) / largest * kThresholdBins)))];
+         ++h[static_cast<std::size_t>(std::min(kThresholdBins - 1, static_cast<int>(std::abs(diff) * toBin)))];
        }))
     for (std::size_t b = 0; b < c.size(); ++b) counts[b] += c[b];
   uint64_t total = 0;
@@ -132,11 +130,25 @@ EdgeWidths measureEdgeWidths(const Volume& v, int64_t z0, int64_t z1) {
   EdgeWidths w;
   const Dims& whole = v.dims();
   z0 = std::clamp<int64_t>(z0, 0, whole.z), z1 = std::clamp<int64_t>(z1, z0, whole.z);
-  const Dims block{whole.x, whole.y, z1 - z0};
+  // The central kEdgeBlockSide x kEdgeBlockSide columns of the slices.
+  const int64_t cx = std::min(whole.x, kEdgeBlockSide), cy = std::min(whole.y, kEdgeBlockSide);
+  const int64_t x0 = (whole.x - cx) / 2, y0 = (whole.y - cy) / 2;
+  const Dims block{cx, cy, z1 - z0};
+  if (block.count() == 0) return w;
+  const int64_t sy = whole.x, sz = whole.x * whole.y;
   dispatchVoxelType(v.type(), [&](auto tag) {
     using T = decltype(tag);
+    const T* f = v.data<T>() + z0 * sz + y0 * sy + x0;
+    // The block's value range, which bounds every difference in it.
+    double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+    for (int64_t z = 0; z < block.z; ++z)
+      for (int64_t y = 0; y < block.y; ++y)
+        for (int64_t x = 0; x < block.x; ++x) {
+          const double value = static_cast<double>(f[z * sz + y * sy + x]);
+          lo = std::min(lo, value), hi = std::max(hi, value);
+        }
     for (int a = 0; a < 3; ++a) {
-      std::vector<double> s = edgeSamples(v.data<T>() + z0 * whole.x * whole.y, block, v.geometry().spacing, a);
+      std::vector<double> s = edgeSamples(f, block, sy, sz, hi - lo, v.geometry().spacing, a);
       w.edges[static_cast<std::size_t>(a)] = static_cast<int64_t>(s.size());
       if (s.empty()) continue;
       // The lower median: a value of the multiset, whatever order the threads left it in.

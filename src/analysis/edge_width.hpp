@@ -54,8 +54,11 @@ double edgeWidthSigma(double w);
 // The slices both the in-core and the streamed analysis measure: the central block of at most 64
 // slices (fewer for large slices, at least 24, all of them for thinner volumes).
 std::pair<int64_t, int64_t> edgeWidthBlock(const Dims& d);
+// Of those slices, the central kEdgeBlockSide x kEdgeBlockSide columns are measured.
+inline constexpr int64_t kEdgeBlockSide = 256;
 
-// The widths of the edges in slices [z0, z1) of a volume (the block above). Deterministic.
+// The widths of the edges in slices [z0, z1) of a volume (the block above; its central columns).
+// Deterministic.
 EdgeWidths measureEdgeWidths(const Volume& v, int64_t z0, int64_t z1);
 
 // The factor on the kernel's sigma per axis (DerivativeOptions::axisScale) for these widths on
