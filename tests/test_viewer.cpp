@@ -6,6 +6,7 @@
 #include <thread>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "app/commands.hpp"
 #include "app/slice_geometry.hpp"
@@ -155,6 +156,11 @@ TEST(Viewer, ASavedSessionComesBack) {
   EXPECT_EQ(after["slices"], before["slices"]);
   EXPECT_EQ(after["selected"], before["selected"]);
   EXPECT_EQ(after["clusters"], before["clusters"]);
+  // The clustering's options travel with the session (the reclaimed bins among them).
+  std::ifstream in(tmp / "s.json");
+  const auto saved = nlohmann::json::parse(in);
+  EXPECT_TRUE(saved["classification"]["reclaim_boundary_bins"].get<bool>());
+  EXPECT_TRUE(saved["classification"]["holders_apart"].get<bool>());
 }
 
 }  // namespace

@@ -127,6 +127,7 @@ void Viewer::saveSession(const fs::path& path) const {
                          {"mirrored", c.mirrored},
                          {"split_connected", c.splitConnected},
                          {"holders_apart", c.holdersApart},
+                         {"reclaim_boundary_bins", c.reclaimBoundaryBins},
                          {"min_component_size", c.minComponentVoxels}};
   j["camera"] = {{"azimuth", state_.camera.azimuthDeg}, {"elevation", state_.camera.elevationDeg},
                  {"roll", state_.camera.rollDeg}, {"zoom", state_.camera.zoom}};
@@ -210,6 +211,7 @@ void Viewer::loadSession(const fs::path& path) {
     c.mirrored = jc.value("mirrored", false);
     c.splitConnected = jc.value("split_connected", false);
     c.holdersApart = jc.value("holders_apart", ClassificationOptions{}.holdersApart);
+    c.reclaimBoundaryBins = jc.value("reclaim_boundary_bins", ClassificationOptions{}.reclaimBoundaryBins);
     c.minComponentVoxels = jc.value("min_component_size", c.minComponentVoxels);
     validate(c);
     const auto& cam = j.at("camera");
