@@ -118,6 +118,16 @@ std::vector<Case> cases() {
     v.push_back(c);
   }
   {
+    // Slices wider than the measured columns: the streamed block keeps only the central ones.
+    Case c;
+    c.name = "nested-int16-wide-thick-slices-matched-kernel";
+    c.phantom.dims = {300, 72, 26};
+    c.phantom.spacing = {1, 1, 2.5};
+    c.phantom.type = VoxelType::Int16;
+    c.slabSlices = 6;
+    v.push_back(c);
+  }
+  {
     Case c;
     c.name = "five-float32-anisotropic-short-paths";
     c.phantom.kind = PhantomKind::FiveMaterials;

@@ -126,13 +126,19 @@ std::pair<int64_t, int64_t> edgeWidthBlock(const Dims& d) {
   return {z0, z0 + slices};
 }
 
+EdgeColumns edgeWidthColumns(const Dims& d) {
+  EdgeColumns c;
+  c.nx = std::min(d.x, kEdgeBlockSide), c.ny = std::min(d.y, kEdgeBlockSide);
+  c.x0 = (d.x - c.nx) / 2, c.y0 = (d.y - c.ny) / 2;
+  return c;
+}
+
 EdgeWidths measureEdgeWidths(const Volume& v, int64_t z0, int64_t z1) {
   EdgeWidths w;
   const Dims& whole = v.dims();
   z0 = std::clamp<int64_t>(z0, 0, whole.z), z1 = std::clamp<int64_t>(z1, z0, whole.z);
-  // The central kEdgeBlockSide x kEdgeBlockSide columns of the slices.
-  const int64_t cx = std::min(whole.x, kEdgeBlockSide), cy = std::min(whole.y, kEdgeBlockSide);
-  const int64_t x0 = (whole.x - cx) / 2, y0 = (whole.y - cy) / 2;
+  const EdgeColumns c = edgeWidthColumns(whole);
+  const int64_t cx = c.nx, cy = c.ny, x0 = c.x0, y0 = c.y0;
   const Dims block{cx, cy, z1 - z0};
   if (block.count() == 0) return w;
   const int64_t sy = whole.x, sz = whole.x * whole.y;

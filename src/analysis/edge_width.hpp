@@ -54,8 +54,13 @@ double edgeWidthSigma(double w);
 // The slices both the in-core and the streamed analysis measure: the central block of at most 64
 // slices (fewer for large slices, at least 24, all of them for thinner volumes).
 std::pair<int64_t, int64_t> edgeWidthBlock(const Dims& d);
-// Of those slices, the central kEdgeBlockSide x kEdgeBlockSide columns are measured.
+// Of those slices, the central kEdgeBlockSide x kEdgeBlockSide columns are measured: x in
+// [x0, x0 + nx), y in [y0, y0 + ny) (a volume of at most that size: all of it).
 inline constexpr int64_t kEdgeBlockSide = 256;
+struct EdgeColumns {
+  int64_t x0 = 0, nx = 0, y0 = 0, ny = 0;
+};
+EdgeColumns edgeWidthColumns(const Dims& d);
 
 // The widths of the edges in slices [z0, z1) of a volume (the block above; its central columns).
 // Deterministic.

@@ -444,11 +444,24 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   // The matched kernel (lhOptionsFor's matchedKernel): every rank measures the same central block
   // of slices, read apart from the slabs, so that the kernel is the in-core analysis' one.
   if (needsEdgeWidths(lhTrace.derivatives, g.spacing)) {
+    // Slice by slice, keeping the central columns the measurement looks at (a few MiB, whatever
+    // the slices' size), so that the block never takes more than one slice of the memory limit.
     const auto [b0, b1] = edgeWidthBlock(d);
-    UninitVector<std::byte> block;
-    resizeLarge(block, static_cast<std::size_t>(b1 - b0) * st.sliceBytes());
-    src.read(b0, b1, block.data(), st.inner);
-    const Volume v = wrap(g, type, d.y, b1 - b0, block.data());
+    const EdgeColumns cols = edgeWidthColumns(d);
+    const std::size_t tb = voxelSize(type);
+    UninitVector<std::byte> slice, block;
+    resizeLarge(slice, st.sliceBytes());
+    resizeLarge(block, static_cast<std::size_t>((b1 - b0) * cols.ny * cols.nx) * tb);
+    for (int64_t z = b0; z < b1; ++z) {
+      src.read(z, z + 1, slice.data(), st.inner);
+      for (int64_t y = 0; y < cols.ny; ++y)
+        std::memcpy(block.data() + static_cast<std::size_t>(((z - b0) * cols.ny + y) * cols.nx) * tb,
+                    slice.data() + static_cast<std::size_t>((cols.y0 + y) * d.x + cols.x0) * tb,
+                    static_cast<std::size_t>(cols.nx) * tb);
+    }
+    Geometry bg = g;
+    bg.dims = Dims{cols.nx, cols.ny, b1 - b0};
+    const Volume v(bg, type, block.data(), std::shared_ptr<const void>(block.data(), [](const void*) {}));
     lhTrace.derivatives.axisScale = matchedAxisScale(measureEdgeWidths(v, 0, b1 - b0), g.spacing);
   }
   const int bins = options.lhBins > 0 ? options.lhBins : defaultLhBins(type, sum.range);
