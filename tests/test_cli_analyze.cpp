@@ -214,6 +214,31 @@ TEST(CliAnalyze, BalancedVisibilityFromTheFolderAndOffForTheThesis) {
   EXPECT_EQ(std::count(gone.err.begin(), gone.err.end(), '\n'), 1) << gone.err;
 }
 
+// The matched kernel (the default --kernel-units auto) says where it narrowed an axis, and
+// report.json gives the sigma per axis; on equal spacing, and with --kernel-units voxels, it is
+// silent and the sigma is 1 on every axis.
+TEST(CliAnalyze, TheMatchedKernelSaysWhereItNarrowsAnAxis) {
+  test::TempDir tmp;
+  const auto thick = (tmp / "t.nrrd").string(), equal = (tmp / "e.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--size", "64,64,26", "--spacing", "1,1,2.5", "-o", thick, "-q"}).exitCode, 0);
+  ASSERT_EQ(test::runLhvis({"phantom", "--size", "40", "-o", equal, "-q"}).exitCode, 0);
+  const auto a = test::runLhvis({"analyze", thick, "-o", (tmp / "a").string(), "--no-cache", "--outputs", "classification"});
+  ASSERT_EQ(a.exitCode, 0) << a.err;
+  EXPECT_NE(a.err.find("note: the derivative kernel's sigma per axis: 1, 1, 0.4"), std::string::npos) << a.err;
+  const auto ra = nlohmann::json::parse(slurp(tmp / "a" / "report.json"))["parameters"];
+  EXPECT_EQ(ra["kernel_units"], "auto");
+  EXPECT_EQ(ra["kernel_sigma_voxels"][0].get<double>(), 1.0);
+  EXPECT_LT(ra["kernel_sigma_voxels"][2].get<double>(), 0.6);
+  const auto v = test::runLhvis({"analyze", thick, "-o", (tmp / "v").string(), "--no-cache", "--outputs", "classification",
+                                 "--kernel-units", "voxels"});
+  ASSERT_EQ(v.exitCode, 0) << v.err;
+  EXPECT_EQ(v.err.find("note:"), std::string::npos) << v.err;
+  EXPECT_EQ(nlohmann::json::parse(slurp(tmp / "v" / "report.json"))["parameters"]["kernel_sigma_voxels"][2].get<double>(), 1.0);
+  const auto e = test::runLhvis({"analyze", equal, "-o", (tmp / "e").string(), "--no-cache", "--outputs", "classification"});
+  ASSERT_EQ(e.exitCode, 0) << e.err;
+  EXPECT_EQ(e.err.find("note:"), std::string::npos) << e.err;
+}
+
 // The reclaimed boundary bins (the default) on the five materials: the same clusters, more voxels
 // of the boundaries beside material a's heavy peak in their labels; --no-reclaim-boundary-bins and
 // --method thesis keep mean shift's basins.

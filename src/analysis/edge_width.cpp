@@ -6,6 +6,8 @@
 #include <numbers>
 #include <vector>
 
+#include <fmt/format.h>
+
 #include "core/parallel.hpp"
 
 namespace lhvis {
@@ -195,6 +197,15 @@ Vec3d matchedAxisScale(const EdgeWidths& w, const Vec3d& spacing) {
     scale[a] = f > kScaleTolerance ? 1.0 : f;
   }
   return scale;
+}
+
+std::string matchedKernelNote(const DerivativeOptions& applied, const Vec3d& spacing) {
+  if (applied.kernel != DerivativeKernel::Gaussian || applied.units != KernelUnits::Auto || applied.axisScale == Vec3d{1, 1, 1})
+    return {};
+  return fmt::format("the derivative kernel's sigma per axis: {:.3g}, {:.3g}, {:.3g} voxels, matched to the edges' widths "
+                     "(--kernel-units voxels: {:.3g} on every axis)",
+                     applied.forAxis(spacing, 0).sigma, applied.forAxis(spacing, 1).sigma, applied.forAxis(spacing, 2).sigma,
+                     applied.sigma);
 }
 
 }  // namespace lhvis

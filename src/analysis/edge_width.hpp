@@ -22,6 +22,7 @@
 // data do not resolve it (every axis' edges sharp to a sample, or too few edges) it is the kernel
 // in voxels, bit for bit.
 #include <array>
+#include <string>
 #include <cstdint>
 #include <utility>
 
@@ -79,5 +80,10 @@ bool needsEdgeWidths(const DerivativeOptions& o, const Vec3d& spacing);
 // The options with axisScale matched to the volume (lhOptionsFor's kernel): o itself unless
 // needsEdgeWidths.
 DerivativeOptions matchedKernel(const Volume& v, const DerivativeOptions& o);
+
+// One line for the user where the matched kernel narrowed an axis ("the derivative kernel's sigma
+// per axis: 1, 1, 0.44 voxels, matched to the edges' widths (--kernel-units voxels: 1 on every
+// axis)"); empty where the kernel is the options' own on every axis.
+std::string matchedKernelNote(const DerivativeOptions& applied, const Vec3d& spacing);
 
 }  // namespace lhvis

@@ -3,6 +3,7 @@
 // chooses); everything a later `cluster` or `render --tf auto` reuses.
 #include <cstdio>
 
+#include "analysis/edge_width.hpp"
 #include "cli/analysis_options.hpp"
 #include "cli/cli_common.hpp"
 #include "cli/commands.hpp"
@@ -151,6 +152,8 @@ void runAnalyze(const AnalyzeOptions& o) {
                  o.input.path.c_str(), static_cast<long long>(d.x), static_cast<long long>(d.y), static_cast<long long>(d.z),
                  session.timings().at("lh"), session.cacheHits().at("lh") ? "from cache" : "computed", c.clusters.size(),
                  boundaries, dir.c_str());
+    if (std::string note = matchedKernelNote(session.analyze().derivatives, session.geometry().spacing); !note.empty())
+      std::fprintf(stderr, "note: %s\n", note.c_str());
   }
 }
 
