@@ -23,8 +23,8 @@ constexpr int kAlgorithmVersion = 2;  // 2: LH without FMA contraction (the AVX 
 
 std::string derivativeText(const DerivativeOptions& d) {
   std::string s = std::string(toString(d.kernel));
-  if (d.kernel == DerivativeKernel::Gaussian) s += fmt::format(" sigma={:.17g} radius={}", d.sigma, d.effectiveRadius());
   if (d.kernel != DerivativeKernel::Gaussian) return s;
+  s += fmt::format(" sigma={:.17g} radius={}", d.sigma, d.effectiveRadius());
   if (d.units == KernelUnits::Millimetres) s += " isotropic";
   // Auto with every scale 1 is the kernel in voxels, and shares its cache entries.
   if (d.units == KernelUnits::Auto && !(d.axisScale == Vec3d{1, 1, 1}))
