@@ -90,6 +90,12 @@ std::vector<Method> allMethods() {
     x.analysis.lh.tailRelativeThreshold = r;
     m.push_back(x);
   }
+  {
+    Method x = defaultMethod();
+    x.name = "default+stable-bandwidth";
+    x.options.stableBandwidth = true;
+    m.push_back(x);
+  }
   // Everything that wins a case, together: how far the options reach.
   Method all = holders;
   all.name = "default+all";
