@@ -165,6 +165,8 @@ TEST_P(CliInfo, TextAndJsonDescribeTheDataSet) {
   expectLine("spacing:      " + c.spacingText + " mm");
   expectLine(fmt::format("value range:  {} .. {}", c.min, c.max));
   EXPECT_NE(text.out.find("histogram (8 bins"), std::string::npos);
+  EXPECT_NE(text.out.find("\nedge widths:  "), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("\nkernel:       sigma "), std::string::npos) << text.out;
 
   const RunResult json = runLhvis({"info", file.string(), "--json", "--bins", "8"});
   ASSERT_EQ(json.exitCode, 0) << json.err;
@@ -182,6 +184,25 @@ TEST_P(CliInfo, TextAndJsonDescribeTheDataSet) {
   for (const auto& n : j["histogram"]["counts"]) total += n.get<uint64_t>();
   EXPECT_EQ(total, static_cast<uint64_t>(c.dims.count()));
   EXPECT_EQ(j["histogram"]["counts"].size(), 8u);
+  EXPECT_EQ(j["edge_widths_voxels"].size(), 3u);
+  EXPECT_EQ(j["kernel_sigma_voxels"].size(), 3u);
+}
+
+// The resolution per axis and the kernel `lhvis analyze` would use: a point spread of 1 mm on
+// slices of 2.5 mm is 1 voxel wide across x and y and 0.4 across z, and the kernel follows it.
+TEST(CliInput, InfoMeasuresTheEdgeWidthsPerAxis) {
+  test::TempDir tmp;
+  const auto thick = (tmp / "t.nrrd").string();
+  ASSERT_EQ(runLhvis({"phantom", "--size", "64,64,26", "--spacing", "1,1,2.5", "-o", thick, "-q"}).exitCode, 0);
+  const RunResult r = runLhvis({"info", thick, "--json"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_NEAR(j["edge_widths_voxels"][0].get<double>(), 1.0, 0.1);
+  EXPECT_NEAR(j["edge_widths_voxels"][2].get<double>(), 0.4, 0.1);
+  EXPECT_EQ(j["kernel_sigma_voxels"][0].get<double>(), 1.0);
+  EXPECT_LT(j["kernel_sigma_voxels"][2].get<double>(), 0.6);
+  const RunResult text = runLhvis({"info", thick});
+  EXPECT_NE(text.out.find("\nedge widths:  0.99 x 0.95 x 0.43 voxels"), std::string::npos) << text.out;
 }
 
 std::string infoName(const ::testing::TestParamInfo<InfoCase>& info) { return info.param.name; }

@@ -5,6 +5,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "analysis/edge_width.hpp"
 #include "analysis/intensity_histogram.hpp"
 #include "cli/cli_common.hpp"
 #include "cli/commands.hpp"
@@ -26,6 +27,16 @@ void runInfo(const InfoOptions& o) {
   const Geometry& g = v.geometry();
   const ValueRange r = v.range();
   const IntensityHistogram h = computeIntensityHistogram(v, o.bins);
+  // The resolution per axis (the matched kernel's measurement, edge_width.hpp), and the kernel
+  // `lhvis analyze` would use by default (--kernel-units auto; equal spacing is never narrowed).
+  const auto [z0, z1] = edgeWidthBlock(g.dims);
+  const EdgeWidths widths = measureEdgeWidths(v, z0, z1);
+  const DerivativeOptions kernel = matchedKernel(v, DerivativeOptions{});
+  double sigma[3];
+  for (int a = 0; a < 3; ++a) sigma[a] = kernel.forAxis(g.spacing, a).sigma;
+  auto measured = [&](int a) {
+    return widths.edges[static_cast<std::size_t>(a)] >= kMinEdgeSamples && widths.sigma[static_cast<std::size_t>(a)] >= kMeasurableSigma;
+  };
   if (o.json) {
     nlohmann::ordered_json j;
     j["file"] = o.input.path;
@@ -44,6 +55,11 @@ void runInfo(const InfoOptions& o) {
     j["range"] = {r.min, r.max};
     j["mean"] = h.mean;
     j["histogram"] = {{"min", h.min}, {"max", h.max}, {"counts", h.counts}};
+    j["edge_widths_voxels"] = nlohmann::json::array();
+    for (int a = 0; a < 3; ++a)
+      j["edge_widths_voxels"].push_back(measured(a) ? nlohmann::ordered_json(widths.sigma[static_cast<std::size_t>(a)])
+                                                    : nlohmann::ordered_json());
+    j["kernel_sigma_voxels"] = {sigma[0], sigma[1], sigma[2]};
     j["notes"] = report.notes;
     std::cout << j.dump(2) << "\n";
     return;
@@ -63,6 +79,15 @@ void runInfo(const InfoOptions& o) {
   }
   out += fmt::format("value range:  {} .. {}\n", fmtNum(r.min), fmtNum(r.max));
   out += fmt::format("mean:         {}\n", fmtNum(h.mean));
+  auto width = [&](int a) {
+    if (widths.edges[static_cast<std::size_t>(a)] < kMinEdgeSamples) return std::string("-");
+    return measured(a) ? fmt::format("{:.2f}", widths.sigma[static_cast<std::size_t>(a)]) : std::string("sharp");
+  };
+  out += fmt::format("edge widths:  {} x {} x {} voxels (point spread sigma of the strongest edges; sharp: within a sample; "
+                     "-: too few edges)\n",
+                     width(0), width(1), width(2));
+  out += fmt::format("kernel:       sigma {} x {} x {} voxels (lhvis analyze's default, --kernel-units auto)\n", fmtNum(sigma[0]),
+                     fmtNum(sigma[1]), fmtNum(sigma[2]));
   for (const auto& n : report.notes) out += fmt::format("note:         {}\n", n);
   out += fmt::format("histogram ({} bins, bar length ~ log count):\n", h.counts.size());
   uint64_t maxCount = 1;
@@ -81,7 +106,7 @@ void runInfo(const InfoOptions& o) {
 
 void addInfoCommand(CLI::App& app) {
   auto opts = std::make_shared<InfoOptions>();
-  CLI::App* cmd = app.add_subcommand("info", "Describe a volume: dimensions, type, spacing, orientation, range, histogram");
+  CLI::App* cmd = app.add_subcommand("info", "Describe a volume: dimensions, type, spacing, orientation, range, histogram, edge widths per axis");
   addInputOptions(cmd, opts->input);
   cmd->add_flag("--json", opts->json, "Print JSON for scripts");
   cmd->add_option("--bins", opts->bins, "Histogram bins")->check(CLI::Range(1, 4096))->capture_default_str();
