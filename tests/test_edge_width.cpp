@@ -3,6 +3,7 @@
 // spacing, data sharp to a sample on every axis, the real anisotropic scans).
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <numbers>
 
 #include <gtest/gtest.h>
@@ -75,6 +76,24 @@ TEST(EdgeWidth, SameWidthsForOneThreadAndMany) {
   const EdgeWidths many = measureEdgeWidths(v, 0, 26);
   EXPECT_EQ(one.sigma, many.sigma);
   EXPECT_EQ(one.edges, many.edges);
+}
+
+// The readers refuse NaN and infinite voxels; a volume made through the library may still hold
+// them: a NaN is skipped, an infinity leaves nothing to measure, and neither crashes.
+TEST(EdgeWidth, NonFiniteVoxelsAreSkipped) {
+  PhantomOptions p = thickSlices(1.0, 2.5, 26);
+  p.type = VoxelType::Float32;
+  Volume v = makePhantom(p);
+  const EdgeWidths clean = measureEdgeWidths(v, 0, 26);
+  v.data<float>()[v.dims().index(32, 32, 13)] = std::numeric_limits<float>::quiet_NaN();
+  const EdgeWidths withNan = measureEdgeWidths(v, 0, 26);
+  for (std::size_t a = 0; a < 3; ++a) {
+    EXPECT_GE(withNan.edges[a], kMinEdgeSamples);
+    EXPECT_NEAR(withNan.sigma[a], clean.sigma[a], 0.05);
+  }
+  v.data<float>()[v.dims().index(32, 32, 13)] = std::numeric_limits<float>::infinity();
+  const EdgeWidths withInf = measureEdgeWidths(v, 0, 26);
+  EXPECT_EQ(matchedAxisScale(withInf, v.geometry().spacing), (Vec3d{1, 1, 1}));
 }
 
 TEST(EdgeWidth, ScaleStaysBetweenVoxelsAndMillimetres) {

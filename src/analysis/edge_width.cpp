@@ -58,7 +58,9 @@ std::vector<double> edgeSamples(const T* f, const Dims& d, int64_t sy, int64_t s
   for (const std::vector<uint64_t>& c :
        forEachDifference(std::vector<uint64_t>(), [&](std::vector<uint64_t>& h, const int64_t*, int64_t, double diff) {
          if (h.empty()) h.assign(kThresholdBins, 0);
-         ++h[static_cast<std::size_t>(std::min(kThresholdBins - 1, static_cast<int>(std::abs(diff) * toBin)))];
+         const double a = std::abs(diff);
+         if (!(a <= largest)) return;  // not a number (the readers refuse those; the library may not)
+         ++h[static_cast<std::size_t>(std::min(kThresholdBins - 1, static_cast<int>(a * toBin)))];
        }))
     for (std::size_t b = 0; b < c.size(); ++b) counts[b] += c[b];
   uint64_t total = 0;
@@ -74,7 +76,7 @@ std::vector<double> edgeSamples(const T* f, const Dims& d, int64_t sy, int64_t s
                                                                      double diff) {
     const double peak = std::abs(diff);
     const int64_t j = p[axis];
-    if (peak < threshold || j < 1 || j + 2 >= na) return;
+    if (!(peak >= threshold && peak <= largest) || j < 1 || j + 2 >= na) return;
     // A local maximum along the axis.
     if (std::abs(value(i) - value(i - sa)) > peak || std::abs(value(i + 2 * sa) - value(i + sa)) >= peak) return;
     // Across this axis: the gradient's other components (per mm) are small beside this one, so
@@ -102,6 +104,7 @@ std::vector<double> edgeSamples(const T* f, const Dims& d, int64_t sy, int64_t s
     }
     if (j + hi + 1 >= na) return;
     const double rise = std::abs(value(i + hi * sa) - value(i + (lo + 1) * sa));
+    if (!std::isfinite(rise)) return;
     found.push_back(rise / (peak * norm));
   });
   for (const std::vector<double>& found : samples) out.insert(out.end(), found.begin(), found.end());
