@@ -8,12 +8,11 @@
 
 #include <fmt/format.h>
 
+#include "core/normal.hpp"
 #include "core/parallel.hpp"
 
 namespace lhvis {
 namespace {
-
-double normalCdf(double x) { return 0.5 * std::erfc(-x / std::numbers::sqrt2); }
 
 // w of a Gaussian step of sigma s (voxels), centred between two samples (edge_width.hpp).
 double stepWidthRatio(double s) {
@@ -176,21 +175,30 @@ bool needsEdgeWidths(const DerivativeOptions& o, const Vec3d& spacing) {
   return o.kernel == DerivativeKernel::Gaussian && o.units == KernelUnits::Auto && hi > lo * (1 + 1e-6);
 }
 
+DerivativeOptions matchedKernel(const DerivativeOptions& o, const Vec3d& spacing, const EdgeWidths& w) {
+  if (!needsEdgeWidths(o, spacing)) return o;
+  DerivativeOptions m = o;
+  m.axisScale = matchedAxisScale(w, spacing);
+  return m;
+}
+
 DerivativeOptions matchedKernel(const Volume& v, const DerivativeOptions& o) {
   if (!needsEdgeWidths(o, v.geometry().spacing)) return o;
-  DerivativeOptions m = o;
   const auto [z0, z1] = edgeWidthBlock(v.dims());
-  m.axisScale = matchedAxisScale(measureEdgeWidths(v, z0, z1), v.geometry().spacing);
-  return m;
+  return matchedKernel(o, v.geometry().spacing, measureEdgeWidths(v, z0, z1));
+}
+
+bool axisMeasured(const EdgeWidths& w, int axis) {
+  const auto a = static_cast<std::size_t>(axis);
+  return w.edges[a] >= kMinEdgeSamples && w.sigma[a] >= kMeasurableSigma;
 }
 
 Vec3d matchedAxisScale(const EdgeWidths& w, const Vec3d& spacing) {
   const Vec3d none{1, 1, 1};
   double widest = 0;
   for (int a = 0; a < 3; ++a) {
-    const double s = w.sigma[static_cast<std::size_t>(a)];
-    if (w.edges[static_cast<std::size_t>(a)] < kMinEdgeSamples || s < kMeasurableSigma) return none;
-    widest = std::max(widest, s);
+    if (!axisMeasured(w, a)) return none;
+    widest = std::max(widest, w.sigma[static_cast<std::size_t>(a)]);
   }
   if (widest < kResolvedSigma) return none;
   const double smallest = std::min({spacing.x, spacing.y, spacing.z});

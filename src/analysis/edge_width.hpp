@@ -78,8 +78,13 @@ Vec3d matchedAxisScale(const EdgeWidths& w, const Vec3d& spacing);
 bool needsEdgeWidths(const DerivativeOptions& o, const Vec3d& spacing);
 
 // The options with axisScale matched to the volume (lhOptionsFor's kernel): o itself unless
-// needsEdgeWidths.
+// needsEdgeWidths. The second form takes widths already measured on edgeWidthBlock's slices.
 DerivativeOptions matchedKernel(const Volume& v, const DerivativeOptions& o);
+DerivativeOptions matchedKernel(const DerivativeOptions& o, const Vec3d& spacing, const EdgeWidths& w);
+
+// Whether axis a's width was measured: at least kMinEdgeSamples edges, sigma at least
+// kMeasurableSigma (matchedAxisScale leaves the kernel in voxels otherwise).
+bool axisMeasured(const EdgeWidths& w, int axis);
 
 // One line for the user where the matched kernel narrowed an axis ("the derivative kernel's sigma
 // per axis: 1, 1, 0.44 voxels, matched to the edges' widths (--kernel-units voxels: 1 on every

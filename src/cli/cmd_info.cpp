@@ -31,12 +31,10 @@ void runInfo(const InfoOptions& o) {
   // `lhvis analyze` would use by default (--kernel-units auto; equal spacing is never narrowed).
   const auto [z0, z1] = edgeWidthBlock(g.dims);
   const EdgeWidths widths = measureEdgeWidths(v, z0, z1);
-  const DerivativeOptions kernel = matchedKernel(v, DerivativeOptions{});
+  const DerivativeOptions kernel = matchedKernel(DerivativeOptions{}, g.spacing, widths);
   double sigma[3];
   for (int a = 0; a < 3; ++a) sigma[a] = kernel.forAxis(g.spacing, a).sigma;
-  auto measured = [&](int a) {
-    return widths.edges[static_cast<std::size_t>(a)] >= kMinEdgeSamples && widths.sigma[static_cast<std::size_t>(a)] >= kMeasurableSigma;
-  };
+  auto measured = [&](int a) { return axisMeasured(widths, a); };
   if (o.json) {
     nlohmann::ordered_json j;
     j["file"] = o.input.path;

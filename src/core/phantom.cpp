@@ -7,13 +7,11 @@
 #include <stdexcept>
 
 #include "core/option_check.hpp"
+#include "core/normal.hpp"
 #include "core/parallel.hpp"
 
 namespace lhvis {
 namespace {
-
-// Standard normal CDF.
-double normalCdf(double t) { return 0.5 * std::erfc(-t / std::numbers::sqrt2); }
 
 // Fraction of a ball of radius R (centre at distance r) seen through an isotropic 3D Gaussian of
 // standard deviation s: P(|X| < R) for X ~ N(r e, s^2 I), the non-central chi CDF with 3 degrees of

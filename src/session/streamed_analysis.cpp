@@ -462,7 +462,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     Geometry bg = g;
     bg.dims = Dims{cols.nx, cols.ny, b1 - b0};
     const Volume v(bg, type, block.data(), std::shared_ptr<const void>(block.data(), [](const void*) {}));
-    lhTrace.derivatives.axisScale = matchedAxisScale(measureEdgeWidths(v, 0, b1 - b0), g.spacing);
+    lhTrace.derivatives = matchedKernel(lhTrace.derivatives, g.spacing, measureEdgeWidths(v, 0, b1 - b0));
     if (std::string note = matchedKernelNote(lhTrace.derivatives, g.spacing); !note.empty()) sum.notes.push_back(note);
   }
   const int bins = options.lhBins > 0 ? options.lhBins : defaultLhBins(type, sum.range);
