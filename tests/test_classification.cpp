@@ -494,3 +494,96 @@ TEST(Classification, ReclaimedBinsGoBackToTheBoundaryBesideAHeavyMaterial) {
 
 }  // namespace
 }  // namespace lhvis
+
+namespace lhvis {
+namespace {
+
+// misplacedModeTargets on a hand-made clustering of a 40 x 40 grid: cluster 2's voxels lie at
+// cluster 1's mode (its own mode 20 bins off), so it merges there; cluster 3's lie at cluster 2's
+// mode and follow the chain to 1; clusters 4 and 5 lie at their own modes, and then at each
+// other's (a cycle), and stay; cluster 6's voxels lie nearer material 0's mode than its own, and
+// materials take nothing; cluster 1's lie at its own mode.
+TEST(Classification, MisplacedModeTargetsFollowChainsLeaveCyclesAndMaterials) {
+  WeightedGrid2D g;
+  g.width = g.height = 40;
+  g.weights.assign(1600, 0.0);
+  MeanShiftResult r;
+  r.width = r.height = 40;
+  r.binCluster.assign(1600, -1);
+  const BinPoint modes[7] = {{5.5, 5.5}, {5.5, 30.5}, {5.5, 10.5}, {20.5, 30.5}, {30.5, 20.5}, {30.5, 35.5}, {8.5, 8.5}};
+  for (int k = 0; k < 7; ++k) r.clusters.push_back({k, modes[k], 0, 0, {}, {}});
+  auto put = [&](int x, int y, int cluster, double w) {
+    g.weights[static_cast<std::size_t>(y) * 40 + x] = w;
+    r.binCluster[static_cast<std::size_t>(y) * 40 + x] = cluster;
+  };
+  put(5, 5, 0, 100);
+  put(5, 30, 1, 50);
+  put(5, 29, 2, 10), put(5, 31, 2, 10);  // centre (5.5, 30.5): cluster 1's mode
+  put(5, 11, 3, 5);                       // (5.5, 11.5): 1 bin from cluster 2's mode, 19 from its own
+  put(30, 20, 4, 5);                      // at its own mode
+  put(31, 35, 5, 5);                      // 1 bin from its own mode
+  put(6, 6, 6, 5);                        // (6.5, 6.5): 1.4 bins from material 0's mode, 2.8 from its own
+  const std::vector<bool> boundary = {false, true, true, true, true, true, true};
+  std::vector<int> t = misplacedModeTargets(r, g, boundary);
+  EXPECT_EQ(t, (std::vector<int>{0, 1, 1, 1, 4, 5, 6}));
+  // A cycle: 4's voxels at 5's mode and 5's at 4's.
+  r.binCluster[static_cast<std::size_t>(20) * 40 + 30] = -1, g.weights[static_cast<std::size_t>(20) * 40 + 30] = 0;
+  r.binCluster[static_cast<std::size_t>(35) * 40 + 31] = -1, g.weights[static_cast<std::size_t>(35) * 40 + 31] = 0;
+  put(30, 35, 4, 5);
+  put(30, 20, 5, 5);
+  t = misplacedModeTargets(r, g, boundary);
+  EXPECT_EQ(t[4], 4);
+  EXPECT_EQ(t[5], 5);
+  EXPECT_EQ(t[2], 1);
+}
+
+// The five materials (the quality suite's case): the thesis' mean shift leaves a boundary mode
+// at about 19|31, between air's heavy peak and air|a's mode at 18|70, whose voxels lie at L 18,
+// H 66-69; merged by default into air|a, whose label then holds them. The other clusters keep
+// their modes, and the thesis (mergeMisplacedModes off) keeps the stray cluster.
+TEST(Classification, MisplacedModeOfTheFiveMaterialsMergesIntoAirA) {
+  PhantomOptions po;
+  po.kind = PhantomKind::FiveMaterials;
+  po.dims = {64, 64, 64};
+  const Volume v = makePhantom(po);
+  const AnalysisResult r = analyzeVolume(v, AnalysisOptions{}, nullptr);
+  ClassificationOptions off;
+  off.mergeMisplacedModes = false;
+  EXPECT_TRUE(ClassificationOptions{}.mergeMisplacedModes);
+  EXPECT_FALSE(thesisClassificationOptions().mergeMisplacedModes);
+  const Classification a = classify(r.lh, r.histogram, v.dims(), v.range().width(), off);
+  const Classification b = classify(r.lh, r.histogram, v.dims(), v.range().width(), ClassificationOptions{});
+  const auto [stray, strayDistance] = nearestCluster(a, 19, 31);
+  const auto [airA, airADistance] = nearestCluster(a, 18, 70);
+  ASSERT_LT(strayDistance, 4);
+  ASSERT_LT(airADistance, 4);
+  ASSERT_TRUE(a.clusters[static_cast<std::size_t>(stray)].boundary);
+  ASSERT_EQ(b.clusters.size() + 1, a.clusters.size());
+  EXPECT_GT(nearestCluster(b, 19, 31).second, 10);  // no such mode left
+  // Every other cluster is still there with the same mode.
+  for (const ClusterInfo& ci : a.clusters) {
+    if (ci.id == stray) continue;
+    const auto [k, d] = nearestCluster(b, ci.modeLow, ci.modeHigh);
+    EXPECT_EQ(d, 0) << ci.name;
+  }
+  // The stray's voxels now carry air|a's label, and no other voxel changed its cluster's name.
+  const int mergedAirA = nearestCluster(b, 18, 70).first;
+  int64_t strays = 0;
+  for (std::size_t i = 0; i < a.labels.size(); ++i) {
+    const int ca = a.labels[i] ? a.labelInfo[a.labels[i] - 1].cluster : -1;
+    const int cb = b.labels[i] ? b.labelInfo[b.labels[i] - 1].cluster : -1;
+    if (ca == stray) {
+      ++strays;
+      EXPECT_EQ(cb, mergedAirA);
+    } else if (ca >= 0) {
+      EXPECT_EQ(b.clusters[static_cast<std::size_t>(cb)].name, a.clusters[static_cast<std::size_t>(ca)].name);
+    }
+    if (strays > 0 && HasFailure()) break;
+  }
+  EXPECT_GT(strays, 3000);
+  EXPECT_GT(b.clusters[static_cast<std::size_t>(mergedAirA)].histogramWeight,
+            a.clusters[static_cast<std::size_t>(airA)].histogramWeight);
+}
+
+}  // namespace
+}  // namespace lhvis

@@ -266,6 +266,32 @@ TEST(CliAnalyze, ReclaimedBoundaryBinsByDefaultOffWithAFlagAndForTheThesis) {
   EXPECT_TRUE(slurp(on / "labels.nrrd") != slurp(off / "labels.nrrd"));
 }
 
+// The misplaced mode merged (the default) on the five materials: one boundary cluster fewer (the
+// stray 19|31), and the balance past its bound: the automatic function differs. The flags turn
+// each off, --method thesis the merge, and report.json and clusters.json say which were on.
+TEST(CliAnalyze, MergedModesAndTheBalancePastItsBoundByDefaultOffWithFlags) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "f.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "five", "--size", "64", "-o", phantom, "-q"}).exitCode, 0);
+  const auto on = tmp / "on", off = tmp / "off", thesis = tmp / "thesis";
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", on.string(), "--no-cache", "-q"}).exitCode, 0);
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", off.string(), "--no-cache", "-q", "--no-merge-misplaced-modes",
+                            "--no-fade-occluders", "--no-room-for-capped"}).exitCode, 0);
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", thesis.string(), "--no-cache", "-q", "--method", "thesis",
+                            "--outputs", "classification"}).exitCode, 0);
+  const auto a = nlohmann::json::parse(slurp(on / "clusters.json")), b = nlohmann::json::parse(slurp(off / "clusters.json"));
+  EXPECT_TRUE(a["parameters"]["merge_misplaced_modes"].get<bool>());
+  EXPECT_FALSE(b["parameters"]["merge_misplaced_modes"].get<bool>());
+  EXPECT_FALSE(nlohmann::json::parse(slurp(thesis / "clusters.json"))["parameters"]["merge_misplaced_modes"].get<bool>());
+  EXPECT_EQ(a["clusters"].size() + 1, b["clusters"].size());
+  const auto ra = nlohmann::json::parse(slurp(on / "report.json")), rb = nlohmann::json::parse(slurp(off / "report.json"));
+  EXPECT_TRUE(ra["parameters"]["fade_occluders"].get<bool>());
+  EXPECT_TRUE(ra["parameters"]["room_for_capped"].get<bool>());
+  EXPECT_FALSE(rb["parameters"]["fade_occluders"].get<bool>());
+  EXPECT_FALSE(rb["parameters"]["room_for_capped"].get<bool>());
+  EXPECT_TRUE(slurp(on / "tf.json") != slurp(off / "tf.json"));
+}
+
 // The holders apart (the default) on the container phantom: one more label, the holder's, and the
 // automatic picture draws it faint; --no-holders-apart and --method thesis keep one label per
 // cluster and the holder as opaque as the object.

@@ -78,12 +78,91 @@ TEST(VisibilityBalance, LiftsAHiddenInnerBoundaryToItsFloor) {
   EXPECT_LT(opacity[0], 0.1f);  // the shell thinner,
   EXPECT_GT(opacity[1], 0.06f);  // the ball denser
   EXPECT_LE(opacity[1], o.maxOpacity);
-  // By default the shell keeps half of its opacity: the ball gains less, but it gains.
+  // With the bound at half for every cluster the shell keeps half of its opacity: the ball gains
+  // less, but it gains.
+  VisibilityBalanceOptions bounded;
+  bounded.hiddenFade = false;
+  bounded.makeRoom = false;
   opacity = {0.6f, 0.06f};
-  balanceVisibility(p, voxels, {true, true}, opacity);
+  balanceVisibility(p, voxels, {true, true}, opacity, bounded);
   EXPECT_FLOAT_EQ(opacity[0], 0.3f);
   EXPECT_FLOAT_EQ(opacity[1], VisibilityBalanceOptions{}.maxOpacity);
-  EXPECT_GT(visibilityShares(p, opacity)[1], 2 * before);
+  const double halfway = visibilityShares(p, opacity)[1];
+  EXPECT_GT(halfway, 2 * before);
+  EXPECT_LT(halfway, 0.9 * floor);
+  // By default the shell hides the ball almost wholly (hiddenShares), so its bound falls with it
+  // and the ball reaches its floor, the shell below half.
+  opacity = {0.6f, 0.06f};
+  balanceVisibility(p, voxels, {true, true}, opacity);
+  EXPECT_LT(opacity[0], 0.3f);
+  EXPECT_GE(visibilityShares(p, opacity)[1], 0.97 * floor);
+}
+
+// hiddenShares by hand on the two samples of TwoSamplesByHand (opacities 0.5 and 1): of cluster
+// 1's opacity, 1 per ray, 6 rays, cluster 0 takes 0.5 on the +z ray (it absorbed half of the
+// light in front of it): 0.5 / 6. Cluster 1 hides nothing of cluster 0, which is not asked for.
+TEST(HiddenShares, TwoSamplesByHand) {
+  VisibilityProbe p;
+  p.dims = {1, 1, 2};
+  p.cluster = {0, 1};
+  p.weight = {1, 1};
+  const std::vector<double> h = hiddenShares(p, {0.5f, 1.0f}, {false, true});
+  ASSERT_EQ(h.size(), 2u);
+  EXPECT_NEAR(h[0], 0.5 / 6, 1e-12);
+  EXPECT_EQ(h[1], 0.0);
+  // Asked for both: 0 is behind 1 only on -z, where 1 absorbed all: 0.5 x 1 of 6 x 0.5.
+  const std::vector<double> both = hiddenShares(p, {0.5f, 1.0f}, {true, true});
+  EXPECT_NEAR(both[0], 0.5 / 6, 1e-12);
+  EXPECT_NEAR(both[1], 1.0 / 6, 1e-12);
+}
+
+// A shell around a ball hides most of it; a ball beside another (apart on x) hides it on one of
+// the six rays through each of its samples alone (+x): at most a sixth.
+TEST(HiddenShares, AShellHidesWhatItEnclosesABallBesideLittle) {
+  std::vector<double> voxels;
+  const VisibilityProbe shell = shellAndBall(voxels);
+  EXPECT_GT(hiddenShares(shell, {0.6f, 0.6f}, {false, true})[0], 0.9);
+  VisibilityProbe beside;
+  beside.dims = {40, 20, 20};
+  beside.cluster.assign(static_cast<std::size_t>(beside.dims.count()), -1);
+  beside.weight.assign(beside.cluster.size(), 1.0f);
+  for (int64_t z = 0; z < 20; ++z)
+    for (int64_t y = 0; y < 20; ++y)
+      for (int64_t x = 0; x < 40; ++x) {
+        const double ry = y - 9.5, rz = z - 9.5, r0 = std::hypot(x - 9.5, ry, rz), r1 = std::hypot(x - 29.5, ry, rz);
+        if (r0 < 6) beside.cluster[static_cast<std::size_t>(beside.dims.index(x, y, z))] = 0;
+        if (r1 < 4) beside.cluster[static_cast<std::size_t>(beside.dims.index(x, y, z))] = 1;
+      }
+  const double h = hiddenShares(beside, {0.6f, 0.6f}, {false, true})[0];
+  EXPECT_GT(h, 0.1);
+  EXPECT_LT(h, 1.0 / 6 + 1e-9);
+}
+
+// Room for a capped cluster: the shell around the ball may not fade (its bound at half, the fade
+// off), but a third cluster beside them, not lifted, goes down, so that the ball, at the largest
+// opacity, gains share; without room it stays where the balance left it.
+TEST(VisibilityBalance, RoomForACappedClusterComesFromTheOthersWithinTheirBounds) {
+  std::vector<double> voxels;
+  VisibilityProbe p = shellAndBall(voxels);
+  voxels.push_back(0);
+  for (int64_t z = 0; z < 40; ++z)
+    for (int64_t y = 0; y < 40; ++y)
+      for (int64_t x = 0; x < 2; ++x) {  // a slab at the x = 0 face, outside the shell
+        p.cluster[static_cast<std::size_t>(p.dims.index(x, y, z))] = 2;
+        ++voxels[2];
+      }
+  VisibilityBalanceOptions noRoom, room;
+  noRoom.hiddenFade = room.hiddenFade = false;
+  noRoom.makeRoom = false;
+  std::vector<float> a{0.6f, 0.06f, 0.6f}, b = a;
+  balanceVisibility(p, voxels, {true, true, true}, a, noRoom);
+  balanceVisibility(p, voxels, {true, true, true}, b, room);
+  ASSERT_FLOAT_EQ(a[1], room.maxOpacity);  // capped, short of its floor
+  EXPECT_FLOAT_EQ(b[1], room.maxOpacity);
+  EXPECT_LE(b[0], a[0]);
+  EXPECT_LT(b[2], a[2]);  // the slab makes room,
+  EXPECT_GE(b[2], 0.5f * 0.6f - 1e-6f);  // within its bound
+  EXPECT_GT(visibilityShares(p, b)[1], visibilityShares(p, a)[1]);
 }
 
 TEST(VisibilityBalance, LeavesAPictureWhereEveryBoundaryHasItsFloor) {

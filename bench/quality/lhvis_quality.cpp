@@ -92,6 +92,25 @@ std::vector<Method> allMethods() {
   }
   {
     Method x = defaultMethod();
+    x.name = "default-no-merge-misplaced";
+    x.options.mergeMisplacedModes = false;
+    m.push_back(x);
+    x = defaultMethod();
+    x.name = "default-no-fade-occluders";
+    x.options.fadeOccluders = false;
+    m.push_back(x);
+    x = defaultMethod();
+    x.name = "default-no-room-for-capped";
+    x.options.roomForCapped = false;
+    m.push_back(x);
+    x = defaultMethod();
+    x.name = "default-no-fade-no-room";
+    x.options.fadeOccluders = false;
+    x.options.roomForCapped = false;
+    m.push_back(x);
+  }
+  {
+    Method x = defaultMethod();
     x.name = "default+stable-bandwidth";
     x.options.stableBandwidth = true;
     m.push_back(x);

@@ -266,6 +266,10 @@ std::vector<Method> improvementMethods() {
   m.options.reclaimBoundaryBins = true;
   out.push_back(m);
   m = thesisMethod();
+  m.name = "merge-misplaced";
+  m.options.mergeMisplacedModes = true;
+  out.push_back(m);
+  m = thesisMethod();
   m.name = "kernel-auto";
   m.analysis.lh.derivatives.units = KernelUnits::Auto;
   out.push_back(m);

@@ -139,7 +139,7 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
 ClassificationOptions takeClassificationKeywords(Keywords& kw, KeywordNames& names, const std::string& method) {
   ClassificationOptions c;
   if (method == "thesis") c.visibilityExponent = thesisClassificationOptions().visibilityExponent;
-  if (method == "thesis") c.holdersApart = false, c.reclaimBoundaryBins = false;
+  if (method == "thesis") c.holdersApart = false, c.reclaimBoundaryBins = false, c.mergeMisplacedModes = false;
   std::string kernel(toString(c.meanShift.kernel));
   bool bandwidthInBins = false;
   kw.take("bandwidth", c.meanShift.bandwidth);
@@ -152,6 +152,9 @@ ClassificationOptions takeClassificationKeywords(Keywords& kw, KeywordNames& nam
   kw.take("holder_opacity", c.holderOpacity);
   kw.take("holders_apart", c.holdersApart);
   kw.take("reclaim_boundary_bins", c.reclaimBoundaryBins);
+  kw.take("merge_misplaced_modes", c.mergeMisplacedModes);
+  kw.take("fade_occluders", c.fadeOccluders);
+  kw.take("room_for_capped", c.roomForCapped);
   kw.take("opacity_by_size", c.opacitySizeExponent);
   kw.take("balance_visibility", c.visibilityExponent);
   kw.take("min_component_size", c.minComponentVoxels);

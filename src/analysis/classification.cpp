@@ -24,6 +24,7 @@ ClassificationOptions thesisClassificationOptions() {
   o.visibilityExponent = 0;
   o.holdersApart = false;
   o.reclaimBoundaryBins = false;
+  o.mergeMisplacedModes = false;
   return o;
 }
 
@@ -365,6 +366,20 @@ std::vector<bool> boundaryClusters(const LhHistogram& h, const MeanShiftResult& 
   return boundary;
 }
 
+// The clusters' weights, bins and boxes from r's bins (after bins changed cluster).
+void recountClusters(MeanShiftResult& r, const WeightedGrid2D& grid) {
+  for (MeanShiftCluster& m : r.clusters) m.weight = 0, m.binCount = 0, m.box = {grid.width, grid.height, -1, -1};
+  for (int y = 0; y < grid.height; ++y)
+    for (int x = 0; x < grid.width; ++x) {
+      const std::size_t i = static_cast<std::size_t>(y) * grid.width + x;
+      if (r.binCluster[i] < 0) continue;
+      MeanShiftCluster& m = r.clusters[static_cast<std::size_t>(r.binCluster[i])];
+      m.weight += grid.weights[i];
+      ++m.binCount;
+      m.box = {std::min(m.box.minX, x), std::min(m.box.minY, y), std::max(m.box.maxX, x), std::max(m.box.maxY, y)};
+    }
+}
+
 // Reclaims the boundary bins of r (a clustering of grid, the histogram h) and recounts the
 // clusters' weights, bins and boxes.
 void reclaimBoundaryBins(MeanShiftResult& r, const WeightedGrid2D& grid, const LhHistogram& h, double valueRange,
@@ -378,17 +393,69 @@ void reclaimBoundaryBins(MeanShiftResult& r, const WeightedGrid2D& grid, const L
       moved = moved || into != b;
       b = into;
     }
-  if (!moved) return;
-  for (MeanShiftCluster& m : r.clusters) m.weight = 0, m.binCount = 0, m.box = {grid.width, grid.height, -1, -1};
+  if (moved) recountClusters(r, grid);
+}
+
+}  // namespace
+
+std::vector<int> misplacedModeTargets(const MeanShiftResult& r, const WeightedGrid2D& grid, const std::vector<bool>& boundary) {
+  const std::size_t k = r.clusters.size();
+  std::vector<double> sx(k, 0.0), sy(k, 0.0), sw(k, 0.0);
   for (int y = 0; y < grid.height; ++y)
     for (int x = 0; x < grid.width; ++x) {
       const std::size_t i = static_cast<std::size_t>(y) * grid.width + x;
-      if (r.binCluster[i] < 0) continue;
-      MeanShiftCluster& m = r.clusters[static_cast<std::size_t>(r.binCluster[i])];
-      m.weight += grid.weights[i];
-      ++m.binCount;
-      m.box = {std::min(m.box.minX, x), std::min(m.box.minY, y), std::max(m.box.maxX, x), std::max(m.box.maxY, y)};
+      const int32_t c = r.binCluster[i];
+      if (c < 0) continue;
+      const double w = grid.weights[i];
+      sx[static_cast<std::size_t>(c)] += w * (x + 0.5), sy[static_cast<std::size_t>(c)] += w * (y + 0.5);
+      sw[static_cast<std::size_t>(c)] += w;
     }
+  std::vector<int> target(k);
+  for (std::size_t i = 0; i < k; ++i) {
+    target[i] = static_cast<int>(i);
+    if (!boundary[i] || !(sw[i] > 0)) continue;
+    const double cx = sx[i] / sw[i], cy = sy[i] / sw[i];
+    auto distance2 = [&](const BinPoint& p) { return (p.x - cx) * (p.x - cx) + (p.y - cy) * (p.y - cy); };
+    // Squared distances: the other mode must be kReclaimNearer times as near as the cluster's own.
+    double best = kReclaimNearer * kReclaimNearer * distance2(r.clusters[i].mode);
+    for (std::size_t j = 0; j < k; ++j)
+      if (j != i && boundary[j] && distance2(r.clusters[j].mode) < best)
+        best = distance2(r.clusters[j].mode), target[i] = static_cast<int>(j);
+  }
+  // Chains end at a cluster that stays; a cycle (two clusters' voxels at each other's modes) stays apart.
+  std::vector<int> resolved(target);
+  for (std::size_t i = 0; i < k; ++i) {
+    int t = target[i];
+    std::size_t steps = 0;
+    while (target[static_cast<std::size_t>(t)] != t && steps++ <= k) t = target[static_cast<std::size_t>(t)];
+    resolved[i] = target[static_cast<std::size_t>(t)] == t ? t : static_cast<int>(i);
+  }
+  return resolved;
+}
+
+namespace {
+
+// ClassificationOptions::mergeMisplacedModes on r (a clustering of grid, the histogram h): merges
+// the clusters misplacedModeTargets names, renumbers the rest in their order and recounts them.
+void mergeMisplacedModes(MeanShiftResult& r, const WeightedGrid2D& grid, const LhHistogram& h, double valueRange,
+                         double diagonalFraction) {
+  const std::vector<int> target = misplacedModeTargets(r, grid, boundaryClusters(h, r, valueRange, diagonalFraction));
+  const std::size_t k = r.clusters.size();
+  std::vector<int32_t> newId(k, -1);
+  std::vector<MeanShiftCluster> kept;
+  for (std::size_t i = 0; i < k; ++i)
+    if (target[i] == static_cast<int>(i)) {
+      newId[i] = static_cast<int32_t>(kept.size());
+      kept.push_back(r.clusters[i]);
+      kept.back().id = newId[i];
+      kept.back().color = paletteColor(newId[i]);
+    }
+  if (kept.size() == k) return;
+  const auto remap = [&](int32_t c) { return c < 0 ? c : newId[static_cast<std::size_t>(target[static_cast<std::size_t>(c)])]; };
+  for (int32_t& b : r.binCluster) b = remap(b);
+  for (MeanShiftMode& m : r.modes) m.cluster = remap(m.cluster);
+  r.clusters = std::move(kept);
+  recountClusters(r, grid);
 }
 
 // The clustering of the options: mean shift on the whole grid, or the parts apart.
@@ -454,6 +521,8 @@ Classification classifyHistogram(const LhHistogram& full, double valueRange, con
   c.result = clusterGrid(c.grid, c.histogram, valueRange, c.options, c.options.meanShift, &c.parts);
   if (o.reclaimBoundaryBins && !o.separateDiagonal)
     reclaimBoundaryBins(c.result, c.grid, c.histogram, valueRange, o.diagonalFraction);
+  if (o.mergeMisplacedModes && !o.separateDiagonal)
+    mergeMisplacedModes(c.result, c.grid, c.histogram, valueRange, o.diagonalFraction);
   c.chosenBandwidth = c.options.meanShift.bandwidth;
   c.valueRange = valueRange;
   c.voxelCluster = nearestClusterFill(c.result.binCluster, c.histogram.bins);

@@ -84,6 +84,27 @@ struct ClassificationOptions {
   // weights, bins and boxes follow their bins. Not with separateDiagonal (its parts never mix).
   // false: mean shift's basins (the thesis).
   bool reclaimBoundaryBins = true;
+  // Misplaced modes merged (issue 13): with the flat kernel's window reaching a heavy material's
+  // peak, mean shift can settle between that peak and a boundary beside it, on a mode where the
+  // histogram holds almost nothing, and give the boundary's near side to it (the five materials'
+  // "boundary 19|31", whose voxels lie at L 18, H 66-69, under air|a's mode at 18|70). A boundary
+  // cluster whose voxels' centre (its bins' centres weighted by their counts, after the reclaimed
+  // bins) lies at most half as far from another boundary cluster's mode as from its own merges into
+  // that cluster (the nearest such; chains followed to their end, a cycle left apart): its voxels
+  // are that boundary's. The modes of the clusters that stay stay; the others are renumbered in
+  // their order. Not with separateDiagonal. false: mean shift's clusters (the thesis).
+  bool mergeMisplacedModes = true;
+  // With the balanced visibility (visibilityExponent > 0), two ways past its bound (issue 13;
+  // tf/visibility_balance.hpp): a cluster in front of lifted ones fades below half of its
+  // opacity by the largest share of a lifted cluster's opacity it absorbs (fadeOccluders: the
+  // shell around a small inner boundary, not a boundary beside it), and a lifted cluster at the
+  // largest opacity still short of its floor gets room, the clusters not lifted going down
+  // together within their bounds (roomForCapped). false: the bound at half for every cluster, and
+  // floors not reached where the opacity is at its largest.
+  bool fadeOccluders = true;
+  bool roomForCapped = true;
+  // Every field: a session re-classifies when any of them changes.
+  bool operator==(const ClassificationOptions&) const = default;
 };
 
 std::string_view toString(ClassificationOptions::BoundaryWeighting w);
@@ -92,6 +113,10 @@ std::optional<ClassificationOptions::BoundaryWeighting> parseBoundaryWeighting(s
 
 // The bandwidths ClassificationOptions::stableBandwidth tries: 0.05, 0.075, ..., 0.3.
 inline constexpr double kStableBandwidthFrom = 0.05, kStableBandwidthTo = 0.3, kStableBandwidthStep = 0.025;
+
+// mergeMisplacedModes' choice for a clustering r of grid, boundary[k] whether cluster k is a
+// boundary: per cluster the cluster it merges into (itself when it stays).
+std::vector<int> misplacedModeTargets(const MeanShiftResult& r, const WeightedGrid2D& grid, const std::vector<bool>& boundary);
 
 // The thesis' plain method (4.3, 4.4): weighted mean shift on the whole downsampled histogram at
 // bandwidth 0.2 of its side, thin clusters merged, the automatic transfer function of 4.4.5 as

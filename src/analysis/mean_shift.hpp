@@ -66,6 +66,7 @@ struct MeanShiftOptions {
   // of the voxels) merges the same way (nearest mode within the bandwidth), e.g. to fold sparse
   // noise bins into their neighbours. In [0, 1); 0: off.
   double minClusterFraction = 0.0;
+  bool operator==(const MeanShiftOptions&) const = default;
 };
 
 // Throws OptionError naming the field when an option is out of range (see meanShift).

@@ -128,6 +128,9 @@ void Viewer::saveSession(const fs::path& path) const {
                          {"split_connected", c.splitConnected},
                          {"holders_apart", c.holdersApart},
                          {"reclaim_boundary_bins", c.reclaimBoundaryBins},
+                         {"merge_misplaced_modes", c.mergeMisplacedModes},
+                         {"fade_occluders", c.fadeOccluders},
+                         {"room_for_capped", c.roomForCapped},
                          {"min_component_size", c.minComponentVoxels}};
   j["camera"] = {{"azimuth", state_.camera.azimuthDeg}, {"elevation", state_.camera.elevationDeg},
                  {"roll", state_.camera.rollDeg}, {"zoom", state_.camera.zoom}};
@@ -212,6 +215,9 @@ void Viewer::loadSession(const fs::path& path) {
     c.splitConnected = jc.value("split_connected", false);
     c.holdersApart = jc.value("holders_apart", ClassificationOptions{}.holdersApart);
     c.reclaimBoundaryBins = jc.value("reclaim_boundary_bins", ClassificationOptions{}.reclaimBoundaryBins);
+    c.mergeMisplacedModes = jc.value("merge_misplaced_modes", ClassificationOptions{}.mergeMisplacedModes);
+    c.fadeOccluders = jc.value("fade_occluders", ClassificationOptions{}.fadeOccluders);
+    c.roomForCapped = jc.value("room_for_capped", ClassificationOptions{}.roomForCapped);
     c.minComponentVoxels = jc.value("min_component_size", c.minComponentVoxels);
     validate(c);
     const auto& cam = j.at("camera");

@@ -148,6 +148,20 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
                 "goes to the boundary cluster whose mode is nearer to it than the material's (--method thesis keeps "
                 "the basins too)")
       ->group(g);
+  cmd->add_flag("--no-merge-misplaced-modes", o.noMerge,
+                "Keep every cluster mean shift found: by default a boundary cluster whose voxels lie at most half as "
+                "far from another boundary cluster's mode as from its own (a mode the flat window left between a "
+                "material's peak and a boundary) merges into that cluster (--method thesis keeps them too)")
+      ->group(g);
+  cmd->add_flag("--no-fade-occluders", o.noFadeOccluders,
+                "With the balanced visibility: keep every boundary at half of its opacity or more; by default one in "
+                "front of a boundary the balance lifts may fade further, by the share of that boundary's opacity it "
+                "absorbs (a shell around a small inner boundary)")
+      ->group(g);
+  cmd->add_flag("--no-room-for-capped", o.noRoom,
+                "With the balanced visibility: leave a lifted boundary at the largest opacity short of its floor; by "
+                "default the boundaries not lifted go down together, within their bounds, until it reaches it")
+      ->group(g);
   cmd->add_option("--holder-opacity", c.holderOpacity,
                   "Draw holders (objects that run through the volume, cut by two opposite faces with the same "
                   "cross-section all along) with this factor of their opacity in the automatic picture (1: off)")
@@ -193,6 +207,9 @@ ClassificationOptions toClassificationOptions(const ClassifyCliOptions& c, const
   else if (method == "thesis") o.visibilityExponent = thesisClassificationOptions().visibilityExponent;
   o.holdersApart = !c.noHoldersApart && method != "thesis";
   o.reclaimBoundaryBins = !c.noReclaim && method != "thesis";
+  o.mergeMisplacedModes = !c.noMerge && method != "thesis";
+  o.fadeOccluders = !c.noFadeOccluders;
+  o.roomForCapped = !c.noRoom;
   const auto k = parseMeanShiftKernel(c.kernel);
   if (!k) throw InputError("--kernel " + c.kernel, "unknown mean shift kernel (epanechnikov, normal)");
   o.meanShift.kernel = *k;

@@ -47,6 +47,9 @@ struct ClassifyCliOptions {
   double balanceVisibility = -1;
   bool noHoldersApart = false;  // --no-holders-apart (off with --method thesis too)
   bool noReclaim = false;       // --no-reclaim-boundary-bins (off with --method thesis too)
+  bool noMerge = false;         // --no-merge-misplaced-modes (off with --method thesis too)
+  bool noFadeOccluders = false;  // --no-fade-occluders
+  bool noRoom = false;           // --no-room-for-capped
 };
 
 // The clustering flags. withHistogramFlags adds --histogram-size and --mirrored (analyze, sweep,

@@ -380,6 +380,8 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
       {"histogram_size", histogramBins},
       {"cluster_mirrored", co.mirrored},
       {"balance_visibility", co.visibilityExponent},
+      {"fade_occluders", co.fadeOccluders},
+      {"room_for_capped", co.roomForCapped},
       {"canonical", fmt::format("{} histogram_size={} cluster_mirrored={}", describeParameters(described), co.histogramSize, co.mirrored)},
   };
   if (kernel.kernel == DerivativeKernel::Gaussian) {
@@ -531,7 +533,8 @@ nlohmann::ordered_json clustersJson(const Classification& c, const LhHistogram& 
                      {"convergence_tolerance", m.convergenceTolerance},
                      {"split_connected", c.split},
                      {"holders_apart", c.holdersApart},
-                     {"reclaim_boundary_bins", c.options.reclaimBoundaryBins && !c.options.separateDiagonal}};
+                     {"reclaim_boundary_bins", c.options.reclaimBoundaryBins && !c.options.separateDiagonal},
+                     {"merge_misplaced_modes", c.options.mergeMisplacedModes && !c.options.separateDiagonal}};
   j["histogram"] = {{"bins", c.histogram.bins}, {"first_bin_center", c.histogram.min}, {"last_bin_center", c.histogram.max}};
   j["clusters"] = nlohmann::json::array();
   for (const ClusterInfo& ci : c.clusters) {

@@ -41,21 +41,7 @@ bool sameOptions(const AnalysisOptions& a, const AnalysisOptions& b) {
          a.lhBins == b.lhBins && a.histogramPercentile == b.histogramPercentile;
 }
 
-bool sameOptions(const MeanShiftOptions& a, const MeanShiftOptions& b) {
-  return a.kernel == b.kernel && a.bandwidth == b.bandwidth && a.lengthUnit == b.lengthUnit &&
-         a.convergenceTolerance == b.convergenceTolerance && a.maxIterations == b.maxIterations && a.pathMemo == b.pathMemo &&
-         a.modeMergeDistance == b.modeMergeDistance && a.minClusterSide == b.minClusterSide &&
-         a.minClusterFraction == b.minClusterFraction;
-}
-
-bool sameOptions(const ClassificationOptions& a, const ClassificationOptions& b) {
-  return sameOptions(a.meanShift, b.meanShift) && a.histogramSize == b.histogramSize && a.mirrored == b.mirrored &&
-         a.splitConnected == b.splitConnected && a.minComponentVoxels == b.minComponentVoxels &&
-         a.diagonalFraction == b.diagonalFraction && a.opacitySizeExponent == b.opacitySizeExponent &&
-         a.holderOpacity == b.holderOpacity && a.holdersApart == b.holdersApart && a.stableBandwidth == b.stableBandwidth &&
-         a.separateDiagonal == b.separateDiagonal && a.boundaryWeighting == b.boundaryWeighting &&
-         a.visibilityExponent == b.visibilityExponent && a.reclaimBoundaryBins == b.reclaimBoundaryBins;
-}
+bool sameOptions(const ClassificationOptions& a, const ClassificationOptions& b) { return a == b; }
 
 // Forwards to the client's sink and keeps the latest state for polling.
 class ProgressRecorder final : public ProgressSink {
@@ -175,6 +161,8 @@ LhTransferFunction automaticTransferFunction(const Classification& c, const Visi
     }
     VisibilityBalanceOptions bo;
     bo.exponent = c.options.visibilityExponent;
+    bo.hiddenFade = c.options.fadeOccluders;
+    bo.makeRoom = c.options.roomForCapped;
     bo.maxOpacity = autoOptions.boundaryOpacity;
     balanceVisibility(*probe, voxels, balanced, opacity, bo);
     for (ClusterStyle& s : tf.clusters)

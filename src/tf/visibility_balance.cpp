@@ -57,12 +57,14 @@ std::vector<double> rayShares(const Dims& d, const std::vector<float>& alpha, co
   return share;
 }
 
-std::vector<double> visibilityShares(const VisibilityProbe& probe, const std::vector<float>& opacity) {
+namespace {
+
+// Each probe sample's opacity for a ray through step voxels of it.
+std::vector<float> sampleOpacities(const VisibilityProbe& probe, const std::vector<float>& opacity) {
   const auto n = static_cast<std::size_t>(probe.dims.count());
   LHVIS_ASSERT(probe.cluster.size() == n && probe.weight.size() == n, "probe of {} samples, {} clusters, {} weights", n,
                probe.cluster.size(), probe.weight.size());
   const std::size_t k = opacity.size();
-  // Each sample's opacity for a ray through step voxels of it.
   std::vector<float> alpha(n, 0.0f);
   for (std::size_t i = 0; i < n; ++i) {
     const int32_t c = probe.cluster[i];
@@ -72,7 +74,67 @@ std::vector<double> visibilityShares(const VisibilityProbe& probe, const std::ve
     for (int s = 0; s < probe.step; ++s) t *= 1 - a;
     alpha[i] = static_cast<float>(1 - t);
   }
-  return rayShares(probe.dims, alpha, probe.cluster, k);
+  return alpha;
+}
+
+}  // namespace
+
+std::vector<double> hiddenShares(const VisibilityProbe& probe, const std::vector<float>& opacity, const std::vector<bool>& of) {
+  const std::size_t k = opacity.size();
+  LHVIS_ASSERT(of.size() == k, "{} opacities, {} flags", k, of.size());
+  const std::vector<float> alpha = sampleOpacities(probe, opacity);
+  const Dims& d = probe.dims;
+  const int64_t sides[3] = {d.x, d.y, d.z};
+  const int64_t stride[3] = {1, d.x, d.x * d.y};
+  // lost[c * k + j]: what j absorbed in front of c's samples, times their opacity; potential[c]:
+  // their opacity. One partial sum per line of columns, added in order (any thread count).
+  std::vector<double> lost(k * k, 0.0), potential(k, 0.0);
+  for (int axis = 0; axis < 3; ++axis) {
+    const int u = (axis + 1) % 3, v = (axis + 2) % 3;
+    std::vector<std::vector<double>> part(static_cast<std::size_t>(sides[v]), std::vector<double>(k * k + k, 0.0));
+    parallelFor(0, sides[v], 1, [&](int64_t v0, int64_t v1) {
+      std::vector<double> absorbed(k);
+      for (int64_t iv = v0; iv < v1; ++iv) {
+        std::vector<double>& acc = part[static_cast<std::size_t>(iv)];
+        for (int64_t iu = 0; iu < sides[u]; ++iu)
+          for (int dir = 0; dir < 2; ++dir) {
+            std::fill(absorbed.begin(), absorbed.end(), 0.0);
+            double transmittance = 1;
+            for (int64_t s = 0; s < sides[axis]; ++s) {
+              const int64_t w = dir == 0 ? s : sides[axis] - 1 - s;
+              const auto i = static_cast<std::size_t>(iu * stride[u] + iv * stride[v] + w * stride[axis]);
+              const double a = alpha[i];
+              if (a <= 0 || probe.cluster[i] < 0 || static_cast<std::size_t>(probe.cluster[i]) >= k) continue;
+              const auto c = static_cast<std::size_t>(probe.cluster[i]);
+              if (of[c]) {
+                acc[k * k + c] += a;
+                for (std::size_t j = 0; j < k; ++j) acc[c * k + j] += a * absorbed[j];
+              }
+              absorbed[c] += transmittance * a;
+              transmittance *= 1 - a;
+            }
+          }
+      }
+    });
+    for (const auto& p : part) {
+      for (std::size_t x = 0; x < k * k; ++x) lost[x] += p[x];
+      for (std::size_t c = 0; c < k; ++c) potential[c] += p[k * k + c];
+    }
+  }
+  std::vector<double> hidden(k, 0.0);
+  for (std::size_t c = 0; c < k; ++c)
+    if (of[c] && potential[c] > 0)
+      for (std::size_t j = 0; j < k; ++j)
+        if (j != c) hidden[j] = std::max(hidden[j], lost[c * k + j] / potential[c]);
+  return hidden;
+}
+
+std::vector<double> visibilityShares(const VisibilityProbe& probe, const std::vector<float>& opacity) {
+  const auto n = static_cast<std::size_t>(probe.dims.count());
+  LHVIS_ASSERT(probe.cluster.size() == n && probe.weight.size() == n, "probe of {} samples, {} clusters, {} weights", n,
+               probe.cluster.size(), probe.weight.size());
+  const std::vector<float> alpha = sampleOpacities(probe, opacity);
+  return rayShares(probe.dims, alpha, probe.cluster, opacity.size());
 }
 
 void balanceVisibility(const VisibilityProbe& probe, const std::vector<double>& voxels, const std::vector<bool>& balanced,
@@ -130,6 +192,11 @@ void balanceVisibility(const VisibilityProbe& probe, const std::vector<double>& 
   // Every cluster at or above its floor: the opacities stay exactly as they were.
   if (std::none_of(lifted.begin(), lifted.end(), [](bool b) { return b; })) return;
   const std::vector<float> given = opacity;
+  // A cluster that hides lifted ones may fade further: its bound, keepFraction of its opacity, is
+  // lowered by the largest part of a lifted cluster's opacity it absorbs in front of it (the
+  // shell around a small inner boundary fades; a boundary beside it, which hides nothing, keeps
+  // its bound).
+  const std::vector<double> hidden = o.hiddenFade ? hiddenShares(probe, given, lifted) : std::vector<double>(k, 0.0);
   for (int it = 0; it < o.iterations; ++it) {
     const std::vector<double> share = visibilityShares(probe, opacity);
     // The balanced clusters' shares among themselves (the others keep what they have).
@@ -145,12 +212,13 @@ void balanceVisibility(const VisibilityProbe& probe, const std::vector<double>& 
     bool moved = false;
     for (std::size_t c = 0; c < k; ++c) {
       if (!take[c]) continue;
-      const double s = share[c] / inBalance, goal = target[c];
+      const double s = share[c] / inBalance;
       // By the odds (share / (1 - share)): a large cluster's share near 1 moves as fast as a small
       // one's near 0. A cluster with no share at all is raised by the most one step allows.
       const auto odds = [](double x) { return x / std::max(1e-12, 1 - x); };
-      const double ratio = s > 0 ? std::clamp(odds(goal) / odds(s), 1.0 / 16, 16.0) : 16.0;
-      const float lowest = std::min(given[c], std::max(o.minOpacity, static_cast<float>(given[c] * o.keepFraction)));
+      const double ratio = s > 0 ? std::clamp(odds(target[c]) / odds(s), 1.0 / 16, 16.0) : 16.0;
+      const double keep = o.keepFraction * (1 - hidden[c]);
+      const float lowest = std::min(given[c], std::max(o.minOpacity, static_cast<float>(given[c] * keep)));
       const float next =
           std::clamp(static_cast<float>(opacity[c] * std::sqrt(ratio)), lowest, std::max(lowest, o.maxOpacity));
       if (std::abs(next - opacity[c]) > 1e-3f * opacity[c]) moved = true;
@@ -158,6 +226,44 @@ void balanceVisibility(const VisibilityProbe& probe, const std::vector<double>& 
     }
     if (!moved) break;  // every opacity at its bound or settled
   }
+  if (!o.makeRoom) return;
+  // A lifted cluster at the largest opacity can still be short of its floor. Then the clusters
+  // that were not lifted go down together, by one factor (each no lower than its bound), until the
+  // shortest such cluster reaches its floor or they are all at their bounds; the lifted clusters
+  // keep their opacities (their shares only grow). Bisection on the factor: a fixed number of
+  // steps, deterministic.
+  auto shortest = [&](const std::vector<float>& op) {
+    const std::vector<double> share = visibilityShares(probe, op);
+    double inBalance = 0;
+    for (std::size_t c = 0; c < k; ++c)
+      if (take[c]) inBalance += share[c];
+    double least = 1;
+    for (std::size_t c = 0; c < k; ++c)
+      if (take[c] && lifted[c] && op[c] >= o.maxOpacity && target[c] > 0 && inBalance > 0)
+        least = std::min(least, share[c] / inBalance / target[c]);
+    return least;
+  };
+  if (shortest(opacity) >= 0.98) return;
+  const std::vector<float> settled = opacity;
+  auto scaled = [&](double f) {
+    std::vector<float> op(settled);
+    for (std::size_t c = 0; c < k; ++c)
+      if (take[c] && !lifted[c]) {
+        const float lowest = std::min(given[c], std::max(o.minOpacity, static_cast<float>(given[c] * o.keepFraction * (1 - hidden[c]))));
+        op[c] = std::min(settled[c], std::max(lowest, static_cast<float>(settled[c] * f)));
+      }
+    return op;
+  };
+  double lo = 0, hi = 1;  // shortest(scaled(hi)) < 1; scaled(lo): every such cluster at its bound
+  if (shortest(scaled(lo)) < 1) {
+    opacity = scaled(lo);
+    return;
+  }
+  for (int step = 0; step < 12; ++step) {
+    const double mid = 0.5 * (lo + hi);
+    (shortest(scaled(mid)) < 1 ? hi : lo) = mid;
+  }
+  opacity = scaled(lo);
 }
 
 }  // namespace lhvis

@@ -47,6 +47,15 @@ std::vector<double> rayShares(const Dims& d, const std::vector<float>& alpha, co
 // voxels, so its opacity is 1 - (1 - a w)^step. The shares sum to 1 (all 0 when nothing is opaque).
 std::vector<double> visibilityShares(const VisibilityProbe& probe, const std::vector<float>& opacity);
 
+// How much each cluster hides of the clusters flagged in `of`: for every ray of the probe (as
+// visibilityShares casts them, cluster id with opacity opacity[id]), a sample of a flagged
+// cluster c with opacity a would contribute a with nothing in front of it; each cluster j in
+// front has absorbed a part of the light, its own contribution so far, and takes that part of
+// a. Per cluster j the largest, over the flagged clusters c other than j, of what j takes of c's
+// opacity over what c's samples would contribute alone, in [0, 1]: 0 for a cluster in front of
+// none of them, near 1 for a shell that encloses one.
+std::vector<double> hiddenShares(const VisibilityProbe& probe, const std::vector<float>& opacity, const std::vector<bool>& of);
+
 struct VisibilityBalanceOptions {
   // Floors: boundary i gets at least floorFraction * voxels_i^exponent / sum_j voxels_j^exponent of
   // the picture; the others keep the proportions the automatic function gave them.
@@ -57,6 +66,14 @@ struct VisibilityBalanceOptions {
   // the automatic function's picture stays recognisable (at 0.25 aneurism's main vessels faded to
   // a quarter for the small vessels' speckle; docs/quality.md), at the price of floors not reached.
   double keepFraction = 0.5;  // smaller clusters (fraction of the balanced clusters' voxels) are left alone
+  // keepFraction lowered for a cluster that hides lifted ones: to keepFraction (1 - h), h the
+  // largest share of a lifted cluster's opacity that it absorbs in front of it (hiddenShares).
+  // false: keepFraction for every cluster.
+  bool hiddenFade = true;
+  // After the balance, a lifted cluster at maxOpacity still short of its floor gets room: the
+  // clusters not lifted go down by one factor, within their bounds, until it reaches the floor.
+  // false: such a cluster stays short.
+  bool makeRoom = true;
   float maxOpacity = 0.6f;  // the largest opacity any balanced cluster gets (the automatic function's)
   float minOpacity = 0.01f;
   int iterations = 32;
