@@ -90,31 +90,18 @@ std::vector<Method> allMethods() {
     x.analysis.lh.tailRelativeThreshold = r;
     m.push_back(x);
   }
-  {
+  // The defaults with their classification options changed: without one of them, or with one more.
+  auto variant = [&m](const char* name, auto change) {
     Method x = defaultMethod();
-    x.name = "default-no-merge-misplaced";
-    x.options.mergeMisplacedModes = false;
+    x.name = name;
+    change(x.options);
     m.push_back(x);
-    x = defaultMethod();
-    x.name = "default-no-fade-occluders";
-    x.options.fadeOccluders = false;
-    m.push_back(x);
-    x = defaultMethod();
-    x.name = "default-no-room-for-capped";
-    x.options.roomForCapped = false;
-    m.push_back(x);
-    x = defaultMethod();
-    x.name = "default-no-fade-no-room";
-    x.options.fadeOccluders = false;
-    x.options.roomForCapped = false;
-    m.push_back(x);
-  }
-  {
-    Method x = defaultMethod();
-    x.name = "default+stable-bandwidth";
-    x.options.stableBandwidth = true;
-    m.push_back(x);
-  }
+  };
+  variant("default-no-merge-misplaced", [](ClassificationOptions& o) { o.mergeMisplacedModes = false; });
+  variant("default-no-fade-occluders", [](ClassificationOptions& o) { o.fadeOccluders = false; });
+  variant("default-no-room-for-capped", [](ClassificationOptions& o) { o.roomForCapped = false; });
+  variant("default-no-fade-no-room", [](ClassificationOptions& o) { o.fadeOccluders = o.roomForCapped = false; });
+  variant("default+stable-bandwidth", [](ClassificationOptions& o) { o.stableBandwidth = true; });
   // Everything that wins a case, together: how far the options reach.
   Method all = holders;
   all.name = "default+all";
