@@ -60,7 +60,8 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
       ->group(g)
       ->capture_default_str();
   cmd->add_option("--method", o.method,
-                  "default (lhvis: a robust histogram range) or thesis (the thesis' plain method: the whole value range)")
+                  "default (lhvis' defaults, docs/quality.md) or thesis (the thesis' plain method: the whole value "
+                  "range, the kernel in voxels, no tails, reclaimed bins, merged modes, holders apart or balance)")
       ->group(g)
       ->capture_default_str();
   cmd->add_flag("--no-cache", o.noCache, "Neither read nor write the cache of derived data")->group(g);
