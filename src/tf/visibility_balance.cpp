@@ -21,7 +21,7 @@ Dims visibilityProbeDims(const Dims& volume, int step) {
 
 std::vector<double> rayShares(const Dims& d, const std::vector<float>& alpha, const std::vector<int32_t>& cls,
                               std::size_t classes) {
-  const auto n = static_cast<std::size_t>(d.count());
+  [[maybe_unused]] const auto n = static_cast<std::size_t>(d.count());
   LHVIS_ASSERT(alpha.size() == n && cls.size() == n, "{} voxels, {} opacities, {} classes", n, alpha.size(), cls.size());
   const int64_t sides[3] = {d.x, d.y, d.z};
   const int64_t stride[3] = {1, d.x, d.x * d.y};
@@ -130,9 +130,6 @@ std::vector<double> hiddenShares(const VisibilityProbe& probe, const std::vector
 }
 
 std::vector<double> visibilityShares(const VisibilityProbe& probe, const std::vector<float>& opacity) {
-  const auto n = static_cast<std::size_t>(probe.dims.count());
-  LHVIS_ASSERT(probe.cluster.size() == n && probe.weight.size() == n, "probe of {} samples, {} clusters, {} weights", n,
-               probe.cluster.size(), probe.weight.size());
   const std::vector<float> alpha = sampleOpacities(probe, opacity);
   return rayShares(probe.dims, alpha, probe.cluster, opacity.size());
 }
