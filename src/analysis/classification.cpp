@@ -482,7 +482,13 @@ double stableBandwidth(const WeightedGrid2D& grid, const LhHistogram& histogram,
   for (int i = 0; i <= steps; ++i) {
     MeanShiftOptions ms = o.meanShift;
     ms.bandwidth = kStableBandwidthFrom + i * kStableBandwidthStep;
-    const MeanShiftResult r = clusterGrid(grid, histogram, valueRange, o, ms, nullptr);
+    MeanShiftResult r = clusterGrid(grid, histogram, valueRange, o, ms, nullptr);
+    // The partition the classification would give at this bandwidth: the misplaced modes merged
+    // (after the reclaimed bins, whose bins their voxels' centres count).
+    if (o.mergeMisplacedModes && !o.separateDiagonal) {
+      if (o.reclaimBoundaryBins) reclaimBoundaryBins(r, grid, histogram, valueRange, o.diagonalFraction);
+      mergeMisplacedModes(r, grid, histogram, valueRange, o.diagonalFraction);
+    }
     int boundaries = 0;
     for (const MeanShiftCluster& m : r.clusters)
       boundaries += isBoundaryMode(histogram.intensityAt(m.mode.x), histogram.intensityAt(m.mode.y), valueRange,
