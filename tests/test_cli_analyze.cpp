@@ -239,22 +239,39 @@ TEST(CliAnalyze, TheMatchedKernelSaysWhereItNarrowsAnAxis) {
   EXPECT_EQ(e.err.find("note:"), std::string::npos) << e.err;
 }
 
+// A phantom of this kind analysed three ways into tmp: with the defaults (on), with offFlags (off)
+// and with --method thesis (the classification outputs); the clusters.json parameter the flags
+// turn off is checked: true, false and false.
+struct ThreeWays {
+  std::string phantom;
+  fs::path on, off, thesis;
+  nlohmann::json onClusters, offClusters;
+};
+ThreeWays analyzeThreeWays(const test::TempDir& tmp, const std::string& kind, const std::vector<std::string>& offFlags,
+                           const std::string& parameter) {
+  ThreeWays w{(tmp / (kind + ".nrrd")).string(), tmp / "on", tmp / "off", tmp / "thesis", {}, {}};
+  EXPECT_EQ(test::runLhvis({"phantom", "--kind", kind, "--size", "64", "-o", w.phantom, "-q"}).exitCode, 0);
+  EXPECT_EQ(test::runLhvis({"analyze", w.phantom, "-o", w.on.string(), "--no-cache", "-q"}).exitCode, 0);
+  std::vector<std::string> off = {"analyze", w.phantom, "-o", w.off.string(), "--no-cache", "-q"};
+  off.insert(off.end(), offFlags.begin(), offFlags.end());
+  EXPECT_EQ(test::runLhvis(off).exitCode, 0);
+  EXPECT_EQ(test::runLhvis({"analyze", w.phantom, "-o", w.thesis.string(), "--no-cache", "-q", "--method", "thesis",
+                            "--outputs", "classification"}).exitCode, 0);
+  w.onClusters = nlohmann::json::parse(slurp(w.on / "clusters.json"));
+  w.offClusters = nlohmann::json::parse(slurp(w.off / "clusters.json"));
+  EXPECT_TRUE(w.onClusters["parameters"][parameter].get<bool>()) << parameter;
+  EXPECT_FALSE(w.offClusters["parameters"][parameter].get<bool>()) << parameter;
+  EXPECT_FALSE(nlohmann::json::parse(slurp(w.thesis / "clusters.json"))["parameters"][parameter].get<bool>()) << parameter;
+  return w;
+}
+
 // The reclaimed boundary bins (the default) on the five materials: the same clusters, more voxels
 // of the boundaries beside material a's heavy peak in their labels; --no-reclaim-boundary-bins and
 // --method thesis keep mean shift's basins.
 TEST(CliAnalyze, ReclaimedBoundaryBinsByDefaultOffWithAFlagAndForTheThesis) {
   test::TempDir tmp;
-  const auto phantom = (tmp / "f.nrrd").string();
-  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "five", "--size", "64", "-o", phantom, "-q"}).exitCode, 0);
-  const auto on = tmp / "on", off = tmp / "off", thesis = tmp / "thesis";
-  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", on.string(), "--no-cache", "-q"}).exitCode, 0);
-  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", off.string(), "--no-cache", "-q", "--no-reclaim-boundary-bins"}).exitCode, 0);
-  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", thesis.string(), "--no-cache", "-q", "--method", "thesis",
-                            "--outputs", "classification"}).exitCode, 0);
-  const auto a = nlohmann::json::parse(slurp(on / "clusters.json")), b = nlohmann::json::parse(slurp(off / "clusters.json"));
-  EXPECT_TRUE(a["parameters"]["reclaim_boundary_bins"].get<bool>());
-  EXPECT_FALSE(b["parameters"]["reclaim_boundary_bins"].get<bool>());
-  EXPECT_FALSE(nlohmann::json::parse(slurp(thesis / "clusters.json"))["parameters"]["reclaim_boundary_bins"].get<bool>());
+  const ThreeWays w = analyzeThreeWays(tmp, "five", {"--no-reclaim-boundary-bins"}, "reclaim_boundary_bins");
+  const nlohmann::json &a = w.onClusters, &b = w.offClusters;
   ASSERT_EQ(a["clusters"].size(), b["clusters"].size());
   double moved = 0;
   for (std::size_t k = 0; k < a["clusters"].size(); ++k) {
@@ -263,7 +280,7 @@ TEST(CliAnalyze, ReclaimedBoundaryBinsByDefaultOffWithAFlagAndForTheThesis) {
       moved += a["clusters"][k]["voxels"].get<double>() - b["clusters"][k]["voxels"].get<double>();
   }
   EXPECT_GT(moved, 1000);  // voxels that went from a material's label to a boundary's
-  EXPECT_TRUE(slurp(on / "labels.nrrd") != slurp(off / "labels.nrrd"));
+  EXPECT_TRUE(slurp(w.on / "labels.nrrd") != slurp(w.off / "labels.nrrd"));
 }
 
 // The misplaced mode merged (the default) on the five materials: one boundary cluster fewer (the
@@ -271,25 +288,15 @@ TEST(CliAnalyze, ReclaimedBoundaryBinsByDefaultOffWithAFlagAndForTheThesis) {
 // each off, --method thesis the merge, and report.json and clusters.json say which were on.
 TEST(CliAnalyze, MergedModesAndTheBalancePastItsBoundByDefaultOffWithFlags) {
   test::TempDir tmp;
-  const auto phantom = (tmp / "f.nrrd").string();
-  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "five", "--size", "64", "-o", phantom, "-q"}).exitCode, 0);
-  const auto on = tmp / "on", off = tmp / "off", thesis = tmp / "thesis";
-  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", on.string(), "--no-cache", "-q"}).exitCode, 0);
-  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", off.string(), "--no-cache", "-q", "--no-merge-misplaced-modes",
-                            "--no-fade-occluders", "--no-room-for-capped"}).exitCode, 0);
-  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", thesis.string(), "--no-cache", "-q", "--method", "thesis",
-                            "--outputs", "classification"}).exitCode, 0);
-  const auto a = nlohmann::json::parse(slurp(on / "clusters.json")), b = nlohmann::json::parse(slurp(off / "clusters.json"));
-  EXPECT_TRUE(a["parameters"]["merge_misplaced_modes"].get<bool>());
-  EXPECT_FALSE(b["parameters"]["merge_misplaced_modes"].get<bool>());
-  EXPECT_FALSE(nlohmann::json::parse(slurp(thesis / "clusters.json"))["parameters"]["merge_misplaced_modes"].get<bool>());
-  EXPECT_EQ(a["clusters"].size() + 1, b["clusters"].size());
-  const auto ra = nlohmann::json::parse(slurp(on / "report.json")), rb = nlohmann::json::parse(slurp(off / "report.json"));
+  const ThreeWays w = analyzeThreeWays(tmp, "five", {"--no-merge-misplaced-modes", "--no-fade-occluders", "--no-room-for-capped"},
+                                       "merge_misplaced_modes");
+  EXPECT_EQ(w.onClusters["clusters"].size() + 1, w.offClusters["clusters"].size());
+  const auto ra = nlohmann::json::parse(slurp(w.on / "report.json")), rb = nlohmann::json::parse(slurp(w.off / "report.json"));
   EXPECT_TRUE(ra["parameters"]["fade_occluders"].get<bool>());
   EXPECT_TRUE(ra["parameters"]["room_for_capped"].get<bool>());
   EXPECT_FALSE(rb["parameters"]["fade_occluders"].get<bool>());
   EXPECT_FALSE(rb["parameters"]["room_for_capped"].get<bool>());
-  EXPECT_TRUE(slurp(on / "tf.json") != slurp(off / "tf.json"));
+  EXPECT_TRUE(slurp(w.on / "tf.json") != slurp(w.off / "tf.json"));
 }
 
 // The holders apart (the default) on the container phantom: one more label, the holder's, and the
@@ -297,19 +304,13 @@ TEST(CliAnalyze, MergedModesAndTheBalancePastItsBoundByDefaultOffWithFlags) {
 // cluster and the holder as opaque as the object.
 TEST(CliAnalyze, HoldersApartByDefaultOffWithAFlagAndForTheThesis) {
   test::TempDir tmp;
-  const auto phantom = (tmp / "c.nrrd").string();
-  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "container", "--size", "64", "-o", phantom, "-q"}).exitCode, 0);
-  const auto apart = tmp / "apart", together = tmp / "together", thesis = tmp / "thesis";
-  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", apart.string(), "--no-cache", "-q"}).exitCode, 0);
-  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", together.string(), "--no-cache", "-q", "--no-holders-apart"}).exitCode, 0);
-  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", thesis.string(), "--no-cache", "-q", "--method", "thesis"}).exitCode, 0);
-  const auto a = nlohmann::json::parse(slurp(apart / "clusters.json")), t = nlohmann::json::parse(slurp(together / "clusters.json"));
-  EXPECT_TRUE(a["parameters"]["holders_apart"].get<bool>());
-  EXPECT_FALSE(t["parameters"]["holders_apart"].get<bool>());
+  const ThreeWays w = analyzeThreeWays(tmp, "container", {"--no-holders-apart"}, "holders_apart");
+  const std::string& phantom = w.phantom;
+  const fs::path &apart = w.on, &together = w.off;
+  const nlohmann::json &a = w.onClusters, &t = w.offClusters;
   EXPECT_EQ(a["labels"].size(), t["labels"].size() + 1);
   EXPECT_TRUE(a["labels"].back()["holder"].get<bool>());
   EXPECT_NE(a["labels"].back()["name"].get<std::string>().find(" holder"), std::string::npos);
-  EXPECT_FALSE(nlohmann::json::parse(slurp(thesis / "clusters.json"))["parameters"]["holders_apart"].get<bool>());
   EXPECT_TRUE(slurp(apart / "labels.nrrd") != slurp(together / "labels.nrrd"));
   // Slicer's files name the holder's segment.
   EXPECT_NE(slurp(apart / "labels.ctbl").find("holder"), std::string::npos);
