@@ -92,10 +92,7 @@ std::vector<Method> allMethods() {
   }
   // The defaults with their classification options changed: without one of them, or with one more.
   auto variant = [&m](const char* name, auto change) {
-    Method x = defaultMethod();
-    x.name = name;
-    change(x.options);
-    m.push_back(x);
+    m.push_back(variantOf(defaultMethod(), name, [&change](Method& x) { change(x.options); }));
   };
   variant("default-no-merge-misplaced", [](ClassificationOptions& o) { o.mergeMisplacedModes = false; });
   variant("default-no-fade-occluders", [](ClassificationOptions& o) { o.fadeOccluders = false; });

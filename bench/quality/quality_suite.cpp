@@ -212,67 +212,33 @@ Method thesisMethod() {
 
 std::vector<Method> improvementMethods() {
   std::vector<Method> out;
-  Method m = thesisMethod();
-  m.name = "robust-range";
-  m.analysis.histogramPercentile = 0.001;
-  out.push_back(m);
-  for (double e : {0.5, 1.0}) {
-    m = thesisMethod();
-    m.name = fmt::format("opacity-size-{}", e);
-    m.options.opacitySizeExponent = e;
-    out.push_back(m);
-  }
-  m = thesisMethod();
-  m.name = "stable-bandwidth";
-  m.options.stableBandwidth = true;
-  out.push_back(m);
+  auto add = [&out](std::string name, auto change) { out.push_back(variantOf(thesisMethod(), std::move(name), change)); };
+  add("robust-range", [](Method& m) { m.analysis.histogramPercentile = 0.001; });
+  for (double e : {0.5, 1.0})
+    add(fmt::format("opacity-size-{}", e), [e](Method& m) { m.options.opacitySizeExponent = e; });
+  add("stable-bandwidth", [](Method& m) { m.options.stableBandwidth = true; });
   using W = ClassificationOptions::BoundaryWeighting;
-  for (W w : {W::None, W::Sqrt, W::Log}) {
-    m = thesisMethod();
-    m.name = fmt::format("offdiag-{}", toString(w));
-    m.options.separateDiagonal = true;
-    m.options.boundaryWeighting = w;
-    out.push_back(m);
-  }
-  m = thesisMethod();
-  m.name = "split-holders";
-  m.options.splitConnected = true;
-  m.options.holderOpacity = 0.15;
-  m.options.minComponentVoxels = 200;
-  out.push_back(m);
-  m = thesisMethod();
-  m.name = "holders-apart";
-  m.options.holdersApart = true;
-  out.push_back(m);
-  m = thesisMethod();
-  m.name = "balanced";
-  m.options.visibilityExponent = ClassificationOptions{}.visibilityExponent;
-  out.push_back(m);
-  m = thesisMethod();
-  m.name = "faint-tails";
-  m.analysis.lh.gradientThreshold = 0.01;
-  m.analysis.lh.relativeGradientThreshold = 0.1;
-  out.push_back(m);
-  m = thesisMethod();
-  m.name = "tails";
-  m.analysis.lh.tailGradientThreshold = LhOptions{}.tailGradientThreshold;
-  out.push_back(m);
-  m = thesisMethod();
-  m.name = "kernel-mm";
-  m.analysis.lh.derivatives.units = KernelUnits::Millimetres;
-  out.push_back(m);
-  m = thesisMethod();
-  m.name = "reclaim-bins";
-  m.options.reclaimBoundaryBins = true;
-  out.push_back(m);
-  m = thesisMethod();
-  m.name = "merge-misplaced";
-  m.options.mergeMisplacedModes = true;
-  out.push_back(m);
-  m = thesisMethod();
-  m.name = "kernel-auto";
-  m.analysis.lh.derivatives.units = KernelUnits::Auto;
-  out.push_back(m);
+  for (W w : {W::None, W::Sqrt, W::Log})
+    add(fmt::format("offdiag-{}", toString(w)), [w](Method& m) {
+      m.options.separateDiagonal = true;
+      m.options.boundaryWeighting = w;
+    });
+  add("split-holders", [](Method& m) {
+    m.options.splitConnected = true;
+    m.options.holderOpacity = 0.15;
+    m.options.minComponentVoxels = 200;
+  });
+  add("holders-apart", [](Method& m) { m.options.holdersApart = true; });
+  add("balanced", [](Method& m) { m.options.visibilityExponent = ClassificationOptions{}.visibilityExponent; });
+  add("faint-tails", [](Method& m) {
+    m.analysis.lh.gradientThreshold = 0.01;
+    m.analysis.lh.relativeGradientThreshold = 0.1;
+  });
+  add("tails", [](Method& m) { m.analysis.lh.tailGradientThreshold = LhOptions{}.tailGradientThreshold; });
+  add("kernel-mm", [](Method& m) { m.analysis.lh.derivatives.units = KernelUnits::Millimetres; });
+  add("reclaim-bins", [](Method& m) { m.options.reclaimBoundaryBins = true; });
+  add("merge-misplaced", [](Method& m) { m.options.mergeMisplacedModes = true; });
+  add("kernel-auto", [](Method& m) { m.analysis.lh.derivatives.units = KernelUnits::Auto; });
   return out;
 }
 

@@ -69,6 +69,13 @@ struct Method {
 // clusters merged, today's automatic transfer function) and lhvis' defaults.
 Method thesisMethod();
 Method defaultMethod();
+// base renamed, with change(Method&) applied: one method of the suite's lists.
+template <class Change>
+Method variantOf(Method base, std::string name, Change change) {
+  base.name = std::move(name);
+  change(base);
+  return base;
+}
 // Each improvement of issue 13 alone, on top of the thesis' method.
 std::vector<Method> improvementMethods();
 
