@@ -19,37 +19,55 @@ Dims visibilityProbeDims(const Dims& volume, int step) {
   return Dims{side(volume.x), side(volume.y), side(volume.z)};
 }
 
-std::vector<double> rayShares(const Dims& d, const std::vector<float>& alpha, const std::vector<int32_t>& cls,
-                              std::size_t classes) {
-  [[maybe_unused]] const auto n = static_cast<std::size_t>(d.count());
-  LHVIS_ASSERT(alpha.size() == n && cls.size() == n, "{} voxels, {} opacities, {} classes", n, alpha.size(), cls.size());
+namespace {
+
+// The rays of rayShares over a grid d: along +x, -x, +y, -y, +z and -z through every column, one
+// sample per voxel, front to back. newRay() makes a ray's state; ray(acc, i) visits sample i (its
+// index in d) and returns false to end the ray early; acc holds `width` partial sums, one set per
+// line of columns (fixed chunks), added in order into the result: the same for any thread count.
+template <class NewRay>
+std::vector<double> sumAlongRays(const Dims& d, std::size_t width, NewRay newRay) {
   const int64_t sides[3] = {d.x, d.y, d.z};
   const int64_t stride[3] = {1, d.x, d.x * d.y};
-  std::vector<double> share(classes, 0.0);
+  std::vector<double> sum(width, 0.0);
   for (int axis = 0; axis < 3; ++axis) {
     const int u = (axis + 1) % 3, v = (axis + 2) % 3;
-    // One partial sum per line of columns (fixed chunks), added in order: the same for any thread count.
-    std::vector<std::vector<double>> part(static_cast<std::size_t>(sides[v]), std::vector<double>(classes, 0.0));
+    std::vector<std::vector<double>> part(static_cast<std::size_t>(sides[v]), std::vector<double>(width, 0.0));
     parallelFor(0, sides[v], 1, [&](int64_t v0, int64_t v1) {
       for (int64_t iv = v0; iv < v1; ++iv) {
         std::vector<double>& acc = part[static_cast<std::size_t>(iv)];
         for (int64_t iu = 0; iu < sides[u]; ++iu)
           for (int dir = 0; dir < 2; ++dir) {
-            double transmittance = 1;
-            for (int64_t s = 0; s < sides[axis] && transmittance > 1e-4; ++s) {
+            auto ray = newRay();
+            for (int64_t s = 0; s < sides[axis]; ++s) {
               const int64_t w = dir == 0 ? s : sides[axis] - 1 - s;
-              const auto i = static_cast<std::size_t>(iu * stride[u] + iv * stride[v] + w * stride[axis]);
-              const double a = alpha[i];
-              if (a <= 0 || cls[i] < 0 || static_cast<std::size_t>(cls[i]) >= classes) continue;
-              acc[static_cast<std::size_t>(cls[i])] += transmittance * a;
-              transmittance *= 1 - a;
+              if (!ray(acc, static_cast<std::size_t>(iu * stride[u] + iv * stride[v] + w * stride[axis]))) break;
             }
           }
       }
     });
     for (const auto& p : part)
-      for (std::size_t c = 0; c < classes; ++c) share[c] += p[c];
+      for (std::size_t x = 0; x < width; ++x) sum[x] += p[x];
   }
+  return sum;
+}
+
+}  // namespace
+
+std::vector<double> rayShares(const Dims& d, const std::vector<float>& alpha, const std::vector<int32_t>& cls,
+                              std::size_t classes) {
+  [[maybe_unused]] const auto n = static_cast<std::size_t>(d.count());
+  LHVIS_ASSERT(alpha.size() == n && cls.size() == n, "{} voxels, {} opacities, {} classes", n, alpha.size(), cls.size());
+  std::vector<double> share = sumAlongRays(d, classes, [&] {
+    return [&, transmittance = 1.0](std::vector<double>& acc, std::size_t i) mutable {
+      const double a = alpha[i];
+      if (a > 0 && cls[i] >= 0 && static_cast<std::size_t>(cls[i]) < classes) {
+        acc[static_cast<std::size_t>(cls[i])] += transmittance * a;
+        transmittance *= 1 - a;
+      }
+      return transmittance > 1e-4;
+    };
+  });
   double total = 0;
   for (double x : share) total += x;
   if (total > 0)
@@ -83,44 +101,25 @@ std::vector<double> hiddenShares(const VisibilityProbe& probe, const std::vector
   const std::size_t k = opacity.size();
   LHVIS_ASSERT(of.size() == k, "{} opacities, {} flags", k, of.size());
   const std::vector<float> alpha = sampleOpacities(probe, opacity);
-  const Dims& d = probe.dims;
-  const int64_t sides[3] = {d.x, d.y, d.z};
-  const int64_t stride[3] = {1, d.x, d.x * d.y};
-  // lost[c * k + j]: what j absorbed in front of c's samples, times their opacity; potential[c]:
-  // their opacity. One partial sum per line of columns, added in order (any thread count).
-  std::vector<double> lost(k * k, 0.0), potential(k, 0.0);
-  for (int axis = 0; axis < 3; ++axis) {
-    const int u = (axis + 1) % 3, v = (axis + 2) % 3;
-    std::vector<std::vector<double>> part(static_cast<std::size_t>(sides[v]), std::vector<double>(k * k + k, 0.0));
-    parallelFor(0, sides[v], 1, [&](int64_t v0, int64_t v1) {
-      std::vector<double> absorbed(k);
-      for (int64_t iv = v0; iv < v1; ++iv) {
-        std::vector<double>& acc = part[static_cast<std::size_t>(iv)];
-        for (int64_t iu = 0; iu < sides[u]; ++iu)
-          for (int dir = 0; dir < 2; ++dir) {
-            std::fill(absorbed.begin(), absorbed.end(), 0.0);
-            double transmittance = 1;
-            for (int64_t s = 0; s < sides[axis]; ++s) {
-              const int64_t w = dir == 0 ? s : sides[axis] - 1 - s;
-              const auto i = static_cast<std::size_t>(iu * stride[u] + iv * stride[v] + w * stride[axis]);
-              const double a = alpha[i];
-              if (a <= 0 || probe.cluster[i] < 0 || static_cast<std::size_t>(probe.cluster[i]) >= k) continue;
-              const auto c = static_cast<std::size_t>(probe.cluster[i]);
-              if (of[c]) {
-                acc[k * k + c] += a;
-                for (std::size_t j = 0; j < k; ++j) acc[c * k + j] += a * absorbed[j];
-              }
-              absorbed[c] += transmittance * a;
-              transmittance *= 1 - a;
-            }
-          }
+  // sums[c * k + j]: what j absorbed in front of c's samples, times their opacity; sums[k * k + c]
+  // (potential): their opacity.
+  const std::vector<double> sums = sumAlongRays(probe.dims, k * k + k, [&] {
+    return [&, absorbed = std::vector<double>(k, 0.0), transmittance = 1.0](std::vector<double>& acc,
+                                                                            std::size_t i) mutable {
+      const double a = alpha[i];
+      if (a <= 0 || probe.cluster[i] < 0 || static_cast<std::size_t>(probe.cluster[i]) >= k) return true;
+      const auto c = static_cast<std::size_t>(probe.cluster[i]);
+      if (of[c]) {
+        acc[k * k + c] += a;
+        for (std::size_t j = 0; j < k; ++j) acc[c * k + j] += a * absorbed[j];
       }
-    });
-    for (const auto& p : part) {
-      for (std::size_t x = 0; x < k * k; ++x) lost[x] += p[x];
-      for (std::size_t c = 0; c < k; ++c) potential[c] += p[k * k + c];
-    }
-  }
+      absorbed[c] += transmittance * a;
+      transmittance *= 1 - a;
+      return true;
+    };
+  });
+  const double* lost = sums.data();
+  const double* potential = sums.data() + k * k;
   std::vector<double> hidden(k, 0.0);
   for (std::size_t c = 0; c < k; ++c)
     if (of[c] && potential[c] > 0)
