@@ -193,12 +193,21 @@ void balanceVisibility(const VisibilityProbe& probe, const std::vector<double>& 
   // shell around a small inner boundary fades; a boundary beside it, which hides nothing, keeps
   // its bound).
   const std::vector<double> hidden = o.hiddenFade ? hiddenShares(probe, given, lifted) : std::vector<double>(k, 0.0);
+  std::vector<float> lowest(k);
+  for (std::size_t c = 0; c < k; ++c) {
+    const double keep = o.keepFraction * (1 - hidden[c]);
+    lowest[c] = std::min(given[c], std::max(o.minOpacity, static_cast<float>(given[c] * keep)));
+  }
+  // The balanced clusters' part of the picture (the others keep what they have).
+  auto inBalanceOf = [&](const std::vector<double>& share) {
+    double part = 0;
+    for (std::size_t c = 0; c < k; ++c)
+      if (take[c]) part += share[c];
+    return part;
+  };
   for (int it = 0; it < o.iterations; ++it) {
     const std::vector<double> share = visibilityShares(probe, opacity);
-    // The balanced clusters' shares among themselves (the others keep what they have).
-    double inBalance = 0;
-    for (std::size_t c = 0; c < k; ++c)
-      if (take[c]) inBalance += share[c];
+    const double inBalance = inBalanceOf(share);
     if (inBalance <= 0) return;
     // Every share within 2% of its target: done (the picture cannot tell the rest).
     bool close = true;
@@ -213,10 +222,8 @@ void balanceVisibility(const VisibilityProbe& probe, const std::vector<double>& 
       // one's near 0. A cluster with no share at all is raised by the most one step allows.
       const auto odds = [](double x) { return x / std::max(1e-12, 1 - x); };
       const double ratio = s > 0 ? std::clamp(odds(target[c]) / odds(s), 1.0 / 16, 16.0) : 16.0;
-      const double keep = o.keepFraction * (1 - hidden[c]);
-      const float lowest = std::min(given[c], std::max(o.minOpacity, static_cast<float>(given[c] * keep)));
       const float next =
-          std::clamp(static_cast<float>(opacity[c] * std::sqrt(ratio)), lowest, std::max(lowest, o.maxOpacity));
+          std::clamp(static_cast<float>(opacity[c] * std::sqrt(ratio)), lowest[c], std::max(lowest[c], o.maxOpacity));
       if (std::abs(next - opacity[c]) > 1e-3f * opacity[c]) moved = true;
       opacity[c] = next;
     }
@@ -230,9 +237,7 @@ void balanceVisibility(const VisibilityProbe& probe, const std::vector<double>& 
   // steps, deterministic.
   auto shortest = [&](const std::vector<float>& op) {
     const std::vector<double> share = visibilityShares(probe, op);
-    double inBalance = 0;
-    for (std::size_t c = 0; c < k; ++c)
-      if (take[c]) inBalance += share[c];
+    const double inBalance = inBalanceOf(share);
     double least = 1;
     for (std::size_t c = 0; c < k; ++c)
       if (take[c] && lifted[c] && op[c] >= o.maxOpacity && target[c] > 0 && inBalance > 0)
@@ -244,10 +249,7 @@ void balanceVisibility(const VisibilityProbe& probe, const std::vector<double>& 
   auto scaled = [&](double f) {
     std::vector<float> op(settled);
     for (std::size_t c = 0; c < k; ++c)
-      if (take[c] && !lifted[c]) {
-        const float lowest = std::min(given[c], std::max(o.minOpacity, static_cast<float>(given[c] * o.keepFraction * (1 - hidden[c]))));
-        op[c] = std::min(settled[c], std::max(lowest, static_cast<float>(settled[c] * f)));
-      }
+      if (take[c] && !lifted[c]) op[c] = std::min(settled[c], std::max(lowest[c], static_cast<float>(settled[c] * f)));
     return op;
   };
   double lo = 0, hi = 1;  // shortest(scaled(hi)) < 1; scaled(lo): every such cluster at its bound
