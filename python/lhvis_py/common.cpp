@@ -137,9 +137,7 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
 }
 
 ClassificationOptions takeClassificationKeywords(Keywords& kw, KeywordNames& names, const std::string& method) {
-  ClassificationOptions c;
-  if (method == "thesis") c.visibilityExponent = thesisClassificationOptions().visibilityExponent;
-  if (method == "thesis") c.holdersApart = false, c.reclaimBoundaryBins = false, c.mergeMisplacedModes = false;
+  ClassificationOptions c = method == "thesis" ? thesisClassificationOptions() : ClassificationOptions{};
   std::string kernel(toString(c.meanShift.kernel));
   bool bandwidthInBins = false;
   kw.take("bandwidth", c.meanShift.bandwidth);

@@ -204,13 +204,15 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
 
 ClassificationOptions toClassificationOptions(const ClassifyCliOptions& c, const std::string& method) {
   ClassificationOptions o = c.options;
-  if (c.balanceVisibility >= 0) o.visibilityExponent = c.balanceVisibility;
-  else if (method == "thesis") o.visibilityExponent = thesisClassificationOptions().visibilityExponent;
-  o.holdersApart = !c.noHoldersApart && method != "thesis";
-  o.reclaimBoundaryBins = !c.noReclaim && method != "thesis";
-  o.mergeMisplacedModes = !c.noMerge && method != "thesis";
-  o.fadeOccluders = !c.noFadeOccluders;
-  o.roomForCapped = !c.noRoom;
+  // The method's own settings (thesisClassificationOptions for --method thesis); the --no-... flags
+  // turn them off.
+  const ClassificationOptions m = method == "thesis" ? thesisClassificationOptions() : ClassificationOptions{};
+  o.visibilityExponent = c.balanceVisibility >= 0 ? c.balanceVisibility : m.visibilityExponent;
+  o.holdersApart = !c.noHoldersApart && m.holdersApart;
+  o.reclaimBoundaryBins = !c.noReclaim && m.reclaimBoundaryBins;
+  o.mergeMisplacedModes = !c.noMerge && m.mergeMisplacedModes;
+  o.fadeOccluders = !c.noFadeOccluders && m.fadeOccluders;
+  o.roomForCapped = !c.noRoom && m.roomForCapped;
   const auto k = parseMeanShiftKernel(c.kernel);
   if (!k) throw InputError("--kernel " + c.kernel, "unknown mean shift kernel (epanechnikov, normal)");
   o.meanShift.kernel = *k;
