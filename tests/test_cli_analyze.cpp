@@ -14,6 +14,7 @@
 
 #include "io/png.hpp"
 #include "io/volume_io.hpp"
+#include "session/session.hpp"
 #include "support.hpp"
 
 namespace lhvis {
@@ -399,6 +400,45 @@ TEST(CliTrace, PrintsBothPathsAndWritesPlot) {
   const auto bad = test::runLhvis({"trace", phantom, "99", "0", "0", "--no-cache", "-q"});
   EXPECT_EQ(bad.exitCode, 2);
   EXPECT_NE(bad.err.find("outside the volume"), std::string::npos);
+}
+
+// The tails from the noise (off by default): --tail-from-noise lowers the tails' threshold on the
+// five materials (noise 0.015 of the air-d contrast) and says so on stderr; report.json keeps the
+// requested threshold, the one applied and the noise it came from, and the folder opened again
+// gives them back. The histograms, which count the tail voxels as the thesis' threshold does, are
+// the same; the labels are not (b|c, the weakest boundary, reaches further out; on the nested
+// spheres, whose boundaries are twice as strong, the relative cut keeps every label).
+TEST(CliAnalyze, TailsFromTheNoiseWithAFlag) {
+  test::TempDir tmp;
+  const std::string phantom = (tmp / "five.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "five", "--size", "48", "-o", phantom, "-q"}).exitCode, 0);
+  const test::RunResult plain = test::runLhvis({"analyze", phantom, "-o", (tmp / "plain").string(), "--no-cache"});
+  ASSERT_EQ(plain.exitCode, 0) << plain.err;
+  EXPECT_EQ(plain.err.find("faint tails"), std::string::npos) << plain.err;
+  const test::RunResult noise =
+      test::runLhvis({"analyze", phantom, "-o", (tmp / "noise").string(), "--no-cache", "--tail-from-noise"});
+  ASSERT_EQ(noise.exitCode, 0) << noise.err;
+  EXPECT_NE(noise.err.find("note: the faint tails traced down to |g| 0.00"), std::string::npos) << noise.err;
+  const auto a = nlohmann::json::parse(slurp(tmp / "plain" / "report.json"))["parameters"];
+  const auto b = nlohmann::json::parse(slurp(tmp / "noise" / "report.json"))["parameters"];
+  EXPECT_FALSE(a["tail_from_noise"].get<bool>());
+  EXPECT_EQ(a["tail_threshold_applied"].get<double>(), 0.01);
+  EXPECT_FALSE(a.contains("noise_sigma"));
+  EXPECT_TRUE(b["tail_from_noise"].get<bool>());
+  EXPECT_EQ(b["tail_threshold"].get<double>(), 0.01);
+  EXPECT_GT(b["tail_threshold_applied"].get<double>(), 0.005);
+  EXPECT_LT(b["tail_threshold_applied"].get<double>(), 0.0085);
+  // The phantom's noise: 0.015 of the air-d contrast (210), with the rounding to uint8: 3.16; the
+  // boundaries' cubes add a few percent.
+  EXPECT_NEAR(b["noise_sigma"].get<double>(), 3.16 * 1.04, 0.2);
+  EXPECT_NE(b["canonical"].get<std::string>().find("tail_from_noise=true"), std::string::npos);
+  EXPECT_TRUE(slurp(tmp / "plain" / "lh_histogram.nrrd") == slurp(tmp / "noise" / "lh_histogram.nrrd"));
+  EXPECT_TRUE(slurp(tmp / "plain" / "labels.nrrd") != slurp(tmp / "noise" / "labels.nrrd"));
+  Session s = Session::openAnalysisFolder(tmp / "noise");
+  EXPECT_TRUE(s.analysisOptions().tailFromNoise);
+  EXPECT_EQ(s.analysisOptions().lh.tailGradientThreshold, 0.01);
+  EXPECT_EQ(s.analyze().tailThreshold, b["tail_threshold_applied"].get<double>());
+  EXPECT_EQ(s.analyze().noise.sigma, b["noise_sigma"].get<double>());
 }
 
 }  // namespace

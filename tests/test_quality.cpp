@@ -324,6 +324,28 @@ TEST(QualityScores, FiveMaterialsWithTheDefaultsEveryBoundaryVisible) {
   EXPECT_EQ(now.boundaryClusters + 1, old.boundaryClusters);
 }
 
+// The tails from the noise (off by default) on the five materials at 64 a side: the noise (sigma
+// 3.3 of 217) puts the tails' threshold at 0.0066 instead of 0.01, and b|c's outer band (the b
+// side of a small ball, where |g| falls faster than on a plane) reaches its 0.8 coverage (0.79 ->
+// 0.87); the clusters stay (the histograms are the same) and so does every other target. On the
+// bright outliers of tail-u8 at 96 a side it costs purity (docs/quality.md), hence off.
+TEST(QualityScores, TailsFromTheNoiseCoverTheFiveMaterialsWeakestBoundary) {
+  const QualityCase qc = suiteCase("five", 64);
+  const Truth truth = computeTruth(qc.phantom);
+  Session s(makeCaseVolume(qc));
+  const CaseResult plain = evaluate(s, qc, truth, defaultMethod());
+  Method noise = defaultMethod();
+  noise.analysis.tailFromNoise = true;
+  const CaseResult now = evaluate(s, qc, truth, noise);
+  EXPECT_LT(boundary(plain, "b|c").coverage, 0.8);
+  EXPECT_GT(boundary(now, "b|c").coverage, 0.84);
+  EXPECT_GT(now.minCoverage(), 0.8);
+  EXPECT_GT(now.minPurity(), 0.93);
+  EXPECT_GE(now.minVisibility(), 0.05);
+  EXPECT_TRUE(now.allOwn());
+  EXPECT_EQ(now.clusters, plain.clusters);
+}
+
 // The same scores with the diagonal apart for one thread and for all.
 TEST(QualityScores, OffDiagonalApartSameForAnyThreadCount) {
   Method m = thesisMethod();

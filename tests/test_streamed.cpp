@@ -141,6 +141,26 @@ std::vector<Case> cases() {
     v.push_back(c);
   }
   {
+    // The tails from the noise: the streamed run measures the noise on the matched kernel's block
+    // (here read for the noise alone: equal spacing), slices wider than its columns.
+    Case c;
+    c.name = "nested-uint8-wide-tails-from-noise";
+    c.phantom.dims = {300, 40, 36};
+    c.analysis.tailFromNoise = true;
+    c.slabSlices = 5;
+    v.push_back(c);
+  }
+  {
+    Case c;
+    c.name = "nested-int16-thick-slices-matched-kernel-tails-from-noise";
+    c.phantom.dims = {64, 64, 26};
+    c.phantom.spacing = {1, 1, 2.5};
+    c.phantom.type = VoxelType::Int16;
+    c.analysis.tailFromNoise = true;
+    c.slabSlices = 4;
+    v.push_back(c);
+  }
+  {
     Case c;
     c.name = "tail-uint8-robust-range-hessian-slabs";
     c.phantom.dims = {40, 36, 44};
@@ -184,6 +204,11 @@ TEST_P(StreamedFolder, GivesTheInCoreFolderByteForByte) {
   const auto report = nlohmann::json::parse(readAll(tmp.path() / "slabs" / "report.json"));
   if (c.name.find("matched-kernel") != std::string::npos) {
     EXPECT_LT(report["parameters"]["kernel_axis_scale"][2].get<double>(), 0.6);
+  }
+  if (c.analysis.tailFromNoise) {
+    EXPECT_TRUE(report["parameters"]["tail_from_noise"].get<bool>());
+    EXPECT_LT(report["parameters"]["tail_threshold_applied"].get<double>(), report["parameters"]["tail_threshold"].get<double>());
+    EXPECT_GT(report["parameters"]["noise_sigma"].get<double>(), 0.0);
   }
   EXPECT_EQ(report["streaming"]["slabs"], s.plan.slabs);
   EXPECT_EQ(report["streaming"]["bands"], s.plan.bands);

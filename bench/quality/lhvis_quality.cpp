@@ -94,6 +94,7 @@ std::vector<Method> allMethods() {
   auto variant = [&m](const char* name, auto change) {
     m.push_back(variantOf(defaultMethod(), name, [&change](Method& x) { change(x.options); }));
   };
+  m.push_back(variantOf(defaultMethod(), "default+tail-from-noise", [](Method& x) { x.analysis.tailFromNoise = true; }));
   variant("default-no-merge-misplaced", [](ClassificationOptions& o) { o.mergeMisplacedModes = false; });
   variant("default-no-fade-occluders", [](ClassificationOptions& o) { o.fadeOccluders = false; });
   variant("default-no-room-for-capped", [](ClassificationOptions& o) { o.roomForCapped = false; });

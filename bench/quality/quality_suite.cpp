@@ -235,6 +235,10 @@ std::vector<Method> improvementMethods() {
     m.analysis.lh.relativeGradientThreshold = 0.1;
   });
   add("tails", [](Method& m) { m.analysis.lh.tailGradientThreshold = LhOptions{}.tailGradientThreshold; });
+  add("tails-from-noise", [](Method& m) {
+    m.analysis.lh.tailGradientThreshold = LhOptions{}.tailGradientThreshold;
+    m.analysis.tailFromNoise = true;
+  });
   add("kernel-mm", [](Method& m) { m.analysis.lh.derivatives.units = KernelUnits::Millimetres; });
   add("reclaim-bins", [](Method& m) { m.options.reclaimBoundaryBins = true; });
   add("merge-misplaced", [](Method& m) { m.options.mergeMisplacedModes = true; });

@@ -97,6 +97,7 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   kw.take("second_derivative", secondDerivative);
   kw.take("lh_bins", a.options.lhBins);
   kw.take("histogram_percentile", a.options.histogramPercentile);
+  kw.take("tail_from_noise", a.options.tailFromNoise);
   std::string method = "default";
   kw.take("method", method);
   const py::object cacheDir = kw.pop("cache_dir");

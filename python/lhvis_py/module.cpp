@@ -366,7 +366,7 @@ for analyze.)");
       py::arg("kind") = "nested", py::kw_only(), py::arg("size") = 64, py::arg("spacing") = py::none(),
       py::arg("blur") = 1.0, py::arg("noise") = 0.015, py::arg("seed") = 1, py::arg("type") = "uint8",
       R"(A synthetic CT-like volume with known materials, as `lhvis phantom` writes it: kind nested (air,
-tissue, bone spheres), balls, junction or container; size N or (x, y, z); spacing (x, y, z) mm;
+tissue, bone spheres), balls, junction, container, thinlayer (bone under a 1.5-voxel skin) or five (five materials); size N or (x, y, z); spacing (x, y, z) mm;
 blur (point spread sigma, voxels); noise (fraction of the air-bone contrast); seed; type.)");
 
   m.def(

@@ -230,6 +230,12 @@ def test_issue_13_keywords(volume, phantom_file, work):
     assert c.to_dict() == json.loads((d / "clusters.json").read_text())
     with pytest.raises(ValueError, match=r"^tail_relative"):
         lhvis.analyze(volume, tail_relative=1)
+    d = work / "analysis_tails_from_noise"
+    run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--tail-from-noise", "--outputs", "classification")
+    a = lhvis.analyze(volume, tail_from_noise=True)
+    assert "tail_from_noise=true" in a.parameters
+    assert a.cluster().to_dict() == json.loads((d / "clusters.json").read_text())
+    assert "tail_from_noise" not in lhvis.analyze(volume).parameters
     d = work / "analysis_holders"
     run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--no-holders-apart", "--holder-opacity", "0.3",
             "--outputs", "classification")

@@ -4,6 +4,7 @@
 
 #include "analysis/edge_width.hpp"
 #include "analysis/intensity_histogram.hpp"
+#include "analysis/noise.hpp"
 
 #include <chrono>
 #include <limits>
@@ -112,15 +113,24 @@ FloatField secondDerivativeCached(const Volume& v, const GradientField& g, const
 std::string describeParameters(const AnalysisOptions& o) {
   std::string s = fmt::format("{} second_derivative={} lh_bins={}", lhText(o.lh), toString(o.lh.secondDerivative), o.lhBins);
   if (o.histogramPercentile > 0) s += fmt::format(" histogram_percentile={}", o.histogramPercentile);
+  if (o.tailFromNoise && o.lh.tails()) s += " tail_from_noise=true";
   return s;
 }
 
-LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o) {
+LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o) { return lhOptionsFor(v, o, nullptr); }
+
+LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o, NoiseEstimate* noise) {
   LhOptions lh = o.lh;
   lh.derivatives = matchedKernel(v, lh.derivatives);
   if (o.histogramPercentile > 0 && lh.thresholdRange <= 0) {
     const ValueRange r = histogramRange(v, o);
     if (r.width() < v.range().width()) lh.thresholdRange = r.width();
+  }
+  if (o.tailFromNoise && lh.tails()) {
+    const NoiseEstimate e = estimateNoise(v);
+    lh.tailGradientThreshold =
+        noiseTailThreshold(lh, e, lh.thresholdRange > 0 ? lh.thresholdRange : v.range().width(), v.geometry().spacing);
+    if (noise) *noise = e;
   }
   return lh;
 }
@@ -180,9 +190,10 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& options, Ar
   // The session checks first, naming the file; every other caller of the library is checked here.
   if (auto problem = valueScaleProblem(v)) throw InputError("volume", *problem);
   AnalysisOptions o = options;
-  o.lh = lhOptionsFor(v, options);
   AnalysisResult r;
+  o.lh = lhOptionsFor(v, options, &r.noise);
   r.derivatives = o.lh.derivatives;
+  r.tailThreshold = o.lh.tails() ? o.lh.tailGradientThreshold : 0;
   const std::size_t n = static_cast<std::size_t>(v.voxelCount());
   {
     Stopwatch sw;

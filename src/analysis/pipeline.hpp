@@ -11,6 +11,7 @@
 #include "analysis/derivatives.hpp"
 #include "analysis/lh.hpp"
 #include "analysis/lh_histogram.hpp"
+#include "analysis/noise.hpp"
 #include "core/artifact_store.hpp"
 #include "core/progress.hpp"
 #include "core/volume.hpp"
@@ -30,6 +31,12 @@ struct AnalysisOptions {
   // value range (the thesis, `--method thesis`). The default won on the quality suite's tails
   // (docs/quality.md); where the range does not narrow, every output is that of 0.
   double histogramPercentile = 0.001;
+  // The faint tails' threshold from the noise (issue 13, analysis/noise.hpp): lh.tailGradientThreshold
+  // lowered to the 0.999-quantile of the |g| that the values' measured noise gives through the
+  // kernel, down to half of it; where the tails are off or the noise is not measured, nothing
+  // changes. Off by default: on the quality suite it wins a case at 64 voxels a side and loses one
+  // at 96 (docs/quality.md).
+  bool tailFromNoise = false;
   // false: when the LH values and the histograms both come from the store, f'' is not loaded
   // (lh.secondDerivative stays empty, no "second_derivative" timing or cache hit) for a caller
   // that loads it when it needs it (the Session: mirrored LH values, traces). Changes no result.
@@ -39,6 +46,10 @@ struct AnalysisOptions {
 struct AnalysisResult {
   // The kernel as applied: the options' with axisScale matched to the volume (lhOptionsFor).
   DerivativeOptions derivatives;
+  // The faint tails' threshold as applied (AnalysisOptions::tailFromNoise; 0: no tails) and the
+  // noise it came from (sigma 0, cubes 0: not measured).
+  double tailThreshold = 0;
+  NoiseEstimate noise;
   GradientField gradient;
   // Of gradient's |g| (the renderer's gradient weighting reads a percentile); cached with it.
   std::shared_ptr<const GradientStatistics> gradientStatistics;
@@ -66,7 +77,11 @@ ValueRange robustHistogramRange(const ValueRange& full, const std::vector<uint64
 // The tracing options the analysis uses: o.lh, with the kernel matched to the volume's edges
 // (KernelUnits::Auto, edge_width.hpp's matchedKernel) and thresholdRange set to the robust
 // histogram range's width when AnalysisOptions::histogramPercentile narrows the range.
+// AnalysisOptions::tailFromNoise lowers lh.tailGradientThreshold to the measured noise's
+// (noise.hpp's noiseTailThreshold); the second form also returns the estimate (untouched where
+// the noise was not measured: tails off or tailFromNoise false).
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o);
+LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o, NoiseEstimate* noise);
 
 // The faint tails' rule for the histograms (lh_histogram.hpp's TailValue) of a volume traced with
 // these options (lhOptionsFor's) and this gradient: the voxels whose |g| is below the gradient

@@ -35,6 +35,10 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
                   "by this (0: no such cut)")
       ->group(g)
       ->capture_default_str();
+  cmd->add_flag("--tail-from-noise", o.options.tailFromNoise,
+                "Lower --tail-threshold, down to half of it, to the 0.999-quantile of the |g| that the values' "
+                "measured noise gives through the kernel (report.json: noise_sigma, tail_threshold_applied)")
+      ->group(g);
   cmd->add_option("--kernel-units", o.kernelUnits,
                   "Gaussian sigma in voxels of each axis (voxels, the thesis and --method thesis), in mm (voxels of the "
                   "smallest spacing on every axis: isotropic on thick slices), or auto: in voxels, narrowed on an axis "

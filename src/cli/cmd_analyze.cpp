@@ -154,6 +154,10 @@ void runAnalyze(const AnalyzeOptions& o) {
                  boundaries, dir.c_str());
     if (std::string note = matchedKernelNote(session.analyze().derivatives, session.geometry().spacing); !note.empty())
       std::fprintf(stderr, "note: %s\n", note.c_str());
+    const AnalysisResult& applied = session.analyze();
+    if (std::string note = noiseTailNote(applied.tailThreshold, session.analysisOptions().lh.tailGradientThreshold, applied.noise);
+        !note.empty())
+      std::fprintf(stderr, "note: %s\n", note.c_str());
   }
 }
 

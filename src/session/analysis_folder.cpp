@@ -297,6 +297,10 @@ AnalysisReport readAnalysisReport(const fs::path& reportPath) {
     o.lh.relativeGradientThreshold = p.value("relative_threshold", 0.0);
     o.lh.tailGradientThreshold = p.value("tail_threshold", 0.0);
     o.lh.tailRelativeThreshold = p.value("tail_relative", LhOptions{}.tailRelativeThreshold);
+    // Reports from before the tails from the noise traced the tails as given.
+    o.tailFromNoise = p.value("tail_from_noise", false);
+    r.tailThresholdApplied = p.value("tail_threshold_applied", o.lh.tails() ? o.lh.tailGradientThreshold : 0.0);
+    r.noise = NoiseEstimate{p.value("noise_sigma", 0.0), p.value("noise_cubes", int64_t{0})};
     // Reports from before the matched kernel name mm or voxels.
     const std::string unitsName = p.value("kernel_units", std::string("voxels"));
     const auto units = parseKernelUnits(unitsName);
@@ -374,6 +378,8 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
       {"relative_threshold", o.lh.relativeGradientThreshold},
       {"tail_threshold", o.lh.tails() ? o.lh.tailGradientThreshold : 0.0},
       {"tail_relative", o.lh.tailRelativeThreshold},
+      {"tail_from_noise", o.tailFromNoise},
+      {"tail_threshold_applied", r.tailThreshold},
       {"kernel_units", std::string(toString(o.lh.derivatives.units))},
       {"second_derivative", std::string(toString(o.lh.secondDerivative))},
       {"lh_bins", r.histogram.bins},
@@ -389,6 +395,10 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
     for (int a = 0; a < 3; ++a) j["parameters"]["kernel_sigma_voxels"].push_back(kernel.forAxis(g.spacing, a).sigma);
     if (o.lh.derivatives.units == KernelUnits::Auto)
       j["parameters"]["kernel_axis_scale"] = {kernel.axisScale.x, kernel.axisScale.y, kernel.axisScale.z};
+  }
+  if (r.noise.measured()) {
+    j["parameters"]["noise_sigma"] = r.noise.sigma;
+    j["parameters"]["noise_cubes"] = r.noise.cubes;
   }
   if (narrowed) {
     j["parameters"]["histogram_percentile"] = o.histogramPercentile;

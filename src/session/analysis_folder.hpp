@@ -158,6 +158,8 @@ struct AnalysisReport {
   ValueRange range;          // the input's value range
   ValueRange histogramRange; // the range the histograms span (range unless analysis.histogramPercentile)
   Vec3d kernelAxisScale{1, 1, 1};  // the matched kernel's scales as applied (KernelUnits::Auto)
+  double tailThresholdApplied = 0;  // the faint tails' threshold as applied (AnalysisOptions::tailFromNoise); 0: none
+  NoiseEstimate noise;              // the noise it was taken from (not measured: cubes 0)
 };
 // Throws InputError naming the file when it is not an lhvis report, and naming the folder when the
 // folder is incomplete: no report.json ("incomplete analysis folder: no report.json (an interrupted

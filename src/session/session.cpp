@@ -38,7 +38,7 @@ bool sameOptions(const AnalysisOptions& a, const AnalysisOptions& b) {
          x.gradientRiseThreshold == y.gradientRiseThreshold && x.secondDerivative == y.secondDerivative &&
          x.thresholdRange == y.thresholdRange && x.relativeGradientThreshold == y.relativeGradientThreshold &&
          x.tailGradientThreshold == y.tailGradientThreshold && x.tailRelativeThreshold == y.tailRelativeThreshold &&
-         a.lhBins == b.lhBins && a.histogramPercentile == b.histogramPercentile;
+         a.lhBins == b.lhBins && a.histogramPercentile == b.histogramPercentile && a.tailFromNoise == b.tailFromNoise;
 }
 
 bool sameOptions(const ClassificationOptions& a, const ClassificationOptions& b) { return a == b; }
@@ -513,6 +513,8 @@ Session Session::openAnalysisFolder(const fs::path& dir, std::shared_ptr<Artifac
     AnalysisResult r;
     r.derivatives = report.analysis.lh.derivatives;
     r.derivatives.axisScale = report.kernelAxisScale;
+    r.tailThreshold = report.tailThresholdApplied;
+    r.noise = report.noise;
     r.lh.dims = vv.geometry.dims;
     r.lh.values.resize(static_cast<std::size_t>(vv.geometry.dims.count()));
     std::memcpy(r.lh.values.data(), vv.data.data(), vv.data.size() * sizeof(float));

@@ -14,6 +14,7 @@
 #include <fmt/format.h>
 
 #include "analysis/edge_width.hpp"
+#include "analysis/noise.hpp"
 #include "analysis/intensity_histogram.hpp"
 #include "analysis/lh_histogram.hpp"
 #include "core/error.hpp"
@@ -443,7 +444,10 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     lhTrace.thresholdRange = range.width() < sum.range.width() ? range.width() : sum.range.width();
   // The matched kernel (lhOptionsFor's matchedKernel): every rank measures the same central block
   // of slices, read apart from the slabs, so that the kernel is the in-core analysis' one.
-  if (needsEdgeWidths(lhTrace.derivatives, g.spacing)) {
+  // The noise for the tails' threshold (lhOptionsFor's noiseTailThreshold) on the same block.
+  const bool wantNoise = options.tailFromNoise && lhTrace.tails();
+  NoiseEstimate noise;
+  if (needsEdgeWidths(lhTrace.derivatives, g.spacing) || wantNoise) {
     // Slice by slice, keeping the central columns the measurement looks at (a few MiB, whatever
     // the slices' size), so that the block never takes more than one slice of the memory limit.
     const auto [b0, b1] = edgeWidthBlock(d);
@@ -462,8 +466,17 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     Geometry bg = g;
     bg.dims = Dims{cols.nx, cols.ny, b1 - b0};
     const Volume v(bg, type, block.data(), std::shared_ptr<const void>(block.data(), [](const void*) {}));
-    lhTrace.derivatives = matchedKernel(lhTrace.derivatives, g.spacing, measureEdgeWidths(v, 0, b1 - b0));
-    if (std::string note = matchedKernelNote(lhTrace.derivatives, g.spacing); !note.empty()) sum.notes.push_back(note);
+    if (needsEdgeWidths(lhTrace.derivatives, g.spacing)) {
+      lhTrace.derivatives = matchedKernel(lhTrace.derivatives, g.spacing, measureEdgeWidths(v, 0, b1 - b0));
+      if (std::string note = matchedKernelNote(lhTrace.derivatives, g.spacing); !note.empty()) sum.notes.push_back(note);
+    }
+    if (wantNoise) {
+      noise = estimateNoise(v, 0, b1 - b0);
+      const double requested = lhTrace.tailGradientThreshold;
+      lhTrace.tailGradientThreshold = noiseTailThreshold(lhTrace, noise, lhTrace.thresholdRange, g.spacing);
+      if (std::string note = noiseTailNote(lhTrace.tailGradientThreshold, requested, noise); !note.empty())
+        sum.notes.push_back(note);
+    }
   }
   const int bins = options.lhBins > 0 ? options.lhBins : defaultLhBins(type, sum.range);
   const LhHistogram shape = histogramShape(bins, range);  // the labels' bins
@@ -672,6 +685,8 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   if (co.visibilityExponent > 0) gatherProbeSamples(probe, ranks);
   AnalysisResult r;
   r.derivatives = lhTrace.derivatives;
+  r.tailThreshold = lhTrace.tails() ? lhTrace.tailGradientThreshold : 0;
+  r.noise = noise;
   Classification c;
   std::vector<int32_t> binCluster;
   together([&] {
