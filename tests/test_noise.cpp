@@ -17,27 +17,13 @@
 namespace lhvis {
 namespace {
 
-uint64_t splitmix(uint64_t x) {
-  x += 0x9e3779b97f4a7c15ull;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
-  return x ^ (x >> 31);
-}
-
-// Standard normal deviates by Box and Muller, one per index, the same on every platform.
-double normalAt(uint64_t i) {
-  const double u1 = (static_cast<double>(splitmix(2 * i) >> 11) + 0.5) / 9007199254740992.0;
-  const double u2 = static_cast<double>(splitmix(2 * i + 1) >> 11) / 9007199254740992.0;
-  return std::sqrt(-2 * std::log(u1)) * std::cos(2 * 3.141592653589793 * u2);
-}
-
 Volume whiteNoise(Dims d, Vec3d spacing, double sigma) {
   Geometry g;
   g.dims = d;
   g.spacing = spacing;
   Volume v(g, VoxelType::Float32);
   float* f = v.data<float>();
-  for (int64_t i = 0; i < d.count(); ++i) f[i] = static_cast<float>(100 + sigma * normalAt(static_cast<uint64_t>(i)));
+  for (int64_t i = 0; i < d.count(); ++i) f[i] = static_cast<float>(100 + sigma * gaussianNoise(7, static_cast<uint64_t>(i)));
   return v;
 }
 

@@ -92,15 +92,6 @@ uint64_t splitmix(uint64_t x) {
   return x ^ (x >> 31);
 }
 
-// A standard normal deviate that depends only on (seed, index).
-double gaussianNoise(uint64_t seed, uint64_t index) {
-  const uint64_t a = splitmix(seed * 0x632be59bd9b4e019ull + index * 2);
-  const uint64_t b = splitmix(seed * 0x632be59bd9b4e019ull + index * 2 + 1);
-  const double u1 = (static_cast<double>(a >> 11) + 0.5) * (1.0 / 9007199254740992.0);
-  const double u2 = static_cast<double>(b >> 11) * (1.0 / 9007199254740992.0);
-  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
-}
-
 void validate(const PhantomOptions& o) {
   constexpr int64_t kMaxVoxels = int64_t{1} << 40;  // streamed phantoms (.nhdr) need not fit in memory
   const bool sidesOk = o.dims.x >= 2 && o.dims.y >= 2 && o.dims.z >= 2 && o.dims.x <= kMaxVoxels && o.dims.y <= kMaxVoxels &&
@@ -115,6 +106,14 @@ void validate(const PhantomOptions& o) {
 }
 
 }  // namespace
+
+double gaussianNoise(uint64_t seed, uint64_t index) {
+  const uint64_t a = splitmix(seed * 0x632be59bd9b4e019ull + index * 2);
+  const uint64_t b = splitmix(seed * 0x632be59bd9b4e019ull + index * 2 + 1);
+  const double u1 = (static_cast<double>(a >> 11) + 0.5) * (1.0 / 9007199254740992.0);
+  const double u2 = static_cast<double>(b >> 11) * (1.0 / 9007199254740992.0);
+  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
+}
 
 std::string_view toString(PhantomKind k) {
   switch (k) {

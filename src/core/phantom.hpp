@@ -64,6 +64,10 @@ int phantomMaterialAt(const PhantomOptions& o, const Vec3d& voxel);
 // The noise-free blurred intensity at a position in voxel coordinates (the exact expected value).
 double phantomIntensityAt(const PhantomOptions& o, const Vec3d& voxel);
 
+// A standard normal deviate that depends only on (seed, index), the same on every platform (Box and
+// Muller on splitmix64): the phantoms' noise.
+double gaussianNoise(uint64_t seed, uint64_t index);
+
 // The volume. Throws InputError for non-positive dims, spacing or blur, or a negative noise level.
 Volume makePhantom(const PhantomOptions& o);
 // The voxels of slices [z0, z1) of makePhantom(o), bit for bit (makePhantom is this over all
