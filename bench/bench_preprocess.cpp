@@ -21,6 +21,7 @@
 
 #include "analysis/derivatives.hpp"
 #include "analysis/edge_width.hpp"
+#include "analysis/noise.hpp"
 #include "analysis/lh.hpp"
 #include "analysis/lh_histogram.hpp"
 #include "core/parallel.hpp"
@@ -154,6 +155,9 @@ int main(int argc, char** argv) {
         const auto [z0, z1] = edgeWidthBlock(v.dims());
         (void)measureEdgeWidths(v, z0, z1);
       });
+      // AnalysisOptions::tailFromNoise's measurement, on the same block.
+      gCurrent = "noise (the tails from the noise, same block)";
+      t[gCurrent] = best(repeats, [&] { (void)estimateNoise(v); });
       gCurrent = "f'' gradmag";
       t[gCurrent] = best(repeats, [&] { secondDirectionalDerivative(v, g, SecondDerivativeMethod::GradientOfMagnitude, gauss); });
       gCurrent = "f'' hessian";
