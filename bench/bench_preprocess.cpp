@@ -21,6 +21,7 @@
 
 #include "analysis/derivatives.hpp"
 #include "analysis/edge_width.hpp"
+#include "analysis/despike.hpp"
 #include "analysis/noise.hpp"
 #include "analysis/lh.hpp"
 #include "analysis/lh_histogram.hpp"
@@ -158,6 +159,9 @@ int main(int argc, char** argv) {
       // AnalysisOptions::tailFromNoise's measurement, on the same block.
       gCurrent = "noise (the tails from the noise, same block)";
       t[gCurrent] = best(repeats, [&] { (void)estimateNoise(v); });
+      // AnalysisOptions::despike's pass (at its default, a quarter of the range).
+      gCurrent = "despike (a quarter of the range)";
+      t[gCurrent] = best(repeats, [&] { (void)despiked(v, 0.25 * v.range().width()); });
       gCurrent = "f'' gradmag";
       t[gCurrent] = best(repeats, [&] { secondDirectionalDerivative(v, g, SecondDerivativeMethod::GradientOfMagnitude, gauss); });
       gCurrent = "f'' hessian";

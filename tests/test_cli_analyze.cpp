@@ -233,11 +233,11 @@ TEST(CliAnalyze, TheMatchedKernelSaysWhereItNarrowsAnAxis) {
   const auto v = test::runLhvis({"analyze", thick, "-o", (tmp / "v").string(), "--no-cache", "--outputs", "classification",
                                  "--kernel-units", "voxels"});
   ASSERT_EQ(v.exitCode, 0) << v.err;
-  EXPECT_EQ(v.err.find("note:"), std::string::npos) << v.err;
+  EXPECT_EQ(v.err.find("note: the derivative kernel"), std::string::npos) << v.err;
   EXPECT_EQ(nlohmann::json::parse(slurp(tmp / "v" / "report.json"))["parameters"]["kernel_sigma_voxels"][2].get<double>(), 1.0);
   const auto e = test::runLhvis({"analyze", equal, "-o", (tmp / "e").string(), "--no-cache", "--outputs", "classification"});
   ASSERT_EQ(e.exitCode, 0) << e.err;
-  EXPECT_EQ(e.err.find("note:"), std::string::npos) << e.err;
+  EXPECT_EQ(e.err.find("note: the derivative kernel"), std::string::npos) << e.err;
 }
 
 // A phantom of this kind analysed three ways into tmp: with the defaults (on), with offFlags (off)
@@ -402,21 +402,22 @@ TEST(CliTrace, PrintsBothPathsAndWritesPlot) {
   EXPECT_NE(bad.err.find("outside the volume"), std::string::npos);
 }
 
-// The tails from the noise (off by default): --tail-from-noise lowers the tails' threshold on the
-// five materials (noise 0.015 of the air-d contrast) and says so on stderr; report.json keeps the
-// requested threshold, the one applied and the noise it came from, and the folder opened again
-// gives them back. The histograms, which count the tail voxels as the thesis' threshold does, are
-// the same; the labels are not (b|c, the weakest boundary, reaches further out; on the nested
-// spheres, whose boundaries are twice as strong, the relative cut keeps every label).
-TEST(CliAnalyze, TailsFromTheNoiseWithAFlag) {
+// The tails from the noise (the default): the tails' threshold is lowered on the five materials
+// (noise 0.015 of the air-d contrast) and the command says so on stderr; --no-tail-from-noise keeps
+// it. report.json keeps the requested threshold, the one applied and the noise it came from, and
+// the folder opened again gives them back. The histograms, which count the tail voxels as the
+// thesis' threshold does, are the same; the labels are not (b|c, the weakest boundary, reaches
+// further out; on the nested spheres, whose boundaries are twice as strong, the relative cut keeps
+// every label).
+TEST(CliAnalyze, TailsFromTheNoiseByDefaultOffWithAFlag) {
   test::TempDir tmp;
   const std::string phantom = (tmp / "five.nrrd").string();
   ASSERT_EQ(test::runLhvis({"phantom", "--kind", "five", "--size", "48", "-o", phantom, "-q"}).exitCode, 0);
-  const test::RunResult plain = test::runLhvis({"analyze", phantom, "-o", (tmp / "plain").string(), "--no-cache"});
+  const test::RunResult plain =
+      test::runLhvis({"analyze", phantom, "-o", (tmp / "plain").string(), "--no-cache", "--no-tail-from-noise"});
   ASSERT_EQ(plain.exitCode, 0) << plain.err;
   EXPECT_EQ(plain.err.find("faint tails"), std::string::npos) << plain.err;
-  const test::RunResult noise =
-      test::runLhvis({"analyze", phantom, "-o", (tmp / "noise").string(), "--no-cache", "--tail-from-noise"});
+  const test::RunResult noise = test::runLhvis({"analyze", phantom, "-o", (tmp / "noise").string(), "--no-cache"});
   ASSERT_EQ(noise.exitCode, 0) << noise.err;
   EXPECT_NE(noise.err.find("note: the faint tails traced down to |g| 0.00"), std::string::npos) << noise.err;
   const auto a = nlohmann::json::parse(slurp(tmp / "plain" / "report.json"))["parameters"];
@@ -432,6 +433,7 @@ TEST(CliAnalyze, TailsFromTheNoiseWithAFlag) {
   // boundaries' cubes add a few percent.
   EXPECT_NEAR(b["noise_sigma"].get<double>(), 3.16 * 1.04, 0.2);
   EXPECT_NE(b["canonical"].get<std::string>().find("tail_from_noise=true"), std::string::npos);
+  EXPECT_EQ(a["canonical"].get<std::string>().find("tail_from_noise"), std::string::npos);
   EXPECT_TRUE(slurp(tmp / "plain" / "lh_histogram.nrrd") == slurp(tmp / "noise" / "lh_histogram.nrrd"));
   EXPECT_TRUE(slurp(tmp / "plain" / "labels.nrrd") != slurp(tmp / "noise" / "labels.nrrd"));
   Session s = Session::openAnalysisFolder(tmp / "noise");
@@ -439,6 +441,13 @@ TEST(CliAnalyze, TailsFromTheNoiseWithAFlag) {
   EXPECT_EQ(s.analysisOptions().lh.tailGradientThreshold, 0.01);
   EXPECT_EQ(s.analyze().tailThreshold, b["tail_threshold_applied"].get<double>());
   EXPECT_EQ(s.analyze().noise.sigma, b["noise_sigma"].get<double>());
+  // --method thesis has no tails to lower.
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", (tmp / "thesis").string(), "--no-cache", "-q", "--method", "thesis",
+                            "--outputs", "classification"}).exitCode, 0);
+  const auto t = nlohmann::json::parse(slurp(tmp / "thesis" / "report.json"))["parameters"];
+  EXPECT_FALSE(t["tail_from_noise"].get<bool>());
+  EXPECT_EQ(t["tail_threshold_applied"].get<double>(), 0.0);
+  EXPECT_EQ(t["despike"].get<double>(), 0.0);
 }
 
 }  // namespace

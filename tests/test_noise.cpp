@@ -135,15 +135,17 @@ TEST(Noise, TailThresholdStaysWithinHalfAndTheOptionsOwn) {
   EXPECT_FALSE(NoiseEstimate{}.measured());
 }
 
-// The analysis: with tailFromNoise the quiet nested spheres are traced down to the noise's
-// quantile (0.006 of the range against 0.01), the loud ones keep 0.01, and the result says what
-// it applied; the histograms (counting tail voxels as the thesis' threshold does) are the same.
+// The analysis: with tailFromNoise (the default) the quiet nested spheres are traced down to the
+// noise's quantile (0.006 of the range against 0.01), the loud ones keep 0.01, and the result says
+// what it applied; the histograms (counting tail voxels as the thesis' threshold does) are those
+// of the threshold as given.
 TEST(Noise, TheAnalysisLowersTheTailsOnQuietData) {
   PhantomOptions p;
   p.dims = {48, 48, 48};
   const Volume quiet = makePhantom(p);
   AnalysisOptions o;
-  EXPECT_FALSE(o.tailFromNoise);
+  EXPECT_TRUE(o.tailFromNoise);
+  o.tailFromNoise = false;
   EXPECT_EQ(lhOptionsFor(quiet, o).tailGradientThreshold, 0.01);
   const AnalysisResult plain = analyzeVolume(quiet, o, nullptr, {});
   EXPECT_EQ(plain.tailThreshold, 0.01);

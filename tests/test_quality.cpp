@@ -142,7 +142,8 @@ TEST(QualityScores, RobustRangeLeavesTailFreeDataAlone) {
   o.histogramPercentile = 0.001;
   EXPECT_EQ(histogramRange(v, o).min, v.range().min);
   EXPECT_EQ(histogramRange(v, o).max, v.range().max);
-  EXPECT_EQ(lhOptionsFor(v, o).thresholdRange, 0.0);
+  // The thresholds' range is the whole range's width (set, for the despike's copy to keep it).
+  EXPECT_EQ(lhOptionsFor(v, o).thresholdRange, v.range().width());
   const CaseResult a = run("nested-mid", thesisMethod()), b = run("nested-mid", robustRange());
   EXPECT_EQ(a.minPurity(), b.minPurity());
   EXPECT_EQ(a.minCoverage(), b.minCoverage());
@@ -305,14 +306,15 @@ TEST(QualityScores, OffDiagonalApartGivesEachOfFiveBoundariesOneCluster) {
 // The five materials at 64 a side with the defaults: the misplaced mode merged (air|a's coverage
 // 0.78 -> 0.89 against the defaults without it) and the balance past its bound (the shells in front
 // fade for what they hide, a capped cluster gets room) give every boundary at least 0.05 of the
-// picture (0.021 with the bound at half and the stray mode; 0.038 with the merge alone). b|c's
-// coverage (0.79) is the one target still missed.
+// picture (0.021 with the bound at half and the stray mode; 0.038 with the merge alone). The
+// tails from the noise (next test) then meet b|c's coverage too.
 TEST(QualityScores, FiveMaterialsWithTheDefaultsEveryBoundaryVisible) {
   const QualityCase qc = suiteCase("five", 64);
   const Truth truth = computeTruth(qc.phantom);
   Session s(makeCaseVolume(qc));
   Method before = defaultMethod();
   before.options.mergeMisplacedModes = before.options.fadeOccluders = before.options.roomForCapped = false;
+  before.analysis.tailFromNoise = false;  // the defaults of that round (the tails from the noise came later)
   const CaseResult old = evaluate(s, qc, truth, before);
   const CaseResult now = evaluate(s, qc, truth, defaultMethod());
   EXPECT_LT(boundary(old, "air|a").coverage, 0.8);
@@ -324,19 +326,19 @@ TEST(QualityScores, FiveMaterialsWithTheDefaultsEveryBoundaryVisible) {
   EXPECT_EQ(now.boundaryClusters + 1, old.boundaryClusters);
 }
 
-// The tails from the noise (off by default) on the five materials at 64 a side: the noise (sigma
-// 3.3 of 217) puts the tails' threshold at 0.0066 instead of 0.01, and b|c's outer band (the b
-// side of a small ball, where |g| falls faster than on a plane) reaches its 0.8 coverage (0.79 ->
-// 0.87); the clusters stay (the histograms are the same) and so does every other target. On the
-// bright outliers of tail-u8 at 96 a side it costs purity (docs/quality.md), hence off.
+// The tails from the noise (the default) on the five materials at 64 a side: the noise (sigma 3.3
+// of 217) puts the tails' threshold at 0.0066 instead of 0.01, and b|c's outer band (the b side of
+// a small ball, where |g| falls faster than on a plane) reaches its 0.8 coverage (0.79 -> 0.87);
+// the clusters stay (the histograms are the same) and so does every other target: the defaults
+// meet every target there.
 TEST(QualityScores, TailsFromTheNoiseCoverTheFiveMaterialsWeakestBoundary) {
   const QualityCase qc = suiteCase("five", 64);
   const Truth truth = computeTruth(qc.phantom);
   Session s(makeCaseVolume(qc));
-  const CaseResult plain = evaluate(s, qc, truth, defaultMethod());
-  Method noise = defaultMethod();
-  noise.analysis.tailFromNoise = true;
-  const CaseResult now = evaluate(s, qc, truth, noise);
+  Method fixed = defaultMethod();
+  fixed.analysis.tailFromNoise = false;
+  const CaseResult plain = evaluate(s, qc, truth, fixed);
+  const CaseResult now = evaluate(s, qc, truth, defaultMethod());
   EXPECT_LT(boundary(plain, "b|c").coverage, 0.8);
   EXPECT_GT(boundary(now, "b|c").coverage, 0.84);
   EXPECT_GT(now.minCoverage(), 0.8);
@@ -344,6 +346,30 @@ TEST(QualityScores, TailsFromTheNoiseCoverTheFiveMaterialsWeakestBoundary) {
   EXPECT_GE(now.minVisibility(), 0.05);
   EXPECT_TRUE(now.allOwn());
   EXPECT_EQ(now.clusters, plain.clusters);
+}
+
+// The despike (the default) on the bright tails at 40 a side: the outliers' halos leave the
+// boundaries' labels (tail-u8's smallest purity 0.91 -> 0.95, tail-u16's 0.91 -> 0.93 and its
+// coverage 0.87 -> 0.94), each case's spikes are counted, and a case without outliers is bit for
+// bit what it was.
+TEST(QualityScores, DespikeTakesTheOutliersHalosOutOfTheBoundaries) {
+  Method kept = defaultMethod();
+  kept.analysis.despike = 0;
+  for (const char* name : {"tail-u8", "tail-u16"}) {
+    const CaseResult before = run(name, kept), now = run(name, defaultMethod());
+    EXPECT_GT(now.minPurity(), before.minPurity() + 0.015) << name;
+    EXPECT_GE(now.minCoverage(), before.minCoverage()) << name;
+    EXPECT_GT(now.minPurity(), 0.925) << name;
+  }
+  const QualityCase qc = suiteCase("tail-u16", kSide);
+  const Volume v = makeCaseVolume(qc);
+  const AnalysisResult r = analyzeVolume(v, AnalysisOptions{}, nullptr, {});
+  EXPECT_GT(r.spikes, 10);                                    // of 32 outliers (0.05% of 40^3)
+  EXPECT_LE(r.spikes, static_cast<int64_t>(0.0006 * 64000));  // no other voxel
+  const CaseResult a = run("nested-mid", kept), b = run("nested-mid", defaultMethod());
+  EXPECT_EQ(a.minPurity(), b.minPurity());
+  EXPECT_EQ(a.minCoverage(), b.minCoverage());
+  EXPECT_EQ(a.minVisibility(), b.minVisibility());
 }
 
 // The same scores with the diagonal apart for one thread and for all.

@@ -141,7 +141,7 @@ std::vector<Case> cases() {
     v.push_back(c);
   }
   {
-    // The tails from the noise: the streamed run measures the noise on the matched kernel's block
+    // The tails from the noise (the default): the streamed run measures the noise on the matched kernel's block
     // (here read for the noise alone: equal spacing), slices wider than its columns.
     Case c;
     c.name = "nested-uint8-wide-tails-from-noise";
@@ -158,6 +158,16 @@ std::vector<Case> cases() {
     c.phantom.type = VoxelType::Int16;
     c.analysis.tailFromNoise = true;
     c.slabSlices = 4;
+    v.push_back(c);
+  }
+  {
+    // The despike's spikes (the bright tail's isolated voxels) in slabs and bands: each window
+    // despikes what it holds the neighbourhood of.
+    Case c;
+    c.name = "tail-uint8-despike-bands";
+    c.phantom.dims = {36, 40, 30};
+    c.slabSlices = 4;
+    c.bandRows = 7;
     v.push_back(c);
   }
   {
@@ -205,7 +215,11 @@ TEST_P(StreamedFolder, GivesTheInCoreFolderByteForByte) {
   if (c.name.find("matched-kernel") != std::string::npos) {
     EXPECT_LT(report["parameters"]["kernel_axis_scale"][2].get<double>(), 0.6);
   }
-  if (c.analysis.tailFromNoise) {
+  if (c.name.starts_with("tail")) {
+    EXPECT_GT(report["parameters"]["spikes_replaced"].get<int64_t>(), 30);  // one voxel in 997, most isolated
+    EXPECT_EQ(report["parameters"]["despike"].get<double>(), 0.25);
+  }
+  if (c.name.find("tails-from-noise") != std::string::npos) {
     EXPECT_TRUE(report["parameters"]["tail_from_noise"].get<bool>());
     EXPECT_LT(report["parameters"]["tail_threshold_applied"].get<double>(), report["parameters"]["tail_threshold"].get<double>());
     EXPECT_GT(report["parameters"]["noise_sigma"].get<double>(), 0.0);

@@ -82,6 +82,7 @@ std::vector<Method> allMethods() {
     Method x = defaultMethod();
     x.name = fmt::format("default+tail-{}", t);
     x.analysis.lh.tailGradientThreshold = t;
+    x.analysis.tailFromNoise = false;
     m.push_back(x);
   }
   for (double r : {0.05, 0.2}) {
@@ -94,7 +95,14 @@ std::vector<Method> allMethods() {
   auto variant = [&m](const char* name, auto change) {
     m.push_back(variantOf(defaultMethod(), name, [&change](Method& x) { change(x.options); }));
   };
-  m.push_back(variantOf(defaultMethod(), "default+tail-from-noise", [](Method& x) { x.analysis.tailFromNoise = true; }));
+  m.push_back(variantOf(defaultMethod(), "default-no-tail-from-noise", [](Method& x) { x.analysis.tailFromNoise = false; }));
+  m.push_back(variantOf(defaultMethod(), "default-no-despike", [](Method& x) { x.analysis.despike = 0; }));
+  m.push_back(variantOf(defaultMethod(), "default-no-despike-no-tail-from-noise", [](Method& x) {
+    x.analysis.despike = 0;
+    x.analysis.tailFromNoise = false;
+  }));
+  for (double f : {0.1, 0.5})
+    m.push_back(variantOf(defaultMethod(), fmt::format("default+despike-{}", f), [f](Method& x) { x.analysis.despike = f; }));
   variant("default-no-merge-misplaced", [](ClassificationOptions& o) { o.mergeMisplacedModes = false; });
   variant("default-no-fade-occluders", [](ClassificationOptions& o) { o.fadeOccluders = false; });
   variant("default-no-room-for-capped", [](ClassificationOptions& o) { o.roomForCapped = false; });

@@ -205,6 +205,8 @@ Method thesisMethod() {
   m.name = "thesis";
   m.analysis.histogramPercentile = 0;
   m.analysis.lh.tailGradientThreshold = 0;
+  m.analysis.despike = 0;
+  m.analysis.tailFromNoise = false;
   m.analysis.lh.derivatives.units = KernelUnits::Voxels;
   m.options = thesisClassificationOptions();
   return m;
@@ -234,6 +236,7 @@ std::vector<Method> improvementMethods() {
     m.analysis.lh.gradientThreshold = 0.01;
     m.analysis.lh.relativeGradientThreshold = 0.1;
   });
+  add("despike", [](Method& m) { m.analysis.despike = AnalysisOptions{}.despike; });
   add("tails", [](Method& m) { m.analysis.lh.tailGradientThreshold = LhOptions{}.tailGradientThreshold; });
   add("tails-from-noise", [](Method& m) {
     m.analysis.lh.tailGradientThreshold = LhOptions{}.tailGradientThreshold;

@@ -98,6 +98,7 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   kw.take("lh_bins", a.options.lhBins);
   kw.take("histogram_percentile", a.options.histogramPercentile);
   kw.take("tail_from_noise", a.options.tailFromNoise);
+  kw.take("despike", a.options.despike);
   std::string method = "default";
   kw.take("method", method);
   const py::object cacheDir = kw.pop("cache_dir");
@@ -113,9 +114,10 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   names.add("LhOptions.gradientRiseThreshold", "rise_threshold");
   names.add("AnalysisOptions.lhBins", "lh_bins");
   names.add("AnalysisOptions.histogramPercentile", "histogram_percentile");
+  names.add("AnalysisOptions.despike", "despike");
   a.method = method;
   if (method == "thesis")
-    a.options.histogramPercentile = 0, a.options.lh.tailGradientThreshold = 0, lh.derivatives.units = KernelUnits::Voxels;
+    a.options.histogramPercentile = 0, a.options.lh.tailGradientThreshold = 0, a.options.tailFromNoise = false, a.options.despike = 0, lh.derivatives.units = KernelUnits::Voxels;
   else if (method != "default") raise(PyExc_ValueError, "method " + method + ": unknown method (default, thesis)");
   // The enumerations as the command line names them (its messages, under the keyword).
   const auto k = parseDerivativeKernel(derivative);

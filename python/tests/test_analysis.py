@@ -231,11 +231,14 @@ def test_issue_13_keywords(volume, phantom_file, work):
     with pytest.raises(ValueError, match=r"^tail_relative"):
         lhvis.analyze(volume, tail_relative=1)
     d = work / "analysis_tails_from_noise"
-    run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--tail-from-noise", "--outputs", "classification")
-    a = lhvis.analyze(volume, tail_from_noise=True)
-    assert "tail_from_noise=true" in a.parameters
+    run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--no-tail-from-noise", "--despike", "0.4",
+            "--outputs", "classification")
+    a = lhvis.analyze(volume, tail_from_noise=False, despike=0.4)
+    assert "tail_from_noise" not in a.parameters and "despike=0.4" in a.parameters
     assert a.cluster().to_dict() == json.loads((d / "clusters.json").read_text())
-    assert "tail_from_noise" not in lhvis.analyze(volume).parameters
+    assert "tail_from_noise=true" in lhvis.analyze(volume).parameters
+    with pytest.raises(ValueError, match=r"^despike"):
+        lhvis.analyze(volume, despike=2)
     d = work / "analysis_holders"
     run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--no-holders-apart", "--holder-opacity", "0.3",
             "--outputs", "classification")

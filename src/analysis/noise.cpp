@@ -106,7 +106,7 @@ double noiseTailThreshold(const LhOptions& traced, const NoiseEstimate& noise, d
 std::string noiseTailNote(double applied, double requested, const NoiseEstimate& noise) {
   if (applied == requested || !noise.measured()) return {};
   return fmt::format("the faint tails traced down to |g| {:.4f} of the range per voxel, the {} quantile of the noise's "
-                     "(sigma {:.3g}; --tail-threshold as given: {})",
+                     "(sigma {:.3g}; --no-tail-from-noise: {})",
                      applied, kNoiseGradientQuantile, noise.sigma, requested);
 }
 

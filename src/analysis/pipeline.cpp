@@ -114,6 +114,7 @@ std::string describeParameters(const AnalysisOptions& o) {
   std::string s = fmt::format("{} second_derivative={} lh_bins={}", lhText(o.lh), toString(o.lh.secondDerivative), o.lhBins);
   if (o.histogramPercentile > 0) s += fmt::format(" histogram_percentile={}", o.histogramPercentile);
   if (o.tailFromNoise && o.lh.tails()) s += " tail_from_noise=true";
+  if (o.despike > 0) s += fmt::format(" despike={}", o.despike);
   return s;
 }
 
@@ -132,6 +133,8 @@ LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o, NoiseEstimate*
         noiseTailThreshold(lh, e, lh.thresholdRange > 0 ? lh.thresholdRange : v.range().width(), v.geometry().spacing);
     if (noise) *noise = e;
   }
+  // The thresholds are fractions of the original values' range, whatever the despike leaves.
+  if (o.despike > 0 && lh.thresholdRange <= 0) lh.thresholdRange = v.range().width();
   return lh;
 }
 
@@ -183,17 +186,41 @@ void validate(const AnalysisOptions& o) {
   if (o.lhBins != 0) optcheck::integer("AnalysisOptions.lhBins", o.lhBins, 8, 8192, "bins per axis (0: automatic)");
   if (!(o.histogramPercentile >= 0 && o.histogramPercentile < 0.5))
     throw OptionError("AnalysisOptions.histogramPercentile", fmt::format("{} must be a fraction in [0, 0.5)", o.histogramPercentile));
+  optcheck::real("AnalysisOptions.despike", o.despike, 0, 1, "(fraction of the range; 0: off)");
+}
+
+double despikeThreshold(const Volume& v, const AnalysisOptions& o, const LhOptions& traced) {
+  if (!(o.despike > 0)) return 0;
+  return o.despike * (traced.thresholdRange > 0 ? traced.thresholdRange : v.range().width());
+}
+
+AnalysedVolume analysedVolume(const Volume& v, const AnalysisOptions& o, const LhOptions& traced) {
+  AnalysedVolume a;
+  if (std::optional<Volume> d = despiked(v, despikeThreshold(v, o, traced), &a.spikes))
+    a.despiked = std::make_shared<const Volume>(std::move(*d));
+  return a;
 }
 
 AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& options, ArtifactStore* store, const TaskContext& ctx) {
   validate(options);
-  // The session checks first, naming the file; every other caller of the library is checked here.
   if (auto problem = valueScaleProblem(v)) throw InputError("volume", *problem);
+  return analyzeVolume(v, analysedVolume(v, options, lhOptionsFor(v, options)), options, store, ctx);
+}
+
+AnalysisResult analyzeVolume(const Volume& raw, const AnalysedVolume& analysed, const AnalysisOptions& options, ArtifactStore* store,
+                             const TaskContext& ctx) {
+  validate(options);
+  // The session checks first, naming the file; every other caller of the library is checked here.
+  if (auto problem = valueScaleProblem(raw)) throw InputError("volume", *problem);
   AnalysisOptions o = options;
   AnalysisResult r;
-  o.lh = lhOptionsFor(v, options, &r.noise);
+  o.lh = lhOptionsFor(raw, options, &r.noise);
   r.derivatives = o.lh.derivatives;
   r.tailThreshold = o.lh.tails() ? o.lh.tailGradientThreshold : 0;
+  r.spikes = analysed.spikes;
+  // The ranges, the bins and the thresholds (above) from the original values; everything per voxel
+  // from the despiked ones, which the cache keys hash.
+  const Volume& v = analysed.of(raw);
   const std::size_t n = static_cast<std::size_t>(v.voxelCount());
   {
     Stopwatch sw;
@@ -204,13 +231,14 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& options, Ar
     r.timings["derivatives"] = sw.seconds();
     r.peakResidentMiB["derivatives"] = peakResidentMiB();
   }
-  const int bins = o.lhBins > 0 ? o.lhBins : defaultLhBins(v);
+  const int bins = o.lhBins > 0 ? o.lhBins : defaultLhBins(raw);
   const std::size_t cells = static_cast<std::size_t>(bins) * bins;
   const std::string lhKey = artifactKey(v, "lh", lhText(o.lh));
   // Both histograms are small (2 x bins^2 counts) and cost a pass over every voxel: cached too.
-  const ValueRange range = histogramRange(v, o);
+  const ValueRange range = histogramRange(raw, o);
   std::string histogramText = fmt::format("{} second_derivative={} bins={}", lhText(o.lh), toString(o.lh.secondDerivative), bins);
-  // The whole value range is a function of the volume (in the key already); a robust one is named.
+  // The whole value range is a function of the volume (in the key already); a robust one, or the
+  // original's of a despiked volume, is named.
   if (range.min != v.range().min || range.max != v.range().max) histogramText += fmt::format(" range={},{}", range.min, range.max);
   const std::string histogramsKey = artifactKey(v, "histograms", histogramText);
   // f'' is needed to trace and to bin the mirrored histogram; with both cached, only on request.

@@ -11,6 +11,7 @@
 #include "analysis/derivatives.hpp"
 #include "analysis/lh.hpp"
 #include "analysis/lh_histogram.hpp"
+#include "analysis/despike.hpp"
 #include "analysis/noise.hpp"
 #include "core/artifact_store.hpp"
 #include "core/progress.hpp"
@@ -34,9 +35,16 @@ struct AnalysisOptions {
   // The faint tails' threshold from the noise (issue 13, analysis/noise.hpp): lh.tailGradientThreshold
   // lowered to the 0.999-quantile of the |g| that the values' measured noise gives through the
   // kernel, down to half of it; where the tails are off or the noise is not measured, nothing
-  // changes. Off by default: on the quality suite it wins a case at 64 voxels a side and loses one
-  // at 96 (docs/quality.md).
-  bool tailFromNoise = false;
+  // changes. On by default: with the despike (below) it wins the five materials on the quality
+  // suite at 64 voxels a side and loses no case at 48 or 96 (docs/quality.md). false: the
+  // threshold as given.
+  bool tailFromNoise = true;
+  // Isolated voxels replaced before the derivatives (issue 13, analysis/despike.hpp): a voxel
+  // beyond every one of its 26 neighbours by more than this fraction of the range the thresholds
+  // are fractions of (the robust one where it narrowed) takes their median; the LH values, the
+  // histograms and the labels are those of the despiked values, the ranges and the thresholds
+  // those of the original. 0: off (the thesis). Where no voxel is a spike every output is that of 0.
+  double despike = 0.25;
   // false: when the LH values and the histograms both come from the store, f'' is not loaded
   // (lh.secondDerivative stays empty, no "second_derivative" timing or cache hit) for a caller
   // that loads it when it needs it (the Session: mirrored LH values, traces). Changes no result.
@@ -50,6 +58,7 @@ struct AnalysisResult {
   // noise it came from (sigma 0, cubes 0: not measured).
   double tailThreshold = 0;
   NoiseEstimate noise;
+  int64_t spikes = 0;  // the voxels despiked (AnalysisOptions::despike)
   GradientField gradient;
   // Of gradient's |g| (the renderer's gradient weighting reads a percentile); cached with it.
   std::shared_ptr<const GradientStatistics> gradientStatistics;
@@ -106,5 +115,21 @@ FloatField secondDerivativeCached(const Volume& v, const GradientField& g, const
 // Runs the pipeline. store may be null (no cache). Throws OptionError for bad options,
 // CancelledError when ctx's token is set.
 AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, ArtifactStore* store, const TaskContext& ctx = {});
+
+// The volume the analysis computes on (AnalysisOptions::despike): despiked is null where no voxel
+// was replaced (or despike is 0), and the analysis then computes on v itself.
+struct AnalysedVolume {
+  std::shared_ptr<const Volume> despiked;
+  int64_t spikes = 0;
+  const Volume& of(const Volume& v) const { return despiked ? *despiked : v; }
+};
+// The despike's threshold in intensity units for these resolved tracing options (lhOptionsFor's)
+// on v: AnalysisOptions::despike of the thresholds' range; 0 when off.
+double despikeThreshold(const Volume& v, const AnalysisOptions& o, const LhOptions& traced);
+AnalysedVolume analysedVolume(const Volume& v, const AnalysisOptions& o, const LhOptions& traced);
+// analyzeVolume with the analysed volume already made (analysedVolume(v, o, lhOptionsFor(v, o))):
+// the session's, which traces single voxels on the same values.
+AnalysisResult analyzeVolume(const Volume& v, const AnalysedVolume& analysed, const AnalysisOptions& o, ArtifactStore* store,
+                             const TaskContext& ctx = {});
 
 }  // namespace lhvis

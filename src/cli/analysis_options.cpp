@@ -35,10 +35,16 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
                   "by this (0: no such cut)")
       ->group(g)
       ->capture_default_str();
-  cmd->add_flag("--tail-from-noise", o.options.tailFromNoise,
-                "Lower --tail-threshold, down to half of it, to the 0.999-quantile of the |g| that the values' "
-                "measured noise gives through the kernel (report.json: noise_sigma, tail_threshold_applied)")
+  cmd->add_flag("--no-tail-from-noise", o.noTailFromNoise,
+                "Keep --tail-threshold as given; by default it is lowered, down to half of it, to the 0.999-quantile "
+                "of the |g| that the values' measured noise gives through the kernel (report.json: noise_sigma, "
+                "tail_threshold_applied)")
       ->group(g);
+  cmd->add_option("--despike", o.options.despike,
+                  "Replace a voxel beyond all 26 neighbours by more than this fraction of the range by their median "
+                  "before the derivatives: an isolated spike is no boundary, its halo would be (0: off, as --method thesis)")
+      ->group(g)
+      ->capture_default_str();
   cmd->add_option("--kernel-units", o.kernelUnits,
                   "Gaussian sigma in voxels of each axis (voxels, the thesis and --method thesis), in mm (voxels of the "
                   "smallest spacing on every axis: isotropic on thick slices), or auto: in voxels, narrowed on an axis "
@@ -83,6 +89,7 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
   names.add("LhOptions.gradientRiseThreshold", "--rise-threshold");
   names.add("AnalysisOptions.lhBins", "--lh-bins");
   names.add("AnalysisOptions.histogramPercentile", "--histogram-percentile");
+  names.add("AnalysisOptions.despike", "--despike");
 }
 
 AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
@@ -91,7 +98,7 @@ AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
   if (!units) throw InputError("--kernel-units " + c.kernelUnits, "unknown kernel units (auto, mm, voxels)");
   o.lh.derivatives.units = *units;
   if (c.method == "thesis")
-    o.histogramPercentile = 0, o.lh.tailGradientThreshold = 0, o.lh.derivatives.units = KernelUnits::Voxels;
+    o.histogramPercentile = 0, o.lh.tailGradientThreshold = 0, o.tailFromNoise = false, o.despike = 0, o.lh.derivatives.units = KernelUnits::Voxels;
   else if (c.method != "default") throw InputError("--method " + c.method, "unknown method (default, thesis)");
   const auto k = parseDerivativeKernel(c.kernel);
   if (!k) throw InputError("--derivative " + c.kernel, "unknown derivative kernel (central, sobel, gaussian)");
@@ -100,6 +107,7 @@ AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
   if (!integ) throw InputError("--integrator " + c.integrator, "unknown integrator (euler, rk2, heun)");
   o.lh.integrator = *integ;
   o.lh.gradientRiseCriterion = !c.noRiseCriterion;
+  if (c.noTailFromNoise) o.tailFromNoise = false;
   const auto d2 = parseSecondDerivativeMethod(c.secondDerivative);
   if (!d2) throw InputError("--second-derivative " + c.secondDerivative, "unknown method (gradmag, hessian)");
   o.lh.secondDerivative = *d2;

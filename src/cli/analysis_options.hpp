@@ -22,6 +22,7 @@ struct AnalysisCliOptions {
   std::string integrator = std::string(toString(LhOptions{}.integrator));
   std::string secondDerivative = std::string(toString(LhOptions{}.secondDerivative));
   bool noRiseCriterion = !LhOptions{}.gradientRiseCriterion;
+  bool noTailFromNoise = !AnalysisOptions{}.tailFromNoise;
   std::string kernelUnits = std::string(toString(DerivativeOptions{}.units));
   bool noCache = false;
   std::string cacheDir;

@@ -155,6 +155,7 @@ void runAnalyze(const AnalyzeOptions& o) {
     if (std::string note = matchedKernelNote(session.analyze().derivatives, session.geometry().spacing); !note.empty())
       std::fprintf(stderr, "note: %s\n", note.c_str());
     const AnalysisResult& applied = session.analyze();
+    if (applied.spikes > 0) std::fprintf(stderr, "note: %s\n", despikeNote(applied.spikes, session.analysisOptions().despike).c_str());
     if (std::string note = noiseTailNote(applied.tailThreshold, session.analysisOptions().lh.tailGradientThreshold, applied.noise);
         !note.empty())
       std::fprintf(stderr, "note: %s\n", note.c_str());

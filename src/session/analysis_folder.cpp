@@ -299,6 +299,8 @@ AnalysisReport readAnalysisReport(const fs::path& reportPath) {
     o.lh.tailRelativeThreshold = p.value("tail_relative", LhOptions{}.tailRelativeThreshold);
     // Reports from before the tails from the noise traced the tails as given.
     o.tailFromNoise = p.value("tail_from_noise", false);
+    // Reports from before the despike analysed the values as they were.
+    o.despike = p.value("despike", 0.0);
     r.tailThresholdApplied = p.value("tail_threshold_applied", o.lh.tails() ? o.lh.tailGradientThreshold : 0.0);
     r.noise = NoiseEstimate{p.value("noise_sigma", 0.0), p.value("noise_cubes", int64_t{0})};
     // Reports from before the matched kernel name mm or voxels.
@@ -380,6 +382,8 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
       {"tail_relative", o.lh.tailRelativeThreshold},
       {"tail_from_noise", o.tailFromNoise},
       {"tail_threshold_applied", r.tailThreshold},
+      {"despike", o.despike},
+      {"spikes_replaced", r.spikes},
       {"kernel_units", std::string(toString(o.lh.derivatives.units))},
       {"second_derivative", std::string(toString(o.lh.secondDerivative))},
       {"lh_bins", r.histogram.bins},

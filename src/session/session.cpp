@@ -38,7 +38,7 @@ bool sameOptions(const AnalysisOptions& a, const AnalysisOptions& b) {
          x.gradientRiseThreshold == y.gradientRiseThreshold && x.secondDerivative == y.secondDerivative &&
          x.thresholdRange == y.thresholdRange && x.relativeGradientThreshold == y.relativeGradientThreshold &&
          x.tailGradientThreshold == y.tailGradientThreshold && x.tailRelativeThreshold == y.tailRelativeThreshold &&
-         a.lhBins == b.lhBins && a.histogramPercentile == b.histogramPercentile && a.tailFromNoise == b.tailFromNoise;
+         a.lhBins == b.lhBins && a.histogramPercentile == b.histogramPercentile && a.tailFromNoise == b.tailFromNoise && a.despike == b.despike;
 }
 
 bool sameOptions(const ClassificationOptions& a, const ClassificationOptions& b) { return a == b; }
@@ -192,6 +192,7 @@ struct Session::Impl {
   std::optional<FloatField> secondDerivative;
   std::optional<LhTracer> tracer;
   std::optional<LhOptions> traced;  // lhOptionsFor(volume, analysisOptions), once per options
+  std::optional<AnalysedVolume> analysed;  // the despiked volume (AnalysisOptions::despike), once per options
   std::optional<LhHistogram> builtHistogram[2];  // standard, mirrored (when the analysis lacks them)
 
   std::shared_ptr<const Classification> classification;
@@ -294,7 +295,7 @@ struct Session::Impl {
     if (analysis && complete) return *analysis;
     const Volume& v = loadVolume();
     checkValueScale(v);
-    AnalysisResult r = analyzeVolume(v, lazyD2(analysisOptions), store.get(), ctx);
+    AnalysisResult r = analyzeVolume(v, despikedVolume(), lazyD2(analysisOptions), store.get(), ctx);
     install(std::move(r));
     return *analysis;
   }
@@ -324,7 +325,7 @@ struct Session::Impl {
     if (analysis && !analysis->gradient.samples.empty()) return analysis->gradient;
     if (!gradient) {
       bool hit = false;
-      gradient = std::make_shared<GradientField>(gradientCached(loadVolume(), tracing().derivatives, store.get(), ctx, &hit));
+      gradient = std::make_shared<GradientField>(gradientCached(analysedVolume(), tracing().derivatives, store.get(), ctx, &hit));
     }
     return *gradient;
   }
@@ -336,7 +337,7 @@ struct Session::Impl {
       const GradientField& g = gradientField(ctx);
       Stopwatch sw;
       bool hit = false;
-      secondDerivative = secondDerivativeCached(loadVolume(), g, tracing(), store.get(), ctx, &hit);
+      secondDerivative = secondDerivativeCached(analysedVolume(), g, tracing(), store.get(), ctx, &hit);
       timings["second_derivative"] = sw.seconds();
       cacheHits["second_derivative"] = hit;
     }
@@ -355,10 +356,17 @@ struct Session::Impl {
     return *traced;
   }
 
+  // What the analysis computes on: the volume, despiked where it has spikes.
+  const AnalysedVolume& despikedVolume() {
+    if (!analysed) analysed = lhvis::analysedVolume(loadVolume(), analysisOptions, tracing());
+    return *analysed;
+  }
+  const Volume& analysedVolume() { return despikedVolume().of(loadVolume()); }
+
   const LhTracer& lhTracer(const TaskContext& ctx) {
     if (!tracer) {
       const GradientField& g = gradientField(ctx);
-      tracer.emplace(loadVolume(), g, tracing(), ctx);
+      tracer.emplace(analysedVolume(), g, tracing(), ctx);
     }
     return *tracer;
   }
@@ -393,7 +401,7 @@ struct Session::Impl {
       // The faint tails count as homogeneous: their |g| and f come from the volume.
       TailValue tails;
       if (analysisOptions.lh.tails())
-        tails = tailValue(loadVolume(), gradientField(ctx), tracing());
+        tails = tailValue(analysedVolume(), gradientField(ctx), tracing());
       Stopwatch sw;
       cached = buildLhHistogram(analysis->lh, mirrored, lhBins(), range, ctx, tails);
       timings["histogram"] = sw.seconds();
@@ -547,6 +555,7 @@ void Session::setAnalysisOptions(const AnalysisOptions& options) {
   impl_->stopLabelJob();
   impl_->analysisOptions = options;
   impl_->traced.reset();
+  impl_->analysed.reset();
   // The histograms' range follows the options (AnalysisOptions::histogramPercentile); a session
   // from an analysis folder without its volume reads it when it needs it.
   impl_->range = options.histogramPercentile > 0 ? histogramRange(impl_->loadVolume(), options) : impl_->volumeRange;
@@ -563,18 +572,19 @@ void Session::startAnalysis(ProgressSink* progress) {
   m.loadVolume();
   m.checkValueScale(*m.volume);
   std::shared_ptr<const Volume> v = m.volume;
+  const AnalysedVolume analysed = m.despikedVolume();
   m.jobError.clear();
   m.job = std::make_unique<AnalysisJob>();
   AnalysisJob* job = m.job.get();
   job->progress = std::make_unique<ProgressRecorder>(progress);
   const AnalysisOptions options = lazyD2(m.analysisOptions);
   ArtifactStore* store = m.store.get();
-  job->thread = std::thread([job, v, options, store] {
+  job->thread = std::thread([job, v, analysed, options, store] {
     std::optional<AnalysisResult> result;
     std::exception_ptr error;
     bool cancelled = false;
     try {
-      result = analyzeVolume(*v, options, store, TaskContext{job->progress.get(), &job->cancel});
+      result = analyzeVolume(*v, analysed, options, store, TaskContext{job->progress.get(), &job->cancel});
     } catch (const CancelledError&) {
       cancelled = true;
     } catch (...) {

@@ -80,6 +80,7 @@ struct Budget {
   int64_t hz, hy;
   bool lh, gm, gzipFields, wideType;
   uint64_t histogramBytes;
+  bool despike = false;  // AnalysisOptions::despike: a despiked copy of each band's window
 
   uint64_t bytes(int64_t cz, int64_t cy) const {
     const auto nx = static_cast<uint64_t>(g.dims.x), ny = static_cast<uint64_t>(g.dims.y);
@@ -91,6 +92,7 @@ struct Budget {
     uint64_t b = slabWindow + window * (sizeof(GradientSample) + sizeof(float));  // gradient, f''
     if (banded) b += window * typeBytes;                 // the band's copy of the volume
     if (wideType) b += window * sizeof(float);           // the tracer's float copy of 32-bit voxels
+    if (despike) b += window * typeBytes;                // the despiked window
     const uint64_t core = nx * static_cast<uint64_t>(cy) * static_cast<uint64_t>(cz);
     b += core * (sizeof(LhSample) + sizeof(float) + sizeof(uint16_t) + sizeof(float));  // LH, f'', bins, |g|
     const uint64_t slabCore = nx * ny * static_cast<uint64_t>(cz);
@@ -131,14 +133,16 @@ SlabPlan planSlabs(const Geometry& g, VoxelType type, const AnalysisOptions& ao,
   const int bins = ao.lhBins > 0 ? ao.lhBins : 1024;
   Budget budget{g,
                 voxelSize(type),
-                streamingHalo(ao.lh, g.spacing, 2),
-                streamingHalo(ao.lh, g.spacing, 1),
+                // The despike needs each voxel's neighbours: one slice and one row more.
+                streamingHalo(ao.lh, g.spacing, 2) + (ao.despike > 0 ? 1 : 0),
+                streamingHalo(ao.lh, g.spacing, 1) + (ao.despike > 0 ? 1 : 0),
                 outputs.has(AnalysisOutput::Lh),
                 outputs.has(AnalysisOutput::GradientMagnitude),
                 outputs.fieldEncoding == NrrdEncoding::Gzip,
                 voxelSize(type) == 4 && type != VoxelType::Float32,
                 // Two histograms of uint32 and their uint64 sums.
-                static_cast<uint64_t>(bins) * bins * 2 * (sizeof(uint32_t) + sizeof(uint64_t))};
+                static_cast<uint64_t>(bins) * bins * 2 * (sizeof(uint32_t) + sizeof(uint64_t)),
+                ao.despike > 0};
   auto overhead = [&](int64_t cz, int64_t cy) {
     const double wz = static_cast<double>(std::min<int64_t>(d.z, cz + 2 * budget.hz));
     const double wy = static_cast<double>(std::min<int64_t>(d.y, cy + 2 * budget.hy));
@@ -525,6 +529,9 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   });
 
   // ---- pass 2: derivatives, LH values, histograms, bins ----
+  // The despike's threshold: a fraction of the thresholds' range (despikeThreshold's, in core).
+  const double despikeAt = options.despike > 0 ? options.despike * lhTrace.thresholdRange : 0;
+  std::vector<uint64_t> spikes{0};
   const std::size_t cells = static_cast<std::size_t>(bins) * bins;
   std::vector<uint64_t> standard(cells, 0), mirrored(cells, 0);
   ProbeSamples probe = emptyProbeSamples(d);
@@ -534,7 +541,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     const std::size_t tb = voxelSize(type);
     ProgressStage progress(ctx, "lh", static_cast<uint64_t>((slab1 - slab0) * plan.bands));
     together([&] {
-    UninitVector<std::byte> window, band;
+    UninitVector<std::byte> window, band, clean;
     int64_t bufZ0 = 0, bufZ1 = 0;  // the slices window holds
     // Every band's arrays reuse the last band's memory (fresh pages cost more than the copies).
     GradientField grad;
@@ -579,6 +586,14 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
                           window.data() + (static_cast<std::size_t>(z * ny + wy0) * static_cast<std::size_t>(nx)) * tb, rowBytes);
           });
           voxelsOf = band.data();
+        }
+        if (despikeAt > 0) {
+          // The window's voxels whose neighbourhood it holds, despiked as the in-core analysis
+          // despikes them; the outermost halo layer (not known here) is needed by no core voxel.
+          resizeLarge(clean, static_cast<std::size_t>(nx * wny * wnz) * tb);
+          spikes[0] += static_cast<uint64_t>(
+              despikeWindow(wrap(g, type, wny, wnz, voxelsOf), despikeAt, clean.data(), d, wy0, wz0, y0, y1, z0, z1));
+          voxelsOf = clean.data();
         }
         const Volume v = wrap(g, type, wny, wnz, voxelsOf);
         computeGradient(v, lhTrace.derivatives, grad, st.inner);
@@ -682,11 +697,14 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   // ---- the histograms on rank 0, mean shift once there, its clusters to every rank ----
   ranks.sum(standard, false);
   ranks.sum(mirrored, false);
+  ranks.sum(spikes, true);
   if (co.visibilityExponent > 0) gatherProbeSamples(probe, ranks);
   AnalysisResult r;
   r.derivatives = lhTrace.derivatives;
   r.tailThreshold = lhTrace.tails() ? lhTrace.tailGradientThreshold : 0;
   r.noise = noise;
+  r.spikes = static_cast<int64_t>(spikes[0]);
+  if (r.spikes > 0) sum.notes.push_back(despikeNote(r.spikes, options.despike));
   Classification c;
   std::vector<int32_t> binCluster;
   together([&] {
