@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <numbers>
+#include <utility>
 
 #include "analysis/pipeline.hpp"
 #include "core/error.hpp"
@@ -27,6 +28,15 @@ CaseResult run(const std::string& name, const Method& m) {
   const Truth truth = computeTruth(qc.phantom);
   Session s(makeCaseVolume(qc));
   return evaluate(s, qc, truth, m);
+}
+
+// Two methods on one case at this size, on one session (the analyses they share computed once).
+std::pair<CaseResult, CaseResult> runBoth(const std::string& name, int side, const Method& a, const Method& b) {
+  const QualityCase qc = suiteCase(name, side);
+  const Truth truth = computeTruth(qc.phantom);
+  Session s(makeCaseVolume(qc));
+  CaseResult first = evaluate(s, qc, truth, a);
+  return {std::move(first), evaluate(s, qc, truth, b)};
 }
 
 const BoundaryScore& boundary(const CaseResult& r, const std::string& name) {
@@ -309,14 +319,10 @@ TEST(QualityScores, OffDiagonalApartGivesEachOfFiveBoundariesOneCluster) {
 // picture (0.021 with the bound at half and the stray mode; 0.038 with the merge alone). The
 // tails from the noise (next test) then meet b|c's coverage too.
 TEST(QualityScores, FiveMaterialsWithTheDefaultsEveryBoundaryVisible) {
-  const QualityCase qc = suiteCase("five", 64);
-  const Truth truth = computeTruth(qc.phantom);
-  Session s(makeCaseVolume(qc));
   Method before = defaultMethod();
   before.options.mergeMisplacedModes = before.options.fadeOccluders = before.options.roomForCapped = false;
   before.analysis.tailFromNoise = false;  // the defaults of that round (the tails from the noise came later)
-  const CaseResult old = evaluate(s, qc, truth, before);
-  const CaseResult now = evaluate(s, qc, truth, defaultMethod());
+  const auto [old, now] = runBoth("five", 64, before, defaultMethod());
   EXPECT_LT(boundary(old, "air|a").coverage, 0.8);
   EXPECT_GT(boundary(now, "air|a").coverage, 0.85);
   EXPECT_LT(old.minVisibility(), 0.03);
@@ -332,13 +338,9 @@ TEST(QualityScores, FiveMaterialsWithTheDefaultsEveryBoundaryVisible) {
 // the clusters stay (the histograms are the same) and so does every other target: the defaults
 // meet every target there.
 TEST(QualityScores, TailsFromTheNoiseCoverTheFiveMaterialsWeakestBoundary) {
-  const QualityCase qc = suiteCase("five", 64);
-  const Truth truth = computeTruth(qc.phantom);
-  Session s(makeCaseVolume(qc));
   Method fixed = defaultMethod();
   fixed.analysis.tailFromNoise = false;
-  const CaseResult plain = evaluate(s, qc, truth, fixed);
-  const CaseResult now = evaluate(s, qc, truth, defaultMethod());
+  const auto [plain, now] = runBoth("five", 64, fixed, defaultMethod());
   EXPECT_LT(boundary(plain, "b|c").coverage, 0.8);
   EXPECT_GT(boundary(now, "b|c").coverage, 0.84);
   EXPECT_GT(now.minCoverage(), 0.8);
