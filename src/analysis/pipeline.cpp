@@ -194,9 +194,10 @@ double despikeThreshold(const Volume& v, const AnalysisOptions& o, const LhOptio
   return o.despike * (traced.thresholdRange > 0 ? traced.thresholdRange : v.range().width());
 }
 
-AnalysedVolume analysedVolume(const Volume& v, const AnalysisOptions& o, const LhOptions& traced) {
+AnalysedVolume analysedVolume(const Volume& v, const AnalysisOptions& o) {
   AnalysedVolume a;
-  if (std::optional<Volume> d = despiked(v, despikeThreshold(v, o, traced), &a.spikes))
+  a.traced = lhOptionsFor(v, o, &a.noise);
+  if (std::optional<Volume> d = despiked(v, despikeThreshold(v, o, a.traced), &a.spikes))
     a.despiked = std::make_shared<const Volume>(std::move(*d));
   return a;
 }
@@ -204,7 +205,7 @@ AnalysedVolume analysedVolume(const Volume& v, const AnalysisOptions& o, const L
 AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& options, ArtifactStore* store, const TaskContext& ctx) {
   validate(options);
   if (auto problem = valueScaleProblem(v)) throw InputError("volume", *problem);
-  return analyzeVolume(v, analysedVolume(v, options, lhOptionsFor(v, options)), options, store, ctx);
+  return analyzeVolume(v, analysedVolume(v, options), options, store, ctx);
 }
 
 AnalysisResult analyzeVolume(const Volume& raw, const AnalysedVolume& analysed, const AnalysisOptions& options, ArtifactStore* store,
@@ -214,7 +215,8 @@ AnalysisResult analyzeVolume(const Volume& raw, const AnalysedVolume& analysed, 
   if (auto problem = valueScaleProblem(raw)) throw InputError("volume", *problem);
   AnalysisOptions o = options;
   AnalysisResult r;
-  o.lh = lhOptionsFor(raw, options, &r.noise);
+  o.lh = analysed.traced;
+  r.noise = analysed.noise;
   r.derivatives = o.lh.derivatives;
   r.tailThreshold = o.lh.tails() ? o.lh.tailGradientThreshold : 0;
   r.spikes = analysed.spikes;

@@ -116,9 +116,12 @@ FloatField secondDerivativeCached(const Volume& v, const GradientField& g, const
 // CancelledError when ctx's token is set.
 AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, ArtifactStore* store, const TaskContext& ctx = {});
 
-// The volume the analysis computes on (AnalysisOptions::despike): despiked is null where no voxel
-// was replaced (or despike is 0), and the analysis then computes on v itself.
+// What the analysis of v with options o computes on, resolved once: the tracing options
+// (lhOptionsFor, with the noise it measured) and the despiked volume (AnalysisOptions::despike),
+// null where no voxel was replaced (or despike is 0): the analysis then computes on v itself.
 struct AnalysedVolume {
+  LhOptions traced;
+  NoiseEstimate noise;
   std::shared_ptr<const Volume> despiked;
   int64_t spikes = 0;
   const Volume& of(const Volume& v) const { return despiked ? *despiked : v; }
@@ -126,9 +129,9 @@ struct AnalysedVolume {
 // The despike's threshold in intensity units for these resolved tracing options (lhOptionsFor's)
 // on v: AnalysisOptions::despike of the thresholds' range; 0 when off.
 double despikeThreshold(const Volume& v, const AnalysisOptions& o, const LhOptions& traced);
-AnalysedVolume analysedVolume(const Volume& v, const AnalysisOptions& o, const LhOptions& traced);
-// analyzeVolume with the analysed volume already made (analysedVolume(v, o, lhOptionsFor(v, o))):
-// the session's, which traces single voxels on the same values.
+AnalysedVolume analysedVolume(const Volume& v, const AnalysisOptions& o);
+// analyzeVolume with its analysedVolume(v, o) already made: the session's, which traces single
+// voxels on the same values with the same options.
 AnalysisResult analyzeVolume(const Volume& v, const AnalysedVolume& analysed, const AnalysisOptions& o, ArtifactStore* store,
                              const TaskContext& ctx = {});
 

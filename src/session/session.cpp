@@ -191,8 +191,7 @@ struct Session::Impl {
   std::shared_ptr<GradientField> gradient;
   std::optional<FloatField> secondDerivative;
   std::optional<LhTracer> tracer;
-  std::optional<LhOptions> traced;  // lhOptionsFor(volume, analysisOptions), once per options
-  std::optional<AnalysedVolume> analysed;  // the despiked volume (AnalysisOptions::despike), once per options
+  std::optional<AnalysedVolume> analysed;  // analysedVolume(volume, analysisOptions), once per options
   std::optional<LhHistogram> builtHistogram[2];  // standard, mirrored (when the analysis lacks them)
 
   std::shared_ptr<const Classification> classification;
@@ -351,14 +350,11 @@ struct Session::Impl {
   }
 
   // The tracing options of the analysis (the kernel matched to the volume, the thresholds' range).
-  const LhOptions& tracing() {
-    if (!traced) traced = lhOptionsFor(loadVolume(), analysisOptions);
-    return *traced;
-  }
+  const LhOptions& tracing() { return despikedVolume().traced; }
 
   // What the analysis computes on: the volume, despiked where it has spikes.
   const AnalysedVolume& despikedVolume() {
-    if (!analysed) analysed = lhvis::analysedVolume(loadVolume(), analysisOptions, tracing());
+    if (!analysed) analysed = lhvis::analysedVolume(loadVolume(), analysisOptions);
     return *analysed;
   }
   const Volume& analysedVolume() { return despikedVolume().of(loadVolume()); }
@@ -554,7 +550,6 @@ void Session::setAnalysisOptions(const AnalysisOptions& options) {
   impl_->stopJob();
   impl_->stopLabelJob();
   impl_->analysisOptions = options;
-  impl_->traced.reset();
   impl_->analysed.reset();
   // The histograms' range follows the options (AnalysisOptions::histogramPercentile); a session
   // from an analysis folder without its volume reads it when it needs it.
