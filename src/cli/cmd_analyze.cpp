@@ -56,7 +56,7 @@ bool runStreamed(const AnalyzeOptions& o, const AnalysisOptions& ao, const Class
   if (!forced) {
     // Automatic: only when the in-core analysis would not fit in the memory available now.
     if (!source) return false;
-    const uint64_t need = inCoreWorkingSetBytes(source->geometry(), source->type(), outputs);
+    const uint64_t need = inCoreWorkingSetBytes(source->geometry(), source->type(), outputs, ao);
     const uint64_t available = availableMemoryBytes();
     if (available == 0 || need <= available) return false;
     if (streamingProblem(co)) return false;  // the in-core run then says what does not fit

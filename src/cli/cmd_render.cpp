@@ -67,7 +67,8 @@ std::string inputToRender(const RenderCliOptions& o) {
   if (!probe) return o.input.path;
   const uint64_t limit = o.memoryLimit.empty() ? availableMemoryBytes() : parseByteSize("--memory-limit", o.memoryLimit);
   const AnalysisOutputs outputs = AnalysisOutputs::classification();
-  const uint64_t need = inCoreWorkingSetBytes(probe->geometry(), probe->type(), outputs);
+  const AnalysisOptions ao = toAnalysisOptions(o.analysis);
+  const uint64_t need = inCoreWorkingSetBytes(probe->geometry(), probe->type(), outputs, ao);
   if (limit == 0 || need <= limit) return o.input.path;
   if (o.pyramid.empty())
     throw InputError(o.input.path, fmt::format("rendering it needs about {:.2f} GiB in memory, {:.2f} GiB are available: give "
@@ -76,7 +77,7 @@ std::string inputToRender(const RenderCliOptions& o) {
                                                gib(need), gib(limit)));
   for (int k : pyramidLevelsIn(o.pyramid)) {
     const Geometry lg = pyramidGeometry(probe->geometry(), k);
-    if (inCoreWorkingSetBytes(lg, probe->type(), outputs) > limit) continue;
+    if (inCoreWorkingSetBytes(lg, probe->type(), outputs, ao) > limit) continue;
     const std::string file = pyramidFile(o.pyramid, k).string();
     if (!o.run.quiet)
       std::fprintf(stderr, "%s needs about %.2f GiB to render, %.2f GiB are available: rendering level %d of its pyramid "

@@ -108,10 +108,11 @@ constexpr uint64_t kBaselineBytes = uint64_t{160} << 20;
 
 }  // namespace
 
-uint64_t inCoreWorkingSetBytes(const Geometry& g, VoxelType type, const AnalysisOutputs& outputs) {
+uint64_t inCoreWorkingSetBytes(const Geometry& g, VoxelType type, const AnalysisOutputs& outputs, const AnalysisOptions& ao) {
   const auto n = static_cast<uint64_t>(g.dims.count());
   // The volume, the gradient texels, f'', the LH values and the labels, all held at once.
   uint64_t b = n * (voxelSize(type) + sizeof(GradientSample) + sizeof(float) + sizeof(LhSample));
+  if (ao.despike > 0) b += n * voxelSize(type);  // the despiked copy
   if (outputs.needsLabels()) b += n * sizeof(uint16_t);
   return b + kBaselineBytes;
 }

@@ -79,8 +79,10 @@ SlabPlan planSlabs(const Geometry& g, VoxelType type, const AnalysisOptions& ao,
                    const StreamingOptions& so);
 
 // What the in-core analysis of such a volume holds at its peak (bytes), to decide when streaming
-// is needed: about 30 bytes per voxel with every output.
-uint64_t inCoreWorkingSetBytes(const Geometry& g, VoxelType type, const AnalysisOutputs& outputs);
+// is needed: about 30 bytes per voxel with every output, and with AnalysisOptions::despike on a
+// copy of the volume (made only where a voxel is replaced: counted as the worst case).
+uint64_t inCoreWorkingSetBytes(const Geometry& g, VoxelType type, const AnalysisOutputs& outputs,
+                               const AnalysisOptions& ao = {});
 
 // Whether the classification options can be streamed; the reason when not.
 std::optional<std::string> streamingProblem(const ClassificationOptions& co);
