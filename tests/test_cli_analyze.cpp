@@ -448,6 +448,11 @@ TEST(CliAnalyze, TailsFromTheNoiseByDefaultOffWithAFlag) {
   EXPECT_FALSE(t["tail_from_noise"].get<bool>());
   EXPECT_EQ(t["tail_threshold_applied"].get<double>(), 0.0);
   EXPECT_EQ(t["despike"].get<double>(), 0.0);
+  // A despike outside [0, 1]: one message naming the flag, exit status 2, no folder.
+  const test::RunResult bad = test::runLhvis({"analyze", phantom, "-o", (tmp / "bad").string(), "--no-cache", "--despike", "2"});
+  EXPECT_EQ(bad.exitCode, 2);
+  EXPECT_NE(bad.err.find("--despike"), std::string::npos) << bad.err;
+  EXPECT_FALSE(fs::exists(tmp / "bad" / "report.json"));
 }
 
 }  // namespace
