@@ -189,15 +189,14 @@ void validate(const AnalysisOptions& o) {
   optcheck::real("AnalysisOptions.despike", o.despike, 0, 1, "(fraction of the range; 0: off)");
 }
 
-double despikeThreshold(const Volume& v, const AnalysisOptions& o, const LhOptions& traced) {
-  if (!(o.despike > 0)) return 0;
-  return o.despike * (traced.thresholdRange > 0 ? traced.thresholdRange : v.range().width());
+double despikeThreshold(const AnalysisOptions& o, const LhOptions& traced) {
+  return o.despike > 0 ? o.despike * traced.thresholdRange : 0;
 }
 
 AnalysedVolume analysedVolume(const Volume& v, const AnalysisOptions& o) {
   AnalysedVolume a;
   a.traced = lhOptionsFor(v, o, &a.noise);
-  if (std::optional<Volume> d = despiked(v, despikeThreshold(v, o, a.traced), &a.spikes))
+  if (std::optional<Volume> d = despiked(v, despikeThreshold(o, a.traced), &a.spikes))
     a.despiked = std::make_shared<const Volume>(std::move(*d));
   return a;
 }

@@ -126,9 +126,10 @@ struct AnalysedVolume {
   int64_t spikes = 0;
   const Volume& of(const Volume& v) const { return despiked ? *despiked : v; }
 };
-// The despike's threshold in intensity units for these resolved tracing options (lhOptionsFor's)
-// on v: AnalysisOptions::despike of the thresholds' range; 0 when off.
-double despikeThreshold(const Volume& v, const AnalysisOptions& o, const LhOptions& traced);
+// The despike's threshold in intensity units for these resolved tracing options (lhOptionsFor's,
+// or the streamed analysis' own, whose thresholdRange is set wherever the despike is on):
+// AnalysisOptions::despike of the thresholds' range; 0 when off.
+double despikeThreshold(const AnalysisOptions& o, const LhOptions& traced);
 AnalysedVolume analysedVolume(const Volume& v, const AnalysisOptions& o);
 // analyzeVolume with its analysedVolume(v, o) already made: the session's, which traces single
 // voxels on the same values with the same options.

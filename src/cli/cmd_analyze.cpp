@@ -152,9 +152,9 @@ void runAnalyze(const AnalyzeOptions& o) {
                  o.input.path.c_str(), static_cast<long long>(d.x), static_cast<long long>(d.y), static_cast<long long>(d.z),
                  session.timings().at("lh"), session.cacheHits().at("lh") ? "from cache" : "computed", c.clusters.size(),
                  boundaries, dir.c_str());
-    if (std::string note = matchedKernelNote(session.analyze().derivatives, session.geometry().spacing); !note.empty())
-      std::fprintf(stderr, "note: %s\n", note.c_str());
     const AnalysisResult& applied = session.analyze();
+    if (std::string note = matchedKernelNote(applied.derivatives, session.geometry().spacing); !note.empty())
+      std::fprintf(stderr, "note: %s\n", note.c_str());
     if (applied.spikes > 0) std::fprintf(stderr, "note: %s\n", despikeNote(applied.spikes, session.analysisOptions().despike).c_str());
     if (std::string note = noiseTailNote(applied.tailThreshold, session.analysisOptions().lh.tailGradientThreshold, applied.noise);
         !note.empty())

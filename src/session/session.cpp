@@ -294,7 +294,7 @@ struct Session::Impl {
     if (analysis && complete) return *analysis;
     const Volume& v = loadVolume();
     checkValueScale(v);
-    AnalysisResult r = analyzeVolume(v, despikedVolume(), lazyD2(analysisOptions), store.get(), ctx);
+    AnalysisResult r = analyzeVolume(v, analysedInput(), lazyD2(analysisOptions), store.get(), ctx);
     install(std::move(r));
     return *analysis;
   }
@@ -350,14 +350,15 @@ struct Session::Impl {
   }
 
   // The tracing options of the analysis (the kernel matched to the volume, the thresholds' range).
-  const LhOptions& tracing() { return despikedVolume().traced; }
+  const LhOptions& tracing() { return analysedInput().traced; }
 
-  // What the analysis computes on: the volume, despiked where it has spikes.
-  const AnalysedVolume& despikedVolume() {
+  // What the analysis computes on, resolved once per options: the tracing options and the volume,
+  // despiked where it has spikes (analysedVolume() below is that volume itself).
+  const AnalysedVolume& analysedInput() {
     if (!analysed) analysed = lhvis::analysedVolume(loadVolume(), analysisOptions);
     return *analysed;
   }
-  const Volume& analysedVolume() { return despikedVolume().of(loadVolume()); }
+  const Volume& analysedVolume() { return analysedInput().of(loadVolume()); }
 
   const LhTracer& lhTracer(const TaskContext& ctx) {
     if (!tracer) {
@@ -567,7 +568,7 @@ void Session::startAnalysis(ProgressSink* progress) {
   m.loadVolume();
   m.checkValueScale(*m.volume);
   std::shared_ptr<const Volume> v = m.volume;
-  const AnalysedVolume analysed = m.despikedVolume();
+  const AnalysedVolume analysed = m.analysedInput();
   m.jobError.clear();
   m.job = std::make_unique<AnalysisJob>();
   AnalysisJob* job = m.job.get();

@@ -530,8 +530,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   });
 
   // ---- pass 2: derivatives, LH values, histograms, bins ----
-  // The despike's threshold: a fraction of the thresholds' range (despikeThreshold's, in core).
-  const double despikeAt = options.despike > 0 ? options.despike * lhTrace.thresholdRange : 0;
+  const double despikeAt = despikeThreshold(options, lhTrace);
   std::vector<uint64_t> spikes{0};
   const std::size_t cells = static_cast<std::size_t>(bins) * bins;
   std::vector<uint64_t> standard(cells, 0), mirrored(cells, 0);
