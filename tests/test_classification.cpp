@@ -3,6 +3,8 @@
 #include <filesystem>
 #include <fstream>
 #include <numbers>
+#include <array>
+#include <algorithm>
 
 #include <gtest/gtest.h>
 #include <itkNrrdImageIO.h>
@@ -583,6 +585,68 @@ TEST(Classification, MisplacedModeOfTheFiveMaterialsMergesIntoAirA) {
   EXPECT_GT(strays, 3000);
   EXPECT_GT(b.clusters[static_cast<std::size_t>(mergedAirA)].histogramWeight,
             a.clusters[static_cast<std::size_t>(airA)].histogramWeight);
+}
+
+// The recovered boundaries (the default) on the five materials at 96 a side: a's and b's heavy
+// peaks absorb air|a, a|b and b|c on the whole histogram at bandwidth 0.2; mean shift on the
+// boundary bins alone finds them, each between two materials, and they become clusters of their
+// own. The one click follows them as the labels do; off, the classification is the whole
+// histogram's alone.
+TEST(Classification, RecoveredBoundariesOfFiveMaterialsAt96) {
+  PhantomOptions po;
+  po.kind = PhantomKind::FiveMaterials;
+  po.dims = {96, 96, 96};
+  const Volume v = makePhantom(po);
+  AnalysisOptions ao;
+  ao.tailFromNoise = false;
+  ao.despike = 0;
+  ao.histogramPercentile = 0;
+  const AnalysisResult r = analyzeVolume(v, ao, nullptr);
+  ClassificationOptions off;
+  off.recoverBoundaries = false;
+  const Classification plain = classify(r.lh, r.histogram, v.dims(), v.range().width(), off);
+  const Classification c = classify(r.lh, r.histogram, v.dims(), v.range().width(), ClassificationOptions{});
+  EXPECT_TRUE(ClassificationOptions{}.recoverBoundaries);
+  EXPECT_FALSE(thesisClassificationOptions().recoverBoundaries);
+  EXPECT_TRUE(plain.recovered.empty());
+  EXPECT_TRUE(recoveredBoundariesNote(plain).empty());
+  const std::vector<int> ids = recoveredClusters(c);
+  ASSERT_EQ(ids.size(), 3u);
+  EXPECT_EQ(c.clusters.size(), plain.clusters.size() + 3);
+  // Each recovered cluster is a boundary between two of the five materials' values (20, 70, 120,
+  // 170, 230): air|a, a|b and b|c.
+  const auto material = [](double value) {
+    for (int m = 0; m < 5; ++m)
+      if (std::abs(value - std::array{20.0, 70.0, 120.0, 170.0, 230.0}[static_cast<std::size_t>(m)]) < 5) return m;
+    return -1;
+  };
+  std::vector<std::pair<int, int>> pairs;
+  for (int id : ids) {
+    const ClusterInfo& ci = c.clusters[static_cast<std::size_t>(id)];
+    EXPECT_TRUE(ci.boundary) << ci.name;
+    EXPECT_GT(ci.histogramWeight, 1000) << ci.name;
+    pairs.push_back({material(ci.modeLow), material(ci.modeHigh)});
+  }
+  std::sort(pairs.begin(), pairs.end());
+  EXPECT_EQ(pairs, (std::vector<std::pair<int, int>>{{0, 1}, {1, 2}, {2, 3}}));
+  EXPECT_NE(recoveredBoundariesNote(c).find("3 boundaries"), std::string::npos) << recoveredBoundariesNote(c);
+  // The recovered clusters' voxels came from materials: the boundaries' counts of the whole
+  // histogram's clusters stay, the materials' fall.
+  double plainMaterials = 0, nowMaterials = 0;
+  for (const ClusterInfo& ci : plain.clusters) plainMaterials += ci.boundary ? 0 : ci.histogramWeight;
+  for (const ClusterInfo& ci : c.clusters) nowMaterials += ci.boundary ? 0 : ci.histogramWeight;
+  EXPECT_LT(nowMaterials, plainMaterials);
+  // The one click agrees with the labels on the recovered clusters' voxels (every 7th of them).
+  const LhTracer tracer(v, r.gradient, lhOptionsFor(v, ao));
+  int checked = 0;
+  for (std::size_t i = 0; i < c.labels.size(); i += 7) {
+    const int label = c.labels[i] - 1;
+    if (std::find(ids.begin(), ids.end(), label) == ids.end()) continue;
+    const int64_t x = static_cast<int64_t>(i) % 96, y = static_cast<int64_t>(i) / 96 % 96, z = static_cast<int64_t>(i) / (96 * 96);
+    EXPECT_EQ(clusterOfVoxel(c, r.histogram, tracer, r.lh.secondDerivative, x, y, z), label) << x << " " << y << " " << z;
+    if (++checked == 400) break;
+  }
+  EXPECT_EQ(checked, 400);
 }
 
 }  // namespace

@@ -300,6 +300,37 @@ TEST(CliAnalyze, MergedModesAndTheBalancePastItsBoundByDefaultOffWithFlags) {
   EXPECT_TRUE(slurp(w.on / "tf.json") != slurp(w.off / "tf.json"));
 }
 
+// The recovered boundaries (the default) on the five materials at 96 a side: three boundary clusters
+// more than the whole histogram's, named on stderr and counted in clusters.json;
+// --no-recover-boundaries and --method thesis cluster the whole histogram alone.
+TEST(CliAnalyze, RecoveredBoundariesByDefaultOffWithAFlagAndForTheThesis) {
+  test::TempDir tmp;
+  const std::string phantom = (tmp / "five96.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "five", "--size", "96", "-o", phantom, "-q"}).exitCode, 0);
+  const auto on = test::runLhvis({"analyze", phantom, "-o", (tmp / "on").string(), "--no-cache", "--outputs", "classification"});
+  ASSERT_EQ(on.exitCode, 0) << on.err;
+  EXPECT_NE(on.err.find("note: 3 boundaries that materials' basins absorbed recovered"), std::string::npos) << on.err;
+  EXPECT_NE(on.err.find("boundary 68|121"), std::string::npos) << on.err;
+  const auto off = test::runLhvis({"analyze", phantom, "-o", (tmp / "off").string(), "--no-cache", "--outputs", "classification",
+                                   "--no-recover-boundaries"});
+  ASSERT_EQ(off.exitCode, 0) << off.err;
+  EXPECT_EQ(off.err.find("recovered"), std::string::npos) << off.err;
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", (tmp / "thesis").string(), "--no-cache", "-q", "--outputs", "classification",
+                            "--method", "thesis"})
+                .exitCode,
+            0);
+  const auto a = nlohmann::json::parse(slurp(tmp / "on" / "clusters.json"));
+  const auto b = nlohmann::json::parse(slurp(tmp / "off" / "clusters.json"));
+  const auto t = nlohmann::json::parse(slurp(tmp / "thesis" / "clusters.json"));
+  EXPECT_EQ(a["clusters"].size(), b["clusters"].size() + 3);
+  EXPECT_TRUE(a["parameters"]["recover_boundaries"].get<bool>());
+  EXPECT_EQ(a["parameters"]["boundaries_recovered"].get<int>(), 3);
+  EXPECT_FALSE(b["parameters"]["recover_boundaries"].get<bool>());
+  EXPECT_EQ(b["parameters"]["boundaries_recovered"].get<int>(), 0);
+  EXPECT_FALSE(t["parameters"]["recover_boundaries"].get<bool>());
+  EXPECT_TRUE(slurp(tmp / "on" / "labels.nrrd") != slurp(tmp / "off" / "labels.nrrd"));
+}
+
 // The holders apart (the default) on the container phantom: one more label, the holder's, and the
 // automatic picture draws it faint; --no-holders-apart and --method thesis keep one label per
 // cluster and the holder as opaque as the object.

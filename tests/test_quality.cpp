@@ -374,6 +374,27 @@ TEST(QualityScores, DespikeTakesTheOutliersHalosOutOfTheBoundaries) {
   EXPECT_EQ(a.minVisibility(), b.minVisibility());
 }
 
+// The recovered boundaries (the default) on the five materials at 96 a side, where a's and b's
+// peaks absorb a|b and b|c on the whole histogram (purity 0.15, b|c's share of the picture 0): with
+// them every boundary has its own cluster of purity 0.9 or more, each seen in the picture; at the
+// suite's 40 a side nothing is absorbed and the scores are bit for bit the same.
+TEST(QualityScores, RecoveredBoundariesGiveTheFiveMaterialsAt96TheirClusters) {
+  Method kept = defaultMethod();
+  kept.options.recoverBoundaries = false;
+  const auto [before, now] = runBoth("five", 96, kept, defaultMethod());
+  EXPECT_LT(before.minPurity(), 0.5);
+  EXPECT_LT(boundary(before, "b|c").visibility, 0.01);
+  EXPECT_TRUE(now.allOwn());
+  EXPECT_GT(now.minPurity(), 0.9);
+  EXPECT_GT(now.minCoverage(), 0.85);
+  EXPECT_GT(boundary(now, "b|c").visibility, 0.05);
+  EXPECT_GT(now.minVisibility(), 0.03);  // a|d, the smallest: 0.041 (docs/quality.md)
+  const CaseResult a = run("five", kept), b = run("five", defaultMethod());
+  EXPECT_EQ(a.minPurity(), b.minPurity());
+  EXPECT_EQ(a.minCoverage(), b.minCoverage());
+  EXPECT_EQ(a.minVisibility(), b.minVisibility());
+}
+
 // The same scores with the diagonal apart for one thread and for all.
 TEST(QualityScores, OffDiagonalApartSameForAnyThreadCount) {
   Method m = thesisMethod();

@@ -154,6 +154,7 @@ ClassificationOptions takeClassificationKeywords(Keywords& kw, KeywordNames& nam
   kw.take("holders_apart", c.holdersApart);
   kw.take("reclaim_boundary_bins", c.reclaimBoundaryBins);
   kw.take("merge_misplaced_modes", c.mergeMisplacedModes);
+  kw.take("recover_boundaries", c.recoverBoundaries);
   kw.take("fade_occluders", c.fadeOccluders);
   kw.take("room_for_capped", c.roomForCapped);
   kw.take("opacity_by_size", c.opacitySizeExponent);

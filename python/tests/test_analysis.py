@@ -250,6 +250,12 @@ def test_issue_13_keywords(volume, phantom_file, work):
     c = lhvis.analyze(volume).cluster(reclaim_boundary_bins=False)
     assert c.to_dict() == json.loads((d / "clusters.json").read_text())
     assert c.to_dict()["parameters"]["reclaim_boundary_bins"] is False
+    d = work / "analysis_recover"
+    run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--no-recover-boundaries", "--outputs", "classification")
+    c = lhvis.analyze(volume).cluster(recover_boundaries=False)
+    assert c.to_dict() == json.loads((d / "clusters.json").read_text())
+    assert c.to_dict()["parameters"]["recover_boundaries"] is False
+    assert lhvis.analyze(volume).cluster().to_dict()["parameters"]["recover_boundaries"] is True
     d = work / "analysis_modes"
     run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--no-merge-misplaced-modes", "--no-fade-occluders",
             "--no-room-for-capped", "--outputs", "classification")

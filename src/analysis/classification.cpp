@@ -24,6 +24,7 @@ ClassificationOptions thesisClassificationOptions() {
   o.visibilityExponent = 0;
   o.holdersApart = false;
   o.reclaimBoundaryBins = false;
+  o.recoverBoundaries = false;
   o.mergeMisplacedModes = false;
   return o;
 }
@@ -232,30 +233,42 @@ int partOfBin(const LhHistogram& h, int x, int y, double valueRange, double diag
 
 constexpr int kParts = 3;
 
+// Each bin's part (partOfBin) of a grid of h.
+std::vector<int> binParts(const WeightedGrid2D& grid, const LhHistogram& h, double valueRange, double diagonalFraction) {
+  std::vector<int> partOf(grid.weights.size());
+  for (int y = 0; y < grid.height; ++y)
+    for (int x = 0; x < grid.width; ++x)
+      partOf[static_cast<std::size_t>(y) * grid.width + x] = partOfBin(h, x, y, valueRange, diagonalFraction);
+  return partOf;
+}
+
+// Part p of grid: its bins' weights (a boundary part's transformed by w), every other bin 0.
+WeightedGrid2D partGrid(const WeightedGrid2D& grid, const std::vector<int>& partOf, int p,
+                        ClassificationOptions::BoundaryWeighting w) {
+  using W = ClassificationOptions::BoundaryWeighting;
+  WeightedGrid2D g;
+  g.width = grid.width;
+  g.height = grid.height;
+  g.weights.assign(grid.weights.size(), 0.0);
+  for (std::size_t b = 0; b < grid.weights.size(); ++b) {
+    if (partOf[b] != p) continue;
+    const double n = grid.weights[b];
+    g.weights[b] = p == 0 || w == W::None ? n : w == W::Sqrt ? std::sqrt(n) : std::log1p(n);
+  }
+  return g;
+}
+
 // Mean shift on each part alone (the boundary parts with their weights transformed), the results
 // joined into one: clusters ordered by decreasing voxel count, ties by mode (y, then x), as
 // meanShift orders its own; modes sorted by (x, then y).
 MeanShiftResult separatedMeanShift(const WeightedGrid2D& grid, const LhHistogram& h, double valueRange,
                                    const ClassificationOptions& o, const MeanShiftOptions& ms,
                                    std::vector<Classification::Part>* partsOut) {
-  using W = ClassificationOptions::BoundaryWeighting;
   std::vector<Classification::Part> parts(kParts);
-  std::vector<int> partOf(grid.weights.size());
-  for (int y = 0; y < grid.height; ++y)
-    for (int x = 0; x < grid.width; ++x)
-      partOf[static_cast<std::size_t>(y) * grid.width + x] = partOfBin(h, x, y, valueRange, o.diagonalFraction);
+  const std::vector<int> partOf = binParts(grid, h, valueRange, o.diagonalFraction);
   for (int p = 0; p < kParts; ++p) {
     Classification::Part& part = parts[static_cast<std::size_t>(p)];
-    part.grid.width = grid.width;
-    part.grid.height = grid.height;
-    part.grid.weights.assign(grid.weights.size(), 0.0);
-    for (std::size_t b = 0; b < grid.weights.size(); ++b) {
-      if (partOf[b] != p) continue;
-      const double n = grid.weights[b];
-      part.grid.weights[b] = p == 0 || o.boundaryWeighting == W::None ? n
-                             : o.boundaryWeighting == W::Sqrt         ? std::sqrt(n)
-                                                                      : std::log1p(n);
-    }
+    part.grid = partGrid(grid, partOf, p, o.boundaryWeighting);
     part.result = meanShift(part.grid, ms);
   }
   // A boundary part's cluster whose mode has |H - L| below the bandwidth (in bins) is a material's
@@ -396,6 +409,69 @@ void reclaimBoundaryBins(MeanShiftResult& r, const WeightedGrid2D& grid, const L
   if (moved) recountClusters(r, grid);
 }
 
+// ClassificationOptions::recoverBoundaries on r (mean shift on the whole grid of h): mean shift on
+// each boundary part alone (above and below the diagonal), as separateDiagonal runs it; a cluster
+// of a part whose mode is off the diagonal by the bandwidth or more (not a material's noise halo),
+// lies in a material's basin of r and joins two of r's materials (its L and H each within
+// diagonalFraction of the value range, isBoundaryMode's tolerance, of a different material's
+// mode) is a boundary the material absorbed. It becomes a cluster of
+// r (ids after r's, in the parts' order), with its mode, and takes its bins of the part that r gave
+// to materials; bins in r's boundary clusters stay. recovered gets the parts (their clusters' ids
+// in r, -1 for those not recovered), empty where nothing was recovered.
+void recoverBoundaries(MeanShiftResult& r, const WeightedGrid2D& grid, const LhHistogram& h, double valueRange,
+                       double diagonalFraction, const MeanShiftOptions& ms, std::vector<Classification::Part>* recovered) {
+  const std::vector<int> partOf = binParts(grid, h, valueRange, diagonalFraction);
+  const std::vector<bool> boundary = boundaryClusters(h, r, valueRange, diagonalFraction);
+  const auto isMaterial = [&](int32_t c) { return c >= 0 && !boundary[static_cast<std::size_t>(c)]; };
+  // The materials' values, and the one a value belongs to (-1: none within the tolerance).
+  std::vector<double> materialValue;
+  for (const MeanShiftCluster& m : r.clusters)
+    if (!boundary[static_cast<std::size_t>(m.id)]) materialValue.push_back(0.5 * (h.intensityAt(m.mode.x) + h.intensityAt(m.mode.y)));
+  for (const MeanShiftCluster& m : meanShift(partGrid(grid, partOf, 0, ClassificationOptions::BoundaryWeighting::None), ms).clusters)
+    materialValue.push_back(0.5 * (h.intensityAt(m.mode.x) + h.intensityAt(m.mode.y)));
+  const auto materialOf = [&](double v) {
+    int best = -1;
+    for (std::size_t i = 0; i < materialValue.size(); ++i)
+      if (std::abs(v - materialValue[i]) <= diagonalFraction * valueRange &&
+          (best < 0 || std::abs(v - materialValue[i]) < std::abs(v - materialValue[static_cast<std::size_t>(best)])))
+        best = static_cast<int>(i);
+    return best;
+  };
+  std::vector<Classification::Part> parts(kParts);
+  bool any = false;
+  for (int p = 1; p < kParts; ++p) {
+    Classification::Part& part = parts[static_cast<std::size_t>(p)];
+    part.grid = partGrid(grid, partOf, p, ClassificationOptions::BoundaryWeighting::None);
+    part.result = meanShift(part.grid, ms);
+    part.clusterId.assign(part.result.clusters.size(), -1);
+    for (const MeanShiftCluster& m : part.result.clusters) {
+      if (std::abs(m.mode.y - m.mode.x) < part.result.bandwidthBins) continue;
+      if (!isMaterial(clusterAt(grid, ms, r, m.mode))) continue;
+      const int a = materialOf(h.intensityAt(m.mode.x)), b = materialOf(h.intensityAt(m.mode.y));
+      if (a < 0 || b < 0 || a == b) continue;
+      MeanShiftCluster n = m;
+      n.id = static_cast<int>(r.clusters.size());
+      n.color = paletteColor(n.id);
+      r.clusters.push_back(n);
+      r.modes.push_back({m.mode, n.id});
+      part.clusterId[static_cast<std::size_t>(m.id)] = n.id;
+      any = true;
+    }
+    for (std::size_t b = 0; b < grid.weights.size(); ++b) {
+      const int32_t local = partOf[b] == p ? part.result.binCluster[b] : -1;
+      if (local >= 0 && part.clusterId[static_cast<std::size_t>(local)] >= 0 && isMaterial(r.binCluster[b]))
+        r.binCluster[b] = part.clusterId[static_cast<std::size_t>(local)];
+    }
+  }
+  if (any) {
+    std::stable_sort(r.modes.begin(), r.modes.end(), [](const MeanShiftMode& a, const MeanShiftMode& b) {
+      return a.position.x != b.position.x ? a.position.x < b.position.x : a.position.y < b.position.y;
+    });
+    recountClusters(r, grid);
+  }
+  if (recovered) *recovered = any ? std::move(parts) : std::vector<Classification::Part>{};
+}
+
 }  // namespace
 
 std::vector<int> misplacedModeTargets(const MeanShiftResult& r, const WeightedGrid2D& grid, const std::vector<bool>& boundary) {
@@ -438,7 +514,7 @@ namespace {
 // ClassificationOptions::mergeMisplacedModes on r (a clustering of grid, the histogram h): merges
 // the clusters misplacedModeTargets names, renumbers the rest in their order and recounts them.
 void mergeMisplacedModes(MeanShiftResult& r, const WeightedGrid2D& grid, const LhHistogram& h, double valueRange,
-                         double diagonalFraction) {
+                         double diagonalFraction, std::vector<Classification::Part>* recovered) {
   const std::vector<int> target = misplacedModeTargets(r, grid, boundaryClusters(h, r, valueRange, diagonalFraction));
   const std::size_t k = r.clusters.size();
   std::vector<int32_t> newId(k, -1);
@@ -454,6 +530,9 @@ void mergeMisplacedModes(MeanShiftResult& r, const WeightedGrid2D& grid, const L
   const auto remap = [&](int32_t c) { return c < 0 ? c : newId[static_cast<std::size_t>(target[static_cast<std::size_t>(c)])]; };
   for (int32_t& b : r.binCluster) b = remap(b);
   for (MeanShiftMode& m : r.modes) m.cluster = remap(m.cluster);
+  if (recovered)
+    for (Classification::Part& part : *recovered)
+      for (int& id : part.clusterId) id = remap(id);
   r.clusters = std::move(kept);
   recountClusters(r, grid);
 }
@@ -485,9 +564,12 @@ double stableBandwidth(const WeightedGrid2D& grid, const LhHistogram& histogram,
     MeanShiftResult r = clusterGrid(grid, histogram, valueRange, o, ms, nullptr);
     // The partition the classification would give at this bandwidth: the misplaced modes merged
     // (after the reclaimed bins, whose bins their voxels' centres count).
-    if (o.mergeMisplacedModes && !o.separateDiagonal) {
-      if (o.reclaimBoundaryBins) reclaimBoundaryBins(r, grid, histogram, valueRange, o.diagonalFraction);
-      mergeMisplacedModes(r, grid, histogram, valueRange, o.diagonalFraction);
+    if (!o.separateDiagonal) {
+      if (o.recoverBoundaries) recoverBoundaries(r, grid, histogram, valueRange, o.diagonalFraction, ms, nullptr);
+      if (o.mergeMisplacedModes) {
+        if (o.reclaimBoundaryBins) reclaimBoundaryBins(r, grid, histogram, valueRange, o.diagonalFraction);
+        mergeMisplacedModes(r, grid, histogram, valueRange, o.diagonalFraction, nullptr);
+      }
     }
     int boundaries = 0;
     for (const MeanShiftCluster& m : r.clusters)
@@ -525,15 +607,36 @@ Classification classifyHistogram(const LhHistogram& full, double valueRange, con
   c.grid = toGrid(c.histogram);
   c.options.meanShift.bandwidth = o.stableBandwidth ? stableBandwidth(c.grid, c.histogram, valueRange, o) : o.meanShift.bandwidth;
   c.result = clusterGrid(c.grid, c.histogram, valueRange, c.options, c.options.meanShift, &c.parts);
+  if (o.recoverBoundaries && !o.separateDiagonal)
+    recoverBoundaries(c.result, c.grid, c.histogram, valueRange, o.diagonalFraction, c.options.meanShift, &c.recovered);
   if (o.reclaimBoundaryBins && !o.separateDiagonal)
     reclaimBoundaryBins(c.result, c.grid, c.histogram, valueRange, o.diagonalFraction);
   if (o.mergeMisplacedModes && !o.separateDiagonal)
-    mergeMisplacedModes(c.result, c.grid, c.histogram, valueRange, o.diagonalFraction);
+    mergeMisplacedModes(c.result, c.grid, c.histogram, valueRange, o.diagonalFraction, &c.recovered);
   c.chosenBandwidth = c.options.meanShift.bandwidth;
   c.valueRange = valueRange;
   c.voxelCluster = nearestClusterFill(c.result.binCluster, c.histogram.bins);
   describeClusters(c, valueRange, o.diagonalFraction);
   return c;
+}
+
+std::vector<int> recoveredClusters(const Classification& c) {
+  std::vector<int> ids;
+  for (const Classification::Part& part : c.recovered)
+    for (int id : part.clusterId)
+      if (id >= 0 && std::find(ids.begin(), ids.end(), id) == ids.end()) ids.push_back(id);
+  std::sort(ids.begin(), ids.end());
+  return ids;
+}
+
+std::string recoveredBoundariesNote(const Classification& c) {
+  const std::vector<int> ids = recoveredClusters(c);
+  if (ids.empty()) return {};
+  std::string names;
+  for (int id : ids) names += (names.empty() ? "" : ", ") + c.clusters[static_cast<std::size_t>(id)].name;
+  return fmt::format("{} {} that materials' basins absorbed recovered by mean shift on the boundary bins alone: {} "
+                     "(--no-recover-boundaries: the whole histogram's clusters alone)",
+                     ids.size(), ids.size() == 1 ? "boundary" : "boundaries", names);
 }
 
 std::vector<int32_t> nearestClusterFill(const std::vector<int32_t>& binCluster, int side) {
@@ -734,6 +837,14 @@ int clusterOfVoxel(const Classification& c, const LhHistogram& full, const LhTra
   int cluster = -1;
   if (c.parts.empty()) {
     cluster = clusterAt(c.grid, c.options.meanShift, c.result, BinPoint{bl + 0.5, bh + 0.5});
+    // A bin without a cluster whose ascent ends at a material: the recovered boundary whose part's
+    // basin holds it, as recoverBoundaries gave the bins that have one.
+    const int part = c.recovered.empty() ? 0 : partOfBin(c.histogram, bl, bh, c.valueRange, c.options.diagonalFraction);
+    if (part > 0 && cluster >= 0 && !c.clusters[static_cast<std::size_t>(cluster)].boundary) {
+      const Classification::Part& p = c.recovered[static_cast<std::size_t>(part)];
+      const int local = clusterAt(p.grid, c.options.meanShift, p.result, BinPoint{bl + 0.5, bh + 0.5});
+      if (local >= 0 && p.clusterId[static_cast<std::size_t>(local)] >= 0) cluster = p.clusterId[static_cast<std::size_t>(local)];
+    }
     if (c.options.reclaimBoundaryBins)
       cluster = reclaimedCluster(c.histogram, c.result.clusters, boundaryClusters(c.histogram, c.result, c.valueRange, c.options.diagonalFraction),
                                  c.valueRange, c.options.diagonalFraction, bl, bh, cluster);

@@ -94,6 +94,19 @@ struct ClassificationOptions {
   // are that boundary's. The modes of the clusters that stay stay; the others are renumbered in
   // their order. Not with separateDiagonal. false: mean shift's clusters (the thesis).
   bool mergeMisplacedModes = true;
+  // Absorbed boundaries recovered (issue 13): the weights of the whole histogram grow with a
+  // material's volume and a boundary's with its area, so the larger the scan, the more a heavy
+  // material's basin reaches past a boundary beside it, until the boundary has no mode at all (the
+  // five materials at 96 voxels a side: a|b and b|c inside a's and b's basins at bandwidth 0.2).
+  // Mean shift then runs on each boundary part alone too (separateDiagonal's parts, counts as
+  // weights); a cluster of a part whose mode lies off the diagonal by the bandwidth or more, in a
+  // material's basin of the whole histogram, and between two of the whole histogram's materials
+  // (its L and H each within diagonalFraction of the value range of a different material's mode)
+  // becomes a boundary cluster of its own (after mean shift's), with the bins of its part's basin
+  // that the whole histogram gave to materials. Runs
+  // before the reclaimed bins and the merge. Not with separateDiagonal. false: mean shift's
+  // clusters on the whole histogram alone (the thesis).
+  bool recoverBoundaries = true;
   // With the balanced visibility (visibilityExponent > 0), two ways past its bound (issue 13;
   // tf/visibility_balance.hpp): a cluster in front of lifted ones fades below half of its
   // opacity by the largest share of a lifted cluster's opacity it absorbs (fadeOccluders: the
@@ -187,8 +200,17 @@ struct Classification {
     std::vector<int> clusterId;
   };
   std::vector<Part> parts;
+  // options.recoverBoundaries: the boundary parts' mean shift (parts 1 and 2; part 0 empty), their
+  // clusters' ids in result (-1: not recovered); empty where no boundary was recovered.
+  std::vector<Part> recovered;
   double valueRange = 0;  // classifyHistogram's (the unit of options.diagonalFraction)
 };
+
+// options.recoverBoundaries: the clusters recovered (in id order; none where nothing was), and one
+// line for the user naming them ("2 boundaries that materials' basins absorbed recovered: boundary
+// 68|121, boundary 118|171 (--no-recover-boundaries: ...)"), empty where none was.
+std::vector<int> recoveredClusters(const Classification& c);
+std::string recoveredBoundariesNote(const Classification& c);
 
 // Classification::voxelCluster's rule for a side x side map of cluster ids (-1: none).
 std::vector<int32_t> nearestClusterFill(const std::vector<int32_t>& binCluster, int side);

@@ -129,6 +129,7 @@ void Viewer::saveSession(const fs::path& path) const {
                          {"holders_apart", c.holdersApart},
                          {"reclaim_boundary_bins", c.reclaimBoundaryBins},
                          {"merge_misplaced_modes", c.mergeMisplacedModes},
+                         {"recover_boundaries", c.recoverBoundaries},
                          {"fade_occluders", c.fadeOccluders},
                          {"room_for_capped", c.roomForCapped},
                          {"min_component_size", c.minComponentVoxels}};
@@ -216,6 +217,7 @@ void Viewer::loadSession(const fs::path& path) {
     c.holdersApart = jc.value("holders_apart", ClassificationOptions{}.holdersApart);
     c.reclaimBoundaryBins = jc.value("reclaim_boundary_bins", ClassificationOptions{}.reclaimBoundaryBins);
     c.mergeMisplacedModes = jc.value("merge_misplaced_modes", ClassificationOptions{}.mergeMisplacedModes);
+    c.recoverBoundaries = jc.value("recover_boundaries", ClassificationOptions{}.recoverBoundaries);
     c.fadeOccluders = jc.value("fade_occluders", ClassificationOptions{}.fadeOccluders);
     c.roomForCapped = jc.value("room_for_capped", ClassificationOptions{}.roomForCapped);
     c.minComponentVoxels = jc.value("min_component_size", c.minComponentVoxels);

@@ -166,6 +166,12 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
                 "far from another boundary cluster's mode as from its own (a mode the flat window left between a "
                 "material's peak and a boundary) merges into that cluster (--method thesis keeps them too)")
       ->group(g);
+  cmd->add_flag("--no-recover-boundaries", o.noRecover,
+                "Cluster the whole histogram alone: by default mean shift also runs on the boundary bins apart from "
+                "the materials', and a boundary mode found there that lies in a material's basin (a heavy "
+                "material absorbed the boundary beside it) becomes a boundary cluster of its own (--method thesis "
+                "clusters the whole histogram alone too)")
+      ->group(g);
   cmd->add_flag("--no-fade-occluders", o.noFadeOccluders,
                 "With the balanced visibility: keep every boundary at half of its opacity or more; by default one in "
                 "front of a boundary the balance lifts may fade further, by the share of that boundary's opacity it "
@@ -223,6 +229,7 @@ ClassificationOptions toClassificationOptions(const ClassifyCliOptions& c, const
   o.holdersApart = !c.noHoldersApart && m.holdersApart;
   o.reclaimBoundaryBins = !c.noReclaim && m.reclaimBoundaryBins;
   o.mergeMisplacedModes = !c.noMerge && m.mergeMisplacedModes;
+  o.recoverBoundaries = !c.noRecover && m.recoverBoundaries;
   o.fadeOccluders = !c.noFadeOccluders && m.fadeOccluders;
   o.roomForCapped = !c.noRoom && m.roomForCapped;
   const auto k = parseMeanShiftKernel(c.kernel);

@@ -152,6 +152,7 @@ void runAnalyze(const AnalyzeOptions& o) {
                  o.input.path.c_str(), static_cast<long long>(d.x), static_cast<long long>(d.y), static_cast<long long>(d.z),
                  session.timings().at("lh"), session.cacheHits().at("lh") ? "from cache" : "computed", c.clusters.size(),
                  boundaries, dir.c_str());
+    if (std::string note = recoveredBoundariesNote(c); !note.empty()) std::fprintf(stderr, "note: %s\n", note.c_str());
     const AnalysisResult& applied = session.analyze();
     if (std::string note = matchedKernelNote(applied.derivatives, session.geometry().spacing); !note.empty())
       std::fprintf(stderr, "note: %s\n", note.c_str());

@@ -548,7 +548,9 @@ nlohmann::ordered_json clustersJson(const Classification& c, const LhHistogram& 
                      {"split_connected", c.split},
                      {"holders_apart", c.holdersApart},
                      {"reclaim_boundary_bins", c.options.reclaimBoundaryBins && !c.options.separateDiagonal},
-                     {"merge_misplaced_modes", c.options.mergeMisplacedModes && !c.options.separateDiagonal}};
+                     {"merge_misplaced_modes", c.options.mergeMisplacedModes && !c.options.separateDiagonal},
+                     {"recover_boundaries", c.options.recoverBoundaries && !c.options.separateDiagonal},
+                     {"boundaries_recovered", recoveredClusters(c).size()}};
   j["histogram"] = {{"bins", c.histogram.bins}, {"first_bin_center", c.histogram.min}, {"last_bin_center", c.histogram.max}};
   j["clusters"] = nlohmann::json::array();
   for (const ClusterInfo& ci : c.clusters) {

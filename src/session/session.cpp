@@ -388,9 +388,9 @@ struct Session::Impl {
     // analysis folder's histogram files are read instead, while the analysis is the folder's.
     if (!cached && analysisOptions.lh.tails() && !folder.empty()) {
       if (auto counts = readHistogramCounts(folder / (mirrored ? "lh_histogram_mirrored.nrrd" : "lh_histogram.nrrd"), lhBins())) {
-        LhHistogram h = histogramShape(lhBins(), range);
-        h.counts = std::move(*counts);
-        cached = std::move(h);
+        LhHistogram read = histogramShape(lhBins(), range);
+        read.counts = std::move(*counts);
+        cached = std::move(read);
       }
     }
     if (!cached) {

@@ -724,6 +724,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     Stopwatch msw;
     c = classifyHistogram(fullHistogram(r, co.mirrored), range.width(), co);
     sum.timings["mean_shift"] = msw.seconds();
+    if (std::string note = recoveredBoundariesNote(c); !note.empty()) sum.notes.push_back(note);
     LHVIS_ASSERT(c.histogram.bins == side, "clustered side {} vs {}", c.histogram.bins, side);
     binCluster = c.voxelCluster;
     binCluster.push_back(static_cast<int32_t>(c.clusters.size()));  // the number of clusters, last
