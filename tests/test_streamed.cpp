@@ -171,6 +171,17 @@ std::vector<Case> cases() {
     v.push_back(c);
   }
   {
+    // The recovered boundaries (the default): at 96 a side the five materials' a|b and b|c lie in
+    // materials' basins of the whole histogram (Classification.RecoveredBoundariesOfFiveMaterialsAt96);
+    // the streamed run's one clustering recovers them as the in-core one does.
+    Case c;
+    c.name = "five-uint8-96-recovered-boundaries";
+    c.phantom.kind = PhantomKind::FiveMaterials;
+    c.phantom.dims = {96, 96, 96};
+    c.slabSlices = 24;
+    v.push_back(c);
+  }
+  {
     Case c;
     c.name = "tail-uint8-robust-range-hessian-slabs";
     c.phantom.dims = {40, 36, 44};
