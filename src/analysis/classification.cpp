@@ -233,6 +233,13 @@ int partOfBin(const LhHistogram& h, int x, int y, double valueRange, double diag
 
 constexpr int kParts = 3;
 
+// Modes in meanShift's order: by x, then y (stable).
+void sortModes(std::vector<MeanShiftMode>& modes) {
+  std::stable_sort(modes.begin(), modes.end(), [](const MeanShiftMode& a, const MeanShiftMode& b) {
+    return a.position.x != b.position.x ? a.position.x < b.position.x : a.position.y < b.position.y;
+  });
+}
+
 // Each bin's part (partOfBin) of a grid of h.
 std::vector<int> binParts(const WeightedGrid2D& grid, const LhHistogram& h, double valueRange, double diagonalFraction) {
   std::vector<int> partOf(grid.weights.size());
@@ -345,9 +352,7 @@ MeanShiftResult separatedMeanShift(const WeightedGrid2D& grid, const LhHistogram
     out.stats.terminals += part.result.stats.terminals;
     out.stats.refineSteps += part.result.stats.refineSteps;
   }
-  std::stable_sort(out.modes.begin(), out.modes.end(), [](const MeanShiftMode& a, const MeanShiftMode& b) {
-    return a.position.x != b.position.x ? a.position.x < b.position.x : a.position.y < b.position.y;
-  });
+  sortModes(out.modes);
   if (partsOut) *partsOut = std::move(parts);
   return out;
 }
@@ -464,9 +469,7 @@ void recoverBoundaries(MeanShiftResult& r, const WeightedGrid2D& grid, const LhH
     }
   }
   if (any) {
-    std::stable_sort(r.modes.begin(), r.modes.end(), [](const MeanShiftMode& a, const MeanShiftMode& b) {
-      return a.position.x != b.position.x ? a.position.x < b.position.x : a.position.y < b.position.y;
-    });
+    sortModes(r.modes);
     recountClusters(r, grid);
   }
   if (recovered) *recovered = any ? std::move(parts) : std::vector<Classification::Part>{};
