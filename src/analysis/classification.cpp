@@ -452,8 +452,12 @@ void recoverBoundaries(MeanShiftResult& r, const WeightedGrid2D& grid, const LhH
     for (const MeanShiftCluster& m : part.result.clusters) {
       if (std::abs(m.mode.y - m.mode.x) < part.result.bandwidthBins) continue;
       if (!isMaterial(clusterAt(grid, ms, r, m.mode))) continue;
+      // Two different materials: the same one may be listed twice (the whole histogram's and the
+      // diagonal's own mean shift), so their values must differ by more than the tolerance.
       const int a = materialOf(h.intensityAt(m.mode.x)), b = materialOf(h.intensityAt(m.mode.y));
-      if (a < 0 || b < 0 || a == b) continue;
+      if (a < 0 || b < 0 ||
+          std::abs(materialValue[static_cast<std::size_t>(a)] - materialValue[static_cast<std::size_t>(b)]) <= diagonalFraction * valueRange)
+        continue;
       MeanShiftCluster n = m;
       n.id = static_cast<int>(r.clusters.size());
       n.color = paletteColor(n.id);
