@@ -428,13 +428,18 @@ void recoverBoundaries(MeanShiftResult& r, const WeightedGrid2D& grid, const LhH
   const std::vector<int> partOf = binParts(grid, h, valueRange, diagonalFraction);
   const std::vector<bool> boundary = boundaryClusters(h, r, valueRange, diagonalFraction);
   const auto isMaterial = [&](int32_t c) { return c >= 0 && !boundary[static_cast<std::size_t>(c)]; };
-  // The materials' values, and the one a value belongs to (-1: none within the tolerance).
+  // The materials' values, and the one a value belongs to (-1: none within the tolerance). The
+  // diagonal's own mean shift runs only for a candidate that got this far (most scans have none).
   std::vector<double> materialValue;
   for (const MeanShiftCluster& m : r.clusters)
     if (!boundary[static_cast<std::size_t>(m.id)]) materialValue.push_back(0.5 * (h.intensityAt(m.mode.x) + h.intensityAt(m.mode.y)));
-  for (const MeanShiftCluster& m : meanShift(partGrid(grid, partOf, 0, ClassificationOptions::BoundaryWeighting::None), ms).clusters)
-    materialValue.push_back(0.5 * (h.intensityAt(m.mode.x) + h.intensityAt(m.mode.y)));
+  bool diagonalRun = false;
   const auto materialOf = [&](double v) {
+    if (!diagonalRun) {
+      diagonalRun = true;
+      for (const MeanShiftCluster& m : meanShift(partGrid(grid, partOf, 0, ClassificationOptions::BoundaryWeighting::None), ms).clusters)
+        materialValue.push_back(0.5 * (h.intensityAt(m.mode.x) + h.intensityAt(m.mode.y)));
+    }
     int best = -1;
     for (std::size_t i = 0; i < materialValue.size(); ++i)
       if (std::abs(v - materialValue[i]) <= diagonalFraction * valueRange &&
