@@ -331,6 +331,34 @@ TEST(CliAnalyze, RecoveredBoundariesByDefaultOffWithAFlagAndForTheThesis) {
   EXPECT_TRUE(slurp(tmp / "on" / "labels.nrrd") != slurp(tmp / "off" / "labels.nrrd"));
 }
 
+// The holders split at their necks (the default) on the container at 48 a side, whose object
+// touches its holder's floor: the holder gets a label of its own and the object keeps the
+// cluster's; --no-split-holder-necks leaves them one object, a holder throughout, and --method
+// thesis neither parts nor splits; clusters.json says which.
+TEST(CliAnalyze, HolderNecksSplitByDefaultOffWithAFlagAndForTheThesis) {
+  test::TempDir tmp;
+  const std::string phantom = (tmp / "container48.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "container", "--size", "48", "-o", phantom, "-q"}).exitCode, 0);
+  for (const char* dir : {"on", "off", "thesis"}) {
+    std::vector<std::string> args = {"analyze", phantom, "-o", (tmp / dir).string(), "--no-cache", "-q", "--outputs", "classification"};
+    if (std::string(dir) == "off") args.push_back("--no-split-holder-necks");
+    if (std::string(dir) == "thesis") args.insert(args.end(), {"--method", "thesis"});
+    ASSERT_EQ(test::runLhvis(args).exitCode, 0) << dir;
+  }
+  const auto a = nlohmann::json::parse(slurp(tmp / "on" / "clusters.json"));
+  const auto b = nlohmann::json::parse(slurp(tmp / "off" / "clusters.json"));
+  const auto t = nlohmann::json::parse(slurp(tmp / "thesis" / "clusters.json"));
+  EXPECT_TRUE(a["parameters"]["split_holder_necks"].get<bool>());
+  EXPECT_FALSE(b["parameters"]["split_holder_necks"].get<bool>());
+  EXPECT_FALSE(t["parameters"]["split_holder_necks"].get<bool>());
+  ASSERT_EQ(a["labels"].size(), b["labels"].size() + 1);
+  EXPECT_NE(a["labels"].back()["name"].get<std::string>().find(" holder"), std::string::npos);
+  EXPECT_TRUE(a["labels"].back()["holder"].get<bool>());
+  EXPECT_FALSE(a["labels"][0]["holder"].get<bool>()) << a["labels"][0]["name"];
+  EXPECT_TRUE(b["labels"][0]["holder"].get<bool>()) << b["labels"][0]["name"];  // one holder throughout
+  EXPECT_TRUE(slurp(tmp / "on" / "labels.nrrd") != slurp(tmp / "off" / "labels.nrrd"));
+}
+
 // The holders apart (the default) on the container phantom: one more label, the holder's, and the
 // automatic picture draws it faint; --no-holders-apart and --method thesis keep one label per
 // cluster and the holder as opaque as the object.

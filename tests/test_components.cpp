@@ -302,5 +302,52 @@ TEST(Components, TooManyComponentsIsAnError) {
   EXPECT_EQ(c.voxelCount[0], d.count());
 }
 
+// Two boxes of one label joined by a bar one voxel thick (a specimen touching its holder): one
+// component; split at the neck, each box and the half of the bar nearer to it get a label of their
+// own, the larger box keeping the component's. A bar three voxels thick survives the erosion and
+// nothing is split; a component not named is left alone; the same for one thread and for two.
+TEST(Components, SplitAtNecksPartsObjectsJoinedByAOneVoxelBar) {
+  LabelVolume l({40, 20, 20});
+  l.box(2, 4, 4, 14, 15, 15, 3);    // the larger box (13 x 12 x 12)
+  l.box(25, 6, 6, 34, 13, 13, 3);   // the smaller (10 x 8 x 8)
+  l.box(15, 10, 10, 24, 10, 10, 3); // the bar: one voxel thick, x 15..24
+  l.box(2, 0, 0, 30, 0, 1, 7);      // another label's slab, not named
+  ComponentLabels c = splitComponents(l.dims, l.v);
+  ASSERT_EQ(c.sourceLabel, (std::vector<uint16_t>{0, 7, 3}));
+  const ComponentLabels before = c;
+  EXPECT_EQ(splitAtNecks(c, std::vector<uint16_t>{2}, 50), 1);
+  ASSERT_EQ(c.sourceLabel, (std::vector<uint16_t>{0, 7, 3, 3}));
+  EXPECT_EQ(labelAt(c, 8, 9, 9), 2);    // the larger box keeps the label
+  EXPECT_EQ(labelAt(c, 30, 9, 9), 3);   // the smaller gets the new one
+  EXPECT_EQ(labelAt(c, 15, 10, 10), 2);  // the bar splits by distance to each box' eroded core
+  EXPECT_EQ(labelAt(c, 24, 10, 10), 3);
+  EXPECT_EQ(labelAt(c, 10, 0, 1), 1);   // the other label untouched
+  EXPECT_EQ(c.voxelCount[1], before.voxelCount[1]);
+  EXPECT_EQ(c.voxelCount[2] + c.voxelCount[3], before.voxelCount[2]);
+  EXPECT_EQ(c.voxelCount[3], 10 * 8 * 8 + 5);  // the smaller box and its half of the bar (x 20..24)
+  // Not named: nothing happens.
+  ComponentLabels unnamed = before;
+  EXPECT_EQ(splitAtNecks(unnamed, std::vector<uint16_t>{1}, 50), 0);
+  EXPECT_EQ(unnamed.labels, before.labels);
+  // A thick bar: no neck.
+  LabelVolume t = l;
+  t.box(15, 9, 9, 24, 11, 11, 3);
+  ComponentLabels thick = splitComponents(t.dims, t.v);
+  const ComponentLabels thickBefore = thick;
+  EXPECT_EQ(splitAtNecks(thick, std::vector<uint16_t>{2}, 50), 0);
+  EXPECT_EQ(thick.labels, thickBefore.labels);
+  // A piece below minVoxels is no piece: the smaller box' core (8 x 6 x 6 = 288) under 300.
+  ComponentLabels small = before;
+  EXPECT_EQ(splitAtNecks(small, std::vector<uint16_t>{2}, 300), 0);
+  // One thread or two.
+  setThreadCount(1);
+  ComponentLabels one = before;
+  splitAtNecks(one, std::vector<uint16_t>{2}, 50);
+  setThreadCount(2);
+  EXPECT_EQ(one.labels, c.labels);
+  EXPECT_EQ(one.voxelCount, c.voxelCount);
+  setThreadCount(0);
+}
+
 }  // namespace
 }  // namespace lhvis

@@ -395,6 +395,29 @@ TEST(QualityScores, RecoveredBoundariesGiveTheFiveMaterialsAt96TheirClusters) {
   EXPECT_EQ(a.minVisibility(), b.minVisibility());
 }
 
+// The holders split at their necks (the default) on the container at 48 voxels a side, where the
+// object sits 5.8 voxels above the floor and their blurred boundaries touch: one 26-connected
+// object, a holder throughout (air|shell shares air|holder's label, purity 0.09). Split at the neck,
+// the holder's piece is a holder and the object's is not: every boundary its own label. (The
+// core|shell coverage at 48, 0.71, is the shell's thinness, not the holder's.) At the suite's 40 a
+// side the object and holder lie apart and nothing changes.
+TEST(QualityScores, HoldersSplitAtTheirNecksPartTheContainerAt48) {
+  Method kept = defaultMethod();
+  kept.options.splitHolderNecks = false;
+  const auto [before, now] = runBoth("container", 48, kept, defaultMethod());
+  EXPECT_FALSE(before.allOwn());
+  EXPECT_LT(boundary(before, "air|shell").purity, 0.2);
+  EXPECT_TRUE(now.allOwn());
+  EXPECT_GT(now.minPurity(), 0.9);
+  EXPECT_NE(boundary(now, "air|holder").bestName.find(" holder"), std::string::npos) << boundary(now, "air|holder").bestName;
+  EXPECT_EQ(boundary(now, "air|shell").bestName.find(" holder"), std::string::npos) << boundary(now, "air|shell").bestName;
+  EXPECT_GT(boundary(now, "air|shell").visibility, 2 * boundary(before, "air|shell").visibility);
+  const CaseResult a = run("container", kept), b = run("container", defaultMethod());
+  EXPECT_EQ(a.minPurity(), b.minPurity());
+  EXPECT_EQ(a.minCoverage(), b.minCoverage());
+  EXPECT_EQ(a.minVisibility(), b.minVisibility());
+}
+
 // The same scores with the diagonal apart for one thread and for all.
 TEST(QualityScores, OffDiagonalApartSameForAnyThreadCount) {
   Method m = thesisMethod();

@@ -109,6 +109,16 @@ std::vector<Case> cases() {
     v.push_back(c);
   }
   {
+    // At 48 the object touches its holder: one object, split at its neck (the default) on the
+    // whole label map, as in-core.
+    Case c;
+    c.name = "container-uint8-48-holder-neck";
+    c.phantom.kind = PhantomKind::Container;
+    c.phantom.dims = {48, 48, 48};
+    c.slabSlices = 8;
+    v.push_back(c);
+  }
+  {
     // Thick slices: the matched kernel (KernelUnits::Auto) measures the same block of slices.
     Case c;
     c.name = "nested-uint8-thick-slices-matched-kernel";

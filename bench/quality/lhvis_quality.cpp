@@ -104,6 +104,7 @@ std::vector<Method> allMethods() {
   for (double f : {0.1, 0.5})
     m.push_back(variantOf(defaultMethod(), fmt::format("default+despike-{}", f), [f](Method& x) { x.analysis.despike = f; }));
   variant("default-no-recover-boundaries", [](ClassificationOptions& o) { o.recoverBoundaries = false; });
+  variant("default-no-split-holder-necks", [](ClassificationOptions& o) { o.splitHolderNecks = false; });
   variant("default-no-merge-misplaced", [](ClassificationOptions& o) { o.mergeMisplacedModes = false; });
   variant("default-no-fade-occluders", [](ClassificationOptions& o) { o.fadeOccluders = false; });
   variant("default-no-room-for-capped", [](ClassificationOptions& o) { o.roomForCapped = false; });

@@ -231,6 +231,7 @@ std::vector<Method> improvementMethods() {
     m.options.minComponentVoxels = 200;
   });
   add("holders-apart", [](Method& m) { m.options.holdersApart = true; });
+  add("holders-apart+necks", [](Method& m) { m.options.holdersApart = m.options.splitHolderNecks = true; });
   add("balanced", [](Method& m) { m.options.visibilityExponent = ClassificationOptions{}.visibilityExponent; });
   add("faint-tails", [](Method& m) {
     m.analysis.lh.gradientThreshold = 0.01;

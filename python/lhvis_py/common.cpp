@@ -155,6 +155,7 @@ ClassificationOptions takeClassificationKeywords(Keywords& kw, KeywordNames& nam
   kw.take("reclaim_boundary_bins", c.reclaimBoundaryBins);
   kw.take("merge_misplaced_modes", c.mergeMisplacedModes);
   kw.take("recover_boundaries", c.recoverBoundaries);
+  kw.take("split_holder_necks", c.splitHolderNecks);
   kw.take("fade_occluders", c.fadeOccluders);
   kw.take("room_for_capped", c.roomForCapped);
   kw.take("opacity_by_size", c.opacitySizeExponent);

@@ -256,6 +256,11 @@ def test_issue_13_keywords(volume, phantom_file, work):
     assert c.to_dict() == json.loads((d / "clusters.json").read_text())
     assert c.to_dict()["parameters"]["recover_boundaries"] is False
     assert lhvis.analyze(volume).cluster().to_dict()["parameters"]["recover_boundaries"] is True
+    d = work / "analysis_necks"
+    run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--no-split-holder-necks", "--outputs", "classification")
+    c = lhvis.analyze(volume).cluster(split_holder_necks=False)
+    assert c.to_dict() == json.loads((d / "clusters.json").read_text())
+    assert c.to_dict()["parameters"]["split_holder_necks"] is False
     d = work / "analysis_modes"
     run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--no-merge-misplaced-modes", "--no-fade-occluders",
             "--no-room-for-capped", "--outputs", "classification")

@@ -25,6 +25,7 @@ ClassificationOptions thesisClassificationOptions() {
   o.holdersApart = false;
   o.reclaimBoundaryBins = false;
   o.recoverBoundaries = false;
+  o.splitHolderNecks = false;
   o.mergeMisplacedModes = false;
   return o;
 }
@@ -163,6 +164,33 @@ void markHolders(const std::vector<uint16_t>& labels, const Dims& d, std::vector
 
 void fillLabelStats(const std::vector<uint16_t>& labels, const Dims& d, std::vector<LabelInfo>& info) {
   addLabelStats(labels.data(), d, 0, d.z, info);
+}
+
+// The objects of comp (one per component, its cluster the source label's), their counts, extents
+// and which are holders.
+std::vector<LabelInfo> objectsOf(const ComponentLabels& comp, const Dims& dims) {
+  std::vector<LabelInfo> objects;
+  for (std::size_t l = 1; l < comp.sourceLabel.size(); ++l) {
+    LabelInfo li;
+    li.label = static_cast<uint16_t>(l);
+    li.cluster = comp.sourceLabel[l] - 1;
+    objects.push_back(li);
+  }
+  fillLabelStats(comp.labels, dims, objects);
+  markHolders(comp.labels, dims, objects);
+  return objects;
+}
+
+// ClassificationOptions::splitHolderNecks: the boundary holders among objects (of comp) split at
+// their necks one voxel thin (splitAtNecks), so that a specimen resting on its holder, their
+// blurred boundaries touching, is tested apart from it. Whether any was split (objects are then
+// stale).
+bool splitHolderNecks(const Classification& c, ComponentLabels& comp, const std::vector<LabelInfo>& objects, const TaskContext& ctx) {
+  if (!c.options.splitHolderNecks) return false;
+  std::vector<uint16_t> holders;
+  for (const LabelInfo& o : objects)
+    if (o.holder && o.cluster >= 0 && c.clusters[static_cast<std::size_t>(o.cluster)].boundary) holders.push_back(o.label);
+  return splitAtNecks(comp, holders, c.options.minComponentVoxels, ctx) > 0;
 }
 
 }  // namespace
@@ -719,6 +747,7 @@ void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, 
     ComponentOptions co;
     co.minVoxels = o.minComponentVoxels;
     ComponentLabels comp = splitComponents(dims, c.labels, co, ctx);
+    splitHolderNecks(c, comp, objectsOf(comp, dims), ctx);
     c.labels = std::move(comp.labels);
     c.split = true;
     // Objects of one cluster are numbered in label order: "boundary 20|100 #2".
@@ -757,16 +786,9 @@ bool separateHolders(const Classification& c, const Dims& dims, std::span<uint16
   // of them are holders.
   ComponentOptions co;
   co.minVoxels = c.options.minComponentVoxels;
-  const ComponentLabels comp = splitComponents(dims, labels, co, ctx);
-  std::vector<LabelInfo> objects;
-  for (std::size_t l = 1; l < comp.sourceLabel.size(); ++l) {
-    LabelInfo li;
-    li.label = static_cast<uint16_t>(l);
-    li.cluster = comp.sourceLabel[l] - 1;
-    objects.push_back(li);
-  }
-  fillLabelStats(comp.labels, dims, objects);
-  markHolders(comp.labels, dims, objects);
+  ComponentLabels comp = splitComponents(dims, labels, co, ctx);
+  std::vector<LabelInfo> objects = objectsOf(comp, dims);
+  if (splitHolderNecks(c, comp, objects, ctx)) objects = objectsOf(comp, dims);
   // Per boundary cluster, its holder objects and whether it has voxels outside them.
   const std::size_t clusters = c.clusters.size();
   std::vector<std::vector<uint16_t>> holders(clusters);

@@ -57,6 +57,13 @@ struct ClassificationOptions {
   // boundary object runs through the volume the labels are exactly the clusters'. false: the
   // clusters' labels (the thesis).
   bool holdersApart = true;
+  // Holders split at their necks (issue 13), with holdersApart or splitConnected: a specimen that
+  // rests on its holder makes one 26-connected object with it where their blurred boundaries
+  // touch (the container phantom at 48 voxels a side), which the holder test takes for a holder
+  // throughout. A holder object whose one-voxel erosion falls into pieces of at least
+  // minComponentVoxels is split among them (analysis/components.hpp's splitAtNecks), and each
+  // piece is tested alone. false: the objects as connectivity gives them.
+  bool splitHolderNecks = true;
   // The bandwidth chosen per data set (issue 13): mean shift runs at kStableBandwidths (fractions of
   // the side), and the bandwidth used is the middle of the widest run of consecutive ones that give
   // the same number of clusters and of boundaries, of those with two boundaries or more (the most

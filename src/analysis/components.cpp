@@ -252,4 +252,92 @@ ComponentLabels splitComponents(const Dims& dims, std::span<const uint16_t> labe
   return out;
 }
 
+int splitAtNecks(ComponentLabels& c, std::span<const uint16_t> objects, int64_t minVoxels, const TaskContext& ctx) {
+  if (objects.empty()) return 0;
+  const Dims d = c.dims;
+  std::vector<bool> chosen(c.sourceLabel.size(), false);
+  for (uint16_t o : objects)
+    if (o > 0 && o < chosen.size()) chosen[o] = true;
+  // The chosen components eroded by one voxel.
+  std::vector<uint16_t> eroded(c.labels.size(), 0);
+  parallelFor(0, d.z, 1, [&](int64_t z0, int64_t z1) {
+    for (int64_t z = z0; z < z1; ++z)
+      for (int64_t y = 0; y < d.y; ++y)
+        for (int64_t x = 0; x < d.x; ++x) {
+          const uint16_t l = c.labels[at(d.index(x, y, z))];
+          if (!chosen[l]) continue;
+          bool inner = true;
+          for (int64_t k = std::max<int64_t>(0, z - 1); k <= std::min(d.z - 1, z + 1) && inner; ++k)
+            for (int64_t j = std::max<int64_t>(0, y - 1); j <= std::min(d.y - 1, y + 1) && inner; ++j)
+              for (int64_t i = std::max<int64_t>(0, x - 1); i <= std::min(d.x - 1, x + 1); ++i)
+                if (c.labels[at(d.index(i, j, k))] != l) {
+                  inner = false;
+                  break;
+                }
+          if (inner) eroded[at(d.index(x, y, z))] = l;
+        }
+  });
+  ComponentOptions co;
+  co.minVoxels = minVoxels;
+  const ComponentLabels pieces = splitComponents(d, eroded, co, ctx);
+  // Per component, its pieces (in the order of their first voxels); the largest keeps the label.
+  std::vector<std::vector<uint16_t>> piecesOf(c.sourceLabel.size());
+  for (std::size_t p = 1; p < pieces.sourceLabel.size(); ++p) piecesOf[pieces.sourceLabel[p]].push_back(static_cast<uint16_t>(p));
+  std::vector<uint16_t> labelOfPiece(pieces.sourceLabel.size(), 0);
+  int added = 0;
+  for (std::size_t o = 1; o < piecesOf.size(); ++o) {
+    const std::vector<uint16_t>& ps = piecesOf[o];
+    if (ps.size() < 2) continue;
+    const auto keeper = *std::max_element(ps.begin(), ps.end(), [&](uint16_t a, uint16_t b) {
+      return pieces.voxelCount[a] < pieces.voxelCount[b];
+    });
+    for (uint16_t p : ps) {
+      if (p == keeper) {
+        labelOfPiece[p] = static_cast<uint16_t>(o);
+        continue;
+      }
+      if (c.sourceLabel.size() > std::numeric_limits<uint16_t>::max())
+        throw Error(fmt::format("more than {} objects after splitting them at their necks", std::numeric_limits<uint16_t>::max()));
+      labelOfPiece[p] = static_cast<uint16_t>(c.sourceLabel.size());
+      c.sourceLabel.push_back(c.sourceLabel[o]);
+      c.voxelCount.push_back(0);
+      ++added;
+    }
+  }
+  if (added == 0) return 0;
+  // Breadth first from every piece of a split component at once, within its component.
+  ProgressStage stage(ctx, "necks", 1);
+  std::vector<uint16_t> next(c.labels.size(), 0);
+  std::vector<int64_t> queue;
+  for (int64_t i = 0; i < d.count(); ++i)
+    if (const uint16_t p = pieces.labels[at(i)]; p && labelOfPiece[p] && piecesOf[pieces.sourceLabel[p]].size() >= 2) {
+      next[at(i)] = labelOfPiece[p];
+      queue.push_back(i);
+    }
+  for (std::size_t head = 0; head < queue.size(); ++head) {
+    if ((head & 0xFFFFF) == 0) stage.checkCancel();
+    const int64_t i = queue[head];
+    const int64_t x = i % d.x, y = i / d.x % d.y, z = i / (d.x * d.y);
+    const uint16_t own = c.labels[at(i)];
+    for (int64_t k = std::max<int64_t>(0, z - 1); k <= std::min(d.z - 1, z + 1); ++k)
+      for (int64_t j = std::max<int64_t>(0, y - 1); j <= std::min(d.y - 1, y + 1); ++j)
+        for (int64_t n = std::max<int64_t>(0, x - 1); n <= std::min(d.x - 1, x + 1); ++n) {
+          const int64_t q = d.index(n, j, k);
+          if (c.labels[at(q)] == own && next[at(q)] == 0) {
+            next[at(q)] = next[at(i)];
+            queue.push_back(q);
+          }
+        }
+  }
+  for (std::size_t i = 0; i < next.size(); ++i)
+    if (next[i] && next[i] != c.labels[i]) {
+      --c.voxelCount[c.labels[i]];
+      ++c.voxelCount[next[i]];
+      c.labels[i] = next[i];
+    }
+  stage.advance(1);
+  stage.finish();
+  return added;
+}
+
 }  // namespace lhvis

@@ -46,4 +46,18 @@ struct ComponentLabels {
 ComponentLabels splitComponents(const Dims& dims, std::span<const uint16_t> labels, const ComponentOptions& options = {},
                                 const TaskContext& ctx = {});
 
+// Objects joined by a neck one voxel thin (issue 13: a specimen resting on its holder, their
+// blurred boundaries touching): each component of c named in `objects` whose voxels, eroded by one
+// voxel (a voxel stays where all of its 26 neighbours inside the volume are of the component; the
+// outside counts as the component's, so an object keeps its cut by the volume's faces), fall into
+// two or more 26-connected pieces of at least minVoxels voxels (smaller fragments absorbed as
+// splitComponents absorbs them) is split: each of its voxels takes the piece nearest to it within
+// the component (breadth first in 26-connected steps from every piece at once, the pieces' voxels
+// queued in x-fastest order; the first to reach a voxel takes it). The largest piece keeps the
+// component's label (ties: the first), the others get new labels after c's, in the order of their
+// first voxels, with c.sourceLabel and c.voxelCount extended. Returns how many labels were added.
+// Deterministic for any thread count. Throws Error past 65535 labels, CancelledError when ctx's
+// token is set.
+int splitAtNecks(ComponentLabels& c, std::span<const uint16_t> objects, int64_t minVoxels, const TaskContext& ctx = {});
+
 }  // namespace lhvis

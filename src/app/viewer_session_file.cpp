@@ -130,6 +130,7 @@ void Viewer::saveSession(const fs::path& path) const {
                          {"reclaim_boundary_bins", c.reclaimBoundaryBins},
                          {"merge_misplaced_modes", c.mergeMisplacedModes},
                          {"recover_boundaries", c.recoverBoundaries},
+                         {"split_holder_necks", c.splitHolderNecks},
                          {"fade_occluders", c.fadeOccluders},
                          {"room_for_capped", c.roomForCapped},
                          {"min_component_size", c.minComponentVoxels}};
@@ -218,6 +219,7 @@ void Viewer::loadSession(const fs::path& path) {
     c.reclaimBoundaryBins = jc.value("reclaim_boundary_bins", ClassificationOptions{}.reclaimBoundaryBins);
     c.mergeMisplacedModes = jc.value("merge_misplaced_modes", ClassificationOptions{}.mergeMisplacedModes);
     c.recoverBoundaries = jc.value("recover_boundaries", ClassificationOptions{}.recoverBoundaries);
+    c.splitHolderNecks = jc.value("split_holder_necks", ClassificationOptions{}.splitHolderNecks);
     c.fadeOccluders = jc.value("fade_occluders", ClassificationOptions{}.fadeOccluders);
     c.roomForCapped = jc.value("room_for_capped", ClassificationOptions{}.roomForCapped);
     c.minComponentVoxels = jc.value("min_component_size", c.minComponentVoxels);

@@ -166,6 +166,11 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
                 "far from another boundary cluster's mode as from its own (a mode the flat window left between a "
                 "material's peak and a boundary) merges into that cluster (--method thesis keeps them too)")
       ->group(g);
+  cmd->add_flag("--no-split-holder-necks", o.noNecks,
+                "With the holders apart or --split-connected: take each 26-connected object as a whole; by default a "
+                "holder joined to what it holds by a neck one voxel thin (a specimen resting on it) is split there and "
+                "each piece is tested as a holder alone (--method thesis splits nothing either)")
+      ->group(g);
   cmd->add_flag("--no-recover-boundaries", o.noRecover,
                 "Cluster the whole histogram alone: by default mean shift also runs on the boundary bins apart from "
                 "the materials', and a boundary mode found there that lies in a material's basin (a heavy "
@@ -230,6 +235,7 @@ ClassificationOptions toClassificationOptions(const ClassifyCliOptions& c, const
   o.reclaimBoundaryBins = !c.noReclaim && m.reclaimBoundaryBins;
   o.mergeMisplacedModes = !c.noMerge && m.mergeMisplacedModes;
   o.recoverBoundaries = !c.noRecover && m.recoverBoundaries;
+  o.splitHolderNecks = !c.noNecks && m.splitHolderNecks;
   o.fadeOccluders = !c.noFadeOccluders && m.fadeOccluders;
   o.roomForCapped = !c.noRoom && m.roomForCapped;
   const auto k = parseMeanShiftKernel(c.kernel);

@@ -547,6 +547,7 @@ nlohmann::ordered_json clustersJson(const Classification& c, const LhHistogram& 
                      {"convergence_tolerance", m.convergenceTolerance},
                      {"split_connected", c.split},
                      {"holders_apart", c.holdersApart},
+                     {"split_holder_necks", c.options.splitHolderNecks && (c.options.holdersApart || c.options.splitConnected)},
                      {"reclaim_boundary_bins", c.options.reclaimBoundaryBins && !c.options.separateDiagonal},
                      {"merge_misplaced_modes", c.options.mergeMisplacedModes && !c.options.separateDiagonal},
                      {"recover_boundaries", c.options.recoverBoundaries && !c.options.separateDiagonal},
