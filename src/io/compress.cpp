@@ -60,8 +60,16 @@ std::vector<unsigned char> deflateSerial(const void* data, std::size_t bytes, ZF
 // valid deflate stream, as pigz does; the last block ends the stream. ISA-L rather than zlib
 // (4x slower on these payloads) or libdeflate (no flush that ends a block without ending the
 // stream): docs/performance.md, "Writing the analysis folder".
+//
+// Every block gets a fresh, zeroed level buffer (ISA-L's hash tables and token buffer, 280 KiB):
+// a buffer kept per thread carried the last block's state into the next one on that thread, so
+// which blocks a thread had compressed before was an input the output could depend on, and which
+// thread takes which block changes from run to run (a CI run once saw 17 bytes of a 10 MB float
+// volume's second block differ between 1 and 2 threads, Compress.FloatVolumesRoundTripWith-
+// RunLengthMatching; both decoded to the same data). A fresh buffer leaves the bytes a function
+// of the block alone, at the price of zeroing 280 KiB per 4 MiB block.
 std::vector<unsigned char> deflateBlock(const unsigned char* p, std::size_t n, bool last) {
-  thread_local std::vector<uint8_t> levelBuffer(ISAL_DEF_LVL1_DEFAULT);
+  std::vector<uint8_t> levelBuffer(ISAL_DEF_LVL1_DEFAULT);
   isal_zstream zs{};
   isal_deflate_init(&zs);
   zs.gzip_flag = IGZIP_DEFLATE;
