@@ -483,6 +483,18 @@ void mergeMisplacedModes(MeanShiftResult& r, const WeightedGrid2D& grid, const L
   recountClusters(r, grid);
 }
 
+// What the options do to mean shift's clusters on the whole grid, in order: the absorbed
+// boundaries recovered, the boundary bins reclaimed, the misplaced modes merged (none with
+// separateDiagonal). classifyHistogram and the bandwidth sweep both call it, so that the sweep
+// counts the partition the classification gives.
+void refineClusters(MeanShiftResult& r, const WeightedGrid2D& grid, const LhHistogram& h, double valueRange,
+                    const ClassificationOptions& o, const MeanShiftOptions& ms, std::vector<Classification::Part>* recovered) {
+  if (o.separateDiagonal) return;
+  if (o.recoverBoundaries) recoverBoundaries(r, grid, h, valueRange, o.diagonalFraction, ms, recovered);
+  if (o.reclaimBoundaryBins) reclaimBoundaryBins(r, grid, h, valueRange, o.diagonalFraction);
+  if (o.mergeMisplacedModes) mergeMisplacedModes(r, grid, h, valueRange, o.diagonalFraction, recovered);
+}
+
 // The clustering of the options: mean shift on the whole grid, or the parts apart.
 MeanShiftResult clusterGrid(const WeightedGrid2D& grid, const LhHistogram& h, double valueRange,
                             const ClassificationOptions& o, const MeanShiftOptions& ms,
@@ -508,15 +520,9 @@ double stableBandwidth(const WeightedGrid2D& grid, const LhHistogram& histogram,
     MeanShiftOptions ms = o.meanShift;
     ms.bandwidth = kStableBandwidthFrom + i * kStableBandwidthStep;
     MeanShiftResult r = clusterGrid(grid, histogram, valueRange, o, ms, nullptr);
-    // The partition the classification would give at this bandwidth: the misplaced modes merged
-    // (after the reclaimed bins, whose bins their voxels' centres count).
-    if (!o.separateDiagonal) {
-      if (o.recoverBoundaries) recoverBoundaries(r, grid, histogram, valueRange, o.diagonalFraction, ms, nullptr);
-      if (o.mergeMisplacedModes) {
-        if (o.reclaimBoundaryBins) reclaimBoundaryBins(r, grid, histogram, valueRange, o.diagonalFraction);
-        mergeMisplacedModes(r, grid, histogram, valueRange, o.diagonalFraction, nullptr);
-      }
-    }
+    // The partition the classification would give at this bandwidth (the reclaimed bins move bins
+    // only, but the merge counts their voxels' centres).
+    refineClusters(r, grid, histogram, valueRange, o, ms, nullptr);
     int boundaries = 0;
     for (const MeanShiftCluster& m : r.clusters)
       boundaries += isBoundaryMode(histogram.intensityAt(m.mode.x), histogram.intensityAt(m.mode.y), valueRange,
@@ -553,12 +559,7 @@ Classification classifyHistogram(const LhHistogram& full, double valueRange, con
   c.grid = toGrid(c.histogram);
   c.options.meanShift.bandwidth = o.stableBandwidth ? stableBandwidth(c.grid, c.histogram, valueRange, o) : o.meanShift.bandwidth;
   c.result = clusterGrid(c.grid, c.histogram, valueRange, c.options, c.options.meanShift, &c.parts);
-  if (o.recoverBoundaries && !o.separateDiagonal)
-    recoverBoundaries(c.result, c.grid, c.histogram, valueRange, o.diagonalFraction, c.options.meanShift, &c.recovered);
-  if (o.reclaimBoundaryBins && !o.separateDiagonal)
-    reclaimBoundaryBins(c.result, c.grid, c.histogram, valueRange, o.diagonalFraction);
-  if (o.mergeMisplacedModes && !o.separateDiagonal)
-    mergeMisplacedModes(c.result, c.grid, c.histogram, valueRange, o.diagonalFraction, &c.recovered);
+  refineClusters(c.result, c.grid, c.histogram, valueRange, c.options, c.options.meanShift, &c.recovered);
   c.chosenBandwidth = c.options.meanShift.bandwidth;
   c.valueRange = valueRange;
   c.voxelCluster = nearestClusterFill(c.result.binCluster, c.histogram.bins);
@@ -653,7 +654,7 @@ void labelVoxels(Classification& c, const LhField& lh, const LhHistogram& full, 
     ComponentOptions co;
     co.minVoxels = o.minComponentVoxels;
     ComponentLabels comp = splitComponents(dims, c.labels, co, ctx);
-    splitHolderNecks(c, comp, objectsOf(comp, dims), ctx);
+    if (o.splitHolderNecks) splitHolderNecks(c, comp, objectsOf(comp, dims), ctx);
     c.labels = std::move(comp.labels);
     c.split = true;
     // Objects of one cluster are numbered in label order: "boundary 20|100 #2".

@@ -310,7 +310,7 @@ int splitAtNecks(ComponentLabels& c, std::span<const uint16_t> objects, int64_t 
   std::vector<uint16_t> next(c.labels.size(), 0);
   std::vector<int64_t> queue;
   for (int64_t i = 0; i < d.count(); ++i)
-    if (const uint16_t p = pieces.labels[at(i)]; p && labelOfPiece[p] && piecesOf[pieces.sourceLabel[p]].size() >= 2) {
+    if (const uint16_t p = pieces.labels[at(i)]; p && labelOfPiece[p]) {  // a piece of a split component
       next[at(i)] = labelOfPiece[p];
       queue.push_back(i);
     }

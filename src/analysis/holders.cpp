@@ -105,7 +105,6 @@ std::vector<LabelInfo> objectsOf(const ComponentLabels& comp, const Dims& dims) 
 // blurred boundaries touching, is tested apart from it. Whether any was split (objects are then
 // stale).
 bool splitHolderNecks(const Classification& c, ComponentLabels& comp, const std::vector<LabelInfo>& objects, const TaskContext& ctx) {
-  if (!c.options.splitHolderNecks) return false;
   std::vector<uint16_t> holders;
   for (const LabelInfo& o : objects)
     if (o.holder && o.cluster >= 0 && c.clusters[static_cast<std::size_t>(o.cluster)].boundary) holders.push_back(o.label);
@@ -131,7 +130,7 @@ bool separateHolders(const Classification& c, const Dims& dims, std::span<uint16
   co.minVoxels = c.options.minComponentVoxels;
   ComponentLabels comp = splitComponents(dims, labels, co, ctx);
   std::vector<LabelInfo> objects = objectsOf(comp, dims);
-  if (splitHolderNecks(c, comp, objects, ctx)) objects = objectsOf(comp, dims);
+  if (c.options.splitHolderNecks && splitHolderNecks(c, comp, objects, ctx)) objects = objectsOf(comp, dims);
   // Per boundary cluster, its holder objects and whether it has voxels outside them.
   const std::size_t clusters = c.clusters.size();
   std::vector<std::vector<uint16_t>> holders(clusters);

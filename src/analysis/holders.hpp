@@ -22,7 +22,7 @@ std::vector<LabelInfo> objectsOf(const ComponentLabels& comp, const Dims& dims);
 // ClassificationOptions::splitHolderNecks: the boundary holders among objects (of comp) split at
 // their necks one voxel thin (splitAtNecks), so that a specimen resting on its holder, their
 // blurred boundaries touching, is tested apart from it. Whether any was split (objects are then
-// stale). Nothing when the option is off.
+// stale). The callers check the option.
 bool splitHolderNecks(const Classification& c, ComponentLabels& comp, const std::vector<LabelInfo>& objects, const TaskContext& ctx);
 
 }  // namespace lhvis
