@@ -110,6 +110,10 @@ std::vector<Method> allMethods() {
   variant("default-no-room-for-capped", [](ClassificationOptions& o) { o.roomForCapped = false; });
   variant("default-no-fade-no-room", [](ClassificationOptions& o) { o.fadeOccluders = o.roomForCapped = false; });
   variant("default+stable-bandwidth", [](ClassificationOptions& o) { o.stableBandwidth = true; });
+  // The user's one parameter where the data cannot tell: the thin layers' values (--thin-layer),
+  // on the thesis' method and on the defaults.
+  m.push_back(variantOf(thesisMethod(), "thesis+known-layers", [](Method& x) { x.knownLayers = true; }));
+  m.push_back(variantOf(defaultMethod(), "default+known-layers", [](Method& x) { x.knownLayers = true; }));
   // Everything that wins a case, together: how far the options reach.
   Method all = holders;
   all.name = "default+all";

@@ -51,7 +51,13 @@ std::vector<QualityCase> suiteCases(int side) {
   }
   cases.push_back(makeCase("container", "core in a denser shell, in a still denser holder touching the border",
                            PhantomKind::Container, side));
-  cases.push_back(makeCase("thinlayer", "bone under a 1.5-voxel skin", PhantomKind::ThinLayer, side));
+  {
+    QualityCase c = makeCase("thinlayer", "bone under a 1.5-voxel skin", PhantomKind::ThinLayer, side);
+    ThinLayer skin;
+    skin.value = phantomMaterials(c.phantom)[1].value;  // the skin's own value, as a user would give it
+    c.knownLayers.push_back(skin);
+    cases.push_back(c);
+  }
   cases.push_back(makeCase("junction", "air, tissue, bone meeting in a line", PhantomKind::Junction, side));
   cases.push_back(makeCase("five", "five materials; boundary sizes from 1% to 40%", PhantomKind::FiveMaterials, side));
   {
@@ -315,7 +321,10 @@ std::vector<double> visibilityShares(Session& session, const Truth& truth) {
 }
 
 CaseResult evaluate(Session& session, const QualityCase& qc, const Truth& truth, const Method& method) {
-  session.setAnalysisOptions(method.analysis);
+  AnalysisOptions analysis = method.analysis;
+  if (method.knownLayers)
+    analysis.lh.thinLayers.insert(analysis.lh.thinLayers.end(), qc.knownLayers.begin(), qc.knownLayers.end());
+  session.setAnalysisOptions(analysis);
   session.setClassificationOptions(method.options);
   const Classification& c = session.labelVoxels();
   CaseResult r;

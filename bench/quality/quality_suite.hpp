@@ -30,6 +30,10 @@ struct QualityCase {
   // and the index) set to values spread evenly up to tailMax, far above the densest material.
   double tailFraction = 0;
   double tailMax = 0;
+  // What a user who knows the specimen can tell lhvis and the data cannot (methods with
+  // Method::knownLayers): the layers thinner than the blur, by their value (`--thin-layer`,
+  // LhOptions::thinLayers). The thin layer's skin; none elsewhere.
+  std::vector<ThinLayer> knownLayers;
 };
 
 // The suite: nested materials at three noise levels, the container, the thin layer, the junction,
@@ -64,6 +68,8 @@ struct Method {
   std::string name;
   AnalysisOptions analysis;
   ClassificationOptions options;
+  // The case's QualityCase::knownLayers added to analysis.lh.thinLayers: the user's one parameter.
+  bool knownLayers = false;
 };
 // The thesis' plain method (weighted mean shift on the whole histogram at bandwidth 0.2, thin
 // clusters merged, today's automatic transfer function) and lhvis' defaults.

@@ -105,6 +105,7 @@ struct LhTracer::Impl {
   bool riseCriterion = true;
   float relative = 0;      // LhOptions::relativeGradientThreshold
   float tailRelative = 0;  // LhOptions::tailRelativeThreshold, where the tails are on
+  std::vector<ThinLayer> layers;  // LhOptions::thinLayers, resolved (applyThinLayers)
   Dims dims;
 
   // The |g| below which a voxel is homogeneous: the tails' threshold where they are on.
@@ -624,6 +625,17 @@ struct LhTracer::Impl {
         }
   }
 
+  // The thin layers (LhOptions::thinLayers) on the box's LH values, after settleFaint.
+  template <class T>
+  void applyLayers(int64_t x0, int64_t x1, int64_t y0, int64_t y1, int64_t z0, int64_t z1, OutLayout out) const {
+    for (int64_t z = z0; z < z1; ++z)
+      for (int64_t y = y0; y < y1; ++y)
+        for (int64_t x = x0; x < x1; ++x) {
+          LhSample& o = out.data[x + y * out.sy + z * out.sz - out.base];
+          o = applyThinLayers(o, static_cast<float>(static_cast<const T*>(values)[x + y * sy + z * sz - memOffset]), layers);
+        }
+  }
+
   // Traces the voxels of the box [x0, x1) x [y0, y1) x [z0, z1), writing LH values to out. Each
   // path is one long chain of dependent operations (sample, normalize, step), so kBatch independent
   // paths advance in lockstep and out-of-order execution overlaps them; a box (tile) keeps the
@@ -713,6 +725,11 @@ LhTracer::LhTracer(const Volume& v, const GradientField& g, const LhOptions& o, 
   t.riseCriterion = o.gradientRiseCriterion;
   t.relative = static_cast<float>(o.relativeGradientThreshold);
   t.tailRelative = t.th.tail > 0 ? static_cast<float>(o.tailRelativeThreshold) : 0.0f;
+  // A windowed tracer does not know the whole volume's range: its caller resolves the layers.
+  const bool resolved = std::all_of(o.thinLayers.begin(), o.thinLayers.end(),
+                                    [](const ThinLayer& l) { return l.low && l.high; });
+  LHVIS_ASSERT(a == d || resolved, "a windowed tracer needs resolved thin layers");
+  t.layers = resolveThinLayers(o.thinLayers, v.range().width());
 }
 
 LhTracer::~LhTracer() = default;
@@ -736,8 +753,9 @@ LhTrace LhTracer::trace(int64_t i, int64_t j, int64_t k, bool recordPaths) const
     }
     const LhSample s = t.traceOne<T, kIntegrator>(idx, r.lowReason, r.highReason, recordPaths ? &r.lowPath : nullptr,
                                                   recordPaths ? &r.highPath : nullptr);
-    r.low = s.low;
-    r.high = s.high;
+    const LhSample corrected = applyThinLayers(s, r.value, t.layers);
+    r.low = corrected.low;
+    r.high = corrected.high;
   });
   return r;
 }
@@ -792,6 +810,7 @@ void LhTracer::Impl::traceTiles(int64_t y0, int64_t y1, int64_t z0, int64_t z1, 
 #endif
         if (!traced) t.traceBox<T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out);
         if (t.faintCuts()) t.settleFaint<T>(bx0, bx1, by0, by1, bz0, bz1, out);
+        if (!t.layers.empty()) t.applyLayers<T>(bx0, bx1, by0, by1, bz0, bz1, out);
       }
       progress.advance(static_cast<uint64_t>(b1 - b0));
     });

@@ -36,6 +36,28 @@ enum class StopReason : uint8_t {
 };
 std::string_view toString(StopReason r);
 
+// A layer thinner than the blur (issue 13: headsq's skin, the quality suite's thin layer). Where a
+// layer of material is thinner than about two sigmas of the point spread and the derivative kernel
+// together, its two edges blur into one: |g| has one maximum across it, and every path runs from
+// the material on one side straight to the one on the other (air to bone), past the layer's value.
+// No clustering of such LH values can find the layer, and its value cannot be read from the data
+// (a thinner, brighter layer blurs to the same profile), so the user gives it. A voxel whose paths
+// ran from nearer `low` than `value` to nearer `high` than `value` (F_L <= (low + value) / 2 and
+// F_H >= (value + high) / 2) lies on one of the layer's two boundaries: on low|value where its own
+// value is below `value` (F_H becomes value), else on value|high (F_L becomes value).
+struct ThinLayer {
+  double value = 0;  // the layer's intensity
+  // The materials on either side; none: value -/+ 2 kThinLayerMargin of the histogram's value
+  // range, so that the rule reads F_L <= value - margin, F_H >= value + margin (lhOptionsFor
+  // resolves them; a tracer given none takes its volume's range).
+  std::optional<double> low, high;
+  bool operator==(const ThinLayer&) const = default;
+};
+// "100", "100:20:200" (value:low:high; "min" and "max" for a side not given); nullopt for
+// anything else. toString writes that form (parseThinLayer(toString(l)) == l).
+std::optional<ThinLayer> parseThinLayer(std::string_view s);
+std::string toString(const ThinLayer& layer);
+
 // Every parameter of the tracing. Thresholds given as fractions scale with the data: a threshold
 // in intensity units is fraction * (max - min) of the volume's value range.
 struct LhOptions {
@@ -77,18 +99,33 @@ struct LhOptions {
   // of relativeGradientThreshold, for the tail voxels alone). 0: no such cut.
   double tailRelativeThreshold = 0.1;
   bool tails() const { return tailGradientThreshold > 0 && tailGradientThreshold < gradientThreshold; }
+  // Thin layers the user names (ThinLayer), applied in order to every traced voxel (traceAll,
+  // traceBox and the one click's trace alike); none: the LH values as traced (the thesis).
+  std::vector<ThinLayer> thinLayers;
 };
+
 
 // Throws OptionError naming the field when an option is out of range (a step that is not positive,
 // a maximum length below one step, a negative threshold).
 // The ranges: step in [0.001, 64] voxels, maxLength from one step to 10000 voxels and at most
 // 100000 steps per path, the thresholds in [0, 1]; derivatives as validate(DerivativeOptions).
+// At most kMaxThinLayers thin layers, each with low < value < high where given, all finite.
 inline constexpr double kMinLhStep = 1e-3, kMaxLhStep = 64, kMaxLhLength = 10000, kMaxLhSteps = 100000;
+inline constexpr std::size_t kMaxThinLayers = 16;
 void validate(const LhOptions& o);
 
 struct LhSample {
   float low, high;  // F_L <= F_H, in the input's intensity units
 };
+
+// A thin layer's sides where not given (ThinLayer::low, high): a path must run past its value by
+// this fraction of the value range on both sides. The range's ends would ask too much where it
+// reaches far beyond the materials (headsq: 0 to 3926, bone at 2100).
+inline constexpr double kThinLayerMargin = 0.1;
+// The thin layers with their missing sides set for a value range of this width (ThinLayer::low).
+std::vector<ThinLayer> resolveThinLayers(std::vector<ThinLayer> layers, double rangeWidth);
+// One voxel's LH value (F_L < F_H) through the resolved layers, f its own value (ThinLayer's rule).
+LhSample applyThinLayers(LhSample s, float f, const std::vector<ThinLayer>& resolved);
 
 // Per-voxel arrays: resize() leaves them uninitialized, and large ones are page blocks that the
 // cache can map its entries into (core/memory.hpp).

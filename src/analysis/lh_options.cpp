@@ -2,6 +2,7 @@
 // integrators and stop reasons, the thresholds in the data's units, the halo a slab needs, the
 // validation; the tracer itself is analysis/lh.cpp.
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 
 #include <fmt/format.h>
@@ -19,6 +20,64 @@ std::string_view toString(Integrator i) {
     case Integrator::Heun: return "heun";
   }
   return "heun";
+}
+
+namespace {
+std::optional<double> parseNumber(std::string_view s) {
+  double v = 0;
+  const auto [end, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
+  if (ec != std::errc() || end != s.data() + s.size() || s.empty() || !std::isfinite(v)) return std::nullopt;
+  return v;
+}
+}  // namespace
+
+std::optional<ThinLayer> parseThinLayer(std::string_view s) {
+  ThinLayer layer;
+  const std::size_t a = s.find(':');
+  if (a == std::string_view::npos) {
+    const std::optional<double> v = parseNumber(s);
+    if (!v) return std::nullopt;
+    layer.value = *v;
+    return layer;
+  }
+  const std::size_t b = s.find(':', a + 1);
+  if (b == std::string_view::npos || s.find(':', b + 1) != std::string_view::npos) return std::nullopt;
+  const std::string_view lowText = s.substr(a + 1, b - a - 1), highText = s.substr(b + 1);
+  const std::optional<double> v = parseNumber(s.substr(0, a));
+  const std::optional<double> l = lowText == "min" ? std::optional<double>(0.0) : parseNumber(lowText);
+  const std::optional<double> h = highText == "max" ? std::optional<double>(0.0) : parseNumber(highText);
+  if (!v || !l || !h) return std::nullopt;
+  layer.value = *v;
+  if (lowText != "min") layer.low = *l;
+  if (highText != "max") layer.high = *h;
+  return layer;
+}
+
+std::string toString(const ThinLayer& layer) {
+  if (!layer.low && !layer.high) return fmt::format("{:.17g}", layer.value);
+  return fmt::format("{:.17g}:{}:{}", layer.value, layer.low ? fmt::format("{:.17g}", *layer.low) : std::string("min"),
+                     layer.high ? fmt::format("{:.17g}", *layer.high) : std::string("max"));
+}
+
+std::vector<ThinLayer> resolveThinLayers(std::vector<ThinLayer> layers, double rangeWidth) {
+  for (ThinLayer& l : layers) {
+    if (!l.low) l.low = l.value - 2 * kThinLayerMargin * rangeWidth;
+    if (!l.high) l.high = l.value + 2 * kThinLayerMargin * rangeWidth;
+  }
+  return layers;
+}
+
+LhSample applyThinLayers(LhSample s, float f, const std::vector<ThinLayer>& resolved) {
+  for (const ThinLayer& l : resolved) {
+    // ThinLayer's rule; the sides in double, as given, so that every caller decides alike.
+    const double v = l.value, lowSide = 0.5 * (*l.low + v), highSide = 0.5 * (v + *l.high);
+    if (!(s.low < s.high) || !(s.low <= lowSide) || !(s.high >= highSide)) continue;
+    if (f < v)
+      s.high = static_cast<float>(v);
+    else
+      s.low = static_cast<float>(v);
+  }
+  return s;
 }
 
 std::optional<Integrator> parseIntegrator(std::string_view s) {
@@ -93,6 +152,16 @@ void validate(const LhOptions& o) {
                  "(fraction of the value range per voxel; 0: off, and off where not below the gradient threshold)");
   optcheck::real("LhOptions.tailRelativeThreshold", o.tailRelativeThreshold, 0, 0.999,
                  "(fraction of the largest |g| on a tail voxel's paths; 0: no cut)");
+  if (o.thinLayers.size() > kMaxThinLayers)
+    throw OptionError("LhOptions.thinLayers", fmt::format("{} thin layers; at most {}", o.thinLayers.size(), kMaxThinLayers));
+  for (const ThinLayer& l : o.thinLayers) {
+    if (!std::isfinite(l.value) || (l.low && !std::isfinite(*l.low)) || (l.high && !std::isfinite(*l.high)))
+      throw OptionError("LhOptions.thinLayers", fmt::format("{}: every value must be a finite number", toString(l)));
+    if ((l.low && !(*l.low < l.value)) || (l.high && !(l.value < *l.high)))
+      throw OptionError("LhOptions.thinLayers",
+                        fmt::format("{}: the layer's value must lie between its sides (value:low:high, low < value < high)",
+                                    toString(l)));
+  }
 }
 
 }  // namespace lhvis

@@ -33,6 +33,12 @@ std::string derivativeText(const DerivativeOptions& d) {
   return s;
 }
 
+std::string thinLayersText(const std::vector<ThinLayer>& layers) {
+  std::string s;
+  for (const ThinLayer& l : layers) s += (s.empty() ? " thin_layers=" : ",") + toString(l);
+  return s;
+}
+
 std::string lhText(const LhOptions& o) {
   return fmt::format("derivatives={} integrator={} step={:.17g} max_length={:.17g} gradient_threshold={:.17g} "
                      "monotonic_threshold={:.17g} rise_criterion={} rise_threshold={:.17g}",
@@ -43,7 +49,8 @@ std::string lhText(const LhOptions& o) {
                                           : std::string()) +
          (o.tails() ? fmt::format(" tail_threshold={:.17g} tail_relative={:.17g}", o.tailGradientThreshold,
                                   o.tailRelativeThreshold)
-                    : std::string());
+                    : std::string()) +
+         thinLayersText(o.thinLayers);
 }
 
 // Loads n elements stored under key into v; allocates only when the entry exists.
@@ -135,6 +142,11 @@ LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o, NoiseEstimate*
   }
   // The thresholds are fractions of the original values' range, whatever the despike leaves.
   if (o.despike > 0 && lh.thresholdRange <= 0) lh.thresholdRange = v.range().width();
+  // A thin layer's missing sides: from the histogram's range (a sparse bright tail does not widen it).
+  if (!lh.thinLayers.empty()) {
+    const ValueRange r = histogramRange(v, o);
+    lh.thinLayers = resolveThinLayers(std::move(lh.thinLayers), r.width());
+  }
   return lh;
 }
 

@@ -45,6 +45,12 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
                   "before the derivatives: an isolated spike is no boundary, its halo would be (0: off, as --method thesis)")
       ->group(g)
       ->capture_default_str();
+  cmd->add_option("--thin-layer", o.thinLayers,
+                  "VALUE[:LOW:HIGH] (repeatable): a layer of this intensity thinner than the blur between materials LOW "
+                  "and HIGH, such as a skin of one or two voxels over bone: voxels whose paths ran from nearer LOW than "
+                  "VALUE to nearer HIGH than VALUE (without LOW and HIGH: past VALUE by a tenth of the histogram range on "
+                  "both sides) get the layer's value as their H (own value below VALUE) or L (report.json: thin_layers)")
+      ->group(g);
   cmd->add_option("--kernel-units", o.kernelUnits,
                   "Gaussian sigma in voxels of each axis (voxels, the thesis and --method thesis), in mm (voxels of the "
                   "smallest spacing on every axis: isotropic on thick slices), or auto: in voxels, narrowed on an axis "
@@ -90,6 +96,7 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
   names.add("AnalysisOptions.lhBins", "--lh-bins");
   names.add("AnalysisOptions.histogramPercentile", "--histogram-percentile");
   names.add("AnalysisOptions.despike", "--despike");
+  names.add("LhOptions.thinLayers", "--thin-layer");
 }
 
 AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
@@ -111,6 +118,11 @@ AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
   const auto d2 = parseSecondDerivativeMethod(c.secondDerivative);
   if (!d2) throw InputError("--second-derivative " + c.secondDerivative, "unknown method (gradmag, hessian)");
   o.lh.secondDerivative = *d2;
+  for (const std::string& text : c.thinLayers) {
+    const std::optional<ThinLayer> layer = parseThinLayer(text);
+    if (!layer) throw InputError("--thin-layer " + text, "not VALUE or VALUE:LOW:HIGH (numbers, e.g. 100 or 100:20:200)");
+    o.lh.thinLayers.push_back(*layer);
+  }
   return o;
 }
 

@@ -24,6 +24,7 @@ struct AnalysisCliOptions {
   bool noRiseCriterion = !LhOptions{}.gradientRiseCriterion;
   bool noTailFromNoise = !AnalysisOptions{}.tailFromNoise;
   std::string kernelUnits = std::string(toString(DerivativeOptions{}.units));
+  std::vector<std::string> thinLayers;  // --thin-layer, parsed by toAnalysisOptions (parseThinLayer)
   bool noCache = false;
   std::string cacheDir;
   // "default" (lhvis' defaults) or "thesis" (the thesis' plain method: the whole value range; the

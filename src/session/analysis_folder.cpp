@@ -301,6 +301,13 @@ AnalysisReport readAnalysisReport(const fs::path& reportPath) {
     o.tailFromNoise = p.value("tail_from_noise", false);
     // Reports from before the despike analysed the values as they were.
     o.despike = p.value("despike", 0.0);
+    // Reports from before the thin layers have none.
+    if (const auto layers = p.find("thin_layers"); layers != p.end())
+      for (const auto& text : *layers) {
+        const std::optional<ThinLayer> layer = parseThinLayer(text.get<std::string>());
+        if (!layer) throw InputError(reportPath, "thin layer \"" + text.get<std::string>() + "\" is not value[:low:high]");
+        o.lh.thinLayers.push_back(*layer);
+      }
     r.tailThresholdApplied = p.value("tail_threshold_applied", o.lh.tails() ? o.lh.tailGradientThreshold : 0.0);
     r.noise = NoiseEstimate{p.value("noise_sigma", 0.0), p.value("noise_cubes", int64_t{0})};
     // Reports from before the matched kernel name mm or voxels.
@@ -394,6 +401,13 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
       {"room_for_capped", co.roomForCapped},
       {"canonical", fmt::format("{} histogram_size={} cluster_mirrored={}", describeParameters(described), co.histogramSize, co.mirrored)},
   };
+  // Only where there are some, so that the reports of analyses without are as before.
+  if (!o.lh.thinLayers.empty()) {
+    auto& layers = j["parameters"]["thin_layers"] = nlohmann::json::array();
+    for (const ThinLayer& l : o.lh.thinLayers) layers.push_back(toString(l));
+    auto& applied = j["parameters"]["thin_layers_applied"] = nlohmann::json::array();
+    for (const ThinLayer& l : resolveThinLayers(o.lh.thinLayers, hr.width())) applied.push_back(toString(l));
+  }
   if (kernel.kernel == DerivativeKernel::Gaussian) {
     j["parameters"]["kernel_sigma_voxels"] = nlohmann::json::array();
     for (int a = 0; a < 3; ++a) j["parameters"]["kernel_sigma_voxels"].push_back(kernel.forAxis(g.spacing, a).sigma);

@@ -38,6 +38,7 @@ bool sameOptions(const AnalysisOptions& a, const AnalysisOptions& b) {
          x.gradientRiseThreshold == y.gradientRiseThreshold && x.secondDerivative == y.secondDerivative &&
          x.thresholdRange == y.thresholdRange && x.relativeGradientThreshold == y.relativeGradientThreshold &&
          x.tailGradientThreshold == y.tailGradientThreshold && x.tailRelativeThreshold == y.tailRelativeThreshold &&
+         x.thinLayers == y.thinLayers &&
          a.lhBins == b.lhBins && a.histogramPercentile == b.histogramPercentile && a.tailFromNoise == b.tailFromNoise && a.despike == b.despike;
 }
 

@@ -447,6 +447,8 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   // the robust width where it narrowed the range), never from its own voxels.
   if (lhTrace.thresholdRange <= 0)
     lhTrace.thresholdRange = range.width() < sum.range.width() ? range.width() : sum.range.width();
+  // A thin layer's missing sides (lhOptionsFor's rule): from the whole volume's histogram range.
+  lhTrace.thinLayers = resolveThinLayers(std::move(lhTrace.thinLayers), range.width());
   // The matched kernel (lhOptionsFor's matchedKernel): every rank measures the same central block
   // of slices, read apart from the slabs, so that the kernel is the in-core analysis' one.
   // The noise for the tails' threshold (lhOptionsFor's noiseTailThreshold) on the same block.
