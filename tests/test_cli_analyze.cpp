@@ -515,4 +515,49 @@ TEST(CliAnalyze, TailsFromTheNoiseByDefaultOffWithAFlag) {
 }
 
 }  // namespace
+// --thin-layer: the thin layer phantom's one air|bone cluster becomes air|skin and skin|bone;
+// report.json records the layer as given and as applied, `lhvis cluster` on the folder keeps it,
+// and a layer that is not a number, or outside its sides, is the user's error (exit 2, naming the
+// flag).
+TEST(CliAnalyze, ThinLayerSplitsTheSkinsBoundaryAndBadOnesAreRefused) {
+  test::TempDir tmp;
+  const std::string phantom = (tmp / "thin48.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "thinlayer", "--size", "48", "-o", phantom, "-q"}).exitCode, 0);
+  const auto plain = test::runLhvis({"analyze", phantom, "-o", (tmp / "plain").string(), "--no-cache", "-q", "--outputs", "classification"});
+  ASSERT_EQ(plain.exitCode, 0) << plain.err;
+  const auto layered = test::runLhvis({"analyze", phantom, "-o", (tmp / "layer").string(), "--no-cache", "-q", "--outputs",
+                                       "classification", "--thin-layer", "100"});
+  ASSERT_EQ(layered.exitCode, 0) << layered.err;
+  auto boundaries = [](const nlohmann::json& clusters) {
+    std::vector<std::string> names;
+    for (const auto& c : clusters["clusters"])
+      if (c["name"].get<std::string>().rfind("boundary", 0) == 0) names.push_back(c["name"].get<std::string>());
+    std::sort(names.begin(), names.end());
+    return names;
+  };
+  const auto a = nlohmann::json::parse(slurp(tmp / "plain" / "clusters.json"));
+  const auto b = nlohmann::json::parse(slurp(tmp / "layer" / "clusters.json"));
+  ASSERT_EQ(boundaries(a).size(), 1u);
+  EXPECT_EQ(boundaries(b), (std::vector<std::string>{"boundary 100|201", "boundary 18|100"}));
+  const auto ra = nlohmann::json::parse(slurp(tmp / "plain" / "report.json"));
+  const auto rb = nlohmann::json::parse(slurp(tmp / "layer" / "report.json"));
+  EXPECT_FALSE(ra["parameters"].contains("thin_layers"));
+  EXPECT_EQ(rb["parameters"]["thin_layers"], nlohmann::json::array({"100"}));
+  ASSERT_EQ(rb["parameters"]["thin_layers_applied"].size(), 1u);
+  EXPECT_EQ(rb["parameters"]["thin_layers_applied"][0].get<std::string>().rfind("100:", 0), 0u);
+  // Re-clustered in the folder: the LH values are the layered ones, and the report keeps the layer.
+  const auto again = test::runLhvis({"cluster", (tmp / "layer").string(), "-q"});
+  ASSERT_EQ(again.exitCode, 0) << again.err;
+  EXPECT_EQ(boundaries(nlohmann::json::parse(slurp(tmp / "layer" / "clusters.json"))), boundaries(b));
+  EXPECT_EQ(nlohmann::json::parse(slurp(tmp / "layer" / "report.json"))["parameters"]["thin_layers"], rb["parameters"]["thin_layers"]);
+  const auto word = test::runLhvis({"analyze", phantom, "-o", (tmp / "w").string(), "--no-cache", "--thin-layer", "skin"});
+  EXPECT_EQ(word.exitCode, 2);
+  EXPECT_NE(word.err.find("--thin-layer skin"), std::string::npos) << word.err;
+  EXPECT_FALSE(fs::exists(tmp / "w" / "clusters.json"));
+  const auto outside = test::runLhvis({"analyze", phantom, "-o", (tmp / "o").string(), "--no-cache", "--thin-layer", "100:150:200"});
+  EXPECT_EQ(outside.exitCode, 2);
+  EXPECT_NE(outside.err.find("--thin-layer"), std::string::npos) << outside.err;
+  EXPECT_NE(outside.err.find("between its sides"), std::string::npos) << outside.err;
+}
+
 }  // namespace lhvis

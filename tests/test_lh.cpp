@@ -479,5 +479,115 @@ TEST(Lh, FaintTailsAreTracedButTheHistogramsAreTheThesisOnes) {
   EXPECT_FALSE(bad.tails());
 }
 
+// --thin-layer's text: a value, or value:low:high ("min" and "max" for a side not given), and
+// back; anything else is refused.
+TEST(ThinLayers, ParseAndPrintTheirText) {
+  const std::optional<ThinLayer> plain = parseThinLayer("100");
+  ASSERT_TRUE(plain);
+  EXPECT_EQ(plain->value, 100);
+  EXPECT_FALSE(plain->low);
+  EXPECT_FALSE(plain->high);
+  EXPECT_EQ(toString(*plain), "100");
+  const std::optional<ThinLayer> sided = parseThinLayer("-40.5:-1000:1000");
+  ASSERT_TRUE(sided);
+  EXPECT_EQ(sided->value, -40.5);
+  EXPECT_EQ(sided->low, -1000);
+  EXPECT_EQ(sided->high, 1000);
+  EXPECT_EQ(toString(*sided), "-40.5:-1000:1000");
+  const std::optional<ThinLayer> half = parseThinLayer("100:min:200");
+  ASSERT_TRUE(half);
+  EXPECT_FALSE(half->low);
+  EXPECT_EQ(half->high, 200);
+  EXPECT_EQ(parseThinLayer(toString(*half)), half);
+  for (const char* bad : {"", "skin", "100:20", "1:2:3:4", "100:nan:200", "100:20:inf", "100 ", ":20:200", "100::200"})
+    EXPECT_FALSE(parseThinLayer(bad)) << bad;
+}
+
+// ThinLayer's rule on known samples: air 20, a skin of 100, bone 200. A path from air to bone
+// takes the layer's value as H below it and as L from it on; a boundary ending at the layer's own
+// value (air|skin, skin|bone) and a homogeneous voxel stay as they are. Sides not given lie a
+// fifth of the range from the value (the rule: past it by a tenth).
+TEST(ThinLayers, RuleOnKnownSamples) {
+  const std::vector<ThinLayer> skin = {ThinLayer{100, 20.0, 200.0}};
+  auto at = [&](float l, float h, float f) { return applyThinLayers(LhSample{l, h}, f, skin); };
+  auto same = [](LhSample a, float l, float h) { return a.low == l && a.high == h; };
+  EXPECT_TRUE(same(at(18, 201, 60), 18, 100));
+  EXPECT_TRUE(same(at(18, 201, 150), 100, 201));
+  EXPECT_TRUE(same(at(18, 201, 100), 100, 201));
+  EXPECT_TRUE(same(at(60, 150, 90), 60, 100));     // exactly at both midpoints: applies
+  EXPECT_TRUE(same(at(18, 149, 90), 18, 149));     // H short of the midpoint 150: air|skin
+  EXPECT_TRUE(same(at(61, 201, 150), 61, 201));    // L past the midpoint 60: skin|bone
+  EXPECT_TRUE(same(at(120, 120, 120), 120, 120));  // homogeneous
+  const std::vector<ThinLayer> resolved = resolveThinLayers({ThinLayer{100, std::nullopt, 180.0}}, 200);
+  EXPECT_EQ(resolved[0].low, 60);
+  EXPECT_EQ(resolved[0].high, 180);
+  // Two layers in order: the second one splits what the first one left between 20 and 100.
+  const std::vector<ThinLayer> two = {ThinLayer{100, 20.0, 200.0}, ThinLayer{50, 20.0, 100.0}};
+  const LhSample s = applyThinLayers(LhSample{18, 201}, 40, two);
+  EXPECT_TRUE(same(s, 18, 50));
+}
+
+void expectOptionError(const std::function<void()>& f, const std::string& field, const std::string& part) {
+  try {
+    f();
+    ADD_FAILURE() << "no OptionError";
+  } catch (const OptionError& e) {
+    EXPECT_EQ(e.field(), field);
+    EXPECT_NE(std::string(e.what()).find(part), std::string::npos) << e.what();
+  }
+}
+
+TEST(ThinLayers, ValidateNamesTheField) {
+  LhOptions o;
+  o.thinLayers = {ThinLayer{100, 120.0, 200.0}};
+  expectOptionError([&] { validate(o); }, "LhOptions.thinLayers", "between its sides");
+  o.thinLayers = {ThinLayer{std::nan(""), std::nullopt, std::nullopt}};
+  expectOptionError([&] { validate(o); }, "LhOptions.thinLayers", "finite");
+  o.thinLayers.assign(kMaxThinLayers + 1, ThinLayer{100, std::nullopt, std::nullopt});
+  expectOptionError([&] { validate(o); }, "LhOptions.thinLayers", "at most 16");
+  o.thinLayers.assign(kMaxThinLayers, ThinLayer{100, std::nullopt, std::nullopt});
+  EXPECT_NO_THROW(validate(o));
+}
+
+// The tracer applies the layers to every voxel it traces: the whole volume equals the traced values
+// without layers put through applyThinLayers voxel by voxel (with the volume's own range for the
+// sides), for 1 and 2 threads, and the one click gives the same values. On the thin layer phantom
+// most of the skin's band changes; nothing else does.
+TEST(ThinLayers, TracerAppliesThemToEveryVoxelAlike) {
+  PhantomOptions po;
+  po.kind = PhantomKind::ThinLayer;
+  po.dims = {40, 40, 40};
+  const Volume v = makePhantom(po);
+  const GradientField g = computeGradient(v, DerivativeOptions{});
+  LhOptions plain;
+  LhOptions layered = plain;
+  layered.thinLayers = {ThinLayer{100, std::nullopt, std::nullopt}};
+  const LhField a = computeLh(v, g, plain);
+  setThreadCount(1);
+  const LhField one = computeLh(v, g, layered);
+  setThreadCount(2);
+  const LhField two = computeLh(v, g, layered);
+  setThreadCount(0);
+  ASSERT_EQ(0, std::memcmp(one.values.data(), two.values.data(), one.values.size() * sizeof(LhSample)));
+  const std::vector<ThinLayer> resolved = resolveThinLayers(layered.thinLayers, v.range().width());
+  const uint8_t* f = v.data<uint8_t>();
+  int64_t changed = 0;
+  for (int64_t i = 0; i < v.voxelCount(); ++i) {
+    const LhSample e = applyThinLayers(a.values[static_cast<std::size_t>(i)], f[i], resolved);
+    const LhSample got = one.values[static_cast<std::size_t>(i)];
+    ASSERT_EQ(e.low, got.low) << i;
+    ASSERT_EQ(e.high, got.high) << i;
+    changed += got.low == 100.0f || got.high == 100.0f;
+  }
+  EXPECT_GT(changed, 2000);
+  const LhTracer tracer(v, g, layered);
+  const Dims d = v.dims();
+  for (int64_t idx = 0; idx < v.voxelCount(); idx += 37) {
+    const LhTrace t = tracer.trace(idx % d.x, (idx / d.x) % d.y, idx / (d.x * d.y));
+    ASSERT_EQ(t.low, one.values[static_cast<std::size_t>(idx)].low) << idx;
+    ASSERT_EQ(t.high, one.values[static_cast<std::size_t>(idx)].high) << idx;
+  }
+}
+
 }  // namespace
 }  // namespace lhvis

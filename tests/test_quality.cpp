@@ -395,6 +395,26 @@ TEST(QualityScores, RecoveredBoundariesGiveTheFiveMaterialsAt96TheirClusters) {
   EXPECT_EQ(a.minVisibility(), b.minVisibility());
 }
 
+// The thin layer's skin (1.5 voxels under a PSF of one voxel) is below the resolution: one
+// cluster holds air|skin and skin|bone (purity 0.44). Its value given (--thin-layer 100, the user's
+// one parameter; docs/quality.md), every target is met: each boundary its own cluster, purity
+// 0.97 and 0.99, coverage 0.85 and 0.98, a quarter of the picture or more each. Elsewhere a method
+// with known layers is the method itself (no case but the thin layer has one).
+TEST(QualityScores, KnownThinLayerGivesTheSkinItsTwoBoundaries) {
+  Method known = defaultMethod();
+  known.knownLayers = true;
+  const auto [before, now] = runBoth("thinlayer", 64, defaultMethod(), known);
+  EXPECT_FALSE(before.allOwn());
+  EXPECT_LT(before.minPurity(), 0.5);
+  EXPECT_TRUE(now.allOwn());
+  EXPECT_GT(now.minPurity(), 0.9);
+  EXPECT_GT(now.minCoverage(), 0.8);
+  EXPECT_GT(now.minVisibility(), 0.2);
+  EXPECT_EQ(boundary(now, "air|skin").bestName, "boundary 18|100");
+  EXPECT_EQ(boundary(now, "skin|bone").bestName, "boundary 100|201");
+  EXPECT_TRUE(suiteCase("nested-low", kSide).knownLayers.empty());
+}
+
 // The holders split at their necks (the default) on the container at 48 voxels a side, where the
 // object sits 5.8 voxels above the floor and their blurred boundaries touch: one 26-connected
 // object, a holder throughout (air|shell shares air|holder's label, purity 0.09). Split at the neck,

@@ -192,6 +192,17 @@ std::vector<Case> cases() {
     v.push_back(c);
   }
   {
+    // A thin layer named by its value (LhOptions::thinLayers): each slab's tracer gets the sides
+    // resolved from the whole volume's range, as in-core.
+    Case c;
+    c.name = "thinlayer-uint8-48-thin-layer";
+    c.phantom.kind = PhantomKind::ThinLayer;
+    c.phantom.dims = {48, 48, 48};
+    c.analysis.lh.thinLayers = {ThinLayer{100, std::nullopt, std::nullopt}};
+    c.slabSlices = 8;
+    v.push_back(c);
+  }
+  {
     Case c;
     c.name = "tail-uint8-robust-range-hessian-slabs";
     c.phantom.dims = {40, 36, 44};

@@ -54,9 +54,9 @@ std::optional<ThinLayer> parseThinLayer(std::string_view s) {
 }
 
 std::string toString(const ThinLayer& layer) {
-  if (!layer.low && !layer.high) return fmt::format("{:.17g}", layer.value);
-  return fmt::format("{:.17g}:{}:{}", layer.value, layer.low ? fmt::format("{:.17g}", *layer.low) : std::string("min"),
-                     layer.high ? fmt::format("{:.17g}", *layer.high) : std::string("max"));
+  if (!layer.low && !layer.high) return fmt::format("{}", layer.value);
+  return fmt::format("{}:{}:{}", layer.value, layer.low ? fmt::format("{}", *layer.low) : std::string("min"),
+                     layer.high ? fmt::format("{}", *layer.high) : std::string("max"));
 }
 
 std::vector<ThinLayer> resolveThinLayers(std::vector<ThinLayer> layers, double rangeWidth) {
