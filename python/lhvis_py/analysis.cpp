@@ -318,7 +318,8 @@ low, high, second_derivative, low_stop, high_stop.)")
 with the library's defaults: derivative='gaussian'|'central'|'sobel', sigma, radius, integrator=
 'heun'|'rk2'|'euler', step, max_length, gradient_threshold, relative_threshold, tail_threshold=0.01, tail_relative=0.1, tail_from_noise=True, despike=0.25, kernel_units=
 'auto'|'voxels'|'mm', monotonic_threshold, rise_threshold, no_rise_criterion, second_derivative='gradmag'|'hessian', lh_bins, histogram_percentile,
-method='default'|'thesis'; cache_dir (a folder for the cache
+thin_layers (layers thinner than the blur, by their value: a list of values, (value, low, high)
+triples or 'value:low:high' texts, as --thin-layer), method='default'|'thesis'; cache_dir (a folder for the cache
 of derived arrays, '' for the command line's default folder; no cache when not given, unlike the
 command line). Bad values raise ValueError with the
 command line's message under the keyword's name.

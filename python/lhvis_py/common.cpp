@@ -99,6 +99,29 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   kw.take("histogram_percentile", a.options.histogramPercentile);
   kw.take("tail_from_noise", a.options.tailFromNoise);
   kw.take("despike", a.options.despike);
+  // thin_layers: a list of values, (value, low, high) triples or --thin-layer's text.
+  if (const py::object layers = kw.pop("thin_layers"); !layers.is_none()) {
+    if (!py::isinstance<py::sequence>(layers) || py::isinstance<py::str>(layers))
+      raise(PyExc_TypeError, "thin_layers: a list of values, (value, low, high) triples or 'value:low:high' texts");
+    for (const py::handle item : layers) {
+      ThinLayer layer;
+      if (py::isinstance<py::str>(item)) {
+        const std::string text = py::str(item);
+        const std::optional<ThinLayer> parsed = parseThinLayer(text);
+        if (!parsed) raise(PyExc_ValueError, "thin_layers: '" + text + "' is not 'value' or 'value:low:high'");
+        layer = *parsed;
+      } else if (py::isinstance<py::sequence>(item)) {
+        const py::sequence t = py::reinterpret_borrow<py::sequence>(item);
+        if (t.size() != 3) raise(PyExc_ValueError, "thin_layers: a triple is (value, low, high)");
+        layer.value = t[0].cast<double>();
+        layer.low = t[1].cast<double>();
+        layer.high = t[2].cast<double>();
+      } else {
+        layer.value = item.cast<double>();
+      }
+      lh.thinLayers.push_back(layer);
+    }
+  }
   std::string method = "default";
   kw.take("method", method);
   const py::object cacheDir = kw.pop("cache_dir");
@@ -115,6 +138,7 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   names.add("AnalysisOptions.lhBins", "lh_bins");
   names.add("AnalysisOptions.histogramPercentile", "histogram_percentile");
   names.add("AnalysisOptions.despike", "despike");
+  names.add("LhOptions.thinLayers", "thin_layers");
   a.method = method;
   if (method == "thesis")
     a.options.histogramPercentile = 0, a.options.lh.tailGradientThreshold = 0, a.options.tailFromNoise = false, a.options.despike = 0, lh.derivatives.units = KernelUnits::Voxels;

@@ -270,3 +270,30 @@ def test_issue_13_keywords(volume, phantom_file, work):
     assert c.transfer_function().to_json() == lhvis.TransferFunction.load(d / "tf.json").to_json()
     with pytest.raises(ValueError, match=r"^balance_visibility"):
         lhvis.analyze(volume).cluster(balance_visibility=-1)
+
+
+def test_thin_layers_as_the_command_line(work):
+    """thin_layers takes values, (value, low, high) triples or --thin-layer's text: the thin layer
+    phantom's one air|bone cluster becomes air|skin and skin|bone, as `lhvis analyze --thin-layer`."""
+    phantom = work / "thin32.nrrd"
+    run_cli("phantom", "--kind", "thinlayer", "--size", "32", "-o", phantom, "-q")
+    volume = lhvis.read(phantom)
+    d = work / "analysis_thin"
+    run_cli("analyze", phantom, "-o", d, "--no-cache", "-q", "--thin-layer", "100", "--thin-layer", "50:20:100",
+            "--outputs", "classification")
+    expected = json.loads((d / "clusters.json").read_text())
+    for layers in ([100, (50, 20, 100)], ["100", "50:20:100"], (100.0, [50, 20, 100])):
+        assert lhvis.analyze(volume, thin_layers=layers).cluster().to_dict() == expected
+    names = sorted(c["name"] for c in lhvis.analyze(volume, thin_layers=[100]).cluster().to_dict()["clusters"]
+                   if c["name"].startswith("boundary"))
+    # Air|skin and skin|bone, the skin's side at its value (to a histogram bin).
+    ends = sorted(float(x) for n in names for x in n.split()[1].split("|"))
+    assert len(names) == 2 and abs(ends[1] - 100) <= 2 and abs(ends[2] - 100) <= 2, names
+    plain = [c for c in lhvis.analyze(volume).cluster().to_dict()["clusters"] if c["name"].startswith("boundary")]
+    assert len(plain) == 1
+    with pytest.raises(ValueError, match=r"^thin_layers"):
+        lhvis.analyze(volume, thin_layers=[(100, 150, 200)])
+    with pytest.raises(ValueError, match=r"^thin_layers"):
+        lhvis.analyze(volume, thin_layers=["skin"])
+    with pytest.raises(TypeError, match=r"^thin_layers"):
+        lhvis.analyze(volume, thin_layers="100")
