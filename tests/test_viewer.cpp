@@ -22,7 +22,8 @@ namespace fs = std::filesystem;
 
 TEST(ViewerScript, EveryCommandRoundTripsThroughItsScriptLine) {
   const char* lines[] = {"open \"/tmp/a b/c.nrrd\"", "wait", "cancel", "click 1 2 3", "shift-click 4 5 6", "clear-selection",
-                         "bandwidth 0.15", "kernel normal", "mirrored on", "split off", "holders off", "orbit 30 -20", "rotate 5 1",
+                         "bandwidth 0.15", "kernel normal", "mirrored on", "split off", "holders off", "thin-layer 100",
+                         "thin-layer 40.5 10 20 30", "clear-thin-layers", "orbit 30 -20", "rotate 5 1",
                          "pan 0.1 -0.2", "zoom 1.5", "reset-camera", "mode mip", "shading off", "step 0.25", "slice coronal 12",
                          "window 200 100", "overlay 0.3", "lh-view mirrored", "tf x.json", "save-tf y.json", "tf-mode 2d",
                          "tf1d-add 100 1 0 0 0.5", "tf1d-move 2 120 0.25", "tf1d-color 1 0 1 0 1", "tf1d-delete 0",
@@ -39,7 +40,8 @@ TEST(ViewerScript, EveryCommandRoundTripsThroughItsScriptLine) {
   EXPECT_FALSE(parseCommand("").has_value());
   EXPECT_FALSE(parseCommand("   # a comment").has_value());
   for (const char* bad : {"clik 1 2 3", "click 1 2", "click 1 2 x", "bandwidth", "bandwidth nan", "split maybe", "holders maybe", "mode xray",
-                          "screenshot front a.png", "tf2d-add 1 1 1 1 0 0 1 1", "cluster 1 size 3", "open \"unclosed"}) {
+                          "screenshot front a.png", "tf2d-add 1 1 1 1 0 0 1 1", "cluster 1 size 3", "open \"unclosed",
+                          "thin-layer", "thin-layer skin", "thin-layer 100 1 2", "clear-thin-layers 3"}) {
     EXPECT_THROW(parseCommand(bad), ScriptError) << bad;
   }
 }
@@ -110,6 +112,63 @@ TEST(Viewer, OneClickOnTheObjectShowsItAndHidesTheHolderWithTheSplit) {
   // A click outside the volume is an error, and the state stays.
   EXPECT_THROW(v.apply(cmd::Click{999, 0, 0, false}), InputError);
   EXPECT_EQ(v.stateJson()["selected"].size(), 1u);
+}
+
+// The thin layer from the viewer (cmd::ThinLayer): a click on the thin layer phantom's skin gives
+// its one boundary cluster, air|bone; "thin-layer 100 X Y Z" takes the voxel's traced L and H as
+// the layer's sides and analyses again: two boundary clusters, the selection resolved again from
+// its voxel; a value outside the voxel's L and H is the user's error and changes nothing; the
+// session file keeps the layer, and "clear-thin-layers" goes back to the one cluster.
+TEST(Viewer, AThinLayerAtAClickedBoundaryPartsItInTwo) {
+  test::TempDir tmp;
+  PhantomOptions po;
+  po.kind = PhantomKind::ThinLayer;
+  po.dims = {48, 48, 48};
+  const fs::path file = tmp / "thin.nrrd";
+  writeVolume(file, makePhantom(po));
+  Viewer v;
+  v.apply(cmd::Open{file.string()});
+  v.setViewSize(96, 72);
+  settle(v);
+  ASSERT_TRUE(v.analysisDone());
+  auto boundaries = [&v] {
+    std::vector<std::string> names;
+    const auto state = v.stateJson();
+    for (const auto& c : state["clusters"])
+      if (c["name"].get<std::string>().rfind("boundary", 0) == 0) names.push_back(c["name"].get<std::string>());
+    std::sort(names.begin(), names.end());
+    return names;
+  };
+  ASSERT_EQ(boundaries().size(), 1u);
+  // A voxel of the skin by the sharp geometry, on the +x axis through the centre.
+  const int64_t c = po.dims.y / 2;
+  int64_t x = c;
+  while (x < po.dims.x && phantomMaterialAt(po, {double(x), double(c), double(c)}) != 1) ++x;
+  ASSERT_LT(x, po.dims.x);
+  v.apply(cmd::Click{x, c, c, false});
+  settle(v);
+  ASSERT_EQ(v.stateJson()["selected"].size(), 1u);
+  EXPECT_THROW(v.apply(cmd::ThinLayer{300, std::array<int64_t, 3>{x, c, c}}), InputError);
+  EXPECT_TRUE(v.stateJson()["thin_layers"].empty());
+  v.apply(cmd::ThinLayer{100, std::array<int64_t, 3>{x, c, c}});
+  settle(v);
+  ASSERT_TRUE(v.analysisDone());
+  const auto s = v.stateJson();
+  ASSERT_EQ(s["thin_layers"].size(), 1u);
+  EXPECT_EQ(s["thin_layers"][0].get<std::string>().rfind("100:", 0), 0u);
+  const std::vector<std::string> two = boundaries();
+  ASSERT_EQ(two.size(), 2u) << s["clusters"].dump(2);
+  EXPECT_EQ(s["selected"].size(), 1u);
+  const fs::path session = tmp / "session.json";
+  v.apply(cmd::SaveSession{session.string()});
+  v.apply(cmd::ClearThinLayers{});
+  settle(v);
+  EXPECT_TRUE(v.stateJson()["thin_layers"].empty());
+  EXPECT_EQ(boundaries().size(), 1u);
+  v.apply(cmd::LoadSession{session.string()});
+  settle(v);
+  EXPECT_EQ(v.stateJson()["thin_layers"], s["thin_layers"]);
+  EXPECT_EQ(boundaries(), two);
 }
 
 TEST(Viewer, ABadFileIsAnErrorAndTheViewerKeepsWhatItHad) {

@@ -151,6 +151,13 @@ std::optional<Command> parseCommand(std::string_view line) {
   if (n == "mirrored") return a.expect(1, "mirrored on|off"), Command{cmd::Mirrored{a.onOff(0)}};
   if (n == "split") return a.expect(1, "split on|off"), Command{cmd::Split{a.onOff(0)}};
   if (n == "holders") return a.expect(1, "holders on|off"), Command{cmd::HoldersApart{a.onOff(0)}};
+  if (n == "thin-layer") {
+    if (a.count() != 1 && a.count() != 4) throw ScriptError("thin-layer takes 1 or 4 arguments: thin-layer VALUE [X Y Z]");
+    cmd::ThinLayer t{a.number(0), std::nullopt};
+    if (a.count() == 4) t.voxel = std::array<int64_t, 3>{a.integer(1), a.integer(2), a.integer(3)};
+    return t;
+  }
+  if (n == "clear-thin-layers") return a.expect(0, "clear-thin-layers"), Command{cmd::ClearThinLayers{}};
   if (n == "orbit") return a.expect(2, "orbit AZIMUTH ELEVATION"), Command{cmd::Orbit{a.number(0), a.number(1)}};
   if (n == "rotate") return a.expect(2, "rotate DAZIMUTH DELEVATION"), Command{cmd::Rotate{a.number(0), a.number(1)}};
   if (n == "pan") return a.expect(2, "pan DX DY"), Command{cmd::Pan{a.number(0), a.number(1)}};
@@ -245,6 +252,10 @@ std::string toScriptLine(const Command& c) {
     std::string operator()(const cmd::Mirrored& o) const { return std::string("mirrored ") + onOff(o.on); }
     std::string operator()(const cmd::Split& o) const { return std::string("split ") + onOff(o.on); }
     std::string operator()(const cmd::HoldersApart& o) const { return std::string("holders ") + onOff(o.on); }
+    std::string operator()(const cmd::ThinLayer& o) const {
+      return "thin-layer " + num(o.value) + (o.voxel ? fmt::format(" {} {} {}", (*o.voxel)[0], (*o.voxel)[1], (*o.voxel)[2]) : "");
+    }
+    std::string operator()(const cmd::ClearThinLayers&) const { return "clear-thin-layers"; }
     std::string operator()(const cmd::Orbit& o) const { return "orbit " + num(o.azimuth) + " " + num(o.elevation); }
     std::string operator()(const cmd::Rotate& o) const { return "rotate " + num(o.dAzimuth) + " " + num(o.dElevation); }
     std::string operator()(const cmd::Pan& o) const { return "pan " + num(o.dx) + " " + num(o.dy); }

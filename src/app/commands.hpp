@@ -10,6 +10,9 @@
 //   click X Y Z | shift-click X Y Z   the one click on voxel (X, Y, Z) (in the axial view: X, Y of slice Z)
 //   clear-selection
 //   bandwidth B | kernel epanechnikov|normal | mirrored on|off | split on|off | holders on|off
+//   thin-layer VALUE [X Y Z]          a layer of this value thinner than the blur (LhOptions::thinLayers),
+//                                     between the L and H traced at voxel (X, Y, Z) when given; re-analyses
+//   clear-thin-layers
 //   orbit AZIMUTH ELEVATION           the camera's angles in degrees (absolute)
 //   rotate DAZIMUTH DELEVATION        relative (what a mouse drag issues)
 //   pan DX DY                         fractions of the view's height
@@ -33,6 +36,7 @@
 //   size W H                          the window's size in pixels
 //   quit
 // Blank lines and lines starting with # are skipped.
+#include <array>
 #include <cstdint>
 #include <optional>
 #include <stdexcept>
@@ -63,6 +67,12 @@ struct Kernel { MeanShiftKernel kernel = MeanShiftKernel::Epanechnikov; };
 struct Mirrored { bool on = false; };
 struct Split { bool on = false; };
 struct HoldersApart { bool on = true; };
+struct ThinLayer {
+  double value = 0;
+  std::optional<std::array<int64_t, 3>> voxel;  // the sides from its traced L and H; none: ThinLayer's margins
+  bool operator==(const ThinLayer&) const = default;
+};
+struct ClearThinLayers {};
 struct Orbit { double azimuth = 0, elevation = 0; };
 struct Rotate { double dAzimuth = 0, dElevation = 0; };
 struct Pan { double dx = 0, dy = 0; };
@@ -102,7 +112,7 @@ struct Quit {};
 }  // namespace cmd
 
 using Command = std::variant<cmd::Open, cmd::Wait, cmd::Cancel, cmd::Click, cmd::ClearSelection, cmd::Bandwidth, cmd::Kernel,
-                             cmd::Mirrored, cmd::Split, cmd::HoldersApart, cmd::Orbit, cmd::Rotate, cmd::Pan, cmd::Zoom, cmd::ResetCamera,
+                             cmd::Mirrored, cmd::Split, cmd::HoldersApart, cmd::ThinLayer, cmd::ClearThinLayers, cmd::Orbit, cmd::Rotate, cmd::Pan, cmd::Zoom, cmd::ResetCamera,
                              cmd::Mode, cmd::Shading, cmd::Step, cmd::Slice, cmd::Window, cmd::Overlay, cmd::LhView,
                              cmd::LoadTf, cmd::SaveTf, cmd::SetTfMode, cmd::Tf1DAdd, cmd::Tf1DMove, cmd::Tf1DColor,
                              cmd::Tf1DDelete, cmd::Tf2DAdd, cmd::Tf2DMove, cmd::Tf2DColor, cmd::Tf2DDelete,

@@ -179,6 +179,10 @@ class Viewer {
   void click(const cmd::Click& c);
   void resolveSelection();
   void setClassification(const ClassificationOptions& o);
+  // New analysis options (the thin layers): the session analyses again, from its cache where the
+  // derivatives are there; the selection is resolved again from its voxels when it is done.
+  void setAnalysis(const AnalysisOptions& o);
+  void addThinLayer(const cmd::ThinLayer& t);
   void changed3D();         // the 3D frame must be redrawn
   void changedStyles();     // the LH function (colours, visibility, selection) changed
   void changedClusters();   // a new classification

@@ -45,6 +45,8 @@ nlohmann::ordered_json Viewer::stateJson() const {
   j["mirrored"] = state_.classification.mirrored;
   j["split"] = state_.classification.splitConnected;
   j["holders_apart"] = state_.classification.holdersApart;
+  j["thin_layers"] = nlohmann::json::array();
+  for (const ThinLayer& l : state_.analysisOptions.lh.thinLayers) j["thin_layers"].push_back(toString(l));
   j["tf_mode"] = std::string(toString(state_.tfMode));
   const std::set<int> selected = selectedClusters();
   j["clusters"] = nlohmann::json::array();
@@ -134,6 +136,9 @@ void Viewer::saveSession(const fs::path& path) const {
                          {"fade_occluders", c.fadeOccluders},
                          {"room_for_capped", c.roomForCapped},
                          {"min_component_size", c.minComponentVoxels}};
+  // The analysis options the viewer changes (the others are those it was opened with).
+  j["analysis"] = {{"thin_layers", nlohmann::json::array()}};
+  for (const ThinLayer& l : state_.analysisOptions.lh.thinLayers) j["analysis"]["thin_layers"].push_back(toString(l));
   j["camera"] = {{"azimuth", state_.camera.azimuthDeg}, {"elevation", state_.camera.elevationDeg},
                  {"roll", state_.camera.rollDeg}, {"zoom", state_.camera.zoom}};
   if (state_.camera.lookAt) j["camera"]["look_at"] = {state_.camera.lookAt->x, state_.camera.lookAt->y, state_.camera.lookAt->z};
@@ -176,8 +181,21 @@ void Viewer::applySessionState(ViewerState s) {
   s.status = state_.status;
   s.viewWidth = state_.viewWidth, s.viewHeight = state_.viewHeight;
   s.windowWidthPx = state_.windowWidthPx, s.windowHeightPx = state_.windowHeightPx;
+  const bool reanalyse = s.analysisOptions.lh.thinLayers != state_.analysisOptions.lh.thinLayers;
+  AnalysisOptions analysis = s.analysisOptions;
+  s.analysisOptions = state_.analysisOptions;
   state_ = std::move(s);
-  if (!session_) return;
+  if (!session_) {
+    state_.analysisOptions = analysis;
+    return;
+  }
+  if (reanalyse) {
+    // The clusters the edits and the selection refer to come with the new analysis.
+    setAnalysis(analysis);
+    session_->setClassificationOptions(state_.classification);
+    keepEdits_ = true;
+    return;
+  }
   const Dims d = session_->geometry().dims;
   const int64_t n[3] = {d.x, d.y, d.z};
   for (int a = 0; a < 3; ++a) state_.slice[a] = std::clamp<int64_t>(state_.slice[a], 0, n[a] - 1);
@@ -223,6 +241,14 @@ void Viewer::loadSession(const fs::path& path) {
     c.fadeOccluders = jc.value("fade_occluders", ClassificationOptions{}.fadeOccluders);
     c.roomForCapped = jc.value("room_for_capped", ClassificationOptions{}.roomForCapped);
     c.minComponentVoxels = jc.value("min_component_size", c.minComponentVoxels);
+    // Sessions from before the thin layers have none.
+    s.analysisOptions.lh.thinLayers.clear();
+    if (const auto ja = j.find("analysis"); ja != j.end() && ja->contains("thin_layers"))
+      for (const auto& text : ja->at("thin_layers")) {
+        const std::optional<ThinLayer> layer = parseThinLayer(text.get<std::string>());
+        if (!layer) throw InputError(path, "thin layer \"" + text.get<std::string>() + "\" is not value[:low:high]");
+        s.analysisOptions.lh.thinLayers.push_back(*layer);
+      }
     validate(c);
     const auto& cam = j.at("camera");
     s.camera = OrbitCamera{};

@@ -116,6 +116,8 @@ class Gui {
   bool panelSeen_[6] = {};
   FileDialog openDialog_, sessionOpenDialog_, sessionSaveDialog_, tfOpenDialog_, tfSaveDialog_, screenshotDialog_, labelsDialog_;
   int dragButton_ = -1;
+  float thinLayerValue_ = 0;  // the "thin layer" field: the clicked voxel's value until the user edits it
+  std::optional<std::array<int64_t, 3>> thinLayerVoxel_;  // the voxel the field was filled from
 };
 
 const char* sliceName(SliceAxis a) {
@@ -466,6 +468,27 @@ void Gui::editorPanel(std::vector<Command>& out) {
     if (!s.selection.empty()) {
       ImGui::SameLine();
       if (ImGui::SmallButton("clear selection")) out.push_back(cmd::ClearSelection{});
+      // A layer thinner than the blur on the clicked boundary (cmd::ThinLayer): its value, the
+      // clicked voxel's own until edited; the boundary's sides are the voxel's L and H.
+      const ClickedVoxel& v = s.selection.back();
+      const std::array<int64_t, 3> at{v.x, v.y, v.z};
+      if (thinLayerVoxel_ != at) {
+        thinLayerVoxel_ = at;
+        thinLayerValue_ = static_cast<float>(viewer_.voxelInfo(v.x, v.y, v.z).value);
+      }
+      ImGui::SetNextItemWidth(120);
+      ImGui::InputFloat("##thinlayer", &thinLayerValue_, 0, 0, "%.5g");
+      ImGui::SameLine();
+      if (ImGui::Button("thin layer at this value"))
+        out.push_back(cmd::ThinLayer{static_cast<double>(thinLayerValue_), at});
+      if (ImGui::IsItemHovered())
+        ImGui::SetTooltip("A layer of this value hides in the clicked boundary (a skin one or two voxels thick over bone):\n"
+                          "its voxels get the layer's value as their H or L, and the boundary becomes two (analyses again)");
+    }
+    if (!s.analysisOptions.lh.thinLayers.empty()) {
+      ImGui::Text("thin layers: %zu", s.analysisOptions.lh.thinLayers.size());
+      ImGui::SameLine();
+      if (ImGui::SmallButton("clear thin layers")) out.push_back(cmd::ClearThinLayers{});
     }
     ImGui::Separator();
     if (const LhTransferFunction* tf = viewer_.lhTransferFunction()) {
