@@ -205,6 +205,42 @@ TEST(ViewGui, OneClickOnTheContainersObjectHidesItsHolder) {
   EXPECT_GT(fractionLit(after, w / 2 - side / 12, h / 2 - side / 12, w / 2 + side / 12, h / 2 + side / 12), 0.5) << "the object shows";
 }
 
+// The thin layer phantom's skin (1.5 voxels) and bone share one boundary cluster, air|bone. A click
+// on the skin and "thin-layer 100 X Y Z" at that voxel (the Classify tab's button) analyse again:
+// air|skin and skin|bone. The same click then selects the bone's boundary, whose colour fills the
+// 3D view inside the skin's outline.
+TEST(ViewGui, AThinLayerAtTheClickedSkinShowsTheBoneBeneathIt) {
+  test::TempDir tmp;
+  const fs::path vol = tmp / "thin.nrrd";
+  PhantomOptions po;
+  po.kind = PhantomKind::ThinLayer;
+  po.dims = {64, 64, 64};
+  writeVolume(vol, makePhantom(po));
+  int64_t x = 32;
+  while (x < 63 && phantomMaterialAt(po, {double(x), 31.5, 31.5}) != 1) ++x;
+  const std::string at = fmt::format("{} 32 32", x);
+  const auto p = play(tmp, vol.string(),
+                      "size 1280 800\nwait\nclick " + at + "\nstate $D/s0.json\nscreenshot 3d $D/a0.png\nthin-layer 100 " + at +
+                          "\nwait\nclick " + at + "\nstate $D/s1.json\nscreenshot 3d $D/a1.png\nscreenshot window $D/w1.png\nquit\n");
+  ASSERT_EQ(p.run.exitCode, 0) << p.run.err;
+  const auto s0 = readJson(p.dir / "s0.json"), s1 = readJson(p.dir / "s1.json");
+  auto boundaries = [](const nlohmann::json& s) {
+    int n = 0;
+    for (const auto& c : s["clusters"]) n += c["kind"] == "boundary";
+    return n;
+  };
+  EXPECT_EQ(boundaries(s0), 1);
+  EXPECT_EQ(boundaries(s1), 2) << s1.dump(2);
+  ASSERT_EQ(s1["thin_layers"].size(), 1u);
+  ASSERT_EQ(s1["selected"].size(), 1u);
+  const nlohmann::json* c = cluster(s1, s1["selected"][0].get<int>());
+  ASSERT_NE(c, nullptr);
+  EXPECT_EQ((*c)["name"].get<std::string>().rfind("boundary 100|", 0), 0u) << (*c)["name"];
+  const double bone = fractionWithHue(readPng(p.dir / "a1.png"), (*c)["color"].get<std::vector<double>>(), 0.12);
+  std::printf("  the bone's colour: %.3f of the 3D view\n", bone);
+  EXPECT_GT(bone, 0.05);
+}
+
 TEST(ViewGui, ABadScriptLineIsAnErrorNamingTheLine) {
   test::TempDir tmp;
   const auto p = play(tmp, "", "size 1280 800\nbandwidht 0.1\n");
