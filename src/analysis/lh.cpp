@@ -110,7 +110,7 @@ struct LhTracer::Impl {
 
   // The |g| below which a voxel is homogeneous: the tails' threshold where they are on.
   float homogeneousBelow() const { return th.tail > 0 ? th.tail : th.gradient; }
-  // Whether a path can end in a faint tail (NaN), so that settleFaint has to run.
+  // Whether a path can end in a faint tail (NaN), so that finishBox has to run.
   bool faintCuts() const { return relative > 0 || tailRelative > 0; }
   // The |g| beyond which a path's seed is in a faint tail (relativeGradientThreshold, and
   // tailRelativeThreshold for a tail voxel: |g| below gradientThreshold); infinity when off.
@@ -256,7 +256,7 @@ struct LhTracer::Impl {
     const float mag = magnitudeOf(v);
     if (record) record->push_back({Vec3d{next[0], next[1], next[2]}, fNext, mag});
     // The seed lies in the faint tail of this boundary (relativeGradientThreshold): NaN marks it,
-    // and its voxel becomes homogeneous (settleFaint).
+    // and its voxel becomes homogeneous (finishBox).
     if (mag > s.faint) {
       reason = StopReason::FaintTail;
       result = std::numeric_limits<float>::quiet_NaN();
@@ -612,27 +612,18 @@ struct LhTracer::Impl {
   }
 #endif
 
-  // A voxel of the box one of whose paths ended in a faint tail (NaN) becomes homogeneous: L = H = f.
+  // What a box's LH values need after tracing: a voxel one of whose paths ended in a faint tail
+  // (NaN) becomes homogeneous, L = H = f; then the thin layers (LhOptions::thinLayers) apply.
+  bool finishesBoxes() const { return faintCuts() || !layers.empty(); }
   template <class T>
-  void settleFaint(int64_t x0, int64_t x1, int64_t y0, int64_t y1, int64_t z0, int64_t z1, OutLayout out) const {
+  void finishBox(int64_t x0, int64_t x1, int64_t y0, int64_t y1, int64_t z0, int64_t z1, OutLayout out) const {
     for (int64_t z = z0; z < z1; ++z)
       for (int64_t y = y0; y < y1; ++y)
         for (int64_t x = x0; x < x1; ++x) {
           LhSample& o = out.data[x + y * out.sy + z * out.sz - out.base];
-          if (!std::isnan(o.low) && !std::isnan(o.high)) continue;
           const float f = static_cast<float>(static_cast<const T*>(values)[x + y * sy + z * sz - memOffset]);
-          o = {f, f};
-        }
-  }
-
-  // The thin layers (LhOptions::thinLayers) on the box's LH values, after settleFaint.
-  template <class T>
-  void applyLayers(int64_t x0, int64_t x1, int64_t y0, int64_t y1, int64_t z0, int64_t z1, OutLayout out) const {
-    for (int64_t z = z0; z < z1; ++z)
-      for (int64_t y = y0; y < y1; ++y)
-        for (int64_t x = x0; x < x1; ++x) {
-          LhSample& o = out.data[x + y * out.sy + z * out.sz - out.base];
-          o = applyThinLayers(o, static_cast<float>(static_cast<const T*>(values)[x + y * sy + z * sz - memOffset]), layers);
+          if (std::isnan(o.low) || std::isnan(o.high)) o = {f, f};
+          if (!layers.empty()) o = applyThinLayers(o, f, layers);
         }
   }
 
@@ -809,8 +800,7 @@ void LhTracer::Impl::traceTiles(int64_t y0, int64_t y1, int64_t z0, int64_t z1, 
         }
 #endif
         if (!traced) t.traceBox<T, kIntegrator>(bx0, bx1, by0, by1, bz0, bz1, out);
-        if (t.faintCuts()) t.settleFaint<T>(bx0, bx1, by0, by1, bz0, bz1, out);
-        if (!t.layers.empty()) t.applyLayers<T>(bx0, bx1, by0, by1, bz0, bz1, out);
+        if (t.finishesBoxes()) t.finishBox<T>(bx0, bx1, by0, by1, bz0, bz1, out);
       }
       progress.advance(static_cast<uint64_t>(b1 - b0));
     });
