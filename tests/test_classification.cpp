@@ -52,6 +52,23 @@ std::pair<int, double> nearestCluster(const Classification& c, double low, doubl
   return {best, d};
 }
 
+// The one click's thin-layer suggestion (materialBetween): on the nested spheres the tissue (100)
+// lies between air (20) and bone (200), a fifth of the range and more from each; nothing lies
+// between air and tissue or tissue and bone, and a material too near an end does not count.
+TEST(Classification, MaterialBetweenABoundarysEndsSuggestsAThinLayer) {
+  PhantomOptions po;
+  po.dims = {48, 48, 48};
+  const Classified r = classifyVolume(makePhantom(po), 0.2);
+  const std::optional<double> m = materialBetween(r.classes, 20, 200);
+  ASSERT_TRUE(m);
+  EXPECT_NEAR(*m, 100, 5);
+  EXPECT_FALSE(materialBetween(r.classes, 20, 100));
+  EXPECT_FALSE(materialBetween(r.classes, 100, 200));
+  const double range = r.classes.valueRange;
+  EXPECT_FALSE(materialBetween(r.classes, *m - 0.05 * range, 200));  // closer than the margin on the low side
+  EXPECT_TRUE(materialBetween(r.classes, *m - 0.11 * range, *m + 0.11 * range));
+}
+
 TEST(Classification, NestedSpheresBoundariesAndMaterialsApartWithMatchingLabels) {
   PhantomOptions po;
   po.dims = {64, 64, 64};

@@ -148,6 +148,8 @@ TEST(Viewer, AThinLayerAtAClickedBoundaryPartsItInTwo) {
   v.apply(cmd::Click{x, c, c, false});
   settle(v);
   ASSERT_EQ(v.stateJson()["selected"].size(), 1u);
+  // No material lies between air and bone here (the skin never reaches its value): no suggestion.
+  EXPECT_TRUE(v.stateJson()["thin_layer_suggestion"].is_null());
   EXPECT_THROW(v.apply(cmd::ThinLayer{300, std::array<int64_t, 3>{x, c, c}}), InputError);
   EXPECT_TRUE(v.stateJson()["thin_layers"].empty());
   v.apply(cmd::ThinLayer{100, std::array<int64_t, 3>{x, c, c}});
@@ -169,6 +171,50 @@ TEST(Viewer, AThinLayerAtAClickedBoundaryPartsItInTwo) {
   settle(v);
   EXPECT_EQ(v.stateJson()["thin_layers"], s["thin_layers"]);
   EXPECT_EQ(boundaries(), two);
+}
+
+// headsq's thin skin: a click on the air|bone cluster's voxel (paths from air straight to bone)
+// suggests the soft tissue's value as a thin layer (materialBetween), in the message and in the
+// state; applying it takes the air|bone cluster away.
+TEST(Viewer, AClickOnHeadsqsAirBoneBoundarySuggestsTheTissueAsAThinLayer) {
+  LHVIS_REQUIRE_DATA();
+  Viewer v;
+  v.apply(cmd::Open{test::dataPath("headsq/headsq_64x64x93_int16.nhdr").string()});
+  v.setViewSize(96, 72);
+  settle(v);
+  ASSERT_TRUE(v.analysisDone());
+  const Classification* c = v.classification();
+  ASSERT_NE(c, nullptr);
+  ASSERT_TRUE(c->labelled);
+  // The boundary cluster with a material between its ends, and a voxel of its label.
+  int airBone = -1;
+  for (const ClusterInfo& ci : c->clusters)
+    if (ci.boundary && materialBetween(*c, ci.modeLow, ci.modeHigh) && (airBone < 0 || ci.histogramWeight > c->clusters[airBone].histogramWeight))
+      airBone = ci.id;
+  ASSERT_GE(airBone, 0);
+  ASSERT_NE(v.volume(), nullptr);
+  const Dims d = v.volume()->dims();
+  int64_t at = -1;
+  for (std::size_t i = c->labels.size() / 2; i < c->labels.size() && at < 0; ++i) {
+    const uint16_t l = c->labels[i];
+    if (l > 0 && c->labelInfo[l - 1u].cluster == airBone) at = static_cast<int64_t>(i);
+  }
+  ASSERT_GE(at, 0);
+  const int64_t x = at % d.x, y = (at / d.x) % d.y, z = at / (d.x * d.y);
+  v.apply(cmd::Click{x, y, z, false});
+  settle(v);
+  const auto s = v.stateJson();
+  ASSERT_FALSE(s["thin_layer_suggestion"].is_null()) << s["message"];
+  const double tissue = s["thin_layer_suggestion"].get<double>();
+  EXPECT_NEAR(tissue, 1106, 30);
+  EXPECT_NE(s["message"].get<std::string>().find("thin-layer 1106"), std::string::npos) << s["message"];
+  v.apply(cmd::ThinLayer{tissue, std::array<int64_t, 3>{x, y, z}});
+  settle(v);
+  ASSERT_TRUE(v.analysisDone());
+  const Classification* after = v.classification();
+  ASSERT_NE(after, nullptr);
+  for (const ClusterInfo& ci : after->clusters)
+    EXPECT_FALSE(ci.boundary && materialBetween(*after, ci.modeLow, ci.modeHigh)) << ci.name;
 }
 
 TEST(Viewer, ABadFileIsAnErrorAndTheViewerKeepsWhatItHad) {

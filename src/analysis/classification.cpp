@@ -576,6 +576,19 @@ std::vector<int> recoveredClusters(const Classification& c) {
   return ids;
 }
 
+std::optional<double> materialBetween(const Classification& c, double low, double high) {
+  const double margin = kThinLayerMargin * c.valueRange;
+  std::optional<double> best;
+  double weight = -1;
+  for (const ClusterInfo& ci : c.clusters) {
+    const double v = 0.5 * (ci.modeLow + ci.modeHigh);
+    if (ci.boundary || !(v - low >= margin && high - v >= margin) || !(ci.histogramWeight > weight)) continue;
+    best = v;
+    weight = ci.histogramWeight;
+  }
+  return best;
+}
+
 std::string recoveredBoundariesNote(const Classification& c) {
   const std::vector<int> ids = recoveredClusters(c);
   if (ids.empty()) return {};

@@ -219,6 +219,14 @@ struct Classification {
 std::vector<int> recoveredClusters(const Classification& c);
 std::string recoveredBoundariesNote(const Classification& c);
 
+// A thin layer the data may hide between low and high (the one click's suggestion for
+// LhOptions::thinLayers): the material cluster with the most voxels whose value (its mode's mean)
+// lies between them by kThinLayerMargin of c.valueRange or more on both sides; none when no
+// material does. headsq's air|bone paths (176 to 2164) pass the soft tissue (1106); an air|tissue
+// boundary has none between. Only a suggestion: a boundary may run straight from low to high
+// (engine's air|cylinder, past the housing's value).
+std::optional<double> materialBetween(const Classification& c, double low, double high);
+
 // Classification::voxelCluster's rule for a side x side map of cluster ids (-1: none).
 std::vector<int32_t> nearestClusterFill(const std::vector<int32_t>& binCluster, int side);
 

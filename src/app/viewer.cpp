@@ -169,6 +169,7 @@ void Viewer::apply(const Command& c) {
           [&](const cmd::ClearSelection&) {
             state_.selection.clear();
             state_.message.clear();
+            state_.thinLayerSuggestion.reset();
             changedStyles();
           },
           [&](const cmd::Bandwidth& o) {
@@ -576,6 +577,7 @@ void Viewer::click(const cmd::Click& c) {
   if (!d.contains(c.x, c.y, c.z))
     throw InputError(fmt::format("click {} {} {}", c.x, c.y, c.z), fmt::format("outside the volume ({}x{}x{})", d.x, d.y, d.z));
   const VoxelClass vc = session_->classifyVoxel(c.x, c.y, c.z);
+  state_.thinLayerSuggestion.reset();
   if (vc.trace.lowReason == StopReason::Homogeneous) {
     state_.message = fmt::format("voxel ({}, {}, {}) lies inside a homogeneous material (value {:.4g}): click on a boundary", c.x,
                                  c.y, c.z, vc.trace.value);
@@ -596,6 +598,14 @@ void Viewer::click(const cmd::Click& c) {
   const ClusterInfo& ci = cl.clusters[static_cast<std::size_t>(vc.cluster)];
   state_.message = fmt::format("voxel ({}, {}, {}): L = {:.4g}, H = {:.4g}: {} cluster {} ({})", c.x, c.y, c.z, vc.trace.low,
                                vc.trace.high, c.add ? "added" : "selected", ci.id, ci.name);
+  // A material between the boundary's two ends: perhaps a layer too thin to resolve (headsq's skin).
+  if (ci.boundary)
+    if (const std::optional<double> m = materialBetween(cl, vc.trace.low, vc.trace.high)) {
+      state_.thinLayerSuggestion = *m;
+      state_.message += fmt::format("; material {:.4g} lies between its L and H: a layer of it too thin to resolve? "
+                                    "(thin-layer {:.4g} {} {} {})",
+                                    *m, *m, c.x, c.y, c.z);
+    }
   // The object with the split; with the holders apart, only a holder's label says more than the cluster.
   if (const uint16_t l = state_.selection.back().label; l > 0) {
     const std::shared_ptr<const Classification> lc = session_->classificationShared();

@@ -42,6 +42,9 @@ struct ViewerState {
   std::string status;   // one line for the status bar
   std::string error;    // the last error, shown until the next command succeeds
   std::string message;  // the last click's explanation ("inside a homogeneous material ...")
+  // The last click's thin layer to suggest (materialBetween of its L and H): the value the
+  // Classify tab's field starts at; none: the clicked voxel's own value.
+  std::optional<double> thinLayerSuggestion;
 
   // The volume and its analysis.
   bool reading = false;

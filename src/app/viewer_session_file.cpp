@@ -81,6 +81,7 @@ nlohmann::ordered_json Viewer::stateJson() const {
   j["clicks"] = clicks;
   j["selected_labels"] = labels;
   j["message"] = state_.message;
+  j["thin_layer_suggestion"] = state_.thinLayerSuggestion ? nlohmann::json(*state_.thinLayerSuggestion) : nlohmann::json();
   j["error"] = state_.error;
   j["camera"] = {{"azimuth", state_.camera.azimuthDeg},
                  {"elevation", state_.camera.elevationDeg},

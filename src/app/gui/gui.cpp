@@ -469,12 +469,13 @@ void Gui::editorPanel(std::vector<Command>& out) {
       ImGui::SameLine();
       if (ImGui::SmallButton("clear selection")) out.push_back(cmd::ClearSelection{});
       // A layer thinner than the blur on the clicked boundary (cmd::ThinLayer): its value, the
-      // clicked voxel's own until edited; the boundary's sides are the voxel's L and H.
+      // material between the boundary's ends where there is one (ViewerState::thinLayerSuggestion),
+      // else the clicked voxel's own, until edited; the boundary's sides are the voxel's L and H.
       const ClickedVoxel& v = s.selection.back();
       const std::array<int64_t, 3> at{v.x, v.y, v.z};
       if (thinLayerVoxel_ != at) {
         thinLayerVoxel_ = at;
-        thinLayerValue_ = static_cast<float>(viewer_.voxelInfo(v.x, v.y, v.z).value);
+        thinLayerValue_ = static_cast<float>(s.thinLayerSuggestion.value_or(viewer_.voxelInfo(v.x, v.y, v.z).value));
       }
       ImGui::SetNextItemWidth(120);
       ImGui::InputFloat("##thinlayer", &thinLayerValue_, 0, 0, "%.5g");
