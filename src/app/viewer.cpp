@@ -558,8 +558,8 @@ void Viewer::click(const cmd::Click& c) {
   if (ci.boundary)
     if (const std::optional<double> m = materialBetween(cl, vc.trace.low, vc.trace.high)) {
       state_.thinLayerSuggestion = *m;
-      state_.message += fmt::format("; material {:.4g} lies between its L and H: a layer of it too thin to resolve? "
-                                    "(thin-layer {:.4g} {} {} {})",
+      state_.message += fmt::format("; material {:.4g} lies between its L and H: if a layer of it hides here, too thin "
+                                    "to resolve (a skin over bone), thin-layer {:.4g} {} {} {} parts the boundary",
                                     *m, *m, c.x, c.y, c.z);
     }
   // The object with the split; with the holders apart, only a holder's label says more than the cluster.
