@@ -11,11 +11,8 @@ namespace lhvis::app {
 
 void Viewer::setAnalysis(const AnalysisOptions& o) {
   validate(o);
-  if (!session_) {
-    state_.analysisOptions = o;
-    return;
-  }
   state_.analysisOptions = o;
+  if (!session_) return;
   session_->setAnalysisOptions(o);  // stops an analysis of other options
   session_->startAnalysis();
   state_.analysis = JobState::Running;
