@@ -604,6 +604,82 @@ TEST(Classification, MisplacedModeOfTheFiveMaterialsMergesIntoAirA) {
             a.clusters[static_cast<std::size_t>(airA)].histogramWeight);
 }
 
+// materialHaloTargets on a hand-made clustering of a 40 x 40 grid, one bin per value (the diagonal
+// bins: |H - L| of one bin at most; bandwidth 8 bins): cluster 1, 0.8 of its voxels on the
+// diagonal and its voxels' centre 2.7 bins from material 0's mode, folds into it; cluster 2, 0.7 on
+// the diagonal beside material 4, stays; cluster 3, 0.9 on the diagonal but 30 bins from any
+// material (an MRI's tissue), stays; cluster 5, all on the diagonal, folds into the nearer of the
+// two materials within the bandwidth; materials stay.
+TEST(Classification, MaterialHaloTargetsFoldDiagonalClustersIntoANearMaterial) {
+  LhHistogram h;
+  h.bins = 40, h.min = 0, h.max = 39;
+  h.counts.assign(1600, 0);
+  WeightedGrid2D g;
+  g.width = g.height = 40;
+  g.weights.assign(1600, 0.0);
+  MeanShiftResult r;
+  r.width = r.height = 40;
+  r.bandwidthBins = 8;
+  r.binCluster.assign(1600, -1);
+  const BinPoint modes[6] = {{10.5, 10.5}, {6.5, 12.5}, {20.5, 26.5}, {30.5, 36.5}, {19.5, 19.5}, {14.5, 19.5}};
+  for (int k = 0; k < 6; ++k) r.clusters.push_back({k, modes[k], 0, 0, {}, {}});
+  auto put = [&](int x, int y, int cluster, double w) {
+    g.weights[static_cast<std::size_t>(y) * 40 + x] = w;
+    r.binCluster[static_cast<std::size_t>(y) * 40 + x] = cluster;
+  };
+  put(10, 10, 0, 100);
+  put(8, 8, 1, 40), put(9, 9, 1, 40), put(6, 12, 1, 20);
+  put(20, 20, 2, 70), put(20, 26, 2, 30);
+  put(32, 32, 3, 90), put(30, 36, 3, 10);
+  put(19, 19, 4, 100);
+  put(16, 16, 5, 50);
+  EXPECT_EQ(materialHaloTargets(r, g, h, 40, 0.04), (std::vector<int>{0, 0, 2, 3, 4, 4}));
+  // Just under three quarters on the diagonal: cluster 1 stays.
+  put(6, 12, 1, 27);
+  EXPECT_EQ(materialHaloTargets(r, g, h, 40, 0.04)[1], 1);
+}
+
+// The five materials at 96 a side (the quality suite's case): mean shift gives the lower side of
+// a's peak, a's own voxels on the diagonal, to a cluster whose mode lies off the diagonal at about
+// 54|70, among a's noise halo: a "boundary" drawn as speckle through a. By default it folds into
+// material a, whose label then holds its voxels; the other clusters and labels stay, and the
+// thesis (foldMaterialHalos off) keeps it.
+TEST(Classification, MaterialHaloOfTheFiveMaterialsAt96FoldsIntoMaterialA) {
+  PhantomOptions po;
+  po.kind = PhantomKind::FiveMaterials;
+  po.dims = {96, 96, 96};
+  const Volume v = makePhantom(po);
+  const AnalysisResult r = analyzeVolume(v, AnalysisOptions{}, nullptr);
+  ClassificationOptions off;
+  off.foldMaterialHalos = false;
+  EXPECT_TRUE(ClassificationOptions{}.foldMaterialHalos);
+  EXPECT_FALSE(thesisClassificationOptions().foldMaterialHalos);
+  const Classification a = classify(r.lh, r.histogram, v.dims(), v.range().width(), off);
+  const Classification b = classify(r.lh, r.histogram, v.dims(), v.range().width(), ClassificationOptions{});
+  const auto [halo, haloDistance] = nearestCluster(a, 54, 70);
+  const int materialA = nearestCluster(a, 69, 69).first;
+  ASSERT_LT(haloDistance, 4);
+  ASSERT_TRUE(a.clusters[static_cast<std::size_t>(halo)].boundary);
+  ASSERT_FALSE(a.clusters[static_cast<std::size_t>(materialA)].boundary);
+  EXPECT_EQ(materialHaloTargets(a.result, a.grid, a.histogram, a.valueRange, a.options.diagonalFraction)[halo], materialA);
+  ASSERT_EQ(b.clusters.size() + 1, a.clusters.size());
+  EXPECT_GT(nearestCluster(b, 54, 70).second, 10);
+  const int foldedA = nearestCluster(b, 69, 69).first;
+  int64_t folded = 0;
+  for (std::size_t i = 0; i < a.labels.size(); ++i) {
+    const int ca = a.labels[i] ? a.labelInfo[a.labels[i] - 1].cluster : -1;
+    const int cb = b.labels[i] ? b.labelInfo[b.labels[i] - 1].cluster : -1;
+    if (ca == halo) {
+      ++folded;
+      EXPECT_EQ(cb, foldedA);
+    } else if (ca >= 0) {
+      EXPECT_EQ(b.clusters[static_cast<std::size_t>(cb)].name, a.clusters[static_cast<std::size_t>(ca)].name);
+    }
+    if (HasFailure()) break;
+  }
+  EXPECT_GT(folded, 5000);
+}
+
 // The recovered boundaries (the default) on the five materials at 96 a side: a's and b's heavy
 // peaks absorb air|a, a|b and b|c on the whole histogram at bandwidth 0.2; mean shift on the
 // boundary bins alone finds them, each between two materials, and they become clusters of their

@@ -3,6 +3,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <set>
 #include <string>
 
@@ -298,6 +299,27 @@ TEST(CliAnalyze, MergedModesAndTheBalancePastItsBoundByDefaultOffWithFlags) {
   EXPECT_FALSE(rb["parameters"]["fade_occluders"].get<bool>());
   EXPECT_FALSE(rb["parameters"]["room_for_capped"].get<bool>());
   EXPECT_TRUE(slurp(w.on / "tf.json") != slurp(w.off / "tf.json"));
+}
+
+// The material halos folded (the default) on the five materials: at 64 a side the cluster at about
+// 85|120, b's own voxels below its peak, folds into material b: one boundary cluster fewer, and the
+// labels differ; --no-fold-material-halos and --method thesis keep it, and clusters.json says so.
+TEST(CliAnalyze, MaterialHalosFoldedByDefaultOffWithAFlagAndForTheThesis) {
+  test::TempDir tmp;
+  const ThreeWays w = analyzeThreeWays(tmp, "five", {"--no-fold-material-halos"}, "fold_material_halos");
+  auto boundaries = [](const nlohmann::json& c) {
+    std::set<std::string> names;
+    for (const auto& k : c["clusters"])
+      if (k["kind"] == "boundary") names.insert(k["name"].get<std::string>());
+    return names;
+  };
+  const std::set<std::string> on = boundaries(w.onClusters), off = boundaries(w.offClusters);
+  ASSERT_EQ(on.size() + 1, off.size());
+  std::vector<std::string> gone;
+  std::set_difference(off.begin(), off.end(), on.begin(), on.end(), std::back_inserter(gone));
+  ASSERT_EQ(gone.size(), 1u);
+  EXPECT_EQ(gone[0].rfind("boundary 8", 0), 0u) << gone[0];  // 85|120 or near
+  EXPECT_TRUE(slurp(w.on / "labels.nrrd") != slurp(w.off / "labels.nrrd"));
 }
 
 // The recovered boundaries (the default) on the five materials at 96 a side: three boundary clusters

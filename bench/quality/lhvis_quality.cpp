@@ -106,6 +106,7 @@ std::vector<Method> allMethods() {
   variant("default-no-recover-boundaries", [](ClassificationOptions& o) { o.recoverBoundaries = false; });
   variant("default-no-split-holder-necks", [](ClassificationOptions& o) { o.splitHolderNecks = false; });
   variant("default-no-merge-misplaced", [](ClassificationOptions& o) { o.mergeMisplacedModes = false; });
+  variant("default-no-fold-halos", [](ClassificationOptions& o) { o.foldMaterialHalos = false; });
   variant("default-no-fade-occluders", [](ClassificationOptions& o) { o.fadeOccluders = false; });
   variant("default-no-room-for-capped", [](ClassificationOptions& o) { o.roomForCapped = false; });
   variant("default-no-fade-no-room", [](ClassificationOptions& o) { o.fadeOccluders = o.roomForCapped = false; });

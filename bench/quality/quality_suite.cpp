@@ -252,6 +252,7 @@ std::vector<Method> improvementMethods() {
   add("kernel-mm", [](Method& m) { m.analysis.lh.derivatives.units = KernelUnits::Millimetres; });
   add("reclaim-bins", [](Method& m) { m.options.reclaimBoundaryBins = true; });
   add("merge-misplaced", [](Method& m) { m.options.mergeMisplacedModes = true; });
+  add("fold-halos", [](Method& m) { m.options.foldMaterialHalos = true; });
   add("recover-boundaries", [](Method& m) { m.options.recoverBoundaries = true; });
   add("kernel-auto", [](Method& m) { m.analysis.lh.derivatives.units = KernelUnits::Auto; });
   return out;

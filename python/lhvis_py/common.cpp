@@ -178,6 +178,7 @@ ClassificationOptions takeClassificationKeywords(Keywords& kw, KeywordNames& nam
   kw.take("holders_apart", c.holdersApart);
   kw.take("reclaim_boundary_bins", c.reclaimBoundaryBins);
   kw.take("merge_misplaced_modes", c.mergeMisplacedModes);
+  kw.take("fold_material_halos", c.foldMaterialHalos);
   kw.take("recover_boundaries", c.recoverBoundaries);
   kw.take("split_holder_necks", c.splitHolderNecks);
   kw.take("fade_occluders", c.fadeOccluders);

@@ -262,11 +262,13 @@ def test_issue_13_keywords(volume, phantom_file, work):
     assert c.to_dict() == json.loads((d / "clusters.json").read_text())
     assert c.to_dict()["parameters"]["split_holder_necks"] is False
     d = work / "analysis_modes"
-    run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--no-merge-misplaced-modes", "--no-fade-occluders",
-            "--no-room-for-capped", "--outputs", "classification")
-    c = lhvis.analyze(volume).cluster(merge_misplaced_modes=False, fade_occluders=False, room_for_capped=False)
+    run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--no-merge-misplaced-modes", "--no-fold-material-halos",
+            "--no-fade-occluders", "--no-room-for-capped", "--outputs", "classification")
+    c = lhvis.analyze(volume).cluster(merge_misplaced_modes=False, fold_material_halos=False, fade_occluders=False,
+                                      room_for_capped=False)
     assert c.to_dict() == json.loads((d / "clusters.json").read_text())
     assert c.to_dict()["parameters"]["merge_misplaced_modes"] is False
+    assert c.to_dict()["parameters"]["fold_material_halos"] is False
     assert c.transfer_function().to_json() == lhvis.TransferFunction.load(d / "tf.json").to_json()
     with pytest.raises(ValueError, match=r"^balance_visibility"):
         lhvis.analyze(volume).cluster(balance_visibility=-1)

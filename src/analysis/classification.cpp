@@ -28,6 +28,7 @@ ClassificationOptions thesisClassificationOptions() {
   o.recoverBoundaries = false;
   o.splitHolderNecks = false;
   o.mergeMisplacedModes = false;
+  o.foldMaterialHalos = false;
   return o;
 }
 
@@ -455,13 +456,43 @@ std::vector<int> misplacedModeTargets(const MeanShiftResult& r, const WeightedGr
   return resolved;
 }
 
+std::vector<int> materialHaloTargets(const MeanShiftResult& r, const WeightedGrid2D& grid, const LhHistogram& h,
+                                     double valueRange, double diagonalFraction) {
+  const std::size_t k = r.clusters.size();
+  const std::vector<bool> boundary = boundaryClusters(h, r, valueRange, diagonalFraction);
+  std::vector<double> sx(k, 0.0), sy(k, 0.0), sw(k, 0.0), diagonal(k, 0.0);
+  for (int y = 0; y < grid.height; ++y)
+    for (int x = 0; x < grid.width; ++x) {
+      const std::size_t i = static_cast<std::size_t>(y) * grid.width + x;
+      if (r.binCluster[i] < 0) continue;
+      const auto c = static_cast<std::size_t>(r.binCluster[i]);
+      const double w = grid.weights[i];
+      sx[c] += w * (x + 0.5), sy[c] += w * (y + 0.5), sw[c] += w;
+      if (!isBoundaryMode(h.intensityAt(x + 0.5), h.intensityAt(y + 0.5), valueRange, diagonalFraction)) diagonal[c] += w;
+    }
+  std::vector<int> target(k);
+  for (std::size_t i = 0; i < k; ++i) {
+    target[i] = static_cast<int>(i);
+    if (!boundary[i] || !(sw[i] > 0) || diagonal[i] < kHaloDiagonalShare * sw[i]) continue;
+    const double cx = sx[i] / sw[i], cy = sy[i] / sw[i];
+    // Squared distances in bins: the material's mode within the bandwidth of the voxels' centre.
+    double best = r.bandwidthBins * r.bandwidthBins;
+    for (std::size_t j = 0; j < k; ++j) {
+      if (boundary[j]) continue;
+      const BinPoint& m = r.clusters[j].mode;
+      const double d2 = (m.x - cx) * (m.x - cx) + (m.y - cy) * (m.y - cy);
+      if (d2 <= best) best = d2, target[i] = static_cast<int>(j);
+    }
+  }
+  return target;
+}
+
 namespace {
 
-// ClassificationOptions::mergeMisplacedModes on r (a clustering of grid, the histogram h): merges
-// the clusters misplacedModeTargets names, renumbers the rest in their order and recounts them.
-void mergeMisplacedModes(MeanShiftResult& r, const WeightedGrid2D& grid, const LhHistogram& h, double valueRange,
-                         double diagonalFraction, std::vector<Classification::Part>* recovered) {
-  const std::vector<int> target = misplacedModeTargets(r, grid, boundaryClusters(h, r, valueRange, diagonalFraction));
+// Merges each cluster of r (a clustering of grid) into target[cluster] (itself: it stays; a target
+// stays), renumbers the rest in their order and recounts them; the recovered parts' ids follow.
+void mergeClusters(MeanShiftResult& r, const WeightedGrid2D& grid, const std::vector<int>& target,
+                   std::vector<Classification::Part>* recovered) {
   const std::size_t k = r.clusters.size();
   std::vector<int32_t> newId(k, -1);
   std::vector<MeanShiftCluster> kept;
@@ -484,7 +515,7 @@ void mergeMisplacedModes(MeanShiftResult& r, const WeightedGrid2D& grid, const L
 }
 
 // What the options do to mean shift's clusters on the whole grid, in order: the absorbed
-// boundaries recovered, the boundary bins reclaimed, the misplaced modes merged (none with
+// boundaries recovered, the boundary bins reclaimed, the misplaced modes merged, the material halos folded (none with
 // separateDiagonal). classifyHistogram and the bandwidth sweep both call it, so that the sweep
 // counts the partition the classification gives.
 void refineClusters(MeanShiftResult& r, const WeightedGrid2D& grid, const LhHistogram& h, double valueRange,
@@ -492,7 +523,9 @@ void refineClusters(MeanShiftResult& r, const WeightedGrid2D& grid, const LhHist
   if (o.separateDiagonal) return;
   if (o.recoverBoundaries) recoverBoundaries(r, grid, h, valueRange, o.diagonalFraction, ms, recovered);
   if (o.reclaimBoundaryBins) reclaimBoundaryBins(r, grid, h, valueRange, o.diagonalFraction);
-  if (o.mergeMisplacedModes) mergeMisplacedModes(r, grid, h, valueRange, o.diagonalFraction, recovered);
+  if (o.mergeMisplacedModes)
+    mergeClusters(r, grid, misplacedModeTargets(r, grid, boundaryClusters(h, r, valueRange, o.diagonalFraction)), recovered);
+  if (o.foldMaterialHalos) mergeClusters(r, grid, materialHaloTargets(r, grid, h, valueRange, o.diagonalFraction), recovered);
 }
 
 // The clustering of the options: mean shift on the whole grid, or the parts apart.

@@ -101,6 +101,17 @@ struct ClassificationOptions {
   // are that boundary's. The modes of the clusters that stay stay; the others are renumbered in
   // their order. Not with separateDiagonal. false: mean shift's clusters (the thesis).
   bool mergeMisplacedModes = true;
+  // Material halos folded (issue 13): the larger the scan, the more of a material's own voxels
+  // (L = H, at one side of its peak by the noise) mean shift gives to a cluster of their own whose
+  // mode lies just off the diagonal, among the material's noise halo; named a boundary, it is
+  // drawn as speckle through the material (the five materials at 128 voxels a side: "boundary
+  // 57|70", 78,000 voxels inside a, 11% of the automatic picture). A boundary cluster at least
+  // kHaloDiagonalShare of whose voxels lie in diagonal bins (isBoundaryMode false at the bin's
+  // centre), whose voxels' centre lies within the bandwidth of a material cluster's mode, merges
+  // into the nearest such material. The MRI's tissue clusters, diagonal for up to 0.68 of their
+  // voxels, lie far from any material of the histogram and stay. Runs after the misplaced modes'
+  // merge. Not with separateDiagonal. false: the halos stay boundaries.
+  bool foldMaterialHalos = true;
   // Absorbed boundaries recovered (issue 13): the weights of the whole histogram grow with a
   // material's volume and a boundary's with its area, so the larger the scan, the more a heavy
   // material's basin reaches past a boundary beside it, until the boundary has no mode at all (the
@@ -137,6 +148,12 @@ inline constexpr double kStableBandwidthFrom = 0.05, kStableBandwidthTo = 0.3, k
 // mergeMisplacedModes' choice for a clustering r of grid, boundary[k] whether cluster k is a
 // boundary: per cluster the cluster it merges into (itself when it stays).
 std::vector<int> misplacedModeTargets(const MeanShiftResult& r, const WeightedGrid2D& grid, const std::vector<bool>& boundary);
+
+// foldMaterialHalos' choice for a clustering r of grid (the histogram h, its values spanning
+// valueRange): per cluster the material cluster it folds into (itself when it stays).
+inline constexpr double kHaloDiagonalShare = 0.75;
+std::vector<int> materialHaloTargets(const MeanShiftResult& r, const WeightedGrid2D& grid, const LhHistogram& h,
+                                     double valueRange, double diagonalFraction);
 
 // The thesis' plain method (4.3, 4.4): weighted mean shift on the whole downsampled histogram at
 // bandwidth 0.2 of its side, thin clusters merged, the automatic transfer function of 4.4.5 as

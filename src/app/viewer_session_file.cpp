@@ -132,6 +132,7 @@ void Viewer::saveSession(const fs::path& path) const {
                          {"holders_apart", c.holdersApart},
                          {"reclaim_boundary_bins", c.reclaimBoundaryBins},
                          {"merge_misplaced_modes", c.mergeMisplacedModes},
+                         {"fold_material_halos", c.foldMaterialHalos},
                          {"recover_boundaries", c.recoverBoundaries},
                          {"split_holder_necks", c.splitHolderNecks},
                          {"fade_occluders", c.fadeOccluders},
@@ -237,6 +238,7 @@ void Viewer::loadSession(const fs::path& path) {
     c.holdersApart = jc.value("holders_apart", ClassificationOptions{}.holdersApart);
     c.reclaimBoundaryBins = jc.value("reclaim_boundary_bins", ClassificationOptions{}.reclaimBoundaryBins);
     c.mergeMisplacedModes = jc.value("merge_misplaced_modes", ClassificationOptions{}.mergeMisplacedModes);
+    c.foldMaterialHalos = jc.value("fold_material_halos", ClassificationOptions{}.foldMaterialHalos);
     c.recoverBoundaries = jc.value("recover_boundaries", ClassificationOptions{}.recoverBoundaries);
     c.splitHolderNecks = jc.value("split_holder_necks", ClassificationOptions{}.splitHolderNecks);
     c.fadeOccluders = jc.value("fade_occluders", ClassificationOptions{}.fadeOccluders);

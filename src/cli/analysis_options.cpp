@@ -178,6 +178,11 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
                 "far from another boundary cluster's mode as from its own (a mode the flat window left between a "
                 "material's peak and a boundary) merges into that cluster (--method thesis keeps them too)")
       ->group(g);
+  cmd->add_flag("--no-fold-material-halos", o.noFoldHalos,
+                "Keep a material's halo as a boundary: by default a boundary cluster whose voxels lie mostly (3/4) on "
+                "the diagonal, within the bandwidth of a material's mode (the material's own voxels at one side of "
+                "its peak, drawn as speckle through it), folds into that material (--method thesis keeps them too)")
+      ->group(g);
   cmd->add_flag("--no-split-holder-necks", o.noNecks,
                 "With the holders apart or --split-connected: take each 26-connected object as a whole; by default a "
                 "holder joined to what it holds by a neck one voxel thin (a specimen resting on it) is split there and "
@@ -246,6 +251,7 @@ ClassificationOptions toClassificationOptions(const ClassifyCliOptions& c, const
   o.holdersApart = !c.noHoldersApart && m.holdersApart;
   o.reclaimBoundaryBins = !c.noReclaim && m.reclaimBoundaryBins;
   o.mergeMisplacedModes = !c.noMerge && m.mergeMisplacedModes;
+  o.foldMaterialHalos = !c.noFoldHalos && m.foldMaterialHalos;
   o.recoverBoundaries = !c.noRecover && m.recoverBoundaries;
   o.splitHolderNecks = !c.noNecks && m.splitHolderNecks;
   o.fadeOccluders = !c.noFadeOccluders && m.fadeOccluders;

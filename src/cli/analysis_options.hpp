@@ -50,6 +50,7 @@ struct ClassifyCliOptions {
   bool noHoldersApart = false;  // --no-holders-apart (off with --method thesis too)
   bool noReclaim = false;       // --no-reclaim-boundary-bins (off with --method thesis too)
   bool noMerge = false;         // --no-merge-misplaced-modes (off with --method thesis too)
+  bool noFoldHalos = false;     // --no-fold-material-halos (off with --method thesis too)
   bool noRecover = false;       // --no-recover-boundaries (off with --method thesis too)
   bool noNecks = false;         // --no-split-holder-necks (off with --method thesis too)
   bool noFadeOccluders = false;  // --no-fade-occluders

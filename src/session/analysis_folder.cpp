@@ -564,6 +564,7 @@ nlohmann::ordered_json clustersJson(const Classification& c, const LhHistogram& 
                      {"split_holder_necks", c.options.splitHolderNecks && (c.options.holdersApart || c.options.splitConnected)},
                      {"reclaim_boundary_bins", c.options.reclaimBoundaryBins && !c.options.separateDiagonal},
                      {"merge_misplaced_modes", c.options.mergeMisplacedModes && !c.options.separateDiagonal},
+                     {"fold_material_halos", c.options.foldMaterialHalos && !c.options.separateDiagonal},
                      {"recover_boundaries", c.options.recoverBoundaries && !c.options.separateDiagonal},
                      {"boundaries_recovered", recoveredClusters(c).size()}};
   j["histogram"] = {{"bins", c.histogram.bins}, {"first_bin_center", c.histogram.min}, {"last_bin_center", c.histogram.max}};
