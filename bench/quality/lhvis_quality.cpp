@@ -128,7 +128,7 @@ std::vector<Method> allMethods() {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+int run(int argc, char** argv) {
   int side = 64;
   std::string caseList, methodList, jsonPath = "quality.json", markdownPath, picturesDir;
   for (int i = 1; i < argc; ++i) {
@@ -197,6 +197,8 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
+  if (!picturesDir.empty() && !std::filesystem::is_directory(picturesDir))
+    throw InputError(picturesDir, "--pictures: no such folder");
   std::vector<QualityCase> cases = suiteCases(side);
   if (!caseList.empty()) {
     std::vector<QualityCase> chosen;
@@ -295,4 +297,17 @@ int main(int argc, char** argv) {
   if (!markdownPath.empty()) std::ofstream(markdownPath) << md;
   std::ofstream(jsonPath) << json.dump(1) << "\n";
   return 0;
+}
+
+// Bad input (a file that cannot be read or written, a bad option): one message and exit status 2.
+int main(int argc, char** argv) {
+  try {
+    return run(argc, argv);
+  } catch (const InputError& e) {
+    std::fprintf(stderr, "lhvis_quality: %s\n", e.what());
+    return 2;
+  } catch (const std::invalid_argument& e) {
+    std::fprintf(stderr, "lhvis_quality: not a number (%s)\n", e.what());
+    return 2;
+  }
 }

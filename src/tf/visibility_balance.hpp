@@ -61,11 +61,11 @@ struct VisibilityBalanceOptions {
   // the picture; the others keep the proportions the automatic function gave them.
   double exponent = 0.25;
   double floorFraction = 0.5;
-  double minFraction = 0.005;
+  double minFraction = 0.005;  // smaller clusters (fraction of the balanced clusters' voxels) are left alone
   // No cluster is drawn with less than this fraction of its given opacity (nor below minOpacity):
   // the automatic function's picture stays recognisable (at 0.25 aneurism's main vessels faded to
   // a quarter for the small vessels' speckle; docs/quality.md), at the price of floors not reached.
-  double keepFraction = 0.5;  // smaller clusters (fraction of the balanced clusters' voxels) are left alone
+  double keepFraction = 0.5;
   // keepFraction lowered for a cluster that hides lifted ones: to keepFraction (1 - h), h the
   // largest share of a lifted cluster's opacity that it absorbs in front of it (hiddenShares).
   // false: keepFraction for every cluster.
