@@ -556,22 +556,49 @@ TEST(Classification, MisplacedModeTargetsFollowChainsLeaveCyclesAndMaterials) {
   EXPECT_EQ(t[2], 1);
 }
 
+// The five materials phantom at side^3, analysed with the defaults, classified with `off` (an option
+// turned off) and with the defaults.
+struct FiveMaterialsTwoWays {
+  Classification off, on;
+};
+FiveMaterialsTwoWays classifyFiveMaterials(int side, const ClassificationOptions& off) {
+  PhantomOptions po;
+  po.kind = PhantomKind::FiveMaterials;
+  po.dims = {side, side, side};
+  const Volume v = makePhantom(po);
+  const AnalysisResult r = analyzeVolume(v, AnalysisOptions{}, nullptr);
+  return {classify(r.lh, r.histogram, v.dims(), v.range().width(), off),
+          classify(r.lh, r.histogram, v.dims(), v.range().width(), ClassificationOptions{})};
+}
+
+// Every voxel of cluster `from` of a carries cluster `into` of b, and every other labelled voxel a
+// cluster of the same name as in a; returns how many voxels `from` held.
+int64_t expectMovedInto(const Classification& a, const Classification& b, int from, int into) {
+  int64_t moved = 0;
+  for (std::size_t i = 0; i < a.labels.size(); ++i) {
+    const int ca = a.labels[i] ? a.labelInfo[a.labels[i] - 1].cluster : -1;
+    const int cb = b.labels[i] ? b.labelInfo[b.labels[i] - 1].cluster : -1;
+    if (ca == from) {
+      ++moved;
+      EXPECT_EQ(cb, into);
+    } else if (ca >= 0) {
+      EXPECT_EQ(b.clusters[static_cast<std::size_t>(cb)].name, a.clusters[static_cast<std::size_t>(ca)].name);
+    }
+    if (::testing::Test::HasFailure()) break;
+  }
+  return moved;
+}
+
 // The five materials (the quality suite's case): the thesis' mean shift leaves a boundary mode
 // at about 19|31, between air's heavy peak and air|a's mode at 18|70, whose voxels lie at L 18,
 // H 66-69; merged by default into air|a, whose label then holds them. The other clusters keep
 // their modes, and the thesis (mergeMisplacedModes off) keeps the stray cluster.
 TEST(Classification, MisplacedModeOfTheFiveMaterialsMergesIntoAirA) {
-  PhantomOptions po;
-  po.kind = PhantomKind::FiveMaterials;
-  po.dims = {64, 64, 64};
-  const Volume v = makePhantom(po);
-  const AnalysisResult r = analyzeVolume(v, AnalysisOptions{}, nullptr);
   ClassificationOptions off;
   off.mergeMisplacedModes = false;
   EXPECT_TRUE(ClassificationOptions{}.mergeMisplacedModes);
   EXPECT_FALSE(thesisClassificationOptions().mergeMisplacedModes);
-  const Classification a = classify(r.lh, r.histogram, v.dims(), v.range().width(), off);
-  const Classification b = classify(r.lh, r.histogram, v.dims(), v.range().width(), ClassificationOptions{});
+  const auto [a, b] = classifyFiveMaterials(64, off);
   const auto [stray, strayDistance] = nearestCluster(a, 19, 31);
   const auto [airA, airADistance] = nearestCluster(a, 18, 70);
   ASSERT_LT(strayDistance, 4);
@@ -587,19 +614,7 @@ TEST(Classification, MisplacedModeOfTheFiveMaterialsMergesIntoAirA) {
   }
   // The stray's voxels now carry air|a's label, and no other voxel changed its cluster's name.
   const int mergedAirA = nearestCluster(b, 18, 70).first;
-  int64_t strays = 0;
-  for (std::size_t i = 0; i < a.labels.size(); ++i) {
-    const int ca = a.labels[i] ? a.labelInfo[a.labels[i] - 1].cluster : -1;
-    const int cb = b.labels[i] ? b.labelInfo[b.labels[i] - 1].cluster : -1;
-    if (ca == stray) {
-      ++strays;
-      EXPECT_EQ(cb, mergedAirA);
-    } else if (ca >= 0) {
-      EXPECT_EQ(b.clusters[static_cast<std::size_t>(cb)].name, a.clusters[static_cast<std::size_t>(ca)].name);
-    }
-    if (strays > 0 && HasFailure()) break;
-  }
-  EXPECT_GT(strays, 3000);
+  EXPECT_GT(expectMovedInto(a, b, stray, mergedAirA), 3000);
   EXPECT_GT(b.clusters[static_cast<std::size_t>(mergedAirA)].histogramWeight,
             a.clusters[static_cast<std::size_t>(airA)].histogramWeight);
 }
@@ -645,17 +660,11 @@ TEST(Classification, MaterialHaloTargetsFoldDiagonalClustersIntoANearMaterial) {
 // material a, whose label then holds its voxels; the other clusters and labels stay, and the
 // thesis (foldMaterialHalos off) keeps it.
 TEST(Classification, MaterialHaloOfTheFiveMaterialsAt96FoldsIntoMaterialA) {
-  PhantomOptions po;
-  po.kind = PhantomKind::FiveMaterials;
-  po.dims = {96, 96, 96};
-  const Volume v = makePhantom(po);
-  const AnalysisResult r = analyzeVolume(v, AnalysisOptions{}, nullptr);
   ClassificationOptions off;
   off.foldMaterialHalos = false;
   EXPECT_TRUE(ClassificationOptions{}.foldMaterialHalos);
   EXPECT_FALSE(thesisClassificationOptions().foldMaterialHalos);
-  const Classification a = classify(r.lh, r.histogram, v.dims(), v.range().width(), off);
-  const Classification b = classify(r.lh, r.histogram, v.dims(), v.range().width(), ClassificationOptions{});
+  const auto [a, b] = classifyFiveMaterials(96, off);
   const auto [halo, haloDistance] = nearestCluster(a, 54, 70);
   const int materialA = nearestCluster(a, 69, 69).first;
   ASSERT_LT(haloDistance, 4);
@@ -664,20 +673,7 @@ TEST(Classification, MaterialHaloOfTheFiveMaterialsAt96FoldsIntoMaterialA) {
   EXPECT_EQ(materialHaloTargets(a.result, a.grid, a.histogram, a.valueRange, a.options.diagonalFraction)[halo], materialA);
   ASSERT_EQ(b.clusters.size() + 1, a.clusters.size());
   EXPECT_GT(nearestCluster(b, 54, 70).second, 10);
-  const int foldedA = nearestCluster(b, 69, 69).first;
-  int64_t folded = 0;
-  for (std::size_t i = 0; i < a.labels.size(); ++i) {
-    const int ca = a.labels[i] ? a.labelInfo[a.labels[i] - 1].cluster : -1;
-    const int cb = b.labels[i] ? b.labelInfo[b.labels[i] - 1].cluster : -1;
-    if (ca == halo) {
-      ++folded;
-      EXPECT_EQ(cb, foldedA);
-    } else if (ca >= 0) {
-      EXPECT_EQ(b.clusters[static_cast<std::size_t>(cb)].name, a.clusters[static_cast<std::size_t>(ca)].name);
-    }
-    if (HasFailure()) break;
-  }
-  EXPECT_GT(folded, 5000);
+  EXPECT_GT(expectMovedInto(a, b, halo, nearestCluster(b, 69, 69).first), 5000);
 }
 
 // The recovered boundaries (the default) on the five materials at 96 a side: a's and b's heavy
