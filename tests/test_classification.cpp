@@ -740,3 +740,61 @@ TEST(Classification, RecoveredBoundariesOfFiveMaterialsAt96) {
 
 }  // namespace
 }  // namespace lhvis
+
+namespace lhvis {
+namespace {
+
+// partitionAgreement on hand-made clusterings of six bins: a renumbering agrees fully; one bin
+// moved to another cluster loses its weight; a cluster split in two keeps its larger part; bins
+// without a cluster agree with nothing; weightless bins do not count.
+TEST(Classification, PartitionAgreementPairsClustersOneToOneByTheirSharedWeight) {
+  const std::vector<double> w = {1, 2, 3, 4, 5, 5};  // total 20
+  const std::vector<int32_t> a = {0, 0, 1, 1, 2, 2};
+  EXPECT_DOUBLE_EQ(partitionAgreement(a, a, w), 1.0);
+  EXPECT_DOUBLE_EQ(partitionAgreement(a, {2, 2, 0, 0, 1, 1}, w), 1.0);
+  // Bin 2 (weight 3) moved from cluster 1 to cluster 0.
+  EXPECT_DOUBLE_EQ(partitionAgreement(a, {0, 0, 0, 1, 2, 2}, w), 17.0 / 20);
+  // Cluster 2 split into 2 and 3: one of its halves (weight 5) pairs, the other is left.
+  EXPECT_DOUBLE_EQ(partitionAgreement(a, {0, 0, 1, 1, 2, 3}, w), 15.0 / 20);
+  // Two clusters merged: the pair with the larger shared weight (cluster 1's 7 against cluster 0's 3).
+  EXPECT_DOUBLE_EQ(partitionAgreement(a, {1, 1, 1, 1, 2, 2}, w), 17.0 / 20);
+  EXPECT_DOUBLE_EQ(partitionAgreement(a, {0, 0, 1, 1, 2, 2}, w), partitionAgreement({0, 0, 1, 1, 2, 2}, a, w));
+  // Bin 5 without a cluster in b.
+  EXPECT_DOUBLE_EQ(partitionAgreement(a, {0, 0, 1, 1, 2, -1}, w), 15.0 / 20);
+  // Weightless bins: bin 0 differs but weighs nothing.
+  EXPECT_DOUBLE_EQ(partitionAgreement(a, {1, 0, 1, 1, 2, 2}, {0, 2, 3, 4, 5, 5}), 1.0);
+  EXPECT_DOUBLE_EQ(partitionAgreement(a, {1, 1, 1, 1, 1, 1}, std::vector<double>(6, 0.0)), 1.0);
+  EXPECT_THROW(partitionAgreement(a, {0, 0}, w), std::invalid_argument);
+}
+
+// The stable bandwidth on headsq (thesis' other settings as the defaults give them): the counts
+// alone hold 7 clusters (5 boundaries) from 0.175 to 0.2, where the partition of the boundary bins
+// changes (agreement 0.889), and 5 (3 boundaries) from 0.125 to 0.15 (0.970); by the partition
+// the run from 0.125 is the stable one, and its three boundaries are air|tissue, tissue|bone and
+// air|bone.
+TEST(CliClassification, StableBandwidthOnHeadsqComparesPartitionsBinByBin) {
+  LHVIS_REQUIRE_DATA();
+  test::TempDir tmp;
+  const auto out = tmp / "out";
+  auto r = test::runLhvis({"analyze", test::dataPath("headsq/headsq_64x64x93_int16.nhdr").string(), "-o", out.string(),
+                           "--no-cache", "-q", "--stable-bandwidth", "--outputs", "classification"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  std::ifstream in(out / "clusters.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  EXPECT_NEAR(j["parameters"]["bandwidth"].get<double>(), 0.125, 1e-9);
+  std::vector<std::pair<double, double>> boundaries;
+  for (const auto& c : j["clusters"])
+    if (c["kind"] == "boundary") boundaries.emplace_back(c["mode"]["low"].get<double>(), c["mode"]["high"].get<double>());
+  ASSERT_EQ(boundaries.size(), 3u);
+  // Air about 100, tissue about 1060, bone about 2100-2200 (int16 CT).
+  std::sort(boundaries.begin(), boundaries.end(), [](auto x, auto y) { return x.second - x.first < y.second - y.first; });
+  EXPECT_LT(boundaries[0].first, 300);  // air|tissue
+  EXPECT_NEAR(boundaries[0].second, 1060, 100);
+  EXPECT_NEAR(boundaries[1].first, 1060, 100);  // tissue|bone
+  EXPECT_GT(boundaries[1].second, 1900);
+  EXPECT_LT(boundaries[2].first, 300);  // air|bone
+  EXPECT_GT(boundaries[2].second, 1900);
+}
+
+}  // namespace
+}  // namespace lhvis

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 #include <utility>
 
 #include <fmt/format.h>
@@ -456,6 +457,33 @@ std::vector<int> misplacedModeTargets(const MeanShiftResult& r, const WeightedGr
   return resolved;
 }
 
+double partitionAgreement(const std::vector<int32_t>& a, const std::vector<int32_t>& b, const std::vector<double>& weights) {
+  if (a.size() != weights.size() || b.size() != weights.size())
+    throw std::invalid_argument("partitionAgreement: the clusterings and the weights differ in size");
+  int32_t ka = 0, kb = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) ka = std::max(ka, a[i] + 1), kb = std::max(kb, b[i] + 1);
+  std::vector<double> overlap(static_cast<std::size_t>(ka) * static_cast<std::size_t>(kb), 0.0);
+  double total = 0;
+  for (std::size_t i = 0; i < weights.size(); ++i) {
+    total += weights[i];
+    if (a[i] >= 0 && b[i] >= 0) overlap[static_cast<std::size_t>(a[i]) * kb + b[i]] += weights[i];
+  }
+  if (!(total > 0)) return 1;
+  std::vector<std::size_t> order(overlap.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t x, std::size_t y) { return overlap[x] > overlap[y]; });
+  std::vector<bool> usedA(static_cast<std::size_t>(ka), false), usedB(static_cast<std::size_t>(kb), false);
+  double matched = 0;
+  for (std::size_t o : order) {
+    if (!(overlap[o] > 0)) break;
+    const std::size_t i = o / kb, j = o % kb;
+    if (usedA[i] || usedB[j]) continue;
+    usedA[i] = usedB[j] = true;
+    matched += overlap[o];
+  }
+  return matched / total;
+}
+
 std::vector<int> materialHaloTargets(const MeanShiftResult& r, const WeightedGrid2D& grid, const LhHistogram& h,
                                      double valueRange, double diagonalFraction) {
   const std::size_t k = r.clusters.size();
@@ -545,6 +573,7 @@ double stableBandwidth(const WeightedGrid2D& grid, const LhHistogram& histogram,
   struct Point {
     double bandwidth;
     int clusters, boundaries;
+    std::vector<int32_t> binCluster;
   };
   std::vector<Point> sweep;
   const int steps = static_cast<int>(std::floor((kStableBandwidthTo - kStableBandwidthFrom) / kStableBandwidthStep + 1e-9));
@@ -562,15 +591,26 @@ double stableBandwidth(const WeightedGrid2D& grid, const LhHistogram& histogram,
                                    o.diagonalFraction)
                         ? 1
                         : 0;
-    sweep.push_back({ms.bandwidth, static_cast<int>(r.clusters.size()), boundaries});
+    sweep.push_back({ms.bandwidth, static_cast<int>(r.clusters.size()), boundaries, std::move(r.binCluster)});
   }
+  // A run holds one partition: the same numbers of clusters and boundaries as its first bandwidth,
+  // and its boundary bins (off the diagonal: the materials' peaks would outweigh them) put alike
+  // (partitionAgreement, against the run's first, so that a run cannot drift).
+  std::vector<double> offDiagonal(grid.weights.size(), 0.0);
+  for (int y = 0; y < grid.height; ++y)
+    for (int x = 0; x < grid.width; ++x) {
+      const std::size_t i = static_cast<std::size_t>(y) * grid.width + x;
+      if (isBoundaryMode(histogram.intensityAt(x + 0.5), histogram.intensityAt(y + 0.5), valueRange, o.diagonalFraction))
+        offDiagonal[i] = grid.weights[i];
+    }
   // Partitions with fewer than two boundaries are left out: at wide bandwidths everything merges
   // into one or two clusters, a partition that is stable and useless.
   std::size_t bestFirst = 0, bestLength = 0;
   for (std::size_t first = 0; first < sweep.size();) {
     std::size_t last = first;
     while (last + 1 < sweep.size() && sweep[last + 1].clusters == sweep[first].clusters &&
-           sweep[last + 1].boundaries == sweep[first].boundaries)
+           sweep[last + 1].boundaries == sweep[first].boundaries &&
+           partitionAgreement(sweep[first].binCluster, sweep[last + 1].binCluster, offDiagonal) >= kStablePartitionAgreement)
       ++last;
     if (sweep[first].boundaries >= 2 && last - first + 1 >= bestLength) bestFirst = first, bestLength = last - first + 1;
     first = last + 1;

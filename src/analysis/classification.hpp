@@ -66,8 +66,9 @@ struct ClassificationOptions {
   bool splitHolderNecks = true;
   // The bandwidth chosen per data set (issue 13): mean shift runs at kStableBandwidths (fractions of
   // the side), and the bandwidth used is the middle of the widest run of consecutive ones that give
-  // the same number of clusters and of boundaries, of those with two boundaries or more (the most
-  // stable partition; ties: the wider bandwidths; none: 0.2). Classification::chosenBandwidth and options.meanShift.bandwidth report it.
+  // the same number of clusters and of boundaries and the same partition of the boundary bins (at
+  // least kStablePartitionAgreement of their weight put alike as at the run's first bandwidth), of
+  // those with two boundaries or more (the most stable partition; ties: the wider bandwidths; none: 0.2). Classification::chosenBandwidth and options.meanShift.bandwidth report it.
   // meanShift.bandwidth is then ignored; it needs lengthUnit FractionOfSide. false: meanShift.bandwidth.
   bool stableBandwidth = false;
   // The diagonal apart (issue 13): the bins within diagonalFraction of the diagonal (the bin
@@ -144,6 +145,18 @@ std::optional<ClassificationOptions::BoundaryWeighting> parseBoundaryWeighting(s
 
 // The bandwidths ClassificationOptions::stableBandwidth tries: 0.05, 0.075, ..., 0.3.
 inline constexpr double kStableBandwidthFrom = 0.05, kStableBandwidthTo = 0.3, kStableBandwidthStep = 0.025;
+// The share of the boundary bins' weight that must keep its cluster along a run (partitionAgreement).
+// Of the nine real scans' runs of equal counts it parts one: headsq's 0.175 and 0.2 (agreement
+// 0.889: the same numbers of clusters, another partition); the next lowest is bonsai's 0.25 and
+// 0.275 (0.923).
+inline constexpr double kStablePartitionAgreement = 0.9;
+
+// How much of the histogram two clusterings of one grid put alike (the stable bandwidth's test of an
+// unchanged partition): the clusters of a and b paired one to one, greedily by the weight they
+// share (largest first; ties by the lower ids), and the weight of the bins in a pair's overlap over
+// the weight of all bins. Bins without a cluster (-1) in either pair with nothing. 1: the same
+// partition up to the clusters' numbering; 1 also for an empty or weightless grid.
+double partitionAgreement(const std::vector<int32_t>& a, const std::vector<int32_t>& b, const std::vector<double>& weights);
 
 // mergeMisplacedModes' choice for a clustering r of grid, boundary[k] whether cluster k is a
 // boundary: per cluster the cluster it merges into (itself when it stays).
