@@ -118,6 +118,9 @@ TEST_F(HostileCli, MessagesSayWhatIsWrongWithTheValueAsTyped) {
   expectContains(a("--step", "1e300"), "--step: 1e+300 is outside [0.001, 64] voxels");
   expectContains(a("--threads", "-4"), "--threads: -4 is outside 0..1024 threads");
   expectContains({"phantom", "--seed", "-4", "-q", "-o", out("s.nrrd")}, "--seed: -4 must not be negative");
+  expectContains({"phantom", "--kind", "container", "--tilt", "20", "-q", "-o", out("t.nrrd")}, "--tilt: 20 is outside [0, 12] degrees");
+  expectContains({"phantom", "--kind", "nested", "--tilt", "5", "-q", "-o", out("t.nrrd")}, "--tilt: only the container's holder can be tilted");
+  EXPECT_FALSE(fs::exists(out("t.nrrd")));
 }
 
 TEST_F(HostileCli, RenderFlagsRefuseNonFiniteAndOutOfRangeValues) {

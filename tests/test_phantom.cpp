@@ -12,6 +12,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/error.hpp"
 #include "core/parallel.hpp"
 #include "core/phantom.hpp"
 
@@ -484,6 +485,70 @@ TEST(Phantom, ContainerHoldsAnObjectOfTwoMaterialsInADenserHolder) {
   for (double z = coreZ0; z > 0; z -= 0.25) floor = floor || phantomMaterialAt(o, {c.x, c.y, z}) == 3;
   EXPECT_TRUE(floor);
   EXPECT_EQ(phantomMaterialAt(o, {c.x, c.y, 1}), 0);
+}
+
+}  // namespace
+}  // namespace lhvis
+
+namespace lhvis {
+namespace {
+
+// The tilted container (PhantomOptions::tiltDegrees): the upright one turned about y, its tube
+// narrowed so that it leaves through the z faces alone. Measured through phantomMaterialAt: the
+// wall's middle, found by walking +x at the top and the bottom slices, moves along x by the
+// height times tan(tilt), the wall keeps its thickness across x up to 1 / cos(tilt), and the wall
+// at the top does not lie where the bottom's does (the shift, 35 voxels here, is more than the
+// wall's 8). The value deep in the wall is the holder's (the PSF is isotropic, so the blur turns
+// with the geometry). Out-of-range tilts, and a tilt of any other phantom, are refused.
+TEST(Phantom, TiltedContainerIsTheUprightOneTurnedAboutY) {
+  PhantomOptions o = options(PhantomKind::Container, VoxelType::Float32, {200, 200, 200});
+  o.tiltDegrees = 10;
+  const double t = 10 * std::numbers::pi / 180;
+  const auto m = phantomMaterials(o);
+  const Vec3d c = centreVoxel(o);
+  struct Wall {
+    double middle, thickness;
+  };
+  // The first wall met walking +x from the tube's axis at this slice (the axis' x there: centre + dz tan t).
+  auto wallAt = [&](double z) {
+    std::vector<double> changes;
+    const double x0 = c.x + (z - c.z) * std::tan(t);
+    int last = phantomMaterialAt(o, {x0, c.y, z});
+    EXPECT_EQ(last, 0) << "air on the tube's axis at z " << z;
+    for (double x = x0; x < o.dims.x && changes.size() < 2; x += 0.05) {
+      const int now = phantomMaterialAt(o, {x, c.y, z});
+      if (now != last) changes.push_back(x), last = now;
+    }
+    EXPECT_EQ(changes.size(), 2u) << z;
+    return changes.size() == 2 ? Wall{0.5 * (changes[0] + changes[1]), changes[1] - changes[0]} : Wall{0, 0};
+  };
+  const double top = o.dims.z - 1.0, bottom = 0;
+  const Wall up = wallAt(top), down = wallAt(bottom);
+  EXPECT_NEAR(up.middle - down.middle, (top - bottom) * std::tan(t), 0.1);
+  EXPECT_NEAR(up.thickness, 0.04 * 200 / std::cos(t), 0.1);
+  EXPECT_NEAR(down.thickness, up.thickness, 0.1);
+  EXPECT_GT(up.middle - down.middle, 4 * up.thickness);
+  EXPECT_EQ(phantomMaterialAt(o, {down.middle, c.y, top}), 0);
+  EXPECT_EQ(phantomMaterialAt(o, {up.middle, c.y, top}), 3);
+  // The tube leaves through the z faces: air at the x faces all the way up.
+  for (double z = 0; z < o.dims.z; z += 1) {
+    EXPECT_EQ(phantomMaterialAt(o, {0, c.y, z}), 0) << z;
+    EXPECT_EQ(phantomMaterialAt(o, {o.dims.x - 1.0, c.y, z}), 0) << z;
+  }
+  EXPECT_NEAR(phantomIntensityAt(o, {up.middle, c.y, top}), m[3].value, 1e-3 * (m[3].value - m[0].value));
+  for (double bad : {-1.0, 12.5, std::nan("")}) {
+    PhantomOptions b = options(PhantomKind::Container);
+    b.tiltDegrees = bad;
+    EXPECT_THROW(makePhantom(b), OptionError) << bad;
+  }
+  PhantomOptions nested = options(PhantomKind::NestedSpheres);
+  nested.tiltDegrees = 5;
+  try {
+    makePhantom(nested);
+    ADD_FAILURE();
+  } catch (const OptionError& e) {
+    EXPECT_EQ(e.field(), "PhantomOptions.tiltDegrees");
+  }
 }
 
 }  // namespace

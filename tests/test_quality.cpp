@@ -616,3 +616,28 @@ TEST(QualityOptions, ThesisMethodHasNoBalance) {
     EXPECT_EQ(e.field(), "ClassificationOptions.visibilityExponent");
   }
 }
+
+namespace lhvis::quality {
+namespace {
+
+// The container with its holder tilted by 10 degrees (extraCases: container-tilted): the tube's
+// cut moves 2.8 voxels along x between the five slices the holder test compares, more than its
+// wall's 2.6, but its blurred boundary band (the label's cross-section, walls and all) still
+// overlaps by more than the test's 0.25. The thesis' method merges object and holder as it does
+// upright; the defaults part them: the holder's label a holder, the object's not, every target met.
+TEST(QualityScores, TiltedHolderIsStillAHolderAt64) {
+  const auto [thesis, now] = runBoth("container-tilted", 64, thesisMethod(), defaultMethod());
+  EXPECT_FALSE(boundary(thesis, "air|shell").own);
+  EXPECT_LT(boundary(thesis, "air|shell").purity, 0.2);
+  EXPECT_TRUE(now.allOwn());
+  EXPECT_GT(now.minPurity(), 0.9);
+  EXPECT_GT(now.minCoverage(), 0.8);
+  EXPECT_GT(now.minVisibility(), 0.05);
+  EXPECT_NE(boundary(now, "air|holder").bestName.find(" holder"), std::string::npos) << boundary(now, "air|holder").bestName;
+  EXPECT_EQ(boundary(now, "air|shell").bestName.find(" holder"), std::string::npos) << boundary(now, "air|shell").bestName;
+  EXPECT_EQ(suiteCase("container-tilted", 64).phantom.tiltDegrees, kExtraTilt);
+  for (const QualityCase& c : suiteCases(64)) EXPECT_NE(c.name, "container-tilted");
+}
+
+}  // namespace
+}  // namespace lhvis::quality

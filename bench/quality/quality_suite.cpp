@@ -85,8 +85,17 @@ std::vector<QualityCase> suiteCases(int side) {
   return cases;
 }
 
+std::vector<QualityCase> extraCases(int side) {
+  QualityCase c = makeCase("container-tilted", fmt::format("the container with its holder tilted by {} degrees", kExtraTilt),
+                           PhantomKind::Container, side);
+  c.phantom.tiltDegrees = kExtraTilt;
+  return {c};
+}
+
 QualityCase suiteCase(const std::string& name, int side) {
   for (QualityCase& c : suiteCases(side))
+    if (c.name == name) return c;
+  for (QualityCase& c : extraCases(side))
     if (c.name == name) return c;
   throw InputError(name, "no such quality case");
 }

@@ -40,7 +40,12 @@ struct QualityCase {
 // five materials, anisotropic spacing, and 8-bit, 16-bit and Hounsfield volumes with a bright
 // tail. side: voxels per side (the anisotropic case has fewer slices, 2.5 times as thick).
 std::vector<QualityCase> suiteCases(int side = 64);
-// The one of suiteCases(side) with this name; throws InputError for an unknown one.
+// Cases beyond the list, run by name (lhvis_quality --cases container-tilted), not with the
+// suite: the container with its holder tilted by kExtraTilt degrees about y, so that the tube's
+// cross-section moves across the slices (the holder test must follow it).
+inline constexpr double kExtraTilt = 10;
+std::vector<QualityCase> extraCases(int side = 64);
+// The one of suiteCases(side) or extraCases(side) with this name; throws InputError for an unknown one.
 QualityCase suiteCase(const std::string& name, int side = 64);
 
 // The phantom, with its tail.

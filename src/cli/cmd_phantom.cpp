@@ -19,6 +19,7 @@ struct PhantomCliOptions {
   std::vector<double> spacing{1, 1, 1};
   double blur = 1.0;
   double noise = 0.015;
+  double tilt = 0;
   int64_t seed = 1;  // signed, so that -4 is refused instead of wrapped to 2^64 - 4
   std::string type = "uint8";
   std::string output;
@@ -36,6 +37,7 @@ void runPhantom(const PhantomCliOptions& o) {
   p.spacing = {o.spacing[0], o.spacing[1], o.spacing[2]};
   p.blurSigma = o.blur;
   p.noiseFraction = o.noise;
+  p.tiltDegrees = o.tilt;
   if (o.seed < 0) throw InputError("--seed", fmt::format("{} must not be negative", o.seed));
   p.seed = static_cast<uint64_t>(o.seed);
   const auto t = parseVoxelType(o.type);
@@ -72,6 +74,9 @@ void addPhantomCommand(CLI::App& app) {
   cmd->add_option("--spacing", o->spacing, "SX,SY,SZ in mm")->expected(3)->delimiter(',')->capture_default_str();
   cmd->add_option("--blur", o->blur, "Point spread sigma in voxels")->capture_default_str();
   cmd->add_option("--noise", o->noise, "Noise sigma as a fraction of the air-bone contrast")->capture_default_str();
+  cmd->add_option("--tilt", o->tilt,
+                  "container only: the holder turned by this many degrees about y (0 to 12), running through the volume askew")
+      ->capture_default_str();
   cmd->add_option("--seed", o->seed, "Noise seed")->capture_default_str();
   cmd->add_option("--type", o->type, "Voxel type (uint8: air 20, tissue 100, bone 200; int16: Hounsfield units)")
       ->capture_default_str();
@@ -83,6 +88,7 @@ void addPhantomCommand(CLI::App& app) {
   names->add("PhantomOptions.dims", "--size");
   names->add("PhantomOptions.spacing", "--spacing");
   names->add("PhantomOptions.blurSigma", "--blur");
+  names->add("PhantomOptions.tiltDegrees", "--tilt");
   names->add("PhantomOptions.noiseFraction", "--noise");
   cmd->callback([o, names] { runWithFlagNames(*names, [&] { runPhantom(*o); }); });
 }

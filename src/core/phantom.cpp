@@ -58,16 +58,28 @@ struct ContainerShape {
   double tubeOuter, tubeInner, floor0, floor1, shellRadius, coreRadius;
   Vec3d objectCentre;
 };
-ContainerShape containerShape(double extent) {
+// The tilted container's tube (PhantomOptions::tiltDegrees) is this much narrower per unit of tan(tilt).
+constexpr double kTiltNarrowing = 0.5;
+constexpr double kMaxTiltDegrees = 12;
+double tiltRadians(const PhantomOptions& o) { return o.tiltDegrees * std::numbers::pi / 180; }
+ContainerShape containerShape(double extent, double tilt) {
   ContainerShape c;
-  c.tubeOuter = kTubeOuter * extent;
-  c.tubeInner = (kTubeOuter - kWall) * extent;
+  const double narrowing = tilt == 0 ? 0 : kTiltNarrowing * std::tan(tilt);
+  c.tubeOuter = (kTubeOuter - narrowing) * extent;
+  c.tubeInner = (kTubeOuter - narrowing - kWall) * extent;
   c.floor0 = kFloorZ * extent;
   c.floor1 = (kFloorZ + kWall) * extent;
   c.shellRadius = kShellRadius * extent;
   c.coreRadius = kCoreRadius * extent;
   c.objectCentre = {0, 0, c.floor1 + (kObjectGap + kShellRadius) * extent};
   return c;
+}
+
+// A position about the centre in the tilted container's own frame (turned back about y by tilt).
+Vec3d containerFrame(const Vec3d& p, double tilt) {
+  if (tilt == 0) return p;
+  const double c = std::cos(tilt), s = std::sin(tilt);
+  return {c * p.x - s * p.z, p.y, s * p.x + c * p.z};
 }
 
 // The thin layer: a bone ball of radius kLayerBallRadius (fraction of the smallest side) under a
@@ -103,6 +115,9 @@ void validate(const PhantomOptions& o) {
   for (double s : {o.spacing.x, o.spacing.y, o.spacing.z}) optcheck::real("PhantomOptions.spacing", s, 0, 1e6, "mm", true);
   optcheck::real("PhantomOptions.blurSigma", o.blurSigma, 0, 16, "voxels", true);
   optcheck::real("PhantomOptions.noiseFraction", o.noiseFraction, 0, 10, "(fraction of the air-bone contrast)");
+  optcheck::real("PhantomOptions.tiltDegrees", o.tiltDegrees, 0, kMaxTiltDegrees, "degrees");
+  if (o.tiltDegrees != 0 && o.kind != PhantomKind::Container)
+    throw OptionError("PhantomOptions.tiltDegrees", "only the container's holder can be tilted");
 }
 
 }  // namespace
@@ -189,14 +204,15 @@ int phantomMaterialAt(const PhantomOptions& o, const Vec3d& voxel) {
     }
     case PhantomKind::Junction: return p.x < 0 ? 0 : (p.y < 0 ? 1 : 2);
     case PhantomKind::Container: {
-      const ContainerShape c = containerShape(l.extent);
-      const double r = length(p - c.objectCentre);
+      const ContainerShape c = containerShape(l.extent, tiltRadians(o));
+      const Vec3d q = containerFrame(p, tiltRadians(o));
+      const double r = length(q - c.objectCentre);
       if (r < c.coreRadius) return 1;
       if (r < c.shellRadius) return 2;
-      const bool inOuter = std::abs(p.x) < c.tubeOuter && std::abs(p.y) < c.tubeOuter;
-      const bool inInner = std::abs(p.x) < c.tubeInner && std::abs(p.y) < c.tubeInner;
+      const bool inOuter = std::abs(q.x) < c.tubeOuter && std::abs(q.y) < c.tubeOuter;
+      const bool inInner = std::abs(q.x) < c.tubeInner && std::abs(q.y) < c.tubeInner;
       if (inOuter && !inInner) return 3;
-      if (inInner && p.z > c.floor0 && p.z < c.floor1) return 3;
+      if (inInner && q.z > c.floor0 && q.z < c.floor1) return 3;
       return 0;
     }
     case PhantomKind::ThinLayer: {
@@ -239,11 +255,13 @@ double phantomIntensityAt(const PhantomOptions& o, const Vec3d& voxel) {
     case PhantomKind::Container: {
       // The regions do not overlap, so the blurred picture is the sum of the blurred indicators:
       // the balls in closed form, the tube and the floor as products of blurred 1D intervals.
-      const ContainerShape c = containerShape(l.extent);
-      const double r = length(p - c.objectCentre);
-      const double outerXY = blurredInterval(p.x, c.tubeOuter, s) * blurredInterval(p.y, c.tubeOuter, s);
-      const double innerXY = blurredInterval(p.x, c.tubeInner, s) * blurredInterval(p.y, c.tubeInner, s);
-      const double floorZ = normalCdf((c.floor1 - p.z) / s) - normalCdf((c.floor0 - p.z) / s);
+      // The PSF is isotropic, so the tilted container blurs as the upright one in its own frame.
+      const ContainerShape c = containerShape(l.extent, tiltRadians(o));
+      const Vec3d q = containerFrame(p, tiltRadians(o));
+      const double r = length(q - c.objectCentre);
+      const double outerXY = blurredInterval(q.x, c.tubeOuter, s) * blurredInterval(q.y, c.tubeOuter, s);
+      const double innerXY = blurredInterval(q.x, c.tubeInner, s) * blurredInterval(q.y, c.tubeInner, s);
+      const double floorZ = normalCdf((c.floor1 - q.z) / s) - normalCdf((c.floor0 - q.z) / s);
       const double holder = outerXY - innerXY + innerXY * floorZ;
       return m[0].value + (m[2].value - m[0].value) * blurredBall(r, c.shellRadius, s) +
              (m[1].value - m[2].value) * blurredBall(r, c.coreRadius, s) + (m[3].value - m[0].value) * holder;

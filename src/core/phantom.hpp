@@ -39,6 +39,11 @@ struct PhantomOptions {
   Vec3d spacing{1, 1, 1};      // mm; the shapes are round in millimetres, not in voxels
   double blurSigma = 1.0;      // PSF standard deviation in units of the smallest spacing
   double noiseFraction = 0.015;  // noise standard deviation as a fraction of the bone - air contrast
+  // The container only: its holder (and the object in it) turned by this many degrees about the y
+  // axis, so that the tube runs through the volume askew, from one z face to the other; the tube is
+  // narrowed by half the side times tan(tilt) so that it still leaves through the z faces alone.
+  // 0 to 12 (0: the upright holder, bit for bit).
+  double tiltDegrees = 0;
   uint64_t seed = 1;
   VoxelType type = VoxelType::UInt8;
 };
