@@ -30,6 +30,13 @@ def test_phantom_matches_the_command_line(phantom_file, work):
     r = lhvis.read(p)
     assert v.shape == (16, 20, 24) and v.spacing == (1.0, 2.0, 0.5) == r.spacing
     assert np.array_equal(v.array, r.array)
+    t = work / "container_tilted.nrrd"
+    run_cli("phantom", "--kind", "container", "--tilt", "10", "--size", "32", "-o", t, "-q")
+    tilted = lhvis.phantom("container", size=32, tilt=10)
+    assert np.array_equal(tilted.array, lhvis.read(t).array)
+    assert not np.array_equal(tilted.array, lhvis.phantom("container", size=32).array)
+    with pytest.raises(ValueError, match="tilt"):
+        lhvis.phantom("nested", size=8, tilt=5)
 
 
 def test_read_array_is_a_read_only_view_that_outlives_the_volume(phantom_file):
