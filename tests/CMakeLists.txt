@@ -33,7 +33,16 @@ foreach(h IN LISTS lhvis_fuzz_harnesses)
 endforeach()
 gtest_discover_tests(lhvis_tests
   DISCOVERY_TIMEOUT 120
+  TEST_FILTER "-Compress.*"
   PROPERTIES TIMEOUT 600 ENVIRONMENT "LHVIS_CACHE_DIR=${PROJECT_BINARY_DIR}/test-cache")
+# The Compress tests compare the bytes written at 1 and 2 threads. ISA-L has been seen to encode a
+# block differently (valid, decoding the same) only while other processes loaded both cores
+# (docs/reliability.md), so CTest runs them alone.
+gtest_discover_tests(lhvis_tests
+  DISCOVERY_TIMEOUT 120
+  TEST_FILTER "Compress.*"
+  TEST_LIST lhvis_compress_tests
+  PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE ENVIRONMENT "LHVIS_CACHE_DIR=${PROJECT_BINARY_DIR}/test-cache")
 
 # The viewer through its window: needs an OpenGL context (Xvfb and Mesa's llvmpipe in CI), hence
 # its own executable and the CTest label "gl".
