@@ -456,7 +456,9 @@ TEST(Lh, FaintTailsAreTracedButTheHistogramsAreTheThesisOnes) {
       ASSERT_EQ(a.values[i].high, b.values[i].high) << i;
     } else {
       ASSERT_EQ(a.values[i].low, a.values[i].high) << i;  // homogeneous for the thesis
-      if (m < floor) ASSERT_EQ(b.values[i].low, b.values[i].high) << i;
+      if (m < floor) {
+        ASSERT_EQ(b.values[i].low, b.values[i].high) << i;
+      }
       tailVoxels += m >= floor;
       traced += b.values[i].low < b.values[i].high;
     }

@@ -61,7 +61,9 @@ void expectSameFolders(const fs::path& a, const fs::path& b) {
   std::erase_if(other, [](const std::string& n) { return n.starts_with("pyramid/"); });
   EXPECT_EQ(names, other);
   for (const std::string& n : names) {
-    if (n != "report.json") EXPECT_TRUE(readAll(a / n) == readAll(b / n)) << n << " differs";
+    if (n != "report.json") {
+      EXPECT_TRUE(readAll(a / n) == readAll(b / n)) << n << " differs";
+    }
   }
 }
 

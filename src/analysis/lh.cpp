@@ -717,7 +717,7 @@ LhTracer::LhTracer(const Volume& v, const GradientField& g, const LhOptions& o, 
   t.relative = static_cast<float>(o.relativeGradientThreshold);
   t.tailRelative = t.th.tail > 0 ? static_cast<float>(o.tailRelativeThreshold) : 0.0f;
   // A windowed tracer does not know the whole volume's range: its caller resolves the layers.
-  const bool resolved = std::all_of(o.thinLayers.begin(), o.thinLayers.end(),
+  [[maybe_unused]] const bool resolved = std::all_of(o.thinLayers.begin(), o.thinLayers.end(),
                                     [](const ThinLayer& l) { return l.low && l.high; });
   LHVIS_ASSERT(a == d || resolved, "a windowed tracer needs resolved thin layers");
   t.layers = resolveThinLayers(o.thinLayers, v.range().width());
