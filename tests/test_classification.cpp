@@ -447,6 +447,32 @@ TEST(Classification, HoldersRunThroughTheVolumeGrazingObjectsDoNot) {
   }
 }
 
+// A rod that runs through the volume askew (a tube tilted in the scanner, here by 45 degrees): its
+// axis moves a voxel in x per slice, so between the holder test's five cuts (8 slices apart) its
+// cut moves 8 voxels, about as far as its boundary label is wide, and the cuts in place barely
+// overlap; moved onto each other by their centroids' offset they are the same, and the rod is a
+// holder. (With the cuts compared in place alone, before 2026-12-25, this test fails.)
+TEST(Classification, AnAskewRodIsAHolder) {
+  auto blurred = [](double t) { return 0.5 * std::erfc(-t / std::sqrt(2.0)); };
+  const Dims d{64, 32, 33};
+  Volume rod = test::floatField(d, {1, 1, 1}, [&](double x, double y, double z) {
+    const double cx = 31.5 + 1.0 * (z - 16);
+    return 20 + 180 * blurred(3 - std::abs(x - cx)) * blurred(3 - std::abs(y - 15.5));
+  });
+  const Classified c = classifyVolume(std::move(rod), 0.2, true);
+  const LabelInfo* largest = nullptr;
+  for (const LabelInfo& li : c.classes.labelInfo) {
+    const ClusterInfo& ci = c.classes.clusters[static_cast<std::size_t>(li.cluster)];
+    if (ci.boundary && (!largest || li.voxels > largest->voxels)) largest = &li;
+  }
+  ASSERT_NE(largest, nullptr);
+  EXPECT_EQ(largest->extent[4], 0);
+  EXPECT_EQ(largest->extent[5], d.z - 1);
+  EXPECT_GT(largest->extent[0], 0);  // it leaves through the z faces alone
+  EXPECT_LT(largest->extent[1], d.x - 1);
+  EXPECT_TRUE(largest->holder) << largest->name;
+}
+
 }  // namespace
 }  // namespace lhvis
 

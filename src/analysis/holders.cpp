@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 #include <fmt/format.h>
 
@@ -20,12 +21,41 @@ namespace {
 //   of its voxels per slice on average (a prism's cut is one slice of it): an object that only
 //   grazes a face, as a head does a field of view that it fills, is cut by a few voxels there;
 // - its cross-section stays the same along the axis: the cuts by five slices evenly spaced across
-//   it, each against the next, overlap by a Jaccard index of at least kHolderSameCut. A chest CT's
-//   body also runs through the field of view along z, but its boundary's cross-section (skin,
-//   lungs, vessels) changes from slice to slice: 0.07 on LIDC2, where the container phantom's
-//   holder, noisy thin walls and all, keeps 0.44.
+//   it, each against the next, overlap by a Jaccard index of at least kHolderSameCut, in place or
+//   with the next cut moved onto the one before by their centroids' offset (a holder that runs
+//   askew: a tube tilted in the scanner, a table's fragments). A chest CT's body also runs through
+//   the field of view along z, but its boundary's cross-section (skin, lungs, vessels) changes
+//   from slice to slice: 0.08 on LIDC2 in place, 0.10 moved, where the container phantom's holder,
+//   noisy thin walls and all, keeps 0.44, and tilted by 12 degrees 0.31 in place and 0.57 moved at
+//   256 voxels a side.
 constexpr double kHolderCut = 0.5, kHolderSameCut = 0.25;
-// The least Jaccard index between the object's cuts by five slices evenly spaced across axis a.
+// The Jaccard index of two cuts (nu x nv masks), the second moved by (du, dv) onto the first: its
+// voxels moved out of the frame count as unmatched.
+double jaccard(const std::vector<bool>& first, const std::vector<bool>& second, int64_t nu, int64_t nv, int64_t du, int64_t dv) {
+  int64_t both = 0, either = 0;
+  for (int64_t j = 0; j < nv; ++j)
+    for (int64_t i = 0; i < nu; ++i) {
+      const bool p = first[static_cast<std::size_t>(j * nu + i)];
+      const int64_t i2 = i + du, j2 = j + dv;
+      const bool q = i2 >= 0 && i2 < nu && j2 >= 0 && j2 < nv && second[static_cast<std::size_t>(j2 * nu + i2)];
+      both += p && q;
+      either += p || q;
+      // A voxel of second that the move takes out of the frame (second's (i, j), moved to (i - du, j - dv)).
+      const int64_t i0 = i - du, j0 = j - dv;
+      if ((i0 < 0 || i0 >= nu || j0 < 0 || j0 >= nv) && second[static_cast<std::size_t>(j * nu + i)]) ++either;
+    }
+  return either > 0 ? static_cast<double>(both) / static_cast<double>(either) : 0.0;
+}
+// The mean position of a cut's voxels (u, v); the frame's origin for an empty cut.
+std::pair<double, double> centroid(const std::vector<bool>& m, int64_t nu, int64_t nv) {
+  double su = 0, sv = 0, n = 0;
+  for (int64_t j = 0; j < nv; ++j)
+    for (int64_t i = 0; i < nu; ++i)
+      if (m[static_cast<std::size_t>(j * nu + i)]) su += static_cast<double>(i), sv += static_cast<double>(j), n += 1;
+  return n > 0 ? std::pair<double, double>{su / n, sv / n} : std::pair<double, double>{0, 0};
+}
+// The least Jaccard index between the object's cuts by five slices evenly spaced across axis a,
+// each pair's the larger of in place and moved by the centroids' offset.
 double crossSectionSimilarity(const std::vector<uint16_t>& labels, const Dims& d, int a, uint16_t label) {
   const int64_t sides[3] = {d.x, d.y, d.z};
   const int u = (a + 1) % 3, v = (a + 2) % 3;
@@ -38,16 +68,17 @@ double crossSectionSimilarity(const std::vector<uint16_t>& labels, const Dims& d
         m[static_cast<std::size_t>(p[v] * sides[u] + p[u])] = labels[static_cast<std::size_t>(d.index(p[0], p[1], p[2]))] == label;
     return m;
   };
+  const int64_t nu = sides[u], nv = sides[v];
   double least = 1;
   std::vector<bool> prev = cut(0);
   for (int k = 1; k <= 4; ++k) {
     const std::vector<bool> next = cut((sides[a] - 1) * k / 4);
-    int64_t both = 0, either = 0;
-    for (std::size_t i = 0; i < next.size(); ++i) {
-      both += prev[i] && next[i];
-      either += prev[i] || next[i];
-    }
-    least = std::min(least, either > 0 ? static_cast<double>(both) / static_cast<double>(either) : 0.0);
+    const auto [pu, pv] = centroid(prev, nu, nv);
+    const auto [qu, qv] = centroid(next, nu, nv);
+    const int64_t du = std::lround(qu - pu), dv = std::lround(qv - pv);
+    double same = jaccard(prev, next, nu, nv, 0, 0);
+    if (du != 0 || dv != 0) same = std::max(same, jaccard(prev, next, nu, nv, du, dv));
+    least = std::min(least, same);
     prev = next;
   }
   return least;
