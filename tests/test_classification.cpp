@@ -824,3 +824,40 @@ TEST(CliClassification, StableBandwidthOnHeadsqComparesPartitionsBinByBin) {
 
 }  // namespace
 }  // namespace lhvis
+
+namespace lhvis {
+namespace {
+
+// The chest CT's scanner table (LIDC2): two fragments of its top's boundary with air (cluster
+// 4|106, which is also the body's) run the length of the scan with their cut moving across the
+// slices; with the cuts compared moved onto each other they are holders, drawn faint, and nothing
+// else of the scan is. Their place: the curved band behind the patient (y 27 to 37 of 256), all
+// 133 slices.
+TEST(CliClassification, ChestCtScannerTableFragmentsAreHolders) {
+  LHVIS_REQUIRE_DATA();
+  test::TempDir tmp;
+  const auto out = tmp / "out";
+  auto r = test::runLhvis({"analyze", test::dataPath("lidc2_chest_ct/LIDC2.mha").string(), "-o", out.string(), "-q",
+                           "--outputs", "labels,clusters"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  std::ifstream in(out / "clusters.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  std::vector<std::string> holders;
+  for (const auto& l : j["labels"]) {
+    const std::string name = l["name"];
+    if (name.find("holder") != std::string::npos) holders.push_back(name);
+  }
+  EXPECT_EQ(holders, (std::vector<std::string>{"boundary 4|106 holder #1", "boundary 4|106 holder #2"}));
+  for (const auto& l : j["labels"]) {
+    const std::string name = l["name"];
+    if (name.find("holder") == std::string::npos) continue;
+    const auto& e = l["extent"];
+    EXPECT_EQ(e[4].get<int>(), 0) << name;     // all slices
+    EXPECT_EQ(e[5].get<int>(), 132) << name;
+    EXPECT_GE(e[2].get<int>(), 20) << name;    // the band behind the patient
+    EXPECT_LE(e[3].get<int>(), 40) << name;
+  }
+}
+
+}  // namespace
+}  // namespace lhvis
