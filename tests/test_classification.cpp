@@ -407,6 +407,16 @@ TEST(Classification, HoldersApartPartTheContainersHolderAndLeaveTheRestAlone) {
   EXPECT_FALSE(thesisClassificationOptions().holdersApart);
 }
 
+// The largest object of a boundary cluster in c's labels (split on); null when there is none.
+const LabelInfo* largestBoundaryObject(const Classified& c) {
+  const LabelInfo* largest = nullptr;
+  for (const LabelInfo& li : c.classes.labelInfo) {
+    const ClusterInfo& ci = c.classes.clusters[static_cast<std::size_t>(li.cluster)];
+    if (ci.boundary && (!largest || li.voxels > largest->voxels)) largest = &li;
+  }
+  return largest;
+}
+
 // Holders (ClassificationOptions::holderOpacity): an object that runs through the volume, a rod
 // along z cut by both z faces with all of its cross-section, is one; a ball that grazes all six
 // faces (cut by each in a disc much smaller than an average slice of its shell) is not, though it
@@ -435,11 +445,7 @@ TEST(Classification, HoldersRunThroughTheVolumeGrazingObjectsDoNot) {
   for (const int kind : {0, 1, 2}) {
     const bool holder = kind == 0;
     const Classified c = classifyVolume(kind == 0 ? rod() : kind == 1 ? ball() : body(), 0.2, true);
-    const LabelInfo* largest = nullptr;
-    for (const LabelInfo& li : c.classes.labelInfo) {
-      const ClusterInfo& ci = c.classes.clusters[static_cast<std::size_t>(li.cluster)];
-      if (ci.boundary && (!largest || li.voxels > largest->voxels)) largest = &li;
-    }
+    const LabelInfo* largest = largestBoundaryObject(c);
     ASSERT_NE(largest, nullptr);
     EXPECT_EQ(largest->extent[4], 0);  // both touch the z faces
     EXPECT_EQ(largest->extent[5], d.z - 1);
@@ -460,11 +466,7 @@ TEST(Classification, AnAskewRodIsAHolder) {
     return 20 + 180 * blurred(3 - std::abs(x - cx)) * blurred(3 - std::abs(y - 15.5));
   });
   const Classified c = classifyVolume(std::move(rod), 0.2, true);
-  const LabelInfo* largest = nullptr;
-  for (const LabelInfo& li : c.classes.labelInfo) {
-    const ClusterInfo& ci = c.classes.clusters[static_cast<std::size_t>(li.cluster)];
-    if (ci.boundary && (!largest || li.voxels > largest->voxels)) largest = &li;
-  }
+  const LabelInfo* largest = largestBoundaryObject(c);
   ASSERT_NE(largest, nullptr);
   EXPECT_EQ(largest->extent[4], 0);
   EXPECT_EQ(largest->extent[5], d.z - 1);

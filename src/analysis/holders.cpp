@@ -71,15 +71,16 @@ double crossSectionSimilarity(const std::vector<uint16_t>& labels, const Dims& d
   const int64_t nu = sides[u], nv = sides[v];
   double least = 1;
   std::vector<bool> prev = cut(0);
+  std::pair<double, double> prevCentre = centroid(prev, nu, nv);
   for (int k = 1; k <= 4; ++k) {
-    const std::vector<bool> next = cut((sides[a] - 1) * k / 4);
-    const auto [pu, pv] = centroid(prev, nu, nv);
-    const auto [qu, qv] = centroid(next, nu, nv);
-    const int64_t du = std::lround(qu - pu), dv = std::lround(qv - pv);
+    std::vector<bool> next = cut((sides[a] - 1) * k / 4);
+    const std::pair<double, double> nextCentre = centroid(next, nu, nv);
+    const int64_t du = std::lround(nextCentre.first - prevCentre.first), dv = std::lround(nextCentre.second - prevCentre.second);
     double same = jaccard(prev, next, nu, nv, 0, 0);
     if (du != 0 || dv != 0) same = std::max(same, jaccard(prev, next, nu, nv, du, dv));
     least = std::min(least, same);
-    prev = next;
+    prev = std::move(next);
+    prevCentre = nextCentre;
   }
   return least;
 }
