@@ -11,10 +11,20 @@
 #include <fmt/format.h>
 #include <zlib.h>
 
+#include "io/writers.hpp"
+
 #include <sys/wait.h>
 #include <unistd.h>
 
 namespace lhvis::test {
+
+PhantomOptions writePhantomFile(const std::filesystem::path& file, PhantomKind kind, int64_t side) {
+  PhantomOptions po;
+  po.kind = kind;
+  po.dims = {side, side, side};
+  writeVolume(file, makePhantom(po));
+  return po;
+}
 
 Volume floatField(Dims d, Vec3d spacing, const std::function<double(double, double, double)>& f) {
   Geometry g;

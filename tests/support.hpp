@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/phantom.hpp"
 #include "core/progress.hpp"
 #include "core/volume.hpp"
 
@@ -36,6 +37,10 @@ class TempDir {
  private:
   std::filesystem::path path_;
 };
+
+// Writes the phantom of this kind, side^3 voxels and otherwise the defaults, to file (by its
+// extension) and returns its options (for phantomMaterialAt and the like).
+PhantomOptions writePhantomFile(const std::filesystem::path& file, PhantomKind kind, int64_t side);
 
 // A float32 volume with f(i, j, k) at voxel (i, j, k) (x fastest), for tests against analytic fields.
 Volume floatField(Dims d, Vec3d spacing, const std::function<double(double, double, double)>& f);

@@ -71,11 +71,8 @@ VoxelIndex objectBoundary(const PhantomOptions& o) {
 
 TEST(Viewer, OneClickOnTheObjectShowsItAndHidesTheHolderWithTheSplit) {
   test::TempDir tmp;
-  PhantomOptions po;
-  po.kind = PhantomKind::Container;
-  po.dims = {64, 64, 64};
   const fs::path file = tmp / "container.nrrd";
-  writeVolume(file, makePhantom(po));
+  const PhantomOptions po = test::writePhantomFile(file, PhantomKind::Container, 64);
   Viewer v;
   v.apply(cmd::Open{file.string()});
   v.apply(cmd::Size{1280, 800});
@@ -121,11 +118,8 @@ TEST(Viewer, OneClickOnTheObjectShowsItAndHidesTheHolderWithTheSplit) {
 // session file keeps the layer, and "clear-thin-layers" goes back to the one cluster.
 TEST(Viewer, AThinLayerAtAClickedBoundaryPartsItInTwo) {
   test::TempDir tmp;
-  PhantomOptions po;
-  po.kind = PhantomKind::ThinLayer;
-  po.dims = {48, 48, 48};
   const fs::path file = tmp / "thin.nrrd";
-  writeVolume(file, makePhantom(po));
+  const PhantomOptions po = test::writePhantomFile(file, PhantomKind::ThinLayer, 48);
   Viewer v;
   v.apply(cmd::Open{file.string()});
   v.setViewSize(96, 72);
@@ -220,9 +214,7 @@ TEST(Viewer, AClickOnHeadsqsAirBoneBoundarySuggestsTheTissueAsAThinLayer) {
 TEST(Viewer, ABadFileIsAnErrorAndTheViewerKeepsWhatItHad) {
   test::TempDir tmp;
   const fs::path good = tmp / "p.nrrd", bad = tmp / "bad.nrrd";
-  PhantomOptions po;
-  po.dims = {32, 32, 32};
-  writeVolume(good, makePhantom(po));
+  test::writePhantomFile(good, PhantomKind::NestedSpheres, 32);
   std::ofstream(bad) << "NRRD0004\ntype: float\ndimension: 3\nsizes: 1000 1000 1000\nencoding: raw\n\n";
   Viewer v;
   v.apply(cmd::Open{good.string()});
@@ -238,9 +230,7 @@ TEST(Viewer, ABadFileIsAnErrorAndTheViewerKeepsWhatItHad) {
 TEST(Viewer, ASavedSessionComesBack) {
   test::TempDir tmp;
   const fs::path file = tmp / "p.nrrd";
-  PhantomOptions po;
-  po.dims = {40, 40, 40};
-  writeVolume(file, makePhantom(po));
+  test::writePhantomFile(file, PhantomKind::NestedSpheres, 40);
   Viewer v;
   v.apply(cmd::Open{file.string()});
   settle(v);

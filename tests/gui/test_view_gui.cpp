@@ -108,9 +108,7 @@ const nlohmann::json* cluster(const nlohmann::json& state, int id) {
 TEST(ViewGui, OneClickOnTheNestedPhantomShowsTheClusterEverywhere) {
   test::TempDir tmp;
   const fs::path vol = tmp / "nested.nrrd";
-  PhantomOptions po;
-  po.dims = {80, 80, 80};
-  writeVolume(vol, makePhantom(po));
+  test::writePhantomFile(vol, PhantomKind::NestedSpheres, 80);
   // (13, 40, 40): on the air (20) | tissue (100) boundary of the 80^3 phantom (outer radius 28.8).
   const auto p = play(tmp, vol.string(),
                       "size 1280 800\nwait\nstate $D/s0.json\nscreenshot window $D/w0.png\nscreenshot 3d $D/a0.png\n"
@@ -151,10 +149,7 @@ TEST(ViewGui, OneClickOnTheNestedPhantomShowsTheClusterEverywhere) {
 TEST(ViewGui, OneClickOnTheContainersObjectHidesItsHolder) {
   test::TempDir tmp;
   const fs::path vol = tmp / "container.nrrd";
-  PhantomOptions po;
-  po.kind = PhantomKind::Container;
-  po.dims = {80, 80, 80};
-  writeVolume(vol, makePhantom(po));
+  const PhantomOptions po = test::writePhantomFile(vol, PhantomKind::Container, 80);
   // The object's outer boundary along +x at its core's height: the first air voxel from the core.
   const double cx = 39.5;
   int64_t z = 0;
@@ -212,10 +207,7 @@ TEST(ViewGui, OneClickOnTheContainersObjectHidesItsHolder) {
 TEST(ViewGui, AThinLayerAtTheClickedSkinShowsTheBoneBeneathIt) {
   test::TempDir tmp;
   const fs::path vol = tmp / "thin.nrrd";
-  PhantomOptions po;
-  po.kind = PhantomKind::ThinLayer;
-  po.dims = {64, 64, 64};
-  writeVolume(vol, makePhantom(po));
+  const PhantomOptions po = test::writePhantomFile(vol, PhantomKind::ThinLayer, 64);
   int64_t x = 32;
   while (x < 63 && phantomMaterialAt(po, {double(x), 31.5, 31.5}) != 1) ++x;
   const std::string at = fmt::format("{} 32 32", x);
@@ -254,9 +246,7 @@ TEST(ViewGui, ABadScriptLineIsAnErrorNamingTheLine) {
 TEST(ViewGui, ABadFileShowsItsErrorAndTheViewerKeepsRunning) {
   test::TempDir tmp;
   const fs::path vol = tmp / "p.nrrd", bad = tmp / "bad.nrrd";
-  PhantomOptions po;
-  po.dims = {32, 32, 32};
-  writeVolume(vol, makePhantom(po));
+  test::writePhantomFile(vol, PhantomKind::NestedSpheres, 32);
   std::ofstream(bad) << "NRRD0004\ntype: short\ndimension: 3\nsizes: 4000 4000 4000\nencoding: raw\n\n";
   const auto p = play(tmp, vol.string(), "wait\nopen " + bad.string() + "\nwait\nstate $D/s.json\nscreenshot window $D/w.png\nquit\n");
   ASSERT_EQ(p.run.exitCode, 0) << p.run.err;
