@@ -11,12 +11,23 @@
 #include <fmt/format.h>
 #include <zlib.h>
 
+#include "core/error.hpp"
 #include "io/writers.hpp"
 
 #include <sys/wait.h>
 #include <unistd.h>
 
 namespace lhvis::test {
+
+void expectOptionError(const std::function<void()>& f, const std::string& field, const std::string& part) {
+  try {
+    f();
+    ADD_FAILURE() << "no OptionError";
+  } catch (const OptionError& e) {
+    EXPECT_EQ(e.field(), field);
+    EXPECT_NE(std::string(e.what()).find(part), std::string::npos) << e.what();
+  }
+}
 
 PhantomOptions writePhantomFile(const std::filesystem::path& file, PhantomKind kind, int64_t side) {
   PhantomOptions po;

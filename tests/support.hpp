@@ -38,6 +38,9 @@ class TempDir {
   std::filesystem::path path_;
 };
 
+// Expects f to throw OptionError naming field, with part in its message (any message when empty).
+void expectOptionError(const std::function<void()>& f, const std::string& field, const std::string& part = "");
+
 // Writes the phantom of this kind, side^3 voxels and otherwise the defaults, to file (by its
 // extension) and returns its options (for phantomMaterialAt and the like).
 PhantomOptions writePhantomFile(const std::filesystem::path& file, PhantomKind kind, int64_t side);

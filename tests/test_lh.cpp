@@ -426,12 +426,7 @@ TEST(Lh, FaintTailVoxelsAreHomogeneous) {
   }
   LhOptions bad;
   bad.relativeGradientThreshold = 1.5;
-  try {
-    validate(bad);
-    ADD_FAILURE();
-  } catch (const OptionError& e) {
-    EXPECT_EQ(e.field(), "LhOptions.relativeGradientThreshold");
-  }
+  test::expectOptionError([&] { validate(bad); }, "LhOptions.relativeGradientThreshold");
 }
 
 // The faint tails (LhOptions::tailGradientThreshold): voxels with |g| between the two thresholds
@@ -529,24 +524,14 @@ TEST(ThinLayers, RuleOnKnownSamples) {
   EXPECT_TRUE(same(s, 18, 50));
 }
 
-void expectOptionError(const std::function<void()>& f, const std::string& field, const std::string& part) {
-  try {
-    f();
-    ADD_FAILURE() << "no OptionError";
-  } catch (const OptionError& e) {
-    EXPECT_EQ(e.field(), field);
-    EXPECT_NE(std::string(e.what()).find(part), std::string::npos) << e.what();
-  }
-}
-
 TEST(ThinLayers, ValidateNamesTheField) {
   LhOptions o;
   o.thinLayers = {ThinLayer{100, 120.0, 200.0}};
-  expectOptionError([&] { validate(o); }, "LhOptions.thinLayers", "between its sides");
+  test::expectOptionError([&] { validate(o); }, "LhOptions.thinLayers", "between its sides");
   o.thinLayers = {ThinLayer{std::nan(""), std::nullopt, std::nullopt}};
-  expectOptionError([&] { validate(o); }, "LhOptions.thinLayers", "finite");
+  test::expectOptionError([&] { validate(o); }, "LhOptions.thinLayers", "finite");
   o.thinLayers.assign(kMaxThinLayers + 1, ThinLayer{100, std::nullopt, std::nullopt});
-  expectOptionError([&] { validate(o); }, "LhOptions.thinLayers", "at most 16");
+  test::expectOptionError([&] { validate(o); }, "LhOptions.thinLayers", "at most 16");
   o.thinLayers.assign(kMaxThinLayers, ThinLayer{100, std::nullopt, std::nullopt});
   EXPECT_NO_THROW(validate(o));
 }

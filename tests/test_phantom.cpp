@@ -15,6 +15,7 @@
 #include "core/error.hpp"
 #include "core/parallel.hpp"
 #include "core/phantom.hpp"
+#include "support.hpp"
 
 namespace lhvis {
 namespace {
@@ -543,12 +544,7 @@ TEST(Phantom, TiltedContainerIsTheUprightOneTurnedAboutY) {
   }
   PhantomOptions nested = options(PhantomKind::NestedSpheres);
   nested.tiltDegrees = 5;
-  try {
-    makePhantom(nested);
-    ADD_FAILURE();
-  } catch (const OptionError& e) {
-    EXPECT_EQ(e.field(), "PhantomOptions.tiltDegrees");
-  }
+  test::expectOptionError([&] { makePhantom(nested); }, "PhantomOptions.tiltDegrees");
 }
 
 }  // namespace

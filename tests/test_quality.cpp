@@ -178,12 +178,8 @@ TEST(QualityOptions, HistogramPercentileValidated) {
   AnalysisOptions o;
   for (double bad : {-0.1, 0.5, std::nan("")}) {
     o.histogramPercentile = bad;
-    try {
-      validate(o);
-      ADD_FAILURE() << bad;
-    } catch (const OptionError& e) {
-      EXPECT_EQ(e.field(), "AnalysisOptions.histogramPercentile");
-    }
+    SCOPED_TRACE(bad);
+    test::expectOptionError([&] { validate(o); }, "AnalysisOptions.histogramPercentile");
   }
 }
 
@@ -236,12 +232,7 @@ TEST(QualityOptions, ClassificationOptionsValidated) {
   EXPECT_THROW(validate(o), OptionError);
   o = {};
   o.opacitySizeExponent = -1;
-  try {
-    validate(o);
-    ADD_FAILURE();
-  } catch (const OptionError& e) {
-    EXPECT_EQ(e.field(), "ClassificationOptions.opacitySizeExponent");
-  }
+  test::expectOptionError([&] { validate(o); }, "ClassificationOptions.opacitySizeExponent");
 }
 
 // Scores are the same for one thread and for all.
@@ -280,12 +271,7 @@ TEST(QualityOptions, StableBandwidthNeedsAFractionOfTheSide) {
   o.stableBandwidth = true;
   o.meanShift.lengthUnit = LengthUnit::Bins;
   o.meanShift.bandwidth = 20;
-  try {
-    validate(o);
-    ADD_FAILURE();
-  } catch (const OptionError& e) {
-    EXPECT_EQ(e.field(), "ClassificationOptions.stableBandwidth");
-  }
+  test::expectOptionError([&] { validate(o); }, "ClassificationOptions.stableBandwidth");
 }
 
 // The diagonal apart (ClassificationOptions::separateDiagonal) with square-root weights: on the
@@ -461,12 +447,7 @@ TEST(QualityOptions, BoundaryWeightingNeedsTheDiagonalApart) {
   using W = ClassificationOptions::BoundaryWeighting;
   ClassificationOptions o;
   o.boundaryWeighting = W::Sqrt;
-  try {
-    validate(o);
-    ADD_FAILURE();
-  } catch (const OptionError& e) {
-    EXPECT_EQ(e.field(), "ClassificationOptions.boundaryWeighting");
-  }
+  test::expectOptionError([&] { validate(o); }, "ClassificationOptions.boundaryWeighting");
   o.separateDiagonal = true;
   EXPECT_NO_THROW(validate(o));
   o.boundaryWeighting = static_cast<W>(7);
@@ -609,12 +590,7 @@ TEST(QualityOptions, ThesisMethodHasNoBalance) {
   EXPECT_GT(ClassificationOptions{}.visibilityExponent, 0.0);
   ClassificationOptions o;
   o.visibilityExponent = 3;
-  try {
-    validate(o);
-    ADD_FAILURE();
-  } catch (const OptionError& e) {
-    EXPECT_EQ(e.field(), "ClassificationOptions.visibilityExponent");
-  }
+  test::expectOptionError([&] { validate(o); }, "ClassificationOptions.visibilityExponent");
 }
 
 namespace lhvis::quality {
