@@ -422,6 +422,26 @@ TEST(CliAnalyze, OutputsListWritesThoseAndRemovesWhatAnEarlierRunLeft) {
   EXPECT_EQ(j["timings_s"]["write_files"].size(), 4u);
 }
 
+// The groups stand in a list as well as alone: `classification` (labels, clusters, tf, report) with
+// one more output. (They were accepted alone only, while the message for a list named them known.)
+TEST(CliAnalyze, OutputsListMayHoldAGroup) {
+  test::TempDir tmp;
+  const auto phantom = (tmp / "p.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--size", "20", "-o", phantom, "-q"}).exitCode, 0);
+  const auto out = tmp / "out";
+  const auto r = test::runLhvis(
+      {"analyze", phantom, "-o", out.string(), "--no-cache", "-q", "--outputs", "classification,histogram_images"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  EXPECT_EQ(filesIn(out), (std::set<std::string>{"labels.nrrd", "labels.seg.nrrd", "labels.ctbl", "clusters.json",
+                                                 "lh_clusters.png", "tf.json", "report.json", "lh_histogram.png",
+                                                 "lh_histogram_gray.png", "lh_histogram_mirrored.png"}));
+  const auto all = tmp / "all";
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", all.string(), "--no-cache", "-q", "--outputs", "lh,all"}).exitCode, 0);
+  const auto every = tmp / "every";
+  ASSERT_EQ(test::runLhvis({"analyze", phantom, "-o", every.string(), "--no-cache", "-q"}).exitCode, 0);
+  EXPECT_EQ(filesIn(all), filesIn(every));
+}
+
 TEST(CliAnalyze, FieldEncodingGzipHoldsTheSameValues) {
   test::TempDir tmp;
   const auto phantom = (tmp / "p.nrrd").string();

@@ -145,6 +145,15 @@ std::set<AnalysisOutput> parseAnalysisOutputs(std::string_view spec) {
     const std::size_t comma = spec.find(',', begin);
     const std::string_view name =
         spec.substr(begin, comma == std::string_view::npos ? std::string_view::npos : comma - begin);
+    // The two groups may stand in a list too (classification,histogram_images).
+    if (name == "all" || name == "classification") {
+      const std::set<AnalysisOutput> group =
+          name == "all" ? AnalysisOutputs::all().selected : AnalysisOutputs::classification().selected;
+      selected.insert(group.begin(), group.end());
+      if (comma == std::string_view::npos) break;
+      begin = comma + 1;
+      continue;
+    }
     const auto o = parseAnalysisOutput(name);
     if (!o) {
       throw OptionError("AnalysisOutputs.selected",
