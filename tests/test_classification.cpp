@@ -2,6 +2,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <numbers>
 #include <array>
 #include <algorithm>
@@ -795,17 +796,19 @@ TEST(Classification, PartitionAgreementPairsClustersOneToOneByTheirSharedWeight)
   EXPECT_THROW(partitionAgreement(a, {0, 0}, w), std::invalid_argument);
 }
 
-// The stable bandwidth on headsq (thesis' other settings as the defaults give them): the counts
-// alone hold 7 clusters (5 boundaries) from 0.175 to 0.2, where the partition of the boundary bins
-// changes (agreement 0.889), and 5 (3 boundaries) from 0.125 to 0.15 (0.970); by the partition
-// the run from 0.125 is the stable one, and its three boundaries are air|tissue, tissue|bone and
-// air|bone.
+// The stable bandwidth on headsq (thesis' other settings as the defaults give them), with modes
+// merged within 1 bin as before 2026-12-25: the counts alone hold 7 clusters (5 boundaries) from
+// 0.175 to 0.2, where the partition of the boundary bins changes (agreement 0.889), and 5 (3
+// boundaries) from 0.125 to 0.15 (0.970); by the partition the run from 0.125 is the stable one,
+// and its three boundaries are air|tissue, tissue|bone and air|bone. (With the default 2 bins the
+// skin's two modes at 0.2 are one and the counts part the run already: the same choice.)
 TEST(CliClassification, StableBandwidthOnHeadsqComparesPartitionsBinByBin) {
   LHVIS_REQUIRE_DATA();
   test::TempDir tmp;
   const auto out = tmp / "out";
   auto r = test::runLhvis({"analyze", test::dataPath("headsq/headsq_64x64x93_int16.nhdr").string(), "-o", out.string(),
-                           "--no-cache", "-q", "--stable-bandwidth", "--outputs", "classification"});
+                           "--no-cache", "-q", "--stable-bandwidth", "--mode-merge-distance", "1", "--outputs",
+                           "classification"});
   ASSERT_EQ(r.exitCode, 0) << r.err;
   std::ifstream in(out / "clusters.json");
   const nlohmann::json j = nlohmann::json::parse(in);
@@ -859,6 +862,44 @@ TEST(CliClassification, ChestCtScannerTableFragmentsAreHolders) {
     EXPECT_GE(e[2].get<int>(), 20) << name;    // the band behind the patient
     EXPECT_LE(e[3].get<int>(), 40) << name;
   }
+}
+
+
+// headsq's skin (its boundary with air, 146|1099) had two modes 1.48 bins apart, 146|1099 and
+// 188|1088 (5,897 voxels), the flat window's neighbouring fixed points on one maximum: modes are one
+// within 2 bins by default (ClassificationOptions::kModeMergeDistance), so the skin is one cluster
+// of 35,962 voxels; `--mode-merge-distance 1` (the thesis' and mean shift's own) gives the two back,
+// and `--method thesis` merges within 1 bin. clusters.json reports the distance.
+TEST(CliClassification, HeadsqSkinIsOneClusterWithModesMergedWithinTwoBins) {
+  LHVIS_REQUIRE_DATA();
+  test::TempDir tmp;
+  const std::string in = test::dataPath("headsq/headsq_64x64x93_int16.nhdr").string();
+  int runs = 0;
+  const auto boundaries = [&](const std::vector<std::string>& extra) {
+    const auto out = tmp / ("o" + std::to_string(runs++));
+    std::vector<std::string> args = {"analyze", in, "-o", out.string(), "-q", "--outputs", "classification"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const auto r = test::runLhvis(args);
+    EXPECT_EQ(r.exitCode, 0) << r.err;
+    std::ifstream f(out / "clusters.json");
+    const nlohmann::json j = nlohmann::json::parse(f);
+    std::map<std::string, int64_t> names;
+    for (const auto& c : j["clusters"])
+      if (c["kind"] == "boundary") names[c["name"].get<std::string>()] = c["voxels"].get<int64_t>();
+    return std::make_pair(names, j["parameters"]["mode_merge_distance"].get<double>());
+  };
+  const auto [merged, two] = boundaries({});
+  const auto [apart, one] = boundaries({"--mode-merge-distance", "1"});
+  EXPECT_EQ(two, 2.0);
+  EXPECT_EQ(one, 1.0);
+  EXPECT_EQ(merged.count("boundary 188|1088"), 0u);
+  ASSERT_EQ(apart.count("boundary 188|1088"), 1u);
+  ASSERT_EQ(merged.count("boundary 146|1099"), 1u);
+  EXPECT_EQ(merged.size() + 1, apart.size());
+  // The skin's voxels: the two clusters' together.
+  EXPECT_EQ(merged.at("boundary 146|1099"), apart.at("boundary 146|1099") + apart.at("boundary 188|1088"));
+  const auto [thesis, thesisDistance] = boundaries({"--method", "thesis"});
+  EXPECT_EQ(thesisDistance, 1.0);
 }
 
 }  // namespace

@@ -118,7 +118,8 @@ TEST(CliAnalyze, BadParametersExitTwoWithOneLine) {
                {{"--relative-threshold", "1.5"}, "--relative-threshold"},
                {{"--tail-threshold", "2"}, "--tail-threshold"},
                {{"--tail-relative", "1"}, "--tail-relative"},
-               {{"--balance-visibility", "5"}, "--balance-visibility"}};
+               {{"--balance-visibility", "5"}, "--balance-visibility"},
+               {{"--mode-merge-distance", "-1"}, "--mode-merge-distance"}};
   for (const auto& c : cases) {
     std::vector<std::string> args = {"analyze", phantom, "-o", (tmp / "o").string(), "--no-cache", "-q"};
     args.insert(args.end(), c.flags.begin(), c.flags.end());

@@ -318,6 +318,33 @@ TEST(QualityScores, FiveMaterialsWithTheDefaultsEveryBoundaryVisible) {
   EXPECT_EQ(now.boundaryClusters + 1, old.boundaryClusters);
 }
 
+// One boundary, one mode (ClassificationOptions::kModeMergeDistance): the five materials at 64 a
+// side with another noise draw (seed 9; the suite's is 1) give air|a two modes 1.69 bins apart,
+// 18|71 and 19|68, the flat window's neighbouring fixed points on one maximum; with modes merged
+// only within 1 bin (mean shift's own and the thesis' distance) 19|68 takes 0.18 of air|a's voxels
+// and its coverage is 0.76. Merged within 2 bins air|a is one cluster (coverage 0.94) and the
+// defaults meet every target again, as they do at seeds 1 to 8 (docs/quality.md, "Other noise
+// draws").
+TEST(QualityScores, NeighbouringModesOfOneBoundaryAreOneAtAnotherNoiseDraw) {
+  QualityCase qc = suiteCase("five", 64);
+  qc.phantom.seed = 9;
+  Method oneBin = defaultMethod();
+  oneBin.options.meanShift.modeMergeDistance = MeanShiftOptions{}.modeMergeDistance;
+  ASSERT_EQ(oneBin.options.meanShift.modeMergeDistance, 1.0);
+  ASSERT_EQ(defaultMethod().options.meanShift.modeMergeDistance, ClassificationOptions::kModeMergeDistance);
+  const Truth truth = computeTruth(qc.phantom);
+  Session s(makeCaseVolume(qc));
+  const CaseResult split = evaluate(s, qc, truth, oneBin);
+  const CaseResult now = evaluate(s, qc, truth, defaultMethod());
+  EXPECT_LT(boundary(split, "air|a").coverage, 0.8);
+  EXPECT_EQ(split.boundaryClusters, now.boundaryClusters + 1);
+  EXPECT_GT(boundary(now, "air|a").coverage, 0.9);
+  EXPECT_TRUE(now.allOwn());
+  EXPECT_GT(now.minPurity(), 0.9);
+  EXPECT_GT(now.minCoverage(), 0.8);
+  EXPECT_GE(now.minVisibility(), 0.05);
+}
+
 // The tails from the noise (the default) on the five materials at 64 a side: the noise (sigma 3.3
 // of 217) puts the tails' threshold at 0.0066 instead of 0.01, and b|c's outer band (the b side of
 // a small ball, where |g| falls faster than on a plane) reaches its 0.8 coverage (0.79 -> 0.87);
@@ -585,6 +612,12 @@ TEST(QualityScores, MatchedKernelKeepsThickSliceBoundariesPureByDefault) {
 }
 
 // The thesis' method has none of lhvis' additions; the defaults balance the visibility.
+TEST(QualityOptions, ThesisMethodMergesModesWithinOneBin) {
+  EXPECT_EQ(thesisClassificationOptions().meanShift.modeMergeDistance, 1.0);
+  EXPECT_EQ(ClassificationOptions{}.meanShift.modeMergeDistance, 2.0);
+  EXPECT_EQ(MeanShiftOptions{}.modeMergeDistance, 1.0);  // the plain mean shift's
+}
+
 TEST(QualityOptions, ThesisMethodHasNoBalance) {
   EXPECT_EQ(thesisMethod().options.visibilityExponent, 0.0);
   EXPECT_GT(ClassificationOptions{}.visibilityExponent, 0.0);

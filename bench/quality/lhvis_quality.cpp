@@ -3,7 +3,9 @@
 // Prints a summary table and a per-boundary table (Markdown) and writes both as JSON.
 //
 //   lhvis_quality [--side 64] [--cases a,b] [--methods thesis,default] [--json quality.json]
-//                 [--markdown quality.md] [--pictures DIR]
+//                 [--markdown quality.md] [--pictures DIR] [--seed 1]
+//   --seed N: the phantoms' noise and bright tails drawn with seed N instead of the suite's 1 (the
+//             geometry and the truth stay; docs/quality.md, "Other noise draws")
 //   --pictures DIR: also writes each case's automatic picture by each method, DIR/CASE_METHOD.png
 //                   (192 x 192, azimuth 30, elevation 25: what `lhvis render --tf auto` draws)
 //   lhvis_quality --ranges FILE...   (whether the default robust range narrows each volume's)
@@ -111,6 +113,7 @@ std::vector<Method> allMethods() {
   variant("default-no-room-for-capped", [](ClassificationOptions& o) { o.roomForCapped = false; });
   variant("default-no-fade-no-room", [](ClassificationOptions& o) { o.fadeOccluders = o.roomForCapped = false; });
   variant("default+stable-bandwidth", [](ClassificationOptions& o) { o.stableBandwidth = true; });
+  variant("default-modes-within-1", [](ClassificationOptions& o) { o.meanShift.modeMergeDistance = MeanShiftOptions{}.modeMergeDistance; });
   // The user's one parameter where the data cannot tell: the thin layers' values (--thin-layer),
   // on the thesis' method and on the defaults.
   m.push_back(variantOf(thesisMethod(), "thesis+known-layers", [](Method& x) { x.knownLayers = true; }));
@@ -130,6 +133,7 @@ std::vector<Method> allMethods() {
 
 int run(int argc, char** argv) {
   int side = 64;
+  uint64_t seed = PhantomOptions{}.seed;
   std::string caseList, methodList, jsonPath = "quality.json", markdownPath, picturesDir;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -142,6 +146,8 @@ int run(int argc, char** argv) {
     };
     if (a == "--side")
       side = std::stoi(next());
+    else if (a == "--seed")
+      seed = std::stoull(next());
     else if (a == "--cases")
       caseList = next();
     else if (a == "--methods")
@@ -192,7 +198,7 @@ int run(int argc, char** argv) {
       return 0;
     } else {
       std::fprintf(stderr,
-                   "usage: lhvis_quality [--side N] [--cases a,b] [--methods m,n] [--json FILE] [--markdown FILE]\n"
+                   "usage: lhvis_quality [--side N] [--seed N] [--cases a,b] [--methods m,n] [--json FILE] [--markdown FILE]\n"
                    "       lhvis_quality --ranges FILE... | --shares FILE...\n");
       return 2;
     }
@@ -205,6 +211,7 @@ int run(int argc, char** argv) {
     for (const std::string& n : splitList(caseList)) chosen.push_back(suiteCase(n, side));
     cases = chosen;
   }
+  for (QualityCase& qc : cases) qc.phantom.seed = seed;
   std::vector<Method> methods = allMethods();
   if (!methodList.empty()) {
     std::vector<Method> chosen;
@@ -266,8 +273,8 @@ int run(int argc, char** argv) {
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
   std::string md;
-  md += fmt::format("Quality suite: {} cases at {} voxels per side, {} methods, {:.1f} s.\n\n", cases.size(), side,
-                    methods.size(), seconds);
+  md += fmt::format("Quality suite: {} cases at {} voxels per side, {} methods{}, {:.1f} s.\n\n", cases.size(), side,
+                    methods.size(), seed == PhantomOptions{}.seed ? "" : fmt::format(", noise seed {}", seed), seconds);
   md +=
       "| case | method | bins (range) | bandwidth | clusters | own / boundaries | min purity | min coverage | min "
       "visibility | materials' share |\n";

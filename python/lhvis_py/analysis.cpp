@@ -245,7 +245,8 @@ the Analysis is gone.)")
       .def("cluster", &clusterAnalysis, R"(Mean shift on the downsampled LH histogram and a label per voxel; never
 traces again. Keywords (the flags of `lhvis analyze`): bandwidth=0.2 (fraction of the histogram
 side, or bins with bandwidth_in_bins=True), kernel='epanechnikov'|'normal', min_cluster_size (bins),
-min_cluster_voxels (fraction), stable_bandwidth, split_connected, min_component_size,
+min_cluster_voxels (fraction), mode_merge_distance=2 (bins; 1 after analyze(method='thesis')), stable_bandwidth,
+split_connected, min_component_size,
 holders_apart=True (False after analyze(method='thesis')), reclaim_boundary_bins=True, merge_misplaced_modes=True, fold_material_halos=True, recover_boundaries=True, split_holder_necks=True (all five False after analyze(method='thesis')), fade_occluders=True, room_for_capped=True (with the balance), holder_opacity=0.15, opacity_by_size, balance_visibility=0.25 (0: the thesis' automatic opacities, the
 default after analyze(method='thesis')), histogram_size=128, mirrored;
 progress=, cancel= as for analyze. Returns a Classification.)")

@@ -172,6 +172,7 @@ ClassificationOptions takeClassificationKeywords(Keywords& kw, KeywordNames& nam
   kw.take("kernel", kernel);
   kw.take("min_cluster_size", c.meanShift.minClusterSide);
   kw.take("min_cluster_voxels", c.meanShift.minClusterFraction);
+  kw.take("mode_merge_distance", c.meanShift.modeMergeDistance);
   kw.take("stable_bandwidth", c.stableBandwidth);
   kw.take("split_connected", c.splitConnected);
   kw.take("holder_opacity", c.holderOpacity);
@@ -191,6 +192,7 @@ ClassificationOptions takeClassificationKeywords(Keywords& kw, KeywordNames& nam
   names.add("MeanShiftOptions.bandwidth", "bandwidth");
   names.add("MeanShiftOptions.minClusterSide", "min_cluster_size");
   names.add("MeanShiftOptions.minClusterFraction", "min_cluster_voxels");
+  names.add("MeanShiftOptions.modeMergeDistance", "mode_merge_distance");
   names.add("ClassificationOptions.minComponentVoxels", "min_component_size");
   names.add("ClassificationOptions.holderOpacity", "holder_opacity");
   names.add("ClassificationOptions.stableBandwidth", "stable_bandwidth");

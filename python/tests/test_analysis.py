@@ -148,7 +148,8 @@ def test_option_errors_name_the_keyword_with_the_command_lines_message(volume, a
         flag = flags[0]
         assert str(e.value) == cli_error("analyze", phantom_file, "-o", out, *flags).replace(flag, flag[2:].replace("-", "_"), 1)
     for kwargs, flags in [({"bandwidth": 3}, ["--bandwidth", "3"]), ({"histogram_size": 4}, ["--histogram-size", "4"]),
-                          ({"min_cluster_voxels": 2}, ["--min-cluster-voxels", "2"])]:
+                          ({"min_cluster_voxels": 2}, ["--min-cluster-voxels", "2"]),
+                          ({"mode_merge_distance": -1}, ["--mode-merge-distance", "-1"])]:
         with pytest.raises(ValueError) as e:
             analysis.cluster(**kwargs)
         flag = flags[0]
@@ -272,6 +273,13 @@ def test_issue_13_keywords(volume, phantom_file, work):
     assert c.transfer_function().to_json() == lhvis.TransferFunction.load(d / "tf.json").to_json()
     with pytest.raises(ValueError, match=r"^balance_visibility"):
         lhvis.analyze(volume).cluster(balance_visibility=-1)
+    d = work / "analysis_merge_distance"
+    run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--mode-merge-distance", "1", "--outputs", "classification")
+    c = lhvis.analyze(volume).cluster(mode_merge_distance=1)
+    assert c.to_dict() == json.loads((d / "clusters.json").read_text())
+    assert c.to_dict()["parameters"]["mode_merge_distance"] == 1
+    assert lhvis.analyze(volume).cluster().to_dict()["parameters"]["mode_merge_distance"] == 2
+    assert lhvis.analyze(volume, method="thesis").cluster().to_dict()["parameters"]["mode_merge_distance"] == 1
 
 
 def test_thin_layers_as_the_command_line(work):

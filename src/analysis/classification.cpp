@@ -30,6 +30,7 @@ ClassificationOptions thesisClassificationOptions() {
   o.splitHolderNecks = false;
   o.mergeMisplacedModes = false;
   o.foldMaterialHalos = false;
+  o.meanShift.modeMergeDistance = MeanShiftOptions{}.modeMergeDistance;
   return o;
 }
 

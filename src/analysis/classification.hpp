@@ -19,7 +19,14 @@ namespace lhvis {
 
 // Every parameter of the classification; the defaults are the command line's (`lhvis analyze`).
 struct ClassificationOptions {
-  MeanShiftOptions meanShift;
+  // Mean shift's own options, except that modes closer than kModeMergeDistance bins (2, where the
+  // plain mean shift's and the thesis' are 1) are one mode: the flat window of the Epanechnikov
+  // kernel settles on neighbouring fixed points of one density maximum as far as 1.1 to 1.7 bins
+  // apart on a plateau (aneurism's small vessels 1|165 and 1|167, headsq's skin 146|1099 and
+  // 188|1088, the five materials' air|a at another noise draw; docs/quality.md, "Other noise
+  // draws"). `--mode-merge-distance`.
+  static constexpr double kModeMergeDistance = 2.0;
+  MeanShiftOptions meanShift{.modeMergeDistance = kModeMergeDistance};
   // The side of the downsampled histogram that is clustered (thesis 4.4: a 128^2 copy of the full
   // histogram), in [8, 256]; a histogram with fewer bins is clustered at its own size.
   int histogramSize = 128;

@@ -126,6 +126,7 @@ void Viewer::saveSession(const fs::path& path) const {
                          {"kernel", std::string(toString(c.meanShift.kernel))},
                          {"min_cluster_size", c.meanShift.minClusterSide},
                          {"min_cluster_voxels", c.meanShift.minClusterFraction},
+                         {"mode_merge_distance", c.meanShift.modeMergeDistance},
                          {"histogram_size", c.histogramSize},
                          {"mirrored", c.mirrored},
                          {"split_connected", c.splitConnected},
@@ -232,6 +233,7 @@ void Viewer::loadSession(const fs::path& path) {
     c.meanShift.kernel = *k;
     c.meanShift.minClusterSide = jc.value("min_cluster_size", c.meanShift.minClusterSide);
     c.meanShift.minClusterFraction = jc.value("min_cluster_voxels", c.meanShift.minClusterFraction);
+    c.meanShift.modeMergeDistance = jc.value("mode_merge_distance", c.meanShift.modeMergeDistance);
     c.histogramSize = jc.value("histogram_size", c.histogramSize);
     c.mirrored = jc.value("mirrored", false);
     c.splitConnected = jc.value("split_connected", false);

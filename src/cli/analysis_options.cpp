@@ -158,6 +158,10 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
                   "cluster within the bandwidth (thesis fig. 4.5; 0: off)")
       ->group(g)
       ->capture_default_str();
+  cmd->add_option("--mode-merge-distance", o.modeMergeDistance,
+                  "Modes of mean shift closer than this many bins are one mode (default 2: the flat window's "
+                  "neighbouring fixed points on one maximum; --method thesis: 1)")
+      ->group(g);
   cmd->add_option("--min-cluster-voxels", c.meanShift.minClusterFraction,
                   "Merge clusters holding less than this fraction of the voxels into the nearest one within the bandwidth")
       ->group(g)
@@ -229,6 +233,7 @@ void addClassifyOptions(CLI::App* cmd, ClassifyCliOptions& o, FlagNames& names, 
     cmd->add_flag("--mirrored", c.mirrored, "Cluster the mirrored LH histogram (thesis 4.4.2)")->group(g);
   }
   names.add("MeanShiftOptions.bandwidth", "--bandwidth");
+  names.add("MeanShiftOptions.modeMergeDistance", "--mode-merge-distance");
   names.add("MeanShiftOptions.minClusterSide", "--min-cluster-size");
   names.add("MeanShiftOptions.minClusterFraction", "--min-cluster-voxels");
   names.add("ClassificationOptions.minComponentVoxels", "--min-component-size");
@@ -248,6 +253,7 @@ ClassificationOptions toClassificationOptions(const ClassifyCliOptions& c, const
   // turn them off.
   const ClassificationOptions m = method == "thesis" ? thesisClassificationOptions() : ClassificationOptions{};
   o.visibilityExponent = c.balanceVisibility >= 0 ? c.balanceVisibility : m.visibilityExponent;
+  o.meanShift.modeMergeDistance = c.modeMergeDistance.value_or(m.meanShift.modeMergeDistance);
   o.holdersApart = !c.noHoldersApart && m.holdersApart;
   o.reclaimBoundaryBins = !c.noReclaim && m.reclaimBoundaryBins;
   o.mergeMisplacedModes = !c.noMerge && m.mergeMisplacedModes;

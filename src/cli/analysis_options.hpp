@@ -4,6 +4,7 @@
 // defaults are the library's, and the library validates every value (FlagNames maps its fields
 // back to these flags).
 #include <memory>
+#include <optional>
 #include <string>
 
 #include <CLI/CLI.hpp>
@@ -47,6 +48,7 @@ struct ClassifyCliOptions {
   std::string boundaryWeights = std::string(toString(ClassificationOptions{}.boundaryWeighting));
   // --balance-visibility; negative: the method's (lhvis' default, 0 for --method thesis).
   double balanceVisibility = -1;
+  std::optional<double> modeMergeDistance;  // unset: the method's (2 bins; --method thesis: 1)
   bool noHoldersApart = false;  // --no-holders-apart (off with --method thesis too)
   bool noReclaim = false;       // --no-reclaim-boundary-bins (off with --method thesis too)
   bool noMerge = false;         // --no-merge-misplaced-modes (off with --method thesis too)
