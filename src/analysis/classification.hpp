@@ -21,10 +21,11 @@ namespace lhvis {
 struct ClassificationOptions {
   // Mean shift's own options, except that modes closer than kModeMergeDistance bins (2, where the
   // plain mean shift's and the thesis' are 1) are one mode: the flat window of the Epanechnikov
-  // kernel settles on neighbouring fixed points of one density maximum as far as 1.1 to 1.7 bins
+  // kernel settles on neighbouring fixed points of one density maximum as far as 1.1 to 1.8 bins
   // apart on a plateau (aneurism's small vessels 1|165 and 1|167, headsq's skin 146|1099 and
-  // 188|1088, the five materials' air|a at another noise draw; docs/quality.md, "Other noise
-  // draws"). `--mode-merge-distance`.
+  // 188|1088, the five materials' air|a at another noise draw), while distinct boundaries' modes
+  // lie 3.9 bins apart or more on the real scans (docs/quality.md, "Modes within 2 bins").
+  // `--mode-merge-distance`.
   static constexpr double kModeMergeDistance = 2.0;
   MeanShiftOptions meanShift{.modeMergeDistance = kModeMergeDistance};
   // The side of the downsampled histogram that is clustered (thesis 4.4: a 128^2 copy of the full

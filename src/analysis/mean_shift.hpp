@@ -53,7 +53,8 @@ struct MeanShiftOptions {
   bool pathMemo = true;
   // Modes closer than this (bins) are one mode: separate ascents to one density maximum stop
   // within the convergence tolerance of each other, and a flat window can settle on neighbouring
-  // fixed points on a plateau.
+  // fixed points on a plateau. The classification's default is 2 (ClassificationOptions::
+  // kModeMergeDistance); 1 is the thesis' and this plain mean shift's.
   double modeMergeDistance = 1.0;
   // Thin-cluster merging (thesis 4.3, figure 4.5): a cluster whose bounding box' shortest side is
   // below this many bins merges into the cluster with the nearest mode, if that mode lies within
