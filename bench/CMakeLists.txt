@@ -17,3 +17,11 @@ target_include_directories(bench_end_to_end SYSTEM PRIVATE ${LHVIS_ITK_INCLUDES}
 add_executable(lhvis_quality quality/lhvis_quality.cpp quality/quality_suite.cpp)
 target_link_libraries(lhvis_quality PRIVATE lhvis_core)
 target_include_directories(lhvis_quality PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/quality)
+# The tool's own command line, once, on the smallest case (the scores are tests/test_quality.cpp's):
+# --seed reaches the phantoms and the summary says so.
+add_test(NAME lhvis_quality_smoke
+         COMMAND lhvis_quality --side 24 --seed 2 --cases nested-low --methods thesis
+                 --json ${CMAKE_CURRENT_BINARY_DIR}/quality_smoke.json)
+set_tests_properties(lhvis_quality_smoke PROPERTIES
+                     PASS_REGULAR_EXPRESSION "1 cases at 24 voxels per side, 1 methods, noise seed 2, .*\\| nested-low \\| thesis \\|"
+                     TIMEOUT 60)
