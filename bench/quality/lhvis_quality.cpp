@@ -6,6 +6,8 @@
 //                 [--markdown quality.md] [--pictures DIR] [--seed 1]
 //   --seed N: the phantoms' noise and bright tails drawn with seed N instead of the suite's 1 (the
 //             geometry and the truth stay; docs/quality.md, "Other noise draws")
+//   --blur S: the phantoms' point spread sigma S voxels instead of 1 (the truth's bands, 3 sigma
+//             wide, follow it; docs/quality.md, "Other point spreads")
 //   --pictures DIR: also writes each case's automatic picture by each method, DIR/CASE_METHOD.png
 //                   (192 x 192, azimuth 30, elevation 25: what `lhvis render --tf auto` draws)
 //   lhvis_quality --ranges FILE...   (whether the default robust range narrows each volume's)
@@ -134,6 +136,7 @@ std::vector<Method> allMethods() {
 int run(int argc, char** argv) {
   int side = 64;
   uint64_t seed = PhantomOptions{}.seed;
+  double blur = PhantomOptions{}.blurSigma;
   std::string caseList, methodList, jsonPath = "quality.json", markdownPath, picturesDir;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -148,6 +151,8 @@ int run(int argc, char** argv) {
       side = std::stoi(next());
     else if (a == "--seed")
       seed = std::stoull(next());
+    else if (a == "--blur")
+      blur = std::stod(next());
     else if (a == "--cases")
       caseList = next();
     else if (a == "--methods")
@@ -198,7 +203,7 @@ int run(int argc, char** argv) {
       return 0;
     } else {
       std::fprintf(stderr,
-                   "usage: lhvis_quality [--side N] [--seed N] [--cases a,b] [--methods m,n] [--json FILE] [--markdown FILE]\n"
+                   "usage: lhvis_quality [--side N] [--seed N] [--blur S] [--cases a,b] [--methods m,n] [--json FILE] [--markdown FILE]\n"
                    "       lhvis_quality --ranges FILE... | --shares FILE...\n");
       return 2;
     }
@@ -211,7 +216,7 @@ int run(int argc, char** argv) {
     for (const std::string& n : splitList(caseList)) chosen.push_back(suiteCase(n, side));
     cases = chosen;
   }
-  for (QualityCase& qc : cases) qc.phantom.seed = seed;
+  for (QualityCase& qc : cases) qc.phantom.seed = seed, qc.phantom.blurSigma = blur;
   std::vector<Method> methods = allMethods();
   if (!methodList.empty()) {
     std::vector<Method> chosen;
@@ -274,7 +279,10 @@ int run(int argc, char** argv) {
 
   std::string md;
   md += fmt::format("Quality suite: {} cases at {} voxels per side, {} methods{}, {:.1f} s.\n\n", cases.size(), side,
-                    methods.size(), seed == PhantomOptions{}.seed ? "" : fmt::format(", noise seed {}", seed), seconds);
+                    methods.size(),
+                    (seed == PhantomOptions{}.seed ? std::string() : fmt::format(", noise seed {}", seed)) +
+                        (blur == PhantomOptions{}.blurSigma ? std::string() : fmt::format(", point spread sigma {}", blur)),
+                    seconds);
   md +=
       "| case | method | bins (range) | bandwidth | clusters | own / boundaries | min purity | min coverage | min "
       "visibility | materials' share |\n";
