@@ -323,7 +323,7 @@ TEST(QualityScores, FiveMaterialsWithTheDefaultsEveryBoundaryVisible) {
 // 18|71 and 19|68, the flat window's neighbouring fixed points on one maximum; with modes merged
 // only within 1 bin (mean shift's own and the thesis' distance) 19|68 takes 0.18 of air|a's voxels
 // and its coverage is 0.76. Merged within 2 bins air|a is one cluster (coverage 0.94) and the
-// defaults meet every target again, as they do at seeds 1 to 8 (docs/quality.md, "Other noise
+// defaults meet every target again, as at every other draw from 1 to 20 (docs/quality.md, "Other noise
 // draws").
 TEST(QualityScores, NeighbouringModesOfOneBoundaryAreOneAtAnotherNoiseDraw) {
   QualityCase qc = suiteCase("five", 64);

@@ -135,8 +135,6 @@ AnalysisOutputs AnalysisOutputs::classification() {
 }
 
 std::set<AnalysisOutput> parseAnalysisOutputs(std::string_view spec) {
-  if (spec == "all") return AnalysisOutputs::all().selected;
-  if (spec == "classification") return AnalysisOutputs::classification().selected;
   std::string known = "all, classification";
   for (AnalysisOutput o : kAllAnalysisOutputs) known += fmt::format(", {}", toString(o));
   std::set<AnalysisOutput> selected{AnalysisOutput::Report};
@@ -145,23 +143,21 @@ std::set<AnalysisOutput> parseAnalysisOutputs(std::string_view spec) {
     const std::size_t comma = spec.find(',', begin);
     const std::string_view name =
         spec.substr(begin, comma == std::string_view::npos ? std::string_view::npos : comma - begin);
-    // The two groups may stand in a list too (classification,histogram_images).
+    // The two groups stand alone or in a list (classification,histogram_images).
     if (name == "all" || name == "classification") {
       const std::set<AnalysisOutput> group =
           name == "all" ? AnalysisOutputs::all().selected : AnalysisOutputs::classification().selected;
       selected.insert(group.begin(), group.end());
-      if (comma == std::string_view::npos) break;
-      begin = comma + 1;
-      continue;
+    } else {
+      const auto o = parseAnalysisOutput(name);
+      if (!o) {
+        throw OptionError("AnalysisOutputs.selected",
+                          name.empty()
+                              ? fmt::format("'{}' has an empty name; give {} or a comma-separated list", spec, known)
+                              : fmt::format("unknown output '{}' (known: {})", name, known));
+      }
+      selected.insert(*o);
     }
-    const auto o = parseAnalysisOutput(name);
-    if (!o) {
-      throw OptionError("AnalysisOutputs.selected",
-                        name.empty()
-                            ? fmt::format("'{}' has an empty name; give {} or a comma-separated list", spec, known)
-                            : fmt::format("unknown output '{}' (known: {})", name, known));
-    }
-    selected.insert(*o);
     if (comma == std::string_view::npos) break;
     begin = comma + 1;
   }
