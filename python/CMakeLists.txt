@@ -63,6 +63,12 @@ if(LHVIS_BUILD_TESTS)
       ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;LHVIS_EXE=$<TARGET_FILE:lhvis>;LHVIS_SOURCE_DIR=${PROJECT_SOURCE_DIR};PYTHONDONTWRITEBYTECODE=1"
       LABELS python TIMEOUT 300)
   endif()
+  # bench/quality/point_spread.py (docs/quality.md, "How sharp the real scans are") on one phantom of
+  # known spread: both estimates within 0.2 of it, or it exits 1.
+  add_test(NAME point_spread_smoke
+           COMMAND ${Python_EXECUTABLE} ${PROJECT_SOURCE_DIR}/bench/quality/point_spread.py --quick --lhvis $<TARGET_FILE:lhvis>)
+  set_tests_properties(point_spread_smoke PROPERTIES
+    ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1" LABELS python TIMEOUT 120)
   # The install: into a temporary prefix, imported from there.
   add_test(NAME python_install
            COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR} -DPREFIX=${CMAKE_CURRENT_BINARY_DIR}/install_test
