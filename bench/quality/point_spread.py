@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""How blurred are the scans? Two estimates of the point spread, checked where it is known.
+"""How blurred are the scans? Three estimates of the point spread, checked where it is known.
 
 docs/quality.md, "How sharp the real scans are". For each volume it prints two estimates of the
 point spread sigma in voxels:
@@ -10,10 +10,18 @@ point spread sigma in voxels:
         tenth of the value range and whose value lies within a tenth of that contrast of the middle
         (L + H) / 2, sigma_e = median of (H - L) / (sqrt(2 pi) |g|), |g| per voxel; a blurred step
         of sigma s seen through the derivative kernel of sigma k has its peak |g| at
-        (H - L) / (sqrt(2 pi) sqrt(s^2 + k^2)), so s = sqrt(sigma_e^2 - k^2), k = 1.
+        (H - L) / (sqrt(2 pi) sqrt(s^2 + k^2)), so s = sqrt(sigma_e^2 - k^2), k = 1;
+  gauss: info's rule through the analysis' Gaussian (sigma k = 1) instead of forward differences:
+        along each axis, the strongest 0.2% of the Gaussian derivative's magnitudes that are local
+        maxima along it with the other components below 0.3 of it; the run around each down to a
+        tenth of its peak on each side (at most 12 voxels); the rise D of the smoothed values over
+        it; the peak from a parabola through the logarithms of the three samples around it (exact
+        for a Gaussian); sigma_e = median of D / (sqrt(2 pi) peak), s = sqrt(sigma_e^2 - k^2); the
+        median over the measured axes (20 edges or more).
 
 Where the spread is known: the phantoms (`lhvis phantom --blur S --noise N`), and each real scan
-blurred again by a Gaussian of sigma 1 (scipy): a right estimate moves from s to sqrt(s^2 + 1).
+blurred again by a Gaussian of sigma 1 (scipy): a right estimate moves from s to sqrt(s^2 + 1)
+(so does one of the form sqrt(s^2 + b), whatever its bias b: a check of consistency only).
 
   PYTHONPATH=build/release/python python3 bench/quality/point_spread.py [--lhvis build/release/src/lhvis]
       [--data ../shared/data] [--out DIR] [--quick]
@@ -30,6 +38,7 @@ import sys
 import tempfile
 
 import numpy as np
+from scipy.ndimage import gaussian_filter, maximum_filter1d
 
 try:
     import lhvis
@@ -56,6 +65,47 @@ def lh_spread(volume, kernel=1.0):
     return math.sqrt(max(sigma_e * sigma_e - kernel * kernel, 0.0))
 
 
+def gauss_spread(f, kernel=1.0, quantile=0.002, longest=12):
+    f = f.astype(np.float64)
+    smooth = gaussian_filter(f, kernel, mode="nearest")
+    d = [np.abs(gaussian_filter(f, kernel, order=[int(b == a) for b in range(3)], mode="nearest")) for a in range(3)]
+    per_axis = []
+    for a in range(3):
+        da, n = d[a], f.shape[a]
+        others = np.sqrt(sum(d[b] ** 2 for b in range(3) if b != a))
+        chosen = (da >= np.quantile(da, 1 - quantile)) & (da == maximum_filter1d(da, 3, axis=a)) & (others < 0.3 * da)
+        ratios = []
+        for p in np.argwhere(chosen):
+            j = p[a]
+
+            def at(offset):
+                q = p.copy()
+                q[a] = j + offset
+                return tuple(q)
+
+            if j < 1 or j + 1 >= n:
+                continue
+            peak = da[tuple(p)]
+            lo, hi = -1, 1
+            while j + lo > 0 and da[at(lo)] >= 0.1 * peak and lo > -longest:
+                lo -= 1
+            while j + hi < n - 1 and da[at(hi)] >= 0.1 * peak and hi < longest:
+                hi += 1
+            if lo <= -longest or hi >= longest or j + lo <= 0 or j + hi >= n - 1:
+                continue
+            before, after = da[at(-1)], da[at(1)]
+            curvature = math.log(before) + math.log(after) - 2 * math.log(peak) if before > 0 and after > 0 else 0
+            if not curvature < 0:
+                continue
+            s2 = -1 / curvature
+            centre = 0.5 * (math.log(after) - math.log(before)) * s2
+            ratios.append(abs(smooth[at(hi)] - smooth[at(lo)]) / (math.sqrt(2 * math.pi) * peak * math.exp(centre * centre / (2 * s2))))
+        if len(ratios) >= 20:
+            sigma_e = float(np.median(ratios))
+            per_axis.append(math.sqrt(max(sigma_e * sigma_e - kernel * kernel, 0.0)))
+    return float(np.median(per_axis)) if per_axis else float("nan")
+
+
 def main():
     here = os.path.dirname(os.path.abspath(__file__))
     root = os.path.normpath(os.path.join(here, "..", ".."))
@@ -77,8 +127,8 @@ def main():
 def run(args, out):
     worst = 0.0
 
-    print("| phantom | noise | true spread | info | lh |")
-    print("|---|---|---|---|---|")
+    print("| phantom | noise | true spread | info | lh | gauss |")
+    print("|---|---|---|---|---|---|")
     kinds = ["nested"] if args.quick else ["nested", "five", "junction", "container"]
     blurs = [1.0] if args.quick else [0.5, 0.75, 1.0, 1.5, 2.0]
     noises = [0.015] if args.quick else [0.015, 0.03, 0.06]
@@ -88,9 +138,10 @@ def run(args, out):
                 path = os.path.join(out, f"{kind}_{blur}_{noise}.nrrd")
                 subprocess.run([args.lhvis, "phantom", "--kind", kind, "--blur", str(blur), "--noise", str(noise), "-q",
                                 "-o", path], check=True)
-                s_info, s_lh = info_spread(args.lhvis, path), lh_spread(lhvis.read(path))
-                worst = max(worst, abs(s_info - blur), abs(s_lh - blur))
-                print(f"| {kind} | {noise} | {blur} | {s_info:.2f} | {s_lh:.2f} |", flush=True)
+                v = lhvis.read(path)
+                s_info, s_lh, s_gauss = info_spread(args.lhvis, path), lh_spread(v), gauss_spread(v.array)
+                worst = max(worst, abs(s_info - blur), abs(s_lh - blur), abs(s_gauss - blur))
+                print(f"| {kind} | {noise} | {blur} | {s_info:.2f} | {s_lh:.2f} | {s_gauss:.2f} |", flush=True)
     if args.quick:
         if not worst <= 0.2:
             print(f"point_spread.py: an estimate is {worst:.2f} from the phantom's spread", file=sys.stderr)
@@ -99,26 +150,25 @@ def run(args, out):
     if not os.path.isdir(args.data):
         print(f"point_spread.py: no real scans at {args.data}; skipped", file=sys.stderr)
         return 0
-    from scipy.ndimage import gaussian_filter
-
     scans = [("tooth", "tooth/tooth.nrrd"), ("engine", "engine/*.nhdr"), ("bonsai", "bonsai/*.nhdr"),
              ("aneurism", "aneurism/*.nhdr"), ("flair_mri", "flair_mri/FLAIR.nrrd"),
              ("chris_t1_mri", "chris_t1_mri/chris_t1.nii.gz")]
     print()
-    print("| scan | info | lh | info, blurred by 1 | lh, blurred by 1 | either right: sqrt(s^2 + 1) from lh |")
-    print("|---|---|---|---|---|---|")
+    print("| scan | info | lh | gauss | info, blurred by 1 | lh, blurred by 1 | gauss, blurred by 1 |")
+    print("|---|---|---|---|---|---|---|")
     for name, pattern in scans:
         found = sorted(glob.glob(os.path.join(args.data, pattern)))
         if not found:
             print(f"point_spread.py: {name} not found under {args.data}; skipped", file=sys.stderr)
             continue
         v = lhvis.read(found[0])
-        s_info, s_lh = info_spread(args.lhvis, found[0]), lh_spread(v)
+        s_info, s_lh, s_gauss = info_spread(args.lhvis, found[0]), lh_spread(v), gauss_spread(v.array)
         blurred = gaussian_filter(v.array.astype(np.float32), 1.0, mode="nearest")
         path = os.path.join(out, f"{name}_blurred.nrrd")
         lhvis.write(path, np.ascontiguousarray(blurred), spacing=v.spacing)
-        b_info, b_lh = info_spread(args.lhvis, path), lh_spread(lhvis.read(path))
-        print(f"| {name} | {s_info:.2f} | {s_lh:.2f} | {b_info:.2f} | {b_lh:.2f} | {math.sqrt(s_lh * s_lh + 1):.2f} |",
+        b = lhvis.read(path)
+        b_info, b_lh, b_gauss = info_spread(args.lhvis, path), lh_spread(b), gauss_spread(b.array)
+        print(f"| {name} | {s_info:.2f} | {s_lh:.2f} | {s_gauss:.2f} | {b_info:.2f} | {b_lh:.2f} | {b_gauss:.2f} |",
               flush=True)
     return 0
 
