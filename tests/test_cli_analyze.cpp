@@ -10,6 +10,8 @@
 #include <gtest/gtest.h>
 #include <itkImageFileReader.h>
 #include <itkImageIOBase.h>
+
+#include "analysis/edge_width.hpp"
 #include <itkNrrdImageIO.h>
 #include <nlohmann/json.hpp>
 
@@ -502,6 +504,62 @@ TEST(CliTrace, PrintsBothPathsAndWritesPlot) {
   const auto bad = test::runLhvis({"trace", phantom, "99", "0", "0", "--no-cache", "-q"});
   EXPECT_EQ(bad.exitCode, 2);
   EXPECT_NE(bad.err.find("outside the volume"), std::string::npos);
+}
+
+// --kernel-from-spread (off by default): on a phantom blurred by 0.75 voxels the kernel's sigma
+// and the faint tails' cut follow the measured spread (report.json and a note say so), the labels
+// change and the folder opened again gives the option back; on the container, whose strongest
+// edges are the holder's thin walls, the spread is not measured and the analysis is the plain
+// one's, which the note says; on thick slices it does not apply (the matched kernel does).
+TEST(CliAnalyze, KernelFromSpreadFollowsTheMeasuredSpread) {
+  test::TempDir tmp;
+  const std::string phantom = (tmp / "sharp.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--size", "48", "--blur", "0.75", "-o", phantom, "-q"}).exitCode, 0);
+  const test::RunResult plain = test::runLhvis({"analyze", phantom, "-o", (tmp / "plain").string(), "--no-cache"});
+  ASSERT_EQ(plain.exitCode, 0) << plain.err;
+  EXPECT_EQ(plain.err.find("point spread"), std::string::npos) << plain.err;
+  const test::RunResult matched =
+      test::runLhvis({"analyze", phantom, "-o", (tmp / "matched").string(), "--no-cache", "--kernel-from-spread"});
+  ASSERT_EQ(matched.exitCode, 0) << matched.err;
+  EXPECT_NE(matched.err.find("matched to the measured point spread of 0.7"), std::string::npos) << matched.err;
+  const auto a = nlohmann::json::parse(slurp(tmp / "plain" / "report.json"))["parameters"];
+  const auto b = nlohmann::json::parse(slurp(tmp / "matched" / "report.json"))["parameters"];
+  EXPECT_FALSE(a.contains("kernel_from_spread"));
+  EXPECT_FALSE(a.contains("point_spread_voxels"));
+  EXPECT_EQ(a["kernel_sigma_voxels"][0].get<double>(), 1.0);
+  EXPECT_TRUE(b["kernel_from_spread"].get<bool>());
+  const double spread = b["point_spread_voxels"].get<double>();
+  EXPECT_NEAR(spread, 0.75, 0.08);
+  EXPECT_EQ(b["sigma"].get<double>(), 1.0);  // the requested one
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(b["kernel_sigma_voxels"][i].get<double>(), spread);
+  EXPECT_EQ(b["tail_relative_applied"].get<double>(), spreadTailCut(spread));
+  EXPECT_GT(spreadTailCut(spread), 0.15);
+  EXPECT_NE(b["canonical"].get<std::string>().find("kernel_from_spread=true"), std::string::npos);
+  EXPECT_TRUE(slurp(tmp / "plain" / "labels.nrrd") != slurp(tmp / "matched" / "labels.nrrd"));
+  Session s = Session::openAnalysisFolder(tmp / "matched");
+  EXPECT_TRUE(s.analysisOptions().kernelFromSpread);
+  EXPECT_EQ(s.analyze().derivatives.sigma, spread);
+  ASSERT_TRUE(s.analyze().pointSpread.has_value());
+  EXPECT_EQ(s.analyze().pointSpread->sigma, spread);
+
+  const std::string container = (tmp / "container.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--kind", "container", "--size", "48", "-o", container, "-q"}).exitCode, 0);
+  const test::RunResult walls =
+      test::runLhvis({"analyze", container, "-o", (tmp / "walls").string(), "--no-cache", "--kernel-from-spread"});
+  ASSERT_EQ(walls.exitCode, 0) << walls.err;
+  EXPECT_NE(walls.err.find("the point spread was not measured"), std::string::npos) << walls.err;
+  const auto w = nlohmann::json::parse(slurp(tmp / "walls" / "report.json"))["parameters"];
+  EXPECT_TRUE(w["point_spread_voxels"].is_null());
+  EXPECT_EQ(w["kernel_sigma_voxels"][0].get<double>(), 1.0);
+  EXPECT_EQ(w["tail_relative_applied"].get<double>(), 0.1);
+
+  const std::string thick = (tmp / "thick.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--size", "48,48,20", "--spacing", "1,1,2.5", "-o", thick, "-q"}).exitCode, 0);
+  const test::RunResult slices =
+      test::runLhvis({"analyze", thick, "-o", (tmp / "thick").string(), "--no-cache", "--kernel-from-spread"});
+  ASSERT_EQ(slices.exitCode, 0) << slices.err;
+  EXPECT_EQ(slices.err.find("point spread"), std::string::npos) << slices.err;
+  EXPECT_EQ(nlohmann::json::parse(slurp(tmp / "thick" / "report.json"))["parameters"]["sigma"].get<double>(), 1.0);
 }
 
 // The tails from the noise (the default): the tails' threshold is lowered on the five materials

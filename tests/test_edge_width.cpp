@@ -163,5 +163,76 @@ TEST(EdgeWidth, RealAnisotropicScansKeepTheKernelInVoxels) {
   }
 }
 
+// --- measurePointSpread: the spread through the analysis' Gaussian, against phantoms of known
+// spread (docs/quality.md, "How sharp the real scans are") ---
+
+PointSpread spreadOf(PhantomKind kind, double blur, double noise) {
+  PhantomOptions p;
+  p.kind = kind, p.blurSigma = blur, p.noiseFraction = noise;
+  const Volume v = makePhantom(p);
+  const auto [z0, z1] = edgeWidthBlock(v.dims());
+  return measurePointSpread(v, z0, z1);
+}
+
+TEST(PointSpread, MeasuresTheSpreadOfThePhantoms) {
+  for (double blur : {0.5, 0.75, 1.0, 1.5, 2.0}) {
+    const PointSpread s = spreadOf(PhantomKind::NestedSpheres, blur, 0.015);
+    EXPECT_TRUE(s.measured()) << blur;
+    EXPECT_NEAR(s.sigma, blur, 0.06) << blur;
+    for (int a = 0; a < 3; ++a) EXPECT_GE(s.edges[static_cast<std::size_t>(a)], kMinEdgeSamples) << blur;
+  }
+  for (double blur : {0.75, 1.0, 1.5}) EXPECT_NEAR(spreadOf(PhantomKind::Junction, blur, 0.015).sigma, blur, 0.1) << blur;
+  for (double blur : {0.5, 1.0, 1.5}) EXPECT_NEAR(spreadOf(PhantomKind::FiveMaterials, blur, 0.015).sigma, blur, 0.06) << blur;
+}
+
+// The noise that breaks measureEdgeWidths' runs (the five materials at 0.03 of the contrast: 0.34
+// for a spread of 1) moves this estimate by a few hundredths only.
+TEST(PointSpread, NoiseHardlyMovesIt) {
+  PhantomOptions p;
+  p.kind = PhantomKind::FiveMaterials, p.noiseFraction = 0.03;
+  const Volume v = makePhantom(p);
+  const auto [z0, z1] = edgeWidthBlock(v.dims());
+  EXPECT_LT(measureEdgeWidths(v, z0, z1).sigma[0], 0.6);
+  EXPECT_NEAR(measurePointSpread(v, z0, z1).sigma, 1.0, 0.1);
+  EXPECT_NEAR(spreadOf(PhantomKind::NestedSpheres, 1.0, 0.06).sigma, 1.0, 0.08);
+}
+
+// Where the strongest edges are a thin wall (the container's holder, 2.6 voxels thick) the two
+// edges fall within one run and the estimate is no spread: not measured, not sharp.
+TEST(PointSpread, ThinWallsAreNotMeasured) {
+  const PointSpread s = spreadOf(PhantomKind::Container, 1.0, 0.015);
+  EXPECT_FALSE(s.measured());
+  EXPECT_EQ(s.sigma, 0.0);
+}
+
+TEST(PointSpread, SameForOneThreadAndMany) {
+  PhantomOptions p;
+  p.kind = PhantomKind::FiveMaterials;
+  const Volume v = makePhantom(p);
+  setThreadCount(1);
+  const PointSpread one = measurePointSpread(v, 0, 64);
+  setThreadCount(0);
+  const PointSpread many = measurePointSpread(v, 0, 64);
+  EXPECT_EQ(one.sigma, many.sigma);
+  EXPECT_EQ(one.axis, many.axis);
+  EXPECT_EQ(one.edges, many.edges);
+}
+
+// A volume too thin to measure, a flat one and one with non-finite voxels: no spread, no crash.
+TEST(PointSpread, DegenerateVolumesAreNotMeasured) {
+  Geometry g;
+  g.dims = {16, 16, 16};
+  Volume flat(g, VoxelType::UInt8);
+  std::memset(flat.mutableBytes(), 7, flat.byteSize());
+  EXPECT_FALSE(measurePointSpread(flat, 0, 16).measured());
+  EXPECT_FALSE(measurePointSpread(flat, 0, 3).measured());
+  PhantomOptions p;
+  p.type = VoxelType::Float32;
+  Volume v = makePhantom(p);
+  v.data<float>()[v.dims().index(32, 32, 32)] = std::numeric_limits<float>::infinity();
+  const PointSpread s = measurePointSpread(v, 0, 64);
+  EXPECT_TRUE(s.sigma == 0 || s.measured());
+}
+
 }  // namespace
 }  // namespace lhvis

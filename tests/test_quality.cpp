@@ -5,6 +5,8 @@
 // margin below the measured values, far above what a failing method gets (see each test).
 #include <gtest/gtest.h>
 
+#include "analysis/edge_width.hpp"
+
 #include <cmath>
 #include <numbers>
 #include <utility>
@@ -343,6 +345,42 @@ TEST(QualityScores, NeighbouringModesOfOneBoundaryAreOneAtAnotherNoiseDraw) {
   EXPECT_GT(now.minPurity(), 0.9);
   EXPECT_GT(now.minCoverage(), 0.8);
   EXPECT_GE(now.minVisibility(), 0.05);
+}
+
+// The kernel from the point spread (off by default) on the nested spheres blurred by 0.75 voxels
+// at 64 a side (docs/quality.md, "Other point spreads"): the defaults' kernel of sigma 1 and cut at
+// a tenth of the peak take a voxel of pure material on each side of the truth's band (purity
+// 0.85); matched to the measured spread (0.75) the labels are pure and every target is met; at the
+// suite's own spread of 1 it measures 1.0 and changes the scores by hundredths at most.
+TEST(QualityScores, KernelFromSpreadMeetsTheTargetsOfASharperScan) {
+  Method matched = defaultMethod();
+  matched.analysis.kernelFromSpread = true;
+  QualityCase qc = suiteCase("nested-low", 64);
+  qc.phantom.blurSigma = 0.75;
+  const Truth truth = computeTruth(qc.phantom);
+  Session s(makeCaseVolume(qc));
+  const CaseResult plain = evaluate(s, qc, truth, defaultMethod());
+  const CaseResult now = evaluate(s, qc, truth, matched);
+  EXPECT_LT(plain.minPurity(), 0.88);
+  EXPECT_TRUE(now.allOwn());
+  EXPECT_GT(now.minPurity(), 0.95);
+  EXPECT_GT(now.minCoverage(), 0.9);
+  EXPECT_GE(now.minVisibility(), 0.05);
+  const auto [one, oneMatched] = runBoth("nested-low", 64, defaultMethod(), matched);
+  EXPECT_NEAR(oneMatched.minPurity(), one.minPurity(), 0.02);
+  EXPECT_NEAR(oneMatched.minCoverage(), one.minCoverage(), 0.02);
+}
+
+TEST(QualityOptions, KernelFromSpreadRule) {
+  EXPECT_EQ(spreadKernelSigma(0.3), 0.5);
+  EXPECT_EQ(spreadKernelSigma(0.8), 0.8);
+  EXPECT_EQ(spreadKernelSigma(2.0), 1.5);
+  EXPECT_EQ(spreadTailCut(0.5), 0.2);
+  EXPECT_NEAR(spreadTailCut(0.75), 0.2, 1e-12);
+  EXPECT_NEAR(spreadTailCut(0.9), 0.14, 1e-12);
+  EXPECT_EQ(spreadTailCut(1.0), 0.1);
+  EXPECT_EQ(spreadTailCut(1.4), 0.1);
+  EXPECT_FALSE(AnalysisOptions{}.kernelFromSpread);
 }
 
 // The tails from the noise (the default) on the five materials at 64 a side: the noise (sigma 3.3

@@ -6,6 +6,8 @@
 #include <fstream>
 
 #include <gtest/gtest.h>
+
+#include "analysis/edge_width.hpp"
 #include <nlohmann/json.hpp>
 
 #include "core/phantom.hpp"
@@ -171,6 +173,18 @@ std::vector<Case> cases() {
     v.push_back(c);
   }
   {
+    // The kernel from the point spread: the streamed run measures it on the block it reads for
+    // the noise (equal spacing), and its kernel, tails' cut and report are the in-core run's.
+    Case c;
+    c.name = "nested-uint8-blur075-kernel-from-spread";
+    c.phantom.dims = {48, 48, 40};
+    c.phantom.blurSigma = 0.75;
+    c.analysis.tailFromNoise = true;
+    c.analysis.kernelFromSpread = true;
+    c.slabSlices = 6;
+    v.push_back(c);
+  }
+  {
     // The despike's spikes (the bright tail's isolated voxels) in slabs and bands: each window
     // despikes what it holds the neighbourhood of.
     Case c;
@@ -255,6 +269,13 @@ TEST_P(StreamedFolder, GivesTheInCoreFolderByteForByte) {
     EXPECT_TRUE(report["parameters"]["tail_from_noise"].get<bool>());
     EXPECT_LT(report["parameters"]["tail_threshold_applied"].get<double>(), report["parameters"]["tail_threshold"].get<double>());
     EXPECT_GT(report["parameters"]["noise_sigma"].get<double>(), 0.0);
+  }
+  if (c.name.find("kernel-from-spread") != std::string::npos) {
+    EXPECT_TRUE(report["parameters"]["kernel_from_spread"].get<bool>());
+    const double spread = report["parameters"]["point_spread_voxels"].get<double>();
+    EXPECT_NEAR(spread, 0.75, 0.08);
+    EXPECT_EQ(report["parameters"]["tail_relative_applied"].get<double>(), spreadTailCut(spread));
+    EXPECT_EQ(report["parameters"]["kernel_sigma_voxels"][0].get<double>(), spread);
   }
   EXPECT_EQ(report["streaming"]["slabs"], s.plan.slabs);
   EXPECT_EQ(report["streaming"]["bands"], s.plan.bands);

@@ -99,6 +99,7 @@ std::vector<Method> allMethods() {
   auto variant = [&m](const char* name, auto change) {
     m.push_back(variantOf(defaultMethod(), name, [&change](Method& x) { change(x.options); }));
   };
+  m.push_back(variantOf(defaultMethod(), "default+kernel-from-spread", [](Method& x) { x.analysis.kernelFromSpread = true; }));
   m.push_back(variantOf(defaultMethod(), "default-no-tail-from-noise", [](Method& x) { x.analysis.tailFromNoise = false; }));
   m.push_back(variantOf(defaultMethod(), "default-no-despike", [](Method& x) { x.analysis.despike = 0; }));
   m.push_back(variantOf(defaultMethod(), "default-no-despike-no-tail-from-noise", [](Method& x) {

@@ -264,6 +264,7 @@ std::vector<Method> improvementMethods() {
   add("fold-halos", [](Method& m) { m.options.foldMaterialHalos = true; });
   add("recover-boundaries", [](Method& m) { m.options.recoverBoundaries = true; });
   add("kernel-auto", [](Method& m) { m.analysis.lh.derivatives.units = KernelUnits::Auto; });
+  add("kernel-from-spread", [](Method& m) { m.analysis.kernelFromSpread = true; });
   add("modes-within-2", [](Method& m) { m.options.meanShift.modeMergeDistance = ClassificationOptions::kModeMergeDistance; });
   return out;
 }

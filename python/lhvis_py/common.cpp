@@ -99,6 +99,7 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   kw.take("histogram_percentile", a.options.histogramPercentile);
   kw.take("tail_from_noise", a.options.tailFromNoise);
   kw.take("despike", a.options.despike);
+  kw.take("kernel_from_spread", a.options.kernelFromSpread);
   // thin_layers: a list of values, (value, low, high) triples or --thin-layer's text.
   if (const py::object layers = kw.pop("thin_layers"); !layers.is_none()) {
     if (!py::isinstance<py::sequence>(layers) || py::isinstance<py::str>(layers))

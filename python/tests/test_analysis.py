@@ -240,6 +240,12 @@ def test_issue_13_keywords(volume, phantom_file, work):
     assert "tail_from_noise=true" in lhvis.analyze(volume).parameters
     with pytest.raises(ValueError, match=r"^despike"):
         lhvis.analyze(volume, despike=2)
+    d = work / "analysis_kernel_from_spread"
+    run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--kernel-from-spread", "--outputs", "classification")
+    a = lhvis.analyze(volume, kernel_from_spread=True)
+    assert "kernel_from_spread=true" in a.parameters
+    assert "kernel_from_spread" not in lhvis.analyze(volume).parameters
+    assert a.cluster().to_dict() == json.loads((d / "clusters.json").read_text())
     d = work / "analysis_holders"
     run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--no-holders-apart", "--holder-opacity", "0.3",
             "--outputs", "classification")

@@ -8,6 +8,7 @@
 
 #include <fmt/format.h>
 
+#include "analysis/derivatives.hpp"
 #include "core/normal.hpp"
 #include "core/parallel.hpp"
 
@@ -218,5 +219,122 @@ std::string matchedKernelNote(const DerivativeOptions& applied, const Vec3d& spa
                      applied.forAxis(spacing, 0).sigma, applied.forAxis(spacing, 1).sigma, applied.forAxis(spacing, 2).sigma,
                      applied.sigma);
 }
+
+namespace {
+constexpr int64_t kThinWallSteps = 3;
+constexpr double kThinWallFraction = 0.3;
+}  // namespace
+
+PointSpread measurePointSpread(const Volume& v, int64_t z0, int64_t z1) {
+  PointSpread out;
+  const Dims& whole = v.dims();
+  z0 = std::clamp<int64_t>(z0, 0, whole.z), z1 = std::clamp<int64_t>(z1, z0, whole.z);
+  const EdgeColumns c = edgeWidthColumns(whole);
+  const Dims d{c.nx, c.ny, z1 - z0};
+  if (d.x < 4 || d.y < 4 || d.z < 4) return out;
+  const int64_t n = d.count();
+  // The block as floats, then smoothed and differentiated by the Gaussian of kSpreadKernelSigma.
+  std::vector<float> block(static_cast<std::size_t>(n));
+  dispatchVoxelType(v.type(), [&](auto tag) {
+    using T = decltype(tag);
+    const T* f = v.data<T>();
+    parallelForChunks(0, d.z, 1, [&](int64_t, int64_t za, int64_t zb) {
+      for (int64_t z = za; z < zb; ++z)
+        for (int64_t y = 0; y < d.y; ++y) {
+          const T* row = f + whole.index(c.x0, c.y0 + y, z0 + z);
+          float* o = block.data() + (z * d.y + y) * d.x;
+          for (int64_t x = 0; x < d.x; ++x) o[x] = static_cast<float>(row[x]);
+        }
+    });
+  });
+  DerivativeOptions k;
+  k.kernel = DerivativeKernel::Gaussian, k.sigma = kSpreadKernelSigma, k.units = KernelUnits::Voxels;
+  const Kernel1D s0 = derivativeKernel(k, 0), s1 = derivativeKernel(k, 1);
+  std::vector<float> smooth(block.size()), dx(block.size()), dy(block.size()), dz(block.size());
+  std::vector<SeparableOutput> outputs{{s0, s0, s0, 1.0f, smooth.data(), 1}, {s1, s0, s0, 1.0f, dx.data(), 1},
+                                       {s0, s1, s0, 1.0f, dy.data(), 1}, {s0, s0, s1, 1.0f, dz.data(), 1}};
+  applySeparable(block.data(), d, outputs, TaskContext{}, "point spread");
+  const float* der[3] = {dx.data(), dy.data(), dz.data()};
+  const int64_t len[3] = {d.x, d.y, d.z}, stride[3] = {1, d.x, d.x * d.y};
+  const double norm = std::sqrt(2 * std::numbers::pi);
+  std::vector<double> measured, pooled;
+  for (int a = 0; a < 3; ++a) {
+    const float* da = der[a];
+    const int64_t na = len[a], sa = stride[a];
+    if (na < 4) continue;
+    // The threshold: the top kEdgeQuantile of |d| along this axis, exactly.
+    std::vector<float> mags(block.size());
+    for (int64_t i = 0; i < n; ++i) mags[static_cast<std::size_t>(i)] = std::abs(da[i]);
+    const auto rank = static_cast<std::ptrdiff_t>(std::floor((1 - kEdgeQuantile) * static_cast<double>(n - 1)));
+    std::nth_element(mags.begin(), mags.begin() + rank, mags.end());
+    const float threshold = std::max(mags[static_cast<std::size_t>(rank)], std::numeric_limits<float>::min());
+    std::vector<std::vector<double>> found(static_cast<std::size_t>(chunkCount(0, d.z, 1)));
+    parallelForChunks(0, d.z, 1, [&](int64_t chunk, int64_t za, int64_t zb) {
+      std::vector<double>& ratios = found[static_cast<std::size_t>(chunk)];
+      for (int64_t z = za; z < zb; ++z)
+        for (int64_t y = 0; y < d.y; ++y)
+          for (int64_t x = 0; x < d.x; ++x) {
+            const int64_t i = (z * d.y + y) * d.x + x;
+            const double peak = std::abs(da[i]);
+            if (!(peak >= threshold)) continue;
+            const int64_t p[3] = {x, y, z};
+            const int64_t j = p[a];
+            if (j < 1 || j + 1 >= na) continue;
+            const double before = std::abs(da[i - sa]), after = std::abs(da[i + sa]);
+            if (before > peak || after > peak) continue;  // a local maximum along the axis
+            double others = 0;
+            for (int b = 0; b < 3; ++b)
+              if (b != a) others += static_cast<double>(der[b][i]) * der[b][i];
+            if (!(std::sqrt(others) < kEdgeDominance * peak)) continue;
+            int64_t lo = -1, hi = 1;
+            while (j + lo > 0 && std::abs(da[i + lo * sa]) >= 0.1 * peak && lo > -kSpreadRunSteps) --lo;
+            while (j + hi < na - 1 && std::abs(da[i + hi * sa]) >= 0.1 * peak && hi < kSpreadRunSteps) ++hi;
+            if (lo <= -kSpreadRunSteps || hi >= kSpreadRunSteps || j + lo <= 0 || j + hi >= na - 1) continue;
+            if (!(before > 0 && after > 0)) continue;
+            // A thin wall: the derivative of the opposite sign within kThinWallSteps past either
+            // end of the run, above kThinWallFraction of the peak (the wall's other edge).
+            {
+              const double sign = da[i] > 0 ? 1 : -1;
+              bool wall = false;
+              for (int64_t t = 0; t < kThinWallSteps && !wall; ++t) {
+                if (j + lo - t >= 0 && -sign * da[i + (lo - t) * sa] > kThinWallFraction * peak) wall = true;
+                if (j + hi + t < na && -sign * da[i + (hi + t) * sa] > kThinWallFraction * peak) wall = true;
+              }
+              if (wall) continue;
+            }
+            const double curvature = std::log(before) + std::log(after) - 2 * std::log(peak);
+            if (!(curvature < 0)) continue;
+            const double s2 = -1 / curvature;
+            const double centre = 0.5 * (std::log(after) - std::log(before)) * s2;
+            const double truePeak = peak * std::exp(centre * centre / (2 * s2));
+            const double rise = std::abs(static_cast<double>(smooth[static_cast<std::size_t>(i + hi * sa)]) -
+                                         smooth[static_cast<std::size_t>(i + lo * sa)]);
+            const double r = rise / (norm * truePeak);
+            if (std::isfinite(r)) ratios.push_back(r);
+          }
+    });
+    std::vector<double> all;
+    for (const std::vector<double>& f : found) all.insert(all.end(), f.begin(), f.end());
+    pooled.insert(pooled.end(), all.begin(), all.end());
+    out.edges[static_cast<std::size_t>(a)] = static_cast<int64_t>(all.size());
+    if (static_cast<int64_t>(all.size()) < kMinEdgeSamples) continue;
+    auto mid = all.begin() + static_cast<std::ptrdiff_t>((all.size() - 1) / 2);
+    std::nth_element(all.begin(), mid, all.end());
+    const double se = *mid;
+    const double spread = std::sqrt(std::max(se * se - kSpreadKernelSigma * kSpreadKernelSigma, 0.0));
+    out.axis[static_cast<std::size_t>(a)] = spread;
+    measured.push_back(spread);
+  }
+  if (static_cast<int64_t>(pooled.size()) < kMinEdgeSamples) return out;
+  auto mid = pooled.begin() + static_cast<std::ptrdiff_t>((pooled.size() - 1) / 2);
+  std::nth_element(pooled.begin(), mid, pooled.end());
+  const double m = std::sqrt(std::max(*mid * *mid - kSpreadKernelSigma * kSpreadKernelSigma, 0.0));
+  out.sigma = m >= kMeasurableSpread ? m : 0;
+  return out;
+}
+
+double spreadKernelSigma(double s) { return std::clamp(s, 0.5, 1.5); }
+
+double spreadTailCut(double s) { return std::clamp(0.1 + 0.4 * (1 - s), 0.1, 0.2); }
 
 }  // namespace lhvis

@@ -91,4 +91,45 @@ bool axisMeasured(const EdgeWidths& w, int axis);
 // axis)"); empty where the kernel is the options' own on every axis.
 std::string matchedKernelNote(const DerivativeOptions& applied, const Vec3d& spacing);
 
+// --- The point spread through the analysis' Gaussian (issue 13, docs/quality.md "How sharp the
+// real scans are") ---
+//
+// measureEdgeWidths' raw forward differences let the noise end a run before it falls to a tenth
+// of its peak, so noisy or wide edges read narrow (0.34 for a spread of 1 at a noise of 0.03 of
+// the contrast). measurePointSpread takes the same rule through a Gaussian of sigma
+// kSpreadKernelSigma voxels: along each axis, the strongest kEdgeQuantile of the smoothed
+// derivative's magnitudes |d| that are local maxima along it, with the other components below
+// kEdgeDominance of it; around each, the run down to a tenth of its peak on each side (at most
+// kSpreadRunSteps voxels); the rise D of the smoothed values over it; the peak from a parabola
+// through the logarithms of |d| at the three samples around it (exact for a Gaussian, wherever
+// the edge lies between samples). A blurred step of sigma s seen through the kernel of sigma k has
+// D / (sqrt(2 pi) peak) = sqrt(s^2 + k^2) (the rise to the tenths' points holds 0.968 of the step,
+// a constant the phantoms' answers absorb, below), so s = sqrt(sigma_e^2 - k^2), sigma_e the lower
+// median over the axis' edges; the spread is the median of the measured axes. On the phantoms
+// (tests/test_edge_width.cpp) it is right to 0.05 at low noise from 0.5 to 2 voxels; it reads 0
+// where the strongest edges are thin walls, two edges within one run (the container's holder,
+// 2.6 voxels thick; aneurism's vessels), which is why a 0 is "not measured", not "sharp".
+inline constexpr double kSpreadKernelSigma = 1.0;
+inline constexpr int kSpreadRunSteps = 12;
+// Below this the spread is not measured (the kernel dominates sigma_e: a few per cent of it).
+inline constexpr double kMeasurableSpread = 0.3;
+
+struct PointSpread {
+  double sigma = 0;                       // voxels, the median of the measured axes; 0: not measured
+  std::array<double, 3> axis{0, 0, 0};    // per axis; 0: not measured (fewer than kMinEdgeSamples edges)
+  std::array<int64_t, 3> edges{0, 0, 0};  // edges per axis
+  bool measured() const { return sigma >= kMeasurableSpread; }
+};
+
+// The spread of the edges in slices [z0, z1) of a volume (edgeWidthBlock's slices, edgeWidthColumns'
+// columns). Deterministic for any thread count.
+PointSpread measurePointSpread(const Volume& v, int64_t z0, int64_t z1);
+
+// AnalysisOptions::kernelFromSpread: the derivative kernel's sigma for a measured spread s (s,
+// within [0.5, 1.5] voxels), and the faint tails' relative cut (LhOptions::tailRelativeThreshold):
+// 0.1 from a spread of 1 up, rising to 0.2 at 0.75 and below (the quality suite's best cells,
+// docs/quality.md "Other point spreads").
+double spreadKernelSigma(double s);
+double spreadTailCut(double s);
+
 }  // namespace lhvis

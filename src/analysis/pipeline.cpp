@@ -7,6 +7,7 @@
 #include "analysis/noise.hpp"
 
 #include <chrono>
+#include <cstring>
 #include <limits>
 
 #include <fmt/format.h>
@@ -122,17 +123,64 @@ std::string describeParameters(const AnalysisOptions& o) {
   if (o.histogramPercentile > 0) s += fmt::format(" histogram_percentile={}", o.histogramPercentile);
   if (o.tailFromNoise && o.lh.tails()) s += " tail_from_noise=true";
   if (o.despike > 0) s += fmt::format(" despike={}", o.despike);
+  if (o.kernelFromSpread) s += " kernel_from_spread=true";
   return s;
+}
+
+bool wantsKernelFromSpread(const AnalysisOptions& o, const LhOptions& lh, const Vec3d& spacing) {
+  return o.kernelFromSpread && lh.derivatives.kernel == DerivativeKernel::Gaussian && spacing.x == spacing.y &&
+         spacing.y == spacing.z;
+}
+
+PointSpread analysisPointSpread(const Volume& v, const AnalysisOptions& o, const LhOptions& lh) {
+  // The central block (edgeWidthBlock's slices, edgeWidthColumns' columns) as a volume of its own,
+  // despiked as the analysis despikes it (AnalysisOptions::despike, the same threshold), so that
+  // the isolated voxels of a sparse bright tail are not its strongest edges.
+  const auto [z0, z1] = edgeWidthBlock(v.dims());
+  const EdgeColumns c = edgeWidthColumns(v.dims());
+  Geometry bg = v.geometry();
+  bg.dims = Dims{c.nx, c.ny, z1 - z0};
+  if (bg.dims.count() == 0) return {};
+  Volume block(bg, v.type());
+  const std::size_t tb = voxelSize(v.type());
+  for (int64_t z = z0; z < z1; ++z)
+    for (int64_t y = 0; y < c.ny; ++y)
+      std::memcpy(block.mutableBytes() + static_cast<std::size_t>(((z - z0) * c.ny + y) * c.nx) * tb,
+                  v.bytes() + static_cast<std::size_t>(v.dims().index(c.x0, c.y0 + y, z)) * tb, static_cast<std::size_t>(c.nx) * tb);
+  const double range = lh.thresholdRange > 0 ? lh.thresholdRange : v.range().width();
+  if (std::optional<Volume> d = despiked(block, o.despike > 0 ? o.despike * range : 0)) return measurePointSpread(*d, 0, bg.dims.z);
+  return measurePointSpread(block, 0, bg.dims.z);
+}
+
+bool applyKernelFromSpread(const PointSpread& s, LhOptions& lh) {
+  if (!s.measured()) return false;
+  lh.derivatives.sigma = spreadKernelSigma(s.sigma);
+  lh.tailRelativeThreshold = spreadTailCut(s.sigma);
+  return true;
+}
+
+std::string kernelFromSpreadNote(const PointSpread& s) {
+  if (!s.measured())
+    return "the point spread was not measured (the strongest edges are thin walls, or too few): the derivative kernel "
+           "as given (--kernel-from-spread)";
+  return fmt::format("the derivative kernel's sigma {:.3g} voxels and the faint tails' cut {:.3g}, matched to the measured "
+                     "point spread of {:.2f} voxels (--kernel-from-spread)",
+                     spreadKernelSigma(s.sigma), spreadTailCut(s.sigma), s.sigma);
 }
 
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o) { return lhOptionsFor(v, o, nullptr); }
 
-LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o, NoiseEstimate* noise) {
+LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o, NoiseEstimate* noise, std::optional<PointSpread>* spread) {
   LhOptions lh = o.lh;
   lh.derivatives = matchedKernel(v, lh.derivatives);
   if (o.histogramPercentile > 0 && lh.thresholdRange <= 0) {
     const ValueRange r = histogramRange(v, o);
     if (r.width() < v.range().width()) lh.thresholdRange = r.width();
+  }
+  if (wantsKernelFromSpread(o, lh, v.geometry().spacing)) {
+    const PointSpread s = analysisPointSpread(v, o, lh);
+    applyKernelFromSpread(s, lh);
+    if (spread) *spread = s;
   }
   if (o.tailFromNoise && lh.tails()) {
     const NoiseEstimate e = estimateNoise(v);
@@ -207,7 +255,7 @@ double despikeThreshold(const AnalysisOptions& o, const LhOptions& traced) {
 
 AnalysedVolume analysedVolume(const Volume& v, const AnalysisOptions& o) {
   AnalysedVolume a;
-  a.traced = lhOptionsFor(v, o, &a.noise);
+  a.traced = lhOptionsFor(v, o, &a.noise, &a.pointSpread);
   if (std::optional<Volume> d = despiked(v, despikeThreshold(o, a.traced), &a.spikes))
     a.despiked = std::make_shared<const Volume>(std::move(*d));
   return a;
@@ -228,6 +276,7 @@ AnalysisResult analyzeVolume(const Volume& raw, const AnalysedVolume& analysed, 
   AnalysisResult r;
   o.lh = analysed.traced;
   r.noise = analysed.noise;
+  r.pointSpread = analysed.pointSpread;
   r.derivatives = o.lh.derivatives;
   r.tailThreshold = o.lh.tails() ? o.lh.tailGradientThreshold : 0;
   r.spikes = analysed.spikes;

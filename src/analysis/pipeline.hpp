@@ -4,6 +4,7 @@
 // store when the same input and parameters were seen before, else computed and stored.
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -12,6 +13,7 @@
 #include "analysis/lh.hpp"
 #include "analysis/lh_histogram.hpp"
 #include "analysis/despike.hpp"
+#include "analysis/edge_width.hpp"
 #include "analysis/noise.hpp"
 #include "core/artifact_store.hpp"
 #include "core/progress.hpp"
@@ -45,6 +47,12 @@ struct AnalysisOptions {
   // histograms and the labels are those of the despiked values, the ranges and the thresholds
   // those of the original. 0: off (the thesis). Where no voxel is a spike every output is that of 0.
   double despike = 0.25;
+  // The derivative kernel matched to the data's measured point spread (issue 13, docs/quality.md
+  // "Other point spreads"): on equal spacing with the Gaussian kernel, where measurePointSpread
+  // (edge_width.hpp) measures a spread s, lh.derivatives.sigma becomes spreadKernelSigma(s) and
+  // lh.tailRelativeThreshold spreadTailCut(s); where it does not (thin walls, too few edges) the
+  // options stay as given. false: the kernel as given.
+  bool kernelFromSpread = false;
   // false: when the LH values and the histograms both come from the store, f'' is not loaded
   // (lh.secondDerivative stays empty, no "second_derivative" timing or cache hit) for a caller
   // that loads it when it needs it (the Session: mirrored LH values, traces). Changes no result.
@@ -58,6 +66,9 @@ struct AnalysisResult {
   // noise it came from (sigma 0, cubes 0: not measured).
   double tailThreshold = 0;
   NoiseEstimate noise;
+  // AnalysisOptions::kernelFromSpread's measurement where it was asked for and applies (measured
+  // or not); empty otherwise.
+  std::optional<PointSpread> pointSpread;
   int64_t spikes = 0;  // the voxels despiked (AnalysisOptions::despike)
   GradientField gradient;
   // Of gradient's |g| (the renderer's gradient weighting reads a percentile); cached with it.
@@ -89,8 +100,18 @@ ValueRange robustHistogramRange(const ValueRange& full, const std::vector<uint64
 // AnalysisOptions::tailFromNoise lowers lh.tailGradientThreshold to the measured noise's
 // (noise.hpp's noiseTailThreshold); the second form also returns the estimate (untouched where
 // the noise was not measured: tails off or tailFromNoise false).
+// AnalysisOptions::kernelFromSpread, in pieces the streamed analysis shares: whether it applies
+// (asked for, the Gaussian kernel, equal spacing); the spread of v's central block (edgeWidthBlock,
+// edgeWidthColumns; despiked first as the analysis despikes, with lh's threshold range); the
+// kernel's sigma and the tails' cut it gives (false, lh untouched, where it was not measured);
+// and the user's note on what was applied.
+bool wantsKernelFromSpread(const AnalysisOptions& o, const LhOptions& lh, const Vec3d& spacing);
+PointSpread analysisPointSpread(const Volume& v, const AnalysisOptions& o, const LhOptions& lh);
+bool applyKernelFromSpread(const PointSpread& s, LhOptions& lh);
+std::string kernelFromSpreadNote(const PointSpread& s);
+
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o);
-LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o, NoiseEstimate* noise);
+LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o, NoiseEstimate* noise, std::optional<PointSpread>* spread = nullptr);
 
 // The faint tails' rule for the histograms (lh_histogram.hpp's TailValue) of a volume traced with
 // these options (lhOptionsFor's) and this gradient: the voxels whose |g| is below the gradient
@@ -122,6 +143,7 @@ AnalysisResult analyzeVolume(const Volume& v, const AnalysisOptions& o, Artifact
 struct AnalysedVolume {
   LhOptions traced;
   NoiseEstimate noise;
+  std::optional<PointSpread> pointSpread;
   std::shared_ptr<const Volume> despiked;
   int64_t spikes = 0;
   const Volume& of(const Volume& v) const { return despiked ? *despiked : v; }

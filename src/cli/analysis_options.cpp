@@ -45,6 +45,13 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
                   "before the derivatives: an isolated spike is no boundary, its halo would be (0: off, as --method thesis)")
       ->group(g)
       ->capture_default_str();
+  cmd->add_flag("--kernel-from-spread", o.options.kernelFromSpread,
+                "Match the Gaussian kernel's sigma to the data's point spread, measured on a central block through a "
+                "Gaussian of sigma 1 (equal spacing only; sigma in [0.5, 1.5] voxels), and the faint tails' cut to it "
+                "(0.1 from a spread of 1 up, 0.2 at 0.75 and below); where the strongest edges are thin walls it is not "
+                "measured and the kernel stays as given (report.json: point_spread_voxels, kernel_sigma_voxels, "
+                "tail_relative_applied; docs/quality.md)")
+      ->group(g);
   cmd->add_option("--thin-layer", o.thinLayers,
                   "VALUE[:LOW:HIGH] (repeatable): a layer of this intensity thinner than the blur between materials LOW "
                   "and HIGH, such as a skin of one or two voxels over bone: voxels whose paths ran from nearer LOW than "

@@ -32,6 +32,10 @@ void runInfo(const InfoOptions& o) {
   const auto [z0, z1] = edgeWidthBlock(g.dims);
   const EdgeWidths widths = measureEdgeWidths(v, z0, z1);
   const DerivativeOptions kernel = matchedKernel(DerivativeOptions{}, g.spacing, widths);
+  // The same block through the analysis' Gaussian (measurePointSpread): right on noisy and wide
+  // edges, no reading on thin walls.
+  const PointSpread spread = measurePointSpread(v, z0, z1);
+  auto spreadAxis = [&](int a) { return spread.edges[static_cast<std::size_t>(a)] >= kMinEdgeSamples; };
   double sigma[3];
   for (int a = 0; a < 3; ++a) sigma[a] = kernel.forAxis(g.spacing, a).sigma;
   auto measured = [&](int a) { return axisMeasured(widths, a); };
@@ -57,6 +61,11 @@ void runInfo(const InfoOptions& o) {
     for (int a = 0; a < 3; ++a)
       j["edge_widths_voxels"].push_back(measured(a) ? nlohmann::ordered_json(widths.sigma[static_cast<std::size_t>(a)])
                                                     : nlohmann::ordered_json());
+    j["point_spread_voxels"] = spread.measured() ? nlohmann::ordered_json(spread.sigma) : nlohmann::ordered_json();
+    j["point_spread_axes_voxels"] = nlohmann::json::array();
+    for (int a = 0; a < 3; ++a)
+      j["point_spread_axes_voxels"].push_back(spreadAxis(a) ? nlohmann::ordered_json(spread.axis[static_cast<std::size_t>(a)])
+                                                            : nlohmann::ordered_json());
     j["kernel_sigma_voxels"] = {sigma[0], sigma[1], sigma[2]};
     j["notes"] = report.notes;
     std::cout << j.dump(2) << "\n";
@@ -84,6 +93,13 @@ void runInfo(const InfoOptions& o) {
   out += fmt::format("edge widths:  {} x {} x {} voxels (point spread sigma of the strongest edges; sharp: within a sample; "
                      "-: too few edges)\n",
                      width(0), width(1), width(2));
+  auto spreadText = [&](int a) {
+    return spreadAxis(a) ? fmt::format("{:.2f}", spread.axis[static_cast<std::size_t>(a)]) : std::string("-");
+  };
+  out += fmt::format("point spread: {} voxels ({} x {} x {}; through a Gaussian of sigma 1, robust to noise; "
+                     "not measured on thin walls (reads 0) or too few edges (-))\n",
+                     spread.measured() ? fmt::format("{:.2f}", spread.sigma) : std::string("not measured"), spreadText(0),
+                     spreadText(1), spreadText(2));
   out += fmt::format("kernel:       sigma {} x {} x {} voxels (lhvis analyze's default, --kernel-units auto)\n", fmtNum(sigma[0]),
                      fmtNum(sigma[1]), fmtNum(sigma[2]));
   for (const auto& n : report.notes) out += fmt::format("note:         {}\n", n);

@@ -306,6 +306,8 @@ AnalysisReport readAnalysisReport(const fs::path& reportPath) {
     o.tailFromNoise = p.value("tail_from_noise", false);
     // Reports from before the despike analysed the values as they were.
     o.despike = p.value("despike", 0.0);
+    // Written only where asked for (--kernel-from-spread).
+    o.kernelFromSpread = p.value("kernel_from_spread", false);
     // Reports from before the thin layers have none.
     if (const auto layers = p.find("thin_layers"); layers != p.end())
       for (const auto& text : *layers) {
@@ -418,6 +420,14 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
     for (int a = 0; a < 3; ++a) j["parameters"]["kernel_sigma_voxels"].push_back(kernel.forAxis(g.spacing, a).sigma);
     if (o.lh.derivatives.units == KernelUnits::Auto)
       j["parameters"]["kernel_axis_scale"] = {kernel.axisScale.x, kernel.axisScale.y, kernel.axisScale.z};
+  }
+  if (o.kernelFromSpread) {
+    j["parameters"]["kernel_from_spread"] = true;
+    j["parameters"]["point_spread_voxels"] =
+        r.pointSpread && r.pointSpread->measured() ? nlohmann::ordered_json(r.pointSpread->sigma) : nlohmann::ordered_json();
+    j["parameters"]["tail_relative_applied"] = r.pointSpread && r.pointSpread->measured()
+                                                   ? spreadTailCut(r.pointSpread->sigma)
+                                                   : o.lh.tailRelativeThreshold;
   }
   if (r.noise.measured()) {
     j["parameters"]["noise_sigma"] = r.noise.sigma;

@@ -39,7 +39,8 @@ bool sameOptions(const AnalysisOptions& a, const AnalysisOptions& b) {
          x.thresholdRange == y.thresholdRange && x.relativeGradientThreshold == y.relativeGradientThreshold &&
          x.tailGradientThreshold == y.tailGradientThreshold && x.tailRelativeThreshold == y.tailRelativeThreshold &&
          x.thinLayers == y.thinLayers &&
-         a.lhBins == b.lhBins && a.histogramPercentile == b.histogramPercentile && a.tailFromNoise == b.tailFromNoise && a.despike == b.despike;
+         a.lhBins == b.lhBins && a.histogramPercentile == b.histogramPercentile && a.tailFromNoise == b.tailFromNoise && a.despike == b.despike &&
+         a.kernelFromSpread == b.kernelFromSpread;
 }
 
 bool sameOptions(const ClassificationOptions& a, const ClassificationOptions& b) { return a == b; }

@@ -452,9 +452,12 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   // The matched kernel (lhOptionsFor's matchedKernel): every rank measures the same central block
   // of slices, read apart from the slabs, so that the kernel is the in-core analysis' one.
   // The noise for the tails' threshold (lhOptionsFor's noiseTailThreshold) on the same block.
+  // The kernel from the point spread (lhOptionsFor's applyKernelFromSpread) on the same block too.
   const bool wantNoise = options.tailFromNoise && lhTrace.tails();
+  const bool wantSpread = wantsKernelFromSpread(options, lhTrace, g.spacing);
   NoiseEstimate noise;
-  if (needsEdgeWidths(lhTrace.derivatives, g.spacing) || wantNoise) {
+  std::optional<PointSpread> pointSpread;
+  if (needsEdgeWidths(lhTrace.derivatives, g.spacing) || wantNoise || wantSpread) {
     // Slice by slice, keeping the central columns the measurement looks at (a few MiB, whatever
     // the slices' size), so that the block never takes more than one slice of the memory limit.
     const auto [b0, b1] = edgeWidthBlock(d);
@@ -476,6 +479,12 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     if (needsEdgeWidths(lhTrace.derivatives, g.spacing)) {
       lhTrace.derivatives = matchedKernel(lhTrace.derivatives, g.spacing, measureEdgeWidths(v, 0, b1 - b0));
       if (std::string note = matchedKernelNote(lhTrace.derivatives, g.spacing); !note.empty()) sum.notes.push_back(note);
+    }
+    if (wantSpread) {
+      const PointSpread spread = analysisPointSpread(v, options, lhTrace);
+      applyKernelFromSpread(spread, lhTrace);
+      sum.notes.push_back(kernelFromSpreadNote(spread));
+      pointSpread = spread;
     }
     if (wantNoise) {
       noise = estimateNoise(v, 0, b1 - b0);
@@ -705,6 +714,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   r.derivatives = lhTrace.derivatives;
   r.tailThreshold = lhTrace.tails() ? lhTrace.tailGradientThreshold : 0;
   r.noise = noise;
+  r.pointSpread = pointSpread;
   r.spikes = static_cast<int64_t>(spikes[0]);
   if (r.spikes > 0) sum.notes.push_back(despikeNote(r.spikes, options.despike));
   Classification c;
