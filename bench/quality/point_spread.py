@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """How blurred are the scans? Three estimates of the point spread, checked where it is known.
 
-docs/quality.md, "How sharp the real scans are". For each volume it prints two estimates of the
+docs/quality.md, "How sharp the real scans are". For each volume it prints three estimates of the
 point spread sigma in voxels:
 
   info: `lhvis info --json`'s edge_widths_voxels (edge_width.hpp: forward differences across the
@@ -11,13 +11,9 @@ point spread sigma in voxels:
         (L + H) / 2, sigma_e = median of (H - L) / (sqrt(2 pi) |g|), |g| per voxel; a blurred step
         of sigma s seen through the derivative kernel of sigma k has its peak |g| at
         (H - L) / (sqrt(2 pi) sqrt(s^2 + k^2)), so s = sqrt(sigma_e^2 - k^2), k = 1;
-  gauss: info's rule through the analysis' Gaussian (sigma k = 1) instead of forward differences:
-        along each axis, the strongest 0.2% of the Gaussian derivative's magnitudes that are local
-        maxima along it with the other components below 0.3 of it; the run around each down to a
-        tenth of its peak on each side (at most 12 voxels); the rise D of the smoothed values over
-        it; the peak from a parabola through the logarithms of the three samples around it (exact
-        for a Gaussian); sigma_e = median of D / (sqrt(2 pi) peak), s = sqrt(sigma_e^2 - k^2); the
-        median over the measured axes (20 edges or more).
+  spread: `lhvis info --json`'s point_spread_voxels (edge_width.hpp's measurePointSpread: the rule
+        of info through the analysis' Gaussian of sigma 1, the kernel taken off in quadrature; what
+        `lhvis analyze --kernel-from-spread` matches the kernel to); 0 where it reads thin walls.
 
 Where the spread is known: the phantoms (`lhvis phantom --blur S --noise N`), and each real scan
 blurred again by a Gaussian of sigma 1 (scipy): a right estimate moves from s to sqrt(s^2 + 1)
@@ -38,7 +34,6 @@ import sys
 import tempfile
 
 import numpy as np
-from scipy.ndimage import gaussian_filter, maximum_filter1d
 
 try:
     import lhvis
@@ -46,10 +41,12 @@ except ImportError:
     sys.exit("point_spread.py: cannot import lhvis; set PYTHONPATH=build/release/python")
 
 
-def info_spread(exe, path):
-    out = subprocess.run([exe, "info", "--json", path], check=True, capture_output=True, text=True).stdout
-    widths = [w for w in json.loads(out).get("edge_widths_voxels", []) if isinstance(w, (int, float))]
-    return float(np.median(widths)) if widths else float("nan")
+def info_spreads(exe, path):
+    """info's edge widths (the median of the measured axes) and its point spread (0: not measured)."""
+    j = json.loads(subprocess.run([exe, "info", "--json", path], check=True, capture_output=True, text=True).stdout)
+    widths = [w for w in j.get("edge_widths_voxels", []) if isinstance(w, (int, float))]
+    spread = j.get("point_spread_voxels")
+    return (float(np.median(widths)) if widths else float("nan")), (float(spread) if spread is not None else 0.0)
 
 
 def lh_spread(volume, kernel=1.0):
@@ -63,47 +60,6 @@ def lh_spread(volume, kernel=1.0):
         return float("nan")
     sigma_e = float(np.median(contrast[chosen] / (math.sqrt(2 * math.pi) * g[chosen])))
     return math.sqrt(max(sigma_e * sigma_e - kernel * kernel, 0.0))
-
-
-def gauss_spread(f, kernel=1.0, quantile=0.002, longest=12):
-    f = f.astype(np.float64)
-    smooth = gaussian_filter(f, kernel, mode="nearest")
-    d = [np.abs(gaussian_filter(f, kernel, order=[int(b == a) for b in range(3)], mode="nearest")) for a in range(3)]
-    per_axis = []
-    for a in range(3):
-        da, n = d[a], f.shape[a]
-        others = np.sqrt(sum(d[b] ** 2 for b in range(3) if b != a))
-        chosen = (da >= np.quantile(da, 1 - quantile)) & (da == maximum_filter1d(da, 3, axis=a)) & (others < 0.3 * da)
-        ratios = []
-        for p in np.argwhere(chosen):
-            j = p[a]
-
-            def at(offset):
-                q = p.copy()
-                q[a] = j + offset
-                return tuple(q)
-
-            if j < 1 or j + 1 >= n:
-                continue
-            peak = da[tuple(p)]
-            lo, hi = -1, 1
-            while j + lo > 0 and da[at(lo)] >= 0.1 * peak and lo > -longest:
-                lo -= 1
-            while j + hi < n - 1 and da[at(hi)] >= 0.1 * peak and hi < longest:
-                hi += 1
-            if lo <= -longest or hi >= longest or j + lo <= 0 or j + hi >= n - 1:
-                continue
-            before, after = da[at(-1)], da[at(1)]
-            curvature = math.log(before) + math.log(after) - 2 * math.log(peak) if before > 0 and after > 0 else 0
-            if not curvature < 0:
-                continue
-            s2 = -1 / curvature
-            centre = 0.5 * (math.log(after) - math.log(before)) * s2
-            ratios.append(abs(smooth[at(hi)] - smooth[at(lo)]) / (math.sqrt(2 * math.pi) * peak * math.exp(centre * centre / (2 * s2))))
-        if len(ratios) >= 20:
-            sigma_e = float(np.median(ratios))
-            per_axis.append(math.sqrt(max(sigma_e * sigma_e - kernel * kernel, 0.0)))
-    return float(np.median(per_axis)) if per_axis else float("nan")
 
 
 def main():
@@ -127,7 +83,7 @@ def main():
 def run(args, out):
     worst = 0.0
 
-    print("| phantom | noise | true spread | info | lh | gauss |")
+    print("| phantom | noise | true spread | info | lh | spread |")
     print("|---|---|---|---|---|---|")
     kinds = ["nested"] if args.quick else ["nested", "five", "junction", "container"]
     blurs = [1.0] if args.quick else [0.5, 0.75, 1.0, 1.5, 2.0]
@@ -139,14 +95,16 @@ def run(args, out):
                 subprocess.run([args.lhvis, "phantom", "--kind", kind, "--blur", str(blur), "--noise", str(noise), "-q",
                                 "-o", path], check=True)
                 v = lhvis.read(path)
-                s_info, s_lh, s_gauss = info_spread(args.lhvis, path), lh_spread(v), gauss_spread(v.array)
-                worst = max(worst, abs(s_info - blur), abs(s_lh - blur), abs(s_gauss - blur))
-                print(f"| {kind} | {noise} | {blur} | {s_info:.2f} | {s_lh:.2f} | {s_gauss:.2f} |", flush=True)
+                (s_info, s_spread), s_lh = info_spreads(args.lhvis, path), lh_spread(v)
+                worst = max(worst, abs(s_info - blur), abs(s_lh - blur), abs(s_spread - blur))
+                print(f"| {kind} | {noise} | {blur} | {s_info:.2f} | {s_lh:.2f} | {s_spread:.2f} |", flush=True)
     if args.quick:
         if not worst <= 0.2:
             print(f"point_spread.py: an estimate is {worst:.2f} from the phantom's spread", file=sys.stderr)
             return 1
         return 0
+    from scipy.ndimage import gaussian_filter
+
     if not os.path.isdir(args.data):
         print(f"point_spread.py: no real scans at {args.data}; skipped", file=sys.stderr)
         return 0
@@ -154,7 +112,7 @@ def run(args, out):
              ("aneurism", "aneurism/*.nhdr"), ("flair_mri", "flair_mri/FLAIR.nrrd"),
              ("chris_t1_mri", "chris_t1_mri/chris_t1.nii.gz")]
     print()
-    print("| scan | info | lh | gauss | info, blurred by 1 | lh, blurred by 1 | gauss, blurred by 1 |")
+    print("| scan | info | lh | spread | info, blurred by 1 | lh, blurred by 1 | spread, blurred by 1 |")
     print("|---|---|---|---|---|---|---|")
     for name, pattern in scans:
         found = sorted(glob.glob(os.path.join(args.data, pattern)))
@@ -162,13 +120,13 @@ def run(args, out):
             print(f"point_spread.py: {name} not found under {args.data}; skipped", file=sys.stderr)
             continue
         v = lhvis.read(found[0])
-        s_info, s_lh, s_gauss = info_spread(args.lhvis, found[0]), lh_spread(v), gauss_spread(v.array)
+        (s_info, s_spread), s_lh = info_spreads(args.lhvis, found[0]), lh_spread(v)
         blurred = gaussian_filter(v.array.astype(np.float32), 1.0, mode="nearest")
         path = os.path.join(out, f"{name}_blurred.nrrd")
         lhvis.write(path, np.ascontiguousarray(blurred), spacing=v.spacing)
         b = lhvis.read(path)
-        b_info, b_lh, b_gauss = info_spread(args.lhvis, path), lh_spread(b), gauss_spread(b.array)
-        print(f"| {name} | {s_info:.2f} | {s_lh:.2f} | {s_gauss:.2f} | {b_info:.2f} | {b_lh:.2f} | {b_gauss:.2f} |",
+        (b_info, b_spread), b_lh = info_spreads(args.lhvis, path), lh_spread(b)
+        print(f"| {name} | {s_info:.2f} | {s_lh:.2f} | {s_spread:.2f} | {b_info:.2f} | {b_lh:.2f} | {b_spread:.2f} |",
               flush=True)
     return 0
 
