@@ -506,9 +506,10 @@ TEST(CliTrace, PrintsBothPathsAndWritesPlot) {
   EXPECT_NE(bad.err.find("outside the volume"), std::string::npos);
 }
 
-// --kernel-from-spread (off by default): on a phantom blurred by 0.75 voxels the kernel's sigma
-// and the faint tails' cut follow the measured spread (report.json and a note say so), the labels
-// change and the folder opened again gives the option back; on the container, whose strongest
+// --kernel-from-spread (off by default): on a phantom blurred by 0.75 voxels the faint tails' cut
+// follows the measured spread (report.json and a note say so; the kernel is never narrowed), the
+// labels change, the histograms do not, and the folder opened again gives the option back; on a
+// phantom blurred by 1.5 the kernel widens; on the container, whose strongest
 // edges are the holder's thin walls, the spread is not measured and the analysis is the plain
 // one's, which the note says; on thick slices it does not apply (the matched kernel does).
 TEST(CliAnalyze, KernelFromSpreadFollowsTheMeasuredSpread) {
@@ -531,16 +532,29 @@ TEST(CliAnalyze, KernelFromSpreadFollowsTheMeasuredSpread) {
   const double spread = b["point_spread_voxels"].get<double>();
   EXPECT_NEAR(spread, 0.75, 0.08);
   EXPECT_EQ(b["sigma"].get<double>(), 1.0);  // the requested one
-  for (int i = 0; i < 3; ++i) EXPECT_EQ(b["kernel_sigma_voxels"][i].get<double>(), spread);
-  EXPECT_EQ(b["tail_relative_applied"].get<double>(), spreadTailCut(spread));
-  EXPECT_GT(spreadTailCut(spread), 0.15);
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(b["kernel_sigma_voxels"][i].get<double>(), 1.0);  // never narrowed
+  EXPECT_EQ(b["tail_relative_applied"].get<double>(), spreadTailCut(spread, 0.1));
+  EXPECT_GT(spreadTailCut(spread, 0.1), 0.15);
   EXPECT_NE(b["canonical"].get<std::string>().find("kernel_from_spread=true"), std::string::npos);
+  // The cut leaves the histograms and so the clusters as they were, and narrows the labels.
+  EXPECT_TRUE(slurp(tmp / "plain" / "lh_histogram.nrrd") == slurp(tmp / "matched" / "lh_histogram.nrrd"));
   EXPECT_TRUE(slurp(tmp / "plain" / "labels.nrrd") != slurp(tmp / "matched" / "labels.nrrd"));
   Session s = Session::openAnalysisFolder(tmp / "matched");
   EXPECT_TRUE(s.analysisOptions().kernelFromSpread);
-  EXPECT_EQ(s.analyze().derivatives.sigma, spread);
+  EXPECT_EQ(s.analyze().derivatives.sigma, 1.0);
+  EXPECT_EQ(s.analyze().tailRelativeApplied, b["tail_relative_applied"].get<double>());
   ASSERT_TRUE(s.analyze().pointSpread.has_value());
   EXPECT_EQ(s.analyze().pointSpread->sigma, spread);
+
+  const std::string wide = (tmp / "wide.nrrd").string();
+  ASSERT_EQ(test::runLhvis({"phantom", "--size", "48", "--blur", "1.5", "-o", wide, "-q"}).exitCode, 0);
+  const test::RunResult blurred =
+      test::runLhvis({"analyze", wide, "-o", (tmp / "wide").string(), "--no-cache", "--kernel-from-spread"});
+  ASSERT_EQ(blurred.exitCode, 0) << blurred.err;
+  const auto wb = nlohmann::json::parse(slurp(tmp / "wide" / "report.json"))["parameters"];
+  EXPECT_NEAR(wb["point_spread_voxels"].get<double>(), 1.5, 0.1);
+  EXPECT_EQ(wb["kernel_sigma_voxels"][0].get<double>(), std::min(1.5, wb["point_spread_voxels"].get<double>()));
+  EXPECT_EQ(wb["tail_relative_applied"].get<double>(), 0.1);
 
   const std::string container = (tmp / "container.nrrd").string();
   ASSERT_EQ(test::runLhvis({"phantom", "--kind", "container", "--size", "48", "-o", container, "-q"}).exitCode, 0);

@@ -348,10 +348,10 @@ TEST(QualityScores, NeighbouringModesOfOneBoundaryAreOneAtAnotherNoiseDraw) {
 }
 
 // The kernel from the point spread (off by default) on the nested spheres blurred by 0.75 voxels
-// at 64 a side (docs/quality.md, "Other point spreads"): the defaults' kernel of sigma 1 and cut at
-// a tenth of the peak take a voxel of pure material on each side of the truth's band (purity
-// 0.85); matched to the measured spread (0.75) the labels are pure and every target is met; at the
-// suite's own spread of 1 it measures 1.0 and changes the scores by hundredths at most.
+// at 64 a side (docs/quality.md, "Other point spreads"): the defaults' cut at a tenth of the peak
+// takes a voxel of pure material on each side of the truth's band (purity 0.85); with the cut
+// raised to 0.2 for the measured spread (0.75) the labels are pure and every target is met; at
+// the suite's own spread of 1 it measures 1.0 and changes nothing.
 TEST(QualityScores, KernelFromSpreadMeetsTheTargetsOfASharperScan) {
   Method matched = defaultMethod();
   matched.analysis.kernelFromSpread = true;
@@ -367,19 +367,25 @@ TEST(QualityScores, KernelFromSpreadMeetsTheTargetsOfASharperScan) {
   EXPECT_GT(now.minCoverage(), 0.9);
   EXPECT_GE(now.minVisibility(), 0.05);
   const auto [one, oneMatched] = runBoth("nested-low", 64, defaultMethod(), matched);
-  EXPECT_NEAR(oneMatched.minPurity(), one.minPurity(), 0.02);
-  EXPECT_NEAR(oneMatched.minCoverage(), one.minCoverage(), 0.02);
+  EXPECT_EQ(oneMatched.minPurity(), one.minPurity());
+  EXPECT_EQ(oneMatched.minCoverage(), one.minCoverage());
 }
 
 TEST(QualityOptions, KernelFromSpreadRule) {
-  EXPECT_EQ(spreadKernelSigma(0.3), 0.5);
-  EXPECT_EQ(spreadKernelSigma(0.8), 0.8);
-  EXPECT_EQ(spreadKernelSigma(2.0), 1.5);
-  EXPECT_EQ(spreadTailCut(0.5), 0.2);
-  EXPECT_NEAR(spreadTailCut(0.75), 0.2, 1e-12);
-  EXPECT_NEAR(spreadTailCut(0.9), 0.14, 1e-12);
-  EXPECT_EQ(spreadTailCut(1.0), 0.1);
-  EXPECT_EQ(spreadTailCut(1.4), 0.1);
+  // The kernel: widened to a blurrier spread (by more than a tenth), up to 1.5; never narrowed.
+  EXPECT_EQ(spreadKernelSigma(0.3, 1.0), 1.0);
+  EXPECT_EQ(spreadKernelSigma(0.64, 1.0), 1.0);
+  EXPECT_EQ(spreadKernelSigma(1.09, 1.0), 1.0);
+  EXPECT_EQ(spreadKernelSigma(1.28, 1.0), 1.28);
+  EXPECT_EQ(spreadKernelSigma(2.0, 1.0), 1.5);
+  EXPECT_EQ(spreadKernelSigma(1.28, 1.5), 1.5);
+  // The tails' cut: raised for a sharper spread, from the requested at 0.9 to 0.2 at 0.75.
+  EXPECT_EQ(spreadTailCut(1.4, 0.1), 0.1);
+  EXPECT_EQ(spreadTailCut(0.9, 0.1), 0.1);
+  EXPECT_NEAR(spreadTailCut(0.825, 0.1), 0.15, 1e-12);
+  EXPECT_NEAR(spreadTailCut(0.75, 0.1), 0.2, 1e-12);
+  EXPECT_EQ(spreadTailCut(0.5, 0.1), 0.2);
+  EXPECT_EQ(spreadTailCut(0.5, 0.3), 0.3);  // never lowered
   EXPECT_FALSE(AnalysisOptions{}.kernelFromSpread);
 }
 

@@ -174,7 +174,8 @@ std::vector<Case> cases() {
   }
   {
     // The kernel from the point spread: the streamed run measures it on the block it reads for
-    // the noise (equal spacing), and its kernel, tails' cut and report are the in-core run's.
+    // the noise (equal spacing), and its tails' cut and report are the in-core run's (a sharp
+    // phantom: the cut raised; the blurred one below: the kernel widened).
     Case c;
     c.name = "nested-uint8-blur075-kernel-from-spread";
     c.phantom.dims = {48, 48, 40};
@@ -182,6 +183,10 @@ std::vector<Case> cases() {
     c.analysis.tailFromNoise = true;
     c.analysis.kernelFromSpread = true;
     c.slabSlices = 6;
+    v.push_back(c);
+    c.name = "nested-uint8-blur15-kernel-from-spread";
+    c.phantom.dims = {48, 48, 48};  // 40 slices hold too few edges this wide to measure
+    c.phantom.blurSigma = 1.5;
     v.push_back(c);
   }
   {
@@ -273,9 +278,12 @@ TEST_P(StreamedFolder, GivesTheInCoreFolderByteForByte) {
   if (c.name.find("kernel-from-spread") != std::string::npos) {
     EXPECT_TRUE(report["parameters"]["kernel_from_spread"].get<bool>());
     const double spread = report["parameters"]["point_spread_voxels"].get<double>();
-    EXPECT_NEAR(spread, 0.75, 0.08);
-    EXPECT_EQ(report["parameters"]["tail_relative_applied"].get<double>(), spreadTailCut(spread));
-    EXPECT_EQ(report["parameters"]["kernel_sigma_voxels"][0].get<double>(), spread);
+    const double blur = c.phantom.blurSigma;
+    EXPECT_NEAR(spread, blur, 0.1);
+    EXPECT_EQ(report["parameters"]["tail_relative_applied"].get<double>(), spreadTailCut(spread, 0.1));
+    EXPECT_EQ(report["parameters"]["kernel_sigma_voxels"][0].get<double>(), spreadKernelSigma(spread, 1.0));
+    EXPECT_NE(report["parameters"]["tail_relative_applied"].get<double>() == 0.1,
+              report["parameters"]["kernel_sigma_voxels"][0].get<double>() == 1.0);  // one of the two changed
   }
   EXPECT_EQ(report["streaming"]["slabs"], s.plan.slabs);
   EXPECT_EQ(report["streaming"]["bands"], s.plan.bands);

@@ -121,6 +121,10 @@ std::vector<Method> allMethods() {
   // on the thesis' method and on the defaults.
   m.push_back(variantOf(thesisMethod(), "thesis+known-layers", [](Method& x) { x.knownLayers = true; }));
   m.push_back(variantOf(defaultMethod(), "default+known-layers", [](Method& x) { x.knownLayers = true; }));
+  m.push_back(variantOf(defaultMethod(), "default+kernel-from-spread+known-layers", [](Method& x) {
+    x.knownLayers = true;
+    x.analysis.kernelFromSpread = true;
+  }));
   // Everything that wins a case, together: how far the options reach.
   Method all = holders;
   all.name = "default+all";

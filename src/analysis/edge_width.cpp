@@ -265,7 +265,8 @@ PointSpread measurePointSpread(const Volume& v, int64_t z0, int64_t z1) {
     // The threshold: the top kEdgeQuantile of |d| along this axis, exactly.
     std::vector<float> mags(block.size());
     for (int64_t i = 0; i < n; ++i) mags[static_cast<std::size_t>(i)] = std::abs(da[i]);
-    const auto rank = static_cast<std::ptrdiff_t>(std::floor((1 - kEdgeQuantile) * static_cast<double>(n - 1)));
+    const double candidates = std::max(kEdgeQuantile * static_cast<double>(n), static_cast<double>(kSpreadMinCandidates));
+    const auto rank = static_cast<std::ptrdiff_t>(std::max(0.0, std::floor(static_cast<double>(n - 1) - candidates)));
     std::nth_element(mags.begin(), mags.begin() + rank, mags.end());
     const float threshold = std::max(mags[static_cast<std::size_t>(rank)], std::numeric_limits<float>::min());
     std::vector<std::vector<double>> found(static_cast<std::size_t>(chunkCount(0, d.z, 1)));
@@ -333,8 +334,14 @@ PointSpread measurePointSpread(const Volume& v, int64_t z0, int64_t z1) {
   return out;
 }
 
-double spreadKernelSigma(double s) { return std::clamp(s, 0.5, 1.5); }
+double spreadKernelSigma(double s, double requested) {
+  return s > kSpreadTolerance * requested ? std::min(s, kSpreadLargestSigma) : requested;
+}
 
-double spreadTailCut(double s) { return std::clamp(0.1 + 0.4 * (1 - s), 0.1, 0.2); }
+double spreadTailCut(double s, double requested) {
+  if (s >= kSpreadSharp) return requested;
+  const double f = std::clamp((kSpreadSharp - s) / (kSpreadSharp - kSpreadSharpest), 0.0, 1.0);
+  return std::max(requested, requested + f * (kSpreadSharpestCut - requested));
+}
 
 }  // namespace lhvis

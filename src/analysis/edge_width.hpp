@@ -99,7 +99,7 @@ std::string matchedKernelNote(const DerivativeOptions& applied, const Vec3d& spa
 // the contrast). measurePointSpread takes the same rule through a Gaussian of sigma
 // kSpreadKernelSigma voxels: along each axis, the strongest kEdgeQuantile of the smoothed
 // derivative's magnitudes |d| that are local maxima along it, with the other components below
-// kEdgeDominance of it; around each, the run down to a tenth of its peak on each side (at most
+// kEdgeDominance of it (at least kSpreadMinCandidates of them); around each, the run down to a tenth of its peak on each side (at most
 // kSpreadRunSteps voxels); the rise D of the smoothed values over it; the peak from a parabola
 // through the logarithms of |d| at the three samples around it (exact for a Gaussian, wherever
 // the edge lies between samples). A blurred step of sigma s seen through the kernel of sigma k has
@@ -111,6 +111,9 @@ std::string matchedKernelNote(const DerivativeOptions& applied, const Vec3d& spa
 // 2.6 voxels thick; aneurism's vessels), which is why a 0 is "not measured", not "sharp".
 inline constexpr double kSpreadKernelSigma = 1.0;
 inline constexpr int kSpreadRunSteps = 12;
+// At least this many of the strongest |d| per axis are candidates (a small block's top 0.2% holds
+// too few edges once the local maxima are taken).
+inline constexpr int64_t kSpreadMinCandidates = 2048;
 // Below this the spread is not measured (the kernel dominates sigma_e: a few per cent of it).
 inline constexpr double kMeasurableSpread = 0.3;
 
@@ -125,11 +128,21 @@ struct PointSpread {
 // columns). Deterministic for any thread count.
 PointSpread measurePointSpread(const Volume& v, int64_t z0, int64_t z1);
 
-// AnalysisOptions::kernelFromSpread: the derivative kernel's sigma for a measured spread s (s,
-// within [0.5, 1.5] voxels), and the faint tails' relative cut (LhOptions::tailRelativeThreshold):
-// 0.1 from a spread of 1 up, rising to 0.2 at 0.75 and below (the quality suite's best cells,
-// docs/quality.md "Other point spreads").
-double spreadKernelSigma(double s);
-double spreadTailCut(double s);
+// AnalysisOptions::kernelFromSpread, for a measured spread s (voxels) and the requested kernel's
+// sigma and tails' relative cut (LhOptions::tailRelativeThreshold); the quality suite's best
+// cells (docs/quality.md "Other point spreads"):
+//  - blurrier than the kernel by more than a tenth (s > kSpreadTolerance * sigma): the kernel's
+//    sigma s, at most kSpreadLargestSigma; never narrower than requested, since a narrower kernel
+//    is noisier and its histogram merges boundaries the requested one keeps apart (bonsai's
+//    124|152 and 101|178 at 0.64);
+//  - sharper than kSpreadSharp: the cut raised linearly from the requested one at kSpreadSharp to
+//    kSpreadSharpestCut at kSpreadSharpest and below, so that a boundary's band ends nearer its
+//    edge (the cut counts the tails' voxels as homogeneous in the histograms either way, so the
+//    clusters stay those of the requested cut); never lowered.
+inline constexpr double kSpreadTolerance = 1.1;
+inline constexpr double kSpreadLargestSigma = 1.5;
+inline constexpr double kSpreadSharp = 0.9, kSpreadSharpest = 0.75, kSpreadSharpestCut = 0.2;
+double spreadKernelSigma(double s, double requested);
+double spreadTailCut(double s, double requested);
 
 }  // namespace lhvis

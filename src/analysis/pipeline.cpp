@@ -154,18 +154,18 @@ PointSpread analysisPointSpread(const Volume& v, const AnalysisOptions& o, const
 
 bool applyKernelFromSpread(const PointSpread& s, LhOptions& lh) {
   if (!s.measured()) return false;
-  lh.derivatives.sigma = spreadKernelSigma(s.sigma);
-  lh.tailRelativeThreshold = spreadTailCut(s.sigma);
+  lh.derivatives.sigma = spreadKernelSigma(s.sigma, lh.derivatives.sigma);
+  lh.tailRelativeThreshold = spreadTailCut(s.sigma, lh.tailRelativeThreshold);
   return true;
 }
 
-std::string kernelFromSpreadNote(const PointSpread& s) {
+std::string kernelFromSpreadNote(const PointSpread& s, double appliedSigma, double appliedTailCut) {
   if (!s.measured())
     return "the point spread was not measured (the strongest edges are thin walls, or too few): the derivative kernel "
            "as given (--kernel-from-spread)";
   return fmt::format("the derivative kernel's sigma {:.3g} voxels and the faint tails' cut {:.3g}, matched to the measured "
                      "point spread of {:.2f} voxels (--kernel-from-spread)",
-                     spreadKernelSigma(s.sigma), spreadTailCut(s.sigma), s.sigma);
+                     appliedSigma, appliedTailCut, s.sigma);
 }
 
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o) { return lhOptionsFor(v, o, nullptr); }
@@ -277,6 +277,7 @@ AnalysisResult analyzeVolume(const Volume& raw, const AnalysedVolume& analysed, 
   o.lh = analysed.traced;
   r.noise = analysed.noise;
   r.pointSpread = analysed.pointSpread;
+  r.tailRelativeApplied = o.lh.tailRelativeThreshold;
   r.derivatives = o.lh.derivatives;
   r.tailThreshold = o.lh.tails() ? o.lh.tailGradientThreshold : 0;
   r.spikes = analysed.spikes;

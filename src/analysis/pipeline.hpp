@@ -69,6 +69,7 @@ struct AnalysisResult {
   // AnalysisOptions::kernelFromSpread's measurement where it was asked for and applies (measured
   // or not); empty otherwise.
   std::optional<PointSpread> pointSpread;
+  double tailRelativeApplied = 0;  // the faint tails' relative cut as applied (kernelFromSpread may raise it)
   int64_t spikes = 0;  // the voxels despiked (AnalysisOptions::despike)
   GradientField gradient;
   // Of gradient's |g| (the renderer's gradient weighting reads a percentile); cached with it.
@@ -108,7 +109,7 @@ ValueRange robustHistogramRange(const ValueRange& full, const std::vector<uint64
 bool wantsKernelFromSpread(const AnalysisOptions& o, const LhOptions& lh, const Vec3d& spacing);
 PointSpread analysisPointSpread(const Volume& v, const AnalysisOptions& o, const LhOptions& lh);
 bool applyKernelFromSpread(const PointSpread& s, LhOptions& lh);
-std::string kernelFromSpreadNote(const PointSpread& s);
+std::string kernelFromSpreadNote(const PointSpread& s, double appliedSigma, double appliedTailCut);
 
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o);
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o, NoiseEstimate* noise, std::optional<PointSpread>* spread = nullptr);

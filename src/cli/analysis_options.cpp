@@ -46,11 +46,12 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
       ->group(g)
       ->capture_default_str();
   cmd->add_flag("--kernel-from-spread", o.options.kernelFromSpread,
-                "Match the Gaussian kernel's sigma to the data's point spread, measured on a central block through a "
-                "Gaussian of sigma 1 (equal spacing only; sigma in [0.5, 1.5] voxels), and the faint tails' cut to it "
-                "(0.1 from a spread of 1 up, 0.2 at 0.75 and below); where the strongest edges are thin walls it is not "
-                "measured and the kernel stays as given (report.json: point_spread_voxels, kernel_sigma_voxels, "
-                "tail_relative_applied; docs/quality.md)")
+                "Follow the data's point spread, measured on a central block through a Gaussian of sigma 1 (equal "
+                "spacing only): a spread wider than --sigma by a tenth widens the Gaussian kernel to it (at most 1.5 "
+                "voxels; never narrowed), one sharper than 0.9 raises the faint tails' cut from --tail-relative up to "
+                "0.2 at 0.75, so that the labels' bands follow the partial-volume region; where the strongest edges "
+                "are thin walls it is not measured and nothing changes (report.json: point_spread_voxels, "
+                "kernel_sigma_voxels, tail_relative_applied; docs/quality.md)")
       ->group(g);
   cmd->add_option("--thin-layer", o.thinLayers,
                   "VALUE[:LOW:HIGH] (repeatable): a layer of this intensity thinner than the blur between materials LOW "

@@ -425,9 +425,7 @@ void writeReport(const fs::path& path, const std::string& input, const std::stri
     j["parameters"]["kernel_from_spread"] = true;
     j["parameters"]["point_spread_voxels"] =
         r.pointSpread && r.pointSpread->measured() ? nlohmann::ordered_json(r.pointSpread->sigma) : nlohmann::ordered_json();
-    j["parameters"]["tail_relative_applied"] = r.pointSpread && r.pointSpread->measured()
-                                                   ? spreadTailCut(r.pointSpread->sigma)
-                                                   : o.lh.tailRelativeThreshold;
+    j["parameters"]["tail_relative_applied"] = r.tailRelativeApplied;
   }
   if (r.noise.measured()) {
     j["parameters"]["noise_sigma"] = r.noise.sigma;

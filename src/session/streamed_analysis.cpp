@@ -483,7 +483,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     if (wantSpread) {
       const PointSpread spread = analysisPointSpread(v, options, lhTrace);
       applyKernelFromSpread(spread, lhTrace);
-      sum.notes.push_back(kernelFromSpreadNote(spread));
+      sum.notes.push_back(kernelFromSpreadNote(spread, lhTrace.derivatives.sigma, lhTrace.tailRelativeThreshold));
       pointSpread = spread;
     }
     if (wantNoise) {
@@ -715,6 +715,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   r.tailThreshold = lhTrace.tails() ? lhTrace.tailGradientThreshold : 0;
   r.noise = noise;
   r.pointSpread = pointSpread;
+  r.tailRelativeApplied = lhTrace.tailRelativeThreshold;
   r.spikes = static_cast<int64_t>(spikes[0]);
   if (r.spikes > 0) sum.notes.push_back(despikeNote(r.spikes, options.despike));
   Classification c;
