@@ -23,6 +23,7 @@
 #include "analysis/edge_width.hpp"
 #include "analysis/despike.hpp"
 #include "analysis/noise.hpp"
+#include "analysis/pipeline.hpp"
 #include "analysis/lh.hpp"
 #include "analysis/lh_histogram.hpp"
 #include "core/parallel.hpp"
@@ -156,6 +157,10 @@ int main(int argc, char** argv) {
         const auto [z0, z1] = edgeWidthBlock(v.dims());
         (void)measureEdgeWidths(v, z0, z1);
       });
+      // AnalysisOptions::kernelFromSpread's measurement (on equal spacing), on the same block
+      // (copied and despiked first, as the analysis does).
+      gCurrent = "point spread (the kernel from the spread, same block)";
+      t[gCurrent] = best(repeats, [&] { (void)analysisPointSpread(v, AnalysisOptions{}, LhOptions{}); });
       // AnalysisOptions::tailFromNoise's measurement, on the same block.
       gCurrent = "noise (the tails from the noise, same block)";
       t[gCurrent] = best(repeats, [&] { (void)estimateNoise(v); });

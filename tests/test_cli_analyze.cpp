@@ -506,23 +506,24 @@ TEST(CliTrace, PrintsBothPathsAndWritesPlot) {
   EXPECT_NE(bad.err.find("outside the volume"), std::string::npos);
 }
 
-// --kernel-from-spread (off by default): on a phantom blurred by 0.75 voxels the faint tails' cut
-// follows the measured spread (report.json and a note say so; the kernel is never narrowed), the
-// labels change, the histograms do not, and the folder opened again gives the option back; on a
-// phantom blurred by 1.5 the kernel widens; on the container, whose strongest
-// edges are the holder's thin walls, the spread is not measured and the analysis is the plain
-// one's, which the note says; on thick slices it does not apply (the matched kernel does).
-TEST(CliAnalyze, KernelFromSpreadFollowsTheMeasuredSpread) {
+// The kernel from the spread (the default; --no-kernel-from-spread turns it off): on a phantom
+// blurred by 0.75 voxels the faint tails' cut follows the measured spread (report.json and a note
+// say so; the kernel is never narrowed), the labels change, the histograms do not, and the folder
+// opened again gives the option back; on a phantom blurred by 1.5 the kernel widens; on the
+// container, whose strongest edges are the holder's thin walls, the spread is not measured and
+// the analysis is the plain one's; on thick slices it does not apply (the matched kernel does).
+TEST(CliAnalyze, KernelFromSpreadFollowsTheMeasuredSpreadByDefault) {
   test::TempDir tmp;
   const std::string phantom = (tmp / "sharp.nrrd").string();
   ASSERT_EQ(test::runLhvis({"phantom", "--size", "48", "--blur", "0.75", "-o", phantom, "-q"}).exitCode, 0);
-  const test::RunResult plain = test::runLhvis({"analyze", phantom, "-o", (tmp / "plain").string(), "--no-cache"});
+  const test::RunResult plain =
+      test::runLhvis({"analyze", phantom, "-o", (tmp / "plain").string(), "--no-cache", "--no-kernel-from-spread"});
   ASSERT_EQ(plain.exitCode, 0) << plain.err;
   EXPECT_EQ(plain.err.find("point spread"), std::string::npos) << plain.err;
-  const test::RunResult matched =
-      test::runLhvis({"analyze", phantom, "-o", (tmp / "matched").string(), "--no-cache", "--kernel-from-spread"});
+  const test::RunResult matched = test::runLhvis({"analyze", phantom, "-o", (tmp / "matched").string(), "--no-cache"});
   ASSERT_EQ(matched.exitCode, 0) << matched.err;
-  EXPECT_NE(matched.err.find("matched to the measured point spread of 0.7"), std::string::npos) << matched.err;
+  EXPECT_NE(matched.err.find("note: the faint tails' cut 0.1"), std::string::npos) << matched.err;
+  EXPECT_NE(matched.err.find("following the measured point spread of 0.7"), std::string::npos) << matched.err;
   const auto a = nlohmann::json::parse(slurp(tmp / "plain" / "report.json"))["parameters"];
   const auto b = nlohmann::json::parse(slurp(tmp / "matched" / "report.json"))["parameters"];
   EXPECT_FALSE(a.contains("kernel_from_spread"));
@@ -549,19 +550,20 @@ TEST(CliAnalyze, KernelFromSpreadFollowsTheMeasuredSpread) {
   const std::string wide = (tmp / "wide.nrrd").string();
   ASSERT_EQ(test::runLhvis({"phantom", "--size", "48", "--blur", "1.5", "-o", wide, "-q"}).exitCode, 0);
   const test::RunResult blurred =
-      test::runLhvis({"analyze", wide, "-o", (tmp / "wide").string(), "--no-cache", "--kernel-from-spread"});
+      test::runLhvis({"analyze", wide, "-o", (tmp / "wide").string(), "--no-cache"});
   ASSERT_EQ(blurred.exitCode, 0) << blurred.err;
   const auto wb = nlohmann::json::parse(slurp(tmp / "wide" / "report.json"))["parameters"];
   EXPECT_NEAR(wb["point_spread_voxels"].get<double>(), 1.5, 0.1);
   EXPECT_EQ(wb["kernel_sigma_voxels"][0].get<double>(), std::min(1.5, wb["point_spread_voxels"].get<double>()));
   EXPECT_EQ(wb["tail_relative_applied"].get<double>(), 0.1);
+  EXPECT_NE(blurred.err.find("note: the derivative kernel's sigma 1."), std::string::npos) << blurred.err;
 
   const std::string container = (tmp / "container.nrrd").string();
   ASSERT_EQ(test::runLhvis({"phantom", "--kind", "container", "--size", "48", "-o", container, "-q"}).exitCode, 0);
   const test::RunResult walls =
-      test::runLhvis({"analyze", container, "-o", (tmp / "walls").string(), "--no-cache", "--kernel-from-spread"});
+      test::runLhvis({"analyze", container, "-o", (tmp / "walls").string(), "--no-cache"});
   ASSERT_EQ(walls.exitCode, 0) << walls.err;
-  EXPECT_NE(walls.err.find("the point spread was not measured"), std::string::npos) << walls.err;
+  EXPECT_EQ(walls.err.find("point spread"), std::string::npos) << walls.err;  // nothing changed, nothing said
   const auto w = nlohmann::json::parse(slurp(tmp / "walls" / "report.json"))["parameters"];
   EXPECT_TRUE(w["point_spread_voxels"].is_null());
   EXPECT_EQ(w["kernel_sigma_voxels"][0].get<double>(), 1.0);
@@ -570,7 +572,7 @@ TEST(CliAnalyze, KernelFromSpreadFollowsTheMeasuredSpread) {
   const std::string thick = (tmp / "thick.nrrd").string();
   ASSERT_EQ(test::runLhvis({"phantom", "--size", "48,48,20", "--spacing", "1,1,2.5", "-o", thick, "-q"}).exitCode, 0);
   const test::RunResult slices =
-      test::runLhvis({"analyze", thick, "-o", (tmp / "thick").string(), "--no-cache", "--kernel-from-spread"});
+      test::runLhvis({"analyze", thick, "-o", (tmp / "thick").string(), "--no-cache"});
   ASSERT_EQ(slices.exitCode, 0) << slices.err;
   EXPECT_EQ(slices.err.find("point spread"), std::string::npos) << slices.err;
   EXPECT_EQ(nlohmann::json::parse(slurp(tmp / "thick" / "report.json"))["parameters"]["sigma"].get<double>(), 1.0);
@@ -653,7 +655,8 @@ TEST(CliAnalyze, ThinLayerSplitsTheSkinsBoundaryAndBadOnesAreRefused) {
   const auto a = nlohmann::json::parse(slurp(tmp / "plain" / "clusters.json"));
   const auto b = nlohmann::json::parse(slurp(tmp / "layer" / "clusters.json"));
   ASSERT_EQ(boundaries(a).size(), 1u);
-  EXPECT_EQ(boundaries(b), (std::vector<std::string>{"boundary 100|201", "boundary 18|100"}));
+  // (The skin's one blurred edge measures a spread of 1.3: the kernel from the spread widens.)
+  EXPECT_EQ(boundaries(b), (std::vector<std::string>{"boundary 100|200", "boundary 18|100"}));
   const auto ra = nlohmann::json::parse(slurp(tmp / "plain" / "report.json"));
   const auto rb = nlohmann::json::parse(slurp(tmp / "layer" / "report.json"));
   EXPECT_FALSE(ra["parameters"].contains("thin_layers"));

@@ -99,7 +99,7 @@ std::vector<Method> allMethods() {
   auto variant = [&m](const char* name, auto change) {
     m.push_back(variantOf(defaultMethod(), name, [&change](Method& x) { change(x.options); }));
   };
-  m.push_back(variantOf(defaultMethod(), "default+kernel-from-spread", [](Method& x) { x.analysis.kernelFromSpread = true; }));
+  m.push_back(variantOf(defaultMethod(), "default-no-kernel-from-spread", [](Method& x) { x.analysis.kernelFromSpread = false; }));
   m.push_back(variantOf(defaultMethod(), "default-no-tail-from-noise", [](Method& x) { x.analysis.tailFromNoise = false; }));
   m.push_back(variantOf(defaultMethod(), "default-no-despike", [](Method& x) { x.analysis.despike = 0; }));
   m.push_back(variantOf(defaultMethod(), "default-no-despike-no-tail-from-noise", [](Method& x) {
@@ -121,9 +121,9 @@ std::vector<Method> allMethods() {
   // on the thesis' method and on the defaults.
   m.push_back(variantOf(thesisMethod(), "thesis+known-layers", [](Method& x) { x.knownLayers = true; }));
   m.push_back(variantOf(defaultMethod(), "default+known-layers", [](Method& x) { x.knownLayers = true; }));
-  m.push_back(variantOf(defaultMethod(), "default+kernel-from-spread+known-layers", [](Method& x) {
+  m.push_back(variantOf(defaultMethod(), "default-no-kernel-from-spread+known-layers", [](Method& x) {
     x.knownLayers = true;
-    x.analysis.kernelFromSpread = true;
+    x.analysis.kernelFromSpread = false;
   }));
   // Everything that wins a case, together: how far the options reach.
   Method all = holders;

@@ -222,6 +222,7 @@ Method thesisMethod() {
   m.analysis.lh.tailGradientThreshold = 0;
   m.analysis.despike = 0;
   m.analysis.tailFromNoise = false;
+  m.analysis.kernelFromSpread = false;
   m.analysis.lh.derivatives.units = KernelUnits::Voxels;
   m.options = thesisClassificationOptions();
   return m;

@@ -317,7 +317,7 @@ low, high, second_derivative, low_stop, high_stop.)")
       py::arg("volume"), R"(Analyse a volume: derivatives, second derivatives, LH values and the LH histograms (what
 `lhvis analyze` computes before clustering). Keywords, the flags of `lhvis analyze` in snake_case
 with the library's defaults: derivative='gaussian'|'central'|'sobel', sigma, radius, integrator=
-'heun'|'rk2'|'euler', step, max_length, gradient_threshold, relative_threshold, tail_threshold=0.01, tail_relative=0.1, tail_from_noise=True, despike=0.25, kernel_from_spread=False, kernel_units=
+'heun'|'rk2'|'euler', step, max_length, gradient_threshold, relative_threshold, tail_threshold=0.01, tail_relative=0.1, tail_from_noise=True, despike=0.25, kernel_from_spread=True, kernel_units=
 'auto'|'voxels'|'mm', monotonic_threshold, rise_threshold, no_rise_criterion, second_derivative='gradmag'|'hessian', lh_bins, histogram_percentile,
 thin_layers (layers thinner than the blur, by their value: a list of values, (value, low, high)
 triples or 'value:low:high' texts, as --thin-layer), method='default'|'thesis'; cache_dir (a folder for the cache

@@ -142,7 +142,7 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   names.add("LhOptions.thinLayers", "thin_layers");
   a.method = method;
   if (method == "thesis")
-    a.options.histogramPercentile = 0, a.options.lh.tailGradientThreshold = 0, a.options.tailFromNoise = false, a.options.despike = 0, lh.derivatives.units = KernelUnits::Voxels;
+    a.options.kernelFromSpread = false, a.options.histogramPercentile = 0, a.options.lh.tailGradientThreshold = 0, a.options.tailFromNoise = false, a.options.despike = 0, lh.derivatives.units = KernelUnits::Voxels;
   else if (method != "default") raise(PyExc_ValueError, "method " + method + ": unknown method (default, thesis)");
   // The enumerations as the command line names them (its messages, under the keyword).
   const auto k = parseDerivativeKernel(derivative);

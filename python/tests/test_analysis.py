@@ -241,10 +241,11 @@ def test_issue_13_keywords(volume, phantom_file, work):
     with pytest.raises(ValueError, match=r"^despike"):
         lhvis.analyze(volume, despike=2)
     d = work / "analysis_kernel_from_spread"
-    run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--kernel-from-spread", "--outputs", "classification")
-    a = lhvis.analyze(volume, kernel_from_spread=True)
-    assert "kernel_from_spread=true" in a.parameters
-    assert "kernel_from_spread" not in lhvis.analyze(volume).parameters
+    run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--no-kernel-from-spread", "--outputs", "classification")
+    a = lhvis.analyze(volume, kernel_from_spread=False)
+    assert "kernel_from_spread" not in a.parameters
+    assert "kernel_from_spread=true" in lhvis.analyze(volume).parameters
+    assert "kernel_from_spread" not in lhvis.analyze(volume, method="thesis").parameters
     assert a.cluster().to_dict() == json.loads((d / "clusters.json").read_text())
     d = work / "analysis_holders"
     run_cli("analyze", phantom_file, "-o", d, "--no-cache", "-q", "--no-holders-apart", "--holder-opacity", "0.3",

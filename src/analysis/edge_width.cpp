@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numbers>
 #include <vector>
@@ -9,6 +10,7 @@
 #include <fmt/format.h>
 
 #include "analysis/derivatives.hpp"
+#include "core/memory.hpp"
 #include "core/normal.hpp"
 #include "core/parallel.hpp"
 
@@ -223,37 +225,43 @@ std::string matchedKernelNote(const DerivativeOptions& applied, const Vec3d& spa
 namespace {
 constexpr int64_t kThinWallSteps = 3;
 constexpr double kThinWallFraction = 0.3;
+PointSpread pointSpreadOfBlock(const Volume& block);
 }  // namespace
 
 PointSpread measurePointSpread(const Volume& v, int64_t z0, int64_t z1) {
-  PointSpread out;
   const Dims& whole = v.dims();
   z0 = std::clamp<int64_t>(z0, 0, whole.z), z1 = std::clamp<int64_t>(z1, z0, whole.z);
   const EdgeColumns c = edgeWidthColumns(whole);
-  const Dims d{c.nx, c.ny, z1 - z0};
-  if (d.x < 4 || d.y < 4 || d.z < 4) return out;
+  if (c.nx < 4 || c.ny < 4 || z1 - z0 < 4) return {};
+  if (z0 == 0 && z1 == whole.z && c.nx == whole.x && c.ny == whole.y) return pointSpreadOfBlock(v);
+  // The block as a volume of its own (the voxels' own type).
+  Geometry bg = v.geometry();
+  bg.dims = Dims{c.nx, c.ny, z1 - z0};
+  Volume block(bg, v.type());
+  const std::size_t tb = voxelSize(v.type());
+  for (int64_t z = z0; z < z1; ++z)
+    for (int64_t y = 0; y < c.ny; ++y)
+      std::memcpy(block.mutableBytes() + static_cast<std::size_t>(((z - z0) * c.ny + y) * c.nx) * tb,
+                  v.bytes() + static_cast<std::size_t>(whole.index(c.x0, c.y0 + y, z)) * tb, static_cast<std::size_t>(c.nx) * tb);
+  return pointSpreadOfBlock(block);
+}
+
+namespace {
+
+PointSpread pointSpreadOfBlock(const Volume& v) {
+  PointSpread out;
+  const Dims d = v.dims();
   const int64_t n = d.count();
-  // The block as floats, then smoothed and differentiated by the Gaussian of kSpreadKernelSigma.
-  std::vector<float> block(static_cast<std::size_t>(n));
-  dispatchVoxelType(v.type(), [&](auto tag) {
-    using T = decltype(tag);
-    const T* f = v.data<T>();
-    parallelForChunks(0, d.z, 1, [&](int64_t, int64_t za, int64_t zb) {
-      for (int64_t z = za; z < zb; ++z)
-        for (int64_t y = 0; y < d.y; ++y) {
-          const T* row = f + whole.index(c.x0, c.y0 + y, z0 + z);
-          float* o = block.data() + (z * d.y + y) * d.x;
-          for (int64_t x = 0; x < d.x; ++x) o[x] = static_cast<float>(row[x]);
-        }
-    });
-  });
+  // Differentiated by the Gaussian of kSpreadKernelSigma (the smoothed values' rise over a run is
+  // the sum of these derivatives along it).
   DerivativeOptions k;
   k.kernel = DerivativeKernel::Gaussian, k.sigma = kSpreadKernelSigma, k.units = KernelUnits::Voxels;
   const Kernel1D s0 = derivativeKernel(k, 0), s1 = derivativeKernel(k, 1);
-  std::vector<float> smooth(block.size()), dx(block.size()), dy(block.size()), dz(block.size());
-  std::vector<SeparableOutput> outputs{{s0, s0, s0, 1.0f, smooth.data(), 1}, {s1, s0, s0, 1.0f, dx.data(), 1},
-                                       {s0, s1, s0, 1.0f, dy.data(), 1}, {s0, s0, s1, 1.0f, dz.data(), 1}};
-  applySeparable(block.data(), d, outputs, TaskContext{}, "point spread");
+  UninitVector<float> dx, dy, dz;
+  resizeLarge(dx, static_cast<std::size_t>(n)), resizeLarge(dy, static_cast<std::size_t>(n)), resizeLarge(dz, static_cast<std::size_t>(n));
+  std::vector<SeparableOutput> outputs{{s1, s0, s0, 1.0f, dx.data(), 1}, {s0, s1, s0, 1.0f, dy.data(), 1},
+                                       {s0, s0, s1, 1.0f, dz.data(), 1}};
+  applySeparable(v, outputs, TaskContext{}, "point spread");
   const float* der[3] = {dx.data(), dy.data(), dz.data()};
   const int64_t len[3] = {d.x, d.y, d.z}, stride[3] = {1, d.x, d.x * d.y};
   const double norm = std::sqrt(2 * std::numbers::pi);
@@ -262,13 +270,27 @@ PointSpread measurePointSpread(const Volume& v, int64_t z0, int64_t z1) {
     const float* da = der[a];
     const int64_t na = len[a], sa = stride[a];
     if (na < 4) continue;
-    // The threshold: the top kEdgeQuantile of |d| along this axis, exactly.
-    std::vector<float> mags(block.size());
-    for (int64_t i = 0; i < n; ++i) mags[static_cast<std::size_t>(i)] = std::abs(da[i]);
+    // The threshold: the top kEdgeQuantile of |d| along this axis (at least kSpreadMinCandidates),
+    // to 1/kThresholdBins of the largest |d|, from per-chunk counts (deterministic).
+    double largest = 0;
+    for (int64_t i = 0; i < n; ++i) largest = std::max(largest, static_cast<double>(std::abs(da[i])));
+    if (!(largest > 0) || !std::isfinite(largest)) continue;
+    const double toBin = kThresholdBins / largest;
+    std::vector<std::vector<uint64_t>> parts(static_cast<std::size_t>(chunkCount(0, d.z, 1)));
+    parallelForChunks(0, d.z, 1, [&](int64_t chunk, int64_t za, int64_t zb) {
+      std::vector<uint64_t>& h = parts[static_cast<std::size_t>(chunk)];
+      h.assign(kThresholdBins, 0);
+      for (int64_t i = za * d.x * d.y; i < zb * d.x * d.y; ++i)
+        ++h[static_cast<std::size_t>(std::min(kThresholdBins - 1, static_cast<int>(std::abs(da[i]) * toBin)))];
+    });
+    std::vector<uint64_t> counts(kThresholdBins, 0);
+    for (const std::vector<uint64_t>& h : parts)
+      for (std::size_t b = 0; b < h.size(); ++b) counts[b] += h[b];
     const double candidates = std::max(kEdgeQuantile * static_cast<double>(n), static_cast<double>(kSpreadMinCandidates));
-    const auto rank = static_cast<std::ptrdiff_t>(std::max(0.0, std::floor(static_cast<double>(n - 1) - candidates)));
-    std::nth_element(mags.begin(), mags.begin() + rank, mags.end());
-    const float threshold = std::max(mags[static_cast<std::size_t>(rank)], std::numeric_limits<float>::min());
+    int first = kThresholdBins - 1;
+    for (uint64_t above = counts[kThresholdBins - 1]; first > 0 && static_cast<double>(above) < candidates;)
+      above += counts[static_cast<std::size_t>(--first)];
+    const float threshold = std::max(static_cast<float>(largest * first / kThresholdBins), std::numeric_limits<float>::min());
     std::vector<std::vector<double>> found(static_cast<std::size_t>(chunkCount(0, d.z, 1)));
     parallelForChunks(0, d.z, 1, [&](int64_t chunk, int64_t za, int64_t zb) {
       std::vector<double>& ratios = found[static_cast<std::size_t>(chunk)];
@@ -308,8 +330,9 @@ PointSpread measurePointSpread(const Volume& v, int64_t z0, int64_t z1) {
             const double s2 = -1 / curvature;
             const double centre = 0.5 * (std::log(after) - std::log(before)) * s2;
             const double truePeak = peak * std::exp(centre * centre / (2 * s2));
-            const double rise = std::abs(static_cast<double>(smooth[static_cast<std::size_t>(i + hi * sa)]) -
-                                         smooth[static_cast<std::size_t>(i + lo * sa)]);
+            double rise = 0;  // the trapezoids of the derivative over the run
+            for (int64_t t = lo; t < hi; ++t) rise += 0.5 * (static_cast<double>(da[i + t * sa]) + da[i + (t + 1) * sa]);
+            rise = std::abs(rise);
             const double r = rise / (norm * truePeak);
             if (std::isfinite(r)) ratios.push_back(r);
           }
@@ -333,6 +356,8 @@ PointSpread measurePointSpread(const Volume& v, int64_t z0, int64_t z1) {
   out.sigma = m >= kMeasurableSpread ? m : 0;
   return out;
 }
+
+}  // namespace
 
 double spreadKernelSigma(double s, double requested) {
   return s > kSpreadTolerance * requested ? std::min(s, kSpreadLargestSigma) : requested;

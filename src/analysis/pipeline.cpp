@@ -159,13 +159,16 @@ bool applyKernelFromSpread(const PointSpread& s, LhOptions& lh) {
   return true;
 }
 
-std::string kernelFromSpreadNote(const PointSpread& s, double appliedSigma, double appliedTailCut) {
-  if (!s.measured())
-    return "the point spread was not measured (the strongest edges are thin walls, or too few): the derivative kernel "
-           "as given (--kernel-from-spread)";
-  return fmt::format("the derivative kernel's sigma {:.3g} voxels and the faint tails' cut {:.3g}, matched to the measured "
-                     "point spread of {:.2f} voxels (--kernel-from-spread)",
-                     appliedSigma, appliedTailCut, s.sigma);
+std::string kernelFromSpreadNote(const PointSpread& s, const LhOptions& requested, const LhOptions& applied) {
+  const double k0 = requested.derivatives.sigma, k1 = applied.derivatives.sigma;
+  const double c0 = requested.tailRelativeThreshold, c1 = applied.tailRelativeThreshold;
+  if (!s.measured() || (k0 == k1 && c0 == c1)) return {};
+  std::string what;
+  if (k1 != k0) what = fmt::format("the derivative kernel's sigma {:.3g} voxels", k1);
+  if (c1 != c0 && applied.tails()) what += fmt::format("{}the faint tails' cut {:.3g}", what.empty() ? "" : " and ", c1);
+  if (what.empty()) return {};
+  return fmt::format("{}, following the measured point spread of {:.2f} voxels (--no-kernel-from-spread: {:.3g} and {:.3g})", what,
+                     s.sigma, k0, c0);
 }
 
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o) { return lhOptionsFor(v, o, nullptr); }

@@ -47,12 +47,16 @@ struct AnalysisOptions {
   // histograms and the labels are those of the despiked values, the ranges and the thresholds
   // those of the original. 0: off (the thesis). Where no voxel is a spike every output is that of 0.
   double despike = 0.25;
-  // The derivative kernel matched to the data's measured point spread (issue 13, docs/quality.md
-  // "Other point spreads"): on equal spacing with the Gaussian kernel, where measurePointSpread
-  // (edge_width.hpp) measures a spread s, lh.derivatives.sigma becomes spreadKernelSigma(s) and
-  // lh.tailRelativeThreshold spreadTailCut(s); where it does not (thin walls, too few edges) the
-  // options stay as given. false: the kernel as given.
-  bool kernelFromSpread = false;
+  // The derivative kernel and the faint tails' cut following the data's measured point spread
+  // (issue 13, docs/quality.md "Other point spreads"): on equal spacing with the Gaussian kernel,
+  // where measurePointSpread (edge_width.hpp) measures a spread s, lh.derivatives.sigma becomes
+  // spreadKernelSigma(s, sigma) (widened to a blurrier spread, never narrowed) and
+  // lh.tailRelativeThreshold spreadTailCut(s, cut) (raised for a sharper one); where it does not
+  // (thin walls, too few edges) the options stay as given. On by default: on the quality suite it
+  // meets 6 of 11 at a spread of 0.75 and 8 at 1.25 where the options as given meet 0 and 6, and
+  // changes only the thin layer at 1; the real scans keep their clusters. false: as given (the
+  // thesis, `--method thesis`).
+  bool kernelFromSpread = true;
   // false: when the LH values and the histograms both come from the store, f'' is not loaded
   // (lh.secondDerivative stays empty, no "second_derivative" timing or cache hit) for a caller
   // that loads it when it needs it (the Session: mirrored LH values, traces). Changes no result.
@@ -109,7 +113,8 @@ ValueRange robustHistogramRange(const ValueRange& full, const std::vector<uint64
 bool wantsKernelFromSpread(const AnalysisOptions& o, const LhOptions& lh, const Vec3d& spacing);
 PointSpread analysisPointSpread(const Volume& v, const AnalysisOptions& o, const LhOptions& lh);
 bool applyKernelFromSpread(const PointSpread& s, LhOptions& lh);
-std::string kernelFromSpreadNote(const PointSpread& s, double appliedSigma, double appliedTailCut);
+// The note is empty where nothing changed (not measured, or the spread within the rule's margins).
+std::string kernelFromSpreadNote(const PointSpread& s, const LhOptions& requested, const LhOptions& applied);
 
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o);
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o, NoiseEstimate* noise, std::optional<PointSpread>* spread = nullptr);

@@ -45,13 +45,13 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
                   "before the derivatives: an isolated spike is no boundary, its halo would be (0: off, as --method thesis)")
       ->group(g)
       ->capture_default_str();
-  cmd->add_flag("--kernel-from-spread", o.options.kernelFromSpread,
-                "Follow the data's point spread, measured on a central block through a Gaussian of sigma 1 (equal "
-                "spacing only): a spread wider than --sigma by a tenth widens the Gaussian kernel to it (at most 1.5 "
-                "voxels; never narrowed), one sharper than 0.9 raises the faint tails' cut from --tail-relative up to "
-                "0.2 at 0.75, so that the labels' bands follow the partial-volume region; where the strongest edges "
-                "are thin walls it is not measured and nothing changes (report.json: point_spread_voxels, "
-                "kernel_sigma_voxels, tail_relative_applied; docs/quality.md)")
+  cmd->add_flag("--no-kernel-from-spread", o.noKernelFromSpread,
+                "Keep --sigma and --tail-relative as given; by default they follow the data's point spread, measured "
+                "on a central block through a Gaussian of sigma 1 (equal spacing only): a spread wider than --sigma "
+                "by a tenth widens the Gaussian kernel to it (at most 1.5 voxels; never narrowed), one sharper than "
+                "0.9 raises the faint tails' cut up to 0.2 at 0.75, so that the labels' bands follow the "
+                "partial-volume region; where the strongest edges are thin walls it is not measured and nothing "
+                "changes (report.json: point_spread_voxels, kernel_sigma_voxels, tail_relative_applied)")
       ->group(g);
   cmd->add_option("--thin-layer", o.thinLayers,
                   "VALUE[:LOW:HIGH] (repeatable): a layer of this intensity thinner than the blur between materials LOW "
@@ -113,7 +113,8 @@ AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
   if (!units) throw InputError("--kernel-units " + c.kernelUnits, "unknown kernel units (auto, mm, voxels)");
   o.lh.derivatives.units = *units;
   if (c.method == "thesis")
-    o.histogramPercentile = 0, o.lh.tailGradientThreshold = 0, o.tailFromNoise = false, o.despike = 0, o.lh.derivatives.units = KernelUnits::Voxels;
+    o.histogramPercentile = 0, o.lh.tailGradientThreshold = 0, o.tailFromNoise = false, o.despike = 0, o.lh.derivatives.units = KernelUnits::Voxels,
+    o.kernelFromSpread = false;
   else if (c.method != "default") throw InputError("--method " + c.method, "unknown method (default, thesis)");
   const auto k = parseDerivativeKernel(c.kernel);
   if (!k) throw InputError("--derivative " + c.kernel, "unknown derivative kernel (central, sobel, gaussian)");
@@ -123,6 +124,7 @@ AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
   o.lh.integrator = *integ;
   o.lh.gradientRiseCriterion = !c.noRiseCriterion;
   if (c.noTailFromNoise) o.tailFromNoise = false;
+  if (c.noKernelFromSpread) o.kernelFromSpread = false;
   const auto d2 = parseSecondDerivativeMethod(c.secondDerivative);
   if (!d2) throw InputError("--second-derivative " + c.secondDerivative, "unknown method (gradmag, hessian)");
   o.lh.secondDerivative = *d2;

@@ -24,6 +24,7 @@ struct AnalysisCliOptions {
   std::string secondDerivative = std::string(toString(LhOptions{}.secondDerivative));
   bool noRiseCriterion = !LhOptions{}.gradientRiseCriterion;
   bool noTailFromNoise = !AnalysisOptions{}.tailFromNoise;
+  bool noKernelFromSpread = !AnalysisOptions{}.kernelFromSpread;
   std::string kernelUnits = std::string(toString(DerivativeOptions{}.units));
   std::vector<std::string> thinLayers;  // --thin-layer, parsed by toAnalysisOptions (parseThinLayer)
   bool noCache = false;

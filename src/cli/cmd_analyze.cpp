@@ -156,7 +156,12 @@ void runAnalyze(const AnalyzeOptions& o) {
     const AnalysisResult& applied = session.analyze();
     if (std::string note = matchedKernelNote(applied.derivatives, session.geometry().spacing); !note.empty())
       std::fprintf(stderr, "note: %s\n", note.c_str());
-    if (applied.pointSpread) std::fprintf(stderr, "note: %s\n", kernelFromSpreadNote(*applied.pointSpread, applied.derivatives.sigma, applied.tailRelativeApplied).c_str());
+    if (applied.pointSpread) {
+      LhOptions appliedLh = session.analysisOptions().lh;
+      appliedLh.derivatives.sigma = applied.derivatives.sigma, appliedLh.tailRelativeThreshold = applied.tailRelativeApplied;
+      if (std::string note = kernelFromSpreadNote(*applied.pointSpread, session.analysisOptions().lh, appliedLh); !note.empty())
+        std::fprintf(stderr, "note: %s\n", note.c_str());
+    }
     if (applied.spikes > 0) std::fprintf(stderr, "note: %s\n", despikeNote(applied.spikes, session.analysisOptions().despike).c_str());
     if (std::string note = noiseTailNote(applied.tailThreshold, session.analysisOptions().lh.tailGradientThreshold, applied.noise);
         !note.empty())

@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "analysis/edge_width.hpp"
+#include "analysis/pipeline.hpp"
 #include "analysis/intensity_histogram.hpp"
 #include "cli/cli_common.hpp"
 #include "cli/commands.hpp"
@@ -31,7 +32,9 @@ void runInfo(const InfoOptions& o) {
   // `lhvis analyze` would use by default (--kernel-units auto; equal spacing is never narrowed).
   const auto [z0, z1] = edgeWidthBlock(g.dims);
   const EdgeWidths widths = measureEdgeWidths(v, z0, z1);
-  const DerivativeOptions kernel = matchedKernel(DerivativeOptions{}, g.spacing, widths);
+  // The kernel `lhvis analyze` would use by default: matched to the axes' widths on thick slices,
+  // widened to a blurrier point spread on equal spacing (lhOptionsFor's).
+  const DerivativeOptions kernel = lhOptionsFor(v, AnalysisOptions{}).derivatives;
   // The same block through the analysis' Gaussian (measurePointSpread): right on noisy and wide
   // edges, no reading on thin walls.
   const PointSpread spread = measurePointSpread(v, z0, z1);
@@ -96,11 +99,11 @@ void runInfo(const InfoOptions& o) {
   auto spreadText = [&](int a) {
     return spreadAxis(a) ? fmt::format("{:.2f}", spread.axis[static_cast<std::size_t>(a)]) : std::string("-");
   };
-  out += fmt::format("point spread: {} voxels ({} x {} x {}; through a Gaussian of sigma 1, robust to noise; "
-                     "not measured on thin walls (reads 0) or too few edges (-))\n",
-                     spread.measured() ? fmt::format("{:.2f}", spread.sigma) : std::string("not measured"), spreadText(0),
+  out += fmt::format("point spread: {} (per axis {} x {} x {}; through a Gaussian of sigma 1, robust to noise; "
+                     "an axis reads 0 on thin walls, - with too few edges)\n",
+                     spread.measured() ? fmt::format("{:.2f} voxels", spread.sigma) : std::string("not measured"), spreadText(0),
                      spreadText(1), spreadText(2));
-  out += fmt::format("kernel:       sigma {} x {} x {} voxels (lhvis analyze's default, --kernel-units auto)\n", fmtNum(sigma[0]),
+  out += fmt::format("kernel:       sigma {} x {} x {} voxels (lhvis analyze's default: --kernel-units auto, the kernel from the spread)\n", fmtNum(sigma[0]),
                      fmtNum(sigma[1]), fmtNum(sigma[2]));
   for (const auto& n : report.notes) out += fmt::format("note:         {}\n", n);
   out += fmt::format("histogram ({} bins, bar length ~ log count):\n", h.counts.size());

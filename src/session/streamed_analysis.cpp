@@ -482,8 +482,9 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     }
     if (wantSpread) {
       const PointSpread spread = analysisPointSpread(v, options, lhTrace);
+      const LhOptions requested = lhTrace;
       applyKernelFromSpread(spread, lhTrace);
-      sum.notes.push_back(kernelFromSpreadNote(spread, lhTrace.derivatives.sigma, lhTrace.tailRelativeThreshold));
+      if (std::string note = kernelFromSpreadNote(spread, requested, lhTrace); !note.empty()) sum.notes.push_back(note);
       pointSpread = spread;
     }
     if (wantNoise) {
