@@ -6,7 +6,7 @@ point spread sigma in voxels:
 
   info: `lhvis info --json`'s edge_widths_voxels (edge_width.hpp: forward differences across the
         strongest edges; the matched kernel's measurement), the median of the measured axes;
-  lh:   from the LH values of the default analysis: over the voxels whose contrast H - L exceeds a
+  lh:   from the LH values of the default analysis (the kernel of sigma 1 kept, --no-kernel-from-spread): over the voxels whose contrast H - L exceeds a
         tenth of the value range and whose value lies within a tenth of that contrast of the middle
         (L + H) / 2, sigma_e = median of (H - L) / (sqrt(2 pi) |g|), |g| per voxel; a blurred step
         of sigma s seen through the derivative kernel of sigma k has its peak |g| at
@@ -50,7 +50,7 @@ def info_spreads(exe, path):
 
 
 def lh_spread(volume, kernel=1.0):
-    a = lhvis.analyze(volume, sigma=kernel)
+    a = lhvis.analyze(volume, sigma=kernel, kernel_from_spread=False)
     f = volume.array.astype(np.float64)
     low, high = np.asarray(a.lh[0], np.float64), np.asarray(a.lh[1], np.float64)
     g = np.asarray(a.gradient_magnitude, np.float64) * min(volume.spacing)
