@@ -98,17 +98,19 @@ std::string matchedKernelNote(const DerivativeOptions& applied, const Vec3d& spa
 // of its peak, so noisy or wide edges read narrow (0.34 for a spread of 1 at a noise of 0.03 of
 // the contrast). measurePointSpread takes the same rule through a Gaussian of sigma
 // kSpreadKernelSigma voxels: along each axis, the strongest kEdgeQuantile of the smoothed
-// derivative's magnitudes |d| that are local maxima along it, with the other components below
-// kEdgeDominance of it (at least kSpreadMinCandidates of them); around each, the run down to a tenth of its peak on each side (at most
-// kSpreadRunSteps voxels); the rise D of the smoothed values over it; the peak from a parabola
-// through the logarithms of |d| at the three samples around it (exact for a Gaussian, wherever
-// the edge lies between samples). A blurred step of sigma s seen through the kernel of sigma k has
-// D / (sqrt(2 pi) peak) = sqrt(s^2 + k^2) (the rise to the tenths' points holds 0.968 of the step,
-// a constant the phantoms' answers absorb, below), so s = sqrt(sigma_e^2 - k^2), sigma_e the lower
-// median over the axis' edges; the spread is the median of the measured axes. On the phantoms
-// (tests/test_edge_width.cpp) it is right to 0.05 at low noise from 0.5 to 2 voxels; it reads 0
-// where the strongest edges are thin walls, two edges within one run (the container's holder,
-// 2.6 voxels thick; aneurism's vessels), which is why a 0 is "not measured", not "sharp".
+// derivative's magnitudes |d| (at least kSpreadMinCandidates of them) that are local maxima along
+// it, with the other components below kEdgeDominance of it; around each, the run down to a tenth
+// of its peak on each side (at most kSpreadRunSteps voxels; a run that meets the opposite slope
+// within 3 voxels past its end, a thin wall's other side, is left out); the rise D over it, the
+// trapezoids of d (the smoothed values' difference); the peak from a parabola through the
+// logarithms of |d| at the three samples around it (exact for a Gaussian, wherever the edge lies
+// between samples). A blurred step of sigma s seen through the kernel of sigma k has
+// D / (sqrt(2 pi) peak) = sqrt(s^2 + k^2) (the run's ends, the first samples below a tenth, hold
+// nearly all of the step), so s = sqrt(sigma_e^2 - k^2), sigma_e the lower median over every
+// axis' edges. On the phantoms (tests/test_edge_width.cpp; docs/quality.md) it is right to 0.05
+// at low noise from 0.5 to 2 voxels; it reads 0 where the strongest edges are thin walls (the
+// container's holder, 2.6 voxels thick; aneurism's vessels), which is why a 0 is "not measured",
+// not "sharp".
 inline constexpr double kSpreadKernelSigma = 1.0;
 inline constexpr int kSpreadRunSteps = 12;
 // At least this many of the strongest |d| per axis are candidates (a small block's top 0.2% holds
