@@ -306,7 +306,8 @@ AnalysisReport readAnalysisReport(const fs::path& reportPath) {
     o.tailFromNoise = p.value("tail_from_noise", false);
     // Reports from before the despike analysed the values as they were.
     o.despike = p.value("despike", 0.0);
-    // Written only where asked for (--kernel-from-spread).
+    // Written where it was on (the default since 2026-12-25); reports from before, or of
+    // --no-kernel-from-spread or --method thesis, have none: the kernel and the cut as given.
     o.kernelFromSpread = p.value("kernel_from_spread", false);
     // Reports from before the thin layers have none.
     if (const auto layers = p.find("thin_layers"); layers != p.end())
