@@ -234,16 +234,22 @@ PointSpread measurePointSpread(const Volume& v, int64_t z0, int64_t z1) {
   const EdgeColumns c = edgeWidthColumns(whole);
   if (c.nx < 4 || c.ny < 4 || z1 - z0 < 4) return {};
   if (z0 == 0 && z1 == whole.z && c.nx == whole.x && c.ny == whole.y) return pointSpreadOfBlock(v);
-  // The block as a volume of its own (the voxels' own type).
+  return pointSpreadOfBlock(edgeBlockVolume(v, z0, z1));
+}
+
+Volume edgeBlockVolume(const Volume& v, int64_t z0, int64_t z1) {
+  const Dims& whole = v.dims();
+  z0 = std::clamp<int64_t>(z0, 0, whole.z), z1 = std::clamp<int64_t>(z1, z0, whole.z);
+  const EdgeColumns c = edgeWidthColumns(whole);
   Geometry bg = v.geometry();
-  bg.dims = Dims{c.nx, c.ny, z1 - z0};
+  bg.dims = Dims{std::max<int64_t>(c.nx, 1), std::max<int64_t>(c.ny, 1), std::max<int64_t>(z1 - z0, 1)};
   Volume block(bg, v.type());
   const std::size_t tb = voxelSize(v.type());
   for (int64_t z = z0; z < z1; ++z)
     for (int64_t y = 0; y < c.ny; ++y)
       std::memcpy(block.mutableBytes() + static_cast<std::size_t>(((z - z0) * c.ny + y) * c.nx) * tb,
                   v.bytes() + static_cast<std::size_t>(whole.index(c.x0, c.y0 + y, z)) * tb, static_cast<std::size_t>(c.nx) * tb);
-  return pointSpreadOfBlock(block);
+  return block;
 }
 
 namespace {

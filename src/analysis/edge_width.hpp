@@ -129,6 +129,9 @@ struct PointSpread {
 // The spread of the edges in slices [z0, z1) of a volume (edgeWidthBlock's slices, edgeWidthColumns'
 // columns). Deterministic for any thread count.
 PointSpread measurePointSpread(const Volume& v, int64_t z0, int64_t z1);
+// Slices [z0, z1) of v, their edgeWidthColumns, as a volume of their own (v's type and geometry but
+// the dims; a side that would be empty is 1 voxel, zero-filled).
+Volume edgeBlockVolume(const Volume& v, int64_t z0, int64_t z1);
 
 // AnalysisOptions::kernelFromSpread, for a measured spread s (voxels) and the requested kernel's
 // sigma and tails' relative cut (LhOptions::tailRelativeThreshold); the quality suite's best

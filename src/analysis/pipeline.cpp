@@ -7,7 +7,6 @@
 #include "analysis/noise.hpp"
 
 #include <chrono>
-#include <cstring>
 #include <limits>
 
 #include <fmt/format.h>
@@ -137,19 +136,10 @@ PointSpread analysisPointSpread(const Volume& v, const AnalysisOptions& o, const
   // despiked as the analysis despikes it (AnalysisOptions::despike, the same threshold), so that
   // the isolated voxels of a sparse bright tail are not its strongest edges.
   const auto [z0, z1] = edgeWidthBlock(v.dims());
-  const EdgeColumns c = edgeWidthColumns(v.dims());
-  Geometry bg = v.geometry();
-  bg.dims = Dims{c.nx, c.ny, z1 - z0};
-  if (bg.dims.count() == 0) return {};
-  Volume block(bg, v.type());
-  const std::size_t tb = voxelSize(v.type());
-  for (int64_t z = z0; z < z1; ++z)
-    for (int64_t y = 0; y < c.ny; ++y)
-      std::memcpy(block.mutableBytes() + static_cast<std::size_t>(((z - z0) * c.ny + y) * c.nx) * tb,
-                  v.bytes() + static_cast<std::size_t>(v.dims().index(c.x0, c.y0 + y, z)) * tb, static_cast<std::size_t>(c.nx) * tb);
+  const Volume block = edgeBlockVolume(v, z0, z1);
   const double range = lh.thresholdRange > 0 ? lh.thresholdRange : v.range().width();
-  if (std::optional<Volume> d = despiked(block, o.despike > 0 ? o.despike * range : 0)) return measurePointSpread(*d, 0, bg.dims.z);
-  return measurePointSpread(block, 0, bg.dims.z);
+  if (std::optional<Volume> d = despiked(block, o.despike > 0 ? o.despike * range : 0)) return measurePointSpread(*d, 0, d->dims().z);
+  return measurePointSpread(block, 0, block.dims().z);
 }
 
 bool applyKernelFromSpread(const PointSpread& s, LhOptions& lh) {
