@@ -229,6 +229,11 @@ TEST(PointSpread, DegenerateVolumesAreNotMeasured) {
   PhantomOptions p;
   p.type = VoxelType::Float32;
   Volume v = makePhantom(p);
+  const PointSpread clean = measurePointSpread(v, 0, 64);
+  v.data<float>()[v.dims().index(5, 5, 5)] = std::numeric_limits<float>::quiet_NaN();  // in air, far from the edges
+  const PointSpread withNan = measurePointSpread(v, 0, 64);
+  EXPECT_TRUE(withNan.measured());
+  EXPECT_NEAR(withNan.sigma, clean.sigma, 0.05);
   v.data<float>()[v.dims().index(32, 32, 32)] = std::numeric_limits<float>::infinity();
   const PointSpread s = measurePointSpread(v, 0, 64);
   EXPECT_TRUE(s.sigma == 0 || s.measured());

@@ -25,6 +25,21 @@ double stepWidthRatio(double s) {
 constexpr double kSmallestSigma = 0.02;  // stepWidthRatio is a sharp step's to 1e-300 below
 constexpr int kThresholdBins = 4096;
 
+// The first bin of counts' top `wanted` entries (bins from the top down until they hold that many).
+int firstBinOfTop(const std::vector<uint64_t>& counts, double wanted) {
+  int first = static_cast<int>(counts.size()) - 1;
+  for (uint64_t above = counts.back(); first > 0 && static_cast<double>(above) < wanted;)
+    above += counts[static_cast<std::size_t>(--first)];
+  return first;
+}
+
+// The lower median: a value of the multiset, whatever order the threads left it in. v non-empty.
+double lowerMedian(std::vector<double>& v) {
+  auto mid = v.begin() + static_cast<std::ptrdiff_t>((v.size() - 1) / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
+}
+
 // One axis' w samples: the strongest edges across it (edge_width.hpp's rule), in the block of
 // dims d at f (strides 1, sy, sz), whose differences are at most `largest` (its value range).
 template <class T>
@@ -67,10 +82,7 @@ std::vector<double> edgeSamples(const T* f, const Dims& d, int64_t sy, int64_t s
     for (std::size_t b = 0; b < c.size(); ++b) counts[b] += c[b];
   uint64_t total = 0;
   for (uint64_t c : counts) total += c;
-  const double wanted = kEdgeQuantile * static_cast<double>(total);
-  int first = kThresholdBins - 1;
-  for (uint64_t above = counts[kThresholdBins - 1]; first > 0 && static_cast<double>(above) < wanted;)
-    above += counts[static_cast<std::size_t>(--first)];
+  const int first = firstBinOfTop(counts, kEdgeQuantile * static_cast<double>(total));
   const double threshold = std::max(largest * first / kThresholdBins, std::numeric_limits<double>::min());
 
   const double norm = std::sqrt(2 * std::numbers::pi);
@@ -164,10 +176,7 @@ EdgeWidths measureEdgeWidths(const Volume& v, int64_t z0, int64_t z1) {
       std::vector<double> s = edgeSamples(f, block, sy, sz, hi - lo, v.geometry().spacing, a);
       w.edges[static_cast<std::size_t>(a)] = static_cast<int64_t>(s.size());
       if (s.empty()) continue;
-      // The lower median: a value of the multiset, whatever order the threads left it in.
-      auto mid = s.begin() + static_cast<std::ptrdiff_t>((s.size() - 1) / 2);
-      std::nth_element(s.begin(), mid, s.end());
-      w.sigma[static_cast<std::size_t>(a)] = edgeWidthSigma(*mid);
+      w.sigma[static_cast<std::size_t>(a)] = edgeWidthSigma(lowerMedian(s));
     }
   });
   return w;
@@ -271,7 +280,9 @@ PointSpread pointSpreadOfBlock(const Volume& v) {
   const float* der[3] = {dx.data(), dy.data(), dz.data()};
   const int64_t len[3] = {d.x, d.y, d.z}, stride[3] = {1, d.x, d.x * d.y};
   const double norm = std::sqrt(2 * std::numbers::pi);
-  std::vector<double> measured, pooled;
+  // sigma_e without the kernel, in quadrature.
+  auto withoutKernel = [](double se) { return std::sqrt(std::max(se * se - kSpreadKernelSigma * kSpreadKernelSigma, 0.0)); };
+  std::vector<double> pooled;
   for (int a = 0; a < 3; ++a) {
     const float* da = der[a];
     const int64_t na = len[a], sa = stride[a];
@@ -286,16 +297,16 @@ PointSpread pointSpreadOfBlock(const Volume& v) {
     parallelForChunks(0, d.z, 1, [&](int64_t chunk, int64_t za, int64_t zb) {
       std::vector<uint64_t>& h = parts[static_cast<std::size_t>(chunk)];
       h.assign(kThresholdBins, 0);
-      for (int64_t i = za * d.x * d.y; i < zb * d.x * d.y; ++i)
-        ++h[static_cast<std::size_t>(std::min(kThresholdBins - 1, static_cast<int>(std::abs(da[i]) * toBin)))];
+      for (int64_t i = za * d.x * d.y; i < zb * d.x * d.y; ++i) {
+        const double m = std::abs(da[i]);
+        if (m <= largest) ++h[static_cast<std::size_t>(std::min(kThresholdBins - 1, static_cast<int>(m * toBin)))];  // not NaN
+      }
     });
     std::vector<uint64_t> counts(kThresholdBins, 0);
     for (const std::vector<uint64_t>& h : parts)
       for (std::size_t b = 0; b < h.size(); ++b) counts[b] += h[b];
-    const double candidates = std::max(kEdgeQuantile * static_cast<double>(n), static_cast<double>(kSpreadMinCandidates));
-    int first = kThresholdBins - 1;
-    for (uint64_t above = counts[kThresholdBins - 1]; first > 0 && static_cast<double>(above) < candidates;)
-      above += counts[static_cast<std::size_t>(--first)];
+    const int first =
+        firstBinOfTop(counts, std::max(kEdgeQuantile * static_cast<double>(n), static_cast<double>(kSpreadMinCandidates)));
     const float threshold = std::max(static_cast<float>(largest * first / kThresholdBins), std::numeric_limits<float>::min());
     std::vector<std::vector<double>> found(static_cast<std::size_t>(chunkCount(0, d.z, 1)));
     parallelForChunks(0, d.z, 1, [&](int64_t chunk, int64_t za, int64_t zb) {
@@ -347,18 +358,10 @@ PointSpread pointSpreadOfBlock(const Volume& v) {
     for (const std::vector<double>& f : found) all.insert(all.end(), f.begin(), f.end());
     pooled.insert(pooled.end(), all.begin(), all.end());
     out.edges[static_cast<std::size_t>(a)] = static_cast<int64_t>(all.size());
-    if (static_cast<int64_t>(all.size()) < kMinEdgeSamples) continue;
-    auto mid = all.begin() + static_cast<std::ptrdiff_t>((all.size() - 1) / 2);
-    std::nth_element(all.begin(), mid, all.end());
-    const double se = *mid;
-    const double spread = std::sqrt(std::max(se * se - kSpreadKernelSigma * kSpreadKernelSigma, 0.0));
-    out.axis[static_cast<std::size_t>(a)] = spread;
-    measured.push_back(spread);
+    if (static_cast<int64_t>(all.size()) >= kMinEdgeSamples) out.axis[static_cast<std::size_t>(a)] = withoutKernel(lowerMedian(all));
   }
   if (static_cast<int64_t>(pooled.size()) < kMinEdgeSamples) return out;
-  auto mid = pooled.begin() + static_cast<std::ptrdiff_t>((pooled.size() - 1) / 2);
-  std::nth_element(pooled.begin(), mid, pooled.end());
-  const double m = std::sqrt(std::max(*mid * *mid - kSpreadKernelSigma * kSpreadKernelSigma, 0.0));
+  const double m = withoutKernel(lowerMedian(pooled));
   out.sigma = m >= kMeasurableSpread ? m : 0;
   return out;
 }
