@@ -99,12 +99,6 @@ ValueRange histogramRange(const Volume& v, const AnalysisOptions& o);
 inline constexpr int kRobustRangeBins = 4096;
 ValueRange robustHistogramRange(const ValueRange& full, const std::vector<uint64_t>& counts, double percentile);
 
-// The tracing options the analysis uses: o.lh, with the kernel matched to the volume's edges
-// (KernelUnits::Auto, edge_width.hpp's matchedKernel) and thresholdRange set to the robust
-// histogram range's width when AnalysisOptions::histogramPercentile narrows the range.
-// AnalysisOptions::tailFromNoise lowers lh.tailGradientThreshold to the measured noise's
-// (noise.hpp's noiseTailThreshold); the second form also returns the estimate (untouched where
-// the noise was not measured: tails off or tailFromNoise false).
 // AnalysisOptions::kernelFromSpread, in pieces the streamed analysis shares: whether it applies
 // (asked for, the Gaussian kernel, equal spacing); the spread of v's central block (edgeWidthBlock,
 // edgeWidthColumns; despiked first as the analysis despikes, with lh's threshold range); the
@@ -116,6 +110,13 @@ bool applyKernelFromSpread(const PointSpread& s, LhOptions& lh);
 // The note is empty where nothing changed (not measured, or the spread within the rule's margins).
 std::string kernelFromSpreadNote(const PointSpread& s, const LhOptions& requested, const LhOptions& applied);
 
+// The tracing options the analysis uses: o.lh, with the kernel matched to the volume's edges
+// (KernelUnits::Auto, edge_width.hpp's matchedKernel) and thresholdRange set to the robust
+// histogram range's width when AnalysisOptions::histogramPercentile narrows the range.
+// AnalysisOptions::tailFromNoise lowers lh.tailGradientThreshold to the measured noise's
+// (noise.hpp's noiseTailThreshold); the second form also returns the estimate (untouched where
+// the noise was not measured: tails off or tailFromNoise false) and the point spread that
+// AnalysisOptions::kernelFromSpread measured (empty where it does not apply).
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o);
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o, NoiseEstimate* noise, std::optional<PointSpread>* spread = nullptr);
 

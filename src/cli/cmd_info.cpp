@@ -34,10 +34,12 @@ void runInfo(const InfoOptions& o) {
   const EdgeWidths widths = measureEdgeWidths(v, z0, z1);
   // The kernel `lhvis analyze` would use by default: matched to the axes' widths on thick slices,
   // widened to a blurrier point spread on equal spacing (lhOptionsFor's).
-  const DerivativeOptions kernel = lhOptionsFor(v, AnalysisOptions{}).derivatives;
+  std::optional<PointSpread> analysed;
+  const DerivativeOptions kernel = lhOptionsFor(v, AnalysisOptions{}, nullptr, &analysed).derivatives;
   // The same block through the analysis' Gaussian (measurePointSpread): right on noisy and wide
-  // edges, no reading on thin walls.
-  const PointSpread spread = measurePointSpread(v, z0, z1);
+  // edges, no reading on thin walls. The analysis' own measurement (the block despiked) where it
+  // made one, so that it is not made twice; on thick slices, where it makes none, the block as read.
+  const PointSpread spread = analysed ? *analysed : measurePointSpread(v, z0, z1);
   auto spreadAxis = [&](int a) { return spread.edges[static_cast<std::size_t>(a)] >= kMinEdgeSamples; };
   double sigma[3];
   for (int a = 0; a < 3; ++a) sigma[a] = kernel.forAxis(g.spacing, a).sigma;
