@@ -655,10 +655,15 @@ TEST(CliAnalyze, ThinLayerSplitsTheSkinsBoundaryAndBadOnesAreRefused) {
   const auto a = nlohmann::json::parse(slurp(tmp / "plain" / "clusters.json"));
   const auto b = nlohmann::json::parse(slurp(tmp / "layer" / "clusters.json"));
   ASSERT_EQ(boundaries(a).size(), 1u);
-  // (The skin's one blurred edge measures a spread of 1.3: the kernel from the spread widens.)
-  EXPECT_EQ(boundaries(b), (std::vector<std::string>{"boundary 100|200", "boundary 18|100"}));
+  EXPECT_EQ(boundaries(b), (std::vector<std::string>{"boundary 100|201", "boundary 18|100"}));
   const auto ra = nlohmann::json::parse(slurp(tmp / "plain" / "report.json"));
   const auto rb = nlohmann::json::parse(slurp(tmp / "layer" / "report.json"));
+  // The skin's one blurred edge measures a spread of 1.3, which widens the kernel, but not where
+  // the layer is named: its width is the layer's as much as the blur's.
+  EXPECT_GT(ra["parameters"]["point_spread_voxels"].get<double>(), 1.2);
+  EXPECT_GT(ra["parameters"]["kernel_sigma_voxels"][0].get<double>(), 1.2);
+  EXPECT_EQ(rb["parameters"]["point_spread_voxels"], ra["parameters"]["point_spread_voxels"]);
+  EXPECT_EQ(rb["parameters"]["kernel_sigma_voxels"][0].get<double>(), 1.0);
   EXPECT_FALSE(ra["parameters"].contains("thin_layers"));
   EXPECT_EQ(rb["parameters"]["thin_layers"], nlohmann::json::array({"100"}));
   ASSERT_EQ(rb["parameters"]["thin_layers_applied"].size(), 1u);

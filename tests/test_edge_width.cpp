@@ -205,6 +205,29 @@ TEST(PointSpread, ThinWallsAreNotMeasured) {
   EXPECT_EQ(s.sigma, 0.0);
 }
 
+// A layer a few voxels thick makes a staircase: two edges of the same sign, 4 to 6 voxels apart,
+// whose derivative never falls to a tenth of its peak between them. Read as one run it measured
+// 2.9 and 3.0 for a spread of 1 (and the kernel was widened to 1.5, which blurred the layer's
+// two boundaries into one: docs/quality.md, "Thin layers of other thicknesses"); a run that rises
+// again is no edge of its own, so such a layer is not measured. Thicker, its edges are apart and
+// measure 1; thinner than about 3 voxels, its profile has one maximum and is measured as the one
+// wider edge the data show.
+TEST(PointSpread, StaircasesAreNotReadAsOneWideEdge) {
+  auto layer = [](double voxels) {
+    PhantomOptions p;
+    p.kind = PhantomKind::ThinLayer, p.layerVoxels = voxels;
+    const Volume v = makePhantom(p);
+    const auto [z0, z1] = edgeWidthBlock(v.dims());
+    return measurePointSpread(v, z0, z1);
+  };
+  for (double voxels : {4.0, 5.0, 6.0}) EXPECT_FALSE(layer(voxels).measured()) << voxels;
+  for (double voxels : {8.0, 10.0}) EXPECT_NEAR(layer(voxels).sigma, 1.0, 0.06) << voxels;
+  const PointSpread thin = layer(1.5);
+  EXPECT_TRUE(thin.measured());
+  EXPECT_GT(thin.sigma, 1.15);
+  EXPECT_LT(thin.sigma, 1.5);
+}
+
 TEST(PointSpread, SameForOneThreadAndMany) {
   PhantomOptions p;
   p.kind = PhantomKind::FiveMaterials;

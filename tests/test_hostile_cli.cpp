@@ -120,6 +120,8 @@ TEST_F(HostileCli, MessagesSayWhatIsWrongWithTheValueAsTyped) {
   expectContains({"phantom", "--seed", "-4", "-q", "-o", out("s.nrrd")}, "--seed: -4 must not be negative");
   expectContains({"phantom", "--kind", "container", "--tilt", "20", "-q", "-o", out("t.nrrd")}, "--tilt: 20 is outside [0, 12] degrees");
   expectContains({"phantom", "--kind", "nested", "--tilt", "5", "-q", "-o", out("t.nrrd")}, "--tilt: only the container's holder can be tilted");
+  expectContains({"phantom", "--kind", "thinlayer", "--layer", "0.5", "-q", "-o", out("t.nrrd")}, "--layer: 0.5 is outside [1, 16] voxels");
+  expectContains({"phantom", "--kind", "nested", "--layer", "4", "-q", "-o", out("t.nrrd")}, "--layer: only the thin layer has a skin");
   EXPECT_FALSE(fs::exists(out("t.nrrd")));
 }
 

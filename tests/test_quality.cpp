@@ -390,6 +390,43 @@ TEST(QualityOptions, KernelFromSpreadRule) {
   EXPECT_EQ(spreadTailCut(0.5, 0.3), 0.3);  // never lowered
   EXPECT_TRUE(AnalysisOptions{}.kernelFromSpread);
   EXPECT_FALSE(thesisMethod().analysis.kernelFromSpread);
+  // Applied: both follow a measured spread, nothing an unmeasured one; with a thin layer named the
+  // kernel stays (the layer widens the strongest edges) and the cut still follows.
+  PointSpread wide, sharp, none;
+  wide.sigma = 1.3, sharp.sigma = 0.75;
+  LhOptions lh;
+  EXPECT_TRUE(applyKernelFromSpread(wide, lh));
+  EXPECT_EQ(lh.derivatives.sigma, 1.3);
+  EXPECT_EQ(lh.tailRelativeThreshold, 0.1);
+  LhOptions untouched;
+  EXPECT_FALSE(applyKernelFromSpread(none, untouched));
+  EXPECT_EQ(untouched.derivatives.sigma, 1.0);
+  LhOptions layered;
+  layered.thinLayers.push_back(ThinLayer{});
+  EXPECT_TRUE(applyKernelFromSpread(wide, layered));
+  EXPECT_EQ(layered.derivatives.sigma, 1.0);
+  EXPECT_TRUE(applyKernelFromSpread(sharp, layered));
+  EXPECT_NEAR(layered.tailRelativeThreshold, 0.2, 1e-12);
+}
+
+// A thin layer of 2 voxels with its value given (--thin-layer): its strongest edges, the skin and
+// the bone joined by the blur, measure 1.5 and widened the kernel to 1.5, costing air|skin its
+// purity (0.89); with a layer named the kernel stays and every target is met (0.98, coverage 0.87).
+TEST(QualityScores, KnownLayerKeepsTheKernel) {
+  QualityCase qc = suiteCase("thinlayer", 64);
+  qc.phantom.layerVoxels = 2;
+  const Truth truth = computeTruth(qc.phantom);
+  Session s(makeCaseVolume(qc));
+  Method known = defaultMethod();
+  known.knownLayers = true;
+  const CaseResult r = evaluate(s, qc, truth, known);
+  ASSERT_TRUE(s.analyze().pointSpread && s.analyze().pointSpread->measured());
+  EXPECT_GT(s.analyze().pointSpread->sigma, 1.3);
+  EXPECT_EQ(s.analyze().derivatives.sigma, 1.0);
+  EXPECT_TRUE(r.allOwn());
+  EXPECT_GT(r.minPurity(), 0.95);
+  EXPECT_GT(r.minCoverage(), 0.8);
+  EXPECT_GT(r.minVisibility(), 0.05);
 }
 
 // The tails from the noise (the default) on the five materials at 64 a side: the noise (sigma 3.3
@@ -473,6 +510,22 @@ TEST(QualityScores, KnownThinLayerGivesTheSkinItsTwoBoundaries) {
   EXPECT_EQ(boundary(now, "air|skin").bestName, "boundary 18|100");
   EXPECT_EQ(boundary(now, "skin|bone").bestName, "boundary 100|201");
   EXPECT_TRUE(suiteCase("nested-low", kSide).knownLayers.empty());
+}
+
+// A skin 4 voxels thick is resolved (the thesis' method finds both its boundaries), but its two
+// edges, read as one wide edge, once widened the kernel to 1.5 and merged them into one cluster
+// (purity 0.35). Not measured now (a staircase), it keeps the kernel and meets every target.
+TEST(QualityScores, ThickerSkinKeepsItsTwoBoundariesWithTheDefaults) {
+  QualityCase qc = suiteCase("thinlayer", 48);
+  qc.phantom.layerVoxels = 4;
+  const Truth truth = computeTruth(qc.phantom);
+  Session s(makeCaseVolume(qc));
+  const CaseResult r = evaluate(s, qc, truth, defaultMethod());
+  EXPECT_FALSE(s.analyze().pointSpread && s.analyze().pointSpread->measured());
+  EXPECT_TRUE(r.allOwn());
+  EXPECT_GT(r.minPurity(), 0.9);
+  EXPECT_GT(r.minCoverage(), 0.8);
+  EXPECT_GT(r.minVisibility(), 0.05);
 }
 
 // The holders split at their necks (the default) on the container at 48 voxels a side, where the

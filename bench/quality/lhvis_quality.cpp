@@ -8,6 +8,8 @@
 //             geometry and the truth stay; docs/quality.md, "Other noise draws")
 //   --blur S: the phantoms' point spread sigma S voxels instead of 1 (the truth's bands, 3 sigma
 //             wide, follow it; docs/quality.md, "Other point spreads")
+//   --layer T: the thin layer's skin T voxels thick instead of 1.5 (docs/quality.md, "Thin layers
+//              of other thicknesses"; the other cases do not change)
 //   --pictures DIR: also writes each case's automatic picture by each method, DIR/CASE_METHOD.png
 //                   (192 x 192, azimuth 30, elevation 25: what `lhvis render --tf auto` draws)
 //   lhvis_quality --ranges FILE...   (whether the default robust range narrows each volume's)
@@ -142,6 +144,7 @@ int run(int argc, char** argv) {
   int side = 64;
   uint64_t seed = PhantomOptions{}.seed;
   double blur = PhantomOptions{}.blurSigma;
+  double layer = PhantomOptions{}.layerVoxels;
   std::string caseList, methodList, jsonPath = "quality.json", markdownPath, picturesDir;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -158,6 +161,8 @@ int run(int argc, char** argv) {
       seed = std::stoull(next());
     else if (a == "--blur")
       blur = std::stod(next());
+    else if (a == "--layer")
+      layer = std::stod(next());
     else if (a == "--cases")
       caseList = next();
     else if (a == "--methods")
@@ -208,7 +213,7 @@ int run(int argc, char** argv) {
       return 0;
     } else {
       std::fprintf(stderr,
-                   "usage: lhvis_quality [--side N] [--seed N] [--blur S] [--cases a,b] [--methods m,n] [--json FILE] [--markdown FILE]\n"
+                   "usage: lhvis_quality [--side N] [--seed N] [--blur S] [--layer T] [--cases a,b] [--methods m,n] [--json FILE] [--markdown FILE]\n"
                    "       lhvis_quality --ranges FILE... | --shares FILE...\n");
       return 2;
     }
@@ -221,7 +226,13 @@ int run(int argc, char** argv) {
     for (const std::string& n : splitList(caseList)) chosen.push_back(suiteCase(n, side));
     cases = chosen;
   }
-  for (QualityCase& qc : cases) qc.phantom.seed = seed, qc.phantom.blurSigma = blur;
+  for (QualityCase& qc : cases) {
+    qc.phantom.seed = seed, qc.phantom.blurSigma = blur;
+    if (qc.phantom.kind == PhantomKind::ThinLayer) {
+      qc.phantom.layerVoxels = layer;
+      if (layer != PhantomOptions{}.layerVoxels) qc.description = fmt::format("bone under a {}-voxel skin", layer);
+    }
+  }
   std::vector<Method> methods = allMethods();
   if (!methodList.empty()) {
     std::vector<Method> chosen;
@@ -286,7 +297,8 @@ int run(int argc, char** argv) {
   md += fmt::format("Quality suite: {} cases at {} voxels per side, {} methods{}, {:.1f} s.\n\n", cases.size(), side,
                     methods.size(),
                     (seed == PhantomOptions{}.seed ? std::string() : fmt::format(", noise seed {}", seed)) +
-                        (blur == PhantomOptions{}.blurSigma ? std::string() : fmt::format(", point spread sigma {}", blur)),
+                        (blur == PhantomOptions{}.blurSigma ? std::string() : fmt::format(", point spread sigma {}", blur)) +
+                        (layer == PhantomOptions{}.layerVoxels ? std::string() : fmt::format(", thin layer {} voxels", layer)),
                     seconds);
   md +=
       "| case | method | bins (range) | bandwidth | clusters | own / boundaries | min purity | min coverage | min "

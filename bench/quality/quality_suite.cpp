@@ -151,8 +151,8 @@ Truth computeTruth(const PhantomOptions& p) {
 
   const Dims d = p.dims;
   // The material at every voxel centre: a voxel whose box of centres reaching one voxel past the
-  // radius holds its own material only is inside it (every region of the phantoms is at least 1.5
-  // voxels thick, so one within the radius has a centre in that box); the others are searched.
+  // radius holds its own material only is inside it (every region of the phantoms is at least one
+  // voxel thick, so one within the radius has a centre in that box); the others are searched.
   std::vector<uint8_t> centre(static_cast<std::size_t>(d.count()));
   parallelFor(0, d.z, 1, [&](int64_t z0, int64_t z1) {
     for (int64_t z = z0; z < z1; ++z)

@@ -317,7 +317,7 @@ for analyze.)");
   m.def(
       "phantom",
       [](const std::string& kind, const py::object& size, const std::optional<py::object>& spacing, double blur,
-         double noise, int64_t seed, const std::string& type, double tilt) {
+         double noise, int64_t seed, const std::string& type, double tilt, double layer) {
         PhantomOptions p;
         const auto k = parsePhantomKind(kind);
         if (!k) raise(PyExc_ValueError, "kind " + kind + ": unknown phantom (nested, balls, junction, container, thinlayer, five)");
@@ -342,6 +342,7 @@ for analyze.)");
         p.blurSigma = blur;
         p.noiseFraction = noise;
         p.tiltDegrees = tilt;
+        p.layerVoxels = layer;
         if (seed < 0) raise(PyExc_ValueError, fmt::format("seed: {} must not be negative", seed));
         p.seed = static_cast<uint64_t>(seed);
         const auto t = parseVoxelType(type);
@@ -355,6 +356,7 @@ for analyze.)");
         names.add("PhantomOptions.blurSigma", "blur");
         names.add("PhantomOptions.noiseFraction", "noise");
         names.add("PhantomOptions.tiltDegrees", "tilt");
+        names.add("PhantomOptions.layerVoxels", "layer");
         std::optional<Volume> v;
         names.run([&] {
           py::gil_scoped_release release;
@@ -367,11 +369,12 @@ for analyze.)");
       },
       py::arg("kind") = "nested", py::kw_only(), py::arg("size") = 64, py::arg("spacing") = py::none(),
       py::arg("blur") = 1.0, py::arg("noise") = 0.015, py::arg("seed") = 1, py::arg("type") = "uint8",
-      py::arg("tilt") = 0.0,
+      py::arg("tilt") = 0.0, py::arg("layer") = PhantomOptions{}.layerVoxels,
       R"(A synthetic CT-like volume with known materials, as `lhvis phantom` writes it: kind nested (air,
 tissue, bone spheres), balls, junction, container, thinlayer (bone under a 1.5-voxel skin) or five (five materials); size N or (x, y, z); spacing (x, y, z) mm;
 blur (point spread sigma, voxels); noise (fraction of the air-bone contrast); seed; type; tilt (the
-container only: its holder turned by this many degrees about y, 0 to 12).)");
+container only: its holder turned by this many degrees about y, 0 to 12); layer (the thinlayer only:
+its skin's thickness in voxels of the smallest spacing, 1 to 16).)");
 
   m.def(
       "set_threads",

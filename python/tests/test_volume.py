@@ -37,6 +37,13 @@ def test_phantom_matches_the_command_line(phantom_file, work):
     assert not np.array_equal(tilted.array, lhvis.phantom("container", size=32).array)
     with pytest.raises(ValueError, match="tilt"):
         lhvis.phantom("nested", size=8, tilt=5)
+    t = work / "thick_skin.nrrd"
+    run_cli("phantom", "--kind", "thinlayer", "--layer", "4", "--size", "32", "-o", t, "-q")
+    thick = lhvis.phantom("thinlayer", size=32, layer=4)
+    assert np.array_equal(thick.array, lhvis.read(t).array)
+    assert not np.array_equal(thick.array, lhvis.phantom("thinlayer", size=32).array)
+    with pytest.raises(ValueError, match="layer"):
+        lhvis.phantom("nested", size=8, layer=4)
 
 
 def test_read_array_is_a_read_only_view_that_outlives_the_volume(phantom_file):

@@ -234,6 +234,7 @@ std::string matchedKernelNote(const DerivativeOptions& applied, const Vec3d& spa
 namespace {
 constexpr int64_t kThinWallSteps = 3;
 constexpr double kThinWallFraction = 0.3;
+constexpr double kStairRise = 0.1;  // above the noise of the derivative (0.03 of the peak at the suite's loudest)
 PointSpread pointSpreadOfBlock(const Volume& block);
 }  // namespace
 
@@ -326,15 +327,29 @@ PointSpread pointSpreadOfBlock(const Volume& v) {
             for (int b = 0; b < 3; ++b)
               if (b != a) others += static_cast<double>(der[b][i]) * der[b][i];
             if (!(std::sqrt(others) < kEdgeDominance * peak)) continue;
-            int64_t lo = -1, hi = 1;
-            while (j + lo > 0 && std::abs(da[i + lo * sa]) >= 0.1 * peak && lo > -kSpreadRunSteps) --lo;
-            while (j + hi < na - 1 && std::abs(da[i + hi * sa]) >= 0.1 * peak && hi < kSpreadRunSteps) ++hi;
+            // The run down to a tenth of the peak on each side. One that rises again, by more than
+            // kStairRise of the peak over the least derivative of the same sign on the way, holds
+            // a second edge of the same sign (a layer a few voxels thick: two steps up, which the
+            // run would read as one wide edge) and is left out.
+            const double sign = da[i] > 0 ? 1 : -1;
+            bool stair = false;
+            auto runEnd = [&](int64_t step) {
+              int64_t t = step;
+              double least = peak;
+              for (; j + t > 0 && j + t < na - 1 && std::abs(t) < kSpreadRunSteps && std::abs(da[i + t * sa]) >= 0.1 * peak; t += step) {
+                const double m = sign * da[i + t * sa];
+                if (m >= 0.1 * peak && m > least + kStairRise * peak) stair = true;  // of the same sign
+                least = std::min(least, m);
+              }
+              return t;
+            };
+            const int64_t lo = runEnd(-1), hi = runEnd(1);
+            if (stair) continue;
             if (lo <= -kSpreadRunSteps || hi >= kSpreadRunSteps || j + lo <= 0 || j + hi >= na - 1) continue;
             if (!(before > 0 && after > 0)) continue;
             // A thin wall: the derivative of the opposite sign within kThinWallSteps past either
             // end of the run, above kThinWallFraction of the peak (the wall's other edge).
             {
-              const double sign = da[i] > 0 ? 1 : -1;
               bool wall = false;
               for (int64_t t = 0; t < kThinWallSteps && !wall; ++t) {
                 if (j + lo - t >= 0 && -sign * da[i + (lo - t) * sa] > kThinWallFraction * peak) wall = true;

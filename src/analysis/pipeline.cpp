@@ -144,7 +144,11 @@ PointSpread analysisPointSpread(const Volume& v, const AnalysisOptions& o, const
 
 bool applyKernelFromSpread(const PointSpread& s, LhOptions& lh) {
   if (!s.measured()) return false;
-  lh.derivatives.sigma = spreadKernelSigma(s.sigma, lh.derivatives.sigma);
+  // A layer the user names (--thin-layer) is one the blur joins to its neighbour's edge: the
+  // strongest edges' width is then the layer's as much as the point spread's, and a wider kernel
+  // blurs the layer further (the thin layer of 2 to 3 voxels with its value given: purity 0.89
+  // against 0.96-0.98; docs/quality.md, "Thin layers of other thicknesses"). The kernel stays.
+  if (lh.thinLayers.empty()) lh.derivatives.sigma = spreadKernelSigma(s.sigma, lh.derivatives.sigma);
   lh.tailRelativeThreshold = spreadTailCut(s.sigma, lh.tailRelativeThreshold);
   return true;
 }

@@ -102,7 +102,8 @@ ValueRange robustHistogramRange(const ValueRange& full, const std::vector<uint64
 // AnalysisOptions::kernelFromSpread, in pieces the streamed analysis shares: whether it applies
 // (asked for, the Gaussian kernel, equal spacing); the spread of v's central block (edgeWidthBlock,
 // edgeWidthColumns; despiked first as the analysis despikes, with lh's threshold range); the
-// kernel's sigma and the tails' cut it gives (false, lh untouched, where it was not measured);
+// kernel's sigma and the tails' cut it gives (false, lh untouched, where it was not measured; the
+// kernel kept where lh names thin layers);
 // and the user's note on what was applied.
 bool wantsKernelFromSpread(const AnalysisOptions& o, const LhOptions& lh, const Vec3d& spacing);
 PointSpread analysisPointSpread(const Volume& v, const AnalysisOptions& o, const LhOptions& lh);

@@ -48,7 +48,7 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
   cmd->add_flag("--no-kernel-from-spread", o.noKernelFromSpread,
                 "Keep --sigma and --tail-relative as given; by default they follow the data's point spread, measured "
                 "on a central block through a Gaussian of sigma 1 (equal spacing only): a spread wider than --sigma "
-                "by a tenth widens the Gaussian kernel to it (at most 1.5 voxels; never narrowed), one sharper than "
+                "by a tenth widens the Gaussian kernel to it (at most 1.5 voxels; never narrowed; kept with --thin-layer), one sharper than "
                 "0.9 raises the faint tails' cut up to 0.2 at 0.75, so that the labels' bands follow the "
                 "partial-volume region; where the strongest edges are thin walls it is not measured and nothing "
                 "changes (report.json: point_spread_voxels, kernel_sigma_voxels, tail_relative_applied)")

@@ -20,6 +20,7 @@ struct PhantomCliOptions {
   double blur = 1.0;
   double noise = 0.015;
   double tilt = 0;
+  double layer = PhantomOptions{}.layerVoxels;
   int64_t seed = 1;  // signed, so that -4 is refused instead of wrapped to 2^64 - 4
   std::string type = "uint8";
   std::string output;
@@ -38,6 +39,7 @@ void runPhantom(const PhantomCliOptions& o) {
   p.blurSigma = o.blur;
   p.noiseFraction = o.noise;
   p.tiltDegrees = o.tilt;
+  p.layerVoxels = o.layer;
   if (o.seed < 0) throw InputError("--seed", fmt::format("{} must not be negative", o.seed));
   p.seed = static_cast<uint64_t>(o.seed);
   const auto t = parseVoxelType(o.type);
@@ -77,6 +79,8 @@ void addPhantomCommand(CLI::App& app) {
   cmd->add_option("--tilt", o->tilt,
                   "container only: the holder turned by this many degrees about y (0 to 12), running through the volume askew")
       ->capture_default_str();
+  cmd->add_option("--layer", o->layer, "thinlayer only: the skin's thickness in voxels of the smallest spacing (1 to 16)")
+      ->capture_default_str();
   cmd->add_option("--seed", o->seed, "Noise seed")->capture_default_str();
   cmd->add_option("--type", o->type, "Voxel type (uint8: air 20, tissue 100, bone 200; int16: Hounsfield units)")
       ->capture_default_str();
@@ -89,6 +93,7 @@ void addPhantomCommand(CLI::App& app) {
   names->add("PhantomOptions.spacing", "--spacing");
   names->add("PhantomOptions.blurSigma", "--blur");
   names->add("PhantomOptions.tiltDegrees", "--tilt");
+  names->add("PhantomOptions.layerVoxels", "--layer");
   names->add("PhantomOptions.noiseFraction", "--noise");
   cmd->callback([o, names] { runWithFlagNames(*names, [&] { runPhantom(*o); }); });
 }

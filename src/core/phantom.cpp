@@ -83,8 +83,8 @@ Vec3d containerFrame(const Vec3d& p, double tilt) {
 }
 
 // The thin layer: a bone ball of radius kLayerBallRadius (fraction of the smallest side) under a
-// skin kLayerVoxels voxels (of the smallest spacing) thick.
-constexpr double kLayerBallRadius = 0.3, kLayerVoxels = 1.5;
+// skin PhantomOptions::layerVoxels voxels (of the smallest spacing) thick.
+constexpr double kLayerBallRadius = 0.3;
 
 // Five materials (fractions of the smallest side, about the centre): a ball of a, radius kFiveA;
 // inside it a ball of b (radius kFiveB, centre kFiveBX along x) around a ball of c (kFiveC, same
@@ -92,7 +92,7 @@ constexpr double kLayerBallRadius = 0.3, kLayerVoxels = 1.5;
 // the side clear of the others.
 constexpr double kFiveA = 0.44, kFiveB = 0.22, kFiveBX = -0.12, kFiveC = 0.08, kFiveD = 0.045, kFiveDX = 0.27;
 
-double layerThickness(const PhantomOptions& o) { return kLayerVoxels * std::min({o.spacing.x, o.spacing.y, o.spacing.z}); }
+double layerThickness(const PhantomOptions& o) { return o.layerVoxels * std::min({o.spacing.x, o.spacing.y, o.spacing.z}); }
 
 // The interval |x| < a seen through a 1D Gaussian of standard deviation s.
 double blurredInterval(double x, double a, double s) { return normalCdf((a - x) / s) - normalCdf((-a - x) / s); }
@@ -118,6 +118,9 @@ void validate(const PhantomOptions& o) {
   optcheck::real("PhantomOptions.tiltDegrees", o.tiltDegrees, 0, kMaxTiltDegrees, "degrees");
   if (o.tiltDegrees != 0 && o.kind != PhantomKind::Container)
     throw OptionError("PhantomOptions.tiltDegrees", "only the container's holder can be tilted");
+  optcheck::real("PhantomOptions.layerVoxels", o.layerVoxels, 1, 16, "voxels");
+  if (o.layerVoxels != PhantomOptions{}.layerVoxels && o.kind != PhantomKind::ThinLayer)
+    throw OptionError("PhantomOptions.layerVoxels", "only the thin layer has a skin");
 }
 
 }  // namespace

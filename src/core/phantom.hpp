@@ -21,8 +21,9 @@ enum class PhantomKind {
   // it touches the volume's border). The object's boundary with air and the holder's lie close
   // in LH space: only their connectivity tells them apart.
   Container,
-  // A bone ball under a skin only kLayerVoxels (1.5) voxels of the smallest spacing thick, in air:
-  // the skin's intensity never reaches its plateau, so LH paths run from air nearly to bone.
+  // A bone ball under a skin only PhantomOptions::layerVoxels (1.5) voxels of the smallest spacing
+  // thick, in air: the skin's intensity never reaches its plateau, so LH paths run from air nearly
+  // to bone.
   ThinLayer,
   // Five materials whose boundaries differ in size by two orders of magnitude: air around a large
   // ball of a, holding a ball of b (with a small ball of c inside it) and a tiny ball of d. The
@@ -44,6 +45,10 @@ struct PhantomOptions {
   // narrowed by half the side times tan(tilt) so that it still leaves through the z faces alone.
   // 0 to 12 (0: the upright holder, bit for bit).
   double tiltDegrees = 0;
+  // The thin layer only: its skin's thickness in voxels of the smallest spacing, 1 to 16 (1.5 by
+  // default: below the resolution under the default PSF; docs/quality.md, "Thin layers of other
+  // thicknesses").
+  double layerVoxels = 1.5;
   uint64_t seed = 1;
   VoxelType type = VoxelType::UInt8;
 };
