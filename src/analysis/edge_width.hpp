@@ -101,7 +101,9 @@ std::string matchedKernelNote(const DerivativeOptions& applied, const Vec3d& spa
 // derivative's magnitudes |d| (at least kSpreadMinCandidates of them) that are local maxima along
 // it, with the other components below kEdgeDominance of it; around each, the run down to a tenth
 // of its peak on each side (at most kSpreadRunSteps voxels; a run that meets the opposite slope
-// within 3 voxels past its end, a thin wall's other side, is left out); the rise D over it, the
+// within 3 voxels past its end, a thin wall's other side, is left out, and so is one that rises
+// again by more than a tenth of the peak, a second edge of the same sign: a layer 4 to 6 voxels
+// thick, whose two edges one run would read as one edge 3 voxels wide); the rise D over it, the
 // trapezoids of d (the smoothed values' difference); the peak from a parabola through the
 // logarithms of |d| at the three samples around it (exact for a Gaussian, wherever the edge lies
 // between samples). A blurred step of sigma s seen through the kernel of sigma k has
