@@ -10,6 +10,8 @@
 //             wide, follow it; docs/quality.md, "Other point spreads")
 //   --layer T: the thin layer's skin T voxels thick instead of 1.5 (docs/quality.md, "Thin layers
 //              of other thicknesses"; the other cases do not change)
+//   --slices R: the anisotropic spheres' slices R times as thick as the pixels instead of 2.5
+//               (as many fewer slices; docs/quality.md, "Other slice thicknesses")
 //   --pictures DIR: also writes each case's automatic picture by each method, DIR/CASE_METHOD.png
 //                   (192 x 192, azimuth 30, elevation 25: what `lhvis render --tf auto` draws)
 //   lhvis_quality --ranges FILE...   (whether the default robust range narrows each volume's)
@@ -145,6 +147,7 @@ int run(int argc, char** argv) {
   uint64_t seed = PhantomOptions{}.seed;
   double blur = PhantomOptions{}.blurSigma;
   double layer = PhantomOptions{}.layerVoxels;
+  double slices = 0;  // 0: the suite's own
   std::string caseList, methodList, jsonPath = "quality.json", markdownPath, picturesDir;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -163,6 +166,8 @@ int run(int argc, char** argv) {
       blur = std::stod(next());
     else if (a == "--layer")
       layer = std::stod(next());
+    else if (a == "--slices")
+      slices = std::stod(next());
     else if (a == "--cases")
       caseList = next();
     else if (a == "--methods")
@@ -213,7 +218,7 @@ int run(int argc, char** argv) {
       return 0;
     } else {
       std::fprintf(stderr,
-                   "usage: lhvis_quality [--side N] [--seed N] [--blur S] [--layer T] [--cases a,b] [--methods m,n] [--json FILE] [--markdown FILE]\n"
+                   "usage: lhvis_quality [--side N] [--seed N] [--blur S] [--layer T] [--slices R] [--cases a,b] [--methods m,n] [--json FILE] [--markdown FILE]\n"
                    "       lhvis_quality --ranges FILE... | --shares FILE...\n");
       return 2;
     }
@@ -231,6 +236,11 @@ int run(int argc, char** argv) {
     if (qc.phantom.kind == PhantomKind::ThinLayer) {
       qc.phantom.layerVoxels = layer;
       if (layer != PhantomOptions{}.layerVoxels) qc.description = fmt::format("bone under a {}-voxel skin", layer);
+    }
+    if (slices > 0 && qc.name == "anisotropic") {
+      qc.phantom.spacing.z = slices;
+      qc.phantom.dims.z = std::max<int64_t>(8, std::lround(side / slices));
+      qc.description = fmt::format("nested spheres, slices {} times as thick", slices);
     }
   }
   std::vector<Method> methods = allMethods();
@@ -298,7 +308,8 @@ int run(int argc, char** argv) {
                     methods.size(),
                     (seed == PhantomOptions{}.seed ? std::string() : fmt::format(", noise seed {}", seed)) +
                         (blur == PhantomOptions{}.blurSigma ? std::string() : fmt::format(", point spread sigma {}", blur)) +
-                        (layer == PhantomOptions{}.layerVoxels ? std::string() : fmt::format(", thin layer {} voxels", layer)),
+                        (layer == PhantomOptions{}.layerVoxels ? std::string() : fmt::format(", thin layer {} voxels", layer)) +
+                        (slices > 0 ? fmt::format(", slices {} times as thick", slices) : std::string()),
                     seconds);
   md +=
       "| case | method | bins (range) | bandwidth | clusters | own / boundaries | min purity | min coverage | min "
