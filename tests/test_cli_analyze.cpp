@@ -575,7 +575,18 @@ TEST(CliAnalyze, KernelFromSpreadFollowsTheMeasuredSpreadByDefault) {
       test::runLhvis({"analyze", thick, "-o", (tmp / "thick").string(), "--no-cache"});
   ASSERT_EQ(slices.exitCode, 0) << slices.err;
   EXPECT_EQ(slices.err.find("point spread"), std::string::npos) << slices.err;
-  EXPECT_EQ(nlohmann::json::parse(slurp(tmp / "thick" / "report.json"))["parameters"]["sigma"].get<double>(), 1.0);
+  const auto t = nlohmann::json::parse(slurp(tmp / "thick" / "report.json"))["parameters"];
+  EXPECT_EQ(t["sigma"].get<double>(), 1.0);
+  // There the tails' cut follows the width across the slices the matched kernel narrowed.
+  EXPECT_NE(slices.err.find("note: the faint tails' cut 0.2, following the edges' width across the slices"), std::string::npos)
+      << slices.err;
+  EXPECT_DOUBLE_EQ(t["tail_relative_applied"].get<double>(), 0.2);
+  EXPECT_LT(t["kernel_axis_scale"][2].get<double>(), 0.6);
+  const test::RunResult kept =
+      test::runLhvis({"analyze", thick, "-o", (tmp / "thick-kept").string(), "--no-cache", "--no-kernel-from-spread"});
+  ASSERT_EQ(kept.exitCode, 0) << kept.err;
+  EXPECT_EQ(kept.err.find("faint tails' cut"), std::string::npos) << kept.err;
+  EXPECT_TRUE(slurp(tmp / "thick" / "labels.nrrd") != slurp(tmp / "thick-kept" / "labels.nrrd"));
 }
 
 // The tails from the noise (the default): the tails' threshold is lowered on the five materials

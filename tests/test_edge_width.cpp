@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "analysis/edge_width.hpp"
+#include "analysis/lh.hpp"
 #include "analysis/pipeline.hpp"
 #include "core/parallel.hpp"
 #include "core/phantom.hpp"
@@ -118,6 +119,31 @@ TEST(EdgeWidth, ScaleStaysBetweenVoxelsAndMillimetres) {
   w.sigma = {1.0, 1.0, 0.5};
   w.edges = {100, 100, kMinEdgeSamples - 1};
   EXPECT_EQ(matchedAxisScale(w, thick), (Vec3d{1, 1, 1}));
+}
+
+// The tails' cut on thick slices: where the matched kernel narrowed an axis, its width in voxels
+// (the sharpest such) sets the cut by spreadTailCut's rule; elsewhere the requested one.
+TEST(EdgeWidth, TailCutFollowsTheNarrowedAxis) {
+  const Vec3d thick{1, 1, 2.5};
+  EdgeWidths w;
+  w.edges = {100, 100, 100};
+  w.sigma = {1.0, 1.0, 0.43};
+  DerivativeOptions o;
+  const DerivativeOptions m = matchedKernel(o, thick, w);
+  ASSERT_LT(m.axisScale.z, 1.0);
+  EXPECT_EQ(matchedTailCut(w, m, 0.1), spreadTailCut(0.43, 0.1));
+  EXPECT_NEAR(matchedTailCut(w, m, 0.1), 0.2, 1e-12);
+  EXPECT_EQ(matchedTailCut(w, m, 0.3), 0.3);  // never lowered
+  w.sigma = {1.0, 1.0, 0.85};
+  const DerivativeOptions mild = matchedKernel(o, thick, w);
+  ASSERT_LT(mild.axisScale.z, 1.0);
+  EXPECT_NEAR(matchedTailCut(w, mild, 0.1), spreadTailCut(0.85, 0.1), 1e-12);
+  EXPECT_GT(matchedTailCut(w, mild, 0.1), 0.1);
+  EXPECT_EQ(matchedTailCut(w, o, 0.1), 0.1);  // nothing narrowed
+  LhOptions lh;
+  lh.tailRelativeThreshold = 0.2;
+  EXPECT_NE(matchedTailNote(lh, 0.1).find("the faint tails' cut 0.2"), std::string::npos);
+  EXPECT_TRUE(matchedTailNote(lh, 0.2).empty());
 }
 
 // What the analysis does with it: thick slices get the narrower kernel along z, equal spacing and

@@ -512,6 +512,29 @@ TEST(QualityScores, KnownThinLayerGivesTheSkinItsTwoBoundaries) {
   EXPECT_TRUE(suiteCase("nested-low", kSide).knownLayers.empty());
 }
 
+// Slices 3 mm thick (the anisotropic spheres with --slices 3): across them the matched kernel is
+// nearly a central difference, which reaches a whole slice past an edge, and with the tails cut
+// at a tenth of the peak the boundaries took material voxels (purity 0.89). The cut following the
+// narrowed axis' width (0.35 voxels: 0.2) meets every target (purity 0.96, coverage 0.92).
+TEST(QualityScores, ThickSlicesCutTheTailsByTheirWidth) {
+  QualityCase qc = suiteCase("anisotropic", 64);
+  qc.phantom.spacing.z = 3;
+  qc.phantom.dims.z = 21;
+  const Truth truth = computeTruth(qc.phantom);
+  Session s(makeCaseVolume(qc));
+  Method plain = defaultMethod();
+  plain.analysis.kernelFromSpread = false;
+  const CaseResult before = evaluate(s, qc, truth, plain);
+  const CaseResult now = evaluate(s, qc, truth, defaultMethod());
+  EXPECT_LT(before.minPurity(), 0.9);
+  EXPECT_NEAR(s.analyze().tailRelativeApplied, 0.2, 1e-12);
+  EXPECT_LT(s.analyze().derivatives.axisScale.z, 0.5);
+  EXPECT_TRUE(now.allOwn());
+  EXPECT_GT(now.minPurity(), 0.93);
+  EXPECT_GT(now.minCoverage(), 0.85);
+  EXPECT_GT(now.minVisibility(), 0.05);
+}
+
 // A skin 4 voxels thick is resolved (the thesis' method finds both its boundaries), but its two
 // edges, read as one wide edge, once widened the kernel to 1.5 and merged them into one cluster
 // (purity 0.35). Not measured now (a staircase), it keeps the kernel and meets every target.

@@ -121,7 +121,8 @@ std::vector<Case> cases() {
     v.push_back(c);
   }
   {
-    // Thick slices: the matched kernel (KernelUnits::Auto) measures the same block of slices.
+    // Thick slices: the matched kernel (KernelUnits::Auto) measures the same block of slices, and
+    // the tails' cut follows the narrowed axis (0.2) as in core.
     Case c;
     c.name = "nested-uint8-thick-slices-matched-kernel";
     c.phantom.dims = {64, 64, 26};

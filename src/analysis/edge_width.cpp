@@ -10,6 +10,7 @@
 #include <fmt/format.h>
 
 #include "analysis/derivatives.hpp"
+#include "analysis/lh.hpp"
 #include "core/memory.hpp"
 #include "core/normal.hpp"
 #include "core/parallel.hpp"
@@ -220,6 +221,21 @@ Vec3d matchedAxisScale(const EdgeWidths& w, const Vec3d& spacing) {
     scale[a] = f > kScaleTolerance ? 1.0 : f;
   }
   return scale;
+}
+
+double matchedTailCut(const EdgeWidths& w, const DerivativeOptions& matched, double requested) {
+  double sharpest = 0;
+  for (int a = 0; a < 3; ++a)
+    if (matched.axisScale[a] != 1.0 && axisMeasured(w, a))
+      sharpest = sharpest > 0 ? std::min(sharpest, w.sigma[static_cast<std::size_t>(a)]) : w.sigma[static_cast<std::size_t>(a)];
+  return sharpest > 0 ? spreadTailCut(sharpest, requested) : requested;
+}
+
+std::string matchedTailNote(const LhOptions& applied, double requested) {
+  if (!applied.tails() || applied.tailRelativeThreshold == requested) return {};
+  return fmt::format("the faint tails' cut {:.3g}, following the edges' width across the slices the matched kernel narrowed "
+                     "(--no-kernel-from-spread: {:.3g})",
+                     applied.tailRelativeThreshold, requested);
 }
 
 std::string matchedKernelNote(const DerivativeOptions& applied, const Vec3d& spacing) {

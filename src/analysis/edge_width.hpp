@@ -32,6 +32,8 @@
 
 namespace lhvis {
 
+struct LhOptions;
+
 inline constexpr double kEdgeQuantile = 0.002;    // the strongest 0.2% of an axis' differences
 inline constexpr double kEdgeDominance = 0.3;     // the gradient's other components (per mm) below 0.3 of it
 inline constexpr int kEdgeRunSteps = 8;           // a run longer than this is no edge of the block
@@ -81,6 +83,14 @@ bool needsEdgeWidths(const DerivativeOptions& o, const Vec3d& spacing);
 // needsEdgeWidths. The second form takes widths already measured on edgeWidthBlock's slices.
 DerivativeOptions matchedKernel(const Volume& v, const DerivativeOptions& o);
 DerivativeOptions matchedKernel(const DerivativeOptions& o, const Vec3d& spacing, const EdgeWidths& w);
+
+// The faint tails' cut where the matched kernel narrowed an axis (thick slices resolved): across
+// the slices the kernel is nearly a central difference, which reaches a whole slice past an edge,
+// so the cut follows the narrowed axes' sharpest width in voxels by spreadTailCut's rule (a
+// width of 0.43 voxels across 2.5 mm slices: 0.2). requested elsewhere.
+double matchedTailCut(const EdgeWidths& w, const DerivativeOptions& matched, double requested);
+// The user's note on it (empty where the cut is the requested one, or there are no tails).
+std::string matchedTailNote(const LhOptions& applied, double requested);
 
 // Whether axis a's width was measured: at least kMinEdgeSamples edges, sigma at least
 // kMeasurableSigma (matchedAxisScale leaves the kernel in voxels otherwise).

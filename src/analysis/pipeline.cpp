@@ -169,7 +169,12 @@ LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o) { return lhOpt
 
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o, NoiseEstimate* noise, std::optional<PointSpread>* spread) {
   LhOptions lh = o.lh;
-  lh.derivatives = matchedKernel(v, lh.derivatives);
+  if (needsEdgeWidths(lh.derivatives, v.geometry().spacing)) {
+    const auto [z0, z1] = edgeWidthBlock(v.dims());
+    const EdgeWidths w = measureEdgeWidths(v, z0, z1);
+    lh.derivatives = matchedKernel(lh.derivatives, v.geometry().spacing, w);
+    if (o.kernelFromSpread) lh.tailRelativeThreshold = matchedTailCut(w, lh.derivatives, lh.tailRelativeThreshold);
+  }
   if (o.histogramPercentile > 0 && lh.thresholdRange <= 0) {
     const ValueRange r = histogramRange(v, o);
     if (r.width() < v.range().width()) lh.thresholdRange = r.width();

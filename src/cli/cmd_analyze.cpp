@@ -156,7 +156,12 @@ void runAnalyze(const AnalyzeOptions& o) {
     const AnalysisResult& applied = session.analyze();
     if (std::string note = matchedKernelNote(applied.derivatives, session.geometry().spacing); !note.empty())
       std::fprintf(stderr, "note: %s\n", note.c_str());
-    if (applied.pointSpread) {
+    if (!applied.pointSpread) {  // thick slices: the cut the matched kernel's narrowed axes give
+      LhOptions appliedLh = session.analysisOptions().lh;
+      appliedLh.tailRelativeThreshold = applied.tailRelativeApplied;
+      if (std::string note = matchedTailNote(appliedLh, session.analysisOptions().lh.tailRelativeThreshold); !note.empty())
+        std::fprintf(stderr, "note: %s\n", note.c_str());
+    } else {
       LhOptions appliedLh = session.analysisOptions().lh;
       appliedLh.derivatives.sigma = applied.derivatives.sigma, appliedLh.tailRelativeThreshold = applied.tailRelativeApplied;
       if (std::string note = kernelFromSpreadNote(*applied.pointSpread, session.analysisOptions().lh, appliedLh); !note.empty())

@@ -477,8 +477,14 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     bg.dims = Dims{cols.nx, cols.ny, b1 - b0};
     const Volume v(bg, type, block.data(), std::shared_ptr<const void>(block.data(), [](const void*) {}));
     if (needsEdgeWidths(lhTrace.derivatives, g.spacing)) {
-      lhTrace.derivatives = matchedKernel(lhTrace.derivatives, g.spacing, measureEdgeWidths(v, 0, b1 - b0));
+      const EdgeWidths w = measureEdgeWidths(v, 0, b1 - b0);
+      lhTrace.derivatives = matchedKernel(lhTrace.derivatives, g.spacing, w);
       if (std::string note = matchedKernelNote(lhTrace.derivatives, g.spacing); !note.empty()) sum.notes.push_back(note);
+      if (options.kernelFromSpread) {
+        const double requested = lhTrace.tailRelativeThreshold;
+        lhTrace.tailRelativeThreshold = matchedTailCut(w, lhTrace.derivatives, requested);
+        if (std::string note = matchedTailNote(lhTrace, requested); !note.empty()) sum.notes.push_back(note);
+      }
     }
     if (wantSpread) {
       const PointSpread spread = analysisPointSpread(v, options, lhTrace);
