@@ -51,7 +51,9 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
                 "by a tenth widens the Gaussian kernel to it (at most 1.5 voxels; never narrowed; kept with --thin-layer), one sharper than "
                 "0.9 raises the faint tails' cut up to 0.2 at 0.75, so that the labels' bands follow the "
                 "partial-volume region; where the strongest edges are thin walls it is not measured and nothing "
-                "changes (report.json: point_spread_voxels, kernel_sigma_voxels, tail_relative_applied)")
+                "changes; on thick slices the matched kernel narrows, the tails' cut follows the narrowed axis' "
+                "edge width by the same rule (report.json: point_spread_voxels, kernel_sigma_voxels, "
+                "tail_relative_applied)")
       ->group(g);
   cmd->add_option("--thin-layer", o.thinLayers,
                   "VALUE[:LOW:HIGH] (repeatable): a layer of this intensity thinner than the blur between materials LOW "
