@@ -12,6 +12,7 @@
 //              of other thicknesses"; the other cases do not change)
 //   --slices R: the anisotropic spheres' slices R times as thick as the pixels instead of 2.5
 //               (as many fewer slices; docs/quality.md, "Other slice thicknesses")
+//   --noise-scale F: every case's noise F times its own (docs/quality.md, "Other noise levels")
 //   --pictures DIR: also writes each case's automatic picture by each method, DIR/CASE_METHOD.png
 //                   (192 x 192, azimuth 30, elevation 25: what `lhvis render --tf auto` draws)
 //   lhvis_quality --ranges FILE...   (whether the default robust range narrows each volume's)
@@ -148,6 +149,7 @@ int run(int argc, char** argv) {
   double blur = PhantomOptions{}.blurSigma;
   double layer = PhantomOptions{}.layerVoxels;
   double slices = 0;  // 0: the suite's own
+  double noiseScale = 1;
   std::string caseList, methodList, jsonPath = "quality.json", markdownPath, picturesDir;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -168,6 +170,8 @@ int run(int argc, char** argv) {
       layer = std::stod(next());
     else if (a == "--slices")
       slices = std::stod(next());
+    else if (a == "--noise-scale")
+      noiseScale = std::stod(next());
     else if (a == "--cases")
       caseList = next();
     else if (a == "--methods")
@@ -218,7 +222,7 @@ int run(int argc, char** argv) {
       return 0;
     } else {
       std::fprintf(stderr,
-                   "usage: lhvis_quality [--side N] [--seed N] [--blur S] [--layer T] [--slices R] [--cases a,b] [--methods m,n] [--json FILE] [--markdown FILE]\n"
+                   "usage: lhvis_quality [--side N] [--seed N] [--blur S] [--layer T] [--slices R] [--noise-scale F] [--cases a,b] [--methods m,n] [--json FILE] [--markdown FILE]\n"
                    "       lhvis_quality --ranges FILE... | --shares FILE...\n");
       return 2;
     }
@@ -233,6 +237,7 @@ int run(int argc, char** argv) {
   }
   for (QualityCase& qc : cases) {
     qc.phantom.seed = seed, qc.phantom.blurSigma = blur;
+    qc.phantom.noiseFraction *= noiseScale;
     if (qc.phantom.kind == PhantomKind::ThinLayer) {
       qc.phantom.layerVoxels = layer;
       if (layer != PhantomOptions{}.layerVoxels) qc.description = fmt::format("bone under a {}-voxel skin", layer);
@@ -309,7 +314,8 @@ int run(int argc, char** argv) {
                     (seed == PhantomOptions{}.seed ? std::string() : fmt::format(", noise seed {}", seed)) +
                         (blur == PhantomOptions{}.blurSigma ? std::string() : fmt::format(", point spread sigma {}", blur)) +
                         (layer == PhantomOptions{}.layerVoxels ? std::string() : fmt::format(", thin layer {} voxels", layer)) +
-                        (slices > 0 ? fmt::format(", slices {} times as thick", slices) : std::string()),
+                        (slices > 0 ? fmt::format(", slices {} times as thick", slices) : std::string()) +
+                        (noiseScale != 1 ? fmt::format(", noise {} times the cases'", noiseScale) : std::string()),
                     seconds);
   md +=
       "| case | method | bins (range) | bandwidth | clusters | own / boundaries | min purity | min coverage | min "
