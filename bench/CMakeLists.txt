@@ -25,3 +25,11 @@ add_test(NAME lhvis_quality_smoke
 set_tests_properties(lhvis_quality_smoke PROPERTIES
                      PASS_REGULAR_EXPRESSION "1 cases at 24 voxels per side, 1 methods, noise seed 2, .*\\| nested-low \\| thesis \\|"
                      TIMEOUT 60)
+# The case-changing flags reach the phantoms: a skin of 4 voxels is resolved (2 of 2 boundaries
+# their own clusters, where the suite's 1.5-voxel skin gives 0), and the summary names each flag.
+add_test(NAME lhvis_quality_case_flags
+         COMMAND lhvis_quality --side 24 --cases thinlayer,anisotropic --methods thesis --layer 4 --slices 3
+                 --noise-scale 0.5 --json ${CMAKE_CURRENT_BINARY_DIR}/quality_case_flags.json)
+set_tests_properties(lhvis_quality_case_flags PROPERTIES
+                     PASS_REGULAR_EXPRESSION "thin layer 4 voxels, slices 3 times as thick, noise 0.5 times the cases'.*\\| thinlayer \\| thesis \\|[^|]*\\|[^|]*\\|[^|]*\\| 2 / 2 \\|"
+                     TIMEOUT 60)
