@@ -30,20 +30,15 @@ def test_phantom_matches_the_command_line(phantom_file, work):
     r = lhvis.read(p)
     assert v.shape == (16, 20, 24) and v.spacing == (1.0, 2.0, 0.5) == r.spacing
     assert np.array_equal(v.array, r.array)
-    t = work / "container_tilted.nrrd"
-    run_cli("phantom", "--kind", "container", "--tilt", "10", "--size", "32", "-o", t, "-q")
-    tilted = lhvis.phantom("container", size=32, tilt=10)
-    assert np.array_equal(tilted.array, lhvis.read(t).array)
-    assert not np.array_equal(tilted.array, lhvis.phantom("container", size=32).array)
-    with pytest.raises(ValueError, match="tilt"):
-        lhvis.phantom("nested", size=8, tilt=5)
-    t = work / "thick_skin.nrrd"
-    run_cli("phantom", "--kind", "thinlayer", "--layer", "4", "--size", "32", "-o", t, "-q")
-    thick = lhvis.phantom("thinlayer", size=32, layer=4)
-    assert np.array_equal(thick.array, lhvis.read(t).array)
-    assert not np.array_equal(thick.array, lhvis.phantom("thinlayer", size=32).array)
-    with pytest.raises(ValueError, match="layer"):
-        lhvis.phantom("nested", size=8, layer=4)
+    # The kind-specific keywords: the holder's tilt, the skin's thickness; each refused elsewhere.
+    for kind, flag, keyword, value in (("container", "--tilt", "tilt", 10), ("thinlayer", "--layer", "layer", 4)):
+        t = work / f"{kind}_{keyword}.nrrd"
+        run_cli("phantom", "--kind", kind, flag, str(value), "--size", "32", "-o", t, "-q")
+        changed = lhvis.phantom(kind, size=32, **{keyword: value})
+        assert np.array_equal(changed.array, lhvis.read(t).array)
+        assert not np.array_equal(changed.array, lhvis.phantom(kind, size=32).array)
+        with pytest.raises(ValueError, match=keyword):
+            lhvis.phantom("nested", size=8, **{keyword: value})
 
 
 def test_read_array_is_a_read_only_view_that_outlives_the_volume(phantom_file):
