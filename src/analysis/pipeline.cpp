@@ -165,15 +165,18 @@ std::string kernelFromSpreadNote(const PointSpread& s, const LhOptions& requeste
                      s.sigma, k0, c0);
 }
 
+void applyMatchedKernel(const AnalysisOptions& o, const EdgeWidths& w, const Vec3d& spacing, LhOptions& lh) {
+  lh.derivatives = matchedKernel(lh.derivatives, spacing, w);
+  if (o.kernelFromSpread) lh.tailRelativeThreshold = matchedTailCut(w, lh.derivatives, lh.tailRelativeThreshold);
+}
+
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o) { return lhOptionsFor(v, o, nullptr); }
 
 LhOptions lhOptionsFor(const Volume& v, const AnalysisOptions& o, NoiseEstimate* noise, std::optional<PointSpread>* spread) {
   LhOptions lh = o.lh;
   if (needsEdgeWidths(lh.derivatives, v.geometry().spacing)) {
     const auto [z0, z1] = edgeWidthBlock(v.dims());
-    const EdgeWidths w = measureEdgeWidths(v, z0, z1);
-    lh.derivatives = matchedKernel(lh.derivatives, v.geometry().spacing, w);
-    if (o.kernelFromSpread) lh.tailRelativeThreshold = matchedTailCut(w, lh.derivatives, lh.tailRelativeThreshold);
+    applyMatchedKernel(o, measureEdgeWidths(v, z0, z1), v.geometry().spacing, lh);
   }
   if (o.histogramPercentile > 0 && lh.thresholdRange <= 0) {
     const ValueRange r = histogramRange(v, o);

@@ -110,6 +110,10 @@ PointSpread analysisPointSpread(const Volume& v, const AnalysisOptions& o, const
 bool applyKernelFromSpread(const PointSpread& s, LhOptions& lh);
 // The note is empty where nothing changed (not measured, or the spread within the rule's margins).
 std::string kernelFromSpreadNote(const PointSpread& s, const LhOptions& requested, const LhOptions& applied);
+// The matched kernel for widths w measured on edgeWidthBlock's slices (needsEdgeWidths) and, with
+// AnalysisOptions::kernelFromSpread, the tails' cut it gives (matchedTailCut): lhOptionsFor's
+// first step, which the streamed analysis shares.
+void applyMatchedKernel(const AnalysisOptions& o, const EdgeWidths& w, const Vec3d& spacing, LhOptions& lh);
 
 // The tracing options the analysis uses: o.lh, with the kernel matched to the volume's edges
 // (KernelUnits::Auto, edge_width.hpp's matchedKernel) and thresholdRange set to the robust

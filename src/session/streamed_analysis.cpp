@@ -477,14 +477,10 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     bg.dims = Dims{cols.nx, cols.ny, b1 - b0};
     const Volume v(bg, type, block.data(), std::shared_ptr<const void>(block.data(), [](const void*) {}));
     if (needsEdgeWidths(lhTrace.derivatives, g.spacing)) {
-      const EdgeWidths w = measureEdgeWidths(v, 0, b1 - b0);
-      lhTrace.derivatives = matchedKernel(lhTrace.derivatives, g.spacing, w);
+      const double requested = lhTrace.tailRelativeThreshold;
+      applyMatchedKernel(options, measureEdgeWidths(v, 0, b1 - b0), g.spacing, lhTrace);
       if (std::string note = matchedKernelNote(lhTrace.derivatives, g.spacing); !note.empty()) sum.notes.push_back(note);
-      if (options.kernelFromSpread) {
-        const double requested = lhTrace.tailRelativeThreshold;
-        lhTrace.tailRelativeThreshold = matchedTailCut(w, lhTrace.derivatives, requested);
-        if (std::string note = matchedTailNote(lhTrace, requested); !note.empty()) sum.notes.push_back(note);
-      }
+      if (std::string note = matchedTailNote(lhTrace, requested); !note.empty()) sum.notes.push_back(note);
     }
     if (wantSpread) {
       const PointSpread spread = analysisPointSpread(v, options, lhTrace);
