@@ -4,10 +4,12 @@
 #include <functional>
 #include <map>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
 
+#include "core/parallel.hpp"
 #include "core/phantom.hpp"
 #include "core/progress.hpp"
 #include "core/volume.hpp"
@@ -64,6 +66,19 @@ RunResult runProgram(const std::string& exe, const std::vector<std::string>& arg
 // folder after the program exited (a race with the X server's own cleanup, seen under parallel
 // tests): the program's status is lost then, so the run is repeated (at most three times more).
 RunResult runUnderXvfb(const std::vector<std::string>& args);
+
+// The determinism tests' two runs: f() on one thread, then on `many` (0: every core), the thread
+// count restored after; the two results, in that order.
+template <class F>
+auto onOneThreadAndMany(F&& f, int many = 0) {
+  const int before = threadCount();
+  setThreadCount(1);
+  auto one = f();
+  setThreadCount(many);
+  auto more = f();
+  setThreadCount(before);
+  return std::pair{std::move(one), std::move(more)};
+}
 
 // Built with AddressSanitizer or ThreadSanitizer (the asan and tsan presets): instrumented code,
 // other optimisation than the release build whose floating-point results the golden files hold.

@@ -511,7 +511,8 @@ TEST(CliTrace, PrintsBothPathsAndWritesPlot) {
 // say so; the kernel is never narrowed), the labels change, the histograms do not, and the folder
 // opened again gives the option back; on a phantom blurred by 1.5 the kernel widens; on the
 // container, whose strongest edges are the holder's thin walls, the spread is not measured and
-// the analysis is the plain one's; on thick slices it does not apply (the matched kernel does).
+// the analysis is the plain one's; on thick slices the spread is not measured (the matched kernel
+// narrows z) and the tails' cut follows the narrowed axis' width instead (0.2, with a note).
 TEST(CliAnalyze, KernelFromSpreadFollowsTheMeasuredSpreadByDefault) {
   test::TempDir tmp;
   const std::string phantom = (tmp / "sharp.nrrd").string();

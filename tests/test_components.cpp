@@ -10,6 +10,7 @@
 #include "core/error.hpp"
 #include "core/parallel.hpp"
 #include "core/phantom.hpp"
+#include "support.hpp"
 
 namespace lhvis {
 namespace {
@@ -154,11 +155,7 @@ TEST(Components, SameResultForOneAndTwoThreads) {
   for (int64_t minVoxels : {1, 20}) {
     ComponentOptions o;
     o.minVoxels = minVoxels;
-    setThreadCount(1);
-    const ComponentLabels one = splitComponents(l.dims, l.v, o);
-    setThreadCount(2);
-    const ComponentLabels two = splitComponents(l.dims, l.v, o);
-    setThreadCount(0);
+    const auto [one, two] = test::onOneThreadAndMany([&] { return splitComponents(l.dims, l.v, o); }, 2);
     EXPECT_EQ(one.labels, two.labels);
     EXPECT_EQ(one.sourceLabel, two.sourceLabel);
     EXPECT_EQ(one.voxelCount, two.voxelCount);

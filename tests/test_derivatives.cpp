@@ -130,11 +130,7 @@ TEST(Derivatives, SecondDerivativeSignAcrossBlurredStep) {
 TEST(Derivatives, IdenticalForOneAndTwoThreads) {
   const Volume v = test::floatField({40, 30, 20}, {1, 1, 1}, [](double x, double y, double z) { return std::sin(x * 0.3) * std::cos(y * 0.2) + z * z * 0.01; });
   for (DerivativeKernel k : kKernels) {
-    setThreadCount(1);
-    const GradientField a = computeGradient(v, kernelOptions(k));
-    setThreadCount(2);
-    const GradientField b = computeGradient(v, kernelOptions(k));
-    setThreadCount(0);
+    const auto [a, b] = test::onOneThreadAndMany([&] { return computeGradient(v, kernelOptions(k)); }, 2);
     ASSERT_EQ(0, std::memcmp(a.samples.data(), b.samples.data(), a.samples.size() * sizeof(GradientSample))) << toString(k);
   }
 }

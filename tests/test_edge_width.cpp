@@ -71,10 +71,7 @@ TEST(EdgeWidth, MeasuresThePointSpreadOfEachAxis) {
 
 TEST(EdgeWidth, SameWidthsForOneThreadAndMany) {
   const Volume v = makePhantom(thickSlices(1.0, 2.5, 26));
-  setThreadCount(1);
-  const EdgeWidths one = measureEdgeWidths(v, 0, 26);
-  setThreadCount(0);
-  const EdgeWidths many = measureEdgeWidths(v, 0, 26);
+  const auto [one, many] = test::onOneThreadAndMany([&] { return measureEdgeWidths(v, 0, 26); });
   EXPECT_EQ(one.sigma, many.sigma);
   EXPECT_EQ(one.edges, many.edges);
 }
@@ -258,10 +255,7 @@ TEST(PointSpread, SameForOneThreadAndMany) {
   PhantomOptions p;
   p.kind = PhantomKind::FiveMaterials;
   const Volume v = makePhantom(p);
-  setThreadCount(1);
-  const PointSpread one = measurePointSpread(v, 0, 64);
-  setThreadCount(0);
-  const PointSpread many = measurePointSpread(v, 0, 64);
+  const auto [one, many] = test::onOneThreadAndMany([&] { return measurePointSpread(v, 0, 64); });
   EXPECT_EQ(one.sigma, many.sigma);
   EXPECT_EQ(one.axis, many.axis);
   EXPECT_EQ(one.edges, many.edges);

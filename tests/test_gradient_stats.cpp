@@ -77,11 +77,7 @@ TEST(GradientStatistics, SameForAnyThreadCount) {
   po.dims = {40, 36, 30};
   const Volume v = makePhantom(po);
   const GradientField g = computeGradient(v, DerivativeOptions{});
-  setThreadCount(1);
-  const GradientStatistics one = gradientStatistics(g);
-  setThreadCount(2);
-  const GradientStatistics two = gradientStatistics(g);
-  setThreadCount(0);
+  const auto [one, two] = test::onOneThreadAndMany([&] { return gradientStatistics(g); }, 2);
   EXPECT_EQ(std::bit_cast<uint64_t>(one.max), std::bit_cast<uint64_t>(two.max));
   EXPECT_EQ(one.histogram, two.histogram);
 }

@@ -252,11 +252,7 @@ TEST(Lh, OneVoxelEqualsWholeVolumeAndThreadsAgree) {
   for (Integrator integ : {Integrator::Euler, Integrator::Ralston, Integrator::Heun}) {
     LhOptions o;
     o.integrator = integ;
-    setThreadCount(1);
-    const LhField a = computeLh(v, g, o);
-    setThreadCount(2);
-    const LhField b = computeLh(v, g, o);
-    setThreadCount(0);
+    const auto [a, b] = test::onOneThreadAndMany([&] { return computeLh(v, g, o); }, 2);
     ASSERT_EQ(0, std::memcmp(a.values.data(), b.values.data(), a.values.size() * sizeof(LhSample))) << toString(integ);
     // The click (one voxel traced alone, paths recorded) gives exactly the batch result.
     const LhTracer tracer(v, g, o);
@@ -550,11 +546,7 @@ TEST(ThinLayers, TracerAppliesThemToEveryVoxelAlike) {
   LhOptions layered = plain;
   layered.thinLayers = {ThinLayer{100, std::nullopt, std::nullopt}};
   const LhField a = computeLh(v, g, plain);
-  setThreadCount(1);
-  const LhField one = computeLh(v, g, layered);
-  setThreadCount(2);
-  const LhField two = computeLh(v, g, layered);
-  setThreadCount(0);
+  const auto [one, two] = test::onOneThreadAndMany([&] { return computeLh(v, g, layered); }, 2);
   ASSERT_EQ(0, std::memcmp(one.values.data(), two.values.data(), one.values.size() * sizeof(LhSample)));
   const std::vector<ThinLayer> resolved = resolveThinLayers(layered.thinLayers, v.range().width());
   const uint8_t* f = v.data<uint8_t>();

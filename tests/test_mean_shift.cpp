@@ -231,11 +231,7 @@ TEST(MeanShift, SameResultForOneAndTwoThreads) {
     MeanShiftOptions o;
     o.kernel = k;
     o.bandwidth = 0.1;
-    setThreadCount(1);
-    const MeanShiftResult one = meanShift(g, o);
-    setThreadCount(2);
-    const MeanShiftResult two = meanShift(g, o);
-    setThreadCount(0);
+    const auto [one, two] = test::onOneThreadAndMany([&] { return meanShift(g, o); }, 2);
     SCOPED_TRACE(toString(k));
     expectSameResult(one, two);
   }
@@ -625,11 +621,7 @@ TEST(MeanShift, WorkCountsDoNotDependOnTheThreadCount) {
   for (MeanShiftKernel k : {MeanShiftKernel::Epanechnikov, MeanShiftKernel::Normal}) {
     MeanShiftOptions o;
     o.kernel = k;
-    setThreadCount(1);
-    const MeanShiftResult one = meanShift(g, o);
-    setThreadCount(2);
-    const MeanShiftResult two = meanShift(g, o);
-    setThreadCount(0);
+    const auto [one, two] = test::onOneThreadAndMany([&] { return meanShift(g, o); }, 2);
     SCOPED_TRACE(toString(k));
     EXPECT_EQ(one.stats.windowSums, two.stats.windowSums);
     EXPECT_EQ(one.stats.terminals, two.stats.terminals);

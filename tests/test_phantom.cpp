@@ -263,11 +263,7 @@ TEST(Phantom, SameSeedSameVolumeForAnyThreadCount) {
   PhantomOptions o = options(PhantomKind::NestedSpheres, VoxelType::Float32, {40, 36, 32});
   o.noiseFraction = 0.05;
   o.seed = 7;
-  setThreadCount(1);
-  const Volume one = makePhantom(o);
-  setThreadCount(2);
-  const Volume two = makePhantom(o);
-  setThreadCount(0);
+  const auto [one, two] = test::onOneThreadAndMany([&] { return makePhantom(o); }, 2);
   const Volume all = makePhantom(o);
   EXPECT_EQ(std::memcmp(one.bytes(), two.bytes(), one.byteSize()), 0) << "1 vs 2 threads";
   EXPECT_EQ(std::memcmp(one.bytes(), all.bytes(), one.byteSize()), 0) << "1 vs all threads";

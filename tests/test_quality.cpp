@@ -240,10 +240,7 @@ TEST(QualityOptions, ClassificationOptionsValidated) {
 // Scores are the same for one thread and for all.
 TEST(QualityScores, SameForAnyThreadCount) {
   const int before = threadCount();
-  setThreadCount(1);
-  const CaseResult one = run("five", robustRange());
-  setThreadCount(before);
-  const CaseResult all = run("five", robustRange());
+  const auto [one, all] = test::onOneThreadAndMany([&] { return run("five", robustRange()); }, before);
   ASSERT_EQ(one.boundaries.size(), all.boundaries.size());
   for (std::size_t i = 0; i < one.boundaries.size(); ++i) {
     EXPECT_EQ(one.boundaries[i].purity, all.boundaries[i].purity);
@@ -580,10 +577,7 @@ TEST(QualityScores, OffDiagonalApartSameForAnyThreadCount) {
   m.options.separateDiagonal = true;
   m.options.boundaryWeighting = ClassificationOptions::BoundaryWeighting::Log;
   const int before = threadCount();
-  setThreadCount(1);
-  const CaseResult one = run("nested-high", m);
-  setThreadCount(before);
-  const CaseResult all = run("nested-high", m);
+  const auto [one, all] = test::onOneThreadAndMany([&] { return run("nested-high", m); }, before);
   EXPECT_EQ(one.clusters, all.clusters);
   ASSERT_EQ(one.boundaries.size(), all.boundaries.size());
   for (std::size_t i = 0; i < one.boundaries.size(); ++i) {
@@ -668,10 +662,7 @@ TEST(QualityScores, BalancedVisibilityLiftsTheSmallestBoundaries) {
 
 TEST(QualityScores, BalancedVisibilitySameForAnyThreadCount) {
   const int before = threadCount();
-  setThreadCount(1);
-  const CaseResult one = run("junction", defaultMethod());
-  setThreadCount(before);
-  const CaseResult all = run("junction", defaultMethod());
+  const auto [one, all] = test::onOneThreadAndMany([&] { return run("junction", defaultMethod()); }, before);
   for (std::size_t i = 0; i < one.boundaries.size(); ++i) EXPECT_EQ(one.boundaries[i].visibility, all.boundaries[i].visibility);
 }
 

@@ -247,11 +247,7 @@ TEST(RenderAcceleration, ResultsAreIdenticalForAnyThreadCount) {
   const RenderScene scene(v);
   RenderOptions o = optionsFor(50, 38);  // tiles that do not divide the image
   o.tileSize = 8;
-  setThreadCount(1);
-  const RenderResult one = render(scene, OrbitCamera{}, TransferFunction{phantomTf()}, o);
-  setThreadCount(2);
-  const RenderResult two = render(scene, OrbitCamera{}, TransferFunction{phantomTf()}, o);
-  setThreadCount(0);
+  const auto [one, two] = test::onOneThreadAndMany([&] { return render(scene, OrbitCamera{}, TransferFunction{phantomTf()}, o); }, 2);
   EXPECT_EQ(one.image.pixels, two.image.pixels);
   EXPECT_EQ(one.stats.samples, two.stats.samples);
   EXPECT_EQ(one.stats.leaps, two.stats.leaps);

@@ -269,11 +269,7 @@ TEST(RenderLabels, HidingOneBallLeavesExactlyTheOther) {
       }
     RenderOptions o = optionsFor(96, 80);
     o.tileSize = 8;
-    setThreadCount(1);
-    const RenderResult one = renderStyled(scene, obliqueCamera(), tf, o, hiding(b.right));
-    setThreadCount(2);
-    const RenderResult two = renderStyled(scene, obliqueCamera(), tf, o, hiding(b.right));
-    setThreadCount(0);
+    const auto [one, two] = test::onOneThreadAndMany([&] { return renderStyled(scene, obliqueCamera(), tf, o, hiding(b.right)); }, 2);
     EXPECT_EQ(one.image.pixels, two.image.pixels);
   }
 }
