@@ -110,11 +110,26 @@ TEST(EdgeWidth, ScaleStaysBetweenVoxelsAndMillimetres) {
   // Sharp to a sample on every axis: no ratio to follow.
   w.sigma = {0.5, 0.5, 0.35};
   EXPECT_EQ(matchedAxisScale(w, thick), (Vec3d{1, 1, 1}));
-  // An axis not measured (too sharp, or too few edges): the kernel in voxels.
+  // An axis sharp to a sample beside resolved ones (thick slices thinner in profile than a
+  // slice): width 0, the kernel in mm along it.
   w.sigma = {1.0, 1.0, 0.2};
+  EXPECT_TRUE(axisSharp(w, 2));
+  EXPECT_FALSE(axisMeasured(w, 2));
+  EXPECT_EQ(matchedAxisScale(w, thick), (Vec3d{1, 1, 0.5}));
+  w.sigma = {1.0, 1.0, 0.0};
+  EXPECT_EQ(matchedAxisScale(w, thick), (Vec3d{1, 1, 0.5}));
+  // ... but not beside axes that are themselves sharp or barely resolved.
+  w.sigma = {0.6, 0.6, 0.0};
   EXPECT_EQ(matchedAxisScale(w, thick), (Vec3d{1, 1, 1}));
+  // A sharp axis of the smallest spacing cannot narrow below the kernel in mm (1 there).
+  w.sigma = {0.0, 1.0, 1.0};
+  EXPECT_EQ(matchedAxisScale(w, thick), (Vec3d{1, 1, 1}));
+  // Too few edges on an axis: not measured, the kernel in voxels.
   w.sigma = {1.0, 1.0, 0.5};
   w.edges = {100, 100, kMinEdgeSamples - 1};
+  EXPECT_FALSE(axisSharp(w, 2));
+  EXPECT_EQ(matchedAxisScale(w, thick), (Vec3d{1, 1, 1}));
+  w.sigma = {1.0, 1.0, 0.0};
   EXPECT_EQ(matchedAxisScale(w, thick), (Vec3d{1, 1, 1}));
 }
 
@@ -137,6 +152,12 @@ TEST(EdgeWidth, TailCutFollowsTheNarrowedAxis) {
   EXPECT_NEAR(matchedTailCut(w, mild, 0.1), spreadTailCut(0.85, 0.1), 1e-12);
   EXPECT_GT(matchedTailCut(w, mild, 0.1), 0.1);
   EXPECT_EQ(matchedTailCut(w, o, 0.1), 0.1);  // nothing narrowed
+  // A sharp axis narrowed (width 0): the sharpest cut.
+  w.sigma = {1.0, 1.0, 0.1};
+  const DerivativeOptions sharp = matchedKernel(o, thick, w);
+  ASSERT_EQ(sharp.axisScale.z, 0.4);
+  EXPECT_NEAR(matchedTailCut(w, sharp, 0.1), spreadTailCut(0.0, 0.1), 1e-12);
+  EXPECT_NEAR(matchedTailCut(w, sharp, 0.1), 0.2, 1e-12);
   LhOptions lh;
   lh.tailRelativeThreshold = 0.2;
   EXPECT_NE(matchedTailNote(lh, 0.1).find("the faint tails' cut 0.2"), std::string::npos);
@@ -175,15 +196,23 @@ TEST(EdgeWidth, TheAnalysisMatchesTheKernelOnlyWhereTheDataShowIt) {
   EXPECT_EQ(0, std::memcmp(a.samples.data(), b.samples.data(), a.samples.size() * sizeof(GradientSample)));
 }
 
-// The real scans of anisotropic spacing are sharp to a sample on some axis: their kernel stays in
-// voxels (their clusters are those of the kernel in voxels).
-TEST(EdgeWidth, RealAnisotropicScansKeepTheKernelInVoxels) {
+// The real scans of anisotropic spacing: headsq and the chest CT are sharp to a sample or nearly
+// on every axis, so their kernel stays in voxels (their clusters are those of the kernel in
+// voxels); the MRI series' pixels are resolved (0.94 and 0.98 voxels) and its 1.5 mm slices sharp,
+// so its kernel across them is the kernel in mm (0.41 / 1.5 of a voxel).
+TEST(EdgeWidth, RealAnisotropicScansGetTheKernelTheirEdgesShow) {
   LHVIS_REQUIRE_DATA();
-  for (const char* file : {"headsq/headsq_64x64x93_int16.nhdr", "lidc2_chest_ct/LIDC2.mha", "vs_t1_mri_dicom/dicom"}) {
+  for (const char* file : {"headsq/headsq_64x64x93_int16.nhdr", "lidc2_chest_ct/LIDC2.mha"}) {
     const Volume v = readVolume(test::dataPath(file));
     EXPECT_TRUE(needsEdgeWidths(DerivativeOptions{}, v.geometry().spacing)) << file;
     EXPECT_EQ(matchedKernel(v, DerivativeOptions{}).axisScale, (Vec3d{1, 1, 1})) << file;
   }
+  const Volume mri = readVolume(test::dataPath("vs_t1_mri_dicom/dicom"));
+  const Vec3d& sp = mri.geometry().spacing;
+  const DerivativeOptions m = matchedKernel(mri, DerivativeOptions{});
+  EXPECT_EQ(m.axisScale.x, 1.0);
+  EXPECT_EQ(m.axisScale.y, 1.0);
+  EXPECT_DOUBLE_EQ(m.axisScale.z, sp.x / sp.z);
 }
 
 // --- measurePointSpread: the spread through the analysis' Gaussian, against phantoms of known

@@ -532,6 +532,28 @@ TEST(QualityScores, ThickSlicesCutTheTailsByTheirWidth) {
   EXPECT_GT(now.minVisibility(), 0.05);
 }
 
+// From 3.5 mm slices on, the phantom's edges (a PSF of 1 mm) are sharp to a sample across them.
+// The matched kernel once fell back to the kernel in voxels there (3.5 mm across the slices) and
+// the defaults scored below the thesis (purity 0.70 against 0.77); a sharp axis beside resolved
+// ones now counts as width 0 (the kernel in mm across it, the tails' sharpest cut), and the
+// defaults meet every target (docs/quality.md, "Other slice thicknesses").
+TEST(QualityScores, SharpThickSlicesGetTheKernelInMillimetres) {
+  QualityCase qc = suiteCase("anisotropic", 64);
+  qc.phantom.spacing.z = 3.5;
+  qc.phantom.dims.z = 18;
+  const Truth truth = computeTruth(qc.phantom);
+  Session s(makeCaseVolume(qc));
+  const CaseResult thesis = evaluate(s, qc, truth, thesisMethod());
+  const CaseResult now = evaluate(s, qc, truth, defaultMethod());
+  EXPECT_LT(thesis.minPurity(), 0.85);
+  EXPECT_DOUBLE_EQ(s.analyze().derivatives.axisScale.z, 1 / 3.5);
+  EXPECT_NEAR(s.analyze().tailRelativeApplied, 0.2, 1e-12);
+  EXPECT_TRUE(now.allOwn());
+  EXPECT_GT(now.minPurity(), 0.9);
+  EXPECT_GT(now.minCoverage(), 0.85);
+  EXPECT_GT(now.minVisibility(), 0.05);
+}
+
 // A skin 4 voxels thick is resolved (the thesis' method finds both its boundaries), but its two
 // edges, read as one wide edge, once widened the kernel to 1.5 and merged them into one cluster
 // (purity 0.35). Not measured now (a staircase), it keeps the kernel and meets every target.

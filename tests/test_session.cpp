@@ -332,5 +332,52 @@ TEST(Session, FrameInputsOutliveTheSessionsAnalysis) {
   worker.join();
 }
 
+// Where the matched kernel narrows the thick slices' axis, frames shade with the normals of the
+// kernel in voxels (smooth across the slices; a kernel of 0.4 voxels there shows every slice as a
+// ripple) and keep the analysis' magnitudes (the gradient weighting the classification saw);
+// elsewhere they take the analysis' own field, not a copy.
+TEST(Session, FramesShadeThickSlicesWithTheKernelInVoxels) {
+  PhantomOptions p;
+  p.dims = {64, 64, 26};
+  p.spacing = {1, 1, 2.5};  // a PSF of 1 mm: 0.4 voxels across the slices
+  p.blurSigma = 1.0;
+  Session s(makePhantom(p));
+  const AnalysisResult& r = s.analyze();
+  ASSERT_LT(r.derivatives.axisScale.z, 0.5);
+  const FrameInputs in = s.frameInputs(RenderOptions{});
+  ASSERT_TRUE(in.gradient);
+  EXPECT_NE(in.gradient.get(), &r.gradient);
+  DerivativeOptions voxels = r.derivatives;
+  voxels.units = KernelUnits::Voxels;
+  voxels.axisScale = {1, 1, 1};
+  const GradientField smooth = computeGradient(s.volume(), voxels);
+  ASSERT_EQ(in.gradient->samples.size(), smooth.samples.size());
+  std::size_t differ = 0;
+  for (std::size_t i = 0; i < smooth.samples.size(); ++i) {
+    const GradientSample& a = in.gradient->samples[i];
+    const GradientSample& b = smooth.samples[i];
+    ASSERT_TRUE(a.gx == b.gx && a.gy == b.gy && a.gz == b.gz) << i;
+    ASSERT_EQ(a.magnitude, r.gradient.samples[i].magnitude) << i;
+    differ += b.gz != r.gradient.samples[i].gz;
+  }
+  EXPECT_GT(differ, smooth.samples.size() / 4);  // the two kernels do differ across the slices
+  EXPECT_EQ(s.frameInputs(RenderOptions{}).gradient.get(), in.gradient.get());  // built once
+  // A 1D function with shading takes the same field.
+  TransferFunction1D tf1;
+  tf1.points = {{0, {1, 1, 1, 0}}, {255, {1, 1, 1, 1}}};
+  s.setTransferFunction(tf1);
+  EXPECT_EQ(s.frameInputs(RenderOptions{}).gradient.get(), in.gradient.get());
+  // The kernel in voxels (asked for), or equal spacing: the analysis' field itself.
+  AnalysisOptions ao;
+  ao.lh.derivatives.units = KernelUnits::Voxels;
+  s.setAnalysisOptions(ao);
+  s.useAutomaticTransferFunction();
+  EXPECT_EQ(s.frameInputs(RenderOptions{}).gradient.get(), &s.analyze().gradient);
+  PhantomOptions equal;
+  equal.dims = {32, 32, 32};
+  Session e(makePhantom(equal));
+  EXPECT_EQ(e.frameInputs(RenderOptions{}).gradient.get(), &e.analyze().gradient);
+}
+
 }  // namespace
 }  // namespace lhvis

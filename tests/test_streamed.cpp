@@ -306,6 +306,21 @@ INSTANTIATE_TEST_SUITE_P(Cases, StreamedFolder, ::testing::ValuesIn(cases()), []
 });
 
 // The check can fail: a different option in the streamed run changes the files.
+// Rendering in core holds the analysis' working set, and on unequal spacing with a kernel that
+// may be narrowed the frames' shading gradient besides (16 bytes a voxel).
+TEST(InCoreRender, CountsTheShadingGradientWhereTheKernelMayNarrow) {
+  Geometry g;
+  g.dims = {10, 20, 30};
+  const AnalysisOutputs outputs = AnalysisOutputs::classification();
+  const uint64_t base = inCoreWorkingSetBytes(g, VoxelType::UInt8, outputs);
+  EXPECT_EQ(inCoreRenderBytes(g, VoxelType::UInt8, outputs), base);  // equal spacing
+  g.spacing = {1, 1, 2.5};
+  AnalysisOptions ao;
+  EXPECT_EQ(inCoreRenderBytes(g, VoxelType::UInt8, outputs, ao), base + 6000 * sizeof(GradientSample));
+  ao.lh.derivatives.units = KernelUnits::Voxels;
+  EXPECT_EQ(inCoreRenderBytes(g, VoxelType::UInt8, outputs, ao), base);
+}
+
 TEST(StreamedAnalysis, ComparisonSeesADifferentRun) {
   test::TempDir tmp;
   PhantomOptions p;

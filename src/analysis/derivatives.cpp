@@ -68,6 +68,17 @@ DerivativeOptions DerivativeOptions::forAxis(const Vec3d& spacing, int axis) con
   return o;
 }
 
+std::optional<DerivativeOptions> shadingKernel(const DerivativeOptions& o, const Vec3d& spacing) {
+  if (o.kernel != DerivativeKernel::Gaussian) return std::nullopt;
+  bool narrowed = false;
+  for (int a = 0; a < 3; ++a) narrowed = narrowed || o.forAxis(spacing, a).sigma < o.sigma;
+  if (!narrowed) return std::nullopt;
+  DerivativeOptions smooth = o;
+  smooth.units = KernelUnits::Voxels;
+  smooth.axisScale = {1, 1, 1};
+  return smooth;
+}
+
 std::string_view toString(KernelUnits u) {
   switch (u) {
     case KernelUnits::Voxels: return "voxels";

@@ -55,6 +55,12 @@ struct DerivativeOptions {
   DerivativeOptions forAxis(const Vec3d& spacing, int axis) const;
   int effectiveRadius() const;
 };
+// The kernel frames shade with where o is narrower on some axis than the kernel in voxels (the
+// matched kernel across thick slices, or KernelUnits::Millimetres): o in voxels on every axis,
+// whose normals are smooth across the slices; none where o already is that kernel (every axis in
+// voxels, or not a Gaussian). Session::frameInputs uses it (docs/quality.md, "Other slice thicknesses").
+std::optional<DerivativeOptions> shadingKernel(const DerivativeOptions& o, const Vec3d& spacing);
+
 // The ranges: axisScale in (0, 1], sigma in [0.1, 16] voxels (below 0.1 the sampled Gaussian's moments underflow),
 // radius 0 (automatic) up to 64 voxels (ceil(4 sigma) at the largest sigma). OptionError otherwise.
 inline constexpr double kMinSigma = 0.1, kMaxSigma = 16;

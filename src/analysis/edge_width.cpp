@@ -5,6 +5,7 @@
 #include <cstring>
 #include <limits>
 #include <numbers>
+#include <optional>
 #include <vector>
 
 #include <fmt/format.h>
@@ -206,29 +207,38 @@ bool axisMeasured(const EdgeWidths& w, int axis) {
   return w.edges[a] >= kMinEdgeSamples && w.sigma[a] >= kMeasurableSigma;
 }
 
+bool axisSharp(const EdgeWidths& w, int axis) {
+  const auto a = static_cast<std::size_t>(axis);
+  return w.edges[a] >= kMinEdgeSamples && w.sigma[a] < kMeasurableSigma;
+}
+
 Vec3d matchedAxisScale(const EdgeWidths& w, const Vec3d& spacing) {
   const Vec3d none{1, 1, 1};
   double widest = 0;
   for (int a = 0; a < 3; ++a) {
-    if (!axisMeasured(w, a)) return none;
-    widest = std::max(widest, w.sigma[static_cast<std::size_t>(a)]);
+    if (!axisMeasured(w, a) && !axisSharp(w, a)) return none;
+    if (axisMeasured(w, a)) widest = std::max(widest, w.sigma[static_cast<std::size_t>(a)]);
   }
   if (widest < kResolvedSigma) return none;
   const double smallest = std::min({spacing.x, spacing.y, spacing.z});
   Vec3d scale = none;
   for (int a = 0; a < 3; ++a) {
-    const double f = std::clamp(w.sigma[static_cast<std::size_t>(a)] / widest, smallest / spacing[a], 1.0);
+    // A sharp axis beside a resolved one counts as width 0: the kernel in mm along it.
+    const double sigma = axisMeasured(w, a) ? w.sigma[static_cast<std::size_t>(a)] : 0.0;
+    const double f = std::clamp(sigma / widest, smallest / spacing[a], 1.0);
     scale[a] = f > kScaleTolerance ? 1.0 : f;
   }
   return scale;
 }
 
 double matchedTailCut(const EdgeWidths& w, const DerivativeOptions& matched, double requested) {
-  double sharpest = 0;
-  for (int a = 0; a < 3; ++a)
-    if (matched.axisScale[a] != 1.0 && axisMeasured(w, a))
-      sharpest = sharpest > 0 ? std::min(sharpest, w.sigma[static_cast<std::size_t>(a)]) : w.sigma[static_cast<std::size_t>(a)];
-  return sharpest > 0 ? spreadTailCut(sharpest, requested) : requested;
+  std::optional<double> sharpest;
+  for (int a = 0; a < 3; ++a) {
+    if (matched.axisScale[a] == 1.0) continue;
+    const double sigma = axisMeasured(w, a) ? w.sigma[static_cast<std::size_t>(a)] : 0.0;  // sharp: 0
+    sharpest = sharpest ? std::min(*sharpest, sigma) : sigma;
+  }
+  return sharpest ? spreadTailCut(*sharpest, requested) : requested;
 }
 
 std::string matchedTailNote(const LhOptions& applied, double requested) {

@@ -18,9 +18,9 @@
 // several times as far in mm; the kernel in mm assumes the point spread is isotropic in mm, which
 // scanners seldom give (a slice profile usually matches its thickness). The matched kernel takes
 // the measurement instead: an axis whose edges are sharper in voxels than the widest axis' gets
-// a kernel that much narrower, down to the kernel in mm and never wider than in voxels. Where the
-// data do not resolve it (every axis' edges sharp to a sample, or too few edges) it is the kernel
-// in voxels, bit for bit.
+// a kernel that much narrower, down to the kernel in mm and never wider than in voxels; an axis
+// sharp to a sample beside a resolved one gets the kernel in mm. Where the data do not resolve it
+// (every axis' edges sharp to a sample, or too few edges) it is the kernel in voxels, bit for bit.
 #include <array>
 #include <string>
 #include <cstdint>
@@ -95,6 +95,12 @@ std::string matchedTailNote(const LhOptions& applied, double requested);
 // Whether axis a's width was measured: at least kMinEdgeSamples edges, sigma at least
 // kMeasurableSigma (matchedAxisScale leaves the kernel in voxels otherwise).
 bool axisMeasured(const EdgeWidths& w, int axis);
+// Whether axis a's edges are sharp to a sample: at least kMinEdgeSamples edges, sigma below
+// kMeasurableSigma. Beside a resolved axis (the widest at least kResolvedSigma) such an axis counts
+// as width 0 in matchedAxisScale and matchedTailCut: thick slices whose profile is narrower than
+// one slice (the suite's spheres from 3.5 mm on, the MRI series' 1.5 mm slices under 0.41 mm
+// pixels) get the kernel in mm across them, not the kernel in voxels.
+bool axisSharp(const EdgeWidths& w, int axis);
 
 // One line for the user where the matched kernel narrowed an axis ("the derivative kernel's sigma
 // per axis: 1, 1, 0.44 voxels, matched to the edges' widths (--kernel-units voxels: 1 on every

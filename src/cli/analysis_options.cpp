@@ -64,7 +64,8 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
   cmd->add_option("--kernel-units", o.kernelUnits,
                   "Gaussian sigma in voxels of each axis (voxels, the thesis and --method thesis), in mm (voxels of the "
                   "smallest spacing on every axis: isotropic on thick slices), or auto: in voxels, narrowed on an axis "
-                  "of coarser spacing whose edges the data show sharper, down to mm (report.json: kernel_sigma_voxels)")
+                  "of coarser spacing whose edges the data show sharper, down to mm (mm where they are sharp to a sample "
+                  "beside resolved axes; pictures still shade with the kernel in voxels) (report.json: kernel_sigma_voxels)")
       ->group(g)
       ->capture_default_str();
   cmd->add_option("--monotonic-threshold", lh.monotonicThreshold,

@@ -68,7 +68,7 @@ std::string inputToRender(const RenderCliOptions& o) {
   const uint64_t limit = o.memoryLimit.empty() ? availableMemoryBytes() : parseByteSize("--memory-limit", o.memoryLimit);
   const AnalysisOutputs outputs = AnalysisOutputs::classification();
   const AnalysisOptions ao = toAnalysisOptions(o.analysis);
-  const uint64_t need = inCoreWorkingSetBytes(probe->geometry(), probe->type(), outputs, ao);
+  const uint64_t need = inCoreRenderBytes(probe->geometry(), probe->type(), outputs, ao);
   if (limit == 0 || need <= limit) return o.input.path;
   if (o.pyramid.empty())
     throw InputError(o.input.path, fmt::format("rendering it needs about {:.2f} GiB in memory, {:.2f} GiB are available: give "
@@ -77,7 +77,7 @@ std::string inputToRender(const RenderCliOptions& o) {
                                                gib(need), gib(limit)));
   for (int k : pyramidLevelsIn(o.pyramid)) {
     const Geometry lg = pyramidGeometry(probe->geometry(), k);
-    if (inCoreWorkingSetBytes(lg, probe->type(), outputs, ao) > limit) continue;
+    if (inCoreRenderBytes(lg, probe->type(), outputs, ao) > limit) continue;
     const std::string file = pyramidFile(o.pyramid, k).string();
     if (!o.run.quiet)
       std::fprintf(stderr, "%s needs about %.2f GiB to render, %.2f GiB are available: rendering level %d of its pyramid "
@@ -265,10 +265,10 @@ void runRender(const RenderCliOptions& o) {
   const int frames = std::max(1, o.turntable);
   RenderStats total;
   double renderSeconds = 0;
-#if LHVIS_HAVE_GL
-  // The GPU renders what the session's render() would (the same scene and prepared tables).
-  const FrameInputs inputs = renderer.gpu() ? session.frameInputs(ro, ctx) : FrameInputs{};
-#endif
+  // What the frames render, prepared before the frames' clock starts (the analysis, the automatic
+  // function, the shading gradient where the kernel was narrowed): the GPU renders these inputs,
+  // the CPU's session.render() finds them prepared (the same scene and tables).
+  [[maybe_unused]] const FrameInputs inputs = session.frameInputs(ro, ctx);
   auto renderFrame = [&](const OrbitCamera& c) {
 #if LHVIS_HAVE_GL
     if (renderer.gpu()) return renderer.gl->render(inputs, c, ro);

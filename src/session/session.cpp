@@ -191,6 +191,8 @@ struct Session::Impl {
   std::string lhSource = "computed";
   // Derivatives computed without a whole analysis (for a trace).
   std::shared_ptr<GradientField> gradient;
+  // The frames' normals where the analysis' kernel narrowed an axis (frameGradient), once.
+  std::shared_ptr<const GradientField> shading;
   std::optional<FloatField> secondDerivative;
   std::optional<LhTracer> tracer;
   std::optional<AnalysedVolume> analysed;  // analysedVolume(volume, analysisOptions), once per options
@@ -260,6 +262,7 @@ struct Session::Impl {
     analysis.reset();
     complete = false;
     gradient.reset();
+    shading.reset();
     secondDerivative.reset();
     tracer.reset();
     builtHistogram[0].reset();
@@ -329,6 +332,28 @@ struct Session::Impl {
       gradient = std::make_shared<GradientField>(gradientCached(analysedVolume(), tracing().derivatives, store.get(), ctx, &hit));
     }
     return *gradient;
+  }
+
+  // The gradient frames take for g, a field of the analysis' kernel (docs/quality.md, "Other slice
+  // thicknesses"): g itself, except where that kernel is narrower on an axis than the kernel in
+  // voxels (the matched kernel across thick slices, or --kernel-units mm). Across the slices it is
+  // then nearly a central difference, whose normals show every slice as a ripple; frames take the
+  // normals of the kernel in voxels (the thesis', smooth across the slices) with g's magnitudes,
+  // so that the gradient weighting and the empty-space bricks stay what the classification saw.
+  // 16 bytes a voxel more, built on the first frame that needs it.
+  std::shared_ptr<const GradientField> frameGradient(std::shared_ptr<const GradientField> g, const TaskContext& ctx) {
+    const std::optional<DerivativeOptions> smooth = shadingKernel(tracing().derivatives, geometry.spacing);
+    if (!smooth) return g;
+    if (!shading) {
+      Stopwatch sw;
+      bool hit = false;
+      auto field = std::make_shared<GradientField>(gradientCached(analysedVolume(), *smooth, store.get(), ctx, &hit));
+      for (std::size_t i = 0; i < field->samples.size(); ++i) field->samples[i].magnitude = g->samples[i].magnitude;
+      timings["shading_gradient"] = sw.seconds();
+      cacheHits["shading_gradient"] = hit;
+      shading = std::move(field);
+    }
+    return shading;
   }
 
   const FloatField& d2(const TaskContext& ctx) {
@@ -772,7 +797,7 @@ FrameInputs Session::frameInputs(const RenderOptions& options, const TaskContext
     m.analyze(ctx);
     in.lhKind = std::get<LhTransferFunction>(*in.tf).histogram;
     if (in.lhKind == LhHistogramKind::Mirrored) m.d2(ctx);
-    in.gradient = std::shared_ptr<const GradientField>(m.analysis, &m.analysis->gradient);
+    in.gradient = m.frameGradient(std::shared_ptr<const GradientField>(m.analysis, &m.analysis->gradient), ctx);
     in.gradientStatistics = m.analysis->gradientStatistics;
     in.lh = std::shared_ptr<const LhField>(m.analysis, &m.analysis->lh);
     // The automatic picture fades holders (ClassificationOptions::holderOpacity) by a label style.
@@ -789,8 +814,9 @@ FrameInputs Session::frameInputs(const RenderOptions& options, const TaskContext
   } else if ((options.shading || kind != TfKind::Intensity1D) && !options.onTheFlyGradient) {
     const GradientField& g = m.gradientField(ctx);
     const bool analysed = m.analysis && &g == &m.analysis->gradient;
-    in.gradient = analysed ? std::shared_ptr<const GradientField>(m.analysis, &g)
-                           : std::shared_ptr<const GradientField>(m.gradient);
+    in.gradient = m.frameGradient(analysed ? std::shared_ptr<const GradientField>(m.analysis, &g)
+                                           : std::shared_ptr<const GradientField>(m.gradient),
+                                  ctx);
     if (analysed) in.gradientStatistics = m.analysis->gradientStatistics;
   }
   return in;

@@ -117,6 +117,14 @@ uint64_t inCoreWorkingSetBytes(const Geometry& g, VoxelType type, const Analysis
   return b + kBaselineBytes;
 }
 
+uint64_t inCoreRenderBytes(const Geometry& g, VoxelType type, const AnalysisOutputs& outputs, const AnalysisOptions& ao) {
+  const DerivativeOptions& d = ao.lh.derivatives;
+  const double lo = std::min({g.spacing.x, g.spacing.y, g.spacing.z}), hi = std::max({g.spacing.x, g.spacing.y, g.spacing.z});
+  const bool narrowable = d.kernel == DerivativeKernel::Gaussian && d.units != KernelUnits::Voxels && hi > lo * (1 + 1e-6);
+  const uint64_t shading = narrowable ? static_cast<uint64_t>(g.dims.count()) * sizeof(GradientSample) : 0;
+  return inCoreWorkingSetBytes(g, type, outputs, ao) + shading;
+}
+
 std::optional<std::string> streamingProblem(const ClassificationOptions& co) {
   if (co.splitConnected)
     return std::string("--split-connected needs the whole label map in memory (26-connected objects across "

@@ -84,6 +84,11 @@ SlabPlan planSlabs(const Geometry& g, VoxelType type, const AnalysisOptions& ao,
 uint64_t inCoreWorkingSetBytes(const Geometry& g, VoxelType type, const AnalysisOutputs& outputs,
                                const AnalysisOptions& ao = {});
 
+// What rendering it in core holds: the working set above, and where the kernel may be narrowed
+// on an axis (unequal spacing, a Gaussian not in voxels) the frames' shading gradient
+// (Session::frameInputs: 16 bytes a voxel).
+uint64_t inCoreRenderBytes(const Geometry& g, VoxelType type, const AnalysisOutputs& outputs, const AnalysisOptions& ao = {});
+
 // Whether the classification options can be streamed; the reason when not.
 std::optional<std::string> streamingProblem(const ClassificationOptions& co);
 
