@@ -362,6 +362,9 @@ TEST(Session, FramesShadeThickSlicesWithTheKernelInVoxels) {
   }
   EXPECT_GT(differ, smooth.samples.size() / 4);  // the two kernels do differ across the slices
   EXPECT_EQ(s.frameInputs(RenderOptions{}).gradient.get(), in.gradient.get());  // built once
+  RenderOptions onTheFly;
+  onTheFly.onTheFlyGradient = true;  // the renderers difference the volume: the analysis' field
+  EXPECT_EQ(s.frameInputs(onTheFly).gradient.get(), &r.gradient);
   // A 1D function with shading takes the same field.
   TransferFunction1D tf1;
   tf1.points = {{0, {1, 1, 1, 0}}, {255, {1, 1, 1, 1}}};

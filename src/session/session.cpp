@@ -797,7 +797,9 @@ FrameInputs Session::frameInputs(const RenderOptions& options, const TaskContext
     m.analyze(ctx);
     in.lhKind = std::get<LhTransferFunction>(*in.tf).histogram;
     if (in.lhKind == LhHistogramKind::Mirrored) m.d2(ctx);
-    in.gradient = m.frameGradient(std::shared_ptr<const GradientField>(m.analysis, &m.analysis->gradient), ctx);
+    // (On the fly the renderers difference the volume themselves: no shading field to build.)
+    const std::shared_ptr<const GradientField> own(m.analysis, &m.analysis->gradient);
+    in.gradient = options.onTheFlyGradient ? own : m.frameGradient(own, ctx);
     in.gradientStatistics = m.analysis->gradientStatistics;
     in.lh = std::shared_ptr<const LhField>(m.analysis, &m.analysis->lh);
     // The automatic picture fades holders (ClassificationOptions::holderOpacity) by a label style.
