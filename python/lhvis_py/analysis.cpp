@@ -140,6 +140,32 @@ valid on their own.)")
           "The one click: trace voxel (x, y, z), find its bin, follow mean shift to its cluster (dict; cluster -1: "
           "none).")
       .def(
+          "thin_layer_hints",
+          [](const ClassificationHandle& c) {
+            auto lock = lockSession(*c.box);
+            c.box->session.setClassificationOptions(c.classification->options);
+            std::vector<ThinLayerHint> hints;
+            {
+              py::gil_scoped_release release;
+              hints = c.box->session.thinLayerHints();
+            }
+            const Classification& cl = *c.box->session.classificationShared();
+            py::list out;
+            for (const ThinLayerHint& h : hints) {
+              py::dict d;
+              d["cluster"] = h.cluster;
+              d["name"] = cl.clusters[static_cast<std::size_t>(h.cluster)].name;
+              d["value"] = h.value, d["low"] = h.low, d["high"] = h.high;
+              d["width_mm"] = h.width, d["sides_width_mm"] = h.sidesWidth;
+              d["note"] = thinLayerHintNote(cl, h);
+              out.append(d);
+            }
+            return out;
+          },
+          "Thin layers these clusters point at (a boundary that runs past a material's value, wider than that "
+          "material's own boundaries; headsq's skin): a list of dicts (cluster, name, value, low, high, width_mm, "
+          "sides_width_mm, note), each what thin_layers=[(value, low, high)] would part. What `lhvis analyze` notes.")
+      .def(
           "transfer_function",
           [](const ClassificationHandle& c) { return TfHandle{automaticTransferFunction(*c.classification)}; },
           "The automatic LH transfer function of these clusters (tf.json of `lhvis analyze`).")

@@ -35,3 +35,19 @@ def test_headsq_like_the_command_line(scan, tmp_path):
     out = tmp_path / "headsq.png"
     run_cli("render", scan, "--tf", "auto", "--size", "48x64", "--elevation", "10", "--no-cache", "-q", "-o", out)
     assert np.array_equal(lhvis.render(c, width=48, height=64, elevation=10), read_png(out))
+
+
+def test_headsq_thin_layer_hint_parts_the_skin(scan):
+    """The hint lhvis analyze notes (the skin between air and bone), and what applying it does."""
+    v = lhvis.read(scan)
+    c = lhvis.analyze(v).cluster()
+    hints = c.thin_layer_hints()
+    assert len(hints) == 1
+    h = hints[0]
+    assert h["name"] == c.clusters[h["cluster"]]["name"]
+    assert h["value"] == pytest.approx(1106, abs=30) and h["low"] == pytest.approx(176, abs=30)
+    assert h["width_mm"] > 1.6 * h["sides_width_mm"]
+    assert "--thin-layer" in h["note"]
+    parted = lhvis.analyze(v, thin_layers=[(h["value"], h["low"], h["high"])]).cluster()
+    assert h["name"] not in [k["name"] for k in parted.clusters]  # the air|bone cluster is gone
+    assert parted.thin_layer_hints() == []

@@ -171,6 +171,10 @@ void runAnalyze(const AnalyzeOptions& o) {
     if (std::string note = noiseTailNote(applied.tailThreshold, session.analysisOptions().lh.tailGradientThreshold, applied.noise);
         !note.empty())
       std::fprintf(stderr, "note: %s\n", note.c_str());
+    // The labels are there when the folder has them (no labelling just for a hint).
+    if (outputs.needsLabels() && session.analysisOptions().lh.thinLayers.empty())
+      for (const ThinLayerHint& h : session.thinLayerHints())
+        std::fprintf(stderr, "note: %s\n", thinLayerHintNote(session.cluster(), h).c_str());
   }
 }
 

@@ -714,6 +714,12 @@ std::shared_ptr<const Volume> Session::volumeShared() const { return impl_->volu
 const Classification& Session::labelVoxels(const TaskContext& ctx) { return impl_->labelled(ctx); }
 bool Session::hasClassification() const { return impl_->classification != nullptr; }
 
+std::vector<ThinLayerHint> Session::thinLayerHints(const TaskContext& ctx) {
+  const Classification& c = impl_->labelled(ctx);
+  const GradientField& g = impl_->gradientField(ctx);
+  return lhvis::thinLayerHints(c, boundaryEdgeWidths(c, impl_->loadVolume(), g, impl_->analysis->lh));
+}
+
 LhTrace Session::traceVoxel(int64_t i, int64_t j, int64_t k, bool recordPaths, const TaskContext& ctx) {
   const Dims d = impl_->geometry.dims;
   if (!d.contains(i, j, k))

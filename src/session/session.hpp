@@ -26,6 +26,7 @@
 
 #include "analysis/classification.hpp"
 #include "analysis/pipeline.hpp"
+#include "analysis/thin_layer_hints.hpp"
 #include "core/artifact_store.hpp"
 #include "core/progress.hpp"
 #include "io/volume_io.hpp"
@@ -157,6 +158,11 @@ class Session {
   // The same with a label for every voxel (and the connected split when the options ask for it).
   const Classification& labelVoxels(const TaskContext& ctx = {});
   bool hasClassification() const;
+  // The thin layers the classification points at (analysis/thin_layer_hints.hpp: a boundary that
+  // runs past a material's value, wider than that material's own boundaries), labelling the voxels
+  // first (labelVoxels) and measuring each boundary's edge width on the volume's values, the
+  // analysis' gradient and LH values. A hint changes nothing; `lhvis analyze` prints it.
+  std::vector<ThinLayerHint> thinLayerHints(const TaskContext& ctx = {});
   // labelVoxels on a background thread (the viewer's connected split): the classification as it
   // is now is labelled on a copy; pollLabelling installs the labels when they are done and still
   // belong to the current classification (Done), drops them otherwise (Cancelled). New

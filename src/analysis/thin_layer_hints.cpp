@@ -1,0 +1,111 @@
+#include "analysis/thin_layer_hints.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+#include <fmt/format.h>
+
+#include "core/voxel_type.hpp"
+
+namespace lhvis {
+
+namespace {
+
+// phi(Phi^-1(u)) for u in [0, 1] at kDensitySteps + 1 points (phi, Phi: the standard normal's
+// density and distribution): across a Gaussian step of sigma s from L to H, a voxel of value
+// L + (H - L) u has slope (H - L) phi(Phi^-1(u)) / s.
+constexpr int kDensitySteps = 1024;
+const std::vector<double>& densityAtQuantile() {
+  static const std::vector<double> table = [] {
+    std::vector<double> t(kDensitySteps + 1, 0.0);
+    for (int i = 1; i < kDensitySteps; ++i) {
+      const double u = static_cast<double>(i) / kDensitySteps;
+      double lo = -10, hi = 10;  // Phi(x) = u by bisection
+      for (int k = 0; k < 60; ++k) {
+        const double mid = 0.5 * (lo + hi);
+        (0.5 * std::erfc(-mid / std::numbers::sqrt2) < u ? lo : hi) = mid;
+      }
+      const double x = 0.5 * (lo + hi);
+      t[static_cast<std::size_t>(i)] = std::exp(-0.5 * x * x) / std::sqrt(2 * std::numbers::pi);
+    }
+    return t;
+  }();
+  return table;
+}
+
+}  // namespace
+
+std::vector<double> boundaryEdgeWidths(const Classification& c, const Volume& v, const GradientField& g, const LhField& lh) {
+  std::vector<double> widths(c.clusters.size(), 0.0);
+  if (!c.labelled || c.labels.empty()) return widths;
+  // Label value -> cluster id (the holders apart and the split have labels of their own).
+  std::vector<int> clusterOf(c.labelInfo.size() + 1, -1);
+  for (const LabelInfo& li : c.labelInfo)
+    if (li.label < clusterOf.size()) clusterOf[li.label] = li.cluster;
+  const std::vector<double>& density = densityAtQuantile();
+  std::vector<std::vector<float>> samples(c.clusters.size());
+  dispatchVoxelType(v.type(), [&](auto tag) {
+    using T = decltype(tag);
+    const T* values = v.data<T>();
+    for (std::size_t i = 0; i < c.labels.size(); ++i) {
+      const int id = clusterOf[std::min<std::size_t>(c.labels[i], clusterOf.size() - 1)];
+      if (id < 0 || !c.clusters[static_cast<std::size_t>(id)].boundary) continue;
+      const LhSample& s = lh.values[i];
+      const double rise = static_cast<double>(s.high) - static_cast<double>(s.low), m = g.samples[i].magnitude;
+      if (!(rise > 0) || !(m > 0)) continue;
+      const double u = (static_cast<double>(values[i]) - s.low) / rise;
+      if (!(u >= kWidthQuantiles[0] && u <= kWidthQuantiles[1])) continue;
+      const double at = u * kDensitySteps;
+      const auto k = std::min<std::size_t>(static_cast<std::size_t>(at), kDensitySteps - 1);
+      const double d = density[k] + (at - static_cast<double>(k)) * (density[k + 1] - density[k]);
+      samples[static_cast<std::size_t>(id)].push_back(static_cast<float>(rise * d / m));
+    }
+  });
+  for (std::size_t id = 0; id < samples.size(); ++id) {
+    std::vector<float>& w = samples[id];
+    if (static_cast<int64_t>(w.size()) < kMinWidthVoxels) continue;
+    const auto mid = w.begin() + static_cast<std::ptrdiff_t>(w.size() / 2);
+    std::nth_element(w.begin(), mid, w.end());
+    widths[id] = *mid;
+  }
+  return widths;
+}
+
+std::vector<ThinLayerHint> thinLayerHints(const Classification& c, const std::vector<double>& widths) {
+  std::vector<ThinLayerHint> hints;
+  const double margin = kThinLayerMargin * c.valueRange;
+  auto width = [&](int id) { return id >= 0 && static_cast<std::size_t>(id) < widths.size() ? widths[static_cast<std::size_t>(id)] : 0.0; };
+  for (const ClusterInfo& wide : c.clusters) {
+    if (!wide.boundary || !(width(wide.id) > 0)) continue;
+    const std::optional<double> b = materialBetween(c, wide.modeLow, wide.modeHigh);
+    if (!b) continue;
+    // The heaviest boundary ending at B from below, and the heaviest starting at B going up.
+    int below = -1, above = -1;
+    for (const ClusterInfo& s : c.clusters) {
+      if (!s.boundary || s.id == wide.id || !(width(s.id) > 0)) continue;
+      const auto heavier = [&](int current) { return current < 0 || s.histogramWeight > c.clusters[static_cast<std::size_t>(current)].histogramWeight; };
+      // A|B from A|C's low material to B, B|C from B to its high one.
+      if (std::abs(s.modeHigh - *b) <= margin && std::abs(s.modeLow - wide.modeLow) <= margin && heavier(below)) below = s.id;
+      if (std::abs(s.modeLow - *b) <= margin && std::abs(s.modeHigh - wide.modeHigh) <= margin && heavier(above)) above = s.id;
+    }
+    if (below < 0 || above < 0) continue;
+    const double lighter = std::min(c.clusters[static_cast<std::size_t>(below)].histogramWeight,
+                                    c.clusters[static_cast<std::size_t>(above)].histogramWeight);
+    if (!(wide.histogramWeight >= kMinHintWeight * lighter)) continue;
+    const double sides = 0.5 * (width(below) + width(above));
+    if (!(width(wide.id) >= kThinLayerWidthRatio * sides)) continue;
+    hints.push_back({wide.id, below, above, *b, wide.modeLow, wide.modeHigh, width(wide.id), sides});
+  }
+  return hints;
+}
+
+std::string thinLayerHintNote(const Classification& c, const ThinLayerHint& h) {
+  const auto name = [&](int id) { return c.clusters[static_cast<std::size_t>(id)].name; };
+  return fmt::format("{} is {:.1f} times as wide as {} and {} ({:.2g} mm against {:.2g}) and runs past the value of material {:.0f}: "
+                     "a layer thinner than the blur? --thin-layer {:.0f}:{:.0f}:{:.0f} would part it",
+                     name(h.cluster), h.width / h.sidesWidth, name(h.lowSide), name(h.highSide), h.width, h.sidesWidth, h.value,
+                     h.value, h.low, h.high);
+}
+
+}  // namespace lhvis

@@ -1,0 +1,162 @@
+// The thin-layer hints (analysis/thin_layer_hints.hpp): edge widths against the phantoms' known
+// blur, the rule on a hand-made classification, and the real scans (headsq's skin; none on engine
+// and tooth, whose boundaries past a material are real).
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "analysis/thin_layer_hints.hpp"
+#include "core/phantom.hpp"
+#include "io/volume_io.hpp"
+#include "session/session.hpp"
+#include "support.hpp"
+
+namespace lhvis {
+namespace {
+
+// The widths of the nested spheres' boundaries (those of more than 100 voxels in the histogram);
+// materials get none.
+std::vector<double> nestedWidths(Session& s) {
+  const Classification& c = s.labelVoxels();
+  const std::vector<double> w = boundaryEdgeWidths(c, s.volume(), s.analyze().gradient, s.analyze().lh);
+  std::vector<double> boundaries;
+  for (const ClusterInfo& ci : c.clusters) {
+    const double width = w[static_cast<std::size_t>(ci.id)];
+    if (!ci.boundary) {
+      EXPECT_EQ(width, 0.0) << ci.name;
+    } else if (ci.histogramWeight > 100) {
+      boundaries.push_back(width);
+    }
+  }
+  return boundaries;
+}
+
+// A step blurred by a PSF of sigma s, seen through a Gaussian derivative of sigma k, is a step of
+// sigma sqrt(s^2 + k^2) to the slope: 1.414 voxels for the phantom's 1 and the kernel's 1 (measured
+// 1.412 and 1.415), 2.236 for a PSF of 2 (2.27 and 2.30: the spheres' curvature, the paths' ends a
+// little short of the plateaus). The boundaries of a few stray voxels (8 of them, 19|199, at a
+// PSF of 2) are left out.
+TEST(ThinLayerHints, EdgeWidthsFollowThePointSpread) {
+  for (double blur : {1.0, 2.0}) {
+    PhantomOptions p;
+    p.dims = {56, 56, 56};
+    p.blurSigma = blur;
+    AnalysisOptions ao;
+    ao.kernelFromSpread = false;  // the kernel stays sigma 1
+    Session s(makePhantom(p));
+    s.setAnalysisOptions(ao);
+    const std::vector<double> w = nestedWidths(s);
+    ASSERT_EQ(w.size(), 2u) << blur;
+    const double expected = std::sqrt(blur * blur + 1.0);
+    for (double x : w) EXPECT_NEAR(x, expected, 0.05 * expected) << blur;
+  }
+}
+
+// The rule on a classification made by hand: materials 20, 100, 200 and boundaries 20|100,
+// 100|200, 20|200 (the range 180 wide: a margin of 18).
+Classification threeMaterials() {
+  Classification c;
+  c.valueRange = 180;
+  auto add = [&](bool boundary, double low, double high, double weight) {
+    ClusterInfo ci;
+    ci.id = static_cast<int>(c.clusters.size());
+    ci.boundary = boundary;
+    ci.modeLow = low, ci.modeHigh = high, ci.histogramWeight = weight;
+    ci.name = boundary ? "boundary" : "material";
+    c.clusters.push_back(ci);
+  };
+  add(false, 20, 20, 1000);
+  add(false, 100, 100, 500);
+  add(false, 200, 200, 300);
+  add(true, 22, 98, 100);
+  add(true, 102, 198, 80);
+  add(true, 21, 199, 60);
+  return c;
+}
+
+TEST(ThinLayerHints, AWideBoundaryPastAMaterialWithBothItsSides) {
+  const Classification c = threeMaterials();
+  std::vector<double> w{0, 0, 0, 1.4, 1.6, 2.3};  // 2.3 / 1.5 = 1.53
+  std::vector<ThinLayerHint> h = thinLayerHints(c, w);
+  ASSERT_EQ(h.size(), 1u);
+  EXPECT_EQ(h[0].cluster, 5);
+  EXPECT_EQ(h[0].lowSide, 3);
+  EXPECT_EQ(h[0].highSide, 4);
+  EXPECT_EQ(h[0].value, 100);
+  EXPECT_EQ(h[0].low, 21);
+  EXPECT_EQ(h[0].high, 199);
+  EXPECT_DOUBLE_EQ(h[0].sidesWidth, 1.5);
+  const std::string note = thinLayerHintNote(c, h[0]);
+  EXPECT_NE(note.find("--thin-layer 100:21:199"), std::string::npos) << note;
+  EXPECT_NE(note.find("1.5 times as wide"), std::string::npos) << note;
+  // As wide as its sides (engine's air|cylinder, 1.23): a boundary of its own, no hint.
+  w[5] = 1.8;
+  EXPECT_TRUE(thinLayerHints(c, w).empty());
+  w[5] = 2.3;
+  // A side not measured, or missing: no hint.
+  w[4] = 0;
+  EXPECT_TRUE(thinLayerHints(c, w).empty());
+  w[4] = 1.6;
+  Classification noSide = c;
+  noSide.clusters[4].modeHigh = 150;  // 100|150: it does not reach A|C's high material
+  EXPECT_TRUE(thinLayerHints(noSide, w).empty());
+  // No material between (the middle one a boundary's halo nearer an end): no hint.
+  Classification noMaterial = c;
+  noMaterial.clusters[1].modeLow = noMaterial.clusters[1].modeHigh = 30;
+  EXPECT_TRUE(thinLayerHints(noMaterial, w).empty());
+}
+
+// The junction's air|bone boundary runs past the tissue's value and has both sides, but it is a
+// real boundary, as sharp as they are: no hint. (Its planes lie halfway between voxel centres, so
+// no voxel has a value near an edge's middle: the widths come from every voxel's own place on its
+// step.)
+TEST(ThinLayerHints, ARealJunctionGivesNone) {
+  PhantomOptions p;
+  p.kind = PhantomKind::Junction;
+  p.dims = {48, 48, 48};
+  Session s(makePhantom(p));
+  const Classification& c = s.labelVoxels();
+  int boundaries = 0;
+  for (const ClusterInfo& ci : c.clusters) boundaries += ci.boundary;
+  ASSERT_EQ(boundaries, 3);
+  const std::vector<double> w = boundaryEdgeWidths(c, s.volume(), s.analyze().gradient, s.analyze().lh);
+  double lo = 1e9, hi = 0;
+
+  for (const ClusterInfo& ci : c.clusters)
+    if (ci.boundary) lo = std::min(lo, w[static_cast<std::size_t>(ci.id)]), hi = std::max(hi, w[static_cast<std::size_t>(ci.id)]);
+  EXPECT_GT(lo, 0.0);
+  EXPECT_NEAR(lo, std::sqrt(2.0), 0.1);  // 1.37 to 1.38: the three edges alike
+  EXPECT_LT(hi / lo, 1.1);
+  EXPECT_TRUE(s.thinLayerHints().empty());
+}
+
+// headsq's skin (one voxel of 3.2 mm): air|bone 176|2164 is 1.77 times as wide as air|tissue and
+// tissue|bone (6.4 mm against 3.4 and 3.8) and runs past the soft tissue's 1106: the hint is the
+// viewer's suggestion, with its sides. Engine's air|cylinder (1.11 times its sides) and tooth's
+// background|enamel (0.93) give none.
+TEST(ThinLayerHints, HeadsqsSkinAndNoneOnEngineOrTooth) {
+  LHVIS_REQUIRE_DATA();
+  Session headsq = Session::open(test::dataPath("headsq/headsq_64x64x93_int16.nhdr"));
+  const std::vector<ThinLayerHint> h = headsq.thinLayerHints();
+  ASSERT_EQ(h.size(), 1u);
+  EXPECT_NEAR(h[0].value, 1106, 30);
+  EXPECT_NEAR(h[0].low, 176, 30);
+  EXPECT_NEAR(h[0].high, 2164, 30);
+  EXPECT_GT(h[0].width / h[0].sidesWidth, 1.6);
+  for (const char* file : {"engine/engine_256x256x128_uint8.nhdr", "tooth/tooth.nrrd"}) {
+    Session s = Session::open(test::dataPath(file));
+    EXPECT_TRUE(s.thinLayerHints().empty()) << file;
+  }
+  // lhvis analyze prints it.
+  const test::TempDir tmp;
+  const test::RunResult r =
+      test::runLhvis({"analyze", test::dataPath("headsq/headsq_64x64x93_int16.nhdr").string(), "-o", (tmp.path() / "a").string(),
+                      "--no-cache"});
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  EXPECT_NE(r.err.find("--thin-layer 1106:176:2164 would part it"), std::string::npos) << r.err;
+}
+
+}  // namespace
+}  // namespace lhvis
