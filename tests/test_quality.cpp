@@ -513,10 +513,16 @@ TEST(QualityScores, KnownThinLayerGivesTheSkinItsTwoBoundaries) {
 // nearly a central difference, which reaches a whole slice past an edge, and with the tails cut
 // at a tenth of the peak the boundaries took material voxels (purity 0.89). The cut following the
 // narrowed axis' width (0.35 voxels: 0.2) meets every target (purity 0.96, coverage 0.92).
-TEST(QualityScores, ThickSlicesCutTheTailsByTheirWidth) {
+// The suite's anisotropic spheres on slices this many mm thick (64 / mm of them: --slices).
+QualityCase slicesOf(double mm) {
   QualityCase qc = suiteCase("anisotropic", 64);
-  qc.phantom.spacing.z = 3;
-  qc.phantom.dims.z = 21;
+  qc.phantom.spacing.z = mm;
+  qc.phantom.dims.z = static_cast<int64_t>(64 / mm);
+  return qc;
+}
+
+TEST(QualityScores, ThickSlicesCutTheTailsByTheirWidth) {
+  const QualityCase qc = slicesOf(3);
   const Truth truth = computeTruth(qc.phantom);
   Session s(makeCaseVolume(qc));
   Method plain = defaultMethod();
@@ -538,9 +544,7 @@ TEST(QualityScores, ThickSlicesCutTheTailsByTheirWidth) {
 // ones now counts as width 0 (the kernel in mm across it, the tails' sharpest cut), and the
 // defaults meet every target (docs/quality.md, "Other slice thicknesses").
 TEST(QualityScores, SharpThickSlicesGetTheKernelInMillimetres) {
-  QualityCase qc = suiteCase("anisotropic", 64);
-  qc.phantom.spacing.z = 3.5;
-  qc.phantom.dims.z = 18;
+  const QualityCase qc = slicesOf(3.5);
   const Truth truth = computeTruth(qc.phantom);
   Session s(makeCaseVolume(qc));
   const CaseResult thesis = evaluate(s, qc, truth, thesisMethod());
