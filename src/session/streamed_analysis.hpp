@@ -34,6 +34,7 @@
 #include "core/progress.hpp"
 #include "core/volume.hpp"
 #include "session/analysis_folder.hpp"
+#include "session/pyramid.hpp"
 #include "session/ranks.hpp"
 
 namespace lhvis {
@@ -50,18 +51,6 @@ struct StreamingOptions {
   // the levels whose blocks never straddle two ranks' slices.
   bool pyramid = true;
 };
-inline constexpr int64_t kPyramidSmallestVoxels = int64_t{1} << 24;  // 256^3
-
-// The levels of a volume's pyramid: dims of level K = ceil(d / 2^K), K = 1.. until a level holds at
-// most kPyramidSmallestVoxels voxels (at least one level).
-std::vector<Dims> pyramidLevels(const Dims& d);
-// Level K's grid: spacing 2^K times, origin at the centre of the first block.
-Geometry pyramidGeometry(const Geometry& g, int level);
-// The file of level K in an analysis folder: DIR/pyramid/level_K.nrrd.
-std::filesystem::path pyramidFile(const std::filesystem::path& dir, int level);
-// The levels an analysis folder's pyramid holds, finest first (empty when it has none).
-std::vector<int> pyramidLevelsIn(const std::filesystem::path& dir);
-
 // How the volume is cut.
 struct SlabPlan {
   int64_t slabSlices = 0, bandRows = 0;  // core sizes
