@@ -317,6 +317,8 @@ TEST(InCoreRender, CountsTheShadingGradientWhereTheKernelMayNarrow) {
   g.spacing = {1, 1, 2.5};
   AnalysisOptions ao;
   EXPECT_EQ(inCoreRenderBytes(g, VoxelType::UInt8, outputs, ao), base + 6000 * sizeof(GradientSample));
+  ao.lh.derivatives.units = KernelUnits::Millimetres;
+  EXPECT_EQ(inCoreRenderBytes(g, VoxelType::UInt8, outputs, ao), base + 6000 * sizeof(GradientSample));
   ao.lh.derivatives.units = KernelUnits::Voxels;
   EXPECT_EQ(inCoreRenderBytes(g, VoxelType::UInt8, outputs, ao), base);
 }

@@ -39,17 +39,15 @@ const std::vector<double>& densityAtQuantile() {
 std::vector<double> boundaryEdgeWidths(const Classification& c, const Volume& v, const GradientField& g, const LhField& lh) {
   std::vector<double> widths(c.clusters.size(), 0.0);
   if (!c.labelled || c.labels.empty()) return widths;
-  // Label value -> cluster id (the holders apart and the split have labels of their own).
-  std::vector<int> clusterOf(c.labelInfo.size() + 1, -1);
-  for (const LabelInfo& li : c.labelInfo)
-    if (li.label < clusterOf.size()) clusterOf[li.label] = li.cluster;
   const std::vector<double>& density = densityAtQuantile();
   std::vector<std::vector<float>> samples(c.clusters.size());
   dispatchVoxelType(v.type(), [&](auto tag) {
     using T = decltype(tag);
     const T* values = v.data<T>();
     for (std::size_t i = 0; i < c.labels.size(); ++i) {
-      const int id = clusterOf[std::min<std::size_t>(c.labels[i], clusterOf.size() - 1)];
+      // Label l is labelInfo[l - 1] (the holders apart and the split have labels of their own).
+      const uint16_t l = c.labels[i];
+      const int id = l >= 1 && l <= c.labelInfo.size() ? c.labelInfo[l - 1u].cluster : -1;
       if (id < 0 || !c.clusters[static_cast<std::size_t>(id)].boundary) continue;
       const LhSample& s = lh.values[i];
       const double rise = static_cast<double>(s.high) - static_cast<double>(s.low), m = g.samples[i].magnitude;

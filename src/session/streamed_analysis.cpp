@@ -118,10 +118,9 @@ uint64_t inCoreWorkingSetBytes(const Geometry& g, VoxelType type, const Analysis
 }
 
 uint64_t inCoreRenderBytes(const Geometry& g, VoxelType type, const AnalysisOutputs& outputs, const AnalysisOptions& ao) {
-  const DerivativeOptions& d = ao.lh.derivatives;
-  const double lo = std::min({g.spacing.x, g.spacing.y, g.spacing.z}), hi = std::max({g.spacing.x, g.spacing.y, g.spacing.z});
-  const bool narrowable = d.kernel == DerivativeKernel::Gaussian && d.units != KernelUnits::Voxels && hi > lo * (1 + 1e-6);
-  const uint64_t shading = narrowable ? static_cast<uint64_t>(g.dims.count()) * sizeof(GradientSample) : 0;
+  DerivativeOptions d = ao.lh.derivatives;
+  if (d.units == KernelUnits::Millimetres) d.units = KernelUnits::Auto;  // narrows on unequal spacing alike
+  const uint64_t shading = needsEdgeWidths(d, g.spacing) ? static_cast<uint64_t>(g.dims.count()) * sizeof(GradientSample) : 0;
   return inCoreWorkingSetBytes(g, type, outputs, ao) + shading;
 }
 
