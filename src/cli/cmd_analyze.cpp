@@ -156,17 +156,15 @@ void runAnalyze(const AnalyzeOptions& o) {
     const AnalysisResult& applied = session.analyze();
     if (std::string note = matchedKernelNote(applied.derivatives, session.geometry().spacing); !note.empty())
       std::fprintf(stderr, "note: %s\n", note.c_str());
-    if (!applied.pointSpread) {  // thick slices: the cut the matched kernel's narrowed axes give
-      LhOptions appliedLh = session.analysisOptions().lh;
-      appliedLh.tailRelativeThreshold = applied.tailRelativeApplied;
-      if (std::string note = matchedTailNote(appliedLh, session.analysisOptions().lh.tailRelativeThreshold); !note.empty())
-        std::fprintf(stderr, "note: %s\n", note.c_str());
-    } else {
-      LhOptions appliedLh = session.analysisOptions().lh;
-      appliedLh.derivatives.sigma = applied.derivatives.sigma, appliedLh.tailRelativeThreshold = applied.tailRelativeApplied;
-      if (std::string note = kernelFromSpreadNote(*applied.pointSpread, session.analysisOptions().lh, appliedLh); !note.empty())
-        std::fprintf(stderr, "note: %s\n", note.c_str());
-    }
+    // The kernel and the tails' cut from the point spread on equal spacing; on thick slices the
+    // cut the matched kernel's narrowed axes give.
+    const LhOptions& requested = session.analysisOptions().lh;
+    LhOptions appliedLh = requested;
+    appliedLh.derivatives.sigma = applied.derivatives.sigma, appliedLh.tailRelativeThreshold = applied.tailRelativeApplied;
+    if (std::string note = applied.pointSpread ? kernelFromSpreadNote(*applied.pointSpread, requested, appliedLh)
+                                               : matchedTailNote(appliedLh, requested.tailRelativeThreshold);
+        !note.empty())
+      std::fprintf(stderr, "note: %s\n", note.c_str());
     if (applied.spikes > 0) std::fprintf(stderr, "note: %s\n", despikeNote(applied.spikes, session.analysisOptions().despike).c_str());
     if (std::string note = noiseTailNote(applied.tailThreshold, session.analysisOptions().lh.tailGradientThreshold, applied.noise);
         !note.empty())
