@@ -807,7 +807,7 @@ TEST(CliClassification, StableBandwidthOnHeadsqComparesPartitionsBinByBin) {
   test::TempDir tmp;
   const auto out = tmp / "out";
   auto r = test::runLhvis({"analyze", test::dataPath("headsq/headsq_64x64x93_int16.nhdr").string(), "-o", out.string(),
-                           "--no-cache", "-q", "--stable-bandwidth", "--mode-merge-distance", "1", "--outputs",
+                           "--no-cache", "-q", "--stable-bandwidth", "--mode-merge-distance", "1", "--no-thin-layer-hints", "--outputs",
                            "classification"});
   ASSERT_EQ(r.exitCode, 0) << r.err;
   std::ifstream in(out / "clusters.json");
@@ -877,7 +877,8 @@ TEST(CliClassification, HeadsqSkinIsOneClusterWithModesMergedWithinTwoBins) {
   int runs = 0;
   const auto boundaries = [&](const std::vector<std::string>& extra) {
     const auto out = tmp / ("o" + std::to_string(runs++));
-    std::vector<std::string> args = {"analyze", in, "-o", out.string(), "-q", "--outputs", "classification"};
+    // The skin's clusters before its thin-layer hint parts them (ThinLayerHints.*).
+    std::vector<std::string> args = {"analyze", in, "-o", out.string(), "-q", "--outputs", "classification", "--no-thin-layer-hints"};
     args.insert(args.end(), extra.begin(), extra.end());
     const auto r = test::runLhvis(args);
     EXPECT_EQ(r.exitCode, 0) << r.err;

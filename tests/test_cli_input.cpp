@@ -683,7 +683,7 @@ TEST(CliPhantom, WritesAFileInfoReads) {
 TEST(CliPhantom, UnknownKind) {
   TempDir tmp;
   EXPECT_EQ(errorLine(runLhvis({"phantom", "--kind", "cube", "-o", (tmp / "p.nrrd").string()})),
-            "--kind cube: unknown phantom (nested, balls, junction, container, thinlayer, five)");
+            "--kind cube: unknown phantom (nested, balls, junction, container, thinlayer, five, head)");
   EXPECT_TRUE(entries(tmp.path()).empty());
 }
 

@@ -121,7 +121,7 @@ TEST_F(HostileCli, MessagesSayWhatIsWrongWithTheValueAsTyped) {
   expectContains({"phantom", "--kind", "container", "--tilt", "20", "-q", "-o", out("t.nrrd")}, "--tilt: 20 is outside [0, 12] degrees");
   expectContains({"phantom", "--kind", "nested", "--tilt", "5", "-q", "-o", out("t.nrrd")}, "--tilt: only the container's holder can be tilted");
   expectContains({"phantom", "--kind", "thinlayer", "--layer", "0.5", "-q", "-o", out("t.nrrd")}, "--layer: 0.5 is outside [1, 16] voxels");
-  expectContains({"phantom", "--kind", "nested", "--layer", "4", "-q", "-o", out("t.nrrd")}, "--layer: only the thin layer has a skin");
+  expectContains({"phantom", "--kind", "nested", "--layer", "4", "-q", "-o", out("t.nrrd")}, "--layer: only the thin layer and the head have a skin");
   EXPECT_FALSE(fs::exists(out("t.nrrd")));
 }
 

@@ -98,11 +98,12 @@ double boundaryDistance(const PhantomOptions& o, const Shape& s, const Vec3d& p)
     }
     case PhantomKind::TwoBalls:
       return std::min(std::abs(mm(o, p, s.ballCentres[0]) - s.radii[0]), std::abs(mm(o, p, s.ballCentres[1]) - s.radii[0]));
-    // Not used: the container has its own test below; the thin layer and the five materials are
+    // Not used: the container has its own test below; the thin layer, the five materials and the head are
     // measured against their analytic volumes by the quality suite's truth (test_quality.cpp).
     case PhantomKind::Container:
     case PhantomKind::ThinLayer:
-    case PhantomKind::FiveMaterials: return 0;
+    case PhantomKind::FiveMaterials:
+    case PhantomKind::Head: return 0;
     case PhantomKind::Junction: {
       // The plane x = centre (air | the rest) and the half plane y = centre on the x > centre side.
       const double dx = (p.x - s.centre.x) * o.spacing.x, dy = (p.y - s.centre.y) * o.spacing.y;

@@ -317,6 +317,25 @@ TEST(QualityScores, FiveMaterialsWithTheDefaultsEveryBoundaryVisible) {
   EXPECT_EQ(now.boundaryClusters + 1, old.boundaryClusters);
 }
 
+// The head at 64 a side: where its scalp is thinner than the blur the paths run from air to bone,
+// a third boundary cluster 18|197 that holds air|tissue's and tissue|bone's voxels of the crown
+// (coverage 0.67 without the hints, the thesis 0.62). The hint (air|bone 1.8 times as wide as its
+// sides, past the tissue's 99) applied by default parts it: two boundaries, every target met, as
+// with the tissue's value given by hand.
+TEST(QualityScores, TheHeadsScalpPartedByItsHint) {
+  Method off = defaultMethod();
+  off.analysis.thinLayerHints = false;
+  const auto [old, now] = runBoth("head", 64, off, defaultMethod());
+  EXPECT_LT(old.minCoverage(), 0.75);
+  EXPECT_EQ(old.boundaryClusters, 3);
+  EXPECT_EQ(now.boundaryClusters, 2);
+  EXPECT_TRUE(now.allOwn());
+  EXPECT_GE(now.minPurity(), 0.9);
+  EXPECT_GE(now.minCoverage(), 0.8);
+  EXPECT_GE(now.minVisibility(), 0.05);
+  EXPECT_LT(run("head", thesisMethod()).minCoverage(), 0.75);
+}
+
 // One boundary, one mode (ClassificationOptions::kModeMergeDistance): the five materials at 64 a
 // side with another noise draw (seed 9; the suite's is 1) give air|a two modes 1.69 bins apart,
 // 18|71 and 19|68, the flat window's neighbouring fixed points on one maximum; with modes merged

@@ -2,19 +2,30 @@
 // blur, the rule on a hand-made classification, and the real scans (headsq's skin; none on engine
 // and tooth, whose boundaries past a material are real).
 #include <cmath>
+#include <fstream>
+#include <sstream>
 #include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "analysis/thin_layer_hints.hpp"
 #include "core/phantom.hpp"
 #include "io/volume_io.hpp"
+#include "session/analysis_folder.hpp"
 #include "session/session.hpp"
 #include "support.hpp"
 
 namespace lhvis {
 namespace {
+
+nlohmann::json readReport(const std::filesystem::path& p) {
+  std::ifstream in(p);
+  std::stringstream text;
+  text << in.rdbuf();
+  return nlohmann::json::parse(text.str());
+}
 
 // The widths of the nested spheres' boundaries (those of more than 100 voxels in the histogram);
 // materials get none.
@@ -91,9 +102,21 @@ TEST(ThinLayerHints, AWideBoundaryPastAMaterialWithBothItsSides) {
   const std::string note = thinLayerHintNote(c, h[0]);
   EXPECT_NE(note.find("--thin-layer 100:21:199"), std::string::npos) << note;
   EXPECT_NE(note.find("1.5 times as wide"), std::string::npos) << note;
+  EXPECT_EQ(toString(h[0].layer), "100:21:199");  // to a hundredth of the range (180)
+  const std::string applied = appliedThinLayerNote(c, h[0]);
+  EXPECT_NE(applied.find("parted as --thin-layer 100:21:199 parts it"), std::string::npos) << applied;
+  // The candidates: the same boundary without its width (no labels needed).
+  ASSERT_EQ(thinLayerCandidates(c).size(), 1u);
+  EXPECT_EQ(thinLayerCandidates(c)[0].cluster, 5);
   // As wide as its sides (engine's air|cylinder, 1.23): a boundary of its own, no hint.
   w[5] = 1.8;
   EXPECT_TRUE(thinLayerHints(c, w).empty());
+  // Far wider than two unresolved edges can read (the five materials' tiny ball at 48, 10.7): no
+  // blurred step, no hint; just below the bound, one.
+  w[5] = 4.5;
+  EXPECT_TRUE(thinLayerHints(c, w).empty());
+  w[5] = 4.49;
+  EXPECT_EQ(thinLayerHints(c, w).size(), 1u);
   w[5] = 2.3;
   // A side not measured, or missing: no hint.
   w[4] = 0;
@@ -102,10 +125,65 @@ TEST(ThinLayerHints, AWideBoundaryPastAMaterialWithBothItsSides) {
   Classification noSide = c;
   noSide.clusters[4].modeHigh = 150;  // 100|150: it does not reach A|C's high material
   EXPECT_TRUE(thinLayerHints(noSide, w).empty());
+  EXPECT_TRUE(thinLayerCandidates(noSide).empty());
   // No material between (the middle one a boundary's halo nearer an end): no hint.
   Classification noMaterial = c;
   noMaterial.clusters[1].modeLow = noMaterial.clusters[1].modeHigh = 30;
   EXPECT_TRUE(thinLayerHints(noMaterial, w).empty());
+  EXPECT_TRUE(thinLayerCandidates(noMaterial).empty());
+}
+
+// A value range of 1 (float data): the layer keeps two decimals, not whole numbers.
+TEST(ThinLayerHints, TheLayersTextFollowsTheValueRange) {
+  Classification c = threeMaterials();
+  for (ClusterInfo& ci : c.clusters) ci.modeLow /= 180, ci.modeHigh /= 180;
+  c.valueRange = 1;
+  const std::vector<ThinLayerHint> h = thinLayerHints(c, {0, 0, 0, 1.4, 1.6, 2.3});
+  ASSERT_EQ(h.size(), 1u);
+  EXPECT_EQ(toString(h[0].layer), "0.56:0.12:1.11");
+}
+
+// The head phantom (a scalp 1.5 voxels thick on top, thicker below, and tissue in bulk inside the
+// skull): its air|bone boundary is 1.8 times as wide as air|tissue and tissue|bone, and the
+// session applies the hint: the tissue's layer as the analysis' thin layer, a note (report.json
+// keeps it), two boundaries left. Applied once; off (thinLayerHints false) it stays a hint.
+TEST(ThinLayerHints, TheHeadsScalpIsPartedByDefault) {
+  PhantomOptions p;
+  p.kind = PhantomKind::Head;
+  Session s(makePhantom(p));
+  auto boundaries = [&s] {
+    int n = 0;
+    for (const ClusterInfo& ci : s.cluster().clusters) n += ci.boundary;
+    return n;
+  };
+  EXPECT_EQ(boundaries(), 3);
+  const std::vector<std::string> notes = s.applyThinLayerHints();
+  ASSERT_EQ(notes.size(), 1u);
+  EXPECT_NE(notes[0].find("--thin-layer 99:18:197 parts it"), std::string::npos) << notes[0];
+  ASSERT_EQ(s.analysisOptions().lh.thinLayers.size(), 1u);
+  EXPECT_EQ(toString(s.analysisOptions().lh.thinLayers[0]), "99:18:197");
+  EXPECT_EQ(s.appliedThinLayerNotes(), notes);
+  EXPECT_EQ(boundaries(), 2);
+  EXPECT_TRUE(s.applyThinLayerHints().empty());  // the options have their layer now
+  EXPECT_EQ(s.appliedThinLayerNotes(), notes);
+  const test::TempDir tmp;
+  s.writeAnalysisFolder(tmp.path(), AnalysisOutputs::classification());
+  const nlohmann::json report = readReport(tmp.path() / "report.json");
+  EXPECT_EQ(report["thin_layer_hints_applied"], nlohmann::json(notes));
+  EXPECT_EQ(report["parameters"]["thin_layers"], nlohmann::json::array({"99:18:197"}));
+
+  Session off(makePhantom(p));
+  AnalysisOptions o;
+  o.thinLayerHints = false;
+  off.setAnalysisOptions(o);
+  EXPECT_TRUE(off.applyThinLayerHints().empty());
+  EXPECT_TRUE(off.analysisOptions().lh.thinLayers.empty());
+  EXPECT_EQ(off.thinLayerHints().size(), 1u);
+  // Other options forget the notes.
+  o.thinLayerHints = true;
+  o.despike = 0.3;
+  s.setAnalysisOptions(o);
+  EXPECT_TRUE(s.appliedThinLayerNotes().empty());
 }
 
 // The junction's air|bone boundary runs past the tissue's value and has both sides, but it is a
@@ -155,7 +233,17 @@ TEST(ThinLayerHints, HeadsqsSkinAndNoneOnEngineOrTooth) {
       test::runLhvis({"analyze", test::dataPath("headsq/headsq_64x64x93_int16.nhdr").string(), "-o", (tmp.path() / "a").string(),
                       "--no-cache"});
   ASSERT_EQ(r.exitCode, 0) << r.err;
-  EXPECT_NE(r.err.find("--thin-layer 1106:176:2164 would part it"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("parted as --thin-layer 1106:176:2164 parts it"), std::string::npos) << r.err;
+  const nlohmann::json report = readReport(tmp.path() / "a" / "report.json");
+  EXPECT_EQ(report["parameters"]["thin_layers"], nlohmann::json::array({"1106:176:2164"}));
+  EXPECT_EQ(report["thin_layer_hints_applied"].size(), 1u);
+  // Off, it is a note, as --method thesis leaves it.
+  const test::RunResult off =
+      test::runLhvis({"analyze", test::dataPath("headsq/headsq_64x64x93_int16.nhdr").string(), "-o", (tmp.path() / "b").string(),
+                      "--no-cache", "--no-thin-layer-hints"});
+  ASSERT_EQ(off.exitCode, 0) << off.err;
+  EXPECT_NE(off.err.find("--thin-layer 1106:176:2164 would part it"), std::string::npos) << off.err;
+  EXPECT_FALSE(readReport(tmp.path() / "b" / "report.json")["parameters"].contains("thin_layers"));
 }
 
 }  // namespace

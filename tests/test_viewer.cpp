@@ -167,16 +167,36 @@ TEST(Viewer, AThinLayerAtAClickedBoundaryPartsItInTwo) {
   EXPECT_EQ(boundaries(), two);
 }
 
-// headsq's thin skin: a click on the air|bone cluster's voxel (paths from air straight to bone)
-// suggests the soft tissue's value as a thin layer (materialBetween), in the message and in the
-// state; applying it takes the air|bone cluster away.
-TEST(Viewer, AClickOnHeadsqsAirBoneBoundarySuggestsTheTissueAsAThinLayer) {
+// headsq's thin skin: the viewer applies the hint itself (AnalysisOptions::thinLayerHints): the
+// analysis runs again with the soft tissue's layer, and no boundary runs past a material. Cleared,
+// the layer stays away (the hints off), and a click on the air|bone cluster's voxel (paths from
+// air straight to bone) suggests the soft tissue's value as a thin layer (materialBetween), in the
+// message and in the state; applying it takes the air|bone cluster away again.
+TEST(Viewer, HeadsqsSkinIsPartedByItsHintAndByAClick) {
   LHVIS_REQUIRE_DATA();
   Viewer v;
   v.apply(cmd::Open{test::dataPath("headsq/headsq_64x64x93_int16.nhdr").string()});
   v.setViewSize(96, 72);
   settle(v);
   ASSERT_TRUE(v.analysisDone());
+  auto pastAMaterial = [&v] {
+    int n = 0;
+    for (const ClusterInfo& ci : v.classification()->clusters) n += ci.boundary && materialBetween(*v.classification(), ci.modeLow, ci.modeHigh);
+    return n;
+  };
+  {
+    const auto s = v.stateJson();
+    ASSERT_EQ(s["thin_layers"].size(), 1u) << s["message"];
+    EXPECT_EQ(s["thin_layers"][0], "1106:176:2164");
+    EXPECT_NE(s["message"].get<std::string>().find("thin layer hint applied"), std::string::npos) << s["message"];
+    ASSERT_NE(v.classification(), nullptr);
+    EXPECT_EQ(pastAMaterial(), 0);
+  }
+  v.apply(cmd::ClearThinLayers{});
+  settle(v);
+  ASSERT_TRUE(v.analysisDone());
+  EXPECT_TRUE(v.stateJson()["thin_layers"].empty());
+  ASSERT_GE(pastAMaterial(), 1);  // air|bone, as before the hint
   const Classification* c = v.classification();
   ASSERT_NE(c, nullptr);
   ASSERT_TRUE(c->labelled);

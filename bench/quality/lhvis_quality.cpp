@@ -107,6 +107,7 @@ std::vector<Method> allMethods() {
   m.push_back(variantOf(defaultMethod(), "default-no-kernel-from-spread", [](Method& x) { x.analysis.kernelFromSpread = false; }));
   m.push_back(variantOf(defaultMethod(), "default-no-tail-from-noise", [](Method& x) { x.analysis.tailFromNoise = false; }));
   m.push_back(variantOf(defaultMethod(), "default-no-despike", [](Method& x) { x.analysis.despike = 0; }));
+  m.push_back(variantOf(defaultMethod(), "default-no-thin-layer-hints", [](Method& x) { x.analysis.thinLayerHints = false; }));
   m.push_back(variantOf(defaultMethod(), "default-no-despike-no-tail-from-noise", [](Method& x) {
     x.analysis.despike = 0;
     x.analysis.tailFromNoise = false;

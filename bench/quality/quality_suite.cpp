@@ -59,6 +59,14 @@ std::vector<QualityCase> suiteCases(int side) {
     cases.push_back(c);
   }
   cases.push_back(makeCase("junction", "air, tissue, bone meeting in a line", PhantomKind::Junction, side));
+  {
+    QualityCase c =
+        makeCase("head", "a skull round a brain under a scalp 1.5 voxels thick on top, thicker below", PhantomKind::Head, side);
+    ThinLayer scalp;
+    scalp.value = phantomMaterials(c.phantom)[1].value;  // the tissue's value, as a user would give it
+    c.knownLayers.push_back(scalp);
+    cases.push_back(c);
+  }
   cases.push_back(makeCase("five", "five materials; boundary sizes from 1% to 40%", PhantomKind::FiveMaterials, side));
   {
     QualityCase c =
@@ -223,6 +231,7 @@ Method thesisMethod() {
   m.analysis.despike = 0;
   m.analysis.tailFromNoise = false;
   m.analysis.kernelFromSpread = false;
+  m.analysis.thinLayerHints = false;
   m.analysis.lh.derivatives.units = KernelUnits::Voxels;
   m.options = thesisClassificationOptions();
   return m;
@@ -266,6 +275,7 @@ std::vector<Method> improvementMethods() {
   add("recover-boundaries", [](Method& m) { m.options.recoverBoundaries = true; });
   add("kernel-auto", [](Method& m) { m.analysis.lh.derivatives.units = KernelUnits::Auto; });
   add("kernel-from-spread", [](Method& m) { m.analysis.kernelFromSpread = true; });
+  add("thin-layer-hints", [](Method& m) { m.analysis.thinLayerHints = true; });
   add("modes-within-2", [](Method& m) { m.options.meanShift.modeMergeDistance = ClassificationOptions::kModeMergeDistance; });
   return out;
 }
@@ -339,6 +349,8 @@ CaseResult evaluate(Session& session, const QualityCase& qc, const Truth& truth,
     analysis.lh.thinLayers.insert(analysis.lh.thinLayers.end(), qc.knownLayers.begin(), qc.knownLayers.end());
   session.setAnalysisOptions(analysis);
   session.setClassificationOptions(method.options);
+  // A thin layer the classification points at, parted as `lhvis analyze` parts it.
+  session.applyThinLayerHints();
   const Classification& c = session.labelVoxels();
   CaseResult r;
   r.caseName = qc.name;

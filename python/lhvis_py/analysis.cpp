@@ -268,6 +268,14 @@ the Analysis is gone.)")
             return describeParameters(a.box->session.analysisOptions());
           },
           "Every analysis parameter as report.json records it.")
+      .def_property_readonly(
+          "thin_layer_hints_applied",
+          [](const AnalysisHandle& a) {
+            auto lock = lockSession(*a.box);
+            return a.box->session.appliedThinLayerNotes();
+          },
+          "The notes of the thin layers analyze() applied (thin_layer_hints=True; report.json's "
+          "thin_layer_hints_applied), each one line; empty: none.")
       .def("cluster", &clusterAnalysis, R"(Mean shift on the downsampled LH histogram and a label per voxel; never
 traces again. Keywords (the flags of `lhvis analyze`): bandwidth=0.2 (fraction of the histogram
 side, or bins with bandwidth_in_bins=True), kernel='epanechnikov'|'normal', min_cluster_size (bins),
@@ -336,7 +344,13 @@ low, high, second_derivative, low_stop, high_stop.)")
         AnalysisHandle a{makeSession(v, ak.store), nullptr, v, ak.method};
         auto lock = lockSession(*a.box);
         names.run([&] { a.box->session.setAnalysisOptions(ak.options); });
-        runInterruptible([&](const TaskContext& ctx) { a.box->session.analyze(ctx); }, work.progress, work.cancel);
+        runInterruptible(
+            [&](const TaskContext& ctx) {
+              a.box->session.analyze(ctx);
+              // A thin layer the default clustering points at, parted as `lhvis analyze` parts it.
+              if (!a.box->session.applyThinLayerHints(ctx).empty()) a.box->session.analyze(ctx);
+            },
+            work.progress, work.cancel);
         a.result = a.box->session.analysisShared();
         return a;
       },
@@ -346,7 +360,9 @@ with the library's defaults: derivative='gaussian'|'central'|'sobel', sigma, rad
 'heun'|'rk2'|'euler', step, max_length, gradient_threshold, relative_threshold, tail_threshold=0.01, tail_relative=0.1, tail_from_noise=True, despike=0.25, kernel_from_spread=True, kernel_units=
 'auto'|'voxels'|'mm', monotonic_threshold, rise_threshold, no_rise_criterion, second_derivative='gradmag'|'hessian', lh_bins, histogram_percentile,
 thin_layers (layers thinner than the blur, by their value: a list of values, (value, low, high)
-triples or 'value:low:high' texts, as --thin-layer), method='default'|'thesis'; cache_dir (a folder for the cache
+triples or 'value:low:high' texts, as --thin-layer), thin_layer_hints=True (where no thin_layers are
+given and the default clustering points at a thin layer, the analysis runs again with it, as
+`lhvis analyze` does: Analysis.thin_layer_hints_applied; False after method='thesis'), method='default'|'thesis'; cache_dir (a folder for the cache
 of derived arrays, '' for the command line's default folder; no cache when not given, unlike the
 command line). Bad values raise ValueError with the
 command line's message under the keyword's name.

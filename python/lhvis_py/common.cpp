@@ -100,6 +100,7 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   kw.take("tail_from_noise", a.options.tailFromNoise);
   kw.take("despike", a.options.despike);
   kw.take("kernel_from_spread", a.options.kernelFromSpread);
+  kw.take("thin_layer_hints", a.options.thinLayerHints);
   // thin_layers: a list of values, (value, low, high) triples or --thin-layer's text.
   if (const py::object layers = kw.pop("thin_layers"); !layers.is_none()) {
     if (!py::isinstance<py::sequence>(layers) || py::isinstance<py::str>(layers))
@@ -142,7 +143,7 @@ AnalysisKeywords takeAnalysisKeywords(Keywords& kw, KeywordNames& names, const s
   names.add("LhOptions.thinLayers", "thin_layers");
   a.method = method;
   if (method == "thesis")
-    a.options.kernelFromSpread = false, a.options.histogramPercentile = 0, a.options.lh.tailGradientThreshold = 0, a.options.tailFromNoise = false, a.options.despike = 0, lh.derivatives.units = KernelUnits::Voxels;
+    a.options.kernelFromSpread = false, a.options.histogramPercentile = 0, a.options.lh.tailGradientThreshold = 0, a.options.tailFromNoise = false, a.options.despike = 0, lh.derivatives.units = KernelUnits::Voxels, a.options.thinLayerHints = false;
   else if (method != "default") raise(PyExc_ValueError, "method " + method + ": unknown method (default, thesis)");
   // The enumerations as the command line names them (its messages, under the keyword).
   const auto k = parseDerivativeKernel(derivative);

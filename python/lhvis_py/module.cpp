@@ -320,7 +320,7 @@ for analyze.)");
          double noise, int64_t seed, const std::string& type, double tilt, double layer) {
         PhantomOptions p;
         const auto k = parsePhantomKind(kind);
-        if (!k) raise(PyExc_ValueError, "kind " + kind + ": unknown phantom (nested, balls, junction, container, thinlayer, five)");
+        if (!k) raise(PyExc_ValueError, "kind " + kind + ": unknown phantom (nested, balls, junction, container, thinlayer, five, head)");
         p.kind = *k;
         std::vector<int64_t> dims;
         if (py::isinstance<py::int_>(size))
@@ -371,9 +371,9 @@ for analyze.)");
       py::arg("blur") = 1.0, py::arg("noise") = 0.015, py::arg("seed") = 1, py::arg("type") = "uint8",
       py::arg("tilt") = 0.0, py::arg("layer") = PhantomOptions{}.layerVoxels,
       R"(A synthetic CT-like volume with known materials, as `lhvis phantom` writes it: kind nested (air,
-tissue, bone spheres), balls, junction, container, thinlayer (bone under a 1.5-voxel skin) or five (five materials); size N or (x, y, z); spacing (x, y, z) mm;
+tissue, bone spheres), balls, junction, container, thinlayer (bone under a 1.5-voxel skin), five (five materials) or head (a skull round a brain under a scalp 1.5 voxels thick on top); size N or (x, y, z); spacing (x, y, z) mm;
 blur (point spread sigma, voxels); noise (fraction of the air-bone contrast); seed; type; tilt (the
-container only: its holder turned by this many degrees about y, 0 to 12); layer (the thinlayer only:
+container only: its holder turned by this many degrees about y, 0 to 12); layer (the thinlayer and the head only:
 its skin's thickness in voxels of the smallest spacing, 1 to 16).)");
 
   m.def(

@@ -38,9 +38,10 @@ def test_headsq_like_the_command_line(scan, tmp_path):
 
 
 def test_headsq_thin_layer_hint_parts_the_skin(scan):
-    """The hint lhvis analyze notes (the skin between air and bone), and what applying it does."""
+    """The hint lhvis analyze applies (the skin between air and bone): left a hint with
+    thin_layer_hints=False, applied by default, as the thin layer given by hand."""
     v = lhvis.read(scan)
-    c = lhvis.analyze(v).cluster()
+    c = lhvis.analyze(v, thin_layer_hints=False).cluster()
     hints = c.thin_layer_hints()
     assert len(hints) == 1
     h = hints[0]
@@ -51,3 +52,9 @@ def test_headsq_thin_layer_hint_parts_the_skin(scan):
     parted = lhvis.analyze(v, thin_layers=[(h["value"], h["low"], h["high"])]).cluster()
     assert h["name"] not in [k["name"] for k in parted.clusters]  # the air|bone cluster is gone
     assert parted.thin_layer_hints() == []
+    # By default analyze applies it: the same clusters, and a note of what it did.
+    a = lhvis.analyze(v)
+    assert len(a.thin_layer_hints_applied) == 1 and "--thin-layer 1106:176:2164" in a.thin_layer_hints_applied[0]
+    assert "thin_layers=1106:176:2164" in a.parameters
+    assert [k["name"] for k in a.cluster().clusters] == [k["name"] for k in lhvis.analyze(v, thin_layers=["1106:176:2164"]).cluster().clusters]
+    assert lhvis.analyze(v, method="thesis").thin_layer_hints_applied == []

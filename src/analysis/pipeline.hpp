@@ -57,6 +57,14 @@ struct AnalysisOptions {
   // changes only the thin layer at 1; the real scans keep their clusters. false: as given (the
   // thesis, `--method thesis`).
   bool kernelFromSpread = true;
+  // The thin layers the classification points at, applied (issue 13; docs/quality.md "Thin layer
+  // hints"): where lh.thinLayers is empty, the frontends (`lhvis analyze` and `render`, the viewer,
+  // python's analyze, the quality suite) call Session::applyThinLayerHints, which analyses again
+  // with each hint's layer, as `--thin-layer` would. It is read by that call alone: the analysis
+  // itself, its cache and sameOptions do not see it. On by default: on the quality suite it
+  // parts the head's scalp (and changes no other case); of the nine real scans only headsq has a
+  // hint. false: hints are notes (`--no-thin-layer-hints`, `--method thesis`).
+  bool thinLayerHints = true;
   // false: when the LH values and the histograms both come from the store, f'' is not loaded
   // (lh.secondDerivative stays empty, no "second_derivative" timing or cache hit) for a caller
   // that loads it when it needs it (the Session: mirrored LH values, traces). Changes no result.

@@ -70,10 +70,23 @@ std::vector<double> boundaryEdgeWidths(const Classification& c, const Volume& v,
   return widths;
 }
 
-std::vector<ThinLayerHint> thinLayerHints(const Classification& c, const std::vector<double>& widths) {
+namespace {
+
+// A value to a hundredth of the range: whole numbers from a range of 100 up.
+double roundedToRange(double x, double range) {
+  const int decimals = range > 0 ? std::clamp(static_cast<int>(std::ceil(-std::log10(range / 100))), 0, 12) : 6;
+  const double scale = std::pow(10.0, decimals);
+  return std::round(x * scale) / scale;
+}
+
+// widths empty: the candidates (no width test).
+std::vector<ThinLayerHint> hintsOf(const Classification& c, const std::vector<double>* widths) {
   std::vector<ThinLayerHint> hints;
   const double margin = kThinLayerMargin * c.valueRange;
-  auto width = [&](int id) { return id >= 0 && static_cast<std::size_t>(id) < widths.size() ? widths[static_cast<std::size_t>(id)] : 0.0; };
+  auto width = [&](int id) {
+    if (!widths) return 1.0;
+    return id >= 0 && static_cast<std::size_t>(id) < widths->size() ? (*widths)[static_cast<std::size_t>(id)] : 0.0;
+  };
   for (const ClusterInfo& wide : c.clusters) {
     if (!wide.boundary || !(width(wide.id) > 0)) continue;
     const std::optional<double> b = materialBetween(c, wide.modeLow, wide.modeHigh);
@@ -91,19 +104,45 @@ std::vector<ThinLayerHint> thinLayerHints(const Classification& c, const std::ve
     const double lighter = std::min(c.clusters[static_cast<std::size_t>(below)].histogramWeight,
                                     c.clusters[static_cast<std::size_t>(above)].histogramWeight);
     if (!(wide.histogramWeight >= kMinHintWeight * lighter)) continue;
-    const double sides = 0.5 * (width(below) + width(above));
-    if (!(width(wide.id) >= kThinLayerWidthRatio * sides)) continue;
-    hints.push_back({wide.id, below, above, *b, wide.modeLow, wide.modeHigh, width(wide.id), sides});
+    const double sides = widths ? 0.5 * (width(below) + width(above)) : 0.0;
+    if (widths && !(width(wide.id) >= kThinLayerWidthRatio * sides && width(wide.id) < kThinLayerMaxWidthRatio * sides)) continue;
+    ThinLayerHint h{wide.id, below, above, *b, wide.modeLow, wide.modeHigh, widths ? width(wide.id) : 0.0, sides, {}};
+    h.layer.value = roundedToRange(h.value, c.valueRange);
+    h.layer.low = roundedToRange(h.low, c.valueRange);
+    h.layer.high = roundedToRange(h.high, c.valueRange);
+    hints.push_back(h);
   }
   return hints;
 }
 
-std::string thinLayerHintNote(const Classification& c, const ThinLayerHint& h) {
+std::string hintReason(const Classification& c, const ThinLayerHint& h) {
   const auto name = [&](int id) { return c.clusters[static_cast<std::size_t>(id)].name; };
-  return fmt::format("{} is {:.1f} times as wide as {} and {} ({:.2g} mm against {:.2g}) and runs past the value of material {:.0f}: "
-                     "a layer thinner than the blur? --thin-layer {:.0f}:{:.0f}:{:.0f} would part it",
-                     name(h.cluster), h.width / h.sidesWidth, name(h.lowSide), name(h.highSide), h.width, h.sidesWidth, h.value,
-                     h.value, h.low, h.high);
+  return fmt::format("{} is {:.1f} times as wide as {} and {} ({:.2g} mm against {:.2g}) and runs past the value of material {}",
+                     name(h.cluster), h.width / h.sidesWidth, name(h.lowSide), name(h.highSide), h.width, h.sidesWidth,
+                     roundedToRange(h.value, c.valueRange));
+}
+
+}  // namespace
+
+std::vector<ThinLayerHint> thinLayerHints(const Classification& c, const std::vector<double>& widths) { return hintsOf(c, &widths); }
+
+std::vector<ThinLayerHint> thinLayerCandidates(const Classification& c) { return hintsOf(c, nullptr); }
+
+std::string thinLayerHintNote(const Classification& c, const ThinLayerHint& h) {
+  return fmt::format("{}: a layer thinner than the blur? --thin-layer {} would part it", hintReason(c, h), toString(h.layer));
+}
+
+std::string appliedThinLayerNote(const Classification& c, const ThinLayerHint& h) {
+  return fmt::format("{}: a layer thinner than the blur, parted as --thin-layer {} parts it (--no-thin-layer-hints: one boundary)",
+                     hintReason(c, h), toString(h.layer));
+}
+
+std::string unmeasuredThinLayerNote(const Classification& c, const ThinLayerHint& h) {
+  const auto name = [&](int id) { return c.clusters[static_cast<std::size_t>(id)].name; };
+  return fmt::format("{} runs past the value of material {}, with {} and {} on either side: if it hides a layer thinner than the "
+                     "blur, --thin-layer {} parts it (the analysis in slabs does not measure the edge widths that tell; in "
+                     "memory the layer is applied where the edge is 1.5 to 3 times as wide as its sides')",
+                     name(h.cluster), roundedToRange(h.value, c.valueRange), name(h.lowSide), name(h.highSide), toString(h.layer));
 }
 
 }  // namespace lhvis

@@ -25,6 +25,12 @@ namespace lhvis {
 // its sides: headsq's air|bone 1.77 (the skin), engine's air|cylinder 1.11, tooth's
 // background|enamel 0.93; the junction phantom's air|bone 1.00.
 inline constexpr double kThinLayerWidthRatio = 1.5;
+// ... and below this: two edges closer than the blur read as one at most about twice as wide as
+// either (the midway value's sigma exp(t^2 / (8 sigma^2)) is 1.65 sigma at t = 2 sigma, where
+// they begin to resolve), so a boundary far wider is no blurred step at all: the five materials'
+// ball of d at 48 voxels a side, two voxels across, whose paths stop short of d's value (68|180,
+// "10.7 times as wide" as a|b and b|c).
+inline constexpr double kThinLayerMaxWidthRatio = 3;
 // Too few voxels measured: a cluster's width is not measured.
 inline constexpr int64_t kMinWidthVoxels = 20;
 // The voxels measured: those whose own value f lies this far up their own rise from F_L to F_H
@@ -48,17 +54,33 @@ struct ThinLayerHint {
   double value = 0;             // B: the material's value
   double low = 0, high = 0;     // A|C's mode: the layer's sides
   double width = 0, sidesWidth = 0;  // mm: A|C's edge width, the mean of its two sides'
+  // What `--thin-layer` would say: value, low and high to a hundredth of the value range (whole
+  // numbers on headsq's 0-3926, the same text the notes show).
+  ThinLayer layer;
 };
 
 // The hints of one classification, given boundaryEdgeWidths: a boundary cluster whose L and H a
 // material B lies between (materialBetween), with boundary clusters A|B and B|C (modes whose ends
 // lie within kThinLayerMargin of the range of A|C's low value and B's, and of B's and A|C's high
 // value; the heaviest of each), itself at least kMinHintWeight of the lighter one's voxels, and an
-// edge kThinLayerWidthRatio times as wide as their mean or more. In cluster order.
+// edge kThinLayerWidthRatio times as wide as their mean or more, but less than
+// kThinLayerMaxWidthRatio times. In cluster order.
 std::vector<ThinLayerHint> thinLayerHints(const Classification& c, const std::vector<double>& widths);
+// The same rule without the edge widths (no labels needed): the boundaries that could give a
+// hint, width and sidesWidth 0. Empty: thinLayerHints is empty whatever the widths.
+std::vector<ThinLayerHint> thinLayerCandidates(const Classification& c);
 
 // One line for the user ("boundary 176|2164 is 1.9 times as wide as the boundaries beside it and
 // runs past material 1106: a layer thinner than the blur? --thin-layer 1106:176:2164 parts it").
 std::string thinLayerHintNote(const Classification& c, const ThinLayerHint& h);
+// The same for a hint applied (AnalysisOptions::thinLayerHints): "... runs past the value of
+// material 1106: a layer thinner than the blur, parted as --thin-layer 1106:176:2164 parts it
+// (--no-thin-layer-hints: one boundary)".
+std::string appliedThinLayerNote(const Classification& c, const ThinLayerHint& h);
+// For a candidate whose widths were not measured (the analysis in slabs keeps no whole label
+// map): "boundary 176|2164 runs past the value of material 1106, with boundary 146|1099 and
+// boundary 1129|2003 on either side: if it hides a layer thinner than the blur, --thin-layer
+// 1106:176:2164 parts it (...)".
+std::string unmeasuredThinLayerNote(const Classification& c, const ThinLayerHint& h);
 
 }  // namespace lhvis

@@ -202,6 +202,8 @@ void Viewer::apply(const Command& c) {
             AnalysisOptions x = state_.analysisOptions;
             if (x.lh.thinLayers.empty()) return;
             x.lh.thinLayers.clear();
+            // Hints applied again would bring the layers back: cleared means none.
+            x.thinLayerHints = false;
             setAnalysis(x);
             state_.message = "thin layers cleared: analysing again";
           },
@@ -734,7 +736,19 @@ void Viewer::update() {
     if (st != JobState::Running) {
       state_.analysis = st;
       if (st == JobState::Failed) state_.error = session_->analysisError();
-      if (st == JobState::Done) {
+      // A thin layer the classification points at (AnalysisOptions::thinLayerHints), parted as
+      // `lhvis analyze` parts it: analysed again with the layer (labelling first, where a
+      // boundary could give a hint).
+      std::vector<std::string> hinted;
+      if (st == JobState::Done) try {
+          hinted = session_->applyThinLayerHints();
+        } catch (const std::exception& e) {
+          state_.error = e.what();  // the analysis stays as it is, without the hint
+        }
+      if (!hinted.empty()) {
+        setAnalysis(session_->analysisOptions());
+        state_.message = "thin layer hint applied, analysing again: " + hinted.front();
+      } else if (st == JobState::Done) {
         refreshAnalysisImages();
         if (state_.classification.splitConnected || state_.classification.holdersApart) {
           session_->startLabelling();

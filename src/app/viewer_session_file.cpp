@@ -142,6 +142,7 @@ void Viewer::saveSession(const fs::path& path) const {
   // The analysis options the viewer changes (the others are those it was opened with).
   j["analysis"] = {{"thin_layers", nlohmann::json::array()}};
   for (const ThinLayer& l : state_.analysisOptions.lh.thinLayers) j["analysis"]["thin_layers"].push_back(toString(l));
+  j["analysis"]["thin_layer_hints"] = state_.analysisOptions.thinLayerHints;
   j["camera"] = {{"azimuth", state_.camera.azimuthDeg}, {"elevation", state_.camera.elevationDeg},
                  {"roll", state_.camera.rollDeg}, {"zoom", state_.camera.zoom}};
   if (state_.camera.lookAt) j["camera"]["look_at"] = {state_.camera.lookAt->x, state_.camera.lookAt->y, state_.camera.lookAt->z};
@@ -184,7 +185,8 @@ void Viewer::applySessionState(ViewerState s) {
   s.status = state_.status;
   s.viewWidth = state_.viewWidth, s.viewHeight = state_.viewHeight;
   s.windowWidthPx = state_.windowWidthPx, s.windowHeightPx = state_.windowHeightPx;
-  const bool reanalyse = s.analysisOptions.lh.thinLayers != state_.analysisOptions.lh.thinLayers;
+  const bool reanalyse = s.analysisOptions.lh.thinLayers != state_.analysisOptions.lh.thinLayers ||
+                         s.analysisOptions.thinLayerHints != state_.analysisOptions.thinLayerHints;
   AnalysisOptions analysis = s.analysisOptions;
   s.analysisOptions = state_.analysisOptions;
   state_ = std::move(s);
@@ -254,6 +256,10 @@ void Viewer::loadSession(const fs::path& path) {
         if (!layer) throw InputError(path, "thin layer \"" + text.get<std::string>() + "\" is not value[:low:high]");
         s.analysisOptions.lh.thinLayers.push_back(*layer);
       }
+    // Sessions from before the hints were applied: on, as a new viewer has them.
+    s.analysisOptions.thinLayerHints = AnalysisOptions{}.thinLayerHints;
+    if (const auto ja = j.find("analysis"); ja != j.end() && ja->contains("thin_layer_hints"))
+      s.analysisOptions.thinLayerHints = ja->at("thin_layer_hints").get<bool>();
     validate(c);
     const auto& cam = j.at("camera");
     s.camera = OrbitCamera{};

@@ -61,6 +61,12 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
                   "VALUE to nearer HIGH than VALUE (without LOW and HIGH: past VALUE by a tenth of the histogram range on "
                   "both sides) get the layer's value as their H (own value below VALUE) or L (report.json: thin_layers)")
       ->group(g);
+  cmd->add_flag("--no-thin-layer-hints", o.noThinLayerHints,
+                "analyze and render: leave the thin layers the classification points at as notes; by default, where "
+                "no --thin-layer is given and a boundary runs past a material's value with an edge 1.5 times as wide "
+                "as that material's own boundaries (headsq's skin), the analysis runs again with that layer, as "
+                "--thin-layer would (a note names it; report.json: thin_layers, thin_layer_hints_applied)")
+      ->group(g);
   cmd->add_option("--kernel-units", o.kernelUnits,
                   "Gaussian sigma in voxels of each axis (voxels, the thesis and --method thesis), in mm (voxels of the "
                   "smallest spacing on every axis: isotropic on thick slices), or auto: in voxels, narrowed on an axis "
@@ -117,7 +123,7 @@ AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
   o.lh.derivatives.units = *units;
   if (c.method == "thesis")
     o.histogramPercentile = 0, o.lh.tailGradientThreshold = 0, o.tailFromNoise = false, o.despike = 0, o.lh.derivatives.units = KernelUnits::Voxels,
-    o.kernelFromSpread = false;
+    o.kernelFromSpread = false, o.thinLayerHints = false;
   else if (c.method != "default") throw InputError("--method " + c.method, "unknown method (default, thesis)");
   const auto k = parseDerivativeKernel(c.kernel);
   if (!k) throw InputError("--derivative " + c.kernel, "unknown derivative kernel (central, sobel, gaussian)");
@@ -128,6 +134,7 @@ AnalysisOptions toAnalysisOptions(const AnalysisCliOptions& c) {
   o.lh.gradientRiseCriterion = !c.noRiseCriterion;
   if (c.noTailFromNoise) o.tailFromNoise = false;
   if (c.noKernelFromSpread) o.kernelFromSpread = false;
+  if (c.noThinLayerHints) o.thinLayerHints = false;
   const auto d2 = parseSecondDerivativeMethod(c.secondDerivative);
   if (!d2) throw InputError("--second-derivative " + c.secondDerivative, "unknown method (gradmag, hessian)");
   o.lh.secondDerivative = *d2;

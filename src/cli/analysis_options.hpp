@@ -25,6 +25,7 @@ struct AnalysisCliOptions {
   bool noRiseCriterion = !LhOptions{}.gradientRiseCriterion;
   bool noTailFromNoise = !AnalysisOptions{}.tailFromNoise;
   bool noKernelFromSpread = !AnalysisOptions{}.kernelFromSpread;
+  bool noThinLayerHints = !AnalysisOptions{}.thinLayerHints;
   std::string kernelUnits = std::string(toString(DerivativeOptions{}.units));
   std::vector<std::string> thinLayers;  // --thin-layer, parsed by toAnalysisOptions (parseThinLayer)
   bool noCache = false;

@@ -142,6 +142,8 @@ void runAnalyze(const AnalyzeOptions& o) {
   session.setAnalysisOptions(ao);
   session.setClassificationOptions(co);
   ensureDirectory(dir);
+  // A thin layer the classification points at, parted (AnalysisOptions::thinLayerHints).
+  const std::vector<std::string> hinted = session.applyThinLayerHints(TaskContext{&progress, nullptr});
   session.writeAnalysisFolder(dir, outputs, TaskContext{&progress, nullptr});
   if (!o.run.quiet) {
     const Classification& c = session.cluster();
@@ -169,7 +171,9 @@ void runAnalyze(const AnalyzeOptions& o) {
     if (std::string note = noiseTailNote(applied.tailThreshold, session.analysisOptions().lh.tailGradientThreshold, applied.noise);
         !note.empty())
       std::fprintf(stderr, "note: %s\n", note.c_str());
-    // The labels are there when the folder has them (no labelling just for a hint).
+    for (const std::string& note : hinted) std::fprintf(stderr, "note: %s\n", note.c_str());
+    // Hints left as notes (--no-thin-layer-hints, --method thesis) where the folder has the labels
+    // (no labelling just for a note).
     if (outputs.needsLabels() && session.analysisOptions().lh.thinLayers.empty())
       for (const ThinLayerHint& h : session.thinLayerHints())
         std::fprintf(stderr, "note: %s\n", thinLayerHintNote(session.cluster(), h).c_str());

@@ -30,7 +30,7 @@ struct PhantomCliOptions {
 void runPhantom(const PhantomCliOptions& o) {
   PhantomOptions p;
   const auto kind = parsePhantomKind(o.kind);
-  if (!kind) throw InputError("--kind " + o.kind, "unknown phantom (nested, balls, junction, container, thinlayer, five)");
+  if (!kind) throw InputError("--kind " + o.kind, "unknown phantom (nested, balls, junction, container, thinlayer, five, head)");
   p.kind = *kind;
   if (o.dims.size() == 1) p.dims = {o.dims[0], o.dims[0], o.dims[0]};
   else if (o.dims.size() == 3) p.dims = {o.dims[0], o.dims[1], o.dims[2]};
@@ -70,7 +70,7 @@ void runPhantom(const PhantomCliOptions& o) {
 void addPhantomCommand(CLI::App& app) {
   auto o = std::make_shared<PhantomCliOptions>();
   CLI::App* cmd = app.add_subcommand("phantom", "Write a synthetic CT-like volume with known materials");
-  cmd->add_option("--kind", o->kind, "nested (air, tissue, bone spheres), balls (two bone balls), junction (three materials), container (an object of two materials in a thin, denser holder), thinlayer (bone under a 1.5-voxel skin), five (five materials, boundaries of very different sizes)")
+  cmd->add_option("--kind", o->kind, "nested (air, tissue, bone spheres), balls (two bone balls), junction (three materials), container (an object of two materials in a thin, denser holder), thinlayer (bone under a 1.5-voxel skin), five (five materials, boundaries of very different sizes), head (a skull round a brain under a scalp 1.5 voxels thick on top, thicker below)")
       ->capture_default_str();
   cmd->add_option("--size", o->dims, "N or X,Y,Z voxels")->delimiter(',')->capture_default_str();
   cmd->add_option("--spacing", o->spacing, "SX,SY,SZ in mm")->expected(3)->delimiter(',')->capture_default_str();
@@ -79,7 +79,7 @@ void addPhantomCommand(CLI::App& app) {
   cmd->add_option("--tilt", o->tilt,
                   "container only: the holder turned by this many degrees about y (0 to 12), running through the volume askew")
       ->capture_default_str();
-  cmd->add_option("--layer", o->layer, "thinlayer only: the skin's thickness in voxels of the smallest spacing (1 to 16)")
+  cmd->add_option("--layer", o->layer, "thinlayer and head only: the skin's thickness (the head's on top) in voxels of the smallest spacing (1 to 16)")
       ->capture_default_str();
   cmd->add_option("--seed", o->seed, "Noise seed")->capture_default_str();
   cmd->add_option("--type", o->type, "Voxel type (uint8: air 20, tissue 100, bone 200; int16: Hounsfield units)")

@@ -252,6 +252,9 @@ void runRender(const RenderCliOptions& o) {
   // auto: the automatic LH function of the volume's clustering (thesis 4.4.5), analysed from the
   // cache when it was seen before; a file: an lhvis-tf document or a ParaView preset.
   if (automatic) {
+    // A thin layer the classification points at, parted as `lhvis analyze` parts it.
+    for (const std::string& note : session.applyThinLayerHints(ctx))
+      if (!o.run.quiet) std::fprintf(stderr, "note: %s\n", note.c_str());
     if (!o.saveTf.empty()) saveTransferFunction(o.saveTf, session.transferFunction(ctx));
   } else {
     session.setTransferFunction(loadTransferFunction(o.tf, o.preset));

@@ -92,6 +92,12 @@ constexpr double kLayerBallRadius = 0.3;
 // the side clear of the others.
 constexpr double kFiveA = 0.44, kFiveB = 0.22, kFiveBX = -0.12, kFiveC = 0.08, kFiveD = 0.045, kFiveDX = 0.27;
 
+// The head (fractions of the smallest side, about the centre): a skull of radius kHeadSkull
+// around a brain of radius kHeadBrain, under a scalp whose ball is kHeadDrop lower along z, with
+// radius kHeadSkull + kHeadDrop + the top's thickness: the scalp is layerVoxels thick on top and
+// 2 kHeadDrop thicker at the bottom. The bottom stays 0.05 of the side clear of the border.
+constexpr double kHeadSkull = 0.28, kHeadBrain = 0.2, kHeadDrop = 0.05;
+
 double layerThickness(const PhantomOptions& o) { return o.layerVoxels * std::min({o.spacing.x, o.spacing.y, o.spacing.z}); }
 
 // The interval |x| < a seen through a 1D Gaussian of standard deviation s.
@@ -119,8 +125,8 @@ void validate(const PhantomOptions& o) {
   if (o.tiltDegrees != 0 && o.kind != PhantomKind::Container)
     throw OptionError("PhantomOptions.tiltDegrees", "only the container's holder can be tilted");
   optcheck::real("PhantomOptions.layerVoxels", o.layerVoxels, 1, 16, "voxels");
-  if (o.layerVoxels != PhantomOptions{}.layerVoxels && o.kind != PhantomKind::ThinLayer)
-    throw OptionError("PhantomOptions.layerVoxels", "only the thin layer has a skin");
+  if (o.layerVoxels != PhantomOptions{}.layerVoxels && o.kind != PhantomKind::ThinLayer && o.kind != PhantomKind::Head)
+    throw OptionError("PhantomOptions.layerVoxels", "only the thin layer and the head have a skin");
 }
 
 }  // namespace
@@ -141,13 +147,14 @@ std::string_view toString(PhantomKind k) {
     case PhantomKind::Container: return "container";
     case PhantomKind::ThinLayer: return "thinlayer";
     case PhantomKind::FiveMaterials: return "five";
+    case PhantomKind::Head: return "head";
   }
   return "nested";
 }
 
 std::optional<PhantomKind> parsePhantomKind(std::string_view name) {
   for (PhantomKind k : {PhantomKind::NestedSpheres, PhantomKind::TwoBalls, PhantomKind::Junction, PhantomKind::Container,
-                        PhantomKind::ThinLayer, PhantomKind::FiveMaterials})
+                        PhantomKind::ThinLayer, PhantomKind::FiveMaterials, PhantomKind::Head})
     if (name == toString(k)) return k;
   return std::nullopt;
 }
@@ -229,6 +236,13 @@ int phantomMaterialAt(const PhantomOptions& o, const Vec3d& voxel) {
       if (length(p - d) < kFiveD * l.extent) return 4;
       return length(p) < kFiveA * l.extent ? 1 : 0;
     }
+    case PhantomKind::Head: {
+      const double r = length(p), e = l.extent;
+      if (r < kHeadBrain * e) return 1;
+      if (r < kHeadSkull * e) return 2;
+      const Vec3d scalp{0, 0, -kHeadDrop * e};
+      return length(p - scalp) < (kHeadSkull + kHeadDrop) * e + layerThickness(o) ? 1 : 0;
+    }
   }
   return 0;
 }
@@ -282,6 +296,14 @@ double phantomIntensityAt(const PhantomOptions& o, const Vec3d& voxel) {
              (m[2].value - m[1].value) * blurredBall(length(p - b), kFiveB * l.extent, s) +
              (m[3].value - m[2].value) * blurredBall(length(p - b), kFiveC * l.extent, s) +
              (m[4].value - m[1].value) * blurredBall(length(p - d), kFiveD * l.extent, s);
+    }
+    case PhantomKind::Head: {
+      // Nested balls (the skull's inside the scalp's, the brain's inside the skull's): the sum of
+      // their blurred indicators, each weighted by its step in value.
+      const double r = length(p), e = l.extent;
+      const Vec3d scalp{0, 0, -kHeadDrop * e};
+      return m[0].value + (m[1].value - m[0].value) * blurredBall(length(p - scalp), (kHeadSkull + kHeadDrop) * e + layerThickness(o), s) +
+             (m[2].value - m[1].value) * blurredBall(r, kHeadSkull * e, s) + (m[1].value - m[2].value) * blurredBall(r, kHeadBrain * e, s);
     }
   }
   return 0;

@@ -29,10 +29,16 @@ enum class PhantomKind {
   // ball of a, holding a ball of b (with a small ball of c inside it) and a tiny ball of d. The
   // boundary voxels of air|a are about 40% of all boundary voxels, those of a|d about 1%.
   FiveMaterials,
+  // A head: a skull (a bone ball) around a brain of tissue, under a scalp of the same tissue that
+  // is PhantomOptions::layerVoxels (1.5) voxels thick on top and thickens downwards (its ball is
+  // lower than the skull's, to 1.5 + 0.1 of the side at the bottom): where it is thinner than the
+  // blur the paths run from air to bone (headsq's skin, issue 13), elsewhere air|tissue and
+  // tissue|bone are resolved, and the tissue lies in bulk inside.
+  Head,
 };
 
 std::string_view toString(PhantomKind k);
-std::optional<PhantomKind> parsePhantomKind(std::string_view name);  // "nested", "balls", "junction", "container", "thinlayer", "five"
+std::optional<PhantomKind> parsePhantomKind(std::string_view name);  // "nested", "balls", "junction", "container", "thinlayer", "five", "head"
 
 struct PhantomOptions {
   PhantomKind kind = PhantomKind::NestedSpheres;
@@ -45,9 +51,9 @@ struct PhantomOptions {
   // narrowed by half the side times tan(tilt) so that it still leaves through the z faces alone.
   // 0 to 12 (0: the upright holder, bit for bit).
   double tiltDegrees = 0;
-  // The thin layer only: its skin's thickness in voxels of the smallest spacing, 1 to 16 (1.5 by
-  // default: below the resolution under the default PSF; docs/quality.md, "Thin layers of other
-  // thicknesses").
+  // The thin layer and the head only: the skin's thickness (the head's on top) in voxels of the
+  // smallest spacing, 1 to 16 (1.5 by default: below the resolution under the default PSF;
+  // docs/quality.md, "Thin layers of other thicknesses").
   double layerVoxels = 1.5;
   uint64_t seed = 1;
   VoxelType type = VoxelType::UInt8;

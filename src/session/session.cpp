@@ -218,6 +218,7 @@ struct Session::Impl {
   std::unique_ptr<AnalysisJob> job;
   std::string jobError;
   std::unique_ptr<LabelJob> labelJob;
+  std::vector<std::string> hintNotes;  // applyThinLayerHints' notes for the current options
 
   ~Impl() {
     stopJob();
@@ -574,7 +575,9 @@ const AnalysisOptions& Session::analysisOptions() const { return impl_->analysis
 
 void Session::setAnalysisOptions(const AnalysisOptions& options) {
   validate(options);
+  impl_->analysisOptions.thinLayerHints = options.thinLayerHints;  // read by applyThinLayerHints alone
   if (sameOptions(options, impl_->analysisOptions)) return;
+  impl_->hintNotes.clear();
   impl_->stopJob();
   impl_->stopLabelJob();
   impl_->analysisOptions = options;
@@ -715,10 +718,28 @@ const Classification& Session::labelVoxels(const TaskContext& ctx) { return impl
 bool Session::hasClassification() const { return impl_->classification != nullptr; }
 
 std::vector<ThinLayerHint> Session::thinLayerHints(const TaskContext& ctx) {
+  if (thinLayerCandidates(impl_->cluster(ctx)).empty()) return {};
   const Classification& c = impl_->labelled(ctx);
   const GradientField& g = impl_->gradientField(ctx);
   return lhvis::thinLayerHints(c, boundaryEdgeWidths(c, impl_->loadVolume(), g, impl_->analysis->lh));
 }
+
+std::vector<std::string> Session::applyThinLayerHints(const TaskContext& ctx) {
+  if (!impl_->analysisOptions.thinLayerHints || !impl_->analysisOptions.lh.thinLayers.empty()) return {};
+  const std::vector<ThinLayerHint> hints = thinLayerHints(ctx);
+  if (hints.empty()) return {};
+  std::vector<std::string> notes;
+  AnalysisOptions o = impl_->analysisOptions;
+  for (const ThinLayerHint& h : hints) {
+    notes.push_back(appliedThinLayerNote(*impl_->classification, h));
+    o.lh.thinLayers.push_back(h.layer);
+  }
+  setAnalysisOptions(o);
+  impl_->hintNotes = notes;
+  return notes;
+}
+
+const std::vector<std::string>& Session::appliedThinLayerNotes() const { return impl_->hintNotes; }
 
 LhTrace Session::traceVoxel(int64_t i, int64_t j, int64_t k, bool recordPaths, const TaskContext& ctx) {
   const Dims d = impl_->geometry.dims;
@@ -863,8 +884,11 @@ void Session::writeAnalysisFolder(const fs::path& dir, const AnalysisOutputs& ou
   }
   m.timings["write"] = sw.seconds();
   m.peaks["write"] = lhvis::peakResidentMiB();
+  // The thin layers the hints set (applyThinLayerHints), beside the options' thin_layers.
+  nlohmann::ordered_json extra;
+  if (!m.hintNotes.empty()) extra["thin_layer_hints_applied"] = m.hintNotes;
   writeReport(dir / "report.json", m.input.path, m.input.format, volumeSummary(v, m.analysisOptions), m.analysisOptions, r, c.options, c.histogram.bins,
-              m.timings, files, outputs, m.peaks);
+              m.timings, files, outputs, m.peaks, m.hintNotes.empty() ? nullptr : &extra);
 }
 
 void Session::writeClassificationFiles(const fs::path& dir, const TaskContext& ctx) {

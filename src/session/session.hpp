@@ -162,7 +162,17 @@ class Session {
   // runs past a material's value, wider than that material's own boundaries), labelling the voxels
   // first (labelVoxels) and measuring each boundary's edge width on the volume's values, the
   // analysis' gradient and LH values. A hint changes nothing; `lhvis analyze` prints it.
+  // Without labelling where no boundary could give one (thinLayerCandidates).
   std::vector<ThinLayerHint> thinLayerHints(const TaskContext& ctx = {});
+  // Where AnalysisOptions::thinLayerHints is on and no thin layer is set: the hints of the
+  // classification as the options are now, each hint's layer set as the analysis' thin layers
+  // (setAnalysisOptions: the next analysis traces with them) and a note for each
+  // (appliedThinLayerNote), which writeAnalysisFolder's report.json keeps. Returns the notes;
+  // none: nothing changed. Once applied, the options have thin layers, so a second call does
+  // nothing; setAnalysisOptions with other options forgets the notes.
+  std::vector<std::string> applyThinLayerHints(const TaskContext& ctx = {});
+  // The notes of the hints applied to the current options (applyThinLayerHints).
+  const std::vector<std::string>& appliedThinLayerNotes() const;
   // labelVoxels on a background thread (the viewer's connected split): the classification as it
   // is now is labelled on a copy; pollLabelling installs the labels when they are done and still
   // belong to the current classification (Done), drops them otherwise (Cancelled). New

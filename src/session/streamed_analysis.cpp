@@ -15,6 +15,7 @@
 
 #include "analysis/edge_width.hpp"
 #include "analysis/noise.hpp"
+#include "analysis/thin_layer_hints.hpp"
 #include "analysis/intensity_histogram.hpp"
 #include "analysis/lh_histogram.hpp"
 #include "core/error.hpp"
@@ -720,6 +721,9 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     c = classifyHistogram(fullHistogram(r, co.mirrored), range.width(), co);
     sum.timings["mean_shift"] = msw.seconds();
     if (std::string note = recoveredBoundariesNote(c); !note.empty()) sum.notes.push_back(note);
+    // The hints' widths need a whole label map, which the slabs do not keep: named, not applied.
+    if (options.thinLayerHints && options.lh.thinLayers.empty())
+      for (const ThinLayerHint& h : thinLayerCandidates(c)) sum.notes.push_back(unmeasuredThinLayerNote(c, h));
     LHVIS_ASSERT(c.histogram.bins == side, "clustered side {} vs {}", c.histogram.bins, side);
     binCluster = c.voxelCluster;
     binCluster.push_back(static_cast<int32_t>(c.clusters.size()));  // the number of clusters, last
