@@ -189,6 +189,7 @@ TEST(Viewer, HeadsqsSkinIsPartedByItsHintAndByAClick) {
     ASSERT_EQ(s["thin_layers"].size(), 1u) << s["message"];
     EXPECT_EQ(s["thin_layers"][0], "1106:176:2164");
     EXPECT_NE(s["message"].get<std::string>().find("thin layer hint applied"), std::string::npos) << s["message"];
+    EXPECT_NE(s["message"].get<std::string>().find("(clear thin layers: one boundary)"), std::string::npos) << s["message"];
     ASSERT_NE(v.classification(), nullptr);
     EXPECT_EQ(pastAMaterial(), 0);
   }

@@ -747,7 +747,10 @@ void Viewer::update() {
         }
       if (!hinted.empty()) {
         setAnalysis(session_->analysisOptions());
-        state_.message = "thin layer hint applied, analysing again: " + hinted.front();
+        // The command line's way back is a flag; the viewer's is a button.
+        std::string note = hinted.front();
+        if (const std::size_t at = note.rfind(" (--no-thin-layer-hints"); at != std::string::npos) note.erase(at);
+        state_.message = "thin layer hint applied, the analysis run again: " + note + " (clear thin layers: one boundary)";
       } else if (st == JobState::Done) {
         refreshAnalysisImages();
         if (state_.classification.splitConnected || state_.classification.holdersApart) {
