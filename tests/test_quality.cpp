@@ -237,15 +237,19 @@ TEST(QualityOptions, ClassificationOptionsValidated) {
   test::expectOptionError([&] { validate(o); }, "ClassificationOptions.opacitySizeExponent");
 }
 
-// Scores are the same for one thread and for all.
+// Scores are the same for one thread and for all (the head with its hint applied too: the edge
+// widths' medians and the second analysis).
 TEST(QualityScores, SameForAnyThreadCount) {
   const int before = threadCount();
-  const auto [one, all] = test::onOneThreadAndMany([&] { return run("five", robustRange()); }, before);
-  ASSERT_EQ(one.boundaries.size(), all.boundaries.size());
-  for (std::size_t i = 0; i < one.boundaries.size(); ++i) {
-    EXPECT_EQ(one.boundaries[i].purity, all.boundaries[i].purity);
-    EXPECT_EQ(one.boundaries[i].coverage, all.boundaries[i].coverage);
-    EXPECT_EQ(one.boundaries[i].visibility, all.boundaries[i].visibility);
+  for (const auto& [name, method] : {std::pair{"five", robustRange()}, std::pair{"head", defaultMethod()}}) {
+    const auto [one, all] = test::onOneThreadAndMany([&] { return run(name, method); }, before);
+    ASSERT_EQ(one.boundaries.size(), all.boundaries.size());
+    EXPECT_EQ(one.boundaryClusters, all.boundaryClusters) << name;
+    for (std::size_t i = 0; i < one.boundaries.size(); ++i) {
+      EXPECT_EQ(one.boundaries[i].purity, all.boundaries[i].purity) << name;
+      EXPECT_EQ(one.boundaries[i].coverage, all.boundaries[i].coverage) << name;
+      EXPECT_EQ(one.boundaries[i].visibility, all.boundaries[i].visibility) << name;
+    }
   }
 }
 

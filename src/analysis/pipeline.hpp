@@ -58,7 +58,7 @@ struct AnalysisOptions {
   // thesis, `--method thesis`).
   bool kernelFromSpread = true;
   // The thin layers the classification points at, applied (issue 13; docs/quality.md "Thin layer
-  // hints"): where lh.thinLayers is empty, the frontends (`lhvis analyze` and `render`, the viewer,
+  // hints"): where lh.thinLayers is empty, the frontends (`lhvis analyze`, `render`, `sweep`, the viewer,
   // python's analyze, the quality suite) call Session::applyThinLayerHints, which analyses again
   // with each hint's layer, as `--thin-layer` would. It is read by that call alone: the analysis
   // itself, its cache and sameOptions do not see it. On by default: on the quality suite it

@@ -62,7 +62,7 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
                   "both sides) get the layer's value as their H (own value below VALUE) or L (report.json: thin_layers)")
       ->group(g);
   cmd->add_flag("--no-thin-layer-hints", o.noThinLayerHints,
-                "analyze and render: leave the thin layers the classification points at as notes; by default, where "
+                "analyze, render and sweep: leave the thin layers the classification points at as notes; by default, where "
                 "no --thin-layer is given and a boundary runs past a material's value with an edge 1.5 times as wide "
                 "as that material's own boundaries (headsq's skin), the analysis runs again with that layer, as "
                 "--thin-layer would (a note names it; report.json: thin_layers, thin_layer_hints_applied)")

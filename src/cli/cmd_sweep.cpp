@@ -37,6 +37,10 @@ void runSweep(const SweepOptions& o) {
                                   TaskContext{&progress, nullptr});
   session.setAnalysisOptions(ao);
   session.setClassificationOptions(co);
+  // The LH values `lhvis analyze` clusters: with the thin layer the clusters point at (at the
+  // classification options given) parted.
+  for (const std::string& note : session.applyThinLayerHints(TaskContext{&progress, nullptr}))
+    if (!o.run.quiet) std::fprintf(stderr, "note: %s\n", note.c_str());
   const std::vector<SweepPoint> pts = session.sweepBandwidth(o.sweep, TaskContext{&progress, nullptr});
   const std::string name = std::filesystem::path(o.input.path).filename().string();
   writePng(o.output, plotBandwidthSweep(pts, "clusters vs bandwidth - " + name));
