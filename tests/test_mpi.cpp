@@ -134,12 +134,12 @@ TEST(MpiRanks, RealScanTwoRanks) {
   LHVIS_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string in = test::dataPath("headsq/headsq_64x64x93_int16.nhdr").string();
-  // headsq's skin hint: applied in memory, only named in slabs (no whole label map for the edge
-  // widths); with it left a note, the folders are the same.
-  ASSERT_EQ(test::runLhvis({"analyze", in, "-o", (tmp.path() / "one").string(), "-q", "--no-cache", "--no-thin-layer-hints"}).exitCode, 0);
+  // headsq's skin hint, applied by the two ranks as in one process (the widths counted per
+  // histogram cell, summed on rank 0): the same folder.
+  ASSERT_EQ(test::runLhvis({"analyze", in, "-o", (tmp.path() / "one").string(), "-q", "--no-cache"}).exitCode, 0);
   const auto r = mpirun(2, {"analyze", in, "-o", (tmp.path() / "two").string(), "--no-cache", "--slab-slices", "10"});
   ASSERT_EQ(r.exitCode, 0) << r.err;
-  EXPECT_NE(r.err.find("--thin-layer 1106:176:2164 parts it (the analysis in slabs"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("parted as --thin-layer 1106:176:2164 parts it"), std::string::npos) << r.err;
   expectSameFolders(tmp.path() / "one", tmp.path() / "two");
 }
 

@@ -43,6 +43,7 @@ void analyzeInCore(const fs::path& input, const AnalysisOptions& ao, const Class
   Session s = Session::open(input, {}, nullptr);
   s.setAnalysisOptions(ao);
   s.setClassificationOptions(co);
+  s.applyThinLayerHints();  // as `lhvis analyze` does
   fs::create_directories(dir);
   s.writeAnalysisFolder(dir, outputs);
 }
@@ -223,6 +224,18 @@ std::vector<Case> cases() {
     v.push_back(c);
   }
   {
+    // The thin-layer hint (the head's scalp): the edge widths counted per histogram cell in the
+    // slabs and bands give the in-core medians, the hint is the same and the analysis runs again
+    // with its layer, as in core.
+    Case c;
+    c.name = "head-uint8-48-thin-layer-hint";
+    c.phantom.kind = PhantomKind::Head;
+    c.phantom.dims = {48, 48, 48};
+    c.slabSlices = 8;
+    c.bandRows = 20;
+    v.push_back(c);
+  }
+  {
     Case c;
     c.name = "tail-uint8-robust-range-hessian-slabs";
     c.phantom.dims = {40, 36, 44};
@@ -257,6 +270,14 @@ TEST_P(StreamedFolder, GivesTheInCoreFolderByteForByte) {
     EXPECT_GT(s.plan.bands, 1);
   }
   expectSameFolders(tmp.path() / "core", tmp.path() / "slabs");
+  if (c.name.starts_with("head")) {
+    ASSERT_EQ(s.hintLayers.size(), 1u);
+    EXPECT_EQ(s.hintNotes.size(), 1u);
+    std::ifstream in(tmp.path() / "slabs" / "report.json");
+    const nlohmann::json report = nlohmann::json::parse(in);
+    EXPECT_EQ(report["parameters"]["thin_layers"].size(), 1u);
+    EXPECT_EQ(report["thin_layer_hints_applied"].size(), 1u);
+  }
   if (c.name.find("holders-apart") != std::string::npos) {
     const auto clusters = nlohmann::json::parse(readAll(tmp.path() / "slabs" / "clusters.json"));
     EXPECT_TRUE(clusters["parameters"]["holders_apart"].get<bool>());
@@ -436,7 +457,7 @@ TEST(SlabPlan, StaysWithinTheLimitAtTheLeastOverhead) {
   so.memoryLimit = uint64_t{1} << 30;
   const SlabPlan q = planSlabs(g, VoxelType::UInt16, {}, outputs, so);
   EXPECT_LE(q.workingSetBytes, so.memoryLimit);
-  EXPECT_LT(q.windowOverhead, 2.5);
+  EXPECT_LT(q.windowOverhead, 2.6);  // 2.52 (2.50 before the thin-layer hints' 17 MB of width counts)
   // 2048^2 slices under 4 GiB: the halo of 39 slices alone would not fit whole slices; bands.
   g.dims = {2048, 2048, 2048};
   so.memoryLimit = uint64_t{4} << 30;

@@ -2,7 +2,9 @@
 // blur, the rule on a hand-made classification, and the real scans (headsq's skin; none on engine
 // and tooth, whose boundaries past a material are real).
 #include <cmath>
+#include <algorithm>
 #include <fstream>
+#include <numbers>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -131,6 +133,32 @@ TEST(ThinLayerHints, AWideBoundaryPastAMaterialWithBothItsSides) {
   noMaterial.clusters[1].modeLow = noMaterial.clusters[1].modeHigh = 30;
   EXPECT_TRUE(thinLayerHints(noMaterial, w).empty());
   EXPECT_TRUE(thinLayerCandidates(noMaterial).empty());
+}
+
+// The widths are counted by level (so that the slabs take the same medians): the counted median
+// of samples spread over three octaves is the exact one to within a percent; too few samples give
+// none, and samples beyond the levels count in the end ones.
+TEST(ThinLayerHints, TheCountedMedianIsTheExactOneToWithinAPercent) {
+  std::vector<uint64_t> counts(kWidthLevels + 1, 0);
+  std::vector<double> w;
+  const double unit = 0.7;
+  const LhSample step{0, 1};
+  const double phi0 = 1 / std::sqrt(2 * std::numbers::pi);  // the slope at the middle, u = 1/2
+  for (int i = 0; i < 1001; ++i) {
+    const double x = unit * 0.5 * std::exp2(3.0 * i / 1000.0) * (1 + 0.1 * std::sin(i));
+    w.push_back(x);
+    ++counts[static_cast<std::size_t>(edgeWidthLevel(0.5, step, static_cast<float>(phi0 / x), unit))];
+  }
+  EXPECT_EQ(counts[0], 0u);
+  std::nth_element(w.begin(), w.begin() + 500, w.end());
+  EXPECT_NEAR(medianEdgeWidth(counts.data(), unit), w[500], 0.01 * w[500]);
+  std::vector<uint64_t> few(kWidthLevels + 1, 0);
+  few[40] = kMinWidthVoxels - 1;
+  EXPECT_EQ(medianEdgeWidth(few.data(), unit), 0.0);
+  EXPECT_EQ(edgeWidthLevel(0.5, step, 1e-9f, unit), kWidthLevels);
+  EXPECT_EQ(edgeWidthLevel(0.5, step, 1e9f, unit), 1);
+  EXPECT_EQ(edgeWidthLevel(0.9, step, 1.0f, unit), 0);  // past the rise's 0.8
+  EXPECT_EQ(edgeWidthLevel(0.5, LhSample{1, 1}, 1.0f, unit), 0);  // no rise
 }
 
 // A value range of 1 (float data): the layer keeps two decimals, not whole numbers.

@@ -36,11 +36,45 @@ const std::vector<double>& densityAtQuantile() {
 
 }  // namespace
 
+int edgeWidthLevel(double value, const LhSample& s, float magnitude, double unit) {
+  const double rise = static_cast<double>(s.high) - static_cast<double>(s.low), m = magnitude;
+  if (!(rise > 0) || !(m > 0)) return 0;
+  const double u = (value - s.low) / rise;
+  if (!(u >= kWidthQuantiles[0] && u <= kWidthQuantiles[1])) return 0;
+  const std::vector<double>& density = densityAtQuantile();
+  const double at = u * kDensitySteps;
+  const auto k = std::min<std::size_t>(static_cast<std::size_t>(at), kDensitySteps - 1);
+  const double d = density[k] + (at - static_cast<double>(k)) * (density[k + 1] - density[k]);
+  const double w = rise * d / m;
+  if (!(w > 0)) return 0;
+  const double level = std::floor((std::log2(w / unit) - kWidthLowestOctave) * kWidthLevelsPerOctave);
+  return static_cast<int>(std::clamp(level, 0.0, static_cast<double>(kWidthLevels - 1))) + 1;
+}
+
+double medianEdgeWidth(const uint64_t* counts, double unit) {
+  uint64_t n = 0;
+  for (int l = 1; l <= kWidthLevels; ++l) n += counts[l];
+  if (n < static_cast<uint64_t>(kMinWidthVoxels)) return 0;
+  const uint64_t k = n / 2;  // the upper median's index
+  uint64_t before = 0;
+  for (int l = 1; l <= kWidthLevels; ++l) {
+    if (k < before + counts[l]) {
+      const double within = (static_cast<double>(k - before) + 0.5) / static_cast<double>(counts[l]);
+      return unit * std::exp2(kWidthLowestOctave + (static_cast<double>(l - 1) + within) / kWidthLevelsPerOctave);
+    }
+    before += counts[l];
+  }
+  return 0;
+}
+
+double edgeWidthUnit(const Vec3d& spacing) { return std::min({spacing.x, spacing.y, spacing.z}); }
+
 std::vector<double> boundaryEdgeWidths(const Classification& c, const Volume& v, const GradientField& g, const LhField& lh) {
   std::vector<double> widths(c.clusters.size(), 0.0);
   if (!c.labelled || c.labels.empty()) return widths;
-  const std::vector<double>& density = densityAtQuantile();
-  std::vector<std::vector<float>> samples(c.clusters.size());
+  constexpr std::size_t kRow = kWidthLevels + 1;
+  std::vector<uint64_t> counts(c.clusters.size() * kRow, 0);
+  const double unit = edgeWidthUnit(v.geometry().spacing);
   dispatchVoxelType(v.type(), [&](auto tag) {
     using T = decltype(tag);
     const T* values = v.data<T>();
@@ -49,24 +83,24 @@ std::vector<double> boundaryEdgeWidths(const Classification& c, const Volume& v,
       const uint16_t l = c.labels[i];
       const int id = l >= 1 && l <= c.labelInfo.size() ? c.labelInfo[l - 1u].cluster : -1;
       if (id < 0 || !c.clusters[static_cast<std::size_t>(id)].boundary) continue;
-      const LhSample& s = lh.values[i];
-      const double rise = static_cast<double>(s.high) - static_cast<double>(s.low), m = g.samples[i].magnitude;
-      if (!(rise > 0) || !(m > 0)) continue;
-      const double u = (static_cast<double>(values[i]) - s.low) / rise;
-      if (!(u >= kWidthQuantiles[0] && u <= kWidthQuantiles[1])) continue;
-      const double at = u * kDensitySteps;
-      const auto k = std::min<std::size_t>(static_cast<std::size_t>(at), kDensitySteps - 1);
-      const double d = density[k] + (at - static_cast<double>(k)) * (density[k + 1] - density[k]);
-      samples[static_cast<std::size_t>(id)].push_back(static_cast<float>(rise * d / m));
+      if (const int level = edgeWidthLevel(static_cast<double>(values[i]), lh.values[i], g.samples[i].magnitude, unit))
+        ++counts[static_cast<std::size_t>(id) * kRow + static_cast<std::size_t>(level)];
     }
   });
-  for (std::size_t id = 0; id < samples.size(); ++id) {
-    std::vector<float>& w = samples[id];
-    if (static_cast<int64_t>(w.size()) < kMinWidthVoxels) continue;
-    const auto mid = w.begin() + static_cast<std::ptrdiff_t>(w.size() / 2);
-    std::nth_element(w.begin(), mid, w.end());
-    widths[id] = *mid;
+  for (std::size_t id = 0; id < widths.size(); ++id) widths[id] = medianEdgeWidth(counts.data() + id * kRow, unit);
+  return widths;
+}
+
+std::vector<double> edgeWidthsFromCellCounts(const Classification& c, const std::vector<uint64_t>& cellCounts, double unit) {
+  constexpr std::size_t kRow = kWidthLevels + 1;
+  std::vector<uint64_t> counts(c.clusters.size() * kRow, 0);
+  for (std::size_t cell = 0; cell < c.voxelCluster.size() && (cell + 1) * kRow <= cellCounts.size(); ++cell) {
+    const int id = c.voxelCluster[cell];
+    if (id < 0 || !c.clusters[static_cast<std::size_t>(id)].boundary) continue;
+    for (std::size_t l = 1; l < kRow; ++l) counts[static_cast<std::size_t>(id) * kRow + l] += cellCounts[cell * kRow + l];
   }
+  std::vector<double> widths(c.clusters.size(), 0.0);
+  for (std::size_t id = 0; id < widths.size(); ++id) widths[id] = medianEdgeWidth(counts.data() + id * kRow, unit);
   return widths;
 }
 
@@ -135,14 +169,6 @@ std::string thinLayerHintNote(const Classification& c, const ThinLayerHint& h) {
 std::string appliedThinLayerNote(const Classification& c, const ThinLayerHint& h) {
   return fmt::format("{}: a layer thinner than the blur, parted as --thin-layer {} parts it (--no-thin-layer-hints: one boundary)",
                      hintReason(c, h), toString(h.layer));
-}
-
-std::string unmeasuredThinLayerNote(const Classification& c, const ThinLayerHint& h) {
-  const auto name = [&](int id) { return c.clusters[static_cast<std::size_t>(id)].name; };
-  return fmt::format("{} runs past the value of material {}, with {} and {} on either side: if it hides a layer thinner than the "
-                     "blur, --thin-layer {} parts it (the analysis in slabs does not measure the edge widths that tell; in "
-                     "memory the layer is applied where the edge is 1.5 to 3 times as wide as its sides')",
-                     name(h.cluster), roundedToRange(h.value, c.valueRange), name(h.lowSide), name(h.highSide), toString(h.layer));
 }
 
 }  // namespace lhvis

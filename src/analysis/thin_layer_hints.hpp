@@ -41,12 +41,34 @@ inline constexpr double kWidthQuantiles[2] = {0.2, 0.8};
 // voxels at least this fraction of the lighter side's.
 inline constexpr double kMinHintWeight = 0.1;
 
+// The widths are counted by level, so that the analysis in slabs, which keeps no label map, takes
+// the same medians from counts per histogram cell: kWidthLevels levels, kWidthLevelsPerOctave to
+// an octave, from 1/8 of the unit (the smallest spacing, mm) up; samples beyond either end count
+// in the end levels.
+inline constexpr int kWidthLevels = 128;
+inline constexpr int kWidthLevelsPerOctave = 16;
+inline constexpr int kWidthLowestOctave = -3;
+// One voxel's sample (boundaryEdgeWidths' rule): its level, 1 to kWidthLevels, or 0 for none (no
+// rise, no gradient, or its value outside kWidthQuantiles of its rise). value: the voxel's own
+// value in the volume as read (not despiked); magnitude: the analysis' |g| (per mm).
+int edgeWidthLevel(double value, const LhSample& s, float magnitude, double unit);
+// The median of counts[1..kWidthLevels] (counts[0] unused), interpolated within its level on the
+// log scale (the grouped median of the sample at index n / 2); 0 below kMinWidthVoxels samples.
+double medianEdgeWidth(const uint64_t* counts, double unit);
+// The smallest spacing: the widths' unit.
+double edgeWidthUnit(const Vec3d& spacing);
+
 // Each boundary cluster's edge width in mm (0: a material, or not measured): the median over its
 // voxels of the sigma of the Gaussian-blurred step (thesis 2.3's boundary model) from F_L to F_H
 // that has the voxel's value with its slope: (F_H - F_L) phi(Phi^-1(u)) / |g|, u as above (at the
 // middle, u = 1/2: (F_H - F_L) / (sqrt(2 pi) |g|)). Exact for every voxel of such a step wherever
-// the samples fall on it. Needs c.labels (labelVoxels). Deterministic.
+// the samples fall on it (to the levels' interpolation, well under 1%). Needs c.labels
+// (labelVoxels). Deterministic.
 std::vector<double> boundaryEdgeWidths(const Classification& c, const Volume& v, const GradientField& g, const LhField& lh);
+// The same from counts per clustered histogram cell (side^2 cells of kWidthLevels + 1 counts each,
+// a voxel counted in its cell as labelVoxels bins it): each cluster's the sum of its cells'
+// (c.voxelCluster), so the analysis in slabs gets boundaryEdgeWidths' numbers.
+std::vector<double> edgeWidthsFromCellCounts(const Classification& c, const std::vector<uint64_t>& cellCounts, double unit);
 
 struct ThinLayerHint {
   int cluster = -1;             // the wide boundary A|C
@@ -77,10 +99,5 @@ std::string thinLayerHintNote(const Classification& c, const ThinLayerHint& h);
 // material 1106: a layer thinner than the blur, parted as --thin-layer 1106:176:2164 parts it
 // (--no-thin-layer-hints: one boundary)".
 std::string appliedThinLayerNote(const Classification& c, const ThinLayerHint& h);
-// For a candidate whose widths were not measured (the analysis in slabs keeps no whole label
-// map): "boundary 176|2164 runs past the value of material 1106, with boundary 146|1099 and
-// boundary 1129|2003 on either side: if it hides a layer thinner than the blur, --thin-layer
-// 1106:176:2164 parts it (...)".
-std::string unmeasuredThinLayerNote(const Classification& c, const ThinLayerHint& h);
 
 }  // namespace lhvis

@@ -200,9 +200,8 @@ void addAnalyzeCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--memory-limit", o->memoryLimit,
                   "Analyse in z-slabs (and y-bands) with halos within this much memory (4G, 512M, bytes): every "
-                  "output is the in-core one with --no-thin-layer-hints, bit for bit (the slabs name a thin layer "
-                  "the clusters point at in a note, but do not measure or apply it). Without it, slabs are used only "
-                  "when the in-core analysis would not fit in the memory available");
+                  "output is the in-core one, bit for bit (where a thin-layer hint applies, both analyse twice). "
+                  "Without it, slabs are used only when the in-core analysis would not fit in the memory available");
   cmd->add_option("--slab-slices", o->slabSlices, "Streamed: core slices per slab (0: the most that fit; for tests)");
   cmd->add_option("--band-rows", o->bandRows, "Streamed: core rows per band (0: whole slices when they fit; for tests)");
   o->flags.add("StreamingOptions.slabSlices", "--slab-slices");

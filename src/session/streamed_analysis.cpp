@@ -74,138 +74,7 @@ Volume wrap(const Geometry& whole, VoxelType type, int64_t ny, int64_t nz, std::
   return Volume(g, type, data, std::shared_ptr<const void>(data, [](const void*) {}));
 }
 
-// Bytes of the largest slab's buffers for core sizes (cz slices, cy rows).
-struct Budget {
-  const Geometry& g;
-  std::size_t typeBytes;
-  int64_t hz, hy;
-  bool lh, gm, gzipFields, wideType;
-  uint64_t histogramBytes;
-  bool despike = false;  // AnalysisOptions::despike: a despiked copy of each band's window
-
-  uint64_t bytes(int64_t cz, int64_t cy) const {
-    const auto nx = static_cast<uint64_t>(g.dims.x), ny = static_cast<uint64_t>(g.dims.y);
-    const uint64_t wz = static_cast<uint64_t>(std::min<int64_t>(g.dims.z, cz + 2 * hz));
-    const uint64_t wy = static_cast<uint64_t>(std::min<int64_t>(g.dims.y, cy + 2 * hy));
-    const bool banded = cy < g.dims.y;
-    const uint64_t slabWindow = nx * ny * wz * typeBytes;  // the slab's volume window
-    const uint64_t window = nx * wy * wz;                  // a band's window voxels
-    uint64_t b = slabWindow + window * (sizeof(GradientSample) + sizeof(float));  // gradient, f''
-    if (banded) b += window * typeBytes;                 // the band's copy of the volume
-    if (wideType) b += window * sizeof(float);           // the tracer's float copy of 32-bit voxels
-    if (despike) b += window * typeBytes;                // the despiked window
-    const uint64_t core = nx * static_cast<uint64_t>(cy) * static_cast<uint64_t>(cz);
-    b += core * (sizeof(LhSample) + sizeof(float) + sizeof(uint16_t) + sizeof(float));  // LH, f'', bins, |g|
-    const uint64_t slabCore = nx * ny * static_cast<uint64_t>(cz);
-    // Gzip fields are held in file order until their slab is complete.
-    if (lh && gzipFields) b += slabCore * sizeof(LhSample);
-    if (gm && gzipFields) b += slabCore * sizeof(float);
-    return b + histogramBytes;
-  }
-};
-
-// The process' own memory that no plan can shrink (code, libraries, the allocator's arenas).
-constexpr uint64_t kBaselineBytes = uint64_t{160} << 20;
-
 }  // namespace
-
-uint64_t inCoreWorkingSetBytes(const Geometry& g, VoxelType type, const AnalysisOutputs& outputs, const AnalysisOptions& ao) {
-  const auto n = static_cast<uint64_t>(g.dims.count());
-  // The volume, the gradient texels, f'', the LH values and the labels, all held at once.
-  uint64_t b = n * (voxelSize(type) + sizeof(GradientSample) + sizeof(float) + sizeof(LhSample));
-  if (ao.despike > 0) b += n * voxelSize(type);  // the despiked copy
-  if (outputs.needsLabels()) b += n * sizeof(uint16_t);
-  return b + kBaselineBytes;
-}
-
-uint64_t inCoreRenderBytes(const Geometry& g, VoxelType type, const AnalysisOutputs& outputs, const AnalysisOptions& ao) {
-  DerivativeOptions d = ao.lh.derivatives;
-  if (d.units == KernelUnits::Millimetres) d.units = KernelUnits::Auto;  // narrows on unequal spacing alike
-  const uint64_t shading = needsEdgeWidths(d, g.spacing) ? static_cast<uint64_t>(g.dims.count()) * sizeof(GradientSample) : 0;
-  return inCoreWorkingSetBytes(g, type, outputs, ao) + shading;
-}
-
-std::optional<std::string> streamingProblem(const ClassificationOptions& co) {
-  if (co.splitConnected)
-    return std::string("--split-connected needs the whole label map in memory (26-connected objects across "
-                       "slabs are not joined): analyse without a memory limit, or without the split");
-  return std::nullopt;
-}
-
-SlabPlan planSlabs(const Geometry& g, VoxelType type, const AnalysisOptions& ao, const AnalysisOutputs& outputs,
-                   const StreamingOptions& so) {
-  const Dims& d = g.dims;
-  if (so.slabSlices < 0 || so.slabSlices > d.z)
-    throw OptionError("StreamingOptions.slabSlices", fmt::format("{} must be in [0, {}] (0: from the limit)", so.slabSlices, d.z));
-  if (so.bandRows < 0 || so.bandRows > d.y)
-    throw OptionError("StreamingOptions.bandRows", fmt::format("{} must be in [0, {}] (0: from the limit)", so.bandRows, d.y));
-  const int bins = ao.lhBins > 0 ? ao.lhBins : 1024;
-  Budget budget{g,
-                voxelSize(type),
-                // The despike needs each voxel's neighbours: one slice and one row more.
-                streamingHalo(ao.lh, g.spacing, 2) + (ao.despike > 0 ? 1 : 0),
-                streamingHalo(ao.lh, g.spacing, 1) + (ao.despike > 0 ? 1 : 0),
-                outputs.has(AnalysisOutput::Lh),
-                outputs.has(AnalysisOutput::GradientMagnitude),
-                outputs.fieldEncoding == NrrdEncoding::Gzip,
-                voxelSize(type) == 4 && type != VoxelType::Float32,
-                // Two histograms of uint32 and their uint64 sums.
-                static_cast<uint64_t>(bins) * bins * 2 * (sizeof(uint32_t) + sizeof(uint64_t)),
-                ao.despike > 0};
-  auto overhead = [&](int64_t cz, int64_t cy) {
-    const double wz = static_cast<double>(std::min<int64_t>(d.z, cz + 2 * budget.hz));
-    const double wy = static_cast<double>(std::min<int64_t>(d.y, cy + 2 * budget.hy));
-    return wz * wy / (static_cast<double>(cz) * static_cast<double>(cy));
-  };
-  const uint64_t limit = so.memoryLimit;
-  const uint64_t room = limit > kBaselineBytes ? limit - kBaselineBytes : 0;
-  int64_t bestZ = 0, bestY = 0;
-  double bestCost = 0;
-  auto consider = [&](int64_t cz, int64_t cy) {
-    if (limit > 0 && budget.bytes(cz, cy) > room) return;
-    const double cost = overhead(cz, cy);
-    // Fewer, larger pieces win ties (less per-slab work); within 1% the larger slab.
-    if (bestZ == 0 || cost < bestCost * 0.99 || (cost <= bestCost * 1.01 && cz * cy > bestZ * bestY)) {
-      bestZ = cz, bestY = cy, bestCost = cost;
-    }
-  };
-  const std::vector<int64_t> zs = [&] {
-    std::vector<int64_t> v;
-    if (so.slabSlices > 0) return std::vector<int64_t>{so.slabSlices};
-    const int64_t step = std::max<int64_t>(1, d.z / 256);
-    for (int64_t z = step; z < d.z; z += step) v.push_back(z);
-    v.push_back(d.z);
-    return v;
-  }();
-  const std::vector<int64_t> ys = [&] {
-    if (so.bandRows > 0) return std::vector<int64_t>{so.bandRows};
-    std::vector<int64_t> v;
-    const int64_t step = std::max<int64_t>(1, d.y / 64);
-    for (int64_t y = step; y < d.y; y += step) v.push_back(y);
-    v.push_back(d.y);
-    return v;
-  }();
-  for (int64_t cz : zs)
-    for (int64_t cy : ys) consider(cz, cy);
-  if (bestZ == 0) {
-    uint64_t least = UINT64_MAX;
-    for (int64_t cz : zs)
-      for (int64_t cy : ys) least = std::min(least, budget.bytes(cz, cy));
-    throw InputError("--memory-limit", fmt::format("{} MiB is too small for a {}x{}x{} volume with these options: at least "
-                                                   "{} MiB are needed",
-                                                   limit >> 20, d.x, d.y, d.z, (least + kBaselineBytes + (1u << 20) - 1) >> 20));
-  }
-  SlabPlan p;
-  p.slabSlices = bestZ;
-  p.bandRows = bestY;
-  p.haloSlices = budget.hz;
-  p.haloRows = budget.hy;
-  p.slabs = (d.z + bestZ - 1) / bestZ;
-  p.bands = (d.y + bestY - 1) / bestY;
-  p.workingSetBytes = budget.bytes(bestZ, bestY) + kBaselineBytes;
-  p.windowOverhead = overhead(bestZ, bestY);
-  return p;
-}
 
 namespace {
 
@@ -300,10 +169,16 @@ class PyramidLevel {
 
 }  // namespace
 
-StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inputPath, const std::string& format,
-                                        const AnalysisOptions& options, const ClassificationOptions& co,
-                                        const AnalysisOutputs& outputs, const fs::path& dir, const StreamingOptions& so,
-                                        const TaskContext& ctx, Ranks& ranks) {
+namespace {
+
+// One analysis in slabs. With the thin-layer hints on (and no thin layer given) it stops after
+// mean shift where the clusters point at a layer, with the layers and their notes in the summary
+// (hintLayers, hintNotes) and no classification files or report written: analyzeStreamed runs
+// it again with them. hintNotes: the notes of such a first run, for the report.
+StreamedAnalysisSummary analyzeOnce(SlabSource& src, const std::string& inputPath, const std::string& format,
+                                    const AnalysisOptions& options, const ClassificationOptions& co,
+                                    const AnalysisOutputs& outputs, const fs::path& dir, const StreamingOptions& so,
+                                    const TaskContext& ctx, Ranks& ranks, const std::vector<std::string>& hintNotes) {
   validate(options);
   validate(co);
   if (auto problem = streamingProblem(co)) throw OptionError("ClassificationOptions.splitConnected", *problem);
@@ -480,6 +355,12 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   const int bins = options.lhBins > 0 ? options.lhBins : defaultLhBins(type, sum.range);
   const LhHistogram shape = histogramShape(bins, range);  // the labels' bins
   const int side = std::min(co.histogramSize, bins);  // classifyHistogram's clustered size
+  // The thin-layer hints' edge widths, counted per clustered cell (edgeWidthsFromCellCounts), as
+  // the in-core analysis counts them per cluster: the same medians.
+  const bool hinting = options.thinLayerHints && options.lh.thinLayers.empty();
+  const double widthUnit = edgeWidthUnit(g.spacing);
+  constexpr std::size_t kWidthRow = kWidthLevels + 1;
+  std::vector<uint64_t> widthCounts(hinting ? static_cast<std::size_t>(side) * side * kWidthRow : 0, 0);
   const LhBinner binOf(shape);
   const bool writeLh = outputs.has(AnalysisOutput::Lh), writeGm = outputs.has(AnalysisOutput::GradientMagnitude);
   const bool gzipFields = outputs.fieldEncoding == NrrdEncoding::Gzip;
@@ -570,6 +451,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
         const int64_t wy1 = plan.bands == 1 ? ny : std::min(ny, y1 + plan.haloRows);
         const int64_t wny = wy1 - wy0, wnz = wz1 - wz0;
         std::byte* voxelsOf = window.data();
+        std::byte* asRead = voxelsOf;  // the band's voxels before the despike (the hints' values)
         if (plan.bands > 1) {
           // The band's rows of every window slice, packed.
           resizeLarge(band, static_cast<std::size_t>(nx * wny * wnz) * tb);
@@ -580,6 +462,7 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
                           window.data() + (static_cast<std::size_t>(z * ny + wy0) * static_cast<std::size_t>(nx)) * tb, rowBytes);
           });
           voxelsOf = band.data();
+          asRead = voxelsOf;
         }
         if (despikeAt > 0) {
           // The window's voxels whose neighbourhood it holds, despiked as the in-core analysis
@@ -642,6 +525,21 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
                 static_cast<uint16_t>(downsampledBin(h, bins, side) * side + downsampledBin(l, bins, side));
           }
         });
+        if (hinting)
+          dispatchVoxelType(type, [&](auto tag) {
+            using T = decltype(tag);
+            const T* read = reinterpret_cast<const T*>(asRead);
+            parallelFor(0, coreVoxels, 1 << 16, [&](int64_t i0, int64_t i1) {
+              for (int64_t i = i0; i < i1; ++i) {
+                const int64_t wi = windowIndex(y0 + (i / nx) % cy, z0 + (i / nx) / cy) + i % nx;
+                const int level = edgeWidthLevel(static_cast<double>(read[wi]), core.values[static_cast<std::size_t>(i)],
+                                                 grad.samples[static_cast<std::size_t>(wi)].magnitude, widthUnit);
+                if (level > 0)
+                  std::atomic_ref<uint64_t>(widthCounts[clustered[static_cast<std::size_t>(i)] * kWidthRow + static_cast<std::size_t>(level)])
+                      .fetch_add(1, std::memory_order_relaxed);
+              }
+            });
+          });
         // Rows of the band go to their places: whole-volume voxel (0, y, z) is at (z ny + y) nx.
         for (int64_t z = z0; z < z1; ++z) {
           const int64_t from = (z - z0) * cy * nx, n = cy * nx;
@@ -721,9 +619,6 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     c = classifyHistogram(fullHistogram(r, co.mirrored), range.width(), co);
     sum.timings["mean_shift"] = msw.seconds();
     if (std::string note = recoveredBoundariesNote(c); !note.empty()) sum.notes.push_back(note);
-    // The hints' widths need a whole label map, which the slabs do not keep: named, not applied.
-    if (options.thinLayerHints && options.lh.thinLayers.empty())
-      for (const ThinLayerHint& h : thinLayerCandidates(c)) sum.notes.push_back(unmeasuredThinLayerNote(c, h));
     LHVIS_ASSERT(c.histogram.bins == side, "clustered side {} vs {}", c.histogram.bins, side);
     binCluster = c.voxelCluster;
     binCluster.push_back(static_cast<int32_t>(c.clusters.size()));  // the number of clusters, last
@@ -731,6 +626,32 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
   ranks.broadcast(binCluster);
   const auto clusterCount = static_cast<std::size_t>(binCluster.back());
   binCluster.pop_back();
+  if (hinting) {
+    // The thin-layer hints (Session::applyThinLayerHints' rule), where a boundary could give one:
+    // the width counts summed on rank 0, the hints' layers and notes sent to every rank.
+    std::vector<int32_t> candidates{root ? static_cast<int32_t>(thinLayerCandidates(c).size()) : 0};
+    ranks.broadcast(candidates);
+    if (candidates[0] > 0) {
+      ranks.sum(widthCounts, false);
+      std::string found;
+      together([&] {
+        if (!root) return;
+        nlohmann::json j = nlohmann::json::array();
+        for (const ThinLayerHint& h : thinLayerHints(c, edgeWidthsFromCellCounts(c, widthCounts, widthUnit)))
+          j.push_back({{"layer", toString(h.layer)}, {"note", appliedThinLayerNote(c, h)}});
+        found = j.dump();
+      });
+      ranks.broadcast(found);
+      for (const auto& h : nlohmann::json::parse(found)) {
+        sum.hintLayers.push_back(*parseThinLayer(h.at("layer").get<std::string>()));
+        sum.hintNotes.push_back(h.at("note").get<std::string>());
+      }
+      if (!sum.hintLayers.empty()) {
+        sum.timings["total"] = total.seconds();
+        return sum;
+      }
+    }
+  }
 
   // ---- pass 3: labels where the slabs are, their counts and extents combined ----
   std::optional<StreamedNrrdWriter> labelsFile;  // its header, with the labels' segments, at commit
@@ -869,12 +790,31 @@ StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inpu
     streaming["notes"] = sum.notes;
     nlohmann::ordered_json extra;
     extra["streaming"] = streaming;
+    if (!hintNotes.empty()) extra["thin_layer_hints_applied"] = hintNotes;
     const VolumeSummary vs{g, type, sum.range, range};
     writeReport(dir / "report.json", inputPath, format, vs, options, r, co, c.histogram.bins, sum.timings, files, outputs,
                 sum.peakResidentMiB, &extra);
   });
   if (!root) sum.timings["total"] = total.seconds();
   return sum;
+}
+
+}  // namespace
+
+StreamedAnalysisSummary analyzeStreamed(SlabSource& src, const std::string& inputPath, const std::string& format,
+                                        const AnalysisOptions& options, const ClassificationOptions& co,
+                                        const AnalysisOutputs& outputs, const fs::path& dir, const StreamingOptions& so,
+                                        const TaskContext& ctx, Ranks& ranks) {
+  StreamedAnalysisSummary first = analyzeOnce(src, inputPath, format, options, co, outputs, dir, so, ctx, ranks, {});
+  if (first.hintLayers.empty()) return first;
+  // A thin layer the clusters point at: the analysis again with it, as in core.
+  AnalysisOptions again = options;
+  again.lh.thinLayers = first.hintLayers;
+  StreamedAnalysisSummary second = analyzeOnce(src, inputPath, format, again, co, outputs, dir, so, ctx, ranks, first.hintNotes);
+  second.notes.insert(second.notes.end(), first.hintNotes.begin(), first.hintNotes.end());
+  second.timings["thin_layer_hint_check"] = first.timings["total"];
+  second.hintLayers = first.hintLayers, second.hintNotes = first.hintNotes;
+  return second;
 }
 
 }  // namespace lhvis

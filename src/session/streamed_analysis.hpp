@@ -89,6 +89,10 @@ struct StreamedAnalysisSummary {
   std::map<std::string, double> peakResidentMiB;  // the process' peak at the end of each pass
   uint64_t saturatedBins = 0;                     // histogram bins above 2^32 - 1 voxels (clamped)
   std::vector<std::string> notes;
+  // The thin layers the hints set (AnalysisOptions::thinLayerHints; the analysis ran twice, the
+  // second time with them) and their notes (report.json's thin_layer_hints_applied).
+  std::vector<ThinLayer> hintLayers;
+  std::vector<std::string> hintNotes;
 };
 
 // The analysis folder of the volume src serves, as `lhvis analyze` writes it in core: the same
