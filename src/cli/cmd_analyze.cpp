@@ -173,8 +173,8 @@ void runAnalyze(const AnalyzeOptions& o) {
       std::fprintf(stderr, "note: %s\n", note.c_str());
     for (const std::string& note : hinted) std::fprintf(stderr, "note: %s\n", note.c_str());
     // Hints left as notes (--no-thin-layer-hints, --method thesis) where the folder has the labels
-    // (no labelling just for a note).
-    if (outputs.needsLabels() && session.analysisOptions().lh.thinLayers.empty())
+    // (no labelling just for a note); with the hints on, applyThinLayerHints found none.
+    if (!ao.thinLayerHints && outputs.needsLabels() && session.analysisOptions().lh.thinLayers.empty())
       for (const ThinLayerHint& h : session.thinLayerHints())
         std::fprintf(stderr, "note: %s\n", thinLayerHintNote(session.cluster(), h).c_str());
   }
