@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <mutex>
 
 #include <fmt/format.h>
 
@@ -529,15 +530,23 @@ StreamedAnalysisSummary analyzeOnce(SlabSource& src, const std::string& inputPat
           dispatchVoxelType(type, [&](auto tag) {
             using T = decltype(tag);
             const T* read = reinterpret_cast<const T*>(asRead);
-            parallelFor(0, coreVoxels, 1 << 16, [&](int64_t i0, int64_t i1) {
-              for (int64_t i = i0; i < i1; ++i) {
-                const int64_t wi = windowIndex(y0 + (i / nx) % cy, z0 + (i / nx) / cy) + i % nx;
-                const int level = edgeWidthLevel(static_cast<double>(read[wi]), core.values[static_cast<std::size_t>(i)],
-                                                 grad.samples[static_cast<std::size_t>(wi)].magnitude, widthUnit);
-                if (level > 0)
-                  std::atomic_ref<uint64_t>(widthCounts[clustered[static_cast<std::size_t>(i)] * kWidthRow + static_cast<std::size_t>(level)])
-                      .fetch_add(1, std::memory_order_relaxed);
+            // Each block's samples are counted once it is done, under one lock (no contended
+            // atomics: most samples fall in a few cells).
+            std::mutex counting;
+            parallelFor(0, cz * cy, 16, [&](int64_t rb, int64_t re) {
+              std::vector<uint32_t> at;
+              for (int64_t r = rb; r < re; ++r) {
+                const int64_t row = windowIndex(y0 + r % cy, z0 + r / cy);
+                for (int64_t x = 0, i = r * nx; x < nx; ++x, ++i) {
+                  const LhSample sm = core.values[static_cast<std::size_t>(i)];
+                  if (!(sm.high > sm.low)) continue;  // a material's voxel: no sample
+                  const int level = edgeWidthLevel(static_cast<double>(read[row + x]), sm,
+                                                   grad.samples[static_cast<std::size_t>(row + x)].magnitude, widthUnit);
+                  if (level > 0) at.push_back(static_cast<uint32_t>(clustered[static_cast<std::size_t>(i)] * kWidthRow + static_cast<std::size_t>(level)));
+                }
               }
+              std::lock_guard lock(counting);
+              for (uint32_t k : at) ++widthCounts[k];
             });
           });
         // Rows of the band go to their places: whole-volume voxel (0, y, z) is at (z ny + y) nx.
