@@ -704,6 +704,24 @@ void Viewer::submitFrame() {
 // ----------------------------------------------------------------------------------------------
 // The frame loop's side
 
+void Viewer::applyPendingHint() {
+  hintPending_ = false;
+  std::vector<std::string> hinted;
+  try {
+    hinted = session_->applyThinLayerHints();
+  } catch (const std::exception& e) {
+    state_.error = e.what();  // the analysis stays as it is, without the hint
+  }
+  if (hinted.empty()) return;
+  // A thin layer the classification points at (AnalysisOptions::thinLayerHints), parted as
+  // `lhvis analyze` parts it: the session has the layer, the analysis runs again with it.
+  setAnalysis(session_->analysisOptions());
+  // The command line's way back is a flag; the viewer's is a button.
+  std::string note = hinted.front();
+  if (const std::size_t at = note.rfind(" (--no-thin-layer-hints"); at != std::string::npos) note.erase(at);
+  state_.message = "thin layer hint applied, the analysis run again: " + note + " (clear thin layers: one boundary)";
+}
+
 void Viewer::update() {
   const auto now = std::chrono::steady_clock::now();
   if (lastUpdate_.time_since_epoch().count() != 0) {
@@ -736,28 +754,17 @@ void Viewer::update() {
     if (st != JobState::Running) {
       state_.analysis = st;
       if (st == JobState::Failed) state_.error = session_->analysisError();
-      // A thin layer the classification points at (AnalysisOptions::thinLayerHints), parted as
-      // `lhvis analyze` parts it: analysed again with the layer (labelling first, where a
-      // boundary could give a hint).
-      std::vector<std::string> hinted;
-      if (st == JobState::Done) try {
-          hinted = session_->applyThinLayerHints();
-        } catch (const std::exception& e) {
-          state_.error = e.what();  // the analysis stays as it is, without the hint
-        }
-      if (!hinted.empty()) {
-        setAnalysis(session_->analysisOptions());
-        // The command line's way back is a flag; the viewer's is a button.
-        std::string note = hinted.front();
-        if (const std::size_t at = note.rfind(" (--no-thin-layer-hints"); at != std::string::npos) note.erase(at);
-        state_.message = "thin layer hint applied, the analysis run again: " + note + " (clear thin layers: one boundary)";
-      } else if (st == JobState::Done) {
+      if (st == JobState::Done) {
         refreshAnalysisImages();
         if (state_.classification.splitConnected || state_.classification.holdersApart) {
           session_->startLabelling();
           state_.labelling = true;
         }
         changedClusters();
+        // The thin-layer hints, on the labels: those of the background labelling once it is done,
+        // so that the window does not wait for them.
+        hintPending_ = state_.analysisOptions.thinLayerHints && state_.analysisOptions.lh.thinLayers.empty();
+        if (hintPending_ && !state_.labelling) applyPendingHint();
       }
     }
   }
@@ -769,6 +776,7 @@ void Viewer::update() {
       if (st == JobState::Failed) state_.error = session_->analysisError();
       resolveSelection();
       changedStyles();
+      if (st == JobState::Done && hintPending_) applyPendingHint();
     }
   }
   mark("labelling");

@@ -186,6 +186,9 @@ class Viewer {
   // derivatives are there; the selection is resolved again from its voxels when it is done.
   void setAnalysis(const AnalysisOptions& o);
   void addThinLayer(const cmd::ThinLayer& t);
+  // The thin-layer hints of the analysis just done (Session::applyThinLayerHints): where one
+  // applies, the analysis again with its layer and a message.
+  void applyPendingHint();
   void changed3D();         // the 3D frame must be redrawn
   void changedStyles();     // the LH function (colours, visibility, selection) changed
   void changedClusters();   // a new classification
@@ -210,6 +213,7 @@ class Viewer {
   std::unique_ptr<RenderWorker> worker_;
   std::optional<ViewerState> pendingSession_;  // a loaded session waiting for its volume
   bool keepEdits_ = false;                      // the next clustering keeps the edits (a loaded session)
+  bool hintPending_ = false;                    // the thin-layer hints to check once the labels are there
 
   std::optional<LhTransferFunction> lhTf_;  // the automatic function with edits and selection
   std::vector<uint8_t> labelVisible_;       // per label value (with the split): shown or hidden
