@@ -2,10 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <mutex>
 #include <numbers>
 
 #include <fmt/format.h>
 
+#include "core/parallel.hpp"
 #include "core/voxel_type.hpp"
 
 namespace lhvis {
@@ -75,17 +77,24 @@ std::vector<double> boundaryEdgeWidths(const Classification& c, const Volume& v,
   constexpr std::size_t kRow = kWidthLevels + 1;
   std::vector<uint64_t> counts(c.clusters.size() * kRow, 0);
   const double unit = edgeWidthUnit(v.geometry().spacing);
+  std::mutex merging;
   dispatchVoxelType(v.type(), [&](auto tag) {
     using T = decltype(tag);
     const T* values = v.data<T>();
-    for (std::size_t i = 0; i < c.labels.size(); ++i) {
-      // Label l is labelInfo[l - 1] (the holders apart and the split have labels of their own).
-      const uint16_t l = c.labels[i];
-      const int id = l >= 1 && l <= c.labelInfo.size() ? c.labelInfo[l - 1u].cluster : -1;
-      if (id < 0 || !c.clusters[static_cast<std::size_t>(id)].boundary) continue;
-      if (const int level = edgeWidthLevel(static_cast<double>(values[i]), lh.values[i], g.samples[i].magnitude, unit))
-        ++counts[static_cast<std::size_t>(id) * kRow + static_cast<std::size_t>(level)];
-    }
+    // Each block counts apart and adds its counts once (integer sums: the same for any threads).
+    parallelFor(0, static_cast<int64_t>(c.labels.size()), 1 << 16, [&](int64_t b, int64_t e) {
+      std::vector<uint64_t> local(counts.size(), 0);
+      for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i) {
+        // Label l is labelInfo[l - 1] (the holders apart and the split have labels of their own).
+        const uint16_t l = c.labels[i];
+        const int id = l >= 1 && l <= c.labelInfo.size() ? c.labelInfo[l - 1u].cluster : -1;
+        if (id < 0 || !c.clusters[static_cast<std::size_t>(id)].boundary) continue;
+        if (const int level = edgeWidthLevel(static_cast<double>(values[i]), lh.values[i], g.samples[i].magnitude, unit))
+          ++local[static_cast<std::size_t>(id) * kRow + static_cast<std::size_t>(level)];
+      }
+      std::lock_guard lock(merging);
+      for (std::size_t k = 0; k < counts.size(); ++k) counts[k] += local[k];
+    });
   });
   for (std::size_t id = 0; id < widths.size(); ++id) widths[id] = medianEdgeWidth(counts.data() + id * kRow, unit);
   return widths;
