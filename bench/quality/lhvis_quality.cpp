@@ -8,8 +8,9 @@
 //             geometry and the truth stay; docs/quality.md, "Other noise draws")
 //   --blur S: the phantoms' point spread sigma S voxels instead of 1 (the truth's bands, 3 sigma
 //             wide, follow it; docs/quality.md, "Other point spreads")
-//   --layer T: the thin layer's skin T voxels thick instead of 1.5 (docs/quality.md, "Thin layers
-//              of other thicknesses"; the other cases do not change)
+//   --layer T: the thin layer's skin (and the head's scalp on top) T voxels thick instead of 1.5
+//              (docs/quality.md, "Thin layers of other thicknesses", "Thin layer hints"; the
+//              other cases do not change)
 //   --slices R: the anisotropic spheres' slices R times as thick as the pixels instead of 2.5
 //               (as many fewer slices; docs/quality.md, "Other slice thicknesses")
 //   --noise-scale F: every case's noise F times its own (docs/quality.md, "Other noise levels")
@@ -242,6 +243,11 @@ int run(int argc, char** argv) {
     if (qc.phantom.kind == PhantomKind::ThinLayer) {
       qc.phantom.layerVoxels = layer;
       if (layer != PhantomOptions{}.layerVoxels) qc.description = fmt::format("bone under a {}-voxel skin", layer);
+    }
+    if (qc.phantom.kind == PhantomKind::Head) {
+      qc.phantom.layerVoxels = layer;
+      if (layer != PhantomOptions{}.layerVoxels)
+        qc.description = fmt::format("a skull round a brain under a scalp {} voxels thick on top, thicker below", layer);
     }
     if (slices > 0 && qc.name == "anisotropic") {
       qc.phantom.spacing.z = slices;
