@@ -232,6 +232,26 @@ TEST(Viewer, HeadsqsSkinIsPartedByItsHintAndByAClick) {
     EXPECT_FALSE(ci.boundary && materialBetween(*after, ci.modeLow, ci.modeHigh)) << ci.name;
 }
 
+// Engine's air|cylinder runs past the housing's value with boundaries to both its ends, but its
+// edge is no wider than theirs (1.1 times: the hints' test): a click on it says it is a boundary
+// of its own and suggests no thin layer (before, the housing's 142 filled the field).
+TEST(Viewer, AClickOnEnginesAirCylinderSuggestsNoThinLayer) {
+  LHVIS_REQUIRE_DATA();
+  Viewer v;
+  v.apply(cmd::Open{test::dataPath("engine/engine_256x256x128_uint8.nhdr").string()});
+  v.setViewSize(96, 72);
+  settle(v);
+  ASSERT_TRUE(v.analysisDone());
+  v.apply(cmd::Click{100, 147, 64, false});
+  settle(v);
+  const auto s = v.stateJson();
+  EXPECT_NE(s["message"].get<std::string>().find("boundary 3|242"), std::string::npos) << s["message"];
+  EXPECT_NE(s["message"].get<std::string>().find("1.1 times as wide"), std::string::npos) << s["message"];
+  EXPECT_NE(s["message"].get<std::string>().find("a boundary of its own"), std::string::npos) << s["message"];
+  EXPECT_TRUE(s["thin_layer_suggestion"].is_null());
+  EXPECT_TRUE(s["thin_layers"].empty());  // and no hint applied
+}
+
 TEST(Viewer, ABadFileIsAnErrorAndTheViewerKeepsWhatItHad) {
   test::TempDir tmp;
   const fs::path good = tmp / "p.nrrd", bad = tmp / "bad.nrrd";

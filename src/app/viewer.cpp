@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 
 #include "analysis/lh_histogram.hpp"
+#include "analysis/thin_layer_hints.hpp"
 #include "app/slice_geometry.hpp"
 #include "app/widget_logic.hpp"
 #include "core/error.hpp"
@@ -559,10 +560,20 @@ void Viewer::click(const cmd::Click& c) {
   // A material between the boundary's two ends: perhaps a layer too thin to resolve (headsq's skin).
   if (ci.boundary)
     if (const std::optional<double> m = materialBetween(cl, vc.trace.low, vc.trace.high)) {
-      state_.thinLayerSuggestion = *m;
-      state_.message += fmt::format("; material {:.4g} lies between its L and H: if a layer of it hides here, too thin "
-                                    "to resolve (a skin over bone), thin-layer {:.4g} {} {} {} parts the boundary",
-                                    *m, *m, c.x, c.y, c.z);
+      // The hints' width test where the boundary has both sides: one as wide as they are (engine's
+      // air|cylinder past the housing) is a boundary of its own, and nothing is suggested.
+      const std::optional<double> ratio = edgeWidthRatio(ci.id);
+      if (ratio && !(*ratio >= kThinLayerWidthRatio && *ratio < kThinLayerMaxWidthRatio)) {
+        state_.message += fmt::format("; material {:.4g} lies between its L and H, but its edge is {:.2g} times as wide as the "
+                                      "boundaries to that material, not the {:.2g} to {:.2g} times of a layer too thin to resolve: "
+                                      "a boundary of its own (thin-layer {:.4g} {} {} {} would part it all the same)",
+                                      *m, *ratio, kThinLayerWidthRatio, kThinLayerMaxWidthRatio, *m, c.x, c.y, c.z);
+      } else {
+        state_.thinLayerSuggestion = *m;
+        state_.message += fmt::format("; material {:.4g} lies between its L and H: if a layer of it hides here, too thin "
+                                      "to resolve (a skin over bone), thin-layer {:.4g} {} {} {} parts the boundary",
+                                      *m, *m, c.x, c.y, c.z);
+      }
     }
   // The object with the split; with the holders apart, only a holder's label says more than the cluster.
   if (const uint16_t l = state_.selection.back().label; l > 0) {
@@ -703,24 +714,6 @@ void Viewer::submitFrame() {
 
 // ----------------------------------------------------------------------------------------------
 // The frame loop's side
-
-void Viewer::applyPendingHint() {
-  hintPending_ = false;
-  std::vector<std::string> hinted;
-  try {
-    hinted = session_->applyThinLayerHints();
-  } catch (const std::exception& e) {
-    state_.error = e.what();  // the analysis stays as it is, without the hint
-  }
-  if (hinted.empty()) return;
-  // A thin layer the classification points at (AnalysisOptions::thinLayerHints), parted as
-  // `lhvis analyze` parts it: the session has the layer, the analysis runs again with it.
-  setAnalysis(session_->analysisOptions());
-  // The command line's way back is a flag; the viewer's is a button.
-  std::string note = hinted.front();
-  if (const std::size_t at = note.rfind(" (--no-thin-layer-hints"); at != std::string::npos) note.erase(at);
-  state_.message = "thin layer hint applied, the analysis run again: " + note + " (clear thin layers: one boundary)";
-}
 
 void Viewer::update() {
   const auto now = std::chrono::steady_clock::now();

@@ -1,13 +1,45 @@
 // The viewer's thin layers (cmd::ThinLayer, cmd::ClearThinLayers; LhOptions::thinLayers): a layer
-// thinner than the blur named at a clicked boundary, and the analysis run again with it.
+// thinner than the blur named at a clicked boundary, and the analysis run again with it; the
+// hints' width test for a click's suggestion.
 #include <string>
 
 #include <fmt/format.h>
 
+#include "analysis/thin_layer_hints.hpp"
 #include "app/viewer.hpp"
 #include "core/error.hpp"
 
 namespace lhvis::app {
+
+std::optional<double> Viewer::edgeWidthRatio(int cluster) {
+  const std::shared_ptr<const Classification> lc = session_->classificationShared();
+  if (!lc || !lc->labelled) return std::nullopt;
+  for (const ThinLayerHint& h : thinLayerCandidates(*lc)) {
+    if (h.cluster != cluster) continue;
+    const std::vector<double> w = boundaryEdgeWidths(*lc, session_->volume(), session_->gradient(), session_->analysisShared()->lh);
+    const double sides = 0.5 * (w[static_cast<std::size_t>(h.lowSide)] + w[static_cast<std::size_t>(h.highSide)]);
+    if (w[static_cast<std::size_t>(cluster)] > 0 && sides > 0) return w[static_cast<std::size_t>(cluster)] / sides;
+  }
+  return std::nullopt;
+}
+
+void Viewer::applyPendingHint() {
+  hintPending_ = false;
+  std::vector<std::string> hinted;
+  try {
+    hinted = session_->applyThinLayerHints();
+  } catch (const std::exception& e) {
+    state_.error = e.what();  // the analysis stays as it is, without the hint
+  }
+  if (hinted.empty()) return;
+  // A thin layer the classification points at (AnalysisOptions::thinLayerHints), parted as
+  // `lhvis analyze` parts it: the session has the layer, the analysis runs again with it.
+  setAnalysis(session_->analysisOptions());
+  // The command line's way back is a flag; the viewer's is a button.
+  std::string note = hinted.front();
+  if (const std::size_t at = note.rfind(" (--no-thin-layer-hints"); at != std::string::npos) note.erase(at);
+  state_.message = "thin layer hint applied, the analysis run again: " + note + " (clear thin layers: one boundary)";
+}
 
 void Viewer::setAnalysis(const AnalysisOptions& o) {
   validate(o);
