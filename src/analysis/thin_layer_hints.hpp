@@ -8,7 +8,8 @@
 // housing's value): B's value lies between A|C's L and H (materialBetween), and A|C's edge is wider
 // than B's two boundaries, since two edges closer than the blur read as one of about
 // sigma exp(t^2 / (8 sigma^2)) for a layer of t (the midway value; 1.65 sigma at the resolution
-// limit t = 2 sigma). The hint is what `--thin-layer B:L:H` would say; it changes nothing itself.
+// limit t = 2 sigma). The hint is what `--thin-layer B:L:H` would say; Session::applyThinLayerHints
+// applies it (on by default: AnalysisOptions::thinLayerHints).
 #include <optional>
 #include <string>
 #include <vector>

@@ -161,7 +161,7 @@ class Session {
   // The thin layers the classification points at (analysis/thin_layer_hints.hpp: a boundary that
   // runs past a material's value, wider than that material's own boundaries), labelling the voxels
   // first (labelVoxels) and measuring each boundary's edge width on the volume's values, the
-  // analysis' gradient and LH values. A hint changes nothing; `lhvis analyze` prints it.
+  // analysis' gradient and LH values. A hint changes nothing; applyThinLayerHints applies them.
   // Without labelling where no boundary could give one (thinLayerCandidates).
   std::vector<ThinLayerHint> thinLayerHints(const TaskContext& ctx = {});
   // Where AnalysisOptions::thinLayerHints is on and no thin layer is set: the hints of the
