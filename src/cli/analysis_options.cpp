@@ -63,9 +63,10 @@ void addAnalysisOptions(CLI::App* cmd, AnalysisCliOptions& o, FlagNames& names, 
       ->group(g);
   cmd->add_flag("--no-thin-layer-hints", o.noThinLayerHints,
                 "analyze, render and sweep: leave the thin layers the classification points at as notes; by default, where "
-                "no --thin-layer is given and a boundary runs past a material's value with an edge 1.5 times as wide "
-                "as that material's own boundaries (headsq's skin), the analysis runs again with that layer, as "
-                "--thin-layer would (a note names it; report.json: thin_layers, thin_layer_hints_applied)")
+                "no --thin-layer is given and a boundary runs past a material's value with an edge 1.5 to 3 times as "
+                "wide as that material's own boundaries (headsq's skin), the analysis runs again with that layer, as "
+                "--thin-layer would (a note names it; report.json: thin_layers, thin_layer_hints_applied; off with "
+                "--method thesis)")
       ->group(g);
   cmd->add_option("--kernel-units", o.kernelUnits,
                   "Gaussian sigma in voxels of each axis (voxels, the thesis and --method thesis), in mm (voxels of the "
