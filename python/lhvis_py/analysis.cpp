@@ -164,7 +164,9 @@ valid on their own.)")
           },
           "Thin layers these clusters point at (a boundary that runs past a material's value, wider than that "
           "material's own boundaries; headsq's skin): a list of dicts (cluster, name, value, low, high, width_mm, "
-          "sides_width_mm, note), each what thin_layers=[(value, low, high)] would part. What `lhvis analyze` notes.")
+          "sides_width_mm, note), each what thin_layers=[(value, low, high)] would part. analyze() applies them "
+          "already (thin_layer_hints=True, the default): then this is empty; with thin_layer_hints=False it is "
+          "what `lhvis analyze --no-thin-layer-hints` notes.")
       .def(
           "transfer_function",
           [](const ClassificationHandle& c) { return TfHandle{automaticTransferFunction(*c.classification)}; },
