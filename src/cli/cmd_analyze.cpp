@@ -142,8 +142,10 @@ void runAnalyze(const AnalyzeOptions& o) {
   session.setAnalysisOptions(ao);
   session.setClassificationOptions(co);
   ensureDirectory(dir);
-  // A thin layer the classification points at, parted (AnalysisOptions::thinLayerHints).
-  const std::vector<std::string> hinted = session.applyThinLayerHints(TaskContext{&progress, nullptr});
+  // A thin layer the classification points at, parted (AnalysisOptions::thinLayerHints): said at
+  // once, since the analysis runs again (its progress shows twice).
+  for (const std::string& note : session.applyThinLayerHints(TaskContext{&progress, nullptr}))
+    if (!o.run.quiet) std::fprintf(stderr, "note: %s\n", note.c_str());
   session.writeAnalysisFolder(dir, outputs, TaskContext{&progress, nullptr});
   if (!o.run.quiet) {
     const Classification& c = session.cluster();
@@ -171,7 +173,6 @@ void runAnalyze(const AnalyzeOptions& o) {
     if (std::string note = noiseTailNote(applied.tailThreshold, session.analysisOptions().lh.tailGradientThreshold, applied.noise);
         !note.empty())
       std::fprintf(stderr, "note: %s\n", note.c_str());
-    for (const std::string& note : hinted) std::fprintf(stderr, "note: %s\n", note.c_str());
     // Hints left as notes (--no-thin-layer-hints, --method thesis) where the folder has the labels
     // (no labelling just for a note); with the hints on, applyThinLayerHints found none.
     if (!ao.thinLayerHints && outputs.needsLabels() && session.analysisOptions().lh.thinLayers.empty())
