@@ -71,11 +71,20 @@ double medianEdgeWidth(const uint64_t* counts, double unit) {
 
 double edgeWidthUnit(const Vec3d& spacing) { return std::min({spacing.x, spacing.y, spacing.z}); }
 
+namespace {
+
+// Each cluster's median from its row of counts.
+std::vector<double> mediansOf(const std::vector<uint64_t>& counts, std::size_t clusters, double unit) {
+  std::vector<double> widths(clusters, 0.0);
+  for (std::size_t id = 0; id < clusters; ++id) widths[id] = medianEdgeWidth(counts.data() + id * kWidthRow, unit);
+  return widths;
+}
+
+}  // namespace
+
 std::vector<double> boundaryEdgeWidths(const Classification& c, const Volume& v, const GradientField& g, const LhField& lh) {
-  std::vector<double> widths(c.clusters.size(), 0.0);
-  if (!c.labelled || c.labels.empty()) return widths;
-  constexpr std::size_t kRow = kWidthLevels + 1;
-  std::vector<uint64_t> counts(c.clusters.size() * kRow, 0);
+  if (!c.labelled || c.labels.empty()) return std::vector<double>(c.clusters.size(), 0.0);
+  std::vector<uint64_t> counts(c.clusters.size() * kWidthRow, 0);
   const double unit = edgeWidthUnit(v.geometry().spacing);
   std::mutex merging;
   dispatchVoxelType(v.type(), [&](auto tag) {
@@ -90,27 +99,23 @@ std::vector<double> boundaryEdgeWidths(const Classification& c, const Volume& v,
         const int id = l >= 1 && l <= c.labelInfo.size() ? c.labelInfo[l - 1u].cluster : -1;
         if (id < 0 || !c.clusters[static_cast<std::size_t>(id)].boundary) continue;
         if (const int level = edgeWidthLevel(static_cast<double>(values[i]), lh.values[i], g.samples[i].magnitude, unit))
-          ++local[static_cast<std::size_t>(id) * kRow + static_cast<std::size_t>(level)];
+          ++local[static_cast<std::size_t>(id) * kWidthRow + static_cast<std::size_t>(level)];
       }
       std::lock_guard lock(merging);
       for (std::size_t k = 0; k < counts.size(); ++k) counts[k] += local[k];
     });
   });
-  for (std::size_t id = 0; id < widths.size(); ++id) widths[id] = medianEdgeWidth(counts.data() + id * kRow, unit);
-  return widths;
+  return mediansOf(counts, c.clusters.size(), unit);
 }
 
 std::vector<double> edgeWidthsFromCellCounts(const Classification& c, const std::vector<uint64_t>& cellCounts, double unit) {
-  constexpr std::size_t kRow = kWidthLevels + 1;
-  std::vector<uint64_t> counts(c.clusters.size() * kRow, 0);
-  for (std::size_t cell = 0; cell < c.voxelCluster.size() && (cell + 1) * kRow <= cellCounts.size(); ++cell) {
+  std::vector<uint64_t> counts(c.clusters.size() * kWidthRow, 0);
+  for (std::size_t cell = 0; cell < c.voxelCluster.size() && (cell + 1) * kWidthRow <= cellCounts.size(); ++cell) {
     const int id = c.voxelCluster[cell];
     if (id < 0 || !c.clusters[static_cast<std::size_t>(id)].boundary) continue;
-    for (std::size_t l = 1; l < kRow; ++l) counts[static_cast<std::size_t>(id) * kRow + l] += cellCounts[cell * kRow + l];
+    for (std::size_t l = 1; l < kWidthRow; ++l) counts[static_cast<std::size_t>(id) * kWidthRow + l] += cellCounts[cell * kWidthRow + l];
   }
-  std::vector<double> widths(c.clusters.size(), 0.0);
-  for (std::size_t id = 0; id < widths.size(); ++id) widths[id] = medianEdgeWidth(counts.data() + id * kRow, unit);
-  return widths;
+  return mediansOf(counts, c.clusters.size(), unit);
 }
 
 namespace {
@@ -122,8 +127,8 @@ double roundedToRange(double x, double range) {
   return std::round(x * scale) / scale;
 }
 
-// widths empty: the candidates (no width test).
-std::vector<ThinLayerHint> hintsOf(const Classification& c, const std::vector<double>* widths) {
+// thinLayerCandidates' rule; widths null: not measured.
+std::vector<ThinLayerHint> candidatesOf(const Classification& c, const std::vector<double>* widths) {
   std::vector<ThinLayerHint> hints;
   const double margin = kThinLayerMargin * c.valueRange;
   auto width = [&](int id) {
@@ -148,7 +153,6 @@ std::vector<ThinLayerHint> hintsOf(const Classification& c, const std::vector<do
                                     c.clusters[static_cast<std::size_t>(above)].histogramWeight);
     if (!(wide.histogramWeight >= kMinHintWeight * lighter)) continue;
     const double sides = widths ? 0.5 * (width(below) + width(above)) : 0.0;
-    if (widths && !(width(wide.id) >= kThinLayerWidthRatio * sides && width(wide.id) < kThinLayerMaxWidthRatio * sides)) continue;
     ThinLayerHint h{wide.id, below, above, *b, wide.modeLow, wide.modeHigh, widths ? width(wide.id) : 0.0, sides, {}};
     h.layer.value = roundedToRange(h.value, c.valueRange);
     h.layer.low = roundedToRange(h.low, c.valueRange);
@@ -167,9 +171,19 @@ std::string hintReason(const Classification& c, const ThinLayerHint& h) {
 
 }  // namespace
 
-std::vector<ThinLayerHint> thinLayerHints(const Classification& c, const std::vector<double>& widths) { return hintsOf(c, &widths); }
+bool passesWidthTest(const ThinLayerHint& h) {
+  return h.width >= kThinLayerWidthRatio * h.sidesWidth && h.width < kThinLayerMaxWidthRatio * h.sidesWidth;
+}
 
-std::vector<ThinLayerHint> thinLayerCandidates(const Classification& c) { return hintsOf(c, nullptr); }
+std::vector<ThinLayerHint> thinLayerHints(const Classification& c, const std::vector<double>& widths) {
+  std::vector<ThinLayerHint> hints = candidatesOf(c, &widths);
+  std::erase_if(hints, [](const ThinLayerHint& h) { return !passesWidthTest(h); });
+  return hints;
+}
+
+std::vector<ThinLayerHint> thinLayerCandidates(const Classification& c, const std::vector<double>* widths) {
+  return candidatesOf(c, widths);
+}
 
 std::string thinLayerHintNote(const Classification& c, const ThinLayerHint& h) {
   return fmt::format("{}: a layer thinner than the blur? --thin-layer {} would part it", hintReason(c, h), toString(h.layer));

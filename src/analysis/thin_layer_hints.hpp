@@ -49,6 +49,8 @@ inline constexpr double kMinHintWeight = 0.1;
 inline constexpr int kWidthLevels = 128;
 inline constexpr int kWidthLevelsPerOctave = 16;
 inline constexpr int kWidthLowestOctave = -3;
+// One cluster's (or histogram cell's) counts: levels 1 to kWidthLevels, index 0 unused.
+inline constexpr std::size_t kWidthRow = kWidthLevels + 1;
 // One voxel's sample (boundaryEdgeWidths' rule): its level, 1 to kWidthLevels, or 0 for none (no
 // rise, no gradient, or its value outside kWidthQuantiles of its rise). value: the voxel's own
 // value in the volume as read (not despiked); magnitude: the analysis' |g| (per mm).
@@ -89,9 +91,12 @@ struct ThinLayerHint {
 // edge kThinLayerWidthRatio times as wide as their mean or more, but less than
 // kThinLayerMaxWidthRatio times. In cluster order.
 std::vector<ThinLayerHint> thinLayerHints(const Classification& c, const std::vector<double>& widths);
-// The same rule without the edge widths (no labels needed): the boundaries that could give a
-// hint, width and sidesWidth 0. Empty: thinLayerHints is empty whatever the widths.
-std::vector<ThinLayerHint> thinLayerCandidates(const Classification& c);
+// The same rule without the width test: the boundaries that could give a hint. Without widths (no
+// labels needed) width and sidesWidth are 0, and empty means thinLayerHints is empty whatever the
+// widths; with them, the measured ones with their widths (thinLayerHints: those that pass).
+std::vector<ThinLayerHint> thinLayerCandidates(const Classification& c, const std::vector<double>* widths = nullptr);
+// The width test: kThinLayerWidthRatio to kThinLayerMaxWidthRatio times as wide as its sides.
+bool passesWidthTest(const ThinLayerHint& h);
 
 // One line for the user ("boundary 176|2164 is 1.9 times as wide as the boundaries beside it and
 // runs past material 1106: a layer thinner than the blur? --thin-layer 1106:176:2164 parts it").

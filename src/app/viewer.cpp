@@ -562,12 +562,12 @@ void Viewer::click(const cmd::Click& c) {
     if (const std::optional<double> m = materialBetween(cl, vc.trace.low, vc.trace.high)) {
       // The hints' width test where the boundary has both sides: one as wide as they are (engine's
       // air|cylinder past the housing) is a boundary of its own, and nothing is suggested.
-      const std::optional<double> ratio = edgeWidthRatio(ci.id);
-      if (ratio && !(*ratio >= kThinLayerWidthRatio && *ratio < kThinLayerMaxWidthRatio)) {
+      if (const std::optional<ThinLayerHint> h = measuredCandidate(ci.id); h && !passesWidthTest(*h)) {
         state_.message += fmt::format("; material {:.4g} lies between its L and H, but its edge is {:.2g} times as wide as the "
                                       "boundaries to that material, not the {:.2g} to {:.2g} times of a layer too thin to resolve: "
                                       "a boundary of its own (thin-layer {:.4g} {} {} {} would part it all the same)",
-                                      *m, *ratio, kThinLayerWidthRatio, kThinLayerMaxWidthRatio, *m, c.x, c.y, c.z);
+                                      *m, h->width / h->sidesWidth, kThinLayerWidthRatio, kThinLayerMaxWidthRatio, *m, c.x, c.y,
+                                      c.z);
       } else {
         state_.thinLayerSuggestion = *m;
         state_.message += fmt::format("; material {:.4g} lies between its L and H: if a layer of it hides here, too thin "

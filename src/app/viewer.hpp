@@ -189,9 +189,9 @@ class Viewer {
   // The thin-layer hints of the analysis just done (Session::applyThinLayerHints): where one
   // applies, the analysis again with its layer and a message.
   void applyPendingHint();
-  // A boundary's edge width over those of its boundaries to the material between its ends (the
-  // hints' test, analysis/thin_layer_hints.hpp), where it has both and the voxels are labelled.
-  std::optional<double> edgeWidthRatio(int cluster);
+  // A boundary that could hide a thin layer, with its and its sides' edge widths measured
+  // (thinLayerCandidates; the hints' test is passesWidthTest), where the voxels are labelled.
+  std::optional<ThinLayerHint> measuredCandidate(int cluster);
   void changed3D();         // the 3D frame must be redrawn
   void changedStyles();     // the LH function (colours, visibility, selection) changed
   void changedClusters();   // a new classification

@@ -1,6 +1,7 @@
 // The viewer's thin layers (cmd::ThinLayer, cmd::ClearThinLayers; LhOptions::thinLayers): a layer
 // thinner than the blur named at a clicked boundary, and the analysis run again with it; the
 // hints' width test for a click's suggestion.
+#include <algorithm>
 #include <string>
 
 #include <fmt/format.h>
@@ -11,15 +12,14 @@
 
 namespace lhvis::app {
 
-std::optional<double> Viewer::edgeWidthRatio(int cluster) {
+std::optional<ThinLayerHint> Viewer::measuredCandidate(int cluster) {
   const std::shared_ptr<const Classification> lc = session_->classificationShared();
   if (!lc || !lc->labelled) return std::nullopt;
-  for (const ThinLayerHint& h : thinLayerCandidates(*lc)) {
-    if (h.cluster != cluster) continue;
-    const std::vector<double> w = boundaryEdgeWidths(*lc, session_->volume(), session_->gradient(), session_->analysisShared()->lh);
-    const double sides = 0.5 * (w[static_cast<std::size_t>(h.lowSide)] + w[static_cast<std::size_t>(h.highSide)]);
-    if (w[static_cast<std::size_t>(cluster)] > 0 && sides > 0) return w[static_cast<std::size_t>(cluster)] / sides;
-  }
+  const auto isIt = [cluster](const ThinLayerHint& h) { return h.cluster == cluster; };
+  if (std::ranges::none_of(thinLayerCandidates(*lc), isIt)) return std::nullopt;  // no widths to measure
+  const std::vector<double> w = boundaryEdgeWidths(*lc, session_->volume(), session_->gradient(), session_->analysisShared()->lh);
+  for (const ThinLayerHint& h : thinLayerCandidates(*lc, &w))
+    if (isIt(h)) return h;
   return std::nullopt;
 }
 

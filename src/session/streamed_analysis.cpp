@@ -360,7 +360,6 @@ StreamedAnalysisSummary analyzeOnce(SlabSource& src, const std::string& inputPat
   // the in-core analysis counts them per cluster: the same medians.
   const bool hinting = options.thinLayerHints && options.lh.thinLayers.empty();
   const double widthUnit = edgeWidthUnit(g.spacing);
-  constexpr std::size_t kWidthRow = kWidthLevels + 1;
   std::vector<uint64_t> widthCounts(hinting ? static_cast<std::size_t>(side) * side * kWidthRow : 0, 0);
   const LhBinner binOf(shape);
   const bool writeLh = outputs.has(AnalysisOutput::Lh), writeGm = outputs.has(AnalysisOutput::GradientMagnitude);
